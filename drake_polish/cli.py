@@ -1,0 +1,52 @@
+"""drake-polish: the command line. Each subcommand lives in drake_polish/commands/<name>.py
+and exposes HELP, add_arguments(parser) and run(args) -> exit code.
+
+A bad input (InputError) ends the command with exit code 2 and one line naming the file and
+the problem, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from drake_polish import __version__
+from drake_polish.errors import InputError
+
+# Subcommand name -> module in drake_polish.commands. Add a line to add a command.
+COMMANDS = {
+    "press": "press",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="drake-polish",
+        description="Learned force-feedback polishing skills (PMDRNN/PMNN + Cartesian DMP) in Drake.",
+    )
+    parser.add_argument("--version", action="version", version=f"drake_polish {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, module_name in COMMANDS.items():
+        module = importlib.import_module(f"drake_polish.commands.{module_name}")
+        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except InputError as err:
+        print(f"drake-polish {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"drake-polish {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

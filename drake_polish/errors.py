@@ -1,0 +1,20 @@
+"""User-facing errors: one exception type the CLI turns into exit code 2 and one line."""
+
+from __future__ import annotations
+
+import os
+
+
+class InputError(ValueError):
+    """A bad input a user gave (file, key or value), with where it came from.
+
+    str(err) is the one line the CLI prints: "<source>: <key>: <problem>".
+    It subclasses ValueError so library callers can catch the ordinary type.
+    """
+
+    def __init__(self, source: str | os.PathLike | None, problem: str, key: str | None = None):
+        self.source = None if source is None else str(source)
+        self.key = key
+        self.problem = problem
+        parts = [p for p in (self.source, key, problem) if p]
+        super().__init__(": ".join(parts))

@@ -1,0 +1,1 @@
+"""Force-feedback models (torch) and their numpy inference."""

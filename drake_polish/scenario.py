@@ -1,0 +1,210 @@
+"""Scenario: every configuration of a run, as dataclasses loaded by pydrake's yaml_load_typed.
+
+Follows the idiom of the manipulation course's `Scenario` (manipulation/station.py):
+`random_seed`, `plant_config`, `simulator_config`, `directives` lay out the robot and tool;
+the project's own sections follow. A file is loaded first and a YAML string second, so one
+key can be overridden on the command line (`--set "sensor: {rate_hz: 100}"`).
+
+Units are SI (m, rad, s, N, N m); poses are in the `base` frame unless a name says otherwise;
+wrenches are [fx, fy, fz, tx, ty, tz].
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed reads the field types.
+
+import dataclasses
+import math
+import os
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.multibody.parsing import ModelDirective
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
+
+from drake_polish.errors import InputError
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+MODELS_DIR = REPO_ROOT / "models"
+SCENARIOS_DIR = MODELS_DIR / "scenarios"
+NOMINAL_SCENARIO = SCENARIOS_DIR / "nominal.yaml"
+
+
+@dataclass
+class WheelConfig:
+    """The MiSUMi-like felt wheel: a compliant hydroelastic cylinder that does not spin
+    physically; its sliding friction is applied by WheelFriction (see DESIGN.md)."""
+
+    radius: float = 0.0125
+    width: float = 0.026
+    hydroelastic_modulus: float = 1.0e6  # Pa; calibrated in models/tool/README.md
+    resolution_hint: float = 0.001  # m
+    hunt_crossley_dissipation: float = 5.0  # s/m
+    friction_coefficient: float = 0.5  # felt on aluminium with paste, applied by WheelFriction
+    spindle_rpm: float = 2000.0
+
+
+@dataclass
+class WorkpieceConfig:
+    """The aluminium plate (rigid hydroelastic) on its table, posed in `base`."""
+
+    # Centre of the plate's top surface in `base`, and its roll-pitch-yaw.
+    p_BS: typing.List[float] = field(default_factory=lambda: [0.55, 0.0, 0.10])
+    rpy_BS: typing.List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    size: typing.List[float] = field(default_factory=lambda: [0.30, 0.20, 0.012])
+    # A half space is about 3x cheaper than a box and identical for a wheel that stays
+    # inside the plate's outline.
+    use_half_space: bool = True
+
+
+@dataclass
+class PerturbationConfig:
+    """How this environment differs from the nominal one (the paper's uncertainty in the
+    workpiece's pose relative to robot and tool)."""
+
+    normal_offset: float = 0.0  # m, along the plate normal (+ raises the plate)
+    tilt: typing.List[float] = field(default_factory=lambda: [0.0, 0.0])  # rad about x, y
+    lateral_shift: typing.List[float] = field(default_factory=lambda: [0.0, 0.0])  # m in x, y
+    modulus_scale: float = 1.0
+    friction_scale: float = 1.0
+
+
+@dataclass
+class SensorConfig:
+    """The wrist F/T sensor as the skill loop sees it."""
+
+    rate_hz: float = 50.0
+    noise_std: typing.List[float] = field(default_factory=lambda: [0.0] * 6)
+    bias: typing.List[float] = field(default_factory=lambda: [0.0] * 6)
+    dropout_probability: float = 0.0
+
+
+@dataclass
+class ControllerConfig:
+    """Cartesian impedance controller at the UR16e's 500 Hz control rate."""
+
+    rate_hz: float = 500.0
+    translational_stiffness: typing.List[float] = field(default_factory=lambda: [3000.0] * 3)
+    translational_damping: typing.List[float] = field(default_factory=lambda: [150.0] * 3)
+    rotational_stiffness: typing.List[float] = field(default_factory=lambda: [150.0] * 3)
+    rotational_damping: typing.List[float] = field(default_factory=lambda: [6.0] * 3)
+    nullspace_stiffness: float = 20.0
+    nullspace_damping: float = 2.0
+
+
+@dataclass
+class SkillConfig:
+    """The Cartesian DMP and its loop."""
+
+    rate_hz: float = 50.0
+    n_basis: int = 50
+    alpha_s: float = 1.0
+    alpha_p: float = 48.0
+    alpha_e: float = 48.0
+    regularization: float = 1e-8
+
+
+@dataclass
+class Scenario:
+    random_seed: int = 0
+    plant_config: MultibodyPlantConfig = field(
+        default_factory=lambda: MultibodyPlantConfig(
+            time_step=0.001,
+            discrete_contact_approximation="lagged",
+            contact_model="hydroelastic_with_fallback",
+        )
+    )
+    simulator_config: SimulatorConfig = field(default_factory=SimulatorConfig)
+    directives: typing.List[ModelDirective] = field(default_factory=list)
+    wheel: WheelConfig = field(default_factory=WheelConfig)
+    workpiece: WorkpieceConfig = field(default_factory=WorkpieceConfig)
+    perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    skill: SkillConfig = field(default_factory=SkillConfig)
+
+
+def load_scenario(filename: str | os.PathLike | None = None, data: str | None = None,
+                  defaults: Scenario | None = None) -> Scenario:
+    """Loads a scenario from a YAML file, then overrides from a YAML string.
+
+    Raises InputError naming the file (or "--set") and the problem for a missing file,
+    an unknown key, a wrong type or an impossible value.
+    """
+    result = defaults if defaults is not None else Scenario()
+    if filename is not None:
+        path = Path(filename)
+        if not path.is_file():
+            raise InputError(path, "no such scenario file")
+        try:
+            result = yaml_load_typed(schema=Scenario, filename=str(path), defaults=result)
+        except Exception as err:  # yaml_load_typed raises RuntimeError/TypeError
+            raise InputError(path, _one_line(err)) from None
+        validate_scenario(result, path)
+    if data:
+        try:
+            result = yaml_load_typed(schema=Scenario, data=data, defaults=result)
+        except Exception as err:
+            raise InputError("--set", _one_line(err)) from None
+        validate_scenario(result, "--set")
+    return result
+
+
+def save_scenario(scenario: Scenario, filename: str | os.PathLike) -> None:
+    """Writes the scenario as YAML (atomically), so every artefact says how it was made."""
+    from drake_polish.fileio import write_text
+
+    write_text(filename, yaml_dump_typed(scenario))
+
+
+def scenario_to_yaml(scenario: Scenario) -> str:
+    return yaml_dump_typed(scenario)
+
+
+def _one_line(err: Exception) -> str:
+    return " ".join(str(err).split())
+
+
+def _check(cond: bool, source, key: str, problem: str) -> None:
+    if not cond:
+        raise InputError(source, problem, key=key)
+
+
+def _finite_list(values, n: int) -> bool:
+    return len(values) == n and all(math.isfinite(v) for v in values)
+
+
+def validate_scenario(s: Scenario, source="scenario") -> None:
+    """Physical sanity of the values (types are checked by yaml_load_typed)."""
+    pc = s.plant_config
+    _check(pc.time_step > 0, source, "plant_config.time_step", f"must be > 0 (got {pc.time_step})")
+    w = s.wheel
+    for key in ("radius", "width", "hydroelastic_modulus", "resolution_hint"):
+        v = getattr(w, key)
+        _check(math.isfinite(v) and v > 0, source, f"wheel.{key}", f"must be > 0 (got {v})")
+    _check(w.friction_coefficient >= 0, source, "wheel.friction_coefficient", "must be >= 0")
+    _check(w.hunt_crossley_dissipation >= 0, source, "wheel.hunt_crossley_dissipation", "must be >= 0")
+    wp = s.workpiece
+    _check(_finite_list(wp.p_BS, 3), source, "workpiece.p_BS", "must be 3 finite numbers")
+    _check(_finite_list(wp.rpy_BS, 3), source, "workpiece.rpy_BS", "must be 3 finite numbers")
+    _check(_finite_list(wp.size, 3) and min(wp.size) > 0, source, "workpiece.size", "must be 3 positive numbers")
+    p = s.perturbation
+    _check(_finite_list(p.tilt, 2), source, "perturbation.tilt", "must be 2 finite numbers")
+    _check(_finite_list(p.lateral_shift, 2), source, "perturbation.lateral_shift", "must be 2 finite numbers")
+    _check(p.modulus_scale > 0, source, "perturbation.modulus_scale", "must be > 0")
+    _check(p.friction_scale >= 0, source, "perturbation.friction_scale", "must be >= 0")
+    se = s.sensor
+    _check(se.rate_hz > 0, source, "sensor.rate_hz", f"must be > 0 (got {se.rate_hz})")
+    _check(_finite_list(se.noise_std, 6) and min(se.noise_std) >= 0, source, "sensor.noise_std", "must be 6 numbers >= 0")
+    _check(_finite_list(se.bias, 6), source, "sensor.bias", "must be 6 finite numbers")
+    _check(0 <= se.dropout_probability < 1, source, "sensor.dropout_probability", "must be in [0, 1)")
+    c = s.controller
+    _check(c.rate_hz > 0, source, "controller.rate_hz", "must be > 0")
+    for key in ("translational_stiffness", "translational_damping", "rotational_stiffness", "rotational_damping"):
+        v = getattr(c, key)
+        _check(_finite_list(v, 3) and min(v) >= 0, source, f"controller.{key}", "must be 3 numbers >= 0")
+    k = s.skill
+    _check(k.rate_hz > 0, source, "skill.rate_hz", "must be > 0")
+    _check(k.n_basis >= 2, source, "skill.n_basis", "must be >= 2")
+    _check(k.alpha_s > 0, source, "skill.alpha_s", "must be > 0")
