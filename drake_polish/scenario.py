@@ -18,7 +18,7 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
@@ -137,18 +137,54 @@ def load_scenario(filename: str | os.PathLike | None = None, data: str | None = 
         path = Path(filename)
         if not path.is_file():
             raise InputError(path, "no such scenario file")
-        try:
-            result = yaml_load_typed(schema=Scenario, filename=str(path), defaults=result)
-        except Exception as err:  # yaml_load_typed raises RuntimeError/TypeError
-            raise InputError(path, _one_line(err)) from None
+        result = _load_typed(path, path.read_text(), result)
         validate_scenario(result, path)
     if data:
-        try:
-            result = yaml_load_typed(schema=Scenario, data=data, defaults=result)
-        except Exception as err:
-            raise InputError("--set", _one_line(err)) from None
+        result = _load_typed("--set", data, result)
         validate_scenario(result, "--set")
     return result
+
+
+def _load_typed(source, text: str, defaults: Scenario) -> Scenario:
+    try:
+        return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
+    except Exception as err:  # yaml_load_typed raises RuntimeError / ValueError / TypeError
+        try:
+            raw = yaml_load(data=text)
+        except Exception:
+            raise InputError(source, f"not valid YAML: {_one_line(err)}") from None
+        key = _failing_key(Scenario, raw) if isinstance(raw, dict) else None
+        raise InputError(source, _one_line(err), key=key) from None
+
+
+def _field_types(schema) -> dict:
+    if dataclasses.is_dataclass(schema):
+        return {f.name: f.type for f in dataclasses.fields(schema)}
+    if hasattr(schema, "__fields__"):  # Drake's bound config structs
+        return {f.name: f.type for f in schema.__fields__}
+    return {}
+
+
+def _failing_key(schema, raw: dict, prefix: str = ""):
+    """The dotted key whose value fails to load, for an error message that names it."""
+    types = _field_types(schema)
+    for name, value in raw.items():
+        key = f"{prefix}{name}"
+        if name not in types:
+            return key
+        sub = types[name]
+        sub_fields = _field_types(sub)
+        if sub_fields and isinstance(value, dict):
+            found = _failing_key(sub, value, key + ".")
+            if found:
+                return found
+            continue
+        wrapper = dataclasses.make_dataclass("_Probe", [("v", sub)])
+        try:
+            yaml_load_typed(schema=wrapper, data=yaml_dump({"v": value}))
+        except Exception:
+            return key
+    return None
 
 
 def save_scenario(scenario: Scenario, filename: str | os.PathLike) -> None:

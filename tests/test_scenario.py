@@ -25,7 +25,10 @@ def test_override_keeps_other_keys():
     "text, needle",
     [
         ("wheel: {radiuss: 0.01}", "radiuss"),
-        ("wheel: {radius: abc}", "abc"),
+        ("wheel: {radius: abc}", "wheel.radius"),
+        ("plant_config: {time_step: fast}", "plant_config.time_step"),
+        ("random_seed: 1.5", "random_seed"),
+        ("wheel: [1", "not valid YAML"),
         ("plant_config: {time_step: -0.001}", "plant_config.time_step"),
         ("sensor: {bias: [1, 2]}", "sensor.bias"),
         ("sensor: {dropout_probability: 1.5}", "sensor.dropout_probability"),
