@@ -1,0 +1,412 @@
+"""Demonstration records and training episodes: what the datasets are made of, on disk.
+
+Two kinds of file, both an ``.npz`` of arrays plus a JSON sidecar of the same stem (the npz
+is written first, the sidecar last, each atomically; a file pair counts as finished only when
+both exist, which is what resume relies on):
+
+Training episode (``episode_NNNN.npz`` + ``episode_NNNN.json``), the feedback models' data:
+    t   (n,)    s, sampled at 50 Hz (the skill loop's rate)
+    dF  (n, 6)  N / N m, F_actual - F_expected(s), [fx, fy, fz, tx, ty, tz] in `base`
+    s   (n,)    phase of the nominal skill, in (0, 1]
+    u   (n,)    phase velocity u = -tau ds/dt >= 0
+    C   (n, 3)  target position coupling term (units of the transformation system's
+                right-hand side: m/s^2 scaled by tau^2, as the forcing term)
+    sidecar {"format": "drake_polish.episode", "version": 1, "seed", "dataset",
+             "perturbation": {...}, "scenario": "<yaml>", "skill": "<path>", ...extra keys}
+
+Demonstration record (``demo_NNNN.npz`` + ``demo_NNNN.json``), a (simulated or real)
+demonstration of the polishing skill:
+    t       (n,)    s, 50 Hz
+    p       (n, 3)  m, tcp position in `base`
+    q       (n, 4)  tcp orientation in `base`, unit quaternion [w, x, y, z]
+    wrench  (n, 6)  N / N m, contact wrench on the tool, [fx, fy, fz, tx, ty, tz] in `base`
+    sidecar {"format": "drake_polish.demonstration", "version": 1, "seed",
+             "perturbation": {...}, "scenario": "<yaml>", "source": "...", ...extra keys}
+
+Loading validates everything (time strictly increasing at 50 Hz within 1 %, finite values,
+consistent shapes, phase in range, unit quaternions) and raises InputError naming the file
+and the problem.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drake_polish.errors import InputError
+from drake_polish.fileio import atomic_path
+
+SAMPLE_RATE_HZ = 50.0  # the skill loop's rate, the paper's data rate
+RATE_TOLERANCE = 0.01  # every time step within 1 % of 1 / SAMPLE_RATE_HZ
+QUATERNION_NORM_TOLERANCE = 1e-3  # | |q| - 1 | allowed on load (float32 recordings pass)
+
+EPISODE_FORMAT = "drake_polish.episode"
+EPISODE_VERSION = 1
+EPISODE_ARRAYS = ("t", "dF", "s", "u", "C")
+EPISODE_KEYS = ("seed", "dataset", "perturbation", "scenario", "skill")
+
+DEMONSTRATION_FORMAT = "drake_polish.demonstration"
+DEMONSTRATION_VERSION = 1
+DEMONSTRATION_ARRAYS = ("t", "p", "q", "wrench")
+DEMONSTRATION_KEYS = ("seed", "perturbation", "scenario", "source")
+
+
+def episode_filename(index: int) -> str:
+    """``episode_NNNN.npz`` for episode `index` (the sidecar is the same stem + .json)."""
+    return f"episode_{int(index):04d}.npz"
+
+
+def demonstration_filename(index: int) -> str:
+    return f"demo_{int(index):04d}.npz"
+
+
+def sidecar_path(path: str | os.PathLike) -> Path:
+    """The JSON sidecar beside an npz (accepts either file's path)."""
+    return Path(path).with_suffix(".json")
+
+
+def npz_path(path: str | os.PathLike) -> Path:
+    return Path(path).with_suffix(".npz")
+
+
+def is_complete(path: str | os.PathLike) -> bool:
+    """True when both the npz and its sidecar exist (the sidecar is written last)."""
+    return npz_path(path).is_file() and sidecar_path(path).is_file()
+
+
+class _ArraysEqual:
+    """Equality of the arrays (exact) and the metadata; `path` is not compared."""
+
+    def __eq__(self, other):
+        if type(other) is not type(self):
+            return NotImplemented
+        for f in dataclasses.fields(self):
+            if f.name == "path":
+                continue
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray):
+                if not np.array_equal(a, b):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+
+# ---------------------------------------------------------------------------------------
+# Training episode
+
+
+@dataclass(eq=False)
+class TrainingEpisode(_ArraysEqual):
+    """One perturbed environment's training sample for the feedback models (50 Hz).
+
+    `extra` holds further sidecar keys (index, path start/end, timings, ...): kept on a
+    round trip, never required.
+    """
+
+    t: np.ndarray  # (n,) s
+    dF: np.ndarray  # (n, 6) N, N m; [fx, fy, fz, tx, ty, tz]
+    s: np.ndarray  # (n,)
+    u: np.ndarray  # (n,)
+    C: np.ndarray  # (n, 3)
+    seed: int = 0
+    dataset: int = 0
+    perturbation: dict = field(default_factory=dict)
+    scenario: str = ""
+    skill: str = ""
+    extra: dict = field(default_factory=dict)
+    path: Path | None = field(default=None, compare=False)  # where it was loaded from
+
+    def __post_init__(self):
+        for name in EPISODE_ARRAYS:
+            setattr(self, name, np.asarray(getattr(self, name), dtype=float))
+
+    @property
+    def n(self) -> int:
+        return self.t.shape[0]
+
+    def metadata(self) -> dict:
+        meta = dict(self.extra)
+        meta.update(format=EPISODE_FORMAT, version=EPISODE_VERSION, seed=int(self.seed),
+                    dataset=int(self.dataset), perturbation=_jsonable(self.perturbation),
+                    scenario=str(self.scenario), skill=str(self.skill))
+        return meta
+
+
+def validate_episode(ep: TrainingEpisode, source: str | os.PathLike = "episode") -> None:
+    """Raises InputError(source, problem) unless `ep` is a well-formed 50 Hz episode."""
+    n = _check_time(ep.t, source)
+    _check_array(ep.dF, (n, 6), "dF", source)
+    _check_array(ep.s, (n,), "s", source)
+    _check_array(ep.u, (n,), "u", source)
+    _check_array(ep.C, (n, 3), "C", source)
+    if np.any(ep.s <= 0.0) or np.any(ep.s > 1.0):
+        bad = int(np.flatnonzero((ep.s <= 0.0) | (ep.s > 1.0))[0])
+        raise InputError(source, f"phase s must be in (0, 1] (sample {bad}: {ep.s[bad]:.6g})", key="s")
+    if np.any(ep.u < 0.0):
+        bad = int(np.flatnonzero(ep.u < 0.0)[0])
+        raise InputError(source, f"phase velocity u must be >= 0 (sample {bad}: {ep.u[bad]:.6g})", key="u")
+
+
+def save_episode(path: str | os.PathLike, ep: TrainingEpisode) -> Path:
+    """Validates and writes `ep` as ``<stem>.npz`` + ``<stem>.json``, each atomically.
+
+    The sidecar is written after the arrays, so a crash never leaves a sidecar whose
+    arrays are missing. Returns the npz path.
+    """
+    path = npz_path(path)
+    validate_episode(ep, path)
+    _write_pair(path, {name: getattr(ep, name) for name in EPISODE_ARRAYS}, ep.metadata())
+    return path
+
+
+def load_episode(path: str | os.PathLike) -> TrainingEpisode:
+    """Reads and validates one episode (give the npz or the json path)."""
+    path = npz_path(path)
+    arrays, meta = _read_pair(path, EPISODE_ARRAYS, EPISODE_FORMAT, EPISODE_VERSION, EPISODE_KEYS)
+    _check_int(meta, "seed", path)
+    _check_int(meta, "dataset", path)
+    if not isinstance(meta["perturbation"], dict):
+        raise InputError(sidecar_path(path), "must be an object", key="perturbation")
+    extra = {k: v for k, v in meta.items() if k not in EPISODE_KEYS + ("format", "version")}
+    ep = TrainingEpisode(**arrays, seed=meta["seed"], dataset=meta["dataset"],
+                         perturbation=meta["perturbation"], scenario=str(meta["scenario"]),
+                         skill=str(meta["skill"]), extra=extra, path=path)
+    validate_episode(ep, path)
+    return ep
+
+
+def episode_paths(directory: str | os.PathLike) -> list[Path]:
+    """The finished episodes (npz with its sidecar) in `directory`, sorted by name."""
+    directory = Path(directory)
+    return sorted(p for p in directory.glob("episode_*.npz") if sidecar_path(p).is_file())
+
+
+def load_episodes(directory: str | os.PathLike) -> list[TrainingEpisode]:
+    """All finished episodes in `directory`, sorted by file name.
+
+    Raises InputError for a missing directory or one without any episode.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise InputError(directory, "no such episode directory")
+    paths = episode_paths(directory)
+    if not paths:
+        raise InputError(directory, "no training episodes (episode_NNNN.npz + .json) in this directory")
+    return [load_episode(p) for p in paths]
+
+
+# ---------------------------------------------------------------------------------------
+# Demonstration record
+
+
+@dataclass(eq=False)
+class DemonstrationRecord(_ArraysEqual):
+    """A demonstration of the polishing skill: tcp pose and contact wrench at 50 Hz.
+
+    `source` says where it came from ("simulation", "rtde:<file>"); `extra` holds further
+    sidecar keys (path start/end, dataset, ...).
+    """
+
+    t: np.ndarray  # (n,) s
+    p: np.ndarray  # (n, 3) m, p_B_tcp
+    q: np.ndarray  # (n, 4) [w, x, y, z], R_B_tcp
+    wrench: np.ndarray  # (n, 6) N, N m; [fx, fy, fz, tx, ty, tz]
+    seed: int | None = None
+    perturbation: dict = field(default_factory=dict)
+    scenario: str = ""
+    source: str = "simulation"
+    extra: dict = field(default_factory=dict)
+    path: Path | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        for name in DEMONSTRATION_ARRAYS:
+            setattr(self, name, np.asarray(getattr(self, name), dtype=float))
+
+    @property
+    def n(self) -> int:
+        return self.t.shape[0]
+
+    def metadata(self) -> dict:
+        meta = dict(self.extra)
+        meta.update(format=DEMONSTRATION_FORMAT, version=DEMONSTRATION_VERSION,
+                    seed=None if self.seed is None else int(self.seed),
+                    perturbation=_jsonable(self.perturbation), scenario=str(self.scenario),
+                    source=str(self.source))
+        return meta
+
+
+def validate_demonstration(rec: DemonstrationRecord, source: str | os.PathLike = "demonstration") -> None:
+    n = _check_time(rec.t, source)
+    _check_array(rec.p, (n, 3), "p", source)
+    _check_array(rec.q, (n, 4), "q", source)
+    _check_array(rec.wrench, (n, 6), "wrench", source)
+    err = np.abs(np.linalg.norm(rec.q, axis=1) - 1.0)
+    if np.any(err > QUATERNION_NORM_TOLERANCE):
+        bad = int(np.argmax(err))
+        raise InputError(source, f"quaternions must be unit length within {QUATERNION_NORM_TOLERANCE:g} "
+                                 f"(sample {bad}: |q| = {np.linalg.norm(rec.q[bad]):.6g})", key="q")
+
+
+def save_demonstration(path: str | os.PathLike, rec: DemonstrationRecord) -> Path:
+    """Validates and writes `rec` as ``<stem>.npz`` + ``<stem>.json`` (atomically)."""
+    path = npz_path(path)
+    validate_demonstration(rec, path)
+    _write_pair(path, {name: getattr(rec, name) for name in DEMONSTRATION_ARRAYS}, rec.metadata())
+    return path
+
+
+def load_demonstration(path: str | os.PathLike) -> DemonstrationRecord:
+    path = npz_path(path)
+    arrays, meta = _read_pair(path, DEMONSTRATION_ARRAYS, DEMONSTRATION_FORMAT,
+                              DEMONSTRATION_VERSION, DEMONSTRATION_KEYS)
+    if meta["seed"] is not None:
+        _check_int(meta, "seed", path)
+    if not isinstance(meta["perturbation"], dict):
+        raise InputError(sidecar_path(path), "must be an object", key="perturbation")
+    extra = {k: v for k, v in meta.items() if k not in DEMONSTRATION_KEYS + ("format", "version")}
+    rec = DemonstrationRecord(**arrays, seed=meta["seed"], perturbation=meta["perturbation"],
+                              scenario=str(meta["scenario"]), source=str(meta["source"]),
+                              extra=extra, path=path)
+    validate_demonstration(rec, path)
+    return rec
+
+
+def demonstration_paths(directory: str | os.PathLike) -> list[Path]:
+    directory = Path(directory)
+    return sorted(p for p in directory.glob("demo_*.npz") if sidecar_path(p).is_file())
+
+
+def load_demonstrations(directory: str | os.PathLike) -> list[DemonstrationRecord]:
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise InputError(directory, "no such demonstration directory")
+    paths = demonstration_paths(directory)
+    if not paths:
+        raise InputError(directory, "no demonstration records (demo_NNNN.npz + .json) in this directory")
+    return [load_demonstration(p) for p in paths]
+
+
+# ---------------------------------------------------------------------------------------
+# Shared helpers
+
+
+def _check_time(t: np.ndarray, source) -> int:
+    if t.ndim != 1:
+        raise InputError(source, f"must have shape (n,) (got {t.shape})", key="t")
+    n = t.shape[0]
+    if n < 2:
+        raise InputError(source, f"needs at least 2 samples (got {n})", key="t")
+    if not np.all(np.isfinite(t)):
+        raise InputError(source, "contains non-finite values", key="t")
+    dt = np.diff(t)
+    if np.any(dt <= 0.0):
+        bad = int(np.flatnonzero(dt <= 0.0)[0])
+        raise InputError(source, f"time must be strictly increasing (sample {bad + 1}: "
+                                 f"{t[bad + 1]:.6g} s after {t[bad]:.6g} s)", key="t")
+    nominal = 1.0 / SAMPLE_RATE_HZ
+    off = np.abs(dt - nominal) > RATE_TOLERANCE * nominal
+    if np.any(off):
+        bad = int(np.flatnonzero(off)[0])
+        raise InputError(source, f"must be sampled at {SAMPLE_RATE_HZ:g} Hz within "
+                                 f"{RATE_TOLERANCE:.0%} (step {bad}: dt = {dt[bad]:.6g} s)", key="t")
+    return n
+
+
+def _check_array(a: np.ndarray, shape: tuple, name: str, source) -> None:
+    if a.shape != shape:
+        raise InputError(source, f"must have shape {_shape_str(shape)} (got {a.shape})", key=name)
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise InputError(source, f"contains non-finite values (at index {tuple(int(i) for i in bad)})", key=name)
+
+
+def _shape_str(shape: tuple) -> str:
+    return "(" + ", ".join("n" if i == 0 else str(d) for i, d in enumerate(shape)) + ("," if len(shape) == 1 else "") + ")"
+
+
+def _check_int(meta: dict, key: str, path: Path) -> None:
+    v = meta[key]
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise InputError(sidecar_path(path), f"must be an integer (got {v!r})", key=key)
+
+
+def _jsonable(obj: Any):
+    """Dataclasses and numpy values to plain JSON types."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        obj = dataclasses.asdict(obj)
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def _write_pair(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
+    with atomic_path(path) as tmp:
+        _write_npz(tmp, arrays)
+    with atomic_path(sidecar_path(path)) as tmp:
+        tmp.write_text(json.dumps(_jsonable(meta), indent=2, sort_keys=True) + "\n")
+
+
+def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """An uncompressed npz (np.load reads it) with fixed zip timestamps: np.savez stamps
+    the current time into each member, so equal arrays would give different bytes; here
+    the same seeds give byte-identical files, whichever machine or executor ran them."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.ascontiguousarray(value, dtype=np.float64),
+                                          allow_pickle=False)
+
+
+def _read_pair(path: Path, names: tuple[str, ...], fmt: str, version: int,
+               keys: tuple[str, ...]) -> tuple[dict[str, np.ndarray], dict]:
+    side = sidecar_path(path)
+    if not path.is_file():
+        raise InputError(path, "no such file")
+    if not side.is_file():
+        raise InputError(side, f"missing sidecar for {path.name} (an unfinished write?)")
+    try:
+        meta = json.loads(side.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise InputError(side, f"not valid JSON ({err})") from None
+    if not isinstance(meta, dict):
+        raise InputError(side, "must be a JSON object")
+    if meta.get("format") != fmt:
+        raise InputError(side, f"format must be {fmt!r} (got {meta.get('format')!r})", key="format")
+    if meta.get("version") != version:
+        raise InputError(side, f"unsupported version {meta.get('version')!r} (this reader knows {version})",
+                         key="version")
+    for key in keys:
+        if key not in meta:
+            raise InputError(side, "missing key", key=key)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [n for n in names if n not in data.files]
+            if missing:
+                raise InputError(path, f"missing array(s) {', '.join(missing)}", key=missing[0])
+            arrays = {n: np.asarray(data[n]) for n in names}
+    except InputError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
+        raise InputError(path, f"not a readable npz file ({' '.join(str(err).split())})") from None
+    for n, a in arrays.items():
+        if not np.issubdtype(a.dtype, np.number) or np.issubdtype(a.dtype, np.complexfloating):
+            raise InputError(path, f"must be a real numeric array (got dtype {a.dtype})", key=n)
+    return arrays, meta
