@@ -1,0 +1,668 @@
+"""The reproduction's report: training errors, closed-loop force RMSE, figures, report.json/md.
+
+Everything here reads a run directory (layout in `drake_polish.reproduce.RunLayout`) and
+nothing else, so the report can be rebuilt from the artefacts alone
+(`python analysis/report.py runs/NAME`). The analysis scripts in analysis/ are thin
+command lines over these functions:
+
+- `training_curves(run_dir)` / `plot_training_curves(run_dir, out)`: the paper's Fig. 6,
+  training and validation error against epoch, PMNN and PMDRNN, dataset 1 and dataset 2;
+- `force_tracking(run_dir)` / `plot_force_tracking(run_dir, env_id, out)`: the paper's
+  Fig. 7, desired and actual normal force over time for each controller on a held-out
+  environment, with the RMSE over the whole pass and before its middle (the paper's
+  "first 12.5 s" of a 25 s pass);
+- `build_report(run_dir)` -> dict, `write_report(run_dir)`: report.json and report.md, the
+  measured values beside the paper's, the ratios, the figures, and a "what differs from
+  the paper" section generated from the numbers.
+
+Units: forces in N, time in s. Training errors are the feedback models' own loss (see the
+history file's "loss" entry), so only ratios compare with the paper's absolute values.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from drake_polish.errors import InputError
+from drake_polish.fileio import atomic_path, write_json, write_text
+from drake_polish.reproduce import ARCHS, CONTROLLERS, DATASETS, RunLayout
+
+# The paper's values (real UR16e; see ../shared/paper.tex, section "Experiments").
+PAPER = {
+    "training_error": {
+        "dataset1": {"pmnn": 0.16, "pmdrnn": 0.025},
+        "dataset2": {"pmnn": 0.202, "pmdrnn": 0.042},
+    },
+    "force_rmse_n": {"pmnn": 1.83, "pmdrnn": 1.47},
+    "force_rmse_first_half_n": {"pmnn": 2.14, "pmdrnn": 1.51},
+    "epochs": 3000,
+    "pass_s": 25.0,
+}
+
+CONTROLLER_LABELS = {
+    "none": "nominal skill, no feedback",
+    "linear": "linear feedback (C = K dF)",
+    "pmnn": "PMNN-DMP",
+    "pmdrnn": "PMDRNN-DMP",
+    "force_pi": "force PI (the demonstrator's controller)",
+}
+ARCH_LABELS = {"pmnn": "PMNN", "pmdrnn": "PMDRNN", "linear": "linear"}
+DATASET_LABELS = {"dataset1": "dataset 1 (different start/end points)",
+                  "dataset2": "dataset 2 (same start/end points)"}
+
+REPORT_FORMAT = "drake_polish.report"
+REPORT_VERSION = 1
+
+
+# ---------------------------------------------------------------------------------------
+# Training (Fig. 6)
+
+
+def read_history(path: str | os.PathLike) -> dict:
+    """A training history as arrays: {"epoch", "train", "validation"} (validation may be
+    empty) plus "loss" (what the numbers measure) when the file says.
+
+    Accepts the feedback trainer's JSON: either {"epochs": [{"epoch", "train",
+    "validation", ...}, ...]} or columns {"epoch": [...], "train": [...], "validation": [...]}.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "no such training history")
+    try:
+        raw = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise InputError(path, f"not valid JSON ({err})") from None
+    if not isinstance(raw, dict):
+        raise InputError(path, "must be a JSON object")
+    rows = raw.get("epochs", raw.get("history"))
+    if isinstance(rows, list):
+        cols = {k: [r.get(k) for r in rows] for k in ("epoch", "train", "validation")}
+    else:
+        cols = {k: raw.get(k) for k in ("epoch", "train", "validation")}
+    train = _float_array(cols["train"], path, "train")
+    if train.size == 0:
+        raise InputError(path, "no epochs recorded", key="train")
+    epoch = (np.arange(1, train.size + 1, dtype=float) if cols["epoch"] is None
+             else _float_array(cols["epoch"], path, "epoch"))
+    validation = (np.zeros(0) if cols["validation"] is None or all(v is None for v in cols["validation"])
+                  else _float_array(cols["validation"], path, "validation"))
+    return {"epoch": epoch, "train": train, "validation": validation,
+            "loss": str(raw.get("loss", raw.get("loss_definition", "")))}
+
+
+def _float_array(values, path, key) -> np.ndarray:
+    try:
+        a = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(path, "must be a list of numbers", key=key) from None
+    if a.ndim != 1:
+        raise InputError(path, "must be a list of numbers", key=key)
+    return a
+
+
+def training_curves(run_dir: str | os.PathLike) -> dict:
+    """{dataset: {arch: history}} for every history present (PMNN, PMDRNN, linear)."""
+    layout = RunLayout(run_dir)
+    out: dict = {}
+    for dataset in DATASETS:
+        for arch in ARCHS:
+            path = layout.history(dataset, arch)
+            if path.is_file():
+                out.setdefault(dataset, {})[arch] = read_history(path)
+    return out
+
+
+def training_errors(run_dir: str | os.PathLike) -> dict:
+    """Final errors {dataset: {arch: {"train", "validation", "epochs", "loss"}}}.
+
+    "train" is the final epoch's training error, the paper's measure; "validation" the
+    final error on the held-out trajectories (None if the trainer kept none).
+    """
+    out: dict = {}
+    for dataset, archs in training_curves(run_dir).items():
+        for arch, h in archs.items():
+            out.setdefault(dataset, {})[arch] = {
+                "train": float(h["train"][-1]),
+                "validation": float(h["validation"][-1]) if h["validation"].size else None,
+                "best_validation": float(np.nanmin(h["validation"])) if h["validation"].size else None,
+                "epochs": int(h["train"].size),
+                "loss": h["loss"],
+            }
+    return out
+
+
+def plot_training_curves(run_dir: str | os.PathLike, out: str | os.PathLike | None = None) -> Path:
+    """The paper's Fig. 6: error against epoch, PMNN and PMDRNN (train solid, validation
+    dashed, log scale), one panel per dataset. Returns the PNG's path."""
+    plt = _pyplot()
+    layout = RunLayout(run_dir)
+    out = Path(out) if out is not None else layout.figure("training_curves")
+    curves = training_curves(run_dir)
+    fig, axes = plt.subplots(1, len(DATASETS), figsize=(11, 4), squeeze=False)
+    colors = {"pmnn": "tab:blue", "pmdrnn": "tab:red", "linear": "tab:gray"}
+    for ax, dataset in zip(axes[0], DATASETS):
+        for arch in ("pmnn", "pmdrnn"):
+            h = curves.get(dataset, {}).get(arch)
+            if h is None:
+                continue
+            ax.plot(h["epoch"], h["train"], color=colors[arch], label=f"{ARCH_LABELS[arch]} training")
+            if h["validation"].size:
+                ax.plot(h["epoch"][: h["validation"].size], h["validation"], color=colors[arch],
+                        linestyle="--", label=f"{ARCH_LABELS[arch]} validation")
+        ax.set_yscale("log")
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("error")
+        ax.set_title(f"Training results on {DATASET_LABELS[dataset].split(' (')[0]}")
+        ax.grid(True, which="both", alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize=8)
+    fig.suptitle("PMNN vs PMDRNN training (paper Fig. 6)")
+    fig.tight_layout()
+    _save_figure(fig, out)
+    plt.close(fig)
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Closed loop (Fig. 7)
+
+
+def read_force_log(path: str | os.PathLike) -> dict:
+    """The normal-force part of a closed-loop log: {"t", "desired", "actual"} (N, s).
+
+    Reads the closed-loop log.npz (see drake_polish.diagram): the expected normal force
+    F_expected(s) and the measured normal contact force at the skill rate.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "no such closed-loop log")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            files = set(data.files)
+            t_key = _first(files, LOG_TIME_KEYS)
+            d_key = _first(files, LOG_DESIRED_KEYS)
+            a_key = _first(files, LOG_ACTUAL_KEYS)
+            if t_key is None or d_key is None or a_key is None:
+                raise InputError(path, f"needs time, desired and actual normal force arrays "
+                                       f"(has {', '.join(sorted(files))})")
+            t = np.asarray(data[t_key], dtype=float).ravel()
+            desired = np.asarray(data[d_key], dtype=float).ravel()
+            actual = np.asarray(data[a_key], dtype=float).ravel()
+    except InputError:
+        raise
+    except (OSError, ValueError, EOFError) as err:
+        raise InputError(path, f"not a readable npz file ({' '.join(str(err).split())})") from None
+    if not (t.shape == desired.shape == actual.shape) or t.size < 2:
+        raise InputError(path, f"time, desired and actual force must have one equal length >= 2 "
+                               f"(got {t.shape}, {desired.shape}, {actual.shape})")
+    return {"t": t, "desired": desired, "actual": actual}
+
+
+# Array names in log.npz, first match wins (the closed-loop engineer's names first).
+LOG_TIME_KEYS = ("t_force", "t_skill", "t")
+LOG_DESIRED_KEYS = ("normal_force_desired", "desired_normal_force", "F_expected_n", "force_desired")
+LOG_ACTUAL_KEYS = ("normal_force", "actual_normal_force", "F_n", "force_actual")
+
+
+def _first(files, keys):
+    return next((k for k in keys if k in files), None)
+
+
+def pass_window(t: np.ndarray, desired: np.ndarray) -> tuple[float, float]:
+    """The polishing pass: from the first to the last sample where a contact force is
+    expected (F_expected > 0); the whole log if none is."""
+    on = np.flatnonzero(desired > 1e-6)
+    if on.size == 0:
+        return float(t[0]), float(t[-1])
+    return float(t[on[0]]), float(t[on[-1]])
+
+
+def force_rmse(t: np.ndarray, desired: np.ndarray, actual: np.ndarray) -> dict:
+    """RMSE of the normal force against F_expected over the pass and over its first half
+    (before the middle of the pass; the paper's "first 12.5 s" of 25 s). N."""
+    t0, t1 = pass_window(t, desired)
+    whole = (t >= t0) & (t <= t1)
+    first = whole & (t < 0.5 * (t0 + t1))
+    err = actual - desired
+
+    def rms(mask):
+        return float(np.sqrt(np.mean(err[mask] ** 2))) if np.any(mask) else float("nan")
+
+    return {"force_rmse_n": rms(whole), "force_rmse_first_half_n": rms(first),
+            "pass_start_s": t0, "pass_end_s": t1, "first_half_end_s": 0.5 * (t0 + t1)}
+
+
+def force_tracking(run_dir: str | os.PathLike) -> dict:
+    """{env_id: {controller: {force_rmse_n, force_rmse_first_half_n, ...}}} from the logs,
+    with the closed-loop metrics.json numbers (force_max_n, contact_lost_s,
+    real_time_factor, ...) kept beside under "metrics"."""
+    layout = RunLayout(run_dir)
+    out: dict = {}
+    for env in layout.read_environments()["environments"]:
+        env_id = env["id"]
+        for controller in CONTROLLERS:
+            log = layout.eval_log(env_id, controller)
+            if not log.is_file():
+                continue
+            f = read_force_log(log)
+            row = force_rmse(f["t"], f["desired"], f["actual"])
+            mpath = layout.eval_metrics(env_id, controller)
+            row["metrics"] = json.loads(mpath.read_text()) if mpath.is_file() else {}
+            out.setdefault(env_id, {})[controller] = row
+    return out
+
+
+def plot_force_tracking(run_dir: str | os.PathLike, env_id: str | None = None,
+                        out: str | os.PathLike | None = None) -> Path:
+    """The paper's Fig. 7 on one held-out environment (the first one by default): desired
+    and actual normal force against time for each controller, the first half shaded, the
+    RMSEs in the legend. Returns the PNG's path."""
+    plt = _pyplot()
+    layout = RunLayout(run_dir)
+    envs = layout.read_environments()["environments"]
+    if not envs:
+        raise InputError(layout.environments, "no held-out environments")
+    env = envs[0] if env_id is None else next((e for e in envs if e["id"] == env_id), None)
+    if env is None:
+        raise InputError(layout.environments, f"no held-out environment {env_id!r}")
+    env_id = env["id"]
+    out = Path(out) if out is not None else layout.figure(f"force_tracking_{env_id}")
+    styles = {"none": ("tab:gray", ":"), "linear": ("tab:green", "-."), "pmnn": ("tab:blue", "-."),
+              "pmdrnn": ("tab:red", "--"), "force_pi": ("tab:purple", "-")}
+    fig, ax = plt.subplots(figsize=(11, 4.5))
+    desired_drawn = False
+    window = None
+    for controller in CONTROLLERS:
+        log = layout.eval_log(env_id, controller)
+        if not log.is_file():
+            continue
+        f = read_force_log(log)
+        r = force_rmse(f["t"], f["desired"], f["actual"])
+        window = (r["pass_start_s"], r["first_half_end_s"])
+        if not desired_drawn:
+            ax.plot(f["t"], f["desired"], color="black", linewidth=2, label="desired (F_expected)")
+            desired_drawn = True
+        color, ls = styles[controller]
+        ax.plot(f["t"], f["actual"], color=color, linestyle=ls, linewidth=1.2,
+                label=f"{CONTROLLER_LABELS[controller]}: RMSE {r['force_rmse_n']:.2f} N, "
+                      f"first half {r['force_rmse_first_half_n']:.2f} N")
+    if window is not None:
+        ax.axvspan(window[0], window[1], color="0.9", zorder=0)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("normal contact force [N]")
+    ax.set_title(f"Force tracking on held-out environment {env_id} (paper Fig. 7; first half shaded)\n"
+                 f"{_perturbation_text(env.get('perturbation', {}))}", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    _save_figure(fig, out)
+    plt.close(fig)
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Report
+
+
+def build_report(run_dir: str | os.PathLike) -> dict:
+    """The report as a JSON-able dict (see module docstring); figures must exist already
+    or be made by `write_report`."""
+    layout = RunLayout(run_dir)
+    envs = layout.read_environments()
+    config = layout.read_config()
+    errors = training_errors(run_dir)
+    tracking = force_tracking(run_dir)
+
+    def mean_over_envs(key):
+        out = {}
+        for c in CONTROLLERS:
+            vals = [tracking[e][c][key] for e in tracking if c in tracking[e]]
+            out[c] = float(np.mean(vals)) if vals else None
+        return out
+
+    rmse = mean_over_envs("force_rmse_n")
+    rmse_first = mean_over_envs("force_rmse_first_half_n")
+    report = {
+        "format": REPORT_FORMAT,
+        "version": REPORT_VERSION,
+        "run_dir": str(layout.root),
+        "config": config,
+        "closed_loop_dataset": envs.get("closed_loop_dataset"),
+        "training_error": {d: {a: errors.get(d, {}).get(a, {}).get("train") for a in ("pmnn", "pmdrnn", "linear")}
+                           for d in DATASETS},
+        "validation_error": {d: {a: errors.get(d, {}).get(a, {}).get("validation") for a in ("pmnn", "pmdrnn", "linear")}
+                             for d in DATASETS},
+        "training_details": errors,
+        "training_error_ratio_pmdrnn_over_pmnn": {d: _ratio(errors.get(d, {}).get("pmdrnn", {}).get("train"),
+                                                            errors.get(d, {}).get("pmnn", {}).get("train"))
+                                                  for d in DATASETS},
+        "force_rmse_n": rmse,
+        "force_rmse_first_half_n": rmse_first,
+        "force_rmse_ratio_pmdrnn_over_pmnn": {"whole": _ratio(rmse["pmdrnn"], rmse["pmnn"]),
+                                              "first_half": _ratio(rmse_first["pmdrnn"], rmse_first["pmnn"])},
+        "per_environment": {e: {c: {k: v for k, v in row.items()} for c, row in rows.items()}
+                            for e, rows in tracking.items()},
+        "held_out_environments": envs["environments"],
+        "training_seeds": envs.get("training_seeds", {}),
+        "paper": {"training_error": PAPER["training_error"], "force_rmse_n": PAPER["force_rmse_n"],
+                  "force_rmse_first_half_n": PAPER["force_rmse_first_half_n"],
+                  "training_error_ratio_pmdrnn_over_pmnn": {
+                      d: PAPER["training_error"][d]["pmdrnn"] / PAPER["training_error"][d]["pmnn"] for d in DATASETS},
+                  "force_rmse_ratio_pmdrnn_over_pmnn": {
+                      "whole": PAPER["force_rmse_n"]["pmdrnn"] / PAPER["force_rmse_n"]["pmnn"],
+                      "first_half": PAPER["force_rmse_first_half_n"]["pmdrnn"] / PAPER["force_rmse_first_half_n"]["pmnn"]}},
+        "figures": {name: str(p.relative_to(layout.root)) for name, p in _figure_paths(layout, envs).items()
+                    if p.is_file()},
+        "timings_s": layout.read_timings(),
+    }
+    report["checks"] = _checks(report)
+    report["differences"] = _differences(report)
+    return report
+
+
+def write_report(run_dir: str | os.PathLike, figures: bool = True) -> dict:
+    """Makes the figures (unless figures=False), then writes report.json and report.md.
+    Returns the report dict."""
+    layout = RunLayout(run_dir)
+    if figures:
+        plot_training_curves(run_dir)
+        envs = layout.read_environments()["environments"]
+        for env in envs:
+            plot_force_tracking(run_dir, env["id"])
+    report = build_report(run_dir)
+    write_json(layout.report_json, _jsonable(report))
+    write_text(layout.report_md, render_markdown(report))
+    return report
+
+
+def _figure_paths(layout: RunLayout, envs: dict) -> dict:
+    paths = {"training_curves": layout.figure("training_curves")}
+    for env in envs["environments"]:
+        paths[f"force_tracking_{env['id']}"] = layout.figure(f"force_tracking_{env['id']}")
+    return paths
+
+
+def _ratio(a, b):
+    if a is None or b is None or not math.isfinite(a) or not math.isfinite(b) or b == 0:
+        return None
+    return float(a / b)
+
+
+def _lt(a, b) -> bool | None:
+    if a is None or b is None:
+        return None
+    return bool(a < b)
+
+
+def _checks(r: dict) -> dict:
+    """The paper's claims as booleans over the measured numbers (None: not measured)."""
+    te, rm, rf = r["training_error"], r["force_rmse_n"], r["force_rmse_first_half_n"]
+    checks = {f"training_error_pmdrnn_below_pmnn_{d}": _lt(te[d]["pmdrnn"], te[d]["pmnn"]) for d in DATASETS}
+    checks["force_rmse_pmdrnn_below_pmnn"] = _lt(rm["pmdrnn"], rm["pmnn"])
+    checks["force_rmse_pmnn_below_none"] = _lt(rm["pmnn"], rm["none"])
+    checks["force_rmse_first_half_pmdrnn_below_pmnn"] = _lt(rf["pmdrnn"], rf["pmnn"])
+    per_env = r["per_environment"]
+    wins = [per_env[e]["pmdrnn"]["force_rmse_n"] < per_env[e]["pmnn"]["force_rmse_n"]
+            for e in per_env if "pmdrnn" in per_env[e] and "pmnn" in per_env[e]]
+    checks["pmdrnn_beats_pmnn_environments"] = f"{sum(wins)}/{len(wins)}"
+    return checks
+
+
+def _pct_lower(ratio):
+    return None if ratio is None else 100.0 * (1.0 - ratio)
+
+
+def _differences(r: dict) -> list[str]:
+    """What differs from the paper and why, one statement per finding, from the numbers."""
+    out = []
+    te, paper_te = r["training_error"], PAPER["training_error"]
+    cfg = r.get("config") or {}
+    for d in DATASETS:
+        pm, pd = te[d]["pmnn"], te[d]["pmdrnn"]
+        label = DATASET_LABELS[d].split(" (")[0]
+        if pm is None or pd is None:
+            out.append(f"Training on {label}: not measured (missing history files), so the paper's "
+                       f"training comparison cannot be checked here.")
+            continue
+        ratio = pd / pm if pm else float("nan")
+        paper_ratio = paper_te[d]["pmdrnn"] / paper_te[d]["pmnn"]
+        if pd < pm:
+            out.append(f"Training on {label}: PMDRNN's final training error is below PMNN's, as in the paper "
+                       f"({pd:.4g} vs {pm:.4g}, {100 * (1 - ratio):.0f} % lower; paper {100 * (1 - paper_ratio):.0f} % "
+                       f"lower). " + ("The reduction is smaller than the paper's." if ratio > paper_ratio
+                                      else "The reduction is at least the paper's."))
+        else:
+            out.append(f"Training on {label}: PMDRNN is NOT better than PMNN here: final training error "
+                       f"{pd:.4g} vs {pm:.4g} (ratio {ratio:.2f}; the paper reports {paper_ratio:.2f}). "
+                       f"The paper's claim is not reproduced on this data.")
+    details = r.get("training_details", {})
+    epochs = sorted({a.get("epochs") for d in details.values() for a in d.values() if a.get("epochs")})
+    if epochs and max(epochs) < PAPER["epochs"]:
+        out.append(f"Training length: {', '.join(map(str, epochs))} epochs instead of the paper's "
+                   f"{PAPER['epochs']} (a reduced run); errors may not have converged.")
+    losses = sorted({a.get("loss") for d in details.values() for a in d.values() if a.get("loss")})
+    out.append("Absolute training errors are not comparable with the paper's: the paper's error is a sum of "
+               "squares over its own (unpublished) real-robot data and scaling; ours is "
+               + (f"'{losses[0]}'" if len(losses) == 1 else "the trainer's loss")
+               + " over simulated episodes. Compare the PMDRNN/PMNN ratios.")
+
+    rm, rf = r["force_rmse_n"], r["force_rmse_first_half_n"]
+    if rm.get("pmnn") is not None and rm.get("pmdrnn") is not None:
+        n_env = len(r["held_out_environments"])
+        order = sorted((c for c in CONTROLLERS if rm.get(c) is not None), key=lambda c: rm[c])
+        out.append("Closed loop, mean force RMSE over " f"{n_env} held-out environment(s), best first: "
+                   + ", ".join(f"{c} {rm[c]:.2f} N" for c in order) + ".")
+        if rm["pmdrnn"] < rm["pmnn"]:
+            out.append(f"PMDRNN-DMP tracks the force better than PMNN-DMP, as in the paper: {rm['pmdrnn']:.2f} vs "
+                       f"{rm['pmnn']:.2f} N ({_pct_lower(rm['pmdrnn'] / rm['pmnn']):.0f} % lower; paper 19.7 %); "
+                       f"PMDRNN won in {r['checks']['pmdrnn_beats_pmnn_environments']} environments.")
+        else:
+            out.append(f"PMDRNN-DMP does NOT track the force better than PMNN-DMP here: {rm['pmdrnn']:.2f} vs "
+                       f"{rm['pmnn']:.2f} N (paper: 1.47 vs 1.83 N); PMDRNN won in "
+                       f"{r['checks']['pmdrnn_beats_pmnn_environments']} environments.")
+        if rf.get("pmdrnn") is not None and rf.get("pmnn") is not None:
+            whole_gain = _pct_lower(rm["pmdrnn"] / rm["pmnn"])
+            first_gain = _pct_lower(rf["pmdrnn"] / rf["pmnn"])
+            out.append(f"First half of the pass: PMDRNN {rf['pmdrnn']:.2f} N vs PMNN {rf['pmnn']:.2f} N "
+                       f"({first_gain:.0f} % lower vs {whole_gain:.0f} % over the whole pass; the paper found "
+                       f"the advantage larger in the first half, 29.4 % vs 19.7 %): "
+                       + ("the same pattern." if first_gain > whole_gain else "not the same pattern."))
+        if rm.get("none") is not None:
+            if rm["pmnn"] < rm["none"] and rm["pmdrnn"] < rm["none"]:
+                out.append(f"Both learned feedback models improve on the nominal skill without feedback "
+                           f"({rm['none']:.2f} N).")
+            else:
+                worse = [c for c in ("pmnn", "pmdrnn") if rm[c] >= rm["none"]]
+                out.append(f"{' and '.join(ARCH_LABELS[c] for c in worse)} do(es) NOT improve on the nominal skill "
+                           f"without feedback ({rm['none']:.2f} N): the learned coupling does not correct the "
+                           f"perturbation in closed loop.")
+        if rm.get("linear") is not None:
+            out.append(f"Linear feedback (not in the paper's comparison): {rm['linear']:.2f} N"
+                       + (", better than both networks." if rm["linear"] < min(rm["pmnn"], rm["pmdrnn"]) else "."))
+        if rm.get("force_pi") is not None:
+            best = min(rm["pmnn"], rm["pmdrnn"])
+            out.append(f"Direct force PI (the demonstrator's controller, not in the paper): {rm['force_pi']:.2f} N, "
+                       + ("better than the learned feedback: in this simulation a force controller tracks the "
+                          "desired force more closely than a learned DMP coupling." if rm["force_pi"] < best
+                          else "worse than the best learned feedback model."))
+        pm_abs = PAPER["force_rmse_n"]
+        out.append(f"Absolute RMSEs differ from the paper's ({pm_abs['pmnn']} / {pm_abs['pmdrnn']} N) because the "
+                   f"environment is a simulated hydroelastic felt wheel with sampled workpiece perturbations, "
+                   f"not the paper's real UR16e and workpiece; the desired force profile is this run's "
+                   f"demonstration's F_expected.")
+    else:
+        out.append("Closed loop: PMNN/PMDRNN force RMSE not measured (missing logs).")
+    q = cfg.get("quick")
+    if q:
+        out.append("This is a --quick run: fewer episodes and epochs than the full reproduction; "
+                   "numbers are indicative only.")
+    return out
+
+
+def render_markdown(r: dict) -> str:
+    """report.md from the report dict."""
+    L = []
+    cfg = r.get("config") or {}
+    L.append("# Reproduction report: PMDRNN vs PMNN force-feedback polishing skills\n")
+    L.append(f"Run directory `{r['run_dir']}`" + (" (quick run)" if cfg.get("quick") else "") + ". "
+             "Paper: Wang et al., \"Adaptive Tuning of Robotic Polishing Skills based on Force Feedback "
+             "Model\" (real UR16e). Here: Drake simulation (UR16e, hydroelastic felt wheel, aluminium plate).\n")
+
+    L.append("## Training error (paper Fig. 6)\n")
+    L.append("Final training error after the last epoch (the paper's measure), validation error on "
+             "held-out trajectories beside it.\n")
+    L.append("| dataset | model | training error | validation error | epochs | paper |")
+    L.append("|---|---|---|---|---|---|")
+    for d in DATASETS:
+        for a in ("pmnn", "pmdrnn", "linear"):
+            det = r["training_details"].get(d, {}).get(a)
+            if det is None:
+                continue
+            paper = PAPER["training_error"][d].get(a)
+            L.append(f"| {DATASET_LABELS[d]} | {ARCH_LABELS[a]} | {_fmt(det['train'], 4)} | "
+                     f"{_fmt(det['validation'], 4)} | {det['epochs']} | {_fmt(paper, 3) if paper else '-'} |")
+    L.append("")
+    L.append("| dataset | PMDRNN / PMNN measured | reduction measured | PMDRNN / PMNN paper | reduction paper |")
+    L.append("|---|---|---|---|---|")
+    for d in DATASETS:
+        m = r["training_error_ratio_pmdrnn_over_pmnn"][d]
+        p = r["paper"]["training_error_ratio_pmdrnn_over_pmnn"][d]
+        L.append(f"| {d} | {_fmt(m, 3)} | {_fmt(_pct_lower(m), 0)} % | {p:.3f} | {100 * (1 - p):.0f} % |")
+    losses = sorted({a.get("loss") for d in r["training_details"].values() for a in d.values() if a.get("loss")})
+    if losses:
+        L.append(f"\nError definition (from the trainer): {'; '.join(losses)}.")
+    L.append("\n![training curves](figures/training_curves.png)\n")
+
+    L.append("## Closed-loop force tracking (paper Fig. 7)\n")
+    L.append(f"Normal contact force RMSE against the desired force F_expected, mean over the "
+             f"{len(r['held_out_environments'])} held-out environment(s); the learned models are the ones "
+             f"trained on {r.get('closed_loop_dataset')}. \"First half\": before the middle of the pass "
+             f"(the paper's first 12.5 s of a 25 s pass).\n")
+    L.append("| controller | RMSE [N] | RMSE first half [N] | paper RMSE [N] | paper first 12.5 s [N] |")
+    L.append("|---|---|---|---|---|")
+    for c in CONTROLLERS:
+        L.append(f"| {CONTROLLER_LABELS[c]} | {_fmt(r['force_rmse_n'].get(c), 3)} | "
+                 f"{_fmt(r['force_rmse_first_half_n'].get(c), 3)} | {_fmt(PAPER['force_rmse_n'].get(c), 2)} | "
+                 f"{_fmt(PAPER['force_rmse_first_half_n'].get(c), 2)} |")
+    rr, pr = r["force_rmse_ratio_pmdrnn_over_pmnn"], r["paper"]["force_rmse_ratio_pmdrnn_over_pmnn"]
+    L.append("")
+    L.append("| PMDRNN / PMNN | measured | reduction measured | paper | reduction paper |")
+    L.append("|---|---|---|---|---|")
+    for k, name in (("whole", "whole pass"), ("first_half", "first half")):
+        L.append(f"| {name} | {_fmt(rr[k], 3)} | {_fmt(_pct_lower(rr[k]), 0)} % | {pr[k]:.3f} | "
+                 f"{100 * (1 - pr[k]):.1f} % |")
+    L.append("\nPer held-out environment, RMSE whole pass / first half [N]:\n")
+    L.append("| environment | " + " | ".join(CONTROLLERS) + " |")
+    L.append("|---|" + "---|" * len(CONTROLLERS))
+    for e, rows in r["per_environment"].items():
+        cells = [f"{_fmt(rows[c]['force_rmse_n'], 2)} / {_fmt(rows[c]['force_rmse_first_half_n'], 2)}"
+                 if c in rows else "-" for c in CONTROLLERS]
+        L.append(f"| {e} | " + " | ".join(cells) + " |")
+    L.append("")
+    for name, rel in r["figures"].items():
+        if name.startswith("force_tracking"):
+            L.append(f"![{name}]({rel})\n")
+
+    L.append("## Held-out environments\n")
+    L.append("Perturbed environments no training episode used (their seeds are disjoint from every "
+             "training episode's seed).\n")
+    L.append("| id | seed | perturbation |")
+    L.append("|---|---|---|")
+    for env in r["held_out_environments"]:
+        L.append(f"| {env['id']} | {env.get('seed')} | {_perturbation_text(env.get('perturbation', {}))} |")
+    seeds = r.get("training_seeds") or {}
+    if seeds:
+        L.append("\nTraining episode seeds: " + "; ".join(f"{d}: {_seed_range(s)}" for d, s in seeds.items()) + ".")
+    L.append("")
+
+    L.append("## Checks against the paper's claims\n")
+    for k, v in r["checks"].items():
+        L.append(f"- {k}: {v}")
+    L.append("")
+
+    L.append("## What differs from the paper and why\n")
+    for line in r["differences"]:
+        L.append(f"- {line}")
+    L.append("")
+
+    timings = r.get("timings_s") or {}
+    if timings:
+        L.append("## Timings\n")
+        L.append("| stage | wall time [s] |")
+        L.append("|---|---|")
+        for k, v in timings.items():
+            L.append(f"| {k} | {_fmt(v, 1)} |")
+        L.append("")
+
+    L.append("## How this was made\n")
+    L.append("The configuration of this run (`reproduce.yaml`) and the nominal scenario (`scenario.yaml`) "
+             "are in the run directory, and every held-out environment's scenario is under `eval/<env>/`. "
+             "Rebuild this report from the artefacts with `python analysis/report.py " + r["run_dir"] + "`.\n")
+    if cfg:
+        L.append("```yaml")
+        for k, v in cfg.items():
+            L.append(f"{k}: {v}")
+        L.append("```\n")
+    return "\n".join(L)
+
+
+def _seed_range(seeds) -> str:
+    seeds = sorted(int(s) for s in seeds)
+    if not seeds:
+        return "none"
+    if seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}..{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
+    return ", ".join(map(str, seeds))
+
+
+def _perturbation_text(p: dict) -> str:
+    if not p:
+        return "nominal"
+    parts = []
+    for k, v in p.items():
+        if isinstance(v, (list, tuple)):
+            parts.append(f"{k} [{', '.join(f'{x:.4g}' for x in v)}]")
+        elif isinstance(v, float):
+            parts.append(f"{k} {v:.4g}")
+        else:
+            parts.append(f"{k} {v}")
+    return ", ".join(parts)
+
+
+def _fmt(v, digits) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.{digits}f}" if digits > 0 else f"{v:.0f}"
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save_figure(fig, out: Path) -> None:
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=120)

@@ -1,0 +1,199 @@
+"""The paper's whole study in one call: demonstrate, collect datasets 1 and 2, train PMNN,
+PMDRNN (and linear) on each, evaluate five controllers in closed loop on held-out perturbed
+environments, draw the figures, write the report.
+
+    from drake_polish.reproduce import ReproduceConfig, reproduce
+    reproduce(ReproduceConfig.quick_settings(), "runs/demo")
+
+or `drake-polish reproduce [--quick] --out runs/NAME`.
+
+Run directory layout (`RunLayout`; every artefact with the configs that made it):
+
+    runs/NAME/
+      reproduce.yaml                 this ReproduceConfig
+      scenario.yaml                  the nominal scenario
+      timings.json                   wall time of each stage [s]
+      skill/                         nominal demonstration + fitted skill (DMP, F_expected)
+      dataset1/, dataset2/           episode_NNNN.{npz,json} (drake_polish.datasets)
+      models/<dataset>/<arch>.pt     checkpoints (+ their JSON metadata), arch in pmnn|pmdrnn|linear
+      models/<dataset>/<arch>_history.json   per-epoch training / validation error
+      eval/environments.json         held-out environments: id, seed, perturbation; training seeds
+      eval/<env_id>/scenario.yaml    the perturbed scenario of that environment
+      eval/<env_id>/<controller>/{log.npz, metrics.json}   controller in none|linear|pmnn|pmdrnn|force_pi
+      figures/training_curves.png    paper Fig. 6
+      figures/force_tracking_<env_id>.png   paper Fig. 7, one per held-out environment
+      report.json, report.md
+
+Each stage skips work whose artefact already exists (a re-run resumes), except the report.
+The closed loop uses the models trained on `closed_loop_dataset` (dataset 1 by default: its
+varied start and end points cover more of the plate than dataset 2's fixed path).
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed reads ReproduceConfig's types.
+
+import dataclasses
+import json
+import os
+import time
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from drake_polish.errors import InputError
+
+DATASETS = ("dataset1", "dataset2")
+ARCHS = ("pmnn", "pmdrnn", "linear")
+CONTROLLERS = ("none", "linear", "pmnn", "pmdrnn", "force_pi")
+
+
+@dataclass
+class ReproduceConfig:
+    """Sizes of a reproduction. `quick_settings()` lowers episodes and epochs only."""
+
+    scenario: str = ""  # nominal scenario YAML; "" = models/scenarios/nominal.yaml
+    scenario_overrides: typing.List[str] = field(default_factory=list)  # YAML strings, applied in order
+    quick: bool = False
+    dataset1_episodes: int = 24
+    dataset2_episodes: int = 24
+    epochs: int = 3000  # the paper's
+    held_out_environments: int = 4
+    # Held-out environment k uses seed held_out_seed + k; collection seeds must not reach it.
+    held_out_seed: int = 1_000_000
+    closed_loop_dataset: str = "dataset1"
+    controllers: typing.List[str] = field(default_factory=lambda: list(CONTROLLERS))
+    # Length of every simulated pass [s] (demonstration, collection, evaluation); None = the
+    # scenario's own. Tests shorten it; a real reproduction leaves it None.
+    duration: typing.Optional[float] = None
+    workers: int = 2
+    seed: int = 0
+
+    @staticmethod
+    def full_settings() -> "ReproduceConfig":
+        return ReproduceConfig()
+
+    @staticmethod
+    def quick_settings() -> "ReproduceConfig":
+        """The `make demo` sizes: fewer episodes and epochs, nothing else changed."""
+        return ReproduceConfig(quick=True, dataset1_episodes=6, dataset2_episodes=6, epochs=300)
+
+    def episodes(self, dataset: str) -> int:
+        return {"dataset1": self.dataset1_episodes, "dataset2": self.dataset2_episodes}[dataset]
+
+
+def validate_config(c: ReproduceConfig, source="reproduce config") -> None:
+    def check(cond, key, problem):
+        if not cond:
+            raise InputError(source, problem, key=key)
+
+    check(c.dataset1_episodes >= 2, "dataset1_episodes", "must be >= 2 (train/validation split by episode)")
+    check(c.dataset2_episodes >= 2, "dataset2_episodes", "must be >= 2 (train/validation split by episode)")
+    check(c.epochs >= 1, "epochs", "must be >= 1")
+    check(c.held_out_environments >= 1, "held_out_environments", "must be >= 1")
+    check(c.held_out_seed >= 0, "held_out_seed", "must be >= 0")
+    check(c.closed_loop_dataset in DATASETS, "closed_loop_dataset", f"must be one of {', '.join(DATASETS)}")
+    bad = [x for x in c.controllers if x not in CONTROLLERS]
+    check(not bad, "controllers", f"unknown controller(s) {', '.join(bad)} (known: {', '.join(CONTROLLERS)})")
+    check(c.duration is None or c.duration > 0, "duration", "must be > 0 or null")
+    check(c.workers >= 1, "workers", "must be >= 1")
+
+
+def load_config(filename=None, data=None, defaults=None) -> ReproduceConfig:
+    """A ReproduceConfig from a YAML file and/or string (as load_scenario does)."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    result = defaults if defaults is not None else ReproduceConfig()
+    for source, text in ((filename, Path(filename).read_text() if filename and Path(filename).is_file() else None),
+                         ("--set", data)):
+        if source is filename and filename is not None and text is None:
+            raise InputError(filename, "no such reproduce config file")
+        if text is None:
+            continue
+        try:
+            result = yaml_load_typed(schema=ReproduceConfig, data=text, defaults=result)
+        except Exception as err:
+            raise InputError(source, " ".join(str(err).split())) from None
+        validate_config(result, source)
+    return result
+
+
+def save_config(config: ReproduceConfig, filename) -> None:
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from drake_polish.fileio import write_text
+
+    write_text(filename, yaml_dump_typed(config))
+
+
+class RunLayout:
+    """Where each artefact of a reproduction lives (see the module docstring)."""
+
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root)
+
+    config = property(lambda self: self.root / "reproduce.yaml")
+    scenario = property(lambda self: self.root / "scenario.yaml")
+    timings = property(lambda self: self.root / "timings.json")
+    skill = property(lambda self: self.root / "skill")
+    environments = property(lambda self: self.root / "eval" / "environments.json")
+    report_json = property(lambda self: self.root / "report.json")
+    report_md = property(lambda self: self.root / "report.md")
+
+    def dataset(self, dataset: str) -> Path:
+        return self.root / dataset
+
+    def model(self, dataset: str, arch: str) -> Path:
+        return self.root / "models" / dataset / f"{arch}.pt"
+
+    def history(self, dataset: str, arch: str) -> Path:
+        return self.root / "models" / dataset / f"{arch}_history.json"
+
+    def env_dir(self, env_id: str) -> Path:
+        return self.root / "eval" / env_id
+
+    def env_scenario(self, env_id: str) -> Path:
+        return self.env_dir(env_id) / "scenario.yaml"
+
+    def eval_dir(self, env_id: str, controller: str) -> Path:
+        return self.env_dir(env_id) / controller
+
+    def eval_log(self, env_id: str, controller: str) -> Path:
+        return self.eval_dir(env_id, controller) / "log.npz"
+
+    def eval_metrics(self, env_id: str, controller: str) -> Path:
+        return self.eval_dir(env_id, controller) / "metrics.json"
+
+    def figure(self, name: str) -> Path:
+        return self.root / "figures" / f"{name}.png"
+
+    def read_environments(self) -> dict:
+        """{"environments": [{"id", "seed", "perturbation"}...], "closed_loop_dataset",
+        "training_seeds": {dataset: [seeds]}}."""
+        if not self.environments.is_file():
+            raise InputError(self.environments, "no held-out environment list (has the evaluation run?)")
+        try:
+            data = json.loads(self.environments.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise InputError(self.environments, f"not valid JSON ({err})") from None
+        if not isinstance(data, dict) or not isinstance(data.get("environments"), list):
+            raise InputError(self.environments, "must be an object with an 'environments' list")
+        return data
+
+    def read_config(self) -> dict:
+        """reproduce.yaml as a plain dict ({} when absent)."""
+        if not self.config.is_file():
+            return {}
+        from pydrake.common.yaml import yaml_load
+
+        return yaml_load(filename=str(self.config))
+
+    def read_timings(self) -> dict:
+        if not self.timings.is_file():
+            return {}
+        return json.loads(self.timings.read_text())
+
+    def record_timing(self, stage: str, seconds: float) -> None:
+        from drake_polish.fileio import write_json
+
+        t = self.read_timings()
+        t[stage] = round(float(seconds), 3)
+        write_json(self.timings, t)
