@@ -1,0 +1,326 @@
+"""Collecting a dataset of training episodes, in parallel, on one machine or a Dask cluster.
+
+Per episode (one perturbed environment, paper section "Experiments"):
+  1. run the nominal skill with no feedback in the perturbed environment: F_actual, and so
+     dF = F_actual - F_expected(s) on the skill's own phase s;
+  2. run the simulated demonstrator (force tracking) in the same environment along the same
+     path: the corrected skill;
+  3. the target coupling term of the corrected trajectory under the nominal skill;
+  4. write the training episode (and the corrected demonstration) atomically.
+
+The work of one episode is `compute_episode(spec) -> EpisodeResult`: no file IO, so it runs on
+any Dask worker (which needs drake_polish installed, and the skill directory at the same path);
+the driver writes each result as it arrives. `collect_episode(spec) -> Path` is the same plus
+the write, for running a single episode by hand.
+
+`run_collection` takes any `concurrent.futures.Executor`-shaped back end through ONE code
+path: a local process pool by default, `dask.distributed.Client(address).get_executor()` with
+a scheduler address. Finished episodes (npz + json sidecar) are skipped on a re-run, so a
+crash or Ctrl-C loses at most the episodes in flight; a failing episode is reported with its
+seed and the others go on.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import dataclasses
+import json
+import multiprocessing
+import os
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator, Sequence
+
+import numpy as np
+
+from drake_polish import datasets as ds
+from drake_polish.errors import InputError
+from drake_polish.fileio import write_json
+from drake_polish.scenario import Scenario, load_scenario, scenario_to_yaml
+
+DEMONSTRATIONS_SUBDIR = "demonstrations"
+SUMMARY_FILE = "collect_summary.json"
+COLLECTION_FILE = "collection.json"
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything one episode needs, picklable and self-describing.
+
+    `scenario_yaml` is the full scenario of the episode's environment (the perturbation
+    already in its `perturbation` section); `path_offset` translates the nominal polishing
+    path in the plate's x, y (m; zero in dataset 2).
+    """
+
+    index: int
+    seed: int
+    dataset: int
+    nominal: bool
+    perturbation: dict
+    path_offset: tuple[float, float]
+    scenario_yaml: str
+    skill_dir: str
+    out_dir: str
+    duration: float | None = None
+
+    @property
+    def episode_path(self) -> Path:
+        return Path(self.out_dir) / ds.episode_filename(self.index)
+
+    @property
+    def demonstration_path(self) -> Path:
+        return Path(self.out_dir) / DEMONSTRATIONS_SUBDIR / ds.demonstration_filename(self.index)
+
+    def sidecar_extra(self) -> dict:
+        """Further sidecar keys that make the episode traceable and re-runnable."""
+        return {"index": self.index, "nominal": self.nominal,
+                "path_offset": [float(v) for v in self.path_offset],
+                "duration": self.duration,
+                "demonstration": f"{DEMONSTRATIONS_SUBDIR}/{ds.demonstration_filename(self.index)}"}
+
+
+@dataclass
+class EpisodeResult:
+    """What a worker sends back: the episode, the corrected demonstration, its cost."""
+
+    episode: ds.TrainingEpisode
+    demonstration: ds.DemonstrationRecord | None = None
+    wall_s: float = 0.0
+
+
+def make_specs(config: ds.DatasetConfig, scenario: Scenario, skill_dir: str | os.PathLike,
+               out_dir: str | os.PathLike) -> list[EpisodeSpec]:
+    """The episodes of a dataset: environment and path of each drawn from its own seed."""
+    config.validate()
+    specs = []
+    for i in range(config.episodes):
+        perturbation, offset = config.sample(i)
+        env = dataclasses.replace(scenario, perturbation=perturbation,
+                                  random_seed=config.episode_seed(i))
+        specs.append(EpisodeSpec(
+            index=i, seed=config.episode_seed(i), dataset=config.dataset,
+            nominal=config.is_nominal(i), perturbation=dataclasses.asdict(perturbation),
+            path_offset=offset, scenario_yaml=scenario_to_yaml(env),
+            skill_dir=str(Path(skill_dir).resolve()), out_dir=str(Path(out_dir).resolve()),
+            duration=config.duration))
+    return specs
+
+
+# ---------------------------------------------------------------------------------------
+# One episode
+
+
+def compute_episode(spec: EpisodeSpec) -> EpisodeResult:
+    """Runs the nominal skill and the demonstrator in the episode's environment and returns
+    the training episode (no file IO; safe on any worker)."""
+    start = time.perf_counter()
+    # Imported here: the simulation stack is heavy and only workers need it.
+    from drake_polish import demonstration, diagram
+    from drake_polish.dmp import load_skill
+
+    scenario = load_scenario(data=spec.scenario_yaml)
+    skill = load_skill(spec.skill_dir)
+    raise NotImplementedError("wired when demonstration.py / diagram.py land")  # pragma: no cover
+
+
+def write_result(spec: EpisodeSpec, result: EpisodeResult) -> Path:
+    """Writes the demonstration first and the episode last: the episode's sidecar, written
+    after everything else, marks the episode finished."""
+    if result.demonstration is not None:
+        ds.save_demonstration(spec.demonstration_path, result.demonstration)
+    return ds.save_episode(spec.episode_path, result.episode)
+
+
+def collect_episode(spec: EpisodeSpec) -> Path:
+    """compute_episode + write_result: one episode by hand."""
+    return write_result(spec, compute_episode(spec))
+
+
+def check_finished(spec: EpisodeSpec) -> bool:
+    """True if the episode is already written by a run of the same collection.
+
+    Raises InputError if the file there belongs to a different collection (other seed,
+    dataset or environment): resuming must never mix two collections in one directory.
+    """
+    path = spec.episode_path
+    if not ds.is_complete(path):
+        return False
+    side = ds.sidecar_path(path)
+    try:
+        meta = json.loads(side.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise InputError(side, f"unreadable sidecar of a finished episode ({err}); delete the pair to redo it") from None
+    mine = {"seed": spec.seed, "dataset": spec.dataset, "perturbation": spec.perturbation,
+            "path_offset": [float(v) for v in spec.path_offset]}
+    theirs = {k: meta.get(k) for k in mine}
+    if theirs != json.loads(json.dumps(mine)):
+        diff = [k for k in mine if theirs[k] != json.loads(json.dumps(mine[k]))]
+        raise InputError(side, f"belongs to a different collection ({', '.join(diff)} differ); "
+                               "use another --out directory or the same options as before")
+    return True
+
+
+# ---------------------------------------------------------------------------------------
+# The executor plumbing
+
+
+@contextlib.contextmanager
+def open_executor(workers: int = 1, scheduler=None) -> Iterator[cf.Executor]:
+    """A concurrent.futures Executor: a local process pool, or a Dask cluster's executor.
+
+    `scheduler` is a Dask scheduler address ("tcp://HOST:PORT") or anything
+    dask.distributed.Client accepts (a LocalCluster); None means a local pool of `workers`
+    processes ("spawn": the simulation stack is not fork-safe with threads running).
+    """
+    if scheduler is None:
+        ctx = multiprocessing.get_context("spawn")
+        with cf.ProcessPoolExecutor(max_workers=max(1, int(workers)), mp_context=ctx) as executor:
+            yield executor
+        return
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - depends on the install
+        raise InputError("--scheduler", "needs dask.distributed: pip install 'drake_polish[cluster]'") from None
+    try:
+        client = Client(scheduler, timeout=30)
+    except (OSError, TimeoutError, ValueError) as err:
+        raise InputError("--scheduler", f"cannot connect to {scheduler!r} ({' '.join(str(err).split())})") from None
+    try:
+        # pure=False: two submissions are two runs, never a cached result.
+        yield client.get_executor(pure=False)
+    finally:
+        client.close()
+
+
+@dataclass
+class CollectSummary:
+    requested: int = 0
+    skipped: int = 0  # finished by an earlier run
+    written: int = 0
+    failures: list[dict] = field(default_factory=list)  # {"index", "seed", "error", "traceback"}
+    elapsed_s: float = 0.0
+    episode_wall_s: list[float] = field(default_factory=list)
+    interrupted: bool = False
+    backend: str = ""
+
+    @property
+    def episodes_per_min(self) -> float:
+        return 60.0 * self.written / self.elapsed_s if self.elapsed_s > 0 else 0.0
+
+    @property
+    def missing(self) -> int:
+        return self.requested - self.skipped - self.written
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["episodes_per_min"] = self.episodes_per_min
+        d["mean_episode_wall_s"] = float(np.mean(self.episode_wall_s)) if self.episode_wall_s else None
+        return d
+
+    def text(self) -> str:
+        lines = [f"{self.written} written, {self.skipped} already there, {len(self.failures)} failed"
+                 f" of {self.requested} episodes in {self.elapsed_s:.1f} s"
+                 f" ({self.episodes_per_min:.2f} episodes/min, {self.backend})"]
+        if self.episode_wall_s:
+            lines.append(f"mean {np.mean(self.episode_wall_s):.1f} s of worker time per episode")
+        for f in self.failures:
+            lines.append(f"FAILED episode {f['index']} (seed {f['seed']}): {f['error']}")
+        if self.interrupted:
+            lines.append("interrupted: re-run the same command to finish the remaining episodes")
+        elif self.failures:
+            lines.append("re-run the same command to retry the failed episodes")
+        return "\n".join(lines)
+
+
+def run_collection(specs: Sequence[EpisodeSpec], *, compute: Callable[[EpisodeSpec], EpisodeResult] = compute_episode,
+                   workers: int = 1, scheduler=None, progress: bool = True,
+                   summary_path: str | os.PathLike | None = None) -> CollectSummary:
+    """Runs `compute` for every unfinished spec on the chosen back end; writes each result
+    as it arrives; returns (and writes to `summary_path`) the summary.
+
+    `compute` must be picklable (a module-level function). A failed episode is recorded
+    with its seed and traceback; the others continue. KeyboardInterrupt cancels what has
+    not started, keeps everything written, writes the summary and re-raises.
+    """
+    from tqdm import tqdm
+
+    summary = CollectSummary(requested=len(specs),
+                             backend=f"dask {scheduler}" if scheduler is not None else f"{workers} local worker(s)")
+    pending = []
+    for spec in specs:
+        if check_finished(spec):
+            summary.skipped += 1
+        else:
+            pending.append(spec)
+    for out_dir in {Path(s.out_dir) for s in pending}:
+        _remove_stale_temporaries(out_dir)
+    start = time.perf_counter()
+    bar = tqdm(total=len(specs), initial=summary.skipped, unit="episode", desc="collect",
+               disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    try:
+        if pending:
+            with open_executor(workers, scheduler) as executor:
+                _run_pending(executor, pending, compute, summary, bar)
+    except KeyboardInterrupt:
+        summary.interrupted = True
+        raise
+    finally:
+        bar.close()
+        summary.elapsed_s = time.perf_counter() - start
+        if summary_path is not None:
+            write_json(summary_path, summary.as_dict())
+    return summary
+
+
+def _run_pending(executor: cf.Executor, pending: list[EpisodeSpec], compute, summary: CollectSummary, bar) -> None:
+    futures = {executor.submit(compute, spec): spec for spec in pending}
+    try:
+        for future in cf.as_completed(futures):
+            spec = futures.pop(future)
+            try:
+                result = future.result()
+                if not isinstance(result, EpisodeResult):
+                    raise TypeError(f"episode function returned {type(result).__name__}, not EpisodeResult")
+                write_result(spec, result)
+            except Exception as err:  # noqa: BLE001 - one episode's failure must not stop the others
+                summary.failures.append({
+                    "index": spec.index, "seed": spec.seed, "error": f"{type(err).__name__}: {err}",
+                    "traceback": "".join(traceback.format_exception(err))})
+                bar.write(f"episode {spec.index} (seed {spec.seed}) failed: {type(err).__name__}: {err}")
+            else:
+                summary.written += 1
+                summary.episode_wall_s.append(float(result.wall_s))
+            bar.update(1)
+    except KeyboardInterrupt:
+        for future in futures:
+            future.cancel()
+        with contextlib.suppress(Exception):
+            if isinstance(executor, cf.ProcessPoolExecutor):
+                executor.shutdown(wait=False, cancel_futures=True)
+            else:
+                executor.shutdown(wait=False)
+        raise
+
+
+def _remove_stale_temporaries(out_dir: Path) -> None:
+    """Half-written files a killed run left behind (atomic_path's hidden temporaries).
+    One collection writes to a directory at a time."""
+    for sub in (out_dir, out_dir / DEMONSTRATIONS_SUBDIR):
+        if sub.is_dir():
+            for tmp in list(sub.glob(".episode_*.tmp.*")) + list(sub.glob(".demo_*.tmp.*")):
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
+
+
+def write_collection_info(path: str | os.PathLike, config: ds.DatasetConfig, scenario: Scenario,
+                          skill_dir: str | os.PathLike, argv: Sequence[str] | None = None) -> None:
+    """collection.json: how the directory's episodes were made (config, base scenario, skill)."""
+    write_json(path, {
+        "format": "drake_polish.collection", "version": 1,
+        "config": ds._jsonable(config), "scenario": scenario_to_yaml(scenario),
+        "skill": str(Path(skill_dir).resolve()), "command": list(argv) if argv is not None else None,
+    })

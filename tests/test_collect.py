@@ -1,0 +1,185 @@
+"""The collection pipeline: specs from seeds, executor plumbing (local pool and Dask), resume,
+failures, a killed run. The episode function is a light fake here (module level, so it
+pickles); the real one is tested in the simulation tests below it."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_polish import collect, datasets as ds
+from drake_polish.errors import InputError
+from drake_polish.scenario import Scenario, load_scenario
+
+TESTS_DIR = Path(__file__).resolve().parent
+
+
+def fake_compute(spec: collect.EpisodeSpec) -> collect.EpisodeResult:
+    """A deterministic stand-in for the simulation: arrays from the spec's seed."""
+    rng = np.random.default_rng(spec.seed)
+    n = 30
+    t = np.arange(n) / 50.0
+    s = np.exp(-t)
+    env = load_scenario(data=spec.scenario_yaml)
+    ep = ds.TrainingEpisode(t=t, dF=rng.normal(size=(n, 6)), s=s, u=s, C=rng.normal(size=(n, 3)),
+                            seed=spec.seed, dataset=spec.dataset, perturbation=spec.perturbation,
+                            scenario=spec.scenario_yaml, skill=spec.skill_dir, extra=spec.sidecar_extra())
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    p = np.column_stack([t, 0 * t + spec.path_offset[1], 0 * t + env.perturbation.normal_offset])
+    demo = ds.DemonstrationRecord(t=t, p=p, q=q, wrench=rng.normal(size=(n, 6)), seed=spec.seed,
+                                  perturbation=spec.perturbation, scenario=spec.scenario_yaml)
+    return collect.EpisodeResult(episode=ep, demonstration=demo, wall_s=0.01)
+
+
+def fake_compute_failing(spec):
+    if spec.index == 1:
+        raise RuntimeError("contact lost")
+    return fake_compute(spec)
+
+
+def fake_compute_slow(spec):
+    time.sleep(0.4)
+    return fake_compute(spec)
+
+
+def specs_for(out, dataset=1, episodes=4, seed=10, nominal=1):
+    config = ds.DatasetConfig(dataset=dataset, episodes=episodes, nominal_episodes=nominal, seed=seed)
+    return collect.make_specs(config, Scenario(), "/nonexistent/skill", out)
+
+
+def files_of(directory: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(directory)): p.read_bytes()
+            for p in sorted(directory.rglob("*")) if p.is_file() and p.name != collect.SUMMARY_FILE}
+
+
+def test_specs_follow_the_seeds_and_the_dataset(tmp_path):
+    s1 = specs_for(tmp_path, dataset=1, episodes=5, nominal=2)
+    s2 = specs_for(tmp_path, dataset=2, episodes=5, nominal=2)
+    assert [s.seed for s in s1] == [10, 11, 12, 13, 14]
+    assert [s.nominal for s in s1] == [True, True, False, False, False]
+    nominal = dataclasses.asdict(ds.PerturbationConfig())
+    assert s1[0].perturbation == nominal and s1[1].perturbation == nominal
+    assert s1[2].perturbation != nominal
+    # dataset 1 moves the path, dataset 2 keeps it; both draw the same environments per seed.
+    assert all(s.path_offset == (0.0, 0.0) for s in s2)
+    assert len({s.path_offset for s in s1}) == 5
+    assert [s.perturbation for s in s1] == [s.perturbation for s in s2]
+    # The perturbation is inside its ranges and in the episode's scenario.
+    r = ds.PerturbationRanges()
+    for s in s1[2:]:
+        p = s.perturbation
+        assert r.normal_offset[0] <= p["normal_offset"] <= r.normal_offset[1]
+        assert max(abs(v) for v in p["tilt"]) <= r.tilt
+        assert r.modulus_scale[0] <= p["modulus_scale"] <= r.modulus_scale[1]
+        assert dataclasses.asdict(load_scenario(data=s.scenario_yaml).perturbation) == p
+    # Same config, same specs; a different base seed gives other environments.
+    assert specs_for(tmp_path, dataset=1, episodes=5, nominal=2) == s1
+    assert specs_for(tmp_path, seed=11)[3].perturbation == s1[4].perturbation
+    assert specs_for(tmp_path, seed=99)[3].perturbation != s1[3].perturbation
+
+
+def test_dataset_config_validation():
+    with pytest.raises(InputError, match="must be 1 or 2"):
+        ds.DatasetConfig(dataset=3).validate()
+    with pytest.raises(InputError, match="nominal_episodes"):
+        ds.DatasetConfig(episodes=2, nominal_episodes=3).validate()
+    with pytest.raises(InputError, match="normal_offset"):
+        ds.DatasetConfig(ranges=ds.PerturbationRanges(normal_offset=(0.002, -0.002))).validate()
+
+
+@pytest.fixture(scope="module")
+def dask_cluster():
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                       dashboard_address=None)
+    yield cluster
+    cluster.close()
+
+
+def test_local_pool_and_dask_give_identical_files(tmp_path, dask_cluster):
+    local, dask = tmp_path / "local", tmp_path / "dask"
+    s_local = collect.run_collection(specs_for(local, episodes=2), compute=fake_compute, workers=2,
+                                     progress=False, summary_path=local / collect.SUMMARY_FILE)
+    s_dask = collect.run_collection(specs_for(dask, episodes=2), compute=fake_compute,
+                                    scheduler=dask_cluster.scheduler_address, progress=False)
+    assert s_local.written == 2 and s_dask.written == 2 and not s_local.failures
+    a, b = files_of(local), files_of(dask)
+    assert sorted(a) == ["demonstrations/demo_0000.json", "demonstrations/demo_0000.npz",
+                         "demonstrations/demo_0001.json", "demonstrations/demo_0001.npz",
+                         "episode_0000.json", "episode_0000.npz", "episode_0001.json", "episode_0001.npz"]
+    assert a == b
+    eps = ds.load_episodes(local)
+    assert [e.seed for e in eps] == [10, 11]
+    assert eps[0].extra["nominal"] is True and eps[1].extra["index"] == 1
+    summary = json.loads((local / collect.SUMMARY_FILE).read_text())
+    assert summary["written"] == 2 and summary["failures"] == []
+
+
+def test_resume_skips_finished_and_refuses_a_different_collection(tmp_path):
+    specs = specs_for(tmp_path, episodes=3)
+    first = collect.run_collection(specs[:2], compute=fake_compute, workers=1, progress=False)
+    assert first.written == 2
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.glob("episode_*")}
+    second = collect.run_collection(specs, compute=fake_compute, workers=1, progress=False)
+    assert (second.skipped, second.written, second.failures) == (2, 1, [])
+    assert all(tmp_path.joinpath(n).stat().st_mtime_ns == m for n, m in before.items())
+    third = collect.run_collection(specs, compute=fake_compute_failing, workers=1, progress=False)
+    assert (third.skipped, third.written) == (3, 0)  # nothing left to run, nothing started
+    # Same directory, other seeds: refused, nothing overwritten.
+    with pytest.raises(InputError, match="different collection"):
+        collect.run_collection(specs_for(tmp_path, seed=50), compute=fake_compute, progress=False)
+
+
+def test_a_failed_episode_is_reported_and_the_others_finish(tmp_path):
+    summary = collect.run_collection(specs_for(tmp_path, episodes=3), compute=fake_compute_failing,
+                                     workers=2, progress=False)
+    assert summary.written == 2
+    assert [(f["index"], f["seed"]) for f in summary.failures] == [(1, 11)]
+    assert "contact lost" in summary.failures[0]["error"]
+    assert "FAILED episode 1 (seed 11)" in summary.text()
+    assert sorted(p.name for p in tmp_path.glob("episode_*.npz")) == ["episode_0000.npz", "episode_0002.npz"]
+    retry = collect.run_collection(specs_for(tmp_path, episodes=3), compute=fake_compute, progress=False)
+    assert (retry.skipped, retry.written) == (2, 1)
+
+
+KILL_SCRIPT = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, {tests!r})
+    import test_collect
+    from drake_polish import collect
+    specs = test_collect.specs_for({out!r}, episodes=40)
+    collect.run_collection(specs, compute=test_collect.fake_compute_slow, workers=2, progress=False)
+""")
+
+
+def test_a_killed_run_loses_nothing_already_written(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-c", KILL_SCRIPT.format(tests=str(TESTS_DIR), out=str(out))],
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while len(ds.episode_paths(out)) < 3 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the run and its pool workers, no clean-up
+        proc.wait()
+    written = ds.episode_paths(out)
+    assert 3 <= len(written) < 40
+    for path in written:  # every finished episode is whole
+        ds.load_episode(path)
+    # The re-run skips them and completes the rest; no temporary is left behind.
+    summary = collect.run_collection(specs_for(out, episodes=40), compute=fake_compute, workers=1,
+                                     progress=False)
+    assert summary.skipped >= len(written) and summary.skipped + summary.written == 40
+    assert len(ds.load_episodes(out)) == 40
+    assert not list(out.rglob(".*tmp*"))
