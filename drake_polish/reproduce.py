@@ -197,3 +197,225 @@ class RunLayout:
         t = self.read_timings()
         t[stage] = round(float(seconds), 3)
         write_json(self.timings, t)
+
+
+# ---------------------------------------------------------------------------------------
+# Orchestration
+
+
+class _Stage:
+    """Times one stage and records it in timings.json (only if it did work)."""
+
+    def __init__(self, layout: RunLayout, name: str, log):
+        self.layout, self.name, self.log = layout, name, log
+        self.did_work = False
+
+    def __enter__(self):
+        self.start = time.perf_counter()
+        self.log(f"[reproduce] {self.name} ...")
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        elapsed = time.perf_counter() - self.start
+        if exc_type is None:
+            if self.did_work:
+                self.layout.record_timing(self.name, elapsed)
+            self.log(f"[reproduce] {self.name}: {'done' if self.did_work else 'already there'} "
+                     f"({elapsed:.1f} s)")
+        return False
+
+
+def _print(msg: str) -> None:
+    import sys
+
+    print(msg, file=sys.stderr, flush=True)
+
+
+def prepare(config: ReproduceConfig, out) -> tuple:
+    """Validates the config, checks that `out` is empty or holds the same reproduction
+    (resume), writes reproduce.yaml and scenario.yaml; returns (layout, nominal scenario)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario
+
+    validate_config(config)
+    layout = RunLayout(out)
+    scenario = load_scenario(filename=config.scenario or NOMINAL_SCENARIO)
+    for data in config.scenario_overrides:
+        scenario = load_scenario(data=data, defaults=scenario)
+    if layout.config.is_file():
+        before = layout.config.read_text()
+        if before != yaml_dump_typed(config):
+            raise InputError(layout.config, "this run directory holds a different reproduction "
+                                            "(other settings); use another --out or the same options")
+    layout.root.mkdir(parents=True, exist_ok=True)
+    save_config(config, layout.config)
+    save_scenario(scenario, layout.scenario)
+    return layout, scenario
+
+
+def dataset_config(config: ReproduceConfig, dataset: str):
+    """The collection settings of `dataset` (drake_polish.datasets.DatasetConfig).
+
+    Seeds: dataset 1 uses seed + [0, n1), dataset 2 seed + 100000 + [0, n2); both stay below
+    held_out_seed (checked), so no held-out environment is a training environment.
+    """
+    from drake_polish.datasets import DatasetConfig
+
+    number = DATASETS.index(dataset) + 1
+    base = int(config.seed) + (number - 1) * 100_000
+    dc = DatasetConfig(dataset=number, episodes=config.episodes(dataset), seed=base,
+                       nominal_episodes=min(DatasetConfig().nominal_episodes, config.episodes(dataset) // 4),
+                       duration=config.duration)
+    if dc.episode_seed(dc.episodes - 1) >= config.held_out_seed:
+        raise InputError("reproduce config", f"{dataset}'s seeds reach held_out_seed "
+                                             f"{config.held_out_seed}; raise it", key="held_out_seed")
+    return dc
+
+
+def training_seeds(config: ReproduceConfig) -> dict:
+    out = {}
+    for d in DATASETS:
+        dc = dataset_config(config, d)
+        out[d] = [dc.episode_seed(i) for i in range(dc.episodes)]
+    return out
+
+
+def held_out_environments(config: ReproduceConfig) -> list:
+    """[{"id", "seed", "perturbation"}]: perturbed environments drawn like the training ones
+    (same ranges) from seeds held_out_seed + k, disjoint from every training seed."""
+    from drake_polish.datasets import DatasetConfig
+
+    dc = DatasetConfig(dataset=2, episodes=config.held_out_environments, nominal_episodes=0,
+                       seed=config.held_out_seed)
+    used = {s for seeds in training_seeds(config).values() for s in seeds}
+    envs = []
+    for k in range(config.held_out_environments):
+        seed = dc.episode_seed(k)
+        assert seed not in used, "held-out seed collides with a training seed"
+        perturbation, _ = dc.sample(k)
+        envs.append({"id": f"env_{k:02d}", "seed": seed, "perturbation": dataclasses.asdict(perturbation)})
+    return envs
+
+
+def env_scenario(scenario, env: dict):
+    from drake_polish.scenario import PerturbationConfig
+
+    return dataclasses.replace(scenario, random_seed=int(env["seed"]),
+                               perturbation=PerturbationConfig(**env["perturbation"]))
+
+
+def stage_demonstrate(config: ReproduceConfig, layout: RunLayout, scenario, log=_print):
+    """The nominal demonstration and the fitted skill (DMP + F_expected) in skill/."""
+    from drake_polish import demonstration
+
+    with _Stage(layout, "demonstrate", log) as st:
+        if not _skill_exists(layout.skill):
+            demonstration.demonstrate_skill(scenario, layout.skill, duration=config.duration)
+            st.did_work = True
+    return layout.skill
+
+
+def _skill_exists(skill_dir: Path) -> bool:
+    from drake_polish.dmp import skill_exists
+
+    return skill_exists(skill_dir)
+
+
+def stage_collect(config: ReproduceConfig, layout: RunLayout, scenario, dataset: str, log=_print):
+    """Dataset `dataset` under <run>/<dataset>/ (resumes: finished episodes are skipped)."""
+    from drake_polish import collect
+
+    dc = dataset_config(config, dataset)
+    out = layout.dataset(dataset)
+    with _Stage(layout, f"collect {dataset}", log) as st:
+        specs = collect.make_specs(dc, scenario, layout.skill, out)
+        collect.write_collection_info(out / collect.COLLECTION_FILE, dc, scenario, layout.skill)
+        summary = collect.run_collection(specs, workers=config.workers,
+                                         summary_path=out / collect.SUMMARY_FILE)
+        st.did_work = summary.written > 0
+        if summary.failures:
+            raise RuntimeError(f"{dataset}: {len(summary.failures)} episode(s) failed:\n{summary.text()}")
+    return out
+
+
+def stage_train(config: ReproduceConfig, layout: RunLayout, dataset: str, arch: str, log=_print):
+    """<arch> trained on <dataset> with the paper's settings (epochs from the config):
+    models/<dataset>/<arch>.pt and <arch>_history.json."""
+    from drake_polish import feedback
+    from drake_polish.datasets import load_episodes
+    from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
+    from drake_polish.scenario import load_scenario
+
+    path, hist = layout.model(dataset, arch), layout.history(dataset, arch)
+    with _Stage(layout, f"train {arch} on {dataset}", log) as st:
+        if path.is_file() and hist.is_file():
+            return path
+        scenario = load_scenario(layout.scenario)
+        tc = TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=scenario.skill.n_basis,
+                                                 alpha_s=scenario.skill.alpha_s),
+                            epochs=config.epochs, seed=config.seed)
+        episodes = load_episodes(layout.dataset(dataset))
+        model, history = feedback.train(tc, episodes)
+        feedback.save_history(hist, history)
+        feedback.save_feedback(path, model)
+        st.did_work = True
+    return path
+
+
+def stage_evaluate(config: ReproduceConfig, layout: RunLayout, scenario, envs: list,
+                   meshcat_html=None, log=_print) -> None:
+    """Every controller on every held-out environment: eval/<env>/<controller>/{log.npz,
+    metrics.json}. `meshcat_html`: also write a Meshcat replay of PMDRNN on the first one."""
+    from drake_polish import diagram
+    from drake_polish.dmp import load_skill
+    from drake_polish.feedback import load_feedback
+    from drake_polish.fileio import write_json
+    from drake_polish.scenario import save_scenario
+
+    write_json(layout.environments, {"environments": envs, "closed_loop_dataset": config.closed_loop_dataset,
+                              "training_seeds": training_seeds(config)})
+    skill = load_skill(layout.skill)
+    for k, env in enumerate(envs):
+        env_id = env["id"]
+        s = env_scenario(scenario, env)
+        save_scenario(s, layout.env_scenario(env_id))
+        for controller in config.controllers:
+            html = meshcat_html if (meshcat_html and k == 0 and controller == "pmdrnn") else None
+            done = layout.eval_metrics(env_id, controller).is_file() and layout.eval_log(env_id, controller).is_file()
+            with _Stage(layout, f"evaluate {controller} on {env_id}", log) as st:
+                if done and (html is None or Path(html).is_file()):
+                    continue
+                if controller == "force_pi":
+                    log_data, metrics = diagram.simulate_force_pi(s, skill, duration=config.duration)
+                else:
+                    fb = (None if controller == "none"
+                          else load_feedback(layout.model(config.closed_loop_dataset, controller)))
+                    log_data, metrics = diagram.simulate_polishing(s, skill, feedback=fb, duration=config.duration,
+                                                                   meshcat_html=html)
+                diagram.save_log(layout.eval_log(env_id, controller), log_data)
+                write_json(layout.eval_metrics(env_id, controller), metrics)
+                st.did_work = True
+
+
+def reproduce(config: ReproduceConfig, out, meshcat_html=None, log=_print) -> dict:
+    """The whole study into run directory `out`; returns the report dict.
+
+    Re-running with the same config resumes (finished artefacts are kept)."""
+    from drake_polish.report import write_report
+
+    start = time.perf_counter()
+    layout, scenario = prepare(config, out)
+    stage_demonstrate(config, layout, scenario, log)
+    for dataset in DATASETS:
+        stage_collect(config, layout, scenario, dataset, log)
+    for dataset in DATASETS:
+        for arch in ARCHS:
+            stage_train(config, layout, dataset, arch, log)
+    envs = held_out_environments(config)
+    stage_evaluate(config, layout, scenario, envs, meshcat_html, log)
+    with _Stage(layout, "report", log) as st:
+        report = write_report(layout.root)
+        st.did_work = True
+    layout.record_timing("total (this invocation)", time.perf_counter() - start)
+    return report

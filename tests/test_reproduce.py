@@ -1,0 +1,107 @@
+"""drake-polish reproduce: its config, the held-out environments, and a tiny reproduction end
+to end (2 episodes per dataset, a few epochs, short passes) checking every report section,
+figure and JSON key."""
+
+import dataclasses
+import json
+import math
+
+import pytest
+
+from drake_polish.errors import InputError
+from drake_polish.reproduce import (CONTROLLERS, DATASETS, ReproduceConfig, RunLayout, held_out_environments,
+                                    load_config, prepare, save_config, training_seeds)
+
+
+def test_quick_lowers_episodes_and_epochs_only():
+    full, quick = ReproduceConfig.full_settings(), ReproduceConfig.quick_settings()
+    changed = {f.name for f in dataclasses.fields(ReproduceConfig) if getattr(full, f.name) != getattr(quick, f.name)}
+    assert changed == {"quick", "dataset1_episodes", "dataset2_episodes", "epochs"}
+    assert quick.epochs < full.epochs and quick.dataset1_episodes < full.dataset1_episodes
+    assert full.epochs == 3000
+
+
+def test_config_round_trip_and_errors(tmp_path):
+    c = ReproduceConfig(epochs=7, duration=2.5, controllers=["none", "pmdrnn"])
+    save_config(c, tmp_path / "r.yaml")
+    back = load_config(tmp_path / "r.yaml")
+    assert back == c
+    assert load_config(data="{epochs: 9}", defaults=back).epochs == 9
+    with pytest.raises(InputError, match="controllers"):
+        load_config(data="{controllers: [none, magic]}")
+    with pytest.raises(InputError, match="closed_loop_dataset"):
+        load_config(data="{closed_loop_dataset: dataset3}")
+    with pytest.raises(InputError, match="epochss"):
+        load_config(data="{epochss: 1}")
+    with pytest.raises(InputError, match="no such reproduce config"):
+        load_config(tmp_path / "missing.yaml")
+
+
+def test_held_out_seeds_are_disjoint_from_training_seeds():
+    c = ReproduceConfig(held_out_environments=5)
+    train = {s for seeds in training_seeds(c).values() for s in seeds}
+    envs = held_out_environments(c)
+    assert len(envs) == 5 and len({e["id"] for e in envs}) == 5
+    assert not train & {e["seed"] for e in envs}
+    # Perturbed (not nominal), and reproducible from the seed.
+    assert all(e["perturbation"]["normal_offset"] != 0.0 for e in envs)
+    assert held_out_environments(c) == envs
+    with pytest.raises(InputError, match="held_out_seed"):
+        training_seeds(ReproduceConfig(held_out_seed=10))
+
+
+def test_prepare_refuses_a_different_run(tmp_path):
+    prepare(ReproduceConfig(epochs=5), tmp_path / "run")
+    prepare(ReproduceConfig(epochs=5), tmp_path / "run")  # the same: resume
+    with pytest.raises(InputError, match="different reproduction"):
+        prepare(ReproduceConfig(epochs=6), tmp_path / "run")
+    assert (tmp_path / "run" / "scenario.yaml").is_file()
+
+
+def _pieces_missing():
+    import importlib
+
+    needs = {"drake_polish.diagram": ("simulate_polishing",), "drake_polish.demonstration": (),
+             "drake_polish.feedback": ("train", "load_feedback"), "drake_polish.dmp": ("load_skill",)}
+    missing = []
+    for mod, names in needs.items():
+        try:
+            m = importlib.import_module(mod)
+        except ImportError:
+            missing.append(mod)
+            continue
+        missing += [f"{mod}.{n}" for n in names if not hasattr(m, n)]
+    return missing
+
+
+@pytest.mark.slow
+def test_tiny_reproduction_end_to_end(tmp_path):
+    missing = _pieces_missing()
+    if missing:
+        pytest.skip(f"pieces not landed yet: {', '.join(missing)}")
+    from drake_polish.cli import main
+
+    out = tmp_path / "tiny"
+    config = ReproduceConfig(quick=True, dataset1_episodes=2, dataset2_episodes=2, epochs=3,
+                             held_out_environments=1, duration=2.0, workers=1)
+    save_config(config, tmp_path / "tiny.yaml")
+    assert main(["reproduce", "--config", str(tmp_path / "tiny.yaml"), "--out", str(out)]) == 0
+    layout = RunLayout(out)
+    data = json.loads(layout.report_json.read_text())
+    for d in DATASETS:
+        for a in ("pmnn", "pmdrnn"):
+            assert math.isfinite(data["training_error"][d][a])
+            assert layout.model(d, a).is_file()
+    for key in ("force_rmse_n", "force_rmse_first_half_n"):
+        assert set(data[key]) == set(CONTROLLERS)
+        assert all(math.isfinite(v) for v in data[key].values()), data[key]
+    assert len(data["held_out_environments"]) == 1
+    for name, rel in data["figures"].items():
+        assert (out / rel).read_bytes()[:4] == b"\x89PNG"
+    assert {"training_curves", "force_tracking_env_00"} <= set(data["figures"])
+    md = layout.report_md.read_text()
+    for section in ("## Training error", "## Closed-loop force tracking", "## Held-out environments",
+                    "## What differs from the paper and why"):
+        assert section in md
+    for artefact in (layout.config, layout.scenario, layout.env_scenario("env_00"), layout.timings):
+        assert artefact.is_file()
