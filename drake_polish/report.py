@@ -332,6 +332,7 @@ def build_report(run_dir: str | os.PathLike) -> dict:
         "version": REPORT_VERSION,
         "run_dir": str(layout.root),
         "config": config,
+        "config_yaml": layout.config.read_text() if layout.config.is_file() else "",
         "closed_loop_dataset": envs.get("closed_loop_dataset"),
         "training_error": {d: {a: errors.get(d, {}).get(a, {}).get("train") for a in ("pmnn", "pmdrnn", "linear")}
                            for d in DATASETS},
@@ -603,10 +604,9 @@ def render_markdown(r: dict) -> str:
     L.append("The configuration of this run (`reproduce.yaml`) and the nominal scenario (`scenario.yaml`) "
              "are in the run directory, and every held-out environment's scenario is under `eval/<env>/`. "
              "Rebuild this report from the artefacts with `python analysis/report.py " + r["run_dir"] + "`.\n")
-    if cfg:
+    if r.get("config_yaml"):
         L.append("```yaml")
-        for k, v in cfg.items():
-            L.append(f"{k}: {v}")
+        L.append(r["config_yaml"].rstrip())
         L.append("```\n")
     return "\n".join(L)
 
