@@ -38,7 +38,7 @@ class WheelConfig:
 
     radius: float = 0.0125
     width: float = 0.026
-    hydroelastic_modulus: float = 1.0e6  # Pa; calibrated in models/tool/README.md
+    hydroelastic_modulus: float = 1.25e6  # Pa; calibrated in models/tool/README.md (22 N at 1.25 mm)
     resolution_hint: float = 0.001  # m
     hunt_crossley_dissipation: float = 5.0  # s/m
     friction_coefficient: float = 0.5  # felt on aluminium with paste, applied by WheelFriction

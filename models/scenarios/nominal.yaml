@@ -23,7 +23,7 @@ directives:
 wheel:
   radius: 0.0125
   width: 0.026
-  hydroelastic_modulus: 1.0e6   # Pa; see models/tool/README.md (calibration)
+  hydroelastic_modulus: 1.25e6  # Pa; calibrated: 22 N at 1.25 mm on aluminium (models/tool/README.md)
   resolution_hint: 0.001
   hunt_crossley_dissipation: 5.0
   friction_coefficient: 0.5
