@@ -238,13 +238,15 @@ class CollectSummary:
 
 def run_collection(specs: Sequence[EpisodeSpec], *, compute: Callable[[EpisodeSpec], EpisodeResult] = compute_episode,
                    workers: int = 1, scheduler=None, progress: bool = True,
-                   summary_path: str | os.PathLike | None = None) -> CollectSummary:
+                   summary_path: str | os.PathLike | None = None,
+                   report: Callable[[str], None] | None = None) -> CollectSummary:
     """Runs `compute` for every unfinished spec on the chosen back end; writes each result
     as it arrives; returns (and writes to `summary_path`) the summary.
 
     `compute` must be picklable (a module-level function). A failed episode is recorded
     with its seed and traceback; the others continue. KeyboardInterrupt cancels what has
-    not started, keeps everything written, writes the summary and re-raises.
+    not started, keeps everything written, writes the summary and re-raises. `report`, if
+    given, receives the summary's text at the end (also after an interrupt).
     """
     from tqdm import tqdm
 
@@ -273,6 +275,8 @@ def run_collection(specs: Sequence[EpisodeSpec], *, compute: Callable[[EpisodeSp
         summary.elapsed_s = time.perf_counter() - start
         if summary_path is not None:
             write_json(summary_path, summary.as_dict())
+        if report is not None:
+            report(summary.text())
     return summary
 
 
