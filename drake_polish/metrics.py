@@ -1,0 +1,67 @@
+"""Force-tracking metrics of a polishing run (pure numpy).
+
+The tracked quantity is the normal contact force F_n = n_B . f (n_B the plate's outward
+normal in base, f the force part of the F/T sensor's `F_Tc_B`, > 0 in contact) against a
+reference, the skill's expected force F_expected(s) projected on the same normal (or the
+demonstrator's desired force). The paper reports the RMSE over the whole pass and over its
+first half (the first 12.5 s of 25 s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Below this normal force (N) the wheel counts as out of contact.
+CONTACT_THRESHOLD_N = 1.0
+
+
+def normal_force(wrench: np.ndarray, n_B) -> np.ndarray:
+    """F_n (n,) from wrenches (n, 6) [f; tau] and the outward normal n_B (3,)."""
+    wrench = np.asarray(wrench, float)
+    return wrench[..., :3] @ np.asarray(n_B, float)
+
+
+def rmse(a: np.ndarray, b: np.ndarray) -> float:
+    d = np.asarray(a, float) - np.asarray(b, float)
+    return float(np.sqrt(np.mean(d * d))) if d.size else float("nan")
+
+
+def force_metrics(t: np.ndarray, F_n: np.ndarray, F_ref: np.ndarray,
+                  contact_threshold: float = CONTACT_THRESHOLD_N) -> dict:
+    """Tracking metrics of the normal force F_n against F_ref, both (n,) at the times t (n,).
+
+    force_rmse_n, force_rmse_first_half_n, force_rmse_second_half_n: RMS of F_n - F_ref over
+    the run and its halves (split at the middle of [t0, t_end + dt]); force_max_n: the
+    largest F_n; force_max_error_n: the largest |F_n - F_ref|; force_mean_error_n: the mean
+    signed error (> 0: pressing too hard); contact_lost_s: the time spent with
+    F_n < contact_threshold (each sample counts one sample period).
+    """
+    t = np.asarray(t, float)
+    F_n = np.asarray(F_n, float)
+    F_ref = np.asarray(F_ref, float)
+    if not (t.shape == F_n.shape == F_ref.shape) or t.ndim != 1:
+        raise ValueError(f"force_metrics: t, F_n, F_ref must be (n,) arrays of one length "
+                         f"(got {t.shape}, {F_n.shape}, {F_ref.shape})")
+    if t.size == 0:
+        raise ValueError("force_metrics: no samples")
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    t_mid = t[0] + 0.5 * (t[-1] - t[0] + dt)
+    first = t < t_mid
+    err = F_n - F_ref
+    return {
+        "force_rmse_n": rmse(F_n, F_ref),
+        "force_rmse_first_half_n": rmse(F_n[first], F_ref[first]),
+        "force_rmse_second_half_n": rmse(F_n[~first], F_ref[~first]),
+        "force_mean_error_n": float(np.mean(err)),
+        "force_max_error_n": float(np.max(np.abs(err))),
+        "force_max_n": float(np.max(F_n)),
+        "force_mean_n": float(np.mean(F_n)),
+        "contact_lost_s": float(np.count_nonzero(F_n < contact_threshold) * dt),
+        "samples": int(t.size),
+    }
+
+
+def timing_metrics(sim_s: float, wall_s: float) -> dict:
+    """sim_s simulated seconds in wall_s seconds; real_time_factor = sim_s / wall_s."""
+    return {"sim_s": float(sim_s), "wall_s": float(wall_s),
+            "real_time_factor": float(sim_s / wall_s) if wall_s > 0 else float("inf")}
