@@ -86,11 +86,45 @@ class ControllerConfig:
 
     rate_hz: float = 500.0
     translational_stiffness: typing.List[float] = field(default_factory=lambda: [3000.0] * 3)
-    translational_damping: typing.List[float] = field(default_factory=lambda: [150.0] * 3)
+    # D = 250 N s/m: damping ratio ~0.8 for the tcp's ~5 kg apparent mass (a 5 mm step overshoots
+    # ~6 %; 150 overshoots ~25 %); explicit-stable at 2 ms since D * max eig(J M^-1 J^T) * dt ~ 0.5.
+    translational_damping: typing.List[float] = field(default_factory=lambda: [250.0] * 3)
     rotational_stiffness: typing.List[float] = field(default_factory=lambda: [150.0] * 3)
     rotational_damping: typing.List[float] = field(default_factory=lambda: [6.0] * 3)
     nullspace_stiffness: float = 20.0
     nullspace_damping: float = 2.0
+    # Feed the skill's expected contact force F_expected(s) forward (force part only): the
+    # skill's path is the tcp path measured in the demonstration, so without it the spring
+    # would need a deflection of F/K (~7 mm) to press.
+    force_feedforward: bool = True
+
+
+@dataclass
+class DemonstratorConfig:
+    """The simulated demonstrator: the paper's Fig. 5 pass, strokes across the plate with the
+    orientation held constant, impedance in the tangent plane and in orientation, a force PI
+    along the plate normal at a desired force that fluctuates within 20-25 N."""
+
+    duration: float = 25.0  # s, the recorded pass
+    settle_time: float = 0.5  # s, pressing at the start point before the recording starts
+    # Path in the plate's top-surface frame S (x, y in m from the plate centre): it advances
+    # from `start` to `end` while stroking across that line with `stroke_amplitude`.
+    start: typing.List[float] = field(default_factory=lambda: [-0.08, 0.0])
+    end: typing.List[float] = field(default_factory=lambda: [0.08, 0.0])
+    stroke_amplitude: float = 0.06  # m, half the stroke length
+    n_strokes: int = 8  # strokes (half cycles) over the pass
+    ramp_time: float = 1.5  # s, the pass starts and ends at rest
+    # Desired normal force: mean + sum_i a_i sin(2 pi f_i t + phi_i), within 20-25 N.
+    force_mean: float = 22.5
+    force_amplitudes: typing.List[float] = field(default_factory=lambda: [1.5, 1.0])
+    force_frequencies: typing.List[float] = field(default_factory=lambda: [0.13, 0.31])  # Hz
+    force_phases: typing.List[float] = field(default_factory=lambda: [0.0, 1.0])  # rad
+    # Force PI along the normal (direct force control: command = F_d + kp e + ki int e).
+    force_kp: float = 0.2  # N/N
+    force_ki: float = 6.0  # 1/s
+    force_rate_hz: float = 500.0  # the PI's (and its force measurement's) rate
+    normal_damping: float = 250.0  # N s/m along the normal (no stiffness there)
+    initial_depth: float = 0.0013  # m, the wheel's starting depth in the plate
 
 
 @dataclass
@@ -123,6 +157,7 @@ class Scenario:
     sensor: SensorConfig = field(default_factory=SensorConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     skill: SkillConfig = field(default_factory=SkillConfig)
+    demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
 
 
 def load_scenario(filename: str | os.PathLike | None = None, data: str | None = None,
@@ -240,6 +275,23 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
     for key in ("translational_stiffness", "translational_damping", "rotational_stiffness", "rotational_damping"):
         v = getattr(c, key)
         _check(_finite_list(v, 3) and min(v) >= 0, source, f"controller.{key}", "must be 3 numbers >= 0")
+    d = s.demonstrator
+    _check(d.duration > 0, source, "demonstrator.duration", "must be > 0")
+    _check(d.settle_time >= 0, source, "demonstrator.settle_time", "must be >= 0")
+    _check(_finite_list(d.start, 2), source, "demonstrator.start", "must be 2 finite numbers")
+    _check(_finite_list(d.end, 2), source, "demonstrator.end", "must be 2 finite numbers")
+    _check(d.stroke_amplitude >= 0, source, "demonstrator.stroke_amplitude", "must be >= 0")
+    _check(d.n_strokes >= 0, source, "demonstrator.n_strokes", "must be >= 0")
+    _check(0 <= 2 * d.ramp_time < d.duration, source, "demonstrator.ramp_time", "must be in [0, duration/2)")
+    n_f = len(d.force_amplitudes)
+    _check(len(d.force_frequencies) == n_f and len(d.force_phases) == n_f, source,
+           "demonstrator.force_amplitudes", "force_amplitudes, force_frequencies, force_phases need one length")
+    _check(d.force_mean - sum(abs(a) for a in d.force_amplitudes) > 0, source,
+           "demonstrator.force_mean", "the desired force must stay > 0")
+    _check(d.force_kp >= 0 and d.force_ki >= 0, source, "demonstrator.force_kp", "PI gains must be >= 0")
+    _check(d.force_rate_hz > 0, source, "demonstrator.force_rate_hz", "must be > 0")
+    _check(d.normal_damping > 0, source, "demonstrator.normal_damping", "must be > 0")
+    _check(d.initial_depth >= 0, source, "demonstrator.initial_depth", "must be >= 0")
     k = s.skill
     _check(k.rate_hz > 0, source, "skill.rate_hz", "must be > 0")
     _check(k.n_basis >= 2, source, "skill.n_basis", "must be >= 2")
