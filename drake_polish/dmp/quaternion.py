@@ -1,0 +1,168 @@
+"""Unit quaternions [w, x, y, z]: the one place for product, conjugate, log/exp and the q/-q
+ambiguity. Every function is vectorised over leading dimensions (shape (..., 4) / (..., 3)).
+
+Conventions (Ude et al. 2014, as the paper uses them):
+- log(q) = arccos-like half-angle vector: for q = [cos(a), sin(a) n], log(q) = a n, so
+  2 log(q) is the rotation vector (angle * axis) of q; exp is its inverse.
+- q and -q are the same rotation. `canonical` picks w >= 0, `make_continuous` flips samples so
+  that consecutive ones lie in the same hemisphere (a recorded sequence may flip sign sample to
+  sample; derivatives and fits need a continuous one).
+- Angular velocity from rotation-vector coordinates: for R(t) = Exp(phi(t)) R_0 the angular
+  velocity in the fixed (base) frame is w = J_l(phi) dphi/dt with the SO(3) left Jacobian.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_SMALL = 1e-2  # below this angle (rad) the Jacobian coefficients use their Taylor series
+
+
+def _as(q):
+    return np.asarray(q, dtype=float)
+
+
+def conjugate(q):
+    """[w, -x, -y, -z]."""
+    q = _as(q)
+    out = -q
+    out[..., 0] = q[..., 0]
+    return out
+
+
+def product(q1, q2):
+    """Hamilton product q1 * q2 (rotation q2 first, then q1)."""
+    q1, q2 = _as(q1), _as(q2)
+    w1, x1, y1, z1 = q1[..., 0], q1[..., 1], q1[..., 2], q1[..., 3]
+    w2, x2, y2, z2 = q2[..., 0], q2[..., 1], q2[..., 2], q2[..., 3]
+    return np.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        axis=-1,
+    )
+
+
+def normalize(q):
+    q = _as(q)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def canonical(q):
+    """The representative with w >= 0 (the shortest rotation)."""
+    q = _as(q)
+    return np.where(q[..., :1] < 0.0, -q, q)
+
+
+def make_continuous(q):
+    """(n, 4): flips samples so that q_k . q_{k-1} >= 0 for every k (first sample kept)."""
+    q = _as(q).copy()
+    if q.shape[0] < 2:
+        return q
+    dots = np.einsum("ij,ij->i", q[1:], q[:-1])
+    # A flip at k flips everything after it relative to the original: cumulative parity.
+    flips = np.cumprod(np.where(dots < 0.0, -1.0, 1.0))
+    q[1:] *= flips[:, None]
+    return q
+
+
+def log(q, shortest: bool = True):
+    """Half-angle vector a*n of q = [cos a, sin a n], shape (..., 3).
+
+    shortest=True maps q and -q to the same value (|log| <= pi/2, the shortest rotation);
+    shortest=False uses q as given (|log| <= pi), so a sign-continuous sequence gives a
+    continuous log even through rotations of more than pi.
+    Stable for small angles (atan2 keeps full relative precision; no arccos near 1).
+    """
+    q = _as(q)
+    if shortest:
+        q = canonical(q)
+    v = q[..., 1:]
+    n = np.linalg.norm(v, axis=-1)
+    half = np.arctan2(n, q[..., 0])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        factor = np.where(n > 0.0, half / np.where(n > 0.0, n, 1.0), 1.0)
+    return v * factor[..., None]
+
+
+def exp(r):
+    """Inverse of log: [cos|r|, sin|r| r/|r|] for r of shape (..., 3)."""
+    r = _as(r)
+    a = np.linalg.norm(r, axis=-1)
+    out = np.empty(r.shape[:-1] + (4,))
+    out[..., 0] = np.cos(a)
+    out[..., 1:] = r * np.sinc(a / np.pi)[..., None]  # np.sinc(x) = sin(pi x)/(pi x)
+    return out
+
+
+def rotation_vector(q, shortest: bool = True):
+    """2 log(q): angle * axis (rad)."""
+    return 2.0 * log(q, shortest=shortest)
+
+
+def from_rotation_vector(phi):
+    return exp(0.5 * _as(phi))
+
+
+def angle_between(q1, q2):
+    """Rotation angle (rad, in [0, pi]) between two orientations, independent of sign."""
+    # 2 atan2(|v|, |w|) of q1^-1 q2 is accurate for tiny angles, unlike 2 arccos(|q1 . q2|).
+    rel = product(conjugate(normalize(q1)), normalize(q2))
+    return 2.0 * np.arctan2(np.linalg.norm(rel[..., 1:], axis=-1), np.abs(rel[..., 0]))
+
+
+def _cross(a, b):
+    # Written out: np.cross on 3-vectors is slow in hot loops (DESIGN.md).
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
+def _jacobian_coefficients(theta):
+    """A = (1-cos)/th^2, B = (th-sin)/th^3, A1 = A'/th, B1 = B'/th, series near 0."""
+    th = _as(theta)
+    t2 = th * th
+    small = th < _SMALL
+    ts = np.where(small, 1.0, th)  # avoid 0/0 in the branch not taken
+    c, s = np.cos(ts), np.sin(ts)
+    A = np.where(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, (1.0 - c) / ts**2)
+    B = np.where(small, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0, (ts - s) / ts**3)
+    A1 = np.where(small, -1.0 / 12.0 + t2 / 180.0 - t2 * t2 / 6720.0, (ts * s - 2.0 * (1.0 - c)) / ts**4)
+    B1 = np.where(
+        small, -1.0 / 60.0 + t2 / 1260.0 - t2 * t2 / 60480.0, (ts * (1.0 - c) - 3.0 * (ts - s)) / ts**5
+    )
+    return A, B, A1, B1
+
+
+def angular_velocity(phi, dphi):
+    """w = J_l(phi) dphi for R = Exp(phi) R_0 (w in the frame phi is expressed in)."""
+    phi, dphi = _as(phi), _as(dphi)
+    th = np.linalg.norm(phi, axis=-1)
+    A, B, _, _ = _jacobian_coefficients(th)
+    pxd = _cross(phi, dphi)
+    return dphi + A[..., None] * pxd + B[..., None] * _cross(phi, pxd)
+
+
+def angular_acceleration(phi, dphi, ddphi):
+    """dw/dt = J_l(phi) ddphi + (d/dt J_l(phi)) dphi."""
+    phi, dphi, ddphi = _as(phi), _as(dphi), _as(ddphi)
+    th = np.linalg.norm(phi, axis=-1)
+    A, B, A1, B1 = _jacobian_coefficients(th)
+    pdd = _cross(phi, ddphi)
+    pxd = _cross(phi, dphi)
+    pd = np.sum(phi * dphi, axis=-1)  # theta * dtheta/dt
+    jdd = ddphi + A[..., None] * pdd + B[..., None] * _cross(phi, pdd)
+    jdot = (
+        (A1 * pd)[..., None] * pxd
+        + (B1 * pd)[..., None] * _cross(phi, pxd)
+        + B[..., None] * _cross(dphi, pxd)
+    )
+    return jdd + jdot
