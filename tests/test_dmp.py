@@ -5,30 +5,16 @@ import pytest
 
 from drake_polish.dmp import CartesianDmp, ExpectedForce, load_skill, save_skill
 from drake_polish.dmp import quaternion as quat
+from drake_polish.dmp.examples import rest_to_rest_demo
 from drake_polish.errors import InputError
 
 TAU = 10.0
 RATE = 50.0
 
 
-def _min_jerk(x):
-    return 10 * x**3 - 15 * x**4 + 6 * x**5
-
-
 def make_demo(T=TAU, rate=RATE):
     """A smooth rest-to-rest 3-D path with a rotation of ~74 deg about a changing axis."""
-    t = np.arange(int(round(T * rate)) + 1) / rate
-    x = t / T
-    sg = _min_jerk(x)
-    bump = 64 * (x * (1 - x)) ** 3
-    p = np.stack([0.4 + 0.2 * sg + 0.03 * np.sin(2 * np.pi * sg), -0.1 + 0.25 * sg,
-                  0.3 - 0.1 * sg + 0.04 * bump * np.sin(3 * np.pi * x)], axis=1)
-    a1 = np.deg2rad(60) * sg
-    a2 = np.deg2rad(45) * _min_jerk(np.clip(1.6 * x - 0.3, 0, 1))
-    qa = np.stack([np.cos(a1 / 2), 0 * a1, 0 * a1, np.sin(a1 / 2)], axis=1)  # about z
-    qb = np.stack([np.cos(a2 / 2), np.sin(a2 / 2), 0 * a2, 0 * a2], axis=1)  # then about x
-    q = quat.product(quat.product(qa, qb), np.array([0.0, 1.0, 0.0, 0.0]))
-    return t, p, q
+    return rest_to_rest_demo(T, rate)
 
 
 def rms(x):

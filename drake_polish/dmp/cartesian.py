@@ -134,8 +134,9 @@ def scheme_derivatives(t: np.ndarray, y: np.ndarray, v0=0.0):
     return v, a
 
 
-def _kick(y, v_minus, h, f, c, g, alpha, ab, tau):
-    """Solves a = (ab (g - y) - alpha tau v + f + c) / tau^2, v = v_minus + h a."""
+def kick(y, v_minus, h, f, c, g, alpha, ab, tau):
+    """One step's (v_k, a_k) of the shared integrator: solves
+    a = (ab (g - y) - alpha tau v + f + c) / tau^2 with v = v_minus + h a (all (6,) or (..., 6))."""
     force = ab * (g - y) + f + c
     tau2 = tau * tau
     v = (v_minus + (h / tau2) * force) / (1.0 + (h / tau) * alpha)
@@ -356,7 +357,7 @@ class CartesianDmp:
         """Restarts the online DMP at rest at pose (p, q) (default: the demonstrated start),
         with goal (goal_p, goal_q) (default: demonstrated) and duration tau (default: fitted)."""
         src = "CartesianDmp.reset"
-        self._tau = self._check_tau(tau, src)
+        self._tau = self.check_tau(tau, src)
         self._goal_q = self.goal_q.copy() if goal_q is None else _unit_quaternion(goal_q, "goal_q", src)
         gp = self.goal_p if goal_p is None else _vector(goal_p, 3, "goal_p", src)
         self._g = np.concatenate([gp, np.zeros(3)])
@@ -382,11 +383,11 @@ class CartesianDmp:
     def step(self, dt: float = 0.02, coupling=None) -> DmpState:
         """Advances the online DMP by dt with coupling C (3,) or (6,) held over the step
         (evaluated, like the forcing term, at the step's start phase). Returns the new state."""
-        self._check_dt(dt, self._tau)
+        self.check_dt(dt, self._tau)
         c = self._coupling_vector(coupling)
         s = math.exp(-self.alpha_s * self._t / self._tau)
         f = self.forcing_term(s)
-        v, a = _kick(self._y, self._v_minus, self._h, f, c, self._g, self.alpha, self.ab, self._tau)
+        v, a = kick(self._y, self._v_minus, self._h, f, c, self._g, self.alpha, self.ab, self._tau)
         self._y = self._y + dt * v + (0.5 * dt * dt) * a
         self._v_minus = v + (0.5 * dt) * a
         self._h = 0.5 * dt
@@ -411,11 +412,11 @@ class CartesianDmp:
                            goal_q=None) -> DmpTrajectory:
         """`rollout` with velocities, accelerations, twist, phase and the coupling used."""
         src = "CartesianDmp.rollout"
-        tau_r = self._check_tau(tau, src)
+        tau_r = self.check_tau(tau, src)
         duration = tau_r if duration is None else float(duration)
         if not (math.isfinite(duration) and duration > 0):
             raise InputError(src, f"must be > 0 (got {duration})", key="duration")
-        self._check_dt(dt, tau_r)
+        self.check_dt(dt, tau_r)
         n = int(round(duration / dt)) + 1
         t = np.arange(n) * dt
         s = phase(t, tau_r, self.alpha_s)
@@ -453,7 +454,7 @@ class CartesianDmp:
                 state = DmpState(t=float(t[k]), s=float(s[k]), u=float(self.alpha_s * s[k]), p=p_k, q=q_k,
                                  y=y.copy(), yd=v_minus.copy())
                 C[k] = self._coupling_vector(coupling(float(t[k]), float(s[k]), state))
-            v, a = _kick(y, v_minus, h, f[k], C[k], g, alpha, ab, tau_r)
+            v, a = kick(y, v_minus, h, f[k], C[k], g, alpha, ab, tau_r)
             Y[k], V[k], A[k] = y, v, a
             y = y + dt * v + half_dt2 * a
             v_minus = v + half_dt * a
@@ -478,7 +479,7 @@ class CartesianDmp:
         t = check_times(t, source)
         n = t.shape[0]
         p = check_array(p, (3,), n, "p", source)
-        tau_r = self._check_tau(tau, source)
+        tau_r = self.check_tau(tau, source)
         gp = self.goal_p if goal_p is None else _vector(goal_p, 3, "goal_p", source)
         if q is None:
             y, g, alpha, ab = p, gp, self.alpha[:3], self.ab[:3]
@@ -554,7 +555,7 @@ class CartesianDmp:
 
     # ---- helpers --------------------------------------------------------------------------
 
-    def _check_tau(self, tau, source) -> float:
+    def check_tau(self, tau, source) -> float:
         if tau is None:
             return self.tau
         tau = float(tau)
@@ -562,7 +563,7 @@ class CartesianDmp:
             raise InputError(source, f"must be > 0 (got {tau})", key="tau")
         return tau
 
-    def _check_dt(self, dt, tau):
+    def check_dt(self, dt, tau):
         if not (math.isfinite(dt) and dt > 0):
             raise InputError("CartesianDmp", f"must be > 0 (got {dt})", key="dt")
         # Accuracy (and stability, which needs < 2) of the central-difference scheme.
