@@ -41,6 +41,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, Multibod
 from pydrake.multibody.tree import (
     BodyIndex,
     JacobianWrtVariable,
+    JointActuatorIndex,
     Frame,
     ModelInstanceIndex,
     PdControllerGains,
@@ -201,8 +202,8 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *,
         kp, kd = (np.broadcast_to(np.asarray(g, float), (6,)) for g in joint_pd_gains)
         for i, name in enumerate(ARM_JOINTS):
             joint = plant.GetJointByName(name, arm)
-            (actuator_index,) = [a for a in plant.GetJointActuatorIndices(arm)
-                                 if plant.get_joint_actuator(a).joint().index() == joint.index()]
+            (actuator_index,) = [JointActuatorIndex(a) for a in range(plant.num_actuators())
+                                 if plant.get_joint_actuator(JointActuatorIndex(a)).joint().index() == joint.index()]
             plant.get_joint_actuator(actuator_index).set_controller_gains(
                 PdControllerGains(p=kp[i], d=kd[i]))
 
