@@ -129,14 +129,23 @@ class DemonstratorConfig:
 
 @dataclass
 class SkillConfig:
-    """The Cartesian DMP and its loop."""
+    """The Cartesian DMP and its loop (drake_polish.dmp; `fit_parameters(config)` maps these
+    onto CartesianDmp.fit)."""
 
     rate_hz: float = 50.0
     n_basis: int = 50
+    # Canonical system tau ds/dt = -alpha_s s. 1.0 keeps u = alpha_s s at e^-1 = 0.37 of its
+    # start value at t = tau, so a phase-modulated coupling still acts at 37 % gain at the end
+    # of a 25 s pass (the common 25/3 would leave 2e-4). s(tau) = 0.37 does not leave the
+    # forcing term acting past tau: fit() adds zero-forcing rows beyond tau (hold at goal).
     alpha_s: float = 1.0
-    alpha_p: float = 48.0
+    alpha_p: float = 48.0  # beta = alpha / 4 (critically damped)
     alpha_e: float = 48.0
-    regularization: float = 1e-8
+    regularization: float = 1e-8  # ridge, relative to the mean diagonal of the normal matrix
+    # Gaussian sigma (s) applied to a corrected demonstration before differentiating it for
+    # the target coupling term (CartesianDmp.target_coupling(smoothing=...)); 0 = none, the
+    # exact inverse of the rollout.
+    target_coupling_smoothing: float = 0.0
 
 
 @dataclass
@@ -296,3 +305,7 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
     _check(k.rate_hz > 0, source, "skill.rate_hz", "must be > 0")
     _check(k.n_basis >= 2, source, "skill.n_basis", "must be >= 2")
     _check(k.alpha_s > 0, source, "skill.alpha_s", "must be > 0")
+    _check(k.alpha_p > 0, source, "skill.alpha_p", "must be > 0")
+    _check(k.alpha_e > 0, source, "skill.alpha_e", "must be > 0")
+    _check(k.regularization >= 0, source, "skill.regularization", "must be >= 0")
+    _check(k.target_coupling_smoothing >= 0, source, "skill.target_coupling_smoothing", "must be >= 0")
