@@ -64,11 +64,13 @@ REPORT_VERSION = 1
 
 
 def read_history(path: str | os.PathLike) -> dict:
-    """A training history as arrays: {"epoch", "train", "validation"} (validation may be
-    empty) plus "loss" (what the numbers measure) when the file says.
+    """A training history (drake_polish.feedback.training's JSON) as arrays:
 
-    Accepts the feedback trainer's JSON: either {"epochs": [{"epoch", "train",
-    "validation", ...}, ...]} or columns {"epoch": [...], "train": [...], "validation": [...]}.
+    "epoch" (k,), "train" (k,) training error per epoch (teacher-forced, the loss curve),
+    "validation" (k,) free-running validation error (NaN on epochs it was not evaluated),
+    "validation_teacher" (k,), "final" {train_error_teacher, train_error, val_error_teacher,
+    val_error} of the trained model, "loss" (the error measure's definition). A linear
+    model (least squares) has no epochs, only "final".
     """
     path = Path(path)
     if not path.is_file():
@@ -79,25 +81,28 @@ def read_history(path: str | os.PathLike) -> dict:
         raise InputError(path, f"not valid JSON ({err})") from None
     if not isinstance(raw, dict):
         raise InputError(path, "must be a JSON object")
-    rows = raw.get("epochs", raw.get("history"))
-    if isinstance(rows, list):
-        cols = {k: [r.get(k) for r in rows] for k in ("epoch", "train", "validation")}
-    else:
-        cols = {k: raw.get(k) for k in ("epoch", "train", "validation")}
-    train = _float_array(cols["train"], path, "train")
-    if train.size == 0:
-        raise InputError(path, "no epochs recorded", key="train")
-    epoch = (np.arange(1, train.size + 1, dtype=float) if cols["epoch"] is None
-             else _float_array(cols["epoch"], path, "epoch"))
-    validation = (np.zeros(0) if cols["validation"] is None or all(v is None for v in cols["validation"])
-                  else _float_array(cols["validation"], path, "validation"))
-    return {"epoch": epoch, "train": train, "validation": validation,
-            "loss": str(raw.get("loss", raw.get("loss_definition", "")))}
+    train = _float_array(raw.get("train_error", []), path, "train_error")
+    epoch = _float_array(raw.get("epoch", np.arange(1, train.size + 1)), path, "epoch")
+    validation = _float_array(raw.get("val_error", []), path, "val_error")
+    validation_teacher = _float_array(raw.get("val_error_teacher", []), path, "val_error_teacher")
+    final = raw.get("final", {})
+    if not isinstance(final, dict):
+        raise InputError(path, "must be an object", key="final")
+    final = {k: (None if v is None else float(v)) for k, v in final.items()}
+    if "train_error_teacher" not in final and train.size == 0:
+        raise InputError(path, "neither per-epoch errors nor final errors", key="final")
+    if not (epoch.size == train.size and validation.size in (0, train.size)
+            and validation_teacher.size in (0, train.size)):
+        raise InputError(path, f"per-epoch lists differ in length (epoch {epoch.size}, train_error {train.size}, "
+                               f"val_error {validation.size}, val_error_teacher {validation_teacher.size})")
+    return {"epoch": epoch, "train": train, "validation": validation, "validation_teacher": validation_teacher,
+            "final": final, "loss": str(raw.get("error_measure", "")), "arch": raw.get("arch"),
+            "wall_time_s": raw.get("wall_time_s"), "epoch_time_s": raw.get("epoch_time_s")}
 
 
 def _float_array(values, path, key) -> np.ndarray:
     try:
-        a = np.asarray(values, dtype=float)
+        a = np.asarray([np.nan if v is None else v for v in values], dtype=float)
     except (TypeError, ValueError):
         raise InputError(path, "must be a list of numbers", key=key) from None
     if a.ndim != 1:
@@ -118,20 +123,26 @@ def training_curves(run_dir: str | os.PathLike) -> dict:
 
 
 def training_errors(run_dir: str | os.PathLike) -> dict:
-    """Final errors {dataset: {arch: {"train", "validation", "epochs", "loss"}}}.
+    """Final errors {dataset: {arch: {...}}} of the trained models:
 
-    "train" is the final epoch's training error, the paper's measure; "validation" the
-    final error on the held-out trajectories (None if the trainer kept none).
+    "train": the training error after the last epoch, teacher-forced (the end of the
+    Fig. 6 curve, the paper's measure); "train_free_running": the same data with the
+    model feeding back its own outputs, as deployed; "validation" (free-running) and
+    "validation_teacher" on the held-out trajectories (None without a validation split).
     """
     out: dict = {}
     for dataset, archs in training_curves(run_dir).items():
         for arch, h in archs.items():
+            f = h["final"]
+            last_train = float(h["train"][-1]) if h["train"].size else None
             out.setdefault(dataset, {})[arch] = {
-                "train": float(h["train"][-1]),
-                "validation": float(h["validation"][-1]) if h["validation"].size else None,
-                "best_validation": float(np.nanmin(h["validation"])) if h["validation"].size else None,
+                "train": f.get("train_error_teacher", last_train),
+                "train_free_running": f.get("train_error"),
+                "validation": f.get("val_error"),
+                "validation_teacher": f.get("val_error_teacher"),
                 "epochs": int(h["train"].size),
                 "loss": h["loss"],
+                "wall_time_s": h["wall_time_s"],
             }
     return out
 
@@ -151,9 +162,10 @@ def plot_training_curves(run_dir: str | os.PathLike, out: str | os.PathLike | No
             if h is None:
                 continue
             ax.plot(h["epoch"], h["train"], color=colors[arch], label=f"{ARCH_LABELS[arch]} training")
-            if h["validation"].size:
-                ax.plot(h["epoch"][: h["validation"].size], h["validation"], color=colors[arch],
-                        linestyle="--", label=f"{ARCH_LABELS[arch]} validation")
+            ok = np.isfinite(h["validation"])
+            if np.any(ok):
+                ax.plot(h["epoch"][ok], h["validation"][ok], color=colors[arch], linestyle="--",
+                        marker="." if ok.sum() < 30 else None, label=f"{ARCH_LABELS[arch]} validation (free-running)")
         ax.set_yscale("log")
         ax.set_xlabel("epoch")
         ax.set_ylabel("error")
@@ -203,38 +215,27 @@ def read_force_log(path: str | os.PathLike) -> dict:
     return {"t": t, "desired": desired, "actual": actual}
 
 
-# Array names in log.npz, first match wins (the closed-loop engineer's names first).
-LOG_TIME_KEYS = ("t_force", "t_skill", "t")
-LOG_DESIRED_KEYS = ("normal_force_desired", "desired_normal_force", "F_expected_n", "force_desired")
-LOG_ACTUAL_KEYS = ("normal_force", "actual_normal_force", "F_n", "force_actual")
+# Array names in log.npz (drake_polish.diagram.LOG_KEYS).
+LOG_TIME_KEYS = ("t",)
+LOG_DESIRED_KEYS = ("F_n_expected",)
+LOG_ACTUAL_KEYS = ("F_n",)
 
 
 def _first(files, keys):
     return next((k for k in keys if k in files), None)
 
 
-def pass_window(t: np.ndarray, desired: np.ndarray) -> tuple[float, float]:
-    """The polishing pass: from the first to the last sample where a contact force is
-    expected (F_expected > 0); the whole log if none is."""
-    on = np.flatnonzero(desired > 1e-6)
-    if on.size == 0:
-        return float(t[0]), float(t[-1])
-    return float(t[on[0]]), float(t[on[-1]])
-
-
 def force_rmse(t: np.ndarray, desired: np.ndarray, actual: np.ndarray) -> dict:
     """RMSE of the normal force against F_expected over the pass and over its first half
-    (before the middle of the pass; the paper's "first 12.5 s" of 25 s). N."""
-    t0, t1 = pass_window(t, desired)
-    whole = (t >= t0) & (t <= t1)
-    first = whole & (t < 0.5 * (t0 + t1))
-    err = actual - desired
+    (the paper's "first 12.5 s" of 25 s), N: drake_polish.metrics.force_metrics, the one
+    definition the closed-loop metrics.json uses too, plus the half's end time."""
+    from drake_polish.metrics import force_metrics
 
-    def rms(mask):
-        return float(np.sqrt(np.mean(err[mask] ** 2))) if np.any(mask) else float("nan")
-
-    return {"force_rmse_n": rms(whole), "force_rmse_first_half_n": rms(first),
-            "pass_start_s": t0, "pass_end_s": t1, "first_half_end_s": 0.5 * (t0 + t1)}
+    m = force_metrics(t, actual, desired)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    m["first_half_end_s"] = float(t[0] + 0.5 * (t[-1] - t[0] + dt))
+    m["pass_start_s"] = float(t[0])
+    return m
 
 
 def force_tracking(run_dir: str | os.PathLike) -> dict:
@@ -442,6 +443,17 @@ def _differences(r: dict) -> list[str]:
                        f"{pd:.4g} vs {pm:.4g} (ratio {ratio:.2f}; the paper reports {paper_ratio:.2f}). "
                        f"The paper's claim is not reproduced on this data.")
     details = r.get("training_details", {})
+    for d in DATASETS:
+        pm, pd = details.get(d, {}).get("pmnn", {}), details.get(d, {}).get("pmdrnn", {})
+        a, b = pd.get("train_free_running"), pm.get("train_free_running")
+        va, vb = pd.get("validation"), pm.get("validation")
+        if a is not None and b is not None:
+            out.append(f"Free-running on {d} (as deployed): PMDRNN {a:.4g} vs PMNN {b:.4g} on the training "
+                       f"trajectories" + (f", {va:.4g} vs {vb:.4g} on validation" if va is not None and vb is not None else "")
+                       + (": PMDRNN stays better when it feeds back its own outputs." if a < b and (va is None or vb is None or va < vb)
+                          else ": PMDRNN is NOT better once it feeds back its own outputs (teacher forcing "
+                               "hides the error its recurrence accumulates)." if a >= b
+                          else ": better on training trajectories but NOT on validation (overfitting the few episodes)."))
     epochs = sorted({a.get("epochs") for d in details.values() for a in d.values() if a.get("epochs")})
     if epochs and max(epochs) < PAPER["epochs"]:
         out.append(f"Training length: {', '.join(map(str, epochs))} epochs instead of the paper's "
@@ -515,10 +527,12 @@ def render_markdown(r: dict) -> str:
              "Model\" (real UR16e). Here: Drake simulation (UR16e, hydroelastic felt wheel, aluminium plate).\n")
 
     L.append("## Training error (paper Fig. 6)\n")
-    L.append("Final training error after the last epoch (the paper's measure), validation error on "
-             "held-out trajectories beside it.\n")
-    L.append("| dataset | model | training error | validation error | epochs | paper |")
-    L.append("|---|---|---|---|---|---|")
+    L.append("Errors after the last epoch, in the trainer's measure (below). \"Training\" is "
+             "teacher-forced (PMDRNN reads the target C_{t-1}, C_{t-2}: the loss curve of Fig. 6, the "
+             "paper's measure); \"free-running\" feeds the model its own outputs, as in closed loop. "
+             "Validation: whole held-out training trajectories, free-running.\n")
+    L.append("| dataset | model | training error | training, free-running | validation, free-running | epochs | paper |")
+    L.append("|---|---|---|---|---|---|---|")
     for d in DATASETS:
         for a in ("pmnn", "pmdrnn", "linear"):
             det = r["training_details"].get(d, {}).get(a)
@@ -526,7 +540,8 @@ def render_markdown(r: dict) -> str:
                 continue
             paper = PAPER["training_error"][d].get(a)
             L.append(f"| {DATASET_LABELS[d]} | {ARCH_LABELS[a]} | {_fmt(det['train'], 4)} | "
-                     f"{_fmt(det['validation'], 4)} | {det['epochs']} | {_fmt(paper, 3) if paper else '-'} |")
+                     f"{_fmt(det['train_free_running'], 4)} | {_fmt(det['validation'], 4)} | {det['epochs']} | "
+                     f"{_fmt(paper, 3) if paper else '-'} |")
     L.append("")
     L.append("| dataset | PMDRNN / PMNN measured | reduction measured | PMDRNN / PMNN paper | reduction paper |")
     L.append("|---|---|---|---|---|")

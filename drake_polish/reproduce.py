@@ -341,10 +341,13 @@ def stage_collect(config: ReproduceConfig, layout: RunLayout, scenario, dataset:
 
 def stage_train(config: ReproduceConfig, layout: RunLayout, dataset: str, arch: str, log=_print):
     """<arch> trained on <dataset> with the paper's settings (epochs from the config):
-    models/<dataset>/<arch>.pt and <arch>_history.json."""
-    from drake_polish import feedback
+    models/<dataset>/<arch>.pt (drake_polish.feedback.checkpoint) and <arch>_history.json
+    (drake_polish.feedback.training's history)."""
     from drake_polish.datasets import load_episodes
+    from drake_polish.feedback.checkpoint import save_checkpoint
     from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
+    from drake_polish.feedback.training import train
+    from drake_polish.fileio import write_json
     from drake_polish.scenario import load_scenario
 
     path, hist = layout.model(dataset, arch), layout.history(dataset, arch)
@@ -352,15 +355,25 @@ def stage_train(config: ReproduceConfig, layout: RunLayout, dataset: str, arch: 
         if path.is_file() and hist.is_file():
             return path
         scenario = load_scenario(layout.scenario)
+        # The phase layer's kernels are the skill's own (n_basis, alpha_s).
         tc = TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=scenario.skill.n_basis,
                                                  alpha_s=scenario.skill.alpha_s),
                             epochs=config.epochs, seed=config.seed)
         episodes = load_episodes(layout.dataset(dataset))
-        model, history = feedback.train(tc, episodes)
-        feedback.save_history(hist, history)
-        feedback.save_feedback(path, model)
+        model, history = train(tc, episodes, progress=True)
+        # History first: a model file without its history would be re-trained anyway.
+        write_json(hist, _jsonable(history))
+        save_checkpoint(path, model, training={k: history.get(k) for k in
+                                               ("config", "final", "train_episodes", "val_episodes",
+                                                "error_measure", "wall_time_s")})
         st.did_work = True
     return path
+
+
+def _jsonable(obj):
+    from drake_polish.datasets import _jsonable as j
+
+    return j(obj)
 
 
 def stage_evaluate(config: ReproduceConfig, layout: RunLayout, scenario, envs: list,

@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 
 from drake_polish.fileio import write_json
-from drake_polish.report import (PAPER, build_report, force_rmse, pass_window, read_force_log,
-                                 read_history, write_report)
+from drake_polish.report import PAPER, build_report, force_rmse, read_force_log, read_history, write_report
 from drake_polish.reproduce import CONTROLLERS, DATASETS, ReproduceConfig, RunLayout, save_config
 
 REPO = Path(__file__).resolve().parent.parent
@@ -33,11 +32,15 @@ def write_synthetic_run(root: Path, errors=None, amplitude=None, n_env=2, epochs
     save_config(ReproduceConfig(quick=True, epochs=epochs, dataset1_episodes=2, dataset2_episodes=2), layout.config)
     for d in DATASETS:
         for arch, final in errors[d].items():
-            e = np.arange(1, epochs + 1)
+            # drake_polish.feedback.training's history format; linear: least squares, no epochs.
+            e = np.arange(1, epochs + 1) if arch != "linear" else np.zeros(0)
             train = final * (1 + 9 * np.exp(-e / 8.0))
-            write_json(layout.history(d, arch), {"epoch": e.tolist(), "train": train.tolist(),
-                                                 "validation": (1.3 * train).tolist(),
-                                                 "loss": "sum of squares per sample"})
+            val = [float(v) if i % 10 == 9 else None for i, v in enumerate(1.3 * train)]
+            write_json(layout.history(d, arch), {
+                "epoch": e.tolist(), "train_error": train.tolist(), "val_error_teacher": (1.2 * train).tolist(),
+                "val_error": val, "error_measure": "normalised MSE", "arch": arch,
+                "final": {"train_error_teacher": final, "train_error": 1.1 * final,
+                          "val_error_teacher": 1.2 * final, "val_error": 1.3 * final}})
     envs = [{"id": f"env_{k:02d}", "seed": 1_000_000 + k,
              "perturbation": {"normal_offset": 0.001 * (k + 1), "tilt": [0.0, 0.01]}} for k in range(n_env)]
     write_json(layout.environments, {"environments": envs, "closed_loop_dataset": "dataset1",
@@ -52,7 +55,7 @@ def write_synthetic_run(root: Path, errors=None, amplitude=None, n_env=2, epochs
             actual = desired + err + 0.01 * rng.standard_normal(t.size)
             path = layout.eval_log(env["id"], c)
             path.parent.mkdir(parents=True, exist_ok=True)
-            np.savez(path, t=t, normal_force_desired=desired, normal_force=actual)
+            np.savez(path, t=t, F_n_expected=desired, F_n=actual)
             write_json(layout.eval_metrics(env["id"], c), {"force_max_n": float(actual.max()),
                                                           "real_time_factor": 1.0})
     layout.record_timing("collect", 1.0)
@@ -63,15 +66,14 @@ def _finite(x) -> bool:
     return x is not None and isinstance(x, (int, float)) and math.isfinite(x)
 
 
-def test_force_rmse_windows():
-    t = np.arange(0, 4.0, 0.5)
-    desired = np.array([0, 10, 10, 10, 10, 10, 10, 0.0])
-    actual = desired + np.array([5, 1, 1, 1, 3, 3, 3, 5.0])
-    assert pass_window(t, desired) == (0.5, 3.0)
+def test_force_rmse_halves():
+    t = np.arange(0, 4.0, 0.5)  # 8 samples; the middle of [0, 4) is 2.0
+    desired = np.full(8, 10.0)
+    actual = desired + np.array([1, 1, 1, 1, 3, 3, 3, 3.0])
     r = force_rmse(t, desired, actual)
-    # Pass 0.5..3.0, middle 1.75: first half samples 0.5, 1.0, 1.5 (error 1).
     assert r["force_rmse_first_half_n"] == pytest.approx(1.0)
-    assert r["force_rmse_n"] == pytest.approx(math.sqrt((3 * 1 + 3 * 9) / 6))
+    assert r["force_rmse_n"] == pytest.approx(math.sqrt(5.0))
+    assert r["first_half_end_s"] == pytest.approx(2.0)
 
 
 def test_report_has_every_section_figure_and_key(tmp_path):
@@ -87,7 +89,8 @@ def test_report_has_every_section_figure_and_key(tmp_path):
         assert set(data[key]) == set(CONTROLLERS)
         assert all(_finite(v) for v in data[key].values())
     assert [e["id"] for e in data["held_out_environments"]] == ["env_00", "env_01"]
-    assert data["training_error"]["dataset1"]["pmdrnn"] == pytest.approx(0.05 * (1 + 9 * np.exp(-40 / 8.0)))
+    assert data["training_error"]["dataset1"]["pmdrnn"] == pytest.approx(0.05)
+    assert data["validation_error"]["dataset2"]["pmnn"] == pytest.approx(1.3 * 0.3)
     for name in ("training_curves", "force_tracking_env_00", "force_tracking_env_01"):
         png = layout.root / data["figures"][name]
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -136,7 +139,7 @@ def test_bad_files_raise_input_errors(tmp_path):
     with pytest.raises(InputError, match="not valid JSON"):
         read_history(tmp_path / "h.json")
     np.savez(tmp_path / "log.npz", t=np.zeros(3))
-    with pytest.raises(InputError, match="desired and actual"):
+    with pytest.raises(InputError, match="needs time, desired and actual"):
         read_force_log(tmp_path / "log.npz")
     with pytest.raises(InputError, match="no held-out environment list"):
         build_report(tmp_path)
