@@ -211,16 +211,24 @@ class DmpTrajectory:
 @dataclass(frozen=True)
 class DmpState:
     """The online state at time t (DMP clock, 0 at reset): phase s, phase velocity u,
-    pose p (3,) m, q (4,), DMP coordinates y (6,), and the velocity yd (6,) dy/dt before the
-    coupling at t acts (the velocity the system arrives with)."""
+    DMP coordinates y (6,) = [p, e], the velocity yd (6,) dy/dt before the coupling at t acts
+    (the velocity the system arrives with), and the goal orientation; the pose p (3,) m and
+    q (4,) [w, x, y, z] are computed from them on access."""
 
     t: float
     s: float
     u: float
-    p: np.ndarray
-    q: np.ndarray
     y: np.ndarray
     yd: np.ndarray
+    goal_q: np.ndarray
+
+    @property
+    def p(self) -> np.ndarray:
+        return self.y[:3].copy()
+
+    @property
+    def q(self) -> np.ndarray:
+        return quat.product(quat.from_rotation_vector(self.y[3:]), self.goal_q)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -370,15 +378,15 @@ class CartesianDmp:
         self._t = 0.0
         self._y = y0
         self._v_minus = np.zeros(6)
+        self._y.flags.writeable = False
+        self._v_minus.flags.writeable = False
         self._h = 0.0
         return self.state
 
     @property
     def state(self) -> DmpState:
-        s = float(phase(self._t, self._tau, self.alpha_s))
-        p, q = self.pose(self._y, self._goal_q)
-        return DmpState(t=self._t, s=s, u=float(phase_velocity(s, self.alpha_s)), p=p, q=q,
-                        y=self._y.copy(), yd=self._v_minus.copy())
+        s = math.exp(-self.alpha_s * self._t / self._tau)
+        return DmpState(t=self._t, s=s, u=self.alpha_s * s, y=self._y, yd=self._v_minus, goal_q=self._goal_q)
 
     def step(self, dt: float = 0.02, coupling=None) -> DmpState:
         """Advances the online DMP by dt with coupling C (3,) or (6,) held over the step
@@ -390,6 +398,8 @@ class CartesianDmp:
         v, a = kick(self._y, self._v_minus, self._h, f, c, self._g, self.alpha, self.ab, self._tau)
         self._y = self._y + dt * v + (0.5 * dt * dt) * a
         self._v_minus = v + (0.5 * dt) * a
+        self._y.flags.writeable = False  # shared with the DmpState handed out, never mutated
+        self._v_minus.flags.writeable = False
         self._h = 0.5 * dt
         self._t += dt
         return self.state
@@ -450,9 +460,8 @@ class CartesianDmp:
         half_dt = 0.5 * dt
         for k in range(n):
             if callable_coupling:
-                p_k, q_k = self.pose(y, gq)
-                state = DmpState(t=float(t[k]), s=float(s[k]), u=float(self.alpha_s * s[k]), p=p_k, q=q_k,
-                                 y=y.copy(), yd=v_minus.copy())
+                state = DmpState(t=float(t[k]), s=float(s[k]), u=float(self.alpha_s * s[k]), y=y, yd=v_minus,
+                                 goal_q=gq)
                 C[k] = self._coupling_vector(coupling(float(t[k]), float(s[k]), state))
             v, a = kick(y, v_minus, h, f[k], C[k], g, alpha, ab, tau_r)
             Y[k], V[k], A[k] = y, v, a
@@ -564,6 +573,8 @@ class CartesianDmp:
         return tau
 
     def check_dt(self, dt, tau):
+        if (dt, tau) == getattr(self, "_dt_checked", None):
+            return
         if not (math.isfinite(dt) and dt > 0):
             raise InputError("CartesianDmp", f"must be > 0 (got {dt})", key="dt")
         # Accuracy (and stability, which needs < 2) of the central-difference scheme.
@@ -571,6 +582,7 @@ class CartesianDmp:
         if omega_dt > 0.5:
             raise InputError("CartesianDmp", f"dt = {dt} s is too large for tau = {tau} s "
                              f"(need dt * sqrt(alpha beta) / tau <= 0.5, got {omega_dt:.3g})", key="dt")
+        self._dt_checked = (dt, tau)
 
     @staticmethod
     def _coupling_vector(c) -> np.ndarray:

@@ -134,8 +134,7 @@ class CartesianDmpSystem(LeafSystem):
         y, yd, _ = self._segment(context, x)
         td = self._dmp_time(context, x)
         s = math.exp(-self._dmp.alpha_s * td / self._tau)
-        p, q = CartesianDmp.pose(y, x[_GQ])
-        return DmpState(t=td, s=s, u=self._dmp.alpha_s * s, p=p, q=q, y=y, yd=yd)
+        return DmpState(t=td, s=s, u=self._dmp.alpha_s * s, y=y, yd=yd, goal_q=x[_GQ].copy())
 
     # ---- update ---------------------------------------------------------------------------
 
