@@ -97,6 +97,8 @@ class ControllerConfig:
     # skill's path is the tcp path measured in the demonstration, so without it the spring
     # would need a deflection of F/K (~7 mm) to press.
     force_feedforward: bool = True
+    # Feed the desired tcp acceleration forward (M qdd_d) when the source provides one.
+    acceleration_feedforward: bool = True
 
 
 @dataclass

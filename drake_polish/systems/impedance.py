@@ -5,8 +5,9 @@ The law (explicit, evaluated once per control period and held):
     F = [ R (K_r o e_r,T + D_r o (w_d - w)_T) ;  K_t o e_p + D_t o (v_d - v) ]   (Drake [tau; f])
     tau = J^T (F - F_ff) + g(q) + M qdd_d + N (K_n (q_n - q) - D_n v) + tau_vlim
 
-with e_p = p_d - p (base frame), e_r the rotation vector of R_d R^T (base frame, computed
-from quaternions with drake_polish.dmp.quaternion), translational gains per base axis,
+with e_p = p_d - p (base frame), e_r the rotation vector of R_d R^T (base frame; the hot path
+takes it from Drake's AngleAxis, equal to 2 log(q_d conj(q)) of drake_polish.dmp.quaternion
+which `orientation_error` uses), translational gains per base axis,
 rotational gains per tcp axis (the wheel's spin axis is tcp x = wrist 3's axis, the
 weakest one), F_ff the expected contact wrench (the environment's wrench on the tool, the
 same convention as the F/T sensor's `F_Tc_B`, so the controller pushes with -F_ff),
@@ -64,7 +65,7 @@ def impedance_wrench(gains: ImpedanceGains, p, R, V, p_d, R_d, V_d, e_r=None, R_
     (base when None).
     """
     if e_r is None:
-        e_r = orientation_error(R_d, R)
+        e_r = orientation_error(R_d, R)  # R_d is only needed here
     RT = R.T
     e_r_T = RT @ e_r
     de_r_T = RT @ (V_d[:3] - V[:3])
@@ -182,11 +183,17 @@ class CartesianImpedanceController(LeafSystem):
         self._A_port = self.DeclareVectorInputPort("A_BT_desired", 6).get_index()
         self._F_port = self.DeclareVectorInputPort("F_Tc_B_feedforward", 6).get_index()
         self._x_port = self.DeclareVectorInputPort("estimated_state", nq + nv).get_index()
+        self._X_in, self._V_in, self._A_in, self._F_in, self._x_in = (
+            self.get_input_port(i) for i in (self._X_port, self._V_port, self._A_port, self._F_port, self._x_port))
+        self._use_A = bool(getattr(config, "acceleration_feedforward", True))
         self._tau_state = self.DeclareDiscreteState(nv)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update_tau)
         self.DeclareInitializationDiscreteUpdateEvent(self._update_tau)
         self.DeclareStateOutputPort("tau", self._tau_state)
-        self._zero6 = np.zeros(6)
+        self._zero3 = np.zeros(3)
+        self._eye_n = np.eye(nv)
+        self._pinv_damping2 = 1e-6 * np.eye(6)  # (1e-3)^2: damped least squares
+        self._v_margin = 0.8 * self._v_max
 
     # -- the law ------------------------------------------------------------------------
     def compute_torque(self, x, X_BT_d: RigidTransform, V_d, A_d=None, F_ff=None) -> np.ndarray:
@@ -199,31 +206,38 @@ class CartesianImpedanceController(LeafSystem):
         q, v = x[:self._nq], x[self._nq:]
         X = plant.CalcRelativeTransform(ctx, self._frame_B, self._frame_T)
         J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame_T,
-                                              self._zero6[:3], self._frame_B, self._frame_B)
+                                              self._zero3, self._frame_B, self._frame_B)
         V = J @ v
-        R = X.rotation().matrix()
-        R_d = X_BT_d.rotation().matrix()
-        e_r = quaternion_error(X_BT_d.rotation().ToQuaternion().wxyz(),
-                               X.rotation().ToQuaternion().wxyz())
-        F = impedance_wrench(self._gains, X.translation(), R, V, X_BT_d.translation(), R_d, V_d,
-                             e_r, self._R_BG)
+        R = X.rotation()
+        # Orientation error R_d R^T as a rotation vector (Drake's C++ AngleAxis: the same map
+        # as 2 log(q_d conj(q)) of drake_polish.dmp.quaternion, ~10x cheaper per call here).
+        aa = (X_BT_d.rotation() @ R.inverse()).ToAngleAxis()
+        e_r = aa.axis() * aa.angle()
+        F = impedance_wrench(self._gains, X.translation(), R.matrix(), V, X_BT_d.translation(),
+                             None, V_d, e_r, self._R_BG)
         if F_ff is not None:
             # F_ff is [f; tau] on the tool; the arm applies its negative, in Drake order [tau; f].
             F[3:] -= F_ff[:3]
             if self._ff_torque:
                 F[:3] -= F_ff[3:]
         tau = J.T @ F - plant.CalcGravityGeneralizedForces(ctx)
-        if A_d is not None:
-            # qdd_d from A_d = J qdd + Jdot v (least squares), torque M qdd_d.
-            Jdv = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, self._frame_T,
-                                                    self._zero6[:3], self._frame_B,
-                                                    self._frame_B).get_coeffs()
-            qdd = np.linalg.lstsq(J, A_d - Jdv, rcond=1e-6)[0]
-            tau += plant.CalcMassMatrix(ctx) @ qdd
         g = self._gains
+        need_pinv = A_d is not None or g.K_n > 0.0 or g.D_n > 0.0
+        if need_pinv:
+            # One damped least-squares factorisation serves the acceleration feedforward and
+            # the null-space projector: Jp_T = (J J^T + l^2 I)^-1 J, J^+ = Jp_T^T.
+            Jp_T = np.linalg.solve(J @ J.T + self._pinv_damping2, J)
+        if A_d is not None:
+            # qdd_d from A_d = J qdd + Jdot v, torque M qdd_d.
+            Jdv = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, self._frame_T,
+                                                    self._zero3, self._frame_B,
+                                                    self._frame_B).get_coeffs()
+            tau += plant.CalcMassMatrix(ctx) @ (Jp_T.T @ (A_d - Jdv))
         if g.K_n > 0.0 or g.D_n > 0.0:
-            tau += nullspace_projector(J) @ (g.K_n * (self._q_posture - q) - g.D_n * v)
-        tau += speed_limit_torque(v, self._v_max, self._v_gain)
+            N = self._eye_n - J.T @ Jp_T
+            tau += N @ (g.K_n * (self._q_posture - q) - g.D_n * v)
+        if np.any(np.abs(v) > self._v_margin):
+            tau += speed_limit_torque(v, self._v_max, self._v_gain)
         return tau
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
@@ -231,13 +245,11 @@ class CartesianImpedanceController(LeafSystem):
 
     # -- Drake plumbing -----------------------------------------------------------------
     def _update_tau(self, context, discrete_state):
-        x = self.get_input_port(self._x_port).Eval(context)
-        X_d = self.get_input_port(self._X_port).Eval(context)
-        V_d = self.get_input_port(self._V_port).Eval(context)
-        A_port = self.get_input_port(self._A_port)
-        A_d = A_port.Eval(context) if A_port.HasValue(context) else None
-        F_port = self.get_input_port(self._F_port)
-        F_ff = F_port.Eval(context) if F_port.HasValue(context) else None
+        x = self._x_in.Eval(context)
+        X_d = self._X_in.Eval(context)
+        V_d = self._V_in.Eval(context)
+        A_d = self._A_in.Eval(context) if (self._use_A and self._A_in.HasValue(context)) else None
+        F_ff = self._F_in.Eval(context) if self._F_in.HasValue(context) else None
         tau = self.compute_torque(x, X_d, V_d, A_d, F_ff)
         if self._torque_hook is not None:
             tau = self._torque_hook(tau, context)
