@@ -102,3 +102,15 @@ def test_angular_velocity_and_acceleration_match_finite_differences():
             h = 1e-5
             wd_fd = (quat.angular_velocity(phi(t + h), dphi(t + h)) - quat.angular_velocity(phi(t - h), dphi(t - h))) / (2 * h)
             np.testing.assert_allclose(quat.angular_acceleration(phi(t), dphi(t), ddphi(t)), wd_fd, atol=1e-8)
+
+
+@settings(max_examples=100, deadline=None)
+@given(arrays(np.float64, 9, elements=st.floats(-2, 2, allow_nan=False)), st.sampled_from([1.0, 1e-3, 1e-6, 0.0]))
+def test_single_sample_paths_match_vectorised(v, scale):
+    phi, dphi, ddphi = scale * v[:3], v[3:6], v[6:]
+    w, wd = quat.rotation_rates_single(phi, dphi, ddphi)
+    np.testing.assert_allclose(w, quat.angular_velocity(phi, dphi), atol=1e-12)
+    np.testing.assert_allclose(wd, quat.angular_acceleration(phi, dphi, ddphi), atol=1e-12)
+    q = quat.normalize(np.array([0.3, -0.5, 0.1, 0.8]))
+    np.testing.assert_allclose(quat.exp_rotation_vector_times_single(phi, q),
+                               quat.product(quat.from_rotation_vector(phi), q), atol=1e-14)

@@ -385,16 +385,16 @@ class CartesianDmp:
 
     @property
     def state(self) -> DmpState:
-        s = math.exp(-self.alpha_s * self._t / self._tau)
-        return DmpState(t=self._t, s=s, u=self.alpha_s * s, y=self._y, yd=self._v_minus, goal_q=self._goal_q)
+        s = float(phase(self._t, self._tau, self.alpha_s))
+        return DmpState(t=self._t, s=s, u=float(phase_velocity(s, self.alpha_s)), y=self._y, yd=self._v_minus,
+                        goal_q=self._goal_q)
 
     def step(self, dt: float = 0.02, coupling=None) -> DmpState:
         """Advances the online DMP by dt with coupling C (3,) or (6,) held over the step
         (evaluated, like the forcing term, at the step's start phase). Returns the new state."""
         self.check_dt(dt, self._tau)
         c = self._coupling_vector(coupling)
-        s = math.exp(-self.alpha_s * self._t / self._tau)
-        f = self.forcing_term(s)
+        f = self.forcing_term(phase(self._t, self._tau, self.alpha_s))
         v, a = kick(self._y, self._v_minus, self._h, f, c, self._g, self.alpha, self.ab, self._tau)
         self._y = self._y + dt * v + (0.5 * dt * dt) * a
         self._v_minus = v + (0.5 * dt) * a

@@ -13,6 +13,8 @@ Conventions (Ude et al. 2014, as the paper uses them):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _SMALL = 1e-2  # below this angle (rad) the Jacobian coefficients use their Taylor series
@@ -166,3 +168,58 @@ def angular_acceleration(phi, dphi, ddphi):
         + B[..., None] * _cross(dphi, pxd)
     )
     return jdd + jdot
+
+
+# ---- single-sample fast paths (plain floats: a 500 Hz output port evaluates these) ----------
+
+
+def _coefficients_scalar(th: float):
+    t2 = th * th
+    if th < _SMALL:
+        return (0.5 - t2 / 24.0 + t2 * t2 / 720.0, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0,
+                -1.0 / 12.0 + t2 / 180.0 - t2 * t2 / 6720.0, -1.0 / 60.0 + t2 / 1260.0 - t2 * t2 / 60480.0)
+    c, s = math.cos(th), math.sin(th)
+    return ((1.0 - c) / t2, (th - s) / (t2 * th), (th * s - 2.0 * (1.0 - c)) / (t2 * t2),
+            (th * (1.0 - c) - 3.0 * (th - s)) / (t2 * t2 * th))
+
+
+def _cross3(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+def rotation_rates_single(phi, dphi, ddphi):
+    """(w, dw/dt) as two (3,) arrays for one sample: the same maps as angular_velocity and
+    angular_acceleration, with plain floats (a few times faster for single vectors)."""
+    p0, p1, p2 = float(phi[0]), float(phi[1]), float(phi[2])
+    d0, d1, d2 = float(dphi[0]), float(dphi[1]), float(dphi[2])
+    a0, a1, a2 = float(ddphi[0]), float(ddphi[1]), float(ddphi[2])
+    A, B, A1, B1 = _coefficients_scalar(math.sqrt(p0 * p0 + p1 * p1 + p2 * p2))
+    x0, x1, x2 = _cross3(p0, p1, p2, d0, d1, d2)  # phi x dphi
+    xx0, xx1, xx2 = _cross3(p0, p1, p2, x0, x1, x2)  # phi x (phi x dphi)
+    w = np.array([d0 + A * x0 + B * xx0, d1 + A * x1 + B * xx1, d2 + A * x2 + B * xx2])
+    y0, y1, y2 = _cross3(p0, p1, p2, a0, a1, a2)
+    yy0, yy1, yy2 = _cross3(p0, p1, p2, y0, y1, y2)
+    z0, z1, z2 = _cross3(d0, d1, d2, x0, x1, x2)  # dphi x (phi x dphi)
+    pd = p0 * d0 + p1 * d1 + p2 * d2
+    ca, cb = A1 * pd, B1 * pd
+    wd = np.array([
+        a0 + A * y0 + B * yy0 + ca * x0 + cb * xx0 + B * z0,
+        a1 + A * y1 + B * yy1 + ca * x1 + cb * xx1 + B * z1,
+        a2 + A * y2 + B * yy2 + ca * x2 + cb * xx2 + B * z2,
+    ])
+    return w, wd
+
+
+def exp_rotation_vector_times_single(phi, q):
+    """exp(phi / 2) * q for one rotation vector phi (3,) and quaternion q (4,), plain floats."""
+    p0, p1, p2 = float(phi[0]), float(phi[1]), float(phi[2])
+    th = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+    k = 0.5 - th * th / 48.0 if th < 1e-4 else math.sin(0.5 * th) / th
+    w1, x1, y1, z1 = math.cos(0.5 * th), k * p0, k * p1, k * p2
+    w2, x2, y2, z2 = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+    return np.array([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ])

@@ -8,9 +8,10 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_polish.dmp import quaternion as quat
+from drake_polish.dmp.basis import phase, phase_velocity
 from drake_polish.dmp.cartesian import CartesianDmp, DmpState, kick
 
 # Discrete state layout (one vector): the pending step and the current output segment.
@@ -79,11 +80,17 @@ class CartesianDmpSystem(LeafSystem):
             self._initial_state(0.0, start_p, start_q, goal_p, goal_q))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_step)
         deps = {self.time_ticket(), self.xd_ticket()}
+        # The four outputs come from one evaluation per (time, state), cached: the 500 Hz
+        # controller reads them every 2 ms.
+        self._motion_cache = self.DeclareCacheEntry(
+            "desired tcp motion", ValueProducer(allocate=lambda: AbstractValue.Make(_Motion()), calc=self._calc_motion),
+            prerequisites_of_calc=deps)
+        cache = {self._motion_cache.ticket()}
         self.DeclareAbstractOutputPort("X_BT_desired", lambda: AbstractValue.Make(RigidTransform()),
-                                       self._calc_pose, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("V_BT_desired", 6, self._calc_twist, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("A_BT_desired", 6, self._calc_acceleration, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("phase", 2, self._calc_phase, prerequisites_of_calc=deps)
+                                       self._calc_pose, prerequisites_of_calc=cache)
+        self.DeclareVectorOutputPort("V_BT_desired", 6, self._calc_twist, prerequisites_of_calc=cache)
+        self.DeclareVectorOutputPort("A_BT_desired", 6, self._calc_acceleration, prerequisites_of_calc=cache)
+        self.DeclareVectorOutputPort("phase", 2, self._calc_phase, prerequisites_of_calc=cache)
 
     @property
     def dmp(self) -> CartesianDmp:
@@ -133,8 +140,8 @@ class CartesianDmpSystem(LeafSystem):
         x = self._state(context)
         y, yd, _ = self._segment(context, x)
         td = self._dmp_time(context, x)
-        s = math.exp(-self._dmp.alpha_s * td / self._tau)
-        return DmpState(t=td, s=s, u=self._dmp.alpha_s * s, y=y, yd=yd, goal_q=x[_GQ].copy())
+        s = float(phase(td, self._tau, self._dmp.alpha_s))
+        return DmpState(t=td, s=s, u=float(phase_velocity(s, self._dmp.alpha_s)), y=y, yd=yd, goal_q=x[_GQ].copy())
 
     # ---- update ---------------------------------------------------------------------------
 
@@ -144,8 +151,7 @@ class CartesianDmpSystem(LeafSystem):
     def _update_step(self, context, discrete_state):
         x = self._state(context).copy()
         dt = self._period
-        s = math.exp(-self._dmp.alpha_s * x[_TD] / self._tau)
-        f = self._dmp.forcing_term(s)
+        f = self._dmp.forcing_term(phase(x[_TD], self._tau, self._dmp.alpha_s))
         c = np.zeros(6)
         c[: self._coupling_size] = self._coupling_port.Eval(context)
         y = x[_Y].copy()
@@ -171,29 +177,40 @@ class CartesianDmpSystem(LeafSystem):
     def _dmp_time(self, context, x) -> float:
         return x[_STD] + max(context.get_time() - x[_ST], 0.0)
 
-    def _calc_pose(self, context, output):
+    def _calc_motion(self, context, value):
         x = self._state(context)
-        y, _, _ = self._segment(context, x)
-        q = quat.product(quat.from_rotation_vector(y[3:]), x[_GQ])
-        output.set_value(RigidTransform(Quaternion(q / np.linalg.norm(q)), y[:3]))
+        y, v, a = self._segment(context, x)
+        m = _Motion()
+        q = quat.exp_rotation_vector_times_single(y[3:], x[_GQ])
+        m.X = RigidTransform(Quaternion(q / math.sqrt(q @ q)), y[:3])
+        w, wd = quat.rotation_rates_single(y[3:], v[3:], a[3:])
+        m.V = np.concatenate([w, v[:3]])
+        m.A = np.concatenate([wd, a[:3]])
+        s = float(phase(self._dmp_time(context, x), self._tau, self._dmp.alpha_s))
+        m.phase = np.array([s, float(phase_velocity(s, self._dmp.alpha_s))])
+        value.set_value(m)
+
+    def _motion(self, context) -> "_Motion":
+        return self._motion_cache.Eval(context)
+
+    def _calc_pose(self, context, output):
+        output.set_value(self._motion(context).X)
 
     def _calc_twist(self, context, output):
-        x = self._state(context)
-        y, v, a = self._segment(context, x)
-        twist = np.empty(6)
-        twist[:3] = quat.angular_velocity(y[3:], v[3:])
-        twist[3:] = v[:3]
-        output.SetFromVector(twist)
+        output.SetFromVector(self._motion(context).V)
 
     def _calc_acceleration(self, context, output):
-        x = self._state(context)
-        y, v, a = self._segment(context, x)
-        acc = np.empty(6)
-        acc[:3] = quat.angular_acceleration(y[3:], v[3:], a[3:])
-        acc[3:] = a[:3]
-        output.SetFromVector(acc)
+        output.SetFromVector(self._motion(context).A)
 
     def _calc_phase(self, context, output):
-        x = self._state(context)
-        s = math.exp(-self._dmp.alpha_s * self._dmp_time(context, x) / self._tau)
-        output.SetFromVector([s, self._dmp.alpha_s * s])
+        output.SetFromVector(self._motion(context).phase)
+
+
+class _Motion:
+    """The cached desired motion at one (time, state): pose, twist, acceleration, phase."""
+
+    def __init__(self):
+        self.X = RigidTransform()
+        self.V = np.zeros(6)
+        self.A = np.zeros(6)
+        self.phase = np.array([1.0, 0.0])
