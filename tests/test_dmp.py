@@ -245,3 +245,29 @@ def test_expected_force_and_skill_directory(tmp_path, demo, dmp):
     (tmp_path / "skill" / "skill.npz").write_bytes(b"broken")
     with pytest.raises(InputError, match="skill.npz"):
         load_skill(tmp_path / "skill")
+
+
+def test_round_trip_with_new_start_and_temporal_scaling(demo, dmp):
+    t, p, q = demo
+    n = 1001
+    tt = np.arange(n) * 0.02
+    C = _known_coupling(tt / 2)
+    start_p = p[0] + np.array([0.01, 0.0, -0.02])
+    start_q = quat.product(quat.from_rotation_vector([0.0, 0.1, 0.0]), q[0])
+    tr, pr, qr = dmp.rollout(dt=0.02, coupling=C, tau=2 * TAU, start_p=start_p, start_q=start_q)
+    C_hat = dmp.target_coupling(tr, pr, qr, tau=2 * TAU)
+    assert rms(C_hat - C) < 0.01 * rms(C)
+
+
+def test_orientation_coupling_sign_convention(dmp):
+    """A positive orientation coupling about base z rotates the tool positively about base z,
+    as a positive position coupling along z moves it up."""
+    n = 501
+    C = np.zeros((n, 6))
+    C[:, 5] = 2.0
+    C[:, 2] = 2.0
+    got = dmp.rollout(dt=0.02, coupling=C)
+    nominal = dmp.rollout(dt=0.02)
+    rot = quat.rotation_vector(quat.product(got.q[-1], quat.conjugate(nominal.q[-1])))
+    assert rot[2] > 0.5 * np.abs(rot).max() and rot[2] > 1e-3
+    assert got.p[-1, 2] - nominal.p[-1, 2] > 1e-3
