@@ -17,6 +17,7 @@ from drake_polish.errors import InputError
 # Subcommand name -> module in drake_polish.commands. Add a line to add a command.
 COMMANDS = {
     "press": "press",
+    "train": "train",
     "collect": "collect",
     "import-rtde": "import_rtde",
     "reproduce": "reproduce",

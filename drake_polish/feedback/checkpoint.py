@@ -1,0 +1,116 @@
+"""Model files: a torch file holding {"meta": <JSON text>, "state_dict": {name: tensor}}.
+
+Loaded with torch.load(weights_only=True): only tensors and plain containers can come out
+of the file, never code. The JSON metadata says what the tensors are:
+
+    {"format": "drake_polish.feedback_model", "version": 1, "arch": "pmdrnn",
+     "config": {arch, hidden_size, n_hidden, n_basis, alpha_s},     (FeedbackConfig)
+     "sizes": {"input": 6, "output": 3, "hidden_size", "hidden_layers", "n_basis",
+               "state_size", "n_parameters"},
+     "phase": {"n_basis": M, "alpha_s": alpha_s, "kernels": "PhaseKernels.evenly_in_time"},
+     "normalization": {"dF_mean": [6], "dF_std": [6], "C_scale": [3]},
+     "package_version", "torch_version", "dtype", "training": {...} (config, errors, split)}
+
+A missing, unreadable, foreign or mismatched file raises InputError naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import torch
+
+from drake_polish import __version__
+from drake_polish.errors import InputError
+from drake_polish.feedback.config import ARCHS, FeedbackConfig
+from drake_polish.feedback.models import N_INPUT, N_OUTPUT, FeedbackModel, build_model
+from drake_polish.fileio import atomic_path
+
+FORMAT = "drake_polish.feedback_model"
+VERSION = 1
+
+
+def model_metadata(model: FeedbackModel, training: dict | None = None) -> dict:
+    c = model.config
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "arch": model.arch,
+        "config": dataclasses.asdict(c),
+        "sizes": {"input": N_INPUT, "output": N_OUTPUT, "hidden_size": c.hidden_size,
+                  "hidden_layers": c.hidden_layers, "n_basis": c.n_basis,
+                  "state_size": model.state_size, "n_parameters": model.n_parameters()},
+        "phase": {"n_basis": c.n_basis, "alpha_s": c.alpha_s,
+                  "kernels": "PhaseKernels.evenly_in_time"},
+        "normalization": {"dF_mean": model.dF_mean.tolist(), "dF_std": model.dF_std.tolist(),
+                          "C_scale": model.C_scale.tolist()},
+        "package_version": __version__,
+        "torch_version": torch.__version__,
+        "dtype": str(model.dtype).removeprefix("torch."),
+        "training": training or {},
+    }
+
+
+def save_checkpoint(path: str | os.PathLike, model: FeedbackModel, training: dict | None = None) -> Path:
+    """Writes the model atomically; `training` (JSON-able) goes into meta["training"]."""
+    path = Path(path)
+    meta = model_metadata(model, training)
+    state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+    with atomic_path(path) as tmp:
+        torch.save({"meta": json.dumps(meta), "state_dict": state}, tmp)
+    return path
+
+
+def read_checkpoint(path: str | os.PathLike) -> tuple[dict, dict]:
+    """(meta, state_dict) of a model file, checked for format and version."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "no such model file")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises many types for a bad file; all mean "unreadable"
+        raise InputError(path, f"not a readable model file ({type(err).__name__}: {str(err).splitlines()[0][:200]})") from None
+    if not isinstance(obj, dict) or not {"meta", "state_dict"} <= set(obj):
+        raise InputError(path, "not a drake_polish model file (no meta / state_dict)")
+    try:
+        meta = json.loads(obj["meta"])
+    except (TypeError, ValueError) as err:
+        raise InputError(path, f"metadata is not JSON ({err})", key="meta") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise InputError(path, f"not a drake_polish model file (format {meta.get('format') if isinstance(meta, dict) else None!r})", key="meta.format")
+    if meta.get("version") != VERSION:
+        raise InputError(path, f"unsupported model file version {meta.get('version')!r} (this is {VERSION})", key="meta.version")
+    if meta.get("arch") not in ARCHS:
+        raise InputError(path, f"unknown architecture {meta.get('arch')!r}", key="meta.arch")
+    state = obj["state_dict"]
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise InputError(path, "state_dict is not a mapping of tensors", key="state_dict")
+    return meta, state
+
+
+def load_checkpoint(path: str | os.PathLike, arch: str | None = None) -> FeedbackModel:
+    """The torch model of a file; `arch` (if given) must match the file's."""
+    meta, state = read_checkpoint(path)
+    if arch is not None and meta["arch"] != arch:
+        raise InputError(path, f"is a {meta['arch']} model, expected {arch}", key="meta.arch")
+    try:
+        config = FeedbackConfig(**meta["config"])
+    except TypeError as err:
+        raise InputError(path, f"bad model config ({err})", key="meta.config") from None
+    if config.arch != meta["arch"]:
+        raise InputError(path, f"config says {config.arch}, file says {meta['arch']}", key="meta.config.arch")
+    model = build_model(config)
+    dtype = state.get("C_scale", torch.empty(0)).dtype
+    if dtype in (torch.float32, torch.float64):
+        model.to(dtype)
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as err:
+        detail = " ".join(str(err).split())[:300]
+        raise InputError(path, f"weights do not fit a {config.arch} of the stated sizes ({detail})", key="state_dict") from None
+    model.eval()
+    model.meta = meta
+    return model

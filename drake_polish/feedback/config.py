@@ -1,0 +1,95 @@
+"""Configs of the feedback models and of their training, as dataclasses.
+
+Loadable with pydrake's yaml_load_typed (so no `from __future__ import annotations` here:
+it reads the field types), e.g.
+
+    yaml_load_typed(schema=TrainingConfig, filename="train.yaml")
+
+The defaults are the paper's comparison setting (section V-B): sum-of-squares loss, learning
+rate 0.02, batch size 8, 20 neurons per hidden layer, 3000 epochs, 5 layers in both models
+(PMNN: 3 regular hidden layers + phase-modulated + output; PMDRNN: input layer + GRU + 1
+regular hidden layer + phase-modulated + output).
+"""
+
+import dataclasses
+from dataclasses import dataclass, field
+
+ARCHS = ("linear", "pmnn", "pmdrnn")
+PAPER_HIDDEN_LAYERS = {"pmnn": 3, "pmdrnn": 1, "linear": 0}
+DEFAULT_ARCH = "pmdrnn"
+
+
+@dataclass
+class FeedbackConfig:
+    """Architecture of one feedback model.
+
+    n_basis, alpha_s: the phase-modulated layer's kernels, which must be the DMP's own
+    (skill.n_basis, skill.alpha_s; PhaseKernels.evenly_in_time): N = M, one phase neuron per
+    forcing-term kernel, so the feedback is modulated on the same phase grid as the skill.
+    """
+
+    arch: str = DEFAULT_ARCH
+    hidden_size: int = 20
+    n_hidden: int = -1  # regular sigmoid hidden layers; -1: the paper's (PMNN 3, PMDRNN 1)
+    n_basis: int = 50
+    alpha_s: float = 1.0
+
+    @property
+    def hidden_layers(self) -> int:
+        return PAPER_HIDDEN_LAYERS[self.arch] if self.n_hidden < 0 else self.n_hidden
+
+
+@dataclass
+class TrainingConfig:
+    """How to train (train.py). Error measure: see training.py's module docstring."""
+
+    model: FeedbackConfig = field(default_factory=FeedbackConfig)
+    epochs: int = 3000
+    learning_rate: float = 0.02
+    batch_size: int = 8  # episodes (whole trajectories) per gradient step
+    validation_fraction: float = 0.2  # share of whole episodes held out
+    seed: int = 0
+    eval_every: int = 10  # free-running evaluation every k epochs (and after the last)
+    # std of Gaussian noise on the teacher-forced inputs C_{t-1}, C_{t-2}, in units of C_scale.
+    # Pure teacher forcing (0) teaches the shortcut C_t ~ C_{t-1}, which diverges when the
+    # model runs free on its own outputs (training.py's docstring has the numbers).
+    teacher_noise: float = 1.0
+    finetune_epochs: int = 0  # optional free-running fine-tune (BPTT through C feedback)
+    finetune_learning_rate: float = 0.002
+    compiled: bool = True  # numba GRU recurrence; False: the torch reference loop
+    dtype: str = "float32"
+    threads: int = 1  # torch intra-op threads; 1 is fastest for 20-unit layers
+    ridge: float = 1e-9  # linear model: relative Tikhonov term of the least squares
+
+
+def validate_training_config(config: TrainingConfig, source="training config") -> None:
+    """Raises InputError naming the bad key."""
+    from drake_polish.errors import InputError
+
+    m = config.model
+    checks = [
+        (m.arch in ARCHS, "model.arch", f"must be one of {', '.join(ARCHS)} (got {m.arch!r})"),
+        (m.hidden_size >= 1, "model.hidden_size", "must be >= 1"),
+        (m.n_hidden >= -1, "model.n_hidden", "must be >= 0 (or -1 for the paper's)"),
+        (m.arch != "pmnn" or m.hidden_layers >= 1, "model.n_hidden", "PMNN needs at least 1 hidden layer"),
+        (m.n_basis >= 2, "model.n_basis", "must be >= 2"),
+        (m.alpha_s > 0, "model.alpha_s", "must be > 0"),
+        (config.epochs >= 0, "epochs", "must be >= 0"),
+        (config.learning_rate > 0, "learning_rate", "must be > 0"),
+        (config.batch_size >= 1, "batch_size", "must be >= 1"),
+        (0 <= config.validation_fraction < 1, "validation_fraction", "must be in [0, 1)"),
+        (config.eval_every >= 1, "eval_every", "must be >= 1"),
+        (config.teacher_noise >= 0, "teacher_noise", "must be >= 0"),
+        (config.finetune_epochs >= 0, "finetune_epochs", "must be >= 0"),
+        (config.finetune_learning_rate > 0, "finetune_learning_rate", "must be > 0"),
+        (config.dtype in ("float32", "float64"), "dtype", "must be float32 or float64"),
+        (config.threads >= 1, "threads", "must be >= 1"),
+        (config.ridge >= 0, "ridge", "must be >= 0"),
+    ]
+    for ok, key, problem in checks:
+        if not ok:
+            raise InputError(source, problem, key=key)
+
+
+def config_dict(config) -> dict:
+    return dataclasses.asdict(config)

@@ -1,0 +1,168 @@
+"""Numpy inference of the trained feedback models: no torch in the control loop.
+
+Each model is rebuilt from its state_dict (as float64 arrays) with the normalisation folded
+into the first and last weights, and evaluates the same equations as models.py:
+
+    model = load_feedback("pmdrnn.pt")          # reads the checkpoint (torch) once
+    state = model.initial_state()
+    C, state = model.step(dF, s, u, state)      # one 50 Hz step, numpy only
+    C_seq = model.rollout(dF_seq, s_seq, u_seq) # free-running over time (axis -2 of dF)
+
+Inputs may carry leading batch dimensions: dF (..., 6), s, u (...), state (..., state_size).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from drake_polish.dmp.basis import PhaseKernels
+from drake_polish.feedback.config import FeedbackConfig
+
+
+def _sigmoid(x):
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+class NumpyFeedback:
+    """Base: the phase kernels, the state convention and the free-running rollout."""
+
+    arch = ""
+    state_size = 0
+
+    def __init__(self, config: FeedbackConfig, params: dict):
+        self.config = config
+        self.kernels = PhaseKernels.evenly_in_time(config.n_basis, config.alpha_s)
+        p = {k: np.asarray(v, dtype=float) for k, v in params.items()}
+        self._mean, self._std, self._C_scale = p["dF_mean"], p["dF_std"], p["C_scale"]
+        self._build(p)
+
+    def _build(self, p: dict) -> None:
+        raise NotImplementedError
+
+    def initial_state(self, batch_shape=()) -> np.ndarray:
+        return np.zeros(tuple(batch_shape) + (self.state_size,))
+
+    def step(self, dF, s, u, state):
+        """dF (..., 6), s, u (...), state (..., state_size) -> C (..., 3), new state."""
+        raise NotImplementedError
+
+    def rollout(self, dF, s, u) -> np.ndarray:
+        """Free-running over time: dF (..., T, 6), s, u (..., T) -> C (..., T, 3)."""
+        dF = np.asarray(dF, dtype=float)
+        s = np.asarray(s, dtype=float)
+        u = np.asarray(u, dtype=float)
+        state = self.initial_state(dF.shape[:-2])
+        out = np.empty(dF.shape[:-1] + (3,))
+        for t in range(dF.shape[-2]):
+            out[..., t, :], state = self.step(dF[..., t, :], s[..., t], u[..., t], state)
+        return out
+
+    def _fold_input(self, W, b):
+        """W ((dF - mean) / std) + b == (W / std) dF + (b - W (mean / std))."""
+        return W / self._std, b - W @ (self._mean / self._std)
+
+
+class NumpyLinear(NumpyFeedback):
+    arch = "linear"
+
+    def _build(self, p):
+        self._KT = p["K"].T.copy()
+
+    def step(self, dF, s, u, state):
+        return np.asarray(dF, dtype=float) @ self._KT, state
+
+    def rollout(self, dF, s, u):
+        return np.asarray(dF, dtype=float) @ self._KT
+
+
+class NumpyPMNN(NumpyFeedback):
+    arch = "pmnn"
+
+    def _build(self, p):
+        n = self.config.hidden_layers
+        W0, b0 = self._fold_input(p["hidden.0.weight"], p["hidden.0.bias"])
+        self._hidden = [(W0.T.copy(), b0)] + [
+            (p[f"hidden.{i}.weight"].T.copy(), p[f"hidden.{i}.bias"]) for i in range(1, n)]
+        self._pmT, self._pmb = p["pm.linear.weight"].T.copy(), p["pm.linear.bias"]
+        self._outT = (p["out.weight"] * self._C_scale[:, None]).T.copy()
+
+    def _forward(self, dF, s, u):
+        h = np.asarray(dF, dtype=float)
+        for WT, b in self._hidden:
+            h = _sigmoid(h @ WT + b)
+        G = self.kernels.phase_modulation(s, u)
+        return (G * (h @ self._pmT + self._pmb)) @ self._outT
+
+    def step(self, dF, s, u, state):
+        return self._forward(dF, s, u), state
+
+    def rollout(self, dF, s, u):
+        return self._forward(dF, s, u)  # no recurrence: parallel over time
+
+
+class NumpyPMDRNN(NumpyFeedback):
+    """state = [h_gru (H), C_{t-1} (3), C_{t-2} (3)], C physical."""
+
+    arch = "pmdrnn"
+
+    def _build(self, p):
+        H = self.config.hidden_size
+        self.state_size = H + 6
+        WF, b_in = self._fold_input(p["input_F.weight"], p["input_F.bias"])
+        cs = self._C_scale
+        # one product for the input layer: [dF, C_{t-1}, C_{t-2}] @ W_in^T
+        W_in = np.concatenate([WF, p["input_C1.weight"] / cs, p["input_C2.weight"] / cs], axis=1)
+        self._W_inT, self._b_in = W_in.T.copy(), b_in
+        self._WxT, self._bx = p["gru.input.weight"].T.copy(), p["gru.input.bias"]
+        U = p["gru.U"]
+        self._U_rzT, self._U_hT = U[: 2 * H].T.copy(), U[2 * H:].T.copy()
+        self._hidden = [(p[f"hidden.{i}.weight"].T.copy(), p[f"hidden.{i}.bias"])
+                        for i in range(self.config.hidden_layers)]
+        self._pmT, self._pmb = p["pm.linear.weight"].T.copy(), p["pm.linear.bias"]
+        self._outT = (p["out.weight"] * cs[:, None]).T.copy()
+        self._H = H
+
+    def step(self, dF, s, u, state):
+        H = self._H
+        state = np.asarray(state, dtype=float)
+        h = state[..., :H]
+        x = np.concatenate([np.asarray(dF, dtype=float), state[..., H:]], axis=-1)
+        h_in = np.tanh(x @ self._W_inT + self._b_in)
+        xp = h_in @ self._WxT + self._bx
+        rz = _sigmoid(xp[..., : 2 * H] + h @ self._U_rzT)
+        r, z = rz[..., :H], rz[..., H:]
+        n = np.tanh(xp[..., 2 * H:] + (r * h) @ self._U_hT)
+        h = z * h + (1.0 - z) * n
+        y = h
+        for WT, b in self._hidden:
+            y = _sigmoid(y @ WT + b)
+        G = self.kernels.phase_modulation(s, u)
+        C = (G * (y @ self._pmT + self._pmb)) @ self._outT
+        return C, np.concatenate([h, C, state[..., H:H + 3]], axis=-1)
+
+
+NUMPY_MODELS = {cls.arch: cls for cls in (NumpyLinear, NumpyPMNN, NumpyPMDRNN)}
+
+
+def numpy_model(config: FeedbackConfig, params: dict) -> NumpyFeedback:
+    """From a state_dict's arrays (names as in models.py)."""
+    return NUMPY_MODELS[config.arch](config, params)
+
+
+def numpy_from_torch(model) -> NumpyFeedback:
+    """The numpy twin of a torch FeedbackModel (weights copied as float64)."""
+    params = {k: v.detach().cpu().double().numpy() for k, v in model.state_dict().items()}
+    return numpy_model(model.config, params)
+
+
+def load_feedback(path: str | os.PathLike, arch: str | None = None) -> NumpyFeedback:
+    """The numpy model of a checkpoint file (see checkpoint.py); raises InputError naming
+    the file if it is missing, corrupt, or (with `arch`) of another architecture.
+
+    Reading the file uses torch once; the returned model runs on numpy only.
+    """
+    from drake_polish.feedback.checkpoint import load_checkpoint
+
+    return numpy_from_torch(load_checkpoint(path, arch=arch))

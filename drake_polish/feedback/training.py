@@ -1,0 +1,263 @@
+"""Training of the feedback models: train(config, episodes) -> (model, history).
+
+- Split by whole episodes (never samples of one episode) into training and validation,
+  drawn from config.seed; the same seed and data give the same model.
+- Standardisation: dF per channel (mean, std) and C per channel (RMS, no offset) from the
+  training episodes only, stored in the model (models.py).
+- Loss: the paper's sum of squared errors, over all samples and the three channels of a
+  batch, of the standardised coupling term C / C_scale. A batch is `batch_size` whole
+  episodes (the PMDRNN's sequences; PMNN uses the same batches, so both models take the
+  same number of gradient steps). Optimiser: Adam (the paper does not say; Adam is the
+  usual choice for PMNN-type models), learning rate config.learning_rate.
+- Teacher forcing: the PMDRNN reads C_{t-1}, C_{t-2} from the target during training, which
+  makes every layer but the GRU recurrence parallel over time (gru_kernel.py compiles
+  that recurrence). Evaluation is free-running as deployed (the model feeds back its own
+  outputs), with the numpy inference model, every config.eval_every epochs and at the end.
+  Optionally config.finetune_epochs of free-running training (BPTT through the fed-back
+  outputs, the slow torch step loop) follow.
+- Error measure ("error" in the history, and what we compare with the paper's "training
+  error"): normalised mean squared error, mean over samples and channels of
+  ((C_pred - C) / C_scale)^2, C_scale the per-channel RMS of the training targets. 1.0 is
+  the error of predicting C = 0; the SSE loss is this times 3 x the number of samples.
+
+history = {"error_measure", "arch", "config", "train_episodes", "val_episodes",
+           "epoch": [...], "train_error": [...]  (teacher-forced, during the epoch),
+           "val_error_teacher": [...], "val_error": [...] (free-running; None when not
+           evaluated that epoch), "final": {train/val errors teacher-forced and free-running},
+           "wall_time_s", "epoch_time_s"}
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from drake_polish.dmp.basis import PhaseKernels
+from drake_polish.errors import InputError
+from drake_polish.feedback.config import TrainingConfig, validate_training_config
+from drake_polish.feedback.inference import numpy_from_torch
+from drake_polish.feedback.models import FeedbackModel, LinearFeedback, build_model
+
+ERROR_MEASURE = ("normalised MSE: mean over samples and channels of ((C_pred - C) / C_scale)^2, "
+                 "C_scale = per-channel RMS of the training targets (1.0 = predicting zero)")
+
+
+@dataclasses.dataclass
+class Padded:
+    """Episodes stacked along axis 0 and zero-padded to a common length (mask marks data)."""
+
+    dF: np.ndarray  # (E, T, 6)
+    s: np.ndarray  # (E, T)
+    u: np.ndarray  # (E, T)
+    C: np.ndarray  # (E, T, 3)
+    mask: np.ndarray  # (E, T) 1.0 on samples, 0.0 on padding
+    lengths: np.ndarray  # (E,)
+
+    @classmethod
+    def stack(cls, episodes) -> "Padded":
+        lengths = np.array([np.shape(ep.dF)[0] for ep in episodes])
+        E, T = len(episodes), int(lengths.max())
+        out = cls(np.zeros((E, T, 6)), np.ones((E, T)), np.zeros((E, T)), np.zeros((E, T, 3)),
+                  np.zeros((E, T)), lengths)
+        for i, ep in enumerate(episodes):
+            n = lengths[i]
+            out.dF[i, :n], out.s[i, :n], out.u[i, :n] = ep.dF, ep.s, ep.u
+            out.C[i, :n], out.mask[i, :n] = ep.C, 1.0
+        # padding: u = 0 (G = 0, C = 0) and s = the last phase, so nothing is undefined
+        for i, n in enumerate(lengths):
+            out.s[i, n:] = out.s[i, n - 1]
+        return out
+
+
+def check_episodes(episodes, source="episodes") -> None:
+    if len(episodes) == 0:
+        raise InputError(source, "no episodes to train on")
+    for i, ep in enumerate(episodes):
+        where = getattr(ep, "path", None) or f"{source}[{i}]"
+        n = np.shape(ep.dF)[0] if np.ndim(ep.dF) == 2 else -1
+        shapes = {"dF": (n, 6), "s": (n,), "u": (n,), "C": (n, 3)}
+        for name, shape in shapes.items():
+            a = np.asarray(getattr(ep, name))
+            if n < 3 or a.shape != shape:
+                raise InputError(where, f"{name} has shape {a.shape}, expected {shape} with n >= 3", key=name)
+            if not np.all(np.isfinite(a)):
+                raise InputError(where, "contains NaN or infinite values", key=name)
+
+
+def split_episodes(n: int, validation_fraction: float, seed: int) -> tuple[list[int], list[int]]:
+    """(train, validation) indices of whole episodes; at least one of each when n >= 2."""
+    n_val = int(round(validation_fraction * n))
+    if validation_fraction > 0 and n >= 2:
+        n_val = min(max(n_val, 1), n - 1)
+    else:
+        n_val = 0
+    perm = np.random.default_rng(seed).permutation(n)
+    return sorted(perm[n_val:].tolist()), sorted(perm[:n_val].tolist())
+
+
+def normalization(episodes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    dF = np.concatenate([np.asarray(ep.dF, dtype=float) for ep in episodes])
+    C = np.concatenate([np.asarray(ep.C, dtype=float) for ep in episodes])
+    mean, std = dF.mean(axis=0), dF.std(axis=0)
+    std = np.where(std > 1e-9 * max(std.max(), 1e-300), std, 1.0)  # a constant channel
+    rms = np.sqrt((C**2).mean(axis=0))
+    rms = np.where(rms > 1e-9 * max(rms.max(), 1e-300), rms, 1.0)
+    return mean, std, rms
+
+
+def normalized_error(pred: np.ndarray, data: Padded, C_scale: np.ndarray) -> float:
+    err = ((pred - data.C) / C_scale) ** 2 * data.mask[..., None]
+    return float(err.sum() / (3.0 * data.mask.sum()))
+
+
+class _Tensors:
+    """A Padded set as tensors of the model's dtype, with G precomputed once."""
+
+    def __init__(self, data: Padded, kernels: PhaseKernels, C_scale: np.ndarray, dtype):
+        self.dF = torch.as_tensor(data.dF, dtype=dtype)
+        self.C = torch.as_tensor(data.C, dtype=dtype)
+        self.Cn = torch.as_tensor(data.C / C_scale, dtype=dtype)
+        self.G = torch.as_tensor(kernels.phase_modulation(data.s, data.u), dtype=dtype)
+        self.mask = torch.as_tensor(data.mask, dtype=dtype)[..., None]
+        self.lengths = data.lengths
+
+    def batch(self, idx):
+        T = int(self.lengths[idx].max())  # trim padding shared by the whole batch
+        return self.dF[idx, :T], self.C[idx, :T], self.Cn[idx, :T], self.G[idx, :T], self.mask[idx, :T]
+
+
+def _sse(model: FeedbackModel, batch, free_running: bool = False, noise: float = 0.0,
+         generator: torch.Generator | None = None) -> torch.Tensor:
+    dF, C, Cn, G, mask = batch
+    if noise > 0.0 and not free_running:
+        # perturbs only the fed-back inputs C_{t-1}, C_{t-2}, never the target
+        C = C + noise * model.C_scale * torch.randn(C.shape, generator=generator, dtype=C.dtype)
+    pred = model(dF, C_teacher=None if free_running else C, G=G)
+    return (((pred / model.C_scale - Cn) * mask) ** 2).sum()
+
+
+def evaluate(model: FeedbackModel, data: Padded, free_running: bool = True) -> float:
+    """The error measure on a set; free-running uses the numpy inference model."""
+    C_scale = model.C_scale.detach().double().numpy()
+    if free_running or model.arch != "pmdrnn":
+        pred = numpy_from_torch(model).rollout(data.dF, data.s, data.u)
+    else:
+        with torch.no_grad():
+            pred = model(torch.as_tensor(data.dF, dtype=model.dtype), data.s, data.u,
+                         C_teacher=torch.as_tensor(data.C, dtype=model.dtype)).double().numpy()
+    return normalized_error(pred, data, C_scale)
+
+
+def train(config: TrainingConfig, episodes: Sequence, progress: bool = True):
+    """Trains config.model.arch on `episodes` (objects with dF (n, 6), s, u (n,), C (n, 3),
+    e.g. datasets.TrainingEpisode). Returns (model, history); see the module docstring."""
+    validate_training_config(config)
+    check_episodes(episodes)
+    start = time.perf_counter()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(config.threads)
+    try:
+        return _train(config, list(episodes), progress, start)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train(config: TrainingConfig, episodes: list, progress: bool, start: float):
+    dtype = torch.float64 if config.dtype == "float64" else torch.float32
+    train_idx, val_idx = split_episodes(len(episodes), config.validation_fraction, config.seed)
+    train_set = Padded.stack([episodes[i] for i in train_idx])
+    val_set = Padded.stack([episodes[i] for i in val_idx]) if val_idx else None
+    torch.manual_seed(config.seed)
+    model = build_model(config.model).to(dtype)
+    model.compiled = config.compiled
+    mean, std, C_scale = normalization([episodes[i] for i in train_idx])
+    model.set_normalization(mean, std, C_scale)
+    names = [str(getattr(episodes[i], "path", None) or i) for i in range(len(episodes))]
+    history = {"error_measure": ERROR_MEASURE, "arch": model.arch,
+               "config": dataclasses.asdict(config), "n_parameters": model.n_parameters(),
+               "train_episodes": [names[i] for i in train_idx],
+               "val_episodes": [names[i] for i in val_idx],
+               "epoch": [], "phase": [], "train_error": [], "val_error_teacher": [], "val_error": []}
+
+    if isinstance(model, LinearFeedback):
+        mask = train_set.mask.astype(bool)
+        model.fit_least_squares(train_set.dF[mask], train_set.C[mask], ridge=config.ridge)
+    else:
+        _gradient_training(model, config, train_set, val_set, history, progress)
+
+    model.eval()
+    final = {"train_error_teacher": evaluate(model, train_set, free_running=False),
+             "train_error": evaluate(model, train_set)}
+    if val_set is not None:
+        final["val_error_teacher"] = evaluate(model, val_set, free_running=False)
+        final["val_error"] = evaluate(model, val_set)
+    history["final"] = final
+    history["wall_time_s"] = time.perf_counter() - start
+    return model, history
+
+
+def _gradient_training(model, config, train_set, val_set, history, progress):
+    rng = np.random.default_rng(config.seed)
+    generator = torch.Generator().manual_seed(config.seed)
+    C_scale = model.C_scale.double().numpy()
+    tr = _Tensors(train_set, model.kernels, C_scale, model.dtype)
+    va = _Tensors(val_set, model.kernels, C_scale, model.dtype) if val_set is not None else None
+    n_train, n_samples = len(train_set.lengths), float(train_set.mask.sum())
+    schedule = [("teacher", config.learning_rate)] * config.epochs
+    if model.arch == "pmdrnn":
+        schedule += [("free", config.finetune_learning_rate)] * config.finetune_epochs
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(schedule), desc=f"train {model.arch}", unit="epoch", dynamic_ncols=True)
+    t0 = time.perf_counter()
+    for epoch, (mode, lr) in enumerate(schedule):
+        if epoch == config.epochs:  # start of the free-running fine-tune: fresh optimiser
+            optimizer = torch.optim.Adam(model.parameters(), lr=lr)
+        model.train()
+        sse = 0.0
+        order = rng.permutation(n_train)
+        for k in range(0, n_train, config.batch_size):
+            idx = torch.as_tensor(np.sort(order[k:k + config.batch_size]))
+            loss = _sse(model, tr.batch(idx), free_running=(mode == "free"),
+                        noise=config.teacher_noise, generator=generator)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            sse += loss.item()
+        if not math.isfinite(sse):
+            raise FloatingPointError(f"training diverged at epoch {epoch + 1} (loss {sse})")
+        history["epoch"].append(epoch + 1)
+        history["phase"].append(mode)
+        history["train_error"].append(sse / (3.0 * n_samples))
+        val_teacher = val_free = None
+        if va is not None:
+            model.eval()
+            with torch.no_grad():
+                val_teacher = _sse(model, va.batch(torch.arange(len(val_set.lengths)))).item() / (3.0 * float(val_set.mask.sum()))
+            last = epoch + 1 == len(schedule)
+            if model.arch != "pmdrnn":
+                val_free = val_teacher  # no fed-back outputs: both are the same
+            elif (epoch + 1) % config.eval_every == 0 or last:
+                val_free = evaluate(model, val_set)
+        history["val_error_teacher"].append(val_teacher)
+        history["val_error"].append(val_free)
+        if bar is not None:
+            post = {"train": f"{history['train_error'][-1]:.3g}"}
+            if val_teacher is not None:
+                post["val_tf"] = f"{val_teacher:.3g}"
+            fr = [v for v in history["val_error"] if v is not None]
+            if fr:
+                post["val"] = f"{fr[-1]:.3g}"
+            bar.set_postfix(post, refresh=False)
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    history["epoch_time_s"] = (time.perf_counter() - t0) / max(len(schedule), 1)
