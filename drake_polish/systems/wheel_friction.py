@@ -78,6 +78,9 @@ class WheelFriction(LeafSystem):
         self._wheel = station.wheel_body.index()
         self._plate = station.plate_body.index()
         self._wheel_geometries = set(station.wheel_geometry_ids)
+        # A plate welded to the world cannot move: its reaction force would be dropped anyway.
+        welded = plant.GetBodiesWeldedTo(plant.world_body()) if plant.is_finalized() else []
+        self._plate_moves = station.plate_body.index() not in {b.index() for b in welded}
 
         self._contact_port = self.DeclareAbstractInputPort(
             "contact_results", AbstractValue.Make(ContactResults()))
@@ -147,14 +150,15 @@ class WheelFriction(LeafSystem):
                 total = total + f
                 torque -= axis_W @ _cross(r, f)
                 applied.append(self._force(self._wheel, X_WW, c_W, f))
-                applied.append(self._force(self._plate, X_WP, c_W, -f))
+                if self._plate_moves:
+                    applied.append(self._force(self._plate, X_WP, c_W, -f))
         cache.set_value((total, torque, applied))
 
     @staticmethod
     def _force(body_index, X_WB, p_WQ, f_W):
         force = ExternallyAppliedSpatialForce()
         force.body_index = body_index
-        force.p_BoBq_B = X_WB.inverse() @ p_WQ
+        force.p_BoBq_B = X_WB.rotation().matrix().T @ (p_WQ - X_WB.translation())
         force.F_Bq_W = SpatialForce(tau=np.zeros(3), f=f_W)
         return force
 
