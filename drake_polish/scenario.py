@@ -144,9 +144,9 @@ class SkillConfig:
     alpha_p: float = 48.0  # beta = alpha / 4 (critically damped)
     alpha_e: float = 48.0
     regularization: float = 1e-8  # ridge, relative to the mean diagonal of the normal matrix
-    # Gaussian sigma (s) applied to a corrected demonstration before differentiating it for
-    # the target coupling term (CartesianDmp.target_coupling(smoothing=...)); 0 = none, the
-    # exact inverse of the rollout.
+    # Half window (s) of the cubic Savitzky-Golay filter applied to a corrected demonstration
+    # before differentiating it for the target coupling (CartesianDmp.target_coupling(
+    # smoothing=...)); 0 = none, the exact inverse of the rollout. Only for noisy data.
     target_coupling_smoothing: float = 0.0
 
 

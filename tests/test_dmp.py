@@ -271,3 +271,14 @@ def test_orientation_coupling_sign_convention(dmp):
     rot = quat.rotation_vector(quat.product(got.q[-1], quat.conjugate(nominal.q[-1])))
     assert rot[2] > 0.5 * np.abs(rot).max() and rot[2] > 1e-3
     assert got.p[-1, 2] - nominal.p[-1, 2] > 1e-3
+
+
+def test_smoothing_keeps_cubics_and_averages_noise():
+    from drake_polish.dmp import smooth
+
+    t = np.arange(201) * 0.02
+    cubic = np.stack([1 + 2 * t - 3 * t**2 + 0.5 * t**3, -t**2], axis=1)
+    np.testing.assert_allclose(smooth(t, cubic, 0.1), cubic, atol=1e-12)  # no curvature bias
+    noise = np.random.default_rng(1).normal(0, 1e-3, (201, 2))
+    assert rms(smooth(t, cubic + noise, 0.1) - cubic) < 0.6 * rms(noise)
+    assert smooth(t, cubic, 0.0) is cubic

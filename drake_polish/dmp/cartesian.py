@@ -144,32 +144,33 @@ def kick(y, v_minus, h, f, c, g, alpha, ab, tau):
     return v, a
 
 
-def gaussian_smooth(t: np.ndarray, y: np.ndarray, sigma: float) -> np.ndarray:
-    """Zero-phase Gaussian smoothing of y (n, d) along time, sigma in s (uniform sampling assumed).
-
-    Ends are padded by odd reflection (2 y_0 - y_k), which keeps the end values and slopes, so a
-    trajectory that starts or ends at rest stays at rest.
+def smooth(t: np.ndarray, y: np.ndarray, half_window: float, degree: int = 3) -> np.ndarray:
+    """Savitzky-Golay smoothing of y (n, d) along time: a local least-squares polynomial of
+    `degree` over +-half_window s (uniform sampling assumed), evaluated at each sample; the
+    first and last windows' polynomials serve the ends. A cubic keeps positions, velocities and
+    accelerations of smooth motion unbiased (a Gaussian of sigma shifts y by ~sigma^2 ydd / 2,
+    5 mm for sigma = 60 ms at 3 m/s^2), while averaging measurement noise before the second
+    differences of the target coupling. half_window <= 0 returns y unchanged.
     """
-    if not sigma or sigma <= 0.0:
+    if not half_window or half_window <= 0.0:
         return y
-    dt = float(np.mean(np.diff(t)))
-    width = sigma / dt
-    r = int(math.ceil(4.0 * width))
-    if r < 1:
-        return y
-    k = np.exp(-0.5 * (np.arange(-r, r + 1) / width) ** 2)
-    k /= k.sum()
     n = y.shape[0]
-    r_pad = min(r, n - 1)
-    head = 2.0 * y[:1] - y[r_pad:0:-1]
-    tail = 2.0 * y[-1:] - y[-2:-r_pad - 2:-1]
-    if r_pad < r:  # very short signal: extend the reflection with the end values
-        head = np.concatenate([np.repeat(head[:1], r - r_pad, axis=0), head])
-        tail = np.concatenate([tail, np.repeat(tail[-1:], r - r_pad, axis=0)])
-    ypad = np.concatenate([head, y, tail])
+    dt = float(np.mean(np.diff(t)))
+    r = min(int(round(half_window / dt)), (n - 1) // 2)
+    if r < 1 or 2 * r + 1 <= degree:
+        return y
+    x = np.arange(-r, r + 1, dtype=float)
+    V = np.vander(x, degree + 1, increasing=True)  # (2r+1, degree+1)
+    P = np.linalg.pinv(V)  # polynomial coefficients from a window
     out = np.empty_like(y)
+    # Interior: the fitted polynomial's value at the centre is a fixed convolution.
+    k = P[0][::-1]
     for j in range(y.shape[1]):  # a loop over (at most 6) channels, not over samples
-        out[:, j] = np.convolve(ypad[:, j], k, mode="valid")
+        out[r:n - r, j] = np.convolve(y[:, j], k, mode="valid")
+    # Ends: evaluate the first / last window's polynomial at its off-centre samples.
+    E = V @ P  # (2r+1, 2r+1): window values -> fitted values at every window position
+    out[:r] = (E @ y[: 2 * r + 1])[:r]
+    out[n - r:] = (E @ y[n - 2 * r - 1:])[r + 1:]
     return out
 
 
@@ -483,9 +484,9 @@ class CartesianDmp:
         C_k = tau^2 a_k - alpha (beta (g - y_k) - tau v_k) - f(s_k) with the nominal weights,
         goal and tau, on the demonstration's own phase s_k = s(t_k - t_0), and (v_k, a_k) the
         derivatives the integrator implies (scheme_derivatives; rest start). Returns (n, 3)
-        for positions only, (n, 6) [position, orientation] with q. `smoothing`: Gaussian sigma
-        (s) applied to the coordinates before differentiating (use it for measured data;
-        None/0 keeps the exact inverse of the rollout). The last row repeats the one before
+        for positions only, (n, 6) [position, orientation] with q. `smoothing`: half window (s)
+        of a cubic Savitzky-Golay filter applied to the coordinates before differentiating
+        (`smooth`; for noisy measured data; None/0 keeps the exact inverse of the rollout). The last row repeats the one before
         (the last sample's coupling has no effect within the samples).
         """
         t = check_times(t, source)
@@ -504,7 +505,7 @@ class CartesianDmp:
             g = np.concatenate([gp, np.zeros(3)])
             alpha, ab = self.alpha, self.ab
             cols = slice(0, 6)
-        y = gaussian_smooth(t, y, smoothing or 0.0)
+        y = smooth(t, y, smoothing or 0.0)
         v, a = scheme_derivatives(t, y, 0.0)
         s = phase(t - t[0], tau_r, self.alpha_s)
         f = self.forcing_term(s)[:, cols]
