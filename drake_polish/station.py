@@ -32,6 +32,8 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.parsing import (
+    AddModel,
+    AddWeld,
     ModelDirective,
     ModelDirectives,
     Parser,
@@ -40,9 +42,9 @@ from pydrake.multibody.parsing import (
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import (
     BodyIndex,
+    Frame,
     JacobianWrtVariable,
     JointActuatorIndex,
-    Frame,
     ModelInstanceIndex,
     PdControllerGains,
     RigidBody,
@@ -88,9 +90,10 @@ class Station:
     plate_body: RigidBody = None
     wheel_geometry_ids: list = field(default_factory=list)
     wheel_radius: float = 0.0125
+    wheel_width: float = 0.026
     friction_coefficient: float = 0.5  # wheel.friction_coefficient * perturbation.friction_scale
     spindle_rpm: float = 2000.0
-    hydroelastic_modulus: float = 1.0e6  # wheel modulus * perturbation.modulus_scale
+    hydroelastic_modulus: float = 1.25e6  # wheel modulus * perturbation.modulus_scale
     X_BS_nominal: RigidTransform = None
 
     @property
@@ -104,31 +107,23 @@ class Station:
 
     def depth(self, context_plant) -> float:
         """How far the wheel's lowest point is below the plate surface (> 0 in contact), from
-        the kinematics: the wheel centre's height above S minus the wheel radius."""
+        the kinematics. The lowest point of a cylinder (axis a, radius r, half width h) along
+        -n lies h |a.n| + r sqrt(1 - (a.n)^2) below its centre: the rim's lowest point when
+        the spin axis is parallel to the plate, an edge when it is tilted."""
         X_SW = self.X_BS.inverse() @ self.plant.EvalBodyPoseInWorld(context_plant, self.wheel_body)
-        return self.wheel_radius - X_SW.translation()[2]
+        a_n = X_SW.rotation().matrix()[2, 0]  # the spin axis (wheel x) along the normal
+        reach = 0.5 * self.wheel_width * abs(a_n) + self.wheel_radius * np.sqrt(max(0.0, 1.0 - a_n * a_n))
+        return reach - X_SW.translation()[2]
 
 
 def default_directives() -> list:
     """Robot at the world origin, tool on the flange (used when a scenario has none)."""
     return [
-        ModelDirective(add_model=_add_model(ARM_MODEL, "package://drake_polish/ur16e/ur16e.urdf")),
-        ModelDirective(add_weld=_add_weld("world", f"{ARM_MODEL}::base")),
-        ModelDirective(add_model=_add_model(TOOL_MODEL, "package://drake_polish/tool/tool.sdf")),
-        ModelDirective(add_weld=_add_weld(f"{ARM_MODEL}::tool0", f"{TOOL_MODEL}::ft_sensor")),
+        ModelDirective(add_model=AddModel(name=ARM_MODEL, file="package://drake_polish/ur16e/ur16e.urdf")),
+        ModelDirective(add_weld=AddWeld(parent="world", child=f"{ARM_MODEL}::base")),
+        ModelDirective(add_model=AddModel(name=TOOL_MODEL, file="package://drake_polish/tool/tool.sdf")),
+        ModelDirective(add_weld=AddWeld(parent=f"{ARM_MODEL}::tool0", child=f"{TOOL_MODEL}::ft_sensor")),
     ]
-
-
-def _add_model(name, file):
-    from pydrake.multibody.parsing import AddModel
-
-    return AddModel(name=name, file=file)
-
-
-def _add_weld(parent, child):
-    from pydrake.multibody.parsing import AddWeld
-
-    return AddWeld(parent=parent, child=child)
 
 
 def make_parser(plant: MultibodyPlant) -> Parser:
@@ -217,6 +212,7 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *,
         plate_body=plant.GetBodyByName("plate", workpiece),
         wheel_geometry_ids=wheel_geometry_ids,
         wheel_radius=scenario.wheel.radius,
+        wheel_width=scenario.wheel.width,
         friction_coefficient=scenario.wheel.friction_coefficient * scenario.perturbation.friction_scale,
         spindle_rpm=scenario.wheel.spindle_rpm,
         hydroelastic_modulus=scenario.wheel.hydroelastic_modulus * scenario.perturbation.modulus_scale,

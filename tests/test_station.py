@@ -171,3 +171,17 @@ def test_tcp_ik_round_trip(station):
     assert X.IsNearlyEqualTo(X_BT, 1e-7)
     with pytest.raises(RuntimeError):
         tcp_ik(station, RigidTransform([3.0, 0.0, 0.5]), station.q_home)  # out of reach
+
+
+def test_depth_of_a_tilted_wheel(station):
+    # Tilt the spin axis by theta about tcp y, around the wheel centre 10 mm + r above the
+    # plate: the lowest point is then an edge, h sin(theta) + r cos(theta) below the centre.
+    r, h, theta = station.wheel_radius, station.wheel_width / 2, 0.1
+    X_BT0 = station.X_BT_home(0.010)
+    X_TC = RigidTransform([0.0, 0.0, -r])  # the wheel centre in tcp
+    X_BC = X_BT0 @ X_TC @ RigidTransform(RotationMatrix.MakeYRotation(theta), np.zeros(3))
+    q = tcp_ik(station, X_BC @ X_TC.inverse(), station.q_home)
+    context = station.plant.CreateDefaultContext()
+    station.plant.SetPositions(context, station.arm, q)
+    expected = h * np.sin(theta) + r * np.cos(theta) - (0.010 + r)
+    assert station.depth(context) == pytest.approx(expected, abs=1e-9)
