@@ -121,3 +121,12 @@ def test_reset_and_set_start(dmp):
     # reset() without arguments goes back to the demonstrated start.
     system.reset(context)
     np.testing.assert_allclose(system.GetOutputPort("X_BT_desired").Eval(context).translation(), dmp.start_p)
+
+
+def test_unconnected_coupling_is_the_nominal_skill(dmp):
+    system = CartesianDmpSystem(dmp, period=DT)
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    simulator.AdvanceTo(2.0)
+    ref = dmp.rollout(dt=DT, duration=2.0)
+    np.testing.assert_allclose(system.GetOutputPort("X_BT_desired").Eval(context).translation(), ref.p[-1], atol=1e-12)

@@ -35,6 +35,13 @@ which is DESIGN.md's target coupling formula with the derivatives the integrator
 a rollout with coupling C(t) gives back C(t) to rounding error. The fit uses the same
 derivatives with C = 0, so a rollout at the demonstration's sample times reproduces it up to
 the regression residual. k = 0 uses the rest start (v_0 given, no pending half step).
+The scheme needs dt sqrt(alpha beta) / tau < 2 for stability; dt above a quarter of that
+(0.5) is refused (tau > 0.48 s at 50 Hz with alpha = 48).
+
+Phase: s(t) = exp(-alpha_s t / tau) (basis.phase), u = alpha_s s. With the default alpha_s = 1
+the phase modulation u keeps 37 % of its start value at t = tau (scenario.SkillConfig). The
+last kernels then reach past tau, so fit() adds zero-forcing rows beyond tau ("hold at goal"),
+which keeps the skill within 0.01 mm of its goal after tau instead of 0.8 mm.
 """
 
 from __future__ import annotations
@@ -43,7 +50,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 

@@ -39,7 +39,7 @@ class CartesianDmpSystem(LeafSystem):
       system's units: tau^2-scaled acceleration, the units of the forcing term and of the
       datasets' `C`). With ``coupling_size=6``: [C_p; C_o], C_o (rad) the orientation coupling
       on e = 2 log(q conj(q_g)) (rotation vector in base). Read at each update and held over
-      the step (the feedback models run at the same 50 Hz).
+      the step (the feedback models run at the same 50 Hz). Unconnected: zero coupling.
     - ``X_BT_desired``: AbstractValue[RigidTransform], the desired pose of `tcp` in `base`.
     - ``V_BT_desired``: (6,) [w; v] (rad/s, m/s), in base, Drake order.
     - ``A_BT_desired``: (6,) [alpha; a] (rad/s^2, m/s^2), in base.
@@ -153,7 +153,8 @@ class CartesianDmpSystem(LeafSystem):
         dt = self._period
         f = self._dmp.forcing_term(phase(x[_TD], self._tau, self._dmp.alpha_s))
         c = np.zeros(6)
-        c[: self._coupling_size] = self._coupling_port.Eval(context)
+        if self._coupling_port.HasValue(context):  # unconnected: the nominal skill
+            c[: self._coupling_size] = self._coupling_port.Eval(context)
         y = x[_Y].copy()
         v, a = kick(y, x[_VM], x[_H], f, c, np.concatenate([x[_GP], np.zeros(3)]),
                      self._alpha, self._ab, self._tau)
