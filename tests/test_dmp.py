@@ -234,6 +234,8 @@ def test_expected_force_and_skill_directory(tmp_path, demo, dmp):
     s = np.exp(-dmp.alpha_s * t / dmp.tau)
     assert rms(ef(s) - wrench) < 0.01 * rms(wrench)
     assert ef(s[100]).shape == (6,)
+    # Past tau (s below the last centre) the profile holds its end value instead of dropping to 0.
+    np.testing.assert_allclose(ef(np.exp(-dmp.alpha_s * 3.0)), ef(s[-1]), rtol=1e-9)
     save_skill(tmp_path / "skill", dmp, ef, meta={"scenario": "nominal.yaml", "seed": 1})
     assert (tmp_path / "skill" / "skill.npz").is_file() and (tmp_path / "skill" / "skill.json").is_file()
     skill = load_skill(tmp_path / "skill")

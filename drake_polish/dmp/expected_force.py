@@ -3,7 +3,8 @@
 F_expected(s) = sum_i w_i psi_i(s) / sum_j psi_j(s), with the skill's own phase kernels
 (basis.PhaseKernels: the same kernels as the forcing term, without the forcing term's factor s,
 since the contact force does not vanish as the movement ends). Fitted by ridge regression,
-evaluated by phase, so it follows the skill under temporal scaling. Wrenches are
+evaluated by phase, so it follows the skill under temporal scaling; past tau it holds its
+end value. Wrenches are
 [fx, fy, fz, tx, ty, tz] (N, N m) in base, the project's boundary order.
 """
 
@@ -48,6 +49,11 @@ class ExpectedForce:
         return cls.fit(t, wrench, dmp.kernels, dmp.tau, dmp.alpha_s, reg, source)
 
     def __call__(self, s) -> np.ndarray:
+        # Outside the kernels' span (past tau) hold the end value: the normalised kernels would
+        # otherwise fall to 0 once every kernel underflows (~7 spacings past the last centre),
+        # and a skill run past tau would "expect" no contact force.
+        c = self.kernels.centres
+        s = np.clip(np.asarray(s, dtype=float), c.min(), c.max())
         return self.kernels.normalized(s) @ self.weights
 
     def to_arrays(self) -> dict:
