@@ -1,0 +1,122 @@
+"""Training on synthetic episodes with a known ground truth (feedback/synthetic.py).
+
+Dynamic target (C driven by dF through a second-order system): the loss falls by orders of
+magnitude and PMDRNN, run free as deployed, reaches a far lower validation error than the
+memoryless PMNN, as the paper claims for dynamic systems. Static target: both fit.
+Coarse settings (4 s episodes, 10 phase kernels, 300 epochs) keep the module fast.
+"""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from drake_polish import cli
+from drake_polish.datasets import episode_filename, save_episode
+from drake_polish.errors import InputError
+from drake_polish.feedback.checkpoint import load_checkpoint
+from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
+from drake_polish.feedback.synthetic import synthetic_episodes
+from drake_polish.feedback.training import split_episodes, train
+
+EPOCHS = 300
+
+
+def _config(arch, epochs=EPOCHS, **kw):
+    return TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=10), epochs=epochs,
+                          eval_every=50, **kw)
+
+
+@pytest.fixture(scope="module")
+def dynamic():
+    episodes = synthetic_episodes(30, duration=4.0, target="dynamic", seed=0)
+    return {arch: train(_config(arch), episodes, progress=False) for arch in ("pmdrnn", "pmnn", "linear")}
+
+
+@pytest.fixture(scope="module")
+def static():
+    episodes = synthetic_episodes(30, duration=4.0, target="static", seed=0)
+    return {arch: train(_config(arch), episodes, progress=False) for arch in ("pmdrnn", "pmnn")}
+
+
+def test_dynamic_target_loss_falls_by_orders_of_magnitude(dynamic):
+    _, history = dynamic["pmdrnn"]
+    errors = history["train_error"]
+    assert len(errors) == EPOCHS and errors[0] > 0.5  # standardised targets: ~1 at the start
+    assert errors[-1] < 0.03 * errors[0]
+    assert history["final"]["train_error"] < 0.1  # free-running too, not only teacher-forced
+
+
+def test_pmdrnn_beats_pmnn_on_a_dynamic_system(dynamic):
+    pmdrnn = dynamic["pmdrnn"][1]["final"]["val_error"]  # free-running validation
+    pmnn = dynamic["pmnn"][1]["final"]["val_error"]
+    linear = dynamic["linear"][1]["final"]["val_error"]
+    assert pmdrnn < 0.5 * pmnn and pmdrnn < 0.5 * linear
+    assert pmdrnn < 0.5
+
+
+def test_both_fit_a_static_target(static):
+    for arch, (model, history) in static.items():
+        final = history["final"]
+        assert history["train_error"][-1] < 0.1 * history["train_error"][0], arch
+        assert final["train_error"] < 0.1 and final["val_error"] < 0.25, (arch, final)
+
+
+def test_history_records_every_epoch(dynamic):
+    _, h = dynamic["pmdrnn"]
+    assert h["epoch"] == list(range(1, EPOCHS + 1))
+    assert all(v is not None for v in h["val_error_teacher"])
+    evaluated = [e for e, v in zip(h["epoch"], h["val_error"]) if v is not None]
+    assert evaluated == list(range(50, EPOCHS + 1, 50))
+    assert set(h["train_episodes"]).isdisjoint(h["val_episodes"])
+    assert len(h["train_episodes"]) + len(h["val_episodes"]) == 30 and len(h["val_episodes"]) == 6
+    json.dumps(h)  # serialisable as it is
+
+
+def test_split_is_by_whole_episodes_and_seeded():
+    tr, va = split_episodes(10, 0.2, seed=3)
+    assert sorted(tr + va) == list(range(10)) and len(va) == 2
+    assert split_episodes(10, 0.2, seed=3) == (tr, va) and split_episodes(10, 0.2, seed=4) != (tr, va)
+    assert split_episodes(1, 0.2, 0) == ([0], []) and len(split_episodes(2, 0.01, 0)[1]) == 1
+
+
+def test_same_seed_same_model():
+    episodes = synthetic_episodes(6, duration=2.0, seed=1)
+    runs = [train(_config("pmdrnn", epochs=5, seed=s), episodes, progress=False)[0] for s in (0, 0, 1)]
+    a, b, c = (m.state_dict() for m in runs)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)
+
+
+def test_free_running_finetune_runs_and_is_recorded():
+    episodes = synthetic_episodes(4, duration=1.0, seed=2)
+    _, h = train(_config("pmdrnn", epochs=3, finetune_epochs=2), episodes, progress=False)
+    assert h["phase"] == ["teacher"] * 3 + ["free"] * 2 and h["val_error"][-1] is not None
+
+
+def test_bad_inputs():
+    with pytest.raises(InputError, match="no episodes"):
+        train(_config("pmnn"), [], progress=False)
+    ep = synthetic_episodes(1, duration=1.0)[0]
+    ep.dF[3, 1] = np.nan
+    with pytest.raises(InputError, match="NaN"):
+        train(_config("pmnn"), [ep], progress=False)
+    with pytest.raises(InputError, match="learning_rate"):
+        train(TrainingConfig(learning_rate=-1.0), synthetic_episodes(2, duration=1.0), progress=False)
+
+
+def test_train_command(tmp_path, capsys):
+    data = tmp_path / "data"
+    for i, ep in enumerate(synthetic_episodes(5, duration=2.0, seed=4)):
+        save_episode(data / episode_filename(i), ep)
+    out = tmp_path / "model.pt"
+    rc = cli.main(["train", "--arch", "pmdrnn", "--data", str(data), "--out", str(out),
+                   "--epochs", "4", "--n-basis", "8", "--no-progress"])
+    assert rc == 0
+    model = load_checkpoint(out, arch="pmdrnn")
+    assert model.config.n_basis == 8 and model.meta["training"]["config"]["epochs"] == 4
+    history = json.loads((tmp_path / "model.history.json").read_text())
+    assert len(history["train_error"]) == 4 and "final" in history
+    assert cli.main(["train", "--arch", "pmnn", "--data", str(tmp_path / "none"), "--out", str(out)]) == 2
+    assert "no such episode directory" in capsys.readouterr().err
