@@ -1,6 +1,7 @@
 """Cost of the station's contact geometry: real-time factor of the static press (1 ms
 lagged plant + the Python FtSensor, WheelFriction and hold systems) for a half-space vs a
-box workpiece and a 1 mm vs 2 mm felt resolution hint, plus the press without contact.
+box workpiece and a 1 mm vs 2 mm felt resolution hint, plus the press without contact; each
+also as `plant_only` (no Python system in the loop, no felt friction).
 
     .venv/bin/python analysis/bench_station_contact.py [--sim-time 2.0] [--out FILE.json]
 
@@ -37,9 +38,48 @@ def real_time_factor(scenario, depth: float, sim_time: float) -> tuple[float, fl
     return sim_time / wall, results.num_hydroelastic_contacts()
 
 
+def plant_only_real_time_factor(scenario, depth: float, sim_time: float) -> tuple[float, int]:
+    """The same hold with no Python system in the loop: constant joint targets and gravity
+    feed-forward, no felt friction. The cost of the plant and its contact geometry alone."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from drake_polish.commands.press import HOLD_KD, HOLD_KP
+    from drake_polish.station import add_station, tcp_ik
+
+    builder = DiagramBuilder()
+    station = add_station(builder, scenario, joint_pd_gains=(HOLD_KP, HOLD_KD))
+    plant = station.plant
+    q = tcp_ik(station, station.X_BT_home(-depth), station.q_home)
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, station.arm, q)
+    tau_g = -plant.GetVelocitiesFromArray(station.arm, plant.CalcGravityGeneralizedForces(ctx))
+    desired = builder.AddSystem(ConstantVectorSource(np.concatenate([q, np.zeros(6)])))
+    builder.Connect(desired.get_output_port(), plant.get_desired_state_input_port(station.arm))
+    ff = builder.AddSystem(ConstantVectorSource(tau_g))
+    builder.Connect(ff.get_output_port(), plant.get_actuation_input_port(station.arm))
+    simulator = Simulator(builder.Build())
+    plant_context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
+    plant.SetPositions(plant_context, station.arm, q)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.05)
+    wall = time.perf_counter()
+    simulator.AdvanceTo(0.05 + sim_time)
+    wall = time.perf_counter() - wall
+    return sim_time / wall, plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts()
+
+
+def best_of(repeat: int, scenario, depth: float, sim_time: float, fn=None) -> tuple[float, int]:
+    """The fastest of `repeat` runs: the least disturbed by other load on the machine."""
+    fn = fn or real_time_factor
+    runs = [fn(scenario, depth, sim_time) for _ in range(repeat)]
+    return max(r[0] for r in runs), runs[0][1]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sim-time", type=float, default=2.0)
+    parser.add_argument("--repeat", type=int, default=3, help="runs per setting; the best is kept")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     nominal = load_scenario(NOMINAL_SCENARIO)
@@ -47,15 +87,17 @@ def main() -> None:
     for half_space in (True, False):
         for hint in (0.001, 0.002):
             s = with_overrides(nominal, wheel={"resolution_hint": hint}, workpiece={"use_half_space": half_space})
-            rtf, n = real_time_factor(s, CALIBRATED_DEPTH, args.sim_time)
-            rows.append({"workpiece": "half_space" if half_space else "box", "resolution_hint_m": hint,
-                         "contact": True, "real_time_factor": rtf, "contacts": n})
-            print(json.dumps(rows[-1]))
+            for rig, fn in (("press", real_time_factor), ("plant_only", plant_only_real_time_factor)):
+                rtf, n = best_of(args.repeat, s, CALIBRATED_DEPTH, args.sim_time, fn)
+                rows.append({"rig": rig, "workpiece": "half_space" if half_space else "box",
+                             "resolution_hint_m": hint, "contact": True, "real_time_factor": rtf, "contacts": n})
+                print(json.dumps(rows[-1]))
     # The same rig with the wheel held 10 mm above the plate: the cost without contact.
-    rtf, n = real_time_factor(nominal, -0.010, args.sim_time)
-    rows.append({"workpiece": "half_space", "resolution_hint_m": 0.001, "contact": False,
-                 "real_time_factor": rtf, "contacts": n})
-    print(json.dumps(rows[-1]))
+    for rig, fn in (("press", real_time_factor), ("plant_only", plant_only_real_time_factor)):
+        rtf, n = best_of(args.repeat, nominal, -0.010, args.sim_time, fn)
+        rows.append({"rig": rig, "workpiece": "half_space", "resolution_hint_m": 0.001, "contact": False,
+                     "real_time_factor": rtf, "contacts": n})
+        print(json.dumps(rows[-1]))
     report = {"load_average": os.getloadavg(), "cpu_count": os.cpu_count(), "sim_time_s": args.sim_time,
               "rows": rows}
     if args.out:
