@@ -28,7 +28,7 @@ def real_time_factor(scenario, depth: float, sim_time: float) -> tuple[float, fl
     simulator = Simulator(rig.diagram)
     context = simulator.get_mutable_context()
     plant_context = rig.station.plant.GetMyContextFromRoot(context)
-    rig.station.plant.SetPositions(plant_context, rig.station.arm, rig.hold.q_command(rig.hold._d0))
+    rig.station.plant.SetPositions(plant_context, rig.station.arm, rig.hold.q_start)
     simulator.Initialize()
     simulator.AdvanceTo(0.05)  # past start-up transients and first-evaluation costs
     wall = time.perf_counter()

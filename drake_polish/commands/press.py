@@ -2,9 +2,9 @@
 steady contact.
 
 The arm holds the tcp over the plate centre with the plant's implicit joint PD (SAP) plus
-gravity feed-forward; a slow integral loop moves the commanded depth along the plate normal
-until the *measured* depth (from the kinematics) or the measured normal force reaches the
-target, so joint compliance does not bias the result. The felt's friction comes from
+gravity feed-forward; a slow integral loop on the tcp pose moves the joint targets until the
+*measured* tcp pose (so the depth, from the kinematics) or, along the normal, the measured
+normal force reaches the target, so joint compliance biases neither depth nor tilt. The felt's friction comes from
 WheelFriction, the force reading from FtSensor.
 """
 
@@ -64,8 +64,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 class PressHold(LeafSystem):
-    """The press's hold: a commanded depth d along the plate normal, integrated towards the
-    target depth or force, mapped to joint targets by the tcp Jacobian at the touching pose.
+    """The press's hold: joint targets q_d = q0 + J0^-1 xi, with xi a small tcp twist offset
+    [w; v] (base) integrated until the measured tcp pose equals the target (depth mode) or
+    until, along the plate normal, the measured normal force equals the target (force mode),
+    the other five directions still holding the pose. q0 and the tcp Jacobian J0 are taken
+    at the target pose (force mode: at the calibrated depth); offsets are ~0.1 mm, so the
+    linearisation error is negligible and the integral removes it anyway.
 
     .. pydrake_system::
 
@@ -86,28 +90,33 @@ class PressHold(LeafSystem):
         self._depth, self._force = depth, force
         plant = station.plant
         self._context = plant.CreateDefaultContext()
-        d0 = CALIBRATED_DEPTH if depth is None else depth
-        # Linearise about the pose at the start depth: depth changes are ~1 mm, so the
-        # second-order error is ~1e-7 m.
-        self._q0 = tcp_ik(station, station.X_BT_home(-d0), station.q_home)
-        self._d0 = d0
+        self._d0 = CALIBRATED_DEPTH if depth is None else depth
+        self._X_BT_target = station.X_BT_home(-self._d0)
+        self._q0 = tcp_ik(station, self._X_BT_target, station.q_home)
         plant.SetPositions(self._context, station.arm, self._q0)
-        arm_v = plant.GetVelocitiesFromArray(station.arm, np.arange(plant.num_velocities(), dtype=float)).astype(int)
-        J = plant.CalcJacobianSpatialVelocity(self._context, JacobianWrtVariable.kV, station.tcp_frame,
-                                              np.zeros(3), station.base_frame, station.base_frame)[:, arm_v]
-        # dq per metre of depth: the tcp moves along -n, orientation fixed.
-        self._dq_dd = np.linalg.solve(J, np.concatenate([np.zeros(3), -station.n_B]))
+        self._arm_v = plant.GetVelocitiesFromArray(
+            station.arm, np.arange(plant.num_velocities(), dtype=float)).astype(int)
+        self._J0 = self._tcp_jacobian()
         self._n = station.n_B
         self._state_port = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
         self._wrench_port = self.DeclareVectorInputPort("F_Tc_B", 6)
-        self._d = self.DeclareDiscreteState(np.array([d0]))
+        self._xi = self.DeclareDiscreteState(6)
         self._period = period
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_depth)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_offset)
         self.DeclareVectorOutputPort("desired_state", 12, self._calc_desired_state,
                                      prerequisites_of_calc={self.xd_ticket()})
 
-    def q_command(self, d: float) -> np.ndarray:
-        return self._q0 + self._dq_dd * (d - self._d0)
+    def _tcp_jacobian(self) -> np.ndarray:
+        st = self._station
+        return st.plant.CalcJacobianSpatialVelocity(self._context, JacobianWrtVariable.kV, st.tcp_frame,
+                                                    np.zeros(3), st.base_frame, st.base_frame)[:, self._arm_v]
+
+    @property
+    def q_start(self) -> np.ndarray:
+        return self._q0
+
+    def q_command(self, xi) -> np.ndarray:
+        return self._q0 + np.linalg.solve(self._J0, xi)
 
     def gravity_feedforward(self) -> np.ndarray:
         plant = self._station.plant
@@ -115,24 +124,28 @@ class PressHold(LeafSystem):
         tau_g = plant.CalcGravityGeneralizedForces(self._context)
         return -plant.GetVelocitiesFromArray(self._station.arm, tau_g)
 
-    def measured_depth(self, context) -> float:
-        x = self._state_port.Eval(context)
-        plant = self._station.plant
-        plant.SetPositionsAndVelocities(self._context, x)
-        return self._station.depth(self._context)
+    def _pose_error(self, context) -> np.ndarray:
+        """[e_w; e_p] (base): the rotation vector and translation from the measured tcp pose
+        to the target."""
+        st = self._station
+        st.plant.SetPositionsAndVelocities(self._context, self._state_port.Eval(context))
+        X = st.plant.CalcRelativeTransform(self._context, st.base_frame, st.tcp_frame)
+        aa = (self._X_BT_target.rotation() @ X.rotation().inverse()).ToAngleAxis()
+        return np.concatenate([aa.axis() * aa.angle(), self._X_BT_target.translation() - X.translation()])
 
-    def _update_depth(self, context, discrete_state):
-        d = context.get_discrete_state(self._d).GetAtIndex(0)
-        if self._force is None:
-            d += self._period * DEPTH_GAIN * (self._depth - self.measured_depth(context))
-        else:
+    def _update_offset(self, context, discrete_state):
+        xi = context.get_discrete_state(self._xi).value().copy()
+        rate = DEPTH_GAIN * self._pose_error(context)
+        if self._force is not None:
+            # Along the normal, press deeper (-n) while the force is short of the target.
             Fn = float(self._n @ self._wrench_port.Eval(context)[:3])
-            d += self._period * FORCE_GAIN * (self._force - Fn)
-        discrete_state.get_mutable_vector(self._d).SetAtIndex(0, d)
+            rate[3:] -= self._n * (self._n @ rate[3:])
+            rate[3:] -= self._n * FORCE_GAIN * (self._force - Fn)
+        discrete_state.set_value(self._xi, xi + self._period * rate)
 
     def _calc_desired_state(self, context, output):
-        d = context.get_discrete_state(self._d).GetAtIndex(0)
-        output.SetFromVector(np.concatenate([self.q_command(d), np.zeros(6)]))
+        xi = context.get_discrete_state(self._xi).value()
+        output.SetFromVector(np.concatenate([self.q_command(xi), np.zeros(6)]))
 
 
 @dataclass
@@ -206,7 +219,7 @@ def press(scenario: Scenario, depth: float | None = None, force: float | None = 
     simulator = Simulator(rig.diagram)
     context = simulator.get_mutable_context()
     plant_context = plant.GetMyContextFromRoot(context)
-    plant.SetPositions(plant_context, station.arm, rig.hold.q_command(rig.hold._d0))
+    plant.SetPositions(plant_context, station.arm, rig.hold.q_start)
     simulator.Initialize()
     n = station.n_B
     wall = time.perf_counter()
