@@ -14,8 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-KERNEL_EPS = 1e-10  # keeps the normalisation finite far outside the kernels' support
-
 
 def phase(t, tau: float, alpha_s: float):
     """s(t) = exp(-alpha_s t / tau); t in s, any shape."""
@@ -60,9 +58,17 @@ class PhaseKernels:
         return np.exp(-self.widths * (s - self.centres) ** 2)
 
     def normalized(self, s) -> np.ndarray:
-        """psi_i(s) / sum_j psi_j(s): (..., M)."""
-        psi = self.activations(s)
-        return psi / (psi.sum(axis=-1, keepdims=True) + KERNEL_EPS)
+        """psi_i(s) / sum_j psi_j(s): (..., M).
+
+        Computed as a softmax of the log-activations: exact where the plain quotient is
+        finite, and still a partition of unity where every psi_i underflows (past tau, s is
+        far below the last centre). An epsilon in the denominator would instead make the
+        forcing term and the phase-modulated layer vanish there.
+        """
+        s = np.asarray(s, dtype=float)[..., None]
+        log_psi = -self.widths * (s - self.centres) ** 2
+        psi = np.exp(log_psi - log_psi.max(axis=-1, keepdims=True))
+        return psi / psi.sum(axis=-1, keepdims=True)
 
     def forcing_features(self, s) -> np.ndarray:
         """psi_i(s) / sum_j psi_j(s) * s: the regressors of the forcing term, (..., M)."""
