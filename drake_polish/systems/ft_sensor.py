@@ -7,7 +7,12 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import LeafSystem
 
 from drake_polish.scenario import SensorConfig
-from drake_polish.wrench import _cross
+from drake_polish.wrench import (
+    reexpress_wrench,
+    shift_wrench,
+    spatial_force_to_wrench,
+    wrench_of_force_at_point,
+)
 
 
 def external_wrench_at_tcp(F_CJc_Jc: SpatialForce, X_WJc, R_WB, p_WTc, tool_masses, p_WCm, g_W) -> np.ndarray:
@@ -24,18 +29,11 @@ def external_wrench_at_tcp(F_CJc_Jc: SpatialForce, X_WJc, R_WB, p_WTc, tool_mass
     X_WJc: pose of the joint's child frame; p_WTc: (3,) the tcp in W; R_WB: (3, 3) base orientation;
     tool_masses: (n,); p_WCm: (n, 3) tool body centres of mass in W; g_W: (3,).
     """
-    R_WJc = X_WJc.rotation().matrix()
     p_WJc = X_WJc.translation()
-    f = -(R_WJc @ F_CJc_Jc.translational())
-    tau = -(R_WJc @ F_CJc_Jc.rotational())
-    for m, p in zip(tool_masses, p_WCm):
-        weight = m * g_W
-        f = f - weight
-        tau = tau - _cross(p - p_WJc, weight)
-    # Shift from Jc to the tcp: tau_Tc = tau_Jc - p_JcTc x f.
-    tau = tau - _cross(p_WTc - p_WJc, f)
-    R_BW = np.asarray(R_WB).T
-    return np.concatenate([R_BW @ f, R_BW @ tau])
+    w_Jc_W = -reexpress_wrench(X_WJc.rotation().matrix(), spatial_force_to_wrench(F_CJc_Jc))
+    for m, p_WCm_b in zip(tool_masses, p_WCm):
+        w_Jc_W -= wrench_of_force_at_point(m * g_W, p_WCm_b - p_WJc)
+    return reexpress_wrench(np.asarray(R_WB).T, shift_wrench(w_Jc_W, p_WTc - p_WJc))
 
 
 class FtSensor(LeafSystem):
