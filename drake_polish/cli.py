@@ -21,6 +21,9 @@ COMMANDS = {
     "collect": "collect",
     "import-rtde": "import_rtde",
     "reproduce": "reproduce",
+    "demonstrate": "demonstrate",
+    "simulate": "simulate",
+    "diagram": "diagram",
 }
 
 

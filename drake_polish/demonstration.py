@@ -304,7 +304,7 @@ def run_demonstration(scenario: Scenario, start=None, end=None, duration=None,
     pass only (t from 0 to duration at the sensor rate), after `settle_time` s of pressing at
     the start point.
     """
-    from drake_polish.diagram import advance_with_progress, tcp_poses
+    from drake_polish.diagram import advance_with_progress, aligned_sensor_log, tcp_poses
 
     diagram, h = build_demonstrator_diagram(scenario, start, end, duration)
     st = h.physics.station
@@ -313,20 +313,22 @@ def run_demonstration(scenario: Scenario, start=None, end=None, duration=None,
     st.plant.SetPositions(st.plant.GetMyMutableContextFromRoot(ctx), st.arm, h.q_start)
     sim.Initialize()
     T = h.path.T
-    wall = advance_with_progress(sim, h.t_start + T, progress, label="demonstration")
+    period = 1.0 / scenario.sensor.rate_hz
+    wall = advance_with_progress(sim, h.t_start + T + 1.5 * period, progress, label="demonstration")
 
     logs = {k: v.FindLog(ctx) for k, v in h.loggers.items()}
-    times = logs["wrench"].sample_times()
-    period = 1.0 / scenario.sensor.rate_hz
+    times, wrench = aligned_sensor_log(logs["wrench"].sample_times(), logs["wrench"].data().T,
+                                       h.t_start + T)
+    n = times.shape[0]
     keep = times >= h.t_start - 0.25 * period
     t = times[keep] - h.t_start
     t = np.round(t / period) * period  # the 50 Hz grid exactly
-    x = logs["state"].data().T[keep]
+    x = logs["state"].data().T[:n][keep]
     nq = st.plant.num_positions(st.arm)
     joint_positions = x[:, :nq]
     p, q = tcp_poses(st, joint_positions)
-    wrench = logs["wrench"].data().T[keep]
-    F_des = logs["F_desired"].data()[0][keep]
+    wrench = wrench[keep]
+    F_des = logs["F_desired"].data()[0][:n][keep]
     from drake_polish.diagram import nominal_normal
 
     n_B = nominal_normal(st)
@@ -336,3 +338,73 @@ def run_demonstration(scenario: Scenario, start=None, end=None, duration=None,
                          joint_positions=joint_positions,
                          path_start=[float(v) for v in h.path.start],
                          path_end=[float(v) for v in h.path.end], metrics=m)
+
+
+# -- from a demonstration to a skill -------------------------------------------------------
+def fit_skill(demo: Demonstration, scenario: Scenario):
+    """The nominal skill of a demonstration: CartesianDmp (scenario.skill's settings) and its
+    expected force F_expected(s) from the recorded wrench."""
+    from drake_polish.dmp import CartesianDmp, ExpectedForce, fit_parameters
+
+    dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, **fit_parameters(scenario.skill))
+    expected = ExpectedForce.for_skill(dmp, demo.t, demo.wrench)
+    return dmp, expected
+
+
+def to_record(demo: Demonstration, scenario: Scenario, seed: int | None = None, **extra):
+    """The demonstration as a datasets.DemonstrationRecord (the dataset engineer's format)."""
+    from drake_polish.datasets import DemonstrationRecord
+    from drake_polish.scenario import scenario_to_yaml
+
+    meta = dict(path_start=demo.path_start, path_end=demo.path_end,
+                demonstrator_force_rmse_n=demo.metrics.get("force_rmse_n"))
+    meta.update(extra)
+    return DemonstrationRecord(t=demo.t, p=demo.p, q=demo.q, wrench=demo.wrench,
+                               seed=scenario.random_seed if seed is None else seed,
+                               perturbation=dataclasses.asdict(scenario.perturbation),
+                               scenario=scenario_to_yaml(scenario), source="simulation", extra=meta)
+
+
+DEMONSTRATION_FILE = "demonstration.npz"
+
+
+def demonstrate_skill(scenario: Scenario, out_dir, duration: float | None = None,
+                      progress: bool | None = None) -> dict:
+    """Records the demonstration in `scenario`, fits the skill (DMP + F_expected) and writes
+    OUT/skill.npz + skill.json (dmp.save_skill), OUT/demonstration.npz + .json
+    (datasets.save_demonstration) and OUT/scenario.yaml. Returns a summary dict (the
+    demonstrator's force tracking and the fit's reproduction error)."""
+    from pathlib import Path
+
+    from drake_polish.datasets import save_demonstration
+    from drake_polish.dmp import save_skill
+    from drake_polish.dmp import quaternion as quat
+    from drake_polish.fileio import write_json
+    from drake_polish.scenario import save_scenario, scenario_to_yaml
+
+    out = Path(out_dir)
+    demo = run_demonstration(scenario, duration=duration, progress=progress)
+    dmp, expected = fit_skill(demo, scenario)
+    _, p_fit, q_fit = dmp.rollout(dt=float(np.median(np.diff(demo.t))), duration=float(demo.t[-1] - demo.t[0]))
+    n = min(len(p_fit), len(demo.t))
+    fit = {
+        "position_rms_mm": float(1e3 * np.sqrt(np.mean(np.sum((p_fit[:n] - demo.p[:n]) ** 2, axis=1)))),
+        "orientation_rms_deg": float(np.degrees(np.sqrt(np.mean(quat.angle_between(q_fit[:n], demo.q[:n]) ** 2)))),
+        "expected_force_rms_n": float(np.sqrt(np.mean((expected(dmp_phase(dmp, demo.t)) - demo.wrench) ** 2))),
+    }
+    summary = {"demonstrator": demo.metrics, "fit": fit, "samples": int(demo.t.size),
+               "duration_s": float(demo.t[-1] - demo.t[0])}
+    out.mkdir(parents=True, exist_ok=True)
+    save_scenario(scenario, out / "scenario.yaml")
+    save_demonstration(out / DEMONSTRATION_FILE, to_record(demo, scenario))
+    save_skill(out, dmp, expected, meta={"scenario": scenario_to_yaml(scenario),
+                                         "demonstration": DEMONSTRATION_FILE, "summary": summary})
+    write_json(out / "demonstration_summary.json", summary)
+    return summary
+
+
+def dmp_phase(dmp, t) -> np.ndarray:
+    from drake_polish.dmp import phase
+
+    t = np.asarray(t, float)
+    return phase(t - t[0], dmp.tau, dmp.alpha_s)

@@ -166,3 +166,317 @@ def advance_with_progress(simulator: Simulator, t_end: float, progress: bool | N
     if bar is not None:
         bar.close()
     return wall
+
+
+# -- the closed polishing loop -------------------------------------------------------------
+@dataclass
+class PolishingHandles:
+    """Named parts of a built polishing diagram (every system is also named in the diagram)."""
+
+    physics: PhysicsHandles
+    skill: object
+    dmp: object  # CartesianDmpSystem
+    force_error: object  # ForceError
+    coupling: object  # FeedbackCoupling or the zero-coupling ConstantVectorSource
+    controller: CartesianImpedanceController
+    pose_vector: PoseVector
+    loggers: dict  # name -> VectorLogSink, all at the sensor rate
+    X_BT_start: RigidTransform
+    q_start: np.ndarray
+    n_B: np.ndarray
+    meshcat: object = None
+    visualizer: object = None
+    force_pi: object = None  # simulate_force_pi's NormalForcePI
+
+    @property
+    def station(self) -> Station:
+        return self.physics.station
+
+    @property
+    def plant(self):
+        return self.physics.station.plant
+
+
+def _resolve_feedback(feedback):
+    """None, a NumpyFeedback model, or a checkpoint path (loaded with load_feedback)."""
+    if feedback is None or feedback == "none":
+        return None
+    if isinstance(feedback, (str, bytes)) or hasattr(feedback, "__fspath__"):
+        from drake_polish.feedback import load_feedback
+
+        return load_feedback(feedback)
+    return feedback
+
+
+def skill_start_pose(skill) -> RigidTransform:
+    """The DMP's start pose (the demonstration's first sample)."""
+    from pydrake.common.eigen_geometry import Quaternion
+
+    q = np.asarray(skill.dmp.start_q, float)
+    return RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(skill.dmp.start_p, float))
+
+
+def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat=None,
+                            force_pi: bool = False, loggers: bool = True):
+    """The closed loop of a skill in a scenario; returns (diagram, PolishingHandles).
+
+    skill: a drake_polish.dmp.Skill (load_skill(dir)) with its expected force.
+    feedback: None (zero coupling), a numpy feedback model (feedback.load_feedback(path)) or
+    a checkpoint path; it fills the coupling slot as a FeedbackCoupling fed by the
+    ForceError's dF and the skill's phase.
+    meshcat: a pydrake Meshcat to visualise in (MeshcatVisualizer + ContactVisualizer).
+    force_pi: the baseline instead of a coupling: the demonstrator's controller (no normal
+    stiffness, direct force PI along the normal) tracking the skill's expected normal force
+    on the skill's path.
+    loggers: False leaves out the VectorLogSinks (a cleaner picture; nothing to collect).
+    """
+    from drake_polish.systems.coupling import FeedbackCoupling
+    from drake_polish.systems.dmp_system import CartesianDmpSystem
+    from drake_polish.systems.force_control import NormalForcePI
+    from drake_polish.systems.force_error import ForceError
+
+    if getattr(skill, "expected_force", None) is None:
+        raise InputError("skill", "has no expected force profile (F_expected); refit it with `demonstrate`")
+    model = _resolve_feedback(feedback)
+    builder = DiagramBuilder()
+    physics = add_polishing_physics(builder, scenario)
+    st = physics.station
+    plant = st.plant
+    n_B = nominal_normal(st)
+    period = 1.0 / scenario.skill.rate_hz
+
+    dmp = builder.AddSystem(CartesianDmpSystem(skill.dmp, period=period))
+    dmp.set_name("dmp")
+    force_error = builder.AddSystem(ForceError(skill.expected_force))
+    force_error.set_name("force_error")
+    builder.Connect(physics.ft_sensor.GetOutputPort("F_Tc_B"), force_error.GetInputPort("F_measured"))
+    builder.Connect(dmp.GetOutputPort("phase"), force_error.GetInputPort("phase"))
+    if model is None or force_pi:
+        coupling = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
+        coupling.set_name("zero_coupling")
+    else:
+        coupling = builder.AddSystem(FeedbackCoupling(model, period=period))
+        coupling.set_name("feedback_coupling")
+        builder.Connect(force_error.GetOutputPort("dF"), coupling.GetInputPort("dF"))
+        builder.Connect(dmp.GetOutputPort("phase"), coupling.GetInputPort("phase"))
+    builder.Connect(coupling.get_output_port(0), dmp.GetInputPort("coupling"))
+
+    pi = None
+    if force_pi:
+        from drake_polish.demonstration import demonstrator_controller_config
+
+        d = scenario.demonstrator
+        dmp_core = skill.dmp
+
+        def F_d(t):
+            s = np.exp(-dmp_core.alpha_s * max(t, 0.0) / dmp_core.tau)
+            return float(np.asarray(skill.expected_force(s))[:3] @ n_B)
+
+        pi = builder.AddSystem(NormalForcePI(n_B, F_d, d.force_kp, d.force_ki, d.force_rate_hz))
+        pi.set_name("force_pi")
+        fast = add_ft_sensor(builder, st, scenario, name="ft_sensor_fast", period=0.0)
+        builder.Connect(fast.GetOutputPort("F_Tc_B"), pi.GetInputPort("F_Tc_B"))
+        ctrl = CartesianImpedanceController(plant, st.tcp_frame, demonstrator_controller_config(scenario),
+                                            model_instance=st.arm, q_posture=st.q_home,
+                                            R_BG=st.X_BS_nominal.rotation().matrix())
+    else:
+        ctrl = CartesianImpedanceController(plant, st.tcp_frame, scenario.controller,
+                                            model_instance=st.arm, q_posture=st.q_home)
+    ctrl = builder.AddSystem(ctrl)
+    ctrl.set_name("impedance")
+    for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired"):
+        builder.Connect(dmp.GetOutputPort(name), ctrl.GetInputPort(name))
+    if pi is not None:
+        builder.Connect(pi.GetOutputPort("F_Tc_B_feedforward"), ctrl.GetInputPort("F_Tc_B_feedforward"))
+    elif scenario.controller.force_feedforward:
+        builder.Connect(force_error.GetOutputPort("F_expected"), ctrl.GetInputPort("F_Tc_B_feedforward"))
+    builder.Connect(plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
+    builder.Connect(ctrl.GetOutputPort("tau"), plant.get_actuation_input_port(st.arm))
+
+    pose_vector = builder.AddSystem(PoseVector())
+    pose_vector.set_name("desired_pose")
+    builder.Connect(dmp.GetOutputPort("X_BT_desired"), pose_vector.GetInputPort("X"))
+
+    log_period = 1.0 / scenario.sensor.rate_hz
+    sources = {
+        "wrench": physics.ft_sensor.GetOutputPort("F_Tc_B"),
+        "state": plant.get_state_output_port(st.arm),
+        "phase": dmp.GetOutputPort("phase"),
+        "F_expected": force_error.GetOutputPort("F_expected"),
+        "dF": force_error.GetOutputPort("dF"),
+        "coupling": coupling.get_output_port(0),
+        "desired_pose": pose_vector.GetOutputPort("pose"),
+        "tau": ctrl.GetOutputPort("tau"),
+    }
+    sinks = {}
+    for name, port in (sources.items() if loggers else ()):
+        sinks[name] = LogVectorOutput(port, builder, log_period)
+        sinks[name].set_name(f"log_{name}")
+
+    visualizer = None
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+        from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
+
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, st.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1.0 / 30))
+        ContactVisualizer.AddToBuilder(builder, plant, meshcat,
+                                       ContactVisualizerParams(publish_period=1.0 / 30, newtons_per_meter=200.0))
+
+    diagram = builder.Build()
+    diagram.set_name("polishing_closed_loop")
+    X0 = skill_start_pose(skill)
+    try:
+        q0 = tcp_ik(st, X0, st.q_home)
+    except RuntimeError as err:
+        raise InputError("skill", f"start pose out of the arm's reach ({err})") from None
+    ctrl.set_q_posture(q0)
+    return diagram, PolishingHandles(physics=physics, skill=skill, dmp=dmp, force_error=force_error,
+                                     coupling=coupling, controller=ctrl, pose_vector=pose_vector,
+                                     loggers=sinks, X_BT_start=X0, q_start=q0, n_B=n_B,
+                                     meshcat=meshcat, visualizer=visualizer, force_pi=pi)
+
+
+def aligned_sensor_log(times: np.ndarray, wrench_log: np.ndarray, t_end: float):
+    """(t, wrench) with wrench[k] the sensor sample taken AT t[k].
+
+    A VectorLogSink publishes at t_k before the discrete updates due at t_k, so what it
+    logs at t_k is the FtSensor's sample of t_{k-1}; the logs are shifted by one sample
+    (the run must go one log period past t_end)."""
+    n = int(np.count_nonzero(times <= t_end + 1e-9))
+    if wrench_log.shape[0] < n + 1:
+        raise RuntimeError("aligned_sensor_log: simulate one log period past t_end")
+    return times[:n], wrench_log[1:n + 1]
+
+
+def collect_log(handles: PolishingHandles, context, t_end: float) -> dict:
+    """The loggers' records as the LOG_KEYS dict on t = 0, period, ..., t_end (FK of the
+    logged joint positions). `wrench` (and F_n) is the sensor sample taken at t_k; `dF` is
+    what the coupling read at t_k: the previous sample (the 50 Hz loop's one-sample delay)
+    against F_expected(s(t_k))."""
+    st = handles.station
+    logs = {k: v.FindLog(context) for k, v in handles.loggers.items()}
+    times = logs["wrench"].sample_times()
+    t, wrench = aligned_sensor_log(times, logs["wrench"].data().T, t_end)
+    n = t.shape[0]
+    data = {k: v.data().T[:n] for k, v in logs.items() if k != "wrench"}
+    nq = st.plant.num_positions(st.arm)
+    qj = data["state"][:, :nq]
+    p, q = tcp_poses(st, qj)
+    n_B = handles.n_B
+    desired = data["desired_pose"]
+    q_des = desired[:, 3:7].copy()
+    if q_des.shape[0] > 1:
+        flips = np.einsum("ij,ij->i", q_des[1:], q_des[:-1]) < 0
+        q_des[1:] *= np.cumprod(np.where(flips, -1.0, 1.0))[:, None]
+    return {
+        "t": t, "p": p, "q": q, "wrench": wrench,
+        "F_n": _metrics.normal_force(wrench, n_B),
+        "F_expected": data["F_expected"],
+        "F_n_expected": _metrics.normal_force(data["F_expected"], n_B),
+        "dF": data["dF"], "p_desired": desired[:, :3], "q_desired": q_des,
+        "coupling": data["coupling"], "phase": data["phase"],
+        "joint_positions": qj, "joint_velocities": data["state"][:, nq:],
+        "tau": data["tau"], "n_B": np.asarray(n_B, float),
+    }
+
+
+def polishing_metrics(log: dict) -> dict:
+    """metrics.force_metrics of the logged normal force against F_expected's normal part,
+    from the sensor's first sample on (t > 0: the FtSensor reads zero before it)."""
+    t = log["t"]
+    valid = t > 1e-9
+    return _metrics.force_metrics(t[valid], log["F_n"][valid], log["F_n_expected"][valid])
+
+
+def _simulate(scenario, skill, feedback=None, duration=None, meshcat_html=None, progress=None,
+              force_pi=False, label="polishing"):
+    meshcat = None
+    if meshcat_html is not None:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+    diagram, h = build_polishing_diagram(scenario, skill, feedback, meshcat=meshcat, force_pi=force_pi)
+    T = float(skill.dmp.tau if duration is None else duration)
+    if not (np.isfinite(T) and T > 0):
+        raise InputError("--duration", f"must be > 0 (got {duration})")
+    st = h.station
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    st.plant.SetPositions(st.plant.GetMyMutableContextFromRoot(ctx), st.arm, h.q_start)
+    sim.Initialize()
+    if h.visualizer is not None:
+        h.visualizer.StartRecording()
+    # One log period past T: the sensor sample of T is logged at T + period.
+    wall = advance_with_progress(sim, T + 1.5 / scenario.sensor.rate_hz, progress, label=label)
+    if h.visualizer is not None:
+        h.visualizer.StopRecording()
+        h.visualizer.PublishRecording()
+        from drake_polish.fileio import write_text
+
+        write_text(meshcat_html, meshcat.StaticHtml())
+    log = collect_log(h, ctx, T)
+    m = polishing_metrics(log)
+    m.update(_metrics.timing_metrics(T, wall))
+    m["time_step"] = float(scenario.plant_config.time_step)
+    m["resolution_hint"] = float(scenario.wheel.resolution_hint)
+    return log, m
+
+
+def simulate_polishing(scenario: Scenario, skill, feedback=None, duration: float | None = None,
+                       meshcat_html=None, progress: bool | None = None) -> tuple[dict, dict]:
+    """Runs the skill (with the feedback model's coupling, or none) in the scenario from the
+    skill's start pose at rest for `duration` s (default: the skill's tau).
+
+    Returns (log, metrics): log as LOG_KEYS (numpy arrays at the sensor rate), metrics with
+    force_rmse_n, force_rmse_first_half_n, force_rmse_second_half_n, force_max_n,
+    force_max_error_n, force_mean_error_n, contact_lost_s, real_time_factor, sim_s, wall_s
+    (the force is the normal contact force against F_expected's normal component).
+    meshcat_html: also write a self-contained Meshcat replay of the run to that file.
+    """
+    return _simulate(scenario, skill, feedback, duration, meshcat_html, progress)
+
+
+def simulate_force_pi(scenario: Scenario, skill, duration: float | None = None,
+                      meshcat_html=None, progress: bool | None = None) -> tuple[dict, dict]:
+    """The baseline: the skill's path under the demonstrator's direct force PI tracking the
+    skill's expected normal force (no learned coupling). Same log and metrics as
+    simulate_polishing."""
+    return _simulate(scenario, skill, None, duration, meshcat_html, progress, force_pi=True,
+                     label="force PI")
+
+
+def save_log(path, log: dict) -> None:
+    """Writes a log dict as an npz (atomically)."""
+    from drake_polish.fileio import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **{k: np.asarray(v) for k, v in log.items()})
+
+
+def load_log(path) -> dict:
+    with np.load(path) as data:
+        return {k: data[k] for k in data.files}
+
+
+def drawing_skill(scenario: Scenario):
+    """A skill fitted to the demonstrator's path (kinematics only, constant expected force):
+    enough to build and draw the diagram without simulating a demonstration."""
+    from pydrake.math import RotationMatrix
+
+    from drake_polish.demonstration import PolishingPath, desired_force_profile
+    from drake_polish.dmp import CartesianDmp, ExpectedForce, Skill, fit_parameters
+    from drake_polish.station import perturbed_surface_pose
+
+    X_BS, _ = perturbed_surface_pose(scenario)
+    d = scenario.demonstrator
+    path = PolishingPath(d, X_BS)
+    t = np.arange(int(round(d.duration * scenario.skill.rate_hz)) + 1) / scenario.skill.rate_hz
+    p, _, _ = path.sample(t)
+    R_BT = X_BS.rotation() @ RotationMatrix.MakeXRotation(np.pi)
+    q = np.tile(R_BT.ToQuaternion().wxyz(), (t.size, 1))
+    dmp = CartesianDmp.fit(t, p, q, **fit_parameters(scenario.skill))
+    wrench = np.zeros((t.size, 6))
+    wrench[:, :3] = np.outer(desired_force_profile(d)(t), X_BS.rotation().col(2))
+    return Skill(dmp=dmp, expected_force=ExpectedForce.for_skill(dmp, t, wrench), meta={"drawing": True})

@@ -1,0 +1,39 @@
+"""drake-polish demonstrate: record the simulated nominal demonstration (the paper's Fig. 5
+pass at a desired force within 20-25 N), fit the skill (Cartesian DMP + F_expected) and save
+both in DIR (skill.npz/.json, demonstration.npz/.json, scenario.yaml,
+demonstration_summary.json)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from drake_polish.commands import add_scenario_arguments, scenario_from_args
+from drake_polish.errors import InputError
+
+HELP = "record the nominal demonstration, fit the skill (DMP + expected force) and save both"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_arguments(parser)
+    parser.add_argument("--out", required=True, metavar="DIR", help="skill directory to write")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="length of the pass (default: demonstrator.duration, 25 s)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from drake_polish.demonstration import demonstrate_skill
+
+    scenario = scenario_from_args(args)
+    if args.duration is not None and not args.duration > 0:
+        raise InputError("--duration", f"must be > 0 (got {args.duration})")
+    summary = demonstrate_skill(scenario, args.out, duration=args.duration,
+                                progress=False if args.no_progress else None)
+    d, f = summary["demonstrator"], summary["fit"]
+    print(json.dumps({"out": str(args.out), "duration_s": summary["duration_s"],
+                      "demonstrator_force_rmse_n": d["force_rmse_n"],
+                      "fit_position_rms_mm": f["position_rms_mm"],
+                      "fit_orientation_rms_deg": f["orientation_rms_deg"],
+                      "real_time_factor": d["real_time_factor"]}))
+    return 0

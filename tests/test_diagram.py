@@ -1,0 +1,99 @@
+"""The closed polishing loop: wiring, nominal replay, a raised plate, the coupling slot."""
+
+import numpy as np
+import pytest
+
+from drake_polish.demonstration import fit_skill, run_demonstration
+from drake_polish.diagram import LOG_KEYS, build_polishing_diagram, simulate_polishing
+from drake_polish.dmp import Skill
+from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
+
+DURATION = 3.0
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scenario = load_scenario(NOMINAL_SCENARIO)
+    demo = run_demonstration(scenario, duration=DURATION, progress=False)
+    dmp, expected = fit_skill(demo, scenario)
+    return scenario, Skill(dmp=dmp, expected_force=expected)
+
+
+@pytest.fixture(scope="module")
+def nominal_run(setup):
+    scenario, skill = setup
+    return simulate_polishing(scenario, skill, progress=False)
+
+
+@pytest.fixture(scope="module")
+def raised_run(setup):
+    scenario, skill = setup
+    raised = load_scenario(data="perturbation: {normal_offset: 0.001}", defaults=scenario)
+    return simulate_polishing(raised, skill, progress=False)
+
+
+def test_wiring_and_handles(setup):
+    scenario, skill = setup
+    diagram, h = build_polishing_diagram(scenario, skill)
+    names = {diagram.GetSystems()[i].get_name() for i in range(len(diagram.GetSystems()))}
+    for name in ("plant", "scene_graph", "dmp", "impedance", "ft_sensor", "wheel_friction",
+                 "force_error", "zero_coupling"):
+        assert name in names
+    assert h.coupling.get_name() == "zero_coupling"
+    assert set(h.loggers) >= {"wrench", "state", "phase", "F_expected", "dF", "coupling", "desired_pose"}
+    # The initial condition is the skill's start pose.
+    ctx = diagram.CreateDefaultContext()
+    st = h.station
+    pc = st.plant.GetMyMutableContextFromRoot(ctx)
+    st.plant.SetPositions(pc, st.arm, h.q_start)
+    X = st.plant.CalcRelativeTransform(pc, st.base_frame, st.tcp_frame)
+    np.testing.assert_allclose(X.translation(), skill.dmp.start_p, atol=1e-6)
+    assert "GetGraphvizString" in dir(diagram) and "impedance" in diagram.GetGraphvizString(max_depth=1)
+
+
+def test_log_has_every_key_at_the_sensor_rate(nominal_run):
+    log, metrics = nominal_run
+    assert set(log) == set(LOG_KEYS)
+    n = int(round(DURATION * 50)) + 1
+    for key, value in log.items():
+        if key != "n_B":
+            assert value.shape[0] == n, key
+            assert np.all(np.isfinite(value)), key
+    for key in ("force_rmse_n", "force_rmse_first_half_n", "force_max_n", "contact_lost_s",
+                "real_time_factor", "sim_s", "wall_s"):
+        assert np.isfinite(metrics[key]), key
+    assert metrics["sim_s"] == DURATION
+
+
+def test_nominal_replay_tracks_the_expected_force(nominal_run):
+    log, metrics = nominal_run
+    assert metrics["force_rmse_n"] < 1.0
+    assert metrics["contact_lost_s"] == 0.0
+    # The tcp follows the demonstrated path (the skill is the demonstration's measured path).
+    assert np.abs(log["p"] - log["p_desired"]).max() < 1e-3
+
+
+def test_raised_plate_presses_harder(nominal_run, raised_run):
+    _, m0 = nominal_run
+    _, m1 = raised_run
+    assert m1["force_rmse_n"] > 3 * m0["force_rmse_n"]
+    assert m1["force_rmse_n"] > 1.5
+    assert m1["force_mean_error_n"] > 1.5  # too much force, as a 1 mm higher plate must give
+
+
+def test_a_linear_feedback_model_in_the_coupling_slot_reduces_the_error(setup, raised_run):
+    from drake_polish.feedback.config import FeedbackConfig
+    from drake_polish.feedback.inference import NumpyLinear
+
+    scenario, skill = setup
+    raised = load_scenario(data="perturbation: {normal_offset: 0.001}", defaults=scenario)
+    # C_z = k dF_z lifts the tool when it presses too hard (tau^2-scaled units).
+    K = np.zeros((3, 6))
+    # Loop gain ~1.4 through alpha beta = 576 and the felt in series with the impedance
+    # (~2.7 N/mm): stable also for this short skill (tau = 3 s, a fast transformation system).
+    K[2, 2] = 0.3
+    model = NumpyLinear(FeedbackConfig(arch="linear"),
+                        {"K": K, "dF_mean": np.zeros(6), "dF_std": np.ones(6), "C_scale": np.ones(3)})
+    log, metrics = simulate_polishing(raised, skill, feedback=model, progress=False)
+    assert np.abs(log["coupling"][:, 2]).max() > 0
+    assert metrics["force_rmse_second_half_n"] < 0.7 * raised_run[1]["force_rmse_second_half_n"]

@@ -1,0 +1,110 @@
+"""`demonstrate`, `simulate` and `diagram` from the command line; the force metrics."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_polish.cli import main
+from drake_polish.diagram import LOG_KEYS
+from drake_polish.metrics import force_metrics, normal_force, timing_metrics
+
+
+def test_force_metrics_numbers():
+    t = np.arange(10) * 0.1
+    F_ref = np.full(10, 20.0)
+    F = F_ref.copy()
+    F[:5] += 2.0  # first half 2 N too high
+    F[9] = 0.5  # one sample out of contact
+    m = force_metrics(t, F, F_ref)
+    assert m["force_rmse_first_half_n"] == pytest.approx(2.0)
+    assert m["force_rmse_second_half_n"] == pytest.approx(np.sqrt(19.5 ** 2 / 5))
+    assert m["force_rmse_n"] == pytest.approx(np.sqrt((5 * 4 + 19.5 ** 2) / 10))
+    assert m["force_max_n"] == 22.0
+    assert m["contact_lost_s"] == pytest.approx(0.1)
+    assert timing_metrics(5.0, 2.0)["real_time_factor"] == 2.5
+    w = np.array([[1.0, 2.0, 3.0, 0, 0, 0]])
+    assert normal_force(w, [0, 0, 1])[0] == 3.0
+    with pytest.raises(ValueError):
+        force_metrics(t, F[:3], F_ref)
+
+
+@pytest.fixture(scope="module")
+def skill_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("skill")
+    assert main(["demonstrate", "--duration", "2", "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_demonstrate_writes_the_skill_and_the_demonstration(skill_dir, capsys):
+    for name in ("skill.npz", "skill.json", "demonstration.npz", "demonstration.json", "scenario.yaml",
+                 "demonstration_summary.json"):
+        assert (skill_dir / name).is_file(), name
+    from drake_polish.datasets import load_demonstration
+    from drake_polish.dmp import load_skill
+
+    skill = load_skill(skill_dir)
+    assert skill.expected_force is not None
+    assert skill.dmp.tau == pytest.approx(2.0)
+    rec = load_demonstration(skill_dir / "demonstration.npz")
+    assert rec.t.shape == (101,)
+    summary = json.loads((skill_dir / "demonstration_summary.json").read_text())
+    assert summary["demonstrator"]["force_rmse_n"] < 0.5
+
+
+def test_simulate_writes_log_and_metrics(skill_dir, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "--skill", str(skill_dir), "--feedback", "none", "--duration", "1",
+                 "--out", str(out), "--no-progress"]) == 0
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("force_rmse_n", "force_rmse_first_half_n", "force_max_n", "contact_lost_s",
+                "real_time_factor", "sim_s", "wall_s"):
+        assert np.isfinite(metrics[key]), key
+        assert printed[key] == metrics[key]
+    assert metrics["sim_s"] == 1.0
+    assert metrics["force_rmse_n"] < 1.0
+    with np.load(out / "log.npz") as log:
+        assert set(log.files) == set(LOG_KEYS)
+        for key in log.files:
+            assert np.all(np.isfinite(log[key])), key
+        assert log["t"].shape == (51,)
+        assert log["joint_positions"].shape == (51, 6)
+
+
+def _one_line_error(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    err = [line for line in err if not line.startswith(("WARNING:drake", "INFO:drake"))]
+    assert len(err) == 1, err
+    return err[0]
+
+
+def test_bad_skill_directory_exit_code_2(tmp_path, capsys):
+    assert main(["simulate", "--skill", str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 2
+    assert "no such skill directory" in _one_line_error(capsys)
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "skill.json").write_text("{not json")
+    assert main(["simulate", "--skill", str(tmp_path / "broken"), "--out", str(tmp_path / "o")]) == 2
+    assert "skill.json" in _one_line_error(capsys)
+    assert not (tmp_path / "o").exists()
+
+
+def test_bad_scenario_exit_code_2(skill_dir, tmp_path, capsys):
+    assert main(["simulate", "--skill", str(skill_dir), "--out", str(tmp_path / "o"),
+                 "--set", "plant_config: {time_step: -0.001}"]) == 2
+    assert "time_step" in _one_line_error(capsys)
+    assert main(["simulate", "--skill", str(skill_dir), "--out", str(tmp_path / "o"),
+                 "--scenario", str(tmp_path / "missing.yaml")]) == 2
+    assert "no such scenario file" in _one_line_error(capsys)
+    assert main(["simulate", "--skill", str(skill_dir), "--out", str(tmp_path / "o"),
+                 "--duration", "-1"]) == 2
+    assert "--duration" in _one_line_error(capsys)
+
+
+def test_diagram_command_writes_graphviz(tmp_path, capsys):
+    out = tmp_path / "loop.dot"
+    assert main(["diagram", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert text.startswith("digraph") and "impedance" in text and "force_error" in text
+    assert main(["diagram", "--out", str(tmp_path / "loop.txt")]) == 2
+    _one_line_error(capsys)
