@@ -31,11 +31,11 @@ def real_time_factor(scenario, depth: float, sim_time: float) -> tuple[float, fl
     rig.station.plant.SetPositions(plant_context, rig.station.arm, rig.hold.q_start)
     simulator.Initialize()
     simulator.AdvanceTo(0.05)  # past start-up transients and first-evaluation costs
-    wall = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(0.05 + sim_time)
-    wall = time.perf_counter() - wall
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     results = rig.station.plant.get_contact_results_output_port().Eval(plant_context)
-    return sim_time / wall, results.num_hydroelastic_contacts()
+    return sim_time / wall, sim_time / cpu, results.num_hydroelastic_contacts()
 
 
 def plant_only_real_time_factor(scenario, depth: float, sim_time: float) -> tuple[float, int]:
@@ -63,17 +63,20 @@ def plant_only_real_time_factor(scenario, depth: float, sim_time: float) -> tupl
     plant.SetPositions(plant_context, station.arm, q)
     simulator.Initialize()
     simulator.AdvanceTo(0.05)
-    wall = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(0.05 + sim_time)
-    wall = time.perf_counter() - wall
-    return sim_time / wall, plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts()
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return sim_time / wall, sim_time / cpu, \
+        plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts()
 
 
-def best_of(repeat: int, scenario, depth: float, sim_time: float, fn=None) -> tuple[float, int]:
-    """The fastest of `repeat` runs: the least disturbed by other load on the machine."""
+def best_of(repeat: int, scenario, depth: float, sim_time: float, fn=None) -> tuple[float, float, int]:
+    """(wall-clock RTF, CPU-time RTF, contacts), the best of `repeat` runs: the least
+    disturbed by other load. The CPU-time RTF (simulated time / this process's CPU time) is
+    what the machine would give unloaded, up to cache effects."""
     fn = fn or real_time_factor
     runs = [fn(scenario, depth, sim_time) for _ in range(repeat)]
-    return max(r[0] for r in runs), runs[0][1]
+    return max(r[0] for r in runs), max(r[1] for r in runs), runs[0][2]
 
 
 def main() -> None:
@@ -88,15 +91,16 @@ def main() -> None:
         for hint in (0.001, 0.002):
             s = with_overrides(nominal, wheel={"resolution_hint": hint}, workpiece={"use_half_space": half_space})
             for rig, fn in (("press", real_time_factor), ("plant_only", plant_only_real_time_factor)):
-                rtf, n = best_of(args.repeat, s, CALIBRATED_DEPTH, args.sim_time, fn)
+                rtf, rtf_cpu, n = best_of(args.repeat, s, CALIBRATED_DEPTH, args.sim_time, fn)
                 rows.append({"rig": rig, "workpiece": "half_space" if half_space else "box",
-                             "resolution_hint_m": hint, "contact": True, "real_time_factor": rtf, "contacts": n})
+                             "resolution_hint_m": hint, "contact": True, "real_time_factor": rtf,
+                             "cpu_real_time_factor": rtf_cpu, "contacts": n})
                 print(json.dumps(rows[-1]))
     # The same rig with the wheel held 10 mm above the plate: the cost without contact.
     for rig, fn in (("press", real_time_factor), ("plant_only", plant_only_real_time_factor)):
-        rtf, n = best_of(args.repeat, nominal, -0.010, args.sim_time, fn)
+        rtf, rtf_cpu, n = best_of(args.repeat, nominal, -0.010, args.sim_time, fn)
         rows.append({"rig": rig, "workpiece": "half_space", "resolution_hint_m": 0.001, "contact": False,
-                     "real_time_factor": rtf, "contacts": n})
+                     "real_time_factor": rtf, "cpu_real_time_factor": rtf_cpu, "contacts": n})
         print(json.dumps(rows[-1]))
     report = {"load_average": os.getloadavg(), "cpu_count": os.cpu_count(), "sim_time_s": args.sim_time,
               "rows": rows}
