@@ -227,14 +227,16 @@ def _first(files, keys):
 
 def force_rmse(t: np.ndarray, desired: np.ndarray, actual: np.ndarray) -> dict:
     """RMSE of the normal force against F_expected over the pass and over its first half
-    (the paper's "first 12.5 s" of 25 s), N: drake_polish.metrics.force_metrics, the one
-    definition the closed-loop metrics.json uses too, plus the half's end time."""
-    from drake_polish.metrics import force_metrics
+    (the paper's "first 12.5 s" of 25 s), N: drake_polish.diagram.polishing_metrics, the
+    one definition the closed loop's metrics.json uses (from the sensor's first sample on),
+    plus the times of the window."""
+    from drake_polish.diagram import polishing_metrics
 
-    m = force_metrics(t, actual, desired)
-    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
-    m["first_half_end_s"] = float(t[0] + 0.5 * (t[-1] - t[0] + dt))
-    m["pass_start_s"] = float(t[0])
+    m = polishing_metrics({"t": t, "F_n": actual, "F_n_expected": desired})
+    tv = t[t > 1e-9]
+    dt = float(np.median(np.diff(tv))) if tv.size > 1 else 0.0
+    m["pass_start_s"] = float(tv[0]) if tv.size else float("nan")
+    m["first_half_end_s"] = float(tv[0] + 0.5 * (tv[-1] - tv[0] + dt)) if tv.size else float("nan")
     return m
 
 
@@ -285,6 +287,8 @@ def plot_force_tracking(run_dir: str | os.PathLike, env_id: str | None = None,
         f = read_force_log(log)
         r = force_rmse(f["t"], f["desired"], f["actual"])
         window = (r["pass_start_s"], r["first_half_end_s"])
+        keep = f["t"] > 1e-9  # the F/T sensor reads zero before its first sample
+        f = {k: v[keep] for k, v in f.items()}
         if not desired_drawn:
             ax.plot(f["t"], f["desired"], color="black", linewidth=2, label="desired (F_expected)")
             desired_drawn = True
@@ -436,7 +440,8 @@ def _differences(r: dict) -> list[str]:
         if pd < pm:
             out.append(f"Training on {label}: PMDRNN's final training error is below PMNN's, as in the paper "
                        f"({pd:.4g} vs {pm:.4g}, {100 * (1 - ratio):.0f} % lower; paper {100 * (1 - paper_ratio):.0f} % "
-                       f"lower). " + ("The reduction is smaller than the paper's." if ratio > paper_ratio
+                       f"lower). " + ("The difference is marginal (under 10 %), far from the paper's." if ratio > 0.9
+                                      else "The reduction is smaller than the paper's." if ratio > paper_ratio
                                       else "The reduction is at least the paper's."))
         else:
             out.append(f"Training on {label}: PMDRNN is NOT better than PMNN here: final training error "
@@ -484,14 +489,14 @@ def _differences(r: dict) -> list[str]:
             out.append(f"First half of the pass: PMDRNN {rf['pmdrnn']:.2f} N vs PMNN {rf['pmnn']:.2f} N "
                        f"({first_gain:.0f} % lower vs {whole_gain:.0f} % over the whole pass; the paper found "
                        f"the advantage larger in the first half, 29.4 % vs 19.7 %): "
-                       + ("the same pattern." if first_gain > whole_gain else "not the same pattern."))
+                       + ("the same pattern." if first_gain > whole_gain and first_gain > 0 else "not the same pattern."))
         if rm.get("none") is not None:
             if rm["pmnn"] < rm["none"] and rm["pmdrnn"] < rm["none"]:
                 out.append(f"Both learned feedback models improve on the nominal skill without feedback "
                            f"({rm['none']:.2f} N).")
             else:
                 worse = [c for c in ("pmnn", "pmdrnn") if rm[c] >= rm["none"]]
-                out.append(f"{' and '.join(ARCH_LABELS[c] for c in worse)} do(es) NOT improve on the nominal skill "
+                out.append(f"{' and '.join(ARCH_LABELS[c] for c in worse)} {'do' if len(worse) > 1 else 'does'} NOT improve on the nominal skill "
                            f"without feedback ({rm['none']:.2f} N): the learned coupling does not correct the "
                            f"perturbation in closed loop.")
         if rm.get("linear") is not None:
@@ -611,8 +616,9 @@ def render_markdown(r: dict) -> str:
         L.append("## Timings\n")
         L.append("| stage | wall time [s] |")
         L.append("|---|---|")
-        for k, v in timings.items():
-            L.append(f"| {k} | {_fmt(v, 1)} |")
+        order = ["demonstrate", "collect", "train", "evaluate", "report"]
+        for k in sorted(timings, key=lambda k: (order.index(k) if k in order else len(order), k)):
+            L.append(f"| {k} | {_fmt(timings[k], 1)} |")
         L.append("")
 
     L.append("## How this was made\n")

@@ -317,57 +317,81 @@ def stage_demonstrate(config: ReproduceConfig, layout: RunLayout, scenario, log=
 
 
 def _skill_exists(skill_dir: Path) -> bool:
-    from drake_polish.dmp import skill_exists
+    from drake_polish.dmp.skill import ARRAYS_FILE, META_FILE
 
-    return skill_exists(skill_dir)
+    return (skill_dir / ARRAYS_FILE).is_file() and (skill_dir / META_FILE).is_file()
 
 
-def stage_collect(config: ReproduceConfig, layout: RunLayout, scenario, dataset: str, log=_print):
-    """Dataset `dataset` under <run>/<dataset>/ (resumes: finished episodes are skipped)."""
+def stage_collect(config: ReproduceConfig, layout: RunLayout, scenario, log=_print) -> None:
+    """Datasets 1 and 2 under <run>/dataset1, <run>/dataset2 (drake_polish.collect), all
+    episodes of both in one pool of `workers` processes; finished episodes are skipped."""
     from drake_polish import collect
 
-    dc = dataset_config(config, dataset)
-    out = layout.dataset(dataset)
-    with _Stage(layout, f"collect {dataset}", log) as st:
-        specs = collect.make_specs(dc, scenario, layout.skill, out)
+    specs = []
+    for dataset in DATASETS:
+        dc = dataset_config(config, dataset)
+        out = layout.dataset(dataset)
+        specs += collect.make_specs(dc, scenario, layout.skill, out)
         collect.write_collection_info(out / collect.COLLECTION_FILE, dc, scenario, layout.skill)
+    with _Stage(layout, "collect", log) as st:
         summary = collect.run_collection(specs, workers=config.workers,
-                                         summary_path=out / collect.SUMMARY_FILE)
+                                         summary_path=layout.root / collect.SUMMARY_FILE)
         st.did_work = summary.written > 0
         if summary.failures:
-            raise RuntimeError(f"{dataset}: {len(summary.failures)} episode(s) failed:\n{summary.text()}")
-    return out
+            raise RuntimeError(f"{len(summary.failures)} episode(s) failed:\n{summary.text()}")
 
 
-def stage_train(config: ReproduceConfig, layout: RunLayout, dataset: str, arch: str, log=_print):
-    """<arch> trained on <dataset> with the paper's settings (epochs from the config):
-    models/<dataset>/<arch>.pt (drake_polish.feedback.checkpoint) and <arch>_history.json
-    (drake_polish.feedback.training's history)."""
+def stage_train(config: ReproduceConfig, layout: RunLayout, log=_print) -> None:
+    """PMNN, PMDRNN and linear trained on each dataset with the paper's settings (epochs from
+    the config): models/<dataset>/<arch>.pt (drake_polish.feedback.checkpoint) and
+    <arch>_history.json (drake_polish.feedback.training's history). The six independent
+    trainings run in `workers` processes; finished ones are skipped."""
+    from drake_polish.scenario import load_scenario
+
+    scenario = load_scenario(layout.scenario)
+    jobs = [TrainJob(dataset=d, arch=a, dataset_dir=str(layout.dataset(d)), model=str(layout.model(d, a)),
+                     history=str(layout.history(d, a)), epochs=config.epochs, seed=config.seed,
+                     n_basis=scenario.skill.n_basis, alpha_s=scenario.skill.alpha_s)
+            for d in DATASETS for a in ARCHS
+            if not (layout.model(d, a).is_file() and layout.history(d, a).is_file())]
+    # Slowest first (PMDRNN) so the pool's tail is short.
+    jobs.sort(key=lambda j: ARCHS.index(j.arch), reverse=True)
+    with _Stage(layout, "train", log) as st:
+        _run_jobs(train_one, jobs, config.workers, log, lambda j: f"trained {j.arch} on {j.dataset}")
+        st.did_work = bool(jobs)
+
+
+@dataclass(frozen=True)
+class TrainJob:
+    dataset: str
+    arch: str
+    dataset_dir: str
+    model: str
+    history: str
+    epochs: int
+    seed: int
+    n_basis: int
+    alpha_s: float
+
+
+def train_one(job: TrainJob) -> float:
+    """Trains one model and writes its history and checkpoint; returns the wall time [s]."""
     from drake_polish.datasets import load_episodes
     from drake_polish.feedback.checkpoint import save_checkpoint
     from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
     from drake_polish.feedback.training import train
     from drake_polish.fileio import write_json
-    from drake_polish.scenario import load_scenario
 
-    path, hist = layout.model(dataset, arch), layout.history(dataset, arch)
-    with _Stage(layout, f"train {arch} on {dataset}", log) as st:
-        if path.is_file() and hist.is_file():
-            return path
-        scenario = load_scenario(layout.scenario)
-        # The phase layer's kernels are the skill's own (n_basis, alpha_s).
-        tc = TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=scenario.skill.n_basis,
-                                                 alpha_s=scenario.skill.alpha_s),
-                            epochs=config.epochs, seed=config.seed)
-        episodes = load_episodes(layout.dataset(dataset))
-        model, history = train(tc, episodes, progress=True)
-        # History first: a model file without its history would be re-trained anyway.
-        write_json(hist, _jsonable(history))
-        save_checkpoint(path, model, training={k: history.get(k) for k in
-                                               ("config", "final", "train_episodes", "val_episodes",
-                                                "error_measure", "wall_time_s")})
-        st.did_work = True
-    return path
+    start = time.perf_counter()
+    # The phase layer's kernels are the skill's own (n_basis, alpha_s).
+    tc = TrainingConfig(model=FeedbackConfig(arch=job.arch, n_basis=job.n_basis, alpha_s=job.alpha_s),
+                        epochs=job.epochs, seed=job.seed)
+    model, history = train(tc, load_episodes(job.dataset_dir), progress=False)
+    write_json(job.history, _jsonable(history))
+    save_checkpoint(job.model, model, training=_jsonable({k: history.get(k) for k in
+                                                          ("config", "final", "train_episodes", "val_episodes",
+                                                           "error_measure", "wall_time_s")}))
+    return time.perf_counter() - start
 
 
 def _jsonable(obj):
@@ -376,39 +400,107 @@ def _jsonable(obj):
     return j(obj)
 
 
+def _run_jobs(fn, jobs: list, workers: int, log, describe) -> None:
+    """fn(job) for every job in a local process pool (in this process for one worker);
+    every job runs even if one fails; then the first failure is raised."""
+    if not jobs:
+        return
+    failures = []
+    if workers <= 1 or len(jobs) == 1:
+        for job in jobs:
+            try:
+                wall = fn(job)
+                log(f"[reproduce]   {describe(job)} ({wall:.1f} s)")
+            except Exception as err:  # noqa: BLE001 - report all, raise after
+                failures.append((job, err))
+    else:
+        import concurrent.futures as cf
+
+        from drake_polish.collect import open_executor
+
+        with open_executor(min(workers, len(jobs))) as executor:
+            futures = {executor.submit(fn, job): job for job in jobs}
+            for future in cf.as_completed(futures):
+                job = futures[future]
+                try:
+                    log(f"[reproduce]   {describe(job)} ({future.result():.1f} s)")
+                except Exception as err:  # noqa: BLE001
+                    failures.append((job, err))
+    for job, err in failures:
+        log(f"[reproduce]   FAILED {describe(job)}: {type(err).__name__}: {err}")
+    if failures:
+        raise failures[0][1]
+
+
+@dataclass(frozen=True)
+class EvalJob:
+    env_id: str
+    controller: str
+    scenario: str  # the environment's scenario.yaml
+    skill: str
+    model: str  # checkpoint, "" for none / force_pi
+    log: str
+    metrics: str
+    duration: typing.Optional[float] = None
+    meshcat_html: str = ""
+
+
+def evaluate_one(job: EvalJob) -> float:
+    """One controller on one held-out environment: writes log.npz and metrics.json;
+    returns the wall time [s]."""
+    from drake_polish import diagram
+    from drake_polish.dmp import load_skill
+    from drake_polish.fileio import write_json
+    from drake_polish.scenario import load_scenario
+
+    start = time.perf_counter()
+    scenario = load_scenario(job.scenario)
+    skill = load_skill(job.skill)
+    html = job.meshcat_html or None
+    if job.controller == "force_pi":
+        log, metrics = diagram.simulate_force_pi(scenario, skill, duration=job.duration, meshcat_html=html,
+                                                 progress=False)
+    else:
+        feedback = None
+        if job.model:
+            from drake_polish.feedback.inference import load_feedback
+
+            feedback = load_feedback(job.model, arch=job.controller)
+        log, metrics = diagram.simulate_polishing(scenario, skill, feedback=feedback, duration=job.duration,
+                                                  meshcat_html=html, progress=False)
+    metrics = dict(metrics, controller=job.controller, environment=job.env_id, model=job.model or None)
+    diagram.save_log(job.log, log)
+    write_json(job.metrics, _jsonable(metrics))  # last: marks the job done
+    return time.perf_counter() - start
+
+
 def stage_evaluate(config: ReproduceConfig, layout: RunLayout, scenario, envs: list,
                    meshcat_html=None, log=_print) -> None:
     """Every controller on every held-out environment: eval/<env>/<controller>/{log.npz,
-    metrics.json}. `meshcat_html`: also write a Meshcat replay of PMDRNN on the first one."""
-    from drake_polish import diagram
-    from drake_polish.dmp import load_skill
-    from drake_polish.feedback import load_feedback
+    metrics.json}, in `workers` processes; finished ones are skipped. `meshcat_html`: also
+    write a Meshcat replay of PMDRNN on the first environment to that file."""
     from drake_polish.fileio import write_json
     from drake_polish.scenario import save_scenario
 
     write_json(layout.environments, {"environments": envs, "closed_loop_dataset": config.closed_loop_dataset,
-                              "training_seeds": training_seeds(config)})
-    skill = load_skill(layout.skill)
+                                     "training_seeds": training_seeds(config)})
+    jobs = []
     for k, env in enumerate(envs):
         env_id = env["id"]
-        s = env_scenario(scenario, env)
-        save_scenario(s, layout.env_scenario(env_id))
+        save_scenario(env_scenario(scenario, env), layout.env_scenario(env_id))
         for controller in config.controllers:
-            html = meshcat_html if (meshcat_html and k == 0 and controller == "pmdrnn") else None
+            html = str(Path(meshcat_html).resolve()) if (meshcat_html and k == 0 and controller == "pmdrnn") else ""
             done = layout.eval_metrics(env_id, controller).is_file() and layout.eval_log(env_id, controller).is_file()
-            with _Stage(layout, f"evaluate {controller} on {env_id}", log) as st:
-                if done and (html is None or Path(html).is_file()):
-                    continue
-                if controller == "force_pi":
-                    log_data, metrics = diagram.simulate_force_pi(s, skill, duration=config.duration)
-                else:
-                    fb = (None if controller == "none"
-                          else load_feedback(layout.model(config.closed_loop_dataset, controller)))
-                    log_data, metrics = diagram.simulate_polishing(s, skill, feedback=fb, duration=config.duration,
-                                                                   meshcat_html=html)
-                diagram.save_log(layout.eval_log(env_id, controller), log_data)
-                write_json(layout.eval_metrics(env_id, controller), metrics)
-                st.did_work = True
+            if done and (not html or Path(html).is_file()):
+                continue
+            model = "" if controller in ("none", "force_pi") else str(layout.model(config.closed_loop_dataset, controller))
+            jobs.append(EvalJob(env_id=env_id, controller=controller, scenario=str(layout.env_scenario(env_id)),
+                                skill=str(layout.skill), model=model, log=str(layout.eval_log(env_id, controller)),
+                                metrics=str(layout.eval_metrics(env_id, controller)), duration=config.duration,
+                                meshcat_html=html))
+    with _Stage(layout, "evaluate", log) as st:
+        _run_jobs(evaluate_one, jobs, config.workers, log, lambda j: f"evaluated {j.controller} on {j.env_id}")
+        st.did_work = bool(jobs)
 
 
 def reproduce(config: ReproduceConfig, out, meshcat_html=None, log=_print) -> dict:
@@ -420,15 +512,12 @@ def reproduce(config: ReproduceConfig, out, meshcat_html=None, log=_print) -> di
     start = time.perf_counter()
     layout, scenario = prepare(config, out)
     stage_demonstrate(config, layout, scenario, log)
-    for dataset in DATASETS:
-        stage_collect(config, layout, scenario, dataset, log)
-    for dataset in DATASETS:
-        for arch in ARCHS:
-            stage_train(config, layout, dataset, arch, log)
+    stage_collect(config, layout, scenario, log)
+    stage_train(config, layout, log)
     envs = held_out_environments(config)
     stage_evaluate(config, layout, scenario, envs, meshcat_html, log)
     with _Stage(layout, "report", log) as st:
-        report = write_report(layout.root)
+        write_report(layout.root)
         st.did_work = True
     layout.record_timing("total (this invocation)", time.perf_counter() - start)
-    return report
+    return write_report(layout.root, figures=False)  # again, with the total time in it

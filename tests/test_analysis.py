@@ -67,13 +67,15 @@ def _finite(x) -> bool:
 
 
 def test_force_rmse_halves():
-    t = np.arange(0, 4.0, 0.5)  # 8 samples; the middle of [0, 4) is 2.0
-    desired = np.full(8, 10.0)
-    actual = desired + np.array([1, 1, 1, 1, 3, 3, 3, 3.0])
+    # t = 0 is skipped (the sensor reads zero before its first sample); the pass is then
+    # the samples 0.5 .. 4.0 s (a period each) with the middle at 2.5 s.
+    t = np.arange(0, 4.5, 0.5)
+    desired = np.full(9, 10.0)
+    actual = desired + np.array([-10, 1, 1, 1, 1, 3, 3, 3, 3.0])
     r = force_rmse(t, desired, actual)
     assert r["force_rmse_first_half_n"] == pytest.approx(1.0)
     assert r["force_rmse_n"] == pytest.approx(math.sqrt(5.0))
-    assert r["first_half_end_s"] == pytest.approx(2.0)
+    assert r["first_half_end_s"] == pytest.approx(2.5)
 
 
 def test_report_has_every_section_figure_and_key(tmp_path):
@@ -114,7 +116,7 @@ def test_report_says_when_the_paper_is_not_reproduced(tmp_path):
     assert report["checks"]["force_rmse_pmnn_below_none"] is False
     text = " ".join(report["differences"])
     assert "PMDRNN is NOT better than PMNN" in text
-    assert "PMNN do(es) NOT improve on the nominal skill" in text
+    assert "PMNN does NOT improve on the nominal skill" in text
 
 
 def test_analysis_scripts_run_on_their_own(tmp_path):

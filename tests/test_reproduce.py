@@ -61,8 +61,10 @@ def test_prepare_refuses_a_different_run(tmp_path):
 def _pieces_missing():
     import importlib
 
-    needs = {"drake_polish.diagram": ("simulate_polishing",), "drake_polish.demonstration": (),
-             "drake_polish.feedback": ("train", "load_feedback"), "drake_polish.dmp": ("load_skill",)}
+    needs = {"drake_polish.diagram": ("simulate_polishing", "simulate_force_pi", "save_log"),
+             "drake_polish.demonstration": ("demonstrate_skill",),
+             "drake_polish.feedback.training": ("train",), "drake_polish.feedback.inference": ("load_feedback",),
+             "drake_polish.dmp": ("load_skill",), "drake_polish.collect": ("run_collection",)}
     missing = []
     for mod, names in needs.items():
         try:
