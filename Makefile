@@ -18,8 +18,10 @@ $(STAMP): pyproject.toml
 	$(PIP) install -e ".[dev,cluster]" "torch==$(TORCH_VERSION)"
 	touch $(STAMP)
 
+# Until the reproduction lands: the best end-to-end thing that exists, the static press.
 demo: $(STAMP)
-	$(VENV)/bin/drake-polish demo --out runs/demo
+	@echo "demo: pressing the felt wheel 1.25 mm into the plate (drake-polish press)"
+	$(VENV)/bin/drake-polish press --depth 0.00125
 
 test: $(STAMP)
 	$(PY) -m pytest -q
