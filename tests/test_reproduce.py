@@ -107,3 +107,12 @@ def test_tiny_reproduction_end_to_end(tmp_path):
         assert section in md
     for artefact in (layout.config, layout.scenario, layout.env_scenario("env_00"), layout.timings):
         assert artefact.is_file()
+
+
+def test_cli_bad_config_exits_2(tmp_path, capsys):
+    from drake_polish.cli import main
+
+    assert main(["reproduce", "--quick", "--out", str(tmp_path / "r"), "--config-set", "{epochs: 0}"]) == 2
+    err = capsys.readouterr().err
+    assert "epochs" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "r").exists()
