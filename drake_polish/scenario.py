@@ -70,6 +70,33 @@ class PerturbationConfig:
     friction_scale: float = 1.0
 
 
+# The kinds of injectable F/T sensor faults (SensorFaultConfig.kind), in the order of the
+# FtSensor's `fault_counts` output.
+SENSOR_FAULT_KINDS = ("dropout", "spike", "bias_drift", "noise", "frozen")
+
+
+@dataclass
+class SensorFaultConfig:
+    """One injected F/T sensor fault, active for the samples taken in [start, start + duration).
+
+    kind: dropout (samples missing: the output holds the last good value, flagged invalid),
+      spike (`magnitude` added to one sample every `interval` s, the first at `start`; a
+      spike the sensor's plausibility check catches is flagged and held), bias_drift (a bias
+      growing at `magnitude` per s over the span; it stays at its end value afterwards, as a
+      drifted sensor does until it is tared again), noise (extra Gaussian noise of standard
+      deviation `magnitude`), frozen (the sensor repeats its last reading; its sample
+      counter stops, so the samples are flagged invalid and the last good value held).
+    magnitude: 6 values [fx, fy, fz, tx, ty, tz] (N, N m; bias_drift N/s, N m/s); unused by
+      dropout and frozen.
+    """
+
+    kind: str = "dropout"
+    start: float = 0.0  # s
+    duration: float = 0.0  # s
+    magnitude: typing.List[float] = field(default_factory=lambda: [0.0] * 6)
+    interval: float = 0.0  # s between spikes; 0: a single spike at `start`
+
+
 @dataclass
 class SensorConfig:
     """The wrist F/T sensor as the skill loop sees it."""
@@ -78,6 +105,40 @@ class SensorConfig:
     noise_std: typing.List[float] = field(default_factory=lambda: [0.0] * 6)
     bias: typing.List[float] = field(default_factory=lambda: [0.0] * 6)
     dropout_probability: float = 0.0
+    # Injected faults (see SensorFaultConfig), e.g. --set "sensor: {faults: [{kind: dropout,
+    # start: 1.0, duration: 0.2}]}".
+    faults: typing.List[SensorFaultConfig] = field(default_factory=list)
+    # Plausibility check: a sample whose force differs from the last good one by more than
+    # this (N, norm) is flagged as a spike and the last good value held; after
+    # `spike_max_rejections` rejections in a row the new level is accepted (a real step).
+    spike_threshold: float = 40.0
+    spike_max_rejections: int = 3
+
+
+@dataclass
+class SafetyConfig:
+    """What stops a pass (the ForceWatchdog) and bounds the learned coupling (drake_polish.safety).
+
+    The watchdog trips when the normal force exceeds max_normal_force, or would exceed it at
+    the next sample by linear extrapolation of the last two; when the contact, once made, is
+    lost for longer than max_contact_loss_s; or when the sensor gives no valid sample for
+    longer than max_sensor_invalid_s. Tripped, the commanded pose retracts along the plate
+    normal by retract_distance at retract_speed, the force feed-forward and coupling are cut.
+    """
+
+    enabled: bool = True
+    max_normal_force: float = 60.0  # N
+    max_contact_loss_s: float = 1.0  # s
+    contact_threshold: float = 1.0  # N, below it the wheel counts as out of contact
+    max_sensor_invalid_s: float = 0.5  # s
+    retract_distance: float = 0.03  # m along the plate normal
+    retract_speed: float = 0.05  # m/s
+    # Coupling term bounds (units of C, tau^2-scaled m/s^2): Euclidean norm and rate of change.
+    # A constant C shifts the DMP's rest point by C / (alpha_p beta_p) = C / 576 m, so 20 is a
+    # ~35 mm shift of the path, several times the workpiece offsets a model is trained on;
+    # 200 per s lets C reach that bound in 0.1 s.
+    max_coupling_norm: float = 20.0
+    max_coupling_rate: float = 200.0  # per s
 
 
 @dataclass
@@ -169,6 +230,7 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     skill: SkillConfig = field(default_factory=SkillConfig)
     demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
 
 
 def load_scenario(filename: str | os.PathLike | None = None, data: str | None = None,
@@ -281,6 +343,27 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
     _check(_finite_list(se.noise_std, 6) and min(se.noise_std) >= 0, source, "sensor.noise_std", "must be 6 numbers >= 0")
     _check(_finite_list(se.bias, 6), source, "sensor.bias", "must be 6 finite numbers")
     _check(0 <= se.dropout_probability < 1, source, "sensor.dropout_probability", "must be in [0, 1)")
+    _check(math.isfinite(se.spike_threshold) and se.spike_threshold > 0, source, "sensor.spike_threshold", "must be > 0")
+    _check(se.spike_max_rejections >= 1, source, "sensor.spike_max_rejections", "must be >= 1")
+    for i, fault in enumerate(se.faults):
+        key = f"sensor.faults[{i}]"
+        _check(fault.kind in SENSOR_FAULT_KINDS, source, f"{key}.kind",
+               f"unknown fault kind {fault.kind!r} (one of {', '.join(SENSOR_FAULT_KINDS)})")
+        _check(math.isfinite(fault.start) and fault.start >= 0, source, f"{key}.start", "must be >= 0")
+        _check(math.isfinite(fault.duration) and fault.duration >= 0, source, f"{key}.duration", "must be >= 0")
+        _check(_finite_list(fault.magnitude, 6), source, f"{key}.magnitude", "must be 6 finite numbers")
+        _check(math.isfinite(fault.interval) and fault.interval >= 0, source, f"{key}.interval", "must be >= 0")
+        _check(fault.kind != "noise" or min(fault.magnitude) >= 0, source, f"{key}.magnitude",
+               "a noise standard deviation must be >= 0")
+    sa = s.safety
+    for key in ("max_normal_force", "max_contact_loss_s", "max_sensor_invalid_s", "retract_speed",
+                "max_coupling_norm", "max_coupling_rate"):
+        v = getattr(sa, key)
+        _check(not math.isnan(v) and v > 0, source, f"safety.{key}", f"must be > 0 (got {v})")
+    _check(math.isfinite(sa.contact_threshold) and 0 <= sa.contact_threshold < sa.max_normal_force, source,
+           "safety.contact_threshold", "must be in [0, max_normal_force)")
+    _check(math.isfinite(sa.retract_distance) and sa.retract_distance >= 0, source,
+           "safety.retract_distance", "must be >= 0")
     c = s.controller
     _check(c.rate_hz > 0, source, "controller.rate_hz", "must be > 0")
     for key in ("translational_stiffness", "translational_damping", "rotational_stiffness", "rotational_damping"):
