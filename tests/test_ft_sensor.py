@@ -1,5 +1,6 @@
 """FtSensor: the external wrench at the tcp from the F/T weld's reaction, tared and
-gravity-compensated; sampling, seeded noise, bias, dropout; and the wrench conversions."""
+gravity-compensated; sampling, seeded noise, bias, dropout; injected faults (SensorFaults:
+dropout spans, spikes, bias drift, noise, frozen) and the spike check; the wrench conversions."""
 
 import numpy as np
 import pytest
@@ -11,9 +12,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from drake_polish.scenario import Scenario, SensorConfig
+from drake_polish.scenario import SENSOR_FAULT_KINDS, Scenario, SensorConfig, SensorFaultConfig
 from drake_polish.station import add_station
-from drake_polish.systems.ft_sensor import FtSensor
+from drake_polish.systems.ft_sensor import FtSensor, SensorFaults
 from drake_polish.wrench import (
     reexpress_wrench,
     shift_wrench,
@@ -32,6 +33,12 @@ SAMPLE_CONFIGS = {
     "noisy_again": SensorConfig(noise_std=[0.5] * 3 + [0.01] * 3, bias=[1.0, -2.0, 0.5, 0.0, 0.01, 0.0]),
     "dropping": SensorConfig(dropout_probability=0.5),
     "fast": SensorConfig(),
+    "faulty": SensorConfig(faults=[
+        SensorFaultConfig(kind="dropout", start=0.1, duration=0.06),
+        SensorFaultConfig(kind="spike", start=0.2, duration=0.1, magnitude=[0, 0, 80.0, 0, 0, 0], interval=0.04),
+        SensorFaultConfig(kind="frozen", start=0.32, duration=0.05),
+        SensorFaultConfig(kind="bias_drift", start=0.4, duration=0.05, magnitude=[0, 0, 10.0, 0, 0, 0]),
+    ]),
 }
 
 
@@ -70,7 +77,8 @@ def _rig(push: bool):
         for name, s in sensors.items():
             c = s.GetMyContextFromRoot(root)
             log[name].append((root.get_time(), s.GetOutputPort("F_Tc_B").Eval(c).copy(),
-                              s.GetOutputPort("fault_count").Eval(c)[0], s.GetOutputPort("sample_valid").Eval(c)[0]))
+                              s.GetOutputPort("fault_count").Eval(c)[0], s.GetOutputPort("sample_valid").Eval(c)[0],
+                              s.GetOutputPort("fault_counts").Eval(c).copy()))
         return None
 
     simulator.set_monitor(monitor)
@@ -91,7 +99,7 @@ def pushed():
 def test_tared_in_free_air(free_air):
     _, _, log = free_air
     for name in ("ideal", "fast", "dropping"):
-        t, w, _, _ = log[name][-1]
+        t, w, *_ = log[name][-1]
         np.testing.assert_allclose(w, 0.0, atol=1e-6, err_msg=name)  # the 11.4 N tool weight is removed
 
 
@@ -105,7 +113,7 @@ def test_known_push_is_read_at_tcp_in_base(pushed):
 def test_sampled_at_rate_and_zero_before_first_sample(pushed):
     _, sensors, log = pushed
     assert sensors["dropping"].period == pytest.approx(1 / 50)
-    samples = [(t, w) for t, w, _, _ in log["dropping"]]
+    samples = [(t, w) for t, w, *_ in log["dropping"]]
     assert all(np.all(w == 0) for t, w in samples if t < 0.02 - 1e-9)
     # Between sample instants the output holds.
     times = np.array([t for t, _ in samples])
@@ -118,10 +126,10 @@ def test_sampled_at_rate_and_zero_before_first_sample(pushed):
 
 def test_noise_and_bias_are_seeded(pushed):
     _, _, log = pushed
-    noisy = np.array([w for t, w, _, _ in log["noisy"] if t > 0.3])
-    again = np.array([w for t, w, _, _ in log["noisy_again"] if t > 0.3])
+    noisy = np.array([w for t, w, *_ in log["noisy"] if t > 0.3])
+    again = np.array([w for t, w, *_ in log["noisy_again"] if t > 0.3])
     np.testing.assert_array_equal(noisy, again)  # same seed, same numbers
-    ideal = np.array([w for t, w, _, _ in log["ideal"] if t > 0.3])
+    ideal = np.array([w for t, w, *_ in log["ideal"] if t > 0.3])
     err = noisy - ideal
     assert np.abs(err[:, 0].mean() - 1.0) < 0.3  # bias 1.0 N in fx, noise 0.5 N
     assert np.abs(err[:, 1].mean() + 2.0) < 0.3
@@ -134,7 +142,7 @@ def test_dropout_holds_last_value_and_counts(pushed):
     count = entries[-1][2]
     assert 5 <= count <= 20  # 25 samples in 0.5 s at p = 0.5
     previous = None
-    for t, w, faults, valid in entries:
+    for t, w, faults, valid, _ in entries:
         if previous is not None and faults > previous[2]:
             assert valid == 0.0
             np.testing.assert_array_equal(w, previous[1])
@@ -156,3 +164,148 @@ def test_wrench_conversions():
     np.testing.assert_allclose(shift_wrench(wrench_of_force_at_point([1, 2, 3], p), p)[3:], 0.0, atol=1e-15)
     with pytest.raises(ValueError):
         wrench_to_spatial_force([1.0, 2.0, 3.0])
+
+
+# -- injected faults (pure numpy core, then the LeafSystem in the loop) ---------------------
+PERIOD = 0.02
+
+
+def _true(k):
+    """A smooth pressing wrench at sample k (t = (k + 1) * PERIOD): ~20 N along z."""
+    t = (k + 1) * PERIOD
+    return np.array([1.0, -0.5, 20.0 + 2.0 * np.sin(3.0 * t), 0.01, 0.0, 0.02])
+
+
+def _run_core(config, n=60, seed=5, true=_true):
+    core = SensorFaults(config, PERIOD, seed)
+    x = core.initial_state()
+    out, valid, counts, invalid = [], [], [], []
+    for k in range(n):
+        x = core.update(x, true(k))
+        out.append(x[:6].copy())
+        valid.append(x[7])
+        invalid.append(x[6])
+        counts.append(x[15:20].copy())
+    return core, np.array(out), np.array(valid), np.array(counts), np.array(invalid)
+
+
+def _sample_times(n):
+    return (np.arange(n) + 1) * PERIOD
+
+
+def _kind(name):
+    return SENSOR_FAULT_KINDS.index(name)
+
+
+def test_dropout_span_holds_flags_and_counts():
+    core, out, valid, counts, invalid = _run_core(
+        SensorConfig(faults=[SensorFaultConfig(kind="dropout", start=0.3, duration=0.2)]))
+    t = _sample_times(len(out))
+    span = (t >= 0.3 - 1e-9) & (t < 0.5 - 1e-9)
+    assert span.sum() == 10
+    assert np.all(valid[span] == 0) and np.all(valid[~span] == 1)
+    first = np.flatnonzero(span)[0]
+    np.testing.assert_array_equal(out[span], np.tile(out[first - 1], (span.sum(), 1)))  # last good held
+    np.testing.assert_allclose(out[~span], [_true(k) for k in np.flatnonzero(~span)])  # clean elsewhere
+    assert counts[-1][_kind("dropout")] == 10 and invalid[-1] == 10
+    np.testing.assert_array_equal(counts[-1], core.injected_counts(len(out)))
+
+
+def test_spikes_are_caught_held_or_passed_by_size():
+    big = SensorFaultConfig(kind="spike", start=0.2, duration=0.3, magnitude=[0, 0, 100.0, 0, 0, 0], interval=0.1)
+    small = SensorFaultConfig(kind="spike", start=0.9, magnitude=[5.0, 0, 0, 0, 0, 0])
+    core, out, valid, counts, invalid = _run_core(SensorConfig(faults=[big, small]))
+    t = _sample_times(len(out))
+    big_k = np.flatnonzero(np.isin(np.round(t, 9), np.round([0.2, 0.3, 0.4], 9)))
+    assert len(big_k) == 3  # spikes at 0.2, 0.3, 0.4 (0.5 is the span's open end)
+    assert np.all(valid[big_k] == 0)
+    for k in big_k:
+        np.testing.assert_array_equal(out[k], out[k - 1])
+    small_k = int(np.flatnonzero(np.isclose(t, 0.9))[0])
+    assert valid[small_k] == 1  # under the plausibility threshold: it gets through
+    np.testing.assert_allclose(out[small_k], _true(small_k) + [5.0, 0, 0, 0, 0, 0])
+    assert counts[-1][_kind("spike")] == 4 and invalid[-1] == 3
+    np.testing.assert_array_equal(counts[-1], core.injected_counts(len(out)))
+    assert np.abs(out[:, 2]).max() < 30.0  # no caught spike reaches the output
+
+
+def test_a_real_force_step_is_accepted_after_the_rejections():
+    step = lambda k: _true(k) + (np.array([0, 0, 50.0, 0, 0, 0]) if k >= 20 else 0.0)
+    _, out, valid, counts, _ = _run_core(SensorConfig(spike_max_rejections=3), true=step)
+    assert np.all(valid[20:23] == 0) and np.all(valid[23:] == 1)
+    np.testing.assert_allclose(out[23], step(23))
+    assert not np.any(counts[-1])  # nothing was injected
+
+
+def test_bias_drift_grows_over_its_span_and_stays():
+    drift = SensorFaultConfig(kind="bias_drift", start=0.2, duration=0.4, magnitude=[0, 0, 5.0, 0, 0, 0.1])
+    core, out, valid, counts, _ = _run_core(SensorConfig(faults=[drift]))
+    t = _sample_times(len(out))
+    clean = np.array([_true(k) for k in range(len(out))])
+    expected = np.clip(t - 0.2, 0.0, 0.4)
+    np.testing.assert_allclose(out[:, 2] - clean[:, 2], 5.0 * expected, atol=1e-12)
+    np.testing.assert_allclose(out[:, 5] - clean[:, 5], 0.1 * expected, atol=1e-12)
+    assert np.all(valid == 1)  # a slow drift is plausible: undetectable sample by sample
+    assert counts[-1][_kind("bias_drift")] == 20
+    np.testing.assert_array_equal(counts[-1], core.injected_counts(len(out)))
+
+
+def test_noise_fault_only_in_its_span_and_seeded():
+    noise = SensorFaultConfig(kind="noise", start=0.4, duration=0.8, magnitude=[2.0] * 3 + [0.02] * 3)
+    config = SensorConfig(faults=[noise])
+    core, out, valid, counts, _ = _run_core(config, n=80)
+    _, again, *_ = _run_core(config, n=80)
+    _, other, *_ = _run_core(config, n=80, seed=6)
+    np.testing.assert_array_equal(out, again)
+    assert np.any(out != other)
+    t = _sample_times(80)
+    span = (t >= 0.4 - 1e-9) & (t < 1.2 - 1e-9)
+    err = out - np.array([_true(k) for k in range(80)])
+    assert np.all(err[~span] == 0)
+    assert 1.0 < err[span, :3].std() < 3.0
+    assert counts[-1][_kind("noise")] == span.sum() == 40
+    np.testing.assert_array_equal(counts[-1], core.injected_counts(80))
+
+
+def test_frozen_sensor_is_flagged_and_recovers():
+    core, out, valid, counts, invalid = _run_core(
+        SensorConfig(noise_std=[0.1] * 6, faults=[SensorFaultConfig(kind="frozen", start=0.5, duration=0.3)]))
+    t = _sample_times(len(out))
+    span = (t >= 0.5 - 1e-9) & (t < 0.8 - 1e-9)
+    assert np.all(valid[span] == 0) and np.all(valid[~span] == 1)
+    first = np.flatnonzero(span)[0]
+    assert np.all(out[span] == out[first - 1])
+    after = np.flatnonzero(span)[-1] + 1
+    assert np.any(out[after] != out[after - 1])
+    assert counts[-1][_kind("frozen")] == invalid[-1] == 15
+    np.testing.assert_array_equal(counts[-1], core.injected_counts(len(out)))
+
+
+def test_non_finite_reading_is_held():
+    bad = lambda k: np.full(6, np.nan) if k == 10 else _true(k)
+    _, out, valid, counts, invalid = _run_core(SensorConfig(), true=bad)
+    assert valid[10] == 0 and np.all(np.isfinite(out))
+    assert invalid[-1] == 1 and not np.any(counts[-1])
+
+
+def test_overlapping_dropouts_count_a_sample_once():
+    config = SensorConfig(dropout_probability=0.3, faults=[
+        SensorFaultConfig(kind="dropout", start=0.1, duration=0.4),
+        SensorFaultConfig(kind="dropout", start=0.3, duration=0.4)])
+    _, _, valid, counts, invalid = _run_core(config, n=60)
+    assert counts[-1][_kind("dropout")] == invalid[-1] == np.count_nonzero(valid == 0)
+
+
+def test_fault_counts_port_in_the_loop(pushed):
+    """The sampled LeafSystem applies the same faults: counts as configured, spikes of 80 N
+    caught, the output free of them, held while dropped and frozen."""
+    _, sensors, log = pushed
+    sensor = sensors["faulty"]
+    t_end, w_end, invalid, _, counts = log["faulty"][-1]
+    n = int(round(t_end / sensor.period))
+    np.testing.assert_array_equal(counts, sensor.faults.injected_counts(n))
+    assert counts[_kind("dropout")] == 3 and counts[_kind("spike")] == 3 and counts[_kind("frozen")] == 3
+    assert invalid == 3 + 3 + 3  # dropped, frozen and caught spikes are all flagged
+    fz = np.array([w[2] for tt, w, *_ in log["faulty"] if tt > 0.03])
+    assert fz.max() < F_PUSH_W[2] + 1.0  # no spike in the output
+    np.testing.assert_allclose(w_end[2], F_PUSH_W[2] + 10.0 * 0.05, atol=1e-4)  # the drift stayed

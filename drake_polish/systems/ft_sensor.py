@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from drake_polish.scenario import SensorConfig
+from drake_polish.scenario import SENSOR_FAULT_KINDS, SensorConfig
 from drake_polish.wrench import (
     reexpress_wrench,
     shift_wrench,
@@ -36,6 +38,133 @@ def external_wrench_at_tcp(F_CJc_Jc: SpatialForce, X_WJc, R_WB, p_WTc, tool_mass
     return reexpress_wrench(np.asarray(R_WB).T, shift_wrench(w_Jc_W, p_WTc - p_WJc))
 
 
+
+# Layout of the sampled sensor's discrete state (one vector, so a context clone carries it).
+_OUT = slice(0, 6)  # the output F_Tc_B: the last good sample
+_INVALID = 6  # fault_count: invalid (held) samples so far
+_VALID = 7  # sample_valid of the current output
+_K = 8  # index of the next sample
+_RAW = slice(9, 15)  # the last raw reading (what a frozen sensor repeats)
+_COUNTS = slice(15, 15 + len(SENSOR_FAULT_KINDS))  # injected faulty samples, per kind
+_REJECTIONS = 15 + len(SENSOR_FAULT_KINDS)  # spike rejections in a row
+_HAS_GOOD = _REJECTIONS + 1  # 1 once a good sample exists (the spike check's reference)
+STATE_SIZE = _HAS_GOOD + 1
+
+
+class SensorFaults:
+    """The scenario's injected faults and the sensor's plausibility check, as a pure numpy
+    map from (sample index k, the true wrench, the state vector) to the next state vector.
+
+    Sample k is taken at t_k = (k + 1) * period. A fault with span [start, start + duration)
+    acts on the samples whose t_k lies in it (a tolerance of 1e-9 s absorbs rounding). The
+    counts per kind (`SENSOR_FAULT_KINDS` order) are the samples each kind was injected in,
+    whether or not the check caught it; `fault_count` is the samples flagged invalid (held).
+    """
+
+    def __init__(self, config: SensorConfig, period: float, seed: int):
+        self._period = float(period)
+        self._seed = int(seed)
+        self._noise_std = np.asarray(config.noise_std, float)
+        self._bias = np.asarray(config.bias, float)
+        self._dropout = float(config.dropout_probability)
+        self._spike_threshold = float(config.spike_threshold)
+        self._max_rejections = int(config.spike_max_rejections)
+        self._spans = []  # (kind index, k_first, k_end, magnitude, fault)
+        self._spikes = {}  # k -> summed spike wrench
+        for fault in config.faults:
+            kind = SENSOR_FAULT_KINDS.index(fault.kind)
+            k0, k1 = self.first_sample_at(fault.start), self.first_sample_at(fault.start + fault.duration)
+            magnitude = np.asarray(fault.magnitude, float)
+            if fault.kind == "spike":
+                ks = {k0}
+                if fault.interval > 0:
+                    n = int(math.floor(fault.duration / fault.interval + 1e-9))
+                    ks |= {k0 + int(round(j * fault.interval / self._period)) for j in range(n + 1)}
+                    ks = {k for k in ks if k < max(k1, k0 + 1)}
+                for k in ks:
+                    self._spikes[k] = self._spikes.get(k, 0.0) + magnitude
+            else:
+                self._spans.append((kind, k0, k1, magnitude, fault))
+
+    def first_sample_at(self, t: float) -> int:
+        """The index of the first sample taken at or after t."""
+        return max(0, int(math.ceil(t / self._period - 1.0 - 1e-9)))
+
+    def injected_counts(self, n_samples: int) -> np.ndarray:
+        """The per-kind counts after n_samples samples, from the configuration alone (what a
+        test compares the sensor's `fault_counts` with; random dropout not included)."""
+        hit = [set() for _ in SENSOR_FAULT_KINDS]
+        hit[SENSOR_FAULT_KINDS.index("spike")] = {k for k in self._spikes if k < n_samples}
+        for kind, k0, k1, _, _ in self._spans:
+            hit[kind] |= set(range(k0, min(k1, n_samples)))
+        return np.array([len(h) for h in hit], float)
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(STATE_SIZE)
+
+    def update(self, x: np.ndarray, true_wrench: np.ndarray) -> np.ndarray:
+        """The state after the sample x[_K] is taken, given the noiseless wrench."""
+        x = x.copy()
+        k = int(x[_K])
+        t_k = (k + 1) * self._period
+        # One generator per sample, keyed by (seed, k): the same seed gives the same numbers
+        # whatever else is simulated, and contexts can be cloned freely.
+        rng = np.random.default_rng([self._seed, k])
+        noise = rng.standard_normal(6)
+        missing = rng.random() < self._dropout
+        bias = self._bias.copy()
+        extra_std = np.zeros(6)
+        frozen = False
+        active_kinds = np.zeros(len(SENSOR_FAULT_KINDS), bool)
+        active_kinds[0] = missing
+        for kind, k0, k1, magnitude, fault in self._spans:
+            active = k0 <= k < k1
+            name = SENSOR_FAULT_KINDS[kind]
+            if name == "bias_drift" and k >= k0:
+                bias += magnitude * min(max(t_k - fault.start, 0.0), fault.duration)
+            if not active:
+                continue
+            active_kinds[kind] = True
+            if name == "dropout":
+                missing = True
+            elif name == "noise":
+                extra_std = np.maximum(extra_std, magnitude)
+            elif name == "frozen":
+                frozen = True
+        spike = self._spikes.get(k)
+        active_kinds[1] = spike is not None
+        x[_COUNTS] += active_kinds  # each kind counts a sample once, however many faults overlap
+        x[_K] = k + 1
+        if missing:
+            return self._hold(x)
+        if frozen:  # the reading repeats; the sensor's sample counter stops
+            return self._hold(x)
+        raw = true_wrench + bias + self._noise_std * noise
+        if np.any(extra_std):
+            raw = raw + extra_std * np.random.default_rng([self._seed, k, 1]).standard_normal(6)
+        if spike is not None:
+            raw = raw + spike
+        x[_RAW] = raw
+        if not np.all(np.isfinite(raw)):
+            return self._hold(x)
+        if x[_HAS_GOOD] and np.linalg.norm(raw[:3] - x[_OUT][:3]) > self._spike_threshold:
+            if x[_REJECTIONS] < self._max_rejections:
+                x[_REJECTIONS] += 1
+                return self._hold(x)
+            # Rejected max times in a row: a real step of the force, not a spike.
+        x[_OUT] = raw
+        x[_VALID] = 1.0
+        x[_REJECTIONS] = 0.0
+        x[_HAS_GOOD] = 1.0
+        return x
+
+    @staticmethod
+    def _hold(x: np.ndarray) -> np.ndarray:
+        x[_INVALID] += 1.0
+        x[_VALID] = 0.0
+        return x
+
+
 class FtSensor(LeafSystem):
     """The tared, tool-gravity-compensated wrist F/T sensor, read at the tcp in base.
 
@@ -49,6 +178,7 @@ class FtSensor(LeafSystem):
         - F_Tc_B
         - fault_count
         - sample_valid
+        - fault_counts
 
     Inputs (connect to the station's plant):
       reaction_forces: plant.get_reaction_forces_output_port() (list of SpatialForce by
@@ -60,19 +190,25 @@ class FtSensor(LeafSystem):
       F_Tc_B (6): the external wrench applied TO the tool by the environment, about the tcp,
         expressed in base, [fx, fy, fz, tx, ty, tz] in N and N m, plus the configured bias
         and seeded Gaussian noise. Pressing down on a flat plate gives fz > 0.
-        Sampled every `period` seconds (first sample at t = period, zero before); a dropped
-        sample holds the previous value.
-      fault_count (1): the number of dropped samples so far.
-      sample_valid (1): 1.0 if the current output is a fresh sample, 0.0 if held (dropped)
-        or before the first sample.
+        Sampled every `period` seconds (first sample at t = period, zero before); an invalid
+        sample (dropped, frozen, not finite, or rejected as a spike) holds the last good value.
+      fault_count (1): the number of invalid (held) samples so far.
+      sample_valid (1): 1.0 if the current output is a fresh sample, 0.0 if held or before
+        the first sample.
+      fault_counts (5): the samples each injected fault kind acted on so far, in the order
+        of scenario.SENSOR_FAULT_KINDS (dropout, spike, bias_drift, noise, frozen); random
+        dropout (dropout_probability) counts as dropout.
+
+    Faults (config.faults, scenario.SensorFaultConfig) and the spike plausibility check
+    (config.spike_threshold) are applied by `SensorFaults`, a pure numpy core.
 
     "Tared" means that with no contact and the arm at rest the output is zero (up to noise
     and bias): the tool's weight is removed using the model's masses and centres of mass, as
     a UR controller does with its payload setting.
 
     period: sample period in s; None for 1 / config.rate_hz; 0.0 for a direct-feedthrough,
-    noiseless variant (evaluated whenever read, i.e. at the plant's step rate) for a fast
-    force loop.
+    noiseless, fault-free variant (evaluated whenever read, i.e. at the plant's step rate)
+    for a fast force loop (it keeps the bias).
     """
 
     def __init__(self, station, config: SensorConfig | None = None, seed: int = 0,
@@ -83,10 +219,9 @@ class FtSensor(LeafSystem):
         self._period = 1.0 / config.rate_hz if period is None else float(period)
         if self._period < 0:
             raise ValueError(f"period must be >= 0, got {self._period}")
-        self._noise_std = np.asarray(config.noise_std, float)
         self._bias = np.asarray(config.bias, float)
-        self._dropout = float(config.dropout_probability)
         self._seed = int(seed)
+        self._faults = SensorFaults(config, self._period, seed) if self._period > 0 else None
 
         joint = station.ft_joint
         self._joint_index = int(joint.index())
@@ -107,26 +242,36 @@ class FtSensor(LeafSystem):
         self._poses_port = self.DeclareAbstractInputPort(
             "body_poses", plant.get_body_poses_output_port().Allocate())
 
+        n_kinds = len(SENSOR_FAULT_KINDS)
         if self._period > 0:
-            # State: [F_Tc_B (6), fault_count, sample_valid, sample index k].
-            self._state = self.DeclareDiscreteState(9)
+            # State: SensorFaults' vector (output, counts, last raw reading, sample index).
+            self._state = self.DeclareDiscreteState(self._faults.initial_state())
             self.DeclarePeriodicDiscreteUpdateEvent(self._period, self._period, self._update_sample)
-            self.DeclareVectorOutputPort("F_Tc_B", 6, self._calc_sampled_wrench,
-                                         prerequisites_of_calc={self.xd_ticket()})
+            deps = {self.xd_ticket()}
+            self.DeclareVectorOutputPort("F_Tc_B", 6, self._calc_sampled_wrench, prerequisites_of_calc=deps)
             self.DeclareVectorOutputPort("fault_count", 1, lambda c, o: o.SetAtIndex(
-                0, c.get_discrete_state(self._state).GetAtIndex(6)), prerequisites_of_calc={self.xd_ticket()})
+                0, c.get_discrete_state(self._state).GetAtIndex(_INVALID)), prerequisites_of_calc=deps)
             self.DeclareVectorOutputPort("sample_valid", 1, lambda c, o: o.SetAtIndex(
-                0, c.get_discrete_state(self._state).GetAtIndex(7)), prerequisites_of_calc={self.xd_ticket()})
+                0, c.get_discrete_state(self._state).GetAtIndex(_VALID)), prerequisites_of_calc=deps)
+            self.DeclareVectorOutputPort("fault_counts", n_kinds, lambda c, o: o.SetFromVector(
+                c.get_discrete_state(self._state).value()[_COUNTS]), prerequisites_of_calc=deps)
         else:
             self.DeclareVectorOutputPort("F_Tc_B", 6, self._calc_direct_wrench)
             self.DeclareVectorOutputPort("fault_count", 1, lambda c, o: o.SetAtIndex(0, 0.0),
                                          prerequisites_of_calc={self.nothing_ticket()})
             self.DeclareVectorOutputPort("sample_valid", 1, lambda c, o: o.SetAtIndex(0, 1.0),
                                          prerequisites_of_calc={self.nothing_ticket()})
+            self.DeclareVectorOutputPort("fault_counts", n_kinds, lambda c, o: o.SetFromVector(np.zeros(n_kinds)),
+                                         prerequisites_of_calc={self.nothing_ticket()})
 
     @property
     def period(self) -> float:
         return self._period
+
+    @property
+    def faults(self) -> SensorFaults | None:
+        """The fault model (None for the direct variant)."""
+        return self._faults
 
     def true_wrench(self, context) -> np.ndarray:
         """The noiseless, unbiased wrench from the current inputs (for tests and logging)."""
@@ -143,22 +288,8 @@ class FtSensor(LeafSystem):
         output.SetFromVector(self.true_wrench(context) + self._bias)
 
     def _calc_sampled_wrench(self, context, output):
-        output.SetFromVector(context.get_discrete_state(self._state).value()[:6])
+        output.SetFromVector(context.get_discrete_state(self._state).value()[_OUT])
 
     def _update_sample(self, context, discrete_state):
-        x = context.get_discrete_state(self._state).value().copy()
-        k = int(x[8])
-        # One generator per sample, keyed by (seed, k): the same seed gives the same numbers
-        # whatever else is simulated, and contexts can be cloned freely.
-        rng = np.random.default_rng([self._seed, k])
-        noise = rng.standard_normal(6)
-        dropped = rng.random() < self._dropout
-        if dropped:
-            x[6] += 1.0
-            x[7] = 0.0
-        else:
-            x[:6] = self.true_wrench(context) + self._bias + self._noise_std * noise
-            x[7] = 1.0
-        x[8] = k + 1
-        discrete_state.set_value(self._state, x)
-
+        x = context.get_discrete_state(self._state).value()
+        discrete_state.set_value(self._state, self._faults.update(x, self.true_wrench(context)))
