@@ -311,6 +311,41 @@ def plot_force_tracking(run_dir: str | os.PathLike, env_id: str | None = None,
 
 
 # ---------------------------------------------------------------------------------------
+# Data
+
+
+def dataset_summary(run_dir: str | os.PathLike) -> dict:
+    """{dataset: {episodes, nominal_episodes, seeds, nominal_run_force_rmse_n,
+    demonstrator_force_rmse_n (means over the perturbed episodes)}} from the episodes'
+    JSON sidecars: how hard the training environments are for the nominal skill, and how
+    well the demonstrator (the source of the target coupling) tracked there."""
+    layout = RunLayout(run_dir)
+    out = {}
+    for d in DATASETS:
+        paths = sorted(layout.dataset(d).glob("episode_*.json"))
+        if not paths:
+            continue
+        metas = []
+        for p in paths:
+            try:
+                metas.append(json.loads(p.read_text()))
+            except (OSError, json.JSONDecodeError) as err:
+                raise InputError(p, f"not valid JSON ({err})") from None
+        perturbed = [m for m in metas if not m.get("nominal")]
+
+        def mean(key, section):
+            vals = [m.get(section, {}).get(key) for m in perturbed]
+            vals = [v for v in vals if v is not None]
+            return float(np.mean(vals)) if vals else None
+
+        out[d] = {"episodes": len(metas), "nominal_episodes": len(metas) - len(perturbed),
+                  "seeds": [m.get("seed") for m in metas],
+                  "nominal_run_force_rmse_n": mean("force_rmse_n", "nominal_run"),
+                  "demonstrator_force_rmse_n": mean("force_rmse_n", "demonstrator")}
+    return out
+
+
+# ---------------------------------------------------------------------------------------
 # Report
 
 
@@ -351,6 +386,8 @@ def build_report(run_dir: str | os.PathLike) -> dict:
         "force_rmse_first_half_n": rmse_first,
         "force_rmse_ratio_pmdrnn_over_pmnn": {"whole": _ratio(rmse["pmdrnn"], rmse["pmnn"]),
                                               "first_half": _ratio(rmse_first["pmdrnn"], rmse_first["pmnn"])},
+        "datasets": dataset_summary(run_dir),
+        "closed_loop_metrics_mean": _mean_metrics(tracking),
         "per_environment": {e: {c: {k: v for k, v in row.items()} for c, row in rows.items()}
                             for e, rows in tracking.items()},
         "held_out_environments": envs["environments"],
@@ -369,6 +406,19 @@ def build_report(run_dir: str | os.PathLike) -> dict:
     report["checks"] = _checks(report)
     report["differences"] = _differences(report)
     return report
+
+
+CLOSED_LOOP_EXTRA = ("force_mean_error_n", "force_max_error_n", "contact_lost_s", "real_time_factor")
+
+
+def _mean_metrics(tracking: dict) -> dict:
+    """{controller: {metric: mean over environments}} of metrics.json's other numbers."""
+    out = {}
+    for c in CONTROLLERS:
+        rows = [tracking[e][c]["metrics"] for e in tracking if c in tracking[e]]
+        out[c] = {k: (float(np.mean([r[k] for r in rows if k in r])) if any(k in r for r in rows) else None)
+                  for k in CLOSED_LOOP_EXTRA}
+    return out
 
 
 def write_report(run_dir: str | os.PathLike, figures: bool = True) -> dict:
@@ -531,6 +581,19 @@ def render_markdown(r: dict) -> str:
              "Paper: Wang et al., \"Adaptive Tuning of Robotic Polishing Skills based on Force Feedback "
              "Model\" (real UR16e). Here: Drake simulation (UR16e, hydroelastic felt wheel, aluminium plate).\n")
 
+    data = r.get("datasets") or {}
+    if data:
+        L.append("## Data\n")
+        L.append("Training episodes per dataset (each: the nominal skill without feedback and the force-tracking "
+                 "demonstrator in one perturbed environment; the target coupling is the demonstrator's "
+                 "correction under the nominal skill). Force RMSEs are means over the perturbed episodes.\n")
+        L.append("| dataset | episodes | nominal-environment episodes | seeds | nominal skill's force RMSE [N] | demonstrator's force RMSE [N] |")
+        L.append("|---|---|---|---|---|---|")
+        for d, row in data.items():
+            L.append(f"| {DATASET_LABELS[d]} | {row['episodes']} | {row['nominal_episodes']} | {_seed_range(row['seeds'])} | "
+                     f"{_fmt(row['nominal_run_force_rmse_n'], 2)} | {_fmt(row['demonstrator_force_rmse_n'], 2)} |")
+        L.append("")
+
     L.append("## Training error (paper Fig. 6)\n")
     L.append("Errors after the last epoch, in the trainer's measure (below). \"Training\" is "
              "teacher-forced (PMDRNN reads the target C_{t-1}, C_{t-2}: the loss curve of Fig. 6, the "
@@ -584,6 +647,18 @@ def render_markdown(r: dict) -> str:
         cells = [f"{_fmt(rows[c]['force_rmse_n'], 2)} / {_fmt(rows[c]['force_rmse_first_half_n'], 2)}"
                  if c in rows else "-" for c in CONTROLLERS]
         L.append(f"| {e} | " + " | ".join(cells) + " |")
+    extra = r.get("closed_loop_metrics_mean") or {}
+    if extra:
+        L.append("\nOther closed-loop numbers (mean over the held-out environments): mean signed force error "
+                 "(> 0: pressing too hard), largest force error, time out of contact, real-time factor "
+                 "of the simulation.\n")
+        L.append("| controller | mean error [N] | max error [N] | contact lost [s] | real-time factor |")
+        L.append("|---|---|---|---|---|")
+        for c in CONTROLLERS:
+            m = extra.get(c, {})
+            L.append(f"| {CONTROLLER_LABELS[c]} | {_fmt(m.get('force_mean_error_n'), 2)} | "
+                     f"{_fmt(m.get('force_max_error_n'), 2)} | {_fmt(m.get('contact_lost_s'), 2)} | "
+                     f"{_fmt(m.get('real_time_factor'), 2)} |")
     L.append("")
     for name, rel in r["figures"].items():
         if name.startswith("force_tracking"):

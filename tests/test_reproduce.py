@@ -102,9 +102,10 @@ def test_tiny_reproduction_end_to_end(tmp_path):
         assert (out / rel).read_bytes()[:4] == b"\x89PNG"
     assert {"training_curves", "force_tracking_env_00"} <= set(data["figures"])
     md = layout.report_md.read_text()
-    for section in ("## Training error", "## Closed-loop force tracking", "## Held-out environments",
-                    "## What differs from the paper and why"):
-        assert section in md
+    for section in ("## Data", "## Training error", "## Closed-loop force tracking", "## Held-out environments",
+                    "## Checks against the paper's claims", "## What differs from the paper and why", "## Timings"):
+        assert section in md, section
+    assert data["datasets"]["dataset1"]["episodes"] == 2
     for artefact in (layout.config, layout.scenario, layout.env_scenario("env_00"), layout.timings):
         assert artefact.is_file()
 
