@@ -314,7 +314,7 @@ def run_demonstration(scenario: Scenario, start=None, end=None, duration=None,
     sim.Initialize()
     T = h.path.T
     period = 1.0 / scenario.sensor.rate_hz
-    wall = advance_with_progress(sim, h.t_start + T + 1.5 * period, progress, label="demonstration")
+    wall, cpu = advance_with_progress(sim, h.t_start + T + 1.5 * period, progress, label="demonstration")
 
     logs = {k: v.FindLog(ctx) for k, v in h.loggers.items()}
     times, wrench = aligned_sensor_log(logs["wrench"].sample_times(), logs["wrench"].data().T,
@@ -333,7 +333,7 @@ def run_demonstration(scenario: Scenario, start=None, end=None, duration=None,
 
     n_B = nominal_normal(st)
     m = force_metrics(t, normal_force(wrench, n_B), F_des)
-    m.update(timing_metrics(h.t_start + T, wall))
+    m.update(timing_metrics(h.t_start + T, wall, cpu))
     return Demonstration(t=t, p=p, q=q, wrench=wrench, F_desired=F_des, n_B=n_B,
                          joint_positions=joint_positions,
                          path_start=[float(v) for v in h.path.start],

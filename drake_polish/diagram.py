@@ -49,7 +49,7 @@ LOG_KEYS = {
     "F_n": "(n,) N, normal contact force n_B . f",
     "F_expected": "(n, 6) the skill's expected wrench at the phase",
     "F_n_expected": "(n,) N, its normal component (the tracking reference)",
-    "dF": "(n, 6) wrench - F_expected as the feedback model saw it",
+    "dF": "(n, 6) wrench - F_expected (the coupling reads row k at t_{k+1})",
     "p_desired": "(n, 3) m, the skill's desired tcp position",
     "q_desired": "(n, 4) the skill's desired tcp orientation",
     "coupling": "(n, 3) the coupling term C fed to the DMP",
@@ -143,9 +143,10 @@ def tcp_poses(station: Station, joint_positions: np.ndarray) -> tuple[np.ndarray
 
 # -- simulation helpers --------------------------------------------------------------------
 def advance_with_progress(simulator: Simulator, t_end: float, progress: bool | None = None,
-                          label: str = "simulating", chunk: float = 0.5) -> float:
+                          label: str = "simulating", chunk: float = 0.5) -> tuple[float, float]:
     """AdvanceTo(t_end) in chunks, showing simulated time / total when the run is long
-    (progress None: a tqdm bar on a terminal for runs longer than 3 s). Returns wall s."""
+    (progress None: a tqdm bar on a terminal for runs longer than 3 s).
+    Returns (wall s, process CPU s) of the run."""
     t0 = simulator.get_context().get_time()
     show = (t_end - t0 > 3.0 and sys.stderr.isatty()) if progress is None else bool(progress)
     bar = None
@@ -154,7 +155,7 @@ def advance_with_progress(simulator: Simulator, t_end: float, progress: bool | N
 
         bar = tqdm(total=round(t_end - t0, 3), unit="sim s", desc=label, leave=False,
                    bar_format="{desc}: {n:.1f}/{total:.1f} sim s |{bar}| {elapsed}<{remaining}")
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     t = t0
     while t < t_end - 1e-12:
         t_next = min(t + chunk, t_end)
@@ -162,10 +163,10 @@ def advance_with_progress(simulator: Simulator, t_end: float, progress: bool | N
         if bar is not None:
             bar.update(round(t_next - t, 3))
         t = t_next
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     if bar is not None:
         bar.close()
-    return wall
+    return wall, cpu
 
 
 # -- the closed polishing loop -------------------------------------------------------------
@@ -247,7 +248,7 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
 
     dmp = builder.AddSystem(CartesianDmpSystem(skill.dmp, period=period))
     dmp.set_name("dmp")
-    force_error = builder.AddSystem(ForceError(skill.expected_force))
+    force_error = builder.AddSystem(ForceError(skill.expected_force, period=period))
     force_error.set_name("force_error")
     builder.Connect(physics.ft_sensor.GetOutputPort("F_Tc_B"), force_error.GetInputPort("F_measured"))
     builder.Connect(dmp.GetOutputPort("phase"), force_error.GetInputPort("phase"))
@@ -351,15 +352,19 @@ def aligned_sensor_log(times: np.ndarray, wrench_log: np.ndarray, t_end: float):
 
 def collect_log(handles: PolishingHandles, context, t_end: float) -> dict:
     """The loggers' records as the LOG_KEYS dict on t = 0, period, ..., t_end (FK of the
-    logged joint positions). `wrench` (and F_n) is the sensor sample taken at t_k; `dF` is
-    what the coupling read at t_k: the previous sample (the 50 Hz loop's one-sample delay)
-    against F_expected(s(t_k))."""
+    logged joint positions). The sampled signals (wrench, F_expected, dF) are those of t_k:
+    dF[k] = wrench[k] - F_expected[k], which the coupling reads at its update at t_{k+1}
+    (the 50 Hz loop's one-sample delay)."""
     st = handles.station
     logs = {k: v.FindLog(context) for k, v in handles.loggers.items()}
     times = logs["wrench"].sample_times()
-    t, wrench = aligned_sensor_log(times, logs["wrench"].data().T, t_end)
+    sampled = ("wrench", "F_expected", "dF")
+    data = {}
+    for key in sampled:
+        t, data[key] = aligned_sensor_log(times, logs[key].data().T, t_end)
     n = t.shape[0]
-    data = {k: v.data().T[:n] for k, v in logs.items() if k != "wrench"}
+    data.update({k: v.data().T[:n] for k, v in logs.items() if k not in sampled})
+    wrench = data["wrench"]
     nq = st.plant.num_positions(st.arm)
     qj = data["state"][:, :nq]
     p, q = tcp_poses(st, qj)
@@ -405,19 +410,20 @@ def _simulate(scenario, skill, feedback=None, duration=None, meshcat_html=None, 
     ctx = sim.get_mutable_context()
     st.plant.SetPositions(st.plant.GetMyMutableContextFromRoot(ctx), st.arm, h.q_start)
     sim.Initialize()
-    if h.visualizer is not None:
-        h.visualizer.StartRecording()
+    if meshcat is not None:
+        # Meshcat-level recording: the robot's poses and the contact-force arrows alike.
+        meshcat.StartRecording(frames_per_second=30.0, set_visualizations_while_recording=False)
     # One log period past T: the sensor sample of T is logged at T + period.
-    wall = advance_with_progress(sim, T + 1.5 / scenario.sensor.rate_hz, progress, label=label)
-    if h.visualizer is not None:
-        h.visualizer.StopRecording()
-        h.visualizer.PublishRecording()
+    wall, cpu = advance_with_progress(sim, T + 1.5 / scenario.sensor.rate_hz, progress, label=label)
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
         from drake_polish.fileio import write_text
 
         write_text(meshcat_html, meshcat.StaticHtml())
     log = collect_log(h, ctx, T)
     m = polishing_metrics(log)
-    m.update(_metrics.timing_metrics(T, wall))
+    m.update(_metrics.timing_metrics(T, wall, cpu))
     m["time_step"] = float(scenario.plant_config.time_step)
     m["resolution_hint"] = float(scenario.wheel.resolution_hint)
     return log, m

@@ -61,7 +61,14 @@ def force_metrics(t: np.ndarray, F_n: np.ndarray, F_ref: np.ndarray,
     }
 
 
-def timing_metrics(sim_s: float, wall_s: float) -> dict:
-    """sim_s simulated seconds in wall_s seconds; real_time_factor = sim_s / wall_s."""
-    return {"sim_s": float(sim_s), "wall_s": float(wall_s),
-            "real_time_factor": float(sim_s / wall_s) if wall_s > 0 else float("inf")}
+def timing_metrics(sim_s: float, wall_s: float, cpu_s: float | None = None) -> dict:
+    """sim_s simulated seconds in wall_s seconds; real_time_factor = sim_s / wall_s.
+
+    cpu_s (the process's CPU time) gives cpu_real_time_factor = sim_s / cpu_s, the speed the
+    run would have on an idle core: on a shared machine the wall-clock factor is noisy."""
+    out = {"sim_s": float(sim_s), "wall_s": float(wall_s),
+           "real_time_factor": float(sim_s / wall_s) if wall_s > 0 else float("inf")}
+    if cpu_s is not None:
+        out["cpu_s"] = float(cpu_s)
+        out["cpu_real_time_factor"] = float(sim_s / cpu_s) if cpu_s > 0 else float("inf")
+    return out

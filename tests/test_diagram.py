@@ -63,6 +63,8 @@ def test_log_has_every_key_at_the_sensor_rate(nominal_run):
                 "real_time_factor", "sim_s", "wall_s"):
         assert np.isfinite(metrics[key]), key
     assert metrics["sim_s"] == DURATION
+    # Sampled signals of one instant: dF = wrench - F_expected row by row (after t = 0).
+    np.testing.assert_allclose(log["dF"][1:], (log["wrench"] - log["F_expected"])[1:], atol=1e-9)
 
 
 def test_nominal_replay_tracks_the_expected_force(nominal_run):

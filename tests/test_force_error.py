@@ -42,3 +42,27 @@ def test_ports_are_named():
     builder = DiagramBuilder()
     builder.AddSystem(system)
     builder.Build()
+
+
+def test_sampled_expected_force_is_held_between_updates():
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    builder = DiagramBuilder()
+    system = builder.AddSystem(ForceError(_expected, period=0.02))
+    F = builder.AddSystem(ConstantVectorSource(np.array([0.0, 0.0, 22.0, 0.0, 0.0, 0.0])))
+    builder.Connect(F.get_output_port(), system.GetInputPort("F_measured"))
+    builder.ExportInput(system.GetInputPort("phase"), "phase")
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    diagram.get_input_port(0).FixValue(ctx, [0.5, -0.5])
+    sim.Initialize()  # initialisation samples s = 0.5
+    sub = system.GetMyContextFromRoot(ctx)
+    np.testing.assert_allclose(system.GetOutputPort("F_expected").Eval(sub), _expected(0.5))
+    diagram.get_input_port(0).FixValue(ctx, [0.3, -0.3])
+    sim.AdvanceTo(0.01)  # the update at t = 0 took s = 0.3; held until 0.02
+    np.testing.assert_allclose(system.GetOutputPort("F_expected").Eval(sub), _expected(0.3))
+    diagram.get_input_port(0).FixValue(ctx, [0.1, -0.1])
+    sim.AdvanceTo(0.015)
+    np.testing.assert_allclose(system.GetOutputPort("dF").Eval(sub)[2], 22.0 - _expected(0.3)[2])
