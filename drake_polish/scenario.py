@@ -287,7 +287,8 @@ def _failing_key(schema, raw: dict, prefix: str = ""):
             if found:
                 return found
             continue
-        wrapper = dataclasses.make_dataclass("_Probe", [("v", sub)])
+        # A default, or yaml_load_typed cannot construct the probe and every key "fails".
+        wrapper = dataclasses.make_dataclass("_Probe", [("v", sub, field(default=None))])
         try:
             yaml_load_typed(schema=wrapper, data=yaml_dump({"v": value}))
         except Exception:
