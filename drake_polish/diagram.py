@@ -30,7 +30,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
 
 from drake_polish import metrics as _metrics
 from drake_polish.errors import InputError
@@ -67,9 +67,18 @@ class PhysicsHandles:
     station: Station
     ft_sensor: FtSensor
     friction: WheelFriction
+    friction_hold: object = None  # ZeroOrderHold of the friction forces (or None)
 
 
-def add_polishing_physics(builder: DiagramBuilder, scenario: Scenario) -> PhysicsHandles:
+# The felt's friction is computed at this period and held (ZeroOrderHold) in between; it
+# slides at ~2.6 m/s and follows the normal force, which changes over tens of ms, so a 2 ms
+# hold costs nothing in accuracy (analysis/profile_closed_loop.py) and halves its cost.
+# 0 applies it afresh at every plant step.
+FRICTION_PERIOD = 0.002
+
+
+def add_polishing_physics(builder: DiagramBuilder, scenario: Scenario,
+                          friction_period: float = FRICTION_PERIOD) -> PhysicsHandles:
     """The station with the felt's friction applied and the 50 Hz F/T sensor connected."""
     station = add_station(builder, scenario)
     plant = station.plant
@@ -79,10 +88,17 @@ def add_polishing_physics(builder: DiagramBuilder, scenario: Scenario) -> Physic
     builder.Connect(plant.get_body_poses_output_port(), friction.GetInputPort("body_poses"))
     builder.Connect(plant.get_body_spatial_velocities_output_port(),
                     friction.GetInputPort("body_spatial_velocities"))
-    builder.Connect(friction.GetOutputPort("applied_spatial_force"),
-                    plant.get_applied_spatial_force_input_port())
+    applied = plant.get_applied_spatial_force_input_port()
+    hold = None
+    if friction_period > 0:
+        hold = builder.AddSystem(ZeroOrderHold(friction_period, applied.Allocate()))
+        hold.set_name("friction_hold")
+        builder.Connect(friction.GetOutputPort("applied_spatial_force"), hold.get_input_port())
+        builder.Connect(hold.get_output_port(), applied)
+    else:
+        builder.Connect(friction.GetOutputPort("applied_spatial_force"), applied)
     ft = add_ft_sensor(builder, station, scenario, name="ft_sensor")
-    return PhysicsHandles(station=station, ft_sensor=ft, friction=friction)
+    return PhysicsHandles(station=station, ft_sensor=ft, friction=friction, friction_hold=hold)
 
 
 def add_ft_sensor(builder, station, scenario, name, period=None) -> FtSensor:
@@ -218,7 +234,8 @@ def skill_start_pose(skill) -> RigidTransform:
 
 
 def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat=None,
-                            force_pi: bool = False, loggers: bool = True):
+                            force_pi: bool = False, loggers: bool = True,
+                            friction_period: float = FRICTION_PERIOD):
     """The closed loop of a skill in a scenario; returns (diagram, PolishingHandles).
 
     skill: a drake_polish.dmp.Skill (load_skill(dir)) with its expected force.
@@ -230,6 +247,7 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
     stiffness, direct force PI along the normal) tracking the skill's expected normal force
     on the skill's path.
     loggers: False leaves out the VectorLogSinks (a cleaner picture; nothing to collect).
+    friction_period: see FRICTION_PERIOD.
     """
     from drake_polish.systems.coupling import FeedbackCoupling
     from drake_polish.systems.dmp_system import CartesianDmpSystem
@@ -240,7 +258,7 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
         raise InputError("skill", "has no expected force profile (F_expected); refit it with `demonstrate`")
     model = _resolve_feedback(feedback)
     builder = DiagramBuilder()
-    physics = add_polishing_physics(builder, scenario)
+    physics = add_polishing_physics(builder, scenario, friction_period)
     st = physics.station
     plant = st.plant
     n_B = nominal_normal(st)
