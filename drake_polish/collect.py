@@ -75,6 +75,15 @@ class EpisodeSpec:
     def demonstration_path(self) -> Path:
         return Path(self.out_dir) / DEMONSTRATIONS_SUBDIR / ds.demonstration_filename(self.index)
 
+    def with_perturbation(self, perturbation) -> "EpisodeSpec":
+        """The same episode in another environment (a PerturbationConfig): for hand-picked
+        environments such as "plate 1 mm higher"."""
+        env = load_scenario(data=self.scenario_yaml)
+        env = dataclasses.replace(env, perturbation=perturbation)
+        return dataclasses.replace(self, perturbation=dataclasses.asdict(perturbation),
+                                   nominal=perturbation == type(perturbation)(),
+                                   scenario_yaml=scenario_to_yaml(env))
+
     def sidecar_extra(self) -> dict:
         """Further sidecar keys that make the episode traceable and re-runnable."""
         return {"index": self.index, "nominal": self.nominal,
@@ -99,7 +108,13 @@ def make_specs(config: ds.DatasetConfig, scenario: Scenario, skill_dir: str | os
     specs = []
     for i in range(config.episodes):
         perturbation, offset = config.sample(i)
-        env = dataclasses.replace(scenario, perturbation=perturbation,
+        # The demonstrator's path moves with the offset (plate frame); the skill's start and
+        # goal move with it in compute_episode (translated_skill).
+        demonstrator = dataclasses.replace(
+            scenario.demonstrator,
+            start=[float(scenario.demonstrator.start[k] + offset[k]) for k in range(2)],
+            end=[float(scenario.demonstrator.end[k] + offset[k]) for k in range(2)])
+        env = dataclasses.replace(scenario, perturbation=perturbation, demonstrator=demonstrator,
                                   random_seed=config.episode_seed(i))
         specs.append(EpisodeSpec(
             index=i, seed=config.episode_seed(i), dataset=config.dataset,
@@ -116,15 +131,110 @@ def make_specs(config: ds.DatasetConfig, scenario: Scenario, skill_dir: str | os
 
 def compute_episode(spec: EpisodeSpec) -> EpisodeResult:
     """Runs the nominal skill and the demonstrator in the episode's environment and returns
-    the training episode (no file IO; safe on any worker)."""
+    the training episode (no file IO; safe on any worker).
+
+    dF is the ForceError's output of the nominal run, exactly what a feedback model sees
+    in closed loop (F_measured - F_expected(s) on the skill's phase, [f; tau]), and s, u are
+    the skill's phase outputs at the same samples. C is the target position coupling of the
+    demonstrator's (corrected) trajectory under the nominal skill, on the same 50 Hz grid.
+    """
     start = time.perf_counter()
     # Imported here: the simulation stack is heavy and only workers need it.
-    from drake_polish import demonstration, diagram
+    from drake_polish.demonstration import run_demonstration, to_record
+    from drake_polish.diagram import simulate_polishing
     from drake_polish.dmp import load_skill
 
-    scenario = load_scenario(data=spec.scenario_yaml)
-    skill = load_skill(spec.skill_dir)
-    raise NotImplementedError("wired when demonstration.py / diagram.py land")  # pragma: no cover
+    env = load_scenario(data=spec.scenario_yaml)
+    skill = translated_skill(load_skill(spec.skill_dir), plate_offset_B(env, spec.path_offset))
+    # The demonstrator's path is timed over the skill's tau, so it always runs all of it;
+    # `duration` shortens the nominal run and the episode.
+    duration = float(skill.dmp.tau if spec.duration is None else min(spec.duration, skill.dmp.tau))
+
+    log, nominal_metrics = simulate_polishing(env, skill, feedback=None, duration=duration, progress=False)
+    demo = run_demonstration(env, duration=float(skill.dmp.tau), progress=False)
+    t = np.asarray(log["t"], dtype=float)
+    n = min(t.shape[0], demo.t.shape[0])
+    t = t[:n]
+    if not np.allclose(demo.t[:n], t, atol=1e-6):
+        raise RuntimeError("the nominal run and the demonstration are not on the same 50 Hz grid")
+    phase = np.asarray(log["phase"], dtype=float)[:n]
+    smoothing = env.skill.target_coupling_smoothing or None
+    # Target on the whole demonstration (the derivatives need its full length), then cut.
+    C = skill.dmp.target_coupling(demo.t, demo.p, smoothing=smoothing)[:, :3]
+    reference = nominal_target_coupling(spec.skill_dir, smoothing)
+    if reference is not None:
+        if reference.shape != C.shape:
+            raise RuntimeError(f"the skill's nominal demonstration has {reference.shape[0]} samples, "
+                               f"the corrected one {C.shape[0]}")
+        C = C - reference
+    C = C[:n]
+    extra = spec.sidecar_extra()
+    extra["target_reference"] = "nominal demonstration" if reference is not None else "none"
+    extra["nominal_run"] = _deterministic(nominal_metrics)
+    extra["demonstrator"] = _deterministic(demo.metrics)
+    episode = ds.TrainingEpisode(
+        t=t, dF=np.asarray(log["dF"], dtype=float)[:n], s=phase[:, 0], u=phase[:, 1], C=C,
+        seed=spec.seed, dataset=spec.dataset, perturbation=spec.perturbation,
+        scenario=spec.scenario_yaml, skill=spec.skill_dir, extra=extra)
+    record = to_record(demo, env, seed=spec.seed, dataset=spec.dataset, index=spec.index,
+                       nominal=spec.nominal, role="corrected demonstration")
+    return EpisodeResult(episode=episode, demonstration=record, wall_s=time.perf_counter() - start)
+
+
+def nominal_target_coupling(skill_dir, smoothing=None) -> np.ndarray | None:
+    """The target coupling of the skill's own (nominal) demonstration, (n, 3), or None if
+    the skill directory holds no demonstration.
+
+    The DMP reproduces its demonstration only up to the forcing term's fit (a few tenths of
+    a mm on a 25 s pass of strokes), and the target formula turns that residual, scaled by
+    tau^2, into a coupling of several units in the stroke direction even in the nominal
+    environment. Subtracting it leaves the correction the environment asks for:
+    C = tau^2 da + alpha tau dv + alpha beta dy of dy = corrected - nominal trajectory (the
+    difference of the two skills' forcing terms, paper section 4), about zero in the nominal
+    environment. A path moved over the plate (dataset 1) needs no other reference: the
+    target formula is invariant to translating the trajectory and the goal together.
+    """
+    from drake_polish.dmp import load_skill
+
+    skill = load_skill(skill_dir)
+    name = skill.meta.get("demonstration")
+    if not name:
+        return None
+    record = ds.load_demonstration(Path(skill_dir) / name)
+    return skill.dmp.target_coupling(record.t, record.p, smoothing=smoothing)[:, :3]
+
+
+def _deterministic(metrics: dict) -> dict:
+    """The physical metrics only (force errors, contact loss, sample counts): no wall-clock
+    or CPU times, so the same seed gives the same sidecar bytes on any machine."""
+    keep = {"contact_lost_s", "samples", "sim_s", "time_step", "resolution_hint"}
+    return {k: v for k, v in ds._jsonable(metrics).items() if k.startswith("force_") or k in keep}
+
+
+def plate_offset_B(scenario: Scenario, offset_xy) -> np.ndarray:
+    """The path offset [dx, dy] in the nominal plate's frame, as a vector in base."""
+    from pydrake.math import RollPitchYaw
+
+    R_BS = RollPitchYaw(scenario.workpiece.rpy_BS).ToRotationMatrix().matrix()
+    return R_BS @ np.array([float(offset_xy[0]), float(offset_xy[1]), 0.0])
+
+
+def translated_skill(skill, offset_B: np.ndarray):
+    """The nominal skill with its start and goal moved by offset_B: a DMP is linear in its
+    positions, so the rollout is the nominal one translated (dataset 1's moved path)."""
+    from drake_polish.dmp import CartesianDmp, Skill
+
+    offset_B = np.asarray(offset_B, dtype=float)
+    if not np.any(offset_B):
+        return skill
+    arrays = skill.dmp.to_arrays()
+    arrays["start_p"] = arrays["start_p"] + offset_B
+    arrays["goal_p"] = arrays["goal_p"] + offset_B
+    start_y = np.array(arrays["start_y"], dtype=float)
+    start_y[:3] += offset_B
+    arrays["start_y"] = start_y
+    return Skill(dmp=CartesianDmp.from_arrays(arrays), expected_force=skill.expected_force,
+                 meta=dict(skill.meta, path_offset_B=offset_B.tolist()))
 
 
 def write_result(spec: EpisodeSpec, result: EpisodeResult) -> Path:

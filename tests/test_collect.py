@@ -48,7 +48,7 @@ def fake_compute_failing(spec):
 
 
 def fake_compute_slow(spec):
-    time.sleep(0.4)
+    time.sleep(0.25)
     return fake_compute(spec)
 
 
@@ -100,7 +100,7 @@ def test_dataset_config_validation():
 @pytest.fixture(scope="module")
 def dask_cluster():
     distributed = pytest.importorskip("distributed")
-    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                        dashboard_address=None)
     yield cluster
     cluster.close()
@@ -157,7 +157,7 @@ KILL_SCRIPT = textwrap.dedent("""
     sys.path.insert(0, {tests!r})
     import test_collect
     from drake_polish import collect
-    specs = test_collect.specs_for({out!r}, episodes=40)
+    specs = test_collect.specs_for({out!r}, episodes=30)
     collect.run_collection(specs, compute=test_collect.fake_compute_slow, workers=2, progress=False)
 """)
 
@@ -174,12 +174,84 @@ def test_a_killed_run_loses_nothing_already_written(tmp_path):
         os.killpg(proc.pid, signal.SIGKILL)  # the run and its pool workers, no clean-up
         proc.wait()
     written = ds.episode_paths(out)
-    assert 3 <= len(written) < 40
+    assert 3 <= len(written) < 30
     for path in written:  # every finished episode is whole
         ds.load_episode(path)
     # The re-run skips them and completes the rest; no temporary is left behind.
-    summary = collect.run_collection(specs_for(out, episodes=40), compute=fake_compute, workers=1,
+    summary = collect.run_collection(specs_for(out, episodes=30), compute=fake_compute, workers=1,
                                      progress=False)
-    assert summary.skipped >= len(written) and summary.skipped + summary.written == 40
-    assert len(ds.load_episodes(out)) == 40
+    assert summary.skipped >= len(written) and summary.skipped + summary.written == 30
+    assert len(ds.load_episodes(out)) == 30
     assert not list(out.rglob(".*tmp*"))
+
+
+# ---------------------------------------------------------------------------------------
+# The real episode: short simulations (a 2 s skill), both back ends, physics of the target.
+
+RAISE = 0.001  # m
+
+
+@pytest.fixture(scope="module")
+def short_skill(tmp_path_factory):
+    from drake_polish.demonstration import demonstrate_skill
+    from drake_polish.scenario import NOMINAL_SCENARIO
+
+    scenario = load_scenario(NOMINAL_SCENARIO)
+    scenario.demonstrator = dataclasses.replace(scenario.demonstrator, duration=2.0, ramp_time=0.5,
+                                                n_strokes=2)
+    skill_dir = tmp_path_factory.mktemp("skill")
+    demonstrate_skill(scenario, skill_dir, progress=False)
+    return scenario, skill_dir
+
+
+def real_specs(scenario, skill_dir, out):
+    """Dataset 1 (moved paths): episode 0 nominal, episode 1 the plate raised by 1 mm."""
+    config = ds.DatasetConfig(dataset=1, episodes=2, nominal_episodes=1, seed=0)
+    specs = collect.make_specs(config, scenario, skill_dir, out)
+    specs[1] = specs[1].with_perturbation(ds.PerturbationConfig(normal_offset=RAISE))
+    assert specs[0].path_offset != (0.0, 0.0) and specs[1].path_offset != (0.0, 0.0)
+    return specs
+
+
+@pytest.fixture(scope="module")
+def real_local(short_skill, tmp_path_factory):
+    scenario, skill_dir = short_skill
+    out = tmp_path_factory.mktemp("real_local")
+    summary = collect.run_collection(real_specs(scenario, skill_dir, out), workers=2, progress=False)
+    assert summary.failures == [] and summary.written == 2
+    return out
+
+
+def test_real_episodes_identical_on_local_pool_and_dask(short_skill, real_local, tmp_path, dask_cluster):
+    scenario, skill_dir = short_skill
+    # The perturbed episode again (the nominal one is the same code path), on Dask.
+    summary = collect.run_collection(real_specs(scenario, skill_dir, tmp_path)[1:], progress=False,
+                                     scheduler=dask_cluster.scheduler_address)
+    assert summary.failures == [] and summary.written == 1
+    local = {k: v for k, v in files_of(real_local).items() if "0001" in k}
+    assert len(local) == 4 and local == files_of(tmp_path)
+
+
+def test_real_episode_targets(short_skill, real_local):
+    from drake_polish.dmp import load_skill
+
+    scenario, skill_dir = short_skill
+    nominal, raised = ds.load_episodes(real_local)
+    ab = load_skill(skill_dir).dmp.ab[0]  # alpha_p * beta_p: the coupling of a static 1 m offset
+    lift = ab * RAISE  # the target of a trajectory that rides RAISE higher
+    for ep in (nominal, raised):
+        assert ep.n >= 99 and ep.t[-1] >= 1.97
+        assert ep.extra["target_reference"] == "nominal demonstration"
+    # Nominal environment (on a moved path): the target coupling is about zero.
+    assert np.sqrt(np.mean(nominal.C ** 2)) < 0.05 * lift
+    # Plate 1 mm higher: the nominal skill presses harder (dF along the normal > 0) and the
+    # target lifts the tool (+z, the plate's normal) by about the 1 mm the plate rose.
+    late = raised.t > 0.2
+    assert np.mean(raised.dF[late, 2]) > 1.0
+    assert np.all(raised.C[late, 2] > 0)
+    assert np.median(raised.C[late, 2]) == pytest.approx(lift, rel=0.2)
+    assert np.max(np.abs(raised.C[late, :2])) < 0.2 * lift
+    # The corrected demonstrations are stored beside the episodes, traceable to the seed.
+    demo = ds.load_demonstration(real_local / nominal.extra["demonstration"])
+    assert demo.seed == nominal.seed and demo.extra["index"] == 0
+    assert load_scenario(data=raised.scenario).perturbation.normal_offset == RAISE
