@@ -105,6 +105,7 @@ def make_specs(config: ds.DatasetConfig, scenario: Scenario, skill_dir: str | os
                out_dir: str | os.PathLike) -> list[EpisodeSpec]:
     """The episodes of a dataset: environment and path of each drawn from its own seed."""
     config.validate()
+    _check_path_on_plate(config, scenario)
     specs = []
     for i in range(config.episodes):
         perturbation, offset = config.sample(i)
@@ -123,6 +124,32 @@ def make_specs(config: ds.DatasetConfig, scenario: Scenario, skill_dir: str | os
             skill_dir=str(Path(skill_dir).resolve()), out_dir=str(Path(out_dir).resolve()),
             duration=config.duration))
     return specs
+
+
+def _check_path_on_plate(config: ds.DatasetConfig, scenario: Scenario) -> None:
+    """Dataset 1 moves the path by up to path_shift: the wheel (its radius along the path,
+    half its width across it, whichever is larger) must stay on the plate, which itself may
+    shift by up to ranges.lateral_shift."""
+    d = scenario.demonstrator
+    if config.dataset != 1:
+        shift = np.zeros(2)
+    else:
+        shift = np.asarray(config.path_shift, dtype=float)
+    start, end = np.asarray(d.start, float), np.asarray(d.end, float)
+    line = end - start
+    length = float(np.hypot(*line))
+    perp = np.array([-line[1], line[0]]) / length if length > 1e-9 else np.array([0.0, 1.0])
+    corners = np.array([start + d.stroke_amplitude * perp, start - d.stroke_amplitude * perp,
+                        end + d.stroke_amplitude * perp, end - d.stroke_amplitude * perp])
+    reach = np.max(np.abs(corners), axis=0) + shift
+    margin = max(scenario.wheel.radius, 0.5 * scenario.wheel.width) + config.ranges.lateral_shift
+    half = 0.5 * np.asarray(scenario.workpiece.size[:2], dtype=float)
+    if np.any(reach + margin > half):
+        axis = "xy"[int(np.argmax(reach + margin - half))]
+        raise InputError("dataset", f"the polishing path reaches {1e3 * float(np.max(reach)):.0f} mm from the "
+                                    f"plate centre (with the wheel {1e3 * margin:.0f} mm more) but the plate's "
+                                    f"half size is {1e3 * half[0]:.0f} x {1e3 * half[1]:.0f} mm: lower path_shift "
+                                    f"or the demonstrator's stroke ({axis})", key="path_shift")
 
 
 # ---------------------------------------------------------------------------------------

@@ -97,6 +97,19 @@ def test_dataset_config_validation():
         ds.DatasetConfig(ranges=ds.PerturbationRanges(normal_offset=(0.002, -0.002))).validate()
 
 
+def test_moved_paths_must_stay_on_the_plate(tmp_path):
+    config = ds.DatasetConfig(dataset=1, episodes=2, nominal_episodes=1, path_shift=(0.08, 0.0))
+    with pytest.raises(InputError, match="path_shift"):
+        collect.make_specs(config, Scenario(), "/nonexistent/skill", tmp_path)
+    collect.make_specs(dataclasses.replace(config, dataset=2), Scenario(), "/nonexistent/skill", tmp_path)
+    # Dataset 1's moved path goes with the demonstrator (plate frame) in the episode's scenario.
+    spec = specs_for(tmp_path)[2]
+    env = load_scenario(data=spec.scenario_yaml)
+    nominal = Scenario().demonstrator
+    np.testing.assert_allclose(np.subtract(env.demonstrator.start, nominal.start), spec.path_offset)
+    np.testing.assert_allclose(np.subtract(env.demonstrator.end, nominal.end), spec.path_offset)
+
+
 @pytest.fixture(scope="module")
 def dask_cluster():
     distributed = pytest.importorskip("distributed")
