@@ -2,6 +2,8 @@
 gravity-compensated; sampling, seeded noise, bias, dropout; injected faults (SensorFaults:
 dropout spans, spikes, bias drift, noise, frozen) and the spike check; the wrench conversions."""
 
+import json
+
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
@@ -83,7 +85,9 @@ def _rig(push: bool):
 
     simulator.set_monitor(monitor)
     simulator.AdvanceTo(0.5)
-    return station, sensors, log
+    root = simulator.get_context()
+    metrics = {name: s.fault_metrics(s.GetMyContextFromRoot(root)) for name, s in sensors.items()}
+    return station, sensors, log, metrics
 
 
 @pytest.fixture(scope="module")
@@ -97,21 +101,21 @@ def pushed():
 
 
 def test_tared_in_free_air(free_air):
-    _, _, log = free_air
+    _, _, log, _ = free_air
     for name in ("ideal", "fast", "dropping"):
         t, w, *_ = log[name][-1]
         np.testing.assert_allclose(w, 0.0, atol=1e-6, err_msg=name)  # the 11.4 N tool weight is removed
 
 
 def test_known_push_is_read_at_tcp_in_base(pushed):
-    _, _, log = pushed
+    _, _, log, _ = pushed
     expected = np.concatenate([F_PUSH_W, np.zeros(3)])  # a force at the tcp: no moment about it
     for name in ("ideal", "fast"):
         np.testing.assert_allclose(log[name][-1][1], expected, atol=1e-5 * np.linalg.norm(F_PUSH_W))
 
 
 def test_sampled_at_rate_and_zero_before_first_sample(pushed):
-    _, sensors, log = pushed
+    _, sensors, log, _ = pushed
     assert sensors["dropping"].period == pytest.approx(1 / 50)
     samples = [(t, w) for t, w, *_ in log["dropping"]]
     assert all(np.all(w == 0) for t, w in samples if t < 0.02 - 1e-9)
@@ -125,7 +129,7 @@ def test_sampled_at_rate_and_zero_before_first_sample(pushed):
 
 
 def test_noise_and_bias_are_seeded(pushed):
-    _, _, log = pushed
+    _, _, log, _ = pushed
     noisy = np.array([w for t, w, *_ in log["noisy"] if t > 0.3])
     again = np.array([w for t, w, *_ in log["noisy_again"] if t > 0.3])
     np.testing.assert_array_equal(noisy, again)  # same seed, same numbers
@@ -137,7 +141,7 @@ def test_noise_and_bias_are_seeded(pushed):
 
 
 def test_dropout_holds_last_value_and_counts(pushed):
-    _, _, log = pushed
+    _, _, log, _ = pushed
     entries = log["dropping"]
     count = entries[-1][2]
     assert 5 <= count <= 20  # 25 samples in 0.5 s at p = 0.5
@@ -201,6 +205,14 @@ def test_dropout_span_holds_flags_and_counts():
     core, out, valid, counts, invalid = _run_core(
         SensorConfig(faults=[SensorFaultConfig(kind="dropout", start=0.3, duration=0.2)]))
     t = _sample_times(len(out))
+    x = core.initial_state()
+    for k in range(len(out)):
+        x = core.update(x, _true(k))
+    m = SensorFaults.metrics(x)
+    assert m["sensor_invalid_samples"] == 10
+    assert m["sensor_first_invalid_s"] == pytest.approx(0.3)
+    assert m["sensor_faults"]["dropout"] == {"samples": 10, "first_s": pytest.approx(0.3), "last_s": pytest.approx(0.48)}
+    assert m["sensor_faults"]["spike"] == {"samples": 0, "first_s": None, "last_s": None}
     span = (t >= 0.3 - 1e-9) & (t < 0.5 - 1e-9)
     assert span.sum() == 10
     assert np.all(valid[span] == 0) and np.all(valid[~span] == 1)
@@ -299,8 +311,15 @@ def test_overlapping_dropouts_count_a_sample_once():
 def test_fault_counts_port_in_the_loop(pushed):
     """The sampled LeafSystem applies the same faults: counts as configured, spikes of 80 N
     caught, the output free of them, held while dropped and frozen."""
-    _, sensors, log = pushed
+    _, sensors, log, metrics = pushed
     sensor = sensors["faulty"]
+    m = metrics["faulty"]
+    assert m["sensor_invalid_samples"] == 9
+    assert m["sensor_faults"]["frozen"]["first_s"] == pytest.approx(0.32)
+    assert m["sensor_faults"]["spike"]["last_s"] == pytest.approx(0.28)
+    assert m["sensor_faults"]["bias_drift"]["samples"] == 3
+    assert metrics["ideal"]["sensor_invalid_samples"] == 0  # the direct variant has no faults
+    json.dumps(m)
     t_end, w_end, invalid, _, counts = log["faulty"][-1]
     n = int(round(t_end / sensor.period))
     np.testing.assert_array_equal(counts, sensor.faults.injected_counts(n))

@@ -48,7 +48,10 @@ _RAW = slice(9, 15)  # the last raw reading (what a frozen sensor repeats)
 _COUNTS = slice(15, 15 + len(SENSOR_FAULT_KINDS))  # injected faulty samples, per kind
 _REJECTIONS = 15 + len(SENSOR_FAULT_KINDS)  # spike rejections in a row
 _HAS_GOOD = _REJECTIONS + 1  # 1 once a good sample exists (the spike check's reference)
-STATE_SIZE = _HAS_GOOD + 1
+_FIRST = slice(_HAS_GOOD + 1, _HAS_GOOD + 1 + len(SENSOR_FAULT_KINDS))  # first faulty sample time, per kind
+_LAST = slice(_FIRST.stop, _FIRST.stop + len(SENSOR_FAULT_KINDS))  # last faulty sample time, per kind
+_FIRST_INVALID = _LAST.stop  # time of the first invalid sample
+STATE_SIZE = _FIRST_INVALID + 1
 
 
 class SensorFaults:
@@ -100,7 +103,26 @@ class SensorFaults:
         return np.array([len(h) for h in hit], float)
 
     def initial_state(self) -> np.ndarray:
-        return np.zeros(STATE_SIZE)
+        x = np.zeros(STATE_SIZE)
+        x[_FIRST] = x[_LAST] = x[_FIRST_INVALID] = np.nan
+        return x
+
+    @staticmethod
+    def metrics(x: np.ndarray) -> dict:
+        """The fault counts of a state as JSON-able run metrics: sensor_invalid_samples
+        (held), sensor_first_invalid_s, and per kind {samples, first_s, last_s} (times of the
+        samples in s, None if the kind never acted)."""
+
+        def time(v):
+            return None if math.isnan(v) else float(v)
+
+        return {
+            "sensor_invalid_samples": int(x[_INVALID]),
+            "sensor_first_invalid_s": time(x[_FIRST_INVALID]),
+            "sensor_faults": {kind: {"samples": int(x[_COUNTS][i]), "first_s": time(x[_FIRST][i]),
+                                     "last_s": time(x[_LAST][i])}
+                              for i, kind in enumerate(SENSOR_FAULT_KINDS)},
+        }
 
     def update(self, x: np.ndarray, true_wrench: np.ndarray) -> np.ndarray:
         """The state after the sample x[_K] is taken, given the noiseless wrench."""
@@ -134,6 +156,10 @@ class SensorFaults:
         spike = self._spikes.get(k)
         active_kinds[1] = spike is not None
         x[_COUNTS] += active_kinds  # each kind counts a sample once, however many faults overlap
+        if active_kinds.any():
+            first = x[_FIRST]
+            x[_FIRST] = np.where(active_kinds & np.isnan(first), t_k, first)
+            x[_LAST] = np.where(active_kinds, t_k, x[_LAST])
         x[_K] = k + 1
         if missing:
             return self._hold(x)
@@ -158,10 +184,11 @@ class SensorFaults:
         x[_HAS_GOOD] = 1.0
         return x
 
-    @staticmethod
-    def _hold(x: np.ndarray) -> np.ndarray:
+    def _hold(self, x: np.ndarray) -> np.ndarray:
         x[_INVALID] += 1.0
         x[_VALID] = 0.0
+        if math.isnan(x[_FIRST_INVALID]):
+            x[_FIRST_INVALID] = x[_K] * self._period  # x[_K] is already this sample's k + 1
         return x
 
 
@@ -272,6 +299,12 @@ class FtSensor(LeafSystem):
     def faults(self) -> SensorFaults | None:
         """The fault model (None for the direct variant)."""
         return self._faults
+
+    def fault_metrics(self, context) -> dict:
+        """SensorFaults.metrics of this sensor's (sub)context; zeros for the direct variant."""
+        if self._faults is None:
+            return SensorFaults.metrics(SensorFaults(SensorConfig(), 1.0, 0).initial_state())
+        return SensorFaults.metrics(context.get_discrete_state(self._state).value())
 
     def true_wrench(self, context) -> np.ndarray:
         """The noiseless, unbiased wrench from the current inputs (for tests and logging)."""
