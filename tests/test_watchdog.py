@@ -51,6 +51,15 @@ def test_step_over_the_limit_trips_at_that_sample():
     assert core.metrics(states[-1])["watchdog_trip_time_s"] == pytest.approx(11 * PERIOD)
 
 
+def test_touch_down_jump_is_not_extrapolated_but_a_jump_in_contact_is():
+    # Free air (and the sensor's zero before its first sample), then 45 N at touch-down: a
+    # pass starting on a plate raised 2 mm reads 0, 43, 30, 23 N.
+    core, states = _run(SafetyConfig(), [0.0, 0.0, 45.0, 30.0, 23.0])
+    assert not core.metrics(states[-1])["watchdog_tripped"]
+    core, states = _run(SafetyConfig(), [20.0, 20.0, 45.0])  # +25 N in 20 ms while pressing
+    assert core.metrics(states[-1])["watchdog_trip_time_s"] == pytest.approx(3 * PERIOD)
+
+
 def test_steady_noisy_force_under_the_limit_does_not_trip():
     forces = 52.0 + 0.5 * np.random.default_rng(0).standard_normal(500)
     core, states = _run(SafetyConfig(), forces)

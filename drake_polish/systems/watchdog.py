@@ -47,7 +47,8 @@ class WatchdogCore:
     only checked while s > s_end (past the pass the skill may leave the plate).
     prediction_samples: the force check extrapolates the last two valid samples this many
     samples ahead, so a rising force trips before it crosses the limit (2: the next sample
-    plus the loop's one-sample delay).
+    plus the loop's one-sample delay); only while in contact (the touch-down jump from free
+    air is not extrapolated).
     """
 
     def __init__(self, config: SafetyConfig, period: float, s_end: float = 0.0,
@@ -84,7 +85,9 @@ class WatchdogCore:
             x[_INVALID_SINCE] = np.nan
             x[_MAX_F] = max(x[_MAX_F], F_n)
             predicted = F_n
-            if x[_HAS_PREV]:
+            # Extrapolate only within contact: the first contact sample after free air (or
+            # after the sensor's zero before its first sample) is a jump, not a trend.
+            if x[_HAS_PREV] and x[_F_PREV] >= c.contact_threshold:
                 predicted = F_n + self.prediction_samples * max(F_n - x[_F_PREV], 0.0)
             if F_n > c.max_normal_force or predicted > c.max_normal_force:
                 cause = TRIP_CAUSES.index("max_normal_force")
