@@ -5,7 +5,8 @@
 
 For each wheel resolution hint: the real-time factor of the nominal pass (no feedback) at
 the scenario's 1 ms plant step, and its normal-force trace against the 1 mm reference (max
-and RMS deviation, % of the mean force). Then a cProfile of `--profile` simulated seconds at
+and RMS deviation, % of the mean force). Then the same skill with the plate `--raised`
+higher (the force error the feedback models must remove), and a cProfile of `--profile` simulated seconds at
 the first resolution, grouped by where the time goes (plant + contact in C++, each Python
 LeafSystem). Without --skill, a skill is recorded first (a demonstration of --duration s).
 The machine is shared: timings are noisy; run it twice and compare.
@@ -77,6 +78,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=25.0)
     ap.add_argument("--resolution", type=float, nargs="+", default=[0.001, 0.002])
     ap.add_argument("--profile", type=float, default=5.0, help="simulated seconds to profile (0: none)")
+    ap.add_argument("--raised", type=float, default=0.001,
+                    help="also replay with the plate this much higher (m; 0: skip)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
 
@@ -106,6 +109,16 @@ def main(argv=None) -> int:
             row["force_rms_dev_pct"] = float(100 * np.sqrt(np.mean(d * d)) / reference.mean())
         report["runs"].append(row)
         print(json.dumps(row), flush=True)
+    summary = Path(args.skill) / "demonstration_summary.json"
+    if summary.is_file():
+        report["demonstrator"] = json.loads(summary.read_text())["demonstrator"]
+        print("demonstrator", json.dumps(report["demonstrator"]), flush=True)
+    if args.raised:
+        s = with_overrides(scenario, wheel={"resolution_hint": args.resolution[0]},
+                           perturbation={"normal_offset": args.raised})
+        _, m = simulate_polishing(s, skill, duration=args.duration, progress=False)
+        report["raised"] = {"normal_offset": args.raised, **m}
+        print("raised", json.dumps(report["raised"]), flush=True)
     if args.profile > 0:
         s = with_overrides(scenario, wheel={"resolution_hint": args.resolution[0]})
         report["profile"] = profile(s, skill, args.profile)

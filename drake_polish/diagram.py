@@ -256,6 +256,10 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
 
     if getattr(skill, "expected_force", None) is None:
         raise InputError("skill", "has no expected force profile (F_expected); refit it with `demonstrate`")
+    if abs(scenario.sensor.rate_hz - scenario.skill.rate_hz) > 1e-9 * scenario.skill.rate_hz:
+        raise InputError("scenario", f"sensor.rate_hz ({scenario.sensor.rate_hz}) must equal skill.rate_hz "
+                         f"({scenario.skill.rate_hz}): the skill loop samples force and phase together",
+                         key="sensor.rate_hz")
     model = _resolve_feedback(feedback)
     builder = DiagramBuilder()
     physics = add_polishing_physics(builder, scenario, friction_period)

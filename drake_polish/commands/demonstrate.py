@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from drake_polish.commands import add_scenario_arguments, scenario_from_args
 from drake_polish.errors import InputError
@@ -26,6 +27,9 @@ def run(args: argparse.Namespace) -> int:
     from drake_polish.demonstration import demonstrate_skill
 
     scenario = scenario_from_args(args)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "--out must be a directory (a file of that name exists)")
     if args.duration is not None and not args.duration > 0:
         raise InputError("--duration", f"must be > 0 (got {args.duration})")
     summary = demonstrate_skill(scenario, args.out, duration=args.duration,

@@ -35,6 +35,9 @@ def run(args: argparse.Namespace) -> int:
     from drake_polish.scenario import save_scenario
 
     scenario = scenario_from_args(args)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "--out must be a directory (a file of that name exists)")
     skill = load_skill(args.skill)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError("--duration", f"must be > 0 (got {args.duration})")
@@ -48,7 +51,6 @@ def run(args: argparse.Namespace) -> int:
                                       progress=False if args.no_progress else None)
     metrics["feedback"] = args.feedback
     metrics["skill"] = str(args.skill)
-    out = Path(args.out)
     save_log(out / "log.npz", log)
     write_json(out / "metrics.json", metrics)
     save_scenario(scenario, out / "scenario.yaml")
