@@ -24,6 +24,7 @@ COMMANDS = {
     "demonstrate": "demonstrate",
     "simulate": "simulate",
     "diagram": "diagram",
+    "bench": "bench",
 }
 
 
