@@ -120,3 +120,44 @@ def test_train_command(tmp_path, capsys):
     assert len(history["train_error"]) == 4 and "final" in history
     assert cli.main(["train", "--arch", "pmnn", "--data", str(tmp_path / "none"), "--out", str(out)]) == 2
     assert "no such episode directory" in capsys.readouterr().err
+
+
+def test_fused_kernel_has_torch_autograd_gradients():
+    """The default training backend (pmdrnn_kernel.py, float32) against torch's autograd of
+    the PMDRNN (float64), with noisy fed-back inputs, unequal lengths, 2 hidden layers."""
+    from drake_polish.feedback.models import build_model
+    from drake_polish.feedback.pmdrnn_kernel import parameter_arrays, pmdrnn_sse_grad
+    from drake_polish.feedback.training import Padded
+
+    episodes = synthetic_episodes(3, duration=2.0, seed=5)
+    for name in ("t", "dF", "s", "u", "C"):
+        setattr(episodes[1], name, getattr(episodes[1], name)[:-17])
+    data = Padded.stack(episodes)
+    torch.manual_seed(0)
+    model = build_model(FeedbackConfig(arch="pmdrnn", n_hidden=2, n_basis=10))
+    model.set_normalization(data.dF.reshape(-1, 6).mean(0), data.dF.reshape(-1, 6).std(0), [3.0, 2.0, 4.0])
+    C_scale = model.C_scale.double().numpy()
+    X = ((data.dF - model.dF_mean.double().numpy()) / model.dF_std.double().numpy()).astype(np.float32)
+    Y = (data.C / C_scale).astype(np.float32)
+    G = model.kernels.phase_modulation(data.s, data.u).astype(np.float32)
+    Cin = (Y + np.random.default_rng(0).normal(size=Y.shape)).astype(np.float32)
+    idx = np.array([2, 0, 1], dtype=np.int64)
+    out = pmdrnn_sse_grad(idx, data.lengths.astype(np.int64), X, Cin[idx], G, Y,
+                          *parameter_arrays(model), True)
+    ref = model.double()
+    pred = ref(torch.tensor(data.dF), C_teacher=torch.tensor(Cin * C_scale, dtype=torch.float64),
+               G=torch.tensor(G, dtype=torch.float64))
+    mask = torch.tensor(data.mask)[..., None]
+    loss = (((pred / ref.C_scale - torch.tensor(Y, dtype=torch.float64)) * mask) ** 2).sum()
+    loss.backward()
+    assert abs(out[0] - loss.item()) <= 1e-5 * loss.item()
+    grads = dict(zip(["input_F.weight", "input_F.bias", "input_C1.weight", "input_C2.weight",
+                      "gru.input.weight", "gru.input.bias", "gru.U"], out[1:8]))
+    grads.update({"pm.linear.weight": out[10], "pm.linear.bias": out[11], "out.weight": out[12]})
+    for l in range(2):
+        grads[f"hidden.{l}.weight"], grads[f"hidden.{l}.bias"] = out[8][l], out[9][l]
+    params = dict(ref.named_parameters())
+    assert set(grads) == set(params)
+    for name, g in grads.items():
+        expected = params[name].grad.numpy()
+        assert np.abs(g - expected).max() <= 1e-4 * np.abs(expected).max(), name

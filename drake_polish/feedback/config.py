@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 ARCHS = ("linear", "pmnn", "pmdrnn")
 PAPER_HIDDEN_LAYERS = {"pmnn": 3, "pmdrnn": 1, "linear": 0}
 DEFAULT_ARCH = "pmdrnn"
+BACKENDS = ("fused", "torch", "reference")
 
 
 @dataclass
@@ -56,7 +57,10 @@ class TrainingConfig:
     teacher_noise: float = 1.0
     finetune_epochs: int = 0  # optional free-running fine-tune (BPTT through C feedback)
     finetune_learning_rate: float = 0.002
-    compiled: bool = True  # numba GRU recurrence; False: the torch reference loop
+    # PMDRNN teacher-forced training: "fused" (the whole model compiled, pmdrnn_kernel.py),
+    # "torch" (torch autograd with the compiled GRU recurrence, gru_kernel.py) or
+    # "reference" (torch autograd of the step-by-step loop); all give the same gradients.
+    backend: str = "fused"
     dtype: str = "float32"
     threads: int = 1  # torch intra-op threads; 1 is fastest for 20-unit layers
     ridge: float = 1e-9  # linear model: relative Tikhonov term of the least squares
@@ -83,6 +87,7 @@ def validate_training_config(config: TrainingConfig, source="training config") -
         (config.finetune_epochs >= 0, "finetune_epochs", "must be >= 0"),
         (config.finetune_learning_rate > 0, "finetune_learning_rate", "must be > 0"),
         (config.dtype in ("float32", "float64"), "dtype", "must be float32 or float64"),
+        (config.backend in BACKENDS, "backend", f"must be one of {', '.join(BACKENDS)}"),
         (config.threads >= 1, "threads", "must be >= 1"),
         (config.ridge >= 0, "ridge", "must be >= 0"),
     ]

@@ -9,12 +9,20 @@
   episodes (the PMDRNN's sequences; PMNN uses the same batches, so both models take the
   same number of gradient steps). Optimiser: Adam (the paper does not say; Adam is the
   usual choice for PMNN-type models), learning rate config.learning_rate.
-- Teacher forcing: the PMDRNN reads C_{t-1}, C_{t-2} from the target during training, which
-  makes every layer but the GRU recurrence parallel over time (gru_kernel.py compiles
-  that recurrence). Evaluation is free-running as deployed (the model feeds back its own
-  outputs), with the numpy inference model, every config.eval_every epochs and at the end.
-  Optionally config.finetune_epochs of free-running training (BPTT through the fed-back
-  outputs, the slow torch step loop) follow.
+- Teacher forcing: the PMDRNN reads C_{t-1}, C_{t-2} from the target during training (with
+  Gaussian noise of config.teacher_noise x C_scale on those inputs only). Backends, all with
+  the same gradients (tests): "fused" computes the loss and gradients of a batch in one
+  compiled loop per sequence (pmdrnn_kernel.py, the default); "torch" is torch autograd
+  with only the GRU recurrence compiled (gru_kernel.py); "reference" is plain torch.
+  Evaluation is free-running as deployed (the model feeds back its own outputs), with the
+  numpy inference model, every config.eval_every epochs and at the end. Optionally
+  config.finetune_epochs of free-running training (BPTT through the fed-back outputs, the
+  slow torch step loop) follow.
+- Why the noise: with pure teacher forcing (teacher_noise 0) the PMDRNN learns the shortcut
+  C_t ~ C_{t-1} and diverges once it runs on its own outputs. Synthetic dynamic target
+  (16 episodes of 15 s, 300 epochs): validation error teacher-forced 0.075 but free-running
+  6.5 with noise 0; 0.42 (noise 0.5) and 0.30 (noise 1.0, the default) free-running;
+  PMNN 0.98.
 - Error measure ("error" in the history, and what we compare with the paper's "training
   error"): normalised mean squared error, mean over samples and channels of
   ((C_pred - C) / C_scale)^2, C_scale the per-channel RMS of the training targets. 1.0 is
@@ -116,15 +124,25 @@ def normalized_error(pred: np.ndarray, data: Padded, C_scale: np.ndarray) -> flo
 
 
 class _Tensors:
-    """A Padded set as tensors of the model's dtype, with G precomputed once."""
+    """A Padded set as tensors of the model's dtype, with G precomputed once; and as the
+    numpy arrays of the compiled PMDRNN kernel (standardised dF and C)."""
 
-    def __init__(self, data: Padded, kernels: PhaseKernels, C_scale: np.ndarray, dtype):
+    def __init__(self, data: Padded, model: FeedbackModel):
+        dtype = model.dtype
+        C_scale = model.C_scale.double().numpy()
+        G = model.kernels.phase_modulation(data.s, data.u)
         self.dF = torch.as_tensor(data.dF, dtype=dtype)
         self.C = torch.as_tensor(data.C, dtype=dtype)
         self.Cn = torch.as_tensor(data.C / C_scale, dtype=dtype)
-        self.G = torch.as_tensor(kernels.phase_modulation(data.s, data.u), dtype=dtype)
+        self.G = torch.as_tensor(G, dtype=dtype)
         self.mask = torch.as_tensor(data.mask, dtype=dtype)[..., None]
         self.lengths = data.lengths
+        npdt = np.float64 if dtype == torch.float64 else np.float32
+        mean, std = model.dF_mean.double().numpy(), model.dF_std.double().numpy()
+        self.X = np.ascontiguousarray((data.dF - mean) / std, dtype=npdt)
+        self.Y = self.Cn.numpy()
+        self.Gn = self.G.numpy()
+        self.lengths64 = np.ascontiguousarray(data.lengths, dtype=np.int64)
 
     def batch(self, idx):
         T = int(self.lengths[idx].max())  # trim padding shared by the whole batch
@@ -139,6 +157,26 @@ def _sse(model: FeedbackModel, batch, free_running: bool = False, noise: float =
         C = C + noise * model.C_scale * torch.randn(C.shape, generator=generator, dtype=C.dtype)
     pred = model(dF, C_teacher=None if free_running else C, G=G)
     return (((pred / model.C_scale - Cn) * mask) ** 2).sum()
+
+
+def _fused_sse(model, data: _Tensors, idx, Cin=None, with_grad=False):
+    from drake_polish.feedback.pmdrnn_kernel import parameter_arrays, pmdrnn_sse_grad
+
+    Cin = data.Y[idx] if Cin is None else Cin
+    return pmdrnn_sse_grad(idx.astype(np.int64), data.lengths64, data.X, Cin, data.Gn, data.Y,
+                           *parameter_arrays(model), with_grad)
+
+
+def _fused_step(model, data: _Tensors, idx, noise: float, rng) -> float:
+    """Teacher-forced SSE and its gradient (written into .grad) by the compiled kernel."""
+    from drake_polish.feedback.pmdrnn_kernel import set_gradients
+
+    Cin = data.Y[idx]
+    if noise > 0.0:  # perturbs only the fed-back inputs, never the target
+        Cin = (Cin + noise * rng.standard_normal(Cin.shape)).astype(data.Y.dtype)
+    out = _fused_sse(model, data, idx, np.ascontiguousarray(Cin), with_grad=True)
+    set_gradients(model, out[1:])
+    return float(out[0])
 
 
 def evaluate(model: FeedbackModel, data: Padded, free_running: bool = True) -> float:
@@ -174,7 +212,7 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float)
     val_set = Padded.stack([episodes[i] for i in val_idx]) if val_idx else None
     torch.manual_seed(config.seed)
     model = build_model(config.model).to(dtype)
-    model.compiled = config.compiled
+    model.compiled = config.backend != "reference"
     mean, std, C_scale = normalization([episodes[i] for i in train_idx])
     model.set_normalization(mean, std, C_scale)
     names = [str(getattr(episodes[i], "path", None) or i) for i in range(len(episodes))]
@@ -204,9 +242,9 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float)
 def _gradient_training(model, config, train_set, val_set, history, progress):
     rng = np.random.default_rng(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
-    C_scale = model.C_scale.double().numpy()
-    tr = _Tensors(train_set, model.kernels, C_scale, model.dtype)
-    va = _Tensors(val_set, model.kernels, C_scale, model.dtype) if val_set is not None else None
+    tr = _Tensors(train_set, model)
+    va = _Tensors(val_set, model) if val_set is not None else None
+    fused = model.arch == "pmdrnn" and config.backend == "fused"
     n_train, n_samples = len(train_set.lengths), float(train_set.mask.sum())
     schedule = [("teacher", config.learning_rate)] * config.epochs
     if model.arch == "pmdrnn":
@@ -225,13 +263,16 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
         sse = 0.0
         order = rng.permutation(n_train)
         for k in range(0, n_train, config.batch_size):
-            idx = torch.as_tensor(np.sort(order[k:k + config.batch_size]))
-            loss = _sse(model, tr.batch(idx), free_running=(mode == "free"),
-                        noise=config.teacher_noise, generator=generator)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
+            idx = np.sort(order[k:k + config.batch_size])
+            if fused and mode == "teacher":
+                sse += _fused_step(model, tr, idx, config.teacher_noise, rng)
+            else:
+                loss = _sse(model, tr.batch(torch.as_tensor(idx)), free_running=(mode == "free"),
+                            noise=config.teacher_noise, generator=generator)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                sse += loss.item()
             optimizer.step()
-            sse += loss.item()
         if not math.isfinite(sse):
             raise FloatingPointError(f"training diverged at epoch {epoch + 1} (loss {sse})")
         history["epoch"].append(epoch + 1)
@@ -240,8 +281,12 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
         val_teacher = val_free = None
         if va is not None:
             model.eval()
-            with torch.no_grad():
-                val_teacher = _sse(model, va.batch(torch.arange(len(val_set.lengths)))).item() / (3.0 * float(val_set.mask.sum()))
+            n_val = float(val_set.mask.sum())
+            if fused:
+                val_teacher = _fused_sse(model, va, np.arange(len(val_set.lengths)))[0] / (3.0 * n_val)
+            else:
+                with torch.no_grad():
+                    val_teacher = _sse(model, va.batch(torch.arange(len(val_set.lengths)))).item() / (3.0 * n_val)
             last = epoch + 1 == len(schedule)
             if model.arch != "pmdrnn":
                 val_free = val_teacher  # no fed-back outputs: both are the same

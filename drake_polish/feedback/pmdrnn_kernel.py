@@ -1,0 +1,302 @@
+"""The PMDRNN's teacher-forced loss and gradients, compiled whole (the training fast path).
+
+Why: the torch graph of a teacher-forced PMDRNN batch (8 x 1250 steps) spends most of its
+time streaming (B, T, 60)-sized intermediates through memory between ~60 small kernels. Here
+one numba loop per sequence computes, step by step in cache, the paper's layers (models.PMDRNN):
+
+    h_in = tanh(W_F x_t + W_C1 c_{t-1} + W_C2 c_{t-2} + b_in)     x = standardised dF
+    GRU (gru_kernel.py's equations), h_i = sigmoid(W_i h_{i-1} + b_i)
+    C_t  = W_out (G_t o (W_pm h_L + b_pm))                        (standardised C)
+    SSE  = sum_t |C_t - Y_t|^2
+
+and the exact gradient of the SSE (the head's gradient during the forward sweep, then
+backpropagation through time for the GRU and the input layer). tests/test_training.py
+checks it against torch's autograd of models.PMDRNN. Every sequence runs to its own length,
+so no padding is computed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(fastmath=True, inline="always")
+def _sigmoid(x, one):
+    return one / (one + np.exp(-x))
+
+
+@njit(fastmath=True, inline="always")
+def _tanh(x, one):
+    # through exp: numba's tanh costs ~15 ns, exp ~3 ns (no SVML here)
+    return one - (one + one) / (np.exp((one + one) * x) + one)
+
+
+@njit(cache=True, fastmath=True)
+def _kernel(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
+           with_grad, XIN, HIN, HPREV, Q, DA, DAIN, YS, DPRE, HPM, DC, DV):
+    """Forward sweep and backpropagation of the data gradients, per sequence. The
+    weight gradients are sums over samples of outer products: the caller forms them
+    with matrix products of the stored rows (XIN, HIN, ..., DV), one row per sample."""
+    H = WF.shape[0]
+    H2 = 2 * H
+    H3 = 3 * H
+    N = Wpm.shape[0]
+    L = Wh.shape[0]
+    nI = WF.shape[1]
+    nC = WC1.shape[1]
+    one = X.dtype.type(1.0)
+    zero = X.dtype.type(0.0)
+    WFT = np.ascontiguousarray(WF.T)
+    WC1T = np.ascontiguousarray(WC1.T)
+    WC2T = np.ascontiguousarray(WC2.T)
+    WxT = np.ascontiguousarray(Wx.T)
+    UT = np.ascontiguousarray(U.T)
+    WpmT = np.ascontiguousarray(Wpm.T)
+    WhT = np.empty((L, H, H), dtype=X.dtype)
+    for l in range(L):
+        WhT[l] = Wh[l].T
+    B = idx.shape[0]
+    starts = np.zeros(B + 1, dtype=np.int64)
+    for bi in range(B):
+        starts[bi + 1] = starts[bi] + lengths[idx[bi]]
+    sse = 0.0
+    for bi in range(B):  # sequences are independent: each writes its own rows
+        e_ = idx[bi]
+        T = lengths[e_]
+        row0 = starts[bi]
+        r = np.empty((T, H), dtype=X.dtype)
+        z = np.empty((T, H), dtype=X.dtype)
+        n = np.empty((T, H), dtype=X.dtype)
+        dhh = np.empty((T, H), dtype=X.dtype)
+        a = np.empty(H3, dtype=X.dtype)
+        p = np.empty(N, dtype=X.dtype)
+        dy = np.empty(H, dtype=X.dtype)
+        dh = np.empty(H, dtype=X.dtype)
+        dnew = np.empty(H, dtype=X.dtype)
+        dq = np.empty(H, dtype=X.dtype)
+        # ---- forward sweep; the head's backward needs no future, so it runs here ----
+        for t in range(T):
+            row = row0 + t
+            for k in range(nI):
+                XIN[row, k] = X[e_, t, k]
+            for k in range(nC):
+                XIN[row, nI + k] = Cin[bi, t - 1, k] if t >= 1 else zero
+                XIN[row, nI + nC + k] = Cin[bi, t - 2, k] if t >= 2 else zero
+            for j in range(H):
+                a[j] = bF[j]
+            for k in range(nI):
+                xk = XIN[row, k]
+                for j in range(H):
+                    a[j] += xk * WFT[k, j]
+            for k in range(nC):
+                ck1 = XIN[row, nI + k]
+                ck2 = XIN[row, nI + nC + k]
+                for j in range(H):
+                    a[j] += ck1 * WC1T[k, j] + ck2 * WC2T[k, j]
+            for j in range(H):
+                HIN[row, j] = _tanh(a[j], one)
+                HPREV[row, j] = YS[0, row - 1, j] if t >= 1 else zero
+            for j in range(H3):
+                a[j] = bx[j]
+            for k in range(H):
+                hk = HIN[row, k]
+                for j in range(H3):
+                    a[j] += hk * WxT[k, j]
+            for k in range(H):
+                hk = HPREV[row, k]
+                for j in range(H2):
+                    a[j] += hk * UT[k, j]
+            for j in range(H):
+                rj = _sigmoid(a[j], one)
+                r[t, j] = rj
+                z[t, j] = _sigmoid(a[H + j], one)
+                Q[row, j] = rj * HPREV[row, j]
+            for k in range(H):
+                qk = Q[row, k]
+                for j in range(H):
+                    a[H2 + j] += qk * UT[k, H2 + j]
+            for j in range(H):
+                nj = _tanh(a[H2 + j], one)
+                n[t, j] = nj
+                zj = z[t, j]
+                YS[0, row, j] = zj * HPREV[row, j] + (one - zj) * nj
+            for l in range(L):
+                for j in range(H):
+                    dy[j] = bh[l, j]
+                for k in range(H):
+                    yk = YS[l, row, k]
+                    for j in range(H):
+                        dy[j] += yk * WhT[l, k, j]
+                for j in range(H):
+                    YS[l + 1, row, j] = _sigmoid(dy[j], one)
+            for i in range(N):
+                p[i] = bpm[i]
+            for k in range(H):
+                yk = YS[L, row, k]
+                for i in range(N):
+                    p[i] += yk * WpmT[k, i]
+            for i in range(N):
+                HPM[row, i] = G[e_, t, i] * p[i]
+            for c in range(3):
+                Cc = zero
+                for i in range(N):
+                    Cc += Wout[c, i] * HPM[row, i]
+                err = Cc - Y[e_, t, c]
+                sse += err * err
+                DC[row, c] = (one + one) * err
+            if not with_grad:
+                continue
+            for i in range(N):
+                p[i] = zero
+            for c in range(3):
+                dc = DC[row, c]
+                for i in range(N):
+                    p[i] += dc * Wout[c, i]
+            for i in range(N):
+                DV[row, i] = p[i] * G[e_, t, i]
+            for k in range(H):
+                acc = zero
+                for i in range(N):
+                    acc += WpmT[k, i] * DV[row, i]
+                dy[k] = acc
+            for l in range(L - 1, -1, -1):
+                for j in range(H):
+                    yj = YS[l + 1, row, j]
+                    DPRE[l, row, j] = dy[j] * yj * (one - yj)
+                for k in range(H):
+                    acc = zero
+                    for j in range(H):
+                        acc += WhT[l, k, j] * DPRE[l, row, j]
+                    dy[k] = acc
+            for k in range(H):
+                dhh[t, k] = dy[k]
+        if with_grad:
+            # ---- backpropagation through time ----
+            for j in range(H):
+                dh[j] = zero
+            for t in range(T - 1, -1, -1):
+                row = row0 + t
+                for j in range(H):
+                    gj = dhh[t, j] + dh[j]
+                    zj = z[t, j]
+                    nj = n[t, j]
+                    dnew[j] = gj * zj
+                    DA[row, H2 + j] = gj * (one - zj) * (one - nj * nj)
+                    DA[row, H + j] = gj * (HPREV[row, j] - nj) * zj * (one - zj)
+                for k in range(H):
+                    acc = zero
+                    for j in range(H):
+                        acc += UT[k, H2 + j] * DA[row, H2 + j]
+                    dq[k] = acc
+                for j in range(H):
+                    rj = r[t, j]
+                    dnew[j] += dq[j] * rj
+                    DA[row, j] = dq[j] * HPREV[row, j] * rj * (one - rj)
+                for k in range(H):
+                    acc = zero
+                    for j in range(H2):
+                        acc += UT[k, j] * DA[row, j]
+                    dnew[k] += acc
+                for j in range(H):
+                    dh[j] = dnew[j]
+                for k in range(H):
+                    acc = zero
+                    for j in range(H3):
+                        acc += WxT[k, j] * DA[row, j]
+                    dy[k] = acc
+                for j in range(H):
+                    hj = HIN[row, j]
+                    DAIN[row, j] = dy[j] * (one - hj * hj)
+    return sse
+
+
+def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
+             with_grad):
+    """SSE over the sequences idx (and its gradients if with_grad).
+
+    idx (B,) int64 rows of X (E, T, 6), G (E, T, N), Y (E, T, 3) and lengths (E,) int64;
+    Cin (B, T, 3): the fed-back sequence of batch row b (targets, maybe noisy): C_{t-1} =
+    Cin[b, t-1], zero before the start. Weights in torch's layout (out, in); Wh (L, H, H),
+    bh (L, H). All float arrays of one dtype, C-contiguous. Returns (sse,) or (sse, gWF, gbF,
+    gWC1, gWC2, gWx, gbx, gU, gWh, gbh, gWpm, gbpm, gWout).
+    """
+    H = WF.shape[0]
+    H2 = 2 * H
+    H3 = 3 * H
+    N = Wpm.shape[0]
+    L = Wh.shape[0]
+    nI = WF.shape[1]
+    nC = WC1.shape[1]
+    nX = nI + 2 * nC
+    R = int(lengths[idx].sum())
+    dt = X.dtype
+    XIN = np.empty((R, nX), dt)
+    HIN = np.empty((R, H), dt)
+    HPREV = np.empty((R, H), dt)
+    Q = np.empty((R, H), dt)
+    YS = np.empty((L + 1, R, H), dt)
+    HPM = np.empty((R, N), dt)
+    DC = np.empty((R, 3), dt)
+    shape = (R,) if with_grad else (0,)
+    DA = np.empty(shape + (H3,), dt)
+    DAIN = np.empty(shape + (H,), dt)
+    DPRE = np.empty((L,) + shape + (H,), dt)
+    DV = np.empty(shape + (N,), dt)
+    sse = _kernel(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
+                 with_grad, XIN, HIN, HPREV, Q, DA, DAIN, YS, DPRE, HPM, DC, DV)
+    if not with_grad:
+        return (sse,)
+    # weight gradients: sums over rows of outer products, as matrix products (torch's
+    # BLAS, which training runs on one thread; numpy's may spin up threads per call)
+    import torch
+
+    T_ = torch.from_numpy
+    DAt, DAINt, DPREt, DVt, DCt = T_(DA), T_(DAIN), T_(DPRE), T_(DV), T_(DC)
+    YSt = T_(YS)
+    gX = (DAINt.T @ T_(XIN)).numpy()
+    gU = torch.cat([DAt[:, :H2].T @ T_(HPREV), DAt[:, H2:].T @ T_(Q)]).numpy()
+    gWh = np.empty_like(Wh)
+    gbh = np.empty_like(bh)
+    for l in range(L):
+        gWh[l] = (DPREt[l].T @ YSt[l]).numpy()
+        gbh[l] = DPRE[l].sum(axis=0)
+    return (sse, np.ascontiguousarray(gX[:, :nI]), DAIN.sum(axis=0),
+            np.ascontiguousarray(gX[:, nI:nI + nC]), np.ascontiguousarray(gX[:, nI + nC:]),
+            (DAt.T @ T_(HIN)).numpy(), DA.sum(axis=0), gU, gWh, gbh,
+            (DVt.T @ YSt[L]).numpy(), DV.sum(axis=0), (DCt.T @ T_(HPM)).numpy())
+
+
+def parameter_arrays(model):
+    """The PMDRNN's parameters as numpy views, in the kernel's argument order, and the
+    matching torch parameters (for writing the gradients back)."""
+    import torch
+
+    L = len(model.hidden)
+    H = model.config.hidden_size
+    dtype = model.dtype
+    if L > 0:
+        Wh = torch.stack([layer.weight for layer in model.hidden])
+        bh = torch.stack([layer.bias for layer in model.hidden])
+    else:
+        Wh = torch.zeros(0, H, H, dtype=dtype)
+        bh = torch.zeros(0, H, dtype=dtype)
+    arrays = [model.input_F.weight, model.input_F.bias, model.input_C1.weight, model.input_C2.weight,
+              model.gru.input.weight, model.gru.input.bias, model.gru.U, Wh, bh,
+              model.pm.linear.weight, model.pm.linear.bias, model.out.weight]
+    return [np.ascontiguousarray(a.detach().numpy()) for a in arrays]
+
+
+def set_gradients(model, grads) -> None:
+    """Writes the kernel's gradients (its return order, without the sse) into .grad."""
+    import torch
+
+    gWF, gbF, gWC1, gWC2, gWx, gbx, gU, gWh, gbh, gWpm, gbpm, gWout = grads
+    pairs = [(model.input_F.weight, gWF), (model.input_F.bias, gbF), (model.input_C1.weight, gWC1),
+             (model.input_C2.weight, gWC2), (model.gru.input.weight, gWx), (model.gru.input.bias, gbx),
+             (model.gru.U, gU), (model.pm.linear.weight, gWpm), (model.pm.linear.bias, gbpm),
+             (model.out.weight, gWout)]
+    for l, layer in enumerate(model.hidden):
+        pairs += [(layer.weight, gWh[l]), (layer.bias, gbh[l])]
+    for param, grad in pairs:
+        param.grad = torch.from_numpy(np.ascontiguousarray(grad))
