@@ -134,11 +134,12 @@ class SafetyConfig:
     retract_distance: float = 0.03  # m along the plate normal
     retract_speed: float = 0.05  # m/s
     # Coupling term bounds (units of C, tau^2-scaled m/s^2): Euclidean norm and rate of change.
-    # A constant C shifts the DMP's rest point by C / (alpha_p beta_p) = C / 576 m, so 20 is a
-    # ~35 mm shift of the path, several times the workpiece offsets a model is trained on;
-    # 200 per s lets C reach that bound in 0.1 s.
-    max_coupling_norm: float = 20.0
-    max_coupling_rate: float = 200.0  # per s
+    # A backstop against a model running away, not a shaping of its output: above the largest
+    # training targets measured (|C| 27, 1450 per s near a pass's start, in a quick dataset-1
+    # collection). A constant C shifts the DMP's rest point by C / (alpha_p beta_p) = C / 576 m:
+    # 40 is a ~70 mm shift.
+    max_coupling_norm: float = 40.0
+    max_coupling_rate: float = 2000.0  # per s
 
 
 @dataclass

@@ -56,8 +56,12 @@ def test_touch_down_jump_is_not_extrapolated_but_a_jump_in_contact_is():
     # pass starting on a plate raised 2 mm reads 0, 43, 30, 23 N.
     core, states = _run(SafetyConfig(), [0.0, 0.0, 45.0, 30.0, 23.0])
     assert not core.metrics(states[-1])["watchdog_tripped"]
-    core, states = _run(SafetyConfig(), [20.0, 20.0, 45.0])  # +25 N in 20 ms while pressing
-    assert core.metrics(states[-1])["watchdog_trip_time_s"] == pytest.approx(3 * PERIOD)
+    # +25 N in 20 ms while pressing (settled: 0.2 s after the first contact) trips at 45 N;
+    # the same rise within the touch-down's 0.2 s does not.
+    core, states = _run(SafetyConfig(), [20.0] * 11 + [45.0])
+    assert core.metrics(states[-1])["watchdog_trip_time_s"] == pytest.approx(12 * PERIOD)
+    core, states = _run(SafetyConfig(), [20.0] * 5 + [45.0])
+    assert not core.metrics(states[-1])["watchdog_tripped"]
 
 
 def test_steady_noisy_force_under_the_limit_does_not_trip():

@@ -47,18 +47,20 @@ class WatchdogCore:
     only checked while s > s_end (past the pass the skill may leave the plate).
     prediction_samples: the force check extrapolates the last two valid samples this many
     samples ahead, so a rising force trips before it crosses the limit (2: the next sample
-    plus the loop's one-sample delay); only while in contact (the touch-down jump from free
-    air is not extrapolated).
+    plus the loop's one-sample delay); only once the contact has settled, `settle_s` after the
+    first contact (a touch-down rises steeply and settles: a pass on a plate raised 6 mm
+    touches down at 48 N and settles at 40 N; extrapolated, it would trip).
     """
 
     def __init__(self, config: SafetyConfig, period: float, s_end: float = 0.0,
-                 prediction_samples: float = 2.0):
+                 prediction_samples: float = 2.0, settle_s: float = 0.2):
         if not period > 0:
             raise ValueError(f"period must be > 0 (got {period})")
         self.config = config
         self.period = float(period)
         self.s_end = float(s_end)
         self.prediction_samples = float(prediction_samples)
+        self.settle_s = float(settle_s)
 
     def initial_state(self) -> np.ndarray:
         x = np.zeros(STATE_SIZE)
@@ -84,18 +86,21 @@ class WatchdogCore:
         else:
             x[_INVALID_SINCE] = np.nan
             x[_MAX_F] = max(x[_MAX_F], F_n)
+            in_contact = F_n >= c.contact_threshold
+            if in_contact and math.isnan(x[_CONTACT_TIME]):
+                x[_CONTACT_TIME] = t
             predicted = F_n
-            # Extrapolate only within contact: the first contact sample after free air (or
-            # after the sensor's zero before its first sample) is a jump, not a trend.
-            if x[_HAS_PREV] and x[_F_PREV] >= c.contact_threshold:
+            # Extrapolate only in settled contact: touch-down (from free air, or from the
+            # sensor's zero before its first sample) is a transient that rises steeply and
+            # settles; only the limit itself applies to it.
+            settled = (not math.isnan(x[_CONTACT_TIME])
+                       and t - x[_CONTACT_TIME] >= self.settle_s - 1e-9)
+            if x[_HAS_PREV] and x[_F_PREV] >= c.contact_threshold and settled:
                 predicted = F_n + self.prediction_samples * max(F_n - x[_F_PREV], 0.0)
             if F_n > c.max_normal_force or predicted > c.max_normal_force:
                 cause = TRIP_CAUSES.index("max_normal_force")
             x[_F_PREV], x[_HAS_PREV] = F_n, 1.0
-            in_contact = F_n >= c.contact_threshold
             if in_contact:
-                if math.isnan(x[_CONTACT_TIME]):
-                    x[_CONTACT_TIME] = t
                 x[_LOST_SINCE] = np.nan
             elif not math.isnan(x[_CONTACT_TIME]) and s > self.s_end:
                 if math.isnan(x[_LOST_SINCE]):
@@ -313,3 +318,46 @@ class SafeCommand(LeafSystem):
             output.SetFromVector(np.zeros(6))
         else:
             output.SetFromVector(self._F.Eval(context))
+
+
+# -- wiring into a closed loop --------------------------------------------------------------
+class SafetyHandles:
+    """The safety systems of a loop (see add_safety): the watchdog and the command gate, and
+    the ports a controller takes its commands from."""
+
+    def __init__(self, watchdog: ForceWatchdog, command: SafeCommand):
+        self.watchdog = watchdog
+        self.command = command
+
+    def command_ports(self) -> dict:
+        """Controller input name -> the gated output port to connect it to."""
+        c = self.command
+        return {"X_BT_desired": c.GetOutputPort("X_BT_commanded"),
+                "V_BT_desired": c.GetOutputPort("V_BT_commanded"),
+                "A_BT_desired": c.GetOutputPort("A_BT_commanded"),
+                "F_Tc_B_feedforward": c.GetOutputPort("F_Tc_B_feedforward_commanded")}
+
+    def metrics(self, root_context) -> dict:
+        return self.watchdog.metrics(self.watchdog.GetMyContextFromRoot(root_context))
+
+
+def add_safety(builder, config: SafetyConfig, ft_sensor, phase_port, n_B, period: float, s_end: float,
+               X_port, V_port, A_port, F_ff_port=None) -> SafetyHandles:
+    """Adds a ForceWatchdog (fed by the F/T sensor's F_Tc_B and sample_valid and the skill's
+    phase) and a SafeCommand gating the skill's commands X, V, A and the force feed-forward
+    (None: no feed-forward). Connect `handles.command_ports()` to the controller."""
+    watchdog = builder.AddSystem(ForceWatchdog(config, n_B, period=period, s_end=s_end))
+    watchdog.set_name("force_watchdog")
+    builder.Connect(ft_sensor.GetOutputPort("F_Tc_B"), watchdog.GetInputPort("F_Tc_B"))
+    builder.Connect(ft_sensor.GetOutputPort("sample_valid"), watchdog.GetInputPort("sample_valid"))
+    builder.Connect(phase_port, watchdog.GetInputPort("phase"))
+    command = builder.AddSystem(SafeCommand(period=period))
+    command.set_name("safe_command")
+    builder.Connect(X_port, command.GetInputPort("X_BT_desired"))
+    builder.Connect(V_port, command.GetInputPort("V_BT_desired"))
+    builder.Connect(A_port, command.GetInputPort("A_BT_desired"))
+    if F_ff_port is not None:
+        builder.Connect(F_ff_port, command.GetInputPort("F_Tc_B_feedforward"))
+    for name in ("stop", "retract_offset", "retract_velocity"):
+        builder.Connect(watchdog.GetOutputPort(name), command.GetInputPort(name))
+    return SafetyHandles(watchdog, command)
