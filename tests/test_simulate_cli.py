@@ -108,3 +108,19 @@ def test_diagram_command_writes_graphviz(tmp_path, capsys):
     assert text.startswith("digraph") and "impedance" in text and "force_error" in text
     assert main(["diagram", "--out", str(tmp_path / "loop.txt")]) == 2
     _one_line_error(capsys)
+
+
+def test_meshcat_replay_is_written_with_contact_forces(skill_dir, tmp_path):
+    import base64
+    import re
+
+    html = tmp_path / "replay.html"
+    assert main(["simulate", "--skill", str(skill_dir), "--duration", "0.2", "--out", str(tmp_path / "run"),
+                 "--meshcat-html", str(html), "--no-progress"]) == 0
+    text = html.read_text()
+    assert "<script src=" not in text  # self-contained
+    blobs = [base64.b64decode(b) for b in
+             re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", text)]
+    animation = [b for b in blobs if b"set_animation" in b]
+    assert animation, "no recorded animation"
+    assert b"contact_forces" in animation[0]  # the contact arrows are part of the replay
