@@ -30,17 +30,6 @@ from drake_polish.scenario import Scenario
 
 REPO = Path(__file__).resolve().parent.parent
 
-import drake_polish.feedback as _feedback  # noqa: E402
-
-# simulate/diagram import load_feedback from drake_polish.feedback, which does not export it
-# yet (it lives in feedback.inference): every --feedback FILE ends in an ImportError. Until
-# that is fixed the checkpoint cases are expected to fail with exactly that error.
-_FEEDBACK_EXPORTED = hasattr(_feedback, "load_feedback")
-_needs_feedback_export = pytest.mark.xfail(
-    not _FEEDBACK_EXPORTED, raises=ImportError, strict=True,
-    reason="drake_polish.feedback does not export load_feedback (simulate --feedback is broken)")
-
-
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
     """Good inputs the bad ones are made from: a skill, a model file, an episode directory
@@ -366,8 +355,7 @@ def _run_main(argv):
 
 
 def _params(cases):
-    return [pytest.param(c, id=c.name, marks=[_needs_feedback_export] if c.name.startswith("checkpoint") else [])
-            for c in cases]
+    return [pytest.param(c, id=c.name) for c in cases]
 
 
 @pytest.mark.parametrize("case", _params(CASES))
@@ -405,8 +393,6 @@ def test_console_script_in_a_subprocess(case, good, tmp_path):
     argv, out, expected = made[:3]
     proc = subprocess.run([sys.executable, "-m", "drake_polish.cli", *argv], capture_output=True,
                           text=True, cwd=REPO, timeout=120)
-    if "ImportError" in proc.stderr:
-        raise ImportError(proc.stderr.strip().splitlines()[-1])
     assert proc.returncode == 2, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert "Traceback" not in proc.stderr
