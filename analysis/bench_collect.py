@@ -5,13 +5,16 @@ Dask LocalCluster), real simulations, fresh output directories.
                                      [--dask] [--out runs/bench_collect] [--json FILE]
 
 Times are wall clock and include starting the worker processes. On a shared machine they
-are contaminated by the other load: report them as measured under that load.
+are contaminated by the other load: report them as measured under that load (the table
+prints the 1-minute load average after each run, and the CPU seconds each episode took in
+its worker, which the load does not inflate as much).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import tempfile
@@ -43,6 +46,9 @@ def bench(skill: str, episodes: int, duration: float | None, workers: int, sched
             "wall_s": wall, "episodes_per_min": 60.0 * summary.written / wall if wall > 0 else 0.0,
             "mean_episode_wall_s": (sum(summary.episode_wall_s) / len(summary.episode_wall_s)
                                     if summary.episode_wall_s else None),
+            "mean_episode_cpu_s": (sum(summary.episode_cpu_s) / len(summary.episode_cpu_s)
+                                   if summary.episode_cpu_s else None),
+            "load_average": os.getloadavg(),
             "failures": [f["error"] for f in summary.failures]}
 
 
@@ -67,10 +73,12 @@ def main(argv=None) -> int:
     except InputError as err:
         print(f"bench_collect: error: {err}", file=sys.stderr)
         return 2
-    print(f"{'backend':28s} {'episodes':>8s} {'wall s':>8s} {'ep/min':>7s} {'s/episode (worker)':>19s}")
+    print(f"{'backend':28s} {'episodes':>8s} {'wall s':>8s} {'ep/min':>7s} {'wall s/ep':>10s} {'CPU s/ep':>9s} {'load':>5s}")
     for r in rows:
-        mean = f"{r['mean_episode_wall_s']:.1f}" if r["mean_episode_wall_s"] is not None else "-"
-        print(f"{r['backend']:28s} {r['written']:>8d} {r['wall_s']:>8.1f} {r['episodes_per_min']:>7.2f} {mean:>19s}")
+        wall = f"{r['mean_episode_wall_s']:.1f}" if r["mean_episode_wall_s"] is not None else "-"
+        cpu = f"{r['mean_episode_cpu_s']:.1f}" if r["mean_episode_cpu_s"] is not None else "-"
+        print(f"{r['backend']:28s} {r['written']:>8d} {r['wall_s']:>8.1f} {r['episodes_per_min']:>7.2f} "
+              f"{wall:>10s} {cpu:>9s} {r['load_average'][0]:>5.1f}")
         for e in r["failures"]:
             print(f"  failed: {e}")
     if args.json is not None:

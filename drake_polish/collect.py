@@ -5,8 +5,14 @@ Per episode (one perturbed environment, paper section "Experiments"):
      dF = F_actual - F_expected(s) on the skill's own phase s;
   2. run the simulated demonstrator (force tracking) in the same environment along the same
      path: the corrected skill;
-  3. the target coupling term of the corrected trajectory under the nominal skill;
+  3. the target coupling term of the corrected trajectory under the nominal skill, minus
+     that of the nominal demonstration the skill was fitted to (the fit's own residual;
+     see nominal_target_coupling), so a nominal environment's target is about zero;
   4. write the training episode (and the corrected demonstration) atomically.
+
+Dataset 1 moves the path over the plate: the demonstrator's start and end points move by
+the episode's offset (in its scenario), and the nominal skill's start and goal with them
+(translated_skill; a DMP's rollout translates with its start and goal).
 
 The work of one episode is `compute_episode(spec) -> EpisodeResult`: no file IO, so it runs on
 any Dask worker (which needs drake_polish installed, and the skill directory at the same path);
@@ -99,6 +105,7 @@ class EpisodeResult:
     episode: ds.TrainingEpisode
     demonstration: ds.DemonstrationRecord | None = None
     wall_s: float = 0.0
+    cpu_s: float = 0.0  # the worker process's CPU time: a cost measure a shared machine does not inflate
 
 
 def make_specs(config: ds.DatasetConfig, scenario: Scenario, skill_dir: str | os.PathLike,
@@ -165,7 +172,7 @@ def compute_episode(spec: EpisodeSpec) -> EpisodeResult:
     the skill's phase outputs at the same samples. C is the target position coupling of the
     demonstrator's (corrected) trajectory under the nominal skill, on the same 50 Hz grid.
     """
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     # Imported here: the simulation stack is heavy and only workers need it.
     from drake_polish.demonstration import run_demonstration, to_record
     from drake_polish.diagram import simulate_polishing
@@ -205,7 +212,8 @@ def compute_episode(spec: EpisodeSpec) -> EpisodeResult:
         scenario=spec.scenario_yaml, skill=spec.skill_dir, extra=extra)
     record = to_record(demo, env, seed=spec.seed, dataset=spec.dataset, index=spec.index,
                        nominal=spec.nominal, role="corrected demonstration")
-    return EpisodeResult(episode=episode, demonstration=record, wall_s=time.perf_counter() - start)
+    return EpisodeResult(episode=episode, demonstration=record, wall_s=time.perf_counter() - start,
+                         cpu_s=time.process_time() - cpu_start)
 
 
 def nominal_target_coupling(skill_dir, smoothing=None) -> np.ndarray | None:
@@ -341,6 +349,7 @@ class CollectSummary:
     failures: list[dict] = field(default_factory=list)  # {"index", "seed", "error", "traceback"}
     elapsed_s: float = 0.0
     episode_wall_s: list[float] = field(default_factory=list)
+    episode_cpu_s: list[float] = field(default_factory=list)
     interrupted: bool = False
     backend: str = ""
 
@@ -356,6 +365,7 @@ class CollectSummary:
         d = dataclasses.asdict(self)
         d["episodes_per_min"] = self.episodes_per_min
         d["mean_episode_wall_s"] = float(np.mean(self.episode_wall_s)) if self.episode_wall_s else None
+        d["mean_episode_cpu_s"] = float(np.mean(self.episode_cpu_s)) if self.episode_cpu_s else None
         return d
 
     def text(self) -> str:
@@ -363,7 +373,8 @@ class CollectSummary:
                  f" of {self.requested} episodes in {self.elapsed_s:.1f} s"
                  f" ({self.episodes_per_min:.2f} episodes/min, {self.backend})"]
         if self.episode_wall_s:
-            lines.append(f"mean {np.mean(self.episode_wall_s):.1f} s of worker time per episode")
+            lines.append(f"per episode: {np.mean(self.episode_wall_s):.1f} s wall, "
+                         f"{np.mean(self.episode_cpu_s):.1f} s CPU in the worker")
         for f in self.failures:
             lines.append(f"FAILED episode {f['index']} (seed {f['seed']}): {f['error']}")
         if self.interrupted:
@@ -435,6 +446,7 @@ def _run_pending(executor: cf.Executor, pending: list[EpisodeSpec], compute, sum
             else:
                 summary.written += 1
                 summary.episode_wall_s.append(float(result.wall_s))
+                summary.episode_cpu_s.append(float(result.cpu_s))
             bar.update(1)
     except KeyboardInterrupt:
         for future in futures:
