@@ -9,10 +9,16 @@ one numba loop per sequence computes, step by step in cache, the paper's layers 
     C_t  = W_out (G_t o (W_pm h_L + b_pm))                        (standardised C)
     SSE  = sum_t |C_t - Y_t|^2
 
-and the exact gradient of the SSE (the head's gradient during the forward sweep, then
-backpropagation through time for the GRU and the input layer). tests/test_training.py
-checks it against torch's autograd of models.PMDRNN. Every sequence runs to its own length,
-so no padding is computed.
+and the exact gradient of the SSE: the head's data gradients during the forward sweep, then
+backpropagation through time for the GRU and the input layer; the weight gradients (sums
+over samples of outer products) as a few matrix products of the stored per-sample rows.
+tests/test_training.py checks it against torch's autograd of models.PMDRNN. Every sequence
+runs to its own length, so no padding is computed.
+
+Measured here (CPU time per 8 x 1250-step batch, forward + gradients, under shared load):
+this kernel ~50 ms; torch autograd with only the GRU compiled ~70 ms; a variant computing
+8 sequences in lockstep (8-wide inner loops) ~100 ms. The loops reach ~2 GMAC/s: at 20
+units numba's vectoriser gains little, which is what bounds the training time now.
 """
 
 from __future__ import annotations
