@@ -299,12 +299,15 @@ def check_finished(spec: EpisodeSpec) -> bool:
         meta = json.loads(side.read_text())
     except (OSError, json.JSONDecodeError) as err:
         raise InputError(side, f"unreadable sidecar of a finished episode ({err}); delete the pair to redo it") from None
+    # Everything that determines the episode's numbers: a re-run with other options
+    # (seed, dataset, --set, --skill, --duration) must not be mixed with these files.
     mine = {"seed": spec.seed, "dataset": spec.dataset, "perturbation": spec.perturbation,
-            "path_offset": [float(v) for v in spec.path_offset]}
+            "path_offset": [float(v) for v in spec.path_offset], "duration": spec.duration,
+            "skill": spec.skill_dir, "scenario": spec.scenario_yaml}
     theirs = {k: meta.get(k) for k in mine}
     if theirs != json.loads(json.dumps(mine)):
         diff = [k for k in mine if theirs[k] != json.loads(json.dumps(mine[k]))]
-        raise InputError(side, f"belongs to a different collection ({', '.join(diff)} differ); "
+        raise InputError(side, f"belongs to a different collection (other {', '.join(diff)}); "
                                "use another --out directory or the same options as before")
     return True
 

@@ -148,9 +148,15 @@ def test_resume_skips_finished_and_refuses_a_different_collection(tmp_path):
     assert all(tmp_path.joinpath(n).stat().st_mtime_ns == m for n, m in before.items())
     third = collect.run_collection(specs, compute=fake_compute_failing, workers=1, progress=False)
     assert (third.skipped, third.written) == (3, 0)  # nothing left to run, nothing started
-    # Same directory, other seeds: refused, nothing overwritten.
-    with pytest.raises(InputError, match="different collection"):
+    # Same directory, other seeds or another scenario: refused, nothing overwritten.
+    with pytest.raises(InputError, match=r"different collection \(other seed, path_offset, scenario\)"):
         collect.run_collection(specs_for(tmp_path, seed=50), compute=fake_compute, progress=False)
+    other = collect.make_specs(ds.DatasetConfig(episodes=4, nominal_episodes=1, seed=10),
+                               Scenario(wheel=dataclasses.replace(Scenario().wheel, friction_coefficient=0.4)),
+                               "/nonexistent/skill", tmp_path)
+    with pytest.raises(InputError, match=r"different collection \(other scenario\)"):
+        collect.run_collection(other, compute=fake_compute, progress=False)
+    assert all(tmp_path.joinpath(n).stat().st_mtime_ns == m for n, m in before.items())
 
 
 def test_a_failed_episode_is_reported_and_the_others_finish(tmp_path):
