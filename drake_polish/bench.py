@@ -24,7 +24,6 @@ results["machine"] records the load average before and after each figure.
 
 from __future__ import annotations
 
-import cProfile
 import dataclasses
 import datetime
 import importlib.util
@@ -32,7 +31,6 @@ import inspect
 import math
 import os
 import platform
-import pstats
 import shutil
 import statistics
 import subprocess
@@ -64,7 +62,7 @@ class BenchConfig:
     skill_duration: float | None = None  # None: the scenario's demonstration (25 s nominal)
     feedback: str | None = None  # a PMDRNN checkpoint for the closed loop; None: stand-in
     closed_loop_duration: float | None = None  # None: the whole skill (the 25 s pass)
-    profile_seconds: float = 5.0  # simulated seconds under cProfile
+    profile_seconds: float = 5.0  # simulated seconds under the profile hook
     plant_sim_time: float = 2.0
     dmp_rounds: int = 3  # rounds of analysis/bench_dmp.py (the figure's repeats)
     dmp_repeat: int = 5  # timings per round inside bench_dmp (its own median)
@@ -214,41 +212,72 @@ def _callback_owner_map(diagram) -> dict:
     return {f: ", ".join(v) for f, v in owners.items()}
 
 
-def profile_systems(diagram, simulator, seconds: float) -> dict:
-    """Share of AdvanceTo's wall time per system over `seconds` simulated seconds.
+CPP = "C++ (plant step, hydroelastic contact, solver, framework)"
+OTHER = "other Python callbacks"
 
-    cProfile sees each Python callback that Drake's C++ simulator calls as called from
-    AdvanceTo; its inclusive time (the numpy, pydrake and helper calls it makes included)
-    goes to the LeafSystem defined in the callback's source file. What remains of
-    AdvanceTo is C++: the plant, hydroelastic contact, the discrete solver and the
-    framework. cProfile slows Python more than C++, so the Python shares are upper bounds.
+
+def profile_systems(diagram, simulator, seconds: float) -> dict:
+    """Share of wall time per system over the next `seconds` simulated seconds.
+
+    A profile hook (sys.setprofile) keeps the innermost LeafSystem on the Python stack:
+    each Python function defined in a system's source file makes that system current
+    until it returns; helpers it calls (numpy, pydrake bindings, the wrench and quaternion
+    modules) stay charged to it, and so does the C++ they run (the plant's kinematics and
+    Jacobians a controller evaluates). A system evaluated through another's input port
+    (the DMP's outputs pulled by the controller) is charged to itself, not to the caller.
+    Time with no Python system on the stack is C++ in AdvanceTo: the discrete plant step,
+    hydroelastic contact, the solver, the framework. The hook adds a little to every
+    Python call, so the Python shares are upper bounds.
     """
     owners = _callback_owner_map(diagram)
+    by_code: dict = {}
+    totals: dict[str, float] = {}
+    entries: dict[str, int] = {}
+    stack: list[str] = []
+    state = {"current": CPP, "last": 0.0}
+    clock = time.perf_counter
+
+    def hook(frame, event, _arg):
+        if event == "call":
+            now = clock()
+            current = state["current"]
+            totals[current] = totals.get(current, 0.0) + now - state["last"]
+            state["last"] = now
+            code = frame.f_code
+            name = by_code.get(code, False)
+            if name is False:
+                name = by_code[code] = owners.get(code.co_filename)
+            stack.append(current)
+            if name is not None and name != current:
+                state["current"] = name
+                entries[name] = entries.get(name, 0) + 1
+            elif name is None and current == CPP:
+                state["current"] = OTHER
+        elif event == "return":
+            now = clock()
+            current = state["current"]
+            totals[current] = totals.get(current, 0.0) + now - state["last"]
+            state["last"] = now
+            state["current"] = stack.pop() if stack else CPP
+
     t0 = simulator.get_context().get_time()
-    pr = cProfile.Profile()
-    pr.enable()
-    simulator.AdvanceTo(t0 + seconds)
-    pr.disable()
-    stats = pstats.Stats(pr).stats
-    advance = [k for k in stats if "AdvanceTo" in k[2]]
-    if not advance:
-        raise RuntimeError("cProfile did not record AdvanceTo")
-    total = sum(stats[k][3] for k in advance)
-    groups: dict[str, float] = {}
-    calls: dict[str, int] = {}
-    for func, (_cc, _nc, _tt, _ct, callers) in stats.items():
-        for a in advance:
-            if a in callers:
-                _c, nc, _t, ct = callers[a]
-                name = owners.get(func[0], "other Python callbacks")
-                groups[name] = groups.get(name, 0.0) + ct
-                calls[name] = calls.get(name, 0) + nc
-    python = sum(groups.values())
-    groups["C++ (plant, hydroelastic contact, solver, framework)"] = max(total - python, 0.0)
-    shares = {k: {"share": v / total, "s_per_sim_s": v / seconds, "callbacks_per_sim_s": calls.get(k, 0) / seconds}
-              for k, v in sorted(groups.items(), key=lambda kv: -kv[1])}
-    return {"profiled_sim_s": seconds, "profiled_wall_s": total, "method": "cProfile, callbacks of AdvanceTo "
-            "grouped by the LeafSystem source file (inclusive time)", "systems": shares}
+    start = clock()
+    state["last"] = start
+    sys.setprofile(hook)
+    try:
+        simulator.AdvanceTo(t0 + seconds)
+    finally:
+        sys.setprofile(None)
+    end = clock()
+    current = state["current"]
+    totals[current] = totals.get(current, 0.0) + end - state["last"]
+    wall = end - start
+    shares = {k: {"share": v / wall, "s_per_sim_s": v / seconds, "entries_per_sim_s": entries.get(k, 0) / seconds}
+              for k, v in sorted(totals.items(), key=lambda kv: -kv[1])}
+    return {"profiled_sim_s": seconds, "profiled_wall_s": wall,
+            "method": "sys.setprofile: time charged to the innermost LeafSystem on the Python stack "
+                      "(its helpers and the C++ it calls included); the rest is C++ in AdvanceTo",
+            "systems": shares}
 
 
 def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dict:
@@ -272,17 +301,20 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
     duration = float(skill.dmp.tau if config.closed_loop_duration is None else config.closed_loop_duration)
     out = {}
     for key, fb in (("closed_loop_rtf", model), ("closed_loop_rtf_no_feedback", None)):
-        rtf, wall, rmse = [], [], []
+        rtf, cpu_rtf, wall, rmse = [], [], [], []
         for _ in range(config.repeats):
             start = time.perf_counter()
             _log, m = simulate(scenario, skill, feedback=fb, duration=duration, progress=False)
             wall.append(time.perf_counter() - start)
             rtf.append(m["real_time_factor"])
+            if "cpu_real_time_factor" in m:
+                cpu_rtf.append(m["cpu_real_time_factor"])
             rmse.append(m.get("force_rmse_n", float("nan")))
+        extra = {"cpu_time": figure(cpu_rtf, "x real time (CPU time)")} if cpu_rtf else {}
         out[key] = figure(rtf, "x real time", sim_s=duration, time_step=float(scenario.plant_config.time_step),
                           wall_s_with_build=figure(wall, "s"), force_rmse_n=statistics.median(rmse),
                           feedback=model_note if fb is not None else "none (zero coupling)",
-                          measured="simulate_polishing's real_time_factor (AdvanceTo only)")
+                          measured="simulate_polishing's real_time_factor (AdvanceTo only)", **extra)
     # The profile: the same loop with feedback, no loggers, a window after start-up.
     from pydrake.systems.analysis import Simulator
 

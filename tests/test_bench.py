@@ -63,8 +63,11 @@ def test_quick_training_is_extrapolated_and_says_so(quick):
         fig = figures[f"{arch}_train_s"]
         assert fig["extrapolated"] is True and fig["epochs"] == 3000
         assert "extrapolated" in fig["note"]
-        # 3000 epochs cost more than the per-epoch time times the few epochs run
-        assert fig["median"] > figures[f"{arch}_epoch_ms"]["median"] * 1e-3 * fig["settings"]["epochs_run"]
+        assert fig["settings"]["epochs_run"] < 3000
+        # one training per model in quick mode: estimate = fixed cost + 3000 x time per epoch
+        epoch_s = figures[f"{arch}_epoch_ms"]["median"] * 1e-3
+        assert fig["median"] == pytest.approx(fig["fixed_s"] + 3000 * epoch_s, rel=1e-9)
+        assert fig["first_call_s"] > 0 and fig["fixed_s"] >= 0
 
 
 def test_profile_shares_cover_the_loop(quick):
@@ -91,7 +94,7 @@ def test_goals_agree_with_the_figures(quick):
 
 def test_markdown_table(quick):
     results, md = quick
-    assert "| figure | median | spread (min - max) | n | goal |" in md
+    assert "| figure | median | spread (min - max) | n | goal | CPU-time figure |" in md
     assert results["machine"]["cpu"] in md and results["machine"]["versions"]["drake"] in md
     assert "Quick run" in md and "Where the closed loop's time goes" in md
     for label in ("closed loop, PMDRNN feedback", "PMDRNN training, 3000 epochs (extrapolated)",

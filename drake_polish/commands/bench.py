@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=None, metavar="N",
                         help="repeats per timing (default: 3, quick: 2)")
     parser.add_argument("--skill", default=None, metavar="DIR",
-                        help="skill for the closed loop and collection (default: demonstrate one: 25 s, quick: 0.4 s)")
+                        help="skill for the closed loop and collection (default: demonstrate one: 25 s, quick: 1 s)")
     parser.add_argument("--feedback", default=None, metavar="CKPT",
                         help="trained PMDRNN checkpoint for closed_loop_rtf (default: a zero-output stand-in "
                              "of the same size)")
@@ -34,13 +34,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="full 3000-epoch trainings per model (default 1)")
     parser.add_argument("--train-epochs", type=int, default=None, metavar="N",
                         help="epochs actually trained (default 3000; quick: 10); fewer are extrapolated to 3000")
+    parser.add_argument("--collect-episodes", type=int, default=None, metavar="N",
+                        help="episodes per collection timing (default 4, quick: 2)")
     parser.add_argument("--markdown", default=None, metavar="FILE.md",
                         help="also write the performance table (analysis/perf_table.py)")
 
 
 def run(args: argparse.Namespace) -> int:
     from drake_polish.bench import BenchConfig, load_analysis, run_bench, summary_lines
-    from drake_polish.fileio import write_json, write_text
+    from drake_polish.fileio import write_json
 
     overrides = {}
     if args.repeats is not None:
@@ -55,6 +57,10 @@ def run(args: argparse.Namespace) -> int:
         if args.train_epochs < 1:
             raise InputError("--train-epochs", f"must be >= 1 (got {args.train_epochs})")
         overrides["train_epochs"] = args.train_epochs
+    if args.collect_episodes is not None:
+        if args.collect_episodes < 1:
+            raise InputError("--collect-episodes", f"must be >= 1 (got {args.collect_episodes})")
+        overrides["collect_episodes"] = args.collect_episodes
     if args.skill is not None:
         if not (Path(args.skill) / "skill.json").is_file():
             raise InputError(args.skill, "is not a skill directory (no skill.json; make one with `demonstrate`)")
@@ -73,6 +79,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {args.out}")
     if args.markdown:
         table = load_analysis("perf_table")
-        write_text(args.markdown, table.render(results, source=str(args.out)) + "\n")
+        table.update_file(args.markdown, table.render(results, source=str(args.out)))
         print(f"wrote {args.markdown}")
     return 0
