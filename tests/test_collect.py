@@ -274,3 +274,22 @@ def test_real_episode_targets(short_skill, real_local):
     demo = ds.load_demonstration(real_local / nominal.extra["demonstration"])
     assert demo.seed == nominal.seed and demo.extra["index"] == 0
     assert load_scenario(data=raised.scenario).perturbation.normal_offset == RAISE
+
+
+def test_collect_command_bad_options(tmp_path):
+    import argparse
+
+    from drake_polish.commands import collect as command
+
+    def run(*argv):
+        parser = argparse.ArgumentParser()
+        command.add_arguments(parser)
+        return command.run(parser.parse_args(list(argv)))
+
+    with pytest.raises(InputError, match="no such skill directory"):
+        run("--dataset", "1", "--skill", str(tmp_path / "missing"), "--out", str(tmp_path / "out"))
+    with pytest.raises(InputError, match="episodes: must be >= 1"):
+        run("--dataset", "2", "--episodes", "0", "--skill", str(tmp_path), "--out", str(tmp_path / "out"))
+    with pytest.raises(InputError, match="workers"):
+        run("--dataset", "2", "--workers", "0", "--skill", str(tmp_path), "--out", str(tmp_path / "out"))
+    assert not (tmp_path / "out").exists()
