@@ -73,8 +73,12 @@ class ReproduceConfig:
 
     @staticmethod
     def quick_settings() -> "ReproduceConfig":
-        """The `make demo` sizes: fewer episodes and epochs, nothing else changed."""
-        return ReproduceConfig(quick=True, dataset1_episodes=6, dataset2_episodes=6, epochs=300)
+        """The `make demo` sizes: fewer episodes (training episodes and held-out evaluation
+        episodes) and epochs, nothing else changed. Sized for `make demo` within 15 minutes
+        on 2 cores: one 25 s pass costs about 20-40 s of CPU (a 1 ms plant step), and the
+        quick run simulates 1 + 2 x 12 + 5 x 2 = 35 passes."""
+        return ReproduceConfig(quick=True, dataset1_episodes=6, dataset2_episodes=6, epochs=300,
+                               held_out_environments=2)
 
     def episodes(self, dataset: str) -> int:
         return {"dataset1": self.dataset1_episodes, "dataset2": self.dataset2_episodes}[dataset]
