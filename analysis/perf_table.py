@@ -85,6 +85,8 @@ def _goal_text(goals: list, path) -> str:
             what = ">= 1.7x of 1 worker"
             if g["value"] is not None:
                 what += f" ({_num(g['value'])}x)"
+        if "met_on_cpu_time" in g:
+            state += f" (on CPU time {_num(g['cpu_time_value'])}: {'met' if g['met_on_cpu_time'] else 'missed'})"
         parts.append(f"{what}: {state}")
     return "; ".join(parts)
 
@@ -112,8 +114,9 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
         "- versions: " + ", ".join(f"{k} {v[k]}" for k in ("python", "drake", "torch", "numpy", "numba",
                                                             "movement_primitives") if v.get(k)),
         "- wall-clock times; the median of the repeats, the spread is min - max over them. The "
-        "CPU-time figure (simulated time / the process's CPU time) is what the run would give on "
-        "an idle core, up to cache effects: on a shared machine it is the steadier number.",
+        "CPU-time figure (the same measure on the process's CPU time instead of the wall clock) is "
+        "what the run would give on an idle core, up to cache effects: on a shared machine it is "
+        "the steadier number.",
         "",
         "| figure | median | spread (min - max) | n | goal | CPU-time figure |",
         "|---|---:|---:|---:|---|---:|",
@@ -131,7 +134,10 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
         unit = fig["unit"]
         note = " (extrapolated)" if fig.get("extrapolated") else ""
         cpu = fig.get("cpu_time")
-        cpu_text = f"{_num(cpu['median'])} x" if isinstance(cpu, dict) and "median" in cpu else ""
+        cpu_text = ""
+        if isinstance(cpu, dict) and "median" in cpu:
+            cpu_unit = cpu["unit"].replace(" (CPU time)", "").replace(" real time", "")
+            cpu_text = f"{_num(cpu['median'])} {cpu_unit}"
         lines.append(f"| {label}{note} | {_num(fig['median'])} {unit} | {_num(sp['min'])} - {_num(sp['max'])} "
                      f"| {fig['repeats']} | {goal} | {cpu_text} |")
     lines.append("")
@@ -146,8 +152,9 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
         if isinstance(f, dict) and "median" in f:
             s = f.get("settings", {})
             notes.append(f"{key}: {f.get('note')}; {s.get('episodes')} episodes x {s.get('samples_per_episode')} "
-                         f"samples, batch {s.get('batch_size')}, learning rate {s.get('learning_rate')}, "
-                         f"{s.get('hidden_size')} units, {s.get('hidden_layers')} regular hidden layer(s).")
+                         f"samples ({s.get('train_episodes')} for training), {s.get('paper_settings')}, "
+                         f"backend {s.get('backend')}; one-time first-call cost {_num(f.get('first_call_s'))} s "
+                         "not included.")
     if notes:
         lines += ["Notes:", ""] + [f"- {n}" for n in notes] + [""]
 
@@ -182,7 +189,10 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
     missed = [g for g in goals if g["met"] is False]
     if missed:
         lines += ["## Goals missed", ""]
-        lines += [f"- {g['goal']}: {_num(g['value'])} (goal {g['target']})" for g in missed]
+        for g in missed:
+            cpu = (f"; on CPU time {_num(g['cpu_time_value'])}: {'met' if g['met_on_cpu_time'] else 'missed'}"
+                   if "met_on_cpu_time" in g else "")
+            lines.append(f"- {g['goal']}: {_num(g['value'])} (goal {g['target']}{cpu})")
         lines.append("")
     return "\n".join(lines)
 

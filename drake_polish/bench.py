@@ -375,64 +375,56 @@ def training_episodes(config: BenchConfig):
 
 
 def bench_training(config: BenchConfig) -> dict:
-    """pmnn_train_s, pmdrnn_train_s (3000 epochs at the paper's settings) and *_epoch_ms.
-
-    A 1-epoch warm-up run first takes the process's one-time costs (torch.optim's imports,
-    loading the numba kernels from their cache), reported as first_call_s: a cold
-    `drake-polish train` pays them once on top. With fewer epochs than 3000 (quick mode,
-    --train-epochs) the 3000-epoch time is extrapolated: fixed cost (set-up and final
-    evaluation) + 3000 x the measured time per epoch, and the figure says so."""
-    train = need("drake_polish.feedback.training", "train")
-    from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
-
+    """pmnn_train_s, pmdrnn_train_s (3000 epochs at the paper's settings) and *_epoch_ms,
+    by analysis/bench_training.py's bench_train (the feedback engineer's): a 1-epoch
+    warm-up takes the process's one-time costs (imports, numba's kernel cache), reported as
+    first_call_s; with fewer epochs than 3000 (quick mode, --train-epochs) the 3000-epoch
+    time is extrapolated as fixed cost + 3000 x the time per epoch, and the figure says so.
+    PMDRNN trains on the fused (numba BPTT) backend, PMNN on torch, as that script does."""
+    trainer = load_analysis("bench_training")
+    if not hasattr(trainer, "bench_train"):
+        raise Unavailable("analysis/bench_training.py has no bench_train function")
     episodes = training_episodes(config)
     out = {}
-    for arch in ("pmnn", "pmdrnn"):
-        warm = TrainingConfig(model=FeedbackConfig(arch=arch), epochs=1, eval_every=1)
-        start = time.perf_counter()
-        train(warm, episodes, progress=False)
-        first_call = time.perf_counter() - start
-        cfg = TrainingConfig(model=FeedbackConfig(arch=arch), epochs=config.train_epochs)
-        # fewer epochs than eval_every still evaluate once, after the last: extrapolating
-        # from exactly eval_every epochs (quick mode: 10) keeps a real run's share of it
-        totals, epochs, fixed_costs = [], [], []
-        for _ in range(config.train_repeats):
-            start = time.perf_counter()
-            _model, history = train(cfg, episodes, progress=False)
-            total = time.perf_counter() - start
-            per_epoch = float(history["epoch_time_s"])
-            fixed = max(total - per_epoch * cfg.epochs, 0.0)
-            totals.append(fixed + per_epoch * REFERENCE_EPOCHS)
-            epochs.append(per_epoch)
-            fixed_costs.append(fixed)
-        extrapolated = cfg.epochs != REFERENCE_EPOCHS
-        # the trainer's own config as run (whatever fields it has), plus the data's size
-        settings = dataclasses.asdict(cfg)
-        settings.update(epochs_run=cfg.epochs, hidden_size=cfg.model.hidden_size,
-                        hidden_layers=cfg.model.hidden_layers, episodes=len(episodes),
-                        samples_per_episode=int(np.shape(episodes[0].dF)[0]),
-                        data="feedback.synthetic.synthetic_episodes (the default dataset's size)")
-        out[f"{arch}_train_s"] = figure(totals, "s", epochs=REFERENCE_EPOCHS, extrapolated=extrapolated,
-                                        note=(f"extrapolated from {cfg.epochs} epochs: fixed cost + "
-                                              f"{REFERENCE_EPOCHS} x time per epoch" if extrapolated
-                                              else f"{REFERENCE_EPOCHS} epochs run"),
-                                        first_call_s=first_call, fixed_s=statistics.median(fixed_costs),
-                                        settings=settings)
-        out[f"{arch}_epoch_ms"] = figure([e * 1e3 for e in epochs], "ms", epochs_run=cfg.epochs,
+    for arch, backend in (("pmnn", "torch"), ("pmdrnn", "fused")):
+        runs = [trainer.bench_train(arch, backend, config.train_epochs, episodes)
+                for _ in range(config.train_repeats)]
+        for r in runs:
+            r.pop("model", None)
+        r0 = runs[0]
+        extrapolated = bool(r0["extrapolated"])
+        settings = {"epochs_run": r0["epochs_run"], "backend": backend, "episodes": len(episodes),
+                    "train_episodes": r0.get("train_episodes"), "val_episodes": r0.get("val_episodes"),
+                    "samples_per_episode": int(np.shape(episodes[0].dF)[0]), "n_parameters": r0.get("n_parameters"),
+                    "paper_settings": "lr 0.02, batch 8, 20 neurons, 5 layers, SSE (TrainingConfig defaults)",
+                    "data": "feedback.synthetic.synthetic_episodes (the default dataset's size)"}
+        out[f"{arch}_train_s"] = figure(
+            [r["train_s_3000"] for r in runs], "s", epochs=REFERENCE_EPOCHS, extrapolated=extrapolated,
+            note=(f"extrapolated from {r0['epochs_run']} epochs: fixed cost + {REFERENCE_EPOCHS} x time per epoch"
+                  if extrapolated else f"{REFERENCE_EPOCHS} epochs run"),
+            cpu_time=figure([r["cpu_s_3000"] for r in runs], "s (CPU time)"),
+            first_call_s=statistics.median(r["first_call_s"] for r in runs),
+            fixed_s=statistics.median(r["fixed_s"] for r in runs),
+            final_errors=r0.get("final"), settings=settings,
+            measured="analysis/bench_training.py bench_train")
+        out[f"{arch}_epoch_ms"] = figure([r["epoch_ms"] for r in runs], "ms", epochs_run=r0["epochs_run"],
+                                         cpu_time=figure([r["cpu_epoch_ms"] for r in runs], "ms (CPU time)"),
                                          note="history['epoch_time_s'] (free-running evaluations included)")
     return out
 
 
 # -- inference ----------------------------------------------------------------------------
-def _per_step_us(step: Callable[[], None], steps: int, repeats: int) -> list[float]:
+def _per_step_us(step: Callable[[], None], steps: int, repeats: int) -> tuple[list[float], list[float]]:
+    """(wall, CPU) microseconds per call, one sample per repeat."""
     step()  # warm caches
-    out = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, cpu0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             step()
-        out.append(1e6 * (time.perf_counter() - start) / steps)
-    return out
+        wall.append(1e6 * (time.perf_counter() - start) / steps)
+        cpu.append(1e6 * (time.process_time() - cpu0) / steps)
+    return wall, cpu
 
 
 def bench_inference(config: BenchConfig) -> dict:
@@ -469,10 +461,12 @@ def bench_inference(config: BenchConfig) -> dict:
                 with torch.no_grad():
                     C, tstate[0] = model.step(tdF, s, u, tstate[0])
 
-            out[arch] = figure(_per_step_us(np_step, config.inference_steps, repeats), "us",
+            wall, cpu = _per_step_us(np_step, config.inference_steps, repeats)
+            out[arch] = figure(wall, "us", cpu_time=figure(cpu, "us (CPU time)"),
                                implementation="numpy (feedback.inference)")
-            out[f"torch_{arch}"] = figure(_per_step_us(torch_step, max(config.inference_steps // 4, 50), repeats),
-                                          "us", implementation="torch (feedback.models, float64, 1 thread, no_grad)")
+            wall, cpu = _per_step_us(torch_step, max(config.inference_steps // 4, 50), repeats)
+            out[f"torch_{arch}"] = figure(wall, "us", cpu_time=figure(cpu, "us (CPU time)"),
+                                          implementation="torch (feedback.models, float64, 1 thread, no_grad)")
     finally:
         torch.set_num_threads(torch_threads)
     return {"inference_us_per_step": out}
@@ -495,6 +489,8 @@ def bench_collect(config: BenchConfig, skill_dir: str, scratch: Path) -> dict:
                                     episodes=config.collect_episodes, backend=runs[0]["backend"],
                                     mean_episode_wall_s=statistics.median(
                                         r["mean_episode_wall_s"] for r in runs if r["mean_episode_wall_s"]),
+                                    mean_episode_cpu_s=statistics.median(
+                                        r.get("mean_episode_cpu_s") or float("nan") for r in runs),
                                     wall_s=figure([r["wall_s"] for r in runs], "s"))
     out = {"collect_episodes_per_min": rows}
     if "1" in rows and "2" in rows:
@@ -521,7 +517,12 @@ def evaluate_goals(results: dict) -> list[dict]:
     def goal(name, figure_path, op, target, text, value=None):
         v = _median(results, *figure_path) if value is None else value
         met = None if v is None or not math.isfinite(v) else bool(op(v, target))
-        goals.append({"goal": name, "figure": ".".join(figure_path), "target": text, "value": v, "met": met})
+        entry = {"goal": name, "figure": ".".join(figure_path), "target": text, "value": v, "met": met}
+        # the same goal on the CPU-time figure, where there is one: what an idle machine would give
+        cpu = _median(results, *figure_path, "cpu_time")
+        if cpu is not None and math.isfinite(cpu):
+            entry["cpu_time_value"], entry["met_on_cpu_time"] = cpu, bool(op(cpu, target))
+        goals.append(entry)
 
     ge, le = (lambda a, b: a >= b), (lambda a, b: a <= b)
     goal("closed loop real-time factor", ("closed_loop_rtf",), ge, 3.0, ">= 3")
