@@ -193,17 +193,10 @@ def compute_episode(spec: EpisodeSpec) -> EpisodeResult:
         raise RuntimeError("the nominal run and the demonstration are not on the same 50 Hz grid")
     phase = np.asarray(log["phase"], dtype=float)[:n]
     smoothing = env.skill.target_coupling_smoothing or None
-    # Target on the whole demonstration (the derivatives need its full length), then cut.
-    C = skill.dmp.target_coupling(demo.t, demo.p, smoothing=smoothing)[:, :3]
-    reference = nominal_target_coupling(spec.skill_dir, smoothing)
-    if reference is not None:
-        if reference.shape != C.shape:
-            raise RuntimeError(f"the skill's nominal demonstration has {reference.shape[0]} samples, "
-                               f"the corrected one {C.shape[0]}")
-        C = C - reference
+    C, reference = corrected_target(skill, spec.skill_dir, demo.t, demo.p, smoothing)
     C = C[:n]
     extra = spec.sidecar_extra()
-    extra["target_reference"] = "nominal demonstration" if reference is not None else "none"
+    extra["target_reference"] = reference
     extra["nominal_run"] = _deterministic(nominal_metrics)
     extra["demonstrator"] = _deterministic(demo.metrics)
     episode = ds.TrainingEpisode(
@@ -214,6 +207,63 @@ def compute_episode(spec: EpisodeSpec) -> EpisodeResult:
                        nominal=spec.nominal, role="corrected demonstration")
     return EpisodeResult(episode=episode, demonstration=record, wall_s=time.perf_counter() - start,
                          cpu_s=time.process_time() - cpu_start)
+
+
+def corrected_target(skill, skill_dir, t, p, smoothing=None) -> tuple[np.ndarray, str]:
+    """(C (n, 3), reference): the target position coupling of a corrected trajectory (t, p)
+    under `skill` (possibly translated_skill), relative to the skill's nominal demonstration
+    when skill_dir holds it (reference "nominal demonstration", else "none").
+
+    The one place the training target is computed: simulated episodes and real recordings
+    (episode_from_records) go through it. The target is evaluated on the whole trajectory
+    (the derivatives need it) and the reference on the nominal demonstration's own samples;
+    both start at rest at the skill's start, on the same 50 Hz grid.
+    """
+    C = skill.dmp.target_coupling(t, p, smoothing=smoothing)[:, :3]
+    reference = nominal_target_coupling(skill_dir, smoothing)
+    if reference is None:
+        return C, "none"
+    if C.shape[0] > reference.shape[0]:
+        # Past the nominal demonstration there is no residual to remove.
+        reference = np.concatenate([reference, np.zeros((C.shape[0] - reference.shape[0], 3))])
+    return C - reference[: C.shape[0]], "nominal demonstration"
+
+
+def episode_from_records(skill_dir, nominal_run: ds.DemonstrationRecord, corrected: ds.DemonstrationRecord,
+                         *, seed: int = 0, dataset: int = 0, offset_B=(0.0, 0.0, 0.0),
+                         smoothing: float | None = None, **extra) -> ds.TrainingEpisode:
+    """A training episode from two recordings in one (real) environment, e.g. two
+    `import-rtde` records of a UR16e: `nominal_run` the nominal skill executed there without
+    feedback, `corrected` the corrected demonstration there. Both must start at the skill's
+    start (t = 0, crop with import-rtde --start) on the 50 Hz grid.
+
+    dF = nominal_run.wrench - F_expected(s) on the skill's phase s(t); C = corrected_target of
+    the corrected trajectory. offset_B: how far (base frame, m) the path was moved from the
+    nominal one (dataset 1); the skill's start and goal move with it. smoothing: Gaussian
+    sigma (s) before differentiating measured positions (a few samples for a real robot).
+    """
+    from drake_polish.dmp import load_skill, phase, phase_velocity
+
+    skill = load_skill(skill_dir)
+    if skill.expected_force is None:
+        raise InputError(skill_dir, "the skill has no expected force profile (F_expected)")
+    skill = translated_skill(skill, np.asarray(offset_B, dtype=float))
+    for name, rec in (("nominal_run", nominal_run), ("corrected", corrected)):
+        ds.validate_demonstration(rec, rec.path or name)
+        if abs(rec.t[0]) > 0.5 / ds.SAMPLE_RATE_HZ:
+            raise InputError(rec.path or name, f"must start at the skill's start, t = 0 (got {rec.t[0]:.3f} s)",
+                             key="t")
+    C, reference = corrected_target(skill, skill_dir, corrected.t, corrected.p, smoothing)
+    n = min(nominal_run.n, C.shape[0])
+    t = nominal_run.t[:n]
+    s = phase(t, skill.dmp.tau, skill.dmp.alpha_s)
+    meta = dict(extra, target_reference=reference,
+                nominal_run=nominal_run.source, corrected=corrected.source)
+    return ds.TrainingEpisode(
+        t=t, dF=nominal_run.wrench[:n] - skill.expected_force(s), s=s,
+        u=phase_velocity(s, skill.dmp.alpha_s), C=C[:n], seed=seed, dataset=dataset,
+        perturbation=dict(corrected.perturbation), scenario=corrected.scenario,
+        skill=str(Path(skill_dir).resolve()), extra=meta)
 
 
 def nominal_target_coupling(skill_dir, smoothing=None) -> np.ndarray | None:

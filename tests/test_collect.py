@@ -293,3 +293,26 @@ def test_collect_command_bad_options(tmp_path):
     with pytest.raises(InputError, match="workers"):
         run("--dataset", "2", "--workers", "0", "--skill", str(tmp_path), "--out", str(tmp_path / "out"))
     assert not (tmp_path / "out").exists()
+
+
+def test_episode_from_recordings(short_skill, tmp_path):
+    """Two recordings of one environment (as import-rtde writes them) -> a training episode."""
+    from drake_polish.dmp import load_skill
+
+    scenario, skill_dir = short_skill
+    skill = load_skill(skill_dir)
+    nominal = ds.load_demonstration(skill_dir / "demonstration.npz")
+    # The corrected pass rode 1 mm higher and pressed 2 N less along z.
+    corrected = dataclasses.replace(nominal, p=nominal.p + [0.0, 0.0, RAISE], source="rtde:corrected.csv")
+    run = dataclasses.replace(nominal, wrench=nominal.wrench + [0.0, 0.0, 2.0, 0.0, 0.0, 0.0],
+                              source="rtde:nominal_run.csv")
+    ep = collect.episode_from_records(skill_dir, run, corrected, seed=4, dataset=2, note="bench test")
+    path = ds.save_episode(tmp_path / "episode_0000.npz", ep)
+    ep = ds.load_episode(path)
+    assert ep.n == nominal.n and ep.extra["corrected"] == "rtde:corrected.csv" and ep.extra["note"] == "bench test"
+    np.testing.assert_allclose(ep.C, np.tile([0.0, 0.0, skill.dmp.ab[0] * RAISE], (ep.n, 1)), atol=1e-6)
+    np.testing.assert_allclose(ep.dF[:, 2], 2.0, atol=0.2)  # F_expected fits the wrench within 0.2 N
+    np.testing.assert_allclose(ep.s, np.exp(-skill.dmp.alpha_s * ep.t / skill.dmp.tau))
+    late = dataclasses.replace(corrected, t=corrected.t + 0.5)
+    with pytest.raises(InputError, match="must start at the skill's start"):
+        collect.episode_from_records(skill_dir, run, late)
