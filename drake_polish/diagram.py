@@ -16,6 +16,13 @@ Three lines for a user:
 `build_polishing_diagram` returns the Diagram and a `PolishingHandles` with every system and
 logger by name; `simulate_polishing` runs it from the skill's start pose (tcp_ik of the DMP's
 first pose, at rest) and returns the log dict and the metrics dict (LOG_KEYS, metrics.py).
+
+With `scenario.safety.enabled` (the default) a ForceWatchdog (fed by the FtSensor's F_Tc_B
+and sample_valid and the DMP's phase) and a SafeCommand gate sit between the DMP (and the
+force feed-forward) and the controller: a pass that presses past safety.max_normal_force,
+loses contact or loses its sensor is stopped and retracts along the normal. `safety_metrics`
+adds the watchdog's events, the sensor's fault counts and the joint limit ratios to the
+metrics (systems/watchdog.py, systems/ft_sensor.py, safety.py).
 """
 
 from __future__ import annotations
@@ -58,6 +65,8 @@ LOG_KEYS = {
     "joint_velocities": "(n, 6) rad/s",
     "tau": "(n, 6) N m, the controller's joint torques",
     "n_B": "(3,) the normal the force is measured along",
+    "wrench_true": "(n, 6) the noiseless, fault-free F_Tc_B at the log instants (no sensor faults)",
+    "F_n_true": "(n,) N, its normal component: what the safety limit is about",
 }
 
 
@@ -204,6 +213,7 @@ class PolishingHandles:
     meshcat: object = None
     visualizer: object = None
     force_pi: object = None  # simulate_force_pi's NormalForcePI
+    safety: object = None  # watchdog.SafetyHandles (None with safety.enabled false)
 
     @property
     def station(self) -> Station:
@@ -307,12 +317,26 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
                                             model_instance=st.arm, q_posture=st.q_home)
     ctrl = builder.AddSystem(ctrl)
     ctrl.set_name("impedance")
-    for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired"):
-        builder.Connect(dmp.GetOutputPort(name), ctrl.GetInputPort(name))
+    ff_port = None
     if pi is not None:
-        builder.Connect(pi.GetOutputPort("F_Tc_B_feedforward"), ctrl.GetInputPort("F_Tc_B_feedforward"))
+        ff_port = pi.GetOutputPort("F_Tc_B_feedforward")
     elif scenario.controller.force_feedforward:
-        builder.Connect(force_error.GetOutputPort("F_expected"), ctrl.GetInputPort("F_Tc_B_feedforward"))
+        ff_port = force_error.GetOutputPort("F_expected")
+    commands = {name: dmp.GetOutputPort(name) for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired")}
+    if ff_port is not None:
+        commands["F_Tc_B_feedforward"] = ff_port
+    safety = None
+    if scenario.safety.enabled:
+        # The watchdog stops the pass (retract along the normal, no feed-forward) on too much
+        # force, lost contact or a silent sensor; the gate sits between skill and controller.
+        from drake_polish.systems.watchdog import add_safety
+
+        safety = add_safety(builder, scenario.safety, physics.ft_sensor, dmp.GetOutputPort("phase"), n_B,
+                            period, float(np.exp(-skill.dmp.alpha_s)), commands["X_BT_desired"],
+                            commands["V_BT_desired"], commands["A_BT_desired"], ff_port)
+        commands = safety.command_ports()
+    for name, port in commands.items():
+        builder.Connect(port, ctrl.GetInputPort(name))
     builder.Connect(plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
     builder.Connect(ctrl.GetOutputPort("tau"), plant.get_actuation_input_port(st.arm))
 
@@ -331,6 +355,9 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
         "desired_pose": pose_vector.GetOutputPort("pose"),
         "tau": ctrl.GetOutputPort("tau"),
     }
+    if loggers:  # the noiseless, fault-free wrench: safety checks compare the true force to the limit
+        sources["wrench_true"] = add_ft_sensor(builder, st, scenario, name="ft_sensor_true",
+                                               period=0.0).GetOutputPort("F_Tc_B")
     sinks = {}
     for name, port in (sources.items() if loggers else ()):
         sinks[name] = LogVectorOutput(port, builder, log_period)
@@ -357,7 +384,8 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
     return diagram, PolishingHandles(physics=physics, skill=skill, dmp=dmp, force_error=force_error,
                                      coupling=coupling, controller=ctrl, pose_vector=pose_vector,
                                      loggers=sinks, X_BT_start=X0, q_start=q0, n_B=n_B,
-                                     meshcat=meshcat, visualizer=visualizer, force_pi=pi)
+                                     meshcat=meshcat, visualizer=visualizer, force_pi=pi,
+                                     safety=safety)
 
 
 def aligned_sensor_log(times: np.ndarray, wrench_log: np.ndarray, t_end: float):
@@ -405,6 +433,8 @@ def collect_log(handles: PolishingHandles, context, t_end: float) -> dict:
         "coupling": data["coupling"], "phase": data["phase"],
         "joint_positions": qj, "joint_velocities": data["state"][:, nq:],
         "tau": data["tau"], "n_B": np.asarray(n_B, float),
+        **({"wrench_true": data["wrench_true"], "F_n_true": _metrics.normal_force(data["wrench_true"], n_B)}
+           if "wrench_true" in data else {}),
     }
 
 
@@ -446,9 +476,34 @@ def _simulate(scenario, skill, feedback=None, duration=None, meshcat_html=None, 
     log = collect_log(h, ctx, T)
     m = polishing_metrics(log)
     m.update(_metrics.timing_metrics(T, wall, cpu))
+    m.update(safety_metrics(h, ctx, log))
     m["time_step"] = float(scenario.plant_config.time_step)
     m["resolution_hint"] = float(scenario.wheel.resolution_hint)
     return log, m
+
+
+def safety_metrics(handles: PolishingHandles, context, log: dict) -> dict:
+    """The run's safety events and fault counts: the watchdog's (trip, its time and cause,
+    contact losses), the F/T sensor's faults (per kind: samples, first and last time), the
+    true normal force's maximum and the joint torque/speed limit ratios."""
+    from drake_polish.safety import joint_limit_metrics
+
+    plant = handles.station.plant
+    m = {}
+    if handles.safety is not None:
+        m.update(handles.safety.metrics(context))
+    ft = handles.physics.ft_sensor
+    m.update(ft.fault_metrics(ft.GetMyContextFromRoot(context)))
+    if "F_n_true" in log:
+        # From the first plant step on (at t = 0 the reaction forces are zero and the tared
+        # sensor reads the tool's weight).
+        F_true = log["F_n_true"][log["t"] > 1e-9]
+        m["true_force_max_n"] = float(np.max(F_true)) if F_true.size else None
+    # The arm is the plant's only actuated, moving model (tool and plate are welded): the
+    # limits the controller saturates at (published UR16e values in models/ur16e).
+    m.update(joint_limit_metrics(log["tau"], log["joint_velocities"],
+                                 plant.GetEffortUpperLimits(), plant.GetVelocityUpperLimits()))
+    return m
 
 
 def simulate_polishing(scenario: Scenario, skill, feedback=None, duration: float | None = None,
