@@ -57,18 +57,20 @@ def bench_train(arch: str, backend: str, epochs: int, episodes) -> dict:
             "model": model}
 
 
-def bench_inference(model, steps: int = 2000, repeats: int = 7) -> float:
+def bench_inference(model, steps: int = 2000, repeats: int = 7) -> tuple[float, float]:
+    """Median (wall, CPU) us of one numpy step (no batch dimension)."""
     npm = numpy_from_torch(model)
     rng = np.random.default_rng(0)
     dF = rng.normal(size=(steps, 6))
     state = npm.initial_state()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k in range(steps):
             _, state = npm.step(dF[k], 0.5, 0.5, state)
-        times.append(1e6 * (time.perf_counter() - t0) / steps)
-    return statistics.median(times)
+        wall.append(1e6 * (time.perf_counter() - t0) / steps)
+        cpu.append(1e6 * (time.process_time() - c0) / steps)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def main(argv=None) -> int:
@@ -85,14 +87,15 @@ def main(argv=None) -> int:
     for arch in args.archs.split(","):
         for backend in (args.backends.split(",") if arch == "pmdrnn" else ["torch"]):
             r = bench_train(arch, backend, args.epochs, episodes)
-            r["inference_us_per_step"] = bench_inference(r.pop("model"))
+            r["inference_us_per_step"], r["inference_cpu_us_per_step"] = bench_inference(r.pop("model"))
             results.append(r)
             print(f"{arch:7s} {backend:9s} {r['epochs_run']} epochs: {r['wall_s']:.1f} s wall "
                   f"({r['cpu_s']:.1f} s CPU), {r['epoch_ms']:.1f} ms/epoch; 3000 epochs "
                   f"{'~' if r['extrapolated'] else ''}{r['train_s_3000']:.0f} s wall, "
                   f"{r['cpu_s_3000']:.0f} s CPU; first call {r['first_call_s']:.1f} s; "
                   f"val error {r['final'].get('val_error', float('nan')):.3g}; "
-                  f"numpy step {r['inference_us_per_step']:.1f} us", flush=True)
+                  f"numpy step {r['inference_us_per_step']:.1f} us wall, "
+                  f"{r['inference_cpu_us_per_step']:.1f} us CPU", flush=True)
     load = os.getloadavg()
     write_json(args.out, {"results": results, "episodes": args.episodes, "duration_s": args.duration,
                           "load_average": load, "cpus": os.cpu_count(),

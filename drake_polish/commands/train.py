@@ -37,6 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--finetune-epochs", type=int, help="free-running fine-tune epochs (PMDRNN; slow)")
     parser.add_argument("--finetune-lr", type=float, dest="finetune_learning_rate")
     parser.add_argument("--threads", type=int, help="torch threads (default 1)")
+    parser.add_argument("--backend", choices=("fused", "torch", "reference"),
+                        help="PMDRNN training backend (default fused: the compiled kernel)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -71,7 +73,7 @@ def build_config(args, episodes):
             raise InputError(path, " ".join(str(err).split())[:300]) from None
     top = {k: getattr(args, k) for k in ("epochs", "learning_rate", "batch_size", "validation_fraction",
                                          "seed", "eval_every", "teacher_noise", "finetune_epochs",
-                                         "finetune_learning_rate", "threads")}
+                                         "finetune_learning_rate", "threads", "backend")}
     config = dataclasses.replace(config, **{k: v for k, v in top.items() if v is not None})
     model = {"arch": args.arch, "hidden_size": args.hidden_size, "n_hidden": args.n_hidden,
              "n_basis": args.n_basis, "alpha_s": args.alpha_s}
