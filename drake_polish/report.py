@@ -338,7 +338,16 @@ def dataset_summary(run_dir: str | os.PathLike) -> dict:
             vals = [v for v in vals if v is not None]
             return float(np.mean(vals)) if vals else None
 
+        # Target coupling per channel: RMS, and roughness = RMS of the sample-to-sample
+        # change over the RMS (about 1.4 for white noise, << 1 for a signal smooth at 50 Hz).
+        C = [np.load(p.with_suffix(".npz"))["C"] for p, m in zip(paths, metas) if not m.get("nominal")]
+        if C:
+            rms = np.sqrt(np.mean(np.concatenate(C) ** 2, axis=0))
+            rough = np.sqrt(np.mean(np.concatenate([np.diff(c, axis=0) for c in C]) ** 2, axis=0)) / np.maximum(rms, 1e-12)
+        else:
+            rms = rough = np.full(3, np.nan)
         out[d] = {"episodes": len(metas), "nominal_episodes": len(metas) - len(perturbed),
+                  "target_coupling_rms": rms.tolist(), "target_coupling_roughness": rough.tolist(),
                   "seeds": [m.get("seed") for m in metas],
                   "nominal_run_force_rmse_n": mean("force_rmse_n", "nominal_run"),
                   "demonstrator_force_rmse_n": mean("force_rmse_n", "demonstrator")}
@@ -509,6 +518,18 @@ def _differences(r: dict) -> list[str]:
                           else ": PMDRNN is NOT better once it feeds back its own outputs (teacher forcing "
                                "hides the error its recurrence accumulates)." if a >= b
                           else ": better on training trajectories but NOT on validation (overfitting the few episodes)."))
+    for d, row in (r.get("datasets") or {}).items():
+        rough = row.get("target_coupling_roughness") or []
+        noisy = [axis for axis, v in zip("xyz", rough) if v is not None and math.isfinite(v) and v > 0.5]
+        if noisy:
+            out.append(f"Data ({d}): the target coupling's {', '.join(noisy)} channel(s) are noise-like (roughness "
+                       + ", ".join(f"{axis} {v:.2f}" for axis, v in zip("xyz", rough) if axis in noisy)
+                       + "; white noise is about 1.4): no feedback model can predict them from dF, and the error "
+                       f"measure weights each channel equally, so they put a floor of about {len(noisy)}/3 under "
+                       "the normalised training and validation errors (and a model fitting them injects noise "
+                       "into the closed loop). The paper's targets (real demonstrations) are not published, so "
+                       "whether its data had this is unknown; smoothing the corrected demonstration before "
+                       "differentiating (skill.target_coupling_smoothing) is the remedy to try.")
     epochs = sorted({a.get("epochs") for d in details.values() for a in d.values() if a.get("epochs")})
     if epochs and max(epochs) < PAPER["epochs"]:
         out.append(f"Training length: {', '.join(map(str, epochs))} epochs instead of the paper's "
@@ -587,11 +608,15 @@ def render_markdown(r: dict) -> str:
         L.append("Training episodes per dataset (each: the nominal skill without feedback and the force-tracking "
                  "demonstrator in one perturbed environment; the target coupling is the demonstrator's "
                  "correction under the nominal skill). Force RMSEs are means over the perturbed episodes.\n")
-        L.append("| dataset | episodes | nominal-environment episodes | seeds | nominal skill's force RMSE [N] | demonstrator's force RMSE [N] |")
-        L.append("|---|---|---|---|---|---|")
+        L.append("Target coupling C per channel x, y, z: RMS and roughness (RMS of the sample-to-sample change "
+                 "over the RMS: about 1.4 for white noise, well below 1 for a signal smooth at 50 Hz).\n")
+        L.append("| dataset | episodes | nominal-environment episodes | seeds | nominal skill's force RMSE [N] | demonstrator's force RMSE [N] | C RMS x, y, z | C roughness x, y, z |")
+        L.append("|---|---|---|---|---|---|---|---|")
         for d, row in data.items():
             L.append(f"| {DATASET_LABELS[d]} | {row['episodes']} | {row['nominal_episodes']} | {_seed_range(row['seeds'])} | "
-                     f"{_fmt(row['nominal_run_force_rmse_n'], 2)} | {_fmt(row['demonstrator_force_rmse_n'], 2)} |")
+                     f"{_fmt(row['nominal_run_force_rmse_n'], 2)} | {_fmt(row['demonstrator_force_rmse_n'], 2)} | "
+                     f"{', '.join(_fmt(v, 2) for v in row['target_coupling_rms'])} | "
+                     f"{', '.join(_fmt(v, 2) for v in row['target_coupling_roughness'])} |")
         L.append("")
 
     L.append("## Training error (paper Fig. 6)\n")
