@@ -288,7 +288,9 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
         coupling = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
         coupling.set_name("zero_coupling")
     else:
-        coupling = builder.AddSystem(FeedbackCoupling(model, period=period))
+        limits = ({"max_norm": scenario.safety.max_coupling_norm, "max_rate": scenario.safety.max_coupling_rate}
+                  if scenario.safety.enabled else {})
+        coupling = builder.AddSystem(FeedbackCoupling(model, period=period, **limits))
         coupling.set_name("feedback_coupling")
         builder.Connect(force_error.GetOutputPort("dF"), coupling.GetInputPort("dF"))
         builder.Connect(dmp.GetOutputPort("phase"), coupling.GetInputPort("phase"))
@@ -494,6 +496,13 @@ def safety_metrics(handles: PolishingHandles, context, log: dict) -> dict:
         m.update(handles.safety.metrics(context))
     ft = handles.physics.ft_sensor
     m.update(ft.fault_metrics(ft.GetMyContextFromRoot(context)))
+    coupling = handles.coupling
+    if coupling.HasOutputPort("limit_count"):
+        cc = coupling.GetMyContextFromRoot(context)
+        size, rate = coupling.GetOutputPort("limit_count").Eval(cc)
+        m["coupling_size_limited_updates"] = int(size)
+        m["coupling_rate_limited_updates"] = int(rate)
+        m["coupling_fault_updates"] = int(coupling.GetOutputPort("fault_count").Eval(cc)[0])
     if "F_n_true" in log:
         # From the first plant step on (at t = 0 the reaction forces are zero and the tared
         # sensor reads the tool's weight).

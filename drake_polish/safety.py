@@ -47,12 +47,20 @@ def limit_coupling(C, C_prev, max_norm: float, max_rate: float, dt: float) -> np
 
 def coupling_limit_flags(C_raw, C_prev, C_limited, max_norm: float, max_rate: float,
                          dt: float, rtol: float = 1e-9) -> tuple[bool, bool]:
-    """(size_limited, rate_limited): which bound acted on this update (for fault counts)."""
+    """(size_limited, rate_limited): which bound acted on this update (for fault counts).
+
+    size_limited: the model's C_raw was outside the ball |C| <= max_norm; rate_limited: the
+    output differs from what the size bound alone gives (the rate bound held it back).
+    A non-finite C_raw counts as both.
+    """
     C_raw, C_prev, C_limited = (np.asarray(v, float) for v in (C_raw, C_prev, C_limited))
     if not np.all(np.isfinite(C_raw)):
         return True, True
-    size = float(np.linalg.norm(C_raw)) > max_norm * (1 + rtol)
-    rate = float(np.linalg.norm(C_raw - C_prev)) > max_rate * dt * (1 + rtol)
+    norm = float(np.linalg.norm(C_raw))
+    size = norm > max_norm * (1 + rtol)
+    sized = C_raw * (max_norm / norm) if size else C_raw
+    scale = max(float(np.linalg.norm(sized)), max_rate * dt, 1e-300)
+    rate = float(np.linalg.norm(C_limited - sized)) > rtol * scale
     return size, rate
 
 

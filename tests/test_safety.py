@@ -93,3 +93,39 @@ def test_force_limit_and_json_helpers():
     assert not within_force_limit([10.0, 60.1], 60.0)
     assert not within_force_limit([10.0, np.nan], 60.0)
     assert finite_or_none(np.nan) is None and finite_or_none(2) == 2.0
+
+
+def test_feedback_coupling_applies_the_limits_and_counts_them():
+    """FeedbackCoupling with max_norm / max_rate: a model whose output jumps far is bounded
+    in size and rate, step by step as limit_coupling says, and the updates are counted."""
+    import torch
+    from pydrake.systems.analysis import Simulator
+
+    from drake_polish.feedback.config import FeedbackConfig
+    from drake_polish.feedback.inference import numpy_from_torch
+    from drake_polish.feedback.models import build_model
+    from drake_polish.systems.coupling import FeedbackCoupling
+
+    model = build_model(FeedbackConfig(arch="linear", n_basis=10)).double()
+    with torch.no_grad():
+        model.K.zero_()
+        model.K[2, 2] = -10.0  # C_z = -10 dF_z: dF_z = 10 N asks for C_z = -100
+    period, max_norm, max_rate = 0.02, 40.0, 500.0
+    system = FeedbackCoupling(numpy_from_torch(model), period=period, max_norm=max_norm, max_rate=max_rate)
+    sim = Simulator(system)
+    ctx = sim.get_mutable_context()
+    system.GetInputPort("phase").FixValue(ctx, [0.5, 0.5])
+    system.GetInputPort("dF").FixValue(ctx, [0, 0, 10.0, 0, 0, 0])
+    C_prev, outputs = np.zeros(3), []
+    for k in range(10):
+        sim.AdvanceTo((k + 0.5) * period)
+        C = system.GetOutputPort("coupling").Eval(ctx).copy()
+        np.testing.assert_allclose(C, limit_coupling([0, 0, -100.0], C_prev, max_norm, max_rate, period), atol=1e-12)
+        C_prev = C
+        outputs.append(C[2])
+    assert outputs[0] == pytest.approx(-10.0)  # 500 per s for 20 ms
+    assert outputs[-1] == pytest.approx(-40.0)  # then held at the size bound
+    size, rate = system.GetOutputPort("limit_count").Eval(ctx)
+    assert size == 10 and rate == 3  # every update over the size bound; -10, -20, -30 held back by the rate
+    with pytest.raises(ValueError):
+        FeedbackCoupling(numpy_from_torch(model), max_norm=0.0)

@@ -140,8 +140,12 @@ def test_raised_plate_a_model_pushing_the_wrong_way_is_stopped(raised, skill):
     assert 0.2 < m["watchdog_trip_time_s"] < 2.0
     assert true_force(log).max() <= LIMIT
     assert m["max_joint_torque_ratio"] <= 1.0 and m["max_joint_speed_ratio"] < 1.0
+    # The coupling bounds acted too (the model asks for |C| > max_coupling_norm), and stay met.
+    assert m["coupling_size_limited_updates"] > 0 and m["coupling_fault_updates"] == 0
+    assert np.linalg.norm(log["coupling"], axis=1).max() <= scenario.safety.max_coupling_norm * (1 + 1e-9)
     # Without the watchdog the same model drives the force far past the limit.
     unsafe = load_scenario(data="safety: {enabled: false}", defaults=scenario)
     log_u, m_u = run(unsafe, skill, model, T=2.0, lift=lift)
     assert true_force(log_u).max() > 1.5 * LIMIT
-    assert "watchdog_tripped" not in m_u
+    assert "watchdog_tripped" not in m_u and "coupling_size_limited_updates" in m_u
+    assert np.linalg.norm(log_u["coupling"], axis=1).max() > scenario.safety.max_coupling_norm  # unbounded
