@@ -7,16 +7,13 @@ What is NOT compared, and why:
   wall_time_s / epoch_time_s (WALL_CLOCK_KEYS).
 - log.npz's bytes: np.savez stamps the current time into each zip member; the arrays inside
   are compared bit for bit instead.
-- a checkpoint file's bytes differ between two runs for two reasons, both outside the model:
-  (1) meta.training.wall_time_s; (2) torch.save given a path names the zip archive's root
-  folder after the file, and save_checkpoint writes to a random temporary name (atomic_path)
-  then renames, so the root is ".<stem>.<random>.tmp/". With the wall-clock field blanked
-  and the archive saved through a file object (root "archive"), two runs give identical bytes.
+- checkpoints are byte-identical: save_checkpoint leaves the wall-clock timings out of the
+  file (they stay in the history JSON) and writes the torch archive through a file object
+  (given a path, torch.save names the archive's root folder after the random temporary
+  file name atomic_path writes to).
 """
 
-import io
 import json
-import zipfile
 
 import numpy as np
 import pytest
@@ -115,20 +112,8 @@ def test_training_twice_gives_identical_checkpoints(arch, episodes, tmp_path, ca
     assert _strip(meta_a) == _strip(meta_b)
     hist_a, hist_b = (json.loads(p.with_name(p.stem + ".history.json").read_text()) for p in paths)
     assert _strip(hist_a) == _strip(hist_b)
-    # Bytes: identical once the wall-clock field is blanked and the archive root fixed.
-    blanked = []
-    for obj, meta in ((a, meta_a), (b, meta_b)):
-        meta.get("training", {}).pop("wall_time_s", None)
-        buffer = io.BytesIO()
-        torch.save({"meta": json.dumps(meta), "state_dict": obj["state_dict"]}, buffer)
-        blanked.append(buffer.getvalue())
-    assert blanked[0] == blanked[1]
-    # The raw files: equal, or different only by the two causes documented above.
-    raw = [p.read_bytes() for p in paths]
-    if raw[0] != raw[1]:
-        roots = [{n.split("/")[0] for n in zipfile.ZipFile(p).namelist()} for p in paths]
-        times = [json.loads(x["meta"]).get("training", {}).get("wall_time_s") for x in (a, b)]
-        assert roots[0] != roots[1] or times[0] != times[1]
+    assert not WALL_CLOCK_KEYS & set(meta_a.get("training", {}))
+    assert paths[0].read_bytes() == paths[1].read_bytes()  # byte for byte
 
 
 def test_dataset_files_are_byte_identical(tmp_path):

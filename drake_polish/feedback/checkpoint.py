@@ -54,13 +54,23 @@ def model_metadata(model: FeedbackModel, training: dict | None = None) -> dict:
     }
 
 
+# Wall-clock timings are left out of a model file (they stay in the training history), so
+# the same training run gives a byte-identical file.
+WALL_CLOCK_KEYS = ("wall_time_s", "epoch_time_s")
+
+
 def save_checkpoint(path: str | os.PathLike, model: FeedbackModel, training: dict | None = None) -> Path:
-    """Writes the model atomically; `training` (JSON-able) goes into meta["training"]."""
+    """Writes the model atomically; `training` (JSON-able, less WALL_CLOCK_KEYS) goes into
+    meta["training"]. The same model and metadata give the same bytes."""
     path = Path(path)
+    training = {k: v for k, v in (training or {}).items() if k not in WALL_CLOCK_KEYS}
     meta = model_metadata(model, training)
     state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
     with atomic_path(path) as tmp:
-        torch.save({"meta": json.dumps(meta), "state_dict": state}, tmp)
+        # Through a file object: given a path, torch.save names the archive's root folder
+        # after the (random, temporary) file name.
+        with open(tmp, "wb") as fh:
+            torch.save({"meta": json.dumps(meta), "state_dict": state}, fh)
     return path
 
 
