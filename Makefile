@@ -27,7 +27,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
-	$(VENV)/bin/drake-polish bench --out runs/bench.json
+	$(VENV)/bin/drake-polish bench --out runs/bench.json --markdown docs/performance.md
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
