@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import math
+from pathlib import Path
 
+from drake_polish.errors import InputError
 from drake_polish.scenario import NOMINAL_SCENARIO, Scenario, load_scenario
 
 
@@ -19,3 +22,19 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     for data in args.overrides:
         scenario = load_scenario(data=data, defaults=scenario)
     return scenario
+
+
+def output_directory(path) -> Path:
+    """--out DIR: refuses an existing file of that name (the directory itself may exist)."""
+
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "--out must be a directory (a file of that name exists)")
+    return out
+
+
+def optional_duration(value: float | None) -> float | None:
+    """--duration S: None (the skill's own) or a finite positive number of seconds."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise InputError("--duration", f"must be > 0 (got {value})")
+    return value

@@ -7,10 +7,8 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
-from drake_polish.commands import add_scenario_arguments, scenario_from_args
-from drake_polish.errors import InputError
+from drake_polish.commands import add_scenario_arguments, optional_duration, output_directory, scenario_from_args
 
 HELP = "record the nominal demonstration, fit the skill (DMP + expected force) and save both"
 
@@ -27,11 +25,8 @@ def run(args: argparse.Namespace) -> int:
     from drake_polish.demonstration import demonstrate_skill
 
     scenario = scenario_from_args(args)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(out, "--out must be a directory (a file of that name exists)")
-    if args.duration is not None and not args.duration > 0:
-        raise InputError("--duration", f"must be > 0 (got {args.duration})")
+    output_directory(args.out)
+    optional_duration(args.duration)
     summary = demonstrate_skill(scenario, args.out, duration=args.duration,
                                 progress=False if args.no_progress else None)
     d, f = summary["demonstrator"], summary["fit"]

@@ -6,11 +6,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-from pathlib import Path
 
-from drake_polish.commands import add_scenario_arguments, scenario_from_args
-from drake_polish.errors import InputError
+from drake_polish.commands import add_scenario_arguments, optional_duration, output_directory, scenario_from_args
 
 HELP = "run a skill in closed loop; write log.npz and metrics.json"
 
@@ -35,12 +32,9 @@ def run(args: argparse.Namespace) -> int:
     from drake_polish.scenario import save_scenario
 
     scenario = scenario_from_args(args)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(out, "--out must be a directory (a file of that name exists)")
+    out = output_directory(args.out)
     skill = load_skill(args.skill)
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise InputError("--duration", f"must be > 0 (got {args.duration})")
+    optional_duration(args.duration)
     feedback = None
     if args.feedback != "none":
         from drake_polish.feedback import load_feedback
