@@ -18,10 +18,11 @@ $(STAMP): pyproject.toml
 	$(PIP) install -e ".[dev,cluster]" "torch==$(TORCH_VERSION)"
 	touch $(STAMP)
 
-# Until the reproduction lands: the best end-to-end thing that exists, the static press.
+# The main job: the paper's study in quick form (datasets 1 and 2, PMNN/PMDRNN/linear,
+# five controllers on held-out environments, figures, report) plus a Meshcat replay.
 demo: $(STAMP)
-	@echo "demo: pressing the felt wheel 1.25 mm into the plate (drake-polish press)"
-	$(VENV)/bin/drake-polish press --depth 0.00125
+	$(VENV)/bin/drake-polish reproduce --quick --out runs/demo --meshcat-html runs/demo/pmdrnn_replay.html
+	@echo "report: runs/demo/report.md  (figures: runs/demo/figures/, replay: runs/demo/pmdrnn_replay.html)"
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -45,7 +45,7 @@ import numpy as np
 
 from drake_polish import datasets as ds
 from drake_polish.errors import InputError
-from drake_polish.fileio import write_json
+from drake_polish.fileio import to_jsonable, write_json
 from drake_polish.scenario import Scenario, load_scenario, scenario_to_yaml
 
 DEMONSTRATIONS_SUBDIR = "demonstrations"
@@ -293,7 +293,7 @@ def _deterministic(metrics: dict) -> dict:
     """The physical metrics only (force errors, contact loss, sample counts): no wall-clock
     or CPU times, so the same seed gives the same sidecar bytes on any machine."""
     keep = {"contact_lost_s", "samples", "sim_s", "time_step", "resolution_hint"}
-    return {k: v for k, v in ds._jsonable(metrics).items() if k.startswith("force_") or k in keep}
+    return {k: v for k, v in to_jsonable(metrics).items() if k.startswith("force_") or k in keep}
 
 
 def plate_offset_B(scenario: Scenario, offset_xy) -> np.ndarray:
@@ -527,6 +527,6 @@ def write_collection_info(path: str | os.PathLike, config: ds.DatasetConfig, sce
     """collection.json: how the directory's episodes were made (config, base scenario, skill)."""
     write_json(path, {
         "format": "drake_polish.collection", "version": 1,
-        "config": ds._jsonable(config), "scenario": scenario_to_yaml(scenario),
+        "config": to_jsonable(config), "scenario": scenario_to_yaml(scenario),
         "skill": str(Path(skill_dir).resolve()), "command": list(argv) if argv is not None else None,
     })

@@ -37,12 +37,11 @@ import os
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from drake_polish.errors import InputError
-from drake_polish.fileio import atomic_path
+from drake_polish.fileio import to_jsonable, write_json, write_npz
 from drake_polish.scenario import PerturbationConfig
 
 SAMPLE_RATE_HZ = 50.0  # the skill loop's rate, the paper's data rate
@@ -137,7 +136,7 @@ class TrainingEpisode(_ArraysEqual):
     def metadata(self) -> dict:
         meta = dict(self.extra)
         meta.update(format=EPISODE_FORMAT, version=EPISODE_VERSION, seed=int(self.seed),
-                    dataset=int(self.dataset), perturbation=_jsonable(self.perturbation),
+                    dataset=int(self.dataset), perturbation=to_jsonable(self.perturbation),
                     scenario=str(self.scenario), skill=str(self.skill))
         return meta
 
@@ -240,7 +239,7 @@ class DemonstrationRecord(_ArraysEqual):
         meta = dict(self.extra)
         meta.update(format=DEMONSTRATION_FORMAT, version=DEMONSTRATION_VERSION,
                     seed=None if self.seed is None else int(self.seed),
-                    perturbation=_jsonable(self.perturbation), scenario=str(self.scenario),
+                    perturbation=to_jsonable(self.perturbation), scenario=str(self.scenario),
                     source=str(self.source))
         return meta
 
@@ -439,41 +438,10 @@ def _check_int(meta: dict, key: str, path: Path) -> None:
         raise InputError(sidecar_path(path), f"must be an integer (got {v!r})", key=key)
 
 
-def _jsonable(obj: Any):
-    """Dataclasses and numpy values to plain JSON types."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        obj = dataclasses.asdict(obj)
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
-
-
 def _write_pair(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
-    with atomic_path(path) as tmp:
-        _write_npz(tmp, arrays)
-    with atomic_path(sidecar_path(path)) as tmp:
-        tmp.write_text(json.dumps(_jsonable(meta), indent=2, sort_keys=True) + "\n")
-
-
-def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """An uncompressed npz (np.load reads it) with fixed zip timestamps: np.savez stamps
-    the current time into each member, so equal arrays would give different bytes; here
-    the same seeds give byte-identical files, whichever machine or executor ran them."""
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
-        for name, value in arrays.items():
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.external_attr = 0o644 << 16
-            with zf.open(info, "w", force_zip64=True) as f:
-                np.lib.format.write_array(f, np.ascontiguousarray(value, dtype=np.float64),
-                                          allow_pickle=False)
+    # Float64 arrays first, the sidecar last: a pair counts as finished only when both exist.
+    write_npz(path, {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()})
+    write_json(sidecar_path(path), meta)
 
 
 def _read_pair(path: Path, names: tuple[str, ...], fmt: str, version: int,

@@ -27,10 +27,9 @@ metrics (systems/watchdog.py, systems/ft_sensor.py, safety.py).
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -539,12 +538,10 @@ def simulate_force_pi(scenario: Scenario, skill, duration: float | None = None,
 
 
 def save_log(path, log: dict) -> None:
-    """Writes a log dict as an npz (atomically)."""
-    from drake_polish.fileio import atomic_path
+    """Writes a log dict as an npz (atomically; equal logs give equal bytes)."""
+    from drake_polish.fileio import write_npz
 
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **{k: np.asarray(v) for k, v in log.items()})
+    write_npz(path, {k: np.asarray(v) for k, v in log.items()})
 
 
 def load_log(path) -> dict:

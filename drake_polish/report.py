@@ -440,7 +440,7 @@ def write_report(run_dir: str | os.PathLike, figures: bool = True) -> dict:
         for env in envs:
             plot_force_tracking(run_dir, env["id"])
     report = build_report(run_dir)
-    write_json(layout.report_json, _jsonable(report))
+    write_json(layout.report_json, report)
     write_text(layout.report_md, render_markdown(report))
     return report
 
@@ -760,19 +760,6 @@ def _fmt(v, digits) -> str:
         return "-"
     return f"{v:.{digits}f}" if digits > 0 else f"{v:.0f}"
 
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def _pyplot():

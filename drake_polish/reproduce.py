@@ -384,24 +384,18 @@ def train_one(job: TrainJob) -> float:
     from drake_polish.feedback.checkpoint import save_checkpoint
     from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
     from drake_polish.feedback.training import train
-    from drake_polish.fileio import write_json
+    from drake_polish.fileio import to_jsonable, write_json
 
     start = time.perf_counter()
     # The phase layer's kernels are the skill's own (n_basis, alpha_s).
     tc = TrainingConfig(model=FeedbackConfig(arch=job.arch, n_basis=job.n_basis, alpha_s=job.alpha_s),
                         epochs=job.epochs, seed=job.seed)
     model, history = train(tc, load_episodes(job.dataset_dir), progress=False)
-    write_json(job.history, _jsonable(history))
-    save_checkpoint(job.model, model, training=_jsonable({k: history.get(k) for k in
+    write_json(job.history, history)
+    save_checkpoint(job.model, model, training=to_jsonable({k: history.get(k) for k in
                                                           ("config", "final", "train_episodes", "val_episodes",
-                                                           "error_measure", "wall_time_s")}))
+                                                           "error_measure")}))
     return time.perf_counter() - start
-
-
-def _jsonable(obj):
-    from drake_polish.datasets import _jsonable as j
-
-    return j(obj)
 
 
 def _run_jobs(fn, jobs: list, workers: int, log, describe) -> None:
@@ -474,7 +468,7 @@ def evaluate_one(job: EvalJob) -> float:
                                                   meshcat_html=html, progress=False)
     metrics = dict(metrics, controller=job.controller, environment=job.env_id, model=job.model or None)
     diagram.save_log(job.log, log)
-    write_json(job.metrics, _jsonable(metrics))  # last: marks the job done
+    write_json(job.metrics, metrics)  # last: marks the job done
     return time.perf_counter() - start
 
 

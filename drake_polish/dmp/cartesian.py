@@ -561,11 +561,9 @@ class CartesianDmp:
 
     def save(self, path: str | os.PathLike) -> None:
         """Writes the skill as a versioned .npz (atomically)."""
-        from drake_polish.fileio import atomic_path
+        from drake_polish.fileio import write_npz
 
-        with atomic_path(path) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, format=np.array(FORMAT), version=np.array(VERSION), **self.to_arrays())
+        write_npz(path, dict(format=np.array(FORMAT), version=np.array(VERSION), **self.to_arrays()))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "CartesianDmp":

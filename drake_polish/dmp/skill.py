@@ -36,16 +36,15 @@ class Skill:
 def save_skill(directory: str | os.PathLike, dmp: CartesianDmp, expected_force: ExpectedForce | None = None,
                meta: dict | None = None) -> Path:
     """Writes DIR/skill.npz and DIR/skill.json (each atomically); returns DIR."""
-    from drake_polish.fileio import atomic_path, write_json
+    from drake_polish.fileio import write_json, write_npz
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     arrays = {f"dmp.{k}": v for k, v in dmp.to_arrays().items()}
     if expected_force is not None:
         arrays.update({f"expected_force.{k}": v for k, v in expected_force.to_arrays().items()})
-    with atomic_path(directory / ARRAYS_FILE) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, format=np.array(SKILL_FORMAT), version=np.array(SKILL_VERSION), **arrays)
+    write_npz(directory / ARRAYS_FILE,
+              dict(format=np.array(SKILL_FORMAT), version=np.array(SKILL_VERSION), **arrays))
     summary = {
         "tau": dmp.tau, "n_basis": dmp.n_basis, "alpha_s": dmp.alpha_s, "alpha_p": dmp.alpha_p,
         "alpha_e": dmp.alpha_e, "start_p": dmp.start_p.tolist(), "start_q": dmp.start_q.tolist(),
