@@ -184,10 +184,24 @@ def load_episode(path: str | os.PathLike) -> TrainingEpisode:
     return ep
 
 
+def _finished_pairs(directory: str | os.PathLike, stem: str) -> list[Path]:
+    """The finished `<stem>_NNNN.npz` files (each with its sidecar) in `directory`, sorted."""
+    return sorted(p for p in Path(directory).glob(f"{stem}_*.npz") if sidecar_path(p).is_file())
+
+
+def _load_directory(directory: str | os.PathLike, stem: str, loader, what: str, plural: str) -> list:
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise InputError(directory, f"no such {what} directory")
+    paths = _finished_pairs(directory, stem)
+    if not paths:
+        raise InputError(directory, f"no {plural} ({stem}_NNNN.npz + .json) in this directory")
+    return [loader(p) for p in paths]
+
+
 def episode_paths(directory: str | os.PathLike) -> list[Path]:
     """The finished episodes (npz with its sidecar) in `directory`, sorted by name."""
-    directory = Path(directory)
-    return sorted(p for p in directory.glob("episode_*.npz") if sidecar_path(p).is_file())
+    return _finished_pairs(directory, "episode")
 
 
 def load_episodes(directory: str | os.PathLike) -> list[TrainingEpisode]:
@@ -195,13 +209,7 @@ def load_episodes(directory: str | os.PathLike) -> list[TrainingEpisode]:
 
     Raises InputError for a missing directory or one without any episode.
     """
-    directory = Path(directory)
-    if not directory.is_dir():
-        raise InputError(directory, "no such episode directory")
-    paths = episode_paths(directory)
-    if not paths:
-        raise InputError(directory, "no training episodes (episode_NNNN.npz + .json) in this directory")
-    return [load_episode(p) for p in paths]
+    return _load_directory(directory, "episode", load_episode, "episode", "training episodes")
 
 
 # ---------------------------------------------------------------------------------------
@@ -281,18 +289,12 @@ def load_demonstration(path: str | os.PathLike) -> DemonstrationRecord:
 
 
 def demonstration_paths(directory: str | os.PathLike) -> list[Path]:
-    directory = Path(directory)
-    return sorted(p for p in directory.glob("demo_*.npz") if sidecar_path(p).is_file())
+    return _finished_pairs(directory, "demo")
 
 
 def load_demonstrations(directory: str | os.PathLike) -> list[DemonstrationRecord]:
-    directory = Path(directory)
-    if not directory.is_dir():
-        raise InputError(directory, "no such demonstration directory")
-    paths = demonstration_paths(directory)
-    if not paths:
-        raise InputError(directory, "no demonstration records (demo_NNNN.npz + .json) in this directory")
-    return [load_demonstration(p) for p in paths]
+    return _load_directory(directory, "demo", load_demonstration, "demonstration",
+                           "demonstration records")
 
 
 # ---------------------------------------------------------------------------------------
