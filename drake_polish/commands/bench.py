@@ -45,22 +45,12 @@ def run(args: argparse.Namespace) -> int:
     from drake_polish.fileio import write_json
 
     overrides = {}
-    if args.repeats is not None:
-        if args.repeats < 1:
-            raise InputError("--repeats", f"must be >= 1 (got {args.repeats})")
-        overrides["repeats"] = args.repeats
-    if args.train_repeats is not None:
-        if args.train_repeats < 1:
-            raise InputError("--train-repeats", f"must be >= 1 (got {args.train_repeats})")
-        overrides["train_repeats"] = args.train_repeats
-    if args.train_epochs is not None:
-        if args.train_epochs < 1:
-            raise InputError("--train-epochs", f"must be >= 1 (got {args.train_epochs})")
-        overrides["train_epochs"] = args.train_epochs
-    if args.collect_episodes is not None:
-        if args.collect_episodes < 1:
-            raise InputError("--collect-episodes", f"must be >= 1 (got {args.collect_episodes})")
-        overrides["collect_episodes"] = args.collect_episodes
+    for option in ("repeats", "train_repeats", "train_epochs", "collect_episodes"):
+        value = getattr(args, option)
+        if value is not None:
+            if value < 1:
+                raise InputError("--" + option.replace("_", "-"), f"must be >= 1 (got {value})")
+            overrides[option] = value
     if args.skill is not None:
         if not (Path(args.skill) / "skill.json").is_file():
             raise InputError(args.skill, "is not a skill directory (no skill.json; make one with `demonstrate`)")
