@@ -340,14 +340,30 @@ def dataset_summary(run_dir: str | os.PathLike) -> dict:
 
         # Target coupling per channel: RMS, and roughness = RMS of the sample-to-sample
         # change over the RMS (about 1.4 for white noise, << 1 for a signal smooth at 50 Hz).
-        C = [np.load(p.with_suffix(".npz"))["C"] for p, m in zip(paths, metas) if not m.get("nominal")]
+        # The same over the pass without its first and last second, and the share of C's energy
+        # in the first second: a start transient looks like noise in the whole-pass roughness.
+        C, T = [], []
+        for p, m in zip(paths, metas):
+            if not m.get("nominal"):
+                with np.load(p.with_suffix(".npz")) as ep:
+                    C.append(ep["C"])
+                    T.append(ep["t"])
+        nan3 = np.full(3, np.nan)
+        rms, rough = _rms_and_roughness(C) if C else (nan3, nan3)
+        inner = [c[(t >= t[0] + 1.0) & (t <= t[-1] - 1.0)] for c, t in zip(C, T)]
+        inner = [c for c in inner if len(c) > 2]
+        inner_rms, inner_rough = _rms_and_roughness(inner) if inner else (nan3, nan3)
         if C:
-            rms = np.sqrt(np.mean(np.concatenate(C) ** 2, axis=0))
-            rough = np.sqrt(np.mean(np.concatenate([np.diff(c, axis=0) for c in C]) ** 2, axis=0)) / np.maximum(rms, 1e-12)
+            total = sum(np.sum(c ** 2, axis=0) for c in C)
+            first = sum(np.sum(c[t < t[0] + 1.0] ** 2, axis=0) for c, t in zip(C, T))
+            start_share = first / np.maximum(total, 1e-300)
         else:
-            rms = rough = np.full(3, np.nan)
+            start_share = nan3
         out[d] = {"episodes": len(metas), "nominal_episodes": len(metas) - len(perturbed),
                   "target_coupling_rms": rms.tolist(), "target_coupling_roughness": rough.tolist(),
+                  "target_coupling_inner_rms": inner_rms.tolist(),
+                  "target_coupling_inner_roughness": inner_rough.tolist(),
+                  "target_coupling_first_second_share": start_share.tolist(),
                   "seeds": [m.get("seed") for m in metas],
                   "nominal_run_force_rmse_n": mean("force_rmse_n", "nominal_run"),
                   "demonstrator_force_rmse_n": mean("force_rmse_n", "demonstrator")}
@@ -519,7 +535,20 @@ def _differences(r: dict) -> list[str]:
                                "hides the error its recurrence accumulates)." if a >= b
                           else ": better on training trajectories but NOT on validation (overfitting the few episodes)."))
     for d, row in (r.get("datasets") or {}).items():
-        rough = row.get("target_coupling_roughness") or []
+        share = row.get("target_coupling_first_second_share") or []
+        spiky = [axis for axis, v in zip("xyz", share) if v is not None and math.isfinite(v) and v > 0.5]
+        if spiky:
+            out.append(f"Data ({d}): most of the target coupling's energy in {', '.join(spiky)} lies in the first "
+                       "second of the pass (" + ", ".join(f"{axis} {100 * v:.0f} %" for axis, v in zip("xyz", share)
+                                                         if axis in spiky)
+                       + "): a start transient, not the correction of the perturbation. The target formula "
+                       "assumes the corrected and nominal runs start at rest, and a few micrometres of "
+                       "difference in the first step, times tau^2/dt^2, give a spike that dominates the "
+                       "sum-of-squares loss and the normalising scale. A smoothing filter fitted over the "
+                       "first window keeps it; computing the target without the rest-start assumption, or "
+                       "leaving the first samples out of the loss and the scale, is the fix to try.")
+        # Noise is judged away from the ends of the pass, where a start transient cannot pose as noise.
+        rough = row.get("target_coupling_inner_roughness") or row.get("target_coupling_roughness") or []
         noisy = [axis for axis, v in zip("xyz", rough) if v is not None and math.isfinite(v) and v > 0.5]
         if noisy:
             out.append(f"Data ({d}): the target coupling's {', '.join(noisy)} channel(s) are noise-like (roughness "
@@ -527,9 +556,12 @@ def _differences(r: dict) -> list[str]:
                        + "; white noise is about 1.4): no feedback model can predict them from dF, and the error "
                        f"measure weights each channel equally, so they put a floor of about {len(noisy)}/3 under "
                        "the normalised training and validation errors (and a model fitting them injects noise "
-                       "into the closed loop). The paper's targets (real demonstrations) are not published, so "
-                       "whether its data had this is unknown; smoothing the corrected demonstration before "
-                       "differentiating (skill.target_coupling_smoothing) is the remedy to try.")
+                       "into the closed loop). Its RMS away from the ends is "
+                       + ", ".join(f"{axis} {v:.2f}" for axis, v in zip("xyz", row.get("target_coupling_inner_rms") or [])
+                                   if axis in noisy)
+                       + ": normalising such a channel to unit scale weights its noise like the other channels' "
+                       "signal. The paper's targets (real demonstrations) are not published, so whether its data "
+                       "had this is unknown.")
     epochs = sorted({a.get("epochs") for d in details.values() for a in d.values() if a.get("epochs")})
     if epochs and max(epochs) < PAPER["epochs"]:
         out.append(f"Training length: {', '.join(map(str, epochs))} epochs instead of the paper's "
@@ -610,13 +642,16 @@ def render_markdown(r: dict) -> str:
                  "correction under the nominal skill). Force RMSEs are means over the perturbed episodes.\n")
         L.append("Target coupling C per channel x, y, z: RMS and roughness (RMS of the sample-to-sample change "
                  "over the RMS: about 1.4 for white noise, well below 1 for a signal smooth at 50 Hz).\n")
-        L.append("| dataset | episodes | nominal-environment episodes | seeds | nominal skill's force RMSE [N] | demonstrator's force RMSE [N] | C RMS x, y, z | C roughness x, y, z |")
-        L.append("|---|---|---|---|---|---|---|---|")
+        L.append("| dataset | episodes | nominal-environment episodes | seeds | nominal skill's force RMSE [N] | demonstrator's force RMSE [N] | C RMS x, y, z | C roughness x, y, z | without first/last second: C RMS, roughness | share of C energy in the first second |")
+        L.append("|---|---|---|---|---|---|---|---|---|---|")
         for d, row in data.items():
             L.append(f"| {DATASET_LABELS[d]} | {row['episodes']} | {row['nominal_episodes']} | {_seed_range(row['seeds'])} | "
                      f"{_fmt(row['nominal_run_force_rmse_n'], 2)} | {_fmt(row['demonstrator_force_rmse_n'], 2)} | "
                      f"{', '.join(_fmt(v, 2) for v in row['target_coupling_rms'])} | "
-                     f"{', '.join(_fmt(v, 2) for v in row['target_coupling_roughness'])} |")
+                     f"{', '.join(_fmt(v, 2) for v in row['target_coupling_roughness'])} | "
+                     f"{', '.join(_fmt(v, 2) for v in row.get('target_coupling_inner_rms', []))}; "
+                     f"{', '.join(_fmt(v, 2) for v in row.get('target_coupling_inner_roughness', []))} | "
+                     f"{', '.join(_fmt(100 * v, 0) + ' %' for v in row.get('target_coupling_first_second_share', []))} |")
         L.append("")
 
     L.append("## Training error (paper Fig. 6)\n")
@@ -753,6 +788,14 @@ def _perturbation_text(p: dict) -> str:
         else:
             parts.append(f"{k} {v}")
     return ", ".join(parts)
+
+
+def _rms_and_roughness(chunks) -> tuple[np.ndarray, np.ndarray]:
+    """Per-channel RMS of the stacked chunks, and roughness = RMS of the sample-to-sample
+    change (within each chunk) over that RMS."""
+    rms = np.sqrt(np.mean(np.concatenate(chunks) ** 2, axis=0))
+    diff = np.concatenate([np.diff(c, axis=0) for c in chunks])
+    return rms, np.sqrt(np.mean(diff ** 2, axis=0)) / np.maximum(rms, 1e-12)
 
 
 def _fmt(v, digits) -> str:
