@@ -161,3 +161,75 @@ def test_fused_kernel_has_torch_autograd_gradients():
     for name, g in grads.items():
         expected = params[name].grad.numpy()
         assert np.abs(g - expected).max() <= 1e-4 * np.abs(expected).max(), name
+
+
+def test_fused_kernel_weights_the_error_per_sample():
+    """skip_start_s's mask in the fused kernel (a 0/1 weight per sample on the squared
+    error, the recurrence still running through the weighted-out samples) against torch's
+    autograd of the masked loss."""
+    from drake_polish.feedback.models import build_model
+    from drake_polish.feedback.pmdrnn_kernel import parameter_arrays, pmdrnn_sse_grad
+    from drake_polish.feedback.training import Padded
+
+    episodes = synthetic_episodes(3, duration=2.0, seed=6)
+    for name in ("t", "dF", "s", "u", "C"):
+        setattr(episodes[2], name, getattr(episodes[2], name)[:-9])
+    data = Padded.stack(episodes, skip_start_s=0.5)
+    assert np.all(data.mask[:, :25] == 0) and np.all(data.mask[0, 25:] == 1)
+    assert data.mask[2].sum() == data.lengths[2] - 25
+    torch.manual_seed(1)
+    model = build_model(FeedbackConfig(arch="pmdrnn", n_basis=10))
+    model.set_normalization(data.dF.reshape(-1, 6).mean(0), data.dF.reshape(-1, 6).std(0), [3.0, 2.0, 4.0])
+    C_scale = model.C_scale.double().numpy()
+    X = ((data.dF - model.dF_mean.double().numpy()) / model.dF_std.double().numpy()).astype(np.float32)
+    Y = (data.C / C_scale).astype(np.float32)
+    G = model.kernels.phase_modulation(data.s, data.u).astype(np.float32)
+    Cin = (Y + np.random.default_rng(1).normal(size=Y.shape)).astype(np.float32)
+    idx = np.array([1, 2, 0], dtype=np.int64)
+    out = pmdrnn_sse_grad(idx, data.lengths.astype(np.int64), X, Cin[idx], G, Y,
+                          *parameter_arrays(model), True, W=data.mask.astype(np.float32))
+    ref = model.double()
+    pred = ref(torch.tensor(data.dF), C_teacher=torch.tensor(Cin * C_scale, dtype=torch.float64),
+               G=torch.tensor(G, dtype=torch.float64))
+    mask = torch.tensor(data.mask)[..., None]
+    loss = (((pred / ref.C_scale - torch.tensor(Y, dtype=torch.float64)) * mask) ** 2).sum()
+    loss.backward()
+    assert abs(out[0] - loss.item()) <= 1e-5 * loss.item()
+    grads = dict(zip(["input_F.weight", "input_F.bias", "input_C1.weight", "input_C2.weight",
+                      "gru.input.weight", "gru.input.bias", "gru.U"], out[1:8]))
+    grads.update({"pm.linear.weight": out[10], "pm.linear.bias": out[11], "out.weight": out[12],
+                  "hidden.0.weight": out[8][0], "hidden.0.bias": out[9][0]})
+    params = dict(ref.named_parameters())
+    assert set(grads) == set(params)
+    for name, g in grads.items():
+        expected = params[name].grad.numpy()
+        assert np.abs(g - expected).max() <= 1e-4 * np.abs(expected).max(), name
+
+
+def test_skip_start_leaves_the_start_out_of_loss_and_scale():
+    """skip_start_s: what the memoryless models' targets do in the skipped start changes
+    neither C_scale nor the trained model; the PMDRNN's backends agree on the masked loss;
+    0 (the default) is the unmasked training."""
+    episodes = synthetic_episodes(6, duration=2.0, target="static", seed=3)
+    spiked = synthetic_episodes(6, duration=2.0, target="static", seed=3)
+    for ep in spiked:
+        ep.C[:25] += 50.0 * np.sign(np.sin(np.arange(25)))[:, None]  # garbage in the first 0.5 s
+    for arch in ("pmnn", "linear"):
+        a, ha = train(_config(arch, epochs=5, skip_start_s=0.5), episodes, progress=False)
+        b, hb = train(_config(arch, epochs=5, skip_start_s=0.5), spiked, progress=False)
+        np.testing.assert_allclose(a.C_scale.numpy(), b.C_scale.numpy(), rtol=1e-6)
+        C = np.concatenate([ep.C[25:] for i, ep in enumerate(episodes) if str(i) in ha["train_episodes"]])
+        np.testing.assert_allclose(a.C_scale.double().numpy(), np.sqrt((C**2).mean(0)), rtol=1e-5)
+        assert ha["final"] == pytest.approx(hb["final"], rel=1e-5)
+        c, _ = train(_config(arch, epochs=5), spiked, progress=False)
+        assert not np.allclose(c.C_scale.numpy(), b.C_scale.numpy())
+    fused = train(_config("pmdrnn", epochs=2, skip_start_s=0.5, teacher_noise=0.0, dtype="float64"),
+                  spiked, progress=False)[1]
+    plain = train(_config("pmdrnn", epochs=2, skip_start_s=0.5, teacher_noise=0.0, dtype="float64",
+                          backend="torch"), spiked, progress=False)[1]
+    assert fused["train_error"] == pytest.approx(plain["train_error"], rel=1e-6)
+    assert fused["final"] == pytest.approx(plain["final"], rel=1e-6)
+    with pytest.raises(InputError, match="skip_start_s"):
+        train(_config("pmnn", epochs=1, skip_start_s=5.0), episodes, progress=False)
+    with pytest.raises(InputError, match="skip_start_s"):
+        train(_config("pmnn", epochs=1, skip_start_s=-1.0), episodes, progress=False)

@@ -64,6 +64,10 @@ class TrainingConfig:
     dtype: str = "float32"
     threads: int = 1  # torch intra-op threads; 1 is fastest for 20-unit layers
     ridge: float = 1e-9  # linear model: relative Tikhonov term of the least squares
+    # Leave the first skip_start_s seconds of every episode (by its time stamps t) out of the
+    # loss, the error measure and the C_scale statistics; the models still run through them
+    # from t = 0 (the recurrence). 0: every sample counts.
+    skip_start_s: float = 0.0
 
 
 def validate_training_config(config: TrainingConfig, source="training config") -> None:
@@ -90,6 +94,7 @@ def validate_training_config(config: TrainingConfig, source="training config") -
         (config.backend in BACKENDS, "backend", f"must be one of {', '.join(BACKENDS)}"),
         (config.threads >= 1, "threads", "must be >= 1"),
         (config.ridge >= 0, "ridge", "must be >= 0"),
+        (config.skip_start_s >= 0, "skip_start_s", "must be >= 0"),
     ]
     for ok, key, problem in checks:
         if not ok:

@@ -7,7 +7,7 @@ one numba loop per sequence computes, step by step in cache, the paper's layers 
     h_in = tanh(W_F x_t + W_C1 c_{t-1} + W_C2 c_{t-2} + b_in)     x = standardised dF
     GRU (gru_kernel.py's equations), h_i = sigmoid(W_i h_{i-1} + b_i)
     C_t  = W_out (G_t o (W_pm h_L + b_pm))                        (standardised C)
-    SSE  = sum_t |C_t - Y_t|^2
+    SSE  = sum_t w_t |C_t - Y_t|^2                                (w_t: per-sample weight, 1 or 0)
 
 and the exact gradient of the SSE: the head's data gradients during the forward sweep, then
 backpropagation through time for the GRU and the input layer; the weight gradients (sums
@@ -39,7 +39,7 @@ def _tanh(x, one):
 
 
 @njit(cache=True, fastmath=True)
-def _kernel(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
+def _kernel(idx, lengths, X, Cin, G, Y, W, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
            with_grad, XIN, HIN, HPREV, Q, DA, DAIN, YS, DPRE, HPM, DC, DV):
     """Forward sweep and backpropagation of the data gradients, per sequence. The
     weight gradients are sums over samples of outer products: the caller forms them
@@ -149,8 +149,8 @@ def _kernel(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm
                 for i in range(N):
                     Cc += Wout[c, i] * HPM[row, i]
                 err = Cc - Y[e_, t, c]
-                sse += err * err
-                DC[row, c] = (one + one) * err
+                sse += W[e_, t] * err * err
+                DC[row, c] = (one + one) * W[e_, t] * err
             if not with_grad:
                 continue
             for i in range(N):
@@ -218,13 +218,15 @@ def _kernel(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm
 
 
 def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
-             with_grad):
+             with_grad, W=None):
     """SSE over the sequences idx (and its gradients if with_grad).
 
     idx (B,) int64 rows of X (E, T, 6), G (E, T, N), Y (E, T, 3) and lengths (E,) int64;
     Cin (B, T, 3): the fed-back sequence of batch row b (targets, maybe noisy): C_{t-1} =
     Cin[b, t-1], zero before the start. Weights in torch's layout (out, in); Wh (L, H, H),
-    bh (L, H). All float arrays of one dtype, C-contiguous. Returns (sse,) or (sse, gWF, gbF,
+    bh (L, H). W (E, T): per-sample weight of the squared error (None: all 1; 0 leaves a
+    sample out of the loss while the recurrence still runs through it). All float arrays
+    of one dtype, C-contiguous. Returns (sse,) or (sse, gWF, gbF,
     gWC1, gWC2, gWx, gbx, gU, gWh, gbh, gWpm, gbpm, gWout).
     """
     H = WF.shape[0]
@@ -249,7 +251,10 @@ def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh,
     DAIN = np.empty(shape + (H,), dt)
     DPRE = np.empty((L,) + shape + (H,), dt)
     DV = np.empty(shape + (N,), dt)
-    sse = _kernel(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
+    if W is None:
+        W = np.ones(X.shape[:2], dt)
+    W = np.ascontiguousarray(W, dtype=dt)
+    sse = _kernel(idx, lengths, X, Cin, G, Y, W, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
                  with_grad, XIN, HIN, HPREV, Q, DA, DAIN, YS, DPRE, HPM, DC, DV)
     if not with_grad:
         return (sse,)

@@ -27,6 +27,9 @@
   error"): normalised mean squared error, mean over samples and channels of
   ((C_pred - C) / C_scale)^2, C_scale the per-channel RMS of the training targets. 1.0 is
   the error of predicting C = 0; the SSE loss is this times 3 x the number of samples.
+- config.skip_start_s > 0: each episode's first skip_start_s seconds are left out of the
+  loss, of the error measure and of C_scale (mask 0 there; the fused kernel weights each
+  sample's squared error by it); every model still runs through them from t = 0.
 
 history = {"error_measure", "arch", "config", "train_episodes", "val_episodes",
            "epoch": [...], "train_error": [...]  (teacher-forced, during the epoch),
@@ -63,11 +66,13 @@ class Padded:
     s: np.ndarray  # (E, T)
     u: np.ndarray  # (E, T)
     C: np.ndarray  # (E, T, 3)
-    mask: np.ndarray  # (E, T) 1.0 on samples, 0.0 on padding
+    mask: np.ndarray  # (E, T) 1.0 on samples, 0.0 on padding (and on skipped starts)
     lengths: np.ndarray  # (E,)
 
     @classmethod
-    def stack(cls, episodes) -> "Padded":
+    def stack(cls, episodes, skip_start_s: float = 0.0) -> "Padded":
+        """skip_start_s > 0: the mask is also 0 on each episode's first skip_start_s seconds
+        (counted from its first time stamp t), which the models still run through."""
         lengths = np.array([np.shape(ep.dF)[0] for ep in episodes])
         E, T = len(episodes), int(lengths.max())
         out = cls(np.zeros((E, T, 6)), np.ones((E, T)), np.zeros((E, T)), np.zeros((E, T, 3)),
@@ -75,7 +80,8 @@ class Padded:
         for i, ep in enumerate(episodes):
             n = lengths[i]
             out.dF[i, :n], out.s[i, :n], out.u[i, :n] = ep.dF, ep.s, ep.u
-            out.C[i, :n], out.mask[i, :n] = ep.C, 1.0
+            out.C[i, :n] = ep.C
+            out.mask[i, :n] = _counted(ep, skip_start_s)
         # padding: u = 0 (G = 0, C = 0) and s = the last phase, so nothing is undefined
         for i, n in enumerate(lengths):
             out.s[i, n:] = out.s[i, n - 1]
@@ -108,9 +114,25 @@ def split_episodes(n: int, validation_fraction: float, seed: int) -> tuple[list[
     return sorted(perm[n_val:].tolist()), sorted(perm[:n_val].tolist())
 
 
-def normalization(episodes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _counted(ep, skip_start_s: float = 0.0) -> np.ndarray:
+    """(n,) 1.0 on the samples of an episode that count in the loss, 0.0 on its first
+    skip_start_s seconds."""
+    n = np.shape(ep.dF)[0]
+    if skip_start_s <= 0.0:
+        return np.ones(n)
+    t = np.asarray(ep.t, dtype=float)
+    keep = (t - t[0] >= skip_start_s - 1e-9).astype(float)
+    if not keep.any():
+        raise InputError(str(getattr(ep, "path", None) or "episode"),
+                         f"skip_start_s = {skip_start_s} leaves no sample of a {t[-1] - t[0]:.3g} s episode",
+                         key="skip_start_s")
+    return keep
+
+
+def normalization(episodes, skip_start_s: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """dF mean, std over all samples; C RMS over the samples after skip_start_s."""
     dF = np.concatenate([np.asarray(ep.dF, dtype=float) for ep in episodes])
-    C = np.concatenate([np.asarray(ep.C, dtype=float) for ep in episodes])
+    C = np.concatenate([np.asarray(ep.C, dtype=float)[_counted(ep, skip_start_s) > 0] for ep in episodes])
     mean, std = dF.mean(axis=0), dF.std(axis=0)
     std = np.where(std > 1e-9 * max(std.max(), 1e-300), std, 1.0)  # a constant channel
     rms = np.sqrt((C**2).mean(axis=0))
@@ -129,6 +151,7 @@ class _Tensors:
 
     def __init__(self, data: Padded, model: FeedbackModel):
         dtype = model.dtype
+        npdt = np.float64 if dtype == torch.float64 else np.float32
         C_scale = model.C_scale.double().numpy()
         G = model.kernels.phase_modulation(data.s, data.u)
         self.dF = torch.as_tensor(data.dF, dtype=dtype)
@@ -136,8 +159,8 @@ class _Tensors:
         self.Cn = torch.as_tensor(data.C / C_scale, dtype=dtype)
         self.G = torch.as_tensor(G, dtype=dtype)
         self.mask = torch.as_tensor(data.mask, dtype=dtype)[..., None]
+        self.W = None if data.mask.all() else np.ascontiguousarray(data.mask, dtype=npdt)
         self.lengths = data.lengths
-        npdt = np.float64 if dtype == torch.float64 else np.float32
         mean, std = model.dF_mean.double().numpy(), model.dF_std.double().numpy()
         self.X = np.ascontiguousarray((data.dF - mean) / std, dtype=npdt)
         self.Y = self.Cn.numpy()
@@ -164,7 +187,7 @@ def _fused_sse(model, data: _Tensors, idx, Cin=None, with_grad=False):
 
     Cin = data.Y[idx] if Cin is None else Cin
     return pmdrnn_sse_grad(idx.astype(np.int64), data.lengths64, data.X, Cin, data.Gn, data.Y,
-                           *parameter_arrays(model), with_grad)
+                           *parameter_arrays(model), with_grad, W=data.W)
 
 
 def _fused_step(model, data: _Tensors, idx, noise: float, rng) -> float:
@@ -208,12 +231,13 @@ def train(config: TrainingConfig, episodes: Sequence, progress: bool = True):
 def _train(config: TrainingConfig, episodes: list, progress: bool, start: float):
     dtype = torch.float64 if config.dtype == "float64" else torch.float32
     train_idx, val_idx = split_episodes(len(episodes), config.validation_fraction, config.seed)
-    train_set = Padded.stack([episodes[i] for i in train_idx])
-    val_set = Padded.stack([episodes[i] for i in val_idx]) if val_idx else None
+    skip = config.skip_start_s
+    train_set = Padded.stack([episodes[i] for i in train_idx], skip)
+    val_set = Padded.stack([episodes[i] for i in val_idx], skip) if val_idx else None
     torch.manual_seed(config.seed)
     model = build_model(config.model).to(dtype)
     model.compiled = config.backend != "reference"
-    mean, std, C_scale = normalization([episodes[i] for i in train_idx])
+    mean, std, C_scale = normalization([episodes[i] for i in train_idx], skip)
     model.set_normalization(mean, std, C_scale)
     names = [str(getattr(episodes[i], "path", None) or i) for i in range(len(episodes))]
     history = {"error_measure": ERROR_MEASURE, "arch": model.arch,
