@@ -122,28 +122,25 @@ def test_train_command(tmp_path, capsys):
     assert "no such episode directory" in capsys.readouterr().err
 
 
-def test_fused_kernel_has_torch_autograd_gradients():
-    """The default training backend (pmdrnn_kernel.py, float32) against torch's autograd of
-    the PMDRNN (float64), with noisy fed-back inputs, unequal lengths, 2 hidden layers."""
+def _check_fused_against_autograd(data, n_hidden, seed, idx, weighted):
+    """The fused kernel's loss and gradients (float32) against torch's autograd of the same
+    PMDRNN (float64), noisy fed-back inputs; `weighted` passes the mask as per-sample
+    error weights (skip_start_s), otherwise the kernel sees only the lengths."""
     from drake_polish.feedback.models import build_model
     from drake_polish.feedback.pmdrnn_kernel import parameter_arrays, pmdrnn_sse_grad
-    from drake_polish.feedback.training import Padded
 
-    episodes = synthetic_episodes(3, duration=2.0, seed=5)
-    for name in ("t", "dF", "s", "u", "C"):
-        setattr(episodes[1], name, getattr(episodes[1], name)[:-17])
-    data = Padded.stack(episodes)
-    torch.manual_seed(0)
-    model = build_model(FeedbackConfig(arch="pmdrnn", n_hidden=2, n_basis=10))
+    torch.manual_seed(seed)
+    model = build_model(FeedbackConfig(arch="pmdrnn", n_hidden=n_hidden, n_basis=10))
     model.set_normalization(data.dF.reshape(-1, 6).mean(0), data.dF.reshape(-1, 6).std(0), [3.0, 2.0, 4.0])
     C_scale = model.C_scale.double().numpy()
     X = ((data.dF - model.dF_mean.double().numpy()) / model.dF_std.double().numpy()).astype(np.float32)
     Y = (data.C / C_scale).astype(np.float32)
     G = model.kernels.phase_modulation(data.s, data.u).astype(np.float32)
-    Cin = (Y + np.random.default_rng(0).normal(size=Y.shape)).astype(np.float32)
-    idx = np.array([2, 0, 1], dtype=np.int64)
+    Cin = (Y + np.random.default_rng(seed).normal(size=Y.shape)).astype(np.float32)
+    idx = np.array(idx, dtype=np.int64)
+    W = {"W": data.mask.astype(np.float32)} if weighted else {}
     out = pmdrnn_sse_grad(idx, data.lengths.astype(np.int64), X, Cin[idx], G, Y,
-                          *parameter_arrays(model), True)
+                          *parameter_arrays(model), True, **W)
     ref = model.double()
     pred = ref(torch.tensor(data.dF), C_teacher=torch.tensor(Cin * C_scale, dtype=torch.float64),
                G=torch.tensor(G, dtype=torch.float64))
@@ -154,7 +151,7 @@ def test_fused_kernel_has_torch_autograd_gradients():
     grads = dict(zip(["input_F.weight", "input_F.bias", "input_C1.weight", "input_C2.weight",
                       "gru.input.weight", "gru.input.bias", "gru.U"], out[1:8]))
     grads.update({"pm.linear.weight": out[10], "pm.linear.bias": out[11], "out.weight": out[12]})
-    for l in range(2):
+    for l in range(n_hidden):
         grads[f"hidden.{l}.weight"], grads[f"hidden.{l}.bias"] = out[8][l], out[9][l]
     params = dict(ref.named_parameters())
     assert set(grads) == set(params)
@@ -163,12 +160,21 @@ def test_fused_kernel_has_torch_autograd_gradients():
         assert np.abs(g - expected).max() <= 1e-4 * np.abs(expected).max(), name
 
 
+def test_fused_kernel_has_torch_autograd_gradients():
+    """The default training backend (pmdrnn_kernel.py, float32) against torch's autograd of
+    the PMDRNN (float64), with noisy fed-back inputs, unequal lengths, 2 hidden layers."""
+    from drake_polish.feedback.training import Padded
+
+    episodes = synthetic_episodes(3, duration=2.0, seed=5)
+    for name in ("t", "dF", "s", "u", "C"):
+        setattr(episodes[1], name, getattr(episodes[1], name)[:-17])
+    _check_fused_against_autograd(Padded.stack(episodes), n_hidden=2, seed=0, idx=[2, 0, 1], weighted=False)
+
+
 def test_fused_kernel_weights_the_error_per_sample():
     """skip_start_s's mask in the fused kernel (a 0/1 weight per sample on the squared
     error, the recurrence still running through the weighted-out samples) against torch's
     autograd of the masked loss."""
-    from drake_polish.feedback.models import build_model
-    from drake_polish.feedback.pmdrnn_kernel import parameter_arrays, pmdrnn_sse_grad
     from drake_polish.feedback.training import Padded
 
     episodes = synthetic_episodes(3, duration=2.0, seed=6)
@@ -177,33 +183,7 @@ def test_fused_kernel_weights_the_error_per_sample():
     data = Padded.stack(episodes, skip_start_s=0.5)
     assert np.all(data.mask[:, :25] == 0) and np.all(data.mask[0, 25:] == 1)
     assert data.mask[2].sum() == data.lengths[2] - 25
-    torch.manual_seed(1)
-    model = build_model(FeedbackConfig(arch="pmdrnn", n_basis=10))
-    model.set_normalization(data.dF.reshape(-1, 6).mean(0), data.dF.reshape(-1, 6).std(0), [3.0, 2.0, 4.0])
-    C_scale = model.C_scale.double().numpy()
-    X = ((data.dF - model.dF_mean.double().numpy()) / model.dF_std.double().numpy()).astype(np.float32)
-    Y = (data.C / C_scale).astype(np.float32)
-    G = model.kernels.phase_modulation(data.s, data.u).astype(np.float32)
-    Cin = (Y + np.random.default_rng(1).normal(size=Y.shape)).astype(np.float32)
-    idx = np.array([1, 2, 0], dtype=np.int64)
-    out = pmdrnn_sse_grad(idx, data.lengths.astype(np.int64), X, Cin[idx], G, Y,
-                          *parameter_arrays(model), True, W=data.mask.astype(np.float32))
-    ref = model.double()
-    pred = ref(torch.tensor(data.dF), C_teacher=torch.tensor(Cin * C_scale, dtype=torch.float64),
-               G=torch.tensor(G, dtype=torch.float64))
-    mask = torch.tensor(data.mask)[..., None]
-    loss = (((pred / ref.C_scale - torch.tensor(Y, dtype=torch.float64)) * mask) ** 2).sum()
-    loss.backward()
-    assert abs(out[0] - loss.item()) <= 1e-5 * loss.item()
-    grads = dict(zip(["input_F.weight", "input_F.bias", "input_C1.weight", "input_C2.weight",
-                      "gru.input.weight", "gru.input.bias", "gru.U"], out[1:8]))
-    grads.update({"pm.linear.weight": out[10], "pm.linear.bias": out[11], "out.weight": out[12],
-                  "hidden.0.weight": out[8][0], "hidden.0.bias": out[9][0]})
-    params = dict(ref.named_parameters())
-    assert set(grads) == set(params)
-    for name, g in grads.items():
-        expected = params[name].grad.numpy()
-        assert np.abs(g - expected).max() <= 1e-4 * np.abs(expected).max(), name
+    _check_fused_against_autograd(data, n_hidden=1, seed=1, idx=[1, 2, 0], weighted=True)
 
 
 def test_skip_start_leaves_the_start_out_of_loss_and_scale():
