@@ -83,7 +83,19 @@ def is_complete(path: str | os.PathLike) -> bool:
 
 
 class _ArraysEqual:
-    """Equality of the arrays (exact) and the metadata; `path` is not compared."""
+    """A record of float arrays (the names in ARRAYS, converted on construction) and
+    metadata; equality of the arrays (exact) and the metadata, `path` not compared."""
+
+    ARRAYS: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        for name in self.ARRAYS:
+            setattr(self, name, np.asarray(getattr(self, name), dtype=float))
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return self.t.shape[0]
 
     def __eq__(self, other):
         if type(other) is not type(self):
@@ -112,6 +124,8 @@ class TrainingEpisode(_ArraysEqual):
     round trip, never required.
     """
 
+    ARRAYS = EPISODE_ARRAYS  # no annotation: a class constant, not a field
+
     t: np.ndarray  # (n,) s
     dF: np.ndarray  # (n, 6) N, N m; [fx, fy, fz, tx, ty, tz]
     s: np.ndarray  # (n,)
@@ -124,14 +138,6 @@ class TrainingEpisode(_ArraysEqual):
     skill: str = ""
     extra: dict = field(default_factory=dict)
     path: Path | None = field(default=None, compare=False)  # where it was loaded from
-
-    def __post_init__(self):
-        for name in EPISODE_ARRAYS:
-            setattr(self, name, np.asarray(getattr(self, name), dtype=float))
-
-    @property
-    def n(self) -> int:
-        return self.t.shape[0]
 
     def metadata(self) -> dict:
         meta = dict(self.extra)
@@ -224,6 +230,8 @@ class DemonstrationRecord(_ArraysEqual):
     sidecar keys (path start/end, dataset, ...).
     """
 
+    ARRAYS = DEMONSTRATION_ARRAYS
+
     t: np.ndarray  # (n,) s
     p: np.ndarray  # (n, 3) m, p_B_tcp
     q: np.ndarray  # (n, 4) [w, x, y, z], R_B_tcp
@@ -234,14 +242,6 @@ class DemonstrationRecord(_ArraysEqual):
     source: str = "simulation"
     extra: dict = field(default_factory=dict)
     path: Path | None = field(default=None, compare=False)
-
-    def __post_init__(self):
-        for name in DEMONSTRATION_ARRAYS:
-            setattr(self, name, np.asarray(getattr(self, name), dtype=float))
-
-    @property
-    def n(self) -> int:
-        return self.t.shape[0]
 
     def metadata(self) -> dict:
         meta = dict(self.extra)
