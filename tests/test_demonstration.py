@@ -78,6 +78,14 @@ def test_tracks_the_desired_force_in_contact_from_the_first_sample(nominal):
     assert np.median(f_t / F_n) == pytest.approx(mu, rel=0.1)
 
 
+def test_the_recorded_pass_starts_at_rest(nominal):
+    # The target coupling (CartesianDmp.target_coupling) assumes a rest start; a tcp still
+    # creeping at t = 0 turns into a spike of tau^2 a at the first sample.
+    _, demo = nominal
+    first_step = np.linalg.norm(demo.p[1] - demo.p[0])
+    assert first_step < 5e-6  # m per 20 ms; the path's own ramp moves ~1 um
+
+
 def test_orientation_held_constant(nominal):
     from drake_polish.dmp import quaternion as quat
 
