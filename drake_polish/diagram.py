@@ -14,8 +14,22 @@ Three lines for a user:
     log, metrics = simulate_polishing(load_scenario(NOMINAL_SCENARIO), skill)
 
 `build_polishing_diagram` returns the Diagram and a `PolishingHandles` with every system and
-logger by name; `simulate_polishing` runs it from the skill's start pose (tcp_ik of the DMP's
-first pose, at rest) and returns the log dict and the metrics dict (LOG_KEYS, metrics.py).
+logger by name; `simulate_polishing` runs it and returns the log dict and the metrics dict
+(LOG_KEYS, metrics.py).
+
+The approach (scenario.approach, enabled by default; systems/approach.py): before the skill,
+`run_approach` simulates a second, smaller diagram (`build_approach_diagram`: the same
+station, friction and impedance controller, an ApproachCommand instead of the DMP, the
+watchdog and its gate) from rest `clearance` above the skill's start pose: descend with the
+force feed-forward ramping in, touch down (or reach the start pose), settle. `hand_over`
+then starts the skill's diagram where the approach ended: the plant's state (and the held
+friction) copied over, the DMP started from the approach's end pose with the same goal, all
+other systems fresh, at time 0. So the skill's clock, its 50 Hz grid, its logs (t[0] = 0 =
+the skill's start), the sensor's fault schedule and the feedback model's memory all start at
+the skill's start, exactly as without an approach; the approach reports in the metrics
+(approach_*; a watchdog trip during it is carried into the skill's run with a negative time,
+and the pass stays stopped). Disabled, the skill starts at rest at its start pose (tcp_ik of
+the DMP's first pose), in contact.
 
 With `scenario.safety.enabled` (the default) a ForceWatchdog (fed by the FtSensor's F_Tc_B
 and sample_valid and the DMP's phase) and a SafeCommand gate sit between the DMP (and the
@@ -27,6 +41,7 @@ metrics (systems/watchdog.py, systems/ft_sensor.py, safety.py).
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -449,6 +464,9 @@ def polishing_metrics(log: dict) -> dict:
 
 def _simulate(scenario, skill, feedback=None, duration=None, meshcat_html=None, progress=None,
               force_pi=False, label="polishing"):
+    """(log, metrics, approach): the approach (when scenario.approach.enabled, see
+    run_approach) and then the skill's closed loop from where it ended, t = 0 at the skill's
+    start; approach is the ApproachResult (None when disabled)."""
     meshcat = None
     if meshcat_html is not None:
         from pydrake.geometry import Meshcat
@@ -458,10 +476,13 @@ def _simulate(scenario, skill, feedback=None, duration=None, meshcat_html=None, 
     T = float(skill.dmp.tau if duration is None else duration)
     if not (np.isfinite(T) and T > 0):
         raise InputError("--duration", f"must be > 0 (got {duration})")
+    approach = run_approach(scenario, skill, progress=progress) if scenario.approach.enabled else None
     st = h.station
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     st.plant.SetPositions(st.plant.GetMyMutableContextFromRoot(ctx), st.arm, h.q_start)
+    if approach is not None:
+        hand_over(approach, h, ctx)
     sim.Initialize()
     if meshcat is not None:
         # Meshcat-level recording: the robot's poses and the contact-force arrows alike.
@@ -478,9 +499,10 @@ def _simulate(scenario, skill, feedback=None, duration=None, meshcat_html=None, 
     m = polishing_metrics(log)
     m.update(_metrics.timing_metrics(T, wall, cpu))
     m.update(safety_metrics(h, ctx, log))
+    m.update(approach.metrics if approach is not None else {"approach_enabled": False})
     m["time_step"] = float(scenario.plant_config.time_step)
     m["resolution_hint"] = float(scenario.wheel.resolution_hint)
-    return log, m
+    return log, m, approach
 
 
 def safety_metrics(handles: PolishingHandles, context, log: dict) -> dict:
@@ -516,8 +538,10 @@ def safety_metrics(handles: PolishingHandles, context, log: dict) -> dict:
 
 def simulate_polishing(scenario: Scenario, skill, feedback=None, duration: float | None = None,
                        meshcat_html=None, progress: bool | None = None) -> tuple[dict, dict]:
-    """Runs the skill (with the feedback model's coupling, or none) in the scenario from the
-    skill's start pose at rest for `duration` s (default: the skill's tau).
+    """Runs the skill (with the feedback model's coupling, or none) in the scenario for
+    `duration` s (default: the skill's tau), after the approach (scenario.approach; disabled:
+    from the skill's start pose at rest). The log and its t = 0 start at the skill's start;
+    the approach's events are the metrics' approach_* entries (run_approach).
 
     Returns (log, metrics): log as LOG_KEYS (numpy arrays at the sensor rate), metrics with
     force_rmse_n, force_rmse_first_half_n, force_rmse_second_half_n, force_max_n,
@@ -525,7 +549,7 @@ def simulate_polishing(scenario: Scenario, skill, feedback=None, duration: float
     (the force is the normal contact force against F_expected's normal component).
     meshcat_html: also write a self-contained Meshcat replay of the run to that file.
     """
-    return _simulate(scenario, skill, feedback, duration, meshcat_html, progress)
+    return _simulate(scenario, skill, feedback, duration, meshcat_html, progress)[:2]
 
 
 def simulate_force_pi(scenario: Scenario, skill, duration: float | None = None,
@@ -534,7 +558,208 @@ def simulate_force_pi(scenario: Scenario, skill, duration: float | None = None,
     skill's expected normal force (no learned coupling). Same log and metrics as
     simulate_polishing."""
     return _simulate(scenario, skill, None, duration, meshcat_html, progress, force_pi=True,
-                     label="force PI")
+                     label="force PI")[:2]
+
+
+# -- the approach before the skill -----------------------------------------------------------
+@dataclass
+class ApproachHandles:
+    """Named parts of a built approach diagram (build_approach_diagram)."""
+
+    physics: PhysicsHandles
+    approach: object  # systems.approach.ApproachCommand
+    controller: CartesianImpedanceController
+    loggers: dict  # name -> VectorLogSink at the sensor rate
+    X_BT_start: RigidTransform  # the skill's start pose
+    q_lift: np.ndarray  # joint positions at the approach's start (clearance above X_BT_start)
+    n_B: np.ndarray
+    safety: object = None  # watchdog.SafetyHandles (None with safety.enabled false)
+
+    @property
+    def plant(self):
+        return self.physics.station.plant
+
+
+def normal_stiffness(controller_config, n_B) -> float:
+    """N/m, the impedance stiffness along n_B (translational gains act along base axes)."""
+    K = np.asarray(controller_config.translational_stiffness, float)
+    n = np.asarray(n_B, float) / np.linalg.norm(n_B)
+    return float(n @ (K * n))
+
+
+def build_approach_diagram(scenario: Scenario, skill, friction_period: float = FRICTION_PERIOD):
+    """The approach's loop: the station and friction as in the skill's loop, an ApproachCommand
+    (fed by a direct, controller-rate F/T reading) commanding the skill's impedance controller
+    (scenario.controller, also before a force-PI pass: the PI takes over at the skill's start),
+    and the ForceWatchdog + SafeCommand gate on the 50 Hz sensor (safety.enabled).
+    The F/T sensor here has the scenario's noise, bias and random dropout but not its
+    injected `faults`: those are timed from the skill's start. Returns (diagram, ApproachHandles).
+    """
+    import dataclasses
+
+    from drake_polish.systems.approach import ApproachCommand, ApproachCore
+
+    if getattr(skill, "expected_force", None) is None:
+        raise InputError("skill", "has no expected force profile (F_expected); refit it with `demonstrate`")
+    scenario_a = dataclasses.replace(scenario, sensor=dataclasses.replace(scenario.sensor, faults=[]))
+    builder = DiagramBuilder()
+    physics = add_polishing_physics(builder, scenario_a, friction_period)
+    st = physics.station
+    plant = st.plant
+    n_B = nominal_normal(st)
+    X0 = skill_start_pose(skill)
+    F_start = np.asarray(skill.expected_force(1.0), float).reshape(6)
+    c = scenario.controller
+    core = ApproachCore(scenario.approach, float(F_start[:3] @ n_B), normal_stiffness(c, n_B),
+                        feedforward=c.force_feedforward)
+    approach = builder.AddSystem(ApproachCommand(core, X0, n_B, F_start, period=1.0 / c.rate_hz))
+    approach.set_name("approach")
+    fast = add_ft_sensor(builder, st, scenario_a, name="ft_sensor_fast", period=0.0)
+    builder.Connect(fast.GetOutputPort("F_Tc_B"), approach.GetInputPort("F_Tc_B"))
+    ctrl = builder.AddSystem(CartesianImpedanceController(plant, st.tcp_frame, c, model_instance=st.arm,
+                                                          q_posture=st.q_home))
+    ctrl.set_name("impedance")
+    commands = {name: approach.GetOutputPort(name) for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired")}
+    ff_port = approach.GetOutputPort("F_Tc_B_feedforward") if c.force_feedforward else None
+    if ff_port is not None:
+        commands["F_Tc_B_feedforward"] = ff_port
+    safety = None
+    period = 1.0 / scenario.skill.rate_hz
+    if scenario.safety.enabled:
+        from drake_polish.systems.watchdog import add_safety
+
+        # Before the skill the phase is s = 1: a contact lost after touch-down counts.
+        phase = builder.AddSystem(ConstantVectorSource(np.array([1.0, 0.0])))
+        phase.set_name("approach_phase")
+        safety = add_safety(builder, scenario.safety, physics.ft_sensor, phase.get_output_port(0), n_B,
+                            period, float(np.exp(-skill.dmp.alpha_s)), commands["X_BT_desired"],
+                            commands["V_BT_desired"], commands["A_BT_desired"], ff_port)
+        commands = safety.command_ports()
+    for name, port in commands.items():
+        builder.Connect(port, ctrl.GetInputPort(name))
+    builder.Connect(plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
+    builder.Connect(ctrl.GetOutputPort("tau"), plant.get_actuation_input_port(st.arm))
+    sinks = {}
+    for name, port in (("status", approach.GetOutputPort("status")),
+                       ("wrench", physics.ft_sensor.GetOutputPort("F_Tc_B"))):
+        sinks[name] = LogVectorOutput(port, builder, period)
+        sinks[name].set_name(f"log_approach_{name}")
+    diagram = builder.Build()
+    diagram.set_name("polishing_approach")
+    try:
+        q0 = tcp_ik(st, X0, st.q_home)
+        q_lift = tcp_ik(st, approach.pose_at(core.clearance), q0)
+    except RuntimeError as err:
+        raise InputError("skill", f"start pose or the approach above it out of the arm's reach ({err})") from None
+    ctrl.set_q_posture(q0)
+    return diagram, ApproachHandles(physics=physics, approach=approach, controller=ctrl, loggers=sinks,
+                                    X_BT_start=X0, q_lift=q_lift, n_B=n_B, safety=safety)
+
+
+@dataclass
+class ApproachResult:
+    """A finished approach (run_approach): where the skill starts and what happened."""
+
+    diagram: object
+    handles: ApproachHandles
+    context: object  # the approach's root context at the hand-over (time t_end)
+    t_end: float  # s, the approach's length: the skill starts at this time of its clock
+    X_BT_end: RigidTransform  # the commanded pose at the hand-over: the skill's start pose
+    tripped: bool  # the watchdog stopped the approach
+    metrics: dict
+    log: dict  # t (from the approach's start), h, lam, mode, touch_down, F_n at the sensor rate
+
+
+def run_approach(scenario: Scenario, skill, progress: bool | None = None,
+                 friction_period: float = FRICTION_PERIOD) -> ApproachResult:
+    """Simulates the approach (build_approach_diagram) from rest `clearance` above the skill's
+    start pose until it has settled (or the watchdog stopped it), in steps of the skill's
+    period so that it ends on the skill loop's sample grid.
+
+    The metrics: approach_enabled, approach_s (descent + settle), approach_descent_s,
+    approach_touch_down (bool), approach_touch_down_s (from the approach's start),
+    approach_end_offset_m (the skill's start pose above the demonstrated one along the
+    normal: ~0 for the nominal plate, ~the plate's raise after a touch-down),
+    approach_max_normal_force_n (max of the direct reading), approach_end_force_n,
+    approach_tripped, approach_wall_s.
+    """
+    diagram, h = build_approach_diagram(scenario, skill, friction_period)
+    plant = h.plant
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx), h.physics.station.arm, h.q_lift)
+    sim.Initialize()
+    core = h.approach.core
+    actx = h.approach.GetMyContextFromRoot(ctx)
+    period = 1.0 / scenario.skill.rate_hz
+    cfg = scenario.approach
+    k_max = int(math.ceil((cfg.clearance / cfg.speed + cfg.settle_time + 1.0) / period))
+    start = time.perf_counter()
+    tripped = False
+    k = 0
+    while k < k_max:
+        k += 1
+        t = k * period
+        sim.AdvanceTo(t)
+        if h.safety is not None:
+            from drake_polish.systems.watchdog import WatchdogCore
+
+            wd = h.safety.watchdog
+            if WatchdogCore.tripped(wd.state(wd.GetMyContextFromRoot(ctx))):
+                command = h.safety.command
+                if command.latched_pose(command.GetMyContextFromRoot(ctx)) is not None:
+                    tripped = True
+                    break
+                continue
+        if core.done(h.approach.state(actx), t):
+            break
+    t_end = k * period
+    x = h.approach.state(actx)
+    h_end = core.profile(x, t_end)[0]
+    X_end = h.approach.pose_at(h_end)
+    if tripped:
+        command = h.safety.command
+        X_end = command.latched_pose(command.GetMyContextFromRoot(ctx))
+    m = {"approach_enabled": True, "approach_s": float(t_end)}
+    m.update(core.metrics(x))
+    m["approach_end_offset_m"] = float((X_end.translation() - h.X_BT_start.translation()) @ h.n_B)
+    m["approach_tripped"] = bool(tripped)
+    m["approach_wall_s"] = time.perf_counter() - start
+    logs = {name: sink.FindLog(ctx) for name, sink in h.loggers.items()}
+    status = logs["status"].data().T
+    n = status.shape[0]
+    wrench = logs["wrench"].data().T[:n]
+    log = {"t": logs["status"].sample_times()[:n], "h": status[:, 0], "lam": status[:, 1],
+           "mode": status[:, 2], "touch_down": status[:, 3], "F_n": _metrics.normal_force(wrench, h.n_B)}
+    return ApproachResult(diagram=diagram, handles=h, context=ctx, t_end=float(t_end), X_BT_end=X_end,
+                          tripped=tripped, metrics=m, log=log)
+
+
+def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> None:
+    """Starts the skill's loop (root `context` of build_polishing_diagram, time 0, not yet
+    initialised) where the approach ended: the plant's state and the held friction carried
+    over, the DMP started from the approach's end pose (same goal), every other system fresh
+    (sensor, faults, force error, coupling memory, force PI: their clocks start at the skill's
+    start). A watchdog trip during the approach is carried over (its times moved onto the
+    skill's clock, so they are negative) with the gate's latched pose: the pass stays stopped."""
+    a = approach.handles
+    pairs = [(a.plant, handles.plant)]
+    if a.physics.friction_hold is not None and handles.physics.friction_hold is not None:
+        pairs.append((a.physics.friction_hold, handles.physics.friction_hold))
+    if approach.tripped and handles.safety is not None:
+        pairs.append((a.safety.command, handles.safety.command))
+    for src, dst in pairs:
+        dst.GetMyMutableContextFromRoot(context).SetStateAndParametersFrom(src.GetMyContextFromRoot(approach.context))
+    if approach.tripped and handles.safety is not None:
+        from drake_polish.systems.watchdog import WatchdogCore
+
+        wa, wb = a.safety.watchdog, handles.safety.watchdog
+        x = WatchdogCore.shift_time(wa.state(wa.GetMyContextFromRoot(approach.context)), -approach.t_end)
+        wb.set_state(wb.GetMyMutableContextFromRoot(context), x)
+    X = approach.X_BT_end
+    handles.dmp.set_start(handles.dmp.GetMyMutableContextFromRoot(context), X.translation(),
+                          X.rotation().ToQuaternion().wxyz())
+
 
 
 def save_log(path, log: dict) -> None:

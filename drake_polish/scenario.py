@@ -143,6 +143,29 @@ class SafetyConfig:
 
 
 @dataclass
+class ApproachConfig:
+    """The approach before the skill (drake_polish.systems.approach): the tcp starts at rest
+    `clearance` above the skill's start pose along the plate's nominal normal and descends at
+    `speed` while the force feed-forward ramps in with the descent; the descent ends at the
+    start pose, or earlier at touch-down (the measured normal force reaches
+    touch_down_force_ratio x the skill's expected normal force at s = 1, at least
+    touch_down_min_force: the plate is higher than expected); then the tcp is held for
+    `settle_time` (the first half ramps the rest of the feed-forward in and lifts the command
+    onto the tool's pressed pose) and the skill starts from where the approach ended.
+    Disabled: the skill starts at rest at its start pose (in contact), as before."""
+
+    enabled: bool = True
+    clearance: float = 0.010  # m above the skill's start pose (> the largest plate error expected)
+    speed: float = 0.005  # m/s, the descent
+    settle_time: float = 0.5  # s, held before the skill starts
+    # Of the skill's expected normal force at s = 1; above 1 by a margin for the descent's
+    # damping force (D v = 250 N s/m x 5 mm/s = 1.25 N) and the contact transient, so a plate
+    # at its expected height is met at the start pose and only a higher one touches down.
+    touch_down_force_ratio: float = 1.15
+    touch_down_min_force: float = 2.0  # N
+
+
+@dataclass
 class ControllerConfig:
     """Cartesian impedance controller at the UR16e's 500 Hz control rate."""
 
@@ -236,6 +259,7 @@ class Scenario:
     skill: SkillConfig = field(default_factory=SkillConfig)
     demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    approach: ApproachConfig = field(default_factory=ApproachConfig)
 
 
 def load_scenario(filename: str | os.PathLike | None = None, data: str | None = None,
@@ -370,6 +394,17 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
            "safety.contact_threshold", "must be in [0, max_normal_force)")
     _check(math.isfinite(sa.retract_distance) and sa.retract_distance >= 0, source,
            "safety.retract_distance", "must be >= 0")
+    ap = s.approach
+    for key in ("clearance", "settle_time", "touch_down_min_force"):
+        v = getattr(ap, key)
+        _check(math.isfinite(v) and v >= 0, source, f"approach.{key}", f"must be >= 0 (got {v})")
+    _check(math.isfinite(ap.speed) and ap.speed > 0, source, "approach.speed", f"must be > 0 (got {ap.speed})")
+    _check(ap.clearance / max(ap.speed, 1e-300) <= 60.0, source, "approach.clearance",
+           f"a descent of {ap.clearance} m at {ap.speed} m/s takes over 60 s")
+    _check(math.isfinite(ap.touch_down_force_ratio) and ap.touch_down_force_ratio > 0, source,
+           "approach.touch_down_force_ratio", f"must be > 0 (got {ap.touch_down_force_ratio})")
+    _check(ap.touch_down_min_force < sa.max_normal_force, source, "approach.touch_down_min_force",
+           "must be below safety.max_normal_force")
     c = s.controller
     _check(c.rate_hz > 0, source, "controller.rate_hz", "must be > 0")
     for key in ("translational_stiffness", "translational_damping", "rotational_stiffness", "rotational_damping"):

@@ -126,6 +126,19 @@ class WatchdogCore:
         return c.retract_speed if x[_TRIPPED] and self.retract_distance(x, t) < c.retract_distance else 0.0
 
     @staticmethod
+    def shift_time(x: np.ndarray, dt: float) -> np.ndarray:
+        """The state with its times moved by dt (s): a state carried into a simulation whose
+        clock starts elsewhere (diagram.run_approach hands a trip on to the skill's run)."""
+        x = np.asarray(x, float).copy()
+        idx = [_TRIP_TIME, _CONTACT_TIME, _LOST_SINCE, _INVALID_SINCE]
+        x[idx] = x[idx] + dt  # nan (not happened) stays nan
+        return x
+
+    @staticmethod
+    def tripped(x: np.ndarray) -> bool:
+        return bool(x[_TRIPPED])
+
+    @staticmethod
     def metrics(x: np.ndarray) -> dict:
         """The watchdog's events as JSON-able run metrics (times in s of simulated time;
         None where the event did not happen)."""
@@ -211,6 +224,13 @@ class ForceWatchdog(LeafSystem):
         """The watchdog's events in a (sub)context of this system, as run metrics."""
         return WatchdogCore.metrics(context.get_discrete_state(self._state).value())
 
+    def state(self, context) -> np.ndarray:
+        """The WatchdogCore state in a (sub)context of this system."""
+        return context.get_discrete_state(self._state).value().copy()
+
+    def set_state(self, context, x) -> None:
+        context.get_mutable_discrete_state(self._state).SetFromVector(np.asarray(x, float))
+
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).value()
         f = self._wrench.Eval(context)
@@ -282,6 +302,11 @@ class SafeCommand(LeafSystem):
 
     def _stopped(self, context) -> bool:
         return self._stop.Eval(context)[0] > 0.5
+
+    def latched_pose(self, context) -> RigidTransform | None:
+        """The pose latched at the stop in a (sub)context of this system (None before)."""
+        x = context.get_discrete_state(self._latch).value()
+        return RigidTransform(RotationMatrix(x[4:13].reshape(3, 3)), x[1:4]) if x[0] else None
 
     def _update_latch(self, context, discrete_state):
         x = context.get_discrete_state(self._latch).value()

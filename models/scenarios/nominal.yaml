@@ -44,3 +44,10 @@ sensor:
   noise_std: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
   bias: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
   dropout_probability: 0.0
+approach:  # start clear of the plate and descend onto it (drake_polish/systems/approach.py)
+  enabled: true
+  clearance: 0.010  # m above the skill's start pose, along the plate normal
+  speed: 0.005  # m/s
+  settle_time: 0.5  # s held in contact before the skill starts
+  touch_down_force_ratio: 1.15  # touch-down above this share of the skill's start force
+  touch_down_min_force: 2.0  # N
