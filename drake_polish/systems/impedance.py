@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -66,17 +67,143 @@ def impedance_wrench(gains: ImpedanceGains, p, R, V, p_d, R_d, V_d, e_r=None, R_
     """
     if e_r is None:
         e_r = orientation_error(R_d, R)  # R_d is only needed here
-    RT = R.T
-    e_r_T = RT @ e_r
-    de_r_T = RT @ (V_d[:3] - V[:3])
-    m_T = gains.K_r * e_r_T + gains.D_r * de_r_T
     F = np.empty(6)
-    F[:3] = R @ m_T
-    if R_BG is None:
-        F[3:] = gains.K_t * (p_d - p) + gains.D_t * (V_d[3:] - V[3:])
-    else:
-        F[3:] = R_BG @ (gains.K_t * (R_BG.T @ (p_d - p)) + gains.D_t * (R_BG.T @ (V_d[3:] - V[3:])))
+    _wrench(_gain_table(gains), _f64(R, (3, 3)), _f64(p, 3), _f64(V, 6), _f64(p_d, 3), _f64(V_d, 6),
+            _f64(e_r, 3), R_BG is not None, _IDENTITY3 if R_BG is None else _f64(R_BG, (3, 3)), F)
     return F
+
+
+_IDENTITY3 = np.eye(3)
+
+
+def _f64(a, shape) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(a, float).reshape(shape))
+
+
+def _gain_table(gains: ImpedanceGains) -> np.ndarray:
+    """(4, 3) rows K_t, D_t, K_r, D_r: the kernels' gain argument."""
+    return np.ascontiguousarray(np.stack([np.broadcast_to(np.asarray(a, float), (3,))
+                                          for a in (gains.K_t, gains.D_t, gains.K_r, gains.D_r)]))
+
+
+# -- the compiled law ------------------------------------------------------------------------
+# compute_torque runs at 500 Hz right after the plant's contact step has evicted the CPU
+# caches, where each distinct numpy routine costs 5-10x its warm time (np.linalg.solve ~60 us
+# cold, ~5 us warm): the law after Drake's kinematics is one compiled call (plain loops, no
+# fastmath: IEEE arithmetic, the same values as the numpy statement to rounding).
+@njit(cache=True)
+def _wrench(G, R, p, V, p_d, V_d, e_r, use_RG, R_G, F):
+    """impedance_wrench into F (6,): G the (4, 3) gain table, R = R_BT, R_G the gains' frame."""
+    m = np.empty(3)
+    f = np.empty(3)
+    for i in range(3):
+        m[i] = (G[2, i] * (R[0, i] * e_r[0] + R[1, i] * e_r[1] + R[2, i] * e_r[2])
+                + G[3, i] * (R[0, i] * (V_d[0] - V[0]) + R[1, i] * (V_d[1] - V[1]) + R[2, i] * (V_d[2] - V[2])))
+        if use_RG:
+            f[i] = (G[0, i] * (R_G[0, i] * (p_d[0] - p[0]) + R_G[1, i] * (p_d[1] - p[1]) + R_G[2, i] * (p_d[2] - p[2]))
+                    + G[1, i] * (R_G[0, i] * (V_d[3] - V[3]) + R_G[1, i] * (V_d[4] - V[4])
+                                 + R_G[2, i] * (V_d[5] - V[5])))
+        else:
+            f[i] = G[0, i] * (p_d[i] - p[i]) + G[1, i] * (V_d[3 + i] - V[3 + i])
+    for i in range(3):
+        F[i] = R[i, 0] * m[0] + R[i, 1] * m[1] + R[i, 2] * m[2]
+        F[3 + i] = (R_G[i, 0] * f[0] + R_G[i, 1] * f[1] + R_G[i, 2] * f[2]) if use_RG else f[i]
+
+
+@njit(cache=True)
+def _law(J, x, R, p, axis, angle, p_d, V_d, F_ff, use_F, ff_torque, g_q, use_A, a_rhs, M,
+         gains, use_RG, R_G, K_n, D_n, damping2, q_post, v_margin, v_gain):
+    """tau (n,) of the impedance law (module docstring) from Drake's J (6, n), g(q), M and the
+    acceleration right-hand side a_rhs = A_d - Jdot v."""
+    n = J.shape[1]
+    nq = x.shape[0] - n
+    V = np.zeros(6)
+    for i in range(6):
+        acc = 0.0
+        for j in range(n):
+            acc += J[i, j] * x[nq + j]
+        V[i] = acc
+    e_r = np.empty(3)
+    for i in range(3):
+        e_r[i] = axis[i] * angle
+    F = np.empty(6)
+    _wrench(gains, R, p, V, p_d, V_d, e_r, use_RG, R_G, F)
+    if use_F:
+        # F_ff is [f; tau] on the tool; the arm applies its negative, in Drake order [tau; f].
+        for i in range(3):
+            F[3 + i] -= F_ff[i]
+            if ff_torque:
+                F[i] -= F_ff[3 + i]
+    tau = np.empty(n)
+    for j in range(n):
+        acc = 0.0
+        for i in range(6):
+            acc += J[i, j] * F[i]
+        tau[j] = acc - g_q[j]
+    use_N = K_n > 0.0 or D_n > 0.0
+    if use_A or use_N:
+        # One damped least-squares factorisation (Cholesky of J J^T + l^2 I) serves the
+        # acceleration feedforward M J^+ a_rhs and the null-space term N y = y - J^T (J^+)^T y.
+        L = np.zeros((6, 6))
+        for i in range(6):
+            for j in range(i + 1):
+                s = 0.0
+                for k in range(n):
+                    s += J[i, k] * J[j, k]
+                if i == j:
+                    s += damping2
+                for k in range(j):
+                    s -= L[i, k] * L[j, k]
+                L[i, j] = np.sqrt(s) if i == j else s / L[j, j]
+        y = np.empty(n)
+        for j in range(n):
+            y[j] = K_n * (q_post[j] - x[j]) - D_n * x[nq + j]
+        for term in range(2):
+            if term == 0 and not use_A:
+                continue
+            if term == 1 and not use_N:
+                continue
+            b = np.empty(6)
+            if term == 0:
+                b[:] = a_rhs
+            else:
+                for i in range(6):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += J[i, k] * y[k]
+                    b[i] = acc
+            z = np.empty(6)
+            for i in range(6):  # L w = b, then L^T z = w
+                s = b[i]
+                for k in range(i):
+                    s -= L[i, k] * z[k]
+                z[i] = s / L[i, i]
+            for i in range(5, -1, -1):
+                s = z[i]
+                for k in range(i + 1, 6):
+                    s -= L[k, i] * z[k]
+                z[i] = s / L[i, i]
+            Jz = np.empty(n)
+            for j in range(n):
+                acc = 0.0
+                for i in range(6):
+                    acc += J[i, j] * z[i]
+                Jz[j] = acc
+            if term == 0:  # M qdd_d, qdd_d = J^T z
+                for j in range(n):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += M[j, k] * Jz[k]
+                    tau[j] += acc
+            else:
+                for j in range(n):
+                    tau[j] += y[j] - Jz[j]
+    for j in range(n):  # speed barrier (speed_limit_torque) above 0.8 v_max
+        v = x[nq + j]
+        excess = abs(v) - v_margin[j]
+        if excess > 0.0:
+            tau[j] += -v_gain[j] * excess * (1.0 if v > 0.0 else -1.0)
+    return tau
 
 
 def orientation_error(R_d: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -191,54 +318,44 @@ class CartesianImpedanceController(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._update_tau)
         self.DeclareStateOutputPort("tau", self._tau_state)
         self._zero3 = np.zeros(3)
-        self._eye_n = np.eye(nv)
-        self._pinv_damping2 = 1e-6 * np.eye(6)  # (1e-3)^2: damped least squares
+        self._pinv_damping = 1e-6  # (1e-3)^2: damped least squares
         self._v_margin = 0.8 * self._v_max
+        # The compiled law's constant arguments.
+        self._gain_table = _gain_table(self._gains)
+        self._K_n, self._D_n = float(self._gains.K_n), float(self._gains.D_n)
+        self._R_G = _IDENTITY3 if self._R_BG is None else np.ascontiguousarray(self._R_BG)
+        self._zero6 = np.zeros(6)
+        self._zero_nn = np.zeros((nv, nv))
 
     # -- the law ------------------------------------------------------------------------
     def compute_torque(self, x, X_BT_d: RigidTransform, V_d, A_d=None, F_ff=None) -> np.ndarray:
         """tau for plant state x; the pure computation behind the discrete update."""
-        plant, ctx = self._plant, self._ctx
+        plant, ctx, B, T = self._plant, self._ctx, self._frame_B, self._frame_T
+        x = np.asarray(x, float)
         if self._instance is None:
             plant.SetPositionsAndVelocities(ctx, x)
         else:
             plant.SetPositionsAndVelocities(ctx, self._instance, x)
-        q, v = x[:self._nq], x[self._nq:]
-        X = plant.CalcRelativeTransform(ctx, self._frame_B, self._frame_T)
-        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame_T,
-                                              self._zero3, self._frame_B, self._frame_B)
-        V = J @ v
+        X = plant.CalcRelativeTransform(ctx, B, T)
+        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, T, self._zero3, B, B)
         R = X.rotation()
         # Orientation error R_d R^T as a rotation vector (Drake's C++ AngleAxis: the same map
         # as 2 log(q_d conj(q)) of drake_polish.dmp.quaternion, ~10x cheaper per call here).
         aa = (X_BT_d.rotation() @ R.inverse()).ToAngleAxis()
-        e_r = aa.axis() * aa.angle()
-        F = impedance_wrench(self._gains, X.translation(), R.matrix(), V, X_BT_d.translation(),
-                             None, V_d, e_r, self._R_BG)
-        if F_ff is not None:
-            # F_ff is [f; tau] on the tool; the arm applies its negative, in Drake order [tau; f].
-            F[3:] -= F_ff[:3]
-            if self._ff_torque:
-                F[:3] -= F_ff[3:]
-        tau = J.T @ F - plant.CalcGravityGeneralizedForces(ctx)
-        g = self._gains
-        need_pinv = A_d is not None or g.K_n > 0.0 or g.D_n > 0.0
-        if need_pinv:
-            # One damped least-squares factorisation serves the acceleration feedforward and
-            # the null-space projector: Jp_T = (J J^T + l^2 I)^-1 J, J^+ = Jp_T^T.
-            Jp_T = np.linalg.solve(J @ J.T + self._pinv_damping2, J)
-        if A_d is not None:
-            # qdd_d from A_d = J qdd + Jdot v, torque M qdd_d.
-            Jdv = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, self._frame_T,
-                                                    self._zero3, self._frame_B,
-                                                    self._frame_B).get_coeffs()
-            tau += plant.CalcMassMatrix(ctx) @ (Jp_T.T @ (A_d - Jdv))
-        if g.K_n > 0.0 or g.D_n > 0.0:
-            N = self._eye_n - J.T @ Jp_T
-            tau += N @ (g.K_n * (self._q_posture - q) - g.D_n * v)
-        if np.any(np.abs(v) > self._v_margin):
-            tau += speed_limit_torque(v, self._v_max, self._v_gain)
-        return tau
+        use_A = A_d is not None
+        if use_A:
+            Jdv = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, T, self._zero3,
+                                                    B, B).get_coeffs()
+            a_rhs = np.asarray(A_d, float) - Jdv
+            M = plant.CalcMassMatrix(ctx)
+        else:
+            a_rhs, M = self._zero6, self._zero_nn
+        use_F = F_ff is not None
+        return _law(J, x, R.matrix(), X.translation(), aa.axis(), aa.angle(), X_BT_d.translation(),
+                    np.asarray(V_d, float), np.asarray(F_ff, float) if use_F else self._zero6, use_F,
+                    self._ff_torque, plant.CalcGravityGeneralizedForces(ctx), use_A, a_rhs, M,
+                    self._gain_table, self._R_BG is not None, self._R_G, self._K_n, self._D_n,
+                    self._pinv_damping, self._q_posture, self._v_margin, self._v_gain)
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         return np.clip(tau, -self._tau_max, self._tau_max)

@@ -14,12 +14,11 @@ the plate's own rigid motion. The reaction -f goes to the plate's body.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ContactResults, ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem, ValueProducer
-
-from drake_polish.wrench import _cross
 
 # Below this sliding speed the friction grows linearly (a regularised Coulomb law); the
 # spindle's surface speed (2.6 m/s at 2000 rpm) is 4 orders of magnitude above it.
@@ -29,10 +28,71 @@ SLIP_TOLERANCE = 1e-4  # m/s
 def felt_friction_force(Fn: float, v_slip_W, n_W, mu: float) -> np.ndarray:
     """Sliding friction (3,) on the felt: magnitude mu * Fn, opposite the tangential part of
     the felt's velocity relative to the plate (v_slip_W), n_W the unit contact normal."""
-    v = np.asarray(v_slip_W, float)
-    v_t = v - (v @ n_W) * n_W
-    speed = np.sqrt(v_t @ v_t)
-    return -mu * Fn * v_t / max(speed, SLIP_TOLERANCE)
+    f = np.empty(3)
+    _slip_friction(float(Fn), np.ascontiguousarray(v_slip_W, dtype=float),
+                   np.ascontiguousarray(n_W, dtype=float), float(mu), f)
+    return f
+
+
+@njit(cache=True)
+def _slip_friction(Fn, v, n, mu, out):
+    """felt_friction_force into out[:3]."""
+    vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
+    v_t = np.empty(3)
+    for i in range(3):
+        v_t[i] = v[i] - vn * n[i]
+    speed = np.sqrt(v_t[0] * v_t[0] + v_t[1] * v_t[1] + v_t[2] * v_t[2])
+    scale = max(speed, SLIP_TOLERANCE)
+    for i in range(3):
+        out[i] = -mu * Fn * v_t[i] / scale
+
+
+@njit(cache=True)
+def _contact_friction(c_W, f_W, X_WW, V_W, X_WP, V_P, omega, mu, out) -> bool:
+    """One contact's friction (WheelFriction's 500 Hz path, compiled: the plant's contact
+    step leaves the caches cold, where each small numpy call costs several us).
+
+    c_W the centroid, f_W the contact force on the wheel (W), X_WW / X_WP the wheel's / the
+    plate's pose as [R | p] (3, 4), V_W / V_P their spatial velocities [w; v] in W, omega the
+    spin (rad/s about the wheel's x axis). Fills out[:3] with felt_friction_force at the
+    centroid, out[3] with the spindle's load torque -a . (r x f), out[4:7] / out[7:10] with
+    the centroid in the wheel's / the plate's frame. False (out untouched) when Fn = 0.
+    """
+    Fn = np.sqrt(f_W[0] * f_W[0] + f_W[1] * f_W[1] + f_W[2] * f_W[2])
+    if not Fn > 0.0:
+        return False
+    n = np.empty(3)  # from the plate into the wheel
+    r = np.empty(3)  # wheel origin -> centroid
+    rP = np.empty(3)  # plate origin -> centroid
+    w = np.empty(3)  # the felt's angular velocity: the wheel's plus the spin
+    for i in range(3):
+        n[i] = f_W[i] / Fn
+        r[i] = c_W[i] - X_WW[i, 3]
+        rP[i] = c_W[i] - X_WP[i, 3]
+        w[i] = V_W[i] + omega * X_WW[i, 0]
+    v = np.empty(3)  # felt velocity relative to the plate at the centroid
+    v[0] = (V_W[3] + (w[1] * r[2] - w[2] * r[1])) - (V_P[3] + (V_P[1] * rP[2] - V_P[2] * rP[1]))
+    v[1] = (V_W[4] + (w[2] * r[0] - w[0] * r[2])) - (V_P[4] + (V_P[2] * rP[0] - V_P[0] * rP[2]))
+    v[2] = (V_W[5] + (w[0] * r[1] - w[1] * r[0])) - (V_P[5] + (V_P[0] * rP[1] - V_P[1] * rP[0]))
+    _slip_friction(Fn, v, n, mu, out)
+    f = out
+    out[3] = -(X_WW[0, 0] * (r[1] * f[2] - r[2] * f[1]) + X_WW[1, 0] * (r[2] * f[0] - r[0] * f[2])
+               + X_WW[2, 0] * (r[0] * f[1] - r[1] * f[0]))
+    for i in range(3):  # R^T (c_W - p): the centroid in the body frames
+        out[4 + i] = X_WW[0, i] * r[0] + X_WW[1, i] * r[1] + X_WW[2, i] * r[2]
+        out[7 + i] = X_WP[0, i] * rP[0] + X_WP[1, i] * rP[1] + X_WP[2, i] * rP[2]
+    return True
+
+
+def _applied_force(body_index, p_BoBq_B, f_W) -> ExternallyAppliedSpatialForce:
+    force = ExternallyAppliedSpatialForce()
+    force.body_index = body_index
+    force.p_BoBq_B = p_BoBq_B
+    force.F_Bq_W = SpatialForce(tau=_ZERO3, f=f_W)
+    return force
+
+
+_ZERO3 = np.zeros(3)
 
 
 class WheelFriction(LeafSystem):
@@ -105,62 +165,53 @@ class WheelFriction(LeafSystem):
             "friction_force_W", 3, lambda c, o: o.SetFromVector(self._forces_cache.Eval(c)[0]),
             prerequisites_of_calc={self._forces_cache.ticket()})
 
-    def _wheel_contacts(self, results: ContactResults):
+    def _wheel_contacts(self, results: ContactResults) -> list:
         """(centroid c_W, force on the wheel f_W) for each contact involving the wheel."""
+        out = []
+        wheel = self._wheel_geometries
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
             # F_Ac_W acts on the body of geometry M, at the centroid.
-            if surface.id_M() in self._wheel_geometries:
-                yield surface.centroid(), info.F_Ac_W().translational()
-            elif surface.id_N() in self._wheel_geometries:
-                yield surface.centroid(), -info.F_Ac_W().translational()
+            if surface.id_M() in wheel:
+                out.append((surface.centroid(), info.F_Ac_W().translational()))
+            elif surface.id_N() in wheel:
+                out.append((surface.centroid(), -info.F_Ac_W().translational()))
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             pair = info.point_pair()
             # contact_force() is the force on body B at the contact point.
-            if pair.id_B in self._wheel_geometries:
-                yield info.contact_point(), info.contact_force()
-            elif pair.id_A in self._wheel_geometries:
-                yield info.contact_point(), -info.contact_force()
+            if pair.id_B in wheel:
+                out.append((info.contact_point(), info.contact_force()))
+            elif pair.id_A in wheel:
+                out.append((info.contact_point(), -info.contact_force()))
+        return out
 
     def _calc_friction(self, context, cache):
-        results = self._contact_port.Eval(context)
+        contacts = self._wheel_contacts(self._contact_port.Eval(context))
+        if not contacts:
+            cache.set_value((np.zeros(3), 0.0, []))
+            return
+        poses = self._poses_port.Eval(context)
+        velocities = self._velocities_port.Eval(context)
+        X_WW, X_WP = poses[self._wheel].GetAsMatrix34(), poses[self._plate].GetAsMatrix34()
+        V_W, V_P = velocities[self._wheel].get_coeffs(), velocities[self._plate].get_coeffs()
         total = np.zeros(3)
         torque = 0.0
         applied = []
-        contacts = list(self._wheel_contacts(results))
-        if contacts:
-            poses = self._poses_port.Eval(context)
-            velocities = self._velocities_port.Eval(context)
-            X_WW = poses[self._wheel]
-            p_WWo = X_WW.translation()
-            axis_W = X_WW.rotation().col(0)
-            V_W, V_P = velocities[self._wheel], velocities[self._plate]
-            X_WP = poses[self._plate]
-            for c_W, f_W in contacts:
-                Fn = float(np.sqrt(f_W @ f_W))
-                if Fn <= 0.0:
-                    continue
-                n_W = f_W / Fn  # from the plate into the wheel
-                r = c_W - p_WWo
-                v_felt = V_W.translational() + _cross(V_W.rotational() + self._omega * axis_W, r)
-                v_plate = V_P.translational() + _cross(V_P.rotational(), c_W - X_WP.translation())
-                f = felt_friction_force(Fn, v_felt - v_plate, n_W, self._mu)
-                total = total + f
-                torque -= axis_W @ _cross(r, f)
-                applied.append(self._force(self._wheel, X_WW, c_W, f))
-                if self._plate_moves:
-                    applied.append(self._force(self._plate, X_WP, c_W, -f))
+        out = np.empty(10)
+        for c_W, f_W in contacts:
+            # out: friction on the wheel (3), its load torque on the spindle, the centroid in
+            # the wheel's and in the plate's body frame.
+            if not _contact_friction(c_W, f_W, X_WW, V_W, X_WP, V_P, self._omega, self._mu, out):
+                continue  # no normal force
+            f = out[:3].copy()
+            total += f
+            torque += out[3]
+            applied.append(_applied_force(self._wheel, out[4:7], out[:3]))
+            if self._plate_moves:
+                applied.append(_applied_force(self._plate, out[7:10], -out[:3]))
         cache.set_value((total, torque, applied))
-
-    @staticmethod
-    def _force(body_index, X_WB, p_WQ, f_W):
-        force = ExternallyAppliedSpatialForce()
-        force.body_index = body_index
-        force.p_BoBq_B = X_WB.rotation().matrix().T @ (p_WQ - X_WB.translation())
-        force.F_Bq_W = SpatialForce(tau=np.zeros(3), f=f_W)
-        return force
 
     def _calc_applied_forces(self, context, output):
         output.set_value(self._forces_cache.Eval(context)[2])
