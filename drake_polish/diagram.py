@@ -462,9 +462,10 @@ def polishing_metrics(log: dict) -> dict:
     return _metrics.force_metrics(t[valid], log["F_n"][valid], log["F_n_expected"][valid])
 
 
-def _simulate(scenario, skill, feedback=None, duration=None, meshcat_html=None, progress=None,
-              force_pi=False, label="polishing"):
-    """(log, metrics, approach): the approach (when scenario.approach.enabled, see
+def simulate_pass(scenario: Scenario, skill, feedback=None, duration: float | None = None,
+                  meshcat_html=None, progress: bool | None = None, force_pi: bool = False,
+                  label: str = "polishing"):
+    """(log, metrics, approach) of simulate_polishing (force_pi: of simulate_force_pi): the approach (when scenario.approach.enabled, see
     run_approach) and then the skill's closed loop from where it ended, t = 0 at the skill's
     start; approach is the ApproachResult (None when disabled)."""
     meshcat = None
@@ -549,7 +550,7 @@ def simulate_polishing(scenario: Scenario, skill, feedback=None, duration: float
     (the force is the normal contact force against F_expected's normal component).
     meshcat_html: also write a self-contained Meshcat replay of the run to that file.
     """
-    return _simulate(scenario, skill, feedback, duration, meshcat_html, progress)[:2]
+    return simulate_pass(scenario, skill, feedback, duration, meshcat_html, progress)[:2]
 
 
 def simulate_force_pi(scenario: Scenario, skill, duration: float | None = None,
@@ -557,8 +558,8 @@ def simulate_force_pi(scenario: Scenario, skill, duration: float | None = None,
     """The baseline: the skill's path under the demonstrator's direct force PI tracking the
     skill's expected normal force (no learned coupling). Same log and metrics as
     simulate_polishing."""
-    return _simulate(scenario, skill, None, duration, meshcat_html, progress, force_pi=True,
-                     label="force PI")[:2]
+    return simulate_pass(scenario, skill, None, duration, meshcat_html, progress, force_pi=True,
+                         label="force PI")[:2]
 
 
 # -- the approach before the skill -----------------------------------------------------------
@@ -668,6 +669,7 @@ class ApproachResult:
     tripped: bool  # the watchdog stopped the approach
     metrics: dict
     log: dict  # t (from the approach's start), h, lam, mode, touch_down, F_n at the sensor rate
+    wall_s: float = 0.0  # wall-clock s of its simulation (not in the metrics: they are deterministic)
 
 
 def run_approach(scenario: Scenario, skill, progress: bool | None = None,
@@ -681,7 +683,7 @@ def run_approach(scenario: Scenario, skill, progress: bool | None = None,
     approach_end_offset_m (the skill's start pose above the demonstrated one along the
     normal: ~0 for the nominal plate, ~the plate's raise after a touch-down),
     approach_max_normal_force_n (max of the direct reading), approach_end_force_n,
-    approach_tripped, approach_wall_s.
+    approach_tripped.
     """
     diagram, h = build_approach_diagram(scenario, skill, friction_period)
     plant = h.plant
@@ -724,7 +726,7 @@ def run_approach(scenario: Scenario, skill, progress: bool | None = None,
     m.update(core.metrics(x))
     m["approach_end_offset_m"] = float((X_end.translation() - h.X_BT_start.translation()) @ h.n_B)
     m["approach_tripped"] = bool(tripped)
-    m["approach_wall_s"] = time.perf_counter() - start
+    wall = time.perf_counter() - start
     logs = {name: sink.FindLog(ctx) for name, sink in h.loggers.items()}
     status = logs["status"].data().T
     n = status.shape[0]
@@ -732,7 +734,7 @@ def run_approach(scenario: Scenario, skill, progress: bool | None = None,
     log = {"t": logs["status"].sample_times()[:n], "h": status[:, 0], "lam": status[:, 1],
            "mode": status[:, 2], "touch_down": status[:, 3], "F_n": _metrics.normal_force(wrench, h.n_B)}
     return ApproachResult(diagram=diagram, handles=h, context=ctx, t_end=float(t_end), X_BT_end=X_end,
-                          tripped=tripped, metrics=m, log=log)
+                          tripped=tripped, metrics=m, log=log, wall_s=wall)
 
 
 def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> None:
@@ -743,7 +745,14 @@ def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> N
     start). A watchdog trip during the approach is carried over (its times moved onto the
     skill's clock, so they are negative) with the gate's latched pose: the pass stays stopped."""
     a = approach.handles
-    pairs = [(a.plant, handles.plant)]
+    # The plant: its discrete state (q, v) only. Its abstract state holds the sampled contact
+    # results, whose GeometryIds belong to the approach's SceneGraph (ids are unique per
+    # SceneGraph; a ContactVisualizer fails on them): fresh, they are empty until the skill's
+    # first plant step, so the held friction below drives the first 2 ms (the friction then
+    # skips one hold period, ~2 ms, as at the start without an approach).
+    handles.plant.GetMyMutableContextFromRoot(context).SetDiscreteState(
+        a.plant.GetMyContextFromRoot(approach.context).get_discrete_state_vector().value())
+    pairs = []
     if a.physics.friction_hold is not None and handles.physics.friction_hold is not None:
         pairs.append((a.physics.friction_hold, handles.physics.friction_hold))
     if approach.tripped and handles.safety is not None:

@@ -1,6 +1,8 @@
 """drake-polish simulate: run a skill in closed loop (DMP -> impedance controller -> plant,
-F/T sensor -> force error -> feedback coupling) and write DIR/log.npz and DIR/metrics.json
-(and, with --meshcat-html, a self-contained Meshcat replay)."""
+F/T sensor -> force error -> feedback coupling), after the approach onto the plate
+(scenario.approach), and write DIR/log.npz and DIR/metrics.json, DIR/approach.npz (the approach's log: t from
+its start, h, lam, mode, touch_down, F_n at the sensor rate) and, with --meshcat-html, a
+self-contained Meshcat replay of the skill's part."""
 
 from __future__ import annotations
 
@@ -10,6 +12,13 @@ import json
 from drake_polish.commands import add_scenario_arguments, optional_duration, output_directory, scenario_from_args
 
 HELP = "run a skill in closed loop; write log.npz and metrics.json"
+
+# The one-line summary printed after a run (all of them are in metrics.json; the watchdog's
+# and the approach's are None when safety or the approach is disabled).
+SUMMARY_KEYS = ("force_rmse_n", "force_rmse_first_half_n", "force_max_n", "contact_lost_s",
+                "watchdog_tripped", "watchdog_cause", "watchdog_trip_time_s",
+                "approach_touch_down", "approach_end_offset_m",
+                "real_time_factor", "sim_s", "wall_s")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish.diagram import save_log, simulate_polishing
+    from drake_polish.diagram import save_log, simulate_pass
     from drake_polish.dmp import load_skill
     from drake_polish.fileio import write_json
     from drake_polish.scenario import save_scenario
@@ -40,14 +49,15 @@ def run(args: argparse.Namespace) -> int:
         from drake_polish.feedback import load_feedback
 
         feedback = load_feedback(args.feedback)
-    log, metrics = simulate_polishing(scenario, skill, feedback=feedback, duration=args.duration,
-                                      meshcat_html=args.meshcat_html,
-                                      progress=False if args.no_progress else None)
+    log, metrics, approach = simulate_pass(scenario, skill, feedback=feedback, duration=args.duration,
+                                           meshcat_html=args.meshcat_html,
+                                           progress=False if args.no_progress else None)
     metrics["feedback"] = args.feedback
     metrics["skill"] = str(args.skill)
     save_log(out / "log.npz", log)
+    if approach is not None:  # t from the approach's start; the skill starts at its end
+        save_log(out / "approach.npz", approach.log)
     write_json(out / "metrics.json", metrics)
     save_scenario(scenario, out / "scenario.yaml")
-    print(json.dumps({k: metrics[k] for k in ("force_rmse_n", "force_rmse_first_half_n", "force_max_n",
-                                              "contact_lost_s", "real_time_factor", "sim_s", "wall_s")}))
+    print(json.dumps({k: metrics.get(k) for k in SUMMARY_KEYS}))
     return 0
