@@ -117,3 +117,40 @@ def test_wrench_helper_equals_the_numpy_formula():
         ref = np.concatenate([R @ (g.K_r * (R.T @ e_r) + g.D_r * (R.T @ (V_d[:3] - V[:3]))),
                               G @ (g.K_t * (G.T @ (p_d - p)) + g.D_t * (G.T @ (V_d[3:] - V[3:])))])
         np.testing.assert_allclose(F, ref, rtol=1e-13, atol=1e-13)
+
+
+def test_saturate_is_the_clip_to_the_effort_limits(station):
+    ctrl = _controller(station)
+    tau = np.array([1e4, -1e4, 0.5, -0.5, 0.0, 330.0])
+    np.testing.assert_array_equal(ctrl.saturate(tau), np.clip(tau, -ctrl._tau_max, ctrl._tau_max))
+
+
+def test_rotation_vector_kernel_equals_drake_angle_axis():
+    from pydrake.math import RotationMatrix
+
+    from drake_polish.systems.impedance import _rotation_vector
+
+    rng = np.random.default_rng(4)
+    e = np.empty(3)
+    cases = [(rng.normal(size=3), rng.uniform(0, np.pi)) for _ in range(200)]
+    # Every branch of the quaternion extraction: tiny angles, and near pi about each axis.
+    cases += [(rng.normal(size=3), a) for a in (0.0, 1e-9, 1e-5, np.pi - 1e-3, np.pi)]
+    cases += [(np.eye(3)[k] + 0.1 * rng.normal(size=3), np.pi - 0.05) for k in range(3)]
+    for axis, angle in cases:
+        axis = axis / np.linalg.norm(axis)
+        R = RotationMatrix(RollPitchYaw(rng.normal(size=3)))
+        R_d = RotationMatrix(_axis_angle(axis, angle)) @ R
+        aa = (R_d @ R.inverse()).ToAngleAxis()
+        _rotation_vector(R_d.matrix(), R.matrix(), e)
+        ref = aa.axis() * aa.angle()
+        if angle > np.pi - 1e-6:  # at pi, +axis and -axis are the same rotation
+            assert abs(np.linalg.norm(e) - np.linalg.norm(ref)) < 1e-7
+            assert min(np.abs(e - ref).max(), np.abs(e + ref).max()) < 1e-6
+        else:
+            np.testing.assert_allclose(e, ref, rtol=0, atol=1e-13)
+
+
+def _axis_angle(axis, angle):
+    from pydrake.common.eigen_geometry import AngleAxis
+
+    return AngleAxis(angle, axis)

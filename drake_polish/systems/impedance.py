@@ -111,10 +111,50 @@ def _wrench(G, R, p, V, p_d, V_d, e_r, use_RG, R_G, F):
 
 
 @njit(cache=True)
-def _law(J, x, R, p, axis, angle, p_d, V_d, F_ff, use_F, ff_torque, g_q, use_A, a_rhs, M,
+def _saturate(tau, tau_max):
+    out = np.empty_like(tau)
+    for j in range(tau.shape[0]):
+        out[j] = min(max(tau[j], -tau_max[j]), tau_max[j])
+    return out
+
+
+@njit(cache=True)
+def _rotation_vector(R_d, R, e):
+    """e (3,) = the rotation vector of R_d R^T (angle * axis, angle in [0, pi]): the
+    quaternion of R_d R^T (Shepperd's method), then 2 atan2(|v|, |w|) v / |v| with the sign
+    of w, as Drake's RotationMatrix.ToAngleAxis (Eigen's AngleAxis of the quaternion)."""
+    M = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = R_d[i, 0] * R[j, 0] + R_d[i, 1] * R[j, 1] + R_d[i, 2] * R[j, 2]
+    tr = M[0, 0] + M[1, 1] + M[2, 2]
+    if tr >= M[0, 0] and tr >= M[1, 1] and tr >= M[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + tr)
+        w, x, y, z = 0.25 * s, (M[2, 1] - M[1, 2]) / s, (M[0, 2] - M[2, 0]) / s, (M[1, 0] - M[0, 1]) / s
+    elif M[0, 0] >= M[1, 1] and M[0, 0] >= M[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + M[0, 0] - M[1, 1] - M[2, 2])
+        w, x, y, z = (M[2, 1] - M[1, 2]) / s, 0.25 * s, (M[0, 1] + M[1, 0]) / s, (M[0, 2] + M[2, 0]) / s
+    elif M[1, 1] >= M[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + M[1, 1] - M[0, 0] - M[2, 2])
+        w, x, y, z = (M[0, 2] - M[2, 0]) / s, (M[0, 1] + M[1, 0]) / s, 0.25 * s, (M[1, 2] + M[2, 1]) / s
+    else:
+        s = 2.0 * np.sqrt(1.0 + M[2, 2] - M[0, 0] - M[1, 1])
+        w, x, y, z = (M[1, 0] - M[0, 1]) / s, (M[0, 2] + M[2, 0]) / s, (M[1, 2] + M[2, 1]) / s, 0.25 * s
+    n = np.sqrt(x * x + y * y + z * z)
+    if n == 0.0:
+        e[0] = e[1] = e[2] = 0.0
+        return
+    k = 2.0 * np.arctan2(n, abs(w)) / n
+    if w < 0.0:
+        k = -k
+    e[0], e[1], e[2] = k * x, k * y, k * z
+
+
+@njit(cache=True)
+def _law(J, x, X, X_d, V_d, F_ff, use_F, ff_torque, g_q, use_A, A_d, Jdv, M,
          gains, use_RG, R_G, K_n, D_n, damping2, q_post, v_margin, v_gain):
-    """tau (n,) of the impedance law (module docstring) from Drake's J (6, n), g(q), M and the
-    acceleration right-hand side a_rhs = A_d - Jdot v."""
+    """tau (n,) of the impedance law (module docstring) from Drake's J (6, n), g(q), M, the
+    bias acceleration Jdv = Jdot v, the tcp pose X = [R | p] (3, 4) and the desired one X_d."""
     n = J.shape[1]
     nq = x.shape[0] - n
     V = np.zeros(6)
@@ -123,9 +163,9 @@ def _law(J, x, R, p, axis, angle, p_d, V_d, F_ff, use_F, ff_torque, g_q, use_A, 
         for j in range(n):
             acc += J[i, j] * x[nq + j]
         V[i] = acc
+    R, p, p_d = X[:, :3], X[:, 3], X_d[:, 3]
     e_r = np.empty(3)
-    for i in range(3):
-        e_r[i] = axis[i] * angle
+    _rotation_vector(X_d[:, :3], R, e_r)
     F = np.empty(6)
     _wrench(gains, R, p, V, p_d, V_d, e_r, use_RG, R_G, F)
     if use_F:
@@ -165,7 +205,8 @@ def _law(J, x, R, p, axis, angle, p_d, V_d, F_ff, use_F, ff_torque, g_q, use_A, 
                 continue
             b = np.empty(6)
             if term == 0:
-                b[:] = a_rhs
+                for i in range(6):
+                    b[i] = A_d[i] - Jdv[i]
             else:
                 for i in range(6):
                     acc = 0.0
@@ -336,29 +377,28 @@ class CartesianImpedanceController(LeafSystem):
             plant.SetPositionsAndVelocities(ctx, x)
         else:
             plant.SetPositionsAndVelocities(ctx, self._instance, x)
-        X = plant.CalcRelativeTransform(ctx, B, T)
+        X = plant.CalcRelativeTransform(ctx, B, T).GetAsMatrix34()
         J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, T, self._zero3, B, B)
-        R = X.rotation()
-        # Orientation error R_d R^T as a rotation vector (Drake's C++ AngleAxis: the same map
-        # as 2 log(q_d conj(q)) of drake_polish.dmp.quaternion, ~10x cheaper per call here).
-        aa = (X_BT_d.rotation() @ R.inverse()).ToAngleAxis()
         use_A = A_d is not None
         if use_A:
             Jdv = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, T, self._zero3,
                                                     B, B).get_coeffs()
-            a_rhs = np.asarray(A_d, float) - Jdv
             M = plant.CalcMassMatrix(ctx)
         else:
-            a_rhs, M = self._zero6, self._zero_nn
+            A_d, Jdv, M = self._zero6, self._zero6, self._zero_nn
         use_F = F_ff is not None
-        return _law(J, x, R.matrix(), X.translation(), aa.axis(), aa.angle(), X_BT_d.translation(),
-                    np.asarray(V_d, float), np.asarray(F_ff, float) if use_F else self._zero6, use_F,
-                    self._ff_torque, plant.CalcGravityGeneralizedForces(ctx), use_A, a_rhs, M,
+        # Each pybind call costs several us here (cold caches): poses go in as [R | p] (3, 4),
+        # and the orientation error (the rotation vector of R_d R^T, what Drake's
+        # RotationMatrix.ToAngleAxis gives) is computed in the kernel.
+        return _law(J, x, X, X_BT_d.GetAsMatrix34(), np.asarray(V_d, float),
+                    np.asarray(F_ff, float) if use_F else self._zero6, use_F, self._ff_torque,
+                    plant.CalcGravityGeneralizedForces(ctx), use_A, np.asarray(A_d, float), Jdv, M,
                     self._gain_table, self._R_BG is not None, self._R_G, self._K_n, self._D_n,
                     self._pinv_damping, self._q_posture, self._v_margin, self._v_gain)
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
-        return np.clip(tau, -self._tau_max, self._tau_max)
+        """tau clipped to the effort limits (np.clip(tau, -tau_max, tau_max))."""
+        return _saturate(np.asarray(tau, float), self._tau_max)
 
     # -- Drake plumbing -----------------------------------------------------------------
     def _update_tau(self, context, discrete_state):
