@@ -48,16 +48,21 @@ def _slip_friction(Fn, v, n, mu, out):
 
 
 @njit(cache=True)
-def _contact_friction(c_W, f_W, X_WW, V_W, X_WP, V_P, omega, mu, out) -> bool:
+def _contact_friction(c_W, F_W, sign, X_WW, V_W, X_WP, V_P, omega, mu, out, total) -> bool:
     """One contact's friction (WheelFriction's 500 Hz path, compiled: the plant's contact
     step leaves the caches cold, where each small numpy call costs several us).
 
-    c_W the centroid, f_W the contact force on the wheel (W), X_WW / X_WP the wheel's / the
-    plate's pose as [R | p] (3, 4), V_W / V_P their spatial velocities [w; v] in W, omega the
-    spin (rad/s about the wheel's x axis). Fills out[:3] with felt_friction_force at the
-    centroid, out[3] with the spindle's load torque -a . (r x f), out[4:7] / out[7:10] with
-    the centroid in the wheel's / the plate's frame. False (out untouched) when Fn = 0.
+    c_W the centroid, sign * F_W the contact force on the wheel (W), X_WW / X_WP the wheel's /
+    the plate's pose as [R | p] (3, 4), V_W / V_P their spatial velocities [w; v] in W, omega
+    the spin (rad/s about the wheel's x axis). Fills out (18,): [0:6] the friction f on the
+    wheel as a SpatialForce vector [0; f] (felt_friction_force at the centroid), [6:9] /
+    [9:12] the centroid in the wheel's / the plate's frame, [12:18] the reaction [0; -f] on
+    the plate; adds f to total[:3] and the spindle's load torque -a . (r x f) to total[3].
+    False (nothing filled) when Fn = 0.
     """
+    f_W = np.empty(3)
+    for i in range(3):
+        f_W[i] = sign * F_W[i]
     Fn = np.sqrt(f_W[0] * f_W[0] + f_W[1] * f_W[1] + f_W[2] * f_W[2])
     if not Fn > 0.0:
         return False
@@ -74,25 +79,29 @@ def _contact_friction(c_W, f_W, X_WW, V_W, X_WP, V_P, omega, mu, out) -> bool:
     v[0] = (V_W[3] + (w[1] * r[2] - w[2] * r[1])) - (V_P[3] + (V_P[1] * rP[2] - V_P[2] * rP[1]))
     v[1] = (V_W[4] + (w[2] * r[0] - w[0] * r[2])) - (V_P[4] + (V_P[2] * rP[0] - V_P[0] * rP[2]))
     v[2] = (V_W[5] + (w[0] * r[1] - w[1] * r[0])) - (V_P[5] + (V_P[0] * rP[1] - V_P[1] * rP[0]))
-    _slip_friction(Fn, v, n, mu, out)
-    f = out
-    out[3] = -(X_WW[0, 0] * (r[1] * f[2] - r[2] * f[1]) + X_WW[1, 0] * (r[2] * f[0] - r[0] * f[2])
+    f = np.empty(3)
+    _slip_friction(Fn, v, n, mu, f)
+    torque = -(X_WW[0, 0] * (r[1] * f[2] - r[2] * f[1]) + X_WW[1, 0] * (r[2] * f[0] - r[0] * f[2])
                + X_WW[2, 0] * (r[0] * f[1] - r[1] * f[0]))
-    for i in range(3):  # R^T (c_W - p): the centroid in the body frames
-        out[4 + i] = X_WW[0, i] * r[0] + X_WW[1, i] * r[1] + X_WW[2, i] * r[2]
-        out[7 + i] = X_WP[0, i] * rP[0] + X_WP[1, i] * rP[1] + X_WP[2, i] * rP[2]
+    for i in range(3):
+        out[i] = 0.0
+        out[3 + i] = f[i]
+        # R^T (c_W - p): the centroid in the body frames
+        out[6 + i] = X_WW[0, i] * r[0] + X_WW[1, i] * r[1] + X_WW[2, i] * r[2]
+        out[9 + i] = X_WP[0, i] * rP[0] + X_WP[1, i] * rP[1] + X_WP[2, i] * rP[2]
+        out[12 + i] = 0.0
+        out[15 + i] = -f[i]
+        total[i] += f[i]
+    total[3] += torque
     return True
 
 
-def _applied_force(body_index, p_BoBq_B, f_W) -> ExternallyAppliedSpatialForce:
+def _applied_force(body_index, p_BoBq_B, F_Bq_W) -> ExternallyAppliedSpatialForce:
     force = ExternallyAppliedSpatialForce()
     force.body_index = body_index
     force.p_BoBq_B = p_BoBq_B
-    force.F_Bq_W = SpatialForce(tau=_ZERO3, f=f_W)
+    force.F_Bq_W = SpatialForce(F_Bq_W)
     return force
-
-
-_ZERO3 = np.zeros(3)
 
 
 class WheelFriction(LeafSystem):
@@ -166,7 +175,8 @@ class WheelFriction(LeafSystem):
             prerequisites_of_calc={self._forces_cache.ticket()})
 
     def _wheel_contacts(self, results: ContactResults) -> list:
-        """(centroid c_W, force on the wheel f_W) for each contact involving the wheel."""
+        """(point, force, sign) for each contact involving the wheel: sign * force acts on the
+        wheel at the point (a hydroelastic contact's centroid, a point contact's point)."""
         out = []
         wheel = self._wheel_geometries
         for i in range(results.num_hydroelastic_contacts()):
@@ -174,17 +184,17 @@ class WheelFriction(LeafSystem):
             surface = info.contact_surface()
             # F_Ac_W acts on the body of geometry M, at the centroid.
             if surface.id_M() in wheel:
-                out.append((surface.centroid(), info.F_Ac_W().translational()))
+                out.append((surface.centroid(), info.F_Ac_W().translational(), 1.0))
             elif surface.id_N() in wheel:
-                out.append((surface.centroid(), -info.F_Ac_W().translational()))
+                out.append((surface.centroid(), info.F_Ac_W().translational(), -1.0))
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             pair = info.point_pair()
             # contact_force() is the force on body B at the contact point.
             if pair.id_B in wheel:
-                out.append((info.contact_point(), info.contact_force()))
+                out.append((info.contact_point(), info.contact_force(), 1.0))
             elif pair.id_A in wheel:
-                out.append((info.contact_point(), -info.contact_force()))
+                out.append((info.contact_point(), info.contact_force(), -1.0))
         return out
 
     def _calc_friction(self, context, cache):
@@ -196,22 +206,16 @@ class WheelFriction(LeafSystem):
         velocities = self._velocities_port.Eval(context)
         X_WW, X_WP = poses[self._wheel].GetAsMatrix34(), poses[self._plate].GetAsMatrix34()
         V_W, V_P = velocities[self._wheel].get_coeffs(), velocities[self._plate].get_coeffs()
-        total = np.zeros(3)
-        torque = 0.0
+        total = np.zeros(4)  # the friction force on the wheel (3), the spindle's load torque
         applied = []
-        out = np.empty(10)
-        for c_W, f_W in contacts:
-            # out: friction on the wheel (3), its load torque on the spindle, the centroid in
-            # the wheel's and in the plate's body frame.
-            if not _contact_friction(c_W, f_W, X_WW, V_W, X_WP, V_P, self._omega, self._mu, out):
+        for c_W, F_W, sign in contacts:
+            out = np.empty(18)
+            if not _contact_friction(c_W, F_W, sign, X_WW, V_W, X_WP, V_P, self._omega, self._mu, out, total):
                 continue  # no normal force
-            f = out[:3].copy()
-            total += f
-            torque += out[3]
-            applied.append(_applied_force(self._wheel, out[4:7], out[:3]))
+            applied.append(_applied_force(self._wheel, out[6:9], out[0:6]))
             if self._plate_moves:
-                applied.append(_applied_force(self._plate, out[7:10], -out[:3]))
-        cache.set_value((total, torque, applied))
+                applied.append(_applied_force(self._plate, out[9:12], out[12:18]))
+        cache.set_value((total[:3], float(total[3]), applied))
 
     def _calc_applied_forces(self, context, output):
         output.set_value(self._forces_cache.Eval(context)[2])
