@@ -477,7 +477,7 @@ def simulate_pass(scenario: Scenario, skill, feedback=None, duration: float | No
     T = float(skill.dmp.tau if duration is None else duration)
     if not (np.isfinite(T) and T > 0):
         raise InputError("--duration", f"must be > 0 (got {duration})")
-    approach = run_approach(scenario, skill, progress=progress) if scenario.approach.enabled else None
+    approach = run_approach(scenario, skill) if scenario.approach.enabled else None
     st = h.station
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
@@ -672,8 +672,7 @@ class ApproachResult:
     wall_s: float = 0.0  # wall-clock s of its simulation (not in the metrics: they are deterministic)
 
 
-def run_approach(scenario: Scenario, skill, progress: bool | None = None,
-                 friction_period: float = FRICTION_PERIOD) -> ApproachResult:
+def run_approach(scenario: Scenario, skill, friction_period: float = FRICTION_PERIOD) -> ApproachResult:
     """Simulates the approach (build_approach_diagram) from rest `clearance` above the skill's
     start pose until it has settled (or the watchdog stopped it), in steps of the skill's
     period so that it ends on the skill loop's sample grid.
