@@ -17,6 +17,7 @@ from drake_polish.datasets import episode_filename, save_episode
 from drake_polish.errors import InputError
 from drake_polish.feedback.checkpoint import load_checkpoint
 from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
+from drake_polish.feedback.pmdrnn_kernel import lanes_available, parameter_arrays, pmdrnn_sse_grad
 from drake_polish.feedback.synthetic import synthetic_episodes
 from drake_polish.feedback.training import split_episodes, train
 
@@ -122,12 +123,15 @@ def test_train_command(tmp_path, capsys):
     assert "no such episode directory" in capsys.readouterr().err
 
 
-def _check_fused_against_autograd(data, n_hidden, seed, idx, weighted):
+KERNEL_IMPLS = ["numba", pytest.param("lanes", marks=pytest.mark.skipif(
+    not lanes_available(), reason="C kernel not built (pip install -e . with a C compiler)"))]
+
+
+def _check_fused_against_autograd(data, n_hidden, seed, idx, weighted, impl):
     """The fused kernel's loss and gradients (float32) against torch's autograd of the same
     PMDRNN (float64), noisy fed-back inputs; `weighted` passes the mask as per-sample
     error weights (skip_start_s), otherwise the kernel sees only the lengths."""
     from drake_polish.feedback.models import build_model
-    from drake_polish.feedback.pmdrnn_kernel import parameter_arrays, pmdrnn_sse_grad
 
     torch.manual_seed(seed)
     model = build_model(FeedbackConfig(arch="pmdrnn", n_hidden=n_hidden, n_basis=10))
@@ -140,7 +144,10 @@ def _check_fused_against_autograd(data, n_hidden, seed, idx, weighted):
     idx = np.array(idx, dtype=np.int64)
     W = {"W": data.mask.astype(np.float32)} if weighted else {}
     out = pmdrnn_sse_grad(idx, data.lengths.astype(np.int64), X, Cin[idx], G, Y,
-                          *parameter_arrays(model), True, **W)
+                          *parameter_arrays(model), True, impl=impl, **W)
+    forward = pmdrnn_sse_grad(idx, data.lengths.astype(np.int64), X, Cin[idx], G, Y,
+                              *parameter_arrays(model), False, impl=impl, **W)
+    assert forward[0] == pytest.approx(out[0], rel=1e-12)
     ref = model.double()
     pred = ref(torch.tensor(data.dF), C_teacher=torch.tensor(Cin * C_scale, dtype=torch.float64),
                G=torch.tensor(G, dtype=torch.float64))
@@ -160,18 +167,24 @@ def _check_fused_against_autograd(data, n_hidden, seed, idx, weighted):
         assert np.abs(g - expected).max() <= 1e-4 * np.abs(expected).max(), name
 
 
-def test_fused_kernel_has_torch_autograd_gradients():
-    """The default training backend (pmdrnn_kernel.py, float32) against torch's autograd of
-    the PMDRNN (float64), with noisy fed-back inputs, unequal lengths, 2 hidden layers."""
+@pytest.mark.parametrize("impl", KERNEL_IMPLS)
+def test_fused_kernel_has_torch_autograd_gradients(impl):
+    """The default training backend (pmdrnn_kernel.py, float32; both implementations)
+    against torch's autograd of the PMDRNN (float64), with noisy fed-back inputs, unequal
+    lengths, 2 hidden layers; 11 sequences, so the C kernel runs one full and one partial
+    group of 8 lanes."""
     from drake_polish.feedback.training import Padded
 
-    episodes = synthetic_episodes(3, duration=2.0, seed=5)
-    for name in ("t", "dF", "s", "u", "C"):
-        setattr(episodes[1], name, getattr(episodes[1], name)[:-17])
-    _check_fused_against_autograd(Padded.stack(episodes), n_hidden=2, seed=0, idx=[2, 0, 1], weighted=False)
+    episodes = synthetic_episodes(11, duration=2.0, seed=5)
+    for i, cut in ((1, 17), (4, 40), (9, 3)):
+        for name in ("t", "dF", "s", "u", "C"):
+            setattr(episodes[i], name, getattr(episodes[i], name)[:-cut])
+    _check_fused_against_autograd(Padded.stack(episodes), n_hidden=2, seed=0,
+                                  idx=[2, 0, 1, 3, 4, 5, 9, 7, 8, 6, 10], weighted=False, impl=impl)
 
 
-def test_fused_kernel_weights_the_error_per_sample():
+@pytest.mark.parametrize("impl", KERNEL_IMPLS)
+def test_fused_kernel_weights_the_error_per_sample(impl):
     """skip_start_s's mask in the fused kernel (a 0/1 weight per sample on the squared
     error, the recurrence still running through the weighted-out samples) against torch's
     autograd of the masked loss."""
@@ -183,7 +196,7 @@ def test_fused_kernel_weights_the_error_per_sample():
     data = Padded.stack(episodes, skip_start_s=0.5)
     assert np.all(data.mask[:, :25] == 0) and np.all(data.mask[0, 25:] == 1)
     assert data.mask[2].sum() == data.lengths[2] - 25
-    _check_fused_against_autograd(data, n_hidden=1, seed=1, idx=[1, 2, 0], weighted=True)
+    _check_fused_against_autograd(data, n_hidden=1, seed=1, idx=[1, 2, 0], weighted=True, impl=impl)
 
 
 def test_skip_start_leaves_the_start_out_of_loss_and_scale():

@@ -15,16 +15,32 @@ over samples of outer products) as a few matrix products of the stored per-sampl
 tests/test_training.py checks it against torch's autograd of models.PMDRNN. Every sequence
 runs to its own length, so no padding is computed.
 
+Two implementations, the same equations and gradients (tests/test_training.py checks both
+against torch's autograd):
+- "lanes" (float32, the default where it is built): _pmdrnn_lanes.c, the 8 sequences of a
+  batch in lockstep as the 8 lanes of one AVX register, weight gradients accumulated in the
+  kernel; compiled by `pip install -e .` (setup.py, an optional extension) and called with
+  ctypes. It also runs free (the model feeding back its own outputs) for the validation.
+- "numba" (any dtype; the fallback without a C compiler, or DRAKE_POLISH_NUMBA_KERNEL=1):
+  the numba kernel below, one sequence at a time.
 Measured here (CPU time per 8 x 1250-step batch, forward + gradients, under shared load):
-this kernel ~50 ms; torch autograd with only the GRU compiled ~70 ms; a variant computing
-8 sequences in lockstep (8-wide inner loops) ~100 ms. The loops reach ~2 GMAC/s: at 20
-units numba's vectoriser gains little, which is what bounds the training time now.
+lanes ~6.5 ms (forward only ~2.1 ms); numba ~45 ms (forward ~12 ms); torch autograd with
+only the GRU compiled ~70 ms. numba cannot vectorise the lockstep layout (without alias
+information LLVM unrolls the 8-lane loops into scalar code: ~100 ms), and at 20 units its
+per-sequence loops reach ~2 GMAC/s.
 """
 
 from __future__ import annotations
 
+import ctypes
+import importlib.util
+import os
+
 import numpy as np
 from numba import njit
+
+LANES = 8  # sequences per lockstep group of the C kernel (_pmdrnn_lanes.c's LANES)
+NUMBA_ENV = "DRAKE_POLISH_NUMBA_KERNEL"  # set to 1: always the numba kernel
 
 
 @njit(fastmath=True, inline="always")
@@ -217,8 +233,84 @@ def _kernel(idx, lengths, X, Cin, G, Y, W, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, 
     return sse
 
 
+_lanes_fn = None
+_lanes_loaded = False
+
+
+def _lanes_kernel():
+    """The C kernel's function (ctypes), or None where the extension is not built."""
+    global _lanes_fn, _lanes_loaded
+    if not _lanes_loaded:
+        _lanes_loaded = True
+        try:
+            spec = importlib.util.find_spec("drake_polish.feedback._pmdrnn_lanes")
+            if spec is not None and spec.origin and os.path.isfile(spec.origin):
+                fn = ctypes.CDLL(spec.origin).pmdrnn_lanes
+                P, I = ctypes.c_void_p, ctypes.c_int64
+                fn.argtypes = [I, I, P, P] + [I] * 7 + [P] * 21 + [I, P, P]
+                fn.restype = ctypes.c_double
+                _lanes_fn = fn
+        except (ImportError, OSError, AttributeError):
+            _lanes_fn = None
+    return _lanes_fn
+
+
+def lanes_available(dtype=np.float32) -> bool:
+    """True if the C lockstep kernel serves this dtype here (float32, built, not disabled)."""
+    return (np.dtype(dtype) == np.float32 and os.environ.get(NUMBA_ENV, "") in ("", "0")
+            and _lanes_kernel() is not None)
+
+
+_work = np.empty(0, np.float32)  # the C kernel's per-row storage, kept between calls
+
+
+def _lanes_call(mode, idx, lengths, X, Cin, G, Y, W, params):
+    """One call of _pmdrnn_lanes.c (mode 0 forward, 1 gradients, 2 free running)."""
+    global _work
+    WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout = params
+    H, nI, nC, N, L = WF.shape[0], WF.shape[1], WC1.shape[1], Wpm.shape[0], Wh.shape[0]
+    c = np.ascontiguousarray
+    f32 = [c(a, dtype=np.float32) for a in (X, Cin, G, Y, W)]
+    X, Cin, G, Y, W = f32
+    weights = [c(a, dtype=np.float32) for a in (np.concatenate([WF, WC1, WC2], axis=1), bF, Wx, bx, U,
+                                                   Wh, bh, Wpm, bpm, Wout)]
+    transposed = [c(a.T, dtype=np.float32) for a in (Wx, U[2 * H:], U[:2 * H])]
+    transposed += [c(Wh.transpose(0, 2, 1), dtype=np.float32), c(Wpm.T, dtype=np.float32),
+                   c(Wout.T, dtype=np.float32)]
+    idx = c(idx, dtype=np.int64)
+    lengths = c(lengths, dtype=np.int64)
+    rows = int(lengths[idx].max()) if (mode == 1 and len(idx)) else 1
+    need = rows * (nI + 2 * nC + 6 * H) * LANES
+    if _work.size < need:
+        _work = np.empty(need, np.float32)
+    sizes = [H * (nI + 2 * nC), H, 3 * H * H, 3 * H, 3 * H * H, L * H * H, L * H, N * H, N, nC * N]
+    grad = np.zeros(sum(sizes) if mode == 1 else 1, np.float32)
+    ptr = [a.ctypes.data for a in [idx, lengths, *f32, *weights, *transposed]]
+    sse = _lanes_kernel()(mode, len(idx), ptr[0], ptr[1], X.shape[1], Cin.shape[1], nI, nC, H, N, L,
+                          *ptr[2:], rows, _work.ctypes.data, grad.ctypes.data)
+    if mode != 1:
+        return (sse,)
+    parts = np.split(grad, np.cumsum(sizes)[:-1])
+    gWin = parts[0].reshape(H, nI + 2 * nC)
+    return (sse, c(gWin[:, :nI]), parts[1], c(gWin[:, nI:nI + nC]), c(gWin[:, nI + nC:]),
+            parts[2].reshape(3 * H, H), parts[3], parts[4].reshape(3 * H, H), parts[5].reshape(L, H, H),
+            parts[6].reshape(L, H), parts[7].reshape(N, H), parts[8], parts[9].reshape(nC, N))
+
+
+def pmdrnn_sse_free(idx, lengths, X, G, Y, params, W=None):
+    """Free-running SSE (the model feeding back its own standardised outputs, as deployed)
+    of the sequences idx, by the C kernel; None where it is not available (see
+    lanes_available). Arguments as pmdrnn_sse_grad's (params = its weights, in order)."""
+    if not lanes_available(X.dtype):
+        return None
+    if W is None:
+        W = np.ones(X.shape[:2], np.float32)
+    Cin = np.zeros((1, 1, Y.shape[2]), np.float32)
+    return _lanes_call(2, idx, lengths, X, Cin, G, Y, W, params)[0]
+
+
 def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
-             with_grad, W=None):
+             with_grad, W=None, impl="auto"):
     """SSE over the sequences idx (and its gradients if with_grad).
 
     idx (B,) int64 rows of X (E, T, 6), G (E, T, N), Y (E, T, 3) and lengths (E,) int64;
@@ -226,9 +318,19 @@ def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh,
     Cin[b, t-1], zero before the start. Weights in torch's layout (out, in); Wh (L, H, H),
     bh (L, H). W (E, T): per-sample weight of the squared error (None: all 1; 0 leaves a
     sample out of the loss while the recurrence still runs through it). All float arrays
-    of one dtype, C-contiguous. Returns (sse,) or (sse, gWF, gbF,
+    of one dtype, C-contiguous. impl: "auto" (the C lockstep kernel for float32 where it is
+    built, else numba), "lanes" or "numba". Returns (sse,) or (sse, gWF, gbF,
     gWC1, gWC2, gWx, gbx, gU, gWh, gbh, gWpm, gbpm, gWout).
     """
+    if impl not in ("auto", "lanes", "numba"):
+        raise ValueError(f"impl must be auto, lanes or numba (got {impl!r})")
+    if impl == "lanes" or (impl == "auto" and lanes_available(X.dtype)):
+        if not lanes_available(X.dtype):
+            raise RuntimeError("the C kernel is not available (float32 only; built by pip install -e .)")
+        if W is None:
+            W = np.ones(X.shape[:2], np.float32)
+        params = (WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout)
+        return _lanes_call(1 if with_grad else 0, idx, lengths, X, Cin, G, Y, W, params)
     H = WF.shape[0]
     H2 = 2 * H
     H3 = 3 * H
