@@ -150,6 +150,10 @@ class WheelFriction(LeafSystem):
         # A plate welded to the world cannot move: its reaction force would be dropped anyway.
         welded = plant.GetBodiesWeldedTo(plant.world_body()) if plant.is_finalized() else []
         self._plate_moves = station.plate_body.index() not in {b.index() for b in welded}
+        if not self._plate_moves:
+            self._X_WP_welded = plant.EvalBodyPoseInWorld(plant.CreateDefaultContext(),
+                                                          station.plate_body).GetAsMatrix34()
+        self._V_zero = np.zeros(6)
 
         self._contact_port = self.DeclareAbstractInputPort(
             "contact_results", AbstractValue.Make(ContactResults()))
@@ -204,8 +208,11 @@ class WheelFriction(LeafSystem):
             return
         poses = self._poses_port.Eval(context)
         velocities = self._velocities_port.Eval(context)
-        X_WW, X_WP = poses[self._wheel].GetAsMatrix34(), poses[self._plate].GetAsMatrix34()
-        V_W, V_P = velocities[self._wheel].get_coeffs(), velocities[self._plate].get_coeffs()
+        X_WW, V_W = poses[self._wheel].GetAsMatrix34(), velocities[self._wheel].get_coeffs()
+        if self._plate_moves:
+            X_WP, V_P = poses[self._plate].GetAsMatrix34(), velocities[self._plate].get_coeffs()
+        else:  # welded: its pose is fixed and its velocity exactly zero (fewer pybind calls)
+            X_WP, V_P = self._X_WP_welded, self._V_zero
         total = np.zeros(4)  # the friction force on the wheel (3), the spindle's load torque
         applied = []
         for c_W, F_W, sign in contacts:
