@@ -9,12 +9,13 @@ force PI for --duration s of the skill (after the approach, scenario.approach) i
 environments beyond the training ranges (datasets.PerturbationRanges, x3 by --factor):
   - raised: the plate's normal_offset 3 x the largest trained (+6 mm);
   - tilted: the tilt 3 x the largest trained about each axis (+3 deg, +3 deg), which raises
-    the plate under the skill's start point by ~4 mm too;
+    the plate under the skill's start point by ~3 mm too;
+  - lowered: the plate 6 mm lower (the approach reaches the start pose in free air);
 and, for comparison, `none` with the approach disabled (the skill started at its start pose,
 inside the raised plate). Per run: the true normal force's maximum, the watchdog (tripped,
 cause, time on the skill's clock: negative = during the approach), the approach's touch-down
 and end offset, and the force at the end (mean of the last 0.5 s) against the expected one.
-Writes OUT/ood.json and OUT/ood.md. Small runs: ~11 simulations of a few seconds each.
+Writes OUT/ood.json and OUT/ood.md. Small runs: 18 simulations of a few seconds each.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ def environments(factor: float) -> dict:
     return {
         "raised": f"perturbation: {{normal_offset: {offset!r}}}",
         "tilted": f"perturbation: {{tilt: [{tilt!r}, {tilt!r}]}}",
+        "lowered": f"perturbation: {{normal_offset: {-offset!r}}}",
     }
 
 
@@ -65,6 +67,7 @@ def run_one(scenario, skill, controller, model_dir: Path, duration: float) -> di
         "approach_touch_down": m.get("approach_touch_down"),
         "approach_end_offset_m": m.get("approach_end_offset_m"),
         "approach_max_normal_force_n": m.get("approach_max_normal_force_n"),
+        "contact_lost_s": m.get("contact_lost_s"),
         "end_force_n": float(np.mean(log["F_n_true"][end])),
         "end_expected_force_n": float(np.mean(log["F_n_expected"][end])),
         "force_rmse_n": m.get("force_rmse_n"),

@@ -63,10 +63,23 @@ def test_touch_down_holds_then_lifts_by_the_rest_of_the_feedforward():
     assert x2[0] == SETTLE and c.metrics(x2)["approach_max_normal_force_n"] == 50.0
 
 
-def test_without_feedforward_nothing_ramps_or_lifts():
+def test_a_harder_touch_down_lifts_the_press_back_to_the_start_force():
+    c = core(clearance=0.01, speed=0.005, settle_time=0.4)  # threshold 1.15 x 23 N
+    x = c.update(c.initial_state(), 1.0, 30.0)  # touch-down at 30 N, h = 5 mm, lam = 0.5
+    assert c.metrics(x)["approach_touch_down_force_n"] == 30.0
+    h0, _, _, lam0 = c.profile(x, 1.0)
+    h1, _, _, lam1 = c.profile(x, 1.2)
+    # The commanded press lam F - K h drops by F_td - F_start: the skill starts at F_start.
+    assert (lam1 * F_START - K_N * h1) - (lam0 * F_START - K_N * h0) == pytest.approx(-(30.0 - F_START))
+    assert h1 - h0 == pytest.approx((30.0 - F_START + 0.5 * F_START) / K_N)
+
+
+def test_without_feedforward_only_the_spring_presses():
     c = ApproachCore(ApproachConfig(), F_START, K_N, feedforward=False)
-    x = c.update(c.initial_state(), 0.5, 100.0)
-    assert c.profile(x, 0.5)[3] == 0.0 and c.profile(x, 1.0)[0] == pytest.approx(c.profile(x, 0.5)[0])
+    assert c.profile(c.initial_state(), 1.0)[3] == 0.0
+    x = c.update(c.initial_state(), 0.5, 30.0)
+    h0, _, _, lam = c.profile(x, 0.5)
+    assert lam == 0.0 and c.profile(x, 1.0)[0] - h0 == pytest.approx((30.0 - F_START) / K_N)
 
 
 def test_smoothstep_is_at_rest_at_both_ends():
@@ -148,7 +161,9 @@ def test_a_plate_raised_3x_beyond_training_touches_down_under_the_limit(setup):
     assert m["approach_end_offset_m"] > 0.003  # started on the raised plate, not inside it
     assert m["approach_max_normal_force_n"] < limit
     assert np.all(log["F_n_true"][log["t"] > 0] < limit) and m["true_force_max_n"] < limit
-    assert m["approach_end_force_n"] == pytest.approx(1.15 * log["F_n_expected"][0], rel=0.2)
+    # The settle brought the press back to the skill's start force (within the touch-down's
+    # dynamic overshoot, ~1 N) before the skill started.
+    assert m["approach_end_force_n"] == pytest.approx(log["F_n_expected"][0], abs=2.5)
 
 
 def test_force_pi_goes_through_the_same_approach(setup):

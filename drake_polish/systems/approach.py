@@ -14,9 +14,11 @@ before any controller can act. The approach starts clear of the plate instead:
        touch_down_force_ratio x F_n_expected(s = 1) (at least touch_down_min_force) -- the
        plate is higher than the skill expects;
     3. settle for `settle_time`: in its first half the rest of the feed-forward ramps in
-       (lam -> 1) while the commanded pose lifts by (1 - lam) F_n / K_n (K_n the impedance
-       stiffness along n_B), a smoothstep in both, so the press stays the touch-down force
-       and the command ends on the tool's own pressed pose; the second half holds still.
+       (lam -> 1) while, after a touch-down, the commanded pose lifts by
+       (F_td - F_n + (1 - lam) F_n) / K_n (ApproachCore.settle_lift; K_n the impedance stiffness
+       along n_B), a smoothstep in both, so the press the controller commands goes from the
+       touch-down force F_td to the skill's expected start force F_n and the command ends on
+       the tool's own pressed pose; the second half holds still.
     4. the skill starts from the pose where the approach ended (a DMP started from another
        start state y0 with the same goal: CartesianDmpSystem.set_start), with the full
        feed-forward F_expected(s = 1): command and press are continuous at the hand-over.
@@ -45,7 +47,8 @@ DESCEND, SETTLE = 0.0, 1.0
 _MODE, _T_MODE, _H_MODE, _LAM_MODE = 0, 1, 2, 3  # mode, its start time, h and lam then
 _TOUCH_DOWN, _T_TOUCH = 4, 5  # touched down (1/0), when (nan before)
 _MAX_F, _F_LAST = 6, 7  # largest and latest normal force read (N)
-STATE_SIZE = 8
+_F_TOUCH = 8  # the normal force that triggered the touch-down (N)
+STATE_SIZE = 9
 
 
 def smoothstep(r: float) -> tuple[float, float, float]:
@@ -79,8 +82,7 @@ class ApproachCore:
         self.F_start_n = float(F_start_n)
         self.threshold = max(float(config.touch_down_force_ratio) * self.F_start_n,
                              float(config.touch_down_min_force))
-        # The spring deflection the remaining feed-forward replaces (m per unit of lam).
-        self.lift = self.F_start_n / K_n if (self.feedforward and K_n > 0) else 0.0
+        self.K_n = float(K_n)
 
     def initial_state(self, t0: float = 0.0) -> np.ndarray:
         x = np.zeros(STATE_SIZE)
@@ -89,6 +91,16 @@ class ApproachCore:
         x[_T_TOUCH] = np.nan
         x[_MAX_F] = -np.inf
         return x
+
+    def settle_lift(self, x: np.ndarray) -> float:
+        """m, how far the settle lifts the command after a touch-down: the controller's press
+        lam F_start + K_n (h_tool - h) goes from the touch-down force F_td to F_start while lam
+        ramps to 1, so lift = (F_td - F_start + (1 - lam) F_start) / K_n; 0 after reaching the
+        start pose (lam is 1 there) or without a stiffness."""
+        if not x[_TOUCH_DOWN] or self.K_n <= 0:
+            return 0.0
+        rest = 1.0 - x[_LAM_MODE] if self.feedforward else 0.0
+        return float((x[_F_TOUCH] - self.F_start_n + rest * self.F_start_n) / self.K_n)
 
     def profile(self, x: np.ndarray, t: float) -> tuple[float, float, float, float]:
         """(h m, dh/dt m/s, d2h/dt2 m/s^2, lam) of the command at time t."""
@@ -104,7 +116,7 @@ class ApproachCore:
             dS, ddS = dS / self.ramp_time, ddS / self.ramp_time ** 2
         else:
             S, dS, ddS = 1.0, 0.0, 0.0
-        dh = rest * self.lift
+        dh = self.settle_lift(x)
         return x[_H_MODE] + S * dh, dS * dh, ddS * dh, (lam0 + S * rest if self.feedforward else 0.0)
 
     def update(self, x: np.ndarray, t: float, F_n: float) -> np.ndarray:
@@ -120,7 +132,7 @@ class ApproachCore:
         if touched or h <= 0.0:
             x[_MODE], x[_T_MODE], x[_H_MODE], x[_LAM_MODE] = SETTLE, t, h, lam
             if touched:
-                x[_TOUCH_DOWN], x[_T_TOUCH] = 1.0, t
+                x[_TOUCH_DOWN], x[_T_TOUCH], x[_F_TOUCH] = 1.0, t, F_n
         return x
 
     def done(self, x: np.ndarray, t: float) -> bool:
@@ -141,6 +153,7 @@ class ApproachCore:
             "approach_descent_s": float(x[_T_MODE]) if x[_MODE] == SETTLE else None,
             "approach_max_normal_force_n": float(x[_MAX_F]) if math.isfinite(x[_MAX_F]) else None,
             "approach_end_force_n": float(x[_F_LAST]),
+            "approach_touch_down_force_n": float(x[_F_TOUCH]) if x[_TOUCH_DOWN] else None,
         }
 
 
