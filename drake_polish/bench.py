@@ -63,6 +63,8 @@ class BenchConfig:
     feedback: str | None = None  # a PMDRNN checkpoint for the closed loop; None: stand-in
     closed_loop_duration: float | None = None  # None: the whole skill (the 25 s pass)
     profile_seconds: float = 5.0  # simulated seconds under the profile hook
+    per_call_samples: int = 300  # timed calls per 500 Hz system (cold and warm), closed_loop_profile
+    coarse_contact_repeats: int | None = None  # closed_loop_rtf_coarse_contact's repeats (None: repeats)
     plant_sim_time: float = 2.0
     dmp_rounds: int = 3  # rounds of analysis/bench_dmp.py (the figure's repeats)
     dmp_repeat: int = 5  # timings per round inside bench_dmp (its own median)
@@ -81,7 +83,9 @@ class BenchConfig:
     @classmethod
     def quick(cls, **overrides) -> "BenchConfig":
         values = dict(quick_mode=True, repeats=2, skill_duration=1.0, closed_loop_duration=0.3,
-                      profile_seconds=0.1, plant_sim_time=0.1, dmp_rounds=1, dmp_repeat=1, train_episodes=24,
+                      profile_seconds=0.1, per_call_samples=10, coarse_contact_repeats=1, plant_sim_time=0.1,
+                      dmp_rounds=1, dmp_repeat=1,
+                      train_episodes=24,
                       train_epochs=10, inference_steps=200, collect_episodes=2, collect_duration=0.3)
         values.update(overrides)
         return cls(**values)
@@ -281,11 +285,15 @@ def profile_systems(diagram, simulator, seconds: float) -> dict:
 
 
 def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dict:
-    """closed_loop_rtf (PMDRNN feedback), closed_loop_rtf_no_feedback and the profile."""
+    """closed_loop_rtf (PMDRNN feedback), closed_loop_rtf_no_feedback,
+    closed_loop_rtf_coarse_contact (feedback, the felt's resolution hint doubled, with its
+    force deviation from closed_loop_rtf's run) and the profile (shares per system, and the
+    500 Hz systems' cost per call, cold and warm)."""
     simulate = need("drake_polish.diagram", "simulate_polishing")
     build = need("drake_polish.diagram", "build_polishing_diagram")
     need("drake_polish.systems.coupling", "FeedbackCoupling")
     from drake_polish.dmp import load_skill
+    from drake_polish.station import with_overrides
 
     scenario = scenario or _nominal_scenario()
     skill = load_skill(skill_dir)
@@ -300,11 +308,21 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
                       "nominal path, every layer computed); pass --feedback CKPT for a trained model")
     duration = float(skill.dmp.tau if config.closed_loop_duration is None else config.closed_loop_duration)
     out = {}
-    for key, fb in (("closed_loop_rtf", model), ("closed_loop_rtf_no_feedback", None)):
+    # The same loop with the felt's resolution hint at 2 mm (the scenario's default is the
+    # calibrated 1 mm): fewer contact polygons, a cheaper plant step; its normal force is
+    # compared with the 1 mm run's (a figure for choosing the hint, not a default).
+    coarse = with_overrides(scenario, wheel={"resolution_hint": 2.0 * float(scenario.wheel.resolution_hint)})
+    force_logs = {}
+    for key, fb, sc in (("closed_loop_rtf", model, scenario), ("closed_loop_rtf_no_feedback", None, scenario),
+                        ("closed_loop_rtf_coarse_contact", model, coarse)):
         rtf, cpu_rtf, wall, rmse = [], [], [], []
-        for _ in range(config.repeats):
+        repeats = config.repeats
+        if key == "closed_loop_rtf_coarse_contact" and config.coarse_contact_repeats is not None:
+            repeats = config.coarse_contact_repeats
+        for _ in range(repeats):
             start = time.perf_counter()
-            _log, m = simulate(scenario, skill, feedback=fb, duration=duration, progress=False)
+            log, m = simulate(sc, skill, feedback=fb, duration=duration, progress=False)
+            force_logs.setdefault(key, np.asarray(log["F_n"], float))
             wall.append(time.perf_counter() - start)
             rtf.append(m["real_time_factor"])
             if "cpu_real_time_factor" in m:
@@ -312,9 +330,19 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
             rmse.append(m.get("force_rmse_n", float("nan")))
         extra = {"cpu_time": figure(cpu_rtf, "x real time (CPU time)")} if cpu_rtf else {}
         out[key] = figure(rtf, "x real time", sim_s=duration, time_step=float(scenario.plant_config.time_step),
+                          resolution_hint_m=float(sc.wheel.resolution_hint),
                           wall_s_with_build=figure(wall, "s"), force_rmse_n=statistics.median(rmse),
                           feedback=model_note if fb is not None else "none (zero coupling)",
                           measured="simulate_polishing's real_time_factor (AdvanceTo only)", **extra)
+    F_fine, F_coarse = force_logs["closed_loop_rtf"], force_logs["closed_loop_rtf_coarse_contact"]
+    n = min(F_fine.size, F_coarse.size)
+    d = F_coarse[:n] - F_fine[:n]
+    mean = float(np.mean(F_fine[:n])) if n else float("nan")
+    out["closed_loop_rtf_coarse_contact"]["force_vs_default_hint"] = {
+        "max_abs_dev_n": float(np.abs(d).max()) if n else float("nan"),
+        "rms_dev_n": float(np.sqrt(np.mean(d * d))) if n else float("nan"),
+        "mean_dev_n": float(d.mean()) if n else float("nan"), "mean_force_n": mean,
+        "note": "normal force at the sensor rate, this hint minus the scenario's, same skill and feedback"}
     # The profile: the same loop with feedback, no loggers, a window after start-up.
     from pydrake.systems.analysis import Simulator
 
@@ -326,6 +354,14 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
     sim.AdvanceTo(min(0.05, 0.1 * duration))
     seconds = min(config.profile_seconds, max(duration - 0.1, 0.05))
     out["closed_loop_profile"] = profile_systems(diagram, sim, seconds)
+    # The 500 Hz Python systems' cost per call as in the loop (right after a plant step with
+    # contact, cold caches) and back-to-back (warm): analysis/closed_loop_speed.py.
+    try:
+        speed = load_analysis("closed_loop_speed")
+        out["closed_loop_profile"]["per_call_us"] = speed.per_call_costs(diagram, h, sim.get_context(), scenario,
+                                                                         calls=config.per_call_samples)
+    except Unavailable as err:
+        out["closed_loop_profile"]["per_call_us"] = unavailable(str(err))
     return out
 
 
@@ -596,7 +632,8 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
 
     plan = {
         "plant": (("plant_only_rtf",), lambda: bench_plant_only(config)),
-        "closed_loop": (("closed_loop_rtf", "closed_loop_rtf_no_feedback", "closed_loop_profile"),
+        "closed_loop": (("closed_loop_rtf", "closed_loop_rtf_no_feedback", "closed_loop_rtf_coarse_contact",
+                         "closed_loop_profile"),
                         lambda: bench_closed_loop(config, get_skill())),
         "dmp": (tuple(n for n, *_ in DMP_FIGURES), lambda: bench_dmp(config)),
         "training": (("pmnn_train_s", "pmnn_epoch_ms", "pmdrnn_train_s", "pmdrnn_epoch_ms"),

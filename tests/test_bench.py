@@ -10,7 +10,8 @@ import pytest
 from drake_polish import bench
 from drake_polish.cli import main
 
-FIGURES = ("plant_only_rtf", "closed_loop_rtf", "closed_loop_rtf_no_feedback", "dmp_fit_ms", "dmp_rollout_ms",
+FIGURES = ("plant_only_rtf", "closed_loop_rtf", "closed_loop_rtf_no_feedback", "closed_loop_rtf_coarse_contact",
+           "dmp_fit_ms", "dmp_rollout_ms",
            "dmp_step_us", "pmnn_train_s", "pmdrnn_train_s", "pmnn_epoch_ms", "pmdrnn_epoch_ms")
 
 
@@ -78,6 +79,18 @@ def test_profile_shares_cover_the_loop(quick):
     names = " ".join(shares)
     for system in ("CartesianImpedanceController", "WheelFriction", "FeedbackCoupling", "C++"):
         assert system in names
+    per_call = prof["per_call_us"]
+    for name in ("CartesianImpedanceController.compute_torque", "WheelFriction._calc_friction"):
+        assert per_call[name]["cold_us"] > 0 and math.isfinite(per_call[name]["cold_us"])
+        assert per_call[name]["warm_us"] > 0 and math.isfinite(per_call[name]["warm_us"])
+
+
+def test_coarse_contact_figure_says_what_it_compares(quick):
+    figures = quick[0]["figures"]
+    fine, coarse = figures["closed_loop_rtf"], figures["closed_loop_rtf_coarse_contact"]
+    assert coarse["resolution_hint_m"] == pytest.approx(2.0 * fine["resolution_hint_m"])
+    dev = coarse["force_vs_default_hint"]
+    assert math.isfinite(dev["max_abs_dev_n"]) and 0.0 <= dev["rms_dev_n"] <= dev["max_abs_dev_n"]
 
 
 def test_goals_agree_with_the_figures(quick):
