@@ -87,6 +87,56 @@ def test_smoothstep_is_at_rest_at_both_ends():
     assert smoothstep(0.5)[0] == pytest.approx(0.5) and smoothstep(0.5)[1] == pytest.approx(1.5)
 
 
+def test_approach_command_system_ports_and_touch_down():
+    from pydrake.math import RigidTransform
+    from pydrake.systems.analysis import Simulator
+
+    from drake_polish.systems.approach import ApproachCommand
+
+    c = core(clearance=0.01, speed=0.005, settle_time=0.2)
+    F_start = np.array([0.0, 0.0, F_START, 0.1, 0.0, 0.0])
+    X0 = RigidTransform([0.5, 0.0, 0.1])
+    n = np.array([0.0, 0.0, 1.0])
+    sys_ = ApproachCommand(c, X0, n, F_start, period=0.002)
+    names = [sys_.get_output_port(i).get_name() for i in range(sys_.num_output_ports())]
+    assert names == ["X_BT_desired", "V_BT_desired", "A_BT_desired", "F_Tc_B_feedforward", "status"]
+    ctx = sys_.CreateDefaultContext()
+    sys_.GetInputPort("F_Tc_B").FixValue(ctx, np.zeros(6))
+    sim = Simulator(sys_, ctx)
+    sim.AdvanceTo(1.0)
+    X = sys_.GetOutputPort("X_BT_desired").Eval(ctx)
+    np.testing.assert_allclose(X.translation(), [0.5, 0.0, 0.105], atol=1e-12)  # 10 mm - 5 mm/s x 1 s
+    np.testing.assert_allclose(sys_.GetOutputPort("V_BT_desired").Eval(ctx), [0, 0, 0, 0, 0, -0.005])
+    np.testing.assert_allclose(sys_.GetOutputPort("F_Tc_B_feedforward").Eval(ctx), 0.5 * F_start)
+    # A press past the threshold (1.15 x 23 N) stops the descent within one update.
+    sys_.GetInputPort("F_Tc_B").FixValue(ctx, np.array([0.0, 0.0, 27.0, 0, 0, 0]))
+    sim.AdvanceTo(1.01)
+    status = sys_.GetOutputPort("status").Eval(ctx)
+    assert status[2] == SETTLE and status[3] == 1.0
+    assert c.metrics(sys_.state(ctx))["approach_touch_down_s"] == pytest.approx(1.0)
+    sim.AdvanceTo(1.3)  # settled: on the touch-down height plus the lift, full feed-forward, at rest
+    x = sys_.state(ctx)
+    assert c.done(x, 1.3)
+    np.testing.assert_allclose(sys_.GetOutputPort("X_BT_desired").Eval(ctx).translation()[2],
+                               0.1 + 0.005 + c.settle_lift(x), atol=1e-12)
+    np.testing.assert_allclose(sys_.GetOutputPort("F_Tc_B_feedforward").Eval(ctx), F_start)
+    np.testing.assert_allclose(sys_.GetOutputPort("V_BT_desired").Eval(ctx), np.zeros(6))
+
+
+def test_watchdog_state_moves_onto_another_clock():
+    from drake_polish.scenario import SafetyConfig
+    from drake_polish.systems.watchdog import WatchdogCore
+
+    w = WatchdogCore(SafetyConfig(), 0.02)
+    x = w.initial_state()
+    x = w.update(x, 0.5, 30.0, True, 1.0)
+    x = w.update(x, 0.52, 70.0, True, 1.0)
+    y = WatchdogCore.shift_time(x, -1.0)
+    m = WatchdogCore.metrics(y)
+    assert WatchdogCore.tripped(y) and m["watchdog_trip_time_s"] == pytest.approx(-0.48)
+    assert m["watchdog_first_contact_s"] == pytest.approx(-0.5) and m["watchdog_contact_losses"] == 0
+
+
 @pytest.mark.parametrize("text, key", [
     ("approach: {speed: 0.0}", "approach.speed"),
     ("approach: {clearance: -0.001}", "approach.clearance"),
