@@ -668,7 +668,9 @@ class ApproachResult:
     X_BT_end: RigidTransform  # the commanded pose at the hand-over: the skill's start pose
     tripped: bool  # the watchdog stopped the approach
     metrics: dict
-    log: dict  # t (from the approach's start), h, lam, mode, touch_down, F_n at the sensor rate
+    # t (s from the approach's start), h (m), lam, mode, touch_down, F_n (N; the 50 Hz sensor
+    # as logged: each row holds the sample of the row before), at the sensor rate
+    log: dict
     wall_s: float = 0.0  # wall-clock s of its simulation (not in the metrics: they are deterministic)
 
 
@@ -684,6 +686,8 @@ def run_approach(scenario: Scenario, skill, friction_period: float = FRICTION_PE
     approach_max_normal_force_n (max of the direct reading), approach_end_force_n,
     approach_tripped.
     """
+    from drake_polish.systems.watchdog import WatchdogCore
+
     diagram, h = build_approach_diagram(scenario, skill, friction_period)
     plant = h.plant
     sim = Simulator(diagram)
@@ -703,8 +707,6 @@ def run_approach(scenario: Scenario, skill, friction_period: float = FRICTION_PE
         t = k * period
         sim.AdvanceTo(t)
         if h.safety is not None:
-            from drake_polish.systems.watchdog import WatchdogCore
-
             wd = h.safety.watchdog
             if WatchdogCore.tripped(wd.state(wd.GetMyContextFromRoot(ctx))):
                 command = h.safety.command
@@ -746,9 +748,11 @@ def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> N
     a = approach.handles
     # The plant: its discrete state (q, v) only. Its abstract state holds the sampled contact
     # results, whose GeometryIds belong to the approach's SceneGraph (ids are unique per
-    # SceneGraph; a ContactVisualizer fails on them): fresh, they are empty until the skill's
-    # first plant step, so the held friction below drives the first 2 ms (the friction then
-    # skips one hold period, ~2 ms, as at the start without an approach).
+    # SceneGraph; a ContactVisualizer fails on them). Fresh, they are empty until the skill's
+    # first plant step: the held friction carried over acts on that step, but the hold's
+    # sample at t = 0 reads the empty results, so the next two 1 ms steps see no felt
+    # friction (measured, 3 s nominal skill: 0.05 mm tangential tcp error at the first
+    # sample, against 0.07 mm in the start from rest without an approach).
     handles.plant.GetMyMutableContextFromRoot(context).SetDiscreteState(
         a.plant.GetMyContextFromRoot(approach.context).get_discrete_state_vector().value())
     pairs = []
