@@ -11,10 +11,12 @@ import sys
 
 from setuptools import Extension, setup
 
-flags = ["-O3", "-std=gnu11"]
+flags, link = ["-O3", "-std=gnu11"], []
 if sys.platform != "win32":
-    flags.append("-march=native")
+    flags += ["-march=native", "-pthread"]
+    link += ["-pthread"]
 
 setup(ext_modules=[Extension("drake_polish.feedback._pmdrnn_lanes",
                              sources=["drake_polish/feedback/_pmdrnn_lanes.c"],
-                             extra_compile_args=flags, optional=True)])
+                             extra_compile_args=flags, extra_link_args=link,
+                             optional=True)])

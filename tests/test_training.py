@@ -226,3 +226,41 @@ def test_skip_start_leaves_the_start_out_of_loss_and_scale():
         train(_config("pmnn", epochs=1, skip_start_s=5.0), episodes, progress=False)
     with pytest.raises(InputError, match="skip_start_s"):
         train(_config("pmnn", epochs=1, skip_start_s=-1.0), episodes, progress=False)
+
+
+@pytest.mark.skipif(not lanes_available(), reason="C kernel not built")
+def test_c_kernel_pipeline_gives_the_same_bits(monkeypatch):
+    """DRAKE_POLISH_KERNEL_THREADS=2 (the recurrence and the head as two threads) gives the
+    one-thread results bit for bit: every accumulator is summed in the same order."""
+    from drake_polish.feedback.models import build_model
+    from drake_polish.feedback.training import Padded
+
+    data = Padded.stack(synthetic_episodes(10, duration=3.0, seed=7))
+    torch.manual_seed(3)
+    model = build_model(FeedbackConfig(arch="pmdrnn", n_basis=10))
+    X = data.dF.astype(np.float32)
+    Y = (data.C / 5.0).astype(np.float32)
+    G = model.kernels.phase_modulation(data.s, data.u).astype(np.float32)
+    idx = np.array([9, 1, 2, 3, 4, 5, 6, 7, 8, 0], dtype=np.int64)
+    Cin = np.ascontiguousarray(Y[idx])
+    runs = {}
+    for threads in ("1", "2"):
+        monkeypatch.setenv("DRAKE_POLISH_KERNEL_THREADS", threads)
+        runs[threads] = [pmdrnn_sse_grad(idx, data.lengths.astype(np.int64), X, Cin, G, Y,
+                                         *parameter_arrays(model), grad, impl="lanes") for grad in (True, False)]
+    for a, b in zip(runs["1"], runs["2"]):
+        assert a[0] == b[0] and all(np.array_equal(x, y) for x, y in zip(a[1:], b[1:]))
+
+
+@pytest.mark.skipif(not lanes_available(), reason="C kernel not built")
+def test_training_on_either_kernel_agrees(monkeypatch):
+    """The fused backend on the C kernel (free-running validation by the kernel, float32)
+    and on the numba fallback (numpy validation, float64) train alike."""
+    episodes = synthetic_episodes(12, duration=2.0, seed=8)
+    cfg = TrainingConfig(model=FeedbackConfig(arch="pmdrnn", n_basis=10), epochs=3, eval_every=1)
+    fast = train(cfg, episodes, progress=False)[1]
+    monkeypatch.setenv("DRAKE_POLISH_NUMBA_KERNEL", "1")
+    slow = train(cfg, episodes, progress=False)[1]
+    assert fast["train_error"] == pytest.approx(slow["train_error"], rel=1e-4)
+    assert fast["val_error"] == pytest.approx(slow["val_error"], rel=1e-4)
+    assert fast["final"] == pytest.approx(slow["final"], rel=1e-4)

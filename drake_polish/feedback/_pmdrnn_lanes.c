@@ -15,9 +15,19 @@
    mode 0: forward only, teacher forced; 1: forward and gradients; 2: forward only, free
    running (C_{t-1}, C_{t-2} = the model's own outputs). Returns the weighted SSE.
 
+   Two threads (nthreads 2, modes 0 and 1): the sequences' recurrence and the rest are a
+   pipeline. Thread A runs the input layer and the GRU forward, then the backpropagation
+   through time; thread B follows a row behind with the head (hidden layers, phase layer,
+   output, error, the head's backward) and accumulates every weight gradient, the BPTT
+   ones from blocks A hands over. Each accumulator is written by one thread in the same
+   order as with one thread: the results are bit for bit those of nthreads 1.
+
    Built by `pip install -e .` (setup.py; optional: without a C compiler training uses the
    numba kernel) and loaded with ctypes (pmdrnn_kernel.py); no Python API is used. */
 
+#include <pthread.h>
+#include <sched.h>
+#include <stdatomic.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -27,7 +37,8 @@
 #endif
 
 #define LANES 8
-#define RB 16 /* rows per block of weight-gradient accumulation */
+#define RB 16   /* rows per block of weight-gradient accumulation */
+#define NSLOT 4 /* BPTT blocks in flight between the two threads */
 typedef float real;
 /* aligned(4): loads and stores of any float address */
 typedef real lanes_t __attribute__((vector_size(LANES * sizeof(real)), aligned(4)));
@@ -88,19 +99,61 @@ static inline void matvec(int64_t nout, int64_t nin, const real *restrict W, con
     }
 }
 
+/* The same on a subset: out[r_j] = b[r_j] + sum_k W[r_j, c_k] x[c_k] for the rows r = sel
+   (NULL: 0..nout-1) and columns c = cols (NULL: 0..nin-1) of W (row stride ldw). The phase
+   layer runs on the phase kernels whose G is non-zero in some lane (about half of them:
+   the others underflow to 0 in float32), which changes no result. */
+static inline void matvec_idx(int64_t nout, const int64_t *restrict sel, int64_t nin,
+                              const int64_t *restrict cols, int64_t ldw, const real *restrict W,
+                              const real *restrict b, const lanes_t *restrict x, lanes_t *restrict out) {
+    int64_t j = 0;
+    for (; j + 4 <= nout; j += 4) {
+        const int64_t r0 = sel ? sel[j] : j, r1 = sel ? sel[j + 1] : j + 1;
+        const int64_t r2 = sel ? sel[j + 2] : j + 2, r3 = sel ? sel[j + 3] : j + 3;
+        lanes_t a0 = {0}, a1 = {0}, a2 = {0}, a3 = {0};
+        if (b) { a0 += b[r0]; a1 += b[r1]; a2 += b[r2]; a3 += b[r3]; }
+        const real *restrict w0 = W + r0 * ldw, *restrict w1 = W + r1 * ldw, *restrict w2 = W + r2 * ldw,
+                   *restrict w3 = W + r3 * ldw;
+        for (int64_t k = 0; k < nin; k++) {
+            const int64_t c = cols ? cols[k] : k;
+            const lanes_t xk = x[c];
+            a0 += w0[c] * xk; a1 += w1[c] * xk; a2 += w2[c] * xk; a3 += w3[c] * xk;
+        }
+        out[r0] = a0; out[r1] = a1; out[r2] = a2; out[r3] = a3;
+    }
+    for (; j < nout; j++) {
+        const int64_t r = sel ? sel[j] : j;
+        lanes_t a0 = {0}, a1 = {0};
+        const real *restrict w = W + r * ldw;
+        int64_t k = 0;
+        for (; k + 2 <= nin; k += 2) {
+            const int64_t c0 = cols ? cols[k] : k, c1 = cols ? cols[k + 1] : k + 1;
+            a0 += w[c0] * x[c0]; a1 += w[c1] * x[c1];
+        }
+        for (; k < nin; k++) {
+            const int64_t c = cols ? cols[k] : k;
+            a0 += w[c] * x[c];
+        }
+        out[r] = (b ? b[r] : 0.0f) + (a0 + a1);
+    }
+}
+
 /* acc[i, k] += sum_r D[r, i] X[r, k] and bacc[i] += sum_r D[r, i] (bacc may be NULL), over
-   nr rows (row strides ds, xs, in lanes_t); register tiles of 2 x 4. */
-static void outer_block(int64_t nr, int64_t nout, int64_t nin, const lanes_t *restrict D, int64_t ds,
-                        const lanes_t *restrict X, int64_t xs, lanes_t *restrict acc, lanes_t *restrict bacc) {
-    int64_t i = 0;
-    for (; i + 2 <= nout; i += 2) {
+   nr rows (row strides ds, xs, in lanes_t) and the output rows i = ilist (NULL: all nout);
+   register tiles of 2 x 4. */
+static void outer_block(int64_t nr, int64_t nout, const int64_t *restrict ilist, int64_t nin,
+                        const lanes_t *restrict D, int64_t ds, const lanes_t *restrict X, int64_t xs,
+                        lanes_t *restrict acc, lanes_t *restrict bacc) {
+    int64_t ii = 0;
+    for (; ii + 2 <= nout; ii += 2) {
+        const int64_t i0 = ilist ? ilist[ii] : ii, i1 = ilist ? ilist[ii + 1] : ii + 1;
         int64_t k = 0;
         for (; k + 4 <= nin; k += 4) {
-            lanes_t *a0 = acc + i * nin + k, *a1 = a0 + nin;
+            lanes_t *a0 = acc + i0 * nin + k, *a1 = acc + i1 * nin + k;
             lanes_t s00 = a0[0], s01 = a0[1], s02 = a0[2], s03 = a0[3];
             lanes_t s10 = a1[0], s11 = a1[1], s12 = a1[2], s13 = a1[3];
             for (int64_t r = 0; r < nr; r++) {
-                const lanes_t d0 = D[r * ds + i], d1 = D[r * ds + i + 1];
+                const lanes_t d0 = D[r * ds + i0], d1 = D[r * ds + i1];
                 const lanes_t *x = X + r * xs + k;
                 const lanes_t x0 = x[0], x1 = x[1], x2 = x[2], x3 = x[3];
                 s00 += d0 * x0; s01 += d0 * x1; s02 += d0 * x2; s03 += d0 * x3;
@@ -110,224 +163,409 @@ static void outer_block(int64_t nr, int64_t nout, int64_t nin, const lanes_t *re
             a1[0] = s10; a1[1] = s11; a1[2] = s12; a1[3] = s13;
         }
         for (; k < nin; k++) {
-            lanes_t s0 = acc[i * nin + k], s1 = acc[(i + 1) * nin + k];
+            lanes_t s0 = acc[i0 * nin + k], s1 = acc[i1 * nin + k];
             for (int64_t r = 0; r < nr; r++) {
-                s0 += D[r * ds + i] * X[r * xs + k];
-                s1 += D[r * ds + i + 1] * X[r * xs + k];
+                s0 += D[r * ds + i0] * X[r * xs + k];
+                s1 += D[r * ds + i1] * X[r * xs + k];
             }
-            acc[i * nin + k] = s0;
-            acc[(i + 1) * nin + k] = s1;
+            acc[i0 * nin + k] = s0;
+            acc[i1 * nin + k] = s1;
         }
     }
-    for (; i < nout; i++)
+    for (; ii < nout; ii++) {
+        const int64_t i = ilist ? ilist[ii] : ii;
         for (int64_t k = 0; k < nin; k++) {
             lanes_t s = acc[i * nin + k];
             for (int64_t r = 0; r < nr; r++) s += D[r * ds + i] * X[r * xs + k];
             acc[i * nin + k] = s;
         }
+    }
     if (bacc)
-        for (int64_t j = 0; j < nout; j++) {
+        for (int64_t jj = 0; jj < nout; jj++) {
+            const int64_t j = ilist ? ilist[jj] : jj;
             lanes_t s = bacc[j];
             for (int64_t r = 0; r < nr; r++) s += D[r * ds + j];
             bacc[j] = s;
         }
 }
 
+/* Everything one call shares between its two roles (A: recurrence, B: head and gradients). */
+typedef struct {
+    int64_t mode, T, TC, nI, nC, H, N, L, nX;
+    const real *X, *Cin, *G, *Y, *Wt;
+    const real *Win, *bF, *Wx, *bx, *U, *Wh, *bh, *Wpm, *bpm, *Wout, *WxT, *UhT, *UrzT, *WhT, *WpmT, *WoutT;
+    /* per-row storage (one row per time step of the group) and its fields, in lanes_t */
+    lanes_t *rows;
+    int64_t rowF, oX, oHIN, oHP, oR, oZ, oN, oYS, oDH;
+    /* gradient accumulators (per lane) and their offsets */
+    lanes_t *acc;
+    int64_t pWin, pbF, pWx, pbx, pU, pWh, pbh, pWpm, pbpm, pWout, nP;
+    /* the current group of LANES sequences */
+    int64_t e[LANES], ln[LANES], bi[LANES], Tg;
+    lanes_t *cp; /* mode 2: the model's C_{t-1}, C_{t-2} (2 nC) */
+    double sse[LANES];
+    /* BPTT blocks from A to B */
+    int64_t bbF;
+    lanes_t *ring; /* NSLOT x RB x bbF */
+    _Atomic int64_t fwd_done, head_done, blocks_made, blocks_used;
+} ctx_t;
+
+/* scratch of role A */
+typedef struct { lanes_t *x, *a, *h, *q, *dy, *dh; } scr_a;
+/* scratch of role B */
+typedef struct {
+    lanes_t *g, *y, *w, *p, *dy, *ys, *dc, *blk;
+    int64_t hbF, hb;
+    char *gnz, *bnz;
+    int64_t *act;
+} scr_b;
+
+static void wait_ge(_Atomic int64_t *c, int64_t v) {
+    int spins = 0;
+    while (atomic_load_explicit(c, memory_order_acquire) < v) {
+        if (++spins < 200) {
+#if defined(__x86_64__) || defined(__i386__)
+            __builtin_ia32_pause();
+#endif
+        } else {
+            sched_yield(); /* the machine may be shared: do not hold a core while waiting */
+            spins = 0;
+        }
+    }
+}
+
+static int scr_a_init(const ctx_t *c, scr_a *s) {
+    const int64_t H3 = 3 * c->H;
+    lanes_t *v = (lanes_t *)malloc(sizeof(lanes_t) * (c->nX + 5 * H3 + c->H));
+    if (!v) return 0;
+    s->x = v; s->a = v + c->nX; s->h = s->a + H3; s->q = s->h + H3; s->dy = s->q + H3; s->dh = s->dy + H3;
+    return 1;
+}
+
+static int scr_b_init(const ctx_t *c, scr_b *s) {
+    const int64_t H = c->H, N = c->N, L = c->L, nC = c->nC, nb = (H > N ? H : N) + nC;
+    s->hbF = (L + 1) * H + N + nC + N + L * H; /* ys, hpm, dc, dv, dpre */
+    lanes_t *v = (lanes_t *)malloc(sizeof(lanes_t) * (N + nC + 1 + N + nb + (L + 1) * H + nC + RB * s->hbF));
+    s->gnz = (char *)calloc(2 * N + 1, 1);
+    s->act = (int64_t *)malloc(sizeof(int64_t) * (N + 1));
+    if (!v || !s->gnz || !s->act) { free(v); free(s->gnz); free(s->act); return 0; }
+    s->g = v; s->y = s->g + N; s->w = s->y + nC; s->p = s->w + 1; s->dy = s->p + N; s->ys = s->dy + nb;
+    s->dc = s->ys + (L + 1) * H; s->blk = s->dc + nC;
+    s->bnz = s->gnz + N;
+    s->hb = 0;
+    return 1;
+}
+
+static void scr_b_free(scr_b *s) { free(s->g); free(s->gnz); free(s->act); }
+
+/* A: inputs, input layer and GRU of row t (stores the row) */
+static void gru_row(const ctx_t *c, scr_a *s, int64_t t) {
+    const int64_t H = c->H, H2 = 2 * H, H3 = 3 * H, nI = c->nI, nC = c->nC;
+    lanes_t *row = c->rows + t * c->rowF;
+    lanes_t *x = s->x, *a = s->a, *h = s->h, *q = s->q, *dy = s->dy;
+    real *xs = (real *)x;
+    for (int l = 0; l < LANES; l++) {
+        const int live = t < c->ln[l];
+        const int64_t o = c->e[l] * c->T + t;
+        for (int64_t k = 0; k < nI; k++) xs[k * LANES + l] = live ? c->X[o * nI + k] : 0.0f;
+        if (c->mode != 2) {
+            const int64_t oc = c->bi[l] * c->TC;
+            for (int64_t k = 0; k < nC; k++) {
+                xs[(nI + k) * LANES + l] = (live && t >= 1) ? c->Cin[(oc + t - 1) * nC + k] : 0.0f;
+                xs[(nI + nC + k) * LANES + l] = (live && t >= 2) ? c->Cin[(oc + t - 2) * nC + k] : 0.0f;
+            }
+        }
+    }
+    if (c->mode == 2) /* free running: the model's own previous outputs */
+        memcpy(x + nI, c->cp, sizeof(lanes_t) * 2 * nC);
+    memcpy(row + c->oX, x, sizeof(lanes_t) * c->nX);
+    memcpy(row + c->oHP, h, sizeof(lanes_t) * H);
+    lanes_t *hin = row + c->oHIN, *rg = row + c->oR, *zg = row + c->oZ, *ng = row + c->oN, *ys = row + c->oYS;
+    matvec(H, c->nX, c->Win, c->bF, x, a);
+    for (int64_t i = 0; i < H; i++) hin[i] = tanh_v(a[i]);
+    /* GRU (paper eqs. 12-15) */
+    matvec(H3, H, c->Wx, c->bx, hin, a);
+    matvec(H2, H, c->U, NULL, h, dy);
+    for (int64_t i = 0; i < H2; i++) a[i] += dy[i];
+    for (int64_t i = 0; i < H; i++) {
+        rg[i] = sigm_v(a[i]);
+        zg[i] = sigm_v(a[H + i]);
+        q[i] = rg[i] * h[i];
+    }
+    matvec(H, H, c->U + H2 * H, NULL, q, dy);
+    for (int64_t i = 0; i < H; i++) {
+        ng[i] = tanh_v(a[H2 + i] + dy[i]);
+        ys[i] = zg[i] * h[i] + (1.0f - zg[i]) * ng[i];
+        h[i] = ys[i];
+    }
+}
+
+/* B: hidden layers, phase layer, output and error of row t; with gradients the head's
+   backward (dLoss/dh of the GRU output into the row) and its weight gradients by blocks */
+static void head_row(ctx_t *c, scr_b *s, int64_t t) {
+    const int64_t H = c->H, N = c->N, L = c->L, nC = c->nC;
+    lanes_t *row = c->rows + t * c->rowF;
+    lanes_t *g = s->g, *y = s->y, *w = s->w, *p = s->p, *dy = s->dy, *ys = s->ys, *dc = s->dc;
+    const lanes_t zerov = {0};
+    real *gs = (real *)g, *yv = (real *)y, *wv = (real *)w;
+    memset(s->gnz, 0, N);
+    for (int l = 0; l < LANES; l++) {
+        const int live = t < c->ln[l];
+        const int64_t o = c->e[l] * c->T + t;
+        for (int64_t i = 0; i < N; i++) {
+            const real gv = live ? c->G[o * N + i] : 0.0f;
+            gs[i * LANES + l] = gv;
+            s->gnz[i] |= gv != 0.0f; /* with DAZ a denormal compares equal to 0 */
+        }
+        for (int64_t k = 0; k < nC; k++) yv[k * LANES + l] = live ? c->Y[o * nC + k] : 0.0f;
+        wv[l] = live ? c->Wt[o] : 0.0f;
+    }
+    memcpy(ys, row + c->oYS, sizeof(lanes_t) * H);
+    for (int64_t l = 0; l < L; l++) {
+        matvec(H, H, c->Wh + l * H * H, c->bh + l * H, ys + l * H, dy);
+        for (int64_t i = 0; i < H; i++) ys[(l + 1) * H + i] = sigm_v(dy[i]);
+    }
+    /* phase-modulated layer (on the kernels with G != 0) and output */
+    int64_t nact = 0;
+    for (int64_t i = 0; i < N; i++) {
+        if (s->gnz[i]) s->act[nact++] = i;
+        else p[i] = zerov; /* G = 0: h_pm = 0 */
+        s->bnz[i] |= s->gnz[i];
+    }
+    matvec_idx(nact, s->act, H, NULL, H, c->Wpm, c->bpm, ys + L * H, p);
+    for (int64_t a = 0; a < nact; a++) p[s->act[a]] *= g[s->act[a]];
+    matvec_idx(nC, NULL, nact, s->act, N, c->Wout, NULL, p, dy);
+    for (int64_t k = 0; k < nC; k++) {
+        const lanes_t err = dy[k] - y[k];
+        const lanes_t se = w[0] * err * err;
+        for (int l = 0; l < LANES; l++) c->sse[l] += (double)se[l];
+        dc[k] = 2.0f * w[0] * err;
+    }
+    if (c->mode == 2) {
+        memcpy(c->cp + nC, c->cp, sizeof(lanes_t) * nC);
+        memcpy(c->cp, dy, sizeof(lanes_t) * nC);
+    }
+    if (c->mode != 1) return;
+    /* the head's backward (needs no future), into the block */
+    const int64_t hbF = s->hbF;
+    lanes_t *hr = s->blk + s->hb * hbF;
+    lanes_t *bys = hr, *bhpm = bys + (L + 1) * H, *bdc = bhpm + N, *bdv = bdc + nC, *bdpre = bdv + N;
+    memcpy(bys, ys, sizeof(lanes_t) * (L + 1) * H);
+    memcpy(bhpm, p, sizeof(lanes_t) * N);
+    memcpy(bdc, dc, sizeof(lanes_t) * nC);
+    for (int64_t i = 0; i < N; i++)
+        if (!s->gnz[i]) bdv[i] = zerov;
+    matvec_idx(nact, s->act, nC, NULL, nC, c->WoutT, NULL, dc, bdv);
+    for (int64_t a = 0; a < nact; a++) bdv[s->act[a]] *= g[s->act[a]];
+    matvec_idx(H, NULL, nact, s->act, N, c->WpmT, NULL, bdv, dy);
+    for (int64_t l = L - 1; l >= 0; l--) {
+        const lanes_t *yl = ys + (l + 1) * H;
+        lanes_t *dp = bdpre + l * H;
+        for (int64_t i = 0; i < H; i++) dp[i] = dy[i] * yl[i] * (1.0f - yl[i]);
+        matvec(H, H, c->WhT + l * H * H, NULL, dp, dy);
+    }
+    memcpy(row + c->oDH, dy, sizeof(lanes_t) * H);
+    if (++s->hb == RB || t == c->Tg - 1) {
+        const int64_t hb = s->hb, ohpm = (L + 1) * H, odc = ohpm + N, odv = odc + nC, odp = odv + N;
+        int64_t nb = 0; /* the phase kernels active in some row of the block */
+        for (int64_t i = 0; i < N; i++)
+            if (s->bnz[i]) s->act[nb++] = i;
+        memset(s->bnz, 0, N);
+        lanes_t *acc = c->acc, *blk = s->blk;
+        outer_block(hb, nC, NULL, N, blk + odc, hbF, blk + ohpm, hbF, acc + c->pWout, NULL);
+        outer_block(hb, nb, s->act, H, blk + odv, hbF, blk + L * H, hbF, acc + c->pWpm, acc + c->pbpm);
+        for (int64_t l = 0; l < L; l++)
+            outer_block(hb, H, NULL, H, blk + odp + l * H, hbF, blk + l * H, hbF,
+                        acc + c->pWh + l * H * H, acc + c->pbh + l * H);
+        s->hb = 0;
+    }
+}
+
+/* A: backpropagation through time at row t (dh carried from t+1), into the block slot br */
+static void bptt_row(const ctx_t *c, scr_a *s, int64_t t, lanes_t *br) {
+    const int64_t H = c->H, H2 = 2 * H, H3 = 3 * H;
+    const lanes_t *row = c->rows + t * c->rowF;
+    const lanes_t *rg = row + c->oR, *zg = row + c->oZ, *ng = row + c->oN, *hp = row + c->oHP;
+    const lanes_t *dhh = row + c->oDH, *hin = row + c->oHIN;
+    lanes_t *da = br, *dain = da + H3, *bq = dain + H, *dh = s->dh, *q = s->q, *dy = s->dy;
+    for (int64_t i = 0; i < H; i++) {
+        const lanes_t gs = dhh[i] + dh[i];
+        dh[i] = gs * zg[i];
+        da[H2 + i] = gs * (1.0f - zg[i]) * (1.0f - ng[i] * ng[i]);
+        da[H + i] = gs * (hp[i] - ng[i]) * zg[i] * (1.0f - zg[i]);
+        bq[i] = rg[i] * hp[i];
+    }
+    matvec(H, H, c->UhT, NULL, da + H2, q); /* U_h^T da_n */
+    for (int64_t i = 0; i < H; i++) {
+        dh[i] += q[i] * rg[i];
+        da[i] = q[i] * hp[i] * rg[i] * (1.0f - rg[i]);
+    }
+    matvec(H, H2, c->UrzT, NULL, da, dy); /* U_r^T da_r + U_z^T da_z */
+    for (int64_t i = 0; i < H; i++) dh[i] += dy[i];
+    matvec(H, H3, c->WxT, NULL, da, dy);
+    for (int64_t i = 0; i < H; i++) dain[i] = dy[i] * (1.0f - hin[i] * hin[i]);
+}
+
+/* B (or A alone): the weight gradients of the BPTT block of rows t0 .. t0 + nr - 1 */
+static void bptt_flush(ctx_t *c, int64_t t0, int64_t nr, const lanes_t *blk) {
+    const int64_t H = c->H, H2 = 2 * H, H3 = 3 * H, bbF = c->bbF, rowF = c->rowF;
+    const lanes_t *r0 = c->rows + t0 * rowF;
+    lanes_t *acc = c->acc;
+    outer_block(nr, H3, NULL, H, blk, bbF, r0 + c->oHIN, rowF, acc + c->pWx, acc + c->pbx);
+    outer_block(nr, H2, NULL, H, blk, bbF, r0 + c->oHP, rowF, acc + c->pU, NULL);
+    outer_block(nr, H, NULL, H, blk + H2, bbF, blk + H3 + H, bbF, acc + c->pU + H2 * H, NULL);
+    outer_block(nr, H, NULL, c->nX, blk + H3, bbF, r0 + c->oX, rowF, acc + c->pWin, acc + c->pbF);
+}
+
+static int64_t block_start(const ctx_t *c, int64_t kb) { return ((c->Tg - 1) / RB - kb) * RB; }
+
+static void set_ftz(void) {
+#ifdef HAVE_MXCSR
+    _mm_setcsr(_mm_getcsr() | 0x8040); /* FTZ | DAZ */
+#endif
+}
+
+typedef struct { ctx_t *c; scr_b *s; } worker_arg;
+
+/* role B in the pipeline: heads of all rows, then the BPTT blocks as A hands them over */
+static void *worker(void *arg) {
+    ctx_t *c = ((worker_arg *)arg)->c;
+    scr_b *s = ((worker_arg *)arg)->s;
+    set_ftz(); /* MXCSR is per thread */
+    for (int64_t t = 0; t < c->Tg; t++) {
+        wait_ge(&c->fwd_done, t + 1);
+        head_row(c, s, t);
+    }
+    atomic_store_explicit(&c->head_done, c->Tg, memory_order_release);
+    if (c->mode == 1) {
+        const int64_t nblocks = (c->Tg + RB - 1) / RB;
+        for (int64_t kb = 0; kb < nblocks; kb++) {
+            wait_ge(&c->blocks_made, kb + 1);
+            const int64_t t0 = block_start(c, kb), nr = t0 + RB <= c->Tg ? RB : c->Tg - t0;
+            bptt_flush(c, t0, nr, c->ring + (kb % NSLOT) * RB * c->bbF);
+            atomic_store_explicit(&c->blocks_used, kb + 1, memory_order_release);
+        }
+    }
+    return NULL;
+}
+
 /* Gradient layout (flat, float32, as returned in `grad`): W_in (H, nX) = [W_F, W_C1, W_C2],
    b_in (H), W_x (3H, H), b_x (3H), U (3H, H), W_h (L, H, H), b_h (L, H), W_pm (N, H), b_pm (N),
-   w_C (nC, N). */
-double pmdrnn_lanes(int64_t mode, int64_t B, const int64_t *idx, const int64_t *lengths,
+   w_C (nC, N). work: RS >= the longest sequence of idx rows of rowF lanes_t (see below).
+   Returns the SSE, or -1 if memory ran out. */
+double pmdrnn_lanes(int64_t mode, int64_t nthreads, int64_t B, const int64_t *idx, const int64_t *lengths,
                     int64_t T, int64_t TC, int64_t nI, int64_t nC, int64_t H, int64_t N, int64_t L,
                     const real *X, const real *Cin, const real *G, const real *Y, const real *Wt,
                     const real *Win, const real *bF, const real *Wx, const real *bx, const real *U,
                     const real *Wh, const real *bh, const real *Wpm, const real *bpm, const real *Wout,
                     const real *WxT, const real *UhT, const real *UrzT, const real *WhT, const real *WpmT,
                     const real *WoutT, int64_t RS, real *work, real *grad) {
+    (void)RS;
 #ifdef HAVE_MXCSR
     /* Flush denormals to zero while the kernel runs: the phase kernels' tails (G ~ 1e-40
        far from a kernel's centre) would otherwise make every product with them a slow
        microcode assist (measured 3x slower). Changes values below 1.2e-38 only. */
     const unsigned int csr = _mm_getcsr();
-    _mm_setcsr(csr | 0x8040); /* FTZ | DAZ */
 #endif
-    const int64_t H2 = 2 * H, H3 = 3 * H, nX = nI + 2 * nC;
-    (void)RS; /* rows of work: the longest group (mode 1) or 1 */
+    set_ftz();
+    ctx_t c;
+    memset(&c, 0, sizeof c);
+    c.mode = mode; c.T = T; c.TC = TC; c.nI = nI; c.nC = nC; c.H = H; c.N = N; c.L = L;
+    c.nX = nI + 2 * nC;
+    c.X = X; c.Cin = Cin; c.G = G; c.Y = Y; c.Wt = Wt;
+    c.Win = Win; c.bF = bF; c.Wx = Wx; c.bx = bx; c.U = U; c.Wh = Wh; c.bh = bh; c.Wpm = Wpm;
+    c.bpm = bpm; c.Wout = Wout; c.WxT = WxT; c.UhT = UhT; c.UrzT = UrzT; c.WhT = WhT; c.WpmT = WpmT;
+    c.WoutT = WoutT;
+    const int64_t H3 = 3 * H;
+    /* the row: x, h_in, h_{t-1}, r, z, n, h_t, dLoss/dh_t from the head */
+    c.oX = 0; c.oHIN = c.nX; c.oHP = c.oHIN + H; c.oR = c.oHP + H; c.oZ = c.oR + H; c.oN = c.oZ + H;
+    c.oYS = c.oN + H; c.oDH = c.oYS + H; c.rowF = c.oDH + H;
+    c.rows = (lanes_t *)work;
+    c.pWin = 0; c.pbF = c.pWin + H * c.nX; c.pWx = c.pbF + H; c.pbx = c.pWx + H3 * H; c.pU = c.pbx + H3;
+    c.pWh = c.pU + H3 * H; c.pbh = c.pWh + L * H * H; c.pWpm = c.pbh + L * H; c.pbpm = c.pWpm + N * H;
+    c.pWout = c.pbpm + N; c.nP = c.pWout + nC * N;
+    c.bbF = H3 + H + H; /* da, dain, q */
     const int with_grad = mode == 1;
-    const int64_t ngroups = (B + LANES - 1) / LANES;
-    /* stored per row (for backpropagation through time), in lanes_t: */
-    const int64_t oX = 0, oHIN = nX, oHP = oHIN + H, oR = oHP + H, oZ = oR + H, oN = oZ + H, oDH = oN + H;
-    const int64_t rowF = oDH + H;
-    lanes_t *rows = (lanes_t *)work; /* RS x rowF */
-    /* gradient accumulators, per lane */
-    const int64_t pWin = 0, pbF = pWin + H * nX, pWx = pbF + H, pbx = pWx + H3 * H, pU = pbx + H3;
-    const int64_t pWh = pU + H3 * H, pbh = pWh + L * H * H, pWpm = pbh + L * H, pbpm = pWpm + N * H;
-    const int64_t pWout = pbpm + N, nP = pWout + nC * N;
-    lanes_t *acc = with_grad ? (lanes_t *)calloc(nP, sizeof(lanes_t)) : NULL;
-    /* per-step vectors */
-    const int64_t nbuf = H3 > N ? H3 : N;
-    lanes_t *v = (lanes_t *)malloc(sizeof(lanes_t) * (nX + 3 * H3 + 3 * nbuf + 3 * nC + 1 + H * (L + 1)));
-    lanes_t *x = v, *a = x + nX, *h = a + H3, *q = h + H3, *p = q + H3, *g = p + nbuf, *dy = g + nbuf;
-    lanes_t *cp = dy + nbuf, *y = cp + 2 * nC, *w = y + nC, *ys = w + 1;
-    /* blocks of RB rows for the weight-gradient accumulation: head (forward) and BPTT */
-    const int64_t hbF = (L + 1) * H + N + nC + N + L * H; /* ys, hpm, dc, dv, dpre */
-    const int64_t bbF = H3 + H + H;                       /* da, dain, q */
-    lanes_t *hblk = with_grad ? (lanes_t *)malloc(sizeof(lanes_t) * RB * hbF) : NULL;
-    lanes_t *bblk = with_grad ? (lanes_t *)malloc(sizeof(lanes_t) * RB * bbF) : NULL;
-    lanes_t dh[H > 0 ? H : 1];
-    double sse[LANES];
-    for (int l = 0; l < LANES; l++) sse[l] = 0.0;
+    const int threaded = nthreads >= 2 && mode != 2; /* free running feeds C back: sequential */
+    c.acc = with_grad ? (lanes_t *)calloc(c.nP, sizeof(lanes_t)) : NULL;
+    c.ring = with_grad ? (lanes_t *)malloc(sizeof(lanes_t) * NSLOT * RB * c.bbF) : NULL;
+    c.cp = (lanes_t *)calloc(2 * nC + 1, sizeof(lanes_t));
+    scr_a sa;
+    scr_b sb;
+    double total = -1.0;
+    int ok_a = scr_a_init(&c, &sa), ok_b = scr_b_init(&c, &sb);
+    if (!ok_a || !ok_b || !c.cp || (with_grad && (!c.acc || !c.ring))) goto done;
+    for (int l = 0; l < LANES; l++) c.sse[l] = 0.0;
 
-    for (int64_t gi = 0; gi < ngroups; gi++) {
-        int64_t e[LANES], ln[LANES], bi[LANES], Tg = 0;
+    for (int64_t gi = 0; gi < (B + LANES - 1) / LANES; gi++) {
+        c.Tg = 0;
         for (int l = 0; l < LANES; l++) {
             const int64_t b = gi * LANES + l;
-            bi[l] = b < B ? b : 0;
-            e[l] = b < B ? idx[b] : 0;
-            ln[l] = b < B ? lengths[e[l]] : 0;
-            if (ln[l] > Tg) Tg = ln[l];
+            c.bi[l] = b < B ? b : 0;
+            c.e[l] = b < B ? idx[b] : 0;
+            c.ln[l] = b < B ? lengths[c.e[l]] : 0;
+            if (c.ln[l] > c.Tg) c.Tg = c.ln[l];
         }
-        memset(h, 0, sizeof(lanes_t) * H);
-        memset(cp, 0, sizeof(lanes_t) * 2 * nC);
-        int64_t hb = 0; /* rows in the head block */
-        for (int64_t t = 0; t < Tg; t++) {
-            lanes_t *row = rows + (with_grad ? t : 0) * rowF;
-            /* ---- this step's inputs, in lane layout ---- */
-            real *xs = (real *)x, *gs = (real *)g, *yv = (real *)y, *wv = (real *)w;
-            for (int l = 0; l < LANES; l++) {
-                const int live = t < ln[l];
-                const int64_t o = e[l] * T + t;
-                for (int64_t k = 0; k < nI; k++) xs[k * LANES + l] = live ? X[o * nI + k] : 0.0f;
-                for (int64_t i = 0; i < N; i++) gs[i * LANES + l] = live ? G[o * N + i] : 0.0f;
-                for (int64_t c = 0; c < nC; c++) yv[c * LANES + l] = live ? Y[o * nC + c] : 0.0f;
-                wv[l] = live ? Wt[o] : 0.0f;
-                if (mode != 2) {
-                    const int64_t oc = bi[l] * TC;
-                    for (int64_t c = 0; c < nC; c++) {
-                        xs[(nI + c) * LANES + l] = (live && t >= 1) ? Cin[(oc + t - 1) * nC + c] : 0.0f;
-                        xs[(nI + nC + c) * LANES + l] = (live && t >= 2) ? Cin[(oc + t - 2) * nC + c] : 0.0f;
-                    }
+        memset(sa.h, 0, sizeof(lanes_t) * H);
+        memset(sa.dh, 0, sizeof(lanes_t) * H);
+        memset(c.cp, 0, sizeof(lanes_t) * 2 * nC);
+        memset(sb.bnz, 0, N);
+        sb.hb = 0;
+        const int64_t nblocks = (c.Tg + RB - 1) / RB;
+        pthread_t th;
+        worker_arg wa = {&c, &sb};
+        int spawned = 0;
+        if (threaded) {
+            atomic_store(&c.fwd_done, 0);
+            atomic_store(&c.head_done, 0);
+            atomic_store(&c.blocks_made, 0);
+            atomic_store(&c.blocks_used, 0);
+            spawned = pthread_create(&th, NULL, worker, &wa) == 0;
+        }
+        if (spawned) {
+            for (int64_t t = 0; t < c.Tg; t++) {
+                gru_row(&c, &sa, t);
+                atomic_store_explicit(&c.fwd_done, t + 1, memory_order_release);
+            }
+            if (with_grad) {
+                wait_ge(&c.head_done, c.Tg);
+                for (int64_t kb = 0; kb < nblocks; kb++) {
+                    const int64_t t0 = block_start(&c, kb), t1 = t0 + RB <= c.Tg ? t0 + RB : c.Tg;
+                    wait_ge(&c.blocks_used, kb + 1 - NSLOT); /* the slot is free */
+                    lanes_t *slot = c.ring + (kb % NSLOT) * RB * c.bbF;
+                    for (int64_t t = t1 - 1; t >= t0; t--) bptt_row(&c, &sa, t, slot + (t - t0) * c.bbF);
+                    atomic_store_explicit(&c.blocks_made, kb + 1, memory_order_release);
                 }
             }
-            if (mode == 2) /* free running: the model's own previous outputs */
-                memcpy(x + nI, cp, sizeof(lanes_t) * 2 * nC);
-            memcpy(row + oX, x, sizeof(lanes_t) * nX);
-            memcpy(row + oHP, h, sizeof(lanes_t) * H);
-            /* ---- input layer ---- */
-            lanes_t *hin = row + oHIN;
-            matvec(H, nX, Win, bF, x, a);
-            for (int64_t i = 0; i < H; i++) hin[i] = tanh_v(a[i]);
-            /* ---- GRU (paper eqs. 12-15) ---- */
-            lanes_t *rg = row + oR, *zg = row + oZ, *ng = row + oN;
-            matvec(H3, H, Wx, bx, hin, a);
-            matvec(H2, H, U, NULL, h, dy);
-            for (int64_t i = 0; i < H2; i++) a[i] += dy[i];
-            for (int64_t i = 0; i < H; i++) {
-                rg[i] = sigm_v(a[i]);
-                zg[i] = sigm_v(a[H + i]);
-                q[i] = rg[i] * h[i];
+            pthread_join(th, NULL);
+        } else {
+            for (int64_t t = 0; t < c.Tg; t++) {
+                gru_row(&c, &sa, t);
+                head_row(&c, &sb, t);
             }
-            matvec(H, H, U + H2 * H, NULL, q, dy);
-            for (int64_t i = 0; i < H; i++) {
-                ng[i] = tanh_v(a[H2 + i] + dy[i]);
-                ys[i] = zg[i] * h[i] + (1.0f - zg[i]) * ng[i];
-            }
-            memcpy(h, ys, sizeof(lanes_t) * H);
-            /* ---- regular hidden layers ---- */
-            for (int64_t l = 0; l < L; l++) {
-                matvec(H, H, Wh + l * H * H, bh + l * H, ys + l * H, dy);
-                for (int64_t i = 0; i < H; i++) ys[(l + 1) * H + i] = sigm_v(dy[i]);
-            }
-            /* ---- phase-modulated layer and output ---- */
-            matvec(N, H, Wpm, bpm, ys + L * H, p);
-            for (int64_t i = 0; i < N; i++) p[i] *= g[i];
-            matvec(nC, N, Wout, NULL, p, dy);
-            lanes_t dc[nC > 0 ? nC : 1];
-            for (int64_t c = 0; c < nC; c++) {
-                const lanes_t err = dy[c] - y[c];
-                const lanes_t se = w[0] * err * err;
-                for (int l = 0; l < LANES; l++) sse[l] += (double)se[l];
-                dc[c] = 2.0f * w[0] * err;
-            }
-            if (mode == 2) {
-                memcpy(cp + nC, cp, sizeof(lanes_t) * nC);
-                memcpy(cp, dy, sizeof(lanes_t) * nC);
-            }
-            if (!with_grad) continue;
-            /* ---- the head's backward (needs no future), into the head block ---- */
-            lanes_t *hr = hblk + hb * hbF;
-            lanes_t *bys = hr, *bhpm = bys + (L + 1) * H, *bdc = bhpm + N, *bdv = bdc + nC, *bdpre = bdv + N;
-            memcpy(bys, ys, sizeof(lanes_t) * (L + 1) * H);
-            memcpy(bhpm, p, sizeof(lanes_t) * N);
-            memcpy(bdc, dc, sizeof(lanes_t) * nC);
-            matvec(N, nC, WoutT, NULL, dc, bdv);
-            for (int64_t i = 0; i < N; i++) bdv[i] *= g[i];
-            matvec(H, N, WpmT, NULL, bdv, dy);
-            for (int64_t l = L - 1; l >= 0; l--) {
-                const lanes_t *yl = ys + (l + 1) * H;
-                lanes_t *dp = bdpre + l * H;
-                for (int64_t i = 0; i < H; i++) dp[i] = dy[i] * yl[i] * (1.0f - yl[i]);
-                matvec(H, H, WhT + l * H * H, NULL, dp, dy);
-            }
-            memcpy(row + oDH, dy, sizeof(lanes_t) * H);
-            if (++hb == RB || t == Tg - 1) {
-                const int64_t oys = 0, ohpm = (L + 1) * H, odc = ohpm + N, odv = odc + nC, odp = odv + N;
-                outer_block(hb, nC, N, hblk + odc, hbF, hblk + ohpm, hbF, acc + pWout, NULL);
-                outer_block(hb, N, H, hblk + odv, hbF, hblk + oys + L * H, hbF, acc + pWpm, acc + pbpm);
-                for (int64_t l = 0; l < L; l++)
-                    outer_block(hb, H, H, hblk + odp + l * H, hbF, hblk + oys + l * H, hbF,
-                                acc + pWh + l * H * H, acc + pbh + l * H);
-                hb = 0;
-            }
-        }
-        if (!with_grad) continue;
-        /* ---- backpropagation through time, blocks of RB rows from the end ---- */
-        memset(dh, 0, sizeof(lanes_t) * H);
-        for (int64_t t = Tg - 1; t >= 0; t--) {
-            const lanes_t *row = rows + t * rowF;
-            const lanes_t *rg = row + oR, *zg = row + oZ, *ng = row + oN, *hp = row + oHP, *dhh = row + oDH;
-            const int64_t t0 = t - t % RB; /* the block's first row */
-            lanes_t *br = bblk + (t - t0) * bbF;
-            lanes_t *da = br, *dain = da + H3, *bq = dain + H;
-            for (int64_t i = 0; i < H; i++) {
-                const lanes_t gs = dhh[i] + dh[i];
-                dh[i] = gs * zg[i];
-                da[H2 + i] = gs * (1.0f - zg[i]) * (1.0f - ng[i] * ng[i]);
-                da[H + i] = gs * (hp[i] - ng[i]) * zg[i] * (1.0f - zg[i]);
-                bq[i] = rg[i] * hp[i];
-            }
-            matvec(H, H, UhT, NULL, da + H2, q); /* U_h^T da_n */
-            for (int64_t i = 0; i < H; i++) {
-                dh[i] += q[i] * rg[i];
-                da[i] = q[i] * hp[i] * rg[i] * (1.0f - rg[i]);
-            }
-            matvec(H, H2, UrzT, NULL, da, dy); /* U_r^T da_r + U_z^T da_z */
-            for (int64_t i = 0; i < H; i++) dh[i] += dy[i];
-            matvec(H, H3, WxT, NULL, da, dy);
-            const lanes_t *hin = row + oHIN;
-            for (int64_t i = 0; i < H; i++) dain[i] = dy[i] * (1.0f - hin[i] * hin[i]);
-            if (t == t0) {
-                const int64_t nr = (t0 + RB <= Tg ? RB : Tg - t0);
-                const lanes_t *r0 = rows + t0 * rowF;
-                outer_block(nr, H3, H, bblk, bbF, r0 + oHIN, rowF, acc + pWx, acc + pbx);
-                outer_block(nr, H2, H, bblk, bbF, r0 + oHP, rowF, acc + pU, NULL);
-                outer_block(nr, H, H, bblk + H2, bbF, bblk + H3 + H, bbF, acc + pU + H2 * H, NULL);
-                outer_block(nr, H, nX, bblk + H3, bbF, r0 + oX, rowF, acc + pWin, acc + pbF);
-            }
+            if (with_grad)
+                for (int64_t kb = 0; kb < nblocks; kb++) {
+                    const int64_t t0 = block_start(&c, kb), t1 = t0 + RB <= c.Tg ? t0 + RB : c.Tg;
+                    for (int64_t t = t1 - 1; t >= t0; t--) bptt_row(&c, &sa, t, c.ring + (t - t0) * c.bbF);
+                    bptt_flush(&c, t0, t1 - t0, c.ring);
+                }
         }
     }
     if (with_grad) {
-        for (int64_t k = 0; k < nP; k++) {
+        for (int64_t k = 0; k < c.nP; k++) {
             double s = 0.0;
-            for (int l = 0; l < LANES; l++) s += (double)acc[k][l];
+            for (int l = 0; l < LANES; l++) s += (double)c.acc[k][l];
             grad[k] = (real)s;
         }
     }
-    free(acc);
-    free(v);
-    free(hblk);
-    free(bblk);
-    double total = 0.0;
-    for (int l = 0; l < LANES; l++) total += sse[l];
+    total = 0.0;
+    for (int l = 0; l < LANES; l++) total += c.sse[l];
+done:
+    free(c.acc);
+    free(c.ring);
+    free(c.cp);
+    if (ok_a) free(sa.x);
+    if (ok_b) scr_b_free(&sb);
 #ifdef HAVE_MXCSR
     _mm_setcsr(csr);
 #endif

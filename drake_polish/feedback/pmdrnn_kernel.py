@@ -41,6 +41,7 @@ from numba import njit
 
 LANES = 8  # sequences per lockstep group of the C kernel (_pmdrnn_lanes.c's LANES)
 NUMBA_ENV = "DRAKE_POLISH_NUMBA_KERNEL"  # set to 1: always the numba kernel
+THREADS_ENV = "DRAKE_POLISH_KERNEL_THREADS"  # the C kernel's threads: 1 (default) or 2
 
 
 @njit(fastmath=True, inline="always")
@@ -247,7 +248,7 @@ def _lanes_kernel():
             if spec is not None and spec.origin and os.path.isfile(spec.origin):
                 fn = ctypes.CDLL(spec.origin).pmdrnn_lanes
                 P, I = ctypes.c_void_p, ctypes.c_int64
-                fn.argtypes = [I, I, P, P] + [I] * 7 + [P] * 21 + [I, P, P]
+                fn.argtypes = [I, I, I, P, P] + [I] * 7 + [P] * 21 + [I, P, P]
                 fn.restype = ctypes.c_double
                 _lanes_fn = fn
         except (ImportError, OSError, AttributeError):
@@ -262,6 +263,14 @@ def lanes_available(dtype=np.float32) -> bool:
 
 
 _work = np.empty(0, np.float32)  # the C kernel's per-row storage, kept between calls
+
+
+def kernel_threads() -> int:
+    """Threads of the C kernel: DRAKE_POLISH_KERNEL_THREADS=2 runs the recurrence and the rest
+    as a two-thread pipeline (the same bits as 1). Default 1: the pipeline synchronises every
+    row, so on a loaded machine (measured at load 5 on 2 CPUs) it took 11 ms a batch against
+    6.3 ms on one thread."""
+    return 2 if os.environ.get(THREADS_ENV, "").strip() == "2" else 1
 
 
 def _lanes_call(mode, idx, lengths, X, Cin, G, Y, W, params):
@@ -279,15 +288,17 @@ def _lanes_call(mode, idx, lengths, X, Cin, G, Y, W, params):
                    c(Wout.T, dtype=np.float32)]
     idx = c(idx, dtype=np.int64)
     lengths = c(lengths, dtype=np.int64)
-    rows = int(lengths[idx].max()) if (mode == 1 and len(idx)) else 1
-    need = rows * (nI + 2 * nC + 6 * H) * LANES
+    rows = max(int(lengths[idx].max()), 1) if len(idx) else 1
+    need = rows * (nI + 2 * nC + 7 * H) * LANES  # _pmdrnn_lanes.c: rowF
     if _work.size < need:
         _work = np.empty(need, np.float32)
     sizes = [H * (nI + 2 * nC), H, 3 * H * H, 3 * H, 3 * H * H, L * H * H, L * H, N * H, N, nC * N]
     grad = np.zeros(sum(sizes) if mode == 1 else 1, np.float32)
     ptr = [a.ctypes.data for a in [idx, lengths, *f32, *weights, *transposed]]
-    sse = _lanes_kernel()(mode, len(idx), ptr[0], ptr[1], X.shape[1], Cin.shape[1], nI, nC, H, N, L,
-                          *ptr[2:], rows, _work.ctypes.data, grad.ctypes.data)
+    sse = _lanes_kernel()(mode, kernel_threads(), len(idx), ptr[0], ptr[1], X.shape[1], Cin.shape[1],
+                          nI, nC, H, N, L, *ptr[2:], rows, _work.ctypes.data, grad.ctypes.data)
+    if sse < 0:
+        raise MemoryError("the C PMDRNN kernel could not allocate its buffers")
     if mode != 1:
         return (sse,)
     parts = np.split(grad, np.cumsum(sizes)[:-1])
