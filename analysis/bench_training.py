@@ -9,6 +9,12 @@ waiting for other processes.
 
 Inference: one 50 Hz step of the numpy models (what FeedbackCoupling calls), median us.
 
+The PMDRNN's fused backend runs on the C lockstep kernel where `pip install -e .` built it
+("kernel": "lanes"), else on the numba kernel ("numba"); DRAKE_POLISH_NUMBA_KERNEL=1 forces
+the latter, DRAKE_POLISH_KERNEL_THREADS=2 the C kernel's two-thread pipeline. The load
+average before and after each run is recorded: the machine is shared, and wall times include
+waiting for the other processes.
+
     .venv/bin/python analysis/bench_training.py                    # 3000 epochs, both models
     .venv/bin/python analysis/bench_training.py --epochs 100 --backends fused,torch
 """
@@ -28,6 +34,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from drake_polish.feedback.config import FeedbackConfig, TrainingConfig  # noqa: E402
 from drake_polish.feedback.inference import numpy_from_torch  # noqa: E402
+from drake_polish.feedback.pmdrnn_kernel import kernel_threads, lanes_available  # noqa: E402
 from drake_polish.feedback.synthetic import synthetic_episodes  # noqa: E402
 from drake_polish.feedback.training import train  # noqa: E402
 from drake_polish.fileio import write_json  # noqa: E402
@@ -41,9 +48,13 @@ def bench_train(arch: str, backend: str, epochs: int, episodes) -> dict:
     train(warm, episodes, progress=False)  # one-time costs: imports, numba cache loading
     first_call = time.perf_counter() - t0
     cfg = TrainingConfig(model=FeedbackConfig(arch=arch), epochs=epochs, backend=backend)
+    load_before = os.getloadavg()[0]
     w0, c0 = time.perf_counter(), time.process_time()
     model, history = train(cfg, episodes, progress=False)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    kernel = None
+    if arch == "pmdrnn" and backend == "fused":
+        kernel = f"lanes, {kernel_threads()} thread(s)" if lanes_available() else "numba"
     per_epoch = history["epoch_time_s"]
     fixed = max(wall - per_epoch * epochs, 0.0)
     return {"arch": arch, "backend": backend, "epochs_run": epochs, "wall_s": wall, "cpu_s": cpu,
@@ -52,7 +63,8 @@ def bench_train(arch: str, backend: str, epochs: int, episodes) -> dict:
             "train_s_3000": fixed + PAPER_EPOCHS * per_epoch,
             "cpu_s_3000": cpu / max(epochs, 1) * PAPER_EPOCHS,
             "extrapolated": epochs != PAPER_EPOCHS, "final": history["final"],
-            "n_parameters": history["n_parameters"],
+            "n_parameters": history["n_parameters"], "kernel": kernel,
+            "load_before": load_before, "load_after": os.getloadavg()[0],
             "train_episodes": len(history["train_episodes"]), "val_episodes": len(history["val_episodes"]),
             "model": model}
 
@@ -89,13 +101,15 @@ def main(argv=None) -> int:
             r = bench_train(arch, backend, args.epochs, episodes)
             r["inference_us_per_step"], r["inference_cpu_us_per_step"] = bench_inference(r.pop("model"))
             results.append(r)
-            print(f"{arch:7s} {backend:9s} {r['epochs_run']} epochs: {r['wall_s']:.1f} s wall "
+            print(f"{arch:7s} {backend:9s} {r['epochs_run']} epochs"
+                  f"{' [' + r['kernel'] + ']' if r['kernel'] else ''}: {r['wall_s']:.1f} s wall "
                   f"({r['cpu_s']:.1f} s CPU), {r['epoch_ms']:.1f} ms/epoch; 3000 epochs "
                   f"{'~' if r['extrapolated'] else ''}{r['train_s_3000']:.0f} s wall, "
                   f"{r['cpu_s_3000']:.0f} s CPU; first call {r['first_call_s']:.1f} s; "
                   f"val error {r['final'].get('val_error', float('nan')):.3g}; "
                   f"numpy step {r['inference_us_per_step']:.1f} us wall, "
-                  f"{r['inference_cpu_us_per_step']:.1f} us CPU", flush=True)
+                  f"{r['inference_cpu_us_per_step']:.1f} us CPU; load {r['load_before']:.1f} -> "
+                  f"{r['load_after']:.1f}", flush=True)
     load = os.getloadavg()
     write_json(args.out, {"results": results, "episodes": args.episodes, "duration_s": args.duration,
                           "load_average": load, "cpus": os.cpu_count(),

@@ -194,9 +194,15 @@ typedef struct {
     int64_t mode, T, TC, nI, nC, H, N, L, nX;
     const real *X, *Cin, *G, *Y, *Wt;
     const real *Win, *bF, *Wx, *bx, *U, *Wh, *bh, *Wpm, *bpm, *Wout, *WxT, *UhT, *UrzT, *WhT, *WpmT, *WoutT;
-    /* per-row storage (one row per time step of the group) and its fields, in lanes_t */
+    /* per-row storage (one row per time step of the group) and its fields, in lanes_t;
+       rs = 0: every step in row 0 (one thread, no gradients) */
     lanes_t *rows;
-    int64_t rowF, oX, oHIN, oHP, oR, oZ, oN, oYS, oDH;
+    int64_t rowF, oHIN, oHP, oR, oZ, oN, oYS, oDH, rs;
+    /* the group's inputs in lane layout, per step: x = [dF, C_{t-1}, C_{t-2}], G, Y, weight;
+       gnz (Tg, N): G != 0 in some lane */
+    lanes_t *gath;
+    int64_t gF, gG, gY, gW;
+    char *gnz;
     /* gradient accumulators (per lane) and their offsets */
     lanes_t *acc;
     int64_t pWin, pbF, pWx, pbx, pU, pWh, pbh, pWpm, pbpm, pWout, nP;
@@ -246,39 +252,59 @@ static int scr_b_init(const ctx_t *c, scr_b *s) {
     const int64_t H = c->H, N = c->N, L = c->L, nC = c->nC, nb = (H > N ? H : N) + nC;
     s->hbF = (L + 1) * H + N + nC + N + L * H; /* ys, hpm, dc, dv, dpre */
     lanes_t *v = (lanes_t *)malloc(sizeof(lanes_t) * (N + nC + 1 + N + nb + (L + 1) * H + nC + RB * s->hbF));
-    s->gnz = (char *)calloc(2 * N + 1, 1);
+    s->bnz = (char *)calloc(N + 1, 1);
     s->act = (int64_t *)malloc(sizeof(int64_t) * (N + 1));
-    if (!v || !s->gnz || !s->act) { free(v); free(s->gnz); free(s->act); return 0; }
+    if (!v || !s->bnz || !s->act) { free(v); free(s->bnz); free(s->act); return 0; }
     s->g = v; s->y = s->g + N; s->w = s->y + nC; s->p = s->w + 1; s->dy = s->p + N; s->ys = s->dy + nb;
     s->dc = s->ys + (L + 1) * H; s->blk = s->dc + nC;
-    s->bnz = s->gnz + N;
+    s->gnz = NULL; /* the step's row of ctx gnz */
     s->hb = 0;
     return 1;
 }
 
-static void scr_b_free(scr_b *s) { free(s->g); free(s->gnz); free(s->act); }
+static void scr_b_free(scr_b *s) { free(s->g); free(s->bnz); free(s->act); }
 
-/* A: inputs, input layer and GRU of row t (stores the row) */
-static void gru_row(const ctx_t *c, scr_a *s, int64_t t) {
-    const int64_t H = c->H, H2 = 2 * H, H3 = 3 * H, nI = c->nI, nC = c->nC;
-    lanes_t *row = c->rows + t * c->rowF;
-    lanes_t *x = s->x, *a = s->a, *h = s->h, *q = s->q, *dy = s->dy;
-    real *xs = (real *)x;
+/* The group's inputs in lane layout (zeros past each sequence's end), read once: scattering
+   them step by step stalled the vector loads that follow on store forwarding. */
+static void gather_group(ctx_t *c) {
+    const int64_t nI = c->nI, nC = c->nC, N = c->N, gF = c->gF;
+    memset(c->gnz, 0, c->Tg * N);
     for (int l = 0; l < LANES; l++) {
-        const int live = t < c->ln[l];
-        const int64_t o = c->e[l] * c->T + t;
-        for (int64_t k = 0; k < nI; k++) xs[k * LANES + l] = live ? c->X[o * nI + k] : 0.0f;
-        if (c->mode != 2) {
-            const int64_t oc = c->bi[l] * c->TC;
+        const int64_t e = c->e[l], ln = c->ln[l], oc = c->bi[l] * c->TC;
+        for (int64_t t = 0; t < c->Tg; t++) {
+            real *gt = (real *)(c->gath + t * gF);
+            const int live = t < ln;
+            const int64_t o = e * c->T + t;
+            for (int64_t k = 0; k < nI; k++) gt[k * LANES + l] = live ? c->X[o * nI + k] : 0.0f;
             for (int64_t k = 0; k < nC; k++) {
-                xs[(nI + k) * LANES + l] = (live && t >= 1) ? c->Cin[(oc + t - 1) * nC + k] : 0.0f;
-                xs[(nI + nC + k) * LANES + l] = (live && t >= 2) ? c->Cin[(oc + t - 2) * nC + k] : 0.0f;
+                real c1 = 0.0f, c2 = 0.0f;
+                if (c->mode != 2 && live) {
+                    if (t >= 1) c1 = c->Cin[(oc + t - 1) * nC + k];
+                    if (t >= 2) c2 = c->Cin[(oc + t - 2) * nC + k];
+                }
+                gt[(nI + k) * LANES + l] = c1;
+                gt[(nI + nC + k) * LANES + l] = c2;
             }
+            real *gg = gt + c->gG * LANES;
+            char *nz = c->gnz + t * N;
+            for (int64_t i = 0; i < N; i++) {
+                const real gv = live ? c->G[o * N + i] : 0.0f;
+                gg[i * LANES + l] = gv;
+                nz[i] |= gv != 0.0f; /* with DAZ a denormal compares equal to 0 */
+            }
+            for (int64_t k = 0; k < nC; k++) gt[(c->gY + k) * LANES + l] = live ? c->Y[o * nC + k] : 0.0f;
+            gt[c->gW * LANES + l] = live ? c->Wt[o] : 0.0f;
         }
     }
+}
+
+/* A: input layer and GRU of row t (stores the row) */
+static void gru_row(const ctx_t *c, scr_a *s, int64_t t) {
+    const int64_t H = c->H, H2 = 2 * H, H3 = 3 * H, nI = c->nI, nC = c->nC;
+    lanes_t *row = c->rows + t * c->rs * c->rowF;
+    lanes_t *x = c->gath + t * c->gF, *a = s->a, *h = s->h, *q = s->q, *dy = s->dy;
     if (c->mode == 2) /* free running: the model's own previous outputs */
         memcpy(x + nI, c->cp, sizeof(lanes_t) * 2 * nC);
-    memcpy(row + c->oX, x, sizeof(lanes_t) * c->nX);
     memcpy(row + c->oHP, h, sizeof(lanes_t) * H);
     lanes_t *hin = row + c->oHIN, *rg = row + c->oR, *zg = row + c->oZ, *ng = row + c->oN, *ys = row + c->oYS;
     matvec(H, c->nX, c->Win, c->bF, x, a);
@@ -304,22 +330,11 @@ static void gru_row(const ctx_t *c, scr_a *s, int64_t t) {
    backward (dLoss/dh of the GRU output into the row) and its weight gradients by blocks */
 static void head_row(ctx_t *c, scr_b *s, int64_t t) {
     const int64_t H = c->H, N = c->N, L = c->L, nC = c->nC;
-    lanes_t *row = c->rows + t * c->rowF;
-    lanes_t *g = s->g, *y = s->y, *w = s->w, *p = s->p, *dy = s->dy, *ys = s->ys, *dc = s->dc;
+    lanes_t *row = c->rows + t * c->rs * c->rowF;
+    const lanes_t *gt = c->gath + t * c->gF, *g = gt + c->gG, *y = gt + c->gY, *w = gt + c->gW;
+    lanes_t *p = s->p, *dy = s->dy, *ys = s->ys, *dc = s->dc;
     const lanes_t zerov = {0};
-    real *gs = (real *)g, *yv = (real *)y, *wv = (real *)w;
-    memset(s->gnz, 0, N);
-    for (int l = 0; l < LANES; l++) {
-        const int live = t < c->ln[l];
-        const int64_t o = c->e[l] * c->T + t;
-        for (int64_t i = 0; i < N; i++) {
-            const real gv = live ? c->G[o * N + i] : 0.0f;
-            gs[i * LANES + l] = gv;
-            s->gnz[i] |= gv != 0.0f; /* with DAZ a denormal compares equal to 0 */
-        }
-        for (int64_t k = 0; k < nC; k++) yv[k * LANES + l] = live ? c->Y[o * nC + k] : 0.0f;
-        wv[l] = live ? c->Wt[o] : 0.0f;
-    }
+    s->gnz = c->gnz + t * N;
     memcpy(ys, row + c->oYS, sizeof(lanes_t) * H);
     for (int64_t l = 0; l < L; l++) {
         matvec(H, H, c->Wh + l * H * H, c->bh + l * H, ys + l * H, dy);
@@ -414,7 +429,7 @@ static void bptt_flush(ctx_t *c, int64_t t0, int64_t nr, const lanes_t *blk) {
     outer_block(nr, H3, NULL, H, blk, bbF, r0 + c->oHIN, rowF, acc + c->pWx, acc + c->pbx);
     outer_block(nr, H2, NULL, H, blk, bbF, r0 + c->oHP, rowF, acc + c->pU, NULL);
     outer_block(nr, H, NULL, H, blk + H2, bbF, blk + H3 + H, bbF, acc + c->pU + H2 * H, NULL);
-    outer_block(nr, H, NULL, c->nX, blk + H3, bbF, r0 + c->oX, rowF, acc + c->pWin, acc + c->pbF);
+    outer_block(nr, H, NULL, c->nX, blk + H3, bbF, c->gath + t0 * c->gF, c->gF, acc + c->pWin, acc + c->pbF);
 }
 
 static int64_t block_start(const ctx_t *c, int64_t kb) { return ((c->Tg - 1) / RB - kb) * RB; }
@@ -460,7 +475,7 @@ double pmdrnn_lanes(int64_t mode, int64_t nthreads, int64_t B, const int64_t *id
                     const real *Wh, const real *bh, const real *Wpm, const real *bpm, const real *Wout,
                     const real *WxT, const real *UhT, const real *UrzT, const real *WhT, const real *WpmT,
                     const real *WoutT, int64_t RS, real *work, real *grad) {
-    (void)RS;
+
 #ifdef HAVE_MXCSR
     /* Flush denormals to zero while the kernel runs: the phase kernels' tails (G ~ 1e-40
        far from a kernel's centre) would otherwise make every product with them a slow
@@ -477,10 +492,13 @@ double pmdrnn_lanes(int64_t mode, int64_t nthreads, int64_t B, const int64_t *id
     c.bpm = bpm; c.Wout = Wout; c.WxT = WxT; c.UhT = UhT; c.UrzT = UrzT; c.WhT = WhT; c.WpmT = WpmT;
     c.WoutT = WoutT;
     const int64_t H3 = 3 * H;
-    /* the row: x, h_in, h_{t-1}, r, z, n, h_t, dLoss/dh_t from the head */
-    c.oX = 0; c.oHIN = c.nX; c.oHP = c.oHIN + H; c.oR = c.oHP + H; c.oZ = c.oR + H; c.oN = c.oZ + H;
+    /* the row: h_in, h_{t-1}, r, z, n, h_t, dLoss/dh_t from the head; then the inputs */
+    c.oHIN = 0; c.oHP = c.oHIN + H; c.oR = c.oHP + H; c.oZ = c.oR + H; c.oN = c.oZ + H;
     c.oYS = c.oN + H; c.oDH = c.oYS + H; c.rowF = c.oDH + H;
+    c.gG = c.nX; c.gY = c.gG + N; c.gW = c.gY + nC; c.gF = c.gW + 1;
     c.rows = (lanes_t *)work;
+    c.gath = c.rows + RS * c.rowF;
+    c.gnz = (char *)malloc(RS * N + 1);
     c.pWin = 0; c.pbF = c.pWin + H * c.nX; c.pWx = c.pbF + H; c.pbx = c.pWx + H3 * H; c.pU = c.pbx + H3;
     c.pWh = c.pU + H3 * H; c.pbh = c.pWh + L * H * H; c.pWpm = c.pbh + L * H; c.pbpm = c.pWpm + N * H;
     c.pWout = c.pbpm + N; c.nP = c.pWout + nC * N;
@@ -494,7 +512,7 @@ double pmdrnn_lanes(int64_t mode, int64_t nthreads, int64_t B, const int64_t *id
     scr_b sb;
     double total = -1.0;
     int ok_a = scr_a_init(&c, &sa), ok_b = scr_b_init(&c, &sb);
-    if (!ok_a || !ok_b || !c.cp || (with_grad && (!c.acc || !c.ring))) goto done;
+    if (!ok_a || !ok_b || !c.cp || !c.gnz || (with_grad && (!c.acc || !c.ring))) goto done;
     for (int l = 0; l < LANES; l++) c.sse[l] = 0.0;
 
     for (int64_t gi = 0; gi < (B + LANES - 1) / LANES; gi++) {
@@ -511,6 +529,7 @@ double pmdrnn_lanes(int64_t mode, int64_t nthreads, int64_t B, const int64_t *id
         memset(c.cp, 0, sizeof(lanes_t) * 2 * nC);
         memset(sb.bnz, 0, N);
         sb.hb = 0;
+        gather_group(&c);
         const int64_t nblocks = (c.Tg + RB - 1) / RB;
         pthread_t th;
         worker_arg wa = {&c, &sb};
@@ -522,6 +541,7 @@ double pmdrnn_lanes(int64_t mode, int64_t nthreads, int64_t B, const int64_t *id
             atomic_store(&c.blocks_used, 0);
             spawned = pthread_create(&th, NULL, worker, &wa) == 0;
         }
+        c.rs = (with_grad || spawned) ? 1 : 0;
         if (spawned) {
             for (int64_t t = 0; t < c.Tg; t++) {
                 gru_row(&c, &sa, t);
@@ -564,6 +584,7 @@ done:
     free(c.acc);
     free(c.ring);
     free(c.cp);
+    free(c.gnz);
     if (ok_a) free(sa.x);
     if (ok_b) scr_b_free(&sb);
 #ifdef HAVE_MXCSR

@@ -289,7 +289,7 @@ def _lanes_call(mode, idx, lengths, X, Cin, G, Y, W, params):
     idx = c(idx, dtype=np.int64)
     lengths = c(lengths, dtype=np.int64)
     rows = max(int(lengths[idx].max()), 1) if len(idx) else 1
-    need = rows * (nI + 2 * nC + 7 * H) * LANES  # _pmdrnn_lanes.c: rowF
+    need = rows * (7 * H + nI + 3 * nC + N + 1) * LANES  # _pmdrnn_lanes.c: rowF + gF
     if _work.size < need:
         _work = np.empty(need, np.float32)
     sizes = [H * (nI + 2 * nC), H, 3 * H * H, 3 * H, 3 * H * H, L * H * H, L * H, N * H, N, nC * N]

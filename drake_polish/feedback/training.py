@@ -13,10 +13,14 @@
 - Teacher forcing: the PMDRNN reads C_{t-1}, C_{t-2} from the target during training (with
   Gaussian noise of config.teacher_noise x C_scale on those inputs only). Backends, all with
   the same gradients (tests): "fused" computes the loss and gradients of a batch in one
-  compiled loop per sequence (pmdrnn_kernel.py, the default); "torch" is torch autograd
-  with only the GRU recurrence compiled (gru_kernel.py); "reference" is plain torch.
-  Evaluation is free-running as deployed (the model feeds back its own outputs), with the
-  numpy inference model, every config.eval_every epochs and at the end. Optionally
+  compiled kernel (pmdrnn_kernel.py, the default: the C kernel running the batch's 8
+  sequences in lockstep where `pip install -e .` built it, for float32; else numba, one
+  sequence at a time); "torch" is torch autograd with only the GRU recurrence compiled
+  (gru_kernel.py); "reference" is plain torch.
+  Evaluation is free-running as deployed (the model feeds back its own outputs), every
+  config.eval_every epochs (by the C kernel where the fused backend runs on it, float32;
+  it agrees with numpy to ~1e-8 relative) and at the end (the float64 numpy inference
+  model, always). Optionally
   config.finetune_epochs of free-running training (BPTT through the fed-back outputs, the
   slow torch step loop) follow.
 - Why the noise: with pure teacher forcing (teacher_noise 0) the PMDRNN learns the shortcut
@@ -176,7 +180,7 @@ class _Tensors:
 def _sse(model: FeedbackModel, batch, free_running: bool = False, noise: float = 0.0,
          generator: torch.Generator | None = None) -> torch.Tensor:
     dF, C, Cn, G, mask = batch
-    if noise > 0.0 and not free_running:
+    if noise > 0.0 and not free_running and model.arch == "pmdrnn":  # only the PMDRNN reads C
         # perturbs only the fed-back inputs C_{t-1}, C_{t-2}, never the target
         C = C + noise * model.C_scale * torch.randn(C.shape, generator=generator, dtype=C.dtype)
     pred = model(dF, C_teacher=None if free_running else C, G=G)
