@@ -93,10 +93,11 @@ class ApproachCore:
         return x
 
     def settle_lift(self, x: np.ndarray) -> float:
-        """m, how far the settle lifts the command after a touch-down: the controller's press
-        lam F_start + K_n (h_tool - h) goes from the touch-down force F_td to F_start while lam
-        ramps to 1, so lift = (F_td - F_start + (1 - lam) F_start) / K_n; 0 after reaching the
-        start pose (lam is 1 there) or without a stiffness."""
+        """m, how far the settle lifts the command after a touch-down. The controller presses
+        with lam F_start + K_n (h_tool - h) (h_tool the tool's height, held by the plate); the
+        lift takes that from the touch-down force F_td to F_start while lam ramps to 1:
+        lift = (F_td - F_start + (1 - lam) F_start) / K_n. 0 after reaching the start pose
+        (lam is 1 there) or without a stiffness."""
         if not x[_TOUCH_DOWN] or self.K_n <= 0:
             return 0.0
         rest = 1.0 - x[_LAM_MODE] if self.feedforward else 0.0
@@ -116,8 +117,8 @@ class ApproachCore:
             dS, ddS = dS / self.ramp_time, ddS / self.ramp_time ** 2
         else:
             S, dS, ddS = 1.0, 0.0, 0.0
-        dh = self.settle_lift(x)
-        return x[_H_MODE] + S * dh, dS * dh, ddS * dh, (lam0 + S * rest if self.feedforward else 0.0)
+        lift = self.settle_lift(x)
+        return x[_H_MODE] + S * lift, dS * lift, ddS * lift, (lam0 + S * rest if self.feedforward else 0.0)
 
     def update(self, x: np.ndarray, t: float, F_n: float) -> np.ndarray:
         """The state after the normal force sample F_n (N) at time t."""
