@@ -6,8 +6,9 @@ The law (explicit, evaluated once per control period and held):
     tau = J^T (F - F_ff) + g(q) + M qdd_d + N (K_n (q_n - q) - D_n v) + tau_vlim
 
 with e_p = p_d - p (base frame), e_r the rotation vector of R_d R^T (base frame; the hot path
-takes it from Drake's AngleAxis, equal to 2 log(q_d conj(q)) of drake_polish.dmp.quaternion
-which `orientation_error` uses), translational gains per base axis,
+computes it in the compiled kernel as Drake's RotationMatrix.ToAngleAxis does, equal to
+2 log(q_d conj(q)) of drake_polish.dmp.quaternion which `orientation_error` uses),
+translational gains per base axis,
 rotational gains per tcp axis (the wheel's spin axis is tcp x = wrist 3's axis, the
 weakest one), F_ff the expected contact wrench (the environment's wrench on the tool, the
 same convention as the F/T sensor's `F_Tc_B`, so the controller pushes with -F_ff),
@@ -16,6 +17,10 @@ N = I - J^T J^{+T} the null-space projector of the task (zero for the 6-D task o
 6-joint UR16e away from singularities; it acts when the damped pseudo-inverse gives way near
 one), and tau_vlim a viscous barrier that holds each joint below its published speed limit.
 The result is saturated at the published effort limits.
+
+Speed: the law after Drake's kinematics is one numba kernel (`_law`): in the loop every call
+follows the plant's contact step, which leaves the CPU caches cold, and there each numpy or
+pybind call costs 4-10x its warm time (analysis/closed_loop_speed.py measures both).
 
 Stability of the explicit law at 2 ms: the reflected rotor inertia in models/ur16e (0.1 kg m^2
 per joint) brings the largest eigenvalue of J M^-1 J^T from ~670 to ~10 in the polishing
