@@ -23,9 +23,11 @@ against torch's autograd):
   ctypes. It also runs free (the model feeding back its own outputs) for the validation.
 - "numba" (any dtype; the fallback without a C compiler, or DRAKE_POLISH_NUMBA_KERNEL=1):
   the numba kernel below, one sequence at a time.
-Measured here (CPU time per 8 x 1250-step batch, forward + gradients, under shared load):
-lanes ~6.5 ms (forward only ~2.1 ms); numba ~45 ms (forward ~12 ms); torch autograd with
-only the GRU compiled ~70 ms. numba cannot vectorise the lockstep layout (without alias
+Measured here (CPU time per 8 x 1250-step batch, forward + gradients, under shared load
+4-6 on 2 CPUs): lanes 5.8-7.6 ms (forward only ~2.2 ms); numba ~45 ms (forward ~12 ms);
+torch autograd with only the GRU compiled ~70 ms. A whole PMDRNN training at the paper's
+settings (3000 epochs, 24 episodes x 25 s) on lanes: 118 s wall, 114 s CPU at load 5.5-4
+(analysis/bench_training.py), against ~450 s CPU on numba. numba cannot vectorise the lockstep layout (without alias
 information LLVM unrolls the 8-lane loops into scalar code: ~100 ms), and at 20 units its
 per-sequence loops reach ~2 GMAC/s.
 """
@@ -268,8 +270,9 @@ _work = np.empty(0, np.float32)  # the C kernel's per-row storage, kept between 
 def kernel_threads() -> int:
     """Threads of the C kernel: DRAKE_POLISH_KERNEL_THREADS=2 runs the recurrence and the rest
     as a two-thread pipeline (the same bits as 1). Default 1: the pipeline synchronises every
-    row, so on a loaded machine (measured at load 5 on 2 CPUs) it took 11 ms a batch against
-    6.3 ms on one thread."""
+    row, and on this shared machine it was never faster (a batch at load 5 on 2 CPUs: 11 ms
+    against 6.3 ms on one thread; at load 4: 9.5 against 7.6 ms wall, the two threads
+    hardly running at once)."""
     return 2 if os.environ.get(THREADS_ENV, "").strip() == "2" else 1
 
 
