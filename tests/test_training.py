@@ -31,8 +31,13 @@ def _config(arch, epochs=EPOCHS, **kw):
 
 @pytest.fixture(scope="module")
 def dynamic():
+    # Per-channel scale: this target's channels differ 3x in RMS (1.2, 3.2, 3.7) and the
+    # checks below are about every channel's dynamics being learnt. With the default common
+    # scale the small channel weighs less: the loss falls to 0.055 of its start in these
+    # 300 epochs (below 0.03 with the per-channel scale).
     episodes = synthetic_episodes(30, duration=4.0, target="dynamic", seed=0)
-    return {arch: train(_config(arch), episodes, progress=False) for arch in ("pmdrnn", "pmnn", "linear")}
+    return {arch: train(_config(arch, target_scale="channel"), episodes, progress=False)
+            for arch in ("pmdrnn", "pmnn", "linear")}
 
 
 @pytest.fixture(scope="module")
@@ -212,7 +217,7 @@ def test_skip_start_leaves_the_start_out_of_loss_and_scale():
         b, hb = train(_config(arch, epochs=5, skip_start_s=0.5), spiked, progress=False)
         np.testing.assert_allclose(a.C_scale.numpy(), b.C_scale.numpy(), rtol=1e-6)
         C = np.concatenate([ep.C[25:] for i, ep in enumerate(episodes) if str(i) in ha["train_episodes"]])
-        np.testing.assert_allclose(a.C_scale.double().numpy(), np.sqrt((C**2).mean(0)), rtol=1e-5)
+        np.testing.assert_allclose(a.C_scale.double().numpy(), np.full(3, np.sqrt((C**2).mean())), rtol=1e-5)
         assert ha["final"] == pytest.approx(hb["final"], rel=1e-5)
         c, _ = train(_config(arch, epochs=5), spiked, progress=False)
         assert not np.allclose(c.C_scale.numpy(), b.C_scale.numpy())
@@ -226,6 +231,21 @@ def test_skip_start_leaves_the_start_out_of_loss_and_scale():
         train(_config("pmnn", epochs=1, skip_start_s=5.0), episodes, progress=False)
     with pytest.raises(InputError, match="skip_start_s"):
         train(_config("pmnn", epochs=1, skip_start_s=-1.0), episodes, progress=False)
+
+
+def test_target_scale_common_or_per_channel():
+    """C_scale: one RMS over the three channels by default (the paper's plain sum of squares),
+    each channel's own with target_scale "channel"; a bad value names the key."""
+    episodes = synthetic_episodes(4, duration=2.0, target="static", seed=5)
+    for ep in episodes:
+        ep.C[:, 0] *= 10.0  # channels of different size
+    common, h = train(_config("pmnn", epochs=1), episodes, progress=False)
+    channel, _ = train(_config("pmnn", epochs=1, target_scale="channel"), episodes, progress=False)
+    C = np.concatenate([ep.C for i, ep in enumerate(episodes) if str(i) in h["train_episodes"]])
+    np.testing.assert_allclose(common.C_scale.double().numpy(), np.full(3, np.sqrt((C**2).mean())), rtol=1e-5)
+    np.testing.assert_allclose(channel.C_scale.double().numpy(), np.sqrt((C**2).mean(0)), rtol=1e-5)
+    with pytest.raises(InputError, match="target_scale"):
+        train(_config("pmnn", epochs=1, target_scale="median"), episodes, progress=False)
 
 
 @pytest.mark.skipif(not lanes_available(), reason="C kernel not built")

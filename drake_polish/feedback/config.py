@@ -18,6 +18,7 @@ ARCHS = ("linear", "pmnn", "pmdrnn")
 PAPER_HIDDEN_LAYERS = {"pmnn": 3, "pmdrnn": 1, "linear": 0}
 DEFAULT_ARCH = "pmdrnn"
 BACKENDS = ("fused", "torch", "reference")
+TARGET_SCALES = ("common", "channel")
 
 
 @dataclass
@@ -68,6 +69,15 @@ class TrainingConfig:
     # loss, the error measure and the C_scale statistics; the models still run through them
     # from t = 0 (the recurrence). 0: every sample counts.
     skip_start_s: float = 0.0
+    # The scale C_scale of the standardised target C / C_scale: "common", one RMS over all
+    # three channels, so the loss is the paper's plain sum of squares of C (up to a constant)
+    # and a channel weighs by its size; "channel", each channel's own RMS, so every channel
+    # weighs alike. Measured (runs/settle2 dataset 1, 300 epochs): C_x, C_y are noise-like
+    # with a tenth of C_z's RMS; "channel" spends two thirds of the loss on them, PMNN's
+    # C_z error on the training episodes 0.14-0.20 (relative RMSE) vs 0.08-0.10 "common",
+    # and closed-loop force RMSE 3.37 / 2.18 N vs 1.53 / 1.83 N on the two held-out
+    # environments (none: 1.66 / 2.66 N).
+    target_scale: str = "common"
 
 
 def validate_training_config(config: TrainingConfig, source="training config") -> None:
@@ -95,6 +105,7 @@ def validate_training_config(config: TrainingConfig, source="training config") -
         (config.threads >= 1, "threads", "must be >= 1"),
         (config.ridge >= 0, "ridge", "must be >= 0"),
         (config.skip_start_s >= 0, "skip_start_s", "must be >= 0"),
+        (config.target_scale in TARGET_SCALES, "target_scale", f"must be one of {', '.join(TARGET_SCALES)}"),
     ]
     for ok, key, problem in checks:
         if not ok:

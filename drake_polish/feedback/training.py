@@ -2,8 +2,9 @@
 
 - Split by whole episodes (never samples of one episode) into training and validation,
   drawn from config.seed; the same seed and data give the same model.
-- Standardisation: dF per channel (mean, std) and C per channel (RMS, no offset) from the
-  training episodes only, stored in the model (models.py).
+- Standardisation: dF per channel (mean, std) and C by its RMS (no offset; one RMS over the
+  three channels by default, config.target_scale) from the training episodes only, stored
+  in the model (models.py).
 - Loss: the paper's sum of squared errors, over all samples and the three channels of a
   batch, of the standardised coupling term C / C_scale. A batch is `batch_size` whole
   episodes (the PMDRNN's sequences; PMNN uses the same batches, so both models take the
@@ -30,8 +31,10 @@
   PMNN 0.98.
 - Error measure ("error" in the history, and what we compare with the paper's "training
   error"): normalised mean squared error, mean over samples and channels of
-  ((C_pred - C) / C_scale)^2, C_scale the per-channel RMS of the training targets. 1.0 is
-  the error of predicting C = 0; the SSE loss is this times 3 x the number of samples.
+  ((C_pred - C) / C_scale)^2, C_scale the RMS of the training targets (over all channels:
+  the sum of squared errors over the targets' sum of squares; per channel with
+  target_scale "channel"). 1.0 is the error of predicting C = 0; the SSE loss is this
+  times 3 x the number of samples.
 - config.skip_start_s > 0: each episode's first skip_start_s seconds are left out of the
   loss, of the error measure and of C_scale (mask 0 there; the fused kernel weights each
   sample's squared error by it); every model still runs through them from t = 0.
@@ -60,7 +63,8 @@ from drake_polish.feedback.inference import numpy_from_torch
 from drake_polish.feedback.models import FeedbackModel, LinearFeedback, build_model
 
 ERROR_MEASURE = ("normalised MSE: mean over samples and channels of ((C_pred - C) / C_scale)^2, "
-                 "C_scale = per-channel RMS of the training targets (1.0 = predicting zero)")
+                 "C_scale = RMS of the training targets (target_scale: over all channels, or per "
+                 "channel; 1.0 = predicting zero)")
 
 
 @dataclasses.dataclass
@@ -134,13 +138,18 @@ def _counted(ep, skip_start_s: float = 0.0) -> np.ndarray:
     return keep
 
 
-def normalization(episodes, skip_start_s: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """dF mean, std over all samples; C RMS over the samples after skip_start_s."""
+def normalization(episodes, skip_start_s: float = 0.0,
+                  target_scale: str = "common") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """dF mean, std over all samples; C RMS over the samples after skip_start_s, one over
+    all channels (target_scale "common") or per channel ("channel")."""
     dF = np.concatenate([np.asarray(ep.dF, dtype=float) for ep in episodes])
     C = np.concatenate([np.asarray(ep.C, dtype=float)[_counted(ep, skip_start_s) > 0] for ep in episodes])
     mean, std = dF.mean(axis=0), dF.std(axis=0)
     std = np.where(std > 1e-9 * max(std.max(), 1e-300), std, 1.0)  # a constant channel
-    rms = np.sqrt((C**2).mean(axis=0))
+    if target_scale == "common":
+        rms = np.full(C.shape[1], np.sqrt((C**2).mean()))
+    else:
+        rms = np.sqrt((C**2).mean(axis=0))
     rms = np.where(rms > 1e-9 * max(rms.max(), 1e-300), rms, 1.0)
     return mean, std, rms
 
@@ -251,7 +260,7 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float)
     torch.manual_seed(config.seed)
     model = build_model(config.model).to(dtype)
     model.compiled = config.backend != "reference"
-    mean, std, C_scale = normalization([episodes[i] for i in train_idx], skip)
+    mean, std, C_scale = normalization([episodes[i] for i in train_idx], skip, config.target_scale)
     model.set_normalization(mean, std, C_scale)
     names = [str(getattr(episodes[i], "path", None) or i) for i in range(len(episodes))]
     history = {"error_measure": ERROR_MEASURE, "arch": model.arch,
