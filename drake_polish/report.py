@@ -342,12 +342,13 @@ def dataset_summary(run_dir: str | os.PathLike) -> dict:
         # change over the RMS (about 1.4 for white noise, << 1 for a signal smooth at 50 Hz).
         # The same over the pass without its first and last second, and the share of C's energy
         # in the first second: a start transient looks like noise in the whole-pass roughness.
-        C, T = [], []
+        C, T, DF = [], [], []
         for p, m in zip(paths, metas):
             if not m.get("nominal"):
                 with np.load(p.with_suffix(".npz")) as ep:
                     C.append(ep["C"])
                     T.append(ep["t"])
+                    DF.append(ep["dF"])
         nan3 = np.full(3, np.nan)
         rms, rough = _rms_and_roughness(C) if C else (nan3, nan3)
         inner = [c[(t >= t[0] + 1.0) & (t <= t[-1] - 1.0)] for c, t in zip(C, T)]
@@ -364,10 +365,48 @@ def dataset_summary(run_dir: str | os.PathLike) -> dict:
                   "target_coupling_inner_rms": inner_rms.tolist(),
                   "target_coupling_inner_roughness": inner_rough.tolist(),
                   "target_coupling_first_second_share": start_share.tolist(),
+                  "normal_coupling_fit": normal_coupling_fit(T, DF, C) if C else None,
                   "seeds": [m.get("seed") for m in metas],
                   "nominal_run_force_rmse_n": mean("force_rmse_n", "nominal_run"),
                   "demonstrator_force_rmse_n": mean("force_rmse_n", "demonstrator")}
     return out
+
+
+def normal_coupling_fit(times, dFs, Cs, margin_s: float = 1.0) -> dict:
+    """How the normal target coupling C_z depends on the normal force error dF_z, pooled
+    over episodes (without each one's first and last `margin_s`): least squares of
+    C_z = kp dF_z + c ("static", what a memoryless map of dF can do) and of
+    C_z = kp dF_z + kd d(dF_z)/dt + c ("lead", a map that also reads dF's history).
+    Returns {"static": {"kp", "r2"}, "lead": {"kp", "kd", "r2"}, "samples"}.
+
+    Why: the DMP's transformation system (tau^2 y'' = alpha (beta (g - y) - tau y') + ...)
+    is a critically damped filter of ~1 s at tau = 25 s, so a correction that follows the
+    force error must lead it: the target C contains tau^2 dy'' + alpha tau dy' besides
+    alpha beta dy. A large gain in r2 from static to lead is the dynamics a recurrent model
+    can represent and a feed-forward map of dF cannot.
+    """
+    rows, ys = [], []
+    for t, dF, C in zip(times, dFs, Cs):
+        t = np.asarray(t, float)
+        keep = (t >= t[0] + margin_s) & (t <= t[-1] - margin_s)
+        if keep.sum() < 3:
+            continue
+        f = np.asarray(dF, float)[:, 2]
+        rows.append(np.column_stack([f, np.gradient(f, t), np.ones_like(f)])[keep])
+        ys.append(np.asarray(C, float)[keep, 2])
+    if not rows:
+        return {"static": None, "lead": None, "samples": 0}
+    X, y = np.vstack(rows), np.concatenate(ys)
+    sst = float(np.sum((y - y.mean()) ** 2)) or 1e-300
+
+    def fit(cols):
+        w, *_ = np.linalg.lstsq(X[:, cols], y, rcond=None)
+        return w, 1.0 - float(np.sum((y - X[:, cols] @ w) ** 2)) / sst
+
+    (kp_s, _), r2_s = fit([0, 2])
+    (kp_l, kd_l, _), r2_l = fit([0, 1, 2])
+    return {"static": {"kp": float(kp_s), "r2": r2_s},
+            "lead": {"kp": float(kp_l), "kd": float(kd_l), "r2": r2_l}, "samples": int(y.size)}
 
 
 # ---------------------------------------------------------------------------------------
@@ -559,9 +598,20 @@ def _differences(r: dict) -> list[str]:
                        "into the closed loop). Its RMS away from the ends is "
                        + ", ".join(f"{axis} {v:.2f}" for axis, v in zip("xyz", row.get("target_coupling_inner_rms") or [])
                                    if axis in noisy)
-                       + ": normalising such a channel to unit scale weights its noise like the other channels' "
-                       "signal. The paper's targets (real demonstrations) are not published, so whether its data "
-                       "had this is unknown.")
+                       + ": with a per-channel scale (training's target_scale 'channel') such a channel's noise "
+                       "would weigh like the other channels' signal; the default common scale (the paper's plain "
+                       "sum of squares) weighs it by its size. The paper's targets (real demonstrations) are not "
+                       "published, so whether its data had this is unknown.")
+        fit = row.get("normal_coupling_fit") or {}
+        if fit.get("static") and fit.get("lead"):
+            st, ld = fit["static"], fit["lead"]
+            out.append(f"Data ({d}): the normal target coupling follows the force error with a lead: C_z = "
+                       f"{st['kp']:.3g} dF_z explains {100 * st['r2']:.0f} % of its variance, C_z = {ld['kp']:.3g} dF_z "
+                       f"+ {ld['kd']:.3g} s x d(dF_z)/dt {100 * ld['r2']:.0f} % (least squares over the perturbed "
+                       "episodes, ends left out). The DMP's transformation system lags a coupling by about a "
+                       "second at tau = 25 s, so the correction must lead the error: this is the temporal "
+                       "structure a recurrent model can represent and a feed-forward map of dF cannot "
+                       "(analysis/coupling_dynamics.py runs both hand-fitted maps in closed loop).")
     epochs = sorted({a.get("epochs") for d in details.values() for a in d.values() if a.get("epochs")})
     if epochs and max(epochs) < PAPER["epochs"]:
         out.append(f"Training length: {', '.join(map(str, epochs))} epochs instead of the paper's "

@@ -152,3 +152,33 @@ def test_paper_values_are_the_papers():
     assert PAPER["training_error"]["dataset2"] == {"pmnn": 0.202, "pmdrnn": 0.042}
     assert PAPER["force_rmse_n"] == {"pmnn": 1.83, "pmdrnn": 1.47}
     assert PAPER["force_rmse_first_half_n"] == {"pmnn": 2.14, "pmdrnn": 1.51}
+
+
+def test_normal_coupling_fit_recovers_a_lead():
+    """report.normal_coupling_fit: a target built as kp dF_z + kd dF_z' is recovered; the
+    static fit of the same data explains less; the closed-loop map (analysis script) steps
+    as that law with the rate from one 50 Hz step."""
+    from drake_polish.report import normal_coupling_fit
+
+    sys.path.insert(0, str(REPO / "analysis"))
+    try:
+        from coupling_dynamics import NormalLead
+    finally:
+        sys.path.pop(0)
+    t = np.arange(0.0, 20.0, 0.02)
+    times, dFs, Cs = [], [], []
+    for k in range(3):
+        dF = np.zeros((t.size, 6))
+        dF[:, 2] = (k + 1) * np.sin(1.3 * t + k) + 0.5 * np.sin(0.4 * t)
+        C = np.zeros((t.size, 3))
+        C[:, 2] = 0.2 * dF[:, 2] + 0.4 * np.gradient(dF[:, 2], t)
+        times.append(t), dFs.append(dF), Cs.append(C)
+    fit = normal_coupling_fit(times, dFs, Cs)
+    assert fit["lead"]["kp"] == pytest.approx(0.2, rel=1e-6) and fit["lead"]["kd"] == pytest.approx(0.4, rel=1e-6)
+    assert fit["lead"]["r2"] > 0.999999 and fit["static"]["r2"] < 0.5
+    model = NormalLead(0.2, 0.4, period=0.02)
+    state = model.initial_state()
+    C0, state = model.step(np.array([0, 0, 1.0, 0, 0, 0]), 1.0, 1.0, state)
+    C1, state = model.step(np.array([0, 0, 1.5, 0, 0, 0]), 1.0, 1.0, state)
+    np.testing.assert_allclose(C0, [0, 0, 0.2])  # no rate at the first step
+    np.testing.assert_allclose(C1, [0, 0, 0.2 * 1.5 + 0.4 * 0.5 / 0.02])
