@@ -466,10 +466,22 @@ def build_report(run_dir: str | os.PathLike) -> dict:
         "figures": {name: str(p.relative_to(layout.root)) for name, p in _figure_paths(layout, envs).items()
                     if p.is_file()},
         "timings_s": layout.read_timings(),
+        "coupling_dynamics": _read_coupling_dynamics(layout),
     }
     report["checks"] = _checks(report)
     report["differences"] = _differences(report)
     return report
+
+
+def _read_coupling_dynamics(layout: RunLayout) -> dict | None:
+    """analysis/coupling_dynamics.py's results in this run, if it was run (None if not)."""
+    path = layout.root / "coupling_dynamics" / "coupling_dynamics.json"
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise InputError(path, f"not valid JSON ({err})") from None
 
 
 CLOSED_LOOP_EXTRA = ("force_mean_error_n", "force_max_error_n", "contact_lost_s", "real_time_factor")
@@ -773,6 +785,21 @@ def render_markdown(r: dict) -> str:
     for name, rel in r["figures"].items():
         if name.startswith("force_tracking"):
             L.append(f"![{name}]({rel})\n")
+
+    cd = r.get("coupling_dynamics")
+    if cd and cd.get("mean_force_rmse_n"):
+        fit, mean = cd["fit"], cd["mean_force_rmse_n"]
+        L.append("## Does the correction need dynamics? (analysis/coupling_dynamics.py)\n")
+        L.append(f"Two hand-fitted normal couplings, least squares on {cd.get('dataset')}'s perturbed episodes: "
+                 f"static C_z = {fit['static']['kp']:.3g} dF_z (r2 {fit['static']['r2']:.2f}) and lead C_z = "
+                 f"{fit['lead']['kp']:.3g} dF_z + {fit['lead']['kd']:.3g} s d(dF_z)/dt (r2 {fit['lead']['r2']:.2f}), "
+                 "run in closed loop on the same held-out environments. Mean force RMSE [N]:\n")
+        names = [n for n in ("none", "static", "lead", "linear", "pmnn", "pmdrnn", "force_pi") if n in mean]
+        L.append("| " + " | ".join(names) + " |")
+        L.append("|" + "---|" * len(names))
+        L.append("| " + " | ".join(_fmt(mean[n], 2) for n in names) + " |")
+        L.append("\nStatic stands for what a memoryless map of dF can do (PMNN's class), lead for what reading "
+                 "dF's history adds (within PMDRNN's class).\n")
 
     L.append("## Held-out environments\n")
     L.append("Perturbed environments no training episode used (their seeds are disjoint from every "
