@@ -73,12 +73,13 @@ class ReproduceConfig:
 
     @staticmethod
     def quick_settings() -> "ReproduceConfig":
-        """The `make demo` sizes: fewer episodes (training episodes and held-out evaluation
-        episodes) and epochs, nothing else changed. Sized for `make demo` within 15 minutes
-        on 2 cores: one 25 s pass costs about 20-40 s of CPU (a 1 ms plant step), and the
-        quick run simulates 1 + 2 x 12 + 5 x 2 = 35 passes."""
-        return ReproduceConfig(quick=True, dataset1_episodes=6, dataset2_episodes=6, epochs=300,
-                               held_out_environments=2)
+        """The `make demo` sizes: fewer training episodes and epochs, nothing else changed
+        (the same 4 held-out environments as the full run). Sized for `make demo` within 15
+        minutes on 2 cores: one 25 s pass (plus its 2.5 s approach) costs about 20-25 s of
+        CPU at a 1 ms plant step, and the quick run simulates 1 + 2 x 16 + 5 x 4 = 53
+        passes (measured: 6 + 6 episodes and 2 environments took 6 min 28 s on a quiet
+        machine)."""
+        return ReproduceConfig(quick=True, dataset1_episodes=8, dataset2_episodes=8, epochs=300)
 
     def episodes(self, dataset: str) -> int:
         return {"dataset1": self.dataset1_episodes, "dataset2": self.dataset2_episodes}[dataset]

@@ -16,8 +16,8 @@ from drake_polish.reproduce import (CONTROLLERS, DATASETS, ReproduceConfig, RunL
 def test_quick_lowers_episodes_and_epochs_only():
     full, quick = ReproduceConfig.full_settings(), ReproduceConfig.quick_settings()
     changed = {f.name for f in dataclasses.fields(ReproduceConfig) if getattr(full, f.name) != getattr(quick, f.name)}
-    # Episodes: training episodes of both datasets and held-out evaluation episodes.
-    assert changed == {"quick", "dataset1_episodes", "dataset2_episodes", "held_out_environments", "epochs"}
+    # Training episodes of both datasets and epochs; the held-out environments stay.
+    assert changed == {"quick", "dataset1_episodes", "dataset2_episodes", "epochs"}
     assert quick.epochs < full.epochs and quick.dataset1_episodes < full.dataset1_episodes
     assert full.epochs == 3000
 
