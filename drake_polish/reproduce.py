@@ -77,8 +77,8 @@ class ReproduceConfig:
         (the same 4 held-out environments as the full run). Sized for `make demo` within 15
         minutes on 2 cores: one 25 s pass (plus its 2.5 s approach) costs about 20-25 s of
         CPU at a 1 ms plant step, and the quick run simulates 1 + 2 x 16 + 5 x 4 = 53
-        passes (measured: 6 + 6 episodes and 2 environments took 6 min 28 s on a quiet
-        machine)."""
+        passes (measured on a quiet machine: 629 s, of which collection 358 s and evaluation
+        227 s)."""
         return ReproduceConfig(quick=True, dataset1_episodes=8, dataset2_episodes=8, epochs=300)
 
     def episodes(self, dataset: str) -> int:

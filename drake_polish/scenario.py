@@ -195,7 +195,7 @@ class DemonstratorConfig:
     duration: float = 25.0  # s, the recorded pass
     # s, pressing at the start point before the recording starts. The arm's slow mode as the
     # friction comes on decays with ~0.3 s: after 0.5 s the tcp still crept 42 um per 20 ms
-    # (1 mm/s) at t = 0, after 2 s 0.9 um. The target coupling assumes a rest start; that
+    # (2.1 mm/s) at t = 0, after 2 s 0.9 um. The target coupling assumes a rest start; that
     # creep became a spike of ~10 in C_x, C_y at the first sample (tau^2 a).
     settle_time: float = 2.0
     # Path in the plate's top-surface frame S (x, y in m from the plate centre): it advances
