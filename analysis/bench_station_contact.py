@@ -38,9 +38,10 @@ def real_time_factor(scenario, depth: float, sim_time: float) -> tuple[float, fl
     return sim_time / wall, sim_time / cpu, results.num_hydroelastic_contacts()
 
 
-def plant_only_real_time_factor(scenario, depth: float, sim_time: float) -> tuple[float, int]:
-    """The same hold with no Python system in the loop: constant joint targets and gravity
-    feed-forward, no felt friction. The cost of the plant and its contact geometry alone."""
+def plant_only_hold(scenario, depth: float):
+    """(simulator, plant, plant_context): the station holding the wheel `depth` into the plate
+    with no Python system in the loop (joint PD in the plant at constant targets, gravity
+    feed-forward, no felt friction), initialised and advanced 0.05 s past start-up."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
@@ -63,6 +64,13 @@ def plant_only_real_time_factor(scenario, depth: float, sim_time: float) -> tupl
     plant.SetPositions(plant_context, station.arm, q)
     simulator.Initialize()
     simulator.AdvanceTo(0.05)
+    return simulator, plant, plant_context
+
+
+def plant_only_real_time_factor(scenario, depth: float, sim_time: float) -> tuple[float, float, int]:
+    """The same hold with no Python system in the loop (plant_only_hold): the cost of the
+    plant and its contact geometry alone."""
+    simulator, plant, plant_context = plant_only_hold(scenario, depth)
     wall, cpu = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(0.05 + sim_time)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu

@@ -89,30 +89,12 @@ def resolution(args) -> dict:
 
 
 def _evictor(scenario):
-    """A C++-only station (joint PD in the plant, constant targets) with the wheel pressed in."""
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
+    """A C++-only station (joint PD in the plant, constant targets) with the wheel pressed in:
+    analysis/bench_station_contact.py's plant-only hold."""
+    from drake_polish.bench import load_analysis
+    from drake_polish.commands.press import CALIBRATED_DEPTH
 
-    from drake_polish.commands.press import CALIBRATED_DEPTH, HOLD_KD, HOLD_KP
-    from drake_polish.station import add_station, tcp_ik
-
-    builder = DiagramBuilder()
-    st = add_station(builder, scenario, joint_pd_gains=(HOLD_KP, HOLD_KD))
-    plant = st.plant
-    q = tcp_ik(st, st.X_BT_home(-CALIBRATED_DEPTH), st.q_home)
-    ctx = plant.CreateDefaultContext()
-    plant.SetPositions(ctx, st.arm, q)
-    tau_g = -plant.GetVelocitiesFromArray(st.arm, plant.CalcGravityGeneralizedForces(ctx))
-    desired = builder.AddSystem(ConstantVectorSource(np.concatenate([q, np.zeros(6)])))
-    builder.Connect(desired.get_output_port(), plant.get_desired_state_input_port(st.arm))
-    ff = builder.AddSystem(ConstantVectorSource(tau_g))
-    builder.Connect(ff.get_output_port(), plant.get_actuation_input_port(st.arm))
-    sim = Simulator(builder.Build())
-    plant.SetPositions(plant.GetMyContextFromRoot(sim.get_mutable_context()), st.arm, q)
-    sim.Initialize()
-    sim.AdvanceTo(0.05)
-    return sim
+    return load_analysis("bench_station_contact").plant_only_hold(scenario, CALIBRATED_DEPTH)[0]
 
 
 def cold_and_warm(calls: dict, evictor, n: int) -> dict:

@@ -257,6 +257,35 @@ def skill_start_pose(skill) -> RigidTransform:
     return RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(skill.dmp.start_p, float))
 
 
+def connect_controller(builder, scenario: Scenario, skill, physics, ctrl, source, ff_port, phase_port):
+    """Wires `source`'s X_BT_desired, V_BT_desired, A_BT_desired (the skill's DMP, or the
+    approach before it) and the force feed-forward `ff_port` (None: none) into the impedance
+    controller `ctrl`, and the controller to the arm. With scenario.safety.enabled the
+    watchdog's gate sits in between: it stops the pass (retract along the normal, no
+    feed-forward) on too much force, lost contact or a silent sensor, reading the skill's
+    phase from `phase_port`. Returns the SafetyHandles (None without safety)."""
+    from drake_polish.dmp.basis import phase
+
+    st = physics.station
+    commands = {name: source.GetOutputPort(name) for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired")}
+    if ff_port is not None:
+        commands["F_Tc_B_feedforward"] = ff_port
+    safety = None
+    if scenario.safety.enabled:
+        from drake_polish.systems.watchdog import add_safety
+
+        tau = skill.dmp.tau
+        safety = add_safety(builder, scenario.safety, physics.ft_sensor, phase_port, nominal_normal(st),
+                            1.0 / scenario.skill.rate_hz, float(phase(tau, tau, skill.dmp.alpha_s)),
+                            commands["X_BT_desired"], commands["V_BT_desired"], commands["A_BT_desired"], ff_port)
+        commands = safety.command_ports()
+    for name, port in commands.items():
+        builder.Connect(port, ctrl.GetInputPort(name))
+    builder.Connect(st.plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
+    builder.Connect(ctrl.GetOutputPort("tau"), st.plant.get_actuation_input_port(st.arm))
+    return safety
+
+
 def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat=None,
                             force_pi: bool = False, loggers: bool = True,
                             friction_period: float = FRICTION_PERIOD):
@@ -315,10 +344,12 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
         from drake_polish.demonstration import demonstrator_controller_config
 
         d = scenario.demonstrator
+        from drake_polish.dmp.basis import phase
+
         dmp_core = skill.dmp
 
         def F_d(t):
-            s = np.exp(-dmp_core.alpha_s * max(t, 0.0) / dmp_core.tau)
+            s = phase(max(t, 0.0), dmp_core.tau, dmp_core.alpha_s)
             return float(np.asarray(skill.expected_force(s))[:3] @ n_B)
 
         pi = builder.AddSystem(NormalForcePI(n_B, F_d, d.force_kp, d.force_ki, d.force_rate_hz))
@@ -338,23 +369,7 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
         ff_port = pi.GetOutputPort("F_Tc_B_feedforward")
     elif scenario.controller.force_feedforward:
         ff_port = force_error.GetOutputPort("F_expected")
-    commands = {name: dmp.GetOutputPort(name) for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired")}
-    if ff_port is not None:
-        commands["F_Tc_B_feedforward"] = ff_port
-    safety = None
-    if scenario.safety.enabled:
-        # The watchdog stops the pass (retract along the normal, no feed-forward) on too much
-        # force, lost contact or a silent sensor; the gate sits between skill and controller.
-        from drake_polish.systems.watchdog import add_safety
-
-        safety = add_safety(builder, scenario.safety, physics.ft_sensor, dmp.GetOutputPort("phase"), n_B,
-                            period, float(np.exp(-skill.dmp.alpha_s)), commands["X_BT_desired"],
-                            commands["V_BT_desired"], commands["A_BT_desired"], ff_port)
-        commands = safety.command_ports()
-    for name, port in commands.items():
-        builder.Connect(port, ctrl.GetInputPort(name))
-    builder.Connect(plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
-    builder.Connect(ctrl.GetOutputPort("tau"), plant.get_actuation_input_port(st.arm))
+    safety = connect_controller(builder, scenario, skill, physics, ctrl, dmp, ff_port, dmp.GetOutputPort("phase"))
 
     pose_vector = builder.AddSystem(PoseVector())
     pose_vector.set_name("desired_pose")
@@ -620,26 +635,15 @@ def build_approach_diagram(scenario: Scenario, skill, friction_period: float = F
     ctrl = builder.AddSystem(CartesianImpedanceController(plant, st.tcp_frame, c, model_instance=st.arm,
                                                           q_posture=st.q_home))
     ctrl.set_name("impedance")
-    commands = {name: approach.GetOutputPort(name) for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired")}
     ff_port = approach.GetOutputPort("F_Tc_B_feedforward") if c.force_feedforward else None
-    if ff_port is not None:
-        commands["F_Tc_B_feedforward"] = ff_port
-    safety = None
-    period = 1.0 / scenario.skill.rate_hz
+    phase_port = None
     if scenario.safety.enabled:
-        from drake_polish.systems.watchdog import add_safety
-
         # Before the skill the phase is s = 1: a contact lost after touch-down counts.
         phase = builder.AddSystem(ConstantVectorSource(np.array([1.0, 0.0])))
         phase.set_name("approach_phase")
-        safety = add_safety(builder, scenario.safety, physics.ft_sensor, phase.get_output_port(0), n_B,
-                            period, float(np.exp(-skill.dmp.alpha_s)), commands["X_BT_desired"],
-                            commands["V_BT_desired"], commands["A_BT_desired"], ff_port)
-        commands = safety.command_ports()
-    for name, port in commands.items():
-        builder.Connect(port, ctrl.GetInputPort(name))
-    builder.Connect(plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
-    builder.Connect(ctrl.GetOutputPort("tau"), plant.get_actuation_input_port(st.arm))
+        phase_port = phase.get_output_port(0)
+    safety = connect_controller(builder, scenario, skill, physics, ctrl, approach, ff_port, phase_port)
+    period = 1.0 / scenario.skill.rate_hz
     sinks = {}
     for name, port in (("status", approach.GetOutputPort("status")),
                        ("wrench", physics.ft_sensor.GetOutputPort("F_Tc_B"))):

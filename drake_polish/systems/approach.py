@@ -38,7 +38,7 @@ import math
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from drake_polish.scenario import ApproachConfig
 
@@ -202,7 +202,12 @@ class ApproachCommand(LeafSystem):
         self._wrench = self.DeclareVectorInputPort("F_Tc_B", 6)
         self._state = self.DeclareDiscreteState(BasicVector(core.initial_state()))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        deps = {self.xd_ticket(), self.time_ticket()}
+        # One profile evaluation per (time, state) serves all five outputs (the controller and
+        # the gate read them together at 500 Hz).
+        self._profile_cache = self.DeclareCacheEntry(
+            "profile", ValueProducer(allocate=lambda: AbstractValue.Make((0.0, 0.0, 0.0, 0.0)),
+                                     calc=self._calc_profile), {self.xd_ticket(), self.time_ticket()})
+        deps = {self._profile_cache.ticket()}
         self.DeclareAbstractOutputPort("X_BT_desired", lambda: AbstractValue.Make(RigidTransform()),
                                        self._calc_X, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("V_BT_desired", 6, self._calc_V, prerequisites_of_calc=deps)
@@ -226,8 +231,11 @@ class ApproachCommand(LeafSystem):
         """The start pose lifted by h (m) along n_B."""
         return RigidTransform(self._X0.rotation(), self._X0.translation() + h * self._n)
 
+    def _calc_profile(self, context, value):
+        value.set_value(self._core.profile(context.get_discrete_state(self._state).value(), context.get_time()))
+
     def _profile(self, context):
-        return self._core.profile(context.get_discrete_state(self._state).value(), context.get_time())
+        return self._profile_cache.Eval(context)
 
     def _update(self, context, discrete_state):
         f = self._wrench.Eval(context)
@@ -254,5 +262,5 @@ class ApproachCommand(LeafSystem):
 
     def _calc_status(self, context, output):
         x = context.get_discrete_state(self._state).value()
-        h, _, _, lam = self._core.profile(x, context.get_time())
+        h, _, _, lam = self._profile(context)
         output.SetFromVector([h, lam, x[_MODE], x[_TOUCH_DOWN]])
