@@ -97,7 +97,9 @@ def read_history(path: str | os.PathLike) -> dict:
                                f"val_error {validation.size}, val_error_teacher {validation_teacher.size})")
     return {"epoch": epoch, "train": train, "validation": validation, "validation_teacher": validation_teacher,
             "final": final, "loss": str(raw.get("error_measure", "")), "arch": raw.get("arch"),
-            "wall_time_s": raw.get("wall_time_s"), "epoch_time_s": raw.get("epoch_time_s")}
+            "wall_time_s": raw.get("wall_time_s"), "epoch_time_s": raw.get("epoch_time_s"),
+            "n_train_episodes": len(raw.get("train_episodes") or []) or None,
+            "n_parameters": raw.get("n_parameters"), "ridge": raw.get("ridge")}
 
 
 def _float_array(values, path, key) -> np.ndarray:
@@ -143,6 +145,9 @@ def training_errors(run_dir: str | os.PathLike) -> dict:
                 "epochs": int(h["train"].size),
                 "loss": h["loss"],
                 "wall_time_s": h["wall_time_s"],
+                "n_train_episodes": h["n_train_episodes"],
+                "n_parameters": h["n_parameters"],
+                "ridge": h["ridge"],
             }
     return out
 
@@ -585,6 +590,8 @@ def _differences(r: dict) -> list[str]:
                           else ": PMDRNN is NOT better once it feeds back its own outputs (teacher forcing "
                                "hides the error its recurrence accumulates)." if a >= b
                           else ": better on training trajectories but NOT on validation (overfitting the few episodes)."))
+    for d in DATASETS:
+        out.extend(_generalisation(d, details.get(d, {})))
     for d, row in (r.get("datasets") or {}).items():
         share = row.get("target_coupling_first_second_share") or []
         spiky = [axis for axis, v in zip("xyz", share) if v is not None and math.isfinite(v) and v > 0.5]
@@ -685,6 +692,32 @@ def _differences(r: dict) -> list[str]:
         out.append("This is a --quick run: fewer episodes and epochs than the full reproduction; "
                    "numbers are indicative only.")
     return out
+
+
+def _generalisation(dataset: str, archs: dict) -> list[str]:
+    """How far the networks' fit carries to trajectories they were not trained on."""
+    nets = {a: archs[a] for a in ("pmnn", "pmdrnn") if archs.get(a, {}).get("validation") is not None}
+    if not nets:
+        return []
+    parts = [f"{ARCH_LABELS[a]} {x['validation']:.3g} (training {x['train']:.3g}"
+             + (f", {x['n_parameters']} parameters" if x.get("n_parameters") else "") + ")" for a, x in nets.items()]
+    n = next((x.get("n_train_episodes") for x in nets.values() if x.get("n_train_episodes")), None)
+    lin = archs.get("linear", {})
+    text = (f"Generalisation ({dataset}): free-running validation error " + ", ".join(parts)
+            + (f" from {n} training episodes" if n else ""))
+    if lin.get("validation") is not None:
+        text += (f"; linear feedback {lin['validation']:.3g}"
+                 + (f" (ridge {lin['ridge']:.0e}, chosen on the validation episodes)" if lin.get("ridge") else ""))
+    worst = max(x["validation"] for x in nets.values())
+    if worst > 1.0:
+        text += (". An error above 1 is worse than predicting C = 0: the networks fit their training "
+                 "environments almost exactly and do not carry that fit to new ones (too few environments "
+                 "for the parameters); in closed loop they apply a memorised, phase-keyed correction.")
+    elif lin.get("validation") is not None and lin["validation"] < min(x["validation"] for x in nets.values()):
+        text += ": the linear map generalises better than either network on this data."
+    else:
+        text += "."
+    return [text]
 
 
 def render_markdown(r: dict) -> str:

@@ -284,3 +284,47 @@ def test_training_on_either_kernel_agrees(monkeypatch):
     assert fast["train_error"] == pytest.approx(slow["train_error"], rel=1e-4)
     assert fast["val_error"] == pytest.approx(slow["val_error"], rel=1e-4)
     assert fast["final"] == pytest.approx(slow["final"], rel=1e-4)
+
+
+def test_input_scale_per_group_or_per_channel():
+    """dF's scale: one for the forces and one for the torques by default, so a torque that
+    barely varies stays small; each channel's own std with input_scale "channel"."""
+    episodes = synthetic_episodes(4, duration=2.0, target="static", seed=5)
+    for ep in episodes:
+        ep.dF[:, 5] *= 1e-3  # a torque channel that barely varies
+    group, h = train(_config("pmnn", epochs=1), episodes, progress=False)
+    channel, _ = train(_config("pmnn", epochs=1, input_scale="channel"), episodes, progress=False)
+    dF = np.concatenate([ep.dF for i, ep in enumerate(episodes) if str(i) in h["train_episodes"]])
+    std = dF.std(0)
+    expected = np.repeat([np.sqrt((std[:3] ** 2).mean()), np.sqrt((std[3:] ** 2).mean())], 3)
+    np.testing.assert_allclose(group.dF_std.double().numpy(), expected, rtol=1e-5)
+    np.testing.assert_allclose(channel.dF_std.double().numpy(), std, rtol=1e-5)
+    scaled = (dF - group.dF_mean.double().numpy()) / group.dF_std.double().numpy()
+    assert scaled[:, 5].std() < 0.01 * scaled[:, 3].std()
+    with pytest.raises(InputError, match="input_scale"):
+        train(_config("pmnn", epochs=1, input_scale="minmax"), episodes, progress=False)
+
+
+def test_linear_ridge_is_chosen_on_the_validation_episodes():
+    """C_z = 0.2 dF_z + r, and a torque channel that barely varies and carries r in the
+    training episodes but -r in the validation ones (a spurious cue): plain least squares
+    gives it a huge gain, the ridge chosen on the validation episodes (ridge < 0, the
+    default) shrinks it and keeps C_z's gain on dF_z."""
+    episodes = synthetic_episodes(10, duration=4.0, target="static", seed=2)
+    _, val = split_episodes(10, 0.2, 0)
+    for i, ep in enumerate(episodes):
+        r = 0.3 * ep.dF[:, 1] / ep.dF[:, 1].std()
+        ep.C[:] = 0.0
+        ep.C[:, 2] = 0.2 * ep.dF[:, 2] + r
+        ep.dF[:, :2] = 0.0
+        ep.dF[:, 3:] = 0.0
+        ep.dF[:, 5] = (-1e-3 if i in val else 1e-3) * r
+    plain, hp = train(_config("linear", ridge=1e-9), episodes, progress=False)
+    auto, h = train(_config("linear"), episodes, progress=False)
+    assert abs(plain.K[2, 5].item()) > 500.0  # fits the cue
+    assert h["ridge"] > 1e-9 and len(h["ridge_search"]["val_error"]) == 10
+    assert abs(auto.K[2, 5].item()) < 0.1 * abs(plain.K[2, 5].item())
+    assert auto.K[2, 2].item() == pytest.approx(0.2, abs=0.02)
+    assert h["final"]["val_error"] < 0.5 * hp["final"]["val_error"]
+    _, h1 = train(_config("linear"), episodes[:1], progress=False)  # no validation episode
+    assert h1["ridge"] == 1e-9 and "ridge_search" not in h1

@@ -19,6 +19,7 @@ PAPER_HIDDEN_LAYERS = {"pmnn": 3, "pmdrnn": 1, "linear": 0}
 DEFAULT_ARCH = "pmdrnn"
 BACKENDS = ("fused", "torch", "reference")
 TARGET_SCALES = ("common", "channel")
+INPUT_SCALES = ("channel", "group")
 
 
 @dataclass
@@ -64,7 +65,9 @@ class TrainingConfig:
     backend: str = "fused"
     dtype: str = "float32"
     threads: int = 1  # torch intra-op threads; 1 is fastest for 20-unit layers
-    ridge: float = 1e-9  # linear model: relative Tikhonov term of the least squares
+    # linear model: relative Tikhonov term of the least squares; < 0: the one of
+    # training.RIDGE_GRID (1e-9 .. 1) with the lowest validation error
+    ridge: float = -1.0
     # Leave the first skip_start_s seconds of every episode (by its time stamps t) out of the
     # loss, the error measure and the C_scale statistics; the models still run through them
     # from t = 0 (the recurrence). 0: every sample counts.
@@ -78,6 +81,13 @@ class TrainingConfig:
     # and closed-loop force RMSE 3.37 / 2.18 N vs 1.53 / 1.83 N on the two held-out
     # environments (none: 1.66 / 2.66 N).
     target_scale: str = "common"
+    # Decoupled weight decay (AdamW) of every trained parameter per step, relative to the
+    # learning rate; 0 = plain Adam (the paper names no regulariser).
+    weight_decay: float = 0.0
+    # The scale of the standardised input (dF - mean) / scale: "channel", each channel's own
+    # std; "group", one for the three forces and one for the three torques, so a channel
+    # that barely varies stays small instead of being blown up to unit variance.
+    input_scale: str = "group"
 
 
 def validate_training_config(config: TrainingConfig, source="training config") -> None:
@@ -103,8 +113,9 @@ def validate_training_config(config: TrainingConfig, source="training config") -
         (config.dtype in ("float32", "float64"), "dtype", "must be float32 or float64"),
         (config.backend in BACKENDS, "backend", f"must be one of {', '.join(BACKENDS)}"),
         (config.threads >= 1, "threads", "must be >= 1"),
-        (config.ridge >= 0, "ridge", "must be >= 0"),
         (config.skip_start_s >= 0, "skip_start_s", "must be >= 0"),
+        (config.input_scale in INPUT_SCALES, "input_scale", f"must be one of {', '.join(INPUT_SCALES)}"),
+        (config.weight_decay >= 0, "weight_decay", "must be >= 0"),
         (config.target_scale in TARGET_SCALES, "target_scale", f"must be one of {', '.join(TARGET_SCALES)}"),
     ]
     for ok, key, problem in checks:

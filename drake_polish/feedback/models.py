@@ -17,7 +17,8 @@ Decisions where the paper is silent:
   isolates the recurrence (Sutanto's code trains one PMNN per output dimension instead).
   w_C is then a (3, N) matrix, without bias (so u = 0 gives C = 0 exactly).
 - N (phase-modulated layer size) = the DMP's number of kernels M, with the DMP's kernels.
-- Normalisation: dF is standardised per channel, (dF - mean) / std, and the network works
+- Normalisation: dF is standardised, (dF - mean) / std (std per channel or per group of
+  forces and torques, TrainingConfig.input_scale), and the network works
   with C / C_scale (C_scale: per-channel RMS of the training targets; no offset, so C = 0
   stays representable at u = 0). Both are buffers of the model, fitted from the training
   set, so the model maps physical dF to physical C. They are only a reparametrisation of

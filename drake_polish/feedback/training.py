@@ -2,9 +2,17 @@
 
 - Split by whole episodes (never samples of one episode) into training and validation,
   drawn from config.seed; the same seed and data give the same model.
-- Standardisation: dF per channel (mean, std) and C by its RMS (no offset; one RMS over the
-  three channels by default, config.target_scale) from the training episodes only, stored
-  in the model (models.py).
+- Standardisation: dF by its mean per channel and one std for the forces, one for the
+  torques (config.input_scale "group", the default; "channel": each channel's own std) and
+  C by its RMS (no offset; one RMS over the three channels by default,
+  config.target_scale), from the training episodes only, stored in the model (models.py).
+  Why groups: in simulation the torques at the tcp and the tangential force barely vary
+  (std 1e-3 N m, 4e-3 N in a nominal run against 0.66 N for F_z), and a per-channel std
+  blew them up to the force's scale, where the networks used them to memorise episodes
+  (quick run: free-running validation error PMNN 1.61 / 1.44 -> 1.30 / 1.30, PMDRNN
+  3.55 / 3.93 -> 2.03 / 1.22 on datasets 1 / 2; closed loop 1.86 -> 1.70 N and
+  2.69 -> 2.48 N). The linear model (LinearFeedback) is fitted by least squares with a ridge
+  chosen on the validation episodes (config.ridge < 0, RIDGE_GRID).
 - Loss: the paper's sum of squared errors, over all samples and the three channels of a
   batch, of the standardised coupling term C / C_scale. A batch is `batch_size` whole
   episodes (the PMDRNN's sequences; PMNN uses the same batches, so both models take the
@@ -61,6 +69,13 @@ from drake_polish.errors import InputError
 from drake_polish.feedback.config import TrainingConfig, validate_training_config
 from drake_polish.feedback.inference import numpy_from_torch
 from drake_polish.feedback.models import FeedbackModel, LinearFeedback, build_model
+
+# The linear model's relative ridges tried when TrainingConfig.ridge < 0 (chosen on the
+# validation episodes). Why a search: dF's six channels are nearly collinear (friction and
+# the patch torques follow the normal force), and the torques barely vary in simulation, so
+# plain least squares (1e-9) put gains of ~500 on them (quick run, dataset 1: validation
+# error 7.1 against 0.49 at 0.1, where C_z ~ 0.17 dF_z and the rest ~0).
+RIDGE_GRID = tuple(10.0 ** k for k in range(-9, 1))
 
 ERROR_MEASURE = ("normalised MSE: mean over samples and channels of ((C_pred - C) / C_scale)^2, "
                  "C_scale = RMS of the training targets (target_scale: over all channels, or per "
@@ -138,13 +153,17 @@ def _counted(ep, skip_start_s: float = 0.0) -> np.ndarray:
     return keep
 
 
-def normalization(episodes, skip_start_s: float = 0.0,
-                  target_scale: str = "common") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """dF mean, std over all samples; C RMS over the samples after skip_start_s, one over
-    all channels (target_scale "common") or per channel ("channel")."""
+def normalization(episodes, skip_start_s: float = 0.0, target_scale: str = "common",
+                  input_scale: str = "channel") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """dF mean over all samples and its scale: each channel's std (input_scale "channel")
+    or one RMS deviation over the forces and one over the torques ("group"); C RMS over the
+    samples after skip_start_s, one over all channels (target_scale "common") or per
+    channel ("channel")."""
     dF = np.concatenate([np.asarray(ep.dF, dtype=float) for ep in episodes])
     C = np.concatenate([np.asarray(ep.C, dtype=float)[_counted(ep, skip_start_s) > 0] for ep in episodes])
     mean, std = dF.mean(axis=0), dF.std(axis=0)
+    if input_scale == "group":
+        std = np.repeat([np.sqrt((std[:3] ** 2).mean()), np.sqrt((std[3:] ** 2).mean())], 3)
     std = np.where(std > 1e-9 * max(std.max(), 1e-300), std, 1.0)  # a constant channel
     if target_scale == "common":
         rms = np.full(C.shape[1], np.sqrt((C**2).mean()))
@@ -260,7 +279,8 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float)
     torch.manual_seed(config.seed)
     model = build_model(config.model).to(dtype)
     model.compiled = config.backend != "reference"
-    mean, std, C_scale = normalization([episodes[i] for i in train_idx], skip, config.target_scale)
+    mean, std, C_scale = normalization([episodes[i] for i in train_idx], skip, config.target_scale,
+                                   config.input_scale)
     model.set_normalization(mean, std, C_scale)
     names = [str(getattr(episodes[i], "path", None) or i) for i in range(len(episodes))]
     history = {"error_measure": ERROR_MEASURE, "arch": model.arch,
@@ -270,8 +290,7 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float)
                "epoch": [], "phase": [], "train_error": [], "val_error_teacher": [], "val_error": []}
 
     if isinstance(model, LinearFeedback):
-        mask = train_set.mask.astype(bool)
-        model.fit_least_squares(train_set.dF[mask], train_set.C[mask], ridge=config.ridge)
+        _fit_linear(model, config.ridge, train_set, val_set, history)
     else:
         _gradient_training(model, config, train_set, val_set, history, progress)
 
@@ -286,6 +305,31 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float)
     return model, history
 
 
+def _fit_linear(model: LinearFeedback, ridge: float, train_set: Padded, val_set: Padded | None,
+                history: dict) -> None:
+    """Least squares K with the given relative ridge, or (ridge < 0) the one of RIDGE_GRID
+    with the lowest validation error (the smallest without validation episodes)."""
+    mask = train_set.mask.astype(bool)
+    dF, C = train_set.dF[mask], train_set.C[mask]
+    if ridge < 0.0 and val_set is not None:
+        scores = []
+        for r in RIDGE_GRID:
+            model.fit_least_squares(dF, C, ridge=r)
+            scores.append(evaluate(model, val_set))
+        history["ridge_search"] = {"ridge": list(RIDGE_GRID), "val_error": scores}
+        ridge = RIDGE_GRID[int(np.argmin(scores))]
+    elif ridge < 0.0:
+        ridge = RIDGE_GRID[0]
+    model.fit_least_squares(dF, C, ridge=ridge)
+    history["ridge"] = float(ridge)
+
+
+def _optimizer(model, lr: float, weight_decay: float) -> torch.optim.Optimizer:
+    if weight_decay > 0.0:
+        return torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay, fused=True)
+    return torch.optim.Adam(model.parameters(), lr=lr, fused=True)
+
+
 def _gradient_training(model, config, train_set, val_set, history, progress):
     rng = np.random.default_rng(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
@@ -298,7 +342,7 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
         schedule += [("free", config.finetune_learning_rate)] * config.finetune_epochs
     # fused: one kernel over all parameters, 0.12 ms a step against 0.54 ms for torch's
     # per-tensor loop (3 steps an epoch); deterministic, equal to it within float rounding
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, fused=True)
+    optimizer = _optimizer(model, config.learning_rate, config.weight_decay)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -307,7 +351,7 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
     t0 = time.perf_counter()
     for epoch, (mode, lr) in enumerate(schedule):
         if epoch == config.epochs:  # start of the free-running fine-tune: fresh optimiser
-            optimizer = torch.optim.Adam(model.parameters(), lr=lr, fused=True)
+            optimizer = _optimizer(model, lr, config.weight_decay)
         model.train()
         sse = 0.0
         order = rng.permutation(n_train)
