@@ -30,7 +30,9 @@ def test_limits_hold(C, C_prev, max_norm, max_rate, dt):
     assert np.linalg.norm(out - C_prev) <= max_rate * dt * (1 + 1e-9) + 1e-12
     size, rate = coupling_limit_flags(C, C_prev, out, max_norm, max_rate, dt)
     if not size and not rate:
-        np.testing.assert_array_equal(out, C)  # untouched inside the limits
+        # untouched inside the limits, up to the flags' tolerance (rtol 1e-9: a norm of
+        # 2.0000000009 against max_norm 2 is scaled by the limiter but not counted a fault)
+        np.testing.assert_allclose(out, C, rtol=2e-9, atol=1e-12 + 2e-9 * max_norm)
 
 
 @settings(max_examples=200, deadline=None)

@@ -328,3 +328,22 @@ def test_linear_ridge_is_chosen_on_the_validation_episodes():
     assert h["final"]["val_error"] < 0.5 * hp["final"]["val_error"]
     _, h1 = train(_config("linear"), episodes[:1], progress=False)  # no validation episode
     assert h1["ridge"] == 1e-9 and "ridge_search" not in h1
+
+
+def test_keep_best_restores_the_epoch_with_the_lowest_validation_error():
+    """keep_best: all epochs run and are recorded, and the returned model is the one of the
+    epoch with the lowest free-running validation error (the final errors are its)."""
+    episodes = synthetic_episodes(6, duration=2.0, target="static", seed=4)
+    for arch in ("pmnn", "pmdrnn"):
+        cfg = _config(arch, epochs=40, keep_best=True)
+        cfg.eval_every = 5
+        _, h = train(cfg, episodes, progress=False)
+        val = np.array([np.inf if v is None else v for v in h["val_error"]])
+        assert len(h["epoch"]) == 40
+        assert h["best_epoch"] == h["epoch"][int(np.argmin(val))]
+        assert h["final"]["val_error"] == pytest.approx(val.min(), rel=1e-3)
+        cfg.keep_best = False
+        _, h_last = train(cfg, episodes, progress=False)
+        assert "best_epoch" not in h_last
+        if h["best_epoch"] != 40:
+            assert h["final"]["val_error"] < h_last["final"]["val_error"]

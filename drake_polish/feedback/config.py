@@ -84,6 +84,10 @@ class TrainingConfig:
     # Decoupled weight decay (AdamW) of every trained parameter per step, relative to the
     # learning rate; 0 = plain Adam (the paper names no regulariser).
     weight_decay: float = 0.0
+    # Early stopping: keep the parameters of the epoch with the lowest free-running
+    # validation error (evaluated every eval_every epochs for PMDRNN, every epoch for PMNN)
+    # instead of the last epoch's; all epochs still run and are recorded.
+    keep_best: bool = False
     # The scale of the standardised input (dF - mean) / scale: "channel", each channel's own
     # std; "group", one for the three forces and one for the three torques, so a channel
     # that barely varies stays small instead of being blown up to unit variance.

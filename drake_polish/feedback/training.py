@@ -56,6 +56,7 @@ history = {"error_measure", "arch", "config", "train_episodes", "val_episodes",
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import time
@@ -349,6 +350,7 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
 
         bar = tqdm(total=len(schedule), desc=f"train {model.arch}", unit="epoch", dynamic_ncols=True)
     t0 = time.perf_counter()
+    best = None  # (free-running validation error, epoch, parameters) with config.keep_best
     for epoch, (mode, lr) in enumerate(schedule):
         if epoch == config.epochs:  # start of the free-running fine-tune: fresh optimiser
             optimizer = _optimizer(model, lr, config.weight_decay)
@@ -391,6 +393,8 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
                     val_free = evaluate(model, val_set)
         history["val_error_teacher"].append(val_teacher)
         history["val_error"].append(val_free)
+        if config.keep_best and val_free is not None and (best is None or val_free < best[0]):
+            best = (val_free, epoch + 1, copy.deepcopy(model.state_dict()))
         if bar is not None:
             post = {"train": f"{history['train_error'][-1]:.3g}"}
             if val_teacher is not None:
@@ -402,4 +406,7 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
             bar.update(1)
     if bar is not None:
         bar.close()
+    if best is not None:
+        model.load_state_dict(best[2])
+        history["best_epoch"] = best[1]
     history["epoch_time_s"] = (time.perf_counter() - t0) / max(len(schedule), 1)
