@@ -7,6 +7,7 @@ Coarse settings (4 s episodes, 10 phase kernels, 300 epochs) keep the module fas
 """
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -347,3 +348,33 @@ def test_keep_best_restores_the_epoch_with_the_lowest_validation_error():
         assert "best_epoch" not in h_last
         if h["best_epoch"] != 40:
             assert h["final"]["val_error"] < h_last["final"]["val_error"]
+
+
+def test_gradient_clipping_caps_the_step_and_records_the_norms(monkeypatch):
+    """grad_clip scales a batch's gradient down to that norm before Adam's step; the history
+    records each epoch's largest norm before clipping."""
+    episodes = synthetic_episodes(6, duration=2.0, target="static", seed=4)
+    seen = []
+    original = torch.nn.utils.clip_grad_norm_
+
+    def spy(parameters, max_norm, *args, **kwargs):
+        parameters = list(parameters)
+        total = original(parameters, max_norm, *args, **kwargs)
+        seen.append((float(total), float(torch.sqrt(sum((p.grad ** 2).sum() for p in parameters))), max_norm))
+        return total
+
+    monkeypatch.setattr(torch.nn.utils, "clip_grad_norm_", spy)
+    for arch in ("pmnn", "pmdrnn"):
+        seen.clear()
+        _, free = train(_config(arch, epochs=3, grad_clip=0.0), episodes, progress=False)
+        assert all(math.isinf(m) for _, _, m in seen)
+        seen.clear()
+        _, clipped = train(_config(arch, epochs=3, grad_clip=1e-3), episodes, progress=False)
+        assert len(clipped["grad_norm"]) == 3
+        # one step per epoch here (5 training episodes, batches of 8): the first step starts
+        # from the same model in both runs, so its norm before clipping is the same
+        assert clipped["grad_norm"][0] == pytest.approx(free["grad_norm"][0], rel=1e-6)
+        assert clipped["grad_norm"][0] == pytest.approx(seen[0][0], rel=1e-6) and seen[0][0] > 1e-3
+        assert all(after == pytest.approx(1e-3, rel=1e-4) for before, after, _ in seen if before > 1e-3)
+    with pytest.raises(InputError, match="grad_clip"):
+        train(_config("pmnn", epochs=1, grad_clip=-1.0), episodes, progress=False)

@@ -88,6 +88,14 @@ class TrainingConfig:
     # validation error (evaluated every eval_every epochs for PMDRNN, every epoch for PMNN)
     # instead of the last epoch's; all epochs still run and are recorded.
     keep_best: bool = False
+    # Largest L2 norm of a batch's gradient (of the SSE loss of the standardised C, over all
+    # parameters) before the optimiser's step; larger ones are scaled down to it. 0: none.
+    # Why: at the paper's settings the PMDRNN's gradient exploded once (full run, dataset 1,
+    # epoch 2600: norm 1.1e7 against a median of 1060 and a 99th percentile of 14000; the
+    # training error jumped from 0.015 to 0.21 and ended at 0.109, free-running 0.85).
+    # With 1e4 (acting on under 1 % of the steps; PMNN's largest was 5400) it ends at
+    # 0.0144 (free-running 0.015, validation 0.59 instead of 1.40).
+    grad_clip: float = 1e4
     # The scale of the standardised input (dF - mean) / scale: "channel", each channel's own
     # std; "group", one for the three forces and one for the three torques, so a channel
     # that barely varies stays small instead of being blown up to unit variance.
@@ -120,6 +128,7 @@ def validate_training_config(config: TrainingConfig, source="training config") -
         (config.skip_start_s >= 0, "skip_start_s", "must be >= 0"),
         (config.input_scale in INPUT_SCALES, "input_scale", f"must be one of {', '.join(INPUT_SCALES)}"),
         (config.weight_decay >= 0, "weight_decay", "must be >= 0"),
+        (config.grad_clip >= 0, "grad_clip", "must be >= 0 (0: no clipping)"),
         (config.target_scale in TARGET_SCALES, "target_scale", f"must be one of {', '.join(TARGET_SCALES)}"),
     ]
     for ok, key, problem in checks:

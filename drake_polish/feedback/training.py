@@ -19,6 +19,9 @@
   same number of gradient steps). Optimiser: Adam (the paper does not say; Adam is the
   usual choice for PMNN-type models; torch's fused implementation), learning rate
   config.learning_rate.
+- Gradient clipping (config.grad_clip): a batch's gradient norm is capped before Adam's
+  step (the recurrent model's gradient can explode: config.py has the measurement); the
+  history's "grad_norm" holds each epoch's largest norm before clipping.
 - Teacher forcing: the PMDRNN reads C_{t-1}, C_{t-2} from the target during training (with
   Gaussian noise of config.teacher_noise x C_scale on those inputs only). Backends, all with
   the same gradients (tests): "fused" computes the loss and gradients of a batch in one
@@ -50,7 +53,7 @@
 history = {"error_measure", "arch", "config", "train_episodes", "val_episodes",
            "epoch": [...], "train_error": [...]  (teacher-forced, during the epoch),
            "val_error_teacher": [...], "val_error": [...] (free-running; None when not
-           evaluated that epoch), "final": {train/val errors teacher-forced and free-running},
+           evaluated that epoch), "grad_norm": [...] (largest batch gradient norm), "final": {train/val errors teacher-forced and free-running},
            "wall_time_s", "epoch_time_s"}
 """
 
@@ -288,7 +291,8 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float)
                "config": dataclasses.asdict(config), "n_parameters": model.n_parameters(),
                "train_episodes": [names[i] for i in train_idx],
                "val_episodes": [names[i] for i in val_idx],
-               "epoch": [], "phase": [], "train_error": [], "val_error_teacher": [], "val_error": []}
+               "epoch": [], "phase": [], "train_error": [], "val_error_teacher": [], "val_error": [],
+               "grad_norm": []}
 
     if isinstance(model, LinearFeedback):
         _fit_linear(model, config.ridge, train_set, val_set, history)
@@ -355,7 +359,7 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
         if epoch == config.epochs:  # start of the free-running fine-tune: fresh optimiser
             optimizer = _optimizer(model, lr, config.weight_decay)
         model.train()
-        sse = 0.0
+        sse, grad_max = 0.0, 0.0
         order = rng.permutation(n_train)
         for k in range(0, n_train, config.batch_size):
             idx = np.sort(order[k:k + config.batch_size])
@@ -367,12 +371,15 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 sse += loss.item()
+            norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip or math.inf))
+            grad_max = max(grad_max, norm)
             optimizer.step()
         if not math.isfinite(sse):
             raise FloatingPointError(f"training diverged at epoch {epoch + 1} (loss {sse})")
         history["epoch"].append(epoch + 1)
         history["phase"].append(mode)
         history["train_error"].append(sse / (3.0 * n_samples))
+        history["grad_norm"].append(grad_max)  # the epoch's largest, before clipping
         val_teacher = val_free = None
         if va is not None:
             model.eval()
