@@ -5,6 +5,7 @@ figure and JSON key."""
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -109,6 +110,23 @@ def test_tiny_reproduction_end_to_end(tmp_path):
     assert data["datasets"]["dataset1"]["episodes"] == 2
     for artefact in (layout.config, layout.scenario, layout.env_scenario("env_00"), layout.timings):
         assert artefact.is_file()
+
+    # analysis/ablation.py over the same run: two seeds of a variant, evaluated as the run was
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parent.parent / "analysis" / "ablation.py"
+    abl = tmp_path / "ablation"
+    proc = subprocess.run([sys.executable, str(script), str(out), "--out", str(abl), "--archs", "pmnn",
+                           "--seeds", "0", "1", "--set", "{epochs: 2, grad_clip: 0.0}", "--workers", "1"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads((abl / "ablation.json").read_text())
+    seeds = result["summary"]["pmnn"]["seeds"]
+    assert set(seeds) == {"0", "1"} and all(math.isfinite(r["force_rmse_n"]) for r in seeds.values())
+    assert json.loads((abl / "seed_1" / "pmnn_history.json").read_text())["config"]["seed"] == 1
+    assert json.loads((abl / "seed_1" / "pmnn_history.json").read_text())["config"]["grad_clip"] == 0.0
+    assert "| pmnn | 1 |" in (abl / "ablation.md").read_text()
 
 
 def test_cli_bad_config_exits_2(tmp_path, capsys):

@@ -68,7 +68,6 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from drake_polish.dmp.basis import PhaseKernels
 from drake_polish.errors import InputError
 from drake_polish.feedback.config import TrainingConfig, validate_training_config
 from drake_polish.feedback.inference import numpy_from_torch

@@ -1,0 +1,171 @@
+"""Training variants in closed loop: retrain the feedback models with other data, settings or
+seeds and run them on a reproduction's held-out environments.
+
+    .venv/bin/python analysis/ablation.py runs/full --out runs/full/ablation/seeds \
+        [--data runs/full/dataset1 [more episode directories ...]] [--archs pmnn pmdrnn] \
+        [--seeds 0 1 2] [--set "{grad_clip: 0.0}"] [--workers 2]
+
+For a `drake-polish reproduce` run directory (its skill/, scenario.yaml, eval/<env>/
+scenario.yaml): trains every arch on the episodes of --data (default RUN/dataset1, the
+closed-loop dataset) once per training seed (the seed of the split, the initialisation and
+the batches), with TrainingConfig's defaults and the paper's settings unless --set
+overrides keys (YAML, as `drake-polish train --config`), then runs each model on each of
+the run's held-out environments exactly as the reproduction's evaluation does
+(reproduce.evaluate_one). Writes OUT/seed_<k>/<arch>.pt, <arch>_history.json,
+eval/<env>/<arch>/{log.npz, metrics.json}, and OUT/ablation.json, OUT/ablation.md: per arch
+and seed the training errors and the mean closed-loop force RMSE (whole pass, first half),
+then the spread over seeds. Finished trainings and evaluations are kept on a re-run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drake_polish.errors import InputError
+from drake_polish.fileio import to_jsonable, write_json, write_text
+from drake_polish.reproduce import ARCHS, EvalJob, _run_jobs, evaluate_one
+
+
+@dataclasses.dataclass(frozen=True)
+class AblationTrainJob:
+    data: tuple  # episode directories
+    arch: str
+    seed: int
+    overrides: str  # YAML of TrainingConfig keys
+    n_basis: int
+    alpha_s: float
+    model: str
+    history: str
+
+
+def train_variant(job: AblationTrainJob) -> float:
+    """Trains one variant and writes its checkpoint and history; returns the wall time [s]."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    from drake_polish.datasets import load_episodes
+    from drake_polish.feedback.checkpoint import save_checkpoint
+    from drake_polish.feedback.config import FeedbackConfig, TrainingConfig, validate_training_config
+    from drake_polish.feedback.training import train
+
+    start = time.perf_counter()
+    config = TrainingConfig(model=FeedbackConfig(arch=job.arch, n_basis=job.n_basis, alpha_s=job.alpha_s))
+    if job.overrides:
+        config = yaml_load_typed(schema=TrainingConfig, data=job.overrides, defaults=config)
+    config = dataclasses.replace(config, seed=job.seed,
+                                 model=dataclasses.replace(config.model, arch=job.arch))
+    validate_training_config(config, "--set")
+    episodes = [ep for d in job.data for ep in load_episodes(d)]
+    model, history = train(config, episodes, progress=False)
+    write_json(job.history, history)
+    save_checkpoint(job.model, model, training=to_jsonable({k: history.get(k) for k in ("config", "final")}))
+    return time.perf_counter() - start
+
+
+def summarise(results: dict) -> dict:
+    """{arch: {"seeds": {seed: row}, "force_rmse_n": {mean, min, max}, ...}} from per-run rows."""
+    out = {}
+    for arch, seeds in results.items():
+        rows = list(seeds.values())
+        spread = {}
+        for key in ("force_rmse_n", "force_rmse_first_half_n", "train_error", "val_error"):
+            v = np.array([r[key] for r in rows if r.get(key) is not None], dtype=float)
+            spread[key] = ({"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
+                           if v.size else None)
+        out[arch] = {"seeds": seeds, **spread}
+    return out
+
+
+def markdown(summary: dict, meta: dict) -> str:
+    L = ["# Training variants in closed loop\n",
+         f"Run `{meta['run']}`; data: {', '.join(f'`{d}`' for d in meta['data'])} ({meta['episodes']} episodes); "
+         f"overrides: `{meta['overrides'] or 'none (the defaults)'}`; held-out environments: "
+         f"{', '.join(meta['environments'])}. Errors: the trainer's normalised MSE (training teacher-forced, "
+         "validation free-running); force RMSE: mean over the environments [N].\n",
+         "| arch | seed | training error | validation error | force RMSE [N] | first half [N] | per environment [N] |",
+         "|---|---|---|---|---|---|---|"]
+
+    def f(v, spec=".3g"):
+        return "-" if v is None else format(v, spec)
+
+    for arch, s in summary.items():
+        for seed, r in s["seeds"].items():
+            L.append(f"| {arch} | {seed} | {f(r['train_error'], '.4f')} | {f(r['val_error'])} | "
+                     f"{f(r['force_rmse_n'], '.2f')} | {f(r['force_rmse_first_half_n'], '.2f')} | "
+                     + " / ".join(f(x, ".2f") for x in r["per_environment"]) + " |")
+    L += ["", "Over seeds (mean [min, max]):", "", "| arch | force RMSE [N] | first half [N] | validation error |",
+          "|---|---|---|---|"]
+    for arch, s in summary.items():
+        def mm(key, spec=".2f"):
+            x = s[key]
+            return "-" if x is None else f"{x['mean']:{spec}} [{x['min']:{spec}}, {x['max']:{spec}}]"
+        L.append(f"| {arch} | {mm('force_rmse_n')} | {mm('force_rmse_first_half_n')} | {mm('val_error', '.3g')} |")
+    return "\n".join(L) + "\n"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("run", type=Path, help="a reproduce run directory (skill/, scenario.yaml, eval/)")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--data", type=Path, nargs="+", default=None,
+                   help="episode directories to train on (default RUN/dataset1)")
+    p.add_argument("--archs", nargs="+", default=["pmnn", "pmdrnn"], choices=ARCHS)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--set", dest="overrides", default="", help="TrainingConfig keys as YAML, e.g. \"{epochs: 300}\"")
+    p.add_argument("--workers", type=int, default=2)
+    args = p.parse_args(argv)
+    from drake_polish.datasets import load_episodes
+    from drake_polish.scenario import load_scenario
+
+    run = args.run
+    data = [str(d) for d in (args.data or [run / "dataset1"])]
+    envs = sorted(run.glob("eval/*/scenario.yaml"))
+    if not envs:
+        raise InputError(run, "no held-out environments (eval/<env>/scenario.yaml): run `drake-polish reproduce` first")
+    episodes = sum(len(load_episodes(d)) for d in data)  # also checks every directory
+    scenario = load_scenario(run / "scenario.yaml")
+    log = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
+    train_jobs, eval_jobs = [], []
+    for seed in args.seeds:
+        d = args.out / f"seed_{seed}"
+        for arch in args.archs:
+            model, history = d / f"{arch}.pt", d / f"{arch}_history.json"
+            if not (model.is_file() and history.is_file()):
+                train_jobs.append(AblationTrainJob(tuple(data), arch, seed, args.overrides, scenario.skill.n_basis,
+                                                   scenario.skill.alpha_s, str(model), str(history)))
+            for env in envs:
+                e = d / "eval" / env.parent.name / arch
+                if not (e / "metrics.json").is_file():
+                    eval_jobs.append(EvalJob(env_id=env.parent.name, controller=arch, scenario=str(env),
+                                             skill=str(run / "skill"), model=str(model), log=str(e / "log.npz"),
+                                             metrics=str(e / "metrics.json")))
+    _run_jobs(train_variant, train_jobs, args.workers, log, lambda j: f"trained {j.arch} seed {j.seed}")
+    _run_jobs(evaluate_one, eval_jobs, args.workers, log, lambda j: f"evaluated {j.model} on {j.env_id}")
+    results: dict = {}
+    for seed in args.seeds:
+        d = args.out / f"seed_{seed}"
+        for arch in args.archs:
+            final = json.loads((d / f"{arch}_history.json").read_text())["final"]
+            metrics = [json.loads((d / "eval" / env.parent.name / arch / "metrics.json").read_text()) for env in envs]
+            results.setdefault(arch, {})[seed] = {
+                "train_error": final.get("train_error_teacher"), "val_error": final.get("val_error"),
+                "force_rmse_n": float(np.mean([m["force_rmse_n"] for m in metrics])),
+                "force_rmse_first_half_n": float(np.mean([m["force_rmse_first_half_n"] for m in metrics])),
+                "per_environment": [m["force_rmse_n"] for m in metrics]}
+    summary = summarise(results)
+    meta = {"run": str(run), "data": data, "episodes": episodes, "overrides": args.overrides,
+            "archs": args.archs, "seeds": args.seeds, "environments": [e.parent.name for e in envs]}
+    write_json(args.out / "ablation.json", {"meta": meta, "summary": summary})
+    write_text(args.out / "ablation.md", markdown(summary, meta))
+    print(args.out / "ablation.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
