@@ -472,21 +472,29 @@ def build_report(run_dir: str | os.PathLike) -> dict:
                     if p.is_file()},
         "timings_s": layout.read_timings(),
         "coupling_dynamics": _read_coupling_dynamics(layout),
+        "ablations": _read_ablations(layout),
     }
     report["checks"] = _checks(report)
     report["differences"] = _differences(report)
     return report
 
 
-def _read_coupling_dynamics(layout: RunLayout) -> dict | None:
-    """analysis/coupling_dynamics.py's results in this run, if it was run (None if not)."""
-    path = layout.root / "coupling_dynamics" / "coupling_dynamics.json"
-    if not path.is_file():
-        return None
+def _read_json(path: Path) -> dict:
     try:
         return json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise InputError(path, f"not valid JSON ({err})") from None
+
+
+def _read_coupling_dynamics(layout: RunLayout) -> dict | None:
+    """analysis/coupling_dynamics.py's results in this run, if it was run (None if not)."""
+    path = layout.root / "coupling_dynamics" / "coupling_dynamics.json"
+    return _read_json(path) if path.is_file() else None
+
+
+def _read_ablations(layout: RunLayout) -> dict:
+    """{name: {"meta", "summary"}} of analysis/ablation.py's results under RUN/ablation/NAME."""
+    return {path.parent.name: _read_json(path) for path in sorted(layout.root.glob("ablation/*/ablation.json"))}
 
 
 CLOSED_LOOP_EXTRA = ("force_mean_error_n", "force_max_error_n", "contact_lost_s", "real_time_factor")
@@ -833,6 +841,27 @@ def render_markdown(r: dict) -> str:
         L.append("| " + " | ".join(_fmt(mean[n], 2) for n in names) + " |")
         L.append("\nStatic stands for what a memoryless map of dF can do (PMNN's class), lead for what reading "
                  "dF's history adds (within PMDRNN's class).\n")
+
+    ablations = r.get("ablations") or {}
+    if ablations:
+        L.append("## Training variants (analysis/ablation.py)\n")
+        L.append("The feedback models retrained with other data, settings or training seeds and run on the same "
+                 "held-out environments; mean over seeds [min, max]. Each variant's own table: "
+                 "ablation/NAME/ablation.md.\n")
+        L.append("| variant | episodes | overrides | seeds | model | force RMSE [N] | first half [N] | validation error |")
+        L.append("|---|---|---|---|---|---|---|---|")
+
+        def spread(x, digits):
+            return "-" if not x else f"{x['mean']:.{digits}f} [{x['min']:.{digits}f}, {x['max']:.{digits}f}]"
+
+        for name, a in ablations.items():
+            meta = a.get("meta", {})
+            for arch, row in (a.get("summary") or {}).items():
+                L.append(f"| {name} | {meta.get('episodes', '-')} | `{meta.get('overrides') or '-'}` | "
+                         f"{len(row.get('seeds', {}))} | {ARCH_LABELS.get(arch, arch)} | "
+                         f"{spread(row.get('force_rmse_n'), 2)} | {spread(row.get('force_rmse_first_half_n'), 2)} | "
+                         f"{spread(row.get('val_error'), 3)} |")
+        L.append("")
 
     L.append("## Held-out environments\n")
     L.append("Perturbed environments no training episode used (their seeds are disjoint from every "

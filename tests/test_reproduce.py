@@ -127,6 +127,14 @@ def test_tiny_reproduction_end_to_end(tmp_path):
     assert json.loads((abl / "seed_1" / "pmnn_history.json").read_text())["config"]["seed"] == 1
     assert json.loads((abl / "seed_1" / "pmnn_history.json").read_text())["config"]["grad_clip"] == 0.0
     assert "| pmnn | 1 |" in (abl / "ablation.md").read_text()
+    # the report shows the variants found under RUN/ablation/NAME
+    (out / "ablation").mkdir()
+    abl.rename(out / "ablation" / "two_seeds")
+    proc = subprocess.run([sys.executable, str(script.parent / "report.py"), str(out)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    md = layout.report_md.read_text()
+    assert "## Training variants (analysis/ablation.py)" in md and "| two_seeds | 2 |" in md
+    assert "two_seeds" in json.loads(layout.report_json.read_text())["ablations"]
 
 
 def test_cli_bad_config_exits_2(tmp_path, capsys):
