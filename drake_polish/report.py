@@ -688,6 +688,11 @@ def _differences(r: dict) -> list[str]:
                        + ("better than the learned feedback: in this simulation a force controller tracks the "
                           "desired force more closely than a learned DMP coupling." if rm["force_pi"] < best
                           else "worse than the best learned feedback model."))
+        out.append("Why a better fit need not track better: every model learns from open-loop pairs (the nominal "
+                   "run's dF, the demonstrator's C), while deployed its own coupling shrinks the dF it reads. "
+                   "Through the DMP's transformation system (C = alpha beta dy + alpha tau dy' + tau^2 dy'') a "
+                   "map exact on those pairs closes a loop of gain about 1 at low frequency, so it can at most "
+                   "halve the error; none of them has the integral action of the force PI.")
         pm_abs = PAPER["force_rmse_n"]
         out.append(f"Absolute RMSEs differ from the paper's ({pm_abs['pmnn']} / {pm_abs['pmdrnn']} N) because the "
                    f"environment is a simulated hydroelastic felt wheel with sampled workpiece perturbations, "
