@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 import time
 from pathlib import Path
@@ -29,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_polish.errors import InputError
-from drake_polish.fileio import to_jsonable, write_json, write_text
+from drake_polish.fileio import read_json, to_jsonable, write_json, write_text
 from drake_polish.reproduce import ARCHS, EvalJob, _run_jobs, evaluate_one
 
 
@@ -151,8 +150,8 @@ def main(argv=None) -> int:
     for seed in args.seeds:
         d = args.out / f"seed_{seed}"
         for arch in args.archs:
-            final = json.loads((d / f"{arch}_history.json").read_text())["final"]
-            metrics = [json.loads((d / "eval" / env.parent.name / arch / "metrics.json").read_text()) for env in envs]
+            final = read_json(d / f"{arch}_history.json")["final"]
+            metrics = [read_json(d / "eval" / env.parent.name / arch / "metrics.json") for env in envs]
             results.setdefault(arch, {})[seed] = {
                 "train_error": final.get("train_error_teacher"), "val_error": final.get("val_error"),
                 "force_rmse_n": float(np.mean([m["force_rmse_n"] for m in metrics])),

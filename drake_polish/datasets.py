@@ -31,7 +31,6 @@ and the problem.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
 import zipfile
@@ -41,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_polish.errors import InputError
-from drake_polish.fileio import to_jsonable, write_json, write_npz
+from drake_polish.fileio import read_json, to_jsonable, write_json, write_npz
 from drake_polish.scenario import PerturbationConfig
 
 SAMPLE_RATE_HZ = 50.0  # the skill loop's rate, the paper's data rate
@@ -453,10 +452,7 @@ def _read_pair(path: Path, names: tuple[str, ...], fmt: str, version: int,
         raise InputError(path, "no such file")
     if not side.is_file():
         raise InputError(side, f"missing sidecar for {path.name} (an unfinished write?)")
-    try:
-        meta = json.loads(side.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise InputError(side, f"not valid JSON ({err})") from None
+    meta = read_json(side)
     if not isinstance(meta, dict):
         raise InputError(side, "must be a JSON object")
     if meta.get("format") != fmt:

@@ -1,4 +1,5 @@
-"""Atomic file writes: a reader (or a crash) never sees a half-written artefact."""
+"""Atomic file writes (a reader, or a crash, never sees a half-written artefact) and the one
+JSON reader whose error names the file."""
 
 from __future__ import annotations
 
@@ -92,3 +93,14 @@ def write_npz(path: str | os.PathLike, arrays: dict) -> None:
                 info.external_attr = 0o644 << 16
                 with zf.open(info, "w", force_zip64=True) as f:
                     np.lib.format.write_array(f, np.asarray(value), allow_pickle=False)
+
+
+def read_json(path: str | os.PathLike):
+    """The JSON value in `path`; an unreadable file or invalid JSON raises InputError naming it."""
+    from drake_polish.errors import InputError
+
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise InputError(path, f"not valid JSON ({err})") from None

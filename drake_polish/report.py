@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_polish.errors import InputError
-from drake_polish.fileio import atomic_path, write_json, write_text
+from drake_polish.fileio import atomic_path, read_json, write_json, write_text
 from drake_polish.reproduce import ARCHS, CONTROLLERS, DATASETS, RunLayout
 
 # The paper's values (real UR16e; see ../shared/paper.tex, section "Experiments").
@@ -75,10 +75,7 @@ def read_history(path: str | os.PathLike) -> dict:
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "no such training history")
-    try:
-        raw = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise InputError(path, f"not valid JSON ({err})") from None
+    raw = read_json(path)
     if not isinstance(raw, dict):
         raise InputError(path, "must be a JSON object")
     train = _float_array(raw.get("train_error", []), path, "train_error")
@@ -332,10 +329,7 @@ def dataset_summary(run_dir: str | os.PathLike) -> dict:
             continue
         metas = []
         for p in paths:
-            try:
-                metas.append(json.loads(p.read_text()))
-            except (OSError, json.JSONDecodeError) as err:
-                raise InputError(p, f"not valid JSON ({err})") from None
+            metas.append(read_json(p))
         perturbed = [m for m in metas if not m.get("nominal")]
 
         def mean(key, section):
@@ -479,22 +473,15 @@ def build_report(run_dir: str | os.PathLike) -> dict:
     return report
 
 
-def _read_json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise InputError(path, f"not valid JSON ({err})") from None
-
-
 def _read_coupling_dynamics(layout: RunLayout) -> dict | None:
     """analysis/coupling_dynamics.py's results in this run, if it was run (None if not)."""
     path = layout.root / "coupling_dynamics" / "coupling_dynamics.json"
-    return _read_json(path) if path.is_file() else None
+    return read_json(path) if path.is_file() else None
 
 
 def _read_ablations(layout: RunLayout) -> dict:
     """{name: {"meta", "summary"}} of analysis/ablation.py's results under RUN/ablation/NAME."""
-    return {path.parent.name: _read_json(path) for path in sorted(layout.root.glob("ablation/*/ablation.json"))}
+    return {path.parent.name: read_json(path) for path in sorted(layout.root.glob("ablation/*/ablation.json"))}
 
 
 CLOSED_LOOP_EXTRA = ("force_mean_error_n", "force_max_error_n", "contact_lost_s", "real_time_factor")

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from drake_polish.errors import InputError
+from drake_polish.fileio import read_json
 
 DATASETS = ("dataset1", "dataset2")
 ARCHS = ("pmnn", "pmdrnn", "linear")
@@ -175,10 +176,7 @@ class RunLayout:
         "training_seeds": {dataset: [seeds]}}."""
         if not self.environments.is_file():
             raise InputError(self.environments, "no held-out environment list (has the evaluation run?)")
-        try:
-            data = json.loads(self.environments.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise InputError(self.environments, f"not valid JSON ({err})") from None
+        data = read_json(self.environments)
         if not isinstance(data, dict) or not isinstance(data.get("environments"), list):
             raise InputError(self.environments, "must be an object with an 'environments' list")
         return data

@@ -53,8 +53,10 @@
 history = {"error_measure", "arch", "config", "train_episodes", "val_episodes",
            "epoch": [...], "train_error": [...]  (teacher-forced, during the epoch),
            "val_error_teacher": [...], "val_error": [...] (free-running; None when not
-           evaluated that epoch), "grad_norm": [...] (largest batch gradient norm), "final": {train/val errors teacher-forced and free-running},
-           "wall_time_s", "epoch_time_s"}
+           evaluated that epoch), "grad_norm": [...] (the epoch's largest batch gradient norm),
+           "best_epoch" (with keep_best), "ridge" and "ridge_search" (linear),
+           "final": {train/val errors teacher-forced and free-running}, "wall_time_s",
+           "epoch_time_s"}
 """
 
 from __future__ import annotations
@@ -157,7 +159,7 @@ def _counted(ep, skip_start_s: float = 0.0) -> np.ndarray:
 
 
 def normalization(episodes, skip_start_s: float = 0.0, target_scale: str = "common",
-                  input_scale: str = "channel") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  input_scale: str = "group") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """dF mean over all samples and its scale: each channel's std (input_scale "channel")
     or one RMS deviation over the forces and one over the torques ("group"); C RMS over the
     samples after skip_start_s, one over all channels (target_scale "common") or per
@@ -283,7 +285,7 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float)
     model = build_model(config.model).to(dtype)
     model.compiled = config.backend != "reference"
     mean, std, C_scale = normalization([episodes[i] for i in train_idx], skip, config.target_scale,
-                                   config.input_scale)
+                                       config.input_scale)
     model.set_normalization(mean, std, C_scale)
     names = [str(getattr(episodes[i], "path", None) or i) for i in range(len(episodes))]
     history = {"error_measure": ERROR_MEASURE, "arch": model.arch,
