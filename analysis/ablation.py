@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from drake_polish.errors import InputError
-from drake_polish.fileio import read_json, to_jsonable, write_json, write_text
-from drake_polish.reproduce import ARCHS, EvalJob, _run_jobs, evaluate_one
+from drake_polish.fileio import read_json, write_json, write_text
+from drake_polish.reproduce import ARCHS, EvalJob, _run_jobs, evaluate_one, train_and_save
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,24 +46,16 @@ class AblationTrainJob:
 
 def train_variant(job: AblationTrainJob) -> float:
     """Trains one variant and writes its checkpoint and history; returns the wall time [s]."""
-    from pydrake.common.yaml import yaml_load_typed
-
     from drake_polish.datasets import load_episodes
-    from drake_polish.feedback.checkpoint import save_checkpoint
-    from drake_polish.feedback.config import FeedbackConfig, TrainingConfig, validate_training_config
-    from drake_polish.feedback.training import train
+    from drake_polish.feedback.config import (FeedbackConfig, TrainingConfig, load_training_config,
+                                              validate_training_config)
 
     start = time.perf_counter()
-    config = TrainingConfig(model=FeedbackConfig(arch=job.arch, n_basis=job.n_basis, alpha_s=job.alpha_s))
-    if job.overrides:
-        config = yaml_load_typed(schema=TrainingConfig, data=job.overrides, defaults=config)
-    config = dataclasses.replace(config, seed=job.seed,
-                                 model=dataclasses.replace(config.model, arch=job.arch))
+    config = load_training_config(data=job.overrides, defaults=TrainingConfig(
+        model=FeedbackConfig(arch=job.arch, n_basis=job.n_basis, alpha_s=job.alpha_s)))
+    config = dataclasses.replace(config, seed=job.seed, model=dataclasses.replace(config.model, arch=job.arch))
     validate_training_config(config, "--set")
-    episodes = [ep for d in job.data for ep in load_episodes(d)]
-    model, history = train(config, episodes, progress=False)
-    write_json(job.history, history)
-    save_checkpoint(job.model, model, training=to_jsonable({k: history.get(k) for k in ("config", "final")}))
+    train_and_save(config, [ep for d in job.data for ep in load_episodes(d)], job.model, job.history)
     return time.perf_counter() - start
 
 

@@ -380,21 +380,28 @@ class TrainJob:
 def train_one(job: TrainJob) -> float:
     """Trains one model and writes its history and checkpoint; returns the wall time [s]."""
     from drake_polish.datasets import load_episodes
-    from drake_polish.feedback.checkpoint import save_checkpoint
     from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
-    from drake_polish.feedback.training import train
-    from drake_polish.fileio import to_jsonable, write_json
 
     start = time.perf_counter()
     # The phase layer's kernels are the skill's own (n_basis, alpha_s).
     tc = TrainingConfig(model=FeedbackConfig(arch=job.arch, n_basis=job.n_basis, alpha_s=job.alpha_s),
                         epochs=job.epochs, seed=job.seed)
-    model, history = train(tc, load_episodes(job.dataset_dir), progress=False)
-    write_json(job.history, history)
-    save_checkpoint(job.model, model, training=to_jsonable({k: history.get(k) for k in
-                                                          ("config", "final", "train_episodes", "val_episodes",
-                                                           "error_measure")}))
+    train_and_save(tc, load_episodes(job.dataset_dir), job.model, job.history)
     return time.perf_counter() - start
+
+
+def train_and_save(config, episodes, model_path, history_path) -> None:
+    """Trains config on episodes; writes the history (JSON) and the checkpoint (with the
+    training's config, final errors, episode split and error measure)."""
+    from drake_polish.feedback.checkpoint import save_checkpoint
+    from drake_polish.feedback.training import train
+    from drake_polish.fileio import to_jsonable, write_json
+
+    model, history = train(config, episodes, progress=False)
+    write_json(history_path, history)
+    save_checkpoint(model_path, model, training=to_jsonable({k: history.get(k) for k in
+                                                           ("config", "final", "train_episodes", "val_episodes",
+                                                            "error_measure")}))
 
 
 def _run_jobs(fn, jobs: list, workers: int, log, describe) -> None:

@@ -57,19 +57,9 @@ def phase_parameters(episodes, source) -> tuple[int, float] | None:
 
 
 def build_config(args, episodes):
-    from pydrake.common.yaml import yaml_load_typed
+    from drake_polish.feedback.config import load_training_config, validate_training_config
 
-    from drake_polish.feedback.config import TrainingConfig, validate_training_config
-
-    config = TrainingConfig()
-    if args.config:
-        path = Path(args.config)
-        if not path.is_file():
-            raise InputError(path, "no such training config file")
-        try:
-            config = yaml_load_typed(schema=TrainingConfig, filename=str(path), defaults=config)
-        except Exception as err:
-            raise InputError(path, " ".join(str(err).split())[:300]) from None
+    config = load_training_config(args.config or None)
     top = {k: getattr(args, k) for k in ("epochs", "learning_rate", "batch_size", "validation_fraction",
                                          "seed", "eval_every", "teacher_noise", "finetune_epochs",
                                          "finetune_learning_rate", "threads", "backend")}

@@ -136,5 +136,29 @@ def validate_training_config(config: TrainingConfig, source="training config") -
             raise InputError(source, problem, key=key)
 
 
+def load_training_config(filename=None, data=None, defaults=None) -> TrainingConfig:
+    """A TrainingConfig from a YAML file and/or a YAML string (applied after the file), over
+    `defaults` (TrainingConfig() if None); validated. Errors name the file (or "--set") and
+    the problem."""
+    from pathlib import Path
+
+    from pydrake.common.yaml import yaml_load_typed
+
+    from drake_polish.errors import InputError
+
+    config = defaults if defaults is not None else TrainingConfig()
+    if filename is not None and not Path(filename).is_file():
+        raise InputError(filename, "no such training config file")
+    for source, kwargs in ((filename, {"filename": str(filename)}), ("--set", {"data": data})):
+        if source is None or (source == "--set" and not data):
+            continue
+        try:
+            config = yaml_load_typed(schema=TrainingConfig, defaults=config, **kwargs)
+        except Exception as err:  # yaml_load_typed raises RuntimeError / ValueError / TypeError
+            raise InputError(source, " ".join(str(err).split())[:300]) from None
+        validate_training_config(config, source)
+    return config
+
+
 def config_dict(config) -> dict:
     return dataclasses.asdict(config)
