@@ -378,3 +378,32 @@ def test_gradient_clipping_caps_the_step_and_records_the_norms(monkeypatch):
         assert all(after == pytest.approx(1e-3, rel=1e-4) for before, after, _ in seen if before > 1e-3)
     with pytest.raises(InputError, match="grad_clip"):
         train(_config("pmnn", epochs=1, grad_clip=-1.0), episodes, progress=False)
+
+
+def test_closed_loop_residual_trains_on_scaled_force_errors():
+    """closed_loop_residual r: the models are trained on (r dF, C), so the deployed model
+    (reading the raw dF) gives the full correction already at r times the force error:
+    linear K / r, and a network's output on r dF is the r = 1 network's on dF. The error
+    measures are those of the r = 1 training."""
+    from drake_polish.feedback.inference import numpy_from_torch
+
+    episodes = synthetic_episodes(6, duration=2.0, target="static", seed=4)
+    r = 0.25
+    lin1, _ = train(_config("linear", ridge=1e-3), episodes, progress=False)
+    lin_r, h = train(_config("linear", ridge=1e-3, closed_loop_residual=r), episodes, progress=False)
+    assert h["config"]["closed_loop_residual"] == r
+    np.testing.assert_allclose(lin_r.K.detach().double().numpy(), lin1.K.detach().double().numpy() / r, rtol=1e-5)
+    for arch in ("pmnn", "pmdrnn"):
+        kw = dict(epochs=3, dtype="float64", backend="reference")
+        m1, h1 = train(_config(arch, **kw), episodes, progress=False)
+        m_r, h_r = train(_config(arch, closed_loop_residual=r, **kw), episodes, progress=False)
+        ep = episodes[0]
+        C1 = numpy_from_torch(m1).rollout(ep.dF, ep.s, ep.u)
+        C_r = numpy_from_torch(m_r).rollout(r * ep.dF, ep.s, ep.u)
+        assert np.abs(C1).max() > 1e-3
+        np.testing.assert_allclose(C_r, C1, rtol=1e-6, atol=1e-9)
+        assert h_r["final"]["train_error"] == pytest.approx(h1["final"]["train_error"], rel=1e-6)
+        C_raw = numpy_from_torch(m_r).rollout(ep.dF, ep.s, ep.u)
+        assert np.abs(C_raw - C1).max() > 1e-3  # the raw dF is read as a 1 / r times larger error
+    with pytest.raises(InputError, match="closed_loop_residual"):
+        train(_config("pmnn", epochs=1, closed_loop_residual=0.0), episodes, progress=False)

@@ -100,6 +100,15 @@ class TrainingConfig:
     # std; "group", one for the three forces and one for the three torques, so a channel
     # that barely varies stays small instead of being blown up to unit variance.
     input_scale: str = "group"
+    # Closed-loop-consistent training pairs: train on (r dF, C) instead of the paper's
+    # (dF, C), r = closed_loop_residual; dF is the force error of the nominal skill run
+    # WITHOUT feedback, C the demonstrator's correction. Why: deployed, the coupling
+    # shrinks the dF it reads. If the force error responds linearly to C (C removes dF), a
+    # model exact on the paper's pairs settles at half the correction (C*/2, dF/2: a loop
+    # gain of 1); one exact on (r dF, C) settles at C*/(1 + r), leaving r/(1 + r) of the
+    # force error. 1.0: the paper's pairs. The error measures are unchanged by r (dF is
+    # standardised), the deployed model reads the raw dF (the scale is in its normalisation).
+    closed_loop_residual: float = 1.0
 
 
 def validate_training_config(config: TrainingConfig, source="training config") -> None:
@@ -129,6 +138,7 @@ def validate_training_config(config: TrainingConfig, source="training config") -
         (config.input_scale in INPUT_SCALES, "input_scale", f"must be one of {', '.join(INPUT_SCALES)}"),
         (config.weight_decay >= 0, "weight_decay", "must be >= 0"),
         (config.grad_clip >= 0, "grad_clip", "must be >= 0 (0: no clipping)"),
+        (config.closed_loop_residual > 0, "closed_loop_residual", "must be > 0 (1: the paper's pairs)"),
         (config.target_scale in TARGET_SCALES, "target_scale", f"must be one of {', '.join(TARGET_SCALES)}"),
     ]
     for ok, key, problem in checks:

@@ -19,6 +19,8 @@
   same number of gradient steps). Optimiser: Adam (the paper does not say; Adam is the
   usual choice for PMNN-type models; torch's fused implementation), learning rate
   config.learning_rate.
+- Closed-loop-consistent pairs (config.closed_loop_residual r, default 1 = the paper's):
+  the models are trained on (r dF, C); see config.py for why.
 - Gradient clipping (config.grad_clip): a batch's gradient norm is capped before Adam's
   step (the recurrent model's gradient can explode: config.py has the measurement); the
   history's "grad_norm" holds each epoch's largest norm before clipping.
@@ -275,8 +277,22 @@ def train(config: TrainingConfig, episodes: Sequence, progress: bool = True):
         torch.set_num_threads(threads)
 
 
+class _ScaledForceError:
+    """An episode whose dF is scaled by r (config.closed_loop_residual); all else is the
+    episode's own."""
+
+    def __init__(self, episode, r: float):
+        self._episode = episode
+        self.dF = r * np.asarray(episode.dF, dtype=float)
+
+    def __getattr__(self, name):
+        return getattr(self._episode, name)
+
+
 def _train(config: TrainingConfig, episodes: list, progress: bool, start: float):
     dtype = torch.float64 if config.dtype == "float64" else torch.float32
+    if config.closed_loop_residual != 1.0:
+        episodes = [_ScaledForceError(ep, config.closed_loop_residual) for ep in episodes]
     train_idx, val_idx = split_episodes(len(episodes), config.validation_fraction, config.seed)
     skip = config.skip_start_s
     train_set = Padded.stack([episodes[i] for i in train_idx], skip)
