@@ -679,7 +679,10 @@ def _differences(r: dict) -> list[str]:
                    "run's dF, the demonstrator's C), while deployed its own coupling shrinks the dF it reads. "
                    "Through the DMP's transformation system (C = alpha beta dy + alpha tau dy' + tau^2 dy'') a "
                    "map exact on those pairs closes a loop of gain about 1 at low frequency, so it can at most "
-                   "halve the error; none of them has the integral action of the force PI.")
+                   "halve the error; none of them has the integral action of the force PI. Training on "
+                   "closed-loop-consistent pairs (r dF, C) (TrainingConfig.closed_loop_residual r < 1, not the "
+                   "paper's) moves that fixed point to C*/(1 + r); an ablation with it is listed under "
+                   "Training variants when one was run.")
         pm_abs = PAPER["force_rmse_n"]
         out.append(f"Absolute RMSEs differ from the paper's ({pm_abs['pmnn']} / {pm_abs['pmdrnn']} N) because the "
                    f"environment is a simulated hydroelastic felt wheel with sampled workpiece perturbations, "
