@@ -8,8 +8,9 @@ seeds and run them on a reproduction's held-out environments.
 For a `drake-polish reproduce` run directory (its skill/, scenario.yaml, eval/<env>/
 scenario.yaml): trains every arch on the episodes of --data (default RUN/dataset1, the
 closed-loop dataset) once per training seed (the seed of the split, the initialisation and
-the batches), with TrainingConfig's defaults and the paper's settings unless --set
-overrides keys (YAML, as `drake-polish train --config`), then runs each model on each of
+the batches), as the run trained them (TrainingConfig's defaults, the paper's settings,
+the run's epochs from RUN/reproduce.yaml: 300 for a --quick run) unless --set overrides
+keys (YAML, as `drake-polish train --config`), then runs each model on each of
 the run's held-out environments exactly as the reproduction's evaluation does
 (reproduce.evaluate_one). Writes OUT/seed_<k>/<arch>.pt, <arch>_history.json,
 eval/<env>/<arch>/{log.npz, metrics.json}, and OUT/ablation.json, OUT/ablation.md: per arch
@@ -29,7 +30,8 @@ import numpy as np
 
 from drake_polish.errors import InputError
 from drake_polish.fileio import read_json, write_json, write_text
-from drake_polish.reproduce import ARCHS, EvalJob, _run_jobs, evaluate_one, train_and_save
+from drake_polish.feedback.config import TrainingConfig, load_training_config
+from drake_polish.reproduce import ARCHS, EvalJob, RunLayout, _run_jobs, evaluate_one, train_and_save
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,6 +42,7 @@ class AblationTrainJob:
     overrides: str  # YAML of TrainingConfig keys
     n_basis: int
     alpha_s: float
+    epochs: int  # the run's; --set may override it
     model: str
     history: str
 
@@ -47,12 +50,11 @@ class AblationTrainJob:
 def train_variant(job: AblationTrainJob) -> float:
     """Trains one variant and writes its checkpoint and history; returns the wall time [s]."""
     from drake_polish.datasets import load_episodes
-    from drake_polish.feedback.config import (FeedbackConfig, TrainingConfig, load_training_config,
-                                              validate_training_config)
+    from drake_polish.feedback.config import FeedbackConfig, validate_training_config
 
     start = time.perf_counter()
     config = load_training_config(data=job.overrides, defaults=TrainingConfig(
-        model=FeedbackConfig(arch=job.arch, n_basis=job.n_basis, alpha_s=job.alpha_s)))
+        epochs=job.epochs, model=FeedbackConfig(arch=job.arch, n_basis=job.n_basis, alpha_s=job.alpha_s)))
     config = dataclasses.replace(config, seed=job.seed, model=dataclasses.replace(config.model, arch=job.arch))
     validate_training_config(config, "--set")
     train_and_save(config, [ep for d in job.data for ep in load_episodes(d)], job.model, job.history)
@@ -75,7 +77,7 @@ def summarise(results: dict) -> dict:
 
 def markdown(summary: dict, meta: dict) -> str:
     L = ["# Training variants in closed loop\n",
-         f"Run `{meta['run']}`; data: {', '.join(f'`{d}`' for d in meta['data'])} ({meta['episodes']} episodes); "
+         f"Run `{meta['run']}`; data: {', '.join(f'`{d}`' for d in meta['data'])} ({meta['episodes']} episodes, {meta.get('epochs', '?')} epochs); "
          f"overrides: `{meta['overrides'] or 'none (the defaults)'}`; held-out environments: "
          f"{', '.join(meta['environments'])}. Errors: the trainer's normalised MSE (training teacher-forced, "
          "validation free-running); force RMSE: mean over the environments [N].\n",
@@ -101,6 +103,14 @@ def markdown(summary: dict, meta: dict) -> str:
 
 
 def main(argv=None) -> int:
+    try:
+        return _main(argv)
+    except InputError as err:
+        print(f"ablation: error: {err}", file=sys.stderr)
+        return 2
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("run", type=Path, help="a reproduce run directory (skill/, scenario.yaml, eval/)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
@@ -121,6 +131,9 @@ def main(argv=None) -> int:
         raise InputError(run, "no held-out environments (eval/<env>/scenario.yaml): run `drake-polish reproduce` first")
     episodes = sum(len(load_episodes(d)) for d in data)  # also checks every directory
     scenario = load_scenario(run / "scenario.yaml")
+    run_epochs = int(RunLayout(run).read_config().get("epochs", TrainingConfig().epochs))
+    # the epochs trained (--set may override the run's); a bad --set fails here, before any work
+    epochs = load_training_config(data=args.overrides, defaults=TrainingConfig(epochs=run_epochs)).epochs
     log = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
     train_jobs, eval_jobs = [], []
     for seed in args.seeds:
@@ -129,7 +142,7 @@ def main(argv=None) -> int:
             model, history = d / f"{arch}.pt", d / f"{arch}_history.json"
             if not (model.is_file() and history.is_file()):
                 train_jobs.append(AblationTrainJob(tuple(data), arch, seed, args.overrides, scenario.skill.n_basis,
-                                                   scenario.skill.alpha_s, str(model), str(history)))
+                                                   scenario.skill.alpha_s, run_epochs, str(model), str(history)))
             for env in envs:
                 e = d / "eval" / env.parent.name / arch
                 if not (e / "metrics.json").is_file():
@@ -150,7 +163,7 @@ def main(argv=None) -> int:
                 "force_rmse_first_half_n": float(np.mean([m["force_rmse_first_half_n"] for m in metrics])),
                 "per_environment": [m["force_rmse_n"] for m in metrics]}
     summary = summarise(results)
-    meta = {"run": str(run), "data": data, "episodes": episodes, "overrides": args.overrides,
+    meta = {"run": str(run), "data": data, "episodes": episodes, "epochs": epochs, "overrides": args.overrides,
             "archs": args.archs, "seeds": args.seeds, "environments": [e.parent.name for e in envs]}
     write_json(args.out / "ablation.json", {"meta": meta, "summary": summary})
     write_text(args.out / "ablation.md", markdown(summary, meta))

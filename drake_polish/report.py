@@ -843,8 +843,8 @@ def render_markdown(r: dict) -> str:
         L.append("The feedback models retrained with other data, settings or training seeds and run on the same "
                  "held-out environments; mean over seeds [min, max]. Each variant's own table: "
                  "ablation/NAME/ablation.md.\n")
-        L.append("| variant | episodes | overrides | seeds | model | force RMSE [N] | first half [N] | validation error |")
-        L.append("|---|---|---|---|---|---|---|---|")
+        L.append("| variant | episodes | epochs | overrides | seeds | model | force RMSE [N] | first half [N] | validation error |")
+        L.append("|---|---|---|---|---|---|---|---|---|")
 
         def spread(x, digits):
             return "-" if not x else f"{x['mean']:.{digits}f} [{x['min']:.{digits}f}, {x['max']:.{digits}f}]"
@@ -852,7 +852,7 @@ def render_markdown(r: dict) -> str:
         for name, a in ablations.items():
             meta = a.get("meta", {})
             for arch, row in (a.get("summary") or {}).items():
-                L.append(f"| {name} | {meta.get('episodes', '-')} | `{meta.get('overrides') or '-'}` | "
+                L.append(f"| {name} | {meta.get('episodes', '-')} | {meta.get('epochs', '-')} | `{meta.get('overrides') or '-'}` | "
                          f"{len(row.get('seeds', {}))} | {ARCH_LABELS.get(arch, arch)} | "
                          f"{spread(row.get('force_rmse_n'), 2)} | {spread(row.get('force_rmse_first_half_n'), 2)} | "
                          f"{spread(row.get('val_error'), 3)} |")

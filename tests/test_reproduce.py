@@ -118,14 +118,16 @@ def test_tiny_reproduction_end_to_end(tmp_path):
     script = Path(__file__).resolve().parent.parent / "analysis" / "ablation.py"
     abl = tmp_path / "ablation"
     proc = subprocess.run([sys.executable, str(script), str(out), "--out", str(abl), "--archs", "pmnn",
-                           "--seeds", "0", "1", "--set", "{epochs: 2, grad_clip: 0.0}", "--workers", "1"],
+                           "--seeds", "0", "1", "--set", "{grad_clip: 0.0}", "--workers", "1"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads((abl / "ablation.json").read_text())
     seeds = result["summary"]["pmnn"]["seeds"]
     assert set(seeds) == {"0", "1"} and all(math.isfinite(r["force_rmse_n"]) for r in seeds.values())
     assert json.loads((abl / "seed_1" / "pmnn_history.json").read_text())["config"]["seed"] == 1
-    assert json.loads((abl / "seed_1" / "pmnn_history.json").read_text())["config"]["grad_clip"] == 0.0
+    history = json.loads((abl / "seed_1" / "pmnn_history.json").read_text())
+    assert history["config"]["grad_clip"] == 0.0
+    assert history["config"]["epochs"] == config.epochs  # the run's epochs, not the paper's 3000
     assert "| pmnn | 1 |" in (abl / "ablation.md").read_text()
     # the report shows the variants found under RUN/ablation/NAME
     (out / "ablation").mkdir()
