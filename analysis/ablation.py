@@ -77,7 +77,8 @@ def summarise(results: dict) -> dict:
 
 def markdown(summary: dict, meta: dict) -> str:
     L = ["# Training variants in closed loop\n",
-         f"Run `{meta['run']}`; data: {', '.join(f'`{d}`' for d in meta['data'])} ({meta['episodes']} episodes, {meta.get('epochs', '?')} epochs); "
+         f"Run `{meta['run']}`; data: {', '.join(f'`{d}`' for d in meta['data'])} "
+         f"({meta['episodes']} episodes, {meta.get('epochs', '?')} epochs); "
          f"overrides: `{meta['overrides'] or 'none (the defaults)'}`; held-out environments: "
          f"{', '.join(meta['environments'])}. Errors: the trainer's normalised MSE (training teacher-forced, "
          "validation free-running); force RMSE: mean over the environments [N].\n",
