@@ -683,6 +683,7 @@ def _differences(r: dict) -> list[str]:
                    "closed-loop-consistent pairs (r dF, C) (TrainingConfig.closed_loop_residual r < 1, not the "
                    "paper's) moves that fixed point to C*/(1 + r); an ablation with it is listed under "
                    "Training variants when one was run.")
+        out += _variant_comparison(r.get("ablations") or {})
         pm_abs = PAPER["force_rmse_n"]
         out.append(f"Absolute RMSEs differ from the paper's ({pm_abs['pmnn']} / {pm_abs['pmdrnn']} N) because the "
                    f"environment is a simulated hydroelastic felt wheel with sampled workpiece perturbations, "
@@ -695,6 +696,26 @@ def _differences(r: dict) -> list[str]:
         out.append("This is a --quick run: fewer episodes and epochs than the full reproduction; "
                    "numbers are indicative only.")
     return out
+
+
+def _variant_comparison(ablations: dict) -> list[str]:
+    """Which training variants (analysis/ablation.py) have PMDRNN-DMP tracking better than
+    PMNN-DMP, on average and seed by seed: the paper's closed-loop claim, variant by variant."""
+    better, worse = [], []
+    for name, a in ablations.items():
+        s = a.get("summary") or {}
+        pd, pm = s.get("pmdrnn") or {}, s.get("pmnn") or {}
+        if not (pd.get("force_rmse_n") and pm.get("force_rmse_n")):
+            continue
+        seeds = sorted(set(pd.get("seeds", {})) & set(pm.get("seeds", {})))
+        wins = sum(pd["seeds"][k]["force_rmse_n"] < pm["seeds"][k]["force_rmse_n"] for k in seeds)
+        text = (f"{name} ({pd['force_rmse_n']['mean']:.2f} vs {pm['force_rmse_n']['mean']:.2f} N, "
+                f"better on {wins} of {len(seeds)} seeds)")
+        (better if pd["force_rmse_n"]["mean"] < pm["force_rmse_n"]["mean"] else worse).append(text)
+    if not (better or worse):
+        return []
+    return [f"Training variants (mean over training seeds): PMDRNN-DMP tracks better than PMNN-DMP in "
+            f"{'; '.join(better) or 'none'}; not in {'; '.join(worse) or 'none'}."]
 
 
 def _generalisation(dataset: str, archs: dict) -> list[str]:

@@ -182,3 +182,24 @@ def test_normal_coupling_fit_recovers_a_lead():
     C1, state = model.step(np.array([0, 0, 1.5, 0, 0, 0]), 1.0, 1.0, state)
     np.testing.assert_allclose(C0, [0, 0, 0.2])  # no rate at the first step
     np.testing.assert_allclose(C1, [0, 0, 0.2 * 1.5 + 0.4 * 0.5 / 0.02])
+
+
+def test_report_compares_the_training_variants(tmp_path):
+    """A variant under RUN/ablation/NAME with PMDRNN better on average is named as such, with
+    its seed count; one with PMNN better is named as not."""
+    layout = write_synthetic_run(tmp_path / "run", n_env=1)
+
+    def variant(name, pmdrnn, pmnn):
+        def arch(v):
+            seeds = {str(k): {"force_rmse_n": x} for k, x in enumerate(v)}
+            return {"seeds": seeds, "force_rmse_n": {"mean": float(np.mean(v)), "min": min(v), "max": max(v)}}
+        write_json(layout.root / "ablation" / name / "ablation.json",
+                   {"meta": {"episodes": 4, "epochs": 3}, "summary": {"pmdrnn": arch(pmdrnn), "pmnn": arch(pmnn)}})
+
+    variant("lower_lr", [1.5, 1.6, 1.2], [1.9, 1.5, 1.8])
+    variant("paper", [2.5, 1.4], [1.6, 1.7])
+    report = write_report(layout.root, figures=False)
+    line = next(x for x in report["differences"] if x.startswith("Training variants"))
+    assert "better than PMNN-DMP in lower_lr (1.43 vs 1.73 N, better on 2 of 3 seeds)" in line
+    assert "not in paper (1.95 vs 1.65 N, better on 1 of 2 seeds)" in line
+    assert "| lower_lr | 4 | 3 |" in layout.report_md.read_text()
