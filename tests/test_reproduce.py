@@ -111,10 +111,22 @@ def test_tiny_reproduction_end_to_end(tmp_path):
     for artefact in (layout.config, layout.scenario, layout.env_scenario("env_00"), layout.timings):
         assert artefact.is_file()
 
-    # analysis/ablation.py over the same run: two seeds of a variant, evaluated as the run was
     import subprocess
     import sys
 
+    # analysis/replay_target.py on a training episode: scale 0 is the nominal run itself
+    replay = Path(__file__).resolve().parent.parent / "analysis" / "replay_target.py"
+    episode = next(p for p in sorted(layout.dataset("dataset1").glob("episode_*.npz"))
+                   if not json.loads(p.with_suffix(".json").read_text())["nominal"])  # a perturbed one
+    proc = subprocess.run([sys.executable, str(replay), str(episode), "--scales", "0", "1",
+                           "--out", str(tmp_path / "replay.json")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = json.loads((tmp_path / "replay.json").read_text())["rows"]
+    assert [r["scale"] for r in rows] == [0.0, 1.0] and all(math.isfinite(r["force_rmse_n"]) for r in rows)
+    assert rows[0]["force_rmse_n"] == pytest.approx(rows[0]["nominal_rmse_n"], rel=1e-6)
+    assert rows[1]["force_rmse_n"] != pytest.approx(rows[0]["force_rmse_n"], rel=1e-3)
+
+    # analysis/ablation.py over the same run: two seeds of a variant, evaluated as the run was
     script = Path(__file__).resolve().parent.parent / "analysis" / "ablation.py"
     abl = tmp_path / "ablation"
     proc = subprocess.run([sys.executable, str(script), str(out), "--out", str(abl), "--archs", "pmnn",
