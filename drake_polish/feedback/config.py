@@ -110,7 +110,8 @@ class TrainingConfig:
     # standardised), the deployed model reads the raw dF (the scale is in its normalisation).
     # Measured (closed loop on the full run's 4 held-out environments, 3 seeds, r = 0.25):
     # linear 1.41 -> 1.01 N, PMNN 1.62 -> 1.73 N, PMDRNN 2.24 -> 1.80 N; with a learning
-    # rate of 0.005 PMNN 1.87 N, PMDRNN 1.63 N (no feedback: 1.86 N).
+    # rate of 0.005 PMNN 1.87 N, PMDRNN 1.63 N; with 48 episodes and lr 0.005 PMNN 1.63 N,
+    # PMDRNN 1.28 N, linear 0.80 N (no feedback: 1.86 N).
     closed_loop_residual: float = 1.0
 
 
