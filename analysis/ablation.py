@@ -23,42 +23,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from drake_polish.errors import InputError
 from drake_polish.fileio import read_json, write_json, write_text
-from drake_polish.feedback.config import TrainingConfig, load_training_config
-from drake_polish.reproduce import ARCHS, EvalJob, RunLayout, _run_jobs, evaluate_one, train_and_save
-
-
-@dataclasses.dataclass(frozen=True)
-class AblationTrainJob:
-    data: tuple  # episode directories
-    arch: str
-    seed: int
-    overrides: str  # YAML of TrainingConfig keys
-    n_basis: int
-    alpha_s: float
-    epochs: int  # the run's; --set may override it
-    model: str
-    history: str
-
-
-def train_variant(job: AblationTrainJob) -> float:
-    """Trains one variant and writes its checkpoint and history; returns the wall time [s]."""
-    from drake_polish.datasets import load_episodes
-    from drake_polish.feedback.config import FeedbackConfig, validate_training_config
-
-    start = time.perf_counter()
-    config = load_training_config(data=job.overrides, defaults=TrainingConfig(
-        epochs=job.epochs, model=FeedbackConfig(arch=job.arch, n_basis=job.n_basis, alpha_s=job.alpha_s)))
-    config = dataclasses.replace(config, seed=job.seed, model=dataclasses.replace(config.model, arch=job.arch))
-    validate_training_config(config, "--set")
-    train_and_save(config, [ep for d in job.data for ep in load_episodes(d)], job.model, job.history)
-    return time.perf_counter() - start
+from drake_polish.feedback.config import TrainingConfig, load_training_config, validate_training_config
+from drake_polish.reproduce import (ARCHS, EvalJob, RunLayout, TrainJob, _run_jobs, evaluate_one,
+                                    paper_training_config, train_one)
 
 
 def summarise(results: dict) -> dict:
@@ -133,8 +106,10 @@ def _main(argv) -> int:
     episodes = sum(len(load_episodes(d)) for d in data)  # also checks every directory
     scenario = load_scenario(run / "scenario.yaml")
     run_epochs = int(RunLayout(run).read_config().get("epochs", TrainingConfig().epochs))
-    # the epochs trained (--set may override the run's); a bad --set fails here, before any work
-    epochs = load_training_config(data=args.overrides, defaults=TrainingConfig(epochs=run_epochs)).epochs
+    # the run's training (the paper's settings, its epochs, the skill's kernels) with --set
+    # over it; a bad --set fails here, before any work
+    base = load_training_config(data=args.overrides,
+                                defaults=paper_training_config(scenario, "pmdrnn", run_epochs, 0))
     log = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
     train_jobs, eval_jobs = [], []
     for seed in args.seeds:
@@ -142,15 +117,16 @@ def _main(argv) -> int:
         for arch in args.archs:
             model, history = d / f"{arch}.pt", d / f"{arch}_history.json"
             if not (model.is_file() and history.is_file()):
-                train_jobs.append(AblationTrainJob(tuple(data), arch, seed, args.overrides, scenario.skill.n_basis,
-                                                   scenario.skill.alpha_s, run_epochs, str(model), str(history)))
+                config = dataclasses.replace(base, seed=seed, model=dataclasses.replace(base.model, arch=arch))
+                validate_training_config(config, "--set")
+                train_jobs.append(TrainJob(config, tuple(data), str(model), str(history), f"{arch} seed {seed}"))
             for env in envs:
                 e = d / "eval" / env.parent.name / arch
                 if not (e / "metrics.json").is_file():
                     eval_jobs.append(EvalJob(env_id=env.parent.name, controller=arch, scenario=str(env),
                                              skill=str(run / "skill"), model=str(model), log=str(e / "log.npz"),
                                              metrics=str(e / "metrics.json")))
-    _run_jobs(train_variant, train_jobs, args.workers, log, lambda j: f"trained {j.arch} seed {j.seed}")
+    _run_jobs(train_one, train_jobs, args.workers, log, lambda j: f"trained {j.label}")
     _run_jobs(evaluate_one, eval_jobs, args.workers, log, lambda j: f"evaluated {j.model} on {j.env_id}")
     results: dict = {}
     for seed in args.seeds:
@@ -164,7 +140,7 @@ def _main(argv) -> int:
                 "force_rmse_first_half_n": float(np.mean([m["force_rmse_first_half_n"] for m in metrics])),
                 "per_environment": [m["force_rmse_n"] for m in metrics]}
     summary = summarise(results)
-    meta = {"run": str(run), "data": data, "episodes": episodes, "epochs": epochs, "overrides": args.overrides,
+    meta = {"run": str(run), "data": data, "episodes": episodes, "epochs": base.epochs, "overrides": args.overrides,
             "archs": args.archs, "seeds": args.seeds, "environments": [e.parent.name for e in envs]}
     write_json(args.out / "ablation.json", {"meta": meta, "summary": summary})
     write_text(args.out / "ablation.md", markdown(summary, meta))

@@ -352,41 +352,45 @@ def stage_train(config: ReproduceConfig, layout: RunLayout, log=_print) -> None:
     from drake_polish.scenario import load_scenario
 
     scenario = load_scenario(layout.scenario)
-    jobs = [TrainJob(dataset=d, arch=a, dataset_dir=str(layout.dataset(d)), model=str(layout.model(d, a)),
-                     history=str(layout.history(d, a)), epochs=config.epochs, seed=config.seed,
-                     n_basis=scenario.skill.n_basis, alpha_s=scenario.skill.alpha_s)
+    jobs = [TrainJob(config=paper_training_config(scenario, a, config.epochs, config.seed),
+                     data=(str(layout.dataset(d)),), model=str(layout.model(d, a)),
+                     history=str(layout.history(d, a)), label=f"{a} on {d}")
             for d in DATASETS for a in ARCHS
             if not (layout.model(d, a).is_file() and layout.history(d, a).is_file())]
     # Slowest first (PMDRNN) so the pool's tail is short.
-    jobs.sort(key=lambda j: ARCHS.index(j.arch), reverse=True)
+    jobs.sort(key=lambda j: ARCHS.index(j.config.model.arch), reverse=True)
     with _Stage(layout, "train", log) as st:
-        _run_jobs(train_one, jobs, config.workers, log, lambda j: f"trained {j.arch} on {j.dataset}")
+        _run_jobs(train_one, jobs, config.workers, log, lambda j: f"trained {j.label}")
         st.did_work = bool(jobs)
+
+
+def paper_training_config(scenario, arch: str, epochs: int, seed: int):
+    """TrainingConfig with the paper's settings (its defaults) for `arch`, the phase layer's
+    kernels being the skill's own (scenario.skill.n_basis, alpha_s)."""
+    from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
+
+    return TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=scenario.skill.n_basis,
+                                               alpha_s=scenario.skill.alpha_s), epochs=epochs, seed=seed)
 
 
 @dataclass(frozen=True)
 class TrainJob:
-    dataset: str
-    arch: str
-    dataset_dir: str
+    """One training: `config` (a feedback.config.TrainingConfig) on the episodes of the
+    directories `data`, written to `model` and `history`."""
+
+    config: typing.Any
+    data: tuple
     model: str
     history: str
-    epochs: int
-    seed: int
-    n_basis: int
-    alpha_s: float
+    label: str = ""  # for the progress log
 
 
 def train_one(job: TrainJob) -> float:
     """Trains one model and writes its history and checkpoint; returns the wall time [s]."""
     from drake_polish.datasets import load_episodes
-    from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
 
     start = time.perf_counter()
-    # The phase layer's kernels are the skill's own (n_basis, alpha_s).
-    tc = TrainingConfig(model=FeedbackConfig(arch=job.arch, n_basis=job.n_basis, alpha_s=job.alpha_s),
-                        epochs=job.epochs, seed=job.seed)
-    train_and_save(tc, load_episodes(job.dataset_dir), job.model, job.history)
+    train_and_save(job.config, [ep for d in job.data for ep in load_episodes(d)], job.model, job.history)
     return time.perf_counter() - start
 
 
