@@ -366,11 +366,13 @@ def stage_train(config: ReproduceConfig, layout: RunLayout, log=_print) -> None:
 
 def paper_training_config(scenario, arch: str, epochs: int, seed: int):
     """TrainingConfig with the paper's settings (its defaults) for `arch`, the phase layer's
-    kernels being the skill's own (scenario.skill.n_basis, alpha_s)."""
-    from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
+    kernels being the skill's own (scenario.skill.n_basis, alpha_s), and so the surrogate's
+    DMP gain (scenario.skill.alpha_p; the surrogate fine-tune itself is off)."""
+    from drake_polish.feedback.config import FeedbackConfig, SurrogateConfig, TrainingConfig
 
     return TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=scenario.skill.n_basis,
-                                               alpha_s=scenario.skill.alpha_s), epochs=epochs, seed=seed)
+                                               alpha_s=scenario.skill.alpha_s), epochs=epochs, seed=seed,
+                          surrogate=SurrogateConfig(alpha=scenario.skill.alpha_p))
 
 
 @dataclass(frozen=True)

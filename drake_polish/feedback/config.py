@@ -43,6 +43,19 @@ class FeedbackConfig:
 
 
 @dataclass
+class SurrogateConfig:
+    """Fine-tune in a linear surrogate of the closed loop (feedback/surrogate.py), after the
+    paper's training: BPTT of the normal force error the model leaves when its coupling
+    drives the DMP (not the paper's method). epochs 0: off (the default)."""
+
+    epochs: int = 0
+    learning_rate: float = 0.003
+    # the skill's alpha_p (the transformation system's gain; beta = alpha / 4); tau comes from
+    # the episodes' phase. reproduce.paper_training_config sets it from the scenario.
+    alpha: float = 48.0
+
+
+@dataclass
 class TrainingConfig:
     """How to train (train.py). Error measure: see training.py's module docstring."""
 
@@ -113,6 +126,7 @@ class TrainingConfig:
     # rate of 0.005 PMNN 1.87 N, PMDRNN 1.63 N; with 48 episodes and lr 0.005 PMNN 1.63 N,
     # PMDRNN 1.28 N, linear 0.80 N (no feedback: 1.86 N).
     closed_loop_residual: float = 1.0
+    surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
 
 
 def validate_training_config(config: TrainingConfig, source="training config") -> None:
@@ -143,6 +157,9 @@ def validate_training_config(config: TrainingConfig, source="training config") -
         (config.weight_decay >= 0, "weight_decay", "must be >= 0"),
         (config.grad_clip >= 0, "grad_clip", "must be >= 0 (0: no clipping)"),
         (config.closed_loop_residual > 0, "closed_loop_residual", "must be > 0 (1: the paper's pairs)"),
+        (config.surrogate.epochs >= 0, "surrogate.epochs", "must be >= 0 (0: off)"),
+        (config.surrogate.learning_rate > 0, "surrogate.learning_rate", "must be > 0"),
+        (config.surrogate.alpha > 0, "surrogate.alpha", "must be > 0"),
         (config.target_scale in TARGET_SCALES, "target_scale", f"must be one of {', '.join(TARGET_SCALES)}"),
     ]
     for ok, key, problem in checks:

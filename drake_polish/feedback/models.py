@@ -32,6 +32,7 @@ Interface (all models):
         back its own outputs. G (B, T, N) may be passed precomputed.
     model.initial_state(batch_shape) -> state (..., state_size)
     model.step(dF, s, u, state) -> (C, state)          one 50 Hz step, explicit state
+    model.step_modulated(dF, G, state) -> (C, state)   the same on tensors, G (B, N) given
         PMDRNN state = [h_gru (H), C_{t-1} (3), C_{t-2} (3)], C in physical units; the
         other models have state_size 0.
 """
@@ -90,6 +91,13 @@ class FeedbackModel(nn.Module):
             G = self.phase_modulation(s, u)
         return dF, G
 
+    def step(self, dF, s, u, state):
+        dF, G = self._inputs(dF, None, s, u)
+        return self.step_modulated(dF, G, torch.as_tensor(state, dtype=self.dtype))
+
+    def step_modulated(self, dF, G, state):
+        raise NotImplementedError
+
 
 class PMNN(FeedbackModel):
     """Phase-modulated neural network: feed-forward sigmoid stack -> phase layer -> C."""
@@ -114,8 +122,7 @@ class PMNN(FeedbackModel):
         dF, G = self._inputs(dF, G, s, u)
         return self._core(dF, G)
 
-    def step(self, dF, s, u, state):
-        dF, G = self._inputs(dF, None, s, u)
+    def step_modulated(self, dF, G, state):
         return self._core(dF, G), state
 
 
@@ -164,20 +171,16 @@ class PMDRNN(FeedbackModel):
         state = self.initial_state((B,))
         out = []
         for t in range(T):
-            C, state = self._step(dF[:, t], G[:, t], state)
+            C, state = self.step_modulated(dF[:, t], G[:, t], state)
             out.append(C)
         return torch.stack(out, dim=1)
 
-    def _step(self, dF, G, state):
+    def step_modulated(self, dF, G, state):
         H = self.config.hidden_size
         h, C1, C2 = state[..., :H], state[..., H:H + 3], state[..., H + 3:]
         h = self.gru.cell(self._input_layer(dF, C1, C2), h)
         C = self._head(h, G)
         return C, torch.cat([h, C, C1], dim=-1)
-
-    def step(self, dF, s, u, state):
-        dF, G = self._inputs(dF, None, s, u)
-        return self._step(dF, G, torch.as_tensor(state, dtype=self.dtype))
 
 
 class LinearFeedback(FeedbackModel):
@@ -195,7 +198,7 @@ class LinearFeedback(FeedbackModel):
     def forward(self, dF, s=None, u=None, C_teacher=None, G=None):
         return torch.as_tensor(dF, dtype=self.dtype) @ self.K.T
 
-    def step(self, dF, s, u, state):
+    def step_modulated(self, dF, G, state):
         return self.forward(dF), state
 
     def fit_least_squares(self, dF: np.ndarray, C: np.ndarray, ridge: float = 1e-9) -> None:

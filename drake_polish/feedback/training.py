@@ -48,6 +48,11 @@
   the sum of squared errors over the targets' sum of squares; per channel with
   target_scale "channel"). 1.0 is the error of predicting C = 0; the SSE loss is this
   times 3 x the number of samples.
+- Surrogate fine-tune (config.surrogate.epochs > 0; not the paper's method): after the
+  epochs above (and after the linear model's least squares), BPTT of the normal force error
+  the model leaves in a linear surrogate of the closed loop (surrogate.py; the force
+  response identified from the training episodes), on the nominal runs' own dF (whatever
+  closed_loop_residual is), in the same batches, Adam at config.surrogate.learning_rate.
 - config.skip_start_s > 0: each episode's first skip_start_s seconds are left out of the
   loss, of the error measure and of C_scale (mask 0 there; the fused kernel weights each
   sample's squared error by it); every model still runs through them from t = 0.
@@ -57,6 +62,8 @@ history = {"error_measure", "arch", "config", "train_episodes", "val_episodes",
            "val_error_teacher": [...], "val_error": [...] (free-running; None when not
            evaluated that epoch), "grad_norm": [...] (the epoch's largest batch gradient norm),
            "best_epoch" (with keep_best), "ridge" and "ridge_search" (linear),
+           "surrogate" (with the fine-tune: K_G, r2, tau, dt, and the surrogate's
+           closed-loop F_z RMSE [N] without feedback, before, per epoch and after),
            "final": {train/val errors teacher-forced and free-running}, "wall_time_s",
            "epoch_time_s"}
 """
@@ -291,6 +298,7 @@ class _ScaledForceError:
 
 def _train(config: TrainingConfig, episodes: list, progress: bool, start: float):
     dtype = torch.float64 if config.dtype == "float64" else torch.float32
+    raw = episodes  # the surrogate fine-tune runs on the nominal runs' own dF
     if config.closed_loop_residual != 1.0:
         episodes = [_ScaledForceError(ep, config.closed_loop_residual) for ep in episodes]
     train_idx, val_idx = split_episodes(len(episodes), config.validation_fraction, config.seed)
@@ -315,6 +323,8 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float)
         _fit_linear(model, config.ridge, train_set, val_set, history)
     else:
         _gradient_training(model, config, train_set, val_set, history, progress)
+    if config.surrogate.epochs > 0:
+        _surrogate_finetune(model, config, [raw[i] for i in train_idx], [raw[i] for i in val_idx], history, progress)
 
     model.eval()
     final = {"train_error_teacher": evaluate(model, train_set, free_running=False),
@@ -434,3 +444,93 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
         model.load_state_dict(best[2])
         history["best_epoch"] = best[1]
     history["epoch_time_s"] = (time.perf_counter() - t0) / max(len(schedule), 1)
+
+
+def episode_timing(episodes, alpha_s: float) -> tuple[float, float]:
+    """(tau, dt) shared by the episodes: the DMP's time constant from each one's phase and the
+    sample period; InputError naming the first episode that disagrees."""
+    from drake_polish.feedback.surrogate import phase_time_constant
+
+    ref = None
+    for i, ep in enumerate(episodes):
+        where = getattr(ep, "path", None) or f"episodes[{i}]"
+        t = np.asarray(ep.t, dtype=float)
+        timing = (phase_time_constant(t, ep.s, alpha_s, where), float(np.median(np.diff(t))))
+        if ref is None:
+            ref = timing
+        elif not np.allclose(timing, ref, rtol=1e-3):
+            raise InputError(where, f"tau, dt = {timing[0]:.4g} s, {timing[1]:.4g} s differ from the first "
+                                    f"episode's {ref[0]:.4g} s, {ref[1]:.4g} s: one surrogate loop needs one skill")
+    return ref
+
+
+def _surrogate_finetune(model, config, train_eps, val_eps, history, progress):
+    """config.surrogate.epochs of BPTT through the linear closed-loop surrogate
+    (surrogate.py) on the normal force error; history["surrogate"] gets the identified
+    response, and per epoch the surrogate's closed-loop F_z RMSE [N] on the training (as
+    trained in the epoch) and validation episodes (every eval_every epochs and the last)."""
+    from drake_polish.feedback import surrogate as sg
+
+    sc = config.surrogate
+    tau, dt = episode_timing(train_eps + val_eps, model.config.alpha_s)
+    sets = {"train": Padded.stack(train_eps, config.skip_start_s)}
+    if val_eps:
+        sets["val"] = Padded.stack(val_eps, config.skip_start_s)
+    tr = sets["train"]
+    K_G, r2 = sg.identify_force_response(tr.C, tr.dF, tr.mask, tau, sc.alpha, dt)
+    scale = float(np.sqrt((tr.dF[..., sg.NORMAL_CHANNEL] ** 2 * tr.mask).sum() / tr.mask.sum())) or 1.0
+    dtype = model.dtype
+    K = torch.as_tensor(K_G, dtype=dtype)
+    tensors = {name: (torch.as_tensor(d.dF, dtype=dtype),
+                      torch.as_tensor(model.kernels.phase_modulation(d.s, d.u), dtype=dtype),
+                      torch.as_tensor(d.mask, dtype=dtype), float(d.mask.sum()))
+               for name, d in sets.items()}
+
+    def rmse(name):
+        dF, G, mask, n = tensors[name]
+        with torch.no_grad():
+            out, _ = sg.closed_loop(model, dF, G, K, tau, sc.alpha, dt)
+        return math.sqrt(float(sg.normal_force_sse(out, mask, 1.0)) / n)
+
+    record = {"K_G": K_G.tolist(), "r2": r2.tolist(), "tau": tau, "dt": dt, "loss_scale_n": scale,
+              "nominal_rmse_n": {name: math.sqrt(float(sg.normal_force_sse(t[0], t[2], 1.0)) / t[3])
+                                 for name, t in tensors.items()},
+              "start_rmse_n": {name: rmse(name) for name in tensors},
+              "epoch": [], "train_rmse_n": [], "val_rmse_n": []}
+    rng = np.random.default_rng(config.seed + 1)
+    optimizer = _optimizer(model, sc.learning_rate, config.weight_decay)
+    dF_all, G_all, mask_all, n_train = tensors["train"]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sc.epochs, desc=f"surrogate {model.arch}", unit="epoch", dynamic_ncols=True)
+    model.train()
+    for epoch in range(sc.epochs):
+        sse = 0.0
+        order = rng.permutation(len(train_eps))
+        for k in range(0, len(order), config.batch_size):
+            idx = torch.as_tensor(np.sort(order[k:k + config.batch_size]))
+            T = int(tr.lengths[idx.numpy()].max())
+            dF, _ = sg.closed_loop(model, dF_all[idx, :T], G_all[idx, :T], K, tau, sc.alpha, dt)
+            loss = sg.normal_force_sse(dF, mask_all[idx, :T], scale)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip or math.inf)
+            optimizer.step()
+            sse += loss.item()
+        if not math.isfinite(sse):
+            raise FloatingPointError(f"surrogate fine-tune diverged at epoch {epoch + 1} (loss {sse})")
+        record["epoch"].append(epoch + 1)
+        record["train_rmse_n"].append(scale * math.sqrt(sse / n_train))
+        last = epoch + 1 == sc.epochs
+        record["val_rmse_n"].append(rmse("val") if "val" in tensors and ((epoch + 1) % config.eval_every == 0 or last)
+                                    else None)
+        if bar is not None:
+            bar.set_postfix({"F_z rmse": f"{record['train_rmse_n'][-1]:.3g} N"}, refresh=False)
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    model.eval()
+    record["final_rmse_n"] = {name: rmse(name) for name in tensors}
+    history["surrogate"] = record

@@ -1,0 +1,112 @@
+"""A linear surrogate of the closed loop, to fine-tune a feedback model on the force error it
+leaves (TrainingConfig.surrogate; not the paper's method).
+
+Why: the paper's pairs are open loop (the nominal run's dF, the demonstrator's C), while
+deployed the model's own coupling shrinks the dF it reads (config.py, closed_loop_residual).
+Here the model runs inside a model of that loop and is trained by BPTT on the force error
+that is left, the objective the skill is judged by; a recurrent model may then learn the
+integral-like action no pair teaches (Sutanto et al. fine-tune feedback models on the real
+loop by reinforcement learning; this is the cheap, model-based counterpart).
+
+The surrogate, per episode (50 Hz samples k):
+
+    y_k   = D(C_0 .. C_{k-1})           the DMP's position response to the coupling: the
+                                        transformation system with f = 0, g = 0 (it is
+                                        linear), in the skill's own discretisation
+                                        (dmp.cartesian.kick)
+    dF_k  = dF_nom_k + y_k @ K_G        the force error the model reads at k
+    C_k   = model(dF_k, s_k, u_k, memory)
+
+dF_nom is the episode's dF (the nominal run, no feedback). K_G (3, 6) (N or N m per m: the
+impedance controller and the felt in series) is identified by least squares on the training
+episodes, where the demonstrator's correction removes the nominal run's error:
+dF_nom + D(C*) @ K_G ~ 0 (the demonstrator's own force error is ~0.02 N). The r2 of that fit
+says how linear the loop is (analysis/replay_target.py checks it in Drake). The Drake loop
+has one more sample (20 ms) of delay than this, small against the DMP's ~1 s response.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from drake_polish.dmp.cartesian import kick
+from drake_polish.errors import InputError
+
+NORMAL_CHANNEL = 2  # F_z of dF: the plate's normal (up to the sampled tilt), the tracked force
+
+
+def phase_time_constant(t, s, alpha_s: float, source="episode") -> float:
+    """tau of the canonical system s = exp(-alpha_s t / tau), from an episode's samples."""
+    t, s = np.asarray(t, dtype=float), np.asarray(s, dtype=float)
+    ok = s > 0
+    if ok.sum() < 2 or not np.all(np.isfinite(s[ok])) or not s[ok][0] > s[ok][-1]:
+        raise InputError(str(source), "the phase s does not decay over the episode: no DMP time constant", key="s")
+    return float(alpha_s * (t[ok][-1] - t[ok][0]) / math.log(s[ok][0] / s[ok][-1]))
+
+
+class DmpResponse:
+    """The position deviation y (B, 3) of the transformation system under a coupling, stepped
+    one 50 Hz sample at a time; works on numpy arrays and torch tensors alike."""
+
+    def __init__(self, tau: float, alpha: float, dt: float, like):
+        self.tau, self.alpha, self.ab, self.dt = tau, alpha, alpha * alpha / 4.0, dt
+        self.y = like * 0.0
+        self.v_minus = like * 0.0
+        self.h = 0.0  # rest start: no pending half step
+
+    def advance(self, C):
+        """Applies C over one step; returns y at the next sample."""
+        v, a = kick(self.y, self.v_minus, self.h, 0.0, C, 0.0, self.alpha, self.ab, self.tau)
+        self.y = self.y + self.dt * v + 0.5 * self.dt * self.dt * a
+        self.v_minus = v + 0.5 * self.dt * a
+        self.h = 0.5 * self.dt
+        return self.y
+
+
+def dmp_response(C: np.ndarray, tau: float, alpha: float, dt: float) -> np.ndarray:
+    """y (..., T, 3): the deviation at each sample under the coupling sequence C (..., T, 3),
+    y_k depending on C_0 .. C_{k-1}."""
+    C = np.asarray(C, dtype=float)
+    D = DmpResponse(tau, alpha, dt, C[..., 0, :])
+    y = np.empty_like(C)
+    for k in range(C.shape[-2]):
+        y[..., k, :] = D.y
+        D.advance(C[..., k, :])
+    return y
+
+
+def identify_force_response(C, dF, mask, tau: float, alpha: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(K_G (3, 6), r2 (6,)): least squares of -dF ~ D(C) @ K_G over the masked samples of
+    episodes C (E, T, 3), dF (E, T, 6), mask (E, T); r2 per dF channel."""
+    y = dmp_response(C, tau, alpha, dt)
+    m = np.asarray(mask) > 0
+    Y, target = y[m], -np.asarray(dF, dtype=float)[m]
+    K_G, *_ = np.linalg.lstsq(Y, target, rcond=None)
+    var = target.var(axis=0)
+    r2 = 1.0 - (target - Y @ K_G).var(axis=0) / np.where(var > 0, var, 1.0)
+    return K_G, r2
+
+
+def closed_loop(model, dF_nom: torch.Tensor, G: torch.Tensor, K_G: torch.Tensor, tau: float, alpha: float,
+                dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """(dF (B, T, 6), C (B, T, 3)): the model run in the surrogate loop on the nominal force
+    errors dF_nom (B, T, 6) with phase modulation G (B, T, N); differentiable (BPTT)."""
+    B, T, _ = dF_nom.shape
+    state = model.initial_state((B,))
+    D = DmpResponse(tau, alpha, dt, torch.zeros(B, 3, dtype=dF_nom.dtype))
+    dFs, Cs = [], []
+    for k in range(T):
+        dF = dF_nom[:, k] + D.y @ K_G
+        C, state = model.step_modulated(dF, G[:, k], state)
+        dFs.append(dF)
+        Cs.append(C)
+        D.advance(C)
+    return torch.stack(dFs, 1), torch.stack(Cs, 1)
+
+
+def normal_force_sse(dF: torch.Tensor, mask: torch.Tensor, scale: float) -> torch.Tensor:
+    """Sum over the masked samples of (dF_z / scale)^2: the loss of the fine-tune."""
+    return (((dF[..., NORMAL_CHANNEL] / scale) ** 2) * mask).sum()
