@@ -62,8 +62,8 @@ def test_identification_recovers_the_force_response():
     assert r2[[0, 1, 2]] == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("arch", ["linear", "pmnn", "pmdrnn"])
-def test_closed_loop_is_the_step_by_step_loop_and_differentiable(arch):
+@pytest.mark.parametrize("arch, delay", [("linear", 0), ("pmnn", 2), ("pmdrnn", 0), ("pmdrnn", 2)])
+def test_closed_loop_is_the_step_by_step_loop_and_differentiable(arch, delay):
     torch.manual_seed(0)
     model = build_model(FeedbackConfig(arch=arch, n_basis=10)).double()
     with torch.no_grad():
@@ -74,17 +74,21 @@ def test_closed_loop_is_the_step_by_step_loop_and_differentiable(arch):
     s, u = np.stack([e.s for e in eps]), np.stack([e.u for e in eps])
     G = model.phase_modulation(s, u)
     K = torch.as_tensor(K_TRUE)
-    dF, C = sg.closed_loop(model, dF_nom, G, K, 1.0, 48.0, DT)
-    # the same loop by hand: the model's own step, the numpy DMP response
+    dF, C = sg.closed_loop(model, dF_nom, G, K, 1.0, 48.0, DT, delay)
+    # the same loop by hand: the model's own step, the numpy DMP response, outputs queued
     D = sg.DmpResponse(1.0, 48.0, DT, np.zeros((2, 3)))
     state = model.initial_state((2,))
+    outputs = [torch.zeros(2, 3, dtype=torch.float64)] * delay
     with torch.no_grad():
         for k in range(dF_nom.shape[1]):
             dF_k = dF_nom[:, k] + torch.as_tensor(D.y) @ K
-            C_k, state = model.step(dF_k, s[:, k], u[:, k], state)
+            out, state = model.step(dF_k, s[:, k], u[:, k], state)
+            outputs.append(out)
+            C_k = outputs[k]
             np.testing.assert_allclose(dF[:, k].detach(), dF_k, rtol=1e-9, atol=1e-9)
             np.testing.assert_allclose(C[:, k].detach(), C_k, rtol=1e-9, atol=1e-12)
             D.advance(C_k.numpy())
+    assert delay == 0 or float(C[:, :delay].abs().max()) == 0.0
     sg.normal_force_sse(dF, torch.ones(dF.shape[:2], dtype=dF.dtype), 1.0).backward()
     assert all(torch.isfinite(p.grad).all() for p in model.parameters())
     assert sum(float(p.grad.abs().sum()) for p in model.parameters()) > 0
@@ -110,7 +114,7 @@ def test_fine_tune_lowers_the_surrogate_force_error():
 
 def test_bad_surrogate_config_and_mixed_skills():
     eps = _linear_world(3, duration=1.0)
-    for key, value in (("epochs", -1), ("learning_rate", 0.0), ("alpha", -1.0)):
+    for key, value in (("epochs", -1), ("learning_rate", 0.0), ("alpha", -1.0), ("delay_samples", -1)):
         bad = SurrogateConfig(**{key: value})
         with pytest.raises(InputError, match=f"surrogate.{key}"):
             train(TrainingConfig(model=FeedbackConfig(arch="linear"), surrogate=bad), eps, progress=False)

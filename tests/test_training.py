@@ -289,7 +289,8 @@ def test_training_on_either_kernel_agrees(monkeypatch):
 
 def test_input_scale_per_group_or_per_channel():
     """dF's scale: one for the forces and one for the torques by default, so a torque that
-    barely varies stays small; each channel's own std with input_scale "channel"."""
+    barely varies stays small; each channel's own std with input_scale "channel", one for all
+    six with "common"."""
     episodes = synthetic_episodes(4, duration=2.0, target="static", seed=5)
     for ep in episodes:
         ep.dF[:, 5] *= 1e-3  # a torque channel that barely varies
@@ -300,6 +301,8 @@ def test_input_scale_per_group_or_per_channel():
     expected = np.repeat([np.sqrt((std[:3] ** 2).mean()), np.sqrt((std[3:] ** 2).mean())], 3)
     np.testing.assert_allclose(group.dF_std.double().numpy(), expected, rtol=1e-5)
     np.testing.assert_allclose(channel.dF_std.double().numpy(), std, rtol=1e-5)
+    common, _ = train(_config("pmnn", epochs=1, input_scale="common"), episodes, progress=False)
+    np.testing.assert_allclose(common.dF_std.double().numpy(), np.full(6, np.sqrt((std**2).mean())), rtol=1e-5)
     scaled = (dF - group.dF_mean.double().numpy()) / group.dF_std.double().numpy()
     assert scaled[:, 5].std() < 0.01 * scaled[:, 3].std()
     with pytest.raises(InputError, match="input_scale"):

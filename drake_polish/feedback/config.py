@@ -19,7 +19,7 @@ PAPER_HIDDEN_LAYERS = {"pmnn": 3, "pmdrnn": 1, "linear": 0}
 DEFAULT_ARCH = "pmdrnn"
 BACKENDS = ("fused", "torch", "reference")
 TARGET_SCALES = ("common", "channel")
-INPUT_SCALES = ("channel", "group")
+INPUT_SCALES = ("channel", "group", "common")
 
 
 @dataclass
@@ -53,6 +53,11 @@ class SurrogateConfig:
     # the skill's alpha_p (the transformation system's gain; beta = alpha / 4); tau comes from
     # the episodes' phase. reproduce.paper_training_config sets it from the scenario.
     alpha: float = 48.0
+    # samples between the force error the model reads and the coupling the DMP receives:
+    # the Drake loop's (the F/T sensor's sample and the coupling's held output; a PMNN's
+    # logged coupling at row k is its output on row k - 2's dF: 0.04 max deviation against
+    # 0.76 with no shift, runs/full env_01)
+    delay_samples: int = 2
 
 
 @dataclass
@@ -111,7 +116,8 @@ class TrainingConfig:
     grad_clip: float = 1e4
     # The scale of the standardised input (dF - mean) / scale: "channel", each channel's own
     # std; "group", one for the three forces and one for the three torques, so a channel
-    # that barely varies stays small instead of being blown up to unit variance.
+    # that barely varies stays small instead of being blown up to unit variance; "common",
+    # one for all six, so the torques (N m) keep their physical size against the forces (N).
     input_scale: str = "group"
     # Closed-loop-consistent training pairs: train on (r dF, C) instead of the paper's
     # (dF, C), r = closed_loop_residual; dF is the force error of the nominal skill run
@@ -160,6 +166,7 @@ def validate_training_config(config: TrainingConfig, source="training config") -
         (config.surrogate.epochs >= 0, "surrogate.epochs", "must be >= 0 (0: off)"),
         (config.surrogate.learning_rate > 0, "surrogate.learning_rate", "must be > 0"),
         (config.surrogate.alpha > 0, "surrogate.alpha", "must be > 0"),
+        (config.surrogate.delay_samples >= 0, "surrogate.delay_samples", "must be >= 0"),
         (config.target_scale in TARGET_SCALES, "target_scale", f"must be one of {', '.join(TARGET_SCALES)}"),
     ]
     for ok, key, problem in checks:

@@ -91,16 +91,21 @@ def identify_force_response(C, dF, mask, tau: float, alpha: float, dt: float) ->
 
 
 def closed_loop(model, dF_nom: torch.Tensor, G: torch.Tensor, K_G: torch.Tensor, tau: float, alpha: float,
-                dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+                dt: float, delay: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
     """(dF (B, T, 6), C (B, T, 3)): the model run in the surrogate loop on the nominal force
-    errors dF_nom (B, T, 6) with phase modulation G (B, T, N); differentiable (BPTT)."""
+    errors dF_nom (B, T, 6) with phase modulation G (B, T, N); differentiable (BPTT). The
+    model steps on each sample's dF; the DMP receives its output `delay` samples later
+    (zero before), C being the coupling the DMP receives."""
     B, T, _ = dF_nom.shape
     state = model.initial_state((B,))
     D = DmpResponse(tau, alpha, dt, torch.zeros(B, 3, dtype=dF_nom.dtype))
+    pending = [torch.zeros(B, 3, dtype=dF_nom.dtype)] * delay
     dFs, Cs = [], []
     for k in range(T):
         dF = dF_nom[:, k] + D.y @ K_G
-        C, state = model.step_modulated(dF, G[:, k], state)
+        out, state = model.step_modulated(dF, G[:, k], state)
+        pending.append(out)
+        C = pending.pop(0)
         dFs.append(dF)
         Cs.append(C)
         D.advance(C)

@@ -169,8 +169,9 @@ def _counted(ep, skip_start_s: float = 0.0) -> np.ndarray:
 
 def normalization(episodes, skip_start_s: float = 0.0, target_scale: str = "common",
                   input_scale: str = "group") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """dF mean over all samples and its scale: each channel's std (input_scale "channel")
-    or one RMS deviation over the forces and one over the torques ("group"); C RMS over the
+    """dF mean over all samples and its scale: each channel's std (input_scale "channel"),
+    one RMS deviation over the forces and one over the torques ("group"), or one over all
+    six channels ("common": forces in N and torques in N m keep their physical ratio); C RMS over the
     samples after skip_start_s, one over all channels (target_scale "common") or per
     channel ("channel")."""
     dF = np.concatenate([np.asarray(ep.dF, dtype=float) for ep in episodes])
@@ -178,6 +179,8 @@ def normalization(episodes, skip_start_s: float = 0.0, target_scale: str = "comm
     mean, std = dF.mean(axis=0), dF.std(axis=0)
     if input_scale == "group":
         std = np.repeat([np.sqrt((std[:3] ** 2).mean()), np.sqrt((std[3:] ** 2).mean())], 3)
+    elif input_scale == "common":
+        std = np.full(6, np.sqrt((std**2).mean()))
     std = np.where(std > 1e-9 * max(std.max(), 1e-300), std, 1.0)  # a constant channel
     if target_scale == "common":
         rms = np.full(C.shape[1], np.sqrt((C**2).mean()))
@@ -489,7 +492,7 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress):
     def rmse(name):
         dF, G, mask, n = tensors[name]
         with torch.no_grad():
-            out, _ = sg.closed_loop(model, dF, G, K, tau, sc.alpha, dt)
+            out, _ = sg.closed_loop(model, dF, G, K, tau, sc.alpha, dt, sc.delay_samples)
         return math.sqrt(float(sg.normal_force_sse(out, mask, 1.0)) / n)
 
     record = {"K_G": K_G.tolist(), "r2": r2.tolist(), "tau": tau, "dt": dt, "loss_scale_n": scale,
@@ -512,7 +515,7 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress):
         for k in range(0, len(order), config.batch_size):
             idx = torch.as_tensor(np.sort(order[k:k + config.batch_size]))
             T = int(tr.lengths[idx.numpy()].max())
-            dF, _ = sg.closed_loop(model, dF_all[idx, :T], G_all[idx, :T], K, tau, sc.alpha, dt)
+            dF, _ = sg.closed_loop(model, dF_all[idx, :T], G_all[idx, :T], K, tau, sc.alpha, dt, sc.delay_samples)
             loss = sg.normal_force_sse(dF, mask_all[idx, :T], scale)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
