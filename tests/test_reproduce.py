@@ -126,12 +126,22 @@ def test_tiny_reproduction_end_to_end(tmp_path):
     assert rows[0]["force_rmse_n"] == pytest.approx(rows[0]["nominal_rmse_n"], rel=1e-6)
     assert rows[1]["force_rmse_n"] != pytest.approx(rows[0]["force_rmse_n"], rel=1e-3)
 
-    # analysis/ablation.py over the same run: two seeds of a variant, evaluated as the run was
+    # analysis/input_sensitivity.py: the closed-loop models' response to an offset per channel
+    proc = subprocess.run([sys.executable, str(replay.parent / "input_sensitivity.py"), str(out),
+                           "--out", str(tmp_path / "sensitivity.json")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    sens = json.loads((tmp_path / "sensitivity.json").read_text())["models"]
+    assert set(sens) == {"linear", "pmnn", "pmdrnn"}
+    assert all(len(m["mean"]) == 6 and all(math.isfinite(v) for v in m["mean"]) for m in sens.values())
+    assert sens["linear"]["mean"][2] > 0  # C = K dF: an fz offset moves C_z
+
+    # analysis/ablation.py over the same run: two seeds of a variant (here with the surrogate
+    # fine-tune), evaluated as the run was
     script = Path(__file__).resolve().parent.parent / "analysis" / "ablation.py"
     abl = tmp_path / "ablation"
     proc = subprocess.run([sys.executable, str(script), str(out), "--out", str(abl), "--archs", "pmnn",
-                           "--seeds", "0", "1", "--set", "{grad_clip: 0.0}", "--workers", "1"],
-                          capture_output=True, text=True)
+                           "--seeds", "0", "1", "--set", "{grad_clip: 0.0, surrogate: {epochs: 1}}",
+                           "--workers", "1"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads((abl / "ablation.json").read_text())
     seeds = result["summary"]["pmnn"]["seeds"]
@@ -139,6 +149,7 @@ def test_tiny_reproduction_end_to_end(tmp_path):
     assert json.loads((abl / "seed_1" / "pmnn_history.json").read_text())["config"]["seed"] == 1
     history = json.loads((abl / "seed_1" / "pmnn_history.json").read_text())
     assert history["config"]["grad_clip"] == 0.0
+    assert history["surrogate"]["epoch"] == [1] and math.isfinite(history["surrogate"]["final_rmse_n"]["train"])
     assert history["config"]["epochs"] == config.epochs  # the run's epochs, not the paper's 3000
     assert "| pmnn | 1 |" in (abl / "ablation.md").read_text()
     # the report shows the variants found under RUN/ablation/NAME
