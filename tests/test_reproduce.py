@@ -7,6 +7,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from drake_polish.errors import InputError
@@ -134,6 +135,14 @@ def test_tiny_reproduction_end_to_end(tmp_path):
     assert set(sens) == {"linear", "pmnn", "pmdrnn"}
     assert all(len(m["mean"]) == 6 and all(math.isfinite(v) for v in m["mean"]) for m in sens.values())
     assert sens["linear"]["mean"][2] > 0  # C = K dF: an fz offset moves C_z
+
+    # analysis/surrogate_check.py: the closed-loop surrogate against the run's Drake logs
+    proc = subprocess.run([sys.executable, str(replay.parent / "surrogate_check.py"), str(out),
+                           "--out", str(tmp_path / "surrogate.json")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    check = json.loads((tmp_path / "surrogate.json").read_text())
+    assert [r["environment"] for r in check["rows"]] == ["env_00"] and np.shape(check["K_G"]) == (3, 6)
+    assert all(math.isfinite(v) for a in ("linear", "pmnn", "pmdrnn") for v in check["rows"][0][a].values())
 
     # analysis/ablation.py over the same run: two seeds of a variant (here with the surrogate
     # fine-tune), evaluated as the run was

@@ -1,0 +1,110 @@
+"""Is the linear closed-loop surrogate (drake_polish/feedback/surrogate.py) right? Checked
+against a reproduction's Drake closed-loop logs.
+
+    .venv/bin/python analysis/surrogate_check.py runs/full [--models DIR]
+        [--archs linear pmnn pmdrnn] [--out FILE.json]
+
+For a `drake-polish reproduce` run directory: identifies the force response K_G from all the
+episodes of RUN/dataset1 (the held-out environments are none of them), with the skill's alpha_p
+(RUN/scenario.yaml) and tau (the episodes' phase), then for every held-out environment and
+model DIR/ARCH.pt (default RUN/models/dataset1) compares the normal force error of the Drake
+run (RUN/eval/<env>/<arch>/log.npz) with
+- "replayed": the nominal run's dF (RUN/eval/<env>/none/log.npz) plus the surrogate's response
+  to the coupling the Drake run logged: tests the response model alone, open loop;
+- "surrogate loop": the model run in the surrogate loop on the nominal run's dF (with the
+  fine-tune's default delay): what the surrogate fine-tune optimises.
+All are RMS of dF_z over the pass [N]. Prints a markdown table; --out writes it as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from drake_polish.errors import InputError
+from drake_polish.fileio import write_json
+
+
+def _rms(x) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def main(argv=None) -> int:
+    try:
+        return _main(argv)
+    except InputError as err:
+        print(f"surrogate_check: error: {err}", file=sys.stderr)
+        return 2
+
+
+def _main(argv) -> int:
+    import torch
+
+    from drake_polish.datasets import load_episodes
+    from drake_polish.feedback import surrogate as sg
+    from drake_polish.feedback.checkpoint import load_checkpoint
+    from drake_polish.feedback.config import SurrogateConfig
+    from drake_polish.feedback.training import Padded, episode_timing
+    from drake_polish.scenario import load_scenario
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("run", type=Path, help="a reproduce run directory (dataset1/, models/, eval/)")
+    p.add_argument("--models", type=Path, default=None, help="directory of ARCH.pt (default RUN/models/dataset1)")
+    p.add_argument("--archs", nargs="+", default=["linear", "pmnn", "pmdrnn"])
+    p.add_argument("--out", type=Path, default=None)
+    args = p.parse_args(argv)
+    run, models = args.run, args.models or args.run / "models" / "dataset1"
+    envs = sorted(d.parent.parent for d in run.glob("eval/*/none/log.npz"))
+    if not envs:
+        raise InputError(run, "no nominal runs of held-out environments (eval/<env>/none/log.npz)")
+    episodes = load_episodes(run / "dataset1")
+    alpha = load_scenario(run / "scenario.yaml").skill.alpha_p
+    delay = SurrogateConfig().delay_samples
+    checkpoints = {arch: load_checkpoint(models / f"{arch}.pt", arch=arch).double() for arch in args.archs}
+    alpha_s = next(iter(checkpoints.values())).config.alpha_s if checkpoints else 1.0
+    tau, dt = episode_timing(episodes, alpha_s)
+    data = Padded.stack(episodes)
+    K_G, r2 = sg.identify_force_response(data.C, data.dF, data.mask, tau, alpha, dt)
+    rows = []
+    for env in envs:
+        with np.load(env / "none" / "log.npz") as log:
+            nominal, phase = np.asarray(log["dF"], dtype=float), np.asarray(log["phase"], dtype=float)
+        row = {"environment": env.name, "none": _rms(nominal[:, 2])}
+        for arch, model in checkpoints.items():
+            path = env / arch / "log.npz"
+            if not path.is_file():
+                raise InputError(path, "no closed-loop log of this controller: run the reproduction's evaluation")
+            with np.load(path) as log:
+                dF, C = np.asarray(log["dF"], dtype=float), np.asarray(log["coupling"], dtype=float)
+            n = min(len(dF), len(nominal))
+            replayed = nominal[:n] + sg.dmp_response(C[:n], tau, alpha, dt) @ K_G
+            G = model.phase_modulation(phase[None, :n, 0], phase[None, :n, 1])
+            with torch.no_grad():
+                loop, _ = sg.closed_loop(model, torch.as_tensor(nominal[None, :n]), G, torch.as_tensor(K_G),
+                                         tau, alpha, dt, delay)
+            row[arch] = {"drake": _rms(dF[:n, 2]), "replayed": _rms(replayed[:, 2]),
+                         "replayed_error": _rms(replayed[:, 2] - dF[:n, 2]),
+                         "surrogate_loop": _rms(loop[0, :, 2].numpy())}
+        rows.append(row)
+    result = {"K_G": K_G.tolist(), "r2": r2.tolist(), "tau": tau, "dt": dt, "alpha": alpha, "delay_samples": delay,
+              "episodes": len(episodes), "models_dir": str(models), "rows": rows}
+    lines = [f"Force response identified from {len(episodes)} episodes of {run / 'dataset1'}: "
+             f"K_G row z {np.round(K_G[2], 1).tolist()}, r2 per dF channel {np.round(r2, 3).tolist()}.", "",
+             "RMS of dF_z [N] per held-out environment: Drake / replayed coupling through the surrogate "
+             "(its error against Drake) / the model in the surrogate loop.", "",
+             "| environment | none | " + " | ".join(checkpoints) + " |", "|---" * (2 + len(checkpoints)) + "|"]
+    for row in rows:
+        cells = [f"{row[a]['drake']:.2f} / {row[a]['replayed']:.2f} ({row[a]['replayed_error']:.2f}) / "
+                 f"{row[a]['surrogate_loop']:.2f}" for a in checkpoints]
+        lines.append(f"| {row['environment']} | {row['none']:.2f} | " + " | ".join(cells) + " |")
+    print("\n".join(lines))
+    if args.out is not None:
+        write_json(args.out, result)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
