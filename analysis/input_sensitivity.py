@@ -2,7 +2,7 @@
 at a time, and how much the normal coupling C_z changes.
 
     .venv/bin/python analysis/input_sensitivity.py runs/full [--models DIR]
-        [--archs linear pmnn pmdrnn] [--offset 0.01 0.001] [--out FILE.json]
+        [--archs linear pmnn pmdrnn] [--offset 0.01 0.001] [--out DIR]
 
 For a `drake-polish reproduce` run directory: each model DIR/ARCH.pt (default DIR:
 RUN/models/dataset1, the closed-loop models; an ablation's RUN/ablation/NAME/seed_K) runs open
@@ -14,7 +14,8 @@ pass, relative to the RMS of C_z, mean over the environments. A physically plaus
 mostly through fz (and the friction forces that follow it); in this simulation the tcp
 torques barely vary (about 1e-3 N m), so a model that reacts strongly to a 1e-3 N m offset
 is keyed on them, as on a fingerprint of its training episodes, and on a real sensor their
-noise would drive its coupling. Prints a markdown table; --out writes the numbers as JSON.
+noise would drive its coupling. Writes OUT/input_sensitivity.json and .md (the table, which
+the run's report includes) and prints the table.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_polish.errors import InputError
-from drake_polish.fileio import write_json
+from drake_polish.fileio import write_json, write_text
 
 CHANNELS = ("fx", "fy", "fz", "tx", "ty", "tz")
 
@@ -62,7 +63,7 @@ def _main(argv) -> int:
     p.add_argument("--archs", nargs="+", default=["linear", "pmnn", "pmdrnn"])
     p.add_argument("--offset", type=float, nargs=2, default=[0.01, 0.001], metavar=("N", "NM"),
                    help="offset on each force channel [N] and each torque channel [N m]")
-    p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--out", type=Path, default=None, help="output directory (default RUN/input_sensitivity)")
     args = p.parse_args(argv)
     logs = sorted(args.run.glob("eval/*/none/log.npz"))
     if not logs:
@@ -86,9 +87,10 @@ def _main(argv) -> int:
              "| model | " + " | ".join(CHANNELS) + " |", "|---" * 7 + "|"]
     for arch, r in result["models"].items():
         lines.append(f"| {arch} | " + " | ".join(f"{v:.3f}" for v in r["mean"]) + " |")
+    out = args.out or args.run / "input_sensitivity"
+    write_json(out / "input_sensitivity.json", result)
+    write_text(out / "input_sensitivity.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
-    if args.out is not None:
-        write_json(args.out, result)
     return 0
 
 

@@ -2,7 +2,7 @@
 against a reproduction's Drake closed-loop logs.
 
     .venv/bin/python analysis/surrogate_check.py runs/full [--models DIR]
-        [--archs linear pmnn pmdrnn] [--out FILE.json]
+        [--archs linear pmnn pmdrnn] [--out DIR]
 
 For a `drake-polish reproduce` run directory: identifies the force response K_G from all the
 episodes of RUN/dataset1 (the held-out environments are none of them), with the skill's alpha_p
@@ -13,7 +13,8 @@ run (RUN/eval/<env>/<arch>/log.npz) with
   to the coupling the Drake run logged: tests the response model alone, open loop;
 - "surrogate loop": the model run in the surrogate loop on the nominal run's dF (with the
   fine-tune's default delay): what the surrogate fine-tune optimises.
-All are RMS of dF_z over the pass [N]. Prints a markdown table; --out writes it as JSON.
+All are RMS of dF_z over the pass [N]. Writes OUT/surrogate_check.json and .md (the table,
+which the run's report includes) and prints the table.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_polish.errors import InputError
-from drake_polish.fileio import write_json
+from drake_polish.fileio import write_json, write_text
 
 
 def _rms(x) -> float:
@@ -54,7 +55,7 @@ def _main(argv) -> int:
     p.add_argument("run", type=Path, help="a reproduce run directory (dataset1/, models/, eval/)")
     p.add_argument("--models", type=Path, default=None, help="directory of ARCH.pt (default RUN/models/dataset1)")
     p.add_argument("--archs", nargs="+", default=["linear", "pmnn", "pmdrnn"])
-    p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--out", type=Path, default=None, help="output directory (default RUN/surrogate_check)")
     args = p.parse_args(argv)
     run, models = args.run, args.models or args.run / "models" / "dataset1"
     envs = sorted(d.parent.parent for d in run.glob("eval/*/none/log.npz"))
@@ -100,9 +101,10 @@ def _main(argv) -> int:
         cells = [f"{row[a]['drake']:.2f} / {row[a]['replayed']:.2f} ({row[a]['replayed_error']:.2f}) / "
                  f"{row[a]['surrogate_loop']:.2f}" for a in checkpoints]
         lines.append(f"| {row['environment']} | {row['none']:.2f} | " + " | ".join(cells) + " |")
+    out = args.out or args.run / "surrogate_check"
+    write_json(out / "surrogate_check.json", result)
+    write_text(out / "surrogate_check.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
-    if args.out is not None:
-        write_json(args.out, result)
     return 0
 
 

@@ -467,6 +467,7 @@ def build_report(run_dir: str | os.PathLike) -> dict:
         "timings_s": layout.read_timings(),
         "coupling_dynamics": _read_coupling_dynamics(layout),
         "ablations": _read_ablations(layout),
+        "diagnostics": _read_diagnostics(layout),
     }
     report["checks"] = _checks(report)
     report["differences"] = _differences(report)
@@ -477,6 +478,23 @@ def _read_coupling_dynamics(layout: RunLayout) -> dict | None:
     """analysis/coupling_dynamics.py's results in this run, if it was run (None if not)."""
     path = layout.root / "coupling_dynamics" / "coupling_dynamics.json"
     return read_json(path) if path.is_file() else None
+
+
+# analysis scripts whose markdown table (RUN/NAME/NAME.md) the report includes when present
+DIAGNOSTICS = {
+    "input_sensitivity": "Which force-error channels do the models act on? (analysis/input_sensitivity.py)",
+    "surrogate_check": "The closed-loop surrogate against Drake (analysis/surrogate_check.py)",
+}
+
+
+def _read_diagnostics(layout: RunLayout) -> dict:
+    """{name: markdown} of the DIAGNOSTICS scripts run on this run."""
+    out = {}
+    for name in DIAGNOSTICS:
+        path = layout.root / name / f"{name}.md"
+        if path.is_file():
+            out[name] = path.read_text()
+    return out
 
 
 def _read_ablations(layout: RunLayout) -> dict:
@@ -880,6 +898,10 @@ def render_markdown(r: dict) -> str:
                          f"{spread(row.get('force_rmse_n'), 2)} | {spread(row.get('force_rmse_first_half_n'), 2)} | "
                          f"{spread(row.get('val_error'), 3)} |")
         L.append("")
+
+    for name, text in (r.get("diagnostics") or {}).items():
+        L.append(f"## {DIAGNOSTICS[name]}\n")
+        L.append(text.rstrip() + "\n")
 
     L.append("## Held-out environments\n")
     L.append("Perturbed environments no training episode used (their seeds are disjoint from every "

@@ -128,19 +128,19 @@ def test_tiny_reproduction_end_to_end(tmp_path):
     assert rows[1]["force_rmse_n"] != pytest.approx(rows[0]["force_rmse_n"], rel=1e-3)
 
     # analysis/input_sensitivity.py: the closed-loop models' response to an offset per channel
-    proc = subprocess.run([sys.executable, str(replay.parent / "input_sensitivity.py"), str(out),
-                           "--out", str(tmp_path / "sensitivity.json")], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, str(replay.parent / "input_sensitivity.py"), str(out)],
+                          capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    sens = json.loads((tmp_path / "sensitivity.json").read_text())["models"]
+    sens = json.loads((out / "input_sensitivity" / "input_sensitivity.json").read_text())["models"]
     assert set(sens) == {"linear", "pmnn", "pmdrnn"}
     assert all(len(m["mean"]) == 6 and all(math.isfinite(v) for v in m["mean"]) for m in sens.values())
     assert sens["linear"]["mean"][2] > 0  # C = K dF: an fz offset moves C_z
 
     # analysis/surrogate_check.py: the closed-loop surrogate against the run's Drake logs
-    proc = subprocess.run([sys.executable, str(replay.parent / "surrogate_check.py"), str(out),
-                           "--out", str(tmp_path / "surrogate.json")], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, str(replay.parent / "surrogate_check.py"), str(out)],
+                          capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    check = json.loads((tmp_path / "surrogate.json").read_text())
+    check = json.loads((out / "surrogate_check" / "surrogate_check.json").read_text())
     assert [r["environment"] for r in check["rows"]] == ["env_00"] and np.shape(check["K_G"]) == (3, 6)
     assert all(math.isfinite(v) for a in ("linear", "pmnn", "pmdrnn") for v in check["rows"][0][a].values())
 
@@ -168,6 +168,9 @@ def test_tiny_reproduction_end_to_end(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     md = layout.report_md.read_text()
     assert "## Training variants (analysis/ablation.py)" in md and "| two_seeds | 2 |" in md
+    for heading in ("## Which force-error channels do the models act on?", "## The closed-loop surrogate against Drake"):
+        assert heading in md
+    assert set(json.loads(layout.report_json.read_text())["diagnostics"]) == {"input_sensitivity", "surrogate_check"}
     assert "two_seeds" in json.loads(layout.report_json.read_text())["ablations"]
 
 
