@@ -17,7 +17,6 @@ pytransform3d scipy); it is used with its defaults (RK4 / cython steps, int_dt =
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import statistics
 import sys

@@ -22,7 +22,6 @@ waiting for the other processes.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys

@@ -21,7 +21,6 @@ Writes OUT/ood.json and OUT/ood.md. Small runs: 18 simulations of a few seconds 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
