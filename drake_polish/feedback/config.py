@@ -118,6 +118,9 @@ class TrainingConfig:
     # std; "group", one for the three forces and one for the three torques, so a channel
     # that barely varies stays small instead of being blown up to unit variance; "common",
     # one for all six, so the torques (N m) keep their physical size against the forces (N).
+    # Why "group" stays: "common" stops the networks keying on the barely varying torques
+    # (analysis/input_sensitivity.py) but tracks worse (3 seeds, closed loop: quick PMNN
+    # 2.02 / PMDRNN 2.53 N against 1.78 / 3.33 N; full 1.88 / 2.57 N against 1.62 / 2.24 N).
     input_scale: str = "group"
     # Closed-loop-consistent training pairs: train on (r dF, C) instead of the paper's
     # (dF, C), r = closed_loop_residual; dF is the force error of the nominal skill run
