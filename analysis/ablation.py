@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_polish.errors import InputError
+from drake_polish.errors import InputError, exit_code
 from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.feedback.config import TrainingConfig, load_training_config, validate_training_config
 from drake_polish.reproduce import (ARCHS, EvalJob, RunLayout, TrainJob, _run_jobs, evaluate_one,
@@ -77,11 +77,7 @@ def markdown(summary: dict, meta: dict) -> str:
 
 
 def main(argv=None) -> int:
-    try:
-        return _main(argv)
-    except InputError as err:
-        print(f"ablation: error: {err}", file=sys.stderr)
-        return 2
+    return exit_code("ablation", _main, argv)
 
 
 def _main(argv) -> int:

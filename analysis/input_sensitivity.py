@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_polish.errors import InputError
+from drake_polish.errors import InputError, exit_code
 from drake_polish.fileio import write_json, write_text
 
 CHANNELS = ("fx", "fy", "fz", "tx", "ty", "tz")
@@ -47,11 +47,7 @@ def relative_change(model, dF: np.ndarray, phase: np.ndarray, offsets: np.ndarra
 
 
 def main(argv=None) -> int:
-    try:
-        return _main(argv)
-    except InputError as err:
-        print(f"input_sensitivity: error: {err}", file=sys.stderr)
-        return 2
+    return exit_code("input_sensitivity", _main, argv)
 
 
 def _main(argv) -> int:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_polish.errors import InputError
+from drake_polish.errors import InputError, exit_code
 from drake_polish.fileio import write_json, write_text
 
 
@@ -34,11 +34,7 @@ def _rms(x) -> float:
 
 
 def main(argv=None) -> int:
-    try:
-        return _main(argv)
-    except InputError as err:
-        print(f"surrogate_check: error: {err}", file=sys.stderr)
-        return 2
+    return exit_code("surrogate_check", _main, argv)
 
 
 def _main(argv) -> int:

@@ -18,3 +18,15 @@ class InputError(ValueError):
         self.problem = problem
         parts = [p for p in (self.source, key, problem) if p]
         super().__init__(": ".join(parts))
+
+
+def exit_code(name: str, run, argv=None) -> int:
+    """run(argv)'s exit code, or 2 with "<name>: error: <the problem>" on stderr for an
+    InputError: the analysis scripts' `main`."""
+    import sys
+
+    try:
+        return run(argv)
+    except InputError as err:
+        print(f"{name}: error: {err}", file=sys.stderr)
+        return 2
