@@ -28,6 +28,7 @@ import numpy as np
 
 from drake_polish.errors import InputError, exit_code
 from drake_polish.fileio import write_json, write_text
+from drake_polish.reproduce import RunLayout
 
 CHANNELS = ("fx", "fy", "fz", "tx", "ty", "tz")
 
@@ -61,18 +62,16 @@ def _main(argv) -> int:
                    help="offset on each force channel [N] and each torque channel [N m]")
     p.add_argument("--out", type=Path, default=None, help="output directory (default RUN/input_sensitivity)")
     args = p.parse_args(argv)
-    logs = sorted(args.run.glob("eval/*/none/log.npz"))
-    if not logs:
-        raise InputError(args.run, "no nominal runs of held-out environments (eval/<env>/none/log.npz)")
+    logs = RunLayout(args.run).nominal_logs()
     offsets = np.repeat(np.asarray(args.offset, dtype=float), 3)
     runs = []
-    for path in logs:
+    for path in logs.values():
         with np.load(path) as log:
             if "dF" not in log or "phase" not in log:
                 raise InputError(path, "has no dF or phase record")
             runs.append((np.asarray(log["dF"], dtype=float), np.asarray(log["phase"], dtype=float)))
     models = args.models or args.run / "models" / "dataset1"
-    result = {"models_dir": str(models), "offsets": offsets.tolist(), "environments": [q.parent.parent.name for q in logs], "models": {}}
+    result = {"models_dir": str(models), "offsets": offsets.tolist(), "environments": list(logs), "models": {}}
     for arch in args.archs:
         model = load_feedback(models / f"{arch}.pt", arch=arch)
         per_env = np.array([relative_change(model, dF, phase, offsets) for dF, phase in runs])

@@ -27,6 +27,7 @@ import numpy as np
 
 from drake_polish.errors import InputError, exit_code
 from drake_polish.fileio import write_json, write_text
+from drake_polish.reproduce import RunLayout
 
 
 def _rms(x) -> float:
@@ -54,9 +55,8 @@ def _main(argv) -> int:
     p.add_argument("--out", type=Path, default=None, help="output directory (default RUN/surrogate_check)")
     args = p.parse_args(argv)
     run, models = args.run, args.models or args.run / "models" / "dataset1"
-    envs = sorted(d.parent.parent for d in run.glob("eval/*/none/log.npz"))
-    if not envs:
-        raise InputError(run, "no nominal runs of held-out environments (eval/<env>/none/log.npz)")
+    layout = RunLayout(run)
+    nominal_logs = layout.nominal_logs()
     episodes = load_episodes(run / "dataset1")
     alpha = load_scenario(run / "scenario.yaml").skill.alpha_p
     delay = SurrogateConfig().delay_samples
@@ -66,12 +66,12 @@ def _main(argv) -> int:
     data = Padded.stack(episodes)
     K_G, r2 = sg.identify_force_response(data.C, data.dF, data.mask, tau, alpha, dt)
     rows = []
-    for env in envs:
-        with np.load(env / "none" / "log.npz") as log:
+    for env, nominal_log in nominal_logs.items():
+        with np.load(nominal_log) as log:
             nominal, phase = np.asarray(log["dF"], dtype=float), np.asarray(log["phase"], dtype=float)
-        row = {"environment": env.name, "none": _rms(nominal[:, 2])}
+        row = {"environment": env, "none": _rms(nominal[:, 2])}
         for arch, model in checkpoints.items():
-            path = env / arch / "log.npz"
+            path = layout.eval_log(env, arch)
             if not path.is_file():
                 raise InputError(path, "no closed-loop log of this controller: run the reproduction's evaluation")
             with np.load(path) as log:

@@ -171,6 +171,15 @@ class RunLayout:
     def figure(self, name: str) -> Path:
         return self.root / "figures" / f"{name}.png"
 
+    def nominal_logs(self) -> dict[str, Path]:
+        """{env_id: log.npz} of the held-out environments' runs without feedback (controller
+        "none"); InputError when there are none."""
+        logs = {p.parent.parent.name: p for p in sorted(self.root.glob("eval/*/none/log.npz"))}
+        if not logs:
+            raise InputError(self.root, "no nominal runs of held-out environments (eval/<env>/none/log.npz): "
+                                        "run `drake-polish reproduce` first")
+        return logs
+
     def read_environments(self) -> dict:
         """{"environments": [{"id", "seed", "perturbation"}...], "closed_loop_dataset",
         "training_seeds": {dataset: [seeds]}}."""
