@@ -46,7 +46,13 @@ class FeedbackConfig:
 class SurrogateConfig:
     """Fine-tune in a linear surrogate of the closed loop (feedback/surrogate.py), after the
     paper's training: BPTT of the normal force error the model leaves when its coupling
-    drives the DMP (not the paper's method). epochs 0: off (the default)."""
+    drives the DMP (not the paper's method). epochs 0: off (the default).
+
+    Measured (60 epochs, closed loop in Drake on the full run's 4 held-out environments, 3
+    seeds): linear 1.41 -> 1.16 N, PMNN 1.62 -> 1.58 N, PMDRNN 2.24 -> 2.06 N (no feedback
+    1.86 N): the linear map gains, the networks fit the loop of their training environments
+    (their surrogate error there halves, on validation episodes much less). Off by default:
+    not the paper's method, and it does not give the networks the paper's ordering."""
 
     epochs: int = 0
     learning_rate: float = 0.003
