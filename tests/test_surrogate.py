@@ -88,7 +88,7 @@ def test_closed_loop_is_the_step_by_step_loop_and_differentiable(arch, delay):
             np.testing.assert_allclose(dF[:, k].detach(), dF_k, rtol=1e-9, atol=1e-9)
             np.testing.assert_allclose(C[:, k].detach(), C_k, rtol=1e-9, atol=1e-12)
             D.advance(C_k.numpy())
-    assert delay == 0 or float(C[:, :delay].abs().max()) == 0.0
+    assert delay == 0 or float(C[:, :delay].detach().abs().max()) == 0.0
     sg.normal_force_sse(dF, torch.ones(dF.shape[:2], dtype=dF.dtype), 1.0).backward()
     assert all(torch.isfinite(p.grad).all() for p in model.parameters())
     assert sum(float(p.grad.abs().sum()) for p in model.parameters()) > 0
