@@ -45,7 +45,7 @@ def _main(argv) -> int:
     from drake_polish.feedback import surrogate as sg
     from drake_polish.feedback.checkpoint import load_checkpoint
     from drake_polish.feedback.config import SurrogateConfig
-    from drake_polish.feedback.training import Padded, episode_timing
+    from drake_polish.feedback.training import Padded
     from drake_polish.scenario import load_scenario
 
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -62,7 +62,7 @@ def _main(argv) -> int:
     delay = SurrogateConfig().delay_samples
     checkpoints = {arch: load_checkpoint(models / f"{arch}.pt", arch=arch).double() for arch in args.archs}
     alpha_s = next(iter(checkpoints.values())).config.alpha_s if checkpoints else 1.0
-    tau, dt = episode_timing(episodes, alpha_s)
+    tau, dt = sg.episode_timing(episodes, alpha_s)
     data = Padded.stack(episodes)
     K_G, r2 = sg.identify_force_response(data.C, data.dF, data.mask, tau, alpha, dt)
     rows = []

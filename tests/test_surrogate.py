@@ -15,7 +15,7 @@ from drake_polish.feedback import surrogate as sg
 from drake_polish.feedback.config import FeedbackConfig, SurrogateConfig, TrainingConfig
 from drake_polish.feedback.models import build_model
 from drake_polish.feedback.synthetic import synthetic_episodes
-from drake_polish.feedback.training import episode_timing, train
+from drake_polish.feedback.training import train
 
 DT = 0.02
 K_TRUE = np.zeros((3, 6))
@@ -122,4 +122,4 @@ def test_bad_surrogate_config_and_mixed_skills():
     other = dataclasses.replace(other, path="other.npz")
     assert isinstance(other, TrainingEpisode)
     with pytest.raises(InputError, match="other.npz.*one skill"):
-        episode_timing(eps + [other], 1.0)
+        sg.episode_timing(eps + [other], 1.0)

@@ -47,6 +47,22 @@ def phase_time_constant(t, s, alpha_s: float, source="episode") -> float:
     return float(alpha_s * (t[ok][-1] - t[ok][0]) / math.log(s[ok][0] / s[ok][-1]))
 
 
+def episode_timing(episodes, alpha_s: float) -> tuple[float, float]:
+    """(tau, dt) shared by the episodes: the DMP's time constant from each one's phase and the
+    sample period; InputError naming the first episode that disagrees."""
+    ref = None
+    for i, ep in enumerate(episodes):
+        where = getattr(ep, "path", None) or f"episodes[{i}]"
+        t = np.asarray(ep.t, dtype=float)
+        timing = (phase_time_constant(t, ep.s, alpha_s, where), float(np.median(np.diff(t))))
+        if ref is None:
+            ref = timing
+        elif not np.allclose(timing, ref, rtol=1e-3):
+            raise InputError(where, f"tau, dt = {timing[0]:.4g} s, {timing[1]:.4g} s differ from the first "
+                                    f"episode's {ref[0]:.4g} s, {ref[1]:.4g} s: one surrogate loop needs one skill")
+    return ref
+
+
 class DmpResponse:
     """The position deviation y (B, 3) of the transformation system under a coupling, stepped
     one 50 Hz sample at a time; works on numpy arrays and torch tensors alike."""

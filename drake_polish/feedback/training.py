@@ -449,33 +449,16 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
     history["epoch_time_s"] = (time.perf_counter() - t0) / max(len(schedule), 1)
 
 
-def episode_timing(episodes, alpha_s: float) -> tuple[float, float]:
-    """(tau, dt) shared by the episodes: the DMP's time constant from each one's phase and the
-    sample period; InputError naming the first episode that disagrees."""
-    from drake_polish.feedback.surrogate import phase_time_constant
-
-    ref = None
-    for i, ep in enumerate(episodes):
-        where = getattr(ep, "path", None) or f"episodes[{i}]"
-        t = np.asarray(ep.t, dtype=float)
-        timing = (phase_time_constant(t, ep.s, alpha_s, where), float(np.median(np.diff(t))))
-        if ref is None:
-            ref = timing
-        elif not np.allclose(timing, ref, rtol=1e-3):
-            raise InputError(where, f"tau, dt = {timing[0]:.4g} s, {timing[1]:.4g} s differ from the first "
-                                    f"episode's {ref[0]:.4g} s, {ref[1]:.4g} s: one surrogate loop needs one skill")
-    return ref
-
-
 def _surrogate_finetune(model, config, train_eps, val_eps, history, progress):
     """config.surrogate.epochs of BPTT through the linear closed-loop surrogate
-    (surrogate.py) on the normal force error; history["surrogate"] gets the identified
+    (surrogate.py) on the normal force error (gradients clipped at config.grad_clip as in
+    the epochs before); history["surrogate"] gets the identified
     response, and per epoch the surrogate's closed-loop F_z RMSE [N] on the training (as
     trained in the epoch) and validation episodes (every eval_every epochs and the last)."""
     from drake_polish.feedback import surrogate as sg
 
     sc = config.surrogate
-    tau, dt = episode_timing(train_eps + val_eps, model.config.alpha_s)
+    tau, dt = sg.episode_timing(train_eps + val_eps, model.config.alpha_s)
     sets = {"train": Padded.stack(train_eps, config.skip_start_s)}
     if val_eps:
         sets["val"] = Padded.stack(val_eps, config.skip_start_s)
