@@ -85,7 +85,7 @@ def _main(argv) -> int:
     p.add_argument("run", type=Path, help="a reproduce run directory (skill/, scenario.yaml, eval/)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--data", type=Path, nargs="+", default=None,
-                   help="episode directories to train on (default RUN/dataset1)")
+                   help="episode directories to train on (default: the run's closed-loop dataset, RUN/dataset1)")
     p.add_argument("--archs", nargs="+", default=["pmnn", "pmdrnn"], choices=ARCHS)
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--set", dest="overrides", default="", help="TrainingConfig keys as YAML, e.g. \"{epochs: 300}\"")
@@ -95,13 +95,14 @@ def _main(argv) -> int:
     from drake_polish.scenario import load_scenario
 
     run = args.run
-    data = [str(d) for d in (args.data or [run / "dataset1"])]
+    layout = RunLayout(run)
+    data = [str(d) for d in (args.data or [layout.dataset(layout.closed_loop_dataset())])]
     envs = sorted(run.glob("eval/*/scenario.yaml"))
     if not envs:
         raise InputError(run, "no held-out environments (eval/<env>/scenario.yaml): run `drake-polish reproduce` first")
     episodes = sum(len(load_episodes(d)) for d in data)  # also checks every directory
     scenario = load_scenario(run / "scenario.yaml")
-    run_epochs = int(RunLayout(run).read_config().get("epochs", TrainingConfig().epochs))
+    run_epochs = int(layout.read_config().get("epochs", TrainingConfig().epochs))
     # the run's training (the paper's settings, its epochs, the skill's kernels) with --set
     # over it; a bad --set fails here, before any work
     base = load_training_config(data=args.overrides,

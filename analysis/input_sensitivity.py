@@ -4,8 +4,9 @@ at a time, and how much the normal coupling C_z changes.
     .venv/bin/python analysis/input_sensitivity.py runs/full [--models DIR]
         [--archs linear pmnn pmdrnn] [--offset 0.01 0.001] [--out DIR]
 
-For a `drake-polish reproduce` run directory: each model DIR/ARCH.pt (default DIR:
-RUN/models/dataset1, the closed-loop models; an ablation's RUN/ablation/NAME/seed_K) runs open
+For a `drake-polish reproduce` run directory: each model DIR/ARCH.pt (default DIR: the
+closed-loop models, RUN/models/dataset1 unless the run used another closed_loop_dataset; an
+ablation's RUN/ablation/NAME/seed_K) runs open
 loop (its numpy inference, as deployed) on the force error dF of every held-out environment's
 nominal run (RUN/eval/<env>/none/log.npz), once as logged and once per channel with a constant
 offset added (--offset: N on fx, fy, fz and N m on tx, ty, tz; default 0.01 N, 0.001 N m, a
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_polish.errors import InputError, exit_code
+from drake_polish.errors import exit_code
 from drake_polish.fileio import write_json, write_text
 from drake_polish.reproduce import RunLayout
 
@@ -56,29 +57,24 @@ def _main(argv) -> int:
 
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("run", type=Path, help="a reproduce run directory (models/, eval/<env>/none/log.npz)")
-    p.add_argument("--models", type=Path, default=None, help="directory of ARCH.pt (default RUN/models/dataset1)")
+    p.add_argument("--models", type=Path, default=None, help="directory of ARCH.pt (default: the closed-loop models, RUN/models/<closed-loop dataset>)")
     p.add_argument("--archs", nargs="+", default=["linear", "pmnn", "pmdrnn"])
     p.add_argument("--offset", type=float, nargs=2, default=[0.01, 0.001], metavar=("N", "NM"),
                    help="offset on each force channel [N] and each torque channel [N m]")
     p.add_argument("--out", type=Path, default=None, help="output directory (default RUN/input_sensitivity)")
     args = p.parse_args(argv)
-    logs = RunLayout(args.run).nominal_logs()
+    layout = RunLayout(args.run)
+    runs = layout.nominal_runs()
     offsets = np.repeat(np.asarray(args.offset, dtype=float), 3)
-    runs = []
-    for path in logs.values():
-        with np.load(path) as log:
-            if "dF" not in log or "phase" not in log:
-                raise InputError(path, "has no dF or phase record")
-            runs.append((np.asarray(log["dF"], dtype=float), np.asarray(log["phase"], dtype=float)))
-    models = args.models or args.run / "models" / "dataset1"
-    result = {"models_dir": str(models), "offsets": offsets.tolist(), "environments": list(logs), "models": {}}
+    models = args.models or layout.root / "models" / layout.closed_loop_dataset()
+    result = {"models_dir": str(models), "offsets": offsets.tolist(), "environments": list(runs), "models": {}}
     for arch in args.archs:
         model = load_feedback(models / f"{arch}.pt", arch=arch)
-        per_env = np.array([relative_change(model, dF, phase, offsets) for dF, phase in runs])
+        per_env = np.array([relative_change(model, dF, phase, offsets) for dF, phase in runs.values()])
         result["models"][arch] = {"per_environment": per_env.tolist(), "mean": per_env.mean(axis=0).tolist()}
     lines = [f"Relative change of C_z for an offset of {args.offset[0]:g} N on a force channel or "
              f"{args.offset[1]:g} N m on a torque channel (models {models}, mean over "
-             f"{len(logs)} held-out nominal runs):", "",
+             f"{len(runs)} held-out nominal runs):", "",
              "| model | " + " | ".join(CHANNELS) + " |", "|---" * 7 + "|"]
     for arch, r in result["models"].items():
         lines.append(f"| {arch} | " + " | ".join(f"{v:.3f}" for v in r["mean"]) + " |")

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_polish.errors import InputError
+from drake_polish.errors import InputError, exit_code
 from drake_polish.fileio import read_json, write_json
 
 
@@ -72,17 +72,17 @@ def replay(path: str, scales, duration=None) -> list[dict]:
 
 
 def main(argv=None) -> int:
+    return exit_code("replay_target", _main, argv)
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("episodes", nargs="+", help="training episodes (episode_NNNN.npz with their .json)")
     p.add_argument("--scales", type=float, nargs="+", default=[1.0, 0.5, 0.0])
     p.add_argument("--duration", type=float, default=None, help="pass length [s] (default: the episode's)")
     p.add_argument("--out", type=Path, default=None, help="write the rows as JSON")
     args = p.parse_args(argv)
-    try:
-        rows = [r for path in args.episodes for r in replay(path, args.scales, args.duration)]
-    except InputError as err:
-        print(f"replay_target: error: {err}", file=sys.stderr)
-        return 2
+    rows = [r for path in args.episodes for r in replay(path, args.scales, args.duration)]
     print("| episode | scale k of C | force RMSE [N] | mean error [N] | nominal run (no coupling) [N] |")
     print("|---|---|---|---|---|")
     for r in rows:

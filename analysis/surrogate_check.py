@@ -5,9 +5,10 @@ against a reproduction's Drake closed-loop logs.
         [--archs linear pmnn pmdrnn] [--out DIR]
 
 For a `drake-polish reproduce` run directory: identifies the force response K_G from all the
-episodes of RUN/dataset1 (the held-out environments are none of them), with the skill's alpha_p
-(RUN/scenario.yaml) and tau (the episodes' phase), then for every held-out environment and
-model DIR/ARCH.pt (default RUN/models/dataset1) compares the normal force error of the Drake
+episodes of the closed-loop dataset (RUN/dataset1 unless the run used another; the held-out
+environments are none of them), with the skill's alpha_p and alpha_s (RUN/scenario.yaml) and
+tau (the episodes' phase), then for every held-out environment and model DIR/ARCH.pt
+(default: the closed-loop models, RUN/models/<that dataset>) compares the normal force error of the Drake
 run (RUN/eval/<env>/<arch>/log.npz) with
 - "replayed": the nominal run's dF (RUN/eval/<env>/none/log.npz) plus the surrogate's response
   to the coupling the Drake run logged: tests the response model alone, open loop;
@@ -45,30 +46,27 @@ def _main(argv) -> int:
     from drake_polish.feedback import surrogate as sg
     from drake_polish.feedback.checkpoint import load_checkpoint
     from drake_polish.feedback.config import SurrogateConfig
-    from drake_polish.feedback.training import Padded
     from drake_polish.scenario import load_scenario
 
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("run", type=Path, help="a reproduce run directory (dataset1/, models/, eval/)")
-    p.add_argument("--models", type=Path, default=None, help="directory of ARCH.pt (default RUN/models/dataset1)")
+    p.add_argument("run", type=Path, help="a reproduce run directory (datasets, models/, eval/)")
+    p.add_argument("--models", type=Path, default=None, help="directory of ARCH.pt (default: the closed-loop models)")
     p.add_argument("--archs", nargs="+", default=["linear", "pmnn", "pmdrnn"])
     p.add_argument("--out", type=Path, default=None, help="output directory (default RUN/surrogate_check)")
     args = p.parse_args(argv)
-    run, models = args.run, args.models or args.run / "models" / "dataset1"
-    layout = RunLayout(run)
-    nominal_logs = layout.nominal_logs()
-    episodes = load_episodes(run / "dataset1")
-    alpha = load_scenario(run / "scenario.yaml").skill.alpha_p
+    layout = RunLayout(args.run)
+    nominal_runs = layout.nominal_runs()
+    closed_loop = layout.closed_loop_dataset()
+    dataset = layout.dataset(closed_loop)
+    models = args.models or layout.root / "models" / closed_loop
+    episodes = load_episodes(dataset)
+    skill = load_scenario(layout.scenario).skill
     delay = SurrogateConfig().delay_samples
     checkpoints = {arch: load_checkpoint(models / f"{arch}.pt", arch=arch).double() for arch in args.archs}
-    alpha_s = next(iter(checkpoints.values())).config.alpha_s if checkpoints else 1.0
-    tau, dt = sg.episode_timing(episodes, alpha_s)
-    data = Padded.stack(episodes)
-    K_G, r2 = sg.identify_force_response(data.C, data.dF, data.mask, tau, alpha, dt)
+    fit = sg.identify_from_episodes(episodes, skill.alpha_p, skill.alpha_s)
+    K_G, r2, tau, dt, alpha = fit["K_G"], fit["r2"], fit["tau"], fit["dt"], skill.alpha_p
     rows = []
-    for env, nominal_log in nominal_logs.items():
-        with np.load(nominal_log) as log:
-            nominal, phase = np.asarray(log["dF"], dtype=float), np.asarray(log["phase"], dtype=float)
+    for env, (nominal, phase) in nominal_runs.items():
         row = {"environment": env, "none": _rms(nominal[:, 2])}
         for arch, model in checkpoints.items():
             path = layout.eval_log(env, arch)
@@ -88,7 +86,7 @@ def _main(argv) -> int:
         rows.append(row)
     result = {"K_G": K_G.tolist(), "r2": r2.tolist(), "tau": tau, "dt": dt, "alpha": alpha, "delay_samples": delay,
               "episodes": len(episodes), "models_dir": str(models), "rows": rows}
-    lines = [f"Force response identified from {len(episodes)} episodes of {run / 'dataset1'}: "
+    lines = [f"Force response identified from {len(episodes)} episodes of {dataset}: "
              f"K_G row z {np.round(K_G[2], 1).tolist()}, r2 per dF channel {np.round(r2, 3).tolist()}.", "",
              "RMS of dF_z [N] per held-out environment: Drake / replayed coupling through the surrogate "
              "(its error against Drake) / the model in the surrogate loop.", "",

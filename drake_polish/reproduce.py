@@ -39,6 +39,8 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from drake_polish.errors import InputError
 from drake_polish.fileio import read_json
 
@@ -171,14 +173,31 @@ class RunLayout:
     def figure(self, name: str) -> Path:
         return self.root / "figures" / f"{name}.png"
 
-    def nominal_logs(self) -> dict[str, Path]:
-        """{env_id: log.npz} of the held-out environments' runs without feedback (controller
-        "none"); InputError when there are none."""
-        logs = {p.parent.parent.name: p for p in sorted(self.root.glob("eval/*/none/log.npz"))}
+    def nominal_runs(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """{env_id: (dF (T, 6), phase (T, 2) [s, u])} of the held-out environments' runs without
+        feedback (controller "none", eval/<env>/none/log.npz); InputError when there are none
+        or a log lacks either record."""
+        logs = sorted(self.root.glob("eval/*/none/log.npz"))
         if not logs:
             raise InputError(self.root, "no nominal runs of held-out environments (eval/<env>/none/log.npz): "
                                         "run `drake-polish reproduce` first")
-        return logs
+        runs = {}
+        for path in logs:
+            with np.load(path) as log:
+                if "dF" not in log or "phase" not in log:
+                    raise InputError(path, "has no dF or phase record")
+                runs[path.parent.parent.name] = (np.asarray(log["dF"], dtype=float),
+                                                 np.asarray(log["phase"], dtype=float))
+        return runs
+
+    def closed_loop_dataset(self) -> str:
+        """The dataset whose models ran in the held-out environments: the evaluation's record,
+        else the run's configuration (ReproduceConfig.closed_loop_dataset)."""
+        if self.environments.is_file():
+            name = self.read_environments().get("closed_loop_dataset")
+            if name:
+                return str(name)
+        return str(self.read_config().get("closed_loop_dataset", ReproduceConfig.closed_loop_dataset))
 
     def read_environments(self) -> dict:
         """{"environments": [{"id", "seed", "perturbation"}...], "closed_loop_dataset",

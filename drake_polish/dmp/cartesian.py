@@ -15,9 +15,9 @@ The paper's diag(2 log(q_g conj(q_0))) spatial scaling of f_q is the identity fo
 demonstrated start and goal and is not applied (it diverges when a component of the start
 offset is near zero); new starts and goals are reached through the spring term.
 
-Integration (the one discretisation the rollout, `step`, the LeafSystem, the fit and the
-target coupling all share). Central differences / leapfrog with the damping at the step's
-own time:
+Integration (`leapfrog`, `kick`: the one discretisation the rollout, `step`, the LeafSystem,
+the fit, the target coupling and the feedback surrogate all share). Central differences /
+leapfrog with the damping at the step's own time:
 
     a_k = (alpha beta (g - y_k) - alpha tau v_k + f(s_k) + C_k) / tau^2,
     v_k = v_{k-1/2} + h_{k-1} a_k               (h_{k-1} = dt_{k-1} / 2; solved for v_k, a_k)
@@ -139,6 +139,14 @@ def scheme_derivatives(t: np.ndarray, y: np.ndarray, v0=0.0):
     if n > 1:
         v[-1], a[-1] = v[-2], a[-2]
     return v, a
+
+
+def leapfrog(y, v_minus, h, f, c, g, alpha, ab, tau, dt):
+    """One step of the shared integrator from (y_k, v_{k-1/2}) with the pending half step h:
+    returns (y_{k+1}, v_{k+1/2}, v_k, a_k); numpy arrays or torch tensors alike. The next
+    step's h is dt / 2."""
+    v, a = kick(y, v_minus, h, f, c, g, alpha, ab, tau)
+    return y + dt * v + (0.5 * dt * dt) * a, v + (0.5 * dt) * a, v, a
 
 
 def kick(y, v_minus, h, f, c, g, alpha, ab, tau):
@@ -406,9 +414,8 @@ class CartesianDmp:
         self.check_dt(dt, self._tau)
         c = self._coupling_vector(coupling)
         f = self.forcing_term(phase(self._t, self._tau, self.alpha_s))
-        v, a = kick(self._y, self._v_minus, self._h, f, c, self._g, self.alpha, self.ab, self._tau)
-        self._y = self._y + dt * v + (0.5 * dt * dt) * a
-        self._v_minus = v + (0.5 * dt) * a
+        self._y, self._v_minus, _, _ = leapfrog(self._y, self._v_minus, self._h, f, c, self._g, self.alpha,
+                                                self.ab, self._tau, dt)
         self._y.flags.writeable = False  # shared with the DmpState handed out, never mutated
         self._v_minus.flags.writeable = False
         self._h = 0.5 * dt
@@ -467,18 +474,14 @@ class CartesianDmp:
         A = np.empty((n, 6))
         y, v_minus, h = y0, np.zeros(6), 0.0
         alpha, ab = self.alpha, self.ab
-        half_dt2 = 0.5 * dt * dt
-        half_dt = 0.5 * dt
         for k in range(n):
             if callable_coupling:
                 state = DmpState(t=float(t[k]), s=float(s[k]), u=float(self.alpha_s * s[k]), y=y, yd=v_minus,
                                  goal_q=gq)
                 C[k] = self._coupling_vector(coupling(float(t[k]), float(s[k]), state))
-            v, a = kick(y, v_minus, h, f[k], C[k], g, alpha, ab, tau_r)
-            Y[k], V[k], A[k] = y, v, a
-            y = y + dt * v + half_dt2 * a
-            v_minus = v + half_dt * a
-            h = half_dt
+            y_next, v_minus, V[k], A[k] = leapfrog(y, v_minus, h, f[k], C[k], g, alpha, ab, tau_r, dt)
+            Y[k], y = y, y_next
+            h = 0.5 * dt
         p, q = self.pose(Y, gq)
         twist, acc = _tcp_motion(Y, V, A)
         return DmpTrajectory(t=t, s=s, u=phase_velocity(s, self.alpha_s), y=Y, yd=V, ydd=A, p=p, q=q,

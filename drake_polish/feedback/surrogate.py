@@ -13,7 +13,7 @@ The surrogate, per episode (50 Hz samples k):
     y_k   = D(C_0 .. C_{k-1})           the DMP's position response to the coupling: the
                                         transformation system with f = 0, g = 0 (it is
                                         linear), in the skill's own discretisation
-                                        (dmp.cartesian.kick)
+                                        (dmp.cartesian.leapfrog)
     dF_k  = dF_nom_k + y_k @ K_G        the force error the model reads at k
     C_k   = model(dF_k, s_k, u_k, memory)
 
@@ -32,7 +32,7 @@ import math
 import numpy as np
 import torch
 
-from drake_polish.dmp.cartesian import kick
+from drake_polish.dmp.cartesian import leapfrog
 from drake_polish.errors import InputError
 
 NORMAL_CHANNEL = 2  # F_z of dF: the plate's normal (up to the sampled tilt), the tracked force
@@ -75,9 +75,8 @@ class DmpResponse:
 
     def advance(self, C):
         """Applies C over one step; returns y at the next sample."""
-        v, a = kick(self.y, self.v_minus, self.h, 0.0, C, 0.0, self.alpha, self.ab, self.tau)
-        self.y = self.y + self.dt * v + 0.5 * self.dt * self.dt * a
-        self.v_minus = v + 0.5 * self.dt * a
+        self.y, self.v_minus, _, _ = leapfrog(self.y, self.v_minus, self.h, 0.0, C, 0.0, self.alpha, self.ab,
+                                              self.tau, self.dt)
         self.h = 0.5 * self.dt
         return self.y
 
@@ -104,6 +103,18 @@ def identify_force_response(C, dF, mask, tau: float, alpha: float, dt: float) ->
     var = target.var(axis=0)
     r2 = 1.0 - (target - Y @ K_G).var(axis=0) / np.where(var > 0, var, 1.0)
     return K_G, r2
+
+
+def identify_from_episodes(episodes, alpha: float, alpha_s: float, skip_start_s: float = 0.0) -> dict:
+    """The surrogate of a set of episodes (objects with t, dF, s, u, C): {"K_G", "r2", "tau",
+    "dt", "data"} with K_G and r2 of identify_force_response, tau and dt of episode_timing,
+    and the episodes stacked (training.Padded, skip_start_s masked)."""
+    from drake_polish.feedback.training import Padded
+
+    tau, dt = episode_timing(episodes, alpha_s)
+    data = Padded.stack(episodes, skip_start_s)
+    K_G, r2 = identify_force_response(data.C, data.dF, data.mask, tau, alpha, dt)
+    return {"K_G": K_G, "r2": r2, "tau": tau, "dt": dt, "data": data}
 
 
 def closed_loop(model, dF_nom: torch.Tensor, G: torch.Tensor, K_G: torch.Tensor, tau: float, alpha: float,

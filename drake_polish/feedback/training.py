@@ -458,12 +458,12 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress):
     from drake_polish.feedback import surrogate as sg
 
     sc = config.surrogate
-    tau, dt = sg.episode_timing(train_eps + val_eps, model.config.alpha_s)
-    sets = {"train": Padded.stack(train_eps, config.skip_start_s)}
+    sg.episode_timing(train_eps + val_eps, model.config.alpha_s)  # one skill: one loop for both sets
+    fit = sg.identify_from_episodes(train_eps, sc.alpha, model.config.alpha_s, config.skip_start_s)
+    K_G, r2, tau, dt, tr = fit["K_G"], fit["r2"], fit["tau"], fit["dt"], fit["data"]
+    sets = {"train": tr}
     if val_eps:
         sets["val"] = Padded.stack(val_eps, config.skip_start_s)
-    tr = sets["train"]
-    K_G, r2 = sg.identify_force_response(tr.C, tr.dF, tr.mask, tau, sc.alpha, dt)
     scale = float(np.sqrt((tr.dF[..., sg.NORMAL_CHANNEL] ** 2 * tr.mask).sum() / tr.mask.sum())) or 1.0
     dtype = model.dtype
     K = torch.as_tensor(K_G, dtype=dtype)
