@@ -57,7 +57,7 @@ def _main(argv) -> int:
 
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("run", type=Path, help="a reproduce run directory (models/, eval/<env>/none/log.npz)")
-    p.add_argument("--models", type=Path, default=None, help="directory of ARCH.pt (default: the closed-loop models, RUN/models/<closed-loop dataset>)")
+    p.add_argument("--models", type=Path, default=None, help="directory of ARCH.pt (default: the closed-loop models)")
     p.add_argument("--archs", nargs="+", default=["linear", "pmnn", "pmdrnn"])
     p.add_argument("--offset", type=float, nargs=2, default=[0.01, 0.001], metavar=("N", "NM"),
                    help="offset on each force channel [N] and each torque channel [N m]")
