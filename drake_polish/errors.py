@@ -19,6 +19,14 @@ class InputError(ValueError):
         parts = [p for p in (self.source, key, problem) if p]
         super().__init__(": ".join(parts))
 
+    def __reduce__(self):
+        # The default rebuilds from self.args (the one joined line), which this __init__
+        # cannot take: unpickling would fail, and a ProcessPoolExecutor whose worker raised
+        # one breaks for every episode. Rebuild from the constructor's own arguments, and
+        # keep the instance's other attributes (e.g. __notes__).
+        state = {k: v for k, v in self.__dict__.items() if k not in ("source", "problem", "key")}
+        return type(self), (self.source, self.problem, self.key), state or None
+
 
 def exit_code(name: str, run, argv=None) -> int:
     """run(argv)'s exit code, or 2 with "<name>: error: <the problem>" on stderr for an

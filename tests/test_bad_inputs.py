@@ -169,6 +169,36 @@ def skill_future_version(good, tmp):
     return (*_simulate(good, tmp, skill=d), ["skill.json", "99"])
 
 
+def _collect(good, tmp, skill):
+    # Two workers: a skill that only failed inside them would break the pool (exit 1).
+    out = tmp / "out"
+    return ["collect", "--dataset", "2", "--episodes", "2", "--workers", "2", "--skill", str(skill),
+            "--out", str(out), "--no-progress"], out
+
+
+def skill_collect_not_a_skill(good, tmp):
+    d = tmp / "not_a_skill"
+    d.mkdir()
+    (d / "notes.txt").write_text("not a skill\n")
+    return (*_collect(good, tmp, d), ["not_a_skill", "skill.json", "no such file"])
+
+
+def skill_collect_no_expected_force(good, tmp):
+    skill = drawing_skill(Scenario())
+    d = save_skill(tmp / "skill", skill.dmp, None)
+    return (*_collect(good, tmp, d), ["skill.npz", "no expected force profile"])
+
+
+def skill_collect_demonstration_missing(good, tmp):
+    import json
+
+    d = _copy_tree(good / "skill", tmp / "skill")
+    info = json.loads((d / "skill.json").read_text())
+    info["meta"]["demonstration"] = "gone.npz"  # the reference of every episode's target
+    (d / "skill.json").write_text(json.dumps(info))
+    return (*_collect(good, tmp, d), ["gone.npz", "no such file"])
+
+
 def checkpoint_garbage(good, tmp):
     f = tmp / "garbage.pt"
     f.write_bytes(b"\x00not a torch file" * 10)
@@ -339,6 +369,7 @@ CASES = [Case(f.__name__, f) for f in (
     scenario_unknown_key, scenario_wrong_type, scenario_not_yaml, scenario_impossible_value,
     scenario_missing, scenario_bad_fault, scenario_bad_safety,
     skill_missing, skill_json_corrupt, skill_npz_truncated, skill_nan_weights, skill_future_version,
+    skill_collect_not_a_skill, skill_collect_no_expected_force, skill_collect_demonstration_missing,
     checkpoint_garbage, checkpoint_code, checkpoint_foreign, checkpoint_wrong_shapes,
     dataset_empty, dataset_nan, dataset_sidecar_version, dataset_not_npz, dataset_wrong_rate,
     rtde_missing_column, rtde_not_a_number, rtde_time_backwards, rtde_binary, rtde_short_row,
@@ -386,7 +417,8 @@ def test_enough_distinct_cases():
 
 
 @pytest.mark.parametrize("case", _params(
-    [c for c in CASES if c.name in ("scenario_unknown_key", "skill_npz_truncated", "checkpoint_code", "cli_not_a_float")]))
+    [c for c in CASES if c.name in ("scenario_unknown_key", "skill_npz_truncated", "checkpoint_code", "cli_not_a_float",
+                                     "skill_collect_not_a_skill")]))
 def test_console_script_in_a_subprocess(case, good, tmp_path):
     """The installed entry point behaves the same (exit 2, one line, no traceback)."""
     made = case.make(good, tmp_path)

@@ -47,6 +47,13 @@ def fake_compute_failing(spec):
     return fake_compute(spec)
 
 
+def fake_compute_bad_input(spec):
+    """A worker's InputError, e.g. a skill file that went bad under a running collection."""
+    if spec.index == 1:
+        raise InputError("/skills/s/skill.json", "not valid JSON", key="meta")
+    return fake_compute(spec)
+
+
 def fake_compute_slow(spec):
     time.sleep(0.25)
     return fake_compute(spec)
@@ -169,6 +176,69 @@ def test_a_failed_episode_is_reported_and_the_others_finish(tmp_path):
     assert sorted(p.name for p in tmp_path.glob("episode_*.npz")) == ["episode_0000.npz", "episode_0002.npz"]
     retry = collect.run_collection(specs_for(tmp_path, episodes=3), compute=fake_compute, progress=False)
     assert (retry.skipped, retry.written) == (2, 1)
+
+
+@pytest.mark.parametrize("backend", ["local", "dask"])
+def test_an_input_error_in_a_worker_loses_only_its_episode(tmp_path, backend, request):
+    # The error comes back by pickle: one that cannot be unpickled broke the local pool and
+    # lost every episode in it (1 written, 5 BrokenProcessPool). Dask rebuilds exceptions
+    # its own way (tblib); this pins that it keeps the type and the message.
+    where = (dict(workers=2) if backend == "local"
+             else dict(scheduler=request.getfixturevalue("dask_cluster").scheduler_address))
+    summary = collect.run_collection(specs_for(tmp_path, episodes=6), compute=fake_compute_bad_input,
+                                     progress=False, **where)
+    assert summary.written == 5
+    assert [(f["index"], f["seed"]) for f in summary.failures] == [(1, 11)]
+    assert summary.failures[0]["error"] == "InputError: /skills/s/skill.json: meta: not valid JSON"
+    assert len(ds.episode_paths(tmp_path)) == 5
+
+
+def _project_exception_classes() -> set[str]:
+    """Names of the exception classes drake_polish defines (any base named *Error or
+    *Exception), read from the source so a new one cannot be missed below."""
+    import ast
+
+    names = set()
+    for path in (TESTS_DIR.parent / "drake_polish").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef) and any(
+                    (getattr(b, "id", None) or getattr(b, "attr", "")).endswith(("Error", "Exception"))
+                    for b in node.bases):
+                names.add(node.name)
+    return names
+
+
+def _pickle_cases():
+    from drake_polish import bench
+
+    noted = InputError("/data/episode_0001.npz", "non-finite values", key="dF")
+    noted.add_note("while loading the training set")
+    return {"InputError": [InputError("/skills/s/skill.json", "no such file"), InputError(None, "no episodes"),
+                           noted],
+            "Unavailable": [bench.Unavailable("analysis/x.py not found")]}
+
+
+def test_every_project_error_survives_pickle():
+    """What a worker raises reaches the driver by pickle (local pool and Dask)."""
+    import io
+    import pickle
+
+    def round_trip(obj):
+        # An empty dispatch table, as in a fresh pool worker: a Dask run in this process
+        # registers tblib's exception reducers in copyreg, which would hide the bug.
+        buf = io.BytesIO()
+        pickler = pickle.Pickler(buf)
+        pickler.dispatch_table = {}
+        pickler.dump(obj)
+        return pickle.loads(buf.getvalue())
+
+    cases = _pickle_cases()
+    assert set(cases) == _project_exception_classes()
+    for errors in cases.values():
+        for err in errors:
+            back = round_trip(err)
+            assert type(back) is type(err)
+            assert (back.args, str(back), vars(back)) == (err.args, str(err), vars(err))
 
 
 KILL_SCRIPT = textwrap.dedent("""
