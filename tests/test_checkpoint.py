@@ -37,6 +37,28 @@ def test_round_trip(tmp_path, arch):
     assert not list(tmp_path.glob("sub/.*tmp*"))  # written atomically
 
 
+def test_round_trip_keeps_the_recurrence(tmp_path):
+    m = _model("pmdrnn", recurrence="diagonal")
+    path = save_checkpoint(tmp_path / "model.pt", m)
+    back = load_checkpoint(path)
+    assert back.config.recurrence == "diagonal" and back.meta["config"]["recurrence"] == "diagonal"
+    assert back.gru.U.shape == (3 * 20,) and torch.equal(back.gru.U, m.gru.U)
+    assert back.meta["sizes"]["n_parameters"] == m.n_parameters() < _model("pmdrnn").n_parameters()
+
+
+def test_files_without_recurrence_load_as_full(tmp_path):
+    """Model files written before FeedbackConfig.recurrence existed have no such key."""
+    m = _model("pmdrnn")
+    path = save_checkpoint(tmp_path / "m.pt", m)
+    obj = torch.load(path, weights_only=True)
+    meta = json.loads(obj["meta"])
+    assert meta["config"].pop("recurrence") == "full"
+    obj["meta"] = json.dumps(meta)
+    torch.save(obj, path)
+    back = load_checkpoint(path)
+    assert back.config.recurrence == "full" and torch.equal(back.gru.U, m.gru.U)
+
+
 def test_missing_file(tmp_path):
     with pytest.raises(InputError, match="no such model file") as err:
         load_checkpoint(tmp_path / "none.pt")
@@ -88,6 +110,8 @@ def _rewrite_meta(path, **changes):
 @pytest.mark.parametrize("changes,match", [
     ({"arch": "pmnn", "config.arch": "pmnn"}, "weights do not fit a pmnn"),
     ({"config.hidden_size": 21}, "weights do not fit a pmdrnn"),
+    ({"config.recurrence": "diagonal"}, "weights do not fit a pmdrnn"),
+    ({"config.recurrence": "sparse"}, "unknown recurrence 'sparse'"),
     ({"arch": "pmnn"}, "config says pmdrnn, file says pmnn"),
     ({"arch": "transformer"}, "unknown architecture"),
     ({"format": "something.else"}, "not a drake_polish model file"),

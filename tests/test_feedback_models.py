@@ -7,7 +7,7 @@ import torch
 
 from drake_polish.feedback.config import FeedbackConfig
 from drake_polish.feedback.gru_kernel import GruRecurrence
-from drake_polish.feedback.layers import gru_reference
+from drake_polish.feedback.layers import diagonal_as_full, gru_reference
 from drake_polish.feedback.models import PMDRNN, PMNN, LinearFeedback, build_model, expected_parameter_count
 
 B, T = 3, 40
@@ -79,8 +79,9 @@ def test_pmdrnn_reads_previous_two_outputs():
     assert diff[:12].max() == 0.0 and diff[12] > 1e-6
 
 
-def test_step_equals_sequence():
-    m = _model("pmdrnn")
+@pytest.mark.parametrize("recurrence", ["full", "diagonal"])
+def test_step_equals_sequence(recurrence):
+    m = _model("pmdrnn", recurrence=recurrence)
     dF, s, u, _ = _inputs()
     state = m.initial_state((B,))
     steps = []
@@ -100,6 +101,38 @@ def test_parameter_counts_as_documented(arch, count):
     assert build_model(other).n_parameters() == expected_parameter_count(other)
 
 
+def test_diagonal_recurrence_parameter_count():
+    """recurrence "diagonal": U_r, U_z, U_h are H-vectors, 3 (H^2 - H) = 1140 fewer numbers at
+    the paper's sizes; the memoryless archs have no recurrence and do not change."""
+    config = FeedbackConfig(arch="pmdrnn", recurrence="diagonal")
+    assert build_model(config).n_parameters() == expected_parameter_count(config) == 3200 == 4340 - 3 * (400 - 20)
+    other = FeedbackConfig(arch="pmdrnn", hidden_size=7, n_hidden=2, n_basis=11, recurrence="diagonal")
+    assert build_model(other).n_parameters() == expected_parameter_count(other)
+    for arch in ("pmnn", "linear"):
+        c = FeedbackConfig(arch=arch, recurrence="diagonal")
+        assert build_model(c).n_parameters() == expected_parameter_count(c) == build_model(FeedbackConfig(arch=arch)).n_parameters()
+
+
+def test_diagonal_recurrence_is_the_full_one_on_diagonal_matrices():
+    """Each unit feeds back only to itself: a diagonal PMDRNN computes what the full one does
+    with U = [diag(u_r); diag(u_z); diag(u_h)] and the same other weights, in every form
+    (free running, teacher forced, compiled or not, step by step)."""
+    diag = _model("pmdrnn", recurrence="diagonal")
+    assert diag.gru.U.shape == (60,)
+    full = _model("pmdrnn")
+    state = {k: v for k, v in diag.state_dict().items() if k != "gru.U"}
+    full.load_state_dict({**state, "gru.U": diagonal_as_full(diag.gru.U.detach())})
+    dF, s, u, C = _inputs()
+    for kw in ({}, {"C_teacher": C}):
+        for compiled in (True, False):
+            diag.compiled = full.compiled = compiled
+            assert torch.allclose(diag(dF, s, u, **kw), full(dF, s, u, **kw), rtol=0, atol=1e-13)
+    c_d, st_d = diag.step(dF[:, 0], s[:, 0], u[:, 0], diag.initial_state((B,)))
+    c_f, st_f = full.step(dF[:, 0], s[:, 0], u[:, 0], full.initial_state((B,)))
+    assert torch.allclose(c_d, c_f, rtol=0, atol=1e-13) and torch.allclose(st_d, st_f, rtol=0, atol=1e-13)
+    assert diag.state_size == full.state_size == 26
+
+
 def test_layer_structure_is_the_papers():
     pmdrnn, pmnn = _model("pmdrnn"), _model("pmnn")
     assert len(pmdrnn.hidden) == 1 and len(pmnn.hidden) == 3
@@ -108,14 +141,20 @@ def test_layer_structure_is_the_papers():
     assert pmdrnn.out.weight.shape == (3, 50) and pmdrnn.out.bias is None
 
 
-def test_compiled_gru_has_torch_autograd_gradients():
+@pytest.mark.parametrize("recurrence", ["full", "diagonal"])
+def test_compiled_gru_has_torch_autograd_gradients(recurrence):
+    """The numba recurrence (diagonal: on diagonal_as_full(u), as layers.Gru runs it) against
+    torch's autograd of the reference loop (diagonal: elementwise with u (3H,))."""
     rng = np.random.default_rng(3)
     xp = torch.tensor(rng.normal(size=(4, 30, 15)), requires_grad=True)
     h0 = torch.tensor(rng.normal(size=(4, 5)) * 0.3, requires_grad=True)
-    U = torch.tensor(rng.normal(size=(15, 5)) * 0.5, requires_grad=True)
+    diagonal = recurrence == "diagonal"
+    U = torch.tensor(rng.normal(size=(15,) if diagonal else (15, 5)) * (1.5 if diagonal else 0.5),
+                     requires_grad=True)
     w = torch.tensor(rng.normal(size=(4, 30, 5)))
+    compiled = (lambda x, h, u: GruRecurrence.apply(x, h, diagonal_as_full(u))) if diagonal else GruRecurrence.apply
     results = []
-    for fn in (GruRecurrence.apply, gru_reference):
+    for fn in (compiled, gru_reference):
         h = fn(xp, h0, U)
         grads = torch.autograd.grad((h * w).sum(), (xp, h0, U))
         results.append((h.detach(), grads))
@@ -125,8 +164,9 @@ def test_compiled_gru_has_torch_autograd_gradients():
         assert torch.allclose(a, b, atol=1e-12, rtol=1e-10)
 
 
-def test_compiled_and_reference_pmdrnn_gradients_equal():
-    m = _model("pmdrnn")
+@pytest.mark.parametrize("recurrence", ["full", "diagonal"])
+def test_compiled_and_reference_pmdrnn_gradients_equal(recurrence):
+    m = _model("pmdrnn", recurrence=recurrence)
     dF, s, u, C = _inputs()
     grads = []
     for compiled in (True, False):

@@ -13,9 +13,9 @@ from drake_polish.feedback.inference import NumpyPMDRNN, load_feedback, numpy_fr
 from drake_polish.feedback.models import build_model
 
 
-def _model(arch, dtype=torch.float32):
+def _model(arch, dtype=torch.float32, recurrence="full"):
     torch.manual_seed(4)
-    m = build_model(FeedbackConfig(arch=arch)).to(dtype)
+    m = build_model(FeedbackConfig(arch=arch, recurrence=recurrence)).to(dtype)
     if arch == "linear":
         with torch.no_grad():
             m.K.normal_()
@@ -30,9 +30,10 @@ def _inputs(batch=2, steps=150):
     return dF, s, 1.0 * s
 
 
-@pytest.mark.parametrize("arch", ["linear", "pmnn", "pmdrnn"])
-def test_numpy_rollout_equals_torch(arch):
-    m = _model(arch).double()  # same weights; compare the arithmetic, not float32 rounding
+@pytest.mark.parametrize("arch,recurrence", [("linear", "full"), ("pmnn", "full"), ("pmdrnn", "full"),
+                                               ("pmdrnn", "diagonal")])
+def test_numpy_rollout_equals_torch(arch, recurrence):
+    m = _model(arch, recurrence=recurrence).double()  # same weights; compare the arithmetic, not float32 rounding
     dF, s, u = _inputs()
     with torch.no_grad():
         ref = m(torch.tensor(dF), s, u).numpy()
@@ -58,13 +59,24 @@ def test_float32_model_numpy_within_1e_6():
     assert np.abs(npm.rollout(dF, s, u) - ref).max() <= 1e-6
 
 
-def test_load_feedback_from_checkpoint(tmp_path):
-    m = _model("pmdrnn")
+@pytest.mark.parametrize("recurrence", ["full", "diagonal"])
+def test_load_feedback_from_checkpoint(tmp_path, recurrence):
+    m = _model("pmdrnn", recurrence=recurrence)
     path = save_checkpoint(tmp_path / "m.pt", m)
     a, b = load_feedback(path, arch="pmdrnn"), numpy_from_torch(m)
-    assert isinstance(a, NumpyPMDRNN) and a.state_size == 26
+    assert isinstance(a, NumpyPMDRNN) and a.state_size == 26 and a.config.recurrence == recurrence
     dF, s, u = _inputs(batch=1, steps=30)
     assert np.array_equal(a.rollout(dF, s, u), b.rollout(dF, s, u))
+
+
+def test_numpy_model_checks_the_recurrent_weights_shape():
+    """A (3H, H) gru.U under a diagonal config (or the reverse) is refused, not misread."""
+    from drake_polish.feedback.inference import numpy_model
+
+    m = _model("pmdrnn").double()
+    params = {k: v.numpy() for k, v in m.state_dict().items()}
+    with pytest.raises(ValueError, match="not that of a diagonal recurrence"):
+        numpy_model(FeedbackConfig(arch="pmdrnn", recurrence="diagonal"), params)
 
 
 def test_inference_module_imports_no_torch():

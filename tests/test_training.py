@@ -25,9 +25,9 @@ from drake_polish.feedback.training import split_episodes, train
 EPOCHS = 300
 
 
-def _config(arch, epochs=EPOCHS, **kw):
-    return TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=10), epochs=epochs,
-                          eval_every=50, **kw)
+def _config(arch, epochs=EPOCHS, model_recurrence="full", **kw):
+    return TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=10, recurrence=model_recurrence),
+                          epochs=epochs, eval_every=50, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -131,16 +131,23 @@ def test_train_command(tmp_path, capsys):
 
 KERNEL_IMPLS = ["numba", pytest.param("lanes", marks=pytest.mark.skipif(
     not lanes_available(), reason="C kernel not built (pip install -e . with a C compiler)"))]
+# (impl, recurrence): the diagonal recurrence on both kernels too
+KERNEL_CASES = [("numba", "full"), ("numba", "diagonal"),
+                pytest.param("lanes", "full", marks=pytest.mark.skipif(
+                    not lanes_available(), reason="C kernel not built (pip install -e . with a C compiler)")),
+                pytest.param("lanes", "diagonal", marks=pytest.mark.skipif(
+                    not lanes_available(diagonal=True),
+                    reason="C kernel without pmdrnn_lanes_diagonal (rebuild: pip install -e .)"))]
 
 
-def _check_fused_against_autograd(data, n_hidden, seed, idx, weighted, impl):
+def _check_fused_against_autograd(data, n_hidden, seed, idx, weighted, impl, recurrence="full"):
     """The fused kernel's loss and gradients (float32) against torch's autograd of the same
     PMDRNN (float64), noisy fed-back inputs; `weighted` passes the mask as per-sample
     error weights (skip_start_s), otherwise the kernel sees only the lengths."""
     from drake_polish.feedback.models import build_model
 
     torch.manual_seed(seed)
-    model = build_model(FeedbackConfig(arch="pmdrnn", n_hidden=n_hidden, n_basis=10))
+    model = build_model(FeedbackConfig(arch="pmdrnn", n_hidden=n_hidden, n_basis=10, recurrence=recurrence))
     model.set_normalization(data.dF.reshape(-1, 6).mean(0), data.dF.reshape(-1, 6).std(0), [3.0, 2.0, 4.0])
     C_scale = model.C_scale.double().numpy()
     X = ((data.dF - model.dF_mean.double().numpy()) / model.dF_std.double().numpy()).astype(np.float32)
@@ -173,12 +180,12 @@ def _check_fused_against_autograd(data, n_hidden, seed, idx, weighted, impl):
         assert np.abs(g - expected).max() <= 1e-4 * np.abs(expected).max(), name
 
 
-@pytest.mark.parametrize("impl", KERNEL_IMPLS)
-def test_fused_kernel_has_torch_autograd_gradients(impl):
-    """The default training backend (pmdrnn_kernel.py, float32; both implementations)
-    against torch's autograd of the PMDRNN (float64), with noisy fed-back inputs, unequal
-    lengths, 2 hidden layers; 11 sequences, so the C kernel runs one full and one partial
-    group of 8 lanes."""
+@pytest.mark.parametrize("impl,recurrence", KERNEL_CASES)
+def test_fused_kernel_has_torch_autograd_gradients(impl, recurrence):
+    """The default training backend (pmdrnn_kernel.py, float32; both implementations, both
+    recurrences: gU is (3H,) for the diagonal one) against torch's autograd of the PMDRNN
+    (float64), with noisy fed-back inputs, unequal lengths, 2 hidden layers; 11 sequences,
+    so the C kernel runs one full and one partial group of 8 lanes."""
     from drake_polish.feedback.training import Padded
 
     episodes = synthetic_episodes(11, duration=2.0, seed=5)
@@ -186,11 +193,12 @@ def test_fused_kernel_has_torch_autograd_gradients(impl):
         for name in ("t", "dF", "s", "u", "C"):
             setattr(episodes[i], name, getattr(episodes[i], name)[:-cut])
     _check_fused_against_autograd(Padded.stack(episodes), n_hidden=2, seed=0,
-                                  idx=[2, 0, 1, 3, 4, 5, 9, 7, 8, 6, 10], weighted=False, impl=impl)
+                                  idx=[2, 0, 1, 3, 4, 5, 9, 7, 8, 6, 10], weighted=False, impl=impl,
+                                  recurrence=recurrence)
 
 
-@pytest.mark.parametrize("impl", KERNEL_IMPLS)
-def test_fused_kernel_weights_the_error_per_sample(impl):
+@pytest.mark.parametrize("impl,recurrence", KERNEL_CASES)
+def test_fused_kernel_weights_the_error_per_sample(impl, recurrence):
     """skip_start_s's mask in the fused kernel (a 0/1 weight per sample on the squared
     error, the recurrence still running through the weighted-out samples) against torch's
     autograd of the masked loss."""
@@ -202,7 +210,8 @@ def test_fused_kernel_weights_the_error_per_sample(impl):
     data = Padded.stack(episodes, skip_start_s=0.5)
     assert np.all(data.mask[:, :25] == 0) and np.all(data.mask[0, 25:] == 1)
     assert data.mask[2].sum() == data.lengths[2] - 25
-    _check_fused_against_autograd(data, n_hidden=1, seed=1, idx=[1, 2, 0], weighted=True, impl=impl)
+    _check_fused_against_autograd(data, n_hidden=1, seed=1, idx=[1, 2, 0], weighted=True, impl=impl,
+                                  recurrence=recurrence)
 
 
 def test_skip_start_leaves_the_start_out_of_loss_and_scale():
@@ -250,7 +259,9 @@ def test_target_scale_common_or_per_channel():
 
 
 @pytest.mark.skipif(not lanes_available(), reason="C kernel not built")
-def test_c_kernel_pipeline_gives_the_same_bits(monkeypatch):
+@pytest.mark.parametrize("recurrence", ["full", pytest.param("diagonal", marks=pytest.mark.skipif(
+    not lanes_available(diagonal=True), reason="C kernel without pmdrnn_lanes_diagonal"))])
+def test_c_kernel_pipeline_gives_the_same_bits(monkeypatch, recurrence):
     """DRAKE_POLISH_KERNEL_THREADS=2 (the recurrence and the head as two threads) gives the
     one-thread results bit for bit: every accumulator is summed in the same order."""
     from drake_polish.feedback.models import build_model
@@ -258,7 +269,7 @@ def test_c_kernel_pipeline_gives_the_same_bits(monkeypatch):
 
     data = Padded.stack(synthetic_episodes(10, duration=3.0, seed=7))
     torch.manual_seed(3)
-    model = build_model(FeedbackConfig(arch="pmdrnn", n_basis=10))
+    model = build_model(FeedbackConfig(arch="pmdrnn", n_basis=10, recurrence=recurrence))
     X = data.dF.astype(np.float32)
     Y = (data.C / 5.0).astype(np.float32)
     G = model.kernels.phase_modulation(data.s, data.u).astype(np.float32)
@@ -274,17 +285,84 @@ def test_c_kernel_pipeline_gives_the_same_bits(monkeypatch):
 
 
 @pytest.mark.skipif(not lanes_available(), reason="C kernel not built")
-def test_training_on_either_kernel_agrees(monkeypatch):
+@pytest.mark.parametrize("recurrence", ["full", pytest.param("diagonal", marks=pytest.mark.skipif(
+    not lanes_available(diagonal=True), reason="C kernel without pmdrnn_lanes_diagonal"))])
+def test_training_on_either_kernel_agrees(monkeypatch, recurrence):
     """The fused backend on the C kernel (free-running validation by the kernel, float32)
     and on the numba fallback (numpy validation, float64) train alike."""
     episodes = synthetic_episodes(12, duration=2.0, seed=8)
-    cfg = TrainingConfig(model=FeedbackConfig(arch="pmdrnn", n_basis=10), epochs=3, eval_every=1)
+    cfg = TrainingConfig(model=FeedbackConfig(arch="pmdrnn", n_basis=10, recurrence=recurrence), epochs=3,
+                         eval_every=1)
     fast = train(cfg, episodes, progress=False)[1]
     monkeypatch.setenv("DRAKE_POLISH_NUMBA_KERNEL", "1")
     slow = train(cfg, episodes, progress=False)[1]
     assert fast["train_error"] == pytest.approx(slow["train_error"], rel=1e-4)
     assert fast["val_error"] == pytest.approx(slow["val_error"], rel=1e-4)
     assert fast["final"] == pytest.approx(slow["final"], rel=1e-4)
+
+
+def test_diagonal_recurrence_trains_on_every_backend():
+    """recurrence "diagonal": a short training lowers the loss (fused backend, float32: the C
+    kernel where built), and the three backends (fused, here float64 so on numba; torch;
+    reference) give the same training; the model and its history record the recurrence."""
+    episodes = synthetic_episodes(10, duration=2.0, target="dynamic", seed=9)
+    model, h = train(_config("pmdrnn", epochs=100, model_recurrence="diagonal"), episodes, progress=False)
+    assert model.gru.U.shape == (60,) and h["config"]["model"]["recurrence"] == "diagonal"
+    assert h["n_parameters"] == model.n_parameters()
+    assert h["train_error"][-1] < 0.25 * h["train_error"][0] and h["final"]["train_error"] < 0.5
+    runs = {b: train(_config("pmdrnn", epochs=2, dtype="float64", backend=b, teacher_noise=0.0,
+                             model_recurrence="diagonal"), episodes, progress=False)[1]
+            for b in ("fused", "torch", "reference")}  # no noise: the backends draw it differently
+    for b in ("torch", "reference"):
+        assert runs[b]["train_error"] == pytest.approx(runs["fused"]["train_error"], rel=1e-6), b
+        assert runs[b]["final"] == pytest.approx(runs["fused"]["final"], rel=1e-6), b
+
+
+def test_diagonal_runs_on_numba_with_an_older_c_library(monkeypatch):
+    """A C library built before pmdrnn_lanes_diagonal existed: the full recurrence keeps the
+    C kernel, the diagonal one trains on the numba kernel (the same as forcing numba) and an
+    explicit impl="lanes" says why it cannot."""
+    from drake_polish.feedback import pmdrnn_kernel
+
+    lanes_available()  # loads the library's entry points
+    monkeypatch.setattr(pmdrnn_kernel, "_lanes_fns",
+                        {k: v for k, v in (pmdrnn_kernel._lanes_fns or {}).items() if k == "full"})
+    assert not lanes_available(diagonal=True)
+    episodes = synthetic_episodes(6, duration=1.0, seed=10)
+    cfg = _config("pmdrnn", epochs=2, model_recurrence="diagonal")
+    cfg.eval_every = 1
+    old = train(cfg, episodes, progress=False)[1]
+    monkeypatch.setenv("DRAKE_POLISH_NUMBA_KERNEL", "1")
+    numba = train(cfg, episodes, progress=False)[1]
+    for key in ("train_error", "val_error_teacher", "val_error", "grad_norm"):
+        assert old[key] == numba[key], key
+    assert old["final"] == numba["final"]
+    monkeypatch.delenv("DRAKE_POLISH_NUMBA_KERNEL")
+    if lanes_available():
+        z = np.zeros((1, 3, 6), np.float32)
+        args = [np.zeros(1, np.int64), np.full(1, 3, np.int64), z, np.zeros((1, 3, 3), np.float32),
+                np.zeros((1, 3, 2), np.float32), np.zeros((1, 3, 3), np.float32)]
+        weights = [np.zeros(s, np.float32) for s in ((2, 6), 2, (2, 3), (2, 3), (6, 2), 6, 6, (0, 2, 2), (0, 2),
+                                                     (2, 2), 2, (3, 2))]
+        with pytest.raises(RuntimeError, match="pmdrnn_lanes_diagonal"):
+            pmdrnn_sse_grad(*args, *weights, False, impl="lanes")
+
+
+def test_recurrence_is_validated_and_settable_from_yaml():
+    """The ablation's --set "{model: {recurrence: diagonal}}" (load_training_config over the
+    run's config keeps its other keys); a bad value is an InputError naming the key."""
+    from drake_polish.feedback.config import load_training_config
+
+    base = _config("pmdrnn", epochs=7)
+    config = load_training_config(data="{model: {recurrence: diagonal}}", defaults=base)
+    assert config.model.recurrence == "diagonal" and config.model.n_basis == 10 and config.epochs == 7
+    assert TrainingConfig().model.recurrence == "full"
+    with pytest.raises(InputError, match="model.recurrence") as err:
+        load_training_config(data="{model: {recurrence: sparse}}", defaults=base)
+    assert "--set" in str(err.value) and "full, diagonal" in str(err.value)
+    with pytest.raises(InputError, match="model.recurrence"):
+        train(_config("pmdrnn", epochs=1, model_recurrence="Diagonal"), synthetic_episodes(2, duration=1.0),
+              progress=False)
 
 
 def test_input_scale_per_group_or_per_channel():
@@ -346,11 +424,17 @@ def test_keep_best_restores_the_epoch_with_the_lowest_validation_error():
         assert len(h["epoch"]) == 40
         assert h["best_epoch"] == h["epoch"][int(np.argmin(val))]
         assert h["final"]["val_error"] == pytest.approx(val.min(), rel=1e-3)
+        # This run's validation error is lowest before the last epoch (so keeping the best
+        # one changes the model; with the best epoch last there would be nothing to check).
+        assert h["best_epoch"] < h["epoch"][-1], (arch, h["best_epoch"])
         cfg.keep_best = False
         _, h_last = train(cfg, episodes, progress=False)
         assert "best_epoch" not in h_last
-        if h["best_epoch"] != 40:
-            assert h["final"]["val_error"] < h_last["final"]["val_error"]
+        # The same epochs ran (restoring the best is done after training), and the model
+        # returned without keep_best is the last epoch's, worse than the best one.
+        assert h_last["val_error"] == h["val_error"]
+        assert h_last["final"]["val_error"] == pytest.approx(h["val_error"][-1], rel=1e-3)
+        assert h["final"]["val_error"] < h_last["final"]["val_error"]
 
 
 def test_gradient_clipping_caps_the_step_and_records_the_norms(monkeypatch):

@@ -15,6 +15,12 @@
    mode 0: forward only, teacher forced; 1: forward and gradients; 2: forward only, free
    running (C_{t-1}, C_{t-2} = the model's own outputs). Returns the weighted SSE.
 
+   Two entry points of one signature: pmdrnn_lanes, the GRU's recurrent weights full (U
+   (3H, H) = [U_r; U_z; U_h], FeedbackConfig.recurrence "full"), and pmdrnn_lanes_diagonal,
+   the recurrent weights vectors (U (3H,) = [u_r; u_z; u_h], "diagonal": u_r o h, u_z o h,
+   u_h o (r o h); UhT and UrzT are not read, its gradient is 3H numbers). The full path does
+   the same arithmetic as before the diagonal one existed.
+
    Two threads (nthreads 2, modes 0 and 1): the sequences' recurrence and the rest are a
    pipeline. Thread A runs the input layer and the GRU forward, then the backpropagation
    through time; thread B follows a row behind with the head (hidden layers, phase layer,
@@ -192,6 +198,7 @@ static void outer_block(int64_t nr, int64_t nout, const int64_t *restrict ilist,
 /* Everything one call shares between its two roles (A: recurrence, B: head and gradients). */
 typedef struct {
     int64_t mode, T, TC, nI, nC, H, N, L, nX;
+    int64_t diag; /* 1: U is the vector [u_r; u_z; u_h] (3H), the recurrence elementwise */
     const real *X, *Cin, *G, *Y, *Wt;
     const real *Win, *bF, *Wx, *bx, *U, *Wh, *bh, *Wpm, *bpm, *Wout, *WxT, *UhT, *UrzT, *WhT, *WpmT, *WoutT;
     /* per-row storage (one row per time step of the group) and its fields, in lanes_t;
@@ -311,14 +318,20 @@ static void gru_row(const ctx_t *c, scr_a *s, int64_t t) {
     for (int64_t i = 0; i < H; i++) hin[i] = tanh_v(a[i]);
     /* GRU (paper eqs. 12-15) */
     matvec(H3, H, c->Wx, c->bx, hin, a);
-    matvec(H2, H, c->U, NULL, h, dy);
+    if (c->diag)
+        for (int64_t i = 0; i < H; i++) { dy[i] = c->U[i] * h[i]; dy[H + i] = c->U[H + i] * h[i]; }
+    else
+        matvec(H2, H, c->U, NULL, h, dy);
     for (int64_t i = 0; i < H2; i++) a[i] += dy[i];
     for (int64_t i = 0; i < H; i++) {
         rg[i] = sigm_v(a[i]);
         zg[i] = sigm_v(a[H + i]);
         q[i] = rg[i] * h[i];
     }
-    matvec(H, H, c->U + H2 * H, NULL, q, dy);
+    if (c->diag)
+        for (int64_t i = 0; i < H; i++) dy[i] = c->U[H2 + i] * q[i];
+    else
+        matvec(H, H, c->U + H2 * H, NULL, q, dy);
     for (int64_t i = 0; i < H; i++) {
         ng[i] = tanh_v(a[H2 + i] + dy[i]);
         ys[i] = zg[i] * h[i] + (1.0f - zg[i]) * ng[i];
@@ -410,12 +423,18 @@ static void bptt_row(const ctx_t *c, scr_a *s, int64_t t, lanes_t *br) {
         da[H + i] = gs * (hp[i] - ng[i]) * zg[i] * (1.0f - zg[i]);
         bq[i] = rg[i] * hp[i];
     }
-    matvec(H, H, c->UhT, NULL, da + H2, q); /* U_h^T da_n */
+    if (c->diag)
+        for (int64_t i = 0; i < H; i++) q[i] = c->U[H2 + i] * da[H2 + i]; /* u_h o da_n */
+    else
+        matvec(H, H, c->UhT, NULL, da + H2, q); /* U_h^T da_n */
     for (int64_t i = 0; i < H; i++) {
         dh[i] += q[i] * rg[i];
         da[i] = q[i] * hp[i] * rg[i] * (1.0f - rg[i]);
     }
-    matvec(H, H2, c->UrzT, NULL, da, dy); /* U_r^T da_r + U_z^T da_z */
+    if (c->diag) /* u_r o da_r + u_z o da_z */
+        for (int64_t i = 0; i < H; i++) dy[i] = c->U[i] * da[i] + c->U[H + i] * da[H + i];
+    else
+        matvec(H, H2, c->UrzT, NULL, da, dy); /* U_r^T da_r + U_z^T da_z */
     for (int64_t i = 0; i < H; i++) dh[i] += dy[i];
     matvec(H, H3, c->WxT, NULL, da, dy);
     for (int64_t i = 0; i < H; i++) dain[i] = dy[i] * (1.0f - hin[i] * hin[i]);
@@ -427,8 +446,23 @@ static void bptt_flush(ctx_t *c, int64_t t0, int64_t nr, const lanes_t *blk) {
     const lanes_t *r0 = c->rows + t0 * rowF;
     lanes_t *acc = c->acc;
     outer_block(nr, H3, NULL, H, blk, bbF, r0 + c->oHIN, rowF, acc + c->pWx, acc + c->pbx);
-    outer_block(nr, H2, NULL, H, blk, bbF, r0 + c->oHP, rowF, acc + c->pU, NULL);
-    outer_block(nr, H, NULL, H, blk + H2, bbF, blk + H3 + H, bbF, acc + c->pU + H2 * H, NULL);
+    if (c->diag) { /* the diagonals of the outer products only: da_r o h_{t-1}, ..., da_n o q */
+        lanes_t *gu = acc + c->pU;
+        for (int64_t i = 0; i < H; i++) {
+            lanes_t sr = gu[i], sz = gu[H + i], sn = gu[H2 + i];
+            for (int64_t r = 0; r < nr; r++) {
+                const lanes_t *b = blk + r * bbF;
+                const lanes_t hp = r0[r * rowF + c->oHP + i];
+                sr += b[i] * hp;
+                sz += b[H + i] * hp;
+                sn += b[H2 + i] * b[H3 + H + i];
+            }
+            gu[i] = sr; gu[H + i] = sz; gu[H2 + i] = sn;
+        }
+    } else {
+        outer_block(nr, H2, NULL, H, blk, bbF, r0 + c->oHP, rowF, acc + c->pU, NULL);
+        outer_block(nr, H, NULL, H, blk + H2, bbF, blk + H3 + H, bbF, acc + c->pU + H2 * H, NULL);
+    }
     outer_block(nr, H, NULL, c->nX, blk + H3, bbF, c->gath + t0 * c->gF, c->gF, acc + c->pWin, acc + c->pbF);
 }
 
@@ -465,16 +499,16 @@ static void *worker(void *arg) {
 }
 
 /* Gradient layout (flat, float32, as returned in `grad`): W_in (H, nX) = [W_F, W_C1, W_C2],
-   b_in (H), W_x (3H, H), b_x (3H), U (3H, H), W_h (L, H, H), b_h (L, H), W_pm (N, H), b_pm (N),
-   w_C (nC, N). work: RS >= the longest sequence of idx rows of rowF lanes_t (see below).
-   Returns the SSE, or -1 if memory ran out. */
-double pmdrnn_lanes(int64_t mode, int64_t nthreads, int64_t B, const int64_t *idx, const int64_t *lengths,
-                    int64_t T, int64_t TC, int64_t nI, int64_t nC, int64_t H, int64_t N, int64_t L,
-                    const real *X, const real *Cin, const real *G, const real *Y, const real *Wt,
-                    const real *Win, const real *bF, const real *Wx, const real *bx, const real *U,
-                    const real *Wh, const real *bh, const real *Wpm, const real *bpm, const real *Wout,
-                    const real *WxT, const real *UhT, const real *UrzT, const real *WhT, const real *WpmT,
-                    const real *WoutT, int64_t RS, real *work, real *grad) {
+   b_in (H), W_x (3H, H), b_x (3H), U (3H, H; diag: 3H), W_h (L, H, H), b_h (L, H), W_pm (N, H),
+   b_pm (N), w_C (nC, N). work: RS >= the longest sequence of idx rows of rowF lanes_t (see
+   below). Returns the SSE, or -1 if memory ran out. */
+static double run(int64_t diag, int64_t mode, int64_t nthreads, int64_t B, const int64_t *idx,
+                  const int64_t *lengths, int64_t T, int64_t TC, int64_t nI, int64_t nC, int64_t H,
+                  int64_t N, int64_t L, const real *X, const real *Cin, const real *G, const real *Y,
+                  const real *Wt, const real *Win, const real *bF, const real *Wx, const real *bx,
+                  const real *U, const real *Wh, const real *bh, const real *Wpm, const real *bpm,
+                  const real *Wout, const real *WxT, const real *UhT, const real *UrzT, const real *WhT,
+                  const real *WpmT, const real *WoutT, int64_t RS, real *work, real *grad) {
 
 #ifdef HAVE_MXCSR
     /* Flush denormals to zero while the kernel runs: the phase kernels' tails (G ~ 1e-40
@@ -485,6 +519,7 @@ double pmdrnn_lanes(int64_t mode, int64_t nthreads, int64_t B, const int64_t *id
     set_ftz();
     ctx_t c;
     memset(&c, 0, sizeof c);
+    c.diag = diag != 0;
     c.mode = mode; c.T = T; c.TC = TC; c.nI = nI; c.nC = nC; c.H = H; c.N = N; c.L = L;
     c.nX = nI + 2 * nC;
     c.X = X; c.Cin = Cin; c.G = G; c.Y = Y; c.Wt = Wt;
@@ -500,7 +535,7 @@ double pmdrnn_lanes(int64_t mode, int64_t nthreads, int64_t B, const int64_t *id
     c.gath = c.rows + RS * c.rowF;
     c.gnz = (char *)malloc(RS * N + 1);
     c.pWin = 0; c.pbF = c.pWin + H * c.nX; c.pWx = c.pbF + H; c.pbx = c.pWx + H3 * H; c.pU = c.pbx + H3;
-    c.pWh = c.pU + H3 * H; c.pbh = c.pWh + L * H * H; c.pWpm = c.pbh + L * H; c.pbpm = c.pWpm + N * H;
+    c.pWh = c.pU + (c.diag ? H3 : H3 * H); c.pbh = c.pWh + L * H * H; c.pWpm = c.pbh + L * H; c.pbpm = c.pWpm + N * H;
     c.pWout = c.pbpm + N; c.nP = c.pWout + nC * N;
     c.bbF = H3 + H + H; /* da, dain, q */
     const int with_grad = mode == 1;
@@ -592,3 +627,20 @@ done:
 #endif
     return total;
 }
+
+#define LANES_ARGS                                                                                      \
+    int64_t mode, int64_t nthreads, int64_t B, const int64_t *idx, const int64_t *lengths, int64_t T,   \
+        int64_t TC, int64_t nI, int64_t nC, int64_t H, int64_t N, int64_t L, const real *X,             \
+        const real *Cin, const real *G, const real *Y, const real *Wt, const real *Win, const real *bF,  \
+        const real *Wx, const real *bx, const real *U, const real *Wh, const real *bh, const real *Wpm,  \
+        const real *bpm, const real *Wout, const real *WxT, const real *UhT, const real *UrzT,          \
+        const real *WhT, const real *WpmT, const real *WoutT, int64_t RS, real *work, real *grad
+#define LANES_PASS                                                                                      \
+    mode, nthreads, B, idx, lengths, T, TC, nI, nC, H, N, L, X, Cin, G, Y, Wt, Win, bF, Wx, bx, U, Wh,   \
+        bh, Wpm, bpm, Wout, WxT, UhT, UrzT, WhT, WpmT, WoutT, RS, work, grad
+
+/* full recurrence: U (3H, H), UhT = U_h^T (H, H), UrzT = [U_r; U_z]^T (H, 2H) */
+double pmdrnn_lanes(LANES_ARGS) { return run(0, LANES_PASS); }
+
+/* diagonal recurrence: U (3H,) = [u_r; u_z; u_h]; UhT, UrzT unused */
+double pmdrnn_lanes_diagonal(LANES_ARGS) { return run(1, LANES_PASS); }

@@ -4,14 +4,16 @@ Loaded with torch.load(weights_only=True): only tensors and plain containers can
 of the file, never code. The JSON metadata says what the tensors are:
 
     {"format": "drake_polish.feedback_model", "version": 1, "arch": "pmdrnn",
-     "config": {arch, hidden_size, n_hidden, n_basis, alpha_s},     (FeedbackConfig)
+     "config": {arch, hidden_size, n_hidden, n_basis, alpha_s, recurrence},  (FeedbackConfig)
      "sizes": {"input": 6, "output": 3, "hidden_size", "hidden_layers", "n_basis",
                "state_size", "n_parameters"},
      "phase": {"n_basis": M, "alpha_s": alpha_s, "kernels": "PhaseKernels.evenly_in_time"},
      "normalization": {"dF_mean": [6], "dF_std": [6], "C_scale": [3]},
      "package_version", "torch_version", "dtype", "training": {...} (config, errors, split)}
 
-A missing, unreadable, foreign or mismatched file raises InputError naming it.
+A missing, unreadable, foreign or mismatched file raises InputError naming it. Files written
+before FeedbackConfig.recurrence existed have no "recurrence" key: they load as "full" (the
+only recurrence there was; their gru.U is (3H, H)).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import torch
 
 from drake_polish import __version__
 from drake_polish.errors import InputError
-from drake_polish.feedback.config import ARCHS, FeedbackConfig
+from drake_polish.feedback.config import ARCHS, RECURRENCES, FeedbackConfig
 from drake_polish.feedback.models import N_INPUT, N_OUTPUT, FeedbackModel, build_model
 from drake_polish.fileio import atomic_path
 
@@ -107,9 +109,12 @@ def load_checkpoint(path: str | os.PathLike, arch: str | None = None) -> Feedbac
     if arch is not None and meta["arch"] != arch:
         raise InputError(path, f"is a {meta['arch']} model, expected {arch}", key="meta.arch")
     try:
-        config = FeedbackConfig(**meta["config"])
+        config = FeedbackConfig(**meta["config"])  # no "recurrence" (older files): "full"
     except TypeError as err:
         raise InputError(path, f"bad model config ({err})", key="meta.config") from None
+    if config.recurrence not in RECURRENCES:
+        raise InputError(path, f"unknown recurrence {config.recurrence!r} (one of {', '.join(RECURRENCES)})",
+                         key="meta.config.recurrence")
     if config.arch != meta["arch"]:
         raise InputError(path, f"config says {config.arch}, file says {meta['arch']}", key="meta.config.arch")
     model = build_model(config)

@@ -20,6 +20,7 @@ DEFAULT_ARCH = "pmdrnn"
 BACKENDS = ("fused", "torch", "reference")
 TARGET_SCALES = ("common", "channel")
 INPUT_SCALES = ("channel", "group", "common")
+RECURRENCES = ("full", "diagonal")
 
 
 @dataclass
@@ -29,6 +30,15 @@ class FeedbackConfig:
     n_basis, alpha_s: the phase-modulated layer's kernels, which must be the DMP's own
     (skill.n_basis, skill.alpha_s; PhaseKernels.evenly_in_time): N = M, one phase neuron per
     forcing-term kernel, so the feedback is modulated on the same phase grid as the skill.
+
+    recurrence (PMDRNN only; the other archs have no recurrent layer and ignore it): the GRU's
+    recurrent weights. "full" (the default): the matrices U_r, U_z, U_h (H, H) of the paper's
+    eqs. 12-15, as written. "diagonal": vectors u_r, u_z, u_h (H), elementwise, so every GRU
+    unit feeds back only to itself, as in the diagonal recurrent neural network (DRNN) the
+    paper names its model after and builds on (cited as RN337 in its sections I and IV), while
+    its GRU equations write full U. Why both: the paper is ambiguous between them, and the
+    diagonal form has 3 (H^2 - H) fewer parameters (1140 at H = 20: PMDRNN 3200 against
+    4340). layers.Gru has the equations and shapes; every training backend serves both.
     """
 
     arch: str = DEFAULT_ARCH
@@ -36,6 +46,7 @@ class FeedbackConfig:
     n_hidden: int = -1  # regular sigmoid hidden layers; -1: the paper's (PMNN 3, PMDRNN 1)
     n_basis: int = 50
     alpha_s: float = 1.0
+    recurrence: str = "full"
 
     @property
     def hidden_layers(self) -> int:
@@ -85,7 +96,8 @@ class TrainingConfig:
     finetune_learning_rate: float = 0.002
     # PMDRNN teacher-forced training: "fused" (the whole model compiled, pmdrnn_kernel.py),
     # "torch" (torch autograd with the compiled GRU recurrence, gru_kernel.py) or
-    # "reference" (torch autograd of the step-by-step loop); all give the same gradients.
+    # "reference" (torch autograd of the step-by-step loop); all give the same gradients, and
+    # all serve model.recurrence "full" and "diagonal" (training.py's docstring says how).
     backend: str = "fused"
     dtype: str = "float32"
     threads: int = 1  # torch intra-op threads; 1 is fastest for 20-unit layers
@@ -156,6 +168,8 @@ def validate_training_config(config: TrainingConfig, source="training config") -
         (m.arch != "pmnn" or m.hidden_layers >= 1, "model.n_hidden", "PMNN needs at least 1 hidden layer"),
         (m.n_basis >= 2, "model.n_basis", "must be >= 2"),
         (m.alpha_s > 0, "model.alpha_s", "must be > 0"),
+        (m.recurrence in RECURRENCES, "model.recurrence",
+         f"must be one of {', '.join(RECURRENCES)} (got {m.recurrence!r})"),
         (config.epochs >= 0, "epochs", "must be >= 0"),
         (config.learning_rate > 0, "learning_rate", "must be > 0"),
         (config.batch_size >= 1, "batch_size", "must be >= 1"),

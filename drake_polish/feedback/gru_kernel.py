@@ -18,6 +18,11 @@ on the memory before the recurrent product, U_h (r o h), and there is one bias p
 The input projections xp_t = [W_r; W_z; W_h] x_t + [b_r; b_z; b_h] are computed outside
 (parallel over time); the kernels take them, time-major: xp (T, B, 3H), U (3H, H) with rows
 [U_r; U_z; U_h].
+
+The diagonal recurrence (FeedbackConfig.recurrence "diagonal", u_r o h etc. with vectors
+u (3H,)) runs here as the full one on U = layers.diagonal_as_full(u): its off-diagonal
+products are exact zeros, and torch's autograd of diagonal_as_full takes the diagonal of
+dU for the gradient of u (layers.Gru.forward).
 """
 
 from __future__ import annotations

@@ -103,7 +103,10 @@ class NumpyPMNN(NumpyFeedback):
 
 
 class NumpyPMDRNN(NumpyFeedback):
-    """state = [h_gru (H), C_{t-1} (3), C_{t-2} (3)], C physical."""
+    """state = [h_gru (H), C_{t-1} (3), C_{t-2} (3)], C physical.
+
+    The GRU's recurrent weights gru.U: (3H, H) matrices (config.recurrence "full") or (3H,)
+    vectors ("diagonal", elementwise products u_r o h, u_z o h, u_h o (r o h))."""
 
     arch = "pmdrnn"
 
@@ -117,7 +120,14 @@ class NumpyPMDRNN(NumpyFeedback):
         self._W_inT, self._b_in = W_in.T.copy(), b_in
         self._WxT, self._bx = p["gru.input.weight"].T.copy(), p["gru.input.bias"]
         U = p["gru.U"]
-        self._U_rzT, self._U_hT = U[: 2 * H].T.copy(), U[2 * H:].T.copy()
+        self._diagonal = self.config.recurrence == "diagonal"
+        if U.shape != ((3 * H,) if self._diagonal else (3 * H, H)):
+            raise ValueError(f"gru.U has shape {U.shape}, not that of a {self.config.recurrence} "
+                             f"recurrence of {H} units")
+        if self._diagonal:  # (3H,): u_r, u_z (2H) and u_h (H)
+            self._U_rz, self._U_h = U[: 2 * H].copy(), U[2 * H:].copy()
+        else:
+            self._U_rzT, self._U_hT = U[: 2 * H].T.copy(), U[2 * H:].T.copy()
         self._hidden = [(p[f"hidden.{i}.weight"].T.copy(), p[f"hidden.{i}.bias"])
                         for i in range(self.config.hidden_layers)]
         self._pmT, self._pmb = p["pm.linear.weight"].T.copy(), p["pm.linear.bias"]
@@ -131,9 +141,14 @@ class NumpyPMDRNN(NumpyFeedback):
         x = np.concatenate([np.asarray(dF, dtype=float), state[..., H:]], axis=-1)
         h_in = np.tanh(x @ self._W_inT + self._b_in)
         xp = h_in @ self._WxT + self._bx
-        rz = _sigmoid(xp[..., : 2 * H] + h @ self._U_rzT)
-        r, z = rz[..., :H], rz[..., H:]
-        n = np.tanh(xp[..., 2 * H:] + (r * h) @ self._U_hT)
+        if self._diagonal:
+            rz = _sigmoid(xp[..., : 2 * H] + np.concatenate([h, h], axis=-1) * self._U_rz)
+            r, z = rz[..., :H], rz[..., H:]
+            n = np.tanh(xp[..., 2 * H:] + (r * h) * self._U_h)
+        else:
+            rz = _sigmoid(xp[..., : 2 * H] + h @ self._U_rzT)
+            r, z = rz[..., :H], rz[..., H:]
+            n = np.tanh(xp[..., 2 * H:] + (r * h) @ self._U_hT)
         h = z * h + (1.0 - z) * n
         y = h
         for WT, b in self._hidden:

@@ -3,6 +3,10 @@
 - PMDRNN (the paper's, section IV, Fig. 3):
       h_in  = tanh(W_F dF_t + W_C1 C_{t-1} + W_C2 C_{t-2} + b_in)
       h_gru = GRU(h_in, h_gru_{t-1})                       (eqs. 12-15, layers.Gru)
+              recurrent weights full (U_r, U_z, U_h (H, H), the equations as written) or,
+              with FeedbackConfig.recurrence "diagonal", vectors (H) acting elementwise:
+              the diagonal recurrent network the paper cites (each unit feeds back only
+              to itself)
       h_i   = sigmoid(W_i h_{i-1} + b_i), i = 1..L          (regular hidden layers)
       h_pm  = G(s, u) (.) (W_pm h_L + b_pm)                  (eq. 16)
       C     = w_C^T h_pm
@@ -44,7 +48,7 @@ import torch
 from torch import nn
 
 from drake_polish.dmp.basis import PhaseKernels
-from drake_polish.feedback.config import FeedbackConfig
+from drake_polish.feedback.config import RECURRENCES, FeedbackConfig
 from drake_polish.feedback.layers import Gru, PhaseModulatedLayer, phase_modulation
 
 N_INPUT = 6  # dF = [fx, fy, fz, tx, ty, tz]
@@ -127,7 +131,9 @@ class PMNN(FeedbackModel):
 
 
 class PMDRNN(FeedbackModel):
-    """Phase-modulated diagonal recurrent neural network (the paper's model)."""
+    """Phase-modulated diagonal recurrent neural network (the paper's model and name; its GRU's
+    recurrent weights are full matrices by default, as its equations write them, and vectors
+    with config.recurrence "diagonal": gru.U (3H, H) or (3H,))."""
 
     arch = "pmdrnn"
 
@@ -138,7 +144,9 @@ class PMDRNN(FeedbackModel):
         self.input_F = nn.Linear(N_INPUT, H)  # W_F, b_input
         self.input_C1 = nn.Linear(N_OUTPUT, H, bias=False)  # W_C1
         self.input_C2 = nn.Linear(N_OUTPUT, H, bias=False)  # W_C2
-        self.gru = Gru(H, H)
+        if config.recurrence not in RECURRENCES:
+            raise ValueError(f"recurrence must be one of {', '.join(RECURRENCES)} (got {config.recurrence!r})")
+        self.gru = Gru(H, H, diagonal=config.recurrence == "diagonal")
         self.hidden = nn.ModuleList(nn.Linear(H, H) for _ in range(L))
         self.pm = PhaseModulatedLayer(H, config.n_basis)
         self.out = nn.Linear(config.n_basis, N_OUTPUT, bias=False)
@@ -223,14 +231,16 @@ def build_model(config: FeedbackConfig) -> FeedbackModel:
 def expected_parameter_count(config: FeedbackConfig) -> int:
     """The documented number of trained parameters, from the equations above.
 
-    PMDRNN: input layer 6H + 3H + 3H + H; GRU 3 (H H + H H + H); L hidden (H H + H);
-    phase layer H N + N; output 3 N.  PMNN: (6H + H) + (L-1)(H H + H) + H N + N + 3 N.
-    Linear: 18.  With the paper's sizes (H 20, N 50): PMDRNN 4340, PMNN 2180.
+    PMDRNN: input layer 6H + 3H + 3H + H; GRU 3 (H H + H H + H) (recurrence "diagonal":
+    3 (H H + H + H), the recurrent weights vectors); L hidden (H H + H); phase layer H N + N;
+    output 3 N.  PMNN: (6H + H) + (L-1)(H H + H) + H N + N + 3 N.  Linear: 18.
+    With the paper's sizes (H 20, N 50): PMDRNN 4340 (diagonal 3200), PMNN 2180.
     """
     H, L, N = config.hidden_size, config.hidden_layers, config.n_basis
     head = H * N + N + N_OUTPUT * N
     if config.arch == "pmdrnn":
-        return (N_INPUT * H + 2 * N_OUTPUT * H + H) + 3 * (2 * H * H + H) + L * (H * H + H) + head
+        recurrent = H if config.recurrence == "diagonal" else H * H  # per gate
+        return (N_INPUT * H + 2 * N_OUTPUT * H + H) + 3 * (H * H + recurrent + H) + L * (H * H + H) + head
     if config.arch == "pmnn":
         return (N_INPUT * H + H) + (L - 1) * (H * H + H) + head
     return N_INPUT * N_OUTPUT

@@ -30,6 +30,16 @@ settings (3000 epochs, 24 episodes x 25 s) on lanes: 118 s wall, 114 s CPU at lo
 (analysis/bench_training.py), against ~450 s CPU on numba. numba cannot vectorise the lockstep layout (without alias
 information LLVM unrolls the 8-lane loops into scalar code: ~100 ms), and at 20 units its
 per-sequence loops reach ~2 GMAC/s.
+
+The diagonal recurrence (FeedbackConfig.recurrence "diagonal": U a (3H,) vector [u_r; u_z;
+u_h], the products elementwise) is served by both, chosen by U's shape:
+- lanes: natively (the C kernel's entry point pmdrnn_lanes_diagonal; gradient of U: 3H).
+  A library built before it existed lacks that symbol: then diagonal falls back to numba
+  (lanes_available(dtype, diagonal=True) is False) until `pip install -e .` rebuilds it.
+- numba: the full kernel on U = [diag(u_r); diag(u_z); diag(u_h)] (3H, H) (layers.
+  diagonal_as_full): the off-diagonal products are exact zeros, so the forward values are
+  the diagonal recurrence's, and the gradient of u is the diagonal of the full gradient.
+  As fast as the full recurrence, not faster (the fallback; correctness over speed).
 """
 
 from __future__ import annotations
@@ -236,32 +246,36 @@ def _kernel(idx, lengths, X, Cin, G, Y, W, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, 
     return sse
 
 
-_lanes_fn = None
-_lanes_loaded = False
+_lanes_fns = None  # {"full": fn, "diagonal": fn} of the entry points the library has
 
 
-def _lanes_kernel():
-    """The C kernel's function (ctypes), or None where the extension is not built."""
-    global _lanes_fn, _lanes_loaded
-    if not _lanes_loaded:
-        _lanes_loaded = True
+def _lanes_kernel(diagonal: bool = False):
+    """The C kernel's function (ctypes) for the full or the diagonal recurrence, or None where
+    the extension is not built (or, diagonal, built before pmdrnn_lanes_diagonal existed)."""
+    global _lanes_fns
+    if _lanes_fns is None:
+        _lanes_fns = {}
         try:
             spec = importlib.util.find_spec("drake_polish.feedback._pmdrnn_lanes")
             if spec is not None and spec.origin and os.path.isfile(spec.origin):
-                fn = ctypes.CDLL(spec.origin).pmdrnn_lanes
+                lib = ctypes.CDLL(spec.origin)
                 P, I = ctypes.c_void_p, ctypes.c_int64
-                fn.argtypes = [I, I, I, P, P] + [I] * 7 + [P] * 21 + [I, P, P]
-                fn.restype = ctypes.c_double
-                _lanes_fn = fn
-        except (ImportError, OSError, AttributeError):
-            _lanes_fn = None
-    return _lanes_fn
+                for key, name in (("full", "pmdrnn_lanes"), ("diagonal", "pmdrnn_lanes_diagonal")):
+                    fn = getattr(lib, name, None)
+                    if fn is not None:
+                        fn.argtypes = [I, I, I, P, P] + [I] * 7 + [P] * 21 + [I, P, P]
+                        fn.restype = ctypes.c_double
+                        _lanes_fns[key] = fn
+        except (ImportError, OSError):
+            _lanes_fns = {}
+    return _lanes_fns.get("diagonal" if diagonal else "full")
 
 
-def lanes_available(dtype=np.float32) -> bool:
-    """True if the C lockstep kernel serves this dtype here (float32, built, not disabled)."""
+def lanes_available(dtype=np.float32, diagonal: bool = False) -> bool:
+    """True if the C lockstep kernel serves this dtype (float32, built, not disabled) and
+    recurrence (diagonal: the library has pmdrnn_lanes_diagonal) here."""
     return (np.dtype(dtype) == np.float32 and os.environ.get(NUMBA_ENV, "") in ("", "0")
-            and _lanes_kernel() is not None)
+            and _lanes_kernel(diagonal) is not None)
 
 
 _work = np.empty(0, np.float32)  # the C kernel's per-row storage, kept between calls
@@ -277,16 +291,19 @@ def kernel_threads() -> int:
 
 
 def _lanes_call(mode, idx, lengths, X, Cin, G, Y, W, params):
-    """One call of _pmdrnn_lanes.c (mode 0 forward, 1 gradients, 2 free running)."""
+    """One call of _pmdrnn_lanes.c (mode 0 forward, 1 gradients, 2 free running); U (3H, H)
+    runs the full recurrence, U (3H,) the diagonal one."""
     global _work
     WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout = params
     H, nI, nC, N, L = WF.shape[0], WF.shape[1], WC1.shape[1], Wpm.shape[0], Wh.shape[0]
+    diagonal = U.ndim == 1
     c = np.ascontiguousarray
     f32 = [c(a, dtype=np.float32) for a in (X, Cin, G, Y, W)]
     X, Cin, G, Y, W = f32
     weights = [c(a, dtype=np.float32) for a in (np.concatenate([WF, WC1, WC2], axis=1), bF, Wx, bx, U,
                                                    Wh, bh, Wpm, bpm, Wout)]
-    transposed = [c(a.T, dtype=np.float32) for a in (Wx, U[2 * H:], U[:2 * H])]
+    # diagonal: U_h^T, [U_r; U_z]^T are not read (U itself stands in for them)
+    transposed = [c(a.T, dtype=np.float32) for a in ((Wx, U, U) if diagonal else (Wx, U[2 * H:], U[:2 * H]))]
     transposed += [c(Wh.transpose(0, 2, 1), dtype=np.float32), c(Wpm.T, dtype=np.float32),
                    c(Wout.T, dtype=np.float32)]
     idx = c(idx, dtype=np.int64)
@@ -295,11 +312,12 @@ def _lanes_call(mode, idx, lengths, X, Cin, G, Y, W, params):
     need = rows * (7 * H + nI + 3 * nC + N + 1) * LANES  # _pmdrnn_lanes.c: rowF + gF
     if _work.size < need:
         _work = np.empty(need, np.float32)
-    sizes = [H * (nI + 2 * nC), H, 3 * H * H, 3 * H, 3 * H * H, L * H * H, L * H, N * H, N, nC * N]
+    nU = 3 * H if diagonal else 3 * H * H
+    sizes = [H * (nI + 2 * nC), H, 3 * H * H, 3 * H, nU, L * H * H, L * H, N * H, N, nC * N]
     grad = np.zeros(sum(sizes) if mode == 1 else 1, np.float32)
     ptr = [a.ctypes.data for a in [idx, lengths, *f32, *weights, *transposed]]
-    sse = _lanes_kernel()(mode, kernel_threads(), len(idx), ptr[0], ptr[1], X.shape[1], Cin.shape[1],
-                          nI, nC, H, N, L, *ptr[2:], rows, _work.ctypes.data, grad.ctypes.data)
+    sse = _lanes_kernel(diagonal)(mode, kernel_threads(), len(idx), ptr[0], ptr[1], X.shape[1], Cin.shape[1],
+                                  nI, nC, H, N, L, *ptr[2:], rows, _work.ctypes.data, grad.ctypes.data)
     if sse < 0:
         raise MemoryError("the C PMDRNN kernel could not allocate its buffers")
     if mode != 1:
@@ -307,7 +325,7 @@ def _lanes_call(mode, idx, lengths, X, Cin, G, Y, W, params):
     parts = np.split(grad, np.cumsum(sizes)[:-1])
     gWin = parts[0].reshape(H, nI + 2 * nC)
     return (sse, c(gWin[:, :nI]), parts[1], c(gWin[:, nI:nI + nC]), c(gWin[:, nI + nC:]),
-            parts[2].reshape(3 * H, H), parts[3], parts[4].reshape(3 * H, H), parts[5].reshape(L, H, H),
+            parts[2].reshape(3 * H, H), parts[3], parts[4].reshape(U.shape), parts[5].reshape(L, H, H),
             parts[6].reshape(L, H), parts[7].reshape(N, H), parts[8], parts[9].reshape(nC, N))
 
 
@@ -315,7 +333,7 @@ def pmdrnn_sse_free(idx, lengths, X, G, Y, params, W=None):
     """Free-running SSE (the model feeding back its own standardised outputs, as deployed)
     of the sequences idx, by the C kernel; None where it is not available (see
     lanes_available). Arguments as pmdrnn_sse_grad's (params = its weights, in order)."""
-    if not lanes_available(X.dtype):
+    if not lanes_available(X.dtype, diagonal=params[6].ndim == 1):
         return None
     if W is None:
         W = np.ones(X.shape[:2], np.float32)
@@ -332,15 +350,19 @@ def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh,
     Cin[b, t-1], zero before the start. Weights in torch's layout (out, in); Wh (L, H, H),
     bh (L, H). W (E, T): per-sample weight of the squared error (None: all 1; 0 leaves a
     sample out of the loss while the recurrence still runs through it). All float arrays
-    of one dtype, C-contiguous. impl: "auto" (the C lockstep kernel for float32 where it is
-    built, else numba), "lanes" or "numba". Returns (sse,) or (sse, gWF, gbF,
-    gWC1, gWC2, gWx, gbx, gU, gWh, gbh, gWpm, gbpm, gWout).
+    of one dtype, C-contiguous. U: (3H, H) [U_r; U_z; U_h], the full recurrence, or (3H,)
+    [u_r; u_z; u_h], the diagonal one (gU then (3H,) too). impl: "auto" (the C lockstep
+    kernel for float32 where it is built, else numba), "lanes" or "numba". Returns (sse,) or
+    (sse, gWF, gbF, gWC1, gWC2, gWx, gbx, gU, gWh, gbh, gWpm, gbpm, gWout).
     """
     if impl not in ("auto", "lanes", "numba"):
         raise ValueError(f"impl must be auto, lanes or numba (got {impl!r})")
-    if impl == "lanes" or (impl == "auto" and lanes_available(X.dtype)):
-        if not lanes_available(X.dtype):
-            raise RuntimeError("the C kernel is not available (float32 only; built by pip install -e .)")
+    diagonal = U.ndim == 1
+    if impl == "lanes" or (impl == "auto" and lanes_available(X.dtype, diagonal)):
+        if not lanes_available(X.dtype, diagonal):
+            raise RuntimeError("the C kernel is not available (float32 only; built by pip install -e ."
+                               + ("; the diagonal recurrence needs a build with pmdrnn_lanes_diagonal)"
+                                  if diagonal and lanes_available(X.dtype) else ")"))
         if W is None:
             W = np.ones(X.shape[:2], np.float32)
         params = (WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout)
@@ -353,6 +375,10 @@ def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh,
     nI = WF.shape[1]
     nC = WC1.shape[1]
     nX = nI + 2 * nC
+    if diagonal:  # the full kernel on [diag(u_r); diag(u_z); diag(u_h)] (exact, see the module docstring)
+        u = U
+        U = np.zeros((H3, H), U.dtype)
+        U[np.arange(H3), np.tile(np.arange(H), 3)] = u
     R = int(lengths[idx].sum())
     dt = X.dtype
     XIN = np.empty((R, nX), dt)
@@ -382,7 +408,10 @@ def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh,
     DAt, DAINt, DPREt, DVt, DCt = T_(DA), T_(DAIN), T_(DPRE), T_(DV), T_(DC)
     YSt = T_(YS)
     gX = (DAINt.T @ T_(XIN)).numpy()
-    gU = torch.cat([DAt[:, :H2].T @ T_(HPREV), DAt[:, H2:].T @ T_(Q)]).numpy()
+    if diagonal:  # the diagonal of the full gradient: sum over rows of da_j h_j (da_n: q_j)
+        gU = np.concatenate([(DA[:, :H2] * np.tile(HPREV, 2)).sum(axis=0), (DA[:, H2:] * Q).sum(axis=0)])
+    else:
+        gU = torch.cat([DAt[:, :H2].T @ T_(HPREV), DAt[:, H2:].T @ T_(Q)]).numpy()
     gWh = np.empty_like(Wh)
     gbh = np.empty_like(bh)
     for l in range(L):

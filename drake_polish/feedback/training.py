@@ -30,7 +30,12 @@
   compiled kernel (pmdrnn_kernel.py, the default: the C kernel running the batch's 8
   sequences in lockstep where `pip install -e .` built it, for float32; else numba, one
   sequence at a time); "torch" is torch autograd with only the GRU recurrence compiled
-  (gru_kernel.py); "reference" is plain torch.
+  (gru_kernel.py); "reference" is plain torch. All three serve both GRU recurrences
+  (FeedbackConfig.recurrence, "full" or "diagonal"): the C kernel natively, the numba
+  kernels on the diagonal written as a full matrix (exact; pmdrnn_kernel.py's docstring),
+  so no backend refuses "diagonal" and none is switched for it. Only a C library built
+  before the diagonal entry point existed runs a diagonal model's fused steps on numba
+  (the same results, slower) until `pip install -e .` rebuilds it.
   Evaluation is free-running as deployed (the model feeds back its own outputs), every
   config.eval_every epochs (by the C kernel where the fused backend runs on it, float32;
   it agrees with numpy to ~1e-8 relative) and at the end (the float64 numpy inference
