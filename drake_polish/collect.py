@@ -218,15 +218,29 @@ def corrected_target(skill, skill_dir, t, p, smoothing=None) -> tuple[np.ndarray
     (episode_from_records) go through it. The target is evaluated on the whole trajectory
     (the derivatives need it) and the reference on the nominal demonstration's own samples;
     both start at rest at the skill's start, on the same 50 Hz grid.
+
+    The first row repeats the second (first_row_held). The formula starts both trajectories
+    at rest, so row 0 is 2 tau^2 / dt times the difference of their first displacements (a
+    micrometre of it is 0.06 at tau = 25 s and 50 Hz): the start-up of the recording, not a
+    response to the force error a model reads, and a spike of ~10x the target's RMS that
+    the recurrent models would also be fed back as C_{t-1}, C_{t-2}.
     """
     C = skill.dmp.target_coupling(t, p, smoothing=smoothing)[:, :3]
     reference = nominal_target_coupling(skill_dir, smoothing)
     if reference is None:
-        return C, "none"
+        return first_row_held(C), "none"
     if C.shape[0] > reference.shape[0]:
         # Past the nominal demonstration there is no residual to remove.
         reference = np.concatenate([reference, np.zeros((C.shape[0] - reference.shape[0], 3))])
-    return C - reference[: C.shape[0]], "nominal demonstration"
+    return first_row_held(C - reference[: C.shape[0]]), "nominal demonstration"
+
+
+def first_row_held(C: np.ndarray) -> np.ndarray:
+    """C (n, d) with row 0 replaced by row 1 (see corrected_target)."""
+    C = np.array(C, dtype=float)
+    if C.shape[0] > 1:
+        C[0] = C[1]
+    return C
 
 
 def episode_from_records(skill_dir, nominal_run: ds.DemonstrationRecord, corrected: ds.DemonstrationRecord,

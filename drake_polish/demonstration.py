@@ -304,7 +304,7 @@ def run_demonstration(scenario: Scenario, start=None, end=None, duration=None,
     pass only (t from 0 to duration at the sensor rate), after `settle_time` s of pressing at
     the start point.
     """
-    from drake_polish.diagram import advance_with_progress, aligned_sensor_log, tcp_poses
+    from drake_polish.diagram import advance_with_progress, sampled_log_rows, tcp_poses
 
     diagram, h = build_demonstrator_diagram(scenario, start, end, duration)
     st = h.physics.station
@@ -314,12 +314,12 @@ def run_demonstration(scenario: Scenario, start=None, end=None, duration=None,
     sim.Initialize()
     T = h.path.T
     period = 1.0 / scenario.sensor.rate_hz
-    wall, cpu = advance_with_progress(sim, h.t_start + T + 1.5 * period, progress, label="demonstration")
+    wall, cpu = advance_with_progress(sim, h.t_start + T + 0.5 * period, progress, label="demonstration")
 
     logs = {k: v.FindLog(ctx) for k, v in h.loggers.items()}
-    times, wrench = aligned_sensor_log(logs["wrench"].sample_times(), logs["wrench"].data().T,
-                                       h.t_start + T)
-    n = times.shape[0]
+    times = logs["wrench"].sample_times()
+    n = sampled_log_rows(times, h.t_start + T)
+    times, wrench = times[:n], logs["wrench"].data().T[:n]
     keep = times >= h.t_start - 0.25 * period
     t = times[keep] - h.t_start
     t = np.round(t / period) * period  # the 50 Hz grid exactly

@@ -51,7 +51,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
+from pydrake.systems.primitives import ConstantVectorSource, DiscreteTimeDelay, LogVectorOutput, ZeroOrderHold
 
 from drake_polish import metrics as _metrics
 from drake_polish.errors import InputError
@@ -70,10 +70,10 @@ LOG_KEYS = {
     "F_n": "(n,) N, normal contact force n_B . f",
     "F_expected": "(n, 6) the skill's expected wrench at the phase",
     "F_n_expected": "(n,) N, its normal component (the tracking reference)",
-    "dF": "(n, 6) wrench - F_expected (the coupling reads row k at t_{k+1})",
+    "dF": "(n, 6) wrench - F_expected (the coupling reads row k at t_k)",
     "p_desired": "(n, 3) m, the skill's desired tcp position",
     "q_desired": "(n, 4) the skill's desired tcp orientation",
-    "coupling": "(n, 3) the coupling term C fed to the DMP",
+    "coupling": "(n, 3) the coupling term C the DMP's step at t_k uses (from dF[k - skill.coupling_delay_samples])",
     "phase": "(n, 2) [s, u]",
     "joint_positions": "(n, 6) rad",
     "joint_velocities": "(n, 6) rad/s",
@@ -96,7 +96,9 @@ class PhysicsHandles:
 # The felt's friction is computed at this period and held (ZeroOrderHold) in between; it
 # slides at ~2.6 m/s and follows the normal force, which changes over tens of ms, so a 2 ms
 # hold costs nothing in accuracy (analysis/profile_closed_loop.py) and halves its cost.
-# 0 applies it afresh at every plant step.
+# 0 applies it afresh at every plant step. The hold's first sample is at t = period, not 0:
+# at t = 0 the plant has no contact results yet, so a loop started in contact keeps the
+# friction it was handed over (hand_over) through its first plant steps.
 FRICTION_PERIOD = 0.002
 
 
@@ -114,7 +116,7 @@ def add_polishing_physics(builder: DiagramBuilder, scenario: Scenario,
     applied = plant.get_applied_spatial_force_input_port()
     hold = None
     if friction_period > 0:
-        hold = builder.AddSystem(ZeroOrderHold(friction_period, applied.Allocate()))
+        hold = builder.AddSystem(ZeroOrderHold(friction_period, applied.Allocate(), friction_period))
         hold.set_name("friction_hold")
         builder.Connect(friction.GetOutputPort("applied_spatial_force"), hold.get_input_port())
         builder.Connect(hold.get_output_port(), applied)
@@ -337,7 +339,15 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
         coupling.set_name("feedback_coupling")
         builder.Connect(force_error.GetOutputPort("dF"), coupling.GetInputPort("dF"))
         builder.Connect(dmp.GetOutputPort("phase"), coupling.GetInputPort("phase"))
-    builder.Connect(coupling.get_output_port(0), dmp.GetInputPort("coupling"))
+    coupling_port = coupling.get_output_port(0)
+    if scenario.skill.coupling_delay_samples > 0 and not isinstance(coupling, ConstantVectorSource):
+        # The DMP's update at t_k reads the delay before the delay's own update of t_k, so
+        # a buffer of n - 1 steps gives C_{k-n} (measured: tests/test_loop_timing.py).
+        delay = builder.AddSystem(DiscreteTimeDelay(period, scenario.skill.coupling_delay_samples - 1, 3))
+        delay.set_name("coupling_delay")
+        builder.Connect(coupling_port, delay.get_input_port())
+        coupling_port = delay.get_output_port()
+    builder.Connect(coupling_port, dmp.GetInputPort("coupling"))
 
     pi = None
     if force_pi:
@@ -382,7 +392,7 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
         "phase": dmp.GetOutputPort("phase"),
         "F_expected": force_error.GetOutputPort("F_expected"),
         "dF": force_error.GetOutputPort("dF"),
-        "coupling": coupling.get_output_port(0),
+        "coupling": coupling_port,
         "desired_pose": pose_vector.GetOutputPort("pose"),
         "tau": ctrl.GetOutputPort("tau"),
     }
@@ -419,32 +429,27 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
                                      safety=safety)
 
 
-def aligned_sensor_log(times: np.ndarray, wrench_log: np.ndarray, t_end: float):
-    """(t, wrench) with wrench[k] the sensor sample taken AT t[k].
-
-    A VectorLogSink publishes at t_k before the discrete updates due at t_k, so what it
-    logs at t_k is the FtSensor's sample of t_{k-1}; the logs are shifted by one sample
-    (the run must go one log period past t_end)."""
+def sampled_log_rows(times: np.ndarray, t_end: float) -> int:
+    """How many rows of a sensor-rate log lie on t = 0, period, ..., t_end. A VectorLogSink
+    publishes at t_k before the discrete updates due at t_k, which is the tick in which the
+    50 Hz systems output sample k (systems/sampling.py): row k is the sample taken at t_k."""
     n = int(np.count_nonzero(times <= t_end + 1e-9))
-    if wrench_log.shape[0] < n + 1:
-        raise RuntimeError("aligned_sensor_log: simulate one log period past t_end")
-    return times[:n], wrench_log[1:n + 1]
+    if n == 0 or times[n - 1] < t_end - 1e-9:
+        raise RuntimeError(f"the log ends at {times[n - 1] if n else None} s, before t_end = {t_end} s")
+    return n
 
 
 def collect_log(handles: PolishingHandles, context, t_end: float) -> dict:
     """The loggers' records as the LOG_KEYS dict on t = 0, period, ..., t_end (FK of the
-    logged joint positions). The sampled signals (wrench, F_expected, dF) are those of t_k:
-    dF[k] = wrench[k] - F_expected[k], which the coupling reads at its update at t_{k+1}
-    (the 50 Hz loop's one-sample delay)."""
+    logged joint positions). Row k is the tick of t_k: the sensor's sample of t_k,
+    dF[k] = wrench[k] - F_expected[k], and the coupling C[k] the model computed from them
+    in the same tick, which the DMP's step at t_k uses."""
     st = handles.station
     logs = {k: v.FindLog(context) for k, v in handles.loggers.items()}
     times = logs["wrench"].sample_times()
-    sampled = ("wrench", "F_expected", "dF")
-    data = {}
-    for key in sampled:
-        t, data[key] = aligned_sensor_log(times, logs[key].data().T, t_end)
-    n = t.shape[0]
-    data.update({k: v.data().T[:n] for k, v in logs.items() if k not in sampled})
+    n = sampled_log_rows(times, t_end)
+    t = times[:n]
+    data = {k: v.data().T[:n] for k, v in logs.items()}
     wrench = data["wrench"]
     nq = st.plant.num_positions(st.arm)
     qj = data["state"][:, :nq]
@@ -471,10 +476,11 @@ def collect_log(handles: PolishingHandles, context, t_end: float) -> dict:
 
 def polishing_metrics(log: dict) -> dict:
     """metrics.force_metrics of the logged normal force against F_expected's normal part,
-    from the sensor's first sample on (t > 0: the FtSensor reads zero before it)."""
-    t = log["t"]
-    valid = t > 1e-9
-    return _metrics.force_metrics(t[valid], log["F_n"][valid], log["F_n_expected"][valid])
+    from the sensor's first reading on: t = 0 after an approach (its last reading, carried
+    over by hand_over); t = one period without one (before the plant's first step there is
+    no reading, and the sensor outputs exactly zero, a value no reading takes)."""
+    valid = np.asarray(log["F_n"]) != 0.0
+    return _metrics.force_metrics(log["t"][valid], log["F_n"][valid], log["F_n_expected"][valid])
 
 
 def simulate_pass(scenario: Scenario, skill, feedback=None, duration: float | None = None,
@@ -503,8 +509,8 @@ def simulate_pass(scenario: Scenario, skill, feedback=None, duration: float | No
     if meshcat is not None:
         # Meshcat-level recording: the robot's poses and the contact-force arrows alike.
         meshcat.StartRecording(frames_per_second=30.0, set_visualizations_while_recording=False)
-    # One log period past T: the sensor sample of T is logged at T + period.
-    wall, cpu = advance_with_progress(sim, T + 1.5 / scenario.sensor.rate_hz, progress, label=label)
+    # Half a log period past T, so that the tick of T is logged whatever the rounding.
+    wall, cpu = advance_with_progress(sim, T + 0.5 / scenario.sensor.rate_hz, progress, label=label)
     if meshcat is not None:
         meshcat.StopRecording()
         meshcat.PublishRecording()
@@ -672,8 +678,8 @@ class ApproachResult:
     X_BT_end: RigidTransform  # the commanded pose at the hand-over: the skill's start pose
     tripped: bool  # the watchdog stopped the approach
     metrics: dict
-    # t (s from the approach's start), h (m), lam, mode, touch_down, F_n (N; the 50 Hz sensor
-    # as logged: each row holds the sample of the row before), at the sensor rate
+    # t (s from the approach's start), h (m), lam, mode, touch_down, F_n (N; the 50 Hz
+    # sensor's sample of the row's instant), at the sensor rate
     log: dict
     wall_s: float = 0.0  # wall-clock s of its simulation (not in the metrics: they are deterministic)
 
@@ -744,21 +750,24 @@ def run_approach(scenario: Scenario, skill, friction_period: float = FRICTION_PE
 
 def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> None:
     """Starts the skill's loop (root `context` of build_polishing_diagram, time 0, not yet
-    initialised) where the approach ended: the plant's state and the held friction carried
-    over, the DMP started from the approach's end pose (same goal), every other system fresh
-    (sensor, faults, force error, coupling memory, force PI: their clocks start at the skill's
-    start). A watchdog trip during the approach is carried over (its times moved onto the
+    initialised) where the approach ended: the plant's state, the held friction and the F/T
+    sensor's reading carried over, the DMP started from the approach's end pose (same goal),
+    every other system fresh (force error, coupling memory, force PI, the sensor's noise and
+    fault schedule: their clocks start at the skill's start). A watchdog trip during the approach is carried over (its times moved onto the
     skill's clock, so they are negative) with the gate's latched pose: the pass stays stopped."""
     a = approach.handles
     # The plant: its discrete state (q, v) only. Its abstract state holds the sampled contact
     # results, whose GeometryIds belong to the approach's SceneGraph (ids are unique per
     # SceneGraph; a ContactVisualizer fails on them). Fresh, they are empty until the skill's
-    # first plant step: the held friction carried over acts on that step, but the hold's
-    # sample at t = 0 reads the empty results, so the next two 1 ms steps see no felt
-    # friction (measured, 3 s nominal skill: 0.05 mm tangential tcp error at the first
-    # sample, against 0.07 mm in the start from rest without an approach).
+    # first plant step: the friction hold carried over keeps acting until its first sample
+    # (FRICTION_PERIOD), and the sensor's sample of t = 0 is the approach's last reading of
+    # the same plant state (its reaction forces are those of the step that ended there).
     handles.plant.GetMyMutableContextFromRoot(context).SetDiscreteState(
         a.plant.GetMyContextFromRoot(approach.context).get_discrete_state_vector().value())
+    ft_a, ft = a.physics.ft_sensor, handles.physics.ft_sensor
+    reading = ft_a.true_wrench(ft_a.GetMyContextFromRoot(approach.context))
+    if reading is not None:
+        ft.carry_sample(ft.GetMyMutableContextFromRoot(context), reading)
     pairs = []
     if a.physics.friction_hold is not None and handles.physics.friction_hold is not None:
         pairs.append((a.physics.friction_hold, handles.physics.friction_hold))

@@ -230,12 +230,12 @@ def _first(files, keys):
 def force_rmse(t: np.ndarray, desired: np.ndarray, actual: np.ndarray) -> dict:
     """RMSE of the normal force against F_expected over the pass and over its first half
     (the paper's "first 12.5 s" of 25 s), N: drake_polish.diagram.polishing_metrics, the
-    one definition the closed loop's metrics.json uses (from the sensor's first sample on),
+    one definition the closed loop's metrics.json uses (from the sensor's first reading on),
     plus the times of the window."""
     from drake_polish.diagram import polishing_metrics
 
     m = polishing_metrics({"t": t, "F_n": actual, "F_n_expected": desired})
-    tv = t[t > 1e-9]
+    tv = t[np.asarray(actual) != 0.0]
     dt = float(np.median(np.diff(tv))) if tv.size > 1 else 0.0
     m["pass_start_s"] = float(tv[0]) if tv.size else float("nan")
     m["first_half_end_s"] = float(tv[0] + 0.5 * (tv[-1] - tv[0] + dt)) if tv.size else float("nan")

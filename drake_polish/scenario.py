@@ -237,6 +237,12 @@ class SkillConfig:
     # before differentiating it for the target coupling (CartesianDmp.target_coupling(
     # smoothing=...)); 0 = none, the exact inverse of the rollout. Only for noisy data.
     target_coupling_smoothing: float = 0.0
+    # Samples (at rate_hz) between the coupling model's output and the DMP that uses it.
+    # 0: sensor read, coupling computed and DMP stepped in one tick, as a controller on the
+    # rig does and as the training data pairs dF[k] with C[k] (systems/sampling.py); n > 0
+    # applies C_{k-n} at step k (Drake's DiscreteTimeDelay), e.g. 2, the delay the loop's
+    # chain of sampled systems once added.
+    coupling_delay_samples: int = 0
 
 
 @dataclass
@@ -435,3 +441,4 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
     _check(k.alpha_e > 0, source, "skill.alpha_e", "must be > 0")
     _check(k.regularization >= 0, source, "skill.regularization", "must be >= 0")
     _check(k.target_coupling_smoothing >= 0, source, "skill.target_coupling_smoothing", "must be >= 0")
+    _check(k.coupling_delay_samples >= 0, source, "skill.coupling_delay_samples", "must be >= 0")

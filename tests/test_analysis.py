@@ -67,7 +67,7 @@ def _finite(x) -> bool:
 
 
 def test_force_rmse_halves():
-    # t = 0 is skipped (the sensor reads zero before its first sample); the pass is then
+    # t = 0 is skipped (exactly zero: no reading yet, a loop without an approach); the pass is then
     # the samples 0.5 .. 4.0 s (a period each) with the middle at 2.5 s.
     t = np.arange(0, 4.5, 0.5)
     desired = np.full(9, 10.0)

@@ -386,3 +386,28 @@ def test_episode_from_recordings(short_skill, tmp_path):
     late = dataclasses.replace(corrected, t=corrected.t + 0.5)
     with pytest.raises(InputError, match="must start at the skill's start"):
         collect.episode_from_records(skill_dir, run, late)
+
+
+def test_the_first_target_row_is_held_from_the_second(monkeypatch):
+    """Row 0 of the target formula is the start-up of the recording (2 tau^2 / dt times the
+    first displacement's difference from rest), not a response to force: it repeats row 1."""
+    from drake_polish.dmp import CartesianDmp
+
+    t = np.arange(0, 3.0 + 1e-9, 0.02)
+    p = np.stack([0.1 * t, 0.02 * np.sin(t), np.zeros_like(t)], axis=1)
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (t.size, 1))
+    dmp = CartesianDmp.fit(t, p, q, n_basis=10)
+    moved = p + np.array([1e-5, 0.0, 0.0]) * (t[:, None] > 0)  # a 10 um step after the first sample
+
+    class _Skill:
+        pass
+
+    skill = _Skill()
+    skill.dmp = dmp
+    raw = dmp.target_coupling(t, moved)[:, :3]
+    monkeypatch.setattr(collect, "nominal_target_coupling", lambda skill_dir, smoothing=None: None)
+    C, reference = collect.corrected_target(skill, "skill", t, moved)
+    assert reference == "none"
+    assert np.abs(raw[0] - raw[1]).max() > 10.0  # the formula's row 0 spikes
+    np.testing.assert_array_equal(C[0], C[1])
+    np.testing.assert_array_equal(C[1:], raw[1:])

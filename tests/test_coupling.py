@@ -58,8 +58,25 @@ def test_ports():
     assert [system.get_input_port(i).get_name() for i in range(2)] == ["dF", "phase"]
     assert system.GetInputPort("dF").size() == 6 and system.GetInputPort("phase").size() == 2
     assert system.GetOutputPort("coupling").size() == 3 and system.GetOutputPort("fault_count").size() == 1
+
+def test_output_in_the_tick_of_its_sample():
+    """At t_k, before the update is applied (what the DMP's step at t_k reads), the output is
+    already the update's result from the dF and phase of t_k; between ticks it holds."""
+    model = _numpy_model("pmdrnn")
+    dF, phase = _signals(3)
+    system = FeedbackCoupling(model, period=PERIOD)
     ctx = system.CreateDefaultContext()
-    assert np.all(system.GetOutputPort("coupling").Eval(ctx) == 0.0)  # before the first update
+    system.get_input_port(0).FixValue(ctx, dF[0])
+    system.get_input_port(1).FixValue(ctx, phase[0])
+    expected = _numpy_steps(model, dF, phase)
+    np.testing.assert_allclose(system.GetOutputPort("coupling").Eval(ctx), expected[0], rtol=0, atol=1e-12)
+    sim = Simulator(system, ctx)
+    sim.AdvanceTo(0.5 * PERIOD)  # the update of t = 0 applied: the output holds it
+    system.get_input_port(0).FixValue(ctx, dF[1])
+    system.get_input_port(1).FixValue(ctx, phase[1])
+    np.testing.assert_allclose(system.GetOutputPort("coupling").Eval(ctx), expected[0], rtol=0, atol=1e-12)
+    sim.AdvanceTo(PERIOD)  # t_1, its update not yet applied: already C_1
+    np.testing.assert_allclose(system.GetOutputPort("coupling").Eval(ctx), expected[1], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("arch", ["linear", "pmnn", "pmdrnn"])

@@ -175,8 +175,8 @@ PERIOD = 0.02
 
 
 def _true(k):
-    """A smooth pressing wrench at sample k (t = (k + 1) * PERIOD): ~20 N along z."""
-    t = (k + 1) * PERIOD
+    """A smooth pressing wrench at sample k (t = k * PERIOD): ~20 N along z."""
+    t = k * PERIOD
     return np.array([1.0, -0.5, 20.0 + 2.0 * np.sin(3.0 * t), 0.01, 0.0, 0.02])
 
 
@@ -194,7 +194,7 @@ def _run_core(config, n=60, seed=5, true=_true):
 
 
 def _sample_times(n):
-    return (np.arange(n) + 1) * PERIOD
+    return np.arange(n) * PERIOD
 
 
 def _kind(name):
@@ -328,3 +328,47 @@ def test_fault_counts_port_in_the_loop(pushed):
     fz = np.array([w[2] for tt, w, *_ in log["faulty"] if tt > 0.03])
     assert fz.max() < F_PUSH_W[2] + 1.0  # no spike in the output
     np.testing.assert_allclose(w_end[2], F_PUSH_W[2] + 10.0 * 0.05, atol=1e-4)  # the drift stayed
+
+
+def test_sample_is_output_in_its_own_tick_and_a_reading_can_be_carried():
+    """Before the plant's first step there is no reading (zero, not valid, no fault); a loop
+    started in contact installs the sample of t = 0 with carry_sample; at a later t_k, before
+    the update is applied, the output is already sample k of the current plant state."""
+    config = SensorConfig(noise_std=[0.1] * 6, bias=[0.5, 0, 0, 0, 0, 0])
+    builder = DiagramBuilder()
+    station = add_station(builder, Scenario(), joint_pd_gains=(KP, KD))
+    plant = station.plant
+    sensor = builder.AddSystem(FtSensor(station, config, seed=4))
+    builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
+    builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
+    desired = builder.AddSystem(ConstantVectorSource(np.concatenate([station.q_home, np.zeros(6)])))
+    builder.Connect(desired.get_output_port(), plant.get_desired_state_input_port(station.arm))
+    diagram = builder.Build()
+    root = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(root), station.arm, station.q_home)
+    ctx = sensor.GetMyMutableContextFromRoot(root)
+    assert sensor.true_wrench(ctx) is None
+    np.testing.assert_array_equal(sensor.GetOutputPort("F_Tc_B").Eval(ctx), 0.0)
+    assert sensor.GetOutputPort("sample_valid").Eval(ctx)[0] == 0.0
+    assert sensor.GetOutputPort("fault_count").Eval(ctx)[0] == 0.0
+
+    carried = np.array([1.0, -2.0, 22.0, 0.01, 0.02, 0.0])
+    sensor.carry_sample(ctx, carried)
+    core = SensorFaults(config, sensor.period, 4)
+    sample0 = core.update(core.initial_state(), carried)[:6]
+    np.testing.assert_array_equal(sensor.GetOutputPort("F_Tc_B").Eval(ctx), sample0)
+    assert sensor.GetOutputPort("sample_valid").Eval(ctx)[0] == 1.0
+    sim = Simulator(diagram, root)
+    sim.AdvanceTo(0.01)  # the plant has stepped; the carried sample holds until t_1
+    np.testing.assert_array_equal(sensor.GetOutputPort("F_Tc_B").Eval(ctx), sample0)
+
+    sim.AdvanceTo(0.03)
+    ctx = sensor.GetMyMutableContextFromRoot(root)
+    x = ctx.get_discrete_state(0).value().copy()
+    assert x[8] == 2  # samples 0 and 1 taken
+    held = sensor.GetOutputPort("F_Tc_B").Eval(ctx).copy()
+    np.testing.assert_array_equal(held, x[:6])
+    root.SetTime(0.04)  # t_2, its update not yet applied
+    fresh = core.update(x, sensor.true_wrench(ctx))[:6]
+    np.testing.assert_array_equal(sensor.GetOutputPort("F_Tc_B").Eval(ctx), fresh)
+    assert not np.array_equal(fresh, held)  # a new sample (its own noise), not the held one

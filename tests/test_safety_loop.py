@@ -99,9 +99,10 @@ def test_a_frozen_sensor_stops_the_pass(nominal, skill):
     scenario = load_scenario(data="sensor: {faults: [{kind: frozen, start: 0.3, duration: 1.2}]}", defaults=nominal)
     log, m = run(scenario, skill, linear_model(skill, 0.2), T=1.5)
     assert m["watchdog_tripped"] and m["watchdog_cause"] == "sensor_invalid"
-    # Held from 0.3 s; more than max_sensor_invalid_s = 0.5 s without a valid sample, seen one
-    # sample later (the loop's delay).
-    assert m["watchdog_trip_time_s"] == pytest.approx(0.82)
+    # Held from 0.3 s (the last valid sample at 0.28 s covers up to 0.3 s): more than
+    # max_sensor_invalid_s = 0.5 s without a valid sample at the sample of 0.80 s, which the
+    # watchdog reads in its own tick.
+    assert m["watchdog_trip_time_s"] == pytest.approx(0.80)
     F = true_force(log)
     assert F.max() < LIMIT
     t = log["t"][log["t"] > 1e-9]

@@ -71,10 +71,9 @@ class SurrogateConfig:
     # the episodes' phase. reproduce.paper_training_config sets it from the scenario.
     alpha: float = 48.0
     # samples between the force error the model reads and the coupling the DMP receives:
-    # the Drake loop's (the F/T sensor's sample and the coupling's held output; a PMNN's
-    # logged coupling at row k is its output on row k - 2's dF: 0.04 max deviation against
-    # 0.76 with no shift, runs/full env_01)
-    delay_samples: int = 2
+    # the Drake loop's scenario.skill.coupling_delay_samples (0: the coupling of row k comes
+    # from row k's dF in the same tick, tests/test_loop_timing.py)
+    delay_samples: int = 0
 
 
 @dataclass

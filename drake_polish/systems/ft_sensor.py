@@ -6,9 +6,11 @@ import math
 
 import numpy as np
 from pydrake.multibody.math import SpatialForce
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_polish.scenario import SENSOR_FAULT_KINDS, SensorConfig
+from drake_polish.systems.sampling import sample_due, sample_index
 from drake_polish.wrench import (
     reexpress_wrench,
     shift_wrench,
@@ -58,7 +60,7 @@ class SensorFaults:
     """The scenario's injected faults and the sensor's plausibility check, as a pure numpy
     map from (sample index k, the true wrench, the state vector) to the next state vector.
 
-    Sample k is taken at t_k = (k + 1) * period. A fault with span [start, start + duration)
+    Sample k is taken at t_k = k * period (k = 0 at the skill's start). A fault with span [start, start + duration)
     acts on the samples whose t_k lies in it (a tolerance of 1e-9 s absorbs rounding). The
     counts per kind (`SENSOR_FAULT_KINDS` order) are the samples each kind was injected in,
     whether or not the check caught it; `fault_count` is the samples flagged invalid (held).
@@ -91,7 +93,7 @@ class SensorFaults:
 
     def first_sample_at(self, t: float) -> int:
         """The index of the first sample taken at or after t."""
-        return max(0, int(math.ceil(t / self._period - 1.0 - 1e-9)))
+        return max(0, int(math.ceil(t / self._period - 1e-9)))
 
     def injected_counts(self, n_samples: int) -> np.ndarray:
         """The per-kind counts after n_samples samples, from the configuration alone (what a
@@ -124,11 +126,18 @@ class SensorFaults:
                               for i, kind in enumerate(SENSOR_FAULT_KINDS)},
         }
 
-    def update(self, x: np.ndarray, true_wrench: np.ndarray) -> np.ndarray:
-        """The state after the sample x[_K] is taken, given the noiseless wrench."""
+    def update(self, x: np.ndarray, true_wrench: np.ndarray | None) -> np.ndarray:
+        """The state after the sample x[_K] is taken, given the noiseless wrench.
+
+        true_wrench None: there is no reading yet (the plant has not taken its first step):
+        the output stays as it is, flagged not valid, and no fault is counted."""
         x = x.copy()
         k = int(x[_K])
-        t_k = (k + 1) * self._period
+        t_k = k * self._period
+        if true_wrench is None:
+            x[_K] = k + 1
+            x[_VALID] = 0.0
+            return x
         # One generator per sample, keyed by (seed, k): the same seed gives the same numbers
         # whatever else is simulated, and contexts can be cloned freely.
         rng = np.random.default_rng([self._seed, k])
@@ -188,7 +197,7 @@ class SensorFaults:
         x[_INVALID] += 1.0
         x[_VALID] = 0.0
         if math.isnan(x[_FIRST_INVALID]):
-            x[_FIRST_INVALID] = x[_K] * self._period  # x[_K] is already this sample's k + 1
+            x[_FIRST_INVALID] = (x[_K] - 1) * self._period  # x[_K] is already this sample's k + 1
         return x
 
 
@@ -217,8 +226,13 @@ class FtSensor(LeafSystem):
       F_Tc_B (6): the external wrench applied TO the tool by the environment, about the tcp,
         expressed in base, [fx, fy, fz, tx, ty, tz] in N and N m, plus the configured bias
         and seeded Gaussian noise. Pressing down on a flat plate gives fz > 0.
-        Sampled every `period` seconds (first sample at t = period, zero before); an invalid
-        sample (dropped, frozen, not finite, or rejected as a spike) holds the last good value.
+        Sampled every `period` seconds from t = 0, each sample read, processed and output in
+        its own tick (systems/sampling.py: at t_k the output is already sample k); an
+        invalid sample (dropped, frozen, not finite, or rejected as a spike) holds the last
+        good value. Before the plant's first step its reaction forces are not yet computed
+        (all zero, which a weld carrying the tool never reads): such a sample reads nothing
+        (zero, not valid, not a fault). A loop that starts in contact installs its first
+        sample with `carry_sample` (the approach's last reading, diagram.hand_over).
       fault_count (1): the number of invalid (held) samples so far.
       sample_valid (1): 1.0 if the current output is a fresh sample, 0.0 if held or before
         the first sample.
@@ -273,15 +287,27 @@ class FtSensor(LeafSystem):
         if self._period > 0:
             # State: SensorFaults' vector (output, counts, last raw reading, sample index).
             self._state = self.DeclareDiscreteState(self._faults.initial_state())
-            self.DeclarePeriodicDiscreteUpdateEvent(self._period, self._period, self._update_sample)
-            deps = {self.xd_ticket()}
+            # An unrestricted update, as the plant's own step (a discrete plant with sampled
+            # output ports steps in an unrestricted update, which Drake applies before the
+            # discrete updates of the same instant): the sensor reads the plant at t_k, with
+            # the reaction forces of the step that ended there, before the plant steps on;
+            # the 50 Hz discrete systems (force error, coupling, DMP, watchdog) then see
+            # sample k in their updates at t_k, and the loggers publishing at t_k log it.
+            self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update_sample)
+            # The state after the latest due sample, computed once per tick: the four outputs
+            # and the update read it (at t_k, before the update, it takes sample k).
+            self._sample_cache = self.DeclareCacheEntry(
+                "latest sample", ValueProducer(allocate=lambda: AbstractValue.Make(self._faults.initial_state()),
+                                               calc=self._calc_latest_sample),
+                prerequisites_of_calc={self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()})
+            deps = {self._sample_cache.ticket()}
             self.DeclareVectorOutputPort("F_Tc_B", 6, self._calc_sampled_wrench, prerequisites_of_calc=deps)
             self.DeclareVectorOutputPort("fault_count", 1, lambda c, o: o.SetAtIndex(
-                0, c.get_discrete_state(self._state).GetAtIndex(_INVALID)), prerequisites_of_calc=deps)
+                0, self._latest(c)[_INVALID]), prerequisites_of_calc=deps)
             self.DeclareVectorOutputPort("sample_valid", 1, lambda c, o: o.SetAtIndex(
-                0, c.get_discrete_state(self._state).GetAtIndex(_VALID)), prerequisites_of_calc=deps)
+                0, self._latest(c)[_VALID]), prerequisites_of_calc=deps)
             self.DeclareVectorOutputPort("fault_counts", n_kinds, lambda c, o: o.SetFromVector(
-                c.get_discrete_state(self._state).value()[_COUNTS]), prerequisites_of_calc=deps)
+                self._latest(c)[_COUNTS]), prerequisites_of_calc=deps)
         else:
             self.DeclareVectorOutputPort("F_Tc_B", 6, self._calc_direct_wrench)
             self.DeclareVectorOutputPort("fault_count", 1, lambda c, o: o.SetAtIndex(0, 0.0),
@@ -306,9 +332,12 @@ class FtSensor(LeafSystem):
             return SensorFaults.metrics(SensorFaults(SensorConfig(), 1.0, 0).initial_state())
         return SensorFaults.metrics(context.get_discrete_state(self._state).value())
 
-    def true_wrench(self, context) -> np.ndarray:
-        """The noiseless, unbiased wrench from the current inputs (for tests and logging)."""
+    def true_wrench(self, context) -> np.ndarray | None:
+        """The noiseless, unbiased wrench from the current inputs (for tests and logging);
+        None before the plant's first step (its reaction forces not yet computed)."""
         reactions = self._reaction_port.Eval(context)
+        if not np.any(reactions[self._joint_index].get_coeffs()):
+            return None
         poses = self._poses_port.Eval(context)
         X_WJc = poses[self._child_index] @ self._X_CJc
         p_WTc = (poses[self._tcp_body] @ self._X_BodyTc).translation()
@@ -317,12 +346,33 @@ class FtSensor(LeafSystem):
         return external_wrench_at_tcp(reactions[self._joint_index], X_WJc, R_WB,
                                       p_WTc, self._masses, p_WCm, self._g_W)
 
+    def carry_sample(self, context, true_wrench) -> None:
+        """Takes the sample due at the context's time from `true_wrench` (6,) instead of the
+        plant: a loop started in contact (diagram.hand_over) carries the reading its
+        predecessor ended on, which the fresh plant cannot give before its first step."""
+        x = context.get_discrete_state(self._state).value().copy()
+        x[_K] = sample_index(context.get_time(), self._period)
+        context.get_mutable_discrete_state(self._state).SetFromVector(
+            self._faults.update(x, np.asarray(true_wrench, float)))
+
     def _calc_direct_wrench(self, context, output):
-        output.SetFromVector(self.true_wrench(context) + self._bias)
+        w = self.true_wrench(context)
+        output.SetFromVector((np.zeros(6) if w is None else w) + self._bias)
+
+    def _latest(self, context) -> np.ndarray:
+        return self._sample_cache.Eval(context)
+
+    def _calc_latest_sample(self, context, value):
+        x = context.get_discrete_state(self._state).value()
+        t = context.get_time()
+        if sample_due(t, self._period, x[_K]):
+            x = x.copy()
+            x[_K] = sample_index(t, self._period)
+            x = self._faults.update(x, self.true_wrench(context))
+        value.set_value(x)
 
     def _calc_sampled_wrench(self, context, output):
-        output.SetFromVector(context.get_discrete_state(self._state).value()[_OUT])
+        output.SetFromVector(self._latest(context)[_OUT])
 
-    def _update_sample(self, context, discrete_state):
-        x = context.get_discrete_state(self._state).value()
-        discrete_state.set_value(self._state, self._faults.update(x, self.true_wrench(context)))
+    def _update_sample(self, context, state):
+        state.get_mutable_discrete_state().get_mutable_vector(self._state).SetFromVector(self._latest(context))

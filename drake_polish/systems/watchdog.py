@@ -46,8 +46,9 @@ class WatchdogCore:
     s_end: the phase at which the pass ends (exp(-alpha_s) at t = tau); contact losses are
     only checked while s > s_end (past the pass the skill may leave the plate).
     prediction_samples: the force check extrapolates the last two valid samples this many
-    samples ahead, so a rising force trips before it crosses the limit (2: the next sample
-    plus the loop's one-sample delay); only once the contact has settled, `settle_s` after the
+    samples ahead, so a rising force trips before it crosses the limit (2: chosen when the
+    watchdog read each sample one tick late; kept, a margin for the retraction to act);
+    only once the contact has settled, `settle_s` after the
     first contact (a touch-down rises steeply and settles: a pass on a plate raised 6 mm
     touches down at 48 N and settles at 40 N; extrapolated, it would trip).
     """
@@ -187,8 +188,7 @@ class ForceWatchdog(LeafSystem):
         via `metrics(context)`.
 
     Discrete state updated every `period` s from t = period (the sensor's sample instants;
-    the update reads the sample the sensor held before its own update at the same instant,
-    the loop's one-sample delay, which the force check's extrapolation covers).
+    the update reads the sample taken at its own instant, systems/sampling.py).
     n_B (3): the plate's outward normal in base (the diagram's nominal normal).
     """
 
