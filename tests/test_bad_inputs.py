@@ -365,6 +365,95 @@ def cli_train_epochs(good, tmp):
     return argv, out, ["epochs"]
 
 
+def _train_config(good, tmp, name, text):
+    argv, out = _train(good, tmp, good / "episodes")
+    f = tmp / name
+    if text is not None:
+        f.write_text(text)
+    return [*argv, "--config", str(f)], out
+
+
+def cli_train_config_not_yaml(good, tmp):
+    return (*_train_config(good, tmp, "train_broken.yaml", "epochs: [1\n"), ["train_broken.yaml", "while parsing"])
+
+
+def cli_train_config_unknown_key(good, tmp):
+    return (*_train_config(good, tmp, "train_unknown.yaml", "epochz: 3\n"), ["train_unknown.yaml", "epochz"])
+
+
+def cli_train_config_wrong_type(good, tmp):
+    return (*_train_config(good, tmp, "train_typed.yaml", "epochs: many\n"), ["train_typed.yaml", "many"])
+
+
+def cli_train_config_bad_value(good, tmp):
+    return (*_train_config(good, tmp, "train_arch.yaml", "model: {arch: magic}\n"),
+            ["train_arch.yaml", "model.arch", "magic"])
+
+
+def cli_train_config_missing(good, tmp):
+    return (*_train_config(good, tmp, "train_nope.yaml", None), ["train_nope.yaml", "no such training config file"])
+
+
+def _demonstrate(good, tmp, extra=()):
+    # --duration 2: a case that is not refused up front simulates 4 s, not the default 27.
+    out = tmp / "skill_out"
+    return ["demonstrate", "--out", str(out), "--duration", "2", "--no-progress", *extra], out
+
+
+def scenario_demonstrate_missing(good, tmp):
+    return (*_demonstrate(good, tmp, ["--scenario", str(tmp / "nope.yaml")]), ["nope.yaml", "no such scenario file"])
+
+
+def scenario_demonstrate_not_yaml(good, tmp):
+    f = tmp / "broken.yaml"
+    f.write_text("demonstrator: {force_mean: [22\n")
+    return (*_demonstrate(good, tmp, ["--scenario", str(f)]), ["broken.yaml", "not valid YAML"])
+
+
+def scenario_demonstrate_set_not_yaml(good, tmp):
+    return (*_demonstrate(good, tmp, ["--set", "demonstrator: {force_mean: [22"]), ["--set", "not valid YAML"])
+
+
+def scenario_demonstrate_set_unknown_key(good, tmp):
+    return (*_demonstrate(good, tmp, ["--set", "demonstrator: {speed: 3}"]), ["--set", "demonstrator.speed"])
+
+
+def scenario_demonstrate_set_impossible(good, tmp):
+    return (*_demonstrate(good, tmp, ["--set", "demonstrator: {force_mean: -5}"]),
+            ["--set", "demonstrator.force_mean", "> 0"])
+
+
+def scenario_demonstrate_sensor_rate(good, tmp):
+    # Refused up front: it used to fail after the simulation, with scenario.yaml written.
+    return (*_demonstrate(good, tmp, ["--set", "sensor: {rate_hz: 100}"]), ["--set", "sensor.rate_hz", "50 Hz"])
+
+
+def cli_demonstrate_duration_zero(good, tmp):
+    argv, out = _demonstrate(good, tmp)
+    argv[argv.index("--duration") + 1] = "0"
+    return argv, out, ["--duration", "> 0"]
+
+
+def cli_demonstrate_duration_negative(good, tmp):
+    argv, out = _demonstrate(good, tmp)
+    argv[argv.index("--duration") + 1] = "-2"
+    return argv, out, ["--duration", "> 0"]
+
+
+def cli_demonstrate_duration_nan(good, tmp):
+    argv, out = _demonstrate(good, tmp)
+    argv[argv.index("--duration") + 1] = "nan"
+    return argv, out, ["--duration", "> 0"]
+
+
+def cli_demonstrate_out_is_a_file(good, tmp):
+    argv, _ = _demonstrate(good, tmp)
+    f = tmp / "taken"
+    f.write_text("not a directory\n")
+    argv[argv.index("--out") + 1] = str(f)
+    return argv, tmp / "nothing", ["taken", "--out", "must be a directory"]
+
+
 CASES = [Case(f.__name__, f) for f in (
     scenario_unknown_key, scenario_wrong_type, scenario_not_yaml, scenario_impossible_value,
     scenario_missing, scenario_bad_fault, scenario_bad_safety,
@@ -375,6 +464,12 @@ CASES = [Case(f.__name__, f) for f in (
     rtde_missing_column, rtde_not_a_number, rtde_time_backwards, rtde_binary, rtde_short_row,
     cli_negative_duration, cli_nan_duration, cli_not_a_float, cli_press_depth, cli_diagram_suffix,
     cli_unknown_command, cli_missing_required, cli_train_epochs,
+    cli_train_config_not_yaml, cli_train_config_unknown_key, cli_train_config_wrong_type,
+    cli_train_config_bad_value, cli_train_config_missing,
+    scenario_demonstrate_missing, scenario_demonstrate_not_yaml, scenario_demonstrate_set_not_yaml,
+    scenario_demonstrate_set_unknown_key, scenario_demonstrate_set_impossible,
+    scenario_demonstrate_sensor_rate, cli_demonstrate_duration_zero, cli_demonstrate_duration_negative,
+    cli_demonstrate_duration_nan, cli_demonstrate_out_is_a_file,
 )]
 
 
@@ -418,7 +513,7 @@ def test_enough_distinct_cases():
 
 @pytest.mark.parametrize("case", _params(
     [c for c in CASES if c.name in ("scenario_unknown_key", "skill_npz_truncated", "checkpoint_code", "cli_not_a_float",
-                                     "skill_collect_not_a_skill")]))
+                                     "skill_collect_not_a_skill", "cli_train_config_not_yaml")]))
 def test_console_script_in_a_subprocess(case, good, tmp_path):
     """The installed entry point behaves the same (exit 2, one line, no traceback)."""
     made = case.make(good, tmp_path)

@@ -71,8 +71,11 @@ def test_tracks_the_desired_force_in_contact_from_the_first_sample(nominal):
     assert F_n[0] > 15.0  # already pressing when the record starts
     assert demo.metrics["force_rmse_n"] < 0.5
     assert demo.metrics["contact_lost_s"] == 0.0
-    # Pressing is along the normal: fz ~ F_n, friction ~ mu F_n in the tangent plane.
-    assert np.abs(demo.wrench[:, 2] - F_n).max() < 1e-9
+    # Pressing is along the nominal plate's normal, base z (so F_n is the sensor's own fz),
+    # and the measured fz follows the demonstrator's desired force sample by sample.
+    np.testing.assert_allclose(demo.n_B, [0.0, 0.0, 1.0], atol=1e-12)
+    assert np.abs(demo.wrench[:, 2] - demo.F_desired).max() < 0.5
+    # Friction ~ mu F_n in the tangent plane.
     mu = 0.5
     f_t = np.linalg.norm(demo.wrench[:, :2], axis=1)
     assert np.median(f_t / F_n) == pytest.approx(mu, rel=0.1)

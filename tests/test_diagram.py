@@ -48,7 +48,40 @@ def test_wiring_and_handles(setup):
     st.plant.SetPositions(pc, st.arm, h.q_start)
     X = st.plant.CalcRelativeTransform(pc, st.base_frame, st.tcp_frame)
     np.testing.assert_allclose(X.translation(), skill.dmp.start_p, atol=1e-6)
-    assert "GetGraphvizString" in dir(diagram) and "impedance" in diagram.GetGraphvizString(max_depth=1)
+    assert "impedance" in diagram.GetGraphvizString(max_depth=1)
+    # The loop's signal paths, port to port (Diagram.connection_map).
+    edges = set()
+    for (in_sys, in_port), (out_sys, out_port) in diagram.connection_map().items():
+        edges.add(f"{out_sys.get_name()}.{out_sys.get_output_port(out_port).get_name()} -> "
+                  f"{in_sys.get_name()}.{in_sys.get_input_port(in_port).get_name()}")
+    arm = st.plant.GetModelInstanceName(st.arm)
+    required = {
+        "plant.reaction_forces -> ft_sensor.reaction_forces",
+        "plant.body_poses -> ft_sensor.body_poses",
+        "ft_sensor.F_Tc_B -> force_error.F_measured",
+        "dmp.phase -> force_error.phase",
+        "zero_coupling.y0 -> dmp.coupling",
+        f"impedance.tau -> plant.{arm}_actuation",
+        f"plant.{arm}_state -> impedance.estimated_state",
+        "plant.contact_results -> wheel_friction.contact_results",
+    }
+    # The skill's commands reach the controller (through the watchdog's gate with safety on).
+    commands = {"dmp.X_BT_desired": "X_BT_desired", "dmp.V_BT_desired": "V_BT_desired",
+                "dmp.A_BT_desired": "A_BT_desired"}
+    if scenario.controller.force_feedforward:
+        commands["force_error.F_expected"] = "F_Tc_B_feedforward"
+    gated = {"X_BT_desired": "X_BT_commanded", "V_BT_desired": "V_BT_commanded", "A_BT_desired": "A_BT_commanded",
+             "F_Tc_B_feedforward": "F_Tc_B_feedforward_commanded"}
+    for source, port in commands.items():
+        if scenario.safety.enabled:
+            required |= {f"{source} -> safe_command.{port}", f"safe_command.{gated[port]} -> impedance.{port}"}
+        else:
+            required.add(f"{source} -> impedance.{port}")
+    assert required <= edges, sorted(required - edges)
+    # The wheel's friction acts on the plant (held at its own rate, or directly).
+    friction = "wheel_friction.applied_spatial_force"
+    assert (f"{friction} -> plant.applied_spatial_force" in edges
+            or {f"{friction} -> friction_hold.u", "friction_hold.y -> plant.applied_spatial_force"} <= edges)
 
 
 def test_log_has_every_key_at_the_sensor_rate(nominal_run):

@@ -114,6 +114,88 @@ def test_known_push_is_read_at_tcp_in_base(pushed):
         np.testing.assert_allclose(log[name][-1][1], expected, atol=1e-5 * np.linalg.norm(F_PUSH_W))
 
 
+# Tilted tool poses (offsets from q_home, rad): the tool axis 12, 50, 55 and 90 degrees
+# from pointing down, the wheel well above the plate. At q_home the tool's centre of mass
+# is right above the tcp; here its weight has a lever arm about the tcp and the sensor.
+TILTED = {
+    "wrist_1": ([0, -0.4, 0, 0.6, 0, 0], 11.5),
+    "wrist_2": ([0, -0.4, 0, 0, 0.8, 0], 50.1),
+    "all_joints": ([0.3, -0.4, 0.3, -0.7, -0.6, 1.2], 54.9),
+    "horizontal": ([0, -0.5, 0, 0, np.pi / 2, 0], 90.0),
+}
+# A push on the wheel at a point off the tcp (wheel frame, m): a moment about the tcp too.
+P_WHEEL_PUSH = np.array([0.01, -0.02, 0.005])
+
+
+def _held_at(offset, push: bool):
+    """The arm held at rest at q = q_home + offset (joint PD to q + the gravity torques at q),
+    the direct and the 50 Hz sensor; optionally F_PUSH_W applied to the wheel at
+    P_WHEEL_PUSH. Returns (station, plant context, {sensor: F_Tc_B}) after 0.3 s."""
+    builder = DiagramBuilder()
+    station = add_station(builder, Scenario(), joint_pd_gains=(KP, KD))
+    plant = station.plant
+    q = station.q_home + np.asarray(offset, float)
+    sensors = {name: builder.AddNamedSystem(name, FtSensor(station, SensorConfig(), seed=1, period=period))
+               for name, period in (("direct", 0.0), ("sampled", None))}
+    for sensor in sensors.values():
+        builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
+        builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
+    desired = builder.AddSystem(ConstantVectorSource(np.concatenate([q, np.zeros(6)])))
+    builder.Connect(desired.get_output_port(), plant.get_desired_state_input_port(station.arm))
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, station.arm, q)
+    tau_g = plant.CalcGravityGeneralizedForces(context)
+    ff = builder.AddSystem(ConstantVectorSource(-plant.GetVelocitiesFromArray(station.arm, tau_g)))
+    builder.Connect(ff.get_output_port(), plant.get_actuation_input_port(station.arm))
+    if push:
+        force = ExternallyAppliedSpatialForce()
+        force.body_index = station.wheel_body.index()
+        force.p_BoBq_B = P_WHEEL_PUSH
+        force.F_Bq_W = SpatialForce(tau=np.zeros(3), f=F_PUSH_W)
+        source = builder.AddSystem(ConstantValueSource(AbstractValue.Make([force])))
+        builder.Connect(source.get_output_port(), plant.get_applied_spatial_force_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(root), station.arm, q)
+    simulator.AdvanceTo(0.3)
+    pc = plant.GetMyContextFromRoot(root)
+    readings = {name: s.GetOutputPort("F_Tc_B").Eval(s.GetMyContextFromRoot(root)).copy()
+                for name, s in sensors.items()}
+    return station, pc, readings
+
+
+@pytest.mark.parametrize("pose", list(TILTED))
+def test_tared_and_reads_a_known_push_at_tilted_tool_poses(pose):
+    """Gravity compensation with the tool's weight off the sensor axis: at rest in free air
+    the reading is zero; a known push is read as its force and its moment about the tcp, in
+    base, whatever the tool's orientation."""
+    offset, tilt_deg = TILTED[pose]
+    station, pc, free = _held_at(offset, push=False)
+    plant = station.plant
+    X_WTc = plant.CalcRelativeTransform(pc, plant.world_frame(), station.tcp_frame)
+    assert np.degrees(np.arccos(-X_WTc.rotation().col(2)[2])) == pytest.approx(tilt_deg, abs=0.5)
+    assert plant.get_contact_results_output_port().Eval(pc).num_hydroelastic_contacts() == 0
+    np.testing.assert_allclose(plant.GetVelocities(pc, station.arm), 0.0, atol=1e-6)  # at rest
+    # The weight the compensation removes: 11.4 N with a lever arm about the tcp.
+    m = plant.CalcTotalMass(pc, [station.tool])
+    p_WCm = plant.CalcCenterOfMassPositionInWorld(pc, [station.tool])
+    weight_moment = np.cross(p_WCm - X_WTc.translation(), m * plant.gravity_field().gravity_vector())
+    assert np.linalg.norm(weight_moment) > 0.05, weight_moment  # N m: an uncompensated moment would show
+    for name, w in free.items():
+        np.testing.assert_allclose(w, 0.0, atol=1e-6, err_msg=name)
+
+    station, pc, pushed = _held_at(offset, push=True)
+    plant = station.plant
+    R_BW = plant.CalcRelativeRotationMatrix(pc, station.base_frame, plant.world_frame()).matrix()
+    p_WTc = plant.CalcRelativeTransform(pc, plant.world_frame(), station.tcp_frame).translation()
+    p_WQ = plant.EvalBodyPoseInWorld(pc, station.wheel_body) @ P_WHEEL_PUSH
+    expected = np.concatenate([R_BW @ F_PUSH_W, R_BW @ np.cross(p_WQ - p_WTc, F_PUSH_W)])
+    assert np.linalg.norm(expected[3:]) > 0.1
+    for name, w in pushed.items():
+        np.testing.assert_allclose(w, expected, atol=1e-5 * np.linalg.norm(F_PUSH_W), err_msg=name)
+
+
 def test_sampled_at_rate_and_zero_before_first_sample(pushed):
     _, sensors, log, _ = pushed
     assert sensors["dropping"].period == pytest.approx(1 / 50)

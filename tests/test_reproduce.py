@@ -67,7 +67,8 @@ def _pieces_missing():
     needs = {"drake_polish.diagram": ("simulate_polishing", "simulate_force_pi", "save_log"),
              "drake_polish.demonstration": ("demonstrate_skill",),
              "drake_polish.feedback.training": ("train",), "drake_polish.feedback.inference": ("load_feedback",),
-             "drake_polish.dmp": ("load_skill",), "drake_polish.collect": ("run_collection",)}
+             "drake_polish.dmp": ("load_skill",), "drake_polish.collect": ("run_collection",),
+             "drake_polish.reproduce": ("stage_collect", "stage_train", "stage_evaluate")}
     missing = []
     for mod, names in needs.items():
         try:
@@ -79,18 +80,52 @@ def _pieces_missing():
     return missing
 
 
-@pytest.mark.slow
-def test_tiny_reproduction_end_to_end(tmp_path):
+def test_the_reproduction_pieces_are_there():
+    """What the reproduction (and the tests below) call: a rename fails here, fast, instead
+    of turning the end-to-end test into a skip."""
     missing = _pieces_missing()
-    if missing:
-        pytest.skip(f"pieces not landed yet: {', '.join(missing)}")
+    assert not missing, f"pieces of the reproduction missing: {', '.join(missing)}"
+
+
+TINY = dict(quick=True, dataset1_episodes=2, dataset2_episodes=2, epochs=3, held_out_environments=1,
+            duration=2.0, workers=1)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """The tiny reproduction through the command line, uninterrupted; and a copy of its run
+    directory as it stood right after the collection (what a run stopped there leaves
+    behind), taken on the way. Its report as written, before the tests add to the run."""
+    import shutil
+    from types import SimpleNamespace
+
+    from drake_polish import reproduce as rp
     from drake_polish.cli import main
 
-    out = tmp_path / "tiny"
-    config = ReproduceConfig(quick=True, dataset1_episodes=2, dataset2_episodes=2, epochs=3,
-                             held_out_environments=1, duration=2.0, workers=1)
-    save_config(config, tmp_path / "tiny.yaml")
-    assert main(["reproduce", "--config", str(tmp_path / "tiny.yaml"), "--out", str(out)]) == 0
+    missing = _pieces_missing()
+    assert not missing, f"pieces of the reproduction missing: {', '.join(missing)}"
+    root = tmp_path_factory.mktemp("tiny")
+    out, after_collect = root / "tiny", root / "after_collect"
+    config = ReproduceConfig(**TINY)
+    save_config(config, root / "tiny.yaml")
+    stage_train = rp.stage_train
+
+    def copy_then_train(*args, **kwargs):
+        shutil.copytree(out, after_collect)
+        return stage_train(*args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rp, "stage_train", copy_then_train)
+        assert main(["reproduce", "--config", str(root / "tiny.yaml"), "--out", str(out)]) == 0
+    layout = RunLayout(out)
+    return SimpleNamespace(root=root, out=out, after_collect=after_collect, config=config,
+                           config_file=root / "tiny.yaml", report=json.loads(layout.report_json.read_text()),
+                           report_md=layout.report_md.read_text())
+
+
+@pytest.mark.slow
+def test_tiny_reproduction_end_to_end(tiny, tmp_path):
+    out, config = tiny.out, tiny.config
     layout = RunLayout(out)
     data = json.loads(layout.report_json.read_text())
     for d in DATASETS:
@@ -172,6 +207,107 @@ def test_tiny_reproduction_end_to_end(tmp_path):
         assert heading in md
     assert set(json.loads(layout.report_json.read_text())["diagnostics"]) == {"input_sensitivity", "surrogate_check"}
     assert "two_seeds" in json.loads(layout.report_json.read_text())["ablations"]
+
+
+# Report entries that measure this machine's speed, not the reproduction.
+WALL_CLOCK_KEYS = {"timings_s", "real_time_factor", "cpu_real_time_factor", "wall_s", "cpu_s", "wall_time_s"}
+
+
+def _comparable_report(report: dict, run_dir: Path):
+    def strip(x):
+        if isinstance(x, dict):
+            return {k: strip(v) for k, v in x.items() if k not in WALL_CLOCK_KEYS}
+        if isinstance(x, list):
+            return [strip(v) for v in x]
+        return x.replace(str(run_dir), "<run>") if isinstance(x, str) else x
+
+    return strip(report)
+
+
+def _comparable_markdown(md: str, run_dir: Path) -> list:
+    """report.md's lines without the Timings section and the real-time factor column."""
+    lines, skip, drop_last_cell = [], False, False
+    for line in md.replace(str(run_dir), "<run>").splitlines():
+        if line.startswith("## "):
+            skip = line == "## Timings"
+        if skip:
+            continue
+        if line.startswith("|") and line.rstrip().endswith("| real-time factor |"):
+            drop_last_cell = True
+        elif not line.startswith("|"):
+            drop_last_cell = False
+        lines.append(line.rstrip().rsplit("|", 2)[0] + "|" if drop_last_cell else line)
+    return lines
+
+
+@pytest.mark.slow
+def test_a_reproduction_stopped_after_the_collection_resumes_to_the_same_report(tiny, tmp_path, capsys):
+    """Resuming: the run directory as a reproduction stopped right after the collection
+    left it, in its place (episodes name their skill by its absolute path: a run directory
+    resumes where it was made). Rerun, stopped again (Ctrl-C) when the evaluation starts,
+    then rerun to the end: the demonstration and the episodes are kept as they were (not
+    redone), the models of the second invocation are kept by the third, and the report is
+    the uninterrupted run's (but for wall-clock timings)."""
+    import os
+
+    finished = tmp_path / "finished"
+    os.rename(tiny.out, finished)  # the uninterrupted run steps aside; put back below
+    try:
+        os.rename(tiny.after_collect, tiny.out)
+        try:
+            _stop_and_resume(tiny, capsys)
+        finally:
+            os.rename(tiny.out, tiny.after_collect)
+    finally:
+        os.rename(finished, tiny.out)
+
+
+def _stop_and_resume(tiny, capsys):
+    from drake_polish import reproduce as rp
+    from drake_polish.cli import main
+
+    out = tiny.out
+    layout = RunLayout(out)
+    assert not layout.report_json.exists() and not layout.model("dataset1", "pmnn").exists()
+
+    def state(p):  # collection.json is rewritten (the same) on every run; the rest is not touched
+        return p.read_bytes() if p.name == "collection.json" else (p.stat().st_mtime_ns, p.read_bytes())
+
+    kept = {p: state(p) for d in ("skill", "dataset1", "dataset2") for p in sorted((out / d).rglob("*")) if p.is_file()}
+    assert sum(p.suffix == ".npz" and p.parent.name.startswith("dataset") for p in kept) == 4
+    timings_before = layout.read_timings()
+    argv = ["reproduce", "--config", str(tiny.config_file), "--out", str(out)]
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rp, "stage_evaluate", interrupt)
+        try:
+            code = main(argv)
+        except KeyboardInterrupt:
+            pytest.fail("the command let Ctrl-C through")
+    err = capsys.readouterr().err
+    assert code == 130 and "interrupted" in err, err[-2000:]
+    assert "[reproduce] demonstrate: already there" in err and "[reproduce] collect: already there" in err
+    assert "[reproduce] train: done" in err
+    models = {p: p.stat().st_mtime_ns for d in DATASETS for a in ("pmnn", "pmdrnn", "linear")
+              for p in (layout.model(d, a), layout.history(d, a))}
+    assert all(p.is_file() for p in models) and not layout.report_json.exists()
+
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "[reproduce] train: already there" in err and "[reproduce] evaluate: done" in err, err[-2000:]
+    assert {p: p.stat().st_mtime_ns for p in models} == models
+    assert {p: state(p) for p in kept} == kept
+    timings = layout.read_timings()
+    for stage in ("demonstrate", "collect"):  # recorded by the first invocation only
+        assert timings[stage] == timings_before[stage]
+    assert {"train", "evaluate", "report"} <= set(timings)
+
+    resumed = json.loads(layout.report_json.read_text())
+    assert _comparable_report(resumed, out) == _comparable_report(tiny.report, tiny.out)
+    assert _comparable_markdown(layout.report_md.read_text(), out) == _comparable_markdown(tiny.report_md, tiny.out)
 
 
 def test_cli_bad_config_exits_2(tmp_path, capsys):

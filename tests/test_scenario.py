@@ -51,6 +51,20 @@ def test_missing_file(tmp_path):
 
 
 def test_defaults_are_valid():
+    import copy
+
     from drake_polish.scenario import validate_scenario
 
-    validate_scenario(Scenario())
+    defaults = Scenario()
+    validate_scenario(defaults)  # raises InputError on an impossible value
+    # An empty override is the defaults, and it passed the same validation on load.
+    assert scenario_to_yaml(load_scenario(data="{}")) == scenario_to_yaml(defaults)
+    # The validation does look at the values: one impossible value in the defaults is refused.
+    for edit, key in [(lambda s: setattr(s.plant_config, "time_step", 0.0), "plant_config.time_step"),
+                      (lambda s: setattr(s.wheel, "radius", -0.01), "wheel.radius"),
+                      (lambda s: setattr(s.sensor, "rate_hz", 0.0), "sensor.rate_hz"),
+                      (lambda s: setattr(s.skill, "n_basis", 1), "skill.n_basis")]:
+        bad = copy.deepcopy(defaults)
+        edit(bad)
+        with pytest.raises(InputError, match=key.replace(".", r"\.")):
+            validate_scenario(bad)

@@ -110,17 +110,105 @@ def test_diagram_command_writes_graphviz(tmp_path, capsys):
     _one_line_error(capsys)
 
 
+def _unpack_msgpack(data: bytes):
+    """The msgpack subset Meshcat's messages use (maps, arrays, strings, numbers, bools,
+    nil, bin/ext as bytes): the replay's recorded animation without a msgpack dependency."""
+    import struct
+
+    def read(i):
+        b = data[i]
+        i += 1
+        if b <= 0x7F:
+            return b, i
+        if b >= 0xE0:
+            return b - 0x100, i
+        if 0x80 <= b <= 0x8F:
+            return read_map(i, b & 0x0F)
+        if 0x90 <= b <= 0x9F:
+            return read_array(i, b & 0x0F)
+        if 0xA0 <= b <= 0xBF:
+            n = b & 0x1F
+            return data[i:i + n].decode(), i + n
+        fixed = {0xC0: None, 0xC2: False, 0xC3: True}
+        if b in fixed:
+            return fixed[b], i
+        scalars = {0xCA: ">f", 0xCB: ">d", 0xCC: ">B", 0xCD: ">H", 0xCE: ">I", 0xCF: ">Q",
+                   0xD0: ">b", 0xD1: ">h", 0xD2: ">i", 0xD3: ">q"}
+        if b in scalars:
+            fmt = scalars[b]
+            return struct.unpack_from(fmt, data, i)[0], i + struct.calcsize(fmt)
+        sized = {0xC4: (">B", "bin"), 0xC5: (">H", "bin"), 0xC6: (">I", "bin"),
+                 0xD9: (">B", "str"), 0xDA: (">H", "str"), 0xDB: (">I", "str"),
+                 0xDC: (">H", "array"), 0xDD: (">I", "array"), 0xDE: (">H", "map"), 0xDF: (">I", "map"),
+                 0xC7: (">B", "ext"), 0xC8: (">H", "ext"), 0xC9: (">I", "ext")}
+        if b in sized:
+            fmt, kind = sized[b]
+            n = struct.unpack_from(fmt, data, i)[0]
+            i += struct.calcsize(fmt)
+            if kind == "array":
+                return read_array(i, n)
+            if kind == "map":
+                return read_map(i, n)
+            if kind == "ext":
+                i += 1  # the type byte
+            raw = data[i:i + n]
+            return (raw.decode() if kind == "str" else raw), i + n
+        if 0xD4 <= b <= 0xD8:  # fixext 1..16
+            n = 1 << (b - 0xD4)
+            return data[i + 1:i + 1 + n], i + 1 + n
+        raise ValueError(f"msgpack byte 0x{b:02x} at {i - 1}")
+
+    def read_array(i, n):
+        out = []
+        for _ in range(n):
+            v, i = read(i)
+            out.append(v)
+        return out, i
+
+    def read_map(i, n):
+        out = {}
+        for _ in range(n):
+            k, i = read(i)
+            v, i = read(i)
+            out[k] = v
+        return out, i
+
+    value, end = read(0)
+    assert end == len(data), "trailing bytes"
+    return value
+
+
 def test_meshcat_replay_is_written_with_contact_forces(skill_dir, tmp_path):
+    """The self-contained replay holds a recorded animation of the whole run: at 30 fps, one
+    frame per 1/30 s from the start of the pass to its end (the run's log), every tracked
+    robot link and the contact-force arrows in it."""
     import base64
     import re
 
     html = tmp_path / "replay.html"
-    assert main(["simulate", "--skill", str(skill_dir), "--duration", "0.2", "--out", str(tmp_path / "run"),
+    assert main(["simulate", "--skill", str(skill_dir), "--duration", "0.3", "--out", str(tmp_path / "run"),
                  "--meshcat-html", str(html), "--no-progress"]) == 0
     text = html.read_text()
     assert "<script src=" not in text  # self-contained
     blobs = [base64.b64decode(b) for b in
              re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", text)]
     animation = [b for b in blobs if b"set_animation" in b]
-    assert animation, "no recorded animation"
-    assert b"contact_forces" in animation[0]  # the contact arrows are part of the replay
+    assert len(animation) == 1, "no recorded animation" if not animation else "more than one"
+    message = _unpack_msgpack(animation[0])
+    assert message["type"] == "set_animation"
+    clips = {a["path"]: a["clip"] for a in message["animations"]}
+    assert {clip["fps"] for clip in clips.values()} == {30.0}
+    assert any("contact_forces" in path for path in clips)  # the contact arrows are part of the replay
+    with np.load(tmp_path / "run" / "log.npz") as log:
+        t = log["t"]
+    # The frames of the arm's last link and the wheel: consecutive, from the pass's start to its end.
+    links = [p for p in clips if p.endswith(("/wrist_3_link", "/wheel"))]
+    assert len(links) == 2, sorted(clips)
+    for path in links:
+        (track,) = [tr for tr in clips[path]["tracks"] if tr["name"] == ".position"]
+        frames = [k["time"] for k in track["keys"]]
+        assert frames == list(range(frames[0], frames[-1] + 1)), path  # one key per frame, no gap
+        assert frames[0] <= 1  # recording from the first publish after t = 0
+        fps = clips[path]["fps"]
+        assert abs(frames[-1] / fps - t[-1]) <= 1.0 / fps + 1e-9, (path, frames[-1], t[-1])
+        assert len(frames) >= round((t[-1] - t[0]) * fps)
