@@ -3,7 +3,8 @@ seeds and run them on a reproduction's held-out environments.
 
     .venv/bin/python analysis/ablation.py runs/full --out runs/full/ablation/seeds \
         [--data runs/full/dataset1 [more episode directories ...]] [--archs pmnn pmdrnn] \
-        [--seeds 0 1 2] [--set "{grad_clip: 0.0}"] [--workers 2]
+        [--seeds 0 1 2] [--set "{grad_clip: 0.0}"] [--scenario-set "skill: {coupling_delay_samples: 2}"] \
+        [--workers 2]
 
 For a `drake-polish reproduce` run directory (its skill/, scenario.yaml, eval/<env>/
 scenario.yaml): trains every arch on the episodes of --data (default RUN/dataset1, the
@@ -16,6 +17,8 @@ the run's held-out environments exactly as the reproduction's evaluation does
 eval/<env>/<arch>/{log.npz, metrics.json}, and OUT/ablation.json, OUT/ablation.md: per arch
 and seed the training errors and the mean closed-loop force RMSE (whole pass, first half),
 then the spread over seeds. Finished trainings and evaluations are kept on a re-run.
+--scenario-set: scenario keys (YAML) applied over every held-out environment's scenario for
+the evaluation only (OUT/scenarios/<env>.yaml), e.g. a loop delay; training is unchanged.
 """
 
 from __future__ import annotations
@@ -52,7 +55,8 @@ def markdown(summary: dict, meta: dict) -> str:
     L = ["# Training variants in closed loop\n",
          f"Run `{meta['run']}`; data: {', '.join(f'`{d}`' for d in meta['data'])} "
          f"({meta['episodes']} episodes, {meta.get('epochs', '?')} epochs); "
-         f"overrides: `{meta['overrides'] or 'none (the defaults)'}`; held-out environments: "
+         f"overrides: `{meta['overrides'] or 'none (the defaults)'}`; scenario overrides in the evaluation: "
+         f"`{meta.get('scenario_overrides') or 'none'}`; held-out environments: "
          f"{', '.join(meta['environments'])}. Errors: the trainer's normalised MSE (training teacher-forced, "
          "validation free-running); force RMSE: mean over the environments [N].\n",
          "| arch | seed | training error | validation error | force RMSE [N] | first half [N] | per environment [N] |",
@@ -89,6 +93,8 @@ def _main(argv) -> int:
     p.add_argument("--archs", nargs="+", default=["pmnn", "pmdrnn"], choices=ARCHS)
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--set", dest="overrides", default="", help="TrainingConfig keys as YAML, e.g. \"{epochs: 300}\"")
+    p.add_argument("--scenario-set", dest="scenario_overrides", default="",
+                   help="scenario keys as YAML over every held-out environment's scenario, for the evaluation only")
     p.add_argument("--workers", type=int, default=2)
     args = p.parse_args(argv)
     from drake_polish.datasets import load_episodes
@@ -108,6 +114,17 @@ def _main(argv) -> int:
     base = load_training_config(data=args.overrides,
                                 defaults=paper_training_config(scenario, "pmdrnn", run_epochs, 0))
     log = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
+    if args.scenario_overrides:
+        from drake_polish.scenario import save_scenario
+
+        moved = []
+        for env in envs:
+            path = args.out / "scenarios" / f"{env.parent.name}.yaml"
+            save_scenario(load_scenario(env, data=args.scenario_overrides), path)  # a bad --scenario-set fails here
+            moved.append(path)
+        env_files = dict(zip([e.parent.name for e in envs], moved))
+    else:
+        env_files = {e.parent.name: e for e in envs}
     train_jobs, eval_jobs = [], []
     for seed in args.seeds:
         d = args.out / f"seed_{seed}"
@@ -120,7 +137,8 @@ def _main(argv) -> int:
             for env in envs:
                 e = d / "eval" / env.parent.name / arch
                 if not (e / "metrics.json").is_file():
-                    eval_jobs.append(EvalJob(env_id=env.parent.name, controller=arch, scenario=str(env),
+                    eval_jobs.append(EvalJob(env_id=env.parent.name, controller=arch,
+                                             scenario=str(env_files[env.parent.name]),
                                              skill=str(run / "skill"), model=str(model), log=str(e / "log.npz"),
                                              metrics=str(e / "metrics.json")))
     _run_jobs(train_one, train_jobs, args.workers, log, lambda j: f"trained {j.label}")
@@ -138,6 +156,7 @@ def _main(argv) -> int:
                 "per_environment": [m["force_rmse_n"] for m in metrics]}
     summary = summarise(results)
     meta = {"run": str(run), "data": data, "episodes": episodes, "epochs": base.epochs, "overrides": args.overrides,
+            "scenario_overrides": args.scenario_overrides,
             "archs": args.archs, "seeds": args.seeds, "environments": [e.parent.name for e in envs]}
     write_json(args.out / "ablation.json", {"meta": meta, "summary": summary})
     write_text(args.out / "ablation.md", markdown(summary, meta))

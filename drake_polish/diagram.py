@@ -434,7 +434,8 @@ def sampled_log_rows(times: np.ndarray, t_end: float) -> int:
     publishes at t_k before the discrete updates due at t_k, which is the tick in which the
     50 Hz systems output sample k (systems/sampling.py): row k is the sample taken at t_k."""
     n = int(np.count_nonzero(times <= t_end + 1e-9))
-    if n == 0 or times[n - 1] < t_end - 1e-9:
+    period = float(np.median(np.diff(times))) if times.size > 1 else np.inf
+    if n == 0 or times[n - 1] < t_end - period + 1e-9:  # t_end need not lie on the grid
         raise RuntimeError(f"the log ends at {times[n - 1] if n else None} s, before t_end = {t_end} s")
     return n
 

@@ -70,3 +70,10 @@ def test_a_configured_coupling_delay_is_exactly_that_many_samples(setup, n):
     log, _ = simulate_polishing(delayed, skill, feedback=model, duration=DURATION, progress=False)
     np.testing.assert_allclose(log["coupling"], _model_outputs(model, log, shift=n), rtol=0, atol=1e-9)
     assert np.abs(log["coupling"]).max() > 1e-3
+
+
+def test_a_duration_off_the_sample_grid_ends_on_the_last_sample_before_it():
+    scenario = load_scenario(NOMINAL_SCENARIO)
+    demo = run_demonstration(scenario, duration=0.51, progress=False)
+    np.testing.assert_allclose(demo.t[-1], 0.5)
+    assert demo.t.shape == (26,)

@@ -1,0 +1,157 @@
+"""docs/results.md from the reproductions' report.json and their ablations' ablation.json.
+
+    .venv/bin/python analysis/results_md.py --quick runs/demo --full runs/full --out docs/results.md
+
+Every number in the page comes from a run directory (RUN/report.json, written by
+`drake-polish reproduce` or analysis/report.py, and RUN/ablation/NAME/ablation.json, written by
+analysis/ablation.py), except the column of the reproduction before the issue-16 fixes, which
+is quoted from docs/results_before_issue16.md (BEFORE_FIX below) so that old and new stand
+side by side.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from drake_polish.errors import InputError, exit_code
+from drake_polish.fileio import read_json, write_text
+
+# The reproduction before the fixes of issue 16 (fake first force sample, two samples of
+# loop delay): docs/results_before_issue16.md's headline table and seed spreads.
+BEFORE_FIX = {
+    "quick": {"train": {"dataset1": (0.0182, 0.0182), "dataset2": (0.0194, 0.0145)},
+              "validation": (1.30, 2.03, 0.49),
+              "force": {"none": 1.86, "linear": 1.40, "pmnn": 1.70, "pmdrnn": 2.48, "force_pi": 0.08},
+              "first_half": (1.85, 2.43),
+              "seeds": {"pmnn": "1.78 [1.63, 2.01]", "pmdrnn": "3.33 [2.48, 3.96]", "linear": "1.60 [1.40, 1.70]"}},
+    "full": {"train": {"dataset1": (0.0153, 0.0144), "dataset2": (0.0185, 0.0391)},
+             "validation": (0.61, 0.59, 0.46),
+             "force": {"none": 1.86, "linear": 1.40, "pmnn": 1.44, "pmdrnn": 1.53, "force_pi": 0.08},
+             "first_half": (1.54, 1.70),
+             "seeds": {"pmnn": "1.62 [1.44, 1.87]", "pmdrnn": "2.24 [1.53, 3.16]", "linear": "1.41 [1.40, 1.43]"}},
+}
+PAPER = {"train": {"dataset1": (0.16, 0.025), "dataset2": (0.202, 0.042)}, "force": {"pmnn": 1.83, "pmdrnn": 1.47},
+         "first_half": (2.14, 1.51)}
+CONTROLLERS = ("none", "linear", "pmnn", "pmdrnn", "force_pi")
+
+
+def _f(v, digits=2) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
+def _pair(a, b, digits=4) -> str:
+    if a is None or b is None:
+        return "-"
+    return f"{a:.{digits}g} / {b:.{digits}g} ({100 * (b / a - 1):+.0f} %)"
+
+
+def _read_report(run: Path) -> dict:
+    path = run / "report.json"
+    if not path.is_file():
+        raise InputError(path, "no report.json: run `drake-polish reproduce` (or analysis/report.py) on it first")
+    return read_json(path)
+
+
+def _spread(row) -> str:
+    if not row:
+        return "-"
+    return f"{row['mean']:.2f} [{row['min']:.2f}, {row['max']:.2f}]"
+
+
+def headline(reports: dict) -> list[str]:
+    """The paper's numbers beside each run, new (after the fixes) and before them."""
+    cols = [name for name in ("quick", "full") if name in reports]
+    head = "| | " + " | ".join(f"{c} (now) | {c} (before the fix)" for c in cols) + " | paper (real UR16e) |"
+    L = [head, "|---|" + "---|---|" * len(cols) + "---|"]
+
+    def row(label, now, before, paper):
+        cells = []
+        for c in cols:
+            cells += [now(reports[c]), before(BEFORE_FIX[c])]
+        L.append(f"| {label} | " + " | ".join(cells) + f" | {paper} |")
+
+    for d in ("dataset1", "dataset2"):
+        row(f"training error, {d}: PMNN / PMDRNN",
+            lambda r, d=d: _pair(r["training_error"][d]["pmnn"], r["training_error"][d]["pmdrnn"]),
+            lambda b, d=d: _pair(*b["train"][d]), _pair(*PAPER["train"][d], digits=3))
+    row("validation error (free-running), dataset 1: PMNN / PMDRNN / linear",
+        lambda r: " / ".join(_f(r["validation_error"]["dataset1"][a]) for a in ("pmnn", "pmdrnn", "linear")),
+        lambda b: " / ".join(_f(v) for v in b["validation"]), "")
+    row("force RMSE [N]: none / linear / PMNN / PMDRNN / force PI",
+        lambda r: " / ".join(_f(r["force_rmse_n"].get(c)) for c in CONTROLLERS),
+        lambda b: " / ".join(_f(b["force"][c]) for c in CONTROLLERS),
+        f"PMNN {PAPER['force']['pmnn']}, PMDRNN {PAPER['force']['pmdrnn']}")
+    row("force RMSE, first half [N]: PMNN / PMDRNN",
+        lambda r: " / ".join(_f(r["force_rmse_first_half_n"].get(a)) for a in ("pmnn", "pmdrnn")),
+        lambda b: " / ".join(_f(v) for v in b["first_half"]), " / ".join(str(v) for v in PAPER["first_half"]))
+    return L
+
+
+def ablations(name: str, run: Path) -> list[str]:
+    """One table of every RUN/ablation/*/ablation.json: the mean [min, max] over seeds."""
+    files = sorted((run / "ablation").glob("*/ablation.json"))
+    if not files:
+        return []
+    L = [f"### {name}: variants over training seeds (`{run}/ablation/`)\n",
+         "| variant | training overrides | evaluation scenario overrides | seeds | PMNN [N] | PMDRNN [N] | linear [N] "
+         "| validation PMNN / PMDRNN |",
+         "|---|---|---|---|---|---|---|---|"]
+    for f in files:
+        data = read_json(f)
+        meta, summary = data["meta"], data["summary"]
+        val = " / ".join(_spread((summary.get(a) or {}).get("val_error")) for a in ("pmnn", "pmdrnn"))
+        L.append(f"| {f.parent.name} | `{meta.get('overrides') or '-'}` | `{meta.get('scenario_overrides') or '-'}` "
+                 f"| {', '.join(str(s) for s in meta.get('seeds', []))} | "
+                 + " | ".join(_spread((summary.get(a) or {}).get("force_rmse_n")) for a in ("pmnn", "pmdrnn", "linear"))
+                 + f" | {val} |")
+    L.append("")
+    before = BEFORE_FIX.get(name, {}).get("seeds")
+    if before:
+        L.append(f"Before the fix, at the paper's settings over seeds 0, 1, 2: PMNN {before['pmnn']} N, "
+                 f"PMDRNN {before['pmdrnn']} N, linear {before['linear']} N.\n")
+    return L
+
+
+def page(runs: dict[str, Path]) -> str:
+    reports = {name: _read_report(run) for name, run in runs.items()}
+    cmd = " ".join(f"--{name} {run}" for name, run in runs.items())
+    L = ["# Measured results\n",
+         f"Generated by `python analysis/results_md.py {cmd} --out docs/results.md` from the runs' "
+         "report.json and ablation.json; the \"before the fix\" columns are the reproduction before "
+         "issue 16's fixes (a fake force error in every episode's first sample, two samples of loop "
+         "delay), quoted from [results_before_issue16.md](results_before_issue16.md). How each "
+         "variant was measured and what the investigations found: [experiments.md](experiments.md).\n",
+         "Force RMSE: the normal force against F_expected's normal part, mean over the 4 held-out "
+         "environments. Training errors: the trainer's normalised MSE (teacher-forced, the paper's "
+         "training curve); validation: free-running on the held-out training episodes; 1.0 = "
+         "predicting zero.\n",
+         "## The reproduction at the paper's settings\n", *headline(reports), ""]
+    for name, r in reports.items():
+        t = r.get("timings_s") or {}
+        if t:
+            L.append(f"{name} run time: " + ", ".join(f"{k} {v:.0f} s" for k, v in t.items()
+                                                     if isinstance(v, (int, float))) + ".\n")
+    L.append("## Training seeds and variants\n")
+    for name, run in runs.items():
+        L += ablations(name, run)
+    return "\n".join(L) + "\n"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description="write docs/results.md from reproduction runs")
+    p.add_argument("--quick", type=Path, default=None, help="the quick run directory (runs/demo)")
+    p.add_argument("--full", type=Path, default=None, help="the full run directory (runs/full)")
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    runs = {k: v for k, v in (("quick", args.quick), ("full", args.full)) if v is not None}
+    if not runs:
+        raise InputError("--quick/--full", "give at least one run directory")
+    write_text(args.out, page(runs))
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(exit_code("results_md.py", main))
