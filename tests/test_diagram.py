@@ -102,7 +102,7 @@ def test_log_has_every_key_at_the_sensor_rate(nominal_run):
 
 def test_nominal_replay_tracks_the_expected_force(nominal_run):
     log, metrics = nominal_run
-    assert metrics["force_rmse_n"] < 1.0
+    assert metrics["force_rmse_n"] < 0.1  # measured 0.030 N (3 s skill): ~3x
     assert metrics["contact_lost_s"] == 0.0
     # The tcp follows the demonstrated path (the skill is the demonstration's measured path).
     assert np.abs(log["p"] - log["p_desired"]).max() < 1e-3

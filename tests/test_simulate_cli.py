@@ -49,7 +49,7 @@ def test_demonstrate_writes_the_skill_and_the_demonstration(skill_dir, capsys):
     rec = load_demonstration(skill_dir / "demonstration.npz")
     assert rec.t.shape == (101,)
     summary = json.loads((skill_dir / "demonstration_summary.json").read_text())
-    assert summary["demonstrator"]["force_rmse_n"] < 0.5
+    assert summary["demonstrator"]["force_rmse_n"] < 0.07  # measured 0.023 N: ~3x
 
 
 def test_simulate_writes_log_and_metrics(skill_dir, tmp_path, capsys):
@@ -63,7 +63,7 @@ def test_simulate_writes_log_and_metrics(skill_dir, tmp_path, capsys):
         assert np.isfinite(metrics[key]), key
         assert printed[key] == metrics[key]
     assert metrics["sim_s"] == 1.0
-    assert metrics["force_rmse_n"] < 1.0
+    assert metrics["force_rmse_n"] < 0.25  # measured 0.082 N (1 s of the 2 s skill): ~3x
     with np.load(out / "log.npz") as log:
         assert set(log.files) == set(LOG_KEYS)
         for key in log.files:
