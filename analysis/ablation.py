@@ -33,8 +33,8 @@ import numpy as np
 from drake_polish.errors import InputError, exit_code
 from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.feedback.config import TrainingConfig, load_training_config, validate_training_config
-from drake_polish.reproduce import (ARCHS, EvalJob, RunLayout, TrainJob, _run_jobs, evaluate_one,
-                                    paper_training_config, train_one)
+from drake_polish.study.layout import ARCHS, RunLayout
+from drake_polish.study.reproduce import EvalJob, TrainJob, _run_jobs, evaluate_one, paper_training_config, train_one
 
 
 def summarise(results: dict) -> dict:
@@ -97,7 +97,7 @@ def _main(argv) -> int:
                    help="scenario keys as YAML over every held-out environment's scenario, for the evaluation only")
     p.add_argument("--workers", type=int, default=2)
     args = p.parse_args(argv)
-    from drake_polish.datasets import load_episodes
+    from drake_polish.data.datasets import load_episodes
     from drake_polish.scenario import load_scenario
 
     run = args.run

@@ -18,8 +18,8 @@ import sys
 import numpy as np
 
 from drake_polish.errors import InputError
-from drake_polish.report import force_rmse, force_tracking, plot_force_tracking  # noqa: F401
-from drake_polish.reproduce import CONTROLLERS, RunLayout
+from drake_polish.study.report import force_rmse, force_tracking, plot_force_tracking  # noqa: F401
+from drake_polish.study.layout import CONTROLLERS, RunLayout
 
 
 def main(argv=None) -> int:

@@ -3,7 +3,7 @@
     python analysis/report.py runs/NAME [--no-figures]
 
 Importable: `build_report(run_dir)` -> dict, `write_report(run_dir)`, `render_markdown(report)`
-(from drake_polish.report, where `drake-polish reproduce` calls them too).
+(from drake_polish.study.report, where `drake-polish reproduce` calls them too).
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import argparse
 import sys
 
 from drake_polish.errors import InputError
-from drake_polish.report import build_report, render_markdown, write_report  # noqa: F401
-from drake_polish.reproduce import RunLayout
+from drake_polish.study.report import build_report, render_markdown, write_report  # noqa: F401
+from drake_polish.study.layout import RunLayout
 
 
 def main(argv=None) -> int:

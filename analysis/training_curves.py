@@ -13,7 +13,7 @@ import argparse
 import sys
 
 from drake_polish.errors import InputError
-from drake_polish.report import plot_training_curves, training_curves, training_errors  # noqa: F401
+from drake_polish.study.report import plot_training_curves, training_curves, training_errors  # noqa: F401
 
 
 def main(argv=None) -> int:

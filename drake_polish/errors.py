@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 
 class InputError(ValueError):
@@ -31,8 +32,6 @@ class InputError(ValueError):
 def exit_code(name: str, run, argv=None) -> int:
     """run(argv)'s exit code, or 2 with "<name>: error: <the problem>" on stderr for an
     InputError: the analysis scripts' `main`."""
-    import sys
-
     try:
         return run(argv)
     except InputError as err:

@@ -15,6 +15,8 @@ from typing import Iterator
 
 import numpy as np
 
+from drake_polish.errors import InputError
+
 
 def _current_umask() -> int:
     mask = os.umask(0)
@@ -97,8 +99,6 @@ def write_npz(path: str | os.PathLike, arrays: dict) -> None:
 
 def read_json(path: str | os.PathLike):
     """The JSON value in `path`; an unreadable file or invalid JSON raises InputError naming it."""
-    from drake_polish.errors import InputError
-
     path = Path(path)
     try:
         return json.loads(path.read_text())

@@ -24,9 +24,12 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
 from drake_polish.errors import InputError
+from drake_polish.fileio import write_text
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-MODELS_DIR = REPO_ROOT / "models"
+# The robot and scene models ship inside the package (drake_polish/models/, package data), so
+# an installed drake_polish finds them wherever it runs; the checkout's top-level models/ is a
+# link to the same directory.
+MODELS_DIR = Path(__file__).resolve().parent / "models"
 SCENARIOS_DIR = MODELS_DIR / "scenarios"
 NOMINAL_SCENARIO = SCENARIOS_DIR / "nominal.yaml"
 
@@ -117,7 +120,7 @@ class SensorConfig:
 
 @dataclass
 class SafetyConfig:
-    """What stops a pass (the ForceWatchdog) and bounds the learned coupling (drake_polish.safety).
+    """What stops a pass (the ForceWatchdog) and bounds the learned coupling (drake_polish.sim.safety).
 
     The watchdog trips when the normal force exceeds max_normal_force, or would exceed it at
     the next sample by linear extrapolation of the last two; when the contact, once made, is
@@ -144,7 +147,7 @@ class SafetyConfig:
 
 @dataclass
 class ApproachConfig:
-    """The approach before the skill (drake_polish.systems.approach): the tcp starts at rest
+    """The approach before the skill (drake_polish.sim.systems.approach): the tcp starts at rest
     `clearance` above the skill's start pose along the plate's nominal normal and descends at
     `speed` while the force feed-forward ramps in with the descent; the descent ends at the
     start pose, or earlier at touch-down (the measured normal force reaches
@@ -333,8 +336,6 @@ def _failing_key(schema, raw: dict, prefix: str = ""):
 
 def save_scenario(scenario: Scenario, filename: str | os.PathLike) -> None:
     """Writes the scenario as YAML (atomically), so every artefact says how it was made."""
-    from drake_polish.fileio import write_text
-
     write_text(filename, yaml_dump_typed(scenario))
 
 

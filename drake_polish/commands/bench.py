@@ -1,8 +1,8 @@
 """drake-polish bench: every speed figure of the project in one run (issue #8), as JSON.
 
-Each figure is the median of repeats with its spread (drake_polish/bench.py); a piece not
+Each figure is the median of repeats with its spread (drake_polish/bench/runner.py); a piece not
 yet available is reported as {"status": "unavailable", "why": ...}. --markdown also
-renders the performance table (analysis/perf_table.py) from the same results."""
+renders the performance table (drake_polish/bench/perf_table.py) from the same results."""
 
 from __future__ import annotations
 
@@ -37,11 +37,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--collect-episodes", type=int, default=None, metavar="N",
                         help="episodes per collection timing (default 4, quick: 2)")
     parser.add_argument("--markdown", default=None, metavar="FILE.md",
-                        help="also write the performance table (analysis/perf_table.py)")
+                        help="also write the performance table (drake_polish/bench/perf_table.py)")
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish.bench import BenchConfig, load_analysis, run_bench, summary_lines
+    from drake_polish.bench import perf_table
+    from drake_polish.bench.runner import BenchConfig, run_bench, summary_lines
     from drake_polish.fileio import write_json
 
     overrides = {}
@@ -68,7 +69,6 @@ def run(args: argparse.Namespace) -> int:
         print(line)
     print(f"wrote {args.out}")
     if args.markdown:
-        table = load_analysis("perf_table")
-        table.update_file(args.markdown, table.render(results, source=str(args.out)))
+        perf_table.update_file(args.markdown, perf_table.render(results, source=str(args.out)))
         print(f"wrote {args.markdown}")
     return 0

@@ -14,7 +14,7 @@ HELP = ("collect training episodes (perturbed environments: nominal skill vs dem
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from drake_polish.datasets import DatasetConfig
+    from drake_polish.data.datasets import DatasetConfig
 
     d = DatasetConfig()
     parser.add_argument("--dataset", type=int, choices=(1, 2), required=True,
@@ -41,8 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish import collect
-    from drake_polish.datasets import DatasetConfig
+    from drake_polish.data import collect
+    from drake_polish.data.datasets import DatasetConfig
     from drake_polish.errors import InputError
 
     scenario = scenario_from_args(args)
@@ -71,7 +71,7 @@ def _check_skill(skill_dir) -> None:
     """Reads the skill once here, before any worker starts: a bad skill is one InputError
     naming the file and the problem (exit 2, nothing written), not the same failure in
     every episode."""
-    from drake_polish.datasets import load_demonstration
+    from drake_polish.data.datasets import load_demonstration
     from drake_polish.dmp import load_skill
     from drake_polish.errors import InputError
 

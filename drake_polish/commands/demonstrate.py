@@ -26,7 +26,7 @@ def check_sensor_rate(args: argparse.Namespace, scenario) -> None:
     """The demonstration is saved in the dataset format, sampled at datasets.SAMPLE_RATE_HZ:
     another sensor.rate_hz is refused before the simulation (it failed after it, with
     scenario.yaml already written into --out)."""
-    from drake_polish.datasets import RATE_TOLERANCE, SAMPLE_RATE_HZ
+    from drake_polish.data.datasets import RATE_TOLERANCE, SAMPLE_RATE_HZ
     from drake_polish.scenario import load_scenario
 
     rate = float(scenario.sensor.rate_hz)
@@ -39,7 +39,7 @@ def check_sensor_rate(args: argparse.Namespace, scenario) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish.demonstration import demonstrate_skill
+    from drake_polish.sim.demonstrator import demonstrate_skill
 
     scenario = scenario_from_args(args)
     output_directory(args.out)

@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish.diagram import build_polishing_diagram, drawing_skill
+    from drake_polish.sim.closed_loop import build_polishing_diagram, drawing_skill
     from drake_polish.fileio import atomic_path, write_text
 
     out = Path(args.out)

@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish import rtde
+    from drake_polish.data import rtde
     from drake_polish.errors import InputError
 
     scenario_text = ""

@@ -24,9 +24,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 from drake_polish.commands import add_scenario_arguments, scenario_from_args
 from drake_polish.errors import InputError
 from drake_polish.scenario import Scenario
-from drake_polish.station import Station, add_station, tcp_ik
-from drake_polish.systems.ft_sensor import FtSensor
-from drake_polish.systems.wheel_friction import WheelFriction
+from drake_polish.sim.station import Station, add_station, tcp_ik
+from drake_polish.sim.systems.ft_sensor import FtSensor
+from drake_polish.sim.systems.wheel_friction import WheelFriction
 
 HELP = "hold the wheel pressed into the plate (--depth or --force) and print the steady contact as JSON"
 
@@ -186,7 +186,7 @@ def contact_wrench_at_tcp(station: Station, plant_context, friction_force_W=None
     """The wheel's contact force (from the contact results) and the wheel's total external
     wrench at the tcp, in base, [f; tau]: contact plus the applied friction (at each
     centroid). What the F/T sensor must read in a static press."""
-    from drake_polish.wrench import shift_wrench, spatial_force_to_wrench
+    from drake_polish.sim.wrench import shift_wrench, spatial_force_to_wrench
 
     plant = station.plant
     results = plant.get_contact_results_output_port().Eval(plant_context)
@@ -241,7 +241,7 @@ def press(scenario: Scenario, depth: float | None = None, force: float | None = 
     f_fric = rig.friction.GetOutputPort("friction_force_W").Eval(rig.friction.GetMyContextFromRoot(context))
     torque = rig.friction.GetOutputPort("spindle_load_torque").Eval(rig.friction.GetMyContextFromRoot(context))[0]
     ft = rig.ft_fast.GetOutputPort("F_Tc_B").Eval(rig.ft_fast.GetMyContextFromRoot(context))
-    from drake_polish.wrench import shift_wrench
+    from drake_polish.sim.wrench import shift_wrench
 
     w_expected = contact["w_contact_Tc_W"].copy()
     for c in contact["centroids"]:

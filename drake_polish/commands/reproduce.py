@@ -25,7 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish.reproduce import ReproduceConfig, load_config, reproduce
+    from drake_polish.study.layout import ReproduceConfig, load_config
+    from drake_polish.study.reproduce import reproduce
 
     base = ReproduceConfig.quick_settings() if args.quick else ReproduceConfig.full_settings()
     config = load_config(filename=args.config, defaults=base)

@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish.diagram import save_log, simulate_pass
+    from drake_polish.sim.closed_loop import save_log, simulate_pass
     from drake_polish.dmp import load_skill
     from drake_polish.fileio import write_json
     from drake_polish.scenario import save_scenario

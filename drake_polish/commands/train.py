@@ -77,7 +77,7 @@ def build_config(args, episodes):
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish.datasets import load_episodes
+    from drake_polish.data.datasets import load_episodes
     from drake_polish.feedback.checkpoint import save_checkpoint
     from drake_polish.feedback.training import train
     from drake_polish.fileio import write_json

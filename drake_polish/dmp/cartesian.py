@@ -57,6 +57,7 @@ import numpy as np
 from drake_polish.dmp import quaternion as quat
 from drake_polish.dmp.basis import PhaseKernels, phase, phase_velocity
 from drake_polish.errors import InputError
+from drake_polish.fileio import write_npz
 
 FORMAT = "drake_polish.cartesian_dmp"
 VERSION = 1
@@ -564,8 +565,6 @@ class CartesianDmp:
 
     def save(self, path: str | os.PathLike) -> None:
         """Writes the skill as a versioned .npz (atomically)."""
-        from drake_polish.fileio import write_npz
-
         write_npz(path, dict(format=np.array(FORMAT), version=np.array(VERSION), **self.to_arrays()))
 
     @classmethod

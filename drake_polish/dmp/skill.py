@@ -19,6 +19,7 @@ import numpy as np
 from drake_polish.dmp.cartesian import CartesianDmp, read_npz
 from drake_polish.dmp.expected_force import ExpectedForce
 from drake_polish.errors import InputError
+from drake_polish.fileio import write_json, write_npz
 
 SKILL_FORMAT = "drake_polish.skill"
 SKILL_VERSION = 1
@@ -36,8 +37,6 @@ class Skill:
 def save_skill(directory: str | os.PathLike, dmp: CartesianDmp, expected_force: ExpectedForce | None = None,
                meta: dict | None = None) -> Path:
     """Writes DIR/skill.npz and DIR/skill.json (each atomically); returns DIR."""
-    from drake_polish.fileio import write_json, write_npz
-
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     arrays = {f"dmp.{k}": v for k, v in dmp.to_arrays().items()}

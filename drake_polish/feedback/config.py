@@ -13,6 +13,11 @@ regular hidden layer + phase-modulated + output).
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_load_typed
+
+from drake_polish.errors import InputError
 
 ARCHS = ("linear", "pmnn", "pmdrnn")
 PAPER_HIDDEN_LAYERS = {"pmnn": 3, "pmdrnn": 1, "linear": 0}
@@ -136,7 +141,7 @@ class TrainingConfig:
     # that barely varies stays small instead of being blown up to unit variance; "common",
     # one for all six, so the torques (N m) keep their physical size against the forces (N).
     # Why "group" stays: "common" stops the networks keying on the barely varying torques
-    # (analysis/input_sensitivity.py) but tracks worse (3 seeds, closed loop: quick PMNN
+    # (experiments/input_sensitivity.py) but tracks worse (3 seeds, closed loop: quick PMNN
     # 2.02 / PMDRNN 2.53 N against 1.78 / 3.33 N; full 1.88 / 2.57 N against 1.62 / 2.24 N).
     input_scale: str = "group"
     # Closed-loop-consistent training pairs: train on (r dF, C) instead of the paper's
@@ -157,8 +162,6 @@ class TrainingConfig:
 
 def validate_training_config(config: TrainingConfig, source="training config") -> None:
     """Raises InputError naming the bad key."""
-    from drake_polish.errors import InputError
-
     m = config.model
     checks = [
         (m.arch in ARCHS, "model.arch", f"must be one of {', '.join(ARCHS)} (got {m.arch!r})"),
@@ -200,12 +203,6 @@ def load_training_config(filename=None, data=None, defaults=None) -> TrainingCon
     """A TrainingConfig from a YAML file and/or a YAML string (applied after the file), over
     `defaults` (TrainingConfig() if None); validated. Errors name the file (or "--set") and
     the problem."""
-    from pathlib import Path
-
-    from pydrake.common.yaml import yaml_load_typed
-
-    from drake_polish.errors import InputError
-
     config = defaults if defaults is not None else TrainingConfig()
     if filename is not None and not Path(filename).is_file():
         raise InputError(filename, "no such training config file")

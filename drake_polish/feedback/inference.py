@@ -178,6 +178,8 @@ def load_feedback(path: str | os.PathLike, arch: str | None = None) -> NumpyFeed
 
     Reading the file uses torch once; the returned model runs on numpy only.
     """
+    # Here, not at the top: checkpoint.py imports torch (~1.4 s), and the numpy inference the
+    # Drake loop runs must import without it (tests/feedback/test_inference.py).
     from drake_polish.feedback.checkpoint import load_checkpoint
 
     return numpy_from_torch(load_checkpoint(path, arch=arch))

@@ -27,7 +27,7 @@ Measured here (CPU time per 8 x 1250-step batch, forward + gradients, under shar
 4-6 on 2 CPUs): lanes 5.8-7.6 ms (forward only ~2.2 ms); numba ~45 ms (forward ~12 ms);
 torch autograd with only the GRU compiled ~70 ms. A whole PMDRNN training at the paper's
 settings (3000 epochs, 24 episodes x 25 s) on lanes: 118 s wall, 114 s CPU at load 5.5-4
-(analysis/bench_training.py), against ~450 s CPU on numba. numba cannot vectorise the lockstep layout (without alias
+(drake_polish/bench/training.py), against ~450 s CPU on numba. numba cannot vectorise the lockstep layout (without alias
 information LLVM unrolls the 8-lane loops into scalar code: ~100 ms), and at 20 units its
 per-sequence loops reach ~2 GMAC/s.
 
@@ -49,6 +49,7 @@ import importlib.util
 import os
 
 import numpy as np
+import torch
 from numba import njit
 
 LANES = 8  # sequences per lockstep group of the C kernel (_pmdrnn_lanes.c's LANES)
@@ -402,8 +403,6 @@ def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh,
         return (sse,)
     # weight gradients: sums over rows of outer products, as matrix products (torch's
     # BLAS, which training runs on one thread; numpy's may spin up threads per call)
-    import torch
-
     T_ = torch.from_numpy
     DAt, DAINt, DPREt, DVt, DCt = T_(DA), T_(DAIN), T_(DPRE), T_(DV), T_(DC)
     YSt = T_(YS)
@@ -426,8 +425,6 @@ def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh,
 def parameter_arrays(model):
     """The PMDRNN's parameters as numpy views, in the kernel's argument order, and the
     matching torch parameters (for writing the gradients back)."""
-    import torch
-
     L = len(model.hidden)
     H = model.config.hidden_size
     dtype = model.dtype
@@ -445,8 +442,6 @@ def parameter_arrays(model):
 
 def set_gradients(model, grads) -> None:
     """Writes the kernel's gradients (its return order, without the sse) into .grad."""
-    import torch
-
     gWF, gbF, gWC1, gWC2, gWx, gbx, gU, gWh, gbh, gWpm, gbpm, gWout = grads
     pairs = [(model.input_F.weight, gWF), (model.input_F.bias, gbF), (model.input_C1.weight, gWC1),
              (model.input_C2.weight, gWC2), (model.gru.input.weight, gWx), (model.gru.input.bias, gbx),

@@ -21,7 +21,7 @@ dF_nom is the episode's dF (the nominal run, no feedback). K_G (3, 6) (N or N m 
 impedance controller and the felt in series) is identified by least squares on the training
 episodes, where the demonstrator's correction removes the nominal run's error:
 dF_nom + D(C*) @ K_G ~ 0 (the demonstrator's own force error is ~0.02 N). The r2 of that fit
-says how linear the loop is (analysis/replay_target.py checks it in Drake). The Drake loop
+says how linear the loop is (experiments/replay_target.py checks it in Drake). The Drake loop
 has one more sample (20 ms) of delay than this, small against the DMP's ~1 s response.
 """
 
@@ -34,6 +34,7 @@ import torch
 
 from drake_polish.dmp.cartesian import leapfrog
 from drake_polish.errors import InputError
+from drake_polish.feedback.data import Padded
 
 NORMAL_CHANNEL = 2  # F_z of dF: the plate's normal (up to the sampled tilt), the tracked force
 
@@ -108,9 +109,7 @@ def identify_force_response(C, dF, mask, tau: float, alpha: float, dt: float) ->
 def identify_from_episodes(episodes, alpha: float, alpha_s: float, skip_start_s: float = 0.0) -> dict:
     """The surrogate of a set of episodes (objects with t, dF, s, u, C): {"K_G", "r2", "tau",
     "dt", "data"} with K_G and r2 of identify_force_response, tau and dt of episode_timing,
-    and the episodes stacked (training.Padded, skip_start_s masked)."""
-    from drake_polish.feedback.training import Padded
-
+    and the episodes stacked (data.Padded, skip_start_s masked)."""
     tau, dt = episode_timing(episodes, alpha_s)
     data = Padded.stack(episodes, skip_start_s)
     K_G, r2 = identify_force_response(data.C, data.dF, data.mask, tau, alpha, dt)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_polish.datasets import TrainingEpisode
+from drake_polish.data.datasets import TrainingEpisode
 from drake_polish.dmp.basis import phase, phase_velocity
 
 RATE_HZ = 50.0

@@ -83,11 +83,15 @@ from typing import Sequence
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from drake_polish.errors import InputError
+from drake_polish.feedback import surrogate as sg
 from drake_polish.feedback.config import TrainingConfig, validate_training_config
+from drake_polish.feedback.data import Padded, counted
 from drake_polish.feedback.inference import numpy_from_torch
 from drake_polish.feedback.models import FeedbackModel, LinearFeedback, build_model
+from drake_polish.feedback.pmdrnn_kernel import parameter_arrays, pmdrnn_sse_free, pmdrnn_sse_grad, set_gradients
 
 # The linear model's relative ridges tried when TrainingConfig.ridge < 0 (chosen on the
 # validation episodes). Why a search: dF's six channels are nearly collinear (friction and
@@ -99,36 +103,6 @@ RIDGE_GRID = tuple(10.0 ** k for k in range(-9, 1))
 ERROR_MEASURE = ("normalised MSE: mean over samples and channels of ((C_pred - C) / C_scale)^2, "
                  "C_scale = RMS of the training targets (target_scale: over all channels, or per "
                  "channel; 1.0 = predicting zero)")
-
-
-@dataclasses.dataclass
-class Padded:
-    """Episodes stacked along axis 0 and zero-padded to a common length (mask marks data)."""
-
-    dF: np.ndarray  # (E, T, 6)
-    s: np.ndarray  # (E, T)
-    u: np.ndarray  # (E, T)
-    C: np.ndarray  # (E, T, 3)
-    mask: np.ndarray  # (E, T) 1.0 on samples, 0.0 on padding (and on skipped starts)
-    lengths: np.ndarray  # (E,)
-
-    @classmethod
-    def stack(cls, episodes, skip_start_s: float = 0.0) -> "Padded":
-        """skip_start_s > 0: the mask is also 0 on each episode's first skip_start_s seconds
-        (counted from its first time stamp t), which the models still run through."""
-        lengths = np.array([np.shape(ep.dF)[0] for ep in episodes])
-        E, T = len(episodes), int(lengths.max())
-        out = cls(np.zeros((E, T, 6)), np.ones((E, T)), np.zeros((E, T)), np.zeros((E, T, 3)),
-                  np.zeros((E, T)), lengths)
-        for i, ep in enumerate(episodes):
-            n = lengths[i]
-            out.dF[i, :n], out.s[i, :n], out.u[i, :n] = ep.dF, ep.s, ep.u
-            out.C[i, :n] = ep.C
-            out.mask[i, :n] = _counted(ep, skip_start_s)
-        # padding: u = 0 (G = 0, C = 0) and s = the last phase, so nothing is undefined
-        for i, n in enumerate(lengths):
-            out.s[i, n:] = out.s[i, n - 1]
-        return out
 
 
 def check_episodes(episodes, source="episodes") -> None:
@@ -157,21 +131,6 @@ def split_episodes(n: int, validation_fraction: float, seed: int) -> tuple[list[
     return sorted(perm[n_val:].tolist()), sorted(perm[:n_val].tolist())
 
 
-def _counted(ep, skip_start_s: float = 0.0) -> np.ndarray:
-    """(n,) 1.0 on the samples of an episode that count in the loss, 0.0 on its first
-    skip_start_s seconds."""
-    n = np.shape(ep.dF)[0]
-    if skip_start_s <= 0.0:
-        return np.ones(n)
-    t = np.asarray(ep.t, dtype=float)
-    keep = (t - t[0] >= skip_start_s - 1e-9).astype(float)
-    if not keep.any():
-        raise InputError(str(getattr(ep, "path", None) or "episode"),
-                         f"skip_start_s = {skip_start_s} leaves no sample of a {t[-1] - t[0]:.3g} s episode",
-                         key="skip_start_s")
-    return keep
-
-
 def normalization(episodes, skip_start_s: float = 0.0, target_scale: str = "common",
                   input_scale: str = "group") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """dF mean over all samples and its scale: each channel's std (input_scale "channel"),
@@ -180,7 +139,7 @@ def normalization(episodes, skip_start_s: float = 0.0, target_scale: str = "comm
     samples after skip_start_s, one over all channels (target_scale "common") or per
     channel ("channel")."""
     dF = np.concatenate([np.asarray(ep.dF, dtype=float) for ep in episodes])
-    C = np.concatenate([np.asarray(ep.C, dtype=float)[_counted(ep, skip_start_s) > 0] for ep in episodes])
+    C = np.concatenate([np.asarray(ep.C, dtype=float)[counted(ep, skip_start_s) > 0] for ep in episodes])
     mean, std = dF.mean(axis=0), dF.std(axis=0)
     if input_scale == "group":
         std = np.repeat([np.sqrt((std[:3] ** 2).mean()), np.sqrt((std[3:] ** 2).mean())], 3)
@@ -238,8 +197,6 @@ def _sse(model: FeedbackModel, batch, free_running: bool = False, noise: float =
 
 
 def _fused_sse(model, data: _Tensors, idx, Cin=None, with_grad=False):
-    from drake_polish.feedback.pmdrnn_kernel import parameter_arrays, pmdrnn_sse_grad
-
     Cin = data.Y[idx] if Cin is None else Cin
     return pmdrnn_sse_grad(idx.astype(np.int64), data.lengths64, data.X, Cin, data.Gn, data.Y,
                            *parameter_arrays(model), with_grad, W=data.W)
@@ -247,8 +204,6 @@ def _fused_sse(model, data: _Tensors, idx, Cin=None, with_grad=False):
 
 def _fused_step(model, data: _Tensors, idx, noise: float, rng) -> float:
     """Teacher-forced SSE and its gradient (written into .grad) by the compiled kernel."""
-    from drake_polish.feedback.pmdrnn_kernel import set_gradients
-
     Cin = data.Y[idx]
     if noise > 0.0:  # perturbs only the fed-back inputs, never the target
         Cin = (Cin + noise * rng.standard_normal(Cin.shape)).astype(data.Y.dtype)
@@ -259,8 +214,6 @@ def _fused_step(model, data: _Tensors, idx, noise: float, rng) -> float:
 
 def _fused_free_error(model, data: _Tensors, n_samples: float) -> float | None:
     """The free-running error measure by the C kernel (float32), None where it is not built."""
-    from drake_polish.feedback.pmdrnn_kernel import parameter_arrays, pmdrnn_sse_free
-
     sse = pmdrnn_sse_free(np.arange(len(data.lengths)), data.lengths64, data.X, data.Gn, data.Y,
                           parameter_arrays(model), W=data.W)
     return None if sse is None else sse / (3.0 * n_samples)
@@ -385,8 +338,6 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
     optimizer = _optimizer(model, config.learning_rate, config.weight_decay)
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=len(schedule), desc=f"train {model.arch}", unit="epoch", dynamic_ncols=True)
     t0 = time.perf_counter()
     best = None  # (free-running validation error, epoch, parameters) with config.keep_best
@@ -460,8 +411,6 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress):
     the epochs before); history["surrogate"] gets the identified
     response, and per epoch the surrogate's closed-loop F_z RMSE [N] on the training (as
     trained in the epoch) and validation episodes (every eval_every epochs and the last)."""
-    from drake_polish.feedback import surrogate as sg
-
     sc = config.surrogate
     sg.episode_timing(train_eps + val_eps, model.config.alpha_s)  # one skill: one loop for both sets
     fit = sg.identify_from_episodes(train_eps, sc.alpha, model.config.alpha_s, config.skip_start_s)
@@ -493,8 +442,6 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress):
     dF_all, G_all, mask_all, n_train = tensors["train"]
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=sc.epochs, desc=f"surrogate {model.arch}", unit="epoch", dynamic_ncols=True)
     model.train()
     for epoch in range(sc.epochs):

@@ -1,0 +1,172 @@
+"""The physics every polishing diagram shares, and the helpers that simulate it.
+
+`add_polishing_physics` adds the station (sim/station.py), the felt's friction
+(WheelFriction through a ZeroOrderHold) and the 50 Hz F/T sensor to a DiagramBuilder;
+`connect_controller` wires a command source (the skill's DMP or the approach before it) and
+the force feed-forward into the impedance controller, through the watchdog's gate when
+scenario.safety is enabled. The closed loop (closed_loop.py), the approach (approach.py) and
+the demonstrator (demonstrator.py) are built from these pieces, so they share one plant set-up.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ZeroOrderHold
+from tqdm import tqdm
+
+from drake_polish.dmp.basis import phase
+from drake_polish.scenario import Scenario
+from drake_polish.sim.station import Station, add_station
+from drake_polish.sim.systems.ft_sensor import FtSensor
+from drake_polish.sim.systems.watchdog import add_safety
+from drake_polish.sim.systems.wheel_friction import WheelFriction
+
+
+@dataclass
+class PhysicsHandles:
+    station: Station
+    ft_sensor: FtSensor
+    friction: WheelFriction
+    friction_hold: object = None  # ZeroOrderHold of the friction forces (or None)
+
+
+# The felt's friction is computed at this period and held (ZeroOrderHold) in between; it
+# slides at ~2.6 m/s and follows the normal force, which changes over tens of ms, so a 2 ms
+# hold costs nothing in accuracy (drake_polish/bench/profile.py) and halves its cost.
+# 0 applies it afresh at every plant step. The hold's first sample is at t = period, not 0:
+# at t = 0 the plant has no contact results yet, so a loop started in contact keeps the
+# friction it was handed over (hand_over) through its first plant steps.
+FRICTION_PERIOD = 0.002
+
+
+def add_polishing_physics(builder: DiagramBuilder, scenario: Scenario,
+                          friction_period: float = FRICTION_PERIOD) -> PhysicsHandles:
+    """The station with the felt's friction applied and the 50 Hz F/T sensor connected."""
+    station = add_station(builder, scenario)
+    plant = station.plant
+    friction = builder.AddSystem(WheelFriction(station))
+    friction.set_name("wheel_friction")
+    builder.Connect(plant.get_contact_results_output_port(), friction.GetInputPort("contact_results"))
+    builder.Connect(plant.get_body_poses_output_port(), friction.GetInputPort("body_poses"))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(),
+                    friction.GetInputPort("body_spatial_velocities"))
+    applied = plant.get_applied_spatial_force_input_port()
+    hold = None
+    if friction_period > 0:
+        hold = builder.AddSystem(ZeroOrderHold(friction_period, applied.Allocate(), friction_period))
+        hold.set_name("friction_hold")
+        builder.Connect(friction.GetOutputPort("applied_spatial_force"), hold.get_input_port())
+        builder.Connect(hold.get_output_port(), applied)
+    else:
+        builder.Connect(friction.GetOutputPort("applied_spatial_force"), applied)
+    ft = add_ft_sensor(builder, station, scenario, name="ft_sensor")
+    return PhysicsHandles(station=station, ft_sensor=ft, friction=friction, friction_hold=hold)
+
+
+def add_ft_sensor(builder, station, scenario, name, period=None) -> FtSensor:
+    """An FtSensor wired to the plant (period None: the scenario's rate; 0: direct feedthrough)."""
+    ft = builder.AddSystem(FtSensor(station, scenario.sensor, seed=scenario.random_seed, period=period))
+    ft.set_name(name)
+    builder.Connect(station.plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
+    builder.Connect(station.plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
+    return ft
+
+
+def nominal_normal(station: Station) -> np.ndarray:
+    """The plate's nominal outward normal in base: the direction the skill presses along and
+    the force is measured along (a perturbed plate's tilt of ~1 degree is the robot's
+    unknown; cos(1 deg) = 0.99985)."""
+    return np.asarray(station.X_BS_nominal.rotation().col(2), float)
+
+
+def tcp_poses(station: Station, joint_positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Forward kinematics of logged joint positions (n, 6): p (n, 3), q (n, 4)."""
+    plant = station.plant
+    ctx = plant.CreateDefaultContext()
+    n = joint_positions.shape[0]
+    p, q = np.empty((n, 3)), np.empty((n, 4))
+    for k in range(n):
+        plant.SetPositions(ctx, station.arm, joint_positions[k])
+        X = plant.CalcRelativeTransform(ctx, station.base_frame, station.tcp_frame)
+        p[k] = X.translation()
+        q[k] = X.rotation().ToQuaternion().wxyz()
+    if n > 1:  # one hemisphere: consecutive quaternions of a smooth motion
+        flips = np.einsum("ij,ij->i", q[1:], q[:-1]) < 0
+        sign = np.cumprod(np.where(flips, -1.0, 1.0))
+        q[1:] *= sign[:, None]
+    return p, q
+
+
+def advance_with_progress(simulator: Simulator, t_end: float, progress: bool | None = None,
+                          label: str = "simulating", chunk: float = 0.5) -> tuple[float, float]:
+    """AdvanceTo(t_end) in chunks, showing simulated time / total when the run is long
+    (progress None: a tqdm bar on a terminal for runs longer than 3 s).
+    Returns (wall s, process CPU s) of the run."""
+    t0 = simulator.get_context().get_time()
+    show = (t_end - t0 > 3.0 and sys.stderr.isatty()) if progress is None else bool(progress)
+    bar = None
+    if show:
+        bar = tqdm(total=round(t_end - t0, 3), unit="sim s", desc=label, leave=False,
+                   bar_format="{desc}: {n:.1f}/{total:.1f} sim s |{bar}| {elapsed}<{remaining}")
+    start, cpu_start = time.perf_counter(), time.process_time()
+    t = t0
+    while t < t_end - 1e-12:
+        t_next = min(t + chunk, t_end)
+        simulator.AdvanceTo(t_next)
+        if bar is not None:
+            bar.update(round(t_next - t, 3))
+        t = t_next
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    if bar is not None:
+        bar.close()
+    return wall, cpu
+
+
+def skill_start_pose(skill) -> RigidTransform:
+    """The DMP's start pose (the demonstration's first sample)."""
+    q = np.asarray(skill.dmp.start_q, float)
+    return RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(skill.dmp.start_p, float))
+
+
+def connect_controller(builder, scenario: Scenario, skill, physics, ctrl, source, ff_port, phase_port):
+    """Wires `source`'s X_BT_desired, V_BT_desired, A_BT_desired (the skill's DMP, or the
+    approach before it) and the force feed-forward `ff_port` (None: none) into the impedance
+    controller `ctrl`, and the controller to the arm. With scenario.safety.enabled the
+    watchdog's gate sits in between: it stops the pass (retract along the normal, no
+    feed-forward) on too much force, lost contact or a silent sensor, reading the skill's
+    phase from `phase_port`. Returns the SafetyHandles (None without safety)."""
+    st = physics.station
+    commands = {name: source.GetOutputPort(name) for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired")}
+    if ff_port is not None:
+        commands["F_Tc_B_feedforward"] = ff_port
+    safety = None
+    if scenario.safety.enabled:
+        tau = skill.dmp.tau
+        safety = add_safety(builder, scenario.safety, physics.ft_sensor, phase_port, nominal_normal(st),
+                            1.0 / scenario.skill.rate_hz, float(phase(tau, tau, skill.dmp.alpha_s)),
+                            commands["X_BT_desired"], commands["V_BT_desired"], commands["A_BT_desired"], ff_port)
+        commands = safety.command_ports()
+    for name, port in commands.items():
+        builder.Connect(port, ctrl.GetInputPort(name))
+    builder.Connect(st.plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
+    builder.Connect(ctrl.GetOutputPort("tau"), st.plant.get_actuation_input_port(st.arm))
+    return safety
+
+
+def sampled_log_rows(times: np.ndarray, t_end: float) -> int:
+    """How many rows of a sensor-rate log lie on t = 0, period, ..., t_end. A VectorLogSink
+    publishes at t_k before the discrete updates due at t_k, which is the tick in which the
+    50 Hz systems output sample k (systems/sampling.py): row k is the sample taken at t_k."""
+    n = int(np.count_nonzero(times <= t_end + 1e-9))
+    period = float(np.median(np.diff(times))) if times.size > 1 else np.inf
+    if n == 0 or times[n - 1] < t_end - period + 1e-9:  # t_end need not lie on the grid
+        raise RuntimeError(f"the log ends at {times[n - 1] if n else None} s, before t_end = {t_end} s")
+    return n

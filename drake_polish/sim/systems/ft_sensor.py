@@ -1,0 +1,378 @@
+"""The wrist F/T sensor: the external wrench on the tool from the F/T weld's reaction force."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.multibody.math import SpatialForce
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from drake_polish.scenario import SENSOR_FAULT_KINDS, SensorConfig
+from drake_polish.sim.systems.sampling import sample_due, sample_index
+from drake_polish.sim.wrench import (
+    reexpress_wrench,
+    shift_wrench,
+    spatial_force_to_wrench,
+    wrench_of_force_at_point,
+)
+
+
+def external_wrench_at_tcp(F_CJc_Jc: SpatialForce, X_WJc, R_WB, p_WTc, tool_masses, p_WCm, g_W) -> np.ndarray:
+    """The environment's wrench on the tool at the tcp, in base: [f; tau] (6,).
+
+    F_CJc_Jc: the weld's reaction, the spatial force the parent (flange) exerts on the sensor
+    body at the joint's child frame Jc, expressed in Jc (Drake's reaction_forces entry; note
+    the frame: Jc, not W).
+    The tool (sensor body and everything on it) is in equilibrium with that force, its
+    weight and the external wrench, so  F_ext = -F_CJc - sum_b m_b g  (about Jc), then shifted
+    to the tcp and re-expressed in base. Tool inertial forces when the arm accelerates stay in
+    the measurement, as on the real sensor.
+
+    X_WJc: pose of the joint's child frame; p_WTc: (3,) the tcp in W; R_WB: (3, 3) base orientation;
+    tool_masses: (n,); p_WCm: (n, 3) tool body centres of mass in W; g_W: (3,).
+    """
+    p_WJc = X_WJc.translation()
+    w_Jc_W = -reexpress_wrench(X_WJc.rotation().matrix(), spatial_force_to_wrench(F_CJc_Jc))
+    for m, p_WCm_b in zip(tool_masses, p_WCm):
+        w_Jc_W -= wrench_of_force_at_point(m * g_W, p_WCm_b - p_WJc)
+    return reexpress_wrench(np.asarray(R_WB).T, shift_wrench(w_Jc_W, p_WTc - p_WJc))
+
+
+
+# Layout of the sampled sensor's discrete state (one vector, so a context clone carries it).
+_OUT = slice(0, 6)  # the output F_Tc_B: the last good sample
+_INVALID = 6  # fault_count: invalid (held) samples so far
+_VALID = 7  # sample_valid of the current output
+_K = 8  # index of the next sample
+_RAW = slice(9, 15)  # the last raw reading (what a frozen sensor repeats)
+_COUNTS = slice(15, 15 + len(SENSOR_FAULT_KINDS))  # injected faulty samples, per kind
+_REJECTIONS = 15 + len(SENSOR_FAULT_KINDS)  # spike rejections in a row
+_HAS_GOOD = _REJECTIONS + 1  # 1 once a good sample exists (the spike check's reference)
+_FIRST = slice(_HAS_GOOD + 1, _HAS_GOOD + 1 + len(SENSOR_FAULT_KINDS))  # first faulty sample time, per kind
+_LAST = slice(_FIRST.stop, _FIRST.stop + len(SENSOR_FAULT_KINDS))  # last faulty sample time, per kind
+_FIRST_INVALID = _LAST.stop  # time of the first invalid sample
+STATE_SIZE = _FIRST_INVALID + 1
+
+
+class SensorFaults:
+    """The scenario's injected faults and the sensor's plausibility check, as a pure numpy
+    map from (sample index k, the true wrench, the state vector) to the next state vector.
+
+    Sample k is taken at t_k = k * period (k = 0 at the skill's start). A fault with span [start, start + duration)
+    acts on the samples whose t_k lies in it (a tolerance of 1e-9 s absorbs rounding). The
+    counts per kind (`SENSOR_FAULT_KINDS` order) are the samples each kind was injected in,
+    whether or not the check caught it; `fault_count` is the samples flagged invalid (held).
+    """
+
+    def __init__(self, config: SensorConfig, period: float, seed: int):
+        self._period = float(period)
+        self._seed = int(seed)
+        self._noise_std = np.asarray(config.noise_std, float)
+        self._bias = np.asarray(config.bias, float)
+        self._dropout = float(config.dropout_probability)
+        self._spike_threshold = float(config.spike_threshold)
+        self._max_rejections = int(config.spike_max_rejections)
+        self._spans = []  # (kind index, k_first, k_end, magnitude, fault)
+        self._spikes = {}  # k -> summed spike wrench
+        for fault in config.faults:
+            kind = SENSOR_FAULT_KINDS.index(fault.kind)
+            k0, k1 = self.first_sample_at(fault.start), self.first_sample_at(fault.start + fault.duration)
+            magnitude = np.asarray(fault.magnitude, float)
+            if fault.kind == "spike":
+                ks = {k0}
+                if fault.interval > 0:
+                    n = int(math.floor(fault.duration / fault.interval + 1e-9))
+                    ks |= {k0 + int(round(j * fault.interval / self._period)) for j in range(n + 1)}
+                    ks = {k for k in ks if k < max(k1, k0 + 1)}
+                for k in ks:
+                    self._spikes[k] = self._spikes.get(k, 0.0) + magnitude
+            else:
+                self._spans.append((kind, k0, k1, magnitude, fault))
+
+    def first_sample_at(self, t: float) -> int:
+        """The index of the first sample taken at or after t."""
+        return max(0, int(math.ceil(t / self._period - 1e-9)))
+
+    def injected_counts(self, n_samples: int) -> np.ndarray:
+        """The per-kind counts after n_samples samples, from the configuration alone (what a
+        test compares the sensor's `fault_counts` with; random dropout not included)."""
+        hit = [set() for _ in SENSOR_FAULT_KINDS]
+        hit[SENSOR_FAULT_KINDS.index("spike")] = {k for k in self._spikes if k < n_samples}
+        for kind, k0, k1, _, _ in self._spans:
+            hit[kind] |= set(range(k0, min(k1, n_samples)))
+        return np.array([len(h) for h in hit], float)
+
+    def initial_state(self) -> np.ndarray:
+        x = np.zeros(STATE_SIZE)
+        x[_FIRST] = x[_LAST] = x[_FIRST_INVALID] = np.nan
+        return x
+
+    @staticmethod
+    def metrics(x: np.ndarray) -> dict:
+        """The fault counts of a state as JSON-able run metrics: sensor_invalid_samples
+        (held), sensor_first_invalid_s, and per kind {samples, first_s, last_s} (times of the
+        samples in s, None if the kind never acted)."""
+
+        def time(v):
+            return None if math.isnan(v) else float(v)
+
+        return {
+            "sensor_invalid_samples": int(x[_INVALID]),
+            "sensor_first_invalid_s": time(x[_FIRST_INVALID]),
+            "sensor_faults": {kind: {"samples": int(x[_COUNTS][i]), "first_s": time(x[_FIRST][i]),
+                                     "last_s": time(x[_LAST][i])}
+                              for i, kind in enumerate(SENSOR_FAULT_KINDS)},
+        }
+
+    def update(self, x: np.ndarray, true_wrench: np.ndarray | None) -> np.ndarray:
+        """The state after the sample x[_K] is taken, given the noiseless wrench.
+
+        true_wrench None: there is no reading yet (the plant has not taken its first step):
+        the output stays as it is, flagged not valid, and no fault is counted."""
+        x = x.copy()
+        k = int(x[_K])
+        t_k = k * self._period
+        if true_wrench is None:
+            x[_K] = k + 1
+            x[_VALID] = 0.0
+            return x
+        # One generator per sample, keyed by (seed, k): the same seed gives the same numbers
+        # whatever else is simulated, and contexts can be cloned freely.
+        rng = np.random.default_rng([self._seed, k])
+        noise = rng.standard_normal(6)
+        missing = rng.random() < self._dropout
+        bias = self._bias.copy()
+        extra_std = np.zeros(6)
+        frozen = False
+        active_kinds = np.zeros(len(SENSOR_FAULT_KINDS), bool)
+        active_kinds[0] = missing
+        for kind, k0, k1, magnitude, fault in self._spans:
+            active = k0 <= k < k1
+            name = SENSOR_FAULT_KINDS[kind]
+            if name == "bias_drift" and k >= k0:
+                bias += magnitude * min(max(t_k - fault.start, 0.0), fault.duration)
+            if not active:
+                continue
+            active_kinds[kind] = True
+            if name == "dropout":
+                missing = True
+            elif name == "noise":
+                extra_std = np.maximum(extra_std, magnitude)
+            elif name == "frozen":
+                frozen = True
+        spike = self._spikes.get(k)
+        active_kinds[1] = spike is not None
+        x[_COUNTS] += active_kinds  # each kind counts a sample once, however many faults overlap
+        if active_kinds.any():
+            first = x[_FIRST]
+            x[_FIRST] = np.where(active_kinds & np.isnan(first), t_k, first)
+            x[_LAST] = np.where(active_kinds, t_k, x[_LAST])
+        x[_K] = k + 1
+        if missing:
+            return self._hold(x)
+        if frozen:  # the reading repeats; the sensor's sample counter stops
+            return self._hold(x)
+        raw = true_wrench + bias + self._noise_std * noise
+        if np.any(extra_std):
+            raw = raw + extra_std * np.random.default_rng([self._seed, k, 1]).standard_normal(6)
+        if spike is not None:
+            raw = raw + spike
+        x[_RAW] = raw
+        if not np.all(np.isfinite(raw)):
+            return self._hold(x)
+        if x[_HAS_GOOD] and np.linalg.norm(raw[:3] - x[_OUT][:3]) > self._spike_threshold:
+            if x[_REJECTIONS] < self._max_rejections:
+                x[_REJECTIONS] += 1
+                return self._hold(x)
+            # Rejected max times in a row: a real step of the force, not a spike.
+        x[_OUT] = raw
+        x[_VALID] = 1.0
+        x[_REJECTIONS] = 0.0
+        x[_HAS_GOOD] = 1.0
+        return x
+
+    def _hold(self, x: np.ndarray) -> np.ndarray:
+        x[_INVALID] += 1.0
+        x[_VALID] = 0.0
+        if math.isnan(x[_FIRST_INVALID]):
+            x[_FIRST_INVALID] = (x[_K] - 1) * self._period  # x[_K] is already this sample's k + 1
+        return x
+
+
+class FtSensor(LeafSystem):
+    """The tared, tool-gravity-compensated wrist F/T sensor, read at the tcp in base.
+
+    .. pydrake_system::
+
+        name: FtSensor
+        input_ports:
+        - reaction_forces
+        - body_poses
+        output_ports:
+        - F_Tc_B
+        - fault_count
+        - sample_valid
+        - fault_counts
+
+    Inputs (connect to the station's plant):
+      reaction_forces: plant.get_reaction_forces_output_port() (list of SpatialForce by
+        JointIndex, each F_CJc_Jc: on the child, at and expressed in the joint's child frame);
+        the F/T weld's entry is used. A discrete plant's port is sampled: it is
+        zero before the first plant step.
+      body_poses: plant.get_body_poses_output_port() (list of RigidTransform by BodyIndex).
+    Outputs:
+      F_Tc_B (6): the external wrench applied TO the tool by the environment, about the tcp,
+        expressed in base, [fx, fy, fz, tx, ty, tz] in N and N m, plus the configured bias
+        and seeded Gaussian noise. Pressing down on a flat plate gives fz > 0.
+        Sampled every `period` seconds from t = 0, each sample read, processed and output in
+        its own tick (systems/sampling.py: at t_k the output is already sample k); an
+        invalid sample (dropped, frozen, not finite, or rejected as a spike) holds the last
+        good value. Before the plant's first step its reaction forces are not yet computed
+        (all zero, which a weld carrying the tool never reads): such a sample reads nothing
+        (zero, not valid, not a fault). A loop that starts in contact installs its first
+        sample with `carry_sample` (the approach's last reading, diagram.hand_over).
+      fault_count (1): the number of invalid (held) samples so far.
+      sample_valid (1): 1.0 if the current output is a fresh sample, 0.0 if held or before
+        the first sample.
+      fault_counts (5): the samples each injected fault kind acted on so far, in the order
+        of scenario.SENSOR_FAULT_KINDS (dropout, spike, bias_drift, noise, frozen); random
+        dropout (dropout_probability) counts as dropout.
+
+    Faults (config.faults, scenario.SensorFaultConfig) and the spike plausibility check
+    (config.spike_threshold) are applied by `SensorFaults`, a pure numpy core.
+
+    "Tared" means that with no contact and the arm at rest the output is zero (up to noise
+    and bias): the tool's weight is removed using the model's masses and centres of mass, as
+    a UR controller does with its payload setting.
+
+    period: sample period in s; None for 1 / config.rate_hz; 0.0 for a direct-feedthrough,
+    noiseless, fault-free variant (evaluated whenever read, i.e. at the plant's step rate)
+    for a fast force loop (it keeps the bias).
+    """
+
+    def __init__(self, station, config: SensorConfig | None = None, seed: int = 0,
+                 period: float | None = None):
+        super().__init__()
+        config = config or SensorConfig()
+        self._plant = plant = station.plant
+        self._period = 1.0 / config.rate_hz if period is None else float(period)
+        if self._period < 0:
+            raise ValueError(f"period must be >= 0, got {self._period}")
+        self._bias = np.asarray(config.bias, float)
+        self._seed = int(seed)
+        self._faults = SensorFaults(config, self._period, seed) if self._period > 0 else None
+
+        joint = station.ft_joint
+        self._joint_index = int(joint.index())
+        self._child_index = int(joint.child_body().index())
+        self._X_CJc = joint.frame_on_child().GetFixedPoseInBodyFrame()
+        self._tcp_body = int(station.tcp_frame.body().index())
+        self._X_BodyTc = station.tcp_frame.GetFixedPoseInBodyFrame()
+        self._base_body = int(station.base_frame.body().index())
+        self._R_BodyB = station.base_frame.GetFixedPoseInBodyFrame().rotation().matrix()
+        self._tool = [int(b.index()) for b in station.tool_bodies]
+        inertias = [b.default_spatial_inertia() for b in station.tool_bodies]
+        self._masses = np.array([M.get_mass() for M in inertias])
+        self._p_BoCm = [M.get_com() for M in inertias]
+        self._g_W = plant.gravity_field().gravity_vector()
+
+        self._reaction_port = self.DeclareAbstractInputPort(
+            "reaction_forces", plant.get_reaction_forces_output_port().Allocate())
+        self._poses_port = self.DeclareAbstractInputPort(
+            "body_poses", plant.get_body_poses_output_port().Allocate())
+
+        n_kinds = len(SENSOR_FAULT_KINDS)
+        if self._period > 0:
+            # State: SensorFaults' vector (output, counts, last raw reading, sample index).
+            self._state = self.DeclareDiscreteState(self._faults.initial_state())
+            # An unrestricted update, as the plant's own step (a discrete plant with sampled
+            # output ports steps in an unrestricted update, which Drake applies before the
+            # discrete updates of the same instant): the sensor reads the plant at t_k, with
+            # the reaction forces of the step that ended there, before the plant steps on;
+            # the 50 Hz discrete systems (force error, coupling, DMP, watchdog) then see
+            # sample k in their updates at t_k, and the loggers publishing at t_k log it.
+            self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update_sample)
+            # The state after the latest due sample, computed once per tick: the four outputs
+            # and the update read it (at t_k, before the update, it takes sample k).
+            self._sample_cache = self.DeclareCacheEntry(
+                "latest sample", ValueProducer(allocate=lambda: AbstractValue.Make(self._faults.initial_state()),
+                                               calc=self._calc_latest_sample),
+                prerequisites_of_calc={self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()})
+            deps = {self._sample_cache.ticket()}
+            self.DeclareVectorOutputPort("F_Tc_B", 6, self._calc_sampled_wrench, prerequisites_of_calc=deps)
+            self.DeclareVectorOutputPort("fault_count", 1, lambda c, o: o.SetAtIndex(
+                0, self._latest(c)[_INVALID]), prerequisites_of_calc=deps)
+            self.DeclareVectorOutputPort("sample_valid", 1, lambda c, o: o.SetAtIndex(
+                0, self._latest(c)[_VALID]), prerequisites_of_calc=deps)
+            self.DeclareVectorOutputPort("fault_counts", n_kinds, lambda c, o: o.SetFromVector(
+                self._latest(c)[_COUNTS]), prerequisites_of_calc=deps)
+        else:
+            self.DeclareVectorOutputPort("F_Tc_B", 6, self._calc_direct_wrench)
+            self.DeclareVectorOutputPort("fault_count", 1, lambda c, o: o.SetAtIndex(0, 0.0),
+                                         prerequisites_of_calc={self.nothing_ticket()})
+            self.DeclareVectorOutputPort("sample_valid", 1, lambda c, o: o.SetAtIndex(0, 1.0),
+                                         prerequisites_of_calc={self.nothing_ticket()})
+            self.DeclareVectorOutputPort("fault_counts", n_kinds, lambda c, o: o.SetFromVector(np.zeros(n_kinds)),
+                                         prerequisites_of_calc={self.nothing_ticket()})
+
+    @property
+    def period(self) -> float:
+        return self._period
+
+    @property
+    def faults(self) -> SensorFaults | None:
+        """The fault model (None for the direct variant)."""
+        return self._faults
+
+    def fault_metrics(self, context) -> dict:
+        """SensorFaults.metrics of this sensor's (sub)context; zeros for the direct variant."""
+        if self._faults is None:
+            return SensorFaults.metrics(SensorFaults(SensorConfig(), 1.0, 0).initial_state())
+        return SensorFaults.metrics(context.get_discrete_state(self._state).value())
+
+    def true_wrench(self, context) -> np.ndarray | None:
+        """The noiseless, unbiased wrench from the current inputs (for tests and logging);
+        None before the plant's first step (its reaction forces not yet computed)."""
+        reactions = self._reaction_port.Eval(context)
+        if not np.any(reactions[self._joint_index].get_coeffs()):
+            return None
+        poses = self._poses_port.Eval(context)
+        X_WJc = poses[self._child_index] @ self._X_CJc
+        p_WTc = (poses[self._tcp_body] @ self._X_BodyTc).translation()
+        R_WB = poses[self._base_body].rotation().matrix() @ self._R_BodyB
+        p_WCm = [poses[b] @ p for b, p in zip(self._tool, self._p_BoCm)]
+        return external_wrench_at_tcp(reactions[self._joint_index], X_WJc, R_WB,
+                                      p_WTc, self._masses, p_WCm, self._g_W)
+
+    def carry_sample(self, context, true_wrench) -> None:
+        """Takes the sample due at the context's time from `true_wrench` (6,) instead of the
+        plant: a loop started in contact (diagram.hand_over) carries the reading its
+        predecessor ended on, which the fresh plant cannot give before its first step."""
+        x = context.get_discrete_state(self._state).value().copy()
+        x[_K] = sample_index(context.get_time(), self._period)
+        context.get_mutable_discrete_state(self._state).SetFromVector(
+            self._faults.update(x, np.asarray(true_wrench, float)))
+
+    def _calc_direct_wrench(self, context, output):
+        w = self.true_wrench(context)
+        output.SetFromVector((np.zeros(6) if w is None else w) + self._bias)
+
+    def _latest(self, context) -> np.ndarray:
+        return self._sample_cache.Eval(context)
+
+    def _calc_latest_sample(self, context, value):
+        x = context.get_discrete_state(self._state).value()
+        t = context.get_time()
+        if sample_due(t, self._period, x[_K]):
+            x = x.copy()
+            x[_K] = sample_index(t, self._period)
+            x = self._faults.update(x, self.true_wrench(context))
+        value.set_value(x)
+
+    def _calc_sampled_wrench(self, context, output):
+        output.SetFromVector(self._latest(context)[_OUT])
+
+    def _update_sample(self, context, state):
+        state.get_mutable_discrete_state().get_mutable_vector(self._state).SetFromVector(self._latest(context))

@@ -1,0 +1,61 @@
+"""PathSource: the demonstrator's desired tcp motion (a PolishingPath, sim/demonstrator.py)
+as the X_BT_desired, V_BT_desired, A_BT_desired ports the impedance controller reads."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+
+class PathSource(LeafSystem):
+    """The demonstrator's desired tcp motion: the PolishingPath at constant orientation.
+
+    .. pydrake_system::
+
+        name: PathSource
+        input_ports:
+        output_ports:
+        - X_BT_desired
+        - V_BT_desired
+        - A_BT_desired
+
+    X_BT_desired: RigidTransform (base); V_BT_desired, A_BT_desired: (6,) [w; v] / [alpha; a]
+    in base (w = alpha = 0: the orientation is constant). The pass time is
+    time - t_start (held at the start before it, at the end after it). `path` is a
+    demonstrator.PolishingPath (anything whose sample(t) gives p, v, a of shape (n, 3)).
+    """
+
+    def __init__(self, path, R_BT, t_start: float = 0.0):
+        super().__init__()
+        self._path = path
+        self._R_BT = RotationMatrix(R_BT)
+        self._t_start = float(t_start)
+        # One path evaluation per time serves all three outputs (the controller reads them
+        # together at 500 Hz).
+        self._cache = self.DeclareCacheEntry(
+            "sample", ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros(3),) * 3),
+                                    calc=self._calc_sample), {self.time_ticket()})
+        ticket = {self._cache.ticket()}
+        self.DeclareAbstractOutputPort("X_BT_desired", lambda: AbstractValue.Make(RigidTransform()),
+                                       self._calc_X, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("V_BT_desired", 6, self._calc_V, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("A_BT_desired", 6, self._calc_A, prerequisites_of_calc=ticket)
+
+    def _calc_sample(self, context, value):
+        p, v, a = self._path.sample(context.get_time() - self._t_start)
+        value.set_value((p[0], v[0], a[0]))
+
+    def _calc_X(self, context, output):
+        output.get_mutable_value().set(self._R_BT, self._cache.Eval(context)[0])
+
+    def _calc_V(self, context, output):
+        out = np.zeros(6)
+        out[3:] = self._cache.Eval(context)[1]
+        output.SetFromVector(out)
+
+    def _calc_A(self, context, output):
+        out = np.zeros(6)
+        out[3:] = self._cache.Eval(context)[2]
+        output.SetFromVector(out)

@@ -1,0 +1,288 @@
+"""The paper's whole study in one call: demonstrate, collect datasets 1 and 2, train PMNN,
+PMDRNN (and linear) on each, evaluate five controllers in closed loop on held-out perturbed
+environments, draw the figures, write the report.
+
+    from drake_polish.study.layout import ReproduceConfig
+    from drake_polish.study.reproduce import reproduce
+    reproduce(ReproduceConfig.quick_settings(), "runs/demo")
+
+or `drake-polish reproduce [--quick] --out runs/NAME`.
+
+The run directory and its configuration are study/layout.py's (RunLayout, ReproduceConfig).
+Each stage skips work whose artefact already exists (a re-run resumes), except the report.
+The closed loop uses the models trained on `closed_loop_dataset` (dataset 1 by default: its
+varied start and end points cover more of the plate than dataset 2's fixed path).
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed reads ReproduceConfig's types.
+
+import concurrent.futures as cf
+import json
+import os
+import sys
+import time
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
+
+from drake_polish.data import collect
+from drake_polish.data.collect import open_executor
+from drake_polish.data.datasets import load_episodes
+from drake_polish.dmp import load_skill
+from drake_polish.dmp.skill import ARRAYS_FILE, META_FILE
+from drake_polish.errors import InputError
+from drake_polish.feedback.checkpoint import save_checkpoint
+from drake_polish.feedback.config import FeedbackConfig, SurrogateConfig, TrainingConfig
+from drake_polish.feedback.inference import load_feedback
+from drake_polish.feedback.training import train
+from drake_polish.fileio import to_jsonable, write_json
+from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario
+from drake_polish.sim import closed_loop, demonstrator
+from drake_polish.study.layout import (ARCHS, DATASETS, ReproduceConfig, RunLayout, dataset_config, env_scenario,
+                                       held_out_environments, save_config, training_seeds, validate_config)
+from drake_polish.study.report import write_report
+
+
+# ---------------------------------------------------------------------------------------
+# Orchestration
+
+
+class _Stage:
+    """Times one stage and records it in timings.json (only if it did work)."""
+
+    def __init__(self, layout: RunLayout, name: str, log):
+        self.layout, self.name, self.log = layout, name, log
+        self.did_work = False
+
+    def __enter__(self):
+        self.start = time.perf_counter()
+        self.log(f"[reproduce] {self.name} ...")
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        elapsed = time.perf_counter() - self.start
+        if exc_type is None:
+            if self.did_work:
+                self.layout.record_timing(self.name, elapsed)
+            self.log(f"[reproduce] {self.name}: {'done' if self.did_work else 'already there'} "
+                     f"({elapsed:.1f} s)")
+        return False
+
+
+def _print(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def prepare(config: ReproduceConfig, out) -> tuple:
+    """Validates the config, checks that `out` is empty or holds the same reproduction
+    (resume), writes reproduce.yaml and scenario.yaml; returns (layout, nominal scenario)."""
+    validate_config(config)
+    layout = RunLayout(out)
+    scenario = load_scenario(filename=config.scenario or NOMINAL_SCENARIO)
+    for data in config.scenario_overrides:
+        scenario = load_scenario(data=data, defaults=scenario)
+    if layout.config.is_file():
+        before = layout.config.read_text()
+        if before != yaml_dump_typed(config):
+            raise InputError(layout.config, "this run directory holds a different reproduction "
+                                            "(other settings); use another --out or the same options")
+    layout.root.mkdir(parents=True, exist_ok=True)
+    save_config(config, layout.config)
+    save_scenario(scenario, layout.scenario)
+    return layout, scenario
+
+
+def stage_demonstrate(config: ReproduceConfig, layout: RunLayout, scenario, log=_print):
+    """The nominal demonstration and the fitted skill (DMP + F_expected) in skill/."""
+    with _Stage(layout, "demonstrate", log) as st:
+        if not _skill_exists(layout.skill):
+            demonstrator.demonstrate_skill(scenario, layout.skill, duration=config.duration)
+            st.did_work = True
+    return layout.skill
+
+
+def _skill_exists(skill_dir: Path) -> bool:
+    return (skill_dir / ARRAYS_FILE).is_file() and (skill_dir / META_FILE).is_file()
+
+
+def stage_collect(config: ReproduceConfig, layout: RunLayout, scenario, log=_print) -> None:
+    """Datasets 1 and 2 under <run>/dataset1, <run>/dataset2 (drake_polish.data.collect), all
+    episodes of both in one pool of `workers` processes; finished episodes are skipped."""
+    specs = []
+    for dataset in DATASETS:
+        dc = dataset_config(config, dataset)
+        out = layout.dataset(dataset)
+        specs += collect.make_specs(dc, scenario, layout.skill, out)
+        collect.write_collection_info(out / collect.COLLECTION_FILE, dc, scenario, layout.skill)
+    with _Stage(layout, "collect", log) as st:
+        summary = collect.run_collection(specs, workers=config.workers,
+                                         summary_path=layout.root / collect.SUMMARY_FILE)
+        st.did_work = summary.written > 0
+        if summary.failures:
+            raise RuntimeError(f"{len(summary.failures)} episode(s) failed:\n{summary.text()}")
+
+
+def stage_train(config: ReproduceConfig, layout: RunLayout, log=_print) -> None:
+    """PMNN, PMDRNN and linear trained on each dataset with the paper's settings (epochs from
+    the config): models/<dataset>/<arch>.pt (drake_polish.feedback.checkpoint) and
+    <arch>_history.json (drake_polish.feedback.training's history). The six independent
+    trainings run in `workers` processes; finished ones are skipped."""
+    scenario = load_scenario(layout.scenario)
+    jobs = [TrainJob(config=paper_training_config(scenario, a, config.epochs, config.seed),
+                     data=(str(layout.dataset(d)),), model=str(layout.model(d, a)),
+                     history=str(layout.history(d, a)), label=f"{a} on {d}")
+            for d in DATASETS for a in ARCHS
+            if not (layout.model(d, a).is_file() and layout.history(d, a).is_file())]
+    # Slowest first (PMDRNN) so the pool's tail is short.
+    jobs.sort(key=lambda j: ARCHS.index(j.config.model.arch), reverse=True)
+    with _Stage(layout, "train", log) as st:
+        _run_jobs(train_one, jobs, config.workers, log, lambda j: f"trained {j.label}")
+        st.did_work = bool(jobs)
+
+
+def paper_training_config(scenario, arch: str, epochs: int, seed: int):
+    """TrainingConfig with the paper's settings (its defaults) for `arch`, the phase layer's
+    kernels being the skill's own (scenario.skill.n_basis, alpha_s), and so the surrogate's
+    DMP gain (scenario.skill.alpha_p; the surrogate fine-tune itself is off)."""
+    return TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=scenario.skill.n_basis,
+                                               alpha_s=scenario.skill.alpha_s), epochs=epochs, seed=seed,
+                          surrogate=SurrogateConfig(alpha=scenario.skill.alpha_p))
+
+
+@dataclass(frozen=True)
+class TrainJob:
+    """One training: `config` (a feedback.config.TrainingConfig) on the episodes of the
+    directories `data`, written to `model` and `history`."""
+
+    config: typing.Any
+    data: tuple
+    model: str
+    history: str
+    label: str = ""  # for the progress log
+
+
+def train_one(job: TrainJob) -> float:
+    """Trains one model and writes its history and checkpoint; returns the wall time [s]."""
+    start = time.perf_counter()
+    train_and_save(job.config, [ep for d in job.data for ep in load_episodes(d)], job.model, job.history)
+    return time.perf_counter() - start
+
+
+def train_and_save(config, episodes, model_path, history_path) -> None:
+    """Trains config on episodes; writes the history (JSON) and the checkpoint (with the
+    training's config, final errors, episode split and error measure)."""
+    model, history = train(config, episodes, progress=False)
+    write_json(history_path, history)
+    save_checkpoint(model_path, model, training=to_jsonable({k: history.get(k) for k in
+                                                           ("config", "final", "train_episodes", "val_episodes",
+                                                            "error_measure")}))
+
+
+def _run_jobs(fn, jobs: list, workers: int, log, describe) -> None:
+    """fn(job) for every job in a local process pool (in this process for one worker);
+    every job runs even if one fails; then the first failure is raised."""
+    if not jobs:
+        return
+    failures = []
+    if workers <= 1 or len(jobs) == 1:
+        for job in jobs:
+            try:
+                wall = fn(job)
+                log(f"[reproduce]   {describe(job)} ({wall:.1f} s)")
+            except Exception as err:  # noqa: BLE001 - report all, raise after
+                failures.append((job, err))
+    else:
+        with open_executor(min(workers, len(jobs))) as executor:
+            futures = {executor.submit(fn, job): job for job in jobs}
+            for future in cf.as_completed(futures):
+                job = futures[future]
+                try:
+                    log(f"[reproduce]   {describe(job)} ({future.result():.1f} s)")
+                except Exception as err:  # noqa: BLE001
+                    failures.append((job, err))
+    for job, err in failures:
+        log(f"[reproduce]   FAILED {describe(job)}: {type(err).__name__}: {err}")
+    if failures:
+        raise failures[0][1]
+
+
+@dataclass(frozen=True)
+class EvalJob:
+    env_id: str
+    controller: str
+    scenario: str  # the environment's scenario.yaml
+    skill: str
+    model: str  # checkpoint, "" for none / force_pi
+    log: str
+    metrics: str
+    duration: typing.Optional[float] = None
+    meshcat_html: str = ""
+
+
+def evaluate_one(job: EvalJob) -> float:
+    """One controller on one held-out environment: writes log.npz and metrics.json;
+    returns the wall time [s]."""
+    start = time.perf_counter()
+    scenario = load_scenario(job.scenario)
+    skill = load_skill(job.skill)
+    html = job.meshcat_html or None
+    if job.controller == "force_pi":
+        log, metrics = closed_loop.simulate_force_pi(scenario, skill, duration=job.duration, meshcat_html=html,
+                                                 progress=False)
+    else:
+        feedback = None
+        if job.model:
+            feedback = load_feedback(job.model, arch=job.controller)
+        log, metrics = closed_loop.simulate_polishing(scenario, skill, feedback=feedback, duration=job.duration,
+                                                  meshcat_html=html, progress=False)
+    metrics = dict(metrics, controller=job.controller, environment=job.env_id, model=job.model or None)
+    closed_loop.save_log(job.log, log)
+    write_json(job.metrics, metrics)  # last: marks the job done
+    return time.perf_counter() - start
+
+
+def stage_evaluate(config: ReproduceConfig, layout: RunLayout, scenario, envs: list,
+                   meshcat_html=None, log=_print) -> None:
+    """Every controller on every held-out environment: eval/<env>/<controller>/{log.npz,
+    metrics.json}, in `workers` processes; finished ones are skipped. `meshcat_html`: also
+    write a Meshcat replay of PMDRNN on the first environment to that file."""
+    write_json(layout.environments, {"environments": envs, "closed_loop_dataset": config.closed_loop_dataset,
+                                     "training_seeds": training_seeds(config)})
+    jobs = []
+    for k, env in enumerate(envs):
+        env_id = env["id"]
+        save_scenario(env_scenario(scenario, env), layout.env_scenario(env_id))
+        for controller in config.controllers:
+            html = str(Path(meshcat_html).resolve()) if (meshcat_html and k == 0 and controller == "pmdrnn") else ""
+            done = layout.eval_metrics(env_id, controller).is_file() and layout.eval_log(env_id, controller).is_file()
+            if done and (not html or Path(html).is_file()):
+                continue
+            model = "" if controller in ("none", "force_pi") else str(layout.model(config.closed_loop_dataset, controller))
+            jobs.append(EvalJob(env_id=env_id, controller=controller, scenario=str(layout.env_scenario(env_id)),
+                                skill=str(layout.skill), model=model, log=str(layout.eval_log(env_id, controller)),
+                                metrics=str(layout.eval_metrics(env_id, controller)), duration=config.duration,
+                                meshcat_html=html))
+    with _Stage(layout, "evaluate", log) as st:
+        _run_jobs(evaluate_one, jobs, config.workers, log, lambda j: f"evaluated {j.controller} on {j.env_id}")
+        st.did_work = bool(jobs)
+
+
+def reproduce(config: ReproduceConfig, out, meshcat_html=None, log=_print) -> dict:
+    """The whole study into run directory `out`; returns the report dict.
+
+    Re-running with the same config resumes (finished artefacts are kept)."""
+    start = time.perf_counter()
+    layout, scenario = prepare(config, out)
+    stage_demonstrate(config, layout, scenario, log)
+    stage_collect(config, layout, scenario, log)
+    stage_train(config, layout, log)
+    envs = held_out_environments(config)
+    stage_evaluate(config, layout, scenario, envs, meshcat_html, log)
+    with _Stage(layout, "report", log) as st:
+        write_report(layout.root)
+        st.did_work = True
+    layout.record_timing("total (this invocation)", time.perf_counter() - start)
+    return write_report(layout.root, figures=False)  # again, with the total time in it

@@ -1,0 +1,148 @@
+"""drake-polish bench --quick: every figure of issue #8 present and finite (no time asserted)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from drake_polish.bench import runner as bench
+from drake_polish.cli import main
+
+FIGURES = ("plant_only_rtf", "closed_loop_rtf", "closed_loop_rtf_no_feedback", "closed_loop_rtf_coarse_contact",
+           "dmp_fit_ms", "dmp_rollout_ms",
+           "dmp_step_us", "pmnn_train_s", "pmdrnn_train_s", "pmnn_epoch_ms", "pmdrnn_epoch_ms")
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    json_path, md_path = out / "bench.json", out / "performance.md"
+    rc = main(["bench", "--quick", "--out", str(json_path), "--markdown", str(md_path)])
+    assert rc == 0
+    return json.loads(json_path.read_text()), md_path.read_text()
+
+
+def check_figure(name, fig):
+    assert isinstance(fig, dict), name
+    assert fig.get("status") != "error", f"{name}: {fig.get('why')}"
+    if fig.get("status") == "unavailable":
+        assert fig["why"], name
+        return
+    for x in (fig["median"], fig["spread"]["min"], fig["spread"]["max"]):
+        assert math.isfinite(x), name
+    assert fig["spread"]["min"] <= fig["median"] <= fig["spread"]["max"], name
+    assert fig["repeats"] == len(fig["samples"]) >= 1, name
+    assert fig["unit"], name
+
+
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+def test_every_figure_present_and_finite(quick):
+    results, _md = quick
+    assert results["format"] == "drake_polish.bench" and results["quick"] is True
+    figures = results["figures"]
+    for name in FIGURES:
+        check_figure(name, figures[name])
+    inference = figures["inference_us_per_step"]
+    for name in ("pmdrnn", "pmnn", "torch_pmdrnn", "torch_pmnn"):
+        check_figure(f"inference.{name}", inference[name])
+    collect = figures["collect_episodes_per_min"]
+    for workers in ("1", "2"):
+        check_figure(f"collect.{workers}", collect[workers])
+    assert math.isfinite(collect["speedup_2_over_1"]) and collect["speedup_2_over_1"] > 0
+    for name in ("dmp_fit_ms", "dmp_rollout_ms", "dmp_step_us"):
+        mp = figures[name]["movement_primitives"]
+        check_figure(f"{name}.movement_primitives", mp)
+        if "median" in mp:
+            assert figures[name]["ratio_movement_primitives_over_ours"] == pytest.approx(
+                mp["median"] / figures[name]["median"])
+
+
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+def test_quick_training_is_extrapolated_and_says_so(quick):
+    figures = quick[0]["figures"]
+    for arch in ("pmnn", "pmdrnn"):
+        fig = figures[f"{arch}_train_s"]
+        assert fig["extrapolated"] is True and fig["epochs"] == 3000
+        assert "extrapolated" in fig["note"]
+        assert fig["settings"]["epochs_run"] < 3000
+        # one training per model in quick mode: estimate = fixed cost + 3000 x time per epoch
+        epoch_s = figures[f"{arch}_epoch_ms"]["median"] * 1e-3
+        assert fig["median"] == pytest.approx(fig["fixed_s"] + 3000 * epoch_s, rel=1e-9)
+        assert fig["first_call_s"] > 0 and fig["fixed_s"] >= 0
+
+
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+def test_profile_shares_cover_the_loop(quick):
+    prof = quick[0]["figures"]["closed_loop_profile"]
+    shares = {k: v["share"] for k, v in prof["systems"].items()}
+    assert all(0.0 <= s <= 1.0 for s in shares.values())
+    assert sum(shares.values()) == pytest.approx(1.0, abs=1e-6)
+    names = " ".join(shares)
+    for system in ("CartesianImpedanceController", "WheelFriction", "FeedbackCoupling", "C++"):
+        assert system in names
+    per_call = prof["per_call_us"]
+    for name in ("CartesianImpedanceController.compute_torque", "WheelFriction._calc_friction"):
+        assert per_call[name]["cold_us"] > 0 and math.isfinite(per_call[name]["cold_us"])
+        assert per_call[name]["warm_us"] > 0 and math.isfinite(per_call[name]["warm_us"])
+
+
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+def test_coarse_contact_figure_says_what_it_compares(quick):
+    figures = quick[0]["figures"]
+    fine, coarse = figures["closed_loop_rtf"], figures["closed_loop_rtf_coarse_contact"]
+    assert coarse["resolution_hint_m"] == pytest.approx(2.0 * fine["resolution_hint_m"])
+    dev = coarse["force_vs_default_hint"]
+    assert math.isfinite(dev["max_abs_dev_n"]) and 0.0 <= dev["rms_dev_n"] <= dev["max_abs_dev_n"]
+
+
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+def test_goals_agree_with_the_figures(quick):
+    results = quick[0]
+    goals = {g["goal"]: g for g in results["goals"]}
+    rtf = results["figures"]["closed_loop_rtf"]["median"]
+    assert goals["closed loop real-time factor"]["met"] == (rtf >= 3.0)
+    assert goals["closed loop real-time factor (stretch)"]["met"] == (rtf >= 5.0)
+    inf = results["figures"]["inference_us_per_step"]["pmdrnn"]["median"]
+    assert goals["numpy PMDRNN inference"]["met"] == (inf <= 50.0)
+    speedup = results["figures"]["collect_episodes_per_min"]["speedup_2_over_1"]
+    assert goals["collection, 2 workers vs 1"]["met"] == (speedup >= 1.7)
+
+
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+def test_markdown_table(quick):
+    results, md = quick
+    assert "| figure | median | spread (min - max) | n | goal | CPU-time figure |" in md
+    assert results["machine"]["cpu"] in md and results["machine"]["versions"]["drake"] in md
+    assert "Quick run" in md and "Where the closed loop's time goes" in md
+    for label in ("closed loop, PMDRNN feedback", "PMDRNN training, 3000 epochs (extrapolated)",
+                  "collection, 2 workers"):
+        assert label in md
+
+
+def test_figure_median_and_spread():
+    fig = bench.figure([3.0, 1.0, 2.0, 10.0], "s")
+    assert fig["median"] == 2.5 and fig["spread"]["min"] == 1.0 and fig["spread"]["max"] == 10.0
+    assert fig["spread"]["rel"] == pytest.approx(9.0 / 2.5) and fig["repeats"] == 4
+
+
+def test_missing_piece_is_unavailable_not_a_crash(monkeypatch, tmp_path):
+    real = bench.importlib.import_module
+
+    def no_station_contact(name, *args):
+        if name == "drake_polish.bench.station_contact":
+            raise ImportError("an optional package is missing")
+        return real(name, *args)
+
+    monkeypatch.setattr(bench.importlib, "import_module", no_station_contact)
+    results = bench.run_bench(bench.BenchConfig.quick(only=("plant",)))
+    fig = results["figures"]["plant_only_rtf"]
+    assert fig["status"] == "unavailable" and "drake_polish.bench.station_contact" in fig["why"]
+    assert results["runs"]["plant"]["status"] == "unavailable"
+
+
+def test_bad_input_exit_2(tmp_path, capsys):
+    rc = main(["bench", "--quick", "--out", str(tmp_path / "b.json"), "--skill", str(tmp_path / "nope")])
+    assert rc == 2
+    assert "skill" in capsys.readouterr().err
