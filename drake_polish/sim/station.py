@@ -16,6 +16,7 @@ z along the outward normal.
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -67,6 +68,30 @@ HOME_CLEARANCE = 0.010
 # A UR "elbow up, wrist down" posture reaching in front of the base (+x): the IK seed.
 _HOME_SEED = np.array([np.pi, -1.3, 1.8, -2.07, -np.pi / 2, np.pi / 2])
 ALUMINIUM_FRICTION = 0.5  # plate side; the wheel's own contact friction is zero
+
+# Drake warns about every rigid HalfSpace when a context of the diagram is created, because
+# its deformable-contact engine cannot use half spaces. The station has no deformable body,
+# so no deformable contact is ever computed and the warning says nothing to a user of this
+# project. Exactly that message is dropped (a filter on pydrake's "drake" logger, installed
+# when a station with a half-space plate is built); every other Drake message still passes.
+HALF_SPACE_DEFORMABLE_WARNING = ("Rigid (non-deformable) half spaces are not currently supported for "
+                                 "deformable contact; registration is allowed, but no contact data will "
+                                 "be reported.")
+
+
+class _HalfSpaceDeformableWarningFilter(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.getMessage() != HALF_SPACE_DEFORMABLE_WARNING
+
+
+_HALF_SPACE_FILTER = _HalfSpaceDeformableWarningFilter()
+
+
+def silence_half_space_warning() -> None:
+    """Installs the filter of HALF_SPACE_DEFORMABLE_WARNING on the "drake" logger (once)."""
+    logger = logging.getLogger("drake")
+    if _HALF_SPACE_FILTER not in logger.filters:
+        logger.addFilter(_HALF_SPACE_FILTER)
 
 
 @dataclass
@@ -276,6 +301,7 @@ def _add_workpiece(plant, parser, scenario, X_BS_nominal, X_BS) -> ModelInstance
     AddContactMaterial(friction=CoulombFriction(ALUMINIUM_FRICTION, ALUMINIUM_FRICTION), properties=props)
     if wp.use_half_space:
         # HalfSpace: outward normal +z through the frame origin, i.e. the top surface.
+        silence_half_space_warning()
         plant.RegisterCollisionGeometry(plate, RigidTransform(), HalfSpace(), "plate_collision", props)
     else:
         plant.RegisterCollisionGeometry(plate, X_PG, Box(*size), "plate_collision", props)
