@@ -21,8 +21,9 @@ dF_nom is the episode's dF (the nominal run, no feedback). K_G (3, 6) (N or N m 
 impedance controller and the felt in series) is identified by least squares on the training
 episodes, where the demonstrator's correction removes the nominal run's error:
 dF_nom + D(C*) @ K_G ~ 0 (the demonstrator's own force error is ~0.02 N). The r2 of that fit
-says how linear the loop is (experiments/replay_target.py checks it in Drake). The Drake loop
-has one more sample (20 ms) of delay than this, small against the DMP's ~1 s response.
+says how linear the loop is (experiments/replay_target.py checks it in Drake). Like the
+Drake loop (sim/systems/sampling.py), the model's C_k acts on the DMP's step k; `delay`
+samples more model a configured latency (scenario skill.coupling_delay_samples).
 """
 
 from __future__ import annotations
