@@ -48,6 +48,30 @@ def _slip_friction(Fn, v, n, mu, out):
 
 
 @njit(cache=True)
+def felt_slip_velocity(c_W, X_WW, V_W, X_WP, V_P, omega, v):
+    """The felt's velocity relative to the plate at the point c_W (3,), into v (3,): the
+    spindle's spin omega (rad/s about the wheel's x axis) plus the wheel's own rigid motion,
+    minus the plate's (the arguments as _contact_friction's). The one statement of the
+    spindle's kinematics: the friction and the removal map (systems/removal_map.py) use it."""
+    r = np.empty(3)
+    rP = np.empty(3)
+    w = np.empty(3)
+    for i in range(3):
+        r[i] = c_W[i] - X_WW[i, 3]
+        rP[i] = c_W[i] - X_WP[i, 3]
+        w[i] = V_W[i] + omega * X_WW[i, 0]
+    _felt_velocity(w, r, rP, V_W, V_P, v)
+
+
+@njit(cache=True)
+def _felt_velocity(w, r, rP, V_W, V_P, v):
+    """w x r + the wheel's translation, minus the plate's velocity at the point (rP from its origin)."""
+    v[0] = (V_W[3] + (w[1] * r[2] - w[2] * r[1])) - (V_P[3] + (V_P[1] * rP[2] - V_P[2] * rP[1]))
+    v[1] = (V_W[4] + (w[2] * r[0] - w[0] * r[2])) - (V_P[4] + (V_P[2] * rP[0] - V_P[0] * rP[2]))
+    v[2] = (V_W[5] + (w[0] * r[1] - w[1] * r[0])) - (V_P[5] + (V_P[0] * rP[1] - V_P[1] * rP[0]))
+
+
+@njit(cache=True)
 def _contact_friction(c_W, F_W, sign, X_WW, V_W, X_WP, V_P, omega, mu, out, total) -> bool:
     """One contact's friction (WheelFriction's 500 Hz path, compiled: the plant's contact
     step leaves the caches cold, where each small numpy call costs several us).
@@ -76,9 +100,7 @@ def _contact_friction(c_W, F_W, sign, X_WW, V_W, X_WP, V_P, omega, mu, out, tota
         rP[i] = c_W[i] - X_WP[i, 3]
         w[i] = V_W[i] + omega * X_WW[i, 0]
     v = np.empty(3)  # felt velocity relative to the plate at the centroid
-    v[0] = (V_W[3] + (w[1] * r[2] - w[2] * r[1])) - (V_P[3] + (V_P[1] * rP[2] - V_P[2] * rP[1]))
-    v[1] = (V_W[4] + (w[2] * r[0] - w[0] * r[2])) - (V_P[4] + (V_P[2] * rP[0] - V_P[0] * rP[2]))
-    v[2] = (V_W[5] + (w[0] * r[1] - w[1] * r[0])) - (V_P[5] + (V_P[0] * rP[1] - V_P[1] * rP[0]))
+    _felt_velocity(w, r, rP, V_W, V_P, v)
     f = np.empty(3)
     _slip_friction(Fn, v, n, mu, f)
     torque = -(X_WW[0, 0] * (r[1] * f[2] - r[2] * f[1]) + X_WW[1, 0] * (r[2] * f[0] - r[0] * f[2])
