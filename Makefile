@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --upgrade pip
 	$(PIP) install "torch==$(TORCH_VERSION)"
-	$(PIP) install -e ".[dev,cluster]" "torch==$(TORCH_VERSION)"
+	$(PIP) install -e ".[dev,cluster,tensorboard,browser]" "torch==$(TORCH_VERSION)"
 	touch $(STAMP)
 
 # The main job: the paper's study in quick form (datasets 1 and 2, PMNN/PMDRNN/linear,

@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, help="torch threads (default 1)")
     parser.add_argument("--backend", choices=("fused", "torch", "reference"),
                         help="PMDRNN training backend (default fused: the compiled kernel)")
+    parser.add_argument("--tensorboard", default=None, metavar="DIR",
+                        help="also write TensorBoard event files to DIR (per epoch errors, gradient norm, "
+                             "learning rate; the config as hparams): tensorboard --logdir DIR")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -86,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     config = build_config(args, episodes)
     out = Path(args.out)
     history_path = Path(args.history) if args.history else out.with_name(out.stem + ".history.json")
-    model, history = train(config, episodes, progress=not args.no_progress)
+    model, history = train(config, episodes, progress=not args.no_progress, tensorboard=args.tensorboard)
     history["data"] = str(args.data)
     summary = {"config": history["config"], "final": history["final"], "data": str(args.data),
                "train_episodes": history["train_episodes"], "val_episodes": history["val_episodes"],
@@ -96,5 +99,5 @@ def run(args: argparse.Namespace) -> int:
     final = history["final"]
     line = ", ".join(f"{k} {v:.4g}" for k, v in final.items())
     print(f"{model.arch}: {len(episodes)} episodes, {history['wall_time_s']:.1f} s; {line}")
-    print(f"wrote {out} and {history_path}")
+    print(f"wrote {out} and {history_path}" + (f"; TensorBoard: {args.tensorboard}" if args.tensorboard else ""))
     return 0

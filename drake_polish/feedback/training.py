@@ -61,6 +61,9 @@
 - config.skip_start_s > 0: each episode's first skip_start_s seconds are left out of the
   loss, of the error measure and of C_scale (mask 0 there; the fused kernel weights each
   sample's squared error by it); every model still runs through them from t = 0.
+- TensorBoard (train(..., tensorboard=DIR), off by default; TensorBoardLog): event files
+  written from the history as it grows, so a training gives the same model and history
+  with or without them; the history stays the record.
 
 history = {"error_measure", "arch", "config", "train_episodes", "val_episodes",
            "epoch": [...], "train_error": [...]  (teacher-forced, during the epoch),
@@ -231,18 +234,97 @@ def evaluate(model: FeedbackModel, data: Padded, free_running: bool = True) -> f
     return normalized_error(pred, data, C_scale)
 
 
-def train(config: TrainingConfig, episodes: Sequence, progress: bool = True):
+def train(config: TrainingConfig, episodes: Sequence, progress: bool = True, tensorboard=None):
     """Trains config.model.arch on `episodes` (objects with dF (n, 6), s, u (n,), C (n, 3),
-    e.g. datasets.TrainingEpisode). Returns (model, history); see the module docstring."""
+    e.g. datasets.TrainingEpisode). Returns (model, history); see the module docstring.
+    tensorboard: a directory to write TensorBoard event files to (TensorBoardLog)."""
     validate_training_config(config)
     check_episodes(episodes)
     start = time.perf_counter()
+    board = TensorBoardLog(tensorboard) if tensorboard is not None else None
     threads = torch.get_num_threads()
     torch.set_num_threads(config.threads)
     try:
-        return _train(config, list(episodes), progress, start)
+        model, history = _train(config, list(episodes), progress, start, board)
+        if board is not None:
+            board.finish(history)
+        return model, history
     finally:
         torch.set_num_threads(threads)
+        if board is not None:
+            board.close()
+
+
+def _hparam_value(v):
+    """A TensorBoard hparam: numbers, strings and booleans as they are; None and lists as text."""
+    return v if isinstance(v, (bool, int, float, str)) else str(v)
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = _hparam_value(v)
+    return out
+
+
+class TensorBoardLog:
+    """The TensorBoard event files of one training (torch.utils.tensorboard), written from the
+    history as each epoch ends (so `tensorboard --logdir` shows the curves live):
+
+      error/train, error/val_teacher, error/val  the history's train_error, val_error_teacher
+                                                 and val_error (free-running, only the epochs
+                                                 it was evaluated), step = the history's epoch
+      grad_norm/max                              the epoch's largest batch gradient norm
+      learning_rate                              the optimiser's learning rate in the epoch
+      surrogate/train_rmse_n, surrogate/val_rmse_n   the surrogate fine-tune's epochs
+      hparams                                    the TrainingConfig (flattened: model.arch, ...)
+                                                 with history["final"] as metrics final/<key>
+
+    It only reads the history: the training's numbers are the same with or without it."""
+
+    def __init__(self, log_dir):
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError:
+            raise InputError(str(log_dir), "TensorBoard logging needs the tensorboard package: "
+                                           "pip install 'drake_polish[tensorboard]'") from None
+        self.log_dir = str(log_dir)
+        self.writer = SummaryWriter(log_dir=self.log_dir, flush_secs=5)
+
+    def epoch(self, history: dict, learning_rate: float) -> None:
+        w, step = self.writer, history["epoch"][-1]
+        w.add_scalar("error/train", history["train_error"][-1], step)
+        for key, tag in (("val_error_teacher", "error/val_teacher"), ("val_error", "error/val")):
+            if history[key][-1] is not None:
+                w.add_scalar(tag, history[key][-1], step)
+        w.add_scalar("grad_norm/max", history["grad_norm"][-1], step)
+        w.add_scalar("learning_rate", learning_rate, step)
+
+    def surrogate_epoch(self, record: dict) -> None:
+        step = record["epoch"][-1]
+        self.writer.add_scalar("surrogate/train_rmse_n", record["train_rmse_n"][-1], step)
+        if record["val_rmse_n"][-1] is not None:
+            self.writer.add_scalar("surrogate/val_rmse_n", record["val_rmse_n"][-1], step)
+
+    def finish(self, history: dict) -> None:
+        """The config as hparams, the final errors as their metrics (and as scalars)."""
+        from torch.utils.tensorboard.summary import hparams
+
+        metrics = {f"final/{k}": float(v) for k, v in history["final"].items()}
+        params = _flat(history["config"])
+        params["n_parameters"] = int(history["n_parameters"])
+        file_writer = self.writer._get_file_writer()
+        for proto in hparams(params, metrics):
+            file_writer.add_summary(proto)
+        step = history["epoch"][-1] if history["epoch"] else 0
+        for tag, value in metrics.items():
+            self.writer.add_scalar(tag, value, step)
+
+    def close(self) -> None:
+        self.writer.close()
 
 
 class _ScaledForceError:
@@ -257,7 +339,7 @@ class _ScaledForceError:
         return getattr(self._episode, name)
 
 
-def _train(config: TrainingConfig, episodes: list, progress: bool, start: float):
+def _train(config: TrainingConfig, episodes: list, progress: bool, start: float, board=None):
     dtype = torch.float64 if config.dtype == "float64" else torch.float32
     raw = episodes  # the surrogate fine-tune runs on the nominal runs' own dF
     if config.closed_loop_residual != 1.0:
@@ -283,9 +365,10 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float)
     if isinstance(model, LinearFeedback):
         _fit_linear(model, config.ridge, train_set, val_set, history)
     else:
-        _gradient_training(model, config, train_set, val_set, history, progress)
+        _gradient_training(model, config, train_set, val_set, history, progress, board)
     if config.surrogate.epochs > 0:
-        _surrogate_finetune(model, config, [raw[i] for i in train_idx], [raw[i] for i in val_idx], history, progress)
+        _surrogate_finetune(model, config, [raw[i] for i in train_idx], [raw[i] for i in val_idx], history, progress,
+                            board)
 
     model.eval()
     final = {"train_error_teacher": evaluate(model, train_set, free_running=False),
@@ -323,7 +406,7 @@ def _optimizer(model, lr: float, weight_decay: float) -> torch.optim.Optimizer:
     return torch.optim.Adam(model.parameters(), lr=lr, fused=True)
 
 
-def _gradient_training(model, config, train_set, val_set, history, progress):
+def _gradient_training(model, config, train_set, val_set, history, progress, board=None):
     rng = np.random.default_rng(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
     tr = _Tensors(train_set, model)
@@ -386,6 +469,8 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
                     val_free = evaluate(model, val_set)
         history["val_error_teacher"].append(val_teacher)
         history["val_error"].append(val_free)
+        if board is not None:
+            board.epoch(history, optimizer.param_groups[0]["lr"])
         if config.keep_best and val_free is not None and (best is None or val_free < best[0]):
             best = (val_free, epoch + 1, copy.deepcopy(model.state_dict()))
         if bar is not None:
@@ -405,7 +490,7 @@ def _gradient_training(model, config, train_set, val_set, history, progress):
     history["epoch_time_s"] = (time.perf_counter() - t0) / max(len(schedule), 1)
 
 
-def _surrogate_finetune(model, config, train_eps, val_eps, history, progress):
+def _surrogate_finetune(model, config, train_eps, val_eps, history, progress, board=None):
     """config.surrogate.epochs of BPTT through the linear closed-loop surrogate
     (surrogate.py) on the normal force error (gradients clipped at config.grad_clip as in
     the epochs before); history["surrogate"] gets the identified
@@ -464,6 +549,8 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress):
         last = epoch + 1 == sc.epochs
         record["val_rmse_n"].append(rmse("val") if "val" in tensors and ((epoch + 1) % config.eval_every == 0 or last)
                                     else None)
+        if board is not None:
+            board.surrogate_epoch(record)
         if bar is not None:
             bar.set_postfix({"F_z rmse": f"{record['train_rmse_n'][-1]:.3g} N"}, refresh=False)
             bar.update(1)

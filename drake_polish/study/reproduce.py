@@ -17,8 +17,10 @@ varied start and end points cover more of the plate than dataset 2's fixed path)
 # No `from __future__ import annotations`: yaml_load_typed reads ReproduceConfig's types.
 
 import concurrent.futures as cf
+import importlib.util
 import json
 import os
+import shutil
 import sys
 import time
 import typing
@@ -128,19 +130,30 @@ def stage_collect(config: ReproduceConfig, layout: RunLayout, scenario, log=_pri
 def stage_train(config: ReproduceConfig, layout: RunLayout, log=_print) -> None:
     """PMNN, PMDRNN and linear trained on each dataset with the paper's settings (epochs from
     the config): models/<dataset>/<arch>.pt (drake_polish.feedback.checkpoint) and
-    <arch>_history.json (drake_polish.feedback.training's history). The six independent
-    trainings run in `workers` processes; finished ones are skipped."""
+    <arch>_history.json (drake_polish.feedback.training's history), and with the tensorboard
+    package installed their TensorBoard event files, tensorboard/<dataset>/<arch>[_seedK]
+    (tensorboard_dir; `tensorboard --logdir <run>`). The six independent trainings run in
+    `workers` processes; finished ones are skipped."""
     scenario = load_scenario(layout.scenario)
+    board = importlib.util.find_spec("tensorboard") is not None
     jobs = [TrainJob(config=paper_training_config(scenario, a, config.epochs, config.seed),
                      data=(str(layout.dataset(d)),), model=str(layout.model(d, a)),
-                     history=str(layout.history(d, a)), label=f"{a} on {d}")
+                     history=str(layout.history(d, a)), label=f"{a} on {d}",
+                     tensorboard=str(tensorboard_dir(layout, d, a, config.seed)) if board else "")
             for d in DATASETS for a in ARCHS
             if not (layout.model(d, a).is_file() and layout.history(d, a).is_file())]
+    if jobs and not board:
+        log("[reproduce]   no TensorBoard event files (pip install 'drake_polish[tensorboard]')")
     # Slowest first (PMDRNN) so the pool's tail is short.
     jobs.sort(key=lambda j: ARCHS.index(j.config.model.arch), reverse=True)
     with _Stage(layout, "train", log) as st:
         _run_jobs(train_one, jobs, config.workers, log, lambda j: f"trained {j.label}")
         st.did_work = bool(jobs)
+
+
+def tensorboard_dir(layout: RunLayout, dataset: str, arch: str, seed: int = 0) -> Path:
+    """<run>/tensorboard/<dataset>/<arch>, with _seed<K> for a run seed other than 0."""
+    return layout.root / "tensorboard" / dataset / (arch if seed == 0 else f"{arch}_seed{seed}")
 
 
 def paper_training_config(scenario, arch: str, epochs: int, seed: int):
@@ -162,19 +175,25 @@ class TrainJob:
     model: str
     history: str
     label: str = ""  # for the progress log
+    tensorboard: str = ""  # TensorBoard event-file directory ("" for none)
 
 
 def train_one(job: TrainJob) -> float:
     """Trains one model and writes its history and checkpoint; returns the wall time [s]."""
     start = time.perf_counter()
-    train_and_save(job.config, [ep for d in job.data for ep in load_episodes(d)], job.model, job.history)
+    train_and_save(job.config, [ep for d in job.data for ep in load_episodes(d)], job.model, job.history,
+                   tensorboard=job.tensorboard or None)
     return time.perf_counter() - start
 
 
-def train_and_save(config, episodes, model_path, history_path) -> None:
+def train_and_save(config, episodes, model_path, history_path, tensorboard=None) -> None:
     """Trains config on episodes; writes the history (JSON) and the checkpoint (with the
-    training's config, final errors, episode split and error measure)."""
-    model, history = train(config, episodes, progress=False)
+    training's config, final errors, episode split and error measure); with `tensorboard`,
+    its event files there (an interrupted training's earlier ones are removed first, so the
+    directory holds one training)."""
+    if tensorboard is not None and Path(tensorboard).is_dir():
+        shutil.rmtree(tensorboard)
+    model, history = train(config, episodes, progress=False, tensorboard=tensorboard)
     write_json(history_path, history)
     save_checkpoint(model_path, model, training=to_jsonable({k: history.get(k) for k in
                                                            ("config", "final", "train_episodes", "val_episodes",
