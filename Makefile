@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv demo test bench clean
+.PHONY: venv demo test bench check-browser clean
 
 venv: $(STAMP)
 
@@ -26,6 +26,13 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# The Meshcat replay opened in headless Chromium (tests/cli/test_replay_browser.py; also part
+# of `make test` where chromium is installed, and of .ci/run, which installs it): installs
+# Debian's chromium when it is missing (as root) and writes docs/replay.png, the README's picture.
+check-browser: $(STAMP)
+	command -v chromium >/dev/null 2>&1 || (apt-get update -q && apt-get install -y -q chromium)
+	DRAKE_POLISH_REQUIRE_BROWSER=1 DRAKE_POLISH_REPLAY_PNG=docs/replay.png $(PY) -m pytest -q tests/cli/test_replay_browser.py
 
 bench: $(STAMP)
 	$(VENV)/bin/drake-polish bench --out runs/bench.json --markdown docs/performance.md

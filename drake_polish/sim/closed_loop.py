@@ -307,6 +307,20 @@ def polishing_metrics(log: dict) -> dict:
     return _metrics.force_metrics(log["t"][valid], log["F_n"][valid], log["F_n_expected"][valid])
 
 
+# Where the replay's camera opens, from the middle of the skill's path (m, in base = world):
+# in front of the plate, on the arm's right and above, so that a 1200 x 800 view shows the
+# wheel on the plate (the contact) in its middle, the plate, the tool and the arm's forearm
+# and wrist (docs/replay.png).
+REPLAY_CAMERA_OFFSET = (0.45, -0.60, 0.22)
+
+
+def aim_replay_camera(meshcat, skill) -> None:
+    """Points Meshcat's camera at the middle of the skill's path (the tool on the plate), from
+    REPLAY_CAMERA_OFFSET; SetCameraPose's position and target are part of StaticHtml."""
+    target = 0.5 * (np.asarray(skill.dmp.start_p, float) + np.asarray(skill.dmp.goal_p, float))
+    meshcat.SetCameraPose(target + np.asarray(REPLAY_CAMERA_OFFSET), target)
+
+
 def simulate_pass(scenario: Scenario, skill, feedback=None, duration: float | None = None,
                   meshcat_html=None, progress: bool | None = None, force_pi: bool = False,
                   label: str = "polishing"):
@@ -316,6 +330,7 @@ def simulate_pass(scenario: Scenario, skill, feedback=None, duration: float | No
     meshcat = None
     if meshcat_html is not None:
         meshcat = Meshcat()
+        aim_replay_camera(meshcat, skill)
     diagram, h = build_polishing_diagram(scenario, skill, feedback, meshcat=meshcat, force_pi=force_pi)
     T = float(skill.dmp.tau if duration is None else duration)
     if not (np.isfinite(T) and T > 0):
