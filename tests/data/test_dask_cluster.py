@@ -1,0 +1,176 @@
+"""A real Dask cluster on this machine: `dask scheduler` and `dask worker --nworkers 2` as
+separate processes on 127.0.0.1 (free ports, bounded waits, killed in teardown), and
+`drake-polish collect --scheduler tcp://127.0.0.1:PORT` run as a user runs it, for four short
+real episodes (a 2 s skill, 0.5 s of it per episode). The episodes are the local pool's bit for
+bit; one worker process is killed (SIGKILL) while it computes an episode, and the collection
+still completes (Dask reruns the lost task on a worker; the nanny restarts the killed one)
+with every episode whole and no temporary left; a rerun finds all four finished.
+
+The workers run in another directory than the driver and import drake_polish from the same
+installation: what they share with the driver is the skill directory and the output
+directory, at the same absolute paths (collect.make_specs resolves both)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from drake_polish.cli import main
+from drake_polish.data import collect
+from drake_polish.data import datasets as ds
+
+distributed = pytest.importorskip("distributed")
+
+pytestmark = pytest.mark.slow  # a cluster, a demonstration and eight short closed-loop episodes
+
+BIN = Path(sys.executable).parent
+EPISODES = ["--dataset", "1", "--episodes", "4", "--nominal-episodes", "1", "--seed", "0", "--duration", "0.5"]
+START_TIMEOUT_S = 90
+RUN_TIMEOUT_S = 400
+
+
+def _tool(name: str) -> str:
+    path = BIN / name
+    return str(path) if path.exists() else (shutil.which(name) or pytest.skip(f"no {name} command"))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """The process and its children (own session): SIGTERM, then SIGKILL after 15 s."""
+    if proc.poll() is None:
+        for sig, wait in ((signal.SIGTERM, 15), (signal.SIGKILL, 15)):
+            try:
+                os.killpg(proc.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                proc.wait(timeout=wait)
+                break
+            except subprocess.TimeoutExpired:
+                continue
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """(address, client): a scheduler and a two-process worker, each its own process group."""
+    home = tmp_path_factory.mktemp("cluster")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    logs = {name: open(home / f"{name}.log", "w") for name in ("scheduler", "worker")}
+    procs = []
+    try:
+        procs.append(subprocess.Popen(
+            [_tool("dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard",
+             "--no-show"], cwd=home, env=env, stdout=logs["scheduler"], stderr=subprocess.STDOUT,
+            start_new_session=True))
+        procs.append(subprocess.Popen(
+            [_tool("dask"), "worker", address, "--nworkers", "2", "--nthreads", "1", "--host", "127.0.0.1",
+             "--no-dashboard", "--memory-limit", "0", "--death-timeout", "60",
+             "--local-directory", str(home / "worker-space")],
+            cwd=home, env=env, stdout=logs["worker"], stderr=subprocess.STDOUT, start_new_session=True))
+        client = distributed.Client(address, timeout=START_TIMEOUT_S)
+        try:
+            client.wait_for_workers(2, timeout=START_TIMEOUT_S)
+            yield address, client, home
+        finally:
+            client.close()
+    finally:
+        for proc in reversed(procs):
+            _stop(proc)
+        for f in logs.values():
+            f.close()
+
+
+@pytest.fixture(scope="module")
+def skill(tmp_path_factory):
+    out = tmp_path_factory.mktemp("skill")
+    assert main(["demonstrate", "--duration", "2", "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def _episode_files(directory: Path) -> dict[str, bytes]:
+    """Every episode's npz and sidecar and its demonstration (not the run's summary or its
+    collection.json, which records the command line)."""
+    skip = {collect.SUMMARY_FILE, collect.COLLECTION_FILE}
+    return {str(p.relative_to(directory)): p.read_bytes()
+            for p in sorted(directory.rglob("*")) if p.is_file() and p.name not in skip}
+
+
+def _collect_command(skill, out, *extra):
+    return [_tool("drake-polish"), "collect", *EPISODES, "--skill", str(skill), "--out", str(out),
+            "--no-progress", *extra]
+
+
+def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_path):
+    address, client, home = cluster
+    timings = {}
+    # the reference: the same seeds on the local process pool
+    t0 = time.perf_counter()
+    local = tmp_path / "local"
+    done = subprocess.run(_collect_command(skill, local, "--workers", "2"), capture_output=True, text=True,
+                          timeout=RUN_TIMEOUT_S)
+    assert done.returncode == 0, done.stdout + done.stderr
+    timings["local_pool_s"] = time.perf_counter() - t0
+
+    # the cluster: driver in its own directory, killed worker mid-episode
+    out = tmp_path / "dask"
+    driver_dir = tmp_path / "driver"
+    driver_dir.mkdir()
+    t0 = time.perf_counter()
+    pids = client.run(os.getpid)  # {worker address: its process id}
+    assert len(pids) == 2
+    proc = subprocess.Popen(_collect_command(skill, out, "--scheduler", address), cwd=driver_dir,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    killed = None
+    try:
+        deadline = time.monotonic() + RUN_TIMEOUT_S
+        while killed is None and proc.poll() is None and time.monotonic() < deadline:
+            # mid-run: one episode written, another one being computed on a worker
+            busy = {w: keys for w, keys in client.processing().items() if keys}
+            if len(ds.episode_paths(out)) >= 1 and busy:
+                worker = sorted(busy)[0]
+                killed = pids[worker]
+                os.kill(killed, signal.SIGKILL)
+                timings["killed_after_s"] = time.perf_counter() - t0
+                break
+            time.sleep(0.1)
+        output, _ = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
+    finally:
+        _stop(proc)
+    timings["dask_s"] = time.perf_counter() - t0
+    assert killed is not None, "the collection ended before a worker could be killed mid-episode:\n" + output
+    assert proc.returncode == 0, output
+    summary = json.loads((out / collect.SUMMARY_FILE).read_text())
+    assert summary["written"] == 4 and summary["failures"] == [] and summary["backend"] == f"dask {address}"
+
+    # nothing lost or half-written, and the local pool's episodes bit for bit
+    assert not list(out.rglob(".*tmp*"))
+    assert len(ds.load_episodes(out)) == 4
+    a, b = _episode_files(local), _episode_files(out)
+    assert len(a) == 16 and a.keys() == b.keys()  # 4 x (npz, json, demonstration npz, json)
+    assert [k for k in a if a[k] != b[k]] == []
+
+    # a rerun finds every episode finished
+    rerun = subprocess.run(_collect_command(skill, out, "--scheduler", address), cwd=driver_dir,
+                           capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+    assert rerun.returncode == 0 and "0 written, 4 already there" in rerun.stdout, rerun.stdout + rerun.stderr
+    assert _episode_files(out) == b
+    # the nanny brought the killed worker back
+    client.wait_for_workers(2, timeout=START_TIMEOUT_S)
+    assert killed not in client.run(os.getpid).values()
+    print(json.dumps({k: round(v, 1) for k, v in timings.items()}))
