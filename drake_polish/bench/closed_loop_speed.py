@@ -27,6 +27,7 @@ import time
 
 import numpy as np
 from pydrake.geometry import HydroelasticContactRepresentation
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
@@ -125,8 +126,14 @@ def per_call_costs(diagram, handles, root_context, scenario, calls: int = 300) -
     ctrl, fr = handles.controller, handles.physics.friction
     cc = ctrl.GetMyContextFromRoot(root_context)
     fc = fr.GetMyContextFromRoot(root_context)
-    inputs = [ctrl.GetInputPort(n).Eval(cc) for n in ("estimated_state", "X_BT_desired", "V_BT_desired",
-                                                        "A_BT_desired", "F_Tc_B_feedforward")]
+    command = ctrl.GetInputPort("command")
+    if command.HasValue(cc):  # the watchdog's gate's bundled command (impedance.command_vector)
+        c = command.Eval(cc)
+        inputs = [ctrl.GetInputPort("estimated_state").Eval(cc), RigidTransform(c[0:12].reshape(3, 4)),
+                  c[12:18], c[18:24], c[24:30]]
+    else:
+        inputs = [ctrl.GetInputPort(n).Eval(cc) for n in ("estimated_state", "X_BT_desired", "V_BT_desired",
+                                                            "A_BT_desired", "F_Tc_B_feedforward")]
     sink = _Sink()
     work = {"CartesianImpedanceController.compute_torque": lambda: ctrl.compute_torque(*inputs),
             "WheelFriction._calc_friction": lambda: fr._calc_friction(fc, sink)}

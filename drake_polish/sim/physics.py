@@ -27,7 +27,7 @@ from drake_polish.scenario import Scenario
 from drake_polish.sim.station import Station, add_station
 from drake_polish.sim.systems.ft_sensor import FtSensor
 from drake_polish.sim.systems.watchdog import add_safety
-from drake_polish.sim.systems.wheel_friction import WheelFriction
+from drake_polish.sim.systems.wheel_friction import WheelFriction, connect_wheel_friction
 
 
 @dataclass
@@ -54,10 +54,7 @@ def add_polishing_physics(builder: DiagramBuilder, scenario: Scenario,
     plant = station.plant
     friction = builder.AddSystem(WheelFriction(station))
     friction.set_name("wheel_friction")
-    builder.Connect(plant.get_contact_results_output_port(), friction.GetInputPort("contact_results"))
-    builder.Connect(plant.get_body_poses_output_port(), friction.GetInputPort("body_poses"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                    friction.GetInputPort("body_spatial_velocities"))
+    connect_wheel_friction(builder, plant, friction)  # contact results and the state vector
     applied = plant.get_applied_spatial_force_input_port()
     hold = None
     if friction_period > 0:

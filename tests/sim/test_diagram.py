@@ -72,13 +72,13 @@ def test_wiring_and_handles(setup):
                 "dmp.A_BT_desired": "A_BT_desired"}
     if scenario.controller.force_feedforward:
         commands["force_error.F_expected"] = "F_Tc_B_feedforward"
-    gated = {"X_BT_desired": "X_BT_commanded", "V_BT_desired": "V_BT_commanded", "A_BT_desired": "A_BT_commanded",
-             "F_Tc_B_feedforward": "F_Tc_B_feedforward_commanded"}
     for source, port in commands.items():
-        if scenario.safety.enabled:
-            required |= {f"{source} -> safe_command.{port}", f"safe_command.{gated[port]} -> impedance.{port}"}
-        else:
+        if not scenario.safety.enabled:
             required.add(f"{source} -> impedance.{port}")
+        elif source.startswith("dmp."):  # the DMP's three commands reach the gate as one vector
+            required |= {"dmp.motion -> safe_command.desired_motion", "safe_command.command -> impedance.command"}
+        else:
+            required |= {f"{source} -> safe_command.{port}", "safe_command.command -> impedance.command"}
     assert required <= edges, sorted(required - edges)
     # The wheel's friction acts on the plant (held at its own rate, or directly).
     friction = "wheel_friction.applied_spatial_force"

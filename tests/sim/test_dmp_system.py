@@ -45,9 +45,24 @@ def test_ports_are_named():
     system = CartesianDmpSystem(d)
     assert [system.get_input_port(i).get_name() for i in range(system.num_input_ports())] == ["coupling"]
     names = [system.get_output_port(i).get_name() for i in range(system.num_output_ports())]
-    assert names == ["X_BT_desired", "V_BT_desired", "A_BT_desired", "phase"]
+    assert names == ["X_BT_desired", "V_BT_desired", "A_BT_desired", "phase", "motion"]
     # No direct feedthrough: the skill can sit in a feedback loop without an algebraic loop.
-    assert not any(system.HasDirectFeedthrough(0, j) for j in range(4))
+    assert not any(system.HasDirectFeedthrough(0, j) for j in range(5))
+
+
+def test_motion_vector_is_pose_twist_acceleration():
+    """The bundled `motion` output holds exactly the single outputs' values."""
+    d = CartesianDmp.fit(*rest_to_rest_demo(2.0, 50.0), n_basis=10)
+    system = CartesianDmpSystem(d)
+    ctx = system.CreateDefaultContext()
+    system.get_input_port(0).FixValue(ctx, np.zeros(3))
+    sim = Simulator(system, ctx)
+    sim.AdvanceTo(0.537)  # inside a step: the outputs follow the segment
+    m = system.GetOutputPort("motion").Eval(ctx)
+    np.testing.assert_array_equal(m[:12], system.GetOutputPort("X_BT_desired").Eval(ctx).GetAsMatrix34().ravel())
+    np.testing.assert_array_equal(m[12:18], system.GetOutputPort("V_BT_desired").Eval(ctx))
+    np.testing.assert_array_equal(m[18:24], system.GetOutputPort("A_BT_desired").Eval(ctx))
+    assert np.any(m[12:18] != 0)
 
 
 def test_zero_coupling_reproduces_numpy_rollout(dmp):

@@ -13,6 +13,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from drake_polish.dmp import quaternion as quat
 from drake_polish.dmp.basis import phase, phase_velocity
 from drake_polish.dmp.cartesian import CartesianDmp, DmpState, kick
+from drake_polish.sim.systems.impedance import MOTION_SIZE
 
 # Discrete state layout (one vector): the pending step and the current output segment.
 _Y, _VM, _H, _TD = slice(0, 6), slice(6, 12), 12, 13  # y_k, v_{k-1/2}, pending half step, DMP time t_k
@@ -34,6 +35,7 @@ class CartesianDmpSystem(LeafSystem):
         - V_BT_desired
         - A_BT_desired
         - phase
+        - motion
 
     - ``coupling``: (3,) the position coupling term C of eq. 11 (m, in the transformation
       system's units: tau^2-scaled acceleration, the units of the forcing term and of the
@@ -44,6 +46,10 @@ class CartesianDmpSystem(LeafSystem):
     - ``V_BT_desired``: (6,) [w; v] (rad/s, m/s), in base, Drake order.
     - ``A_BT_desired``: (6,) [alpha; a] (rad/s^2, m/s^2), in base.
     - ``phase``: (2,) [s, u], phase and phase velocity u = -tau ds/dt = alpha_s s.
+    - ``motion``: (MOTION_SIZE,) the pose, twist and acceleration in one vector, [X_BT as
+      [R | p] (3, 4) row-major (12); V (6); A (6)] (impedance.command_vector's first part):
+      the one port the watchdog's gate pulls per 500 Hz tick (three ports would be three
+      Python calls).
 
     Discrete update every `period` s (50 Hz default): one step of the same integrator as
     CartesianDmp.rollout / step (forcing term and coupling at the step's start phase), so
@@ -80,8 +86,8 @@ class CartesianDmpSystem(LeafSystem):
             self._initial_state(0.0, start_p, start_q, goal_p, goal_q))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_step)
         deps = {self.time_ticket(), self.xd_ticket()}
-        # The four outputs come from one evaluation per (time, state), cached: the 500 Hz
-        # controller reads them every 2 ms.
+        # The five outputs come from one evaluation per (time, state), cached: the 500 Hz
+        # controller (through the watchdog's gate) reads `motion` every 2 ms.
         self._motion_cache = self.DeclareCacheEntry(
             "desired tcp motion", ValueProducer(allocate=lambda: AbstractValue.Make(_Motion()), calc=self._calc_motion),
             prerequisites_of_calc=deps)
@@ -91,6 +97,7 @@ class CartesianDmpSystem(LeafSystem):
         self.DeclareVectorOutputPort("V_BT_desired", 6, self._calc_twist, prerequisites_of_calc=cache)
         self.DeclareVectorOutputPort("A_BT_desired", 6, self._calc_acceleration, prerequisites_of_calc=cache)
         self.DeclareVectorOutputPort("phase", 2, self._calc_phase, prerequisites_of_calc=cache)
+        self.DeclareVectorOutputPort("motion", MOTION_SIZE, self._calc_motion_vector, prerequisites_of_calc=cache)
 
     @property
     def dmp(self) -> CartesianDmp:
@@ -185,8 +192,10 @@ class CartesianDmpSystem(LeafSystem):
         q = quat.exp_rotation_vector_times_single(y[3:], x[_GQ])
         m.X = RigidTransform(Quaternion(q / math.sqrt(q @ q)), y[:3])
         w, wd = quat.rotation_rates_single(y[3:], v[3:], a[3:])
-        m.V = np.concatenate([w, v[:3]])
-        m.A = np.concatenate([wd, a[:3]])
+        m.vector = vec = np.empty(MOTION_SIZE)
+        vec[:12] = m.X.GetAsMatrix34().reshape(12)
+        vec[12:15], vec[15:18], vec[18:21], vec[21:24] = w, v[:3], wd, a[:3]
+        m.V, m.A = vec[12:18], vec[18:24]
         s = float(phase(self._dmp_time(context, x), self._tau, self._dmp.alpha_s))
         m.phase = np.array([s, float(phase_velocity(s, self._dmp.alpha_s))])
         value.set_value(m)
@@ -206,6 +215,9 @@ class CartesianDmpSystem(LeafSystem):
     def _calc_phase(self, context, output):
         output.SetFromVector(self._motion(context).phase)
 
+    def _calc_motion_vector(self, context, output):
+        output.SetFromVector(self._motion(context).vector)
+
 
 class _Motion:
     """The cached desired motion at one (time, state): pose, twist, acceleration, phase."""
@@ -215,3 +227,4 @@ class _Motion:
         self.V = np.zeros(6)
         self.A = np.zeros(6)
         self.phase = np.array([1.0, 0.0])
+        self.vector = np.zeros(MOTION_SIZE)

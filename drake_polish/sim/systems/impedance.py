@@ -42,6 +42,23 @@ from pydrake.systems.framework import LeafSystem
 from drake_polish.dmp import quaternion as quat
 
 
+# The controller's bundled command (its `command` input port): [X_BT as [R | p] (3, 4)
+# row-major; V_BT (6) [w; v]; A_BT (6) [alpha; a]; F_ff (6) [f; tau]]. MOTION_SIZE is its
+# first part, the skill's desired motion (CartesianDmpSystem's `motion` output).
+_CX, _CV, _CA, _CF = slice(0, 12), slice(12, 18), slice(18, 24), slice(24, 30)
+MOTION_SIZE, COMMAND_SIZE = 24, 30
+
+
+def command_vector(X34, V, A, F=None) -> np.ndarray:
+    """The bundled command from X_BT as [R | p] (3, 4), V (6), A (6) and F_ff (6, None: zero)."""
+    c = np.zeros(COMMAND_SIZE)
+    c[_CX] = np.asarray(X34, float).reshape(12)
+    c[_CV], c[_CA] = V, A
+    if F is not None:
+        c[_CF] = F
+    return c
+
+
 @dataclass
 class ImpedanceGains:
     """Per-axis gains: translational along base axes, rotational about tcp axes."""
@@ -294,6 +311,7 @@ class CartesianImpedanceController(LeafSystem):
         - A_BT_desired (optional)
         - F_Tc_B_feedforward (optional)
         - estimated_state
+        - command (optional)
         output_ports:
         - tau
 
@@ -307,6 +325,11 @@ class CartesianImpedanceController(LeafSystem):
       with feedforward_torque=True), so it reaches the expected force without a
       steady-state spring deflection. Unconnected: zero.
     - ``estimated_state``: (nq + nv,) the plant state (the arm is the only free model).
+    - ``command`` (optional): (COMMAND_SIZE,) the four commands above in one vector
+      [X_BT as [R | p] (3, 4) row-major (12); V (6); A (6); F_ff (6)] (`command_vector`),
+      what SafeCommand outputs: one port to pull per tick instead of four. When connected it
+      replaces X_BT_desired, V_BT_desired, A_BT_desired and F_Tc_B_feedforward (A is used
+      as the connected A_BT_desired would be, F_ff always).
     - ``tau``: (nv,) N m joint torques for the plant's actuation input, recomputed every
       period (and at initialisation) and held in between.
 
@@ -356,6 +379,7 @@ class CartesianImpedanceController(LeafSystem):
         self._A_port = self.DeclareVectorInputPort("A_BT_desired", 6).get_index()
         self._F_port = self.DeclareVectorInputPort("F_Tc_B_feedforward", 6).get_index()
         self._x_port = self.DeclareVectorInputPort("estimated_state", nq + nv).get_index()
+        self._cmd_in = self.DeclareVectorInputPort("command", COMMAND_SIZE)
         self._X_in, self._V_in, self._A_in, self._F_in, self._x_in = (
             self.get_input_port(i) for i in (self._X_port, self._V_port, self._A_port, self._F_port, self._x_port))
         self._use_A = bool(getattr(config, "acceleration_feedforward", True))
@@ -376,6 +400,10 @@ class CartesianImpedanceController(LeafSystem):
     # -- the law ------------------------------------------------------------------------
     def compute_torque(self, x, X_BT_d: RigidTransform, V_d, A_d=None, F_ff=None) -> np.ndarray:
         """tau for plant state x; the pure computation behind the discrete update."""
+        return self._torque(x, X_BT_d.GetAsMatrix34(), V_d, A_d, F_ff)
+
+    def _torque(self, x, X_d, V_d, A_d, F_ff) -> np.ndarray:
+        """compute_torque with the desired pose as [R | p] (3, 4)."""
         plant, ctx, B, T = self._plant, self._ctx, self._frame_B, self._frame_T
         x = np.asarray(x, float)
         if self._instance is None:
@@ -395,7 +423,7 @@ class CartesianImpedanceController(LeafSystem):
         # Each pybind call costs several us here (cold caches): poses go in as [R | p] (3, 4),
         # and the orientation error (the rotation vector of R_d R^T, what Drake's
         # RotationMatrix.ToAngleAxis gives) is computed in the kernel.
-        return _law(J, x, X, X_BT_d.GetAsMatrix34(), np.asarray(V_d, float),
+        return _law(J, x, X, X_d, np.asarray(V_d, float),
                     np.asarray(F_ff, float) if use_F else self._zero6, use_F, self._ff_torque,
                     plant.CalcGravityGeneralizedForces(ctx), use_A, np.asarray(A_d, float), Jdv, M,
                     self._gain_table, self._R_BG is not None, self._R_G, self._K_n, self._D_n,
@@ -408,11 +436,15 @@ class CartesianImpedanceController(LeafSystem):
     # -- Drake plumbing -----------------------------------------------------------------
     def _update_tau(self, context, discrete_state):
         x = self._x_in.Eval(context)
-        X_d = self._X_in.Eval(context)
-        V_d = self._V_in.Eval(context)
-        A_d = self._A_in.Eval(context) if (self._use_A and self._A_in.HasValue(context)) else None
-        F_ff = self._F_in.Eval(context) if self._F_in.HasValue(context) else None
-        tau = self.compute_torque(x, X_d, V_d, A_d, F_ff)
+        if self._cmd_in.HasValue(context):  # the bundled command: one port, one pull
+            c = self._cmd_in.Eval(context)
+            tau = self._torque(x, c[_CX].reshape(3, 4), c[_CV], c[_CA] if self._use_A else None, c[_CF])
+        else:
+            X_d = self._X_in.Eval(context)
+            V_d = self._V_in.Eval(context)
+            A_d = self._A_in.Eval(context) if (self._use_A and self._A_in.HasValue(context)) else None
+            F_ff = self._F_in.Eval(context) if self._F_in.HasValue(context) else None
+            tau = self._torque(x, X_d.GetAsMatrix34(), V_d, A_d, F_ff)
         if self._torque_hook is not None:
             tau = self._torque_hook(tau, context)
         discrete_state.set_value(self._tau_state, self.saturate(tau))

@@ -20,9 +20,10 @@ import math
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from drake_polish.scenario import SafetyConfig
+from drake_polish.sim.systems.impedance import COMMAND_SIZE, MOTION_SIZE
 
 # Why a pass was stopped (the `cause` entry of the watchdog's events).
 TRIP_CAUSES = ("none", "max_normal_force", "contact_lost", "sensor_invalid")
@@ -266,7 +267,9 @@ class SafeCommand(LeafSystem):
         - stop
         - retract_offset
         - retract_velocity
+        - desired_motion (optional)
         output_ports:
+        - command
         - X_BT_commanded
         - V_BT_commanded
         - A_BT_commanded
@@ -278,6 +281,12 @@ class SafeCommand(LeafSystem):
     stop (every `period` s; until then the live desired pose) plus retract_offset (m, base),
     the velocity the retraction's (retract_velocity, m/s in base; unconnected = zero), the
     acceleration zero, and the force feed-forward zero (the arm stops pushing).
+
+    desired_motion (impedance.MOTION_SIZE): X, V and A in one vector (CartesianDmpSystem's
+    `motion`); connected, it replaces X_BT_desired, V_BT_desired and A_BT_desired.
+    command (impedance.COMMAND_SIZE): the four commanded values in one vector
+    (impedance.command_vector), computed once per (time, input) and what the controller
+    reads (one pull per tick); the four single outputs are views of it.
     """
 
     def __init__(self, period: float = 0.02):
@@ -291,14 +300,27 @@ class SafeCommand(LeafSystem):
         self._stop = self.DeclareVectorInputPort("stop", 1)
         self._offset = self.DeclareVectorInputPort("retract_offset", 3)
         self._retract_v = self.DeclareVectorInputPort("retract_velocity", 3)
+        self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
         # [latched, p (3), R (9 row-major)]
         self._latch = self.DeclareDiscreteState(13)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_latch)
+        # The commands, computed once per (input, latch) and shared by the outputs.
+        self._command = self.DeclareCacheEntry(
+            "command", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(COMMAND_SIZE)),
+                                     calc=self._calc_command),
+            {self.all_input_ports_ticket(), self.xd_ticket()})
+        cmd = {self._command.ticket()}
+        self.DeclareVectorOutputPort("command", COMMAND_SIZE, lambda c, o: o.SetFromVector(self._command.Eval(c)),
+                                     prerequisites_of_calc=cmd)
         self.DeclareAbstractOutputPort("X_BT_commanded", lambda: AbstractValue.Make(RigidTransform()),
-                                       self._calc_X)
-        self.DeclareVectorOutputPort("V_BT_commanded", 6, self._calc_V)
-        self.DeclareVectorOutputPort("A_BT_commanded", 6, self._calc_A)
-        self.DeclareVectorOutputPort("F_Tc_B_feedforward_commanded", 6, self._calc_F)
+                                       self._calc_X, prerequisites_of_calc=cmd)
+        self.DeclareVectorOutputPort("V_BT_commanded", 6, lambda c, o: o.SetFromVector(self._command.Eval(c)[12:18]),
+                                     prerequisites_of_calc=cmd)
+        self.DeclareVectorOutputPort("A_BT_commanded", 6, lambda c, o: o.SetFromVector(self._command.Eval(c)[18:24]),
+                                     prerequisites_of_calc=cmd)
+        self.DeclareVectorOutputPort("F_Tc_B_feedforward_commanded", 6,
+                                     lambda c, o: o.SetFromVector(self._command.Eval(c)[24:30]),
+                                     prerequisites_of_calc=cmd)
 
     def _stopped(self, context) -> bool:
         return self._stop.Eval(context)[0] > 0.5
@@ -308,41 +330,47 @@ class SafeCommand(LeafSystem):
         x = context.get_discrete_state(self._latch).value()
         return RigidTransform(RotationMatrix(x[4:13].reshape(3, 3)), x[1:4]) if x[0] else None
 
+    def _desired_pose(self, context) -> np.ndarray:
+        """The desired pose as [R | p] (3, 4)."""
+        if self._motion.HasValue(context):
+            return self._motion.Eval(context)[:12].reshape(3, 4)
+        return self._X.Eval(context).GetAsMatrix34()
+
     def _update_latch(self, context, discrete_state):
         x = context.get_discrete_state(self._latch).value()
         if x[0] or not self._stopped(context):
             return
-        X = self._X.Eval(context)
+        X = self._desired_pose(context)
         discrete_state.get_mutable_vector(self._latch).SetFromVector(
-            np.concatenate([[1.0], X.translation(), X.rotation().matrix().ravel()]))
+            np.concatenate([[1.0], X[:, 3], X[:, :3].ravel()]))
+
+    def _calc_command(self, context, output):
+        c = np.zeros(COMMAND_SIZE)
+        if not self._stopped(context):
+            if self._motion.HasValue(context):
+                c[:MOTION_SIZE] = self._motion.Eval(context)
+            else:
+                c[0:12] = self._X.Eval(context).GetAsMatrix34().reshape(12)
+                c[12:18] = self._V.Eval(context)
+                c[18:24] = self._A.Eval(context)
+            if self._F.HasValue(context):
+                c[24:30] = self._F.Eval(context)
+        else:  # latched (or, until the latch's update, live) pose plus the retraction
+            x = context.get_discrete_state(self._latch).value()
+            X = np.empty((3, 4))
+            if x[0]:
+                X[:, :3], X[:, 3] = x[4:13].reshape(3, 3), x[1:4]
+            else:
+                X[:] = self._desired_pose(context)
+            X[:, 3] = X[:, 3] + self._offset.Eval(context)
+            c[0:12] = X.reshape(12)
+            if self._retract_v.HasValue(context):
+                c[15:18] = self._retract_v.Eval(context)
+        output.set_value(c)
 
     def _calc_X(self, context, output):
-        X = self._X.Eval(context)
-        if not self._stopped(context):
-            output.set_value(X)
-            return
-        x = context.get_discrete_state(self._latch).value()
-        if x[0]:
-            X = RigidTransform(RotationMatrix(x[4:13].reshape(3, 3)), x[1:4])
-        output.set_value(RigidTransform(X.rotation(), X.translation() + self._offset.Eval(context)))
-
-    def _calc_V(self, context, output):
-        if not self._stopped(context):
-            output.SetFromVector(self._V.Eval(context))
-            return
-        V = np.zeros(6)
-        if self._retract_v.HasValue(context):
-            V[3:] = self._retract_v.Eval(context)
-        output.SetFromVector(V)
-
-    def _calc_A(self, context, output):
-        output.SetFromVector(np.zeros(6) if self._stopped(context) else self._A.Eval(context))
-
-    def _calc_F(self, context, output):
-        if self._stopped(context) or not self._F.HasValue(context):
-            output.SetFromVector(np.zeros(6))
-        else:
-            output.SetFromVector(self._F.Eval(context))
+        c = self._command.Eval(context)
+        output.set_value(RigidTransform(c[0:12].reshape(3, 4)))
 
 
 # -- wiring into a closed loop --------------------------------------------------------------
@@ -355,12 +383,9 @@ class SafetyHandles:
         self.command = command
 
     def command_ports(self) -> dict:
-        """Controller input name -> the gated output port to connect it to."""
-        c = self.command
-        return {"X_BT_desired": c.GetOutputPort("X_BT_commanded"),
-                "V_BT_desired": c.GetOutputPort("V_BT_commanded"),
-                "A_BT_desired": c.GetOutputPort("A_BT_commanded"),
-                "F_Tc_B_feedforward": c.GetOutputPort("F_Tc_B_feedforward_commanded")}
+        """Controller input name -> the gated output port to connect it to: the bundled
+        command (the controller's `command` input replaces its four single ones)."""
+        return {"command": self.command.GetOutputPort("command")}
 
     def metrics(self, root_context) -> dict:
         return self.watchdog.metrics(self.watchdog.GetMyContextFromRoot(root_context))
@@ -370,7 +395,9 @@ def add_safety(builder, config: SafetyConfig, ft_sensor, phase_port, n_B, period
                X_port, V_port, A_port, F_ff_port=None) -> SafetyHandles:
     """Adds a ForceWatchdog (fed by the F/T sensor's F_Tc_B and sample_valid and the skill's
     phase) and a SafeCommand gating the skill's commands X, V, A and the force feed-forward
-    (None: no feed-forward). Connect `handles.command_ports()` to the controller."""
+    (None: no feed-forward). Connect `handles.command_ports()` to the controller. When X, V
+    and A are ports of one system with a `motion` output (CartesianDmpSystem) the gate reads
+    that one port instead."""
     watchdog = builder.AddSystem(ForceWatchdog(config, n_B, period=period, s_end=s_end))
     watchdog.set_name("force_watchdog")
     builder.Connect(ft_sensor.GetOutputPort("F_Tc_B"), watchdog.GetInputPort("F_Tc_B"))
@@ -378,9 +405,15 @@ def add_safety(builder, config: SafetyConfig, ft_sensor, phase_port, n_B, period
     builder.Connect(phase_port, watchdog.GetInputPort("phase"))
     command = builder.AddSystem(SafeCommand(period=period))
     command.set_name("safe_command")
-    builder.Connect(X_port, command.GetInputPort("X_BT_desired"))
-    builder.Connect(V_port, command.GetInputPort("V_BT_desired"))
-    builder.Connect(A_port, command.GetInputPort("A_BT_desired"))
+    source = X_port.get_system()
+    if (source.HasOutputPort("motion") and V_port.get_system() is source and A_port.get_system() is source
+            and source.GetOutputPort("motion").size() == MOTION_SIZE):
+        # X, V and A of one system that also outputs them bundled (CartesianDmpSystem): one pull.
+        builder.Connect(source.GetOutputPort("motion"), command.GetInputPort("desired_motion"))
+    else:
+        builder.Connect(X_port, command.GetInputPort("X_BT_desired"))
+        builder.Connect(V_port, command.GetInputPort("V_BT_desired"))
+        builder.Connect(A_port, command.GetInputPort("A_BT_desired"))
     if F_ff_port is not None:
         builder.Connect(F_ff_port, command.GetInputPort("F_Tc_B_feedforward"))
     for name in ("stop", "retract_offset", "retract_velocity"):

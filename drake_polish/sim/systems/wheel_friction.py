@@ -136,15 +136,19 @@ class WheelFriction(LeafSystem):
         - contact_results
         - body_poses
         - body_spatial_velocities
+        - state (optional)
         output_ports:
         - applied_spatial_force
         - spindle_load_torque
         - friction_force_W
 
-    Inputs (connect to the station's plant): contact_results
-    (plant.get_contact_results_output_port()), body_poses
-    (plant.get_body_poses_output_port()), body_spatial_velocities
-    (plant.get_body_spatial_velocities_output_port()).
+    Inputs (connect to the station's plant, `connect_wheel_friction` does it): contact_results
+    (plant.get_contact_results_output_port()) and either state (plant.get_state_output_port(),
+    the plant's whole state vector: the wheel's and the plate's pose and velocity come from
+    the system's own plant context, a few us) or body_poses (plant.get_body_poses_output_port())
+    and body_spatial_velocities (plant.get_body_spatial_velocities_output_port()), which
+    convert every body's pose and velocity to Python objects (~70 us a tick in the loop).
+    With state connected the two body ports are not read.
     Outputs:
       applied_spatial_force: list of ExternallyAppliedSpatialForce (friction on the wheel at
         each contact centroid, its reaction on the plate); connect to
@@ -169,6 +173,9 @@ class WheelFriction(LeafSystem):
         self._wheel = station.wheel_body.index()
         self._plate = station.plate_body.index()
         self._wheel_geometries = set(station.wheel_geometry_ids)
+        self._wheel_geometry_values = {g.get_value() for g in station.wheel_geometry_ids}
+        self._plant = plant
+        self._wheel_body, self._plate_body = station.wheel_body, station.plate_body
         # A plate welded to the world cannot move: its reaction force would be dropped anyway.
         welded = plant.GetBodiesWeldedTo(plant.world_body()) if plant.is_finalized() else []
         self._plate_moves = station.plate_body.index() not in {b.index() for b in welded}
@@ -183,6 +190,8 @@ class WheelFriction(LeafSystem):
             "body_poses", plant.get_body_poses_output_port().Allocate())
         self._velocities_port = self.DeclareAbstractInputPort(
             "body_spatial_velocities", plant.get_body_spatial_velocities_output_port().Allocate())
+        self._state_port = self.DeclareVectorInputPort("state", plant.get_state_output_port().size())
+        self._kinematics = plant.CreateDefaultContext()  # owned: the wheel's pose from the state
 
         # (friction_force_W, spindle_load_torque, applied forces): computed once per step.
         self._forces_cache = self.DeclareCacheEntry(
@@ -205,13 +214,14 @@ class WheelFriction(LeafSystem):
         wheel at the point (a hydroelastic contact's centroid, a point contact's point)."""
         out = []
         wheel = self._wheel_geometries
+        values = self._wheel_geometry_values  # ints: a set lookup without pybind calls
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
             # F_Ac_W acts on the body of geometry M, at the centroid.
-            if surface.id_M() in wheel:
+            if surface.id_M().get_value() in values:
                 out.append((surface.centroid(), info.F_Ac_W().translational(), 1.0))
-            elif surface.id_N() in wheel:
+            elif surface.id_N().get_value() in values:
                 out.append((surface.centroid(), info.F_Ac_W().translational(), -1.0))
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
@@ -228,12 +238,21 @@ class WheelFriction(LeafSystem):
         if not contacts:
             cache.set_value((np.zeros(3), 0.0, []))
             return
-        poses = self._poses_port.Eval(context)
-        velocities = self._velocities_port.Eval(context)
-        X_WW, V_W = poses[self._wheel].GetAsMatrix34(), velocities[self._wheel].get_coeffs()
-        if self._plate_moves:
-            X_WP, V_P = poses[self._plate].GetAsMatrix34(), velocities[self._plate].get_coeffs()
-        else:  # welded: its pose is fixed and its velocity exactly zero (fewer pybind calls)
+        if self._state_port.HasValue(context):  # own kinematics: only the two bodies reach Python
+            plant, kin = self._plant, self._kinematics
+            plant.SetPositionsAndVelocities(kin, self._state_port.Eval(context))
+            X_WW = plant.EvalBodyPoseInWorld(kin, self._wheel_body).GetAsMatrix34()
+            V_W = plant.EvalBodySpatialVelocityInWorld(kin, self._wheel_body).get_coeffs()
+            if self._plate_moves:
+                X_WP = plant.EvalBodyPoseInWorld(kin, self._plate_body).GetAsMatrix34()
+                V_P = plant.EvalBodySpatialVelocityInWorld(kin, self._plate_body).get_coeffs()
+        else:
+            poses = self._poses_port.Eval(context)
+            velocities = self._velocities_port.Eval(context)
+            X_WW, V_W = poses[self._wheel].GetAsMatrix34(), velocities[self._wheel].get_coeffs()
+            if self._plate_moves:
+                X_WP, V_P = poses[self._plate].GetAsMatrix34(), velocities[self._plate].get_coeffs()
+        if not self._plate_moves:  # welded: its pose is fixed and its velocity exactly zero (fewer pybind calls)
             X_WP, V_P = self._X_WP_welded, self._V_zero
         total = np.zeros(4)  # the friction force on the wheel (3), the spindle's load torque
         applied = []
@@ -248,3 +267,10 @@ class WheelFriction(LeafSystem):
 
     def _calc_applied_forces(self, context, output):
         output.set_value(self._forces_cache.Eval(context)[2])
+
+
+def connect_wheel_friction(builder, plant, friction: WheelFriction) -> None:
+    """Connects a WheelFriction's inputs to the plant: contact results and the state vector
+    (the cheap kinematics path; the body pose and velocity ports stay unconnected)."""
+    builder.Connect(plant.get_contact_results_output_port(), friction.GetInputPort("contact_results"))
+    builder.Connect(plant.get_state_output_port(), friction.GetInputPort("state"))
