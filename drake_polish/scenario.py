@@ -249,6 +249,20 @@ class SkillConfig:
 
 
 @dataclass
+class RemovalConfig:
+    """The Preston removal map (drake_polish.sim.removal, systems/removal_map.py): dh/dt =
+    k_p p v accumulated onto a grid over the plate's outline, in the plate's frame, during
+    the skill's closed loop; written as removal.npz beside log.npz."""
+
+    enabled: bool = True
+    preston_coefficient: float = 1e-14  # m^2/N (metal polishing with compound: 1e-15 to 1e-13)
+    cell_size: float = 0.00025  # m
+    # Samples per s; 0: every plant step. 50 Hz agrees with the plant rate on the nominal
+    # pass (tests/sim/test_removal_map.py).
+    rate_hz: float = 50.0
+
+
+@dataclass
 class Scenario:
     random_seed: int = 0
     plant_config: MultibodyPlantConfig = field(
@@ -269,6 +283,7 @@ class Scenario:
     demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     approach: ApproachConfig = field(default_factory=ApproachConfig)
+    removal: RemovalConfig = field(default_factory=RemovalConfig)
 
 
 def load_scenario(filename: str | os.PathLike | None = None, data: str | None = None,
@@ -443,3 +458,10 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
     _check(k.regularization >= 0, source, "skill.regularization", "must be >= 0")
     _check(k.target_coupling_smoothing >= 0, source, "skill.target_coupling_smoothing", "must be >= 0")
     _check(k.coupling_delay_samples >= 0, source, "skill.coupling_delay_samples", "must be >= 0")
+    rm = s.removal
+    _check(math.isfinite(rm.preston_coefficient) and rm.preston_coefficient >= 0, source,
+           "removal.preston_coefficient", f"must be >= 0 (got {rm.preston_coefficient})")
+    _check(math.isfinite(rm.cell_size) and 1e-6 <= rm.cell_size <= 0.01, source, "removal.cell_size",
+           f"must be in [1e-6, 0.01] m (got {rm.cell_size})")
+    _check(math.isfinite(rm.rate_hz) and rm.rate_hz >= 0, source, "removal.rate_hz",
+           f"must be >= 0 (0: every plant step; got {rm.rate_hz})")

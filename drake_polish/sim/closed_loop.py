@@ -41,6 +41,7 @@ metrics (systems/watchdog.py, systems/ft_sensor.py, safety.py).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
@@ -62,6 +63,7 @@ from drake_polish.sim.demonstrator import PolishingPath, demonstrator_controller
 from drake_polish.sim.physics import (FRICTION_PERIOD, PhysicsHandles, add_ft_sensor, add_polishing_physics,
                                       advance_with_progress, connect_controller, nominal_normal, sampled_log_rows,
                                       skill_start_pose, tcp_poses)
+from drake_polish.sim.removal import removal_metrics, save_removal
 from drake_polish.sim.safety import joint_limit_metrics
 from drake_polish.sim.station import Station, perturbed_surface_pose, tcp_ik
 from drake_polish.sim.systems.coupling import FeedbackCoupling
@@ -70,6 +72,7 @@ from drake_polish.sim.systems.force_control import NormalForcePI
 from drake_polish.sim.systems.force_error import ForceError
 from drake_polish.sim.systems.impedance import CartesianImpedanceController
 from drake_polish.sim.systems.pose_vector import PoseVector
+from drake_polish.sim.systems.removal_map import RemovalMap
 from drake_polish.sim.systems.watchdog import WatchdogCore
 
 # What a log.npz holds (all at the skill/sensor rate, 50 Hz by default):
@@ -115,6 +118,7 @@ class PolishingHandles:
     visualizer: object = None
     force_pi: object = None  # simulate_force_pi's NormalForcePI
     safety: object = None  # watchdog.SafetyHandles (None with safety.enabled false)
+    removal: object = None  # RemovalMap (scenario.removal.enabled, with loggers)
 
     @property
     def station(self) -> Station:
@@ -240,6 +244,7 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
     for name, port in (sources.items() if loggers else ()):
         sinks[name] = LogVectorOutput(port, builder, log_period)
         sinks[name].set_name(f"log_{name}")
+    removal = add_removal_map(builder, scenario, st) if loggers and scenario.removal.enabled else None
 
     visualizer = None
     if meshcat is not None:
@@ -260,7 +265,28 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
                                      coupling=coupling, controller=ctrl, pose_vector=pose_vector,
                                      loggers=sinks, X_BT_start=X0, q_start=q0, n_B=n_B,
                                      meshcat=meshcat, visualizer=visualizer, force_pi=pi,
-                                     safety=safety)
+                                     safety=safety, removal=removal)
+
+
+def add_removal_map(builder, scenario: Scenario, station: Station) -> RemovalMap:
+    """The Preston removal map (scenario.removal) on the plate, fed by the plant."""
+    r = scenario.removal
+    rate = r.rate_hz if r.rate_hz > 0 else 1.0 / scenario.plant_config.time_step
+    removal = builder.AddSystem(RemovalMap(station, r.preston_coefficient, r.cell_size, rate,
+                                           scenario.workpiece.size[:2]))
+    removal.set_name("removal_map")
+    plant = station.plant
+    builder.Connect(plant.get_contact_results_output_port(), removal.GetInputPort("contact_results"))
+    builder.Connect(plant.get_body_poses_output_port(), removal.GetInputPort("body_poses"))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), removal.GetInputPort("body_spatial_velocities"))
+    return removal
+
+
+class RunLog(dict):
+    """A log dict (LOG_KEYS) that also carries the run's removal record (`removal`, a
+    sim.removal.RemovalRecord, or None); save_log writes it as removal.npz beside the log."""
+
+    removal = None
 
 
 def collect_log(handles: PolishingHandles, context, t_end: float) -> dict:
@@ -342,6 +368,8 @@ def simulate_pass(scenario: Scenario, skill, feedback=None, duration: float | No
     st.plant.SetPositions(st.plant.GetMyMutableContextFromRoot(ctx), st.arm, h.q_start)
     if approach is not None:
         hand_over(approach, h, ctx)
+    if h.removal is not None:
+        h.removal.set_end_time(h.removal.GetMyMutableContextFromRoot(ctx), T)
     sim.Initialize()
     if meshcat is not None:
         # Meshcat-level recording: the robot's poses and the contact-force arrows alike.
@@ -352,8 +380,11 @@ def simulate_pass(scenario: Scenario, skill, feedback=None, duration: float | No
         meshcat.StopRecording()
         meshcat.PublishRecording()
         write_text(meshcat_html, meshcat.StaticHtml())
-    log = collect_log(h, ctx, T)
+    log = RunLog(collect_log(h, ctx, T))
     m = polishing_metrics(log)
+    if h.removal is not None:
+        log.removal = h.removal.record(h.removal.GetMyContextFromRoot(ctx))
+        m.update(removal_metrics(log.removal))
     m.update(_metrics.timing_metrics(T, wall, cpu))
     m.update(safety_metrics(h, ctx, log))
     m.update(approach.metrics if approach is not None else {"approach_enabled": False})
@@ -454,8 +485,11 @@ def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> N
 
 
 def save_log(path, log: dict) -> None:
-    """Writes a log dict as an npz (atomically; equal logs give equal bytes)."""
+    """Writes a log dict as an npz (atomically; equal logs give equal bytes), and a RunLog's
+    removal record as removal.npz in the same directory (sim/removal.py REMOVAL_KEYS)."""
     write_npz(path, {k: np.asarray(v) for k, v in log.items()})
+    if getattr(log, "removal", None) is not None:
+        save_removal(Path(path).with_name("removal.npz"), log.removal)
 
 
 def load_log(path) -> dict:

@@ -31,6 +31,7 @@ import numpy as np
 from drake_polish.errors import InputError
 from drake_polish.fileio import atomic_path, read_json, write_json, write_text
 from drake_polish.sim.closed_loop import polishing_metrics
+from drake_polish.sim.removal import centreline, load_removal, removal_metrics
 from drake_polish.study.layout import ARCHS, CONTROLLERS, DATASETS, RunLayout
 
 # The paper's values (real UR16e; see ../shared/paper.tex, section "Experiments").
@@ -411,6 +412,95 @@ def normal_coupling_fit(times, dFs, Cs, margin_s: float = 1.0) -> dict:
 # Report
 
 
+# ---------------------------------------------------------------------------------------
+# Material removal (issue 20): eval/<env>/<controller>/removal.npz
+
+# The target removal: the nominal skill in the nominal environment (`drake-polish simulate
+# --skill RUN/skill --out RUN/nominal` writes it), the first of these that exists.
+REMOVAL_REFERENCES = ("nominal/removal.npz", "skill/removal.npz")
+
+
+def _common_grid(a, b) -> tuple[np.ndarray, np.ndarray]:
+    """Two RemovalGrids of one cell size on the union of their boxes: (depth_a, depth_b)."""
+    c = a.cell
+    if abs(b.cell - c) > 1e-12 * c:
+        raise ValueError(f"cell sizes differ ({a.cell}, {b.cell})")
+    x0, y0 = min(a.x0, b.x0), min(a.y0, b.y0)
+    x1, y1 = max(a.x0 + c * (a.nx - 1), b.x0 + c * (b.nx - 1)), max(a.y0 + c * (a.ny - 1), b.y0 + c * (b.ny - 1))
+    nx, ny = int(round((x1 - x0) / c)) + 1, int(round((y1 - y0) / c)) + 1
+    out = []
+    for g in (a, b):
+        d = np.zeros((ny, nx))
+        i, j = int(round((g.y0 - y0) / c)), int(round((g.x0 - x0) / c))
+        d[i:i + g.ny, j:j + g.nx] = g.depth_map()
+        out.append(d)
+    return out[0], out[1]
+
+
+def removal_summary(run_dir: str | os.PathLike) -> dict | None:
+    """Per held-out environment and controller, from eval/<env>/<controller>/removal.npz: the
+    removed volume, the maximum depth, the centreline's coefficient of variation and, when a
+    reference removal exists (REMOVAL_REFERENCES), the depth error against it: the RMS of
+    (depth - reference) over the plate, relative to the reference's RMS. None without any
+    removal.npz."""
+    layout = RunLayout(run_dir)
+    paths = sorted(layout.root.glob("eval/*/*/removal.npz"))
+    if not paths:
+        return None
+    ref_path = next((layout.root / r for r in REMOVAL_REFERENCES if (layout.root / r).is_file()), None)
+    ref = load_removal(ref_path) if ref_path is not None else None
+    per_env: dict = {}
+    for path in paths:
+        env, controller = path.parent.parent.name, path.parent.name
+        rec = load_removal(path)
+        m = removal_metrics(rec)
+        row = {"volume_m3": m["removal_volume_m3"], "depth_max_m": m["removal_depth_max_m"],
+               "centreline_depth_mean_m": m["removal_centreline_depth_mean_m"],
+               "centreline_cov": m["removal_centreline_depth_cov"], "depth_error_rel": None}
+        if ref is not None:
+            d, d_ref = _common_grid(rec.grid, ref.grid)
+            rms_ref = float(np.sqrt(np.mean(d_ref ** 2)))
+            row["depth_error_rel"] = float(np.sqrt(np.mean((d - d_ref) ** 2)) / rms_ref) if rms_ref > 0 else None
+        per_env.setdefault(env, {})[controller] = row
+    mean = {}
+    for c in CONTROLLERS:
+        rows = [per_env[e][c] for e in per_env if c in per_env[e]]
+        mean[c] = {k: (float(np.mean([r[k] for r in rows])) if rows and all(r[k] is not None for r in rows) else None)
+                   for k in ("volume_m3", "centreline_cov", "depth_error_rel")}
+    return {"reference": str(ref_path.relative_to(layout.root)) if ref_path is not None else None,
+            "per_environment": per_env, "mean": mean}
+
+
+def plot_removal_profiles(run_dir: str | os.PathLike, env_id: str | None = None,
+                          out: str | os.PathLike | None = None) -> Path | None:
+    """The depth along the track's centreline of each controller on one held-out
+    environment (the first with removal maps by default). None without removal maps."""
+    layout = RunLayout(run_dir)
+    envs = sorted({p.parent.parent.name for p in layout.root.glob("eval/*/*/removal.npz")})
+    if not envs:
+        return None
+    env_id = env_id or envs[0]
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for c in CONTROLLERS:
+        path = layout.eval_dir(env_id, c) / "removal.npz"
+        if not path.is_file():
+            continue
+        rec = load_removal(path)
+        s, xy = centreline(rec.path(), rec.grid.cell)
+        ax.plot(s * 1e3, rec.grid.sample(xy) * 1e9, lw=0.8, label=CONTROLLER_LABELS.get(c, c))
+    ax.set_xlabel("arc length along the centreline (mm)")
+    ax.set_ylabel("removed depth (nm)")
+    ax.set_title(f"Preston removal along the track, {env_id}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out = Path(out) if out is not None else layout.figure(f"removal_profiles_{env_id}")
+    _save_figure(fig, out)
+    plt.close(fig)
+    return out
+
+
 def build_report(run_dir: str | os.PathLike) -> dict:
     """The report as a JSON-able dict (see module docstring); figures must exist already
     or be made by `write_report`."""
@@ -467,6 +557,7 @@ def build_report(run_dir: str | os.PathLike) -> dict:
         "coupling_dynamics": _read_coupling_dynamics(layout),
         "ablations": _read_ablations(layout),
         "diagnostics": _read_diagnostics(layout),
+        "removal": removal_summary(run_dir),
     }
     report["checks"] = _checks(report)
     report["differences"] = _differences(report)
@@ -523,6 +614,7 @@ def write_report(run_dir: str | os.PathLike, figures: bool = True) -> dict:
         envs = layout.read_environments()["environments"]
         for env in envs:
             plot_force_tracking(run_dir, env["id"])
+        plot_removal_profiles(run_dir)
     report = build_report(run_dir)
     write_json(layout.report_json, report)
     write_text(layout.report_md, render_markdown(report))
@@ -533,6 +625,7 @@ def _figure_paths(layout: RunLayout, envs: dict) -> dict:
     paths = {"training_curves": layout.figure("training_curves")}
     for env in envs["environments"]:
         paths[f"force_tracking_{env['id']}"] = layout.figure(f"force_tracking_{env['id']}")
+        paths[f"removal_profiles_{env['id']}"] = layout.figure(f"removal_profiles_{env['id']}")
     return paths
 
 
@@ -901,6 +994,27 @@ def render_markdown(r: dict) -> str:
     for name, text in (r.get("diagnostics") or {}).items():
         L.append(f"## {DIAGNOSTICS[name]}\n")
         L.append(text.rstrip() + "\n")
+
+    rm = r.get("removal")
+    if rm:
+        L.append("## Material removal (Preston, issue 20)\n")
+        ref = rm.get("reference")
+        L.append("Preston removal dh/dt = k_p p v on the plate, per controller, mean over the held-out "
+                 "environments: the removed volume, the coefficient of variation of the depth along the "
+                 "track's centreline (lower is more even), and the depth error against the nominal skill's "
+                 "removal in the nominal environment "
+                 + (f"(`{ref}`)" if ref else "(absent: `drake-polish simulate --skill RUN/skill --out RUN/nominal` "
+                                            "writes it)") + ", the RMS of the depth difference over its RMS.\n")
+        L.append("| controller | volume [mm^3] | centreline CoV | depth error |")
+        L.append("|---|---|---|---|")
+        for c, row in rm["mean"].items():
+            vol = row["volume_m3"]
+            L.append(f"| {CONTROLLER_LABELS.get(c, c)} | {_fmt(vol * 1e9 if vol is not None else None, 4)} | "
+                     f"{_fmt(row['centreline_cov'], 3)} | {_fmt(row['depth_error_rel'], 3)} |")
+        L.append("")
+        for name, rel in r["figures"].items():
+            if name.startswith("removal_profiles"):
+                L.append(f"![{name}]({rel})\n")
 
     L.append("## Held-out environments\n")
     L.append("Perturbed environments no training episode used (their seeds are disjoint from every "

@@ -1,0 +1,113 @@
+"""The Preston removal core (drake_polish.sim.removal) against hand-computed cases: a
+rectangle of known pressure moved at known speed, and volume conservation."""
+
+import numpy as np
+import pytest
+
+from drake_polish.sim.removal import (RemovalGrid, RemovalRecord, centreline, load_removal, polygon_fan,
+                                      removal_metrics, save_removal, track_width_at_half_depth)
+
+K_P, P, V = 1e-14, 8e4, 2.4  # m^2/N, Pa, m/s: dh/dt = 1.92e-9 m/s under the patch
+L, W = 0.011, 0.026  # m, the patch's length along the motion (x) and its width (y)
+U = 0.02  # m/s, the tool's speed along x
+
+
+def _moving_rectangle(cell, dt=0.002, T=2.0, x_start=-0.02):
+    """The rectangle's print: centre from x_start along +x at U for T s, rate k_p p v."""
+    grid = RemovalGrid.covering((-0.05, 0.05), (-0.03, 0.03), cell=cell, k_p=K_P)
+    record = RemovalRecord(grid=grid, rate_hz=1.0 / dt)
+    rate = K_P * P * V
+    for k in range(int(round(T / dt))):
+        t = (k + 0.5) * dt  # midpoint of the interval
+        cx = x_start + U * t
+        corners = np.array([[cx - L / 2, -W / 2], [cx + L / 2, -W / 2], [cx + L / 2, W / 2], [cx - L / 2, W / 2]])
+        tri, r = polygon_fan(corners, np.full(4, rate))
+        grid.deposit_triangles(tri, r, dt)
+        record.t.append(t)
+        record.dt.append(dt)
+        record.F_n.append(P * L * W)
+        record.v.append(V)
+        record.centre.append([cx, 0.0])
+    return record
+
+
+def test_moving_rectangle_matches_the_hand_computed_print():
+    record = _moving_rectangle(cell=0.00025)
+    g = record.grid
+    # Volume: k_p p v (w l) T; the same as k_p * integral F_n v dt.
+    expected_volume = K_P * P * V * L * W * 2.0
+    assert g.volume() == pytest.approx(expected_volume, rel=1e-12)
+    assert record.preston_integral() == pytest.approx(expected_volume, rel=1e-12)
+    assert g.lost_volume == 0.0
+    # A point swept by the whole rectangle spent l / u under it: h = k_p p v l / u.
+    h = K_P * P * V * L / U  # 1.056e-9 m
+    interior = g.sample(np.array([[x, y] for x in (-0.005, 0.0, 0.005, 0.01) for y in (-0.01, 0.0, 0.01)]))
+    np.testing.assert_allclose(interior, h, rtol=0.01)
+    # Outside the swept band nothing; the maximum is the interior depth.
+    assert g.sample(np.array([[0.0, 0.016], [0.03, 0.0], [-0.04, 0.0]])).max() == 0.0
+    assert g.depth_map().max() == pytest.approx(h, rel=0.01)
+    # The centreline (y = 0) from the first to the last centre: the end ramps (each l long
+    # over a path of U T = 40 mm) at half depth on average; the width at half depth is w.
+    m = removal_metrics(record)
+    assert m["removal_centreline_length_m"] == pytest.approx(U * (2.0 - 0.002), abs=g.cell)  # resampled per cell
+    s, xy = centreline(record.path(), g.cell)
+    d = g.sample(xy)
+    full = (s > L / 2 + 1e-3) & (s < s[-1] - L / 2 - 1e-3)
+    np.testing.assert_allclose(d[full], h, rtol=0.01)
+    assert m["removal_track_width_m"] == pytest.approx(W, abs=g.cell)
+    assert m["removal_depth_max_m"] == pytest.approx(h, rel=0.01)
+
+
+def test_a_linear_rate_is_sampled_at_the_cell_centres():
+    g = RemovalGrid.covering((-0.01, 0.01), (-0.01, 0.01), cell=0.0005)
+    tri = np.array([[[-0.004, -0.003], [0.005, -0.001], [0.0, 0.006]]])
+    rate = np.array([[1.0, 2.0, 4.0]])
+    area = 0.5 * abs((tri[0, 1, 0] - tri[0, 0, 0]) * (tri[0, 2, 1] - tri[0, 0, 1])
+                     - (tri[0, 1, 1] - tri[0, 0, 1]) * (tri[0, 2, 0] - tri[0, 0, 0]))
+    added = g.deposit_triangles(tri, rate, 0.5)
+    assert added == pytest.approx(g.volume(), rel=1e-12)
+    # The midpoint rule of a rate that does not vanish at the edge: ~cell / size.
+    assert g.volume() == pytest.approx(area * 7.0 / 3.0 * 0.5, rel=0.05)
+    # At a cell centre inside, exactly dt times the linear rate there.
+    ix, iy = 20, 20  # the centre (0.00025, 0.00025)
+    assert (g.x[ix], g.y[iy]) == pytest.approx((0.00025, 0.00025))
+    M = np.array([tri[0, 1] - tri[0, 0], tri[0, 2] - tri[0, 0]]).T
+    u, v = np.linalg.solve(M, np.array([g.x[ix], g.y[iy]]) - tri[0, 0])
+    assert g.depth[iy, ix] == pytest.approx(0.5 * (1.0 * (1 - u - v) + 2.0 * u + 4.0 * v), rel=1e-12)
+    # Nothing outside the triangle's cells; two triangles sharing an edge count a centre once.
+    assert g.sample(np.array([[0.008, 0.008], [-0.008, -0.008]])).max() == 0.0
+    g2 = RemovalGrid.covering((-0.01, 0.01), (-0.01, 0.01), cell=0.001)
+    square = np.array([[-0.0045, -0.0045], [0.0045, -0.0045], [0.0045, 0.0045], [-0.0045, 0.0045]])
+    g2.deposit_triangles(*polygon_fan(square, np.ones(4)), 1.0)
+    d = g2.depth[g2.depth > 0]
+    np.testing.assert_allclose(d, 1.0, rtol=1e-12)  # the diagonal's centres once
+    assert d.size == 81
+    assert g2.volume() == pytest.approx(81e-6, rel=1e-12)
+    # Off the grid: counted, not silently dropped.
+    g2.deposit_triangles(np.array([[[0.009, 0.0], [0.02, 0.0], [0.009, 0.001]]]), np.ones((1, 3)), 1.0)
+    assert g2.lost_volume == pytest.approx(0.5 * 0.011 * 0.001, rel=1e-9)
+
+
+def test_grid_convergence_of_the_rectangle():
+    coarse = removal_metrics(_moving_rectangle(cell=0.0005))
+    fine = removal_metrics(_moving_rectangle(cell=0.00025))
+    assert fine["removal_volume_m3"] == pytest.approx(coarse["removal_volume_m3"], rel=1e-9)
+    assert fine["removal_centreline_depth_cov"] == pytest.approx(coarse["removal_centreline_depth_cov"], rel=0.05)
+
+
+def test_removal_npz_round_trip(tmp_path):
+    record = _moving_rectangle(cell=0.0005, T=0.5)
+    save_removal(tmp_path / "removal.npz", record)
+    back = load_removal(tmp_path / "removal.npz")
+    assert back.grid.volume() == pytest.approx(record.grid.volume(), rel=1e-12)
+    assert back.grid.k_p == K_P and back.grid.cell == 0.0005
+    np.testing.assert_allclose(back.grid.sample(record.path()), record.grid.sample(record.path()), rtol=1e-12)
+    assert removal_metrics(back)["removal_centreline_depth_cov"] == pytest.approx(
+        removal_metrics(record)["removal_centreline_depth_cov"], rel=1e-12)
+    # cropped: smaller than the plate's grid
+    assert back.grid.nx < record.grid.nx
+
+
+def test_width_is_nan_without_a_track():
+    g = RemovalGrid.covering((-0.01, 0.01), (-0.01, 0.01), cell=0.001)
+    assert np.isnan(track_width_at_half_depth(g, np.array([[0.0, 0.0], [0.001, 0.0]]))).all()
