@@ -24,6 +24,7 @@ from drake_polish.fileio import write_text
 
 ROWS = (  # (figure path, label)
     (("plant_only_rtf",), "plant only, no contact, no Python systems: real-time factor"),
+    (("plant_only_rtf_pressed",), "plant only, felt pressed, no Python systems: real-time factor"),
     (("closed_loop_rtf",), "closed loop, PMDRNN feedback: real-time factor"),
     (("closed_loop_rtf_no_feedback",), "closed loop, no feedback: real-time factor"),
     (("dmp_fit_ms",), "DMP fit (10 s demonstration, 50 kernels)"),
@@ -43,6 +44,7 @@ ROWS = (  # (figure path, label)
 # goal figure paths as evaluate_goals names them -> the row they belong to
 GOAL_ROW = {
     "closed_loop_rtf": ("closed_loop_rtf",),
+    "closed_loop_rtf.cpu_time": ("closed_loop_rtf",),
     "pmdrnn_train_s": ("pmdrnn_train_s",),
     "inference_us_per_step.pmdrnn": ("inference_us_per_step", "pmdrnn"),
     "inference_us_per_step.pmnn": ("inference_us_per_step", "pmnn"),
@@ -159,6 +161,29 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
                          "not included.")
     if notes:
         lines += ["Notes:", ""] + [f"- {n}" for n in notes] + [""]
+
+    ratio = figures.get("closed_loop_vs_plant")
+    rep = figures.get("reproduction_wall_s")
+    if isinstance(ratio, dict) or isinstance(rep, dict):
+        lines += ["## The closed loop against its limit", "",
+                  "Same run, same plant step and felt resolution hint: the plant alone pressing the felt "
+                  "(no Python system) against the closed loop.", "",
+                  "| | with feedback | no feedback |", "|---|---:|---:|"]
+        if isinstance(ratio, dict):
+            for what, suffix in (("real-time factor, CPU time", "_rtf_cpu"), ("real-time factor, wall", "_rtf"),
+                                 ("fraction of the plant-only limit, CPU time", "_over_plant_cpu"),
+                                 ("fraction of the plant-only limit, wall", "_over_plant")):
+                lines.append(f"| {what} | {_num(ratio.get('with_feedback' + suffix))} "
+                             f"| {_num(ratio.get('no_feedback' + suffix))} |")
+            lines += ["", f"Plant only, felt pressed: {_num(ratio.get('plant_only_rtf_pressed_cpu'))}x real time "
+                          f"(CPU time), {_num(ratio.get('plant_only_rtf_pressed'))}x (wall)."]
+        if isinstance(rep, dict):
+            if "stages_sum_s" in rep:
+                stages = ", ".join(f"{k} {_num(v)} s" for k, v in rep["stages_s"].items())
+                lines += ["", f"Reproduction wall time: {_num(rep['stages_sum_s'])} s ({stages}; `{rep['source']}`)."]
+            else:
+                lines += ["", f"Reproduction wall time: {rep.get('status')} ({rep.get('why')})."]
+        lines.append("")
 
     prof = figures.get("closed_loop_profile")
     if isinstance(prof, dict) and "systems" in prof:

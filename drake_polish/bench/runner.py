@@ -91,6 +91,7 @@ class BenchConfig:
     collect_workers: tuple[int, ...] = (1, 2)
     collect_repeats: int = 1
     only: tuple[str, ...] = ()  # names of the groups to run (empty: all)
+    reproduction: str | None = None  # a run directory whose timings.json gives the reproduction's wall time
     scratch: str | None = None  # where skills and episodes go (default: a temp dir)
 
     @classmethod
@@ -161,17 +162,65 @@ def _nominal_scenario():
 
 # -- plant only ---------------------------------------------------------------------------
 def bench_plant_only(config: BenchConfig, scenario=None) -> dict:
-    """plant_only_rtf: the station (1 ms lagged plant, hydroelastic geometry) holding the
-    arm 10 mm above the plate with constant joint targets: no contact, no Python system."""
+    """plant_only_rtf: the station (the scenario's plant step, hydroelastic geometry) holding
+    the arm 10 mm above the plate with constant joint targets: no contact, no Python system.
+    plant_only_rtf_pressed: the same hold with the felt pressed to the calibrated depth at the
+    scenario's settings (plant step, resolution hint): the limit the closed loop is measured
+    against (closed_loop_vs_plant)."""
     contact = bench_module("station_contact")
+    depth = need("drake_polish.commands.press", "CALIBRATED_DEPTH")
     scenario = scenario or _nominal_scenario()
-    runs = [contact.plant_only_real_time_factor(scenario, -0.010, config.plant_sim_time)
-            for _ in range(config.repeats)]
-    cpu = figure([r[1] for r in runs], "x real time (CPU time)")
-    return {"plant_only_rtf": figure([r[0] for r in runs], "x real time", cpu_time=cpu,
-                                     sim_time_s=config.plant_sim_time, contacts=int(runs[0][2]),
-                                     rig="drake_polish/bench/station_contact.py plant_only_real_time_factor, "
-                                         "wheel 10 mm above the plate")}
+    out = {}
+    for key, d, where in (("plant_only_rtf", -0.010, "wheel 10 mm above the plate"),
+                          ("plant_only_rtf_pressed", depth, f"felt pressed {1e3 * depth:g} mm (calibrated depth)")):
+        runs = [contact.plant_only_real_time_factor(scenario, d, config.plant_sim_time)
+                for _ in range(config.repeats)]
+        cpu = figure([r[1] for r in runs], "x real time (CPU time)")
+        out[key] = figure([r[0] for r in runs], "x real time", cpu_time=cpu,
+                          sim_time_s=config.plant_sim_time, contacts=int(runs[0][2]),
+                          time_step=float(scenario.plant_config.time_step),
+                          resolution_hint_m=float(scenario.wheel.resolution_hint),
+                          rig=f"drake_polish/bench/station_contact.py plant_only_real_time_factor, {where}")
+    return out
+
+
+def closed_loop_vs_plant(figures: dict) -> dict | None:
+    """The closed loop's real-time factor as a fraction of the pressed plant's, measured in the
+    same run at the same settings (CPU time: steadier on a shared machine; and wall clock).
+    None when either side is missing."""
+    plant = figures.get("plant_only_rtf_pressed")
+    if not is_figure(plant):
+        return None
+    out = {"plant_only_rtf_pressed_cpu": plant["cpu_time"]["median"], "plant_only_rtf_pressed": plant["median"]}
+    for key, name in (("closed_loop_rtf", "with_feedback"), ("closed_loop_rtf_no_feedback", "no_feedback")):
+        loop = figures.get(key)
+        if not is_figure(loop):
+            continue
+        out[f"{name}_rtf_cpu"] = loop["cpu_time"]["median"] if is_figure(loop.get("cpu_time")) else float("nan")
+        out[f"{name}_rtf"] = loop["median"]
+        out[f"{name}_over_plant_cpu"] = out[f"{name}_rtf_cpu"] / out["plant_only_rtf_pressed_cpu"]
+        out[f"{name}_over_plant"] = loop["median"] / plant["median"]
+    if len(out) == 2:
+        return None
+    out["note"] = ("closed loop real-time factor / plant-only (felt pressed, no Python system) real-time factor, "
+                   "same run, same plant step and resolution hint; *_cpu on CPU time")
+    return out
+
+
+def reproduction_wall_time(run_dir) -> dict:
+    """The reproduction's wall time from a run directory's timings.json (study/reproduce.py's
+    stages, s): the stages, their sum and the last invocation's total. Nothing is run."""
+    path = Path(run_dir) / "timings.json"
+    if not path.is_file():
+        raise Unavailable(f"{path} does not exist (run `drake-polish reproduce` or `make demo` first)")
+    import json
+
+    timings = json.loads(path.read_text())
+    stages = {k: float(v) for k, v in timings.items() if not k.startswith("total")}
+    return {"stages_s": stages, "stages_sum_s": float(sum(stages.values())),
+            "last_invocation_s": float(timings["total (this invocation)"]) if "total (this invocation)" in timings
+            else None, "unit": "s", "source": str(path),
+            "note": "wall time per stage as recorded by the run (a resumed run records only the stages it redid)"}
 
 
 # -- skill --------------------------------------------------------------------------------
@@ -551,6 +600,10 @@ def evaluate_goals(results: dict) -> list[dict]:
     ge, le = (lambda a, b: a >= b), (lambda a, b: a <= b)
     goal("closed loop real-time factor", ("closed_loop_rtf",), ge, 3.0, ">= 3")
     goal("closed loop real-time factor (stretch)", ("closed_loop_rtf",), ge, 5.0, ">= 5")
+    ratio = results.get("figures", {}).get("closed_loop_vs_plant") or {}
+    goal("closed loop (feedback) / plant-only limit, CPU time", ("closed_loop_vs_plant", "with_feedback_over_plant_cpu"),
+         ge, 0.6, ">= 0.6", value=ratio.get("with_feedback_over_plant_cpu"))
+    goal("closed loop (feedback), CPU time real-time factor", ("closed_loop_rtf", "cpu_time"), ge, 3.0, ">= 3")
     goal("PMDRNN training, 3000 epochs", ("pmdrnn_train_s",), le, 120.0, "<= 120 s")
     goal("numpy PMDRNN inference", ("inference_us_per_step", "pmdrnn"), le, 50.0, "<= 50 us")
     goal("numpy PMNN inference", ("inference_us_per_step", "pmnn"), le, 50.0, "<= 50 us")
@@ -615,7 +668,7 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
         return skill["dir"]
 
     plan = {
-        "plant": (("plant_only_rtf",), lambda: bench_plant_only(config)),
+        "plant": (("plant_only_rtf", "plant_only_rtf_pressed"), lambda: bench_plant_only(config)),
         "closed_loop": (("closed_loop_rtf", "closed_loop_rtf_no_feedback", "closed_loop_rtf_coarse_contact",
                          "closed_loop_profile"),
                         lambda: bench_closed_loop(config, get_skill())),
@@ -652,6 +705,14 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
     finally:
         if own_scratch:
             shutil.rmtree(scratch, ignore_errors=True)
+    ratio = closed_loop_vs_plant(figures)
+    if ratio is not None:
+        figures["closed_loop_vs_plant"] = ratio
+    if config.reproduction is not None:
+        try:
+            figures["reproduction_wall_s"] = reproduction_wall_time(config.reproduction)
+        except Unavailable as err:
+            figures["reproduction_wall_s"] = unavailable(str(err))
     results["machine"]["load_average_end"] = list(os.getloadavg())
     results["goals"] = evaluate_goals(results)
     return results
@@ -673,6 +734,8 @@ def summary_lines(results: dict) -> list[str]:
                 for sys_name, v in fig["systems"].items():
                     lines.append(f"  profile: {100 * v['share']:5.1f} %  {sys_name}")
             continue
+        if name in ("closed_loop_vs_plant", "reproduction_wall_s"):
+            continue  # in the side-by-side block
         if name == "inference_us_per_step" and isinstance(fig, dict) and not fig.get("status"):
             lines += [fmt(f"{name}.{k}", v) for k, v in fig.items()]
             continue
@@ -685,8 +748,46 @@ def summary_lines(results: dict) -> list[str]:
         if is_figure(fig) and is_figure(fig.get("movement_primitives")):
             lines.append(f"  movement_primitives: {fig['movement_primitives']['median']:.4g} {fig['unit']}, "
                          f"ratio {fig['ratio_movement_primitives_over_ours']:.3g}")
+    side = side_by_side_lines(results)
+    if side:
+        lines += side
     for g in results.get("goals", []):
         state = {True: "met", False: "MISSED", None: "not measured"}[g["met"]]
         value = "-" if g["value"] is None else f"{g['value']:.4g}"
         lines.append(f"goal {g['goal']} ({g['target']}): {value} -> {state}")
+    return lines
+
+
+def side_by_side_lines(results: dict) -> list[str]:
+    """The loop against its limit, one run: plant only (pressed), closed loop with and without
+    feedback, their ratios (CPU time and wall clock), and the reproduction's wall time."""
+    figures = results.get("figures", {})
+    lines = []
+
+    def rtf(key):
+        f = figures.get(key)
+        if not is_figure(f):
+            return None
+        cpu = f["cpu_time"]["median"] if is_figure(f.get("cpu_time")) else float("nan")
+        return f["median"], cpu
+
+    rows = [("plant only, felt pressed", "plant_only_rtf_pressed"), ("closed loop, feedback", "closed_loop_rtf"),
+            ("closed loop, no feedback", "closed_loop_rtf_no_feedback")]
+    measured = [(label, rtf(key)) for label, key in rows]
+    if any(v is not None for _l, v in measured):
+        lines.append("side by side (x real time: wall clock / CPU time):")
+        for label, v in measured:
+            lines.append(f"  {label:28s} " + ("not measured" if v is None else f"{v[0]:.3g} / {v[1]:.3g}"))
+    ratio = figures.get("closed_loop_vs_plant")
+    if isinstance(ratio, dict):
+        for name in ("with_feedback", "no_feedback"):
+            if f"{name}_over_plant_cpu" in ratio:
+                lines.append(f"  {name.replace('_', ' ')} / plant only: {ratio[name + '_over_plant']:.3g} wall, "
+                             f"{ratio[name + '_over_plant_cpu']:.3g} CPU time")
+    rep = figures.get("reproduction_wall_s")
+    if isinstance(rep, dict):
+        if "stages_sum_s" in rep:
+            lines.append(f"  reproduction wall time: {rep['stages_sum_s']:.4g} s (sum of stages, {rep['source']})")
+        else:
+            lines.append(f"  reproduction wall time: {rep.get('status')} ({rep.get('why')})")
     return lines

@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="epochs actually trained (default 3000; quick: 10); fewer are extrapolated to 3000")
     parser.add_argument("--collect-episodes", type=int, default=None, metavar="N",
                         help="episodes per collection timing (default 4, quick: 2)")
+    parser.add_argument("--reproduction", default=None, metavar="RUN_DIR",
+                        help="a reproduction's run directory: report its wall time from timings.json "
+                             "(nothing is run)")
     parser.add_argument("--markdown", default=None, metavar="FILE.md",
                         help="also write the performance table (drake_polish/bench/perf_table.py)")
 
@@ -62,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
         overrides["feedback"] = str(Path(args.feedback).resolve())
     if args.only:
         overrides["only"] = tuple(args.only)
+    if args.reproduction is not None:
+        overrides["reproduction"] = str(Path(args.reproduction).resolve())
     config = BenchConfig.quick(**overrides) if args.quick else BenchConfig(**overrides)
     results = run_bench(config, log=lambda msg: print(msg, file=sys.stderr, flush=True))
     write_json(args.out, results)
