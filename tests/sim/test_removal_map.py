@@ -103,7 +103,14 @@ def _run(skill, overrides: str):
 @pytest.fixture(scope="module")
 def runs(skill):
     """The short nominal pass: the map off and on (same process, one after the other, for the
-    cost), at every plant step, and at half the cell."""
+    cost), at every plant step, and at half the cell. The compiled kernels are warmed first
+    (a first call after a source change compiles them, ~1 s)."""
+    from drake_polish.sim.removal import RemovalGrid
+    from drake_polish.sim.systems.removal_map import _tangential_slip_speeds
+
+    RemovalGrid.covering((-0.01, 0.01), (-0.01, 0.01)).deposit_triangles(np.zeros((1, 3, 2)), np.zeros((1, 3)), 1.0)
+    _tangential_slip_speeds(np.zeros((1, 3)), np.array([0.0, 0.0, 1.0]), np.eye(3, 4), np.zeros(6), np.eye(3, 4),
+                            np.zeros(6), 1.0, np.empty(1))
     out = {}
     for name, overrides in (("off", "removal: {enabled: false}"), ("on", "removal: {enabled: true}"),
                             ("plant_rate", "removal: {rate_hz: 0}"), ("half_cell", "removal: {cell_size: 0.000125}")):
