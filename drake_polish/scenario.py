@@ -49,6 +49,36 @@ class WheelConfig:
 
 
 @dataclass
+class FeltConfig:
+    """Viscoelastic felt (issue 19; drake_polish.sim.contact_realism): one or two Kelvin-Voigt
+    stages in series with the hydroelastic felt, each a prismatic joint along the wheel's
+    radial axis with implicit PD stiffness and damping. Their values are derived so that a
+    step indentation to calibration_depth gives F(0+) / F(long) = modulus_ratio, relaxes with
+    the given retardation times and shares, and keeps the long-term force calibration_force
+    (the felt's modulus rises to modulus_ratio x wheel.hydroelastic_modulus). Off by default."""
+
+    enabled: bool = False
+    modulus_ratio: float = 2.0  # instantaneous / long-term
+    relaxation_times: typing.List[float] = field(default_factory=lambda: [0.15, 10.0])  # s, fast first
+    relaxation_shares: typing.List[float] = field(default_factory=lambda: [0.5, 0.5])  # of F(0+) - F(long)
+    calibration_depth: float = 0.00125  # m
+    calibration_force: float = 21.86  # N: the ideal felt at calibration_depth (models/tool/README.md)
+    stage_mass: float = 0.002  # kg, the body between two stages
+
+
+@dataclass
+class RunoutConfig:
+    """Wheel runout (issue 19): an eccentricity rotating at the spindle frequency moves the
+    felt's centre radially, e cos(2 pi f t + phase), as the felt mount's moving set point
+    (Drake's Sine). Without the felt dynamics one stiff stage carries it. Off by default."""
+
+    enabled: bool = False
+    eccentricity: float = 5e-5  # m
+    phase: float = 0.0  # rad
+    mount_stiffness: float = 1e6  # N/m, the stage used when felt.enabled is false
+
+
+@dataclass
 class WorkpieceConfig:
     """The aluminium plate (rigid hydroelastic) on its table, posed in `base`."""
 
@@ -116,6 +146,13 @@ class SensorConfig:
     # `spike_max_rejections` rejections in a row the new level is accepted (a real step).
     spike_threshold: float = 40.0
     spike_max_rejections: int = 3
+    # Quantisation step per channel (N, N m; 0 = none), applied to each sample.
+    resolution: typing.List[float] = field(default_factory=lambda: [0.0] * 6)
+    # The sensor's low-pass filter (Butterworth), evaluated at the plant step before the
+    # sampling; order 0 = none (an unfiltered ripple aliases). With a filter, noise_std is the
+    # white noise per plant step before it (drake_polish.sim.contact_realism).
+    filter_order: int = 0
+    filter_cutoff_hz: float = 0.0
 
 
 @dataclass
@@ -187,6 +224,9 @@ class ControllerConfig:
     force_feedforward: bool = True
     # Feed the desired tcp acceleration forward (M qdd_d) when the source provides one.
     acceleration_feedforward: bool = True
+    # Control cycles (1 / rate_hz) the arm applies the controller's torque late (the UR's
+    # command latency; contact_realism.connect_torque); 0 = none.
+    command_delay_cycles: int = 0
 
 
 @dataclass
@@ -275,6 +315,8 @@ class Scenario:
     simulator_config: SimulatorConfig = field(default_factory=SimulatorConfig)
     directives: typing.List[ModelDirective] = field(default_factory=list)
     wheel: WheelConfig = field(default_factory=WheelConfig)
+    felt: FeltConfig = field(default_factory=FeltConfig)
+    runout: RunoutConfig = field(default_factory=RunoutConfig)
     workpiece: WorkpieceConfig = field(default_factory=WorkpieceConfig)
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
@@ -381,6 +423,18 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
         _check(math.isfinite(v) and v > 0, source, f"wheel.{key}", f"must be > 0 (got {v})")
     _check(w.friction_coefficient >= 0, source, "wheel.friction_coefficient", "must be >= 0")
     _check(w.hunt_crossley_dissipation >= 0, source, "wheel.hunt_crossley_dissipation", "must be >= 0")
+    fe = s.felt
+    _check(fe.modulus_ratio > 1, source, "felt.modulus_ratio", "must be > 1")
+    _check(len(fe.relaxation_times) in (1, 2) and min(fe.relaxation_times) > 0, source,
+           "felt.relaxation_times", "must be 1 or 2 times > 0")
+    _check(len(fe.relaxation_shares) == len(fe.relaxation_times) and min(fe.relaxation_shares) > 0
+           and abs(sum(fe.relaxation_shares) - 1) < 1e-9, source, "felt.relaxation_shares",
+           "one share > 0 per stage, summing to 1")
+    _check(fe.calibration_depth > 0 and fe.calibration_force > 0 and fe.stage_mass > 0, source,
+           "felt.calibration_depth", "calibration_depth, calibration_force, stage_mass must be > 0")
+    ro = s.runout
+    _check(ro.eccentricity >= 0 and ro.mount_stiffness > 0, source, "runout.eccentricity",
+           "eccentricity must be >= 0, mount_stiffness > 0")
     wp = s.workpiece
     _check(_finite_list(wp.p_BS, 3), source, "workpiece.p_BS", "must be 3 finite numbers")
     _check(_finite_list(wp.rpy_BS, 3), source, "workpiece.rpy_BS", "must be 3 finite numbers")
@@ -397,6 +451,11 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
     _check(0 <= se.dropout_probability < 1, source, "sensor.dropout_probability", "must be in [0, 1)")
     _check(math.isfinite(se.spike_threshold) and se.spike_threshold > 0, source, "sensor.spike_threshold", "must be > 0")
     _check(se.spike_max_rejections >= 1, source, "sensor.spike_max_rejections", "must be >= 1")
+    _check(_finite_list(se.resolution, 6) and min(se.resolution) >= 0, source, "sensor.resolution",
+           "must be 6 numbers >= 0")
+    _check(se.filter_order >= 0, source, "sensor.filter_order", "must be >= 0")
+    _check(se.filter_order == 0 or 0 < se.filter_cutoff_hz < 0.5 / pc.time_step, source,
+           "sensor.filter_cutoff_hz", "must be in (0, the plant's Nyquist frequency)")
     for i, fault in enumerate(se.faults):
         key = f"sensor.faults[{i}]"
         _check(fault.kind in SENSOR_FAULT_KINDS, source, f"{key}.kind",
@@ -429,6 +488,7 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
            "must be below safety.max_normal_force")
     c = s.controller
     _check(c.rate_hz > 0, source, "controller.rate_hz", "must be > 0")
+    _check(c.command_delay_cycles >= 0, source, "controller.command_delay_cycles", "must be >= 0")
     for key in ("translational_stiffness", "translational_damping", "rotational_stiffness", "rotational_damping"):
         v = getattr(c, key)
         _check(_finite_list(v, 3) and min(v) >= 0, source, f"controller.{key}", "must be 3 numbers >= 0")

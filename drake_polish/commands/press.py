@@ -27,6 +27,9 @@ from drake_polish.scenario import Scenario
 from drake_polish.sim.station import Station, add_station, tcp_ik
 from drake_polish.sim.systems.ft_sensor import FtSensor
 from drake_polish.sim.systems.wheel_friction import WheelFriction
+from drake_polish.sim.contact_realism import add_sensor_filter
+from drake_polish.sim.physics import FRICTION_PERIOD
+from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 
 HELP = "hold the wheel pressed into the plate (--depth or --force) and print the steady contact as JSON"
 
@@ -36,6 +39,9 @@ HOLD_KD = np.array([2e3, 2e3, 1e3, 1e2, 1e2, 1e2])
 # Integral gains of the outer loop (time constant ~20 ms with the felt's ~26 N/mm).
 DEPTH_GAIN = 50.0  # 1/s
 FORCE_GAIN = 2e-3  # m/(N s)
+# press --hold: the step indentation's arm gains scale (the arm then yields ~1 um at 45 N, not
+# ~0.1 mm, so the hub's depth is a clean step; the SAP solver treats the stiff PD implicitly).
+STEP_STIFFNESS_SCALE = 100.0
 CALIBRATED_DEPTH = 0.00125  # m: 22 N with the calibrated felt (models/tool/README.md)
 
 
@@ -46,6 +52,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     target.add_argument("--force", type=float, metavar="NEWTONS", help="normal force to hold, e.g. 22")
     parser.add_argument("--duration", type=float, default=3.0, metavar="SECONDS",
                         help="longest simulated time before giving up on a steady state (default 3)")
+    parser.add_argument("--hold", type=float, default=None, metavar="S",
+                        help="a step indentation (to --depth, or the calibrated depth) held S seconds "
+                             "instead of the search for a steady state; with --trace")
+    parser.add_argument("--trace", default=None, metavar="FILE.csv",
+                        help="with --hold: write t and the normal force at the plant rate, and the F/T "
+                             "samples (their normal force, empty between samples)")
     add_scenario_arguments(parser)
 
 
@@ -57,6 +69,18 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--force", f"must be between 0 and 100 N (got {args.force})")
     if not args.duration > 0:
         raise InputError("--duration", "must be > 0")
+    if args.hold is not None:
+        if not args.hold > 0:
+            raise InputError("--hold", "must be > 0")
+        if args.force is not None:
+            raise InputError("--hold", "a step indentation is held at a depth (--depth), not a force")
+        trace = press_trace(scenario, args.depth, args.hold)
+        if args.trace:
+            write_trace(args.trace, trace)
+        print(json.dumps(trace_summary(trace)))
+        return 0
+    if args.trace:
+        raise InputError("--trace", "needs --hold")
     result = press(scenario, depth=args.depth, force=args.force, max_time=args.duration)
     print(json.dumps({k: result[k] for k in
                       ("depth_mm", "normal_force_n", "friction_force_n", "spindle_torque_nm", "real_time_factor")}))
@@ -156,11 +180,17 @@ class PressRig:
     ft_fast: FtSensor  # direct feed-through (plant step rate)
     ft: FtSensor  # as the skill loop sees it (scenario sensor rate, noise, bias)
     friction: WheelFriction
+    loggers: dict = None  # build_press(log=True): "fast" (plant rate) and "samples" (F/T rate) F_Tc_B
 
 
-def build_press(scenario: Scenario, depth: float | None = None, force: float | None = None) -> PressRig:
+def build_press(scenario: Scenario, depth: float | None = None, force: float | None = None,
+                log: bool = False, stiff: bool = False) -> PressRig:
+    """stiff: the arm's hold gains x STEP_STIFFNESS_SCALE (Kd x its square root), for a step
+    indentation that the arm's compliance does not smear (press_trace)."""
     builder = DiagramBuilder()
-    station = add_station(builder, scenario, joint_pd_gains=(HOLD_KP, HOLD_KD))
+    kp, kd = ((HOLD_KP * STEP_STIFFNESS_SCALE, HOLD_KD * np.sqrt(STEP_STIFFNESS_SCALE)) if stiff
+              else (HOLD_KP, HOLD_KD))
+    station = add_station(builder, scenario, joint_pd_gains=(kp, kd))
     plant = station.plant
     ft_fast = builder.AddNamedSystem("ft_sensor_fast", FtSensor(station, scenario.sensor, period=0.0))
     ft = builder.AddNamedSystem("ft_sensor", FtSensor(station, scenario.sensor, seed=scenario.random_seed))
@@ -174,12 +204,27 @@ def build_press(scenario: Scenario, depth: float | None = None, force: float | N
     builder.Connect(plant.get_body_spatial_velocities_output_port(),
                     friction.GetInputPort("body_spatial_velocities"))
     builder.Connect(friction.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
+    if scenario.sensor.filter_order > 0:  # the sensor's plant-rate filter (contact_realism)
+        ft = builder.AddNamedSystem("ft_sensor_filtered", FtSensor(station, scenario.sensor, seed=scenario.random_seed,
+                                                                   filtered=True))
+        builder.Connect(plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
+        builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
+        f_hold = builder.AddNamedSystem("friction_force_hold", ZeroOrderHold(FRICTION_PERIOD, 3))
+        builder.Connect(friction.GetOutputPort("friction_force_W"), f_hold.get_input_port())
+        sensor_filter, mux = add_sensor_filter(builder, station, scenario, f_hold.get_output_port())
+        builder.Connect(sensor_filter.system.get_output_port(), ft.GetInputPort("filtered"))
+        builder.Connect(mux.get_output_port(0), ft.GetInputPort("filter_input"))
+        builder.Connect(plant.get_state_output_port(station.arm), ft.GetInputPort("arm_state"))
+    loggers = {}
+    if log:
+        loggers["fast"] = LogVectorOutput(ft_fast.GetOutputPort("F_Tc_B"), builder, scenario.plant_config.time_step)
+        loggers["samples"] = LogVectorOutput(ft.GetOutputPort("F_Tc_B"), builder, ft.period)
     builder.Connect(plant.get_state_output_port(), hold.GetInputPort("plant_state"))
     builder.Connect(ft_fast.GetOutputPort("F_Tc_B"), hold.GetInputPort("F_Tc_B"))
     builder.Connect(hold.GetOutputPort("desired_state"), plant.get_desired_state_input_port(station.arm))
     gravity = builder.AddNamedSystem("gravity_feedforward", ConstantVectorSource(hold.gravity_feedforward()))
     builder.Connect(gravity.get_output_port(), plant.get_actuation_input_port(station.arm))
-    return PressRig(builder.Build(), station, hold, ft_fast, ft, friction)
+    return PressRig(builder.Build(), station, hold, ft_fast, ft, friction, loggers)
 
 
 def contact_wrench_at_tcp(station: Station, plant_context, friction_force_W=None) -> dict:
@@ -261,3 +306,52 @@ def press(scenario: Scenario, depth: float | None = None, force: float | None = 
         "friction_force_W": f_fric,
         "n_B": n,
     }
+
+
+def press_trace(scenario: Scenario, depth: float | None, hold: float) -> dict:
+    """A step indentation: the arm starts with the hub at `depth` (None: the calibrated
+    depth) and the felt mount undeformed, and holds it `hold` s. Returns the plant-rate normal
+    force (t, Fn: the direct F/T reading along the plate normal, noiseless) and the F/T
+    samples (t_samples, Fn_samples: what the skill loop reads, with noise, filter and
+    quantisation)."""
+    depth = CALIBRATED_DEPTH if depth is None else depth
+    rig = build_press(scenario, depth, None, log=True, stiff=True)
+    station, plant = rig.station, rig.station.plant
+    simulator = Simulator(rig.diagram)
+    context = simulator.get_mutable_context()
+    plant.SetPositions(plant.GetMyContextFromRoot(context), station.arm, rig.hold.q_start)
+    simulator.Initialize()
+    wall = time.perf_counter()
+    simulator.AdvanceTo(hold)
+    wall = time.perf_counter() - wall
+    n = station.n_B
+    fast = rig.loggers["fast"].FindLog(context)
+    samples = rig.loggers["samples"].FindLog(context)
+    t, Fn = fast.sample_times(), n @ fast.data()[:3]
+    keep = t > 0  # the plant's reaction forces exist from its first step on
+    ts, Fs = samples.sample_times(), n @ samples.data()[:3]
+    keep_s = ts > 0
+    return {"t": t[keep], "Fn": Fn[keep], "t_samples": ts[keep_s], "Fn_samples": Fs[keep_s],
+            "W_samples": samples.data()[:, keep_s],
+            "depth": depth, "hold": hold, "real_time_factor": hold / wall}
+
+
+def write_trace(path, trace: dict) -> None:
+    """CSV: t, normal_force (plant rate), ft_sample_normal_force (at the samples' instants, else
+    empty)."""
+    from drake_polish.fileio import write_text
+
+    samples = {round(float(t), 9): float(f) for t, f in zip(trace["t_samples"], trace["Fn_samples"])}
+    lines = ["t,normal_force,ft_sample_normal_force"]
+    for t, f in zip(trace["t"], trace["Fn"]):
+        s = samples.get(round(float(t), 9))
+        lines.append(f"{t:.6f},{f:.6f}," + ("" if s is None else f"{s:.6f}"))
+    write_text(path, "\n".join(lines) + "\n")
+
+
+def trace_summary(trace: dict) -> dict:
+    t, F = trace["t"], trace["Fn"]
+    tail = t >= t[-1] - 0.1
+    return {"depth_mm": 1e3 * trace["depth"], "hold_s": trace["hold"], "first_force_n": float(F[0]),
+            "final_force_n": float(np.mean(F[tail])), "samples": int(trace["t_samples"].size),
+            "real_time_factor": trace["real_time_factor"]}

@@ -80,7 +80,7 @@ def build_approach_diagram(scenario: Scenario, skill, friction_period: float = F
     approach.set_name("approach")
     fast = add_ft_sensor(builder, st, scenario_a, name="ft_sensor_fast", period=0.0)
     builder.Connect(fast.GetOutputPort("F_Tc_B"), approach.GetInputPort("F_Tc_B"))
-    ctrl = builder.AddSystem(CartesianImpedanceController(plant, st.tcp_frame, c, model_instance=st.arm,
+    ctrl = builder.AddSystem(CartesianImpedanceController(st.control_plant, st.control_tcp_frame, c, model_instance=st.arm,
                                                           q_posture=st.q_home))
     ctrl.set_name("impedance")
     ff_port = approach.GetOutputPort("F_Tc_B_feedforward") if c.force_feedforward else None

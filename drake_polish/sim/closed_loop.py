@@ -60,6 +60,7 @@ from drake_polish.scenario import Scenario
 from drake_polish.sim import metrics as _metrics
 from drake_polish.sim.approach import ApproachResult, run_approach
 from drake_polish.sim.demonstrator import PolishingPath, demonstrator_controller_config, desired_force_profile
+from drake_polish.sim.contact_realism import carry_filter_state
 from drake_polish.sim.physics import (FRICTION_PERIOD, PhysicsHandles, add_ft_sensor, add_polishing_physics,
                                       advance_with_progress, connect_controller, nominal_normal, sampled_log_rows,
                                       skill_start_pose, tcp_poses)
@@ -207,11 +208,11 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
         pi.set_name("force_pi")
         fast = add_ft_sensor(builder, st, scenario, name="ft_sensor_fast", period=0.0)
         builder.Connect(fast.GetOutputPort("F_Tc_B"), pi.GetInputPort("F_Tc_B"))
-        ctrl = CartesianImpedanceController(plant, st.tcp_frame, demonstrator_controller_config(scenario),
+        ctrl = CartesianImpedanceController(st.control_plant, st.control_tcp_frame, demonstrator_controller_config(scenario),
                                             model_instance=st.arm, q_posture=st.q_home,
                                             R_BG=st.X_BS_nominal.rotation().matrix())
     else:
-        ctrl = CartesianImpedanceController(plant, st.tcp_frame, scenario.controller,
+        ctrl = CartesianImpedanceController(st.control_plant, st.control_tcp_frame, scenario.controller,
                                             model_instance=st.arm, q_posture=st.q_home)
     ctrl = builder.AddSystem(ctrl)
     ctrl.set_name("impedance")
@@ -397,7 +398,6 @@ def safety_metrics(handles: PolishingHandles, context, log: dict) -> dict:
     """The run's safety events and fault counts: the watchdog's (trip, its time and cause,
     contact losses), the F/T sensor's faults (per kind: samples, first and last time), the
     true normal force's maximum and the joint torque/speed limit ratios."""
-    plant = handles.station.plant
     m = {}
     if handles.safety is not None:
         m.update(handles.safety.metrics(context))
@@ -415,10 +415,12 @@ def safety_metrics(handles: PolishingHandles, context, log: dict) -> dict:
         # sensor reads the tool's weight).
         F_true = log["F_n_true"][log["t"] > 1e-9]
         m["true_force_max_n"] = float(np.max(F_true)) if F_true.size else None
-    # The arm is the plant's only actuated, moving model (tool and plate are welded): the
-    # limits the controller saturates at (published UR16e values in models/ur16e).
+    # The arm's limits, the ones the controller saturates at (published UR16e values in
+    # models/ur16e), from the controller's model: the plant itself unless a felt mount adds
+    # its stages' joints and actuators (then the rigid-tool model, the arm only).
+    limits_plant = handles.station.control_plant
     m.update(joint_limit_metrics(log["tau"], log["joint_velocities"],
-                                 plant.GetEffortUpperLimits(), plant.GetVelocityUpperLimits()))
+                                 limits_plant.GetEffortUpperLimits(), limits_plant.GetVelocityUpperLimits()))
     return m
 
 
@@ -468,7 +470,11 @@ def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> N
     reading = ft_a.true_wrench(ft_a.GetMyContextFromRoot(approach.context))
     if reading is not None:
         ft.carry_sample(ft.GetMyMutableContextFromRoot(context), reading)
+    if a.physics.sensor_filter is not None and handles.physics.sensor_filter is not None:
+        carry_filter_state(a.physics.sensor_filter, approach.context, handles.physics.sensor_filter, context)
     pairs = []
+    if a.physics.command_delay is not None and handles.physics.command_delay is not None:
+        pairs.append((a.physics.command_delay, handles.physics.command_delay))
     if a.physics.friction_hold is not None and handles.physics.friction_hold is not None:
         pairs.append((a.physics.friction_hold, handles.physics.friction_hold))
     if approach.tripped and handles.safety is not None:

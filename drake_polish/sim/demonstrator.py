@@ -37,6 +37,7 @@ from drake_polish.dmp import CartesianDmp, ExpectedForce, fit_parameters, phase,
 from drake_polish.fileio import write_json
 from drake_polish.scenario import DemonstratorConfig, Scenario, save_scenario, scenario_to_yaml
 from drake_polish.sim.metrics import force_metrics, normal_force, timing_metrics
+from drake_polish.sim.contact_realism import connect_torque
 from drake_polish.sim.physics import (add_ft_sensor, add_polishing_physics, advance_with_progress, nominal_normal,
                                       sampled_log_rows, tcp_poses)
 from drake_polish.sim.station import tcp_ik
@@ -217,14 +218,14 @@ def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duratio
     builder.Connect(fast.GetOutputPort("F_Tc_B"), force_pi.GetInputPort("F_Tc_B"))
 
     ctrl = builder.AddSystem(CartesianImpedanceController(
-        plant, st.tcp_frame, demonstrator_controller_config(scenario), model_instance=st.arm,
+        st.control_plant, st.control_tcp_frame, demonstrator_controller_config(scenario), model_instance=st.arm,
         q_posture=st.q_home, R_BG=X_BS_nom.rotation().matrix()))
     ctrl.set_name("impedance")
     for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired"):
         builder.Connect(source.GetOutputPort(name), ctrl.GetInputPort(name))
     builder.Connect(force_pi.GetOutputPort("F_Tc_B_feedforward"), ctrl.GetInputPort("F_Tc_B_feedforward"))
     builder.Connect(plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
-    builder.Connect(ctrl.GetOutputPort("tau"), plant.get_actuation_input_port(st.arm))
+    connect_torque(builder, scenario, ctrl.GetOutputPort("tau"), plant.get_actuation_input_port(st.arm))
 
     period = 1.0 / scenario.sensor.rate_hz
     loggers = {

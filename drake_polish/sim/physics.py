@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from drake_polish.dmp.basis import phase
 from drake_polish.scenario import Scenario
+from drake_polish.sim.contact_realism import add_sensor_filter, connect_torque
 from drake_polish.sim.station import Station, add_station
 from drake_polish.sim.systems.ft_sensor import FtSensor
 from drake_polish.sim.systems.watchdog import add_safety
@@ -36,6 +37,8 @@ class PhysicsHandles:
     ft_sensor: FtSensor
     friction: WheelFriction
     friction_hold: object = None  # ZeroOrderHold of the friction forces (or None)
+    sensor_filter: object = None  # contact_realism.SensorFilter (scenario.sensor.filter_order > 0)
+    command_delay: object = None  # DiscreteTimeDelay (scenario.controller.command_delay_cycles > 0)
 
 
 # The felt's friction is computed at this period and held (ZeroOrderHold) in between; it
@@ -64,13 +67,26 @@ def add_polishing_physics(builder: DiagramBuilder, scenario: Scenario,
         builder.Connect(hold.get_output_port(), applied)
     else:
         builder.Connect(friction.GetOutputPort("applied_spatial_force"), applied)
-    ft = add_ft_sensor(builder, station, scenario, name="ft_sensor")
-    return PhysicsHandles(station=station, ft_sensor=ft, friction=friction, friction_hold=hold)
+    sensor_filter = None
+    if scenario.sensor.filter_order > 0:
+        f_hold = builder.AddNamedSystem("friction_force_hold", ZeroOrderHold(max(friction_period, 0.0) or
+                                        scenario.plant_config.time_step, 3))
+        builder.Connect(friction.GetOutputPort("friction_force_W"), f_hold.get_input_port())
+        sensor_filter, filter_input = add_sensor_filter(builder, station, scenario, f_hold.get_output_port())
+    ft = add_ft_sensor(builder, station, scenario, name="ft_sensor", sensor_filter=sensor_filter)
+    if sensor_filter is not None:
+        builder.Connect(sensor_filter.system.get_output_port(), ft.GetInputPort("filtered"))
+        builder.Connect(filter_input.get_output_port(0), ft.GetInputPort("filter_input"))
+        builder.Connect(station.plant.get_state_output_port(station.arm), ft.GetInputPort("arm_state"))
+    return PhysicsHandles(station=station, ft_sensor=ft, friction=friction, friction_hold=hold,
+                          sensor_filter=sensor_filter)
 
 
-def add_ft_sensor(builder, station, scenario, name, period=None) -> FtSensor:
-    """An FtSensor wired to the plant (period None: the scenario's rate; 0: direct feedthrough)."""
-    ft = builder.AddSystem(FtSensor(station, scenario.sensor, seed=scenario.random_seed, period=period))
+def add_ft_sensor(builder, station, scenario, name, period=None, sensor_filter=None) -> FtSensor:
+    """An FtSensor wired to the plant (period None: the scenario's rate; 0: direct feedthrough).
+    sensor_filter: the plant-rate filter it samples (its ports are connected by the caller)."""
+    ft = builder.AddSystem(FtSensor(station, scenario.sensor, seed=scenario.random_seed, period=period,
+                                    filtered=sensor_filter is not None))
     ft.set_name(name)
     builder.Connect(station.plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
     builder.Connect(station.plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
@@ -154,7 +170,8 @@ def connect_controller(builder, scenario: Scenario, skill, physics, ctrl, source
     for name, port in commands.items():
         builder.Connect(port, ctrl.GetInputPort(name))
     builder.Connect(st.plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
-    builder.Connect(ctrl.GetOutputPort("tau"), st.plant.get_actuation_input_port(st.arm))
+    physics.command_delay = connect_torque(builder, scenario, ctrl.GetOutputPort("tau"),
+                                           st.plant.get_actuation_input_port(st.arm))
     return safety
 
 

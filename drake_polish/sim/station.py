@@ -43,6 +43,7 @@ from pydrake.multibody.parsing import (
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import (
     BodyIndex,
+    FixedOffsetFrame,
     Frame,
     JacobianWrtVariable,
     JointActuatorIndex,
@@ -56,6 +57,12 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_polish.errors import InputError
 from drake_polish.scenario import MODELS_DIR, Scenario
+from drake_polish.sim.contact_realism import (
+    MountParameters,
+    add_felt_mount,
+    connect_mount_set_point,
+    mount_parameters,
+)
 
 PACKAGE_XML = MODELS_DIR / "package.xml"
 ARM_MODEL = "ur16e"
@@ -120,6 +127,16 @@ class Station:
     spindle_rpm: float = 2000.0
     hydroelastic_modulus: float = 1.25e6  # wheel modulus * perturbation.modulus_scale
     X_BS_nominal: RigidTransform = None
+    # The viscoelastic felt mount / runout (scenario.felt, scenario.runout; None when off).
+    # With a mount the felt body moves on prismatic stages; `wheel_frame` is the wheel
+    # centre fixed to the hub (the felt's centre when the mount is undeformed), tcp_frame a
+    # hub-fixed tcp, and the controller's model (control_plant, control_tcp_frame) is the
+    # rigid tool a UR controller knows. Without a mount these are the plant's own.
+    mount: MountParameters | None = None
+    wheel_frame: Frame = None
+    control_plant: MultibodyPlant = None
+    control_tcp_frame: Frame = None
+    builder: DiagramBuilder = None
 
     @property
     def n_B(self) -> np.ndarray:
@@ -135,7 +152,11 @@ class Station:
         the kinematics. The lowest point of a cylinder (axis a, radius r, half width h) along
         -n lies h |a.n| + r sqrt(1 - (a.n)^2) below its centre: the rim's lowest point when
         the spin axis is parallel to the plate, an edge when it is tilted."""
-        X_SW = self.X_BS.inverse() @ self.plant.EvalBodyPoseInWorld(context_plant, self.wheel_body)
+        if self.mount is None:
+            X_WW = self.plant.EvalBodyPoseInWorld(context_plant, self.wheel_body)
+        else:  # the hub's nominal rim: the kinematic depth a press commands
+            X_WW = self.wheel_frame.CalcPoseInWorld(context_plant)
+        X_SW = self.X_BS.inverse() @ X_WW
         a_n = X_SW.rotation().matrix()[2, 0]  # the spin axis (wheel x) along the normal
         reach = 0.5 * self.wheel_width * abs(a_n) + self.wheel_radius * np.sqrt(max(0.0, 1.0 - a_n * a_n))
         return reach - X_SW.translation()[2]
@@ -171,13 +192,15 @@ def perturbed_surface_pose(scenario: Scenario) -> tuple[RigidTransform, RigidTra
     return X_nominal, X_nominal @ shift @ tilt
 
 
-def wheel_proximity_properties(scenario: Scenario) -> ProximityProperties:
-    """Compliant hydroelastic felt with zero contact friction (WheelFriction applies it)."""
+def wheel_proximity_properties(scenario: Scenario, modulus: float | None = None) -> ProximityProperties:
+    """Compliant hydroelastic felt with zero contact friction (WheelFriction applies it).
+    modulus: the felt's modulus (Pa) when a felt mount sets it; None: the scenario's."""
     w = scenario.wheel
     props = ProximityProperties()
     AddCompliantHydroelasticProperties(
         resolution_hint=w.resolution_hint,
-        hydroelastic_modulus=w.hydroelastic_modulus * scenario.perturbation.modulus_scale,
+        hydroelastic_modulus=(w.hydroelastic_modulus * scenario.perturbation.modulus_scale
+                              if modulus is None else modulus),
         properties=props)
     AddContactMaterial(dissipation=w.hunt_crossley_dissipation,
                        friction=CoulombFriction(0.0, 0.0), properties=props)
@@ -211,7 +234,8 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *,
 
     wheel_body = plant.GetBodyByName("wheel", tool)
     wheel_geometry_ids = list(plant.GetCollisionGeometriesForBody(wheel_body))
-    props = wheel_proximity_properties(scenario)
+    mount = mount_parameters(scenario)
+    props = wheel_proximity_properties(scenario, modulus=None if mount is None else mount.modulus)
     for gid in wheel_geometry_ids:
         scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
 
@@ -227,11 +251,17 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *,
             plant.get_joint_actuator(actuator_index).set_controller_gains(
                 PdControllerGains(p=kp[i], d=kd[i]))
 
+    tcp_frame = plant.GetFrameByName("tcp", tool)
+    wheel_frame = wheel_body.body_frame()
+    if mount is not None:
+        X_WT = tcp_frame.GetFixedPoseInBodyFrame()
+        wheel_frame = add_felt_mount(plant, tool, wheel_body, mount)
+        tcp_frame = plant.AddFrame(FixedOffsetFrame("tcp_nominal", wheel_frame, X_WT))
     station = Station(
         plant=plant, scene_graph=scene_graph, arm=arm,
         base_frame=plant.GetFrameByName("base", arm),
         tool0_frame=plant.GetFrameByName("tool0", arm),
-        tcp_frame=plant.GetFrameByName("tcp", tool),
+        tcp_frame=tcp_frame,
         ft_joint=None, wheel_body=wheel_body, tool_bodies=[], X_BS=X_BS, q_home=None,
         tool=tool, workpiece=workpiece,
         plate_body=plant.GetBodyByName("plate", workpiece),
@@ -242,7 +272,13 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *,
         spindle_rpm=scenario.wheel.spindle_rpm,
         hydroelastic_modulus=scenario.wheel.hydroelastic_modulus * scenario.perturbation.modulus_scale,
         X_BS_nominal=X_BS_nominal,
+        mount=mount, wheel_frame=wheel_frame, builder=builder,
     )
+    if mount is not None:
+        station.control_plant, station.control_tcp_frame = _rigid_tool_plant(scenario, directives)
+        station.hydroelastic_modulus = mount.modulus
+    else:
+        station.control_plant, station.control_tcp_frame = plant, tcp_frame
     if finalize:
         finish_station(station)
     return station
@@ -266,7 +302,18 @@ def finish_station(station: Station) -> Station:
         raise InputError("scenario", "ur16e::base must be welded at the world origin (B == W)", key="directives")
     station.q_home = tcp_ik(station, station.X_BT_home(), _HOME_SEED)
     plant.SetDefaultPositions(station.arm, station.q_home)
+    if station.mount is not None and station.builder is not None:
+        connect_mount_set_point(station.builder, plant, station.tool, station.mount)
     return station
+
+
+def _rigid_tool_plant(scenario: Scenario, directives) -> tuple:
+    """The robot with the rigid nominal tool (no felt mount, no workpiece): the model a UR
+    controller computes with. Returns (finalized plant, its tcp frame)."""
+    plant = MultibodyPlant(scenario.plant_config.time_step)
+    ProcessModelDirectives(ModelDirectives(directives=directives), plant, make_parser(plant))
+    plant.Finalize()
+    return plant, plant.GetFrameByName("tcp", plant.GetModelInstanceByName(TOOL_MODEL))
 
 
 def bodies_outboard_of(plant: MultibodyPlant, joint) -> list:

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_polish.scenario import SENSOR_FAULT_KINDS, SensorConfig
+from drake_polish.sim.contact_realism import NoiseFilter
 from drake_polish.sim.systems.sampling import sample_due, sample_index
 from drake_polish.sim.wrench import (
     reexpress_wrench,
@@ -70,6 +73,8 @@ class SensorFaults:
         self._period = float(period)
         self._seed = int(seed)
         self._noise_std = np.asarray(config.noise_std, float)
+        self._resolution = np.asarray(getattr(config, "resolution", [0.0] * 6), float)
+        self._quantise = bool(np.any(self._resolution > 0))
         self._bias = np.asarray(config.bias, float)
         self._dropout = float(config.dropout_probability)
         self._spike_threshold = float(config.spike_threshold)
@@ -179,6 +184,9 @@ class SensorFaults:
             raw = raw + extra_std * np.random.default_rng([self._seed, k, 1]).standard_normal(6)
         if spike is not None:
             raw = raw + spike
+        if self._quantise:  # the sensor's resolution per channel
+            res = self._resolution
+            raw = np.where(res > 0, np.round(raw / np.where(res > 0, res, 1.0)) * res, raw)
         x[_RAW] = raw
         if not np.all(np.isfinite(raw)):
             return self._hold(x)
@@ -253,9 +261,13 @@ class FtSensor(LeafSystem):
     """
 
     def __init__(self, station, config: SensorConfig | None = None, seed: int = 0,
-                 period: float | None = None):
+                 period: float | None = None, filtered: bool = False):
         super().__init__()
         config = config or SensorConfig()
+        config_in = config
+        self._filtered = bool(filtered) and (period is None or period > 0)
+        if self._filtered:  # the noise comes filtered from the plant-rate chain
+            config = dataclasses.replace(config, noise_std=[0.0] * 6)
         self._plant = plant = station.plant
         self._period = 1.0 / config.rate_hz if period is None else float(period)
         if self._period < 0:
@@ -265,7 +277,9 @@ class FtSensor(LeafSystem):
         self._faults = SensorFaults(config, self._period, seed) if self._period > 0 else None
 
         joint = station.ft_joint
-        self._joint_index = int(joint.index())
+        # reaction_forces is indexed by the joint's ordinal (== index unless a joint was removed,
+        # as the felt mount removes the wheel's weld).
+        self._joint_index = [int(j) for j in plant.GetJointIndices()].index(int(joint.index()))
         self._child_index = int(joint.child_body().index())
         self._X_CJc = joint.frame_on_child().GetFixedPoseInBodyFrame()
         self._tcp_body = int(station.tcp_frame.body().index())
@@ -283,10 +297,30 @@ class FtSensor(LeafSystem):
         self._poses_port = self.DeclareAbstractInputPort(
             "body_poses", plant.get_body_poses_output_port().Allocate())
 
+        if self._filtered:
+            # The plant-rate filter (contact_realism.add_sensor_filter): its output and its
+            # input [tau_c (6); f_friction_W (3); noise (6)], and the arm's state for the
+            # tcp Jacobian that maps the arm's generalized contact forces to the tcp wrench.
+            self._filtered_port = self.DeclareVectorInputPort("filtered", 9)
+            self._filter_input_port = self.DeclareVectorInputPort("filter_input", 9)
+            self._arm_state_port = self.DeclareVectorInputPort("arm_state", 12)
+            self._cplant = station.control_plant
+            self._cctx = self._cplant.CreateDefaultContext()
+            self._carm = station.arm
+            self._ctcp = station.control_tcp_frame
+            self._cbase = self._cplant.GetFrameByName("base", station.arm)
+            self._noise = NoiseFilter(config_in.filter_order, config_in.filter_cutoff_hz,
+                                      plant.time_step(), self._period, config_in.noise_std)
+
         n_kinds = len(SENSOR_FAULT_KINDS)
         if self._period > 0:
             # State: SensorFaults' vector (output, counts, last raw reading, sample index).
             self._state = self.DeclareDiscreteState(self._faults.initial_state())
+            x0 = self._faults.initial_state()
+            if self._filtered:  # the filtered noise's state rides behind SensorFaults' vector
+                self._noise_state = self.DeclareDiscreteState(
+                    self._noise.initial_state(np.random.default_rng([self._seed, 2**31])))
+                x0 = np.concatenate([x0, np.zeros(6 * self._noise.n)])
             # An unrestricted update, as the plant's own step (a discrete plant with sampled
             # output ports steps in an unrestricted update, which Drake applies before the
             # discrete updates of the same instant): the sensor reads the plant at t_k, with
@@ -297,7 +331,7 @@ class FtSensor(LeafSystem):
             # The state after the latest due sample, computed once per tick: the four outputs
             # and the update read it (at t_k, before the update, it takes sample k).
             self._sample_cache = self.DeclareCacheEntry(
-                "latest sample", ValueProducer(allocate=lambda: AbstractValue.Make(self._faults.initial_state()),
+                "latest sample", ValueProducer(allocate=lambda: AbstractValue.Make(x0.copy()),
                                                calc=self._calc_latest_sample),
                 prerequisites_of_calc={self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()})
             deps = {self._sample_cache.ticket()}
@@ -346,6 +380,21 @@ class FtSensor(LeafSystem):
         return external_wrench_at_tcp(reactions[self._joint_index], X_WJc, R_WB,
                                       p_WTc, self._masses, p_WCm, self._g_W)
 
+    def filter_correction(self, context) -> np.ndarray:
+        """filtered - unfiltered wrench at the tcp in base, [f; tau], plus the filtered
+        noise: the arm's generalized contact forces mapped through the (rigid-tool) tcp
+        Jacobian, J^T [m; f] = tau_c, and the felt's friction force (its moment about the
+        tcp, ~1 mm lever, left out)."""
+        y = self._filtered_port.Eval(context)
+        u = self._filter_input_port.Eval(context)
+        self._cplant.SetPositions(self._cctx, self._carm, self._arm_state_port.Eval(context)[:6])
+        J = self._cplant.CalcJacobianSpatialVelocity(self._cctx, JacobianWrtVariable.kV, self._ctcp,
+                                                     np.zeros(3), self._cbase, self._cbase)
+        mf = np.linalg.solve(J.T, y[:6] - u[:6])
+        out = np.concatenate([mf[3:], mf[:3]])
+        out[:3] += y[6:9] - u[6:9]
+        return out
+
     def carry_sample(self, context, true_wrench) -> None:
         """Takes the sample due at the context's time from `true_wrench` (6,) instead of the
         plant: a loop started in contact (diagram.hand_over) carries the reading its
@@ -363,16 +412,41 @@ class FtSensor(LeafSystem):
         return self._sample_cache.Eval(context)
 
     def _calc_latest_sample(self, context, value):
+        if self._filtered:
+            return self._calc_latest_filtered(context, value)
         x = context.get_discrete_state(self._state).value()
         t = context.get_time()
         if sample_due(t, self._period, x[_K]):
             x = x.copy()
             x[_K] = sample_index(t, self._period)
-            x = self._faults.update(x, self.true_wrench(context))
+            w = self.true_wrench(context)
+            if self._filtered and w is not None:
+                w = w + self.filter_correction(context)
+            x = self._faults.update(x, w)
         value.set_value(x)
 
     def _calc_sampled_wrench(self, context, output):
         output.SetFromVector(self._latest(context)[_OUT])
 
+    def _calc_latest_filtered(self, context, value):
+        x = context.get_discrete_state(self._state).value()
+        xn = context.get_discrete_state(self._noise_state).value()
+        t = context.get_time()
+        if sample_due(t, self._period, x[_K]):
+            x = x.copy()
+            k = sample_index(t, self._period)
+            x[_K] = k
+            w = self.true_wrench(context)
+            if w is not None:
+                noise, xn = self._noise.step(xn, np.random.default_rng([self._seed, k, 2]))
+                w = w + self.filter_correction(context) + noise
+            x = self._faults.update(x, w)
+        value.set_value(np.concatenate([x, xn]))
+
     def _update_sample(self, context, state):
-        state.get_mutable_discrete_state().get_mutable_vector(self._state).SetFromVector(self._latest(context))
+        latest = self._latest(context)
+        if self._filtered:
+            state.get_mutable_discrete_state().get_mutable_vector(self._noise_state).SetFromVector(
+                latest[STATE_SIZE:])
+            latest = latest[:STATE_SIZE]
+        state.get_mutable_discrete_state().get_mutable_vector(self._state).SetFromVector(latest)

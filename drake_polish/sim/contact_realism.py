@@ -1,0 +1,346 @@
+"""The contact realism options (issue 19): a viscoelastic felt mount, the wheel's runout, the
+F/T sensor's low-pass filter and quantisation, and the loop's command latency. Every option
+is off by default (scenario.felt, scenario.runout, scenario.sensor.filter_*, resolution,
+scenario.controller.command_delay_cycles), and then nothing here is added to a diagram.
+
+Felt mount: the hydroelastic felt (its instantaneous stiffness) in series with one or two
+Kelvin-Voigt stages, each a prismatic joint along the wheel's radial axis (wheel z, towards
+the tcp) whose actuator carries implicit PD gains (stiffness k_i, damping c_i; SAP-based
+approximations, `lagged` included, treat them implicitly): hub (spindle) -> stage 1 ->
+intermediate body -> stage 2 -> felt. The stiffnesses and dampings are derived from the
+configured modulus ratio, relaxation times and shares at the calibration point (depth
+delta0, force F_cal of the ideal felt), with the contact law F = E c delta^1.5:
+
+- long term, the force at delta0 stays F_cal: the felt's modulus becomes r E0 and the mount's
+  total compliance C = (delta0 - delta_c) / F_cal with delta_c = delta0 r^(-2/3), so a step
+  indentation to delta0 gives F(0+) / F(long) = r;
+- the first stage relaxes share w1 of F(0+) - F(long) with the second locked: F_mid =
+  F0 - w1 (F0 - F_cal), delta_mid = delta0 (F_mid / F0)^(2/3), 1/k1 = (delta0 - delta_mid) /
+  F_mid, 1/k2 = C - 1/k1;
+- retardation times tau_i = c_i / (k_i + k_env,i): k_env,1 the contact's tangent stiffness
+  1.5 F / delta at the end of the fast phase, k_env,2 the contact in series with stage 1 at
+  the long-term point.
+
+Runout: the eccentricity e rotating at the spindle frequency moves stage 1's set point,
+q1_d = e cos(2 pi f t + phi), v1_d its derivative, from Drake's C++ `Sine` into the plant's
+desired-state input of the tool (with the PD law k (q_d - q) + c (v_d - v), that is exactly a
+rigid offset of the felt by q_d plus the Kelvin-Voigt deformation). With the felt mount off,
+one stiff stage (runout.mount_stiffness, critically damped on the felt's mass) carries it
+and the felt modulus is raised so that the long-term press is unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    PdControllerGains,
+    PrismaticJoint,
+    SpatialInertia,
+)
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    DiscreteTimeDelay,
+    LinearSystem,
+    Multiplexer,
+    Sine,
+    ZeroOrderHold,
+)
+
+# The ideal felt's press at its calibration depth (models/tool/README.md, `press --depth 0.00125`).
+FELT_MASS = 0.010  # kg, tool.sdf
+
+
+@dataclass
+class MountParameters:
+    """The felt mount's stages (hub side first) and what they predict."""
+
+    stiffness: list  # N/m per stage
+    damping: list  # N s/m per stage
+    modulus: float  # Pa, the felt's hydroelastic modulus (instantaneous)
+    modulus_ratio: float  # predicted F(0+) / F(long) of a step to calibration_depth
+    time_constants: list  # s per stage, predicted retardation times
+    shares: list  # of F(0+) - F(long), per stage
+    calibration_depth: float
+    calibration_force: float
+    contact_stiffness: float  # N/m, the felt's tangent stiffness at the long-term point
+    stage_mass: float = 0.002
+    runout: float = 0.0  # m, eccentricity (0: none)
+    runout_phase: float = 0.0
+    spindle_hz: float = 0.0
+    joints: list = field(default_factory=list)
+    reflected_inertia: list = field(default_factory=list)  # kg per stage (near_rigid_mass)
+
+    @property
+    def long_term_force(self) -> float:
+        return self.calibration_force
+
+
+def mount_parameters(scenario) -> MountParameters | None:
+    """The mount for this scenario (None when neither the felt dynamics nor the runout is on)."""
+    felt, runout, w = scenario.felt, scenario.runout, scenario.wheel
+    if not (felt.enabled or runout.enabled):
+        return None
+    E0 = w.hydroelastic_modulus * scenario.perturbation.modulus_scale
+    d0, F = felt.calibration_depth, felt.calibration_force
+    if felt.enabled:
+        r = felt.modulus_ratio
+        taus = list(felt.relaxation_times)
+        shares = list(felt.relaxation_shares)
+        dc = d0 * r ** (-2.0 / 3.0)
+        C = (d0 - dc) / F
+        F0 = r * F
+        if len(taus) == 1:
+            compliances = [C]
+            k_env = [1.5 * F / dc]
+        else:
+            F_mid = F0 - shares[0] * (F0 - F)
+            d_mid = d0 * (F_mid / F0) ** (2.0 / 3.0)
+            C1 = (d0 - d_mid) / F_mid
+            compliances = [C1, C - C1]
+            k1 = 1.0 / C1
+            kc_inf = 1.5 * F / dc
+            k_env = [1.5 * F_mid / d_mid, kc_inf * k1 / (kc_inf + k1)]
+        k = [1.0 / c for c in compliances]
+        c = [tau * (ki + ke) for tau, ki, ke in zip(taus, k, k_env)]
+        E = r * E0
+        kc = 1.5 * F / dc
+    else:  # runout only: one stiff stage, critically damped on the felt
+        km = runout.mount_stiffness
+        dc = d0 - F / km
+        r = (d0 / dc) ** 1.5
+        E = r * E0
+        k = [km]
+        c = [2.0 * math.sqrt(km * FELT_MASS)]
+        kc = 1.5 * F / dc
+        taus = [c[0] / (km + kc)]
+        shares = [1.0]
+    return MountParameters(
+        stiffness=k, damping=c, modulus=E, modulus_ratio=r, time_constants=taus, shares=shares,
+        calibration_depth=d0, calibration_force=F, contact_stiffness=kc, stage_mass=felt.stage_mass,
+        runout=runout.eccentricity if runout.enabled else 0.0, runout_phase=runout.phase,
+        spindle_hz=w.spindle_rpm / 60.0)
+
+
+# SAP's PD-controller constraint clamps its gains in the "near-rigid regime" (Drake's
+# sap_pd_controller_constraint.cc, beta = 0.1 hard-coded, not the plant's
+# sap_near_rigid_threshold): when its regularisation 1 / (dt (dt Kp + Kd)) falls below
+# beta^2 / (4 pi^2) w, w the Delassus estimate of the joint's dof (~1 / its generalized mass
+# M_ii), both gains are scaled down to dt (dt Kp + Kd) = 4 pi^2 / (beta^2 w). At 1 ms and the
+# 10 g felt that caps Kd at ~4e4 N s/m, so the slow stage's 1e6 N s/m acted as ~4e4 (and its
+# stiffness scaled by the same factor, ~2.7e3 N/m). The cure: a reflected inertia on the
+# stage's actuator (JointActuator rotor inertia, gear ratio 1: a generalized mass on the
+# stage's relative coordinate only, kg) so that M_ii exceeds NEAR_RIGID_MARGIN times the
+# threshold; its inertial time m / c (~5e-7 s on the slow stage) is far below any time scale
+# of the contact.
+SAP_NEAR_RIGID_BETA = 0.1
+NEAR_RIGID_MARGIN = 2.0
+
+
+def near_rigid_mass(stiffness: float, damping: float, dt: float) -> float:
+    """The generalized mass (kg) below which SAP clamps a PD actuator with these gains."""
+    return SAP_NEAR_RIGID_BETA ** 2 / (4.0 * math.pi ** 2) * dt * (dt * stiffness + damping)
+
+
+def add_felt_mount(plant, tool, wheel_body, mount: MountParameters):
+    """Replaces the spindle-to-wheel weld by the mount's prismatic stages (before Finalize).
+    Returns the hub-fixed frame at the wheel's nominal pose (where the felt's centre sits when
+    the mount is undeformed)."""
+    weld = plant.GetJointByName("spindle_to_wheel", tool)
+    hub = weld.parent_body()
+    X_HW = weld.frame_on_parent().GetFixedPoseInBodyFrame() @ weld.frame_on_child().GetFixedPoseInBodyFrame().inverse()
+    plant.RemoveJoint(weld)
+    wheel_nominal = plant.AddFrame(FixedOffsetFrame("wheel_nominal", hub.body_frame(), X_HW))
+    parent = wheel_nominal
+    n = len(mount.stiffness)
+    for i in range(n):
+        if i < n - 1:
+            child = plant.AddRigidBody(f"felt_stage_{i + 1}", tool,
+                                       SpatialInertia.SolidSphereWithMass(mount.stage_mass, 0.005))
+            child_frame = child.body_frame()
+        else:
+            child_frame = wheel_body.body_frame()
+        joint = plant.AddJoint(PrismaticJoint(f"felt_mount_{i + 1}", parent, child_frame, [0.0, 0.0, 1.0]))
+        actuator = plant.AddJointActuator(f"felt_mount_{i + 1}", joint)
+        actuator.set_controller_gains(PdControllerGains(p=mount.stiffness[i], d=mount.damping[i]))
+        outboard = (n - 1 - i) * mount.stage_mass + wheel_body.default_mass()
+        reflected = max(0.0, NEAR_RIGID_MARGIN * near_rigid_mass(
+            mount.stiffness[i], mount.damping[i], plant.time_step()) - outboard)
+        if reflected > 0:  # the stage's generalized mass, so that SAP keeps the gains as given
+            actuator.set_default_rotor_inertia(reflected)
+            actuator.set_default_gear_ratio(1.0)
+        mount.reflected_inertia.append(reflected)
+        mount.joints.append(joint)
+        parent = child_frame
+    return wheel_nominal
+
+
+def connect_mount_set_point(builder, plant, tool, mount: MountParameters):
+    """The tool's desired state [q_d; v_d] for the mount's PD stages: zero, or with runout
+    stage 1's set point e cos(2 pi f t + phi) from Drake's C++ Sine (value and derivative).
+    The tool's actuation input is fed zero. Returns the source system."""
+    n = len(mount.stiffness)
+    if mount.runout > 0:
+        amplitude = np.zeros(n)
+        amplitude[0] = mount.runout
+        omega = 2.0 * math.pi * mount.spindle_hz
+        sine = builder.AddNamedSystem("runout", Sine(amplitude, np.full(n, omega),
+                                                     np.full(n, mount.runout_phase + 0.5 * math.pi), True))
+        mux = builder.AddNamedSystem("runout_state", Multiplexer([n, n]))
+        builder.Connect(sine.get_output_port(0), mux.get_input_port(0))
+        builder.Connect(sine.get_output_port(1), mux.get_input_port(1))
+        source, port = sine, mux.get_output_port(0)
+    else:
+        source = builder.AddNamedSystem("felt_mount_set_point", ConstantVectorSource(np.zeros(2 * n)))
+        port = source.get_output_port(0)
+    builder.Connect(port, plant.get_desired_state_input_port(tool))
+    zero = builder.AddNamedSystem("felt_mount_actuation", ConstantVectorSource(np.zeros(n)))
+    builder.Connect(zero.get_output_port(0), plant.get_actuation_input_port(tool))
+    return source
+
+
+# -- the F/T sensor's low-pass filter ----------------------------------------------------------
+
+def butterworth(order: int, cutoff_hz: float, dt: float):
+    """A discrete Butterworth low-pass (bilinear transform, pre-warped cut-off, unit DC gain)
+    as a SISO state space (A, B, C, D) in controllable canonical form."""
+    wc = 2.0 / dt * math.tan(math.pi * cutoff_hz * dt)
+    k = np.arange(order)
+    p = wc * np.exp(1j * math.pi * (2 * k + order + 1) / (2 * order))
+    z_poles = (1 + p * dt / 2) / (1 - p * dt / 2)
+    a = np.real(np.poly(z_poles))  # denominator, a[0] = 1
+    b = np.real(np.poly(-np.ones(order)))
+    b = b * (a.sum() / b.sum())  # unit DC gain
+    n = order
+    A = np.zeros((n, n))
+    A[0, :] = -a[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    C = (b[1:] - b[0] * a[1:]).reshape(1, n)
+    D = np.array([[b[0]]])
+    return A, B, C, D
+
+
+def noise_gain(order: int, cutoff_hz: float, dt: float, n: int = 20000) -> float:
+    """The standard deviation of white unit noise (one value per step dt) after the filter."""
+    A, B, C, D = butterworth(order, cutoff_hz, dt)
+    x = np.zeros((A.shape[0], 1))
+    h = np.empty(n)
+    u = 1.0
+    for i in range(n):
+        h[i] = float((C @ x)[0, 0] + D[0, 0] * u)
+        x = A @ x + B * u
+        u = 0.0
+    return float(math.sqrt(np.sum(h * h)))
+
+
+def mimo_filter(order: int, cutoff_hz: float, dt: float, channels: int):
+    A, B, C, D = butterworth(order, cutoff_hz, dt)
+    I = np.eye(channels)
+    return np.kron(I, A), np.kron(I, B), np.kron(I, C), np.kron(I, D)
+
+
+@dataclass
+class SensorFilter:
+    """The C++ plant-rate filter of the sensor's signal: input [tau_c (6, the arm's
+    generalized contact forces); f_friction_W (3)], a discrete LinearSystem at the plant step."""
+
+    system: object
+    A: np.ndarray
+    B: np.ndarray
+    mux: object = None  # the filter's input (a Multiplexer)
+    channels: int = 9
+
+
+def add_sensor_filter(builder, station, scenario, friction_force_port):
+    """The plant-rate Butterworth (Drake's discrete LinearSystem) on the arm's generalized
+    contact forces and the felt's friction force (held, FRICTION_PERIOD). The FtSensor reads
+    its output and input at each sample; the sensor's white noise is filtered exactly
+    (in distribution) by the FtSensor itself at its sample rate (NoiseFilter)."""
+    se = scenario.sensor
+    dt = scenario.plant_config.time_step
+    A, B, C, D = mimo_filter(se.filter_order, se.filter_cutoff_hz, dt, 9)
+    lin = builder.AddNamedSystem("ft_filter", LinearSystem(A, B, C, D, dt))
+    mux = builder.AddNamedSystem("ft_filter_input", Multiplexer([6, 3]))
+    builder.Connect(station.plant.get_generalized_contact_forces_output_port(station.arm), mux.get_input_port(0))
+    builder.Connect(friction_force_port, mux.get_input_port(1))
+    builder.Connect(mux.get_output_port(0), lin.get_input_port())
+    return SensorFilter(system=lin, A=A, B=B, mux=mux), mux
+
+
+class NoiseFilter:
+    """White noise of std sigma per plant step dt through the sensor's filter, sampled every
+    N = period / dt steps, generated exactly (in distribution) at the sample rate: with the
+    filter state x at a sample and that step's white value u0, the sample is sigma (C x + D u0)
+    and the state N steps later A^N x + A^(N-1) B u0 + w, w ~ N(0, sum_{i=1}^{N-1} A^(N-1-i)
+    B B^T (.)^T). Channels independent; the initial state stationary."""
+
+    def __init__(self, order: int, cutoff_hz: float, dt: float, period: float, sigma):
+        A, B, C, D = butterworth(order, cutoff_hz, dt)
+        N = int(round(period / dt))
+        self.n = A.shape[0]
+        self.sigma = np.asarray(sigma, float)
+        self.C, self.D = C[0], float(D[0, 0])
+        self.AN = np.linalg.matrix_power(A, N)
+        self.G = (np.linalg.matrix_power(A, N - 1) @ B)[:, 0]
+        Q = np.zeros((self.n, self.n))
+        for i in range(1, N):
+            v = np.linalg.matrix_power(A, N - 1 - i) @ B
+            Q += v @ v.T
+        P = np.zeros((self.n, self.n))
+        for _ in range(100000):
+            P_next = A @ P @ A.T + B @ B.T
+            if np.max(np.abs(P_next - P)) < 1e-15:
+                break
+            P = P_next
+        self.LQ = np.linalg.cholesky(Q + 1e-15 * np.eye(self.n))
+        self.LP = np.linalg.cholesky(P + 1e-15 * np.eye(self.n))
+
+    def initial_state(self, rng) -> np.ndarray:
+        return (self.LP @ rng.standard_normal((self.n, 6))).T.reshape(-1)  # (6 n,) unit-sigma states
+
+    def step(self, x: np.ndarray, rng) -> tuple[np.ndarray, np.ndarray]:
+        """(noise sample (6,), next state (6 n,)) from the state (6 n,)."""
+        X = x.reshape(6, self.n)
+        u0 = rng.standard_normal(6)
+        y = self.sigma * (X @ self.C + self.D * u0)
+        X_next = X @ self.AN.T + np.outer(u0, self.G) + (self.LQ @ rng.standard_normal((self.n, 6))).T
+        return y, X_next.reshape(-1)
+
+
+def carry_filter_state(filter_a: SensorFilter, context_a, filter_b: SensorFilter, context_b) -> None:
+    """Hands the filter's state over from one diagram (ended at its time t_end) to the next
+    (starting at 0): the new plant's sampled ports read zero at its first step, so the state
+    is set so that one step with zero input lands where a step with u_a (the old diagram's
+    input at t_end) would have: x_b = x_a + A^-1 B u_a."""
+    x_a = filter_a.system.GetMyContextFromRoot(context_a).get_discrete_state_vector().value()
+    u_a = filter_a.mux.get_output_port(0).Eval(filter_a.mux.GetMyContextFromRoot(context_a))
+    x_b = x_a + np.linalg.solve(filter_a.A, filter_a.B @ np.asarray(u_a, float))
+    filter_b.system.GetMyMutableContextFromRoot(context_b).SetDiscreteState(x_b)
+
+
+# -- the command latency ----------------------------------------------------------------------
+
+def connect_torque(builder, scenario, torque_port, actuation_port):
+    """The controller's torque into the arm, controller.command_delay_cycles = n control cycles
+    late when n > 0: the arm then applies during [t_k, t_k+1) the torque computed at t_(k-n)
+    instead of t_k. The impedance controller's torque is a state output updated at the cycle
+    instants, and a same-rate discrete system sampling it at t_k reads the value before that
+    instant's update, one cycle already; so n = 1 is a ZeroOrderHold of one cycle and n >= 2
+    Drake's DiscreteTimeDelay of n - 1 steps (tests/sim/test_contact_realism.py)."""
+    n = scenario.controller.command_delay_cycles
+    if n <= 0:
+        builder.Connect(torque_port, actuation_port)
+        return None
+    period = 1.0 / scenario.controller.rate_hz
+    if n == 1:
+        delay = builder.AddNamedSystem("command_delay", ZeroOrderHold(period, torque_port.size()))
+    else:
+        delay = builder.AddNamedSystem("command_delay", DiscreteTimeDelay(period, n - 1, torque_port.size()))
+    builder.Connect(torque_port, delay.get_input_port())
+    builder.Connect(delay.get_output_port(), actuation_port)
+    return delay

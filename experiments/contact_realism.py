@@ -1,0 +1,177 @@
+"""Issue 19's must-show measurements of the contact realism options (press --hold traces on
+models/scenarios/realistic.yaml, one effect at a time), against what the configured values
+predict:
+
+    .venv/bin/python experiments/contact_realism.py step   --hold 60 --out runs/realism_step.json
+    .venv/bin/python experiments/contact_realism.py runout --hold 3  --out runs/realism_runout.json
+    .venv/bin/python experiments/contact_realism.py noise  --hold 20 --out runs/realism_noise.json
+
+step: the felt alone (runout off); F(0+) / F(long), the two time constants of a
+two-exponential fit of the plant-rate normal force, against the configured ratio and
+retardation times and against a 1-D integration of the same stages with the contact law
+F = K delta^1.5. runout: the runout alone (felt off); the plant-rate spectrum's peak and
+amplitude against the linearised prediction (contact tangent stiffness and Hunt-Crossley
+damping in series with the mount), and the 50 Hz samples' peak with the sensor filter on and
+off. noise: felt and runout off; the F/T samples' standard deviation per channel against
+noise_std x the filter's noise gain (with and without quantisation).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import numpy as np
+
+from drake_polish.commands.press import CALIBRATED_DEPTH, press_trace
+from drake_polish.scenario import load_scenario
+from drake_polish.sim.contact_realism import mount_parameters, noise_gain
+from drake_polish.sim.station import with_overrides
+
+REALISTIC = "drake_polish/models/scenarios/realistic.yaml"
+
+
+def one_d_step(m, T: float, h: float = 1e-3):
+    """The stages' creep under the contact law F = K delta^1.5 (K from the long-term point),
+    RK4: (t, F)."""
+    d0, F = m.calibration_depth, m.calibration_force
+    dc = d0 * m.modulus_ratio ** (-2.0 / 3.0)
+    K = F / dc ** 1.5
+    k, c = np.array(m.stiffness), np.array(m.damping)
+
+    def f(x):
+        return (K * max(d0 - x.sum(), 0.0) ** 1.5 - k * x) / c
+
+    n = int(round(T / h))
+    x, out = np.zeros(k.size), np.empty(n + 1)
+    for i in range(n + 1):
+        out[i] = K * max(d0 - x.sum(), 0.0) ** 1.5
+        a = f(x)
+        b = f(x + 0.5 * h * a)
+        cc = f(x + 0.5 * h * b)
+        d = f(x + h * cc)
+        x = x + h / 6.0 * (a + 2 * b + 2 * cc + d)
+    return np.arange(n + 1) * h, out
+
+
+def fit_two_exponentials(t, y):
+    """F_inf + A1 exp(-t/tau1) + A2 exp(-t/tau2), least squares on a log grid of the taus."""
+    best = None
+    for t1 in np.geomspace(0.02, 1.5, 160):
+        for t2 in np.geomspace(1.5, 100.0, 160):
+            A = np.vstack([np.ones_like(t), np.exp(-t / t1), np.exp(-t / t2)]).T
+            co = np.linalg.lstsq(A, y, rcond=None)[0]
+            e = float(np.sum((A @ co - y) ** 2))
+            if best is None or e < best[0]:
+                best = (e, t1, t2, co)
+    return {"tau1_s": best[1], "tau2_s": best[2], "F_inf_n": float(best[3][0]),
+            "A1_n": float(best[3][1]), "A2_n": float(best[3][2])}
+
+
+def step(hold: float) -> dict:
+    s = with_overrides(load_scenario(REALISTIC), runout={"enabled": False})
+    m = mount_parameters(s)
+    tr = press_trace(s, CALIBRATED_DEPTH, hold)
+    t, F = tr["t"], tr["Fn"]
+    tp, Fp = one_d_step(m, hold)
+    sel = t > 0.005
+    fit = fit_two_exponentials(t[sel], F[sel])
+    fit_p = fit_two_exponentials(tp[tp > 0.005], Fp[tp > 0.005])
+    F0 = float(F[t < 0.006].max())
+    F_long = float(F[t > t[-1] - 1.0].mean())
+    diff = F - np.interp(t, tp, Fp)
+    return {
+        "stiffness_n_per_m": m.stiffness, "damping_n_s_per_m": m.damping,
+        "configured": {"modulus_ratio": m.modulus_ratio, "tau_s": m.time_constants,
+                       "F_long_n": m.calibration_force, "F0_n": m.modulus_ratio * m.calibration_force},
+        "one_d_prediction_fit": fit_p,
+        "measured": {"F0_n": F0, "F_end_n": F_long, "fit": fit, "F0_over_F_inf": F0 / fit["F_inf_n"]},
+        "errors_pct": {"ratio": 100 * (F0 / fit["F_inf_n"] / m.modulus_ratio - 1),
+                       "tau1": 100 * (fit["tau1_s"] / m.time_constants[0] - 1),
+                       "tau2": 100 * (fit["tau2_s"] / m.time_constants[1] - 1),
+                       "tau1_vs_1d": 100 * (fit["tau1_s"] / fit_p["tau1_s"] - 1),
+                       "tau2_vs_1d": 100 * (fit["tau2_s"] / fit_p["tau2_s"] - 1),
+                       "F_end_vs_21.86": 100 * (F_long / 21.86 - 1),
+                       "F_inf_vs_21.86": 100 * (fit["F_inf_n"] / 21.86 - 1)},
+        "max_abs_diff_to_1d_n": float(np.abs(diff[t > 0.01]).max()),
+        "hold_s": hold, "real_time_factor": tr["real_time_factor"],
+    }
+
+
+def _peak(t, x, dt, window):
+    x = x - x.mean()
+    w = np.hanning(x.size) if window else np.ones(x.size)
+    A = 2 * np.abs(np.fft.rfft(x * w)) / w.sum()
+    f = np.fft.rfftfreq(x.size, dt)
+    i = int(np.argmax(A[1:])) + 1
+    return float(f[i]), float(A[i])
+
+
+def runout(hold: float) -> dict:
+    base = with_overrides(load_scenario(REALISTIC), felt={"enabled": False})
+    m = mount_parameters(base)
+    w = 2 * math.pi * m.spindle_hz
+    Zc = m.contact_stiffness + 1j * w * base.wheel.hunt_crossley_dissipation * m.calibration_force
+    compliance = 1 / Zc + sum(1 / (k + 1j * w * c) for k, c in zip(m.stiffness, m.damping))
+    predicted = m.runout / abs(compliance)
+    out = {"eccentricity_m": m.runout, "spindle_hz": m.spindle_hz, "predicted_amplitude_n": predicted,
+           "predicted_elastic_only_n": m.runout / abs(1 / m.contact_stiffness + compliance - 1 / Zc)}
+    for name, sensor in (("filter_on", {}), ("filter_off", {"filter_order": 0})):
+        s = with_overrides(base, sensor=sensor) if sensor else base
+        tr = press_trace(s, CALIBRATED_DEPTH, hold)
+        t, F = tr["t"], tr["Fn"]
+        n_periods = int((hold - 0.5) * m.spindle_hz)  # a whole number of periods, no window
+        span = n_periods / m.spindle_hz
+        sel = t > t[-1] - span + 1e-9
+        f_peak, amp = _peak(t[sel], F[sel], t[1] - t[0], window=False)
+        ts, Fs = tr["t_samples"], tr["Fn_samples"]
+        sel_s = ts > ts[-1] - span + 1e-9
+        fs_peak, amps = _peak(ts[sel_s], Fs[sel_s], ts[1] - ts[0], window=True)
+        out[name] = {"plant_rate_peak_hz": f_peak, "plant_rate_amplitude_n": amp,
+                     "amplitude_error_pct": 100 * (amp / predicted - 1),
+                     "samples_peak_hz": fs_peak, "samples_peak_amplitude_n": amps,
+                     "real_time_factor": tr["real_time_factor"]}
+    return out
+
+
+def noise(hold: float) -> dict:
+    base = with_overrides(load_scenario(REALISTIC), felt={"enabled": False}, runout={"enabled": False})
+    se = base.sensor
+    gain = noise_gain(se.filter_order, se.filter_cutoff_hz, base.plant_config.time_step) if se.filter_order else 1.0
+    sigma = np.asarray(se.noise_std) * gain
+    res = np.asarray(se.resolution)
+    out = {"filter_noise_gain": gain, "predicted_std": sigma.tolist(),
+           "predicted_std_with_quantisation": np.sqrt(sigma ** 2 + res ** 2 / 12).tolist()}
+    for name, sensor in (("no_quantisation", {"resolution": [0.0] * 6}), ("quantised", {})):
+        s = with_overrides(base, sensor=sensor) if sensor else base
+        tr = press_trace(s, CALIBRATED_DEPTH, hold)
+        keep = tr["t_samples"] > 1.0  # the hold's first second settles
+        W = tr["W_samples"][:, keep]
+        std = W.std(axis=1)
+        ref = sigma if name == "no_quantisation" else np.sqrt(sigma ** 2 + res ** 2 / 12)
+        fast = tr["Fn"][tr["t"] > 1.0]
+        out[name] = {"samples": int(W.shape[1]), "std": std.tolist(),
+                     "error_pct": (100 * (std / ref - 1)).tolist(),
+                     "noiseless_plant_rate_Fn_std": float(fast.std())}
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("what", choices=["step", "runout", "noise"])
+    p.add_argument("--hold", type=float, default=None)
+    p.add_argument("--out", default=None)
+    a = p.parse_args(argv)
+    hold = a.hold or {"step": 60.0, "runout": 3.0, "noise": 20.0}[a.what]
+    result = {"step": step, "runout": runout, "noise": noise}[a.what](hold)
+    text = json.dumps(result, indent=2, default=float)
+    print(text)
+    if a.out:
+        from drake_polish.fileio import write_text
+        write_text(a.out, text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
