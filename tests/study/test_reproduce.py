@@ -165,6 +165,16 @@ def test_tiny_reproduction_end_to_end(tiny, tmp_path):
     assert rows[0]["force_rmse_n"] == pytest.approx(rows[0]["nominal_rmse_n"], rel=1e-6)
     assert rows[1]["force_rmse_n"] != pytest.approx(rows[0]["force_rmse_n"], rel=1e-3)
 
+    # experiments/first_sample.py: the episodes start with a real reading (dF[0] was
+    # -F_expected, ~26 N, before the sensor sampled at t = 0) and a held first target row
+    proc = subprocess.run([sys.executable, str(replay.parent / "first_sample.py"), str(out)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    first = json.loads(proc.stdout)[str(out)]
+    for stats in first.values():
+        assert stats["first_target_row_equals_second"]
+        assert stats["nominal_episodes"] == 0 or max(stats["nominal_dF0_norm_n"]) < 1.0
+
     # experiments/input_sensitivity.py: the closed-loop models' response to an offset per channel
     proc = subprocess.run([sys.executable, str(replay.parent / "input_sensitivity.py"), str(out)],
                           capture_output=True, text=True)
