@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv demo test bench check-browser clean
+.PHONY: venv demo test fast lint bench check-browser clean
 
 venv: $(STAMP)
 
@@ -26,6 +26,15 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# The fast subset: everything but the closed-loop and pipeline tests (marked slow).
+fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
+# The house rules .ci/run checks before the tests (ruff: rules and line length in pyproject.toml).
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 # The Meshcat replay opened in headless Chromium (tests/cli/test_replay_browser.py; also part
 # of `make test` where chromium is installed, and of .ci/run, which installs it): installs

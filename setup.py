@@ -16,7 +16,14 @@ if sys.platform != "win32":
     flags += ["-march=native", "-pthread"]
     link += ["-pthread"]
 
-setup(ext_modules=[Extension("drake_polish.feedback._pmdrnn_lanes",
-                             sources=["drake_polish/feedback/_pmdrnn_lanes.c"],
-                             extra_compile_args=flags, extra_link_args=link,
-                             optional=True)])
+setup(
+    ext_modules=[
+        Extension(
+            "drake_polish.feedback._pmdrnn_lanes",
+            sources=["drake_polish/feedback/_pmdrnn_lanes.c"],
+            extra_compile_args=flags,
+            extra_link_args=link,
+            optional=True,
+        )
+    ]
+)

@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from drake_polish.errors import InputError, exit_code
-from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.feedback.config import TrainingConfig, load_training_config, validate_training_config
+from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.study.layout import ARCHS, RunLayout
 from drake_polish.study.reproduce import EvalJob, TrainJob, _run_jobs, evaluate_one, paper_training_config, train_one
 
@@ -45,37 +45,48 @@ def summarise(results: dict) -> dict:
         spread = {}
         for key in ("force_rmse_n", "force_rmse_first_half_n", "train_error", "val_error"):
             v = np.array([r[key] for r in rows if r.get(key) is not None], dtype=float)
-            spread[key] = ({"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
-                           if v.size else None)
+            spread[key] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())} if v.size else None
         out[arch] = {"seeds": seeds, **spread}
     return out
 
 
 def markdown(summary: dict, meta: dict) -> str:
-    L = ["# Training variants in closed loop\n",
-         f"Run `{meta['run']}`; data: {', '.join(f'`{d}`' for d in meta['data'])} "
-         f"({meta['episodes']} episodes, {meta.get('epochs', '?')} epochs); "
-         f"overrides: `{meta['overrides'] or 'none (the defaults)'}`; scenario overrides in the evaluation: "
-         f"`{meta.get('scenario_overrides') or 'none'}`; held-out environments: "
-         f"{', '.join(meta['environments'])}. Errors: the trainer's normalised MSE (training teacher-forced, "
-         "validation free-running); force RMSE: mean over the environments [N].\n",
-         "| arch | seed | training error | validation error | force RMSE [N] | first half [N] | per environment [N] |",
-         "|---|---|---|---|---|---|---|"]
+    L = [
+        "# Training variants in closed loop\n",
+        f"Run `{meta['run']}`; data: {', '.join(f'`{d}`' for d in meta['data'])} "
+        f"({meta['episodes']} episodes, {meta.get('epochs', '?')} epochs); "
+        f"overrides: `{meta['overrides'] or 'none (the defaults)'}`; scenario overrides in the evaluation: "
+        f"`{meta.get('scenario_overrides') or 'none'}`; held-out environments: "
+        f"{', '.join(meta['environments'])}. Errors: the trainer's normalised MSE (training teacher-forced, "
+        "validation free-running); force RMSE: mean over the environments [N].\n",
+        "| arch | seed | training error | validation error | force RMSE [N] | first half [N] | per environment [N] |",
+        "|---|---|---|---|---|---|---|",
+    ]
 
     def f(v, spec=".3g"):
         return "-" if v is None else format(v, spec)
 
     for arch, s in summary.items():
         for seed, r in s["seeds"].items():
-            L.append(f"| {arch} | {seed} | {f(r['train_error'], '.4f')} | {f(r['val_error'])} | "
-                     f"{f(r['force_rmse_n'], '.2f')} | {f(r['force_rmse_first_half_n'], '.2f')} | "
-                     + " / ".join(f(x, ".2f") for x in r["per_environment"]) + " |")
-    L += ["", "Over seeds (mean [min, max]):", "", "| arch | force RMSE [N] | first half [N] | validation error |",
-          "|---|---|---|---|"]
+            L.append(
+                f"| {arch} | {seed} | {f(r['train_error'], '.4f')} | {f(r['val_error'])} | "
+                f"{f(r['force_rmse_n'], '.2f')} | {f(r['force_rmse_first_half_n'], '.2f')} | "
+                + " / ".join(f(x, ".2f") for x in r["per_environment"])
+                + " |"
+            )
+    L += [
+        "",
+        "Over seeds (mean [min, max]):",
+        "",
+        "| arch | force RMSE [N] | first half [N] | validation error |",
+        "|---|---|---|---|",
+    ]
     for arch, s in summary.items():
+
         def mm(key, spec=".2f"):
             x = s[key]
             return "-" if x is None else f"{x['mean']:{spec}} [{x['min']:{spec}}, {x['max']:{spec}}]"
+
         L.append(f"| {arch} | {mm('force_rmse_n')} | {mm('force_rmse_first_half_n')} | {mm('val_error', '.3g')} |")
     return "\n".join(L) + "\n"
 
@@ -88,13 +99,22 @@ def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("run", type=Path, help="a reproduce run directory (skill/, scenario.yaml, eval/)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--data", type=Path, nargs="+", default=None,
-                   help="episode directories to train on (default: the run's closed-loop dataset, RUN/dataset1)")
+    p.add_argument(
+        "--data",
+        type=Path,
+        nargs="+",
+        default=None,
+        help="episode directories to train on (default: the run's closed-loop dataset, RUN/dataset1)",
+    )
     p.add_argument("--archs", nargs="+", default=["pmnn", "pmdrnn"], choices=ARCHS)
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
-    p.add_argument("--set", dest="overrides", default="", help="TrainingConfig keys as YAML, e.g. \"{epochs: 300}\"")
-    p.add_argument("--scenario-set", dest="scenario_overrides", default="",
-                   help="scenario keys as YAML over every held-out environment's scenario, for the evaluation only")
+    p.add_argument("--set", dest="overrides", default="", help='TrainingConfig keys as YAML, e.g. "{epochs: 300}"')
+    p.add_argument(
+        "--scenario-set",
+        dest="scenario_overrides",
+        default="",
+        help="scenario keys as YAML over every held-out environment's scenario, for the evaluation only",
+    )
     p.add_argument("--workers", type=int, default=2)
     args = p.parse_args(argv)
     from drake_polish.data.datasets import load_episodes
@@ -111,8 +131,7 @@ def _main(argv) -> int:
     run_epochs = int(layout.read_config().get("epochs", TrainingConfig().epochs))
     # the run's training (the paper's settings, its epochs, the skill's kernels) with --set
     # over it; a bad --set fails here, before any work
-    base = load_training_config(data=args.overrides,
-                                defaults=paper_training_config(scenario, "pmdrnn", run_epochs, 0))
+    base = load_training_config(data=args.overrides, defaults=paper_training_config(scenario, "pmdrnn", run_epochs, 0))
     log = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
     if args.scenario_overrides:
         from drake_polish.scenario import save_scenario
@@ -137,10 +156,17 @@ def _main(argv) -> int:
             for env in envs:
                 e = d / "eval" / env.parent.name / arch
                 if not (e / "metrics.json").is_file():
-                    eval_jobs.append(EvalJob(env_id=env.parent.name, controller=arch,
-                                             scenario=str(env_files[env.parent.name]),
-                                             skill=str(run / "skill"), model=str(model), log=str(e / "log.npz"),
-                                             metrics=str(e / "metrics.json")))
+                    eval_jobs.append(
+                        EvalJob(
+                            env_id=env.parent.name,
+                            controller=arch,
+                            scenario=str(env_files[env.parent.name]),
+                            skill=str(run / "skill"),
+                            model=str(model),
+                            log=str(e / "log.npz"),
+                            metrics=str(e / "metrics.json"),
+                        )
+                    )
     _run_jobs(train_one, train_jobs, args.workers, log, lambda j: f"trained {j.label}")
     _run_jobs(evaluate_one, eval_jobs, args.workers, log, lambda j: f"evaluated {j.model} on {j.env_id}")
     results: dict = {}
@@ -150,14 +176,24 @@ def _main(argv) -> int:
             final = read_json(d / f"{arch}_history.json")["final"]
             metrics = [read_json(d / "eval" / env.parent.name / arch / "metrics.json") for env in envs]
             results.setdefault(arch, {})[seed] = {
-                "train_error": final.get("train_error_teacher"), "val_error": final.get("val_error"),
+                "train_error": final.get("train_error_teacher"),
+                "val_error": final.get("val_error"),
                 "force_rmse_n": float(np.mean([m["force_rmse_n"] for m in metrics])),
                 "force_rmse_first_half_n": float(np.mean([m["force_rmse_first_half_n"] for m in metrics])),
-                "per_environment": [m["force_rmse_n"] for m in metrics]}
+                "per_environment": [m["force_rmse_n"] for m in metrics],
+            }
     summary = summarise(results)
-    meta = {"run": str(run), "data": data, "episodes": episodes, "epochs": base.epochs, "overrides": args.overrides,
-            "scenario_overrides": args.scenario_overrides,
-            "archs": args.archs, "seeds": args.seeds, "environments": [e.parent.name for e in envs]}
+    meta = {
+        "run": str(run),
+        "data": data,
+        "episodes": episodes,
+        "epochs": base.epochs,
+        "overrides": args.overrides,
+        "scenario_overrides": args.scenario_overrides,
+        "archs": args.archs,
+        "seeds": args.seeds,
+        "environments": [e.parent.name for e in envs],
+    }
     write_json(args.out / "ablation.json", {"meta": meta, "summary": summary})
     write_text(args.out / "ablation.md", markdown(summary, meta))
     print(args.out / "ablation.md")

@@ -18,8 +18,8 @@ import sys
 import numpy as np
 
 from drake_polish.errors import InputError
-from drake_polish.study.report import force_rmse, force_tracking, plot_force_tracking  # noqa: F401
 from drake_polish.study.layout import CONTROLLERS, RunLayout
+from drake_polish.study.report import force_rmse, force_tracking, plot_force_tracking  # noqa: F401
 
 
 def main(argv=None) -> int:
@@ -39,11 +39,17 @@ def main(argv=None) -> int:
         return 2
     print(f"{'environment':<12}" + "".join(f"{c:>18}" for c in CONTROLLERS))
     for env_id, rows in table.items():
-        cells = [f"{rows[c]['force_rmse_n']:7.3f} / {rows[c]['force_rmse_first_half_n']:6.3f}" if c in rows else "-"
-                 for c in CONTROLLERS]
+        cells = [
+            f"{rows[c]['force_rmse_n']:7.3f} / {rows[c]['force_rmse_first_half_n']:6.3f}" if c in rows else "-"
+            for c in CONTROLLERS
+        ]
         print(f"{env_id:<12}" + "".join(f"{x:>18}" for x in cells))
-    means = [np.mean([rows[c]["force_rmse_n"] for rows in table.values() if c in rows]) if any(c in r for r in table.values())
-             else float("nan") for c in CONTROLLERS]
+    means = [
+        np.mean([rows[c]["force_rmse_n"] for rows in table.values() if c in rows])
+        if any(c in r for r in table.values())
+        else float("nan")
+        for c in CONTROLLERS
+    ]
     print(f"{'mean':<12}" + "".join(f"{m:>18.3f}" for m in means))
     print("(RMSE of the normal force against F_expected [N]: whole pass / first half)")
     return 0

@@ -12,8 +12,8 @@ import argparse
 import sys
 
 from drake_polish.errors import InputError
-from drake_polish.study.report import build_report, render_markdown, write_report  # noqa: F401
 from drake_polish.study.layout import RunLayout
+from drake_polish.study.report import build_report, render_markdown, write_report  # noqa: F401
 
 
 def main(argv=None) -> int:

@@ -21,19 +21,26 @@ from drake_polish.fileio import read_json, write_text
 # The reproduction before the fixes of issue 16 (fake first force sample, two samples of
 # loop delay): docs/results_before_issue16.md's headline table and seed spreads.
 BEFORE_FIX = {
-    "quick": {"train": {"dataset1": (0.0182, 0.0182), "dataset2": (0.0194, 0.0145)},
-              "validation": (1.30, 2.03, 0.49),
-              "force": {"none": 1.86, "linear": 1.40, "pmnn": 1.70, "pmdrnn": 2.48, "force_pi": 0.08},
-              "first_half": (1.85, 2.43),
-              "seeds": {"pmnn": "1.78 [1.63, 2.01]", "pmdrnn": "3.33 [2.48, 3.96]", "linear": "1.60 [1.40, 1.70]"}},
-    "full": {"train": {"dataset1": (0.0153, 0.0144), "dataset2": (0.0185, 0.0391)},
-             "validation": (0.61, 0.59, 0.46),
-             "force": {"none": 1.86, "linear": 1.40, "pmnn": 1.44, "pmdrnn": 1.53, "force_pi": 0.08},
-             "first_half": (1.54, 1.70),
-             "seeds": {"pmnn": "1.62 [1.44, 1.87]", "pmdrnn": "2.24 [1.53, 3.16]", "linear": "1.41 [1.40, 1.43]"}},
+    "quick": {
+        "train": {"dataset1": (0.0182, 0.0182), "dataset2": (0.0194, 0.0145)},
+        "validation": (1.30, 2.03, 0.49),
+        "force": {"none": 1.86, "linear": 1.40, "pmnn": 1.70, "pmdrnn": 2.48, "force_pi": 0.08},
+        "first_half": (1.85, 2.43),
+        "seeds": {"pmnn": "1.78 [1.63, 2.01]", "pmdrnn": "3.33 [2.48, 3.96]", "linear": "1.60 [1.40, 1.70]"},
+    },
+    "full": {
+        "train": {"dataset1": (0.0153, 0.0144), "dataset2": (0.0185, 0.0391)},
+        "validation": (0.61, 0.59, 0.46),
+        "force": {"none": 1.86, "linear": 1.40, "pmnn": 1.44, "pmdrnn": 1.53, "force_pi": 0.08},
+        "first_half": (1.54, 1.70),
+        "seeds": {"pmnn": "1.62 [1.44, 1.87]", "pmdrnn": "2.24 [1.53, 3.16]", "linear": "1.41 [1.40, 1.43]"},
+    },
 }
-PAPER = {"train": {"dataset1": (0.16, 0.025), "dataset2": (0.202, 0.042)}, "force": {"pmnn": 1.83, "pmdrnn": 1.47},
-         "first_half": (2.14, 1.51)}
+PAPER = {
+    "train": {"dataset1": (0.16, 0.025), "dataset2": (0.202, 0.042)},
+    "force": {"pmnn": 1.83, "pmdrnn": 1.47},
+    "first_half": (2.14, 1.51),
+}
 CONTROLLERS = ("none", "linear", "pmnn", "pmdrnn", "force_pi")
 
 
@@ -73,19 +80,30 @@ def headline(reports: dict) -> list[str]:
         L.append(f"| {label} | " + " | ".join(cells) + f" | {paper} |")
 
     for d in ("dataset1", "dataset2"):
-        row(f"training error, {d}: PMNN / PMDRNN",
+        row(
+            f"training error, {d}: PMNN / PMDRNN",
             lambda r, d=d: _pair(r["training_error"][d]["pmnn"], r["training_error"][d]["pmdrnn"]),
-            lambda b, d=d: _pair(*b["train"][d]), _pair(*PAPER["train"][d], digits=3))
-    row("validation error (free-running), dataset 1: PMNN / PMDRNN / linear",
+            lambda b, d=d: _pair(*b["train"][d]),
+            _pair(*PAPER["train"][d], digits=3),
+        )
+    row(
+        "validation error (free-running), dataset 1: PMNN / PMDRNN / linear",
         lambda r: " / ".join(_f(r["validation_error"]["dataset1"][a]) for a in ("pmnn", "pmdrnn", "linear")),
-        lambda b: " / ".join(_f(v) for v in b["validation"]), "")
-    row("force RMSE [N]: none / linear / PMNN / PMDRNN / force PI",
+        lambda b: " / ".join(_f(v) for v in b["validation"]),
+        "",
+    )
+    row(
+        "force RMSE [N]: none / linear / PMNN / PMDRNN / force PI",
         lambda r: " / ".join(_f(r["force_rmse_n"].get(c)) for c in CONTROLLERS),
         lambda b: " / ".join(_f(b["force"][c]) for c in CONTROLLERS),
-        f"PMNN {PAPER['force']['pmnn']}, PMDRNN {PAPER['force']['pmdrnn']}")
-    row("force RMSE, first half [N]: PMNN / PMDRNN",
+        f"PMNN {PAPER['force']['pmnn']}, PMDRNN {PAPER['force']['pmdrnn']}",
+    )
+    row(
+        "force RMSE, first half [N]: PMNN / PMDRNN",
         lambda r: " / ".join(_f(r["force_rmse_first_half_n"].get(a)) for a in ("pmnn", "pmdrnn")),
-        lambda b: " / ".join(_f(v) for v in b["first_half"]), " / ".join(str(v) for v in PAPER["first_half"]))
+        lambda b: " / ".join(_f(v) for v in b["first_half"]),
+        " / ".join(str(v) for v in PAPER["first_half"]),
+    )
     return L
 
 
@@ -94,45 +112,58 @@ def ablations(name: str, run: Path) -> list[str]:
     files = sorted((run / "ablation").glob("*/ablation.json"))
     if not files:
         return []
-    L = [f"### {name}: variants over training seeds (`{run}/ablation/`)\n",
-         "| variant | training overrides | evaluation scenario overrides | seeds | PMNN [N] | PMDRNN [N] | linear [N] "
-         "| validation PMNN / PMDRNN |",
-         "|---|---|---|---|---|---|---|---|"]
+    L = [
+        f"### {name}: variants over training seeds (`{run}/ablation/`)\n",
+        "| variant | training overrides | evaluation scenario overrides | seeds | PMNN [N] | PMDRNN [N] | linear [N] "
+        "| validation PMNN / PMDRNN |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for f in files:
         data = read_json(f)
         meta, summary = data["meta"], data["summary"]
         val = " / ".join(_spread((summary.get(a) or {}).get("val_error")) for a in ("pmnn", "pmdrnn"))
-        L.append(f"| {f.parent.name} | `{meta.get('overrides') or '-'}` | `{meta.get('scenario_overrides') or '-'}` "
-                 f"| {', '.join(str(s) for s in meta.get('seeds', []))} | "
-                 + " | ".join(_spread((summary.get(a) or {}).get("force_rmse_n")) for a in ("pmnn", "pmdrnn", "linear"))
-                 + f" | {val} |")
+        L.append(
+            f"| {f.parent.name} | `{meta.get('overrides') or '-'}` | `{meta.get('scenario_overrides') or '-'}` "
+            f"| {', '.join(str(s) for s in meta.get('seeds', []))} | "
+            + " | ".join(_spread((summary.get(a) or {}).get("force_rmse_n")) for a in ("pmnn", "pmdrnn", "linear"))
+            + f" | {val} |"
+        )
     L.append("")
     before = BEFORE_FIX.get(name, {}).get("seeds")
     if before:
-        L.append(f"Before the fix, at the paper's settings over seeds 0, 1, 2: PMNN {before['pmnn']} N, "
-                 f"PMDRNN {before['pmdrnn']} N, linear {before['linear']} N.\n")
+        L.append(
+            f"Before the fix, at the paper's settings over seeds 0, 1, 2: PMNN {before['pmnn']} N, "
+            f"PMDRNN {before['pmdrnn']} N, linear {before['linear']} N.\n"
+        )
     return L
 
 
 def page(runs: dict[str, Path]) -> str:
     reports = {name: _read_report(run) for name, run in runs.items()}
     cmd = " ".join(f"--{name} {run}" for name, run in runs.items())
-    L = ["# Measured results\n",
-         f"Generated by `python analysis/results_md.py {cmd} --out docs/results.md` from the runs' "
-         "report.json and ablation.json; the \"before the fix\" columns are the reproduction before "
-         "issue 16's fixes (a fake force error in every episode's first sample, two samples of loop "
-         "delay), quoted from [results_before_issue16.md](results_before_issue16.md). How each "
-         "variant was measured and what the investigations found: [experiments.md](experiments.md).\n",
-         "Force RMSE: the normal force against F_expected's normal part, mean over the 4 held-out "
-         "environments. Training errors: the trainer's normalised MSE (teacher-forced, the paper's "
-         "training curve); validation: free-running on the held-out training episodes; 1.0 = "
-         "predicting zero.\n",
-         "## The reproduction at the paper's settings\n", *headline(reports), ""]
+    L = [
+        "# Measured results\n",
+        f"Generated by `python analysis/results_md.py {cmd} --out docs/results.md` from the runs' "
+        'report.json and ablation.json; the "before the fix" columns are the reproduction before '
+        "issue 16's fixes (a fake force error in every episode's first sample, two samples of loop "
+        "delay), quoted from [results_before_issue16.md](results_before_issue16.md). How each "
+        "variant was measured and what the investigations found: [experiments.md](experiments.md).\n",
+        "Force RMSE: the normal force against F_expected's normal part, mean over the 4 held-out "
+        "environments. Training errors: the trainer's normalised MSE (teacher-forced, the paper's "
+        "training curve); validation: free-running on the held-out training episodes; 1.0 = "
+        "predicting zero.\n",
+        "## The reproduction at the paper's settings\n",
+        *headline(reports),
+        "",
+    ]
     for name, r in reports.items():
         t = r.get("timings_s") or {}
         if t:
-            L.append(f"{name} run time: " + ", ".join(f"{k} {v:.0f} s" for k, v in t.items()
-                                                     if isinstance(v, (int, float))) + ".\n")
+            L.append(
+                f"{name} run time: "
+                + ", ".join(f"{k} {v:.0f} s" for k, v in t.items() if isinstance(v, (int, float)))
+                + ".\n"
+            )
     L.append("## Training seeds and variants\n")
     for name, run in runs.items():
         L += ablations(name, run)

@@ -328,8 +328,9 @@ class Scenario:
     removal: RemovalConfig = field(default_factory=RemovalConfig)
 
 
-def load_scenario(filename: str | os.PathLike | None = None, data: str | None = None,
-                  defaults: Scenario | None = None) -> Scenario:
+def load_scenario(
+    filename: str | os.PathLike | None = None, data: str | None = None, defaults: Scenario | None = None
+) -> Scenario:
     """Loads a scenario from a YAML file, then overrides from a YAML string.
 
     Raises InputError naming the file (or "--set") and the problem for a missing file,
@@ -425,16 +426,33 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
     _check(w.hunt_crossley_dissipation >= 0, source, "wheel.hunt_crossley_dissipation", "must be >= 0")
     fe = s.felt
     _check(fe.modulus_ratio > 1, source, "felt.modulus_ratio", "must be > 1")
-    _check(len(fe.relaxation_times) in (1, 2) and min(fe.relaxation_times) > 0, source,
-           "felt.relaxation_times", "must be 1 or 2 times > 0")
-    _check(len(fe.relaxation_shares) == len(fe.relaxation_times) and min(fe.relaxation_shares) > 0
-           and abs(sum(fe.relaxation_shares) - 1) < 1e-9, source, "felt.relaxation_shares",
-           "one share > 0 per stage, summing to 1")
-    _check(fe.calibration_depth > 0 and fe.calibration_force > 0 and fe.stage_mass > 0, source,
-           "felt.calibration_depth", "calibration_depth, calibration_force, stage_mass must be > 0")
+    _check(
+        len(fe.relaxation_times) in (1, 2) and min(fe.relaxation_times) > 0,
+        source,
+        "felt.relaxation_times",
+        "must be 1 or 2 times > 0",
+    )
+    _check(
+        len(fe.relaxation_shares) == len(fe.relaxation_times)
+        and min(fe.relaxation_shares) > 0
+        and abs(sum(fe.relaxation_shares) - 1) < 1e-9,
+        source,
+        "felt.relaxation_shares",
+        "one share > 0 per stage, summing to 1",
+    )
+    _check(
+        fe.calibration_depth > 0 and fe.calibration_force > 0 and fe.stage_mass > 0,
+        source,
+        "felt.calibration_depth",
+        "calibration_depth, calibration_force, stage_mass must be > 0",
+    )
     ro = s.runout
-    _check(ro.eccentricity >= 0 and ro.mount_stiffness > 0, source, "runout.eccentricity",
-           "eccentricity must be >= 0, mount_stiffness > 0")
+    _check(
+        ro.eccentricity >= 0 and ro.mount_stiffness > 0,
+        source,
+        "runout.eccentricity",
+        "eccentricity must be >= 0, mount_stiffness > 0",
+    )
     wp = s.workpiece
     _check(_finite_list(wp.p_BS, 3), source, "workpiece.p_BS", "must be 3 finite numbers")
     _check(_finite_list(wp.rpy_BS, 3), source, "workpiece.rpy_BS", "must be 3 finite numbers")
@@ -446,46 +464,92 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
     _check(p.friction_scale >= 0, source, "perturbation.friction_scale", "must be >= 0")
     se = s.sensor
     _check(se.rate_hz > 0, source, "sensor.rate_hz", f"must be > 0 (got {se.rate_hz})")
-    _check(_finite_list(se.noise_std, 6) and min(se.noise_std) >= 0, source, "sensor.noise_std", "must be 6 numbers >= 0")
+    _check(
+        _finite_list(se.noise_std, 6) and min(se.noise_std) >= 0, source, "sensor.noise_std", "must be 6 numbers >= 0"
+    )
     _check(_finite_list(se.bias, 6), source, "sensor.bias", "must be 6 finite numbers")
     _check(0 <= se.dropout_probability < 1, source, "sensor.dropout_probability", "must be in [0, 1)")
-    _check(math.isfinite(se.spike_threshold) and se.spike_threshold > 0, source, "sensor.spike_threshold", "must be > 0")
+    _check(
+        math.isfinite(se.spike_threshold) and se.spike_threshold > 0, source, "sensor.spike_threshold", "must be > 0"
+    )
     _check(se.spike_max_rejections >= 1, source, "sensor.spike_max_rejections", "must be >= 1")
-    _check(_finite_list(se.resolution, 6) and min(se.resolution) >= 0, source, "sensor.resolution",
-           "must be 6 numbers >= 0")
+    _check(
+        _finite_list(se.resolution, 6) and min(se.resolution) >= 0,
+        source,
+        "sensor.resolution",
+        "must be 6 numbers >= 0",
+    )
     _check(se.filter_order >= 0, source, "sensor.filter_order", "must be >= 0")
-    _check(se.filter_order == 0 or 0 < se.filter_cutoff_hz < 0.5 / pc.time_step, source,
-           "sensor.filter_cutoff_hz", "must be in (0, the plant's Nyquist frequency)")
+    _check(
+        se.filter_order == 0 or 0 < se.filter_cutoff_hz < 0.5 / pc.time_step,
+        source,
+        "sensor.filter_cutoff_hz",
+        "must be in (0, the plant's Nyquist frequency)",
+    )
     for i, fault in enumerate(se.faults):
         key = f"sensor.faults[{i}]"
-        _check(fault.kind in SENSOR_FAULT_KINDS, source, f"{key}.kind",
-               f"unknown fault kind {fault.kind!r} (one of {', '.join(SENSOR_FAULT_KINDS)})")
+        _check(
+            fault.kind in SENSOR_FAULT_KINDS,
+            source,
+            f"{key}.kind",
+            f"unknown fault kind {fault.kind!r} (one of {', '.join(SENSOR_FAULT_KINDS)})",
+        )
         _check(math.isfinite(fault.start) and fault.start >= 0, source, f"{key}.start", "must be >= 0")
         _check(math.isfinite(fault.duration) and fault.duration >= 0, source, f"{key}.duration", "must be >= 0")
         _check(_finite_list(fault.magnitude, 6), source, f"{key}.magnitude", "must be 6 finite numbers")
         _check(math.isfinite(fault.interval) and fault.interval >= 0, source, f"{key}.interval", "must be >= 0")
-        _check(fault.kind != "noise" or min(fault.magnitude) >= 0, source, f"{key}.magnitude",
-               "a noise standard deviation must be >= 0")
+        _check(
+            fault.kind != "noise" or min(fault.magnitude) >= 0,
+            source,
+            f"{key}.magnitude",
+            "a noise standard deviation must be >= 0",
+        )
     sa = s.safety
-    for key in ("max_normal_force", "max_contact_loss_s", "max_sensor_invalid_s", "retract_speed",
-                "max_coupling_norm", "max_coupling_rate"):
+    for key in (
+        "max_normal_force",
+        "max_contact_loss_s",
+        "max_sensor_invalid_s",
+        "retract_speed",
+        "max_coupling_norm",
+        "max_coupling_rate",
+    ):
         v = getattr(sa, key)
         _check(not math.isnan(v) and v > 0, source, f"safety.{key}", f"must be > 0 (got {v})")
-    _check(math.isfinite(sa.contact_threshold) and 0 <= sa.contact_threshold < sa.max_normal_force, source,
-           "safety.contact_threshold", "must be in [0, max_normal_force)")
-    _check(math.isfinite(sa.retract_distance) and sa.retract_distance >= 0, source,
-           "safety.retract_distance", "must be >= 0")
+    _check(
+        math.isfinite(sa.contact_threshold) and 0 <= sa.contact_threshold < sa.max_normal_force,
+        source,
+        "safety.contact_threshold",
+        "must be in [0, max_normal_force)",
+    )
+    _check(
+        math.isfinite(sa.retract_distance) and sa.retract_distance >= 0,
+        source,
+        "safety.retract_distance",
+        "must be >= 0",
+    )
     ap = s.approach
     for key in ("clearance", "settle_time", "touch_down_min_force"):
         v = getattr(ap, key)
         _check(math.isfinite(v) and v >= 0, source, f"approach.{key}", f"must be >= 0 (got {v})")
     _check(math.isfinite(ap.speed) and ap.speed > 0, source, "approach.speed", f"must be > 0 (got {ap.speed})")
-    _check(ap.clearance / max(ap.speed, 1e-300) <= 60.0, source, "approach.clearance",
-           f"a descent of {ap.clearance} m at {ap.speed} m/s takes over 60 s")
-    _check(math.isfinite(ap.touch_down_force_ratio) and ap.touch_down_force_ratio > 0, source,
-           "approach.touch_down_force_ratio", f"must be > 0 (got {ap.touch_down_force_ratio})")
-    _check(ap.touch_down_min_force < sa.max_normal_force, source, "approach.touch_down_min_force",
-           "must be below safety.max_normal_force")
+    _check(
+        ap.clearance / max(ap.speed, 1e-300) <= 60.0,
+        source,
+        "approach.clearance",
+        f"a descent of {ap.clearance} m at {ap.speed} m/s takes over 60 s",
+    )
+    _check(
+        math.isfinite(ap.touch_down_force_ratio) and ap.touch_down_force_ratio > 0,
+        source,
+        "approach.touch_down_force_ratio",
+        f"must be > 0 (got {ap.touch_down_force_ratio})",
+    )
+    _check(
+        ap.touch_down_min_force < sa.max_normal_force,
+        source,
+        "approach.touch_down_min_force",
+        "must be below safety.max_normal_force",
+    )
     c = s.controller
     _check(c.rate_hz > 0, source, "controller.rate_hz", "must be > 0")
     _check(c.command_delay_cycles >= 0, source, "controller.command_delay_cycles", "must be >= 0")
@@ -501,10 +565,18 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
     _check(d.n_strokes >= 0, source, "demonstrator.n_strokes", "must be >= 0")
     _check(0 <= 2 * d.ramp_time < d.duration, source, "demonstrator.ramp_time", "must be in [0, duration/2)")
     n_f = len(d.force_amplitudes)
-    _check(len(d.force_frequencies) == n_f and len(d.force_phases) == n_f, source,
-           "demonstrator.force_amplitudes", "force_amplitudes, force_frequencies, force_phases need one length")
-    _check(d.force_mean - sum(abs(a) for a in d.force_amplitudes) > 0, source,
-           "demonstrator.force_mean", "the desired force must stay > 0")
+    _check(
+        len(d.force_frequencies) == n_f and len(d.force_phases) == n_f,
+        source,
+        "demonstrator.force_amplitudes",
+        "force_amplitudes, force_frequencies, force_phases need one length",
+    )
+    _check(
+        d.force_mean - sum(abs(a) for a in d.force_amplitudes) > 0,
+        source,
+        "demonstrator.force_mean",
+        "the desired force must stay > 0",
+    )
     _check(d.force_kp >= 0 and d.force_ki >= 0, source, "demonstrator.force_kp", "PI gains must be >= 0")
     _check(d.force_rate_hz > 0, source, "demonstrator.force_rate_hz", "must be > 0")
     _check(d.normal_damping > 0, source, "demonstrator.normal_damping", "must be > 0")
@@ -519,9 +591,21 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
     _check(k.target_coupling_smoothing >= 0, source, "skill.target_coupling_smoothing", "must be >= 0")
     _check(k.coupling_delay_samples >= 0, source, "skill.coupling_delay_samples", "must be >= 0")
     rm = s.removal
-    _check(math.isfinite(rm.preston_coefficient) and rm.preston_coefficient >= 0, source,
-           "removal.preston_coefficient", f"must be >= 0 (got {rm.preston_coefficient})")
-    _check(math.isfinite(rm.cell_size) and 1e-6 <= rm.cell_size <= 0.01, source, "removal.cell_size",
-           f"must be in [1e-6, 0.01] m (got {rm.cell_size})")
-    _check(math.isfinite(rm.rate_hz) and rm.rate_hz >= 0, source, "removal.rate_hz",
-           f"must be >= 0 (0: every plant step; got {rm.rate_hz})")
+    _check(
+        math.isfinite(rm.preston_coefficient) and rm.preston_coefficient >= 0,
+        source,
+        "removal.preston_coefficient",
+        f"must be >= 0 (got {rm.preston_coefficient})",
+    )
+    _check(
+        math.isfinite(rm.cell_size) and 1e-6 <= rm.cell_size <= 0.01,
+        source,
+        "removal.cell_size",
+        f"must be in [1e-6, 0.01] m (got {rm.cell_size})",
+    )
+    _check(
+        math.isfinite(rm.rate_hz) and rm.rate_hz >= 0,
+        source,
+        "removal.rate_hz",
+        f"must be >= 0 (0: every plant step; got {rm.rate_hz})",
+    )

@@ -26,8 +26,10 @@ def main():
         skill = load_skill(skill_dir)
     raised = dataclasses.replace(scenario, perturbation=PerturbationConfig(normal_offset=0.0005))
     log, metrics = simulate_polishing(raised, skill, feedback=args.feedback, duration=args.duration)
-    print(f"{log['t'].size} samples; normal force RMSE {metrics['force_rmse_n']:.3f} N, "
-          f"max {metrics['force_max_n']:.2f} N, real-time factor {metrics['real_time_factor']:.2f}")
+    print(
+        f"{log['t'].size} samples; normal force RMSE {metrics['force_rmse_n']:.3f} N, "
+        f"max {metrics['force_max_n']:.2f} N, real-time factor {metrics['real_time_factor']:.2f}"
+    )
 
 
 if __name__ == "__main__":

@@ -37,7 +37,7 @@ def one_d_step(m, T: float, h: float = 1e-3):
     RK4: (t, F)."""
     d0, F = m.calibration_depth, m.calibration_force
     dc = d0 * m.modulus_ratio ** (-2.0 / 3.0)
-    K = F / dc ** 1.5
+    K = F / dc**1.5
     k, c = np.array(m.stiffness), np.array(m.damping)
 
     def f(x):
@@ -65,8 +65,13 @@ def fit_two_exponentials(t, y):
             e = float(np.sum((A @ co - y) ** 2))
             if best is None or e < best[0]:
                 best = (e, t1, t2, co)
-    return {"tau1_s": best[1], "tau2_s": best[2], "F_inf_n": float(best[3][0]),
-            "A1_n": float(best[3][1]), "A2_n": float(best[3][2])}
+    return {
+        "tau1_s": best[1],
+        "tau2_s": best[2],
+        "F_inf_n": float(best[3][0]),
+        "A1_n": float(best[3][1]),
+        "A2_n": float(best[3][2]),
+    }
 
 
 def step(hold: float) -> dict:
@@ -82,20 +87,28 @@ def step(hold: float) -> dict:
     F_long = float(F[t > t[-1] - 1.0].mean())
     diff = F - np.interp(t, tp, Fp)
     return {
-        "stiffness_n_per_m": m.stiffness, "damping_n_s_per_m": m.damping,
-        "configured": {"modulus_ratio": m.modulus_ratio, "tau_s": m.time_constants,
-                       "F_long_n": m.calibration_force, "F0_n": m.modulus_ratio * m.calibration_force},
+        "stiffness_n_per_m": m.stiffness,
+        "damping_n_s_per_m": m.damping,
+        "configured": {
+            "modulus_ratio": m.modulus_ratio,
+            "tau_s": m.time_constants,
+            "F_long_n": m.calibration_force,
+            "F0_n": m.modulus_ratio * m.calibration_force,
+        },
         "one_d_prediction_fit": fit_p,
         "measured": {"F0_n": F0, "F_end_n": F_long, "fit": fit, "F0_over_F_inf": F0 / fit["F_inf_n"]},
-        "errors_pct": {"ratio": 100 * (F0 / fit["F_inf_n"] / m.modulus_ratio - 1),
-                       "tau1": 100 * (fit["tau1_s"] / m.time_constants[0] - 1),
-                       "tau2": 100 * (fit["tau2_s"] / m.time_constants[1] - 1),
-                       "tau1_vs_1d": 100 * (fit["tau1_s"] / fit_p["tau1_s"] - 1),
-                       "tau2_vs_1d": 100 * (fit["tau2_s"] / fit_p["tau2_s"] - 1),
-                       "F_end_vs_21.86": 100 * (F_long / 21.86 - 1),
-                       "F_inf_vs_21.86": 100 * (fit["F_inf_n"] / 21.86 - 1)},
+        "errors_pct": {
+            "ratio": 100 * (F0 / fit["F_inf_n"] / m.modulus_ratio - 1),
+            "tau1": 100 * (fit["tau1_s"] / m.time_constants[0] - 1),
+            "tau2": 100 * (fit["tau2_s"] / m.time_constants[1] - 1),
+            "tau1_vs_1d": 100 * (fit["tau1_s"] / fit_p["tau1_s"] - 1),
+            "tau2_vs_1d": 100 * (fit["tau2_s"] / fit_p["tau2_s"] - 1),
+            "F_end_vs_21.86": 100 * (F_long / 21.86 - 1),
+            "F_inf_vs_21.86": 100 * (fit["F_inf_n"] / 21.86 - 1),
+        },
         "max_abs_diff_to_1d_n": float(np.abs(diff[t > 0.01]).max()),
-        "hold_s": hold, "real_time_factor": tr["real_time_factor"],
+        "hold_s": hold,
+        "real_time_factor": tr["real_time_factor"],
     }
 
 
@@ -115,8 +128,12 @@ def runout(hold: float) -> dict:
     Zc = m.contact_stiffness + 1j * w * base.wheel.hunt_crossley_dissipation * m.calibration_force
     compliance = 1 / Zc + sum(1 / (k + 1j * w * c) for k, c in zip(m.stiffness, m.damping))
     predicted = m.runout / abs(compliance)
-    out = {"eccentricity_m": m.runout, "spindle_hz": m.spindle_hz, "predicted_amplitude_n": predicted,
-           "predicted_elastic_only_n": m.runout / abs(1 / m.contact_stiffness + compliance - 1 / Zc)}
+    out = {
+        "eccentricity_m": m.runout,
+        "spindle_hz": m.spindle_hz,
+        "predicted_amplitude_n": predicted,
+        "predicted_elastic_only_n": m.runout / abs(1 / m.contact_stiffness + compliance - 1 / Zc),
+    }
     for name, sensor in (("filter_on", {}), ("filter_off", {"filter_order": 0})):
         s = with_overrides(base, sensor=sensor) if sensor else base
         tr = press_trace(s, CALIBRATED_DEPTH, hold)
@@ -128,10 +145,14 @@ def runout(hold: float) -> dict:
         ts, Fs = tr["t_samples"], tr["Fn_samples"]
         sel_s = ts > ts[-1] - span + 1e-9
         fs_peak, amps = _peak(ts[sel_s], Fs[sel_s], ts[1] - ts[0], window=True)
-        out[name] = {"plant_rate_peak_hz": f_peak, "plant_rate_amplitude_n": amp,
-                     "amplitude_error_pct": 100 * (amp / predicted - 1),
-                     "samples_peak_hz": fs_peak, "samples_peak_amplitude_n": amps,
-                     "real_time_factor": tr["real_time_factor"]}
+        out[name] = {
+            "plant_rate_peak_hz": f_peak,
+            "plant_rate_amplitude_n": amp,
+            "amplitude_error_pct": 100 * (amp / predicted - 1),
+            "samples_peak_hz": fs_peak,
+            "samples_peak_amplitude_n": amps,
+            "real_time_factor": tr["real_time_factor"],
+        }
     return out
 
 
@@ -141,19 +162,25 @@ def noise(hold: float) -> dict:
     gain = noise_gain(se.filter_order, se.filter_cutoff_hz, base.plant_config.time_step) if se.filter_order else 1.0
     sigma = np.asarray(se.noise_std) * gain
     res = np.asarray(se.resolution)
-    out = {"filter_noise_gain": gain, "predicted_std": sigma.tolist(),
-           "predicted_std_with_quantisation": np.sqrt(sigma ** 2 + res ** 2 / 12).tolist()}
+    out = {
+        "filter_noise_gain": gain,
+        "predicted_std": sigma.tolist(),
+        "predicted_std_with_quantisation": np.sqrt(sigma**2 + res**2 / 12).tolist(),
+    }
     for name, sensor in (("no_quantisation", {"resolution": [0.0] * 6}), ("quantised", {})):
         s = with_overrides(base, sensor=sensor) if sensor else base
         tr = press_trace(s, CALIBRATED_DEPTH, hold)
         keep = tr["t_samples"] > 1.0  # the hold's first second settles
         W = tr["W_samples"][:, keep]
         std = W.std(axis=1)
-        ref = sigma if name == "no_quantisation" else np.sqrt(sigma ** 2 + res ** 2 / 12)
+        ref = sigma if name == "no_quantisation" else np.sqrt(sigma**2 + res**2 / 12)
         fast = tr["Fn"][tr["t"] > 1.0]
-        out[name] = {"samples": int(W.shape[1]), "std": std.tolist(),
-                     "error_pct": (100 * (std / ref - 1)).tolist(),
-                     "noiseless_plant_rate_Fn_std": float(fast.std())}
+        out[name] = {
+            "samples": int(W.shape[1]),
+            "std": std.tolist(),
+            "error_pct": (100 * (std / ref - 1)).tolist(),
+            "noiseless_plant_rate_Fn_std": float(fast.std()),
+        }
     return out
 
 
@@ -169,6 +196,7 @@ def main(argv=None) -> int:
     print(text)
     if a.out:
         from drake_polish.fileio import write_text
+
         write_text(a.out, text + "\n")
     return 0
 

@@ -27,12 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_polish.sim.closed_loop import simulate_polishing
 from drake_polish.dmp import load_skill
 from drake_polish.fileio import write_json, write_text
-from drake_polish.study.report import normal_coupling_fit
-from drake_polish.study.layout import RunLayout
 from drake_polish.scenario import load_scenario
+from drake_polish.sim.closed_loop import simulate_polishing
+from drake_polish.study.layout import RunLayout
+from drake_polish.study.report import normal_coupling_fit
 
 
 class NormalLead:
@@ -80,8 +80,7 @@ def main(argv=None) -> int:
     layout = RunLayout(args.run_dir)
     out = Path(args.out) if args.out else layout.root / "coupling_dynamics"
     fit = _fit(layout, args.dataset)
-    maps = {"static": NormalLead(fit["static"]["kp"]),
-            "lead": NormalLead(fit["lead"]["kp"], fit["lead"]["kd"])}
+    maps = {"static": NormalLead(fit["static"]["kp"]), "lead": NormalLead(fit["lead"]["kp"], fit["lead"]["kd"])}
     envs = layout.read_environments()["environments"]
     if args.envs > 0:
         envs = envs[: args.envs]
@@ -99,8 +98,10 @@ def main(argv=None) -> int:
             path = layout.eval_metrics(env_id, controller)
             if path.is_file():
                 m = json.loads(path.read_text())
-                row[controller] = {"force_rmse_n": m.get("force_rmse_n"),
-                                   "force_rmse_first_half_n": m.get("force_rmse_first_half_n")}
+                row[controller] = {
+                    "force_rmse_n": m.get("force_rmse_n"),
+                    "force_rmse_first_half_n": m.get("force_rmse_first_half_n"),
+                }
         results[env_id] = row
     names = ["none", "static", "lead", "linear", "pmnn", "pmdrnn", "force_pi"]
     mean = {}
@@ -108,17 +109,23 @@ def main(argv=None) -> int:
         vals = [r[n]["force_rmse_n"] for r in results.values() if n in r and r[n]["force_rmse_n"] is not None]
         if len(vals) == len(results):
             mean[n] = float(np.mean(vals))
-    write_json(out / "coupling_dynamics.json", {"dataset": args.dataset, "fit": fit, "per_environment": results,
-                                                "mean_force_rmse_n": mean})
-    lines = [f"# Hand-fitted normal couplings in closed loop ({layout.root})\n",
-             f"Fitted on {args.dataset} ({fit['samples']} samples): static C_z = {fit['static']['kp']:.4g} dF_z "
-             f"(r2 {fit['static']['r2']:.3f}); lead C_z = {fit['lead']['kp']:.4g} dF_z + {fit['lead']['kd']:.4g} s "
-             f"d(dF_z)/dt (r2 {fit['lead']['r2']:.3f}).\n",
-             "Force RMSE [N] over the whole pass:\n",
-             "| environment | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    write_json(
+        out / "coupling_dynamics.json",
+        {"dataset": args.dataset, "fit": fit, "per_environment": results, "mean_force_rmse_n": mean},
+    )
+    lines = [
+        f"# Hand-fitted normal couplings in closed loop ({layout.root})\n",
+        f"Fitted on {args.dataset} ({fit['samples']} samples): static C_z = {fit['static']['kp']:.4g} dF_z "
+        f"(r2 {fit['static']['r2']:.3f}); lead C_z = {fit['lead']['kp']:.4g} dF_z + {fit['lead']['kd']:.4g} s "
+        f"d(dF_z)/dt (r2 {fit['lead']['r2']:.3f}).\n",
+        "Force RMSE [N] over the whole pass:\n",
+        "| environment | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
     for env_id, row in list(results.items()) + [("mean", {n: {"force_rmse_n": v} for n, v in mean.items()})]:
-        cells = [f"{row[n]['force_rmse_n']:.3f}" if n in row and row[n]["force_rmse_n"] is not None else "-"
-                 for n in names]
+        cells = [
+            f"{row[n]['force_rmse_n']:.3f}" if n in row and row[n]["force_rmse_n"] is not None else "-" for n in names
+        ]
         lines.append(f"| {env_id} | " + " | ".join(cells) + " |")
     write_text(out / "coupling_dynamics.md", "\n".join(lines) + "\n")
     print(f"wrote {out / 'coupling_dynamics.md'}", file=sys.stderr)

@@ -10,9 +10,14 @@ from 0.027 to 0.661 N), whether every target's first row repeats the second
 (data.collect.first_row_held), and the dF standardisation each trained model stored.
 Finding (docs/experiments.md): |dF[0]| 0.005-0.016 N and F_z std 0.018 N on the quick run.
 """
-import argparse, json, sys
+
+import argparse
+import json
+import sys
 from pathlib import Path
+
 import numpy as np
+
 from drake_polish.data.datasets import load_episodes
 from drake_polish.feedback.checkpoint import read_checkpoint
 

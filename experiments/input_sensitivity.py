@@ -59,8 +59,14 @@ def _main(argv) -> int:
     p.add_argument("run", type=Path, help="a reproduce run directory (models/, eval/<env>/none/log.npz)")
     p.add_argument("--models", type=Path, default=None, help="directory of ARCH.pt (default: the closed-loop models)")
     p.add_argument("--archs", nargs="+", default=["linear", "pmnn", "pmdrnn"])
-    p.add_argument("--offset", type=float, nargs=2, default=[0.01, 0.001], metavar=("N", "NM"),
-                   help="offset on each force channel [N] and each torque channel [N m]")
+    p.add_argument(
+        "--offset",
+        type=float,
+        nargs=2,
+        default=[0.01, 0.001],
+        metavar=("N", "NM"),
+        help="offset on each force channel [N] and each torque channel [N m]",
+    )
     p.add_argument("--out", type=Path, default=None, help="output directory (default RUN/input_sensitivity)")
     args = p.parse_args(argv)
     layout = RunLayout(args.run)
@@ -72,10 +78,14 @@ def _main(argv) -> int:
         model = load_feedback(models / f"{arch}.pt", arch=arch)
         per_env = np.array([relative_change(model, dF, phase, offsets) for dF, phase in runs.values()])
         result["models"][arch] = {"per_environment": per_env.tolist(), "mean": per_env.mean(axis=0).tolist()}
-    lines = [f"Relative change of C_z for an offset of {args.offset[0]:g} N on a force channel or "
-             f"{args.offset[1]:g} N m on a torque channel (models {models}, mean over "
-             f"{len(runs)} held-out nominal runs):", "",
-             "| model | " + " | ".join(CHANNELS) + " |", "|---" * 7 + "|"]
+    lines = [
+        f"Relative change of C_z for an offset of {args.offset[0]:g} N on a force channel or "
+        f"{args.offset[1]:g} N m on a torque channel (models {models}, mean over "
+        f"{len(runs)} held-out nominal runs):",
+        "",
+        "| model | " + " | ".join(CHANNELS) + " |",
+        "|---" * 7 + "|",
+    ]
     for arch, r in result["models"].items():
         lines.append(f"| {arch} | " + " | ".join(f"{v:.3f}" for v in r["mean"]) + " |")
     out = args.out or args.run / "input_sensitivity"

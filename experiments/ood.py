@@ -29,11 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from drake_polish.data.datasets import PerturbationRanges
-from drake_polish.sim.closed_loop import simulate_force_pi, simulate_polishing
 from drake_polish.dmp import load_skill
 from drake_polish.feedback import load_feedback
 from drake_polish.fileio import write_json, write_text
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
+from drake_polish.sim.closed_loop import simulate_force_pi, simulate_polishing
 
 CONTROLLERS = ("none", "linear", "pmnn", "pmdrnn", "force_pi")
 
@@ -87,27 +87,36 @@ def fmt(v, spec=".1f"):
 
 
 def markdown(results: dict, meta: dict) -> str:
-    lines = [f"# Out-of-distribution runs ({meta['run']}, {meta['duration']} s of the skill, "
-             f"models {meta['dataset']})", ""]
+    lines = [
+        f"# Out-of-distribution runs ({meta['run']}, {meta['duration']} s of the skill, models {meta['dataset']})",
+        "",
+    ]
     for env, text in meta["environments"].items():
-        lines += [f"## {env}: `{text}`", "",
-                  "| controller | max F_n (N) | watchdog | trip at (s) | touch-down | approach max F_n (N) "
-                  "| start offset (mm) | end F_n (N) | end expected (N) | RMSE (N) |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"## {env}: `{text}`",
+            "",
+            "| controller | max F_n (N) | watchdog | trip at (s) | touch-down | approach max F_n (N) "
+            "| start offset (mm) | end F_n (N) | end expected (N) | RMSE (N) |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for name, r in results[env].items():
             wd = f"{r['watchdog_cause']}" if r["watchdog_tripped"] else "no trip"
             off = r["approach_end_offset_m"]
-            lines.append(f"| {name} | {fmt(r['true_force_max_n'])} | {wd} | {fmt(r['watchdog_trip_time_s'], '.2f')} "
-                         f"| {fmt(r['approach_touch_down'])} | {fmt(r['approach_max_normal_force_n'])} "
-                         f"| {fmt(None if off is None else 1e3 * off, '.2f')} "
-                         f"| {fmt(r['end_force_n'])} | {fmt(r['end_expected_force_n'])} | {fmt(r['force_rmse_n'], '.2f')} |")
+            lines.append(
+                f"| {name} | {fmt(r['true_force_max_n'])} | {wd} | {fmt(r['watchdog_trip_time_s'], '.2f')} "
+                f"| {fmt(r['approach_touch_down'])} | {fmt(r['approach_max_normal_force_n'])} "
+                f"| {fmt(None if off is None else 1e3 * off, '.2f')} "
+                f"| {fmt(r['end_force_n'])} | {fmt(r['end_expected_force_n'])} | {fmt(r['force_rmse_n'], '.2f')} |"
+            )
         lines.append("")
-    lines.append(f"Watchdog limit {meta['max_normal_force']} N. max F_n: the true (noiseless) normal force "
-                 "over the skill's run; approach max: over the approach (direct reading). Trip times on the "
-                 "skill's clock (negative: during the approach). Start offset: the skill's start pose above "
-                 "the demonstrated one along the normal, where the approach touched down. End: the mean of "
-                 "the last 0.5 s. `none (no approach)`: the skill started at its start pose, as before the "
-                 "approach phase existed.")
+    lines.append(
+        f"Watchdog limit {meta['max_normal_force']} N. max F_n: the true (noiseless) normal force "
+        "over the skill's run; approach max: over the approach (direct reading). Trip times on the "
+        "skill's clock (negative: during the approach). Start offset: the skill's start pose above "
+        "the demonstrated one along the normal, where the approach touched down. End: the mean of "
+        "the last 0.5 s. `none (no approach)`: the skill started at its start pose, as before the "
+        "approach phase existed."
+    )
     return "\n".join(lines) + "\n"
 
 
@@ -140,12 +149,21 @@ def main(argv=None) -> int:
                 print(f"{env} {name}: no {model_dir / (controller + '.pt')}, skipped", file=sys.stderr)
                 continue
             results[env][name] = row = run_one(sc, skill, controller, model_dir, args.duration)
-            print(f"{env:7s} {name:20s} max {fmt(row['true_force_max_n'])} N  trip {fmt(row['watchdog_tripped'])} "
-                  f"({row['watchdog_cause']}, {fmt(row['watchdog_trip_time_s'], '.2f')} s)  end "
-                  f"{fmt(row['end_force_n'])} N  [{row['wall_s']:.0f} s]", file=sys.stderr)
-    meta = {"run": str(run), "dataset": args.dataset, "duration": args.duration, "factor": args.factor,
-            "environments": envs, "max_normal_force": base.safety.max_normal_force,
-            "approach": vars(base.approach) if hasattr(base.approach, "__dict__") else str(base.approach)}
+            print(
+                f"{env:7s} {name:20s} max {fmt(row['true_force_max_n'])} N  trip {fmt(row['watchdog_tripped'])} "
+                f"({row['watchdog_cause']}, {fmt(row['watchdog_trip_time_s'], '.2f')} s)  end "
+                f"{fmt(row['end_force_n'])} N  [{row['wall_s']:.0f} s]",
+                file=sys.stderr,
+            )
+    meta = {
+        "run": str(run),
+        "dataset": args.dataset,
+        "duration": args.duration,
+        "factor": args.factor,
+        "environments": envs,
+        "max_normal_force": base.safety.max_normal_force,
+        "approach": vars(base.approach) if hasattr(base.approach, "__dict__") else str(base.approach),
+    }
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "ood.json", {"meta": meta, "results": results})
     write_text(out / "ood.md", markdown(results, meta))

@@ -39,11 +39,16 @@ def run(skill, feedback, steps, duration, scenario=None):
         s.plant_config.time_step = dt
         log, m = simulate_polishing(s, skill, feedback, duration=duration, progress=False)
         F = np.asarray(log["F_n"], float)
-        row = {"time_step_s": dt, "cpu_real_time_factor": m["cpu_real_time_factor"],
-               "real_time_factor": m["real_time_factor"], "force_rmse_n": m["force_rmse_n"],
-               "force_mean_n": float(F[1:].mean()), "watchdog_tripped": m.get("watchdog_tripped"),
-               "max_joint_torque_ratio": m.get("max_joint_torque_ratio"),
-               "load_average_1min": os.getloadavg()[0]}
+        row = {
+            "time_step_s": dt,
+            "cpu_real_time_factor": m["cpu_real_time_factor"],
+            "real_time_factor": m["real_time_factor"],
+            "force_rmse_n": m["force_rmse_n"],
+            "force_mean_n": float(F[1:].mean()),
+            "watchdog_tripped": m.get("watchdog_tripped"),
+            "max_joint_torque_ratio": m.get("max_joint_torque_ratio"),
+            "load_average_1min": os.getloadavg()[0],
+        }
         if ref is None:
             ref = F
         else:
@@ -57,14 +62,19 @@ def run(skill, feedback, steps, duration, scenario=None):
 
 
 def table(results) -> str:
-    lines = ["| feedback | plant step | normal force RMS diff. to 0.5 ms (N) | max diff. (N) | force RMSE vs F_expected (N) "
-             "| CPU real-time factor | watchdog tripped |", "|---|---:|---:|---:|---:|---:|---|"]
+    lines = [
+        "| feedback | plant step | normal force RMS diff. to 0.5 ms (N) | max diff. (N) | force RMSE vs F_expected (N) "
+        "| CPU real-time factor | watchdog tripped |",
+        "|---|---:|---:|---:|---:|---:|---|",
+    ]
     for name, rows in results.items():
         for r in rows:
             rms = r.get("force_rms_diff_to_ref_n")
-            lines.append(f"| {name} | {1e3 * r['time_step_s']:g} ms | {'(reference)' if rms is None else f'{rms:.4f}'} "
-                         f"| {'' if rms is None else format(r['force_max_diff_to_ref_n'], '.3f')} "
-                         f"| {r['force_rmse_n']:.4f} | {r['cpu_real_time_factor']:.2f} | {r['watchdog_tripped']} |")
+            lines.append(
+                f"| {name} | {1e3 * r['time_step_s']:g} ms | {'(reference)' if rms is None else f'{rms:.4f}'} "
+                f"| {'' if rms is None else format(r['force_max_diff_to_ref_n'], '.3f')} "
+                f"| {r['force_rmse_n']:.4f} | {r['cpu_real_time_factor']:.2f} | {r['watchdog_tripped']} |"
+            )
     return "\n".join(lines)
 
 
@@ -73,8 +83,13 @@ def main(argv=None) -> int:
     ap.add_argument("--skill", required=True)
     ap.add_argument("--feedback", default=None, help="a checkpoint (e.g. a linear model); also run without")
     ap.add_argument("--duration", type=float, default=5.0, help="simulated s of the skill's pass")
-    ap.add_argument("--steps", type=float, nargs="+", default=[0.0005, 0.001, 0.002],
-                    help="plant steps (s), the first is the reference")
+    ap.add_argument(
+        "--steps",
+        type=float,
+        nargs="+",
+        default=[0.0005, 0.001, 0.002],
+        help="plant steps (s), the first is the reference",
+    )
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     skill = load_skill(args.skill)
@@ -84,8 +99,17 @@ def main(argv=None) -> int:
     results = {name: run(skill, fb, args.steps, args.duration) for name, fb in variants.items()}
     print(table(results))
     if args.out:
-        write_json(args.out, {"duration_s": args.duration, "skill": args.skill, "feedback": args.feedback,
-                              "cpu_count": os.cpu_count(), "results": results, "table": table(results)})
+        write_json(
+            args.out,
+            {
+                "duration_s": args.duration,
+                "skill": args.skill,
+                "feedback": args.feedback,
+                "cpu_count": os.cpu_count(),
+                "results": results,
+                "table": table(results),
+            },
+        )
     return 0
 
 

@@ -48,9 +48,9 @@ def replay(path: str, scales, duration=None) -> list[dict]:
     """One row per scale: {episode, scale, force_rmse_n, force_mean_error_n, nominal_rmse_n}."""
     from drake_polish.data.collect import plate_offset_B, translated_skill
     from drake_polish.data.datasets import load_episode
-    from drake_polish.sim.closed_loop import simulate_polishing
     from drake_polish.dmp import load_skill
     from drake_polish.scenario import load_scenario
+    from drake_polish.sim.closed_loop import simulate_polishing
 
     episode = load_episode(path)
     sidecar = read_json(Path(path).with_suffix(".json"))
@@ -63,11 +63,18 @@ def replay(path: str, scales, duration=None) -> list[dict]:
         duration = sidecar.get("duration")
     rows = []
     for k in scales:
-        _, m = simulate_polishing(env, skill, feedback=TargetReplay(episode.s, k * episode.C),
-                                  duration=duration, progress=False)
-        rows.append({"episode": str(path), "scale": float(k), "force_rmse_n": m["force_rmse_n"],
-                     "force_mean_error_n": m["force_mean_error_n"],
-                     "nominal_rmse_n": (sidecar.get("nominal_run") or {}).get("force_rmse_n")})
+        _, m = simulate_polishing(
+            env, skill, feedback=TargetReplay(episode.s, k * episode.C), duration=duration, progress=False
+        )
+        rows.append(
+            {
+                "episode": str(path),
+                "scale": float(k),
+                "force_rmse_n": m["force_rmse_n"],
+                "force_mean_error_n": m["force_mean_error_n"],
+                "nominal_rmse_n": (sidecar.get("nominal_run") or {}).get("force_rmse_n"),
+            }
+        )
     return rows
 
 
@@ -87,8 +94,10 @@ def _main(argv) -> int:
     print("|---|---|---|---|---|")
     for r in rows:
         nominal = "-" if r["nominal_rmse_n"] is None else f"{r['nominal_rmse_n']:.3f}"
-        print(f"| {Path(r['episode']).name} | {r['scale']:g} | {r['force_rmse_n']:.3f} | "
-              f"{r['force_mean_error_n']:.3f} | {nominal} |")
+        print(
+            f"| {Path(r['episode']).name} | {r['scale']:g} | {r['force_rmse_n']:.3f} | "
+            f"{r['force_mean_error_n']:.3f} | {nominal} |"
+        )
     if args.out:
         write_json(args.out, {"rows": rows})
     return 0

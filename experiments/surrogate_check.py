@@ -78,22 +78,43 @@ def _main(argv) -> int:
             replayed = nominal[:n] + sg.dmp_response(C[:n], tau, alpha, dt) @ K_G
             G = model.phase_modulation(phase[None, :n, 0], phase[None, :n, 1])
             with torch.no_grad():
-                loop, _ = sg.closed_loop(model, torch.as_tensor(nominal[None, :n]), G, torch.as_tensor(K_G),
-                                         tau, alpha, dt, delay)
-            row[arch] = {"drake": _rms(dF[:n, 2]), "replayed": _rms(replayed[:, 2]),
-                         "replayed_error": _rms(replayed[:, 2] - dF[:n, 2]),
-                         "surrogate_loop": _rms(loop[0, :, 2].numpy())}
+                loop, _ = sg.closed_loop(
+                    model, torch.as_tensor(nominal[None, :n]), G, torch.as_tensor(K_G), tau, alpha, dt, delay
+                )
+            row[arch] = {
+                "drake": _rms(dF[:n, 2]),
+                "replayed": _rms(replayed[:, 2]),
+                "replayed_error": _rms(replayed[:, 2] - dF[:n, 2]),
+                "surrogate_loop": _rms(loop[0, :, 2].numpy()),
+            }
         rows.append(row)
-    result = {"K_G": K_G.tolist(), "r2": r2.tolist(), "tau": tau, "dt": dt, "alpha": alpha, "delay_samples": delay,
-              "episodes": len(episodes), "models_dir": str(models), "rows": rows}
-    lines = [f"Force response identified from {len(episodes)} episodes of {dataset}: "
-             f"K_G row z {np.round(K_G[2], 1).tolist()}, r2 per dF channel {np.round(r2, 3).tolist()}.", "",
-             "RMS of dF_z [N] per held-out environment: Drake / replayed coupling through the surrogate "
-             "(its error against Drake) / the model in the surrogate loop.", "",
-             "| environment | none | " + " | ".join(checkpoints) + " |", "|---" * (2 + len(checkpoints)) + "|"]
+    result = {
+        "K_G": K_G.tolist(),
+        "r2": r2.tolist(),
+        "tau": tau,
+        "dt": dt,
+        "alpha": alpha,
+        "delay_samples": delay,
+        "episodes": len(episodes),
+        "models_dir": str(models),
+        "rows": rows,
+    }
+    lines = [
+        f"Force response identified from {len(episodes)} episodes of {dataset}: "
+        f"K_G row z {np.round(K_G[2], 1).tolist()}, r2 per dF channel {np.round(r2, 3).tolist()}.",
+        "",
+        "RMS of dF_z [N] per held-out environment: Drake / replayed coupling through the surrogate "
+        "(its error against Drake) / the model in the surrogate loop.",
+        "",
+        "| environment | none | " + " | ".join(checkpoints) + " |",
+        "|---" * (2 + len(checkpoints)) + "|",
+    ]
     for row in rows:
-        cells = [f"{row[a]['drake']:.2f} / {row[a]['replayed']:.2f} ({row[a]['replayed_error']:.2f}) / "
-                 f"{row[a]['surrogate_loop']:.2f}" for a in checkpoints]
+        cells = [
+            f"{row[a]['drake']:.2f} / {row[a]['replayed']:.2f} ({row[a]['replayed_error']:.2f}) / "
+            f"{row[a]['surrogate_loop']:.2f}"
+            for a in checkpoints
+        ]
         lines.append(f"| {row['environment']} | {row['none']:.2f} | " + " | ".join(cells) + " |")
     out = args.out or args.run / "surrogate_check"
     write_json(out / "surrogate_check.json", result)

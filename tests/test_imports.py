@@ -58,7 +58,7 @@ def _resolve(name: str, modules, importer: str) -> list[str]:
     parts = name.split(".")
     own = importer.split(".")
     prefixes = [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
-    return [p for p in prefixes if p in modules and not (p != name and own[:len(p.split("."))] == p.split("."))]
+    return [p for p in prefixes if p in modules and not (p != name and own[: len(p.split("."))] == p.split("."))]
 
 
 def import_graph() -> dict[str, set[str]]:
@@ -92,7 +92,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         stack.append(node)
         for nxt in sorted(graph.get(node, ())):
             if state.get(nxt) == "open":
-                return stack[stack.index(nxt):] + [nxt]
+                return stack[stack.index(nxt) :] + [nxt]
             if nxt not in state:
                 found = visit(nxt)
                 if found:
@@ -111,7 +111,9 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 def test_no_import_cycle_inside_the_package():
     graph = import_graph()
-    assert "drake_polish.sim.closed_loop" in graph and "drake_polish.sim.physics" in graph["drake_polish.sim.closed_loop"]
+    assert (
+        "drake_polish.sim.closed_loop" in graph and "drake_polish.sim.physics" in graph["drake_polish.sim.closed_loop"]
+    )
     cycle = find_cycle(graph)
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
 
@@ -138,11 +140,16 @@ def test_project_imports_are_at_module_top():
     assert not late, "project imports inside functions: " + ", ".join(late)
 
 
-@pytest.mark.parametrize("modules", ["drake_polish.sim, drake_polish.study",
-                                     "drake_polish.sim.closed_loop, drake_polish.study.reproduce",
-                                     "drake_polish.data.collect", "drake_polish.feedback.training",
-                                     "drake_polish.bench.runner"])
+@pytest.mark.parametrize(
+    "modules",
+    [
+        "drake_polish.sim, drake_polish.study",
+        "drake_polish.sim.closed_loop, drake_polish.study.reproduce",
+        "drake_polish.data.collect",
+        "drake_polish.feedback.training",
+        "drake_polish.bench.runner",
+    ],
+)
 def test_wings_import_on_their_own(modules):
-    proc = subprocess.run([sys.executable, "-c", f"import {modules}"], capture_output=True, text=True,
-                          timeout=120)
+    proc = subprocess.run([sys.executable, "-c", f"import {modules}"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr

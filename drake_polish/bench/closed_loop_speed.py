@@ -53,8 +53,9 @@ def contact_polygons(scenario) -> int:
     st = add_station(builder, scenario)
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
-    st.plant.SetPositions(st.plant.GetMyContextFromRoot(ctx), st.arm,
-                          tcp_ik(st, st.X_BT_home(-CALIBRATED_DEPTH), st.q_home))
+    st.plant.SetPositions(
+        st.plant.GetMyContextFromRoot(ctx), st.arm, tcp_ik(st, st.X_BT_home(-CALIBRATED_DEPTH), st.q_home)
+    )
     query = st.scene_graph.get_query_output_port().Eval(st.scene_graph.GetMyContextFromRoot(ctx))
     return sum(s.num_faces() for s in query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon))
 
@@ -69,23 +70,34 @@ def resolution(args) -> dict:
         load0 = os.getloadavg()[0]
         log, m, cpu = _closed_loop(s, skill, model, args.duration)
         F = np.asarray(log["F_n"], float)
-        row = {"resolution_hint_m": hint, "contact_polygons": contact_polygons(s),
-               "real_time_factor": m["real_time_factor"], "cpu_real_time_factor": m.get("cpu_real_time_factor"),
-               "force_mean_n": float(F.mean()), "force_rmse_n": m["force_rmse_n"],
-               "load_average_1min": [load0, os.getloadavg()[0]]}
+        row = {
+            "resolution_hint_m": hint,
+            "contact_polygons": contact_polygons(s),
+            "real_time_factor": m["real_time_factor"],
+            "cpu_real_time_factor": m.get("cpu_real_time_factor"),
+            "force_mean_n": float(F.mean()),
+            "force_rmse_n": m["force_rmse_n"],
+            "load_average_1min": [load0, os.getloadavg()[0]],
+        }
         if reference is None:
             reference = F
         else:
             n = min(F.size, reference.size)
             d = F[:n] - reference[:n]
-            row.update(force_max_dev_n=float(np.abs(d).max()), force_rms_dev_n=float(np.sqrt(np.mean(d * d))),
-                       force_max_dev_pct=float(100 * np.abs(d).max() / reference.mean()),
-                       force_rms_dev_pct=float(100 * np.sqrt(np.mean(d * d)) / reference.mean()),
-                       force_mean_dev_n=float(d.mean()))
+            row.update(
+                force_max_dev_n=float(np.abs(d).max()),
+                force_rms_dev_n=float(np.sqrt(np.mean(d * d))),
+                force_max_dev_pct=float(100 * np.abs(d).max() / reference.mean()),
+                force_rms_dev_pct=float(100 * np.sqrt(np.mean(d * d)) / reference.mean()),
+                force_mean_dev_n=float(d.mean()),
+            )
         rows.append(row)
         print(json.dumps(row), flush=True)
-    return {"what": "closed loop (stand-in PMDRNN), 1 ms plant step, felt resolution hint", "duration_s": args.duration,
-            "rows": rows}
+    return {
+        "what": "closed loop (stand-in PMDRNN), 1 ms plant step, felt resolution hint",
+        "duration_s": args.duration,
+        "rows": rows,
+    }
 
 
 def _evictor(scenario):
@@ -99,7 +111,7 @@ def cold_and_warm(calls: dict, evictor, n: int) -> dict:
     cold = {k: 0.0 for k in calls}
     names = list(calls)
     for i in range(n):
-        for k in names[i % len(names):] + names[:i % len(names)]:
+        for k in names[i % len(names) :] + names[: i % len(names)]:
             evictor.AdvanceTo(evictor.get_context().get_time() + 0.002)
             start = time.perf_counter()
             calls[k]()
@@ -129,17 +141,28 @@ def per_call_costs(diagram, handles, root_context, scenario, calls: int = 300) -
     command = ctrl.GetInputPort("command")
     if command.HasValue(cc):  # the watchdog's gate's bundled command (impedance.command_vector)
         c = command.Eval(cc)
-        inputs = [ctrl.GetInputPort("estimated_state").Eval(cc), RigidTransform(c[0:12].reshape(3, 4)),
-                  c[12:18], c[18:24], c[24:30]]
+        inputs = [
+            ctrl.GetInputPort("estimated_state").Eval(cc),
+            RigidTransform(c[0:12].reshape(3, 4)),
+            c[12:18],
+            c[18:24],
+            c[24:30],
+        ]
     else:
-        inputs = [ctrl.GetInputPort(n).Eval(cc) for n in ("estimated_state", "X_BT_desired", "V_BT_desired",
-                                                            "A_BT_desired", "F_Tc_B_feedforward")]
+        inputs = [
+            ctrl.GetInputPort(n).Eval(cc)
+            for n in ("estimated_state", "X_BT_desired", "V_BT_desired", "A_BT_desired", "F_Tc_B_feedforward")
+        ]
     sink = _Sink()
-    work = {"CartesianImpedanceController.compute_torque": lambda: ctrl.compute_torque(*inputs),
-            "WheelFriction._calc_friction": lambda: fr._calc_friction(fc, sink)}
+    work = {
+        "CartesianImpedanceController.compute_torque": lambda: ctrl.compute_torque(*inputs),
+        "WheelFriction._calc_friction": lambda: fr._calc_friction(fc, sink),
+    }
     out = cold_and_warm(work, _evictor(scenario), calls)
-    out["method"] = ("cold: each timed call follows 2 ms of a C++-only plant stepping with the wheel pressed "
-                     "into the plate (as in the loop); warm: back-to-back calls")
+    out["method"] = (
+        "cold: each timed call follows 2 ms of a C++-only plant stepping with the wheel pressed "
+        "into the plate (as in the loop); warm: back-to-back calls"
+    )
     return out
 
 

@@ -27,12 +27,20 @@ from drake_polish.errors import InputError
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
 
 
-def bench(skill: str, episodes: int, duration: float | None, workers: int, scheduler=None,
-          dataset: int = 1, out: Path | None = None) -> dict:
+def bench(
+    skill: str,
+    episodes: int,
+    duration: float | None,
+    workers: int,
+    scheduler=None,
+    dataset: int = 1,
+    out: Path | None = None,
+) -> dict:
     scenario = load_scenario(filename=NOMINAL_SCENARIO)
     # Half nominal, half perturbed: both kinds of episode are timed.
-    config = DatasetConfig(dataset=dataset, episodes=episodes, nominal_episodes=episodes // 2,
-                           seed=1000, duration=duration)
+    config = DatasetConfig(
+        dataset=dataset, episodes=episodes, nominal_episodes=episodes // 2, seed=1000, duration=duration
+    )
     tmp = Path(tempfile.mkdtemp(prefix="bench_collect_", dir=out))
     try:
         specs = collect.make_specs(config, scenario, skill, tmp)
@@ -41,15 +49,24 @@ def bench(skill: str, episodes: int, duration: float | None, workers: int, sched
         wall = time.perf_counter() - start
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    return {"workers": workers, "backend": summary.backend, "episodes": episodes,
-            "duration_s": duration, "written": summary.written, "failed": len(summary.failures),
-            "wall_s": wall, "episodes_per_min": 60.0 * summary.written / wall if wall > 0 else 0.0,
-            "mean_episode_wall_s": (sum(summary.episode_wall_s) / len(summary.episode_wall_s)
-                                    if summary.episode_wall_s else None),
-            "mean_episode_cpu_s": (sum(summary.episode_cpu_s) / len(summary.episode_cpu_s)
-                                   if summary.episode_cpu_s else None),
-            "load_average": os.getloadavg(),
-            "failures": [f["error"] for f in summary.failures]}
+    return {
+        "workers": workers,
+        "backend": summary.backend,
+        "episodes": episodes,
+        "duration_s": duration,
+        "written": summary.written,
+        "failed": len(summary.failures),
+        "wall_s": wall,
+        "episodes_per_min": 60.0 * summary.written / wall if wall > 0 else 0.0,
+        "mean_episode_wall_s": (
+            sum(summary.episode_wall_s) / len(summary.episode_wall_s) if summary.episode_wall_s else None
+        ),
+        "mean_episode_cpu_s": (
+            sum(summary.episode_cpu_s) / len(summary.episode_cpu_s) if summary.episode_cpu_s else None
+        ),
+        "load_average": os.getloadavg(),
+        "failures": [f["error"] for f in summary.failures],
+    }
 
 
 def main(argv=None) -> int:
@@ -68,17 +85,24 @@ def main(argv=None) -> int:
             from distributed import LocalCluster
 
             with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
-                rows.append(bench(args.skill, args.episodes, args.duration, 2,
-                                  scheduler=cluster.scheduler_address, out=args.out))
+                rows.append(
+                    bench(
+                        args.skill, args.episodes, args.duration, 2, scheduler=cluster.scheduler_address, out=args.out
+                    )
+                )
     except InputError as err:
         print(f"bench_collect: error: {err}", file=sys.stderr)
         return 2
-    print(f"{'backend':28s} {'episodes':>8s} {'wall s':>8s} {'ep/min':>7s} {'wall s/ep':>10s} {'CPU s/ep':>9s} {'load':>5s}")
+    print(
+        f"{'backend':28s} {'episodes':>8s} {'wall s':>8s} {'ep/min':>7s} {'wall s/ep':>10s} {'CPU s/ep':>9s} {'load':>5s}"
+    )
     for r in rows:
         wall = f"{r['mean_episode_wall_s']:.1f}" if r["mean_episode_wall_s"] is not None else "-"
         cpu = f"{r['mean_episode_cpu_s']:.1f}" if r["mean_episode_cpu_s"] is not None else "-"
-        print(f"{r['backend']:28s} {r['written']:>8d} {r['wall_s']:>8.1f} {r['episodes_per_min']:>7.2f} "
-              f"{wall:>10s} {cpu:>9s} {r['load_average'][0]:>5.1f}")
+        print(
+            f"{r['backend']:28s} {r['written']:>8d} {r['wall_s']:>8.1f} {r['episodes_per_min']:>7.2f} "
+            f"{wall:>10s} {cpu:>9s} {r['load_average'][0]:>5.1f}"
+        )
         for e in r["failures"]:
             print(f"  failed: {e}")
     if args.json is not None:

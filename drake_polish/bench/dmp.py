@@ -76,11 +76,18 @@ def bench_ours(t, p, q, repeat):
     fine = dmp.rollout(dt=FINE_DT, duration=2 * tau)
     every = int(round(DT / FINE_DT))
     return {
-        "fit_s": fit_s, "rollout_500_s": roll_s, "step_s": step_s / 500,
+        "fit_s": fit_s,
+        "rollout_500_s": roll_s,
+        "step_s": step_s / 500,
         "accuracy": accuracy(t, p, q, long.t, long.p, long.q, tau),
         "accuracy_at_fine_dt": accuracy(t, p, q, fine.t[::every], fine.p[::every], fine.q[::every], tau),
-        "settings": {"n_basis": N_BASIS, "alpha_p": dmp.alpha_p, "alpha_e": dmp.alpha_e,
-                     "alpha_s": dmp.alpha_s, "integrator": "central differences at dt (no sub-steps)"},
+        "settings": {
+            "n_basis": N_BASIS,
+            "alpha_p": dmp.alpha_p,
+            "alpha_e": dmp.alpha_e,
+            "alpha_s": dmp.alpha_s,
+            "integrator": "central differences at dt (no sub-steps)",
+        },
     }
 
 
@@ -116,12 +123,19 @@ def bench_movement_primitives(t, p, q, repeat):
     import movement_primitives
 
     return {
-        "fit_s": fit_s, "rollout_500_s": roll_s, "step_s": step_s / 500,
+        "fit_s": fit_s,
+        "rollout_500_s": roll_s,
+        "step_s": step_s / 500,
         "accuracy": accuracy(t, p, q, np.asarray(tl), Yl[:, :3], Yl[:, 3:], tau),
         "accuracy_at_fine_dt": accuracy(t, p, q, np.asarray(tf)[::every], Yf[::every, :3], Yf[::every, 3:], tau),
-        "settings": {"version": getattr(movement_primitives, "__version__", "?"), "n_weights_per_dim": N_BASIS,
-                     "int_dt": dmp.int_dt, "alpha_y": 25.0, "beta_y": 6.25,
-                     "step_function": "rk4-cython / quaternion cython (defaults)"},
+        "settings": {
+            "version": getattr(movement_primitives, "__version__", "?"),
+            "n_weights_per_dim": N_BASIS,
+            "int_dt": dmp.int_dt,
+            "alpha_y": 25.0,
+            "beta_y": 6.25,
+            "step_function": "rk4-cython / quaternion cython (defaults)",
+        },
     }
 
 
@@ -135,15 +149,26 @@ def main(argv=None) -> int:
     try:
         theirs = bench_movement_primitives(t, p, q, args.repeat)
     except ImportError as err:
-        print(f"movement_primitives not installed ({err}): pip install movement_primitives pytransform3d scipy",
-              file=sys.stderr)
+        print(
+            f"movement_primitives not installed ({err}): pip install movement_primitives pytransform3d scipy",
+            file=sys.stderr,
+        )
         theirs = None
-    result = {"demonstration": {"duration_s": 10.0, "rate_hz": 50.0, "samples": len(t)},
-              "drake_polish": ours, "movement_primitives": theirs,
-              "machine": {"python": platform.python_version(), "processor": platform.processor(),
-                          "note": "wall-clock, shared machine"}}
-    rows = [("fit", "fit_s", 1e3, "ms"), ("rollout (500 steps)", "rollout_500_s", 1e3, "ms"),
-            ("step", "step_s", 1e6, "us")]
+    result = {
+        "demonstration": {"duration_s": 10.0, "rate_hz": 50.0, "samples": len(t)},
+        "drake_polish": ours,
+        "movement_primitives": theirs,
+        "machine": {
+            "python": platform.python_version(),
+            "processor": platform.processor(),
+            "note": "wall-clock, shared machine",
+        },
+    }
+    rows = [
+        ("fit", "fit_s", 1e3, "ms"),
+        ("rollout (500 steps)", "rollout_500_s", 1e3, "ms"),
+        ("step", "step_s", 1e6, "us"),
+    ]
     print(f"{'':22s} {'drake_polish':>14s} {'movement_prim.':>14s} {'ratio mp/ours':>14s}")
     ratios = {}
     for name, key, scale, unit in rows:
@@ -151,8 +176,12 @@ def main(argv=None) -> int:
         b = theirs[key] if theirs else float("nan")
         ratios[key] = b / a
         print(f"{name + ' [' + unit + ']':22s} {a * scale:14.3f} {b * scale:14.3f} {b / a:14.1f}")
-    for key, scale, unit in (("position_rms_m", 1e3, "mm"), ("angle_rms_deg", 1.0, "deg"),
-                             ("goal_position_max_m_tau_to_2tau", 1e3, "mm"), ("goal_angle_max_deg_tau_to_2tau", 1.0, "deg")):
+    for key, scale, unit in (
+        ("position_rms_m", 1e3, "mm"),
+        ("angle_rms_deg", 1.0, "deg"),
+        ("goal_position_max_m_tau_to_2tau", 1e3, "mm"),
+        ("goal_angle_max_deg_tau_to_2tau", 1.0, "deg"),
+    ):
         a = ours["accuracy"][key]
         b = theirs["accuracy"][key] if theirs else float("nan")
         ratios[key] = b / a

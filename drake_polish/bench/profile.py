@@ -68,8 +68,11 @@ def profile(scenario, skill, seconds: float) -> dict:
                 break
         else:
             groups["other Python (numpy, pydrake bindings)"] += tottime
-    return {"profiled_sim_s": seconds, "profiled_total_s": total,
-            "per_sim_second": {k: v / seconds for k, v in sorted(groups.items(), key=lambda kv: -kv[1])}}
+    return {
+        "profiled_sim_s": seconds,
+        "profiled_total_s": total,
+        "per_sim_second": {k: v / seconds for k, v in sorted(groups.items(), key=lambda kv: -kv[1])},
+    }
 
 
 def main(argv=None) -> int:
@@ -78,8 +81,9 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=25.0)
     ap.add_argument("--resolution", type=float, nargs="+", default=[0.001, 0.002])
     ap.add_argument("--profile", type=float, default=5.0, help="simulated seconds to profile (0: none)")
-    ap.add_argument("--raised", type=float, default=0.001,
-                    help="also replay with the plate this much higher (m; 0: skip)")
+    ap.add_argument(
+        "--raised", type=float, default=0.001, help="also replay with the plate this much higher (m; 0: skip)"
+    )
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
 
@@ -88,17 +92,25 @@ def main(argv=None) -> int:
         args.skill = tempfile.mkdtemp(prefix="skill_")
         demonstrate_skill(scenario, args.skill, duration=args.duration, progress=False)
     skill = load_skill(args.skill)
-    report = {"machine": "shared 2-core machine (timings under load from other jobs)",
-              "duration_s": args.duration, "runs": []}
+    report = {
+        "machine": "shared 2-core machine (timings under load from other jobs)",
+        "duration_s": args.duration,
+        "runs": [],
+    }
     reference = None
     for res in args.resolution:
         s = with_overrides(scenario, wheel={"resolution_hint": res})
         log, m = simulate_polishing(s, skill, duration=args.duration, progress=False)
         F = log["F_n"][1:]
-        row = {"resolution_hint": res, "time_step": s.plant_config.time_step,
-               "real_time_factor": m["real_time_factor"], "wall_s": m["wall_s"],
-               "cpu_real_time_factor": m["cpu_real_time_factor"],
-               "force_rmse_n": m["force_rmse_n"], "force_mean_n": m["force_mean_n"]}
+        row = {
+            "resolution_hint": res,
+            "time_step": s.plant_config.time_step,
+            "real_time_factor": m["real_time_factor"],
+            "wall_s": m["wall_s"],
+            "cpu_real_time_factor": m["cpu_real_time_factor"],
+            "force_rmse_n": m["force_rmse_n"],
+            "force_mean_n": m["force_mean_n"],
+        }
         if reference is None:
             reference = F
         else:
@@ -112,8 +124,9 @@ def main(argv=None) -> int:
         report["demonstrator"] = json.loads(summary.read_text())["demonstrator"]
         print("demonstrator", json.dumps(report["demonstrator"]), flush=True)
     if args.raised:
-        s = with_overrides(scenario, wheel={"resolution_hint": args.resolution[0]},
-                           perturbation={"normal_offset": args.raised})
+        s = with_overrides(
+            scenario, wheel={"resolution_hint": args.resolution[0]}, perturbation={"normal_offset": args.raised}
+        )
         _, m = simulate_polishing(s, skill, duration=args.duration, progress=False)
         report["raised"] = {"normal_offset": args.raised, **m}
         print("raised", json.dumps(report["raised"]), flush=True)

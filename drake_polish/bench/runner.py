@@ -96,15 +96,25 @@ class BenchConfig:
 
     @classmethod
     def quick(cls, **overrides) -> "BenchConfig":
-        values = dict(quick_mode=True, repeats=2, skill_duration=1.0, closed_loop_duration=0.3,
-                      profile_seconds=0.1, per_call_samples=10, coarse_contact_repeats=1, plant_sim_time=0.1,
-                      dmp_rounds=1, dmp_repeat=1,
-                      train_episodes=24,
-                      train_epochs=10, inference_steps=200, collect_episodes=2, collect_duration=0.3)
+        values = dict(
+            quick_mode=True,
+            repeats=2,
+            skill_duration=1.0,
+            closed_loop_duration=0.3,
+            profile_seconds=0.1,
+            per_call_samples=10,
+            coarse_contact_repeats=1,
+            plant_sim_time=0.1,
+            dmp_rounds=1,
+            dmp_repeat=1,
+            train_episodes=24,
+            train_epochs=10,
+            inference_steps=200,
+            collect_episodes=2,
+            collect_duration=0.3,
+        )
         values.update(overrides)
         return cls(**values)
-
-
 
 
 # -- figures ------------------------------------------------------------------------------
@@ -123,8 +133,13 @@ def figure(samples, unit: str, **extra) -> dict:
         raise ValueError("no samples")
     med = statistics.median(xs)
     lo, hi = min(xs), max(xs)
-    out = {"median": med, "spread": {"min": lo, "max": hi, "rel": (hi - lo) / med if med else float("nan")},
-           "unit": unit, "repeats": len(xs), "samples": xs}
+    out = {
+        "median": med,
+        "spread": {"min": lo, "max": hi, "rel": (hi - lo) / med if med else float("nan")},
+        "unit": unit,
+        "repeats": len(xs),
+        "samples": xs,
+    }
     out.update(extra)
     return out
 
@@ -171,16 +186,22 @@ def bench_plant_only(config: BenchConfig, scenario=None) -> dict:
     depth = need("drake_polish.commands.press", "CALIBRATED_DEPTH")
     scenario = scenario or _nominal_scenario()
     out = {}
-    for key, d, where in (("plant_only_rtf", -0.010, "wheel 10 mm above the plate"),
-                          ("plant_only_rtf_pressed", depth, f"felt pressed {1e3 * depth:g} mm (calibrated depth)")):
-        runs = [contact.plant_only_real_time_factor(scenario, d, config.plant_sim_time)
-                for _ in range(config.repeats)]
+    for key, d, where in (
+        ("plant_only_rtf", -0.010, "wheel 10 mm above the plate"),
+        ("plant_only_rtf_pressed", depth, f"felt pressed {1e3 * depth:g} mm (calibrated depth)"),
+    ):
+        runs = [contact.plant_only_real_time_factor(scenario, d, config.plant_sim_time) for _ in range(config.repeats)]
         cpu = figure([r[1] for r in runs], "x real time (CPU time)")
-        out[key] = figure([r[0] for r in runs], "x real time", cpu_time=cpu,
-                          sim_time_s=config.plant_sim_time, contacts=int(runs[0][2]),
-                          time_step=float(scenario.plant_config.time_step),
-                          resolution_hint_m=float(scenario.wheel.resolution_hint),
-                          rig=f"drake_polish/bench/station_contact.py plant_only_real_time_factor, {where}")
+        out[key] = figure(
+            [r[0] for r in runs],
+            "x real time",
+            cpu_time=cpu,
+            sim_time_s=config.plant_sim_time,
+            contacts=int(runs[0][2]),
+            time_step=float(scenario.plant_config.time_step),
+            resolution_hint_m=float(scenario.wheel.resolution_hint),
+            rig=f"drake_polish/bench/station_contact.py plant_only_real_time_factor, {where}",
+        )
     return out
 
 
@@ -202,8 +223,10 @@ def closed_loop_vs_plant(figures: dict) -> dict | None:
         out[f"{name}_over_plant"] = loop["median"] / plant["median"]
     if len(out) == 2:
         return None
-    out["note"] = ("closed loop real-time factor / plant-only (felt pressed, no Python system) real-time factor, "
-                   "same run, same plant step and resolution hint; *_cpu on CPU time")
+    out["note"] = (
+        "closed loop real-time factor / plant-only (felt pressed, no Python system) real-time factor, "
+        "same run, same plant step and resolution hint; *_cpu on CPU time"
+    )
     return out
 
 
@@ -217,10 +240,16 @@ def reproduction_wall_time(run_dir) -> dict:
 
     timings = json.loads(path.read_text())
     stages = {k: float(v) for k, v in timings.items() if not k.startswith("total")}
-    return {"stages_s": stages, "stages_sum_s": float(sum(stages.values())),
-            "last_invocation_s": float(timings["total (this invocation)"]) if "total (this invocation)" in timings
-            else None, "unit": "s", "source": str(path),
-            "note": "wall time per stage as recorded by the run (a resumed run records only the stages it redid)"}
+    return {
+        "stages_s": stages,
+        "stages_sum_s": float(sum(stages.values())),
+        "last_invocation_s": float(timings["total (this invocation)"])
+        if "total (this invocation)" in timings
+        else None,
+        "unit": "s",
+        "source": str(path),
+        "note": "wall time per stage as recorded by the run (a resumed run records only the stages it redid)",
+    }
 
 
 # -- skill --------------------------------------------------------------------------------
@@ -233,8 +262,11 @@ def prepare_skill(config: BenchConfig, scratch: Path, scenario=None) -> tuple[st
     out = scratch / "skill"
     start = time.perf_counter()
     summary = demonstrate(scenario, out, duration=config.skill_duration, progress=False)
-    return str(out), {"source": "demonstrated by the benchmark", "duration_s": summary["duration_s"],
-                      "demonstration_wall_s": time.perf_counter() - start}
+    return str(out), {
+        "source": "demonstrated by the benchmark",
+        "duration_s": summary["duration_s"],
+        "demonstration_wall_s": time.perf_counter() - start,
+    }
 
 
 # -- closed loop --------------------------------------------------------------------------
@@ -243,8 +275,7 @@ def standin_pmdrnn(skill):
     output layer is zero: every layer is computed each step, but C = 0, so the arm follows
     the nominal path and the run costs what a trained model's would on that path."""
     torch.manual_seed(0)
-    model = build_model(FeedbackConfig(arch="pmdrnn", n_basis=int(skill.dmp.n_basis),
-                                       alpha_s=float(skill.dmp.alpha_s)))
+    model = build_model(FeedbackConfig(arch="pmdrnn", n_basis=int(skill.dmp.n_basis), alpha_s=float(skill.dmp.alpha_s)))
     with torch.no_grad():
         model.out.weight.zero_()
     return numpy_from_torch(model)
@@ -328,12 +359,17 @@ def profile_systems(diagram, simulator, seconds: float) -> dict:
     current = state["current"]
     totals[current] = totals.get(current, 0.0) + end - state["last"]
     wall = end - start
-    shares = {k: {"share": v / wall, "s_per_sim_s": v / seconds, "entries_per_sim_s": entries.get(k, 0) / seconds}
-              for k, v in sorted(totals.items(), key=lambda kv: -kv[1])}
-    return {"profiled_sim_s": seconds, "profiled_wall_s": wall,
-            "method": "sys.setprofile: time charged to the innermost LeafSystem on the Python stack "
-                      "(its helpers and the C++ it calls included); the rest is C++ in AdvanceTo",
-            "systems": shares}
+    shares = {
+        k: {"share": v / wall, "s_per_sim_s": v / seconds, "entries_per_sim_s": entries.get(k, 0) / seconds}
+        for k, v in sorted(totals.items(), key=lambda kv: -kv[1])
+    }
+    return {
+        "profiled_sim_s": seconds,
+        "profiled_wall_s": wall,
+        "method": "sys.setprofile: time charged to the innermost LeafSystem on the Python stack "
+        "(its helpers and the C++ it calls included); the rest is C++ in AdvanceTo",
+        "systems": shares,
+    }
 
 
 def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dict:
@@ -351,8 +387,10 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
         model_note = f"checkpoint {config.feedback}"
     else:
         model = standin_pmdrnn(skill)
-        model_note = ("stand-in PMDRNN at the paper's size with a zero output layer (C = 0: the "
-                      "nominal path, every layer computed); pass --feedback CKPT for a trained model")
+        model_note = (
+            "stand-in PMDRNN at the paper's size with a zero output layer (C = 0: the "
+            "nominal path, every layer computed); pass --feedback CKPT for a trained model"
+        )
     duration = float(skill.dmp.tau if config.closed_loop_duration is None else config.closed_loop_duration)
     out = {}
     # The same loop with the felt's resolution hint at 2 mm (the scenario's default is the
@@ -360,8 +398,11 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
     # compared with the 1 mm run's (a figure for choosing the hint, not a default).
     coarse = with_overrides(scenario, wheel={"resolution_hint": 2.0 * float(scenario.wheel.resolution_hint)})
     force_logs = {}
-    for key, fb, sc in (("closed_loop_rtf", model, scenario), ("closed_loop_rtf_no_feedback", None, scenario),
-                        ("closed_loop_rtf_coarse_contact", model, coarse)):
+    for key, fb, sc in (
+        ("closed_loop_rtf", model, scenario),
+        ("closed_loop_rtf_no_feedback", None, scenario),
+        ("closed_loop_rtf_coarse_contact", model, coarse),
+    ):
         rtf, cpu_rtf, wall, rmse = [], [], [], []
         repeats = config.repeats
         if key == "closed_loop_rtf_coarse_contact" and config.coarse_contact_repeats is not None:
@@ -376,11 +417,18 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
                 cpu_rtf.append(m["cpu_real_time_factor"])
             rmse.append(m.get("force_rmse_n", float("nan")))
         extra = {"cpu_time": figure(cpu_rtf, "x real time (CPU time)")} if cpu_rtf else {}
-        out[key] = figure(rtf, "x real time", sim_s=duration, time_step=float(scenario.plant_config.time_step),
-                          resolution_hint_m=float(sc.wheel.resolution_hint),
-                          wall_s_with_build=figure(wall, "s"), force_rmse_n=statistics.median(rmse),
-                          feedback=model_note if fb is not None else "none (zero coupling)",
-                          measured="simulate_polishing's real_time_factor (AdvanceTo only)", **extra)
+        out[key] = figure(
+            rtf,
+            "x real time",
+            sim_s=duration,
+            time_step=float(scenario.plant_config.time_step),
+            resolution_hint_m=float(sc.wheel.resolution_hint),
+            wall_s_with_build=figure(wall, "s"),
+            force_rmse_n=statistics.median(rmse),
+            feedback=model_note if fb is not None else "none (zero coupling)",
+            measured="simulate_polishing's real_time_factor (AdvanceTo only)",
+            **extra,
+        )
     F_fine, F_coarse = force_logs["closed_loop_rtf"], force_logs["closed_loop_rtf_coarse_contact"]
     n = min(F_fine.size, F_coarse.size)
     d = F_coarse[:n] - F_fine[:n]
@@ -388,8 +436,10 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
     out["closed_loop_rtf_coarse_contact"]["force_vs_default_hint"] = {
         "max_abs_dev_n": float(np.abs(d).max()) if n else float("nan"),
         "rms_dev_n": float(np.sqrt(np.mean(d * d))) if n else float("nan"),
-        "mean_dev_n": float(d.mean()) if n else float("nan"), "mean_force_n": mean,
-        "note": "normal force at the sensor rate, this hint minus the scenario's, same skill and feedback"}
+        "mean_dev_n": float(d.mean()) if n else float("nan"),
+        "mean_force_n": mean,
+        "note": "normal force at the sensor rate, this hint minus the scenario's, same skill and feedback",
+    }
     # The profile: the same loop with feedback, no loggers, a window after start-up.
     diagram, h = build(scenario, skill, model, loggers=False)
     sim = Simulator(diagram)
@@ -403,16 +453,20 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
     # contact, cold caches) and back-to-back (warm): drake_polish/bench/closed_loop_speed.py.
     try:
         speed = bench_module("closed_loop_speed")
-        out["closed_loop_profile"]["per_call_us"] = speed.per_call_costs(diagram, h, sim.get_context(), scenario,
-                                                                         calls=config.per_call_samples)
+        out["closed_loop_profile"]["per_call_us"] = speed.per_call_costs(
+            diagram, h, sim.get_context(), scenario, calls=config.per_call_samples
+        )
     except Unavailable as err:
         out["closed_loop_profile"]["per_call_us"] = unavailable(str(err))
     return out
 
 
 # -- DMP ----------------------------------------------------------------------------------
-DMP_FIGURES = (("dmp_fit_ms", "fit_s", 1e3, "ms"), ("dmp_rollout_ms", "rollout_500_s", 1e3, "ms"),
-               ("dmp_step_us", "step_s", 1e6, "us"))
+DMP_FIGURES = (
+    ("dmp_fit_ms", "fit_s", 1e3, "ms"),
+    ("dmp_rollout_ms", "rollout_500_s", 1e3, "ms"),
+    ("dmp_step_us", "step_s", 1e6, "us"),
+)
 
 
 def bench_dmp(config: BenchConfig) -> dict:
@@ -428,17 +482,19 @@ def bench_dmp(config: BenchConfig) -> dict:
 
         mp_version = getattr(movement_primitives, "__version__", "?")
     except ImportError as err:
-        theirs, why = None, (f"movement_primitives not installed ({err}): "
-                             "pip install -e '.[bench]' for the comparison")
+        theirs, why = None, (f"movement_primitives not installed ({err}): pip install -e '.[bench]' for the comparison")
     out = {}
     for name, key, scale, unit in DMP_FIGURES:
-        fig = figure([r[key] * scale for r in ours], unit, accuracy=ours[0]["accuracy"],
-                     demonstration="dmp.examples.rest_to_rest_demo(10 s, 50 Hz), 50 kernels")
+        fig = figure(
+            [r[key] * scale for r in ours],
+            unit,
+            accuracy=ours[0]["accuracy"],
+            demonstration="dmp.examples.rest_to_rest_demo(10 s, 50 Hz), 50 kernels",
+        )
         if theirs is None:
             fig["movement_primitives"] = unavailable(why)
         else:
-            mp = figure([r[key] * scale for r in theirs], unit, version=mp_version,
-                        settings=theirs[0]["settings"])
+            mp = figure([r[key] * scale for r in theirs], unit, version=mp_version, settings=theirs[0]["settings"])
             fig["movement_primitives"] = mp
             fig["ratio_movement_primitives_over_ours"] = mp["median"] / fig["median"]
         out[name] = fig
@@ -466,29 +522,46 @@ def bench_training(config: BenchConfig) -> dict:
     episodes = training_episodes(config)
     out = {}
     for arch, backend in (("pmnn", "torch"), ("pmdrnn", "fused")):
-        runs = [trainer.bench_train(arch, backend, config.train_epochs, episodes)
-                for _ in range(config.train_repeats)]
+        runs = [trainer.bench_train(arch, backend, config.train_epochs, episodes) for _ in range(config.train_repeats)]
         for r in runs:
             r.pop("model", None)
         r0 = runs[0]
         extrapolated = bool(r0["extrapolated"])
-        settings = {"epochs_run": r0["epochs_run"], "backend": backend, "episodes": len(episodes),
-                    "train_episodes": r0.get("train_episodes"), "val_episodes": r0.get("val_episodes"),
-                    "samples_per_episode": int(np.shape(episodes[0].dF)[0]), "n_parameters": r0.get("n_parameters"),
-                    "paper_settings": "lr 0.02, batch 8, 20 neurons, 5 layers, SSE (TrainingConfig defaults)",
-                    "data": "feedback.synthetic.synthetic_episodes (the default dataset's size)"}
+        settings = {
+            "epochs_run": r0["epochs_run"],
+            "backend": backend,
+            "episodes": len(episodes),
+            "train_episodes": r0.get("train_episodes"),
+            "val_episodes": r0.get("val_episodes"),
+            "samples_per_episode": int(np.shape(episodes[0].dF)[0]),
+            "n_parameters": r0.get("n_parameters"),
+            "paper_settings": "lr 0.02, batch 8, 20 neurons, 5 layers, SSE (TrainingConfig defaults)",
+            "data": "feedback.synthetic.synthetic_episodes (the default dataset's size)",
+        }
         out[f"{arch}_train_s"] = figure(
-            [r["train_s_3000"] for r in runs], "s", epochs=REFERENCE_EPOCHS, extrapolated=extrapolated,
-            note=(f"extrapolated from {r0['epochs_run']} epochs: fixed cost + {REFERENCE_EPOCHS} x time per epoch"
-                  if extrapolated else f"{REFERENCE_EPOCHS} epochs run"),
+            [r["train_s_3000"] for r in runs],
+            "s",
+            epochs=REFERENCE_EPOCHS,
+            extrapolated=extrapolated,
+            note=(
+                f"extrapolated from {r0['epochs_run']} epochs: fixed cost + {REFERENCE_EPOCHS} x time per epoch"
+                if extrapolated
+                else f"{REFERENCE_EPOCHS} epochs run"
+            ),
             cpu_time=figure([r["cpu_s_3000"] for r in runs], "s (CPU time)"),
             first_call_s=statistics.median(r["first_call_s"] for r in runs),
             fixed_s=statistics.median(r["fixed_s"] for r in runs),
-            final_errors=r0.get("final"), settings=settings,
-            measured="drake_polish/bench/training.py bench_train")
-        out[f"{arch}_epoch_ms"] = figure([r["epoch_ms"] for r in runs], "ms", epochs_run=r0["epochs_run"],
-                                         cpu_time=figure([r["cpu_epoch_ms"] for r in runs], "ms (CPU time)"),
-                                         note="history['epoch_time_s'] (free-running evaluations included)")
+            final_errors=r0.get("final"),
+            settings=settings,
+            measured="drake_polish/bench/training.py bench_train",
+        )
+        out[f"{arch}_epoch_ms"] = figure(
+            [r["epoch_ms"] for r in runs],
+            "ms",
+            epochs_run=r0["epochs_run"],
+            cpu_time=figure([r["cpu_epoch_ms"] for r in runs], "ms (CPU time)"),
+            note="history['epoch_time_s'] (free-running evaluations included)",
+        )
     return out
 
 
@@ -535,11 +608,16 @@ def bench_inference(config: BenchConfig) -> dict:
                     C, tstate[0] = model.step(tdF, s, u, tstate[0])
 
             wall, cpu = _per_step_us(np_step, config.inference_steps, repeats)
-            out[arch] = figure(wall, "us", cpu_time=figure(cpu, "us (CPU time)"),
-                               implementation="numpy (feedback.inference)")
+            out[arch] = figure(
+                wall, "us", cpu_time=figure(cpu, "us (CPU time)"), implementation="numpy (feedback.inference)"
+            )
             wall, cpu = _per_step_us(torch_step, max(config.inference_steps // 4, 50), repeats)
-            out[f"torch_{arch}"] = figure(wall, "us", cpu_time=figure(cpu, "us (CPU time)"),
-                                          implementation="torch (feedback.models, float64, 1 thread, no_grad)")
+            out[f"torch_{arch}"] = figure(
+                wall,
+                "us",
+                cpu_time=figure(cpu, "us (CPU time)"),
+                implementation="torch (feedback.models, float64, 1 thread, no_grad)",
+            )
     finally:
         torch.set_num_threads(torch_threads)
     return {"inference_us_per_step": out}
@@ -553,18 +631,22 @@ def bench_collect(config: BenchConfig, skill_dir: str, scratch: Path) -> dict:
     need("drake_polish.data.collect", "run_collection")
     rows = {}
     for workers in config.collect_workers:
-        runs = [collect.bench(skill_dir, config.collect_episodes, config.collect_duration, workers, out=scratch)
-                for _ in range(config.collect_repeats)]
+        runs = [
+            collect.bench(skill_dir, config.collect_episodes, config.collect_duration, workers, out=scratch)
+            for _ in range(config.collect_repeats)
+        ]
         failures = [e for r in runs for e in r["failures"]]
         if failures:
             raise RuntimeError(f"collection with {workers} worker(s) failed: {failures[0]}")
-        rows[str(workers)] = figure([r["episodes_per_min"] for r in runs], "episodes/min",
-                                    episodes=config.collect_episodes, backend=runs[0]["backend"],
-                                    mean_episode_wall_s=statistics.median(
-                                        r["mean_episode_wall_s"] for r in runs if r["mean_episode_wall_s"]),
-                                    mean_episode_cpu_s=statistics.median(
-                                        r.get("mean_episode_cpu_s") or float("nan") for r in runs),
-                                    wall_s=figure([r["wall_s"] for r in runs], "s"))
+        rows[str(workers)] = figure(
+            [r["episodes_per_min"] for r in runs],
+            "episodes/min",
+            episodes=config.collect_episodes,
+            backend=runs[0]["backend"],
+            mean_episode_wall_s=statistics.median(r["mean_episode_wall_s"] for r in runs if r["mean_episode_wall_s"]),
+            mean_episode_cpu_s=statistics.median(r.get("mean_episode_cpu_s") or float("nan") for r in runs),
+            wall_s=figure([r["wall_s"] for r in runs], "s"),
+        )
     out = {"collect_episodes_per_min": rows}
     if "1" in rows and "2" in rows:
         rows["speedup_2_over_1"] = rows["2"]["median"] / rows["1"]["median"]
@@ -601,15 +683,26 @@ def evaluate_goals(results: dict) -> list[dict]:
     goal("closed loop real-time factor", ("closed_loop_rtf",), ge, 3.0, ">= 3")
     goal("closed loop real-time factor (stretch)", ("closed_loop_rtf",), ge, 5.0, ">= 5")
     ratio = results.get("figures", {}).get("closed_loop_vs_plant") or {}
-    goal("closed loop (feedback) / plant-only limit, CPU time", ("closed_loop_vs_plant", "with_feedback_over_plant_cpu"),
-         ge, 0.6, ">= 0.6", value=ratio.get("with_feedback_over_plant_cpu"))
+    goal(
+        "closed loop (feedback) / plant-only limit, CPU time",
+        ("closed_loop_vs_plant", "with_feedback_over_plant_cpu"),
+        ge,
+        0.6,
+        ">= 0.6",
+        value=ratio.get("with_feedback_over_plant_cpu"),
+    )
     goal("closed loop (feedback), CPU time real-time factor", ("closed_loop_rtf", "cpu_time"), ge, 3.0, ">= 3")
     goal("PMDRNN training, 3000 epochs", ("pmdrnn_train_s",), le, 120.0, "<= 120 s")
     goal("numpy PMDRNN inference", ("inference_us_per_step", "pmdrnn"), le, 50.0, "<= 50 us")
     goal("numpy PMNN inference", ("inference_us_per_step", "pmnn"), le, 50.0, "<= 50 us")
     for name, _key, _scale, _unit in DMP_FIGURES:
-        goal(f"{name} faster than movement_primitives", (name, "ratio_movement_primitives_over_ours"), ge, 1.0,
-             "ratio movement_primitives / ours > 1")
+        goal(
+            f"{name} faster than movement_primitives",
+            (name, "ratio_movement_primitives_over_ours"),
+            ge,
+            1.0,
+            "ratio movement_primitives / ours > 1",
+        )
     goal("collection, 2 workers vs 1", ("collect_episodes_per_min", "speedup_2_over_1"), ge, 1.7, ">= 1.7x")
     return goals
 
@@ -633,17 +726,35 @@ def machine_info() -> dict:
         pass
     commit = None
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent,
-                                capture_output=True, text=True, timeout=5).stdout.strip() or None
+        commit = (
+            subprocess.run(
+                ["git", "rev-parse", "--short", "HEAD"],
+                cwd=Path(__file__).parent,
+                capture_output=True,
+                text=True,
+                timeout=5,
+            ).stdout.strip()
+            or None
+        )
     except (OSError, subprocess.SubprocessError):
         pass
-    return {"date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            "cpu": cpu, "cpu_count": os.cpu_count(), "platform": platform.platform(),
-            "load_average_start": list(os.getloadavg()), "git_commit": commit,
-            "versions": {"python": platform.python_version(), "drake": _version("drake"),
-                         "torch": _version("torch"), "numpy": _version("numpy"), "numba": _version("numba"),
-                         "movement_primitives": _version("movement_primitives"),
-                         "drake_polish": drake_polish.__version__}}
+    return {
+        "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "cpu": cpu,
+        "cpu_count": os.cpu_count(),
+        "platform": platform.platform(),
+        "load_average_start": list(os.getloadavg()),
+        "git_commit": commit,
+        "versions": {
+            "python": platform.python_version(),
+            "drake": _version("drake"),
+            "torch": _version("torch"),
+            "numpy": _version("numpy"),
+            "numba": _version("numba"),
+            "movement_primitives": _version("movement_primitives"),
+            "drake_polish": drake_polish.__version__,
+        },
+    }
 
 
 def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> dict:
@@ -653,8 +764,15 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
     for name in selected:
         if name not in GROUPS:
             raise ValueError(f"unknown benchmark group {name!r} (one of {', '.join(GROUPS)})")
-    results = {"format": FORMAT, "version": VERSION, "quick": config.quick_mode,
-               "config": dataclasses.asdict(config), "machine": machine_info(), "figures": {}, "runs": {}}
+    results = {
+        "format": FORMAT,
+        "version": VERSION,
+        "quick": config.quick_mode,
+        "config": dataclasses.asdict(config),
+        "machine": machine_info(),
+        "figures": {},
+        "runs": {},
+    }
     figures = results["figures"]
     own_scratch = config.scratch is None
     scratch = Path(tempfile.mkdtemp(prefix="drake_polish_bench_") if own_scratch else config.scratch)
@@ -669,12 +787,15 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
 
     plan = {
         "plant": (("plant_only_rtf", "plant_only_rtf_pressed"), lambda: bench_plant_only(config)),
-        "closed_loop": (("closed_loop_rtf", "closed_loop_rtf_no_feedback", "closed_loop_rtf_coarse_contact",
-                         "closed_loop_profile"),
-                        lambda: bench_closed_loop(config, get_skill())),
+        "closed_loop": (
+            ("closed_loop_rtf", "closed_loop_rtf_no_feedback", "closed_loop_rtf_coarse_contact", "closed_loop_profile"),
+            lambda: bench_closed_loop(config, get_skill()),
+        ),
         "dmp": (tuple(n for n, *_ in DMP_FIGURES), lambda: bench_dmp(config)),
-        "training": (("pmnn_train_s", "pmnn_epoch_ms", "pmdrnn_train_s", "pmdrnn_epoch_ms"),
-                     lambda: bench_training(config)),
+        "training": (
+            ("pmnn_train_s", "pmnn_epoch_ms", "pmdrnn_train_s", "pmdrnn_epoch_ms"),
+            lambda: bench_training(config),
+        ),
         "inference": (("inference_us_per_step",), lambda: bench_inference(config)),
         "collect": (("collect_episodes_per_min",), lambda: bench_collect(config, get_skill(), scratch)),
     }
@@ -699,8 +820,12 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
                     figures[k] = {"status": "error", "why": why}
                 results["runs"].setdefault("tracebacks", {})[name] = traceback.format_exc()
                 status = "error"
-            results["runs"][name] = {"status": status, "wall_s": time.perf_counter() - start,
-                                     "load_average_before": list(load0), "load_average_after": list(os.getloadavg())}
+            results["runs"][name] = {
+                "status": status,
+                "wall_s": time.perf_counter() - start,
+                "load_average_before": list(load0),
+                "load_average_after": list(os.getloadavg()),
+            }
             log(f"bench {name}: {status} in {results['runs'][name]['wall_s']:.1f} s")
     finally:
         if own_scratch:
@@ -746,8 +871,10 @@ def summary_lines(results: dict) -> list[str]:
             continue
         lines.append(fmt(name, fig))
         if is_figure(fig) and is_figure(fig.get("movement_primitives")):
-            lines.append(f"  movement_primitives: {fig['movement_primitives']['median']:.4g} {fig['unit']}, "
-                         f"ratio {fig['ratio_movement_primitives_over_ours']:.3g}")
+            lines.append(
+                f"  movement_primitives: {fig['movement_primitives']['median']:.4g} {fig['unit']}, "
+                f"ratio {fig['ratio_movement_primitives_over_ours']:.3g}"
+            )
     side = side_by_side_lines(results)
     if side:
         lines += side
@@ -771,8 +898,11 @@ def side_by_side_lines(results: dict) -> list[str]:
         cpu = f["cpu_time"]["median"] if is_figure(f.get("cpu_time")) else float("nan")
         return f["median"], cpu
 
-    rows = [("plant only, felt pressed", "plant_only_rtf_pressed"), ("closed loop, feedback", "closed_loop_rtf"),
-            ("closed loop, no feedback", "closed_loop_rtf_no_feedback")]
+    rows = [
+        ("plant only, felt pressed", "plant_only_rtf_pressed"),
+        ("closed loop, feedback", "closed_loop_rtf"),
+        ("closed loop, no feedback", "closed_loop_rtf_no_feedback"),
+    ]
     measured = [(label, rtf(key)) for label, key in rows]
     if any(v is not None for _l, v in measured):
         lines.append("side by side (x real time: wall clock / CPU time):")
@@ -782,8 +912,10 @@ def side_by_side_lines(results: dict) -> list[str]:
     if isinstance(ratio, dict):
         for name in ("with_feedback", "no_feedback"):
             if f"{name}_over_plant_cpu" in ratio:
-                lines.append(f"  {name.replace('_', ' ')} / plant only: {ratio[name + '_over_plant']:.3g} wall, "
-                             f"{ratio[name + '_over_plant_cpu']:.3g} CPU time")
+                lines.append(
+                    f"  {name.replace('_', ' ')} / plant only: {ratio[name + '_over_plant']:.3g} wall, "
+                    f"{ratio[name + '_over_plant_cpu']:.3g} CPU time"
+                )
     rep = figures.get("reproduction_wall_s")
     if isinstance(rep, dict):
         if "stages_sum_s" in rep:

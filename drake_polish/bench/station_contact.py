@@ -71,8 +71,11 @@ def plant_only_real_time_factor(scenario, depth: float, sim_time: float) -> tupl
     wall, cpu = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(0.05 + sim_time)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    return sim_time / wall, sim_time / cpu, \
-        plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts()
+    return (
+        sim_time / wall,
+        sim_time / cpu,
+        plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts(),
+    )
 
 
 def best_of(repeat: int, scenario, depth: float, sim_time: float, fn=None) -> tuple[float, float, int]:
@@ -97,18 +100,34 @@ def main() -> None:
             s = with_overrides(nominal, wheel={"resolution_hint": hint}, workpiece={"use_half_space": half_space})
             for rig, fn in (("press", real_time_factor), ("plant_only", plant_only_real_time_factor)):
                 rtf, rtf_cpu, n = best_of(args.repeat, s, CALIBRATED_DEPTH, args.sim_time, fn)
-                rows.append({"rig": rig, "workpiece": "half_space" if half_space else "box",
-                             "resolution_hint_m": hint, "contact": True, "real_time_factor": rtf,
-                             "cpu_real_time_factor": rtf_cpu, "contacts": n})
+                rows.append(
+                    {
+                        "rig": rig,
+                        "workpiece": "half_space" if half_space else "box",
+                        "resolution_hint_m": hint,
+                        "contact": True,
+                        "real_time_factor": rtf,
+                        "cpu_real_time_factor": rtf_cpu,
+                        "contacts": n,
+                    }
+                )
                 print(json.dumps(rows[-1]))
     # The same rig with the wheel held 10 mm above the plate: the cost without contact.
     for rig, fn in (("press", real_time_factor), ("plant_only", plant_only_real_time_factor)):
         rtf, rtf_cpu, n = best_of(args.repeat, nominal, -0.010, args.sim_time, fn)
-        rows.append({"rig": rig, "workpiece": "half_space", "resolution_hint_m": 0.001, "contact": False,
-                     "real_time_factor": rtf, "cpu_real_time_factor": rtf_cpu, "contacts": n})
+        rows.append(
+            {
+                "rig": rig,
+                "workpiece": "half_space",
+                "resolution_hint_m": 0.001,
+                "contact": False,
+                "real_time_factor": rtf,
+                "cpu_real_time_factor": rtf_cpu,
+                "contacts": n,
+            }
+        )
         print(json.dumps(rows[-1]))
-    report = {"load_average": os.getloadavg(), "cpu_count": os.cpu_count(), "sim_time_s": args.sim_time,
-              "rows": rows}
+    report = {"load_average": os.getloadavg(), "cpu_count": os.cpu_count(), "sim_time_s": args.sim_time, "rows": rows}
     if args.out:
         write_json(args.out, report)
 

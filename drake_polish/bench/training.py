@@ -54,16 +54,28 @@ def bench_train(arch: str, backend: str, epochs: int, episodes) -> dict:
         kernel = f"lanes, {kernel_threads()} thread(s)" if lanes_available() else "numba"
     per_epoch = history["epoch_time_s"]
     fixed = max(wall - per_epoch * epochs, 0.0)
-    return {"arch": arch, "backend": backend, "epochs_run": epochs, "wall_s": wall, "cpu_s": cpu,
-            "epoch_ms": 1e3 * per_epoch, "cpu_epoch_ms": 1e3 * cpu / max(epochs, 1),
-            "first_call_s": first_call, "fixed_s": fixed,
-            "train_s_3000": fixed + PAPER_EPOCHS * per_epoch,
-            "cpu_s_3000": cpu / max(epochs, 1) * PAPER_EPOCHS,
-            "extrapolated": epochs != PAPER_EPOCHS, "final": history["final"],
-            "n_parameters": history["n_parameters"], "kernel": kernel,
-            "load_before": load_before, "load_after": os.getloadavg()[0],
-            "train_episodes": len(history["train_episodes"]), "val_episodes": len(history["val_episodes"]),
-            "model": model}
+    return {
+        "arch": arch,
+        "backend": backend,
+        "epochs_run": epochs,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "epoch_ms": 1e3 * per_epoch,
+        "cpu_epoch_ms": 1e3 * cpu / max(epochs, 1),
+        "first_call_s": first_call,
+        "fixed_s": fixed,
+        "train_s_3000": fixed + PAPER_EPOCHS * per_epoch,
+        "cpu_s_3000": cpu / max(epochs, 1) * PAPER_EPOCHS,
+        "extrapolated": epochs != PAPER_EPOCHS,
+        "final": history["final"],
+        "n_parameters": history["n_parameters"],
+        "kernel": kernel,
+        "load_before": load_before,
+        "load_after": os.getloadavg()[0],
+        "train_episodes": len(history["train_episodes"]),
+        "val_episodes": len(history["val_episodes"]),
+        "model": model,
+    }
 
 
 def bench_inference(model, steps: int = 2000, repeats: int = 7) -> tuple[float, float]:
@@ -94,23 +106,34 @@ def main(argv=None) -> int:
     episodes = synthetic_episodes(args.episodes, duration=args.duration, target="dynamic", seed=0)
     results = []
     for arch in args.archs.split(","):
-        for backend in (args.backends.split(",") if arch == "pmdrnn" else ["torch"]):
+        for backend in args.backends.split(",") if arch == "pmdrnn" else ["torch"]:
             r = bench_train(arch, backend, args.epochs, episodes)
             r["inference_us_per_step"], r["inference_cpu_us_per_step"] = bench_inference(r.pop("model"))
             results.append(r)
-            print(f"{arch:7s} {backend:9s} {r['epochs_run']} epochs"
-                  f"{' [' + r['kernel'] + ']' if r['kernel'] else ''}: {r['wall_s']:.1f} s wall "
-                  f"({r['cpu_s']:.1f} s CPU), {r['epoch_ms']:.1f} ms/epoch; 3000 epochs "
-                  f"{'~' if r['extrapolated'] else ''}{r['train_s_3000']:.0f} s wall, "
-                  f"{r['cpu_s_3000']:.0f} s CPU; first call {r['first_call_s']:.1f} s; "
-                  f"val error {r['final'].get('val_error', float('nan')):.3g}; "
-                  f"numpy step {r['inference_us_per_step']:.1f} us wall, "
-                  f"{r['inference_cpu_us_per_step']:.1f} us CPU; load {r['load_before']:.1f} -> "
-                  f"{r['load_after']:.1f}", flush=True)
+            print(
+                f"{arch:7s} {backend:9s} {r['epochs_run']} epochs"
+                f"{' [' + r['kernel'] + ']' if r['kernel'] else ''}: {r['wall_s']:.1f} s wall "
+                f"({r['cpu_s']:.1f} s CPU), {r['epoch_ms']:.1f} ms/epoch; 3000 epochs "
+                f"{'~' if r['extrapolated'] else ''}{r['train_s_3000']:.0f} s wall, "
+                f"{r['cpu_s_3000']:.0f} s CPU; first call {r['first_call_s']:.1f} s; "
+                f"val error {r['final'].get('val_error', float('nan')):.3g}; "
+                f"numpy step {r['inference_us_per_step']:.1f} us wall, "
+                f"{r['inference_cpu_us_per_step']:.1f} us CPU; load {r['load_before']:.1f} -> "
+                f"{r['load_after']:.1f}",
+                flush=True,
+            )
     load = os.getloadavg()
-    write_json(args.out, {"results": results, "episodes": args.episodes, "duration_s": args.duration,
-                          "load_average": load, "cpus": os.cpu_count(),
-                          "note": "measured under shared load" if load[0] > 1.0 else ""})
+    write_json(
+        args.out,
+        {
+            "results": results,
+            "episodes": args.episodes,
+            "duration_s": args.duration,
+            "load_average": load,
+            "cpus": os.cpu_count(),
+            "note": "measured under shared load" if load[0] > 1.0 else "",
+        },
+    )
     print(f"load average {load[0]:.2f} on {os.cpu_count()} CPUs; wrote {args.out}")
     return 0
 

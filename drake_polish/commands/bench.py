@@ -19,28 +19,63 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from drake_polish.bench import GROUPS
 
     parser.add_argument("--out", required=True, metavar="FILE.json", help="results file")
-    parser.add_argument("--quick", action="store_true",
-                        help="smoke run: tiny simulations, 10 training epochs (one free-running evaluation, as every 10 in a real run) extrapolated to 3000, few repeats")
-    parser.add_argument("--repeats", type=int, default=None, metavar="N",
-                        help="repeats per timing (default: 3, quick: 2)")
-    parser.add_argument("--skill", default=None, metavar="DIR",
-                        help="skill for the closed loop and collection (default: demonstrate one: 25 s, quick: 1 s)")
-    parser.add_argument("--feedback", default=None, metavar="CKPT",
-                        help="trained PMDRNN checkpoint for closed_loop_rtf (default: a zero-output stand-in "
-                             "of the same size)")
-    parser.add_argument("--only", nargs="+", choices=GROUPS, default=None, metavar="GROUP",
-                        help=f"run only these groups ({', '.join(GROUPS)})")
-    parser.add_argument("--train-repeats", type=int, default=None, metavar="N",
-                        help="full 3000-epoch trainings per model (default 1)")
-    parser.add_argument("--train-epochs", type=int, default=None, metavar="N",
-                        help="epochs actually trained (default 3000; quick: 10); fewer are extrapolated to 3000")
-    parser.add_argument("--collect-episodes", type=int, default=None, metavar="N",
-                        help="episodes per collection timing (default 4, quick: 2)")
-    parser.add_argument("--reproduction", default=None, metavar="RUN_DIR",
-                        help="a reproduction's run directory: report its wall time from timings.json "
-                             "(nothing is run)")
-    parser.add_argument("--markdown", default=None, metavar="FILE.md",
-                        help="also write the performance table (drake_polish/bench/perf_table.py)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="smoke run: tiny simulations, 10 training epochs (one free-running evaluation, as every 10 in a real run) extrapolated to 3000, few repeats",
+    )
+    parser.add_argument(
+        "--repeats", type=int, default=None, metavar="N", help="repeats per timing (default: 3, quick: 2)"
+    )
+    parser.add_argument(
+        "--skill",
+        default=None,
+        metavar="DIR",
+        help="skill for the closed loop and collection (default: demonstrate one: 25 s, quick: 1 s)",
+    )
+    parser.add_argument(
+        "--feedback",
+        default=None,
+        metavar="CKPT",
+        help="trained PMDRNN checkpoint for closed_loop_rtf (default: a zero-output stand-in of the same size)",
+    )
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        choices=GROUPS,
+        default=None,
+        metavar="GROUP",
+        help=f"run only these groups ({', '.join(GROUPS)})",
+    )
+    parser.add_argument(
+        "--train-repeats", type=int, default=None, metavar="N", help="full 3000-epoch trainings per model (default 1)"
+    )
+    parser.add_argument(
+        "--train-epochs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="epochs actually trained (default 3000; quick: 10); fewer are extrapolated to 3000",
+    )
+    parser.add_argument(
+        "--collect-episodes",
+        type=int,
+        default=None,
+        metavar="N",
+        help="episodes per collection timing (default 4, quick: 2)",
+    )
+    parser.add_argument(
+        "--reproduction",
+        default=None,
+        metavar="RUN_DIR",
+        help="a reproduction's run directory: report its wall time from timings.json (nothing is run)",
+    )
+    parser.add_argument(
+        "--markdown",
+        default=None,
+        metavar="FILE.md",
+        help="also write the performance table (drake_polish/bench/perf_table.py)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -9,32 +9,54 @@ from pathlib import Path
 
 from drake_polish.commands import add_scenario_arguments, scenario_from_args
 
-HELP = ("collect training episodes (perturbed environments: nominal skill vs demonstrator) "
-        "on local processes or a Dask cluster; re-running resumes")
+HELP = (
+    "collect training episodes (perturbed environments: nominal skill vs demonstrator) "
+    "on local processes or a Dask cluster; re-running resumes"
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from drake_polish.data.datasets import DatasetConfig
 
     d = DatasetConfig()
-    parser.add_argument("--dataset", type=int, choices=(1, 2), required=True,
-                        help="1: the path's start and end points vary over the plate; 2: they stay")
-    parser.add_argument("--episodes", type=int, default=d.episodes, metavar="N",
-                        help=f"number of episodes (default {d.episodes})")
-    parser.add_argument("--nominal-episodes", type=int, default=None, metavar="K",
-                        help=f"of which in the nominal environment (default {d.nominal_episodes}, "
-                             "at most N)")
-    parser.add_argument("--seed", type=int, default=d.seed,
-                        help="episode i has seed SEED + i (default %(default)s)")
-    parser.add_argument("--skill", required=True, metavar="DIR",
-                        help="the nominal skill (from drake-polish demonstrate)")
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="seconds of skill per episode (default: the whole skill)")
-    parser.add_argument("--workers", type=int, default=None, metavar="K",
-                        help="local worker processes (default: the number of CPUs)")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="a Dask scheduler, e.g. tcp://HOST:8786, instead of local processes "
-                             "(workers need drake_polish installed and the skill and --out paths)")
+    parser.add_argument(
+        "--dataset",
+        type=int,
+        choices=(1, 2),
+        required=True,
+        help="1: the path's start and end points vary over the plate; 2: they stay",
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=d.episodes, metavar="N", help=f"number of episodes (default {d.episodes})"
+    )
+    parser.add_argument(
+        "--nominal-episodes",
+        type=int,
+        default=None,
+        metavar="K",
+        help=f"of which in the nominal environment (default {d.nominal_episodes}, at most N)",
+    )
+    parser.add_argument("--seed", type=int, default=d.seed, help="episode i has seed SEED + i (default %(default)s)")
+    parser.add_argument(
+        "--skill", required=True, metavar="DIR", help="the nominal skill (from drake-polish demonstrate)"
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="seconds of skill per episode (default: the whole skill)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=None, metavar="K", help="local worker processes (default: the number of CPUs)"
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a Dask scheduler, e.g. tcp://HOST:8786, instead of local processes "
+        "(workers need drake_polish installed and the skill and --out paths)",
+    )
     parser.add_argument("--out", required=True, metavar="DIR", help="episode directory")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_scenario_arguments(parser)
@@ -49,8 +71,9 @@ def run(args: argparse.Namespace) -> int:
     nominal = args.nominal_episodes
     if nominal is None:
         nominal = min(DatasetConfig().nominal_episodes, args.episodes)
-    config = DatasetConfig(dataset=args.dataset, episodes=args.episodes, nominal_episodes=nominal,
-                           seed=args.seed, duration=args.duration)
+    config = DatasetConfig(
+        dataset=args.dataset, episodes=args.episodes, nominal_episodes=nominal, seed=args.seed, duration=args.duration
+    )
     config.validate("--options")
     if not Path(args.skill).is_dir():
         raise InputError(args.skill, "no such skill directory (make one with drake-polish demonstrate)")
@@ -61,9 +84,14 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     specs = collect.make_specs(config, scenario, args.skill, out)
     collect.write_collection_info(out / collect.COLLECTION_FILE, config, scenario, args.skill, sys.argv)
-    summary = collect.run_collection(specs, workers=min(workers, len(specs)), scheduler=args.scheduler,
-                                     progress=not args.no_progress,
-                                     summary_path=out / collect.SUMMARY_FILE, report=print)
+    summary = collect.run_collection(
+        specs,
+        workers=min(workers, len(specs)),
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+        summary_path=out / collect.SUMMARY_FILE,
+        report=print,
+    )
     return 1 if summary.failures else 0
 
 
@@ -78,8 +106,10 @@ def _check_skill(skill_dir) -> None:
     skill = load_skill(skill_dir)
     if skill.expected_force is None:
         # Every episode's nominal run needs F_expected (its dF).
-        raise InputError(Path(skill_dir) / "skill.npz", "the skill has no expected force profile (F_expected); "
-                                                         "refit it with drake-polish demonstrate")
+        raise InputError(
+            Path(skill_dir) / "skill.npz",
+            "the skill has no expected force profile (F_expected); refit it with drake-polish demonstrate",
+        )
     if skill.meta.get("demonstration"):
         # Every episode's target is relative to it (collect.nominal_target_coupling).
         load_demonstration(Path(skill_dir) / skill.meta["demonstration"])

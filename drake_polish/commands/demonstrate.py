@@ -17,8 +17,13 @@ HELP = "record the nominal demonstration, fit the skill (DMP + expected force) a
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_arguments(parser)
     parser.add_argument("--out", required=True, metavar="DIR", help="skill directory to write")
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="length of the pass (default: demonstrator.duration, 25 s)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="length of the pass (default: demonstrator.duration, 25 s)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -34,8 +39,11 @@ def check_sensor_rate(args: argparse.Namespace, scenario) -> None:
         return
     from_file = float(load_scenario(filename=args.scenario).sensor.rate_hz)
     source = "--set" if args.overrides and from_file != rate else args.scenario
-    raise InputError(source, f"must be {SAMPLE_RATE_HZ:g} Hz, the rate demonstrations and datasets are "
-                             f"recorded at (got {rate:g})", key="sensor.rate_hz")
+    raise InputError(
+        source,
+        f"must be {SAMPLE_RATE_HZ:g} Hz, the rate demonstrations and datasets are recorded at (got {rate:g})",
+        key="sensor.rate_hz",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,12 +53,20 @@ def run(args: argparse.Namespace) -> int:
     output_directory(args.out)
     optional_duration(args.duration)
     check_sensor_rate(args, scenario)
-    summary = demonstrate_skill(scenario, args.out, duration=args.duration,
-                                progress=False if args.no_progress else None)
+    summary = demonstrate_skill(
+        scenario, args.out, duration=args.duration, progress=False if args.no_progress else None
+    )
     d, f = summary["demonstrator"], summary["fit"]
-    print(json.dumps({"out": str(args.out), "duration_s": summary["duration_s"],
-                      "demonstrator_force_rmse_n": d["force_rmse_n"],
-                      "fit_position_rms_mm": f["position_rms_mm"],
-                      "fit_orientation_rms_deg": f["orientation_rms_deg"],
-                      "real_time_factor": d["real_time_factor"]}))
+    print(
+        json.dumps(
+            {
+                "out": str(args.out),
+                "duration_s": summary["duration_s"],
+                "demonstrator_force_rmse_n": d["force_rmse_n"],
+                "fit_position_rms_mm": f["position_rms_mm"],
+                "fit_orientation_rms_deg": f["orientation_rms_deg"],
+                "real_time_factor": d["real_time_factor"],
+            }
+        )
+    )
     return 0

@@ -17,17 +17,22 @@ HELP = "draw the closed loop (Graphviz) to FILE.svg (or .png, .pdf, .dot)"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_arguments(parser)
     parser.add_argument("--out", required=True, metavar="FILE", help="FILE.svg, .png, .pdf or .dot")
-    parser.add_argument("--skill", default=None, metavar="DIR",
-                        help="skill directory (default: a skill fitted to the demonstrator's path, no simulation)")
-    parser.add_argument("--feedback", default="none", metavar="none|FILE",
-                        help="draw with a feedback model in the coupling slot")
+    parser.add_argument(
+        "--skill",
+        default=None,
+        metavar="DIR",
+        help="skill directory (default: a skill fitted to the demonstrator's path, no simulation)",
+    )
+    parser.add_argument(
+        "--feedback", default="none", metavar="none|FILE", help="draw with a feedback model in the coupling slot"
+    )
     parser.add_argument("--depth", type=int, default=1, help="Graphviz max_depth (default 1)")
     parser.add_argument("--loggers", action="store_true", help="draw the log sinks too")
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish.sim.closed_loop import build_polishing_diagram, drawing_skill
     from drake_polish.fileio import atomic_path, write_text
+    from drake_polish.sim.closed_loop import build_polishing_diagram, drawing_skill
 
     out = Path(args.out)
     fmt = out.suffix.lower().lstrip(".")
@@ -52,8 +57,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         exe = shutil.which("dot")
         if exe is None:
-            raise InputError("dot", f"Graphviz is not installed (apt-get install graphviz); "
-                                    f"write {out.with_suffix('.dot').name} instead")
+            raise InputError(
+                "dot",
+                f"Graphviz is not installed (apt-get install graphviz); write {out.with_suffix('.dot').name} instead",
+            )
         with atomic_path(out) as tmp:
             subprocess.run([exe, f"-T{fmt}", "-o", str(tmp)], input=dot.encode(), check=True)
     print(out)

@@ -19,17 +19,16 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
 
 from drake_polish.commands import add_scenario_arguments, scenario_from_args
 from drake_polish.errors import InputError
 from drake_polish.scenario import Scenario
+from drake_polish.sim.contact_realism import add_sensor_filter
+from drake_polish.sim.physics import FRICTION_PERIOD
 from drake_polish.sim.station import Station, add_station, tcp_ik
 from drake_polish.sim.systems.ft_sensor import FtSensor
 from drake_polish.sim.systems.wheel_friction import WheelFriction
-from drake_polish.sim.contact_realism import add_sensor_filter
-from drake_polish.sim.physics import FRICTION_PERIOD
-from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 
 HELP = "hold the wheel pressed into the plate (--depth or --force) and print the steady contact as JSON"
 
@@ -47,17 +46,32 @@ CALIBRATED_DEPTH = 0.00125  # m: 22 N with the calibrated felt (models/tool/READ
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     target = parser.add_mutually_exclusive_group(required=True)
-    target.add_argument("--depth", type=float, metavar="METRES",
-                        help="depth of the wheel rim below the plate surface, e.g. 0.00125")
+    target.add_argument(
+        "--depth", type=float, metavar="METRES", help="depth of the wheel rim below the plate surface, e.g. 0.00125"
+    )
     target.add_argument("--force", type=float, metavar="NEWTONS", help="normal force to hold, e.g. 22")
-    parser.add_argument("--duration", type=float, default=3.0, metavar="SECONDS",
-                        help="longest simulated time before giving up on a steady state (default 3)")
-    parser.add_argument("--hold", type=float, default=None, metavar="S",
-                        help="a step indentation (to --depth, or the calibrated depth) held S seconds "
-                             "instead of the search for a steady state; with --trace")
-    parser.add_argument("--trace", default=None, metavar="FILE.csv",
-                        help="with --hold: write t and the normal force at the plant rate, and the F/T "
-                             "samples (their normal force, empty between samples)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=3.0,
+        metavar="SECONDS",
+        help="longest simulated time before giving up on a steady state (default 3)",
+    )
+    parser.add_argument(
+        "--hold",
+        type=float,
+        default=None,
+        metavar="S",
+        help="a step indentation (to --depth, or the calibrated depth) held S seconds "
+        "instead of the search for a steady state; with --trace",
+    )
+    parser.add_argument(
+        "--trace",
+        default=None,
+        metavar="FILE.csv",
+        help="with --hold: write t and the normal force at the plant rate, and the F/T "
+        "samples (their normal force, empty between samples)",
+    )
     add_scenario_arguments(parser)
 
 
@@ -82,8 +96,14 @@ def run(args: argparse.Namespace) -> int:
     if args.trace:
         raise InputError("--trace", "needs --hold")
     result = press(scenario, depth=args.depth, force=args.force, max_time=args.duration)
-    print(json.dumps({k: result[k] for k in
-                      ("depth_mm", "normal_force_n", "friction_force_n", "spindle_torque_nm", "real_time_factor")}))
+    print(
+        json.dumps(
+            {
+                k: result[k]
+                for k in ("depth_mm", "normal_force_n", "friction_force_n", "spindle_torque_nm", "real_time_factor")
+            }
+        )
+    )
     return 0
 
 
@@ -118,8 +138,9 @@ class PressHold(LeafSystem):
         self._X_BT_target = station.X_BT_home(-self._d0)
         self._q0 = tcp_ik(station, self._X_BT_target, station.q_home)
         plant.SetPositions(self._context, station.arm, self._q0)
-        self._arm_v = plant.GetVelocitiesFromArray(
-            station.arm, np.arange(plant.num_velocities(), dtype=float)).astype(int)
+        self._arm_v = plant.GetVelocitiesFromArray(station.arm, np.arange(plant.num_velocities(), dtype=float)).astype(
+            int
+        )
         self._J0 = self._tcp_jacobian()
         self._n = station.n_B
         self._state_port = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
@@ -127,13 +148,15 @@ class PressHold(LeafSystem):
         self._xi = self.DeclareDiscreteState(6)
         self._period = period
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_offset)
-        self.DeclareVectorOutputPort("desired_state", 12, self._calc_desired_state,
-                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "desired_state", 12, self._calc_desired_state, prerequisites_of_calc={self.xd_ticket()}
+        )
 
     def _tcp_jacobian(self) -> np.ndarray:
         st = self._station
-        return st.plant.CalcJacobianSpatialVelocity(self._context, JacobianWrtVariable.kV, st.tcp_frame,
-                                                    np.zeros(3), st.base_frame, st.base_frame)[:, self._arm_v]
+        return st.plant.CalcJacobianSpatialVelocity(
+            self._context, JacobianWrtVariable.kV, st.tcp_frame, np.zeros(3), st.base_frame, st.base_frame
+        )[:, self._arm_v]
 
     @property
     def q_start(self) -> np.ndarray:
@@ -183,13 +206,13 @@ class PressRig:
     loggers: dict = None  # build_press(log=True): "fast" (plant rate) and "samples" (F/T rate) F_Tc_B
 
 
-def build_press(scenario: Scenario, depth: float | None = None, force: float | None = None,
-                log: bool = False, stiff: bool = False) -> PressRig:
+def build_press(
+    scenario: Scenario, depth: float | None = None, force: float | None = None, log: bool = False, stiff: bool = False
+) -> PressRig:
     """stiff: the arm's hold gains x STEP_STIFFNESS_SCALE (Kd x its square root), for a step
     indentation that the arm's compliance does not smear (press_trace)."""
     builder = DiagramBuilder()
-    kp, kd = ((HOLD_KP * STEP_STIFFNESS_SCALE, HOLD_KD * np.sqrt(STEP_STIFFNESS_SCALE)) if stiff
-              else (HOLD_KP, HOLD_KD))
+    kp, kd = (HOLD_KP * STEP_STIFFNESS_SCALE, HOLD_KD * np.sqrt(STEP_STIFFNESS_SCALE)) if stiff else (HOLD_KP, HOLD_KD)
     station = add_station(builder, scenario, joint_pd_gains=(kp, kd))
     plant = station.plant
     ft_fast = builder.AddNamedSystem("ft_sensor_fast", FtSensor(station, scenario.sensor, period=0.0))
@@ -201,12 +224,12 @@ def build_press(scenario: Scenario, depth: float | None = None, force: float | N
         builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
     builder.Connect(plant.get_contact_results_output_port(), friction.GetInputPort("contact_results"))
     builder.Connect(plant.get_body_poses_output_port(), friction.GetInputPort("body_poses"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                    friction.GetInputPort("body_spatial_velocities"))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), friction.GetInputPort("body_spatial_velocities"))
     builder.Connect(friction.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
     if scenario.sensor.filter_order > 0:  # the sensor's plant-rate filter (contact_realism)
-        ft = builder.AddNamedSystem("ft_sensor_filtered", FtSensor(station, scenario.sensor, seed=scenario.random_seed,
-                                                                   filtered=True))
+        ft = builder.AddNamedSystem(
+            "ft_sensor_filtered", FtSensor(station, scenario.sensor, seed=scenario.random_seed, filtered=True)
+        )
         builder.Connect(plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
         builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
         f_hold = builder.AddNamedSystem("friction_force_hold", ZeroOrderHold(FRICTION_PERIOD, 3))
@@ -253,8 +276,14 @@ def contact_wrench_at_tcp(station: Station, plant_context, friction_force_W=None
     return {"f_contact_W": f_contact, "w_contact_Tc_W": w, "centroids": centroids, "p_WTc": p_WTc}
 
 
-def press(scenario: Scenario, depth: float | None = None, force: float | None = None,
-          max_time: float = 3.0, settle_window: float = 0.1, force_tolerance: float = 0.01) -> dict:
+def press(
+    scenario: Scenario,
+    depth: float | None = None,
+    force: float | None = None,
+    max_time: float = 3.0,
+    settle_window: float = 0.1,
+    force_tolerance: float = 0.01,
+) -> dict:
     """Simulates the press until the normal force changes by less than `force_tolerance` N
     over `settle_window` s (and the target is met), and returns the steady contact."""
     if (depth is None) == (force is None):
@@ -275,8 +304,9 @@ def press(scenario: Scenario, depth: float | None = None, force: float | None = 
         t = min(t + settle_window, max_time)
         simulator.AdvanceTo(t)
         Fn = float(n @ contact_wrench_at_tcp(station, plant_context)["f_contact_W"])
-        on_target = (abs(station.depth(plant_context) - depth) < 2e-6 if force is None
-                     else abs(Fn - force) < 5 * force_tolerance)
+        on_target = (
+            abs(station.depth(plant_context) - depth) < 2e-6 if force is None else abs(Fn - force) < 5 * force_tolerance
+        )
         if last is not None and abs(Fn - last) < force_tolerance and on_target and t >= 0.3:
             steady = True
             break
@@ -291,8 +321,9 @@ def press(scenario: Scenario, depth: float | None = None, force: float | None = 
     w_expected = contact["w_contact_Tc_W"].copy()
     for c in contact["centroids"]:
         # WheelFriction applies its force at each centroid; with one contact that is the total.
-        w_expected += shift_wrench(np.concatenate([f_fric / len(contact["centroids"]), np.zeros(3)]),
-                                   contact["p_WTc"] - c)
+        w_expected += shift_wrench(
+            np.concatenate([f_fric / len(contact["centroids"]), np.zeros(3)]), contact["p_WTc"] - c
+        )
     return {
         "depth_mm": 1e3 * station.depth(plant_context),
         "normal_force_n": float(n @ contact["f_contact_W"]),
@@ -331,9 +362,16 @@ def press_trace(scenario: Scenario, depth: float | None, hold: float) -> dict:
     keep = t > 0  # the plant's reaction forces exist from its first step on
     ts, Fs = samples.sample_times(), n @ samples.data()[:3]
     keep_s = ts > 0
-    return {"t": t[keep], "Fn": Fn[keep], "t_samples": ts[keep_s], "Fn_samples": Fs[keep_s],
-            "W_samples": samples.data()[:, keep_s],
-            "depth": depth, "hold": hold, "real_time_factor": hold / wall}
+    return {
+        "t": t[keep],
+        "Fn": Fn[keep],
+        "t_samples": ts[keep_s],
+        "Fn_samples": Fs[keep_s],
+        "W_samples": samples.data()[:, keep_s],
+        "depth": depth,
+        "hold": hold,
+        "real_time_factor": hold / wall,
+    }
 
 
 def write_trace(path, trace: dict) -> None:
@@ -352,6 +390,11 @@ def write_trace(path, trace: dict) -> None:
 def trace_summary(trace: dict) -> dict:
     t, F = trace["t"], trace["Fn"]
     tail = t >= t[-1] - 0.1
-    return {"depth_mm": 1e3 * trace["depth"], "hold_s": trace["hold"], "first_force_n": float(F[0]),
-            "final_force_n": float(np.mean(F[tail])), "samples": int(trace["t_samples"].size),
-            "real_time_factor": trace["real_time_factor"]}
+    return {
+        "depth_mm": 1e3 * trace["depth"],
+        "hold_s": trace["hold"],
+        "first_force_n": float(F[0]),
+        "final_force_n": float(np.mean(F[tail])),
+        "samples": int(trace["t_samples"].size),
+        "real_time_factor": trace["real_time_factor"],
+    }

@@ -5,23 +5,44 @@ from __future__ import annotations
 import argparse
 import time
 
-HELP = ("reproduce the paper: collect datasets 1 and 2, train PMNN/PMDRNN/linear, evaluate five "
-        "controllers on held-out environments, write figures and report")
+HELP = (
+    "reproduce the paper: collect datasets 1 and 2, train PMNN/PMDRNN/linear, evaluate five "
+    "controllers on held-out environments, write figures and report"
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="run directory (e.g. runs/NAME); re-running resumes")
-    parser.add_argument("--quick", action="store_true",
-                        help="fewer episodes and epochs (the `make demo` sizes); nothing else changes")
+    parser.add_argument(
+        "--quick", action="store_true", help="fewer episodes and epochs (the `make demo` sizes); nothing else changes"
+    )
     parser.add_argument("--config", default=None, help="a ReproduceConfig YAML (sizes, seeds, controllers)")
-    parser.add_argument("--config-set", dest="config_overrides", action="append", default=[], metavar="YAML",
-                        help='override reproduce-config keys, e.g. --config-set "{epochs: 100}"')
-    parser.add_argument("--scenario", default=None, help="nominal scenario YAML (default: models/scenarios/nominal.yaml)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="YAML",
-                        help="override scenario keys with a YAML string")
+    parser.add_argument(
+        "--config-set",
+        dest="config_overrides",
+        action="append",
+        default=[],
+        metavar="YAML",
+        help='override reproduce-config keys, e.g. --config-set "{epochs: 100}"',
+    )
+    parser.add_argument(
+        "--scenario", default=None, help="nominal scenario YAML (default: models/scenarios/nominal.yaml)"
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="YAML",
+        help="override scenario keys with a YAML string",
+    )
     parser.add_argument("--workers", type=int, default=None, help="collection processes (default 2)")
-    parser.add_argument("--meshcat-html", default=None, metavar="FILE",
-                        help="also write a Meshcat replay of the PMDRNN run on the first held-out environment")
+    parser.add_argument(
+        "--meshcat-html",
+        default=None,
+        metavar="FILE",
+        help="also write a Meshcat replay of the PMDRNN run on the first held-out environment",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,10 +62,15 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     report = reproduce(config, args.out, meshcat_html=args.meshcat_html)
     rm = report["force_rmse_n"]
-    print("training error (final): " + "; ".join(
-        f"{d}: PMNN {row['pmnn']:.4g}, PMDRNN {row['pmdrnn']:.4g}" for d, row in report["training_error"].items()))
-    print("force RMSE on held-out environments [N]: " + ", ".join(
-        f"{c} {v:.3f}" for c, v in rm.items() if v is not None))
+    print(
+        "training error (final): "
+        + "; ".join(
+            f"{d}: PMNN {row['pmnn']:.4g}, PMDRNN {row['pmdrnn']:.4g}" for d, row in report["training_error"].items()
+        )
+    )
+    print(
+        "force RMSE on held-out environments [N]: " + ", ".join(f"{c} {v:.3f}" for c, v in rm.items() if v is not None)
+    )
     print(f"reproduction took {time.perf_counter() - start:.0f} s")
     print(f"report: {report['run_dir']}/report.md (and report.json)")
     return 0

@@ -91,16 +91,22 @@ class EpisodeSpec:
         environments such as "plate 1 mm higher"."""
         env = load_scenario(data=self.scenario_yaml)
         env = dataclasses.replace(env, perturbation=perturbation)
-        return dataclasses.replace(self, perturbation=dataclasses.asdict(perturbation),
-                                   nominal=perturbation == type(perturbation)(),
-                                   scenario_yaml=scenario_to_yaml(env))
+        return dataclasses.replace(
+            self,
+            perturbation=dataclasses.asdict(perturbation),
+            nominal=perturbation == type(perturbation)(),
+            scenario_yaml=scenario_to_yaml(env),
+        )
 
     def sidecar_extra(self) -> dict:
         """Further sidecar keys that make the episode traceable and re-runnable."""
-        return {"index": self.index, "nominal": self.nominal,
-                "path_offset": [float(v) for v in self.path_offset],
-                "duration": self.duration,
-                "demonstration": f"{DEMONSTRATIONS_SUBDIR}/{ds.demonstration_filename(self.index)}"}
+        return {
+            "index": self.index,
+            "nominal": self.nominal,
+            "path_offset": [float(v) for v in self.path_offset],
+            "duration": self.duration,
+            "demonstration": f"{DEMONSTRATIONS_SUBDIR}/{ds.demonstration_filename(self.index)}",
+        }
 
 
 @dataclass
@@ -113,8 +119,9 @@ class EpisodeResult:
     cpu_s: float = 0.0  # the worker process's CPU time: a cost measure a shared machine does not inflate
 
 
-def make_specs(config: ds.DatasetConfig, scenario: Scenario, skill_dir: str | os.PathLike,
-               out_dir: str | os.PathLike) -> list[EpisodeSpec]:
+def make_specs(
+    config: ds.DatasetConfig, scenario: Scenario, skill_dir: str | os.PathLike, out_dir: str | os.PathLike
+) -> list[EpisodeSpec]:
     """The episodes of a dataset: environment and path of each drawn from its own seed."""
     config.validate()
     _check_path_on_plate(config, scenario)
@@ -126,15 +133,25 @@ def make_specs(config: ds.DatasetConfig, scenario: Scenario, skill_dir: str | os
         demonstrator = dataclasses.replace(
             scenario.demonstrator,
             start=[float(scenario.demonstrator.start[k] + offset[k]) for k in range(2)],
-            end=[float(scenario.demonstrator.end[k] + offset[k]) for k in range(2)])
-        env = dataclasses.replace(scenario, perturbation=perturbation, demonstrator=demonstrator,
-                                  random_seed=config.episode_seed(i))
-        specs.append(EpisodeSpec(
-            index=i, seed=config.episode_seed(i), dataset=config.dataset,
-            nominal=config.is_nominal(i), perturbation=dataclasses.asdict(perturbation),
-            path_offset=offset, scenario_yaml=scenario_to_yaml(env),
-            skill_dir=str(Path(skill_dir).resolve()), out_dir=str(Path(out_dir).resolve()),
-            duration=config.duration))
+            end=[float(scenario.demonstrator.end[k] + offset[k]) for k in range(2)],
+        )
+        env = dataclasses.replace(
+            scenario, perturbation=perturbation, demonstrator=demonstrator, random_seed=config.episode_seed(i)
+        )
+        specs.append(
+            EpisodeSpec(
+                index=i,
+                seed=config.episode_seed(i),
+                dataset=config.dataset,
+                nominal=config.is_nominal(i),
+                perturbation=dataclasses.asdict(perturbation),
+                path_offset=offset,
+                scenario_yaml=scenario_to_yaml(env),
+                skill_dir=str(Path(skill_dir).resolve()),
+                out_dir=str(Path(out_dir).resolve()),
+                duration=config.duration,
+            )
+        )
     return specs
 
 
@@ -151,17 +168,27 @@ def _check_path_on_plate(config: ds.DatasetConfig, scenario: Scenario) -> None:
     line = end - start
     length = float(np.hypot(*line))
     perp = np.array([-line[1], line[0]]) / length if length > 1e-9 else np.array([0.0, 1.0])
-    corners = np.array([start + d.stroke_amplitude * perp, start - d.stroke_amplitude * perp,
-                        end + d.stroke_amplitude * perp, end - d.stroke_amplitude * perp])
+    corners = np.array(
+        [
+            start + d.stroke_amplitude * perp,
+            start - d.stroke_amplitude * perp,
+            end + d.stroke_amplitude * perp,
+            end - d.stroke_amplitude * perp,
+        ]
+    )
     reach = np.max(np.abs(corners), axis=0) + shift
     margin = max(scenario.wheel.radius, 0.5 * scenario.wheel.width) + config.ranges.lateral_shift
     half = 0.5 * np.asarray(scenario.workpiece.size[:2], dtype=float)
     if np.any(reach + margin > half):
         axis = "xy"[int(np.argmax(reach + margin - half))]
-        raise InputError("dataset", f"the polishing path reaches {1e3 * float(np.max(reach)):.0f} mm from the "
-                                    f"plate centre (with the wheel {1e3 * margin:.0f} mm more) but the plate's "
-                                    f"half size is {1e3 * half[0]:.0f} x {1e3 * half[1]:.0f} mm: lower path_shift "
-                                    f"or the demonstrator's stroke ({axis})", key="path_shift")
+        raise InputError(
+            "dataset",
+            f"the polishing path reaches {1e3 * float(np.max(reach)):.0f} mm from the "
+            f"plate centre (with the wheel {1e3 * margin:.0f} mm more) but the plate's "
+            f"half size is {1e3 * half[0]:.0f} x {1e3 * half[1]:.0f} mm: lower path_shift "
+            f"or the demonstrator's stroke ({axis})",
+            key="path_shift",
+        )
 
 
 # ---------------------------------------------------------------------------------------
@@ -201,13 +228,30 @@ def compute_episode(spec: EpisodeSpec) -> EpisodeResult:
     extra["nominal_run"] = _deterministic(nominal_metrics)
     extra["demonstrator"] = _deterministic(demo.metrics)
     episode = ds.TrainingEpisode(
-        t=t, dF=np.asarray(log["dF"], dtype=float)[:n], s=phase[:, 0], u=phase[:, 1], C=C,
-        seed=spec.seed, dataset=spec.dataset, perturbation=spec.perturbation,
-        scenario=spec.scenario_yaml, skill=spec.skill_dir, extra=extra)
-    record = to_record(demo, env, seed=spec.seed, dataset=spec.dataset, index=spec.index,
-                       nominal=spec.nominal, role="corrected demonstration")
-    return EpisodeResult(episode=episode, demonstration=record, wall_s=time.perf_counter() - start,
-                         cpu_s=time.process_time() - cpu_start)
+        t=t,
+        dF=np.asarray(log["dF"], dtype=float)[:n],
+        s=phase[:, 0],
+        u=phase[:, 1],
+        C=C,
+        seed=spec.seed,
+        dataset=spec.dataset,
+        perturbation=spec.perturbation,
+        scenario=spec.scenario_yaml,
+        skill=spec.skill_dir,
+        extra=extra,
+    )
+    record = to_record(
+        demo,
+        env,
+        seed=spec.seed,
+        dataset=spec.dataset,
+        index=spec.index,
+        nominal=spec.nominal,
+        role="corrected demonstration",
+    )
+    return EpisodeResult(
+        episode=episode, demonstration=record, wall_s=time.perf_counter() - start, cpu_s=time.process_time() - cpu_start
+    )
 
 
 def corrected_target(skill, skill_dir, t, p, smoothing=None) -> tuple[np.ndarray, str]:
@@ -244,9 +288,17 @@ def first_row_held(C: np.ndarray) -> np.ndarray:
     return C
 
 
-def episode_from_records(skill_dir, nominal_run: ds.DemonstrationRecord, corrected: ds.DemonstrationRecord,
-                         *, seed: int = 0, dataset: int = 0, offset_B=(0.0, 0.0, 0.0),
-                         smoothing: float | None = None, **extra) -> ds.TrainingEpisode:
+def episode_from_records(
+    skill_dir,
+    nominal_run: ds.DemonstrationRecord,
+    corrected: ds.DemonstrationRecord,
+    *,
+    seed: int = 0,
+    dataset: int = 0,
+    offset_B=(0.0, 0.0, 0.0),
+    smoothing: float | None = None,
+    **extra,
+) -> ds.TrainingEpisode:
     """A training episode from two recordings in one (real) environment, e.g. two
     `import-rtde` records of a UR16e: `nominal_run` the nominal skill executed there without
     feedback, `corrected` the corrected demonstration there. Both must start at the skill's
@@ -264,19 +316,27 @@ def episode_from_records(skill_dir, nominal_run: ds.DemonstrationRecord, correct
     for name, rec in (("nominal_run", nominal_run), ("corrected", corrected)):
         ds.validate_demonstration(rec, rec.path or name)
         if abs(rec.t[0]) > 0.5 / ds.SAMPLE_RATE_HZ:
-            raise InputError(rec.path or name, f"must start at the skill's start, t = 0 (got {rec.t[0]:.3f} s)",
-                             key="t")
+            raise InputError(
+                rec.path or name, f"must start at the skill's start, t = 0 (got {rec.t[0]:.3f} s)", key="t"
+            )
     C, reference = corrected_target(skill, skill_dir, corrected.t, corrected.p, smoothing)
     n = min(nominal_run.n, C.shape[0])
     t = nominal_run.t[:n]
     s = phase(t, skill.dmp.tau, skill.dmp.alpha_s)
-    meta = dict(extra, target_reference=reference,
-                nominal_run=nominal_run.source, corrected=corrected.source)
+    meta = dict(extra, target_reference=reference, nominal_run=nominal_run.source, corrected=corrected.source)
     return ds.TrainingEpisode(
-        t=t, dF=nominal_run.wrench[:n] - skill.expected_force(s), s=s,
-        u=phase_velocity(s, skill.dmp.alpha_s), C=C[:n], seed=seed, dataset=dataset,
-        perturbation=dict(corrected.perturbation), scenario=corrected.scenario,
-        skill=str(Path(skill_dir).resolve()), extra=meta)
+        t=t,
+        dF=nominal_run.wrench[:n] - skill.expected_force(s),
+        s=s,
+        u=phase_velocity(s, skill.dmp.alpha_s),
+        C=C[:n],
+        seed=seed,
+        dataset=dataset,
+        perturbation=dict(corrected.perturbation),
+        scenario=corrected.scenario,
+        skill=str(Path(skill_dir).resolve()),
+        extra=meta,
+    )
 
 
 def nominal_target_coupling(skill_dir, smoothing=None) -> np.ndarray | None:
@@ -325,8 +385,11 @@ def translated_skill(skill, offset_B: np.ndarray):
     start_y = np.array(arrays["start_y"], dtype=float)
     start_y[:3] += offset_B
     arrays["start_y"] = start_y
-    return Skill(dmp=CartesianDmp.from_arrays(arrays), expected_force=skill.expected_force,
-                 meta=dict(skill.meta, path_offset_B=offset_B.tolist()))
+    return Skill(
+        dmp=CartesianDmp.from_arrays(arrays),
+        expected_force=skill.expected_force,
+        meta=dict(skill.meta, path_offset_B=offset_B.tolist()),
+    )
 
 
 def write_result(spec: EpisodeSpec, result: EpisodeResult) -> Path:
@@ -355,17 +418,28 @@ def check_finished(spec: EpisodeSpec) -> bool:
     try:
         meta = json.loads(side.read_text())
     except (OSError, json.JSONDecodeError) as err:
-        raise InputError(side, f"unreadable sidecar of a finished episode ({err}); delete the pair to redo it") from None
+        raise InputError(
+            side, f"unreadable sidecar of a finished episode ({err}); delete the pair to redo it"
+        ) from None
     # Everything that determines the episode's numbers: a re-run with other options
     # (seed, dataset, --set, --skill, --duration) must not be mixed with these files.
-    mine = {"seed": spec.seed, "dataset": spec.dataset, "perturbation": spec.perturbation,
-            "path_offset": [float(v) for v in spec.path_offset], "duration": spec.duration,
-            "skill": spec.skill_dir, "scenario": spec.scenario_yaml}
+    mine = {
+        "seed": spec.seed,
+        "dataset": spec.dataset,
+        "perturbation": spec.perturbation,
+        "path_offset": [float(v) for v in spec.path_offset],
+        "duration": spec.duration,
+        "skill": spec.skill_dir,
+        "scenario": spec.scenario_yaml,
+    }
     theirs = {k: meta.get(k) for k in mine}
     if theirs != json.loads(json.dumps(mine)):
         diff = [k for k in mine if theirs[k] != json.loads(json.dumps(mine[k]))]
-        raise InputError(side, f"belongs to a different collection (other {', '.join(diff)}); "
-                               "use another --out directory or the same options as before")
+        raise InputError(
+            side,
+            f"belongs to a different collection (other {', '.join(diff)}); "
+            "use another --out directory or the same options as before",
+        )
     return True
 
 
@@ -429,12 +503,16 @@ class CollectSummary:
         return d
 
     def text(self) -> str:
-        lines = [f"{self.written} written, {self.skipped} already there, {len(self.failures)} failed"
-                 f" of {self.requested} episodes in {self.elapsed_s:.1f} s"
-                 f" ({self.episodes_per_min:.2f} episodes/min, {self.backend})"]
+        lines = [
+            f"{self.written} written, {self.skipped} already there, {len(self.failures)} failed"
+            f" of {self.requested} episodes in {self.elapsed_s:.1f} s"
+            f" ({self.episodes_per_min:.2f} episodes/min, {self.backend})"
+        ]
         if self.episode_wall_s:
-            lines.append(f"per episode: {np.mean(self.episode_wall_s):.1f} s wall, "
-                         f"{np.mean(self.episode_cpu_s):.1f} s CPU in the worker")
+            lines.append(
+                f"per episode: {np.mean(self.episode_wall_s):.1f} s wall, "
+                f"{np.mean(self.episode_cpu_s):.1f} s CPU in the worker"
+            )
         for f in self.failures:
             lines.append(f"FAILED episode {f['index']} (seed {f['seed']}): {f['error']}")
         if self.interrupted:
@@ -444,10 +522,16 @@ class CollectSummary:
         return "\n".join(lines)
 
 
-def run_collection(specs: Sequence[EpisodeSpec], *, compute: Callable[[EpisodeSpec], EpisodeResult] = compute_episode,
-                   workers: int = 1, scheduler=None, progress: bool = True,
-                   summary_path: str | os.PathLike | None = None,
-                   report: Callable[[str], None] | None = None) -> CollectSummary:
+def run_collection(
+    specs: Sequence[EpisodeSpec],
+    *,
+    compute: Callable[[EpisodeSpec], EpisodeResult] = compute_episode,
+    workers: int = 1,
+    scheduler=None,
+    progress: bool = True,
+    summary_path: str | os.PathLike | None = None,
+    report: Callable[[str], None] | None = None,
+) -> CollectSummary:
     """Runs `compute` for every unfinished spec on the chosen back end; writes each result
     as it arrives; returns (and writes to `summary_path`) the summary.
 
@@ -456,8 +540,9 @@ def run_collection(specs: Sequence[EpisodeSpec], *, compute: Callable[[EpisodeSp
     not started, keeps everything written, writes the summary and re-raises. `report`, if
     given, receives the summary's text at the end (also after an interrupt).
     """
-    summary = CollectSummary(requested=len(specs),
-                             backend=f"dask {scheduler}" if scheduler is not None else f"{workers} local worker(s)")
+    summary = CollectSummary(
+        requested=len(specs), backend=f"dask {scheduler}" if scheduler is not None else f"{workers} local worker(s)"
+    )
     pending = []
     for spec in specs:
         if check_finished(spec):
@@ -467,8 +552,15 @@ def run_collection(specs: Sequence[EpisodeSpec], *, compute: Callable[[EpisodeSp
     for out_dir in {Path(s.out_dir) for s in pending}:
         _remove_stale_temporaries(out_dir)
     start = time.perf_counter()
-    bar = tqdm(total=len(specs), initial=summary.skipped, unit="episode", desc="collect",
-               disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    bar = tqdm(
+        total=len(specs),
+        initial=summary.skipped,
+        unit="episode",
+        desc="collect",
+        disable=not progress,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
     try:
         if pending:
             with open_executor(workers, scheduler) as executor:
@@ -497,9 +589,14 @@ def _run_pending(executor: cf.Executor, pending: list[EpisodeSpec], compute, sum
                     raise TypeError(f"episode function returned {type(result).__name__}, not EpisodeResult")
                 write_result(spec, result)
             except Exception as err:  # noqa: BLE001 - one episode's failure must not stop the others
-                summary.failures.append({
-                    "index": spec.index, "seed": spec.seed, "error": f"{type(err).__name__}: {err}",
-                    "traceback": "".join(traceback.format_exception(err))})
+                summary.failures.append(
+                    {
+                        "index": spec.index,
+                        "seed": spec.seed,
+                        "error": f"{type(err).__name__}: {err}",
+                        "traceback": "".join(traceback.format_exception(err)),
+                    }
+                )
                 bar.write(f"episode {spec.index} (seed {spec.seed}) failed: {type(err).__name__}: {err}")
             else:
                 summary.written += 1
@@ -527,11 +624,22 @@ def _remove_stale_temporaries(out_dir: Path) -> None:
                     tmp.unlink()
 
 
-def write_collection_info(path: str | os.PathLike, config: ds.DatasetConfig, scenario: Scenario,
-                          skill_dir: str | os.PathLike, argv: Sequence[str] | None = None) -> None:
+def write_collection_info(
+    path: str | os.PathLike,
+    config: ds.DatasetConfig,
+    scenario: Scenario,
+    skill_dir: str | os.PathLike,
+    argv: Sequence[str] | None = None,
+) -> None:
     """collection.json: how the directory's episodes were made (config, base scenario, skill)."""
-    write_json(path, {
-        "format": "drake_polish.collection", "version": 1,
-        "config": to_jsonable(config), "scenario": scenario_to_yaml(scenario),
-        "skill": str(Path(skill_dir).resolve()), "command": list(argv) if argv is not None else None,
-    })
+    write_json(
+        path,
+        {
+            "format": "drake_polish.collection",
+            "version": 1,
+            "config": to_jsonable(config),
+            "scenario": scenario_to_yaml(scenario),
+            "skill": str(Path(skill_dir).resolve()),
+            "command": list(argv) if argv is not None else None,
+        },
+    )

@@ -140,9 +140,15 @@ class TrainingEpisode(_ArraysEqual):
 
     def metadata(self) -> dict:
         meta = dict(self.extra)
-        meta.update(format=EPISODE_FORMAT, version=EPISODE_VERSION, seed=int(self.seed),
-                    dataset=int(self.dataset), perturbation=to_jsonable(self.perturbation),
-                    scenario=str(self.scenario), skill=str(self.skill))
+        meta.update(
+            format=EPISODE_FORMAT,
+            version=EPISODE_VERSION,
+            seed=int(self.seed),
+            dataset=int(self.dataset),
+            perturbation=to_jsonable(self.perturbation),
+            scenario=str(self.scenario),
+            skill=str(self.skill),
+        )
         return meta
 
 
@@ -182,9 +188,16 @@ def load_episode(path: str | os.PathLike) -> TrainingEpisode:
     if not isinstance(meta["perturbation"], dict):
         raise InputError(sidecar_path(path), "must be an object", key="perturbation")
     extra = {k: v for k, v in meta.items() if k not in EPISODE_KEYS + ("format", "version")}
-    ep = TrainingEpisode(**arrays, seed=meta["seed"], dataset=meta["dataset"],
-                         perturbation=meta["perturbation"], scenario=str(meta["scenario"]),
-                         skill=str(meta["skill"]), extra=extra, path=path)
+    ep = TrainingEpisode(
+        **arrays,
+        seed=meta["seed"],
+        dataset=meta["dataset"],
+        perturbation=meta["perturbation"],
+        scenario=str(meta["scenario"]),
+        skill=str(meta["skill"]),
+        extra=extra,
+        path=path,
+    )
     validate_episode(ep, path)
     return ep
 
@@ -244,10 +257,14 @@ class DemonstrationRecord(_ArraysEqual):
 
     def metadata(self) -> dict:
         meta = dict(self.extra)
-        meta.update(format=DEMONSTRATION_FORMAT, version=DEMONSTRATION_VERSION,
-                    seed=None if self.seed is None else int(self.seed),
-                    perturbation=to_jsonable(self.perturbation), scenario=str(self.scenario),
-                    source=str(self.source))
+        meta.update(
+            format=DEMONSTRATION_FORMAT,
+            version=DEMONSTRATION_VERSION,
+            seed=None if self.seed is None else int(self.seed),
+            perturbation=to_jsonable(self.perturbation),
+            scenario=str(self.scenario),
+            source=str(self.source),
+        )
         return meta
 
 
@@ -259,8 +276,12 @@ def validate_demonstration(rec: DemonstrationRecord, source: str | os.PathLike =
     err = np.abs(np.linalg.norm(rec.q, axis=1) - 1.0)
     if np.any(err > QUATERNION_NORM_TOLERANCE):
         bad = int(np.argmax(err))
-        raise InputError(source, f"quaternions must be unit length within {QUATERNION_NORM_TOLERANCE:g} "
-                                 f"(sample {bad}: |q| = {np.linalg.norm(rec.q[bad]):.6g})", key="q")
+        raise InputError(
+            source,
+            f"quaternions must be unit length within {QUATERNION_NORM_TOLERANCE:g} "
+            f"(sample {bad}: |q| = {np.linalg.norm(rec.q[bad]):.6g})",
+            key="q",
+        )
 
 
 def save_demonstration(path: str | os.PathLike, rec: DemonstrationRecord) -> Path:
@@ -273,16 +294,23 @@ def save_demonstration(path: str | os.PathLike, rec: DemonstrationRecord) -> Pat
 
 def load_demonstration(path: str | os.PathLike) -> DemonstrationRecord:
     path = npz_path(path)
-    arrays, meta = _read_pair(path, DEMONSTRATION_ARRAYS, DEMONSTRATION_FORMAT,
-                              DEMONSTRATION_VERSION, DEMONSTRATION_KEYS)
+    arrays, meta = _read_pair(
+        path, DEMONSTRATION_ARRAYS, DEMONSTRATION_FORMAT, DEMONSTRATION_VERSION, DEMONSTRATION_KEYS
+    )
     if meta["seed"] is not None:
         _check_int(meta, "seed", path)
     if not isinstance(meta["perturbation"], dict):
         raise InputError(sidecar_path(path), "must be an object", key="perturbation")
     extra = {k: v for k, v in meta.items() if k not in DEMONSTRATION_KEYS + ("format", "version")}
-    rec = DemonstrationRecord(**arrays, seed=meta["seed"], perturbation=meta["perturbation"],
-                              scenario=str(meta["scenario"]), source=str(meta["source"]),
-                              extra=extra, path=path)
+    rec = DemonstrationRecord(
+        **arrays,
+        seed=meta["seed"],
+        perturbation=meta["perturbation"],
+        scenario=str(meta["scenario"]),
+        source=str(meta["source"]),
+        extra=extra,
+        path=path,
+    )
     validate_demonstration(rec, path)
     return rec
 
@@ -292,8 +320,7 @@ def demonstration_paths(directory: str | os.PathLike) -> list[Path]:
 
 
 def load_demonstrations(directory: str | os.PathLike) -> list[DemonstrationRecord]:
-    return _load_directory(directory, "demo", load_demonstration, "demonstration",
-                           "demonstration records")
+    return _load_directory(directory, "demo", load_demonstration, "demonstration", "demonstration records")
 
 
 # ---------------------------------------------------------------------------------------
@@ -368,8 +395,7 @@ class DatasetConfig:
         if self.episodes < 1:
             raise InputError(source, f"must be >= 1 (got {self.episodes})", key="episodes")
         if not 0 <= self.nominal_episodes <= self.episodes:
-            raise InputError(source, f"must be in [0, episodes] (got {self.nominal_episodes})",
-                             key="nominal_episodes")
+            raise InputError(source, f"must be in [0, episodes] (got {self.nominal_episodes})", key="nominal_episodes")
         if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
             raise InputError(source, f"must be > 0 (got {self.duration})", key="duration")
         if len(self.path_shift) != 2 or min(self.path_shift) < 0:
@@ -410,14 +436,20 @@ def _check_time(t: np.ndarray, source) -> int:
     dt = np.diff(t)
     if np.any(dt <= 0.0):
         bad = int(np.flatnonzero(dt <= 0.0)[0])
-        raise InputError(source, f"time must be strictly increasing (sample {bad + 1}: "
-                                 f"{t[bad + 1]:.6g} s after {t[bad]:.6g} s)", key="t")
+        raise InputError(
+            source,
+            f"time must be strictly increasing (sample {bad + 1}: {t[bad + 1]:.6g} s after {t[bad]:.6g} s)",
+            key="t",
+        )
     nominal = 1.0 / SAMPLE_RATE_HZ
     off = np.abs(dt - nominal) > RATE_TOLERANCE * nominal
     if np.any(off):
         bad = int(np.flatnonzero(off)[0])
-        raise InputError(source, f"must be sampled at {SAMPLE_RATE_HZ:g} Hz within "
-                                 f"{RATE_TOLERANCE:.0%} (step {bad}: dt = {dt[bad]:.6g} s)", key="t")
+        raise InputError(
+            source,
+            f"must be sampled at {SAMPLE_RATE_HZ:g} Hz within {RATE_TOLERANCE:.0%} (step {bad}: dt = {dt[bad]:.6g} s)",
+            key="t",
+        )
     return n
 
 
@@ -430,7 +462,9 @@ def _check_array(a: np.ndarray, shape: tuple, name: str, source) -> None:
 
 
 def _shape_str(shape: tuple) -> str:
-    return "(" + ", ".join("n" if i == 0 else str(d) for i, d in enumerate(shape)) + ("," if len(shape) == 1 else "") + ")"
+    return (
+        "(" + ", ".join("n" if i == 0 else str(d) for i, d in enumerate(shape)) + ("," if len(shape) == 1 else "") + ")"
+    )
 
 
 def _check_int(meta: dict, key: str, path: Path) -> None:
@@ -445,8 +479,9 @@ def _write_pair(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
     write_json(sidecar_path(path), meta)
 
 
-def _read_pair(path: Path, names: tuple[str, ...], fmt: str, version: int,
-               keys: tuple[str, ...]) -> tuple[dict[str, np.ndarray], dict]:
+def _read_pair(
+    path: Path, names: tuple[str, ...], fmt: str, version: int, keys: tuple[str, ...]
+) -> tuple[dict[str, np.ndarray], dict]:
     side = sidecar_path(path)
     if not path.is_file():
         raise InputError(path, "no such file")
@@ -458,8 +493,9 @@ def _read_pair(path: Path, names: tuple[str, ...], fmt: str, version: int,
     if meta.get("format") != fmt:
         raise InputError(side, f"format must be {fmt!r} (got {meta.get('format')!r})", key="format")
     if meta.get("version") != version:
-        raise InputError(side, f"unsupported version {meta.get('version')!r} (this reader knows {version})",
-                         key="version")
+        raise InputError(
+            side, f"unsupported version {meta.get('version')!r} (this reader knows {version})", key="version"
+        )
     for key in keys:
         if key not in meta:
             raise InputError(side, "missing key", key=key)

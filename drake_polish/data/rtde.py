@@ -53,8 +53,9 @@ def read_rtde_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
-        raise InputError(path, "not a text CSV (a --binary RTDE recording is not supported; "
-                               "record without --binary)") from None
+        raise InputError(
+            path, "not a text CSV (a --binary RTDE recording is not supported; record without --binary)"
+        ) from None
     lines = text.splitlines()
     if not lines or not lines[0].strip():
         raise InputError(path, "empty file: expected a header row (timestamp actual_TCP_pose_0 ...)")
@@ -66,8 +67,12 @@ def read_rtde_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
     index = {name: i for i, name in enumerate(header)}
     missing = [c for c in REQUIRED_COLUMNS if c not in index]
     if missing:
-        raise InputError(path, f"missing column(s) {', '.join(missing)} (the recipe must output "
-                               "timestamp, actual_TCP_pose and actual_TCP_force)", key=missing[0])
+        raise InputError(
+            path,
+            f"missing column(s) {', '.join(missing)} (the recipe must output "
+            "timestamp, actual_TCP_pose and actual_TCP_force)",
+            key=missing[0],
+        )
     columns = {c: [] for c in REQUIRED_COLUMNS}
     for line_no, row in enumerate(reader, start=2):
         if delimiter == " ":
@@ -90,8 +95,14 @@ def read_rtde_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
     return {c: np.asarray(v, dtype=float) for c, v in columns.items()}
 
 
-def resample(t: np.ndarray, p: np.ndarray, q: np.ndarray, wrench: np.ndarray,
-             rate_hz: float = ds.SAMPLE_RATE_HZ, source="recording"):
+def resample(
+    t: np.ndarray,
+    p: np.ndarray,
+    q: np.ndarray,
+    wrench: np.ndarray,
+    rate_hz: float = ds.SAMPLE_RATE_HZ,
+    source="recording",
+):
     """Resamples a pose + wrench recording to `rate_hz` from its first sample.
 
     Returns (t (m,) from 0, p (m, 3), q (m, 4) [w, x, y, z] unit, wrench (m, 6)).
@@ -101,12 +112,18 @@ def resample(t: np.ndarray, p: np.ndarray, q: np.ndarray, wrench: np.ndarray,
     dt = np.diff(t)
     if np.any(dt <= 0.0):
         bad = int(np.flatnonzero(dt <= 0.0)[0])
-        raise InputError(source, f"time must be strictly increasing (sample {bad + 1}: "
-                                 f"{t[bad + 1]!r} after {t[bad]!r})", key=TIME_COLUMN)
+        raise InputError(
+            source,
+            f"time must be strictly increasing (sample {bad + 1}: {t[bad + 1]!r} after {t[bad]!r})",
+            key=TIME_COLUMN,
+        )
     if np.any(dt > MAX_GAP_S):
         bad = int(np.argmax(dt))
-        raise InputError(source, f"a {dt[bad]:.3f} s gap after t = {t[bad] - t[0]:.3f} s "
-                                 f"(more than {MAX_GAP_S} s of missing samples)", key=TIME_COLUMN)
+        raise InputError(
+            source,
+            f"a {dt[bad]:.3f} s gap after t = {t[bad] - t[0]:.3f} s (more than {MAX_GAP_S} s of missing samples)",
+            key=TIME_COLUMN,
+        )
     n_out = int(math.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1
     if n_out < 2:
         raise InputError(source, f"shorter than two samples at {rate_hz:g} Hz", key=TIME_COLUMN)
@@ -123,8 +140,14 @@ def resample(t: np.ndarray, p: np.ndarray, q: np.ndarray, wrench: np.ndarray,
     return t_out, p_out, quat.make_continuous(q_out), w_out
 
 
-def import_rtde(path: str | os.PathLike, *, negate_force: bool = False, start: float | None = None,
-                end: float | None = None, scenario: str = "") -> ds.DemonstrationRecord:
+def import_rtde(
+    path: str | os.PathLike,
+    *,
+    negate_force: bool = False,
+    start: float | None = None,
+    end: float | None = None,
+    scenario: str = "",
+) -> ds.DemonstrationRecord:
     """An RTDE recording as a 50 Hz demonstration record (not yet written).
 
     start / end crop the recording (s from its first sample) before resampling, to keep only
@@ -151,12 +174,27 @@ def import_rtde(path: str | os.PathLike, *, negate_force: bool = False, start: f
     raw_dt = np.diff(t)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     return ds.DemonstrationRecord(
-        t=t_out, p=p_out, q=q_out, wrench=w_out, seed=None, perturbation={}, scenario=scenario,
+        t=t_out,
+        p=p_out,
+        q=q_out,
+        wrench=w_out,
+        seed=None,
+        perturbation={},
+        scenario=scenario,
         source=f"rtde:{path.name}",
-        extra={"rtde": {"file": str(path.resolve()), "sha256": digest, "rows": int(len(cols[TIME_COLUMN])),
-                        "rows_used": int(len(t)), "median_rate_hz": float(1.0 / np.median(raw_dt)),
-                        "start_timestamp": float(t[0]), "first_timestamp": float(t_full0),
-                        "negate_force": bool(negate_force)}})
+        extra={
+            "rtde": {
+                "file": str(path.resolve()),
+                "sha256": digest,
+                "rows": int(len(cols[TIME_COLUMN])),
+                "rows_used": int(len(t)),
+                "median_rate_hz": float(1.0 / np.median(raw_dt)),
+                "start_timestamp": float(t[0]),
+                "first_timestamp": float(t_full0),
+                "negate_force": bool(negate_force),
+            }
+        },
+    )
 
 
 def write_imported(record: ds.DemonstrationRecord, out_dir: str | os.PathLike) -> tuple[Path, bool]:

@@ -1,9 +1,9 @@
 """Cartesian DMPs in pure numpy (no Drake, no torch).
 
-    from drake_polish.dmp import CartesianDmp
-    dmp = CartesianDmp.fit(t, p, q, n_basis=50)
-    t, p, q = dmp.rollout(dt=0.02, coupling=None)
-    C = dmp.target_coupling(t_c, p_c, q_c)
+from drake_polish.dmp import CartesianDmp
+dmp = CartesianDmp.fit(t, p, q, n_basis=50)
+t, p, q = dmp.rollout(dt=0.02, coupling=None)
+C = dmp.target_coupling(t_c, p_c, q_c)
 """
 
 from drake_polish.dmp.basis import PhaseKernels, phase, phase_velocity  # noqa: F401

@@ -79,7 +79,9 @@ def check_times(t, source: str = "demonstration", min_samples: int = 3) -> np.nd
     dt = np.diff(t)
     if np.any(dt <= 0.0):
         k = int(np.flatnonzero(dt <= 0.0)[0])
-        raise InputError(source, f"must be strictly increasing (t[{k + 1}] = {t[k + 1]!r} <= t[{k}] = {t[k]!r})", key="t")
+        raise InputError(
+            source, f"must be strictly increasing (t[{k + 1}] = {t[k + 1]!r} <= t[{k}] = {t[k]!r})", key="t"
+        )
     return t
 
 
@@ -94,8 +96,9 @@ def check_array(x, shape_tail: tuple, n: int | None, key: str, source: str = "de
     return x
 
 
-def check_quaternions(q, n: int | None, key: str = "q", source: str = "demonstration",
-                      tolerance: float = QUATERNION_TOLERANCE) -> np.ndarray:
+def check_quaternions(
+    q, n: int | None, key: str = "q", source: str = "demonstration", tolerance: float = QUATERNION_TOLERANCE
+) -> np.ndarray:
     q = check_array(q, (4,), n, key, source)
     norms = np.linalg.norm(q, axis=-1)
     off = np.abs(norms - 1.0)
@@ -182,11 +185,11 @@ def smooth(t: np.ndarray, y: np.ndarray, half_window: float, degree: int = 3) ->
     # Interior: the fitted polynomial's value at the centre is a fixed convolution.
     k = P[0][::-1]
     for j in range(y.shape[1]):  # a loop over (at most 6) channels, not over samples
-        out[r:n - r, j] = np.convolve(y[:, j], k, mode="valid")
+        out[r : n - r, j] = np.convolve(y[:, j], k, mode="valid")
     # Ends: evaluate the first / last window's polynomial at its off-centre samples.
     E = V @ P  # (2r+1, 2r+1): window values -> fitted values at every window position
     out[:r] = (E @ y[: 2 * r + 1])[:r]
-    out[n - r:] = (E @ y[n - 2 * r - 1:])[r + 1:]
+    out[n - r :] = (E @ y[n - 2 * r - 1 :])[r + 1 :]
     return out
 
 
@@ -270,9 +273,22 @@ class CartesianDmp:
     `step(dt, coupling)` repeatedly; `state` is the current DmpState.
     """
 
-    def __init__(self, *, kernels: PhaseKernels, weights: np.ndarray, tau: float, alpha_s: float,
-                 alpha_p: float, alpha_e: float, start_p, start_q, goal_p, goal_q, start_y,
-                 regularization: float = 0.0):
+    def __init__(
+        self,
+        *,
+        kernels: PhaseKernels,
+        weights: np.ndarray,
+        tau: float,
+        alpha_s: float,
+        alpha_p: float,
+        alpha_e: float,
+        start_p,
+        start_q,
+        goal_p,
+        goal_q,
+        start_y,
+        regularization: float = 0.0,
+    ):
         self.kernels = kernels
         self.weights = np.asarray(weights, dtype=float)  # (M, 6)
         self.tau = float(tau)
@@ -297,10 +313,21 @@ class CartesianDmp:
     # ---- fitting --------------------------------------------------------------------------
 
     @classmethod
-    def fit(cls, t, p, q, n_basis: int = 50, *, alpha_s: float = 1.0, alpha_p: float = 48.0,
-            alpha_e: float = 48.0, regularization: float = 1e-8,
-            quaternion_tolerance: float = QUATERNION_TOLERANCE, hold_at_goal: bool = True,
-            source: str = "demonstration") -> "CartesianDmp":
+    def fit(
+        cls,
+        t,
+        p,
+        q,
+        n_basis: int = 50,
+        *,
+        alpha_s: float = 1.0,
+        alpha_p: float = 48.0,
+        alpha_e: float = 48.0,
+        regularization: float = 1e-8,
+        quaternion_tolerance: float = QUATERNION_TOLERANCE,
+        hold_at_goal: bool = True,
+        source: str = "demonstration",
+    ) -> "CartesianDmp":
         """Fits the forcing terms to a demonstration by ridge regression.
 
         t (n,) s strictly increasing (tau = t[-1] - t[0]); p (n, 3) m; q (n, 4) [w, x, y, z]
@@ -349,9 +376,20 @@ class CartesianDmp:
         A = X.T @ X
         lam = regularization * float(np.trace(A)) / A.shape[0]
         weights = np.linalg.solve(A + lam * np.eye(A.shape[0]), X.T @ F)
-        return cls(kernels=kernels, weights=weights, tau=tau, alpha_s=alpha_s, alpha_p=alpha_p,
-                   alpha_e=alpha_e, start_p=y[0, :3], start_q=quat.product(quat.from_rotation_vector(y[0, 3:]), goal_q),
-                   goal_p=y[-1, :3], goal_q=goal_q, start_y=y[0], regularization=regularization)
+        return cls(
+            kernels=kernels,
+            weights=weights,
+            tau=tau,
+            alpha_s=alpha_s,
+            alpha_p=alpha_p,
+            alpha_e=alpha_e,
+            start_p=y[0, :3],
+            start_q=quat.product(quat.from_rotation_vector(y[0, 3:]), goal_q),
+            goal_p=y[-1, :3],
+            goal_q=goal_q,
+            start_y=y[0],
+            regularization=regularization,
+        )
 
     def forcing_term(self, s) -> np.ndarray:
         """f(s) (..., 6) in transformation-system units (m and rad, tau^2-scaled acceleration)."""
@@ -406,8 +444,9 @@ class CartesianDmp:
     @property
     def state(self) -> DmpState:
         s = float(phase(self._t, self._tau, self.alpha_s))
-        return DmpState(t=self._t, s=s, u=float(phase_velocity(s, self.alpha_s)), y=self._y, yd=self._v_minus,
-                        goal_q=self._goal_q)
+        return DmpState(
+            t=self._t, s=s, u=float(phase_velocity(s, self.alpha_s)), y=self._y, yd=self._v_minus, goal_q=self._goal_q
+        )
 
     def step(self, dt: float = 0.02, coupling=None) -> DmpState:
         """Advances the online DMP by dt with coupling C (3,) or (6,) held over the step
@@ -415,8 +454,9 @@ class CartesianDmp:
         self.check_dt(dt, self._tau)
         c = self._coupling_vector(coupling)
         f = self.forcing_term(phase(self._t, self._tau, self.alpha_s))
-        self._y, self._v_minus, _, _ = leapfrog(self._y, self._v_minus, self._h, f, c, self._g, self.alpha,
-                                                self.ab, self._tau, dt)
+        self._y, self._v_minus, _, _ = leapfrog(
+            self._y, self._v_minus, self._h, f, c, self._g, self.alpha, self.ab, self._tau, dt
+        )
         self._y.flags.writeable = False  # shared with the DmpState handed out, never mutated
         self._v_minus.flags.writeable = False
         self._h = 0.5 * dt
@@ -425,20 +465,40 @@ class CartesianDmp:
 
     # ---- offline --------------------------------------------------------------------------
 
-    def rollout(self, dt: float = 0.02, coupling=None, *, duration: float | None = None,
-                tau: float | None = None, start_p=None, start_q=None, goal_p=None, goal_q=None) -> Rollout:
+    def rollout(
+        self,
+        dt: float = 0.02,
+        coupling=None,
+        *,
+        duration: float | None = None,
+        tau: float | None = None,
+        start_p=None,
+        start_q=None,
+        goal_p=None,
+        goal_q=None,
+    ) -> Rollout:
         """The whole trajectory from rest: (t, p, q) at t = 0, dt, ..., duration (default tau).
 
         coupling: None, an array (n, 3) or (n, 6) (row k acts over [t_k, t_k + dt)), or a
         callable coupling(t, s, state: DmpState) -> (3,) or (6,) called once per step.
         """
-        tr = self.rollout_trajectory(dt, coupling, duration=duration, tau=tau, start_p=start_p,
-                                     start_q=start_q, goal_p=goal_p, goal_q=goal_q)
+        tr = self.rollout_trajectory(
+            dt, coupling, duration=duration, tau=tau, start_p=start_p, start_q=start_q, goal_p=goal_p, goal_q=goal_q
+        )
         return Rollout(tr.t, tr.p, tr.q)
 
-    def rollout_trajectory(self, dt: float = 0.02, coupling=None, *, duration: float | None = None,
-                           tau: float | None = None, start_p=None, start_q=None, goal_p=None,
-                           goal_q=None) -> DmpTrajectory:
+    def rollout_trajectory(
+        self,
+        dt: float = 0.02,
+        coupling=None,
+        *,
+        duration: float | None = None,
+        tau: float | None = None,
+        start_p=None,
+        start_q=None,
+        goal_p=None,
+        goal_q=None,
+    ) -> DmpTrajectory:
         """`rollout` with velocities, accelerations, twist, phase and the coupling used."""
         src = "CartesianDmp.rollout"
         tau_r = self.check_tau(tau, src)
@@ -465,7 +525,9 @@ class CartesianDmp:
         if coupling is not None and not callable_coupling:
             c = np.asarray(coupling, dtype=float)
             if c.ndim != 2 or c.shape[0] != n or c.shape[1] not in (3, 6):
-                raise InputError(src, f"must have shape ({n}, 3) or ({n}, 6) for {n} samples, got {c.shape}", key="coupling")
+                raise InputError(
+                    src, f"must have shape ({n}, 3) or ({n}, 6) for {n} samples, got {c.shape}", key="coupling"
+                )
             if not np.all(np.isfinite(c)):
                 raise InputError(src, "contains NaN or inf", key="coupling")
             C[:, : c.shape[1]] = c
@@ -477,19 +539,39 @@ class CartesianDmp:
         alpha, ab = self.alpha, self.ab
         for k in range(n):
             if callable_coupling:
-                state = DmpState(t=float(t[k]), s=float(s[k]), u=float(self.alpha_s * s[k]), y=y, yd=v_minus,
-                                 goal_q=gq)
+                state = DmpState(t=float(t[k]), s=float(s[k]), u=float(self.alpha_s * s[k]), y=y, yd=v_minus, goal_q=gq)
                 C[k] = self._coupling_vector(coupling(float(t[k]), float(s[k]), state))
             y_next, v_minus, V[k], A[k] = leapfrog(y, v_minus, h, f[k], C[k], g, alpha, ab, tau_r, dt)
             Y[k], y = y, y_next
             h = 0.5 * dt
         p, q = self.pose(Y, gq)
         twist, acc = _tcp_motion(Y, V, A)
-        return DmpTrajectory(t=t, s=s, u=phase_velocity(s, self.alpha_s), y=Y, yd=V, ydd=A, p=p, q=q,
-                             twist=twist, acceleration=acc, coupling=C)
+        return DmpTrajectory(
+            t=t,
+            s=s,
+            u=phase_velocity(s, self.alpha_s),
+            y=Y,
+            yd=V,
+            ydd=A,
+            p=p,
+            q=q,
+            twist=twist,
+            acceleration=acc,
+            coupling=C,
+        )
 
-    def target_coupling(self, t, p, q=None, *, smoothing: float | None = None, tau: float | None = None,
-                        goal_p=None, goal_q=None, source: str = "corrected demonstration") -> np.ndarray:
+    def target_coupling(
+        self,
+        t,
+        p,
+        q=None,
+        *,
+        smoothing: float | None = None,
+        tau: float | None = None,
+        goal_p=None,
+        goal_q=None,
+        source: str = "corrected demonstration",
+    ) -> np.ndarray:
         """Target coupling term of a (corrected) demonstration under this nominal skill.
 
         C_k = tau^2 a_k - alpha (beta (g - y_k) - tau v_k) - f(s_k) with the nominal weights,
@@ -528,10 +610,18 @@ class CartesianDmp:
 
     def to_arrays(self) -> dict:
         return dict(
-            weights=self.weights, centres=self.kernels.centres, widths=self.kernels.widths,
-            tau=np.float64(self.tau), alpha_s=np.float64(self.alpha_s), alpha_p=np.float64(self.alpha_p),
-            alpha_e=np.float64(self.alpha_e), regularization=np.float64(self.regularization),
-            start_p=self.start_p, start_q=self.start_q, goal_p=self.goal_p, goal_q=self.goal_q,
+            weights=self.weights,
+            centres=self.kernels.centres,
+            widths=self.kernels.widths,
+            tau=np.float64(self.tau),
+            alpha_s=np.float64(self.alpha_s),
+            alpha_p=np.float64(self.alpha_p),
+            alpha_e=np.float64(self.alpha_e),
+            regularization=np.float64(self.regularization),
+            start_p=self.start_p,
+            start_q=self.start_q,
+            goal_p=self.goal_p,
+            goal_q=self.goal_q,
             start_y=self.start_y,
         )
 
@@ -559,9 +649,16 @@ class CartesianDmp:
         for k in ("start_q", "goal_q"):
             if abs(np.linalg.norm(get(k, (4,))) - 1.0) > 1e-6:
                 raise InputError(source, f"'{k}' is not a unit quaternion")
-        return cls(kernels=kernels, weights=get("weights", (M, 6)), start_p=get("start_p", (3,)),
-                   start_q=get("start_q", (4,)), goal_p=get("goal_p", (3,)), goal_q=get("goal_q", (4,)),
-                   start_y=get("start_y", (6,)), **scalars)
+        return cls(
+            kernels=kernels,
+            weights=get("weights", (M, 6)),
+            start_p=get("start_p", (3,)),
+            start_q=get("start_q", (4,)),
+            goal_p=get("goal_p", (3,)),
+            goal_q=get("goal_q", (4,)),
+            start_y=get("start_y", (6,)),
+            **scalars,
+        )
 
     def save(self, path: str | os.PathLike) -> None:
         """Writes the skill as a versioned .npz (atomically)."""
@@ -591,8 +688,12 @@ class CartesianDmp:
         # Accuracy (and stability, which needs < 2) of the central-difference scheme.
         omega_dt = dt * math.sqrt(float(np.max(self.ab))) / tau
         if omega_dt > 0.5:
-            raise InputError("CartesianDmp", f"dt = {dt} s is too large for tau = {tau} s "
-                             f"(need dt * sqrt(alpha beta) / tau <= 0.5, got {omega_dt:.3g})", key="dt")
+            raise InputError(
+                "CartesianDmp",
+                f"dt = {dt} s is too large for tau = {tau} s "
+                f"(need dt * sqrt(alpha beta) / tau <= 0.5, got {omega_dt:.3g})",
+                key="dt",
+            )
         self._dt_checked = (dt, tau)
 
     @staticmethod
@@ -638,7 +739,9 @@ def read_npz(path, fmt: str, version: int) -> dict:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
     except Exception as err:
-        raise InputError(path, f"not a readable .npz file ({type(err).__name__}: {' '.join(str(err).split())})") from None
+        raise InputError(
+            path, f"not a readable .npz file ({type(err).__name__}: {' '.join(str(err).split())})"
+        ) from None
     if "format" not in arrays or str(arrays["format"]) != fmt:
         got = str(arrays["format"]) if "format" in arrays else "none"
         raise InputError(path, f"format is '{got}', expected '{fmt}'")

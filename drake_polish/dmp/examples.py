@@ -19,8 +19,14 @@ def rest_to_rest_demo(duration: float = 10.0, rate: float = 50.0):
     x = t / duration
     sg = _min_jerk(x)
     bump = 64 * (x * (1 - x)) ** 3
-    p = np.stack([0.4 + 0.2 * sg + 0.03 * np.sin(2 * np.pi * sg), -0.1 + 0.25 * sg,
-                  0.3 - 0.1 * sg + 0.04 * bump * np.sin(3 * np.pi * x)], axis=1)
+    p = np.stack(
+        [
+            0.4 + 0.2 * sg + 0.03 * np.sin(2 * np.pi * sg),
+            -0.1 + 0.25 * sg,
+            0.3 - 0.1 * sg + 0.04 * bump * np.sin(3 * np.pi * x),
+        ],
+        axis=1,
+    )
     a1 = np.deg2rad(60) * sg
     a2 = np.deg2rad(45) * _min_jerk(np.clip(1.6 * x - 0.3, 0, 1))
     qa = np.stack([np.cos(a1 / 2), 0 * a1, 0 * a1, np.sin(a1 / 2)], axis=1)  # about z

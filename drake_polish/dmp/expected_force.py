@@ -27,8 +27,16 @@ class ExpectedForce:
     weights: np.ndarray  # (M, 6)
 
     @classmethod
-    def fit(cls, t, wrench, kernels: PhaseKernels, tau: float, alpha_s: float,
-            regularization: float = 1e-8, source: str = "nominal demonstration") -> "ExpectedForce":
+    def fit(
+        cls,
+        t,
+        wrench,
+        kernels: PhaseKernels,
+        tau: float,
+        alpha_s: float,
+        regularization: float = 1e-8,
+        source: str = "nominal demonstration",
+    ) -> "ExpectedForce":
         """t (n,) s from the skill's start (phase s(t - t[0]) with the skill's tau, alpha_s);
         wrench (n, 6). Use `for_skill` to take kernels, tau and alpha_s from a CartesianDmp."""
         t = check_times(t, source)
@@ -42,8 +50,9 @@ class ExpectedForce:
         return cls(kernels=kernels, weights=weights)
 
     @classmethod
-    def for_skill(cls, dmp, t, wrench, regularization: float | None = None,
-                  source: str = "nominal demonstration") -> "ExpectedForce":
+    def for_skill(
+        cls, dmp, t, wrench, regularization: float | None = None, source: str = "nominal demonstration"
+    ) -> "ExpectedForce":
         """Fits with the skill's kernels, tau and alpha_s (and its regularization by default)."""
         reg = dmp.regularization if regularization is None else regularization
         return cls.fit(t, wrench, dmp.kernels, dmp.tau, dmp.alpha_s, reg, source)

@@ -138,9 +138,7 @@ def _jacobian_coefficients(theta):
     A = np.where(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, (1.0 - c) / ts**2)
     B = np.where(small, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0, (ts - s) / ts**3)
     A1 = np.where(small, -1.0 / 12.0 + t2 / 180.0 - t2 * t2 / 6720.0, (ts * s - 2.0 * (1.0 - c)) / ts**4)
-    B1 = np.where(
-        small, -1.0 / 60.0 + t2 / 1260.0 - t2 * t2 / 60480.0, (ts * (1.0 - c) - 3.0 * (ts - s)) / ts**5
-    )
+    B1 = np.where(small, -1.0 / 60.0 + t2 / 1260.0 - t2 * t2 / 60480.0, (ts * (1.0 - c) - 3.0 * (ts - s)) / ts**5)
     return A, B, A1, B1
 
 
@@ -162,11 +160,7 @@ def angular_acceleration(phi, dphi, ddphi):
     pxd = _cross(phi, dphi)
     pd = np.sum(phi * dphi, axis=-1)  # theta * dtheta/dt
     jdd = ddphi + A[..., None] * pdd + B[..., None] * _cross(phi, pdd)
-    jdot = (
-        (A1 * pd)[..., None] * pxd
-        + (B1 * pd)[..., None] * _cross(phi, pxd)
-        + B[..., None] * _cross(dphi, pxd)
-    )
+    jdot = (A1 * pd)[..., None] * pxd + (B1 * pd)[..., None] * _cross(phi, pxd) + B[..., None] * _cross(dphi, pxd)
     return jdd + jdot
 
 
@@ -176,11 +170,19 @@ def angular_acceleration(phi, dphi, ddphi):
 def _coefficients_scalar(th: float):
     t2 = th * th
     if th < _SMALL:
-        return (0.5 - t2 / 24.0 + t2 * t2 / 720.0, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0,
-                -1.0 / 12.0 + t2 / 180.0 - t2 * t2 / 6720.0, -1.0 / 60.0 + t2 / 1260.0 - t2 * t2 / 60480.0)
+        return (
+            0.5 - t2 / 24.0 + t2 * t2 / 720.0,
+            1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0,
+            -1.0 / 12.0 + t2 / 180.0 - t2 * t2 / 6720.0,
+            -1.0 / 60.0 + t2 / 1260.0 - t2 * t2 / 60480.0,
+        )
     c, s = math.cos(th), math.sin(th)
-    return ((1.0 - c) / t2, (th - s) / (t2 * th), (th * s - 2.0 * (1.0 - c)) / (t2 * t2),
-            (th * (1.0 - c) - 3.0 * (th - s)) / (t2 * t2 * th))
+    return (
+        (1.0 - c) / t2,
+        (th - s) / (t2 * th),
+        (th * s - 2.0 * (1.0 - c)) / (t2 * t2),
+        (th * (1.0 - c) - 3.0 * (th - s)) / (t2 * t2 * th),
+    )
 
 
 def _cross3(a0, a1, a2, b0, b1, b2):
@@ -202,11 +204,13 @@ def rotation_rates_single(phi, dphi, ddphi):
     z0, z1, z2 = _cross3(d0, d1, d2, x0, x1, x2)  # dphi x (phi x dphi)
     pd = p0 * d0 + p1 * d1 + p2 * d2
     ca, cb = A1 * pd, B1 * pd
-    wd = np.array([
-        a0 + A * y0 + B * yy0 + ca * x0 + cb * xx0 + B * z0,
-        a1 + A * y1 + B * yy1 + ca * x1 + cb * xx1 + B * z1,
-        a2 + A * y2 + B * yy2 + ca * x2 + cb * xx2 + B * z2,
-    ])
+    wd = np.array(
+        [
+            a0 + A * y0 + B * yy0 + ca * x0 + cb * xx0 + B * z0,
+            a1 + A * y1 + B * yy1 + ca * x1 + cb * xx1 + B * z1,
+            a2 + A * y2 + B * yy2 + ca * x2 + cb * xx2 + B * z2,
+        ]
+    )
     return w, wd
 
 
@@ -217,9 +221,11 @@ def exp_rotation_vector_times_single(phi, q):
     k = 0.5 - th * th / 48.0 if th < 1e-4 else math.sin(0.5 * th) / th
     w1, x1, y1, z1 = math.cos(0.5 * th), k * p0, k * p1, k * p2
     w2, x2, y2, z2 = float(q[0]), float(q[1]), float(q[2]), float(q[3])
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )

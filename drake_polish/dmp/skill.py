@@ -1,10 +1,10 @@
 """A skill directory: what `demonstrate` writes and `simulate` reads.
 
-    DIR/skill.npz   arrays: the CartesianDmp ("dmp.*") and the ExpectedForce ("expected_force.*"),
-                    with "format" = "drake_polish.skill" and "version"
-    DIR/skill.json  {"format": "drake_polish.skill", "version": 1, "meta": {...}, "summary": {...}}
-                    meta is the caller's (scenario YAML, seeds, demonstration file, ...);
-                    summary is informational (tau, n_basis, start and goal poses).
+DIR/skill.npz   arrays: the CartesianDmp ("dmp.*") and the ExpectedForce ("expected_force.*"),
+                with "format" = "drake_polish.skill" and "version"
+DIR/skill.json  {"format": "drake_polish.skill", "version": 1, "meta": {...}, "summary": {...}}
+                meta is the caller's (scenario YAML, seeds, demonstration file, ...);
+                summary is informational (tau, n_basis, start and goal poses).
 """
 
 from __future__ import annotations
@@ -34,28 +34,39 @@ class Skill:
     meta: dict = field(default_factory=dict)
 
 
-def save_skill(directory: str | os.PathLike, dmp: CartesianDmp, expected_force: ExpectedForce | None = None,
-               meta: dict | None = None) -> Path:
+def save_skill(
+    directory: str | os.PathLike,
+    dmp: CartesianDmp,
+    expected_force: ExpectedForce | None = None,
+    meta: dict | None = None,
+) -> Path:
     """Writes DIR/skill.npz and DIR/skill.json (each atomically); returns DIR."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     arrays = {f"dmp.{k}": v for k, v in dmp.to_arrays().items()}
     if expected_force is not None:
         arrays.update({f"expected_force.{k}": v for k, v in expected_force.to_arrays().items()})
-    write_npz(directory / ARRAYS_FILE,
-              dict(format=np.array(SKILL_FORMAT), version=np.array(SKILL_VERSION), **arrays))
+    write_npz(directory / ARRAYS_FILE, dict(format=np.array(SKILL_FORMAT), version=np.array(SKILL_VERSION), **arrays))
     summary = {
-        "tau": dmp.tau, "n_basis": dmp.n_basis, "alpha_s": dmp.alpha_s, "alpha_p": dmp.alpha_p,
-        "alpha_e": dmp.alpha_e, "start_p": dmp.start_p.tolist(), "start_q": dmp.start_q.tolist(),
-        "goal_p": dmp.goal_p.tolist(), "goal_q": dmp.goal_q.tolist(),
+        "tau": dmp.tau,
+        "n_basis": dmp.n_basis,
+        "alpha_s": dmp.alpha_s,
+        "alpha_p": dmp.alpha_p,
+        "alpha_e": dmp.alpha_e,
+        "start_p": dmp.start_p.tolist(),
+        "start_q": dmp.start_q.tolist(),
+        "goal_p": dmp.goal_p.tolist(),
+        "goal_q": dmp.goal_q.tolist(),
         "expected_force": expected_force is not None,
     }
     try:
         json.dumps(meta or {})
     except TypeError as err:
         raise InputError(directory / META_FILE, f"meta is not JSON-serialisable ({err})") from None
-    write_json(directory / META_FILE, {"format": SKILL_FORMAT, "version": SKILL_VERSION,
-                                        "meta": meta or {}, "summary": summary})
+    write_json(
+        directory / META_FILE,
+        {"format": SKILL_FORMAT, "version": SKILL_VERSION, "meta": meta or {}, "summary": summary},
+    )
     return directory
 
 
@@ -75,13 +86,20 @@ def load_skill(directory: str | os.PathLike) -> Skill:
     except (OSError, ValueError) as err:
         raise InputError(meta_path, f"not valid JSON ({err})") from None
     if not isinstance(info, dict) or info.get("format") != SKILL_FORMAT:
-        raise InputError(meta_path, f"format is {info.get('format') if isinstance(info, dict) else None!r}, expected '{SKILL_FORMAT}'")
+        raise InputError(
+            meta_path,
+            f"format is {info.get('format') if isinstance(info, dict) else None!r}, expected '{SKILL_FORMAT}'",
+        )
     if info.get("version") != SKILL_VERSION:
-        raise InputError(meta_path, f"format version {info.get('version')!r} is not supported (this code reads {SKILL_VERSION})")
+        raise InputError(
+            meta_path, f"format version {info.get('version')!r} is not supported (this code reads {SKILL_VERSION})"
+        )
     arrays_path = directory / ARRAYS_FILE
     arrays = read_npz(arrays_path, SKILL_FORMAT, SKILL_VERSION)
-    dmp = CartesianDmp.from_arrays({k[4:]: v for k, v in arrays.items() if k.startswith("dmp.")}, source=str(arrays_path))
-    ef_arrays = {k[len("expected_force."):]: v for k, v in arrays.items() if k.startswith("expected_force.")}
+    dmp = CartesianDmp.from_arrays(
+        {k[4:]: v for k, v in arrays.items() if k.startswith("dmp.")}, source=str(arrays_path)
+    )
+    ef_arrays = {k[len("expected_force.") :]: v for k, v in arrays.items() if k.startswith("expected_force.")}
     ef = ExpectedForce.from_arrays(ef_arrays, source=str(arrays_path)) if ef_arrays else None
     meta = info.get("meta", {})
     if not isinstance(meta, dict):

@@ -42,13 +42,21 @@ def model_metadata(model: FeedbackModel, training: dict | None = None) -> dict:
         "version": VERSION,
         "arch": model.arch,
         "config": dataclasses.asdict(c),
-        "sizes": {"input": N_INPUT, "output": N_OUTPUT, "hidden_size": c.hidden_size,
-                  "hidden_layers": c.hidden_layers, "n_basis": c.n_basis,
-                  "state_size": model.state_size, "n_parameters": model.n_parameters()},
-        "phase": {"n_basis": c.n_basis, "alpha_s": c.alpha_s,
-                  "kernels": "PhaseKernels.evenly_in_time"},
-        "normalization": {"dF_mean": model.dF_mean.tolist(), "dF_std": model.dF_std.tolist(),
-                          "C_scale": model.C_scale.tolist()},
+        "sizes": {
+            "input": N_INPUT,
+            "output": N_OUTPUT,
+            "hidden_size": c.hidden_size,
+            "hidden_layers": c.hidden_layers,
+            "n_basis": c.n_basis,
+            "state_size": model.state_size,
+            "n_parameters": model.n_parameters(),
+        },
+        "phase": {"n_basis": c.n_basis, "alpha_s": c.alpha_s, "kernels": "PhaseKernels.evenly_in_time"},
+        "normalization": {
+            "dF_mean": model.dF_mean.tolist(),
+            "dF_std": model.dF_std.tolist(),
+            "C_scale": model.C_scale.tolist(),
+        },
         "package_version": __version__,
         "torch_version": torch.__version__,
         "dtype": str(model.dtype).removeprefix("torch."),
@@ -84,7 +92,9 @@ def read_checkpoint(path: str | os.PathLike) -> tuple[dict, dict]:
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many types for a bad file; all mean "unreadable"
-        raise InputError(path, f"not a readable model file ({type(err).__name__}: {str(err).splitlines()[0][:200]})") from None
+        raise InputError(
+            path, f"not a readable model file ({type(err).__name__}: {str(err).splitlines()[0][:200]})"
+        ) from None
     if not isinstance(obj, dict) or not {"meta", "state_dict"} <= set(obj):
         raise InputError(path, "not a drake_polish model file (no meta / state_dict)")
     try:
@@ -92,9 +102,15 @@ def read_checkpoint(path: str | os.PathLike) -> tuple[dict, dict]:
     except (TypeError, ValueError) as err:
         raise InputError(path, f"metadata is not JSON ({err})", key="meta") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise InputError(path, f"not a drake_polish model file (format {meta.get('format') if isinstance(meta, dict) else None!r})", key="meta.format")
+        raise InputError(
+            path,
+            f"not a drake_polish model file (format {meta.get('format') if isinstance(meta, dict) else None!r})",
+            key="meta.format",
+        )
     if meta.get("version") != VERSION:
-        raise InputError(path, f"unsupported model file version {meta.get('version')!r} (this is {VERSION})", key="meta.version")
+        raise InputError(
+            path, f"unsupported model file version {meta.get('version')!r} (this is {VERSION})", key="meta.version"
+        )
     if meta.get("arch") not in ARCHS:
         raise InputError(path, f"unknown architecture {meta.get('arch')!r}", key="meta.arch")
     state = obj["state_dict"]
@@ -113,8 +129,11 @@ def load_checkpoint(path: str | os.PathLike, arch: str | None = None) -> Feedbac
     except TypeError as err:
         raise InputError(path, f"bad model config ({err})", key="meta.config") from None
     if config.recurrence not in RECURRENCES:
-        raise InputError(path, f"unknown recurrence {config.recurrence!r} (one of {', '.join(RECURRENCES)})",
-                         key="meta.config.recurrence")
+        raise InputError(
+            path,
+            f"unknown recurrence {config.recurrence!r} (one of {', '.join(RECURRENCES)})",
+            key="meta.config.recurrence",
+        )
     if config.arch != meta["arch"]:
         raise InputError(path, f"config says {config.arch}, file says {meta['arch']}", key="meta.config.arch")
     model = build_model(config)
@@ -125,7 +144,9 @@ def load_checkpoint(path: str | os.PathLike, arch: str | None = None) -> Feedbac
         model.load_state_dict(state, strict=True)
     except RuntimeError as err:
         detail = " ".join(str(err).split())[:300]
-        raise InputError(path, f"weights do not fit a {config.arch} of the stated sizes ({detail})", key="state_dict") from None
+        raise InputError(
+            path, f"weights do not fit a {config.arch} of the stated sizes ({detail})", key="state_dict"
+        ) from None
     model.eval()
     model.meta = meta
     return model

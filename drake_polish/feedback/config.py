@@ -170,8 +170,11 @@ def validate_training_config(config: TrainingConfig, source="training config") -
         (m.arch != "pmnn" or m.hidden_layers >= 1, "model.n_hidden", "PMNN needs at least 1 hidden layer"),
         (m.n_basis >= 2, "model.n_basis", "must be >= 2"),
         (m.alpha_s > 0, "model.alpha_s", "must be > 0"),
-        (m.recurrence in RECURRENCES, "model.recurrence",
-         f"must be one of {', '.join(RECURRENCES)} (got {m.recurrence!r})"),
+        (
+            m.recurrence in RECURRENCES,
+            "model.recurrence",
+            f"must be one of {', '.join(RECURRENCES)} (got {m.recurrence!r})",
+        ),
         (config.epochs >= 0, "epochs", "must be >= 0"),
         (config.learning_rate > 0, "learning_rate", "must be > 0"),
         (config.batch_size >= 1, "batch_size", "must be >= 1"),

@@ -27,8 +27,9 @@ class Padded:
         (counted from its first time stamp t), which the models still run through."""
         lengths = np.array([np.shape(ep.dF)[0] for ep in episodes])
         E, T = len(episodes), int(lengths.max())
-        out = cls(np.zeros((E, T, 6)), np.ones((E, T)), np.zeros((E, T)), np.zeros((E, T, 3)),
-                  np.zeros((E, T)), lengths)
+        out = cls(
+            np.zeros((E, T, 6)), np.ones((E, T)), np.zeros((E, T)), np.zeros((E, T, 3)), np.zeros((E, T)), lengths
+        )
         for i, ep in enumerate(episodes):
             n = lengths[i]
             out.dF[i, :n], out.s[i, :n], out.u[i, :n] = ep.dF, ep.s, ep.u
@@ -49,7 +50,9 @@ def counted(ep, skip_start_s: float = 0.0) -> np.ndarray:
     t = np.asarray(ep.t, dtype=float)
     keep = (t - t[0] >= skip_start_s - 1e-9).astype(float)
     if not keep.any():
-        raise InputError(str(getattr(ep, "path", None) or "episode"),
-                         f"skip_start_s = {skip_start_s} leaves no sample of a {t[-1] - t[0]:.3g} s episode",
-                         key="skip_start_s")
+        raise InputError(
+            str(getattr(ep, "path", None) or "episode"),
+            f"skip_start_s = {skip_start_s} leaves no sample of a {t[-1] - t[0]:.3g} s episode",
+            key="skip_start_s",
+        )
     return keep

@@ -146,6 +146,6 @@ class GruRecurrence(torch.autograd.Function):
         da2 = da.reshape(-1, 3 * H)
         dU = np.empty_like(U_np)
         dU[: 2 * H] = da2[:, : 2 * H].T @ h_prev
-        dU[2 * H:] = da2[:, 2 * H:].T @ (r.reshape(-1, H) * h_prev)
+        dU[2 * H :] = da2[:, 2 * H :].T @ (r.reshape(-1, H) * h_prev)
         dxp = torch.from_numpy(np.ascontiguousarray(da.transpose(1, 0, 2)))
         return dxp, torch.from_numpy(dh0), torch.from_numpy(dU)

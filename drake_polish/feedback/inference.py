@@ -84,7 +84,8 @@ class NumpyPMNN(NumpyFeedback):
         n = self.config.hidden_layers
         W0, b0 = self._fold_input(p["hidden.0.weight"], p["hidden.0.bias"])
         self._hidden = [(W0.T.copy(), b0)] + [
-            (p[f"hidden.{i}.weight"].T.copy(), p[f"hidden.{i}.bias"]) for i in range(1, n)]
+            (p[f"hidden.{i}.weight"].T.copy(), p[f"hidden.{i}.bias"]) for i in range(1, n)
+        ]
         self._pmT, self._pmb = p["pm.linear.weight"].T.copy(), p["pm.linear.bias"]
         self._outT = (p["out.weight"] * self._C_scale[:, None]).T.copy()
 
@@ -122,14 +123,16 @@ class NumpyPMDRNN(NumpyFeedback):
         U = p["gru.U"]
         self._diagonal = self.config.recurrence == "diagonal"
         if U.shape != ((3 * H,) if self._diagonal else (3 * H, H)):
-            raise ValueError(f"gru.U has shape {U.shape}, not that of a {self.config.recurrence} "
-                             f"recurrence of {H} units")
+            raise ValueError(
+                f"gru.U has shape {U.shape}, not that of a {self.config.recurrence} recurrence of {H} units"
+            )
         if self._diagonal:  # (3H,): u_r, u_z (2H) and u_h (H)
-            self._U_rz, self._U_h = U[: 2 * H].copy(), U[2 * H:].copy()
+            self._U_rz, self._U_h = U[: 2 * H].copy(), U[2 * H :].copy()
         else:
-            self._U_rzT, self._U_hT = U[: 2 * H].T.copy(), U[2 * H:].T.copy()
-        self._hidden = [(p[f"hidden.{i}.weight"].T.copy(), p[f"hidden.{i}.bias"])
-                        for i in range(self.config.hidden_layers)]
+            self._U_rzT, self._U_hT = U[: 2 * H].T.copy(), U[2 * H :].T.copy()
+        self._hidden = [
+            (p[f"hidden.{i}.weight"].T.copy(), p[f"hidden.{i}.bias"]) for i in range(self.config.hidden_layers)
+        ]
         self._pmT, self._pmb = p["pm.linear.weight"].T.copy(), p["pm.linear.bias"]
         self._outT = (p["out.weight"] * cs[:, None]).T.copy()
         self._H = H
@@ -144,18 +147,18 @@ class NumpyPMDRNN(NumpyFeedback):
         if self._diagonal:
             rz = _sigmoid(xp[..., : 2 * H] + np.concatenate([h, h], axis=-1) * self._U_rz)
             r, z = rz[..., :H], rz[..., H:]
-            n = np.tanh(xp[..., 2 * H:] + (r * h) * self._U_h)
+            n = np.tanh(xp[..., 2 * H :] + (r * h) * self._U_h)
         else:
             rz = _sigmoid(xp[..., : 2 * H] + h @ self._U_rzT)
             r, z = rz[..., :H], rz[..., H:]
-            n = np.tanh(xp[..., 2 * H:] + (r * h) @ self._U_hT)
+            n = np.tanh(xp[..., 2 * H :] + (r * h) @ self._U_hT)
         h = z * h + (1.0 - z) * n
         y = h
         for WT, b in self._hidden:
             y = _sigmoid(y @ WT + b)
         G = self.kernels.phase_modulation(s, u)
         C = (G * (y @ self._pmT + self._pmb)) @ self._outT
-        return C, np.concatenate([h, C, state[..., H:H + 3]], axis=-1)
+        return C, np.concatenate([h, C, state[..., H : H + 3]], axis=-1)
 
 
 NUMPY_MODELS = {cls.arch: cls for cls in (NumpyLinear, NumpyPMNN, NumpyPMDRNN)}

@@ -47,7 +47,7 @@ def gru_reference(xp: torch.Tensor, h0: torch.Tensor, U: torch.Tensor) -> torch.
     elementwise products) -> h (B, T, H). Paper eqs. 12-15.
     """
     H = h0.shape[-1]
-    U_rz, U_h = U[: 2 * H], U[2 * H:]
+    U_rz, U_h = U[: 2 * H], U[2 * H :]
     diagonal = U.dim() == 1
     h = h0
     out = []
@@ -58,7 +58,7 @@ def gru_reference(xp: torch.Tensor, h0: torch.Tensor, U: torch.Tensor) -> torch.
         else:
             rz = torch.sigmoid(x[:, : 2 * H] + h @ U_rz.T)
         r, z = rz[:, :H], rz[:, H:]
-        n = torch.tanh(x[:, 2 * H:] + ((r * h) * U_h if diagonal else (r * h) @ U_h.T))
+        n = torch.tanh(x[:, 2 * H :] + ((r * h) * U_h if diagonal else (r * h) @ U_h.T))
         h = z * h + (1.0 - z) * n
         out.append(h)
     return torch.stack(out, dim=1)
@@ -123,10 +123,10 @@ class Gru(nn.Module):
         U = self.U
         if self.diagonal:
             r = torch.sigmoid(xp[..., :H] + U[:H] * h)
-            z = torch.sigmoid(xp[..., H:2 * H] + U[H:2 * H] * h)
-            n = torch.tanh(xp[..., 2 * H:] + U[2 * H:] * (r * h))
+            z = torch.sigmoid(xp[..., H : 2 * H] + U[H : 2 * H] * h)
+            n = torch.tanh(xp[..., 2 * H :] + U[2 * H :] * (r * h))
             return z * h + (1.0 - z) * n
         rz = torch.sigmoid(xp[..., : 2 * H] + h @ U[: 2 * H].T)
         r, z = rz[..., :H], rz[..., H:]
-        n = torch.tanh(xp[..., 2 * H:] + (r * h) @ U[2 * H:].T)
+        n = torch.tanh(xp[..., 2 * H :] + (r * h) @ U[2 * H :].T)
         return z * h + (1.0 - z) * n

@@ -154,8 +154,7 @@ class PMDRNN(FeedbackModel):
     def _input_layer(self, dF, C1, C2):
         """Physical dF, C_{t-1}, C_{t-2} -> h_in."""
         x = (dF - self.dF_mean) / self.dF_std
-        return torch.tanh(self.input_F(x) + self.input_C1(C1 / self.C_scale)
-                          + self.input_C2(C2 / self.C_scale))
+        return torch.tanh(self.input_F(x) + self.input_C1(C1 / self.C_scale) + self.input_C2(C2 / self.C_scale))
 
     def _head(self, h, G):
         for layer in self.hidden:
@@ -185,7 +184,7 @@ class PMDRNN(FeedbackModel):
 
     def step_modulated(self, dF, G, state):
         H = self.config.hidden_size
-        h, C1, C2 = state[..., :H], state[..., H:H + 3], state[..., H + 3:]
+        h, C1, C2 = state[..., :H], state[..., H : H + 3], state[..., H + 3 :]
         h = self.gru.cell(self._input_layer(dF, C1, C2), h)
         C = self._head(h, G)
         return C, torch.cat([h, C, C1], dim=-1)

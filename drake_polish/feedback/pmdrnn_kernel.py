@@ -69,8 +69,39 @@ def _tanh(x, one):
 
 
 @njit(cache=True, fastmath=True)
-def _kernel(idx, lengths, X, Cin, G, Y, W, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
-           with_grad, XIN, HIN, HPREV, Q, DA, DAIN, YS, DPRE, HPM, DC, DV):
+def _kernel(
+    idx,
+    lengths,
+    X,
+    Cin,
+    G,
+    Y,
+    W,
+    WF,
+    bF,
+    WC1,
+    WC2,
+    Wx,
+    bx,
+    U,
+    Wh,
+    bh,
+    Wpm,
+    bpm,
+    Wout,
+    with_grad,
+    XIN,
+    HIN,
+    HPREV,
+    Q,
+    DA,
+    DAIN,
+    YS,
+    DPRE,
+    HPM,
+    DC,
+    DV,
+):
     """Forward sweep and backpropagation of the data gradients, per sequence. The
     weight gradients are sums over samples of outer products: the caller forms them
     with matrix products of the stored rows (XIN, HIN, ..., DV), one row per sample."""
@@ -275,8 +306,11 @@ def _lanes_kernel(diagonal: bool = False):
 def lanes_available(dtype=np.float32, diagonal: bool = False) -> bool:
     """True if the C lockstep kernel serves this dtype (float32, built, not disabled) and
     recurrence (diagonal: the library has pmdrnn_lanes_diagonal) here."""
-    return (np.dtype(dtype) == np.float32 and os.environ.get(NUMBA_ENV, "") in ("", "0")
-            and _lanes_kernel(diagonal) is not None)
+    return (
+        np.dtype(dtype) == np.float32
+        and os.environ.get(NUMBA_ENV, "") in ("", "0")
+        and _lanes_kernel(diagonal) is not None
+    )
 
 
 _work = np.empty(0, np.float32)  # the C kernel's per-row storage, kept between calls
@@ -301,12 +335,12 @@ def _lanes_call(mode, idx, lengths, X, Cin, G, Y, W, params):
     c = np.ascontiguousarray
     f32 = [c(a, dtype=np.float32) for a in (X, Cin, G, Y, W)]
     X, Cin, G, Y, W = f32
-    weights = [c(a, dtype=np.float32) for a in (np.concatenate([WF, WC1, WC2], axis=1), bF, Wx, bx, U,
-                                                   Wh, bh, Wpm, bpm, Wout)]
+    weights = [
+        c(a, dtype=np.float32) for a in (np.concatenate([WF, WC1, WC2], axis=1), bF, Wx, bx, U, Wh, bh, Wpm, bpm, Wout)
+    ]
     # diagonal: U_h^T, [U_r; U_z]^T are not read (U itself stands in for them)
-    transposed = [c(a.T, dtype=np.float32) for a in ((Wx, U, U) if diagonal else (Wx, U[2 * H:], U[:2 * H]))]
-    transposed += [c(Wh.transpose(0, 2, 1), dtype=np.float32), c(Wpm.T, dtype=np.float32),
-                   c(Wout.T, dtype=np.float32)]
+    transposed = [c(a.T, dtype=np.float32) for a in ((Wx, U, U) if diagonal else (Wx, U[2 * H :], U[: 2 * H]))]
+    transposed += [c(Wh.transpose(0, 2, 1), dtype=np.float32), c(Wpm.T, dtype=np.float32), c(Wout.T, dtype=np.float32)]
     idx = c(idx, dtype=np.int64)
     lengths = c(lengths, dtype=np.int64)
     rows = max(int(lengths[idx].max()), 1) if len(idx) else 1
@@ -317,17 +351,45 @@ def _lanes_call(mode, idx, lengths, X, Cin, G, Y, W, params):
     sizes = [H * (nI + 2 * nC), H, 3 * H * H, 3 * H, nU, L * H * H, L * H, N * H, N, nC * N]
     grad = np.zeros(sum(sizes) if mode == 1 else 1, np.float32)
     ptr = [a.ctypes.data for a in [idx, lengths, *f32, *weights, *transposed]]
-    sse = _lanes_kernel(diagonal)(mode, kernel_threads(), len(idx), ptr[0], ptr[1], X.shape[1], Cin.shape[1],
-                                  nI, nC, H, N, L, *ptr[2:], rows, _work.ctypes.data, grad.ctypes.data)
+    sse = _lanes_kernel(diagonal)(
+        mode,
+        kernel_threads(),
+        len(idx),
+        ptr[0],
+        ptr[1],
+        X.shape[1],
+        Cin.shape[1],
+        nI,
+        nC,
+        H,
+        N,
+        L,
+        *ptr[2:],
+        rows,
+        _work.ctypes.data,
+        grad.ctypes.data,
+    )
     if sse < 0:
         raise MemoryError("the C PMDRNN kernel could not allocate its buffers")
     if mode != 1:
         return (sse,)
     parts = np.split(grad, np.cumsum(sizes)[:-1])
     gWin = parts[0].reshape(H, nI + 2 * nC)
-    return (sse, c(gWin[:, :nI]), parts[1], c(gWin[:, nI:nI + nC]), c(gWin[:, nI + nC:]),
-            parts[2].reshape(3 * H, H), parts[3], parts[4].reshape(U.shape), parts[5].reshape(L, H, H),
-            parts[6].reshape(L, H), parts[7].reshape(N, H), parts[8], parts[9].reshape(nC, N))
+    return (
+        sse,
+        c(gWin[:, :nI]),
+        parts[1],
+        c(gWin[:, nI : nI + nC]),
+        c(gWin[:, nI + nC :]),
+        parts[2].reshape(3 * H, H),
+        parts[3],
+        parts[4].reshape(U.shape),
+        parts[5].reshape(L, H, H),
+        parts[6].reshape(L, H),
+        parts[7].reshape(N, H),
+        parts[8],
+        parts[9].reshape(nC, N),
+    )
 
 
 def pmdrnn_sse_free(idx, lengths, X, G, Y, params, W=None):
@@ -342,8 +404,9 @@ def pmdrnn_sse_free(idx, lengths, X, G, Y, params, W=None):
     return _lanes_call(2, idx, lengths, X, Cin, G, Y, W, params)[0]
 
 
-def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
-             with_grad, W=None, impl="auto"):
+def pmdrnn_sse_grad(
+    idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout, with_grad, W=None, impl="auto"
+):
     """SSE over the sequences idx (and its gradients if with_grad).
 
     idx (B,) int64 rows of X (E, T, 6), G (E, T, N), Y (E, T, 3) and lengths (E,) int64;
@@ -361,9 +424,14 @@ def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh,
     diagonal = U.ndim == 1
     if impl == "lanes" or (impl == "auto" and lanes_available(X.dtype, diagonal)):
         if not lanes_available(X.dtype, diagonal):
-            raise RuntimeError("the C kernel is not available (float32 only; built by pip install -e ."
-                               + ("; the diagonal recurrence needs a build with pmdrnn_lanes_diagonal)"
-                                  if diagonal and lanes_available(X.dtype) else ")"))
+            raise RuntimeError(
+                "the C kernel is not available (float32 only; built by pip install -e ."
+                + (
+                    "; the diagonal recurrence needs a build with pmdrnn_lanes_diagonal)"
+                    if diagonal and lanes_available(X.dtype)
+                    else ")"
+                )
+            )
         if W is None:
             W = np.ones(X.shape[:2], np.float32)
         params = (WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout)
@@ -397,8 +465,39 @@ def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh,
     if W is None:
         W = np.ones(X.shape[:2], dt)
     W = np.ascontiguousarray(W, dtype=dt)
-    sse = _kernel(idx, lengths, X, Cin, G, Y, W, WF, bF, WC1, WC2, Wx, bx, U, Wh, bh, Wpm, bpm, Wout,
-                 with_grad, XIN, HIN, HPREV, Q, DA, DAIN, YS, DPRE, HPM, DC, DV)
+    sse = _kernel(
+        idx,
+        lengths,
+        X,
+        Cin,
+        G,
+        Y,
+        W,
+        WF,
+        bF,
+        WC1,
+        WC2,
+        Wx,
+        bx,
+        U,
+        Wh,
+        bh,
+        Wpm,
+        bpm,
+        Wout,
+        with_grad,
+        XIN,
+        HIN,
+        HPREV,
+        Q,
+        DA,
+        DAIN,
+        YS,
+        DPRE,
+        HPM,
+        DC,
+        DV,
+    )
     if not with_grad:
         return (sse,)
     # weight gradients: sums over rows of outer products, as matrix products (torch's
@@ -416,10 +515,21 @@ def pmdrnn_sse_grad(idx, lengths, X, Cin, G, Y, WF, bF, WC1, WC2, Wx, bx, U, Wh,
     for l in range(L):
         gWh[l] = (DPREt[l].T @ YSt[l]).numpy()
         gbh[l] = DPRE[l].sum(axis=0)
-    return (sse, np.ascontiguousarray(gX[:, :nI]), DAIN.sum(axis=0),
-            np.ascontiguousarray(gX[:, nI:nI + nC]), np.ascontiguousarray(gX[:, nI + nC:]),
-            (DAt.T @ T_(HIN)).numpy(), DA.sum(axis=0), gU, gWh, gbh,
-            (DVt.T @ YSt[L]).numpy(), DV.sum(axis=0), (DCt.T @ T_(HPM)).numpy())
+    return (
+        sse,
+        np.ascontiguousarray(gX[:, :nI]),
+        DAIN.sum(axis=0),
+        np.ascontiguousarray(gX[:, nI : nI + nC]),
+        np.ascontiguousarray(gX[:, nI + nC :]),
+        (DAt.T @ T_(HIN)).numpy(),
+        DA.sum(axis=0),
+        gU,
+        gWh,
+        gbh,
+        (DVt.T @ YSt[L]).numpy(),
+        DV.sum(axis=0),
+        (DCt.T @ T_(HPM)).numpy(),
+    )
 
 
 def parameter_arrays(model):
@@ -434,19 +544,38 @@ def parameter_arrays(model):
     else:
         Wh = torch.zeros(0, H, H, dtype=dtype)
         bh = torch.zeros(0, H, dtype=dtype)
-    arrays = [model.input_F.weight, model.input_F.bias, model.input_C1.weight, model.input_C2.weight,
-              model.gru.input.weight, model.gru.input.bias, model.gru.U, Wh, bh,
-              model.pm.linear.weight, model.pm.linear.bias, model.out.weight]
+    arrays = [
+        model.input_F.weight,
+        model.input_F.bias,
+        model.input_C1.weight,
+        model.input_C2.weight,
+        model.gru.input.weight,
+        model.gru.input.bias,
+        model.gru.U,
+        Wh,
+        bh,
+        model.pm.linear.weight,
+        model.pm.linear.bias,
+        model.out.weight,
+    ]
     return [np.ascontiguousarray(a.detach().numpy()) for a in arrays]
 
 
 def set_gradients(model, grads) -> None:
     """Writes the kernel's gradients (its return order, without the sse) into .grad."""
     gWF, gbF, gWC1, gWC2, gWx, gbx, gU, gWh, gbh, gWpm, gbpm, gWout = grads
-    pairs = [(model.input_F.weight, gWF), (model.input_F.bias, gbF), (model.input_C1.weight, gWC1),
-             (model.input_C2.weight, gWC2), (model.gru.input.weight, gWx), (model.gru.input.bias, gbx),
-             (model.gru.U, gU), (model.pm.linear.weight, gWpm), (model.pm.linear.bias, gbpm),
-             (model.out.weight, gWout)]
+    pairs = [
+        (model.input_F.weight, gWF),
+        (model.input_F.bias, gbF),
+        (model.input_C1.weight, gWC1),
+        (model.input_C2.weight, gWC2),
+        (model.gru.input.weight, gWx),
+        (model.gru.input.bias, gbx),
+        (model.gru.U, gU),
+        (model.pm.linear.weight, gWpm),
+        (model.pm.linear.bias, gbpm),
+        (model.out.weight, gWout),
+    ]
     for l, layer in enumerate(model.hidden):
         pairs += [(layer.weight, gWh[l]), (layer.bias, gbh[l])]
     for param, grad in pairs:

@@ -60,8 +60,11 @@ def episode_timing(episodes, alpha_s: float) -> tuple[float, float]:
         if ref is None:
             ref = timing
         elif not np.allclose(timing, ref, rtol=1e-3):
-            raise InputError(where, f"tau, dt = {timing[0]:.4g} s, {timing[1]:.4g} s differ from the first "
-                                    f"episode's {ref[0]:.4g} s, {ref[1]:.4g} s: one surrogate loop needs one skill")
+            raise InputError(
+                where,
+                f"tau, dt = {timing[0]:.4g} s, {timing[1]:.4g} s differ from the first "
+                f"episode's {ref[0]:.4g} s, {ref[1]:.4g} s: one surrogate loop needs one skill",
+            )
     return ref
 
 
@@ -77,8 +80,9 @@ class DmpResponse:
 
     def advance(self, C):
         """Applies C over one step; returns y at the next sample."""
-        self.y, self.v_minus, _, _ = leapfrog(self.y, self.v_minus, self.h, 0.0, C, 0.0, self.alpha, self.ab,
-                                              self.tau, self.dt)
+        self.y, self.v_minus, _, _ = leapfrog(
+            self.y, self.v_minus, self.h, 0.0, C, 0.0, self.alpha, self.ab, self.tau, self.dt
+        )
         self.h = 0.5 * self.dt
         return self.y
 
@@ -117,8 +121,9 @@ def identify_from_episodes(episodes, alpha: float, alpha_s: float, skip_start_s:
     return {"K_G": K_G, "r2": r2, "tau": tau, "dt": dt, "data": data}
 
 
-def closed_loop(model, dF_nom: torch.Tensor, G: torch.Tensor, K_G: torch.Tensor, tau: float, alpha: float,
-                dt: float, delay: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+def closed_loop(
+    model, dF_nom: torch.Tensor, G: torch.Tensor, K_G: torch.Tensor, tau: float, alpha: float, dt: float, delay: int = 0
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(dF (B, T, 6), C (B, T, 3)): the model run in the surrogate loop on the nominal force
     errors dF_nom (B, T, 6) with phase modulation G (B, T, N); differentiable (BPTT). The
     model steps on each sample's dF; the DMP receives its output `delay` samples later

@@ -26,9 +26,16 @@ def _ground_truth(seed: int):
     return rng.normal(size=(3, 6)) / np.sqrt(6.0), rng.normal(size=(3, 6)) / np.sqrt(6.0)
 
 
-def synthetic_episodes(n_episodes: int, duration: float = 25.0, target: str = "dynamic",
-                       seed: int = 0, alpha_s: float = 1.0, scale: float = 10.0,
-                       omega: float = 3.0, zeta: float = 0.3) -> list[TrainingEpisode]:
+def synthetic_episodes(
+    n_episodes: int,
+    duration: float = 25.0,
+    target: str = "dynamic",
+    seed: int = 0,
+    alpha_s: float = 1.0,
+    scale: float = 10.0,
+    omega: float = 3.0,
+    zeta: float = 0.3,
+) -> list[TrainingEpisode]:
     """n_episodes episodes of `duration` s at 50 Hz; the target map is the same in all
     (drawn from `seed`), the dF signals differ per episode."""
     if target not in ("static", "dynamic"):
@@ -60,6 +67,5 @@ def synthetic_episodes(n_episodes: int, duration: float = 25.0, target: str = "d
                 x = x + dt * v
                 y[i] = x
         C = scale * u[:, None] * y
-        episodes.append(TrainingEpisode(t=t, dF=dF, s=s, u=u, C=C, seed=seed,
-                                        extra={"synthetic": target}))
+        episodes.append(TrainingEpisode(t=t, dF=dF, s=s, u=u, C=C, seed=seed, extra={"synthetic": target}))
     return episodes

@@ -101,11 +101,13 @@ from drake_polish.feedback.pmdrnn_kernel import parameter_arrays, pmdrnn_sse_fre
 # the patch torques follow the normal force), and the torques barely vary in simulation, so
 # plain least squares (1e-9) put gains of ~500 on them (quick run, dataset 1: validation
 # error 7.1 against 0.49 at 0.1, where C_z ~ 0.17 dF_z and the rest ~0).
-RIDGE_GRID = tuple(10.0 ** k for k in range(-9, 1))
+RIDGE_GRID = tuple(10.0**k for k in range(-9, 1))
 
-ERROR_MEASURE = ("normalised MSE: mean over samples and channels of ((C_pred - C) / C_scale)^2, "
-                 "C_scale = RMS of the training targets (target_scale: over all channels, or per "
-                 "channel; 1.0 = predicting zero)")
+ERROR_MEASURE = (
+    "normalised MSE: mean over samples and channels of ((C_pred - C) / C_scale)^2, "
+    "C_scale = RMS of the training targets (target_scale: over all channels, or per "
+    "channel; 1.0 = predicting zero)"
+)
 
 
 def check_episodes(episodes, source="episodes") -> None:
@@ -134,8 +136,9 @@ def split_episodes(n: int, validation_fraction: float, seed: int) -> tuple[list[
     return sorted(perm[n_val:].tolist()), sorted(perm[:n_val].tolist())
 
 
-def normalization(episodes, skip_start_s: float = 0.0, target_scale: str = "common",
-                  input_scale: str = "group") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def normalization(
+    episodes, skip_start_s: float = 0.0, target_scale: str = "common", input_scale: str = "group"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """dF mean over all samples and its scale: each channel's std (input_scale "channel"),
     one RMS deviation over the forces and one over the torques ("group"), or one over all
     six channels ("common": forces in N and torques in N m keep their physical ratio); C RMS over the
@@ -189,8 +192,13 @@ class _Tensors:
         return self.dF[idx, :T], self.C[idx, :T], self.Cn[idx, :T], self.G[idx, :T], self.mask[idx, :T]
 
 
-def _sse(model: FeedbackModel, batch, free_running: bool = False, noise: float = 0.0,
-         generator: torch.Generator | None = None) -> torch.Tensor:
+def _sse(
+    model: FeedbackModel,
+    batch,
+    free_running: bool = False,
+    noise: float = 0.0,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
     dF, C, Cn, G, mask = batch
     if noise > 0.0 and not free_running and model.arch == "pmdrnn":  # only the PMDRNN reads C
         # perturbs only the fed-back inputs C_{t-1}, C_{t-2}, never the target
@@ -201,8 +209,17 @@ def _sse(model: FeedbackModel, batch, free_running: bool = False, noise: float =
 
 def _fused_sse(model, data: _Tensors, idx, Cin=None, with_grad=False):
     Cin = data.Y[idx] if Cin is None else Cin
-    return pmdrnn_sse_grad(idx.astype(np.int64), data.lengths64, data.X, Cin, data.Gn, data.Y,
-                           *parameter_arrays(model), with_grad, W=data.W)
+    return pmdrnn_sse_grad(
+        idx.astype(np.int64),
+        data.lengths64,
+        data.X,
+        Cin,
+        data.Gn,
+        data.Y,
+        *parameter_arrays(model),
+        with_grad,
+        W=data.W,
+    )
 
 
 def _fused_step(model, data: _Tensors, idx, noise: float, rng) -> float:
@@ -217,8 +234,9 @@ def _fused_step(model, data: _Tensors, idx, noise: float, rng) -> float:
 
 def _fused_free_error(model, data: _Tensors, n_samples: float) -> float | None:
     """The free-running error measure by the C kernel (float32), None where it is not built."""
-    sse = pmdrnn_sse_free(np.arange(len(data.lengths)), data.lengths64, data.X, data.Gn, data.Y,
-                          parameter_arrays(model), W=data.W)
+    sse = pmdrnn_sse_free(
+        np.arange(len(data.lengths)), data.lengths64, data.X, data.Gn, data.Y, parameter_arrays(model), W=data.W
+    )
     return None if sse is None else sse / (3.0 * n_samples)
 
 
@@ -229,8 +247,16 @@ def evaluate(model: FeedbackModel, data: Padded, free_running: bool = True) -> f
         pred = numpy_from_torch(model).rollout(data.dF, data.s, data.u)
     else:
         with torch.no_grad():
-            pred = model(torch.as_tensor(data.dF, dtype=model.dtype), data.s, data.u,
-                         C_teacher=torch.as_tensor(data.C, dtype=model.dtype)).double().numpy()
+            pred = (
+                model(
+                    torch.as_tensor(data.dF, dtype=model.dtype),
+                    data.s,
+                    data.u,
+                    C_teacher=torch.as_tensor(data.C, dtype=model.dtype),
+                )
+                .double()
+                .numpy()
+            )
     return normalized_error(pred, data, C_scale)
 
 
@@ -289,8 +315,10 @@ class TensorBoardLog:
         try:
             from torch.utils.tensorboard import SummaryWriter
         except ImportError:
-            raise InputError(str(log_dir), "TensorBoard logging needs the tensorboard package: "
-                                           "pip install 'drake_polish[tensorboard]'") from None
+            raise InputError(
+                str(log_dir),
+                "TensorBoard logging needs the tensorboard package: pip install 'drake_polish[tensorboard]'",
+            ) from None
         self.log_dir = str(log_dir)
         self.writer = SummaryWriter(log_dir=self.log_dir, flush_secs=5)
 
@@ -351,28 +379,38 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float,
     torch.manual_seed(config.seed)
     model = build_model(config.model).to(dtype)
     model.compiled = config.backend != "reference"
-    mean, std, C_scale = normalization([episodes[i] for i in train_idx], skip, config.target_scale,
-                                       config.input_scale)
+    mean, std, C_scale = normalization([episodes[i] for i in train_idx], skip, config.target_scale, config.input_scale)
     model.set_normalization(mean, std, C_scale)
     names = [str(getattr(episodes[i], "path", None) or i) for i in range(len(episodes))]
-    history = {"error_measure": ERROR_MEASURE, "arch": model.arch,
-               "config": dataclasses.asdict(config), "n_parameters": model.n_parameters(),
-               "train_episodes": [names[i] for i in train_idx],
-               "val_episodes": [names[i] for i in val_idx],
-               "epoch": [], "phase": [], "train_error": [], "val_error_teacher": [], "val_error": [],
-               "grad_norm": []}
+    history = {
+        "error_measure": ERROR_MEASURE,
+        "arch": model.arch,
+        "config": dataclasses.asdict(config),
+        "n_parameters": model.n_parameters(),
+        "train_episodes": [names[i] for i in train_idx],
+        "val_episodes": [names[i] for i in val_idx],
+        "epoch": [],
+        "phase": [],
+        "train_error": [],
+        "val_error_teacher": [],
+        "val_error": [],
+        "grad_norm": [],
+    }
 
     if isinstance(model, LinearFeedback):
         _fit_linear(model, config.ridge, train_set, val_set, history)
     else:
         _gradient_training(model, config, train_set, val_set, history, progress, board)
     if config.surrogate.epochs > 0:
-        _surrogate_finetune(model, config, [raw[i] for i in train_idx], [raw[i] for i in val_idx], history, progress,
-                            board)
+        _surrogate_finetune(
+            model, config, [raw[i] for i in train_idx], [raw[i] for i in val_idx], history, progress, board
+        )
 
     model.eval()
-    final = {"train_error_teacher": evaluate(model, train_set, free_running=False),
-             "train_error": evaluate(model, train_set)}
+    final = {
+        "train_error_teacher": evaluate(model, train_set, free_running=False),
+        "train_error": evaluate(model, train_set),
+    }
     if val_set is not None:
         final["val_error_teacher"] = evaluate(model, val_set, free_running=False)
         final["val_error"] = evaluate(model, val_set)
@@ -381,8 +419,7 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float,
     return model, history
 
 
-def _fit_linear(model: LinearFeedback, ridge: float, train_set: Padded, val_set: Padded | None,
-                history: dict) -> None:
+def _fit_linear(model: LinearFeedback, ridge: float, train_set: Padded, val_set: Padded | None, history: dict) -> None:
     """Least squares K with the given relative ridge, or (ridge < 0) the one of RIDGE_GRID
     with the lowest validation error (the smallest without validation episodes)."""
     mask = train_set.mask.astype(bool)
@@ -431,12 +468,17 @@ def _gradient_training(model, config, train_set, val_set, history, progress, boa
         sse, grad_max = 0.0, 0.0
         order = rng.permutation(n_train)
         for k in range(0, n_train, config.batch_size):
-            idx = np.sort(order[k:k + config.batch_size])
+            idx = np.sort(order[k : k + config.batch_size])
             if fused and mode == "teacher":
                 sse += _fused_step(model, tr, idx, config.teacher_noise, rng)
             else:
-                loss = _sse(model, tr.batch(torch.as_tensor(idx)), free_running=(mode == "free"),
-                            noise=config.teacher_noise, generator=generator)
+                loss = _sse(
+                    model,
+                    tr.batch(torch.as_tensor(idx)),
+                    free_running=(mode == "free"),
+                    noise=config.teacher_noise,
+                    generator=generator,
+                )
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 sse += loss.item()
@@ -506,10 +548,15 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress, bo
     scale = float(np.sqrt((tr.dF[..., sg.NORMAL_CHANNEL] ** 2 * tr.mask).sum() / tr.mask.sum())) or 1.0
     dtype = model.dtype
     K = torch.as_tensor(K_G, dtype=dtype)
-    tensors = {name: (torch.as_tensor(d.dF, dtype=dtype),
-                      torch.as_tensor(model.kernels.phase_modulation(d.s, d.u), dtype=dtype),
-                      torch.as_tensor(d.mask, dtype=dtype), float(d.mask.sum()))
-               for name, d in sets.items()}
+    tensors = {
+        name: (
+            torch.as_tensor(d.dF, dtype=dtype),
+            torch.as_tensor(model.kernels.phase_modulation(d.s, d.u), dtype=dtype),
+            torch.as_tensor(d.mask, dtype=dtype),
+            float(d.mask.sum()),
+        )
+        for name, d in sets.items()
+    }
 
     def rmse(name):
         dF, G, mask, n = tensors[name]
@@ -517,11 +564,20 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress, bo
             out, _ = sg.closed_loop(model, dF, G, K, tau, sc.alpha, dt, sc.delay_samples)
         return math.sqrt(float(sg.normal_force_sse(out, mask, 1.0)) / n)
 
-    record = {"K_G": K_G.tolist(), "r2": r2.tolist(), "tau": tau, "dt": dt, "loss_scale_n": scale,
-              "nominal_rmse_n": {name: math.sqrt(float(sg.normal_force_sse(t[0], t[2], 1.0)) / t[3])
-                                 for name, t in tensors.items()},
-              "start_rmse_n": {name: rmse(name) for name in tensors},
-              "epoch": [], "train_rmse_n": [], "val_rmse_n": []}
+    record = {
+        "K_G": K_G.tolist(),
+        "r2": r2.tolist(),
+        "tau": tau,
+        "dt": dt,
+        "loss_scale_n": scale,
+        "nominal_rmse_n": {
+            name: math.sqrt(float(sg.normal_force_sse(t[0], t[2], 1.0)) / t[3]) for name, t in tensors.items()
+        },
+        "start_rmse_n": {name: rmse(name) for name in tensors},
+        "epoch": [],
+        "train_rmse_n": [],
+        "val_rmse_n": [],
+    }
     rng = np.random.default_rng(config.seed + 1)
     optimizer = _optimizer(model, sc.learning_rate, config.weight_decay)
     dF_all, G_all, mask_all, n_train = tensors["train"]
@@ -533,7 +589,7 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress, bo
         sse = 0.0
         order = rng.permutation(len(train_eps))
         for k in range(0, len(order), config.batch_size):
-            idx = torch.as_tensor(np.sort(order[k:k + config.batch_size]))
+            idx = torch.as_tensor(np.sort(order[k : k + config.batch_size]))
             T = int(tr.lengths[idx.numpy()].max())
             dF, _ = sg.closed_loop(model, dF_all[idx, :T], G_all[idx, :T], K, tau, sc.alpha, dt, sc.delay_samples)
             loss = sg.normal_force_sse(dF, mask_all[idx, :T], scale)
@@ -547,8 +603,9 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress, bo
         record["epoch"].append(epoch + 1)
         record["train_rmse_n"].append(scale * math.sqrt(sse / n_train))
         last = epoch + 1 == sc.epochs
-        record["val_rmse_n"].append(rmse("val") if "val" in tensors and ((epoch + 1) % config.eval_every == 0 or last)
-                                    else None)
+        record["val_rmse_n"].append(
+            rmse("val") if "val" in tensors and ((epoch + 1) % config.eval_every == 0 or last) else None
+        )
         if board is not None:
             board.surrogate_epoch(record)
         if bar is not None:

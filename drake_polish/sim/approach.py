@@ -22,8 +22,15 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from drake_polish.errors import InputError
 from drake_polish.scenario import Scenario
 from drake_polish.sim import metrics as _metrics
-from drake_polish.sim.physics import (FRICTION_PERIOD, PhysicsHandles, add_ft_sensor, add_polishing_physics,
-                                      connect_controller, nominal_normal, skill_start_pose)
+from drake_polish.sim.physics import (
+    FRICTION_PERIOD,
+    PhysicsHandles,
+    add_ft_sensor,
+    add_polishing_physics,
+    connect_controller,
+    nominal_normal,
+    skill_start_pose,
+)
 from drake_polish.sim.station import tcp_ik
 from drake_polish.sim.systems.approach import ApproachCommand, ApproachCore
 from drake_polish.sim.systems.impedance import CartesianImpedanceController
@@ -69,19 +76,22 @@ def build_approach_diagram(scenario: Scenario, skill, friction_period: float = F
     builder = DiagramBuilder()
     physics = add_polishing_physics(builder, scenario_a, friction_period)
     st = physics.station
-    plant = st.plant
     n_B = nominal_normal(st)
     X0 = skill_start_pose(skill)
     F_start = np.asarray(skill.expected_force(1.0), float).reshape(6)
     c = scenario.controller
-    core = ApproachCore(scenario.approach, float(F_start[:3] @ n_B), normal_stiffness(c, n_B),
-                        feedforward=c.force_feedforward)
+    core = ApproachCore(
+        scenario.approach, float(F_start[:3] @ n_B), normal_stiffness(c, n_B), feedforward=c.force_feedforward
+    )
     approach = builder.AddSystem(ApproachCommand(core, X0, n_B, F_start, period=1.0 / c.rate_hz))
     approach.set_name("approach")
     fast = add_ft_sensor(builder, st, scenario_a, name="ft_sensor_fast", period=0.0)
     builder.Connect(fast.GetOutputPort("F_Tc_B"), approach.GetInputPort("F_Tc_B"))
-    ctrl = builder.AddSystem(CartesianImpedanceController(st.control_plant, st.control_tcp_frame, c, model_instance=st.arm,
-                                                          q_posture=st.q_home))
+    ctrl = builder.AddSystem(
+        CartesianImpedanceController(
+            st.control_plant, st.control_tcp_frame, c, model_instance=st.arm, q_posture=st.q_home
+        )
+    )
     ctrl.set_name("impedance")
     ff_port = approach.GetOutputPort("F_Tc_B_feedforward") if c.force_feedforward else None
     phase_port = None
@@ -93,8 +103,10 @@ def build_approach_diagram(scenario: Scenario, skill, friction_period: float = F
     safety = connect_controller(builder, scenario, skill, physics, ctrl, approach, ff_port, phase_port)
     period = 1.0 / scenario.skill.rate_hz
     sinks = {}
-    for name, port in (("status", approach.GetOutputPort("status")),
-                       ("wrench", physics.ft_sensor.GetOutputPort("F_Tc_B"))):
+    for name, port in (
+        ("status", approach.GetOutputPort("status")),
+        ("wrench", physics.ft_sensor.GetOutputPort("F_Tc_B")),
+    ):
         sinks[name] = LogVectorOutput(port, builder, period)
         sinks[name].set_name(f"log_approach_{name}")
     diagram = builder.Build()
@@ -105,8 +117,16 @@ def build_approach_diagram(scenario: Scenario, skill, friction_period: float = F
     except RuntimeError as err:
         raise InputError("skill", f"start pose or the approach above it out of the arm's reach ({err})") from None
     ctrl.set_q_posture(q0)
-    return diagram, ApproachHandles(physics=physics, approach=approach, controller=ctrl, loggers=sinks,
-                                    X_BT_start=X0, q_lift=q_lift, n_B=n_B, safety=safety)
+    return diagram, ApproachHandles(
+        physics=physics,
+        approach=approach,
+        controller=ctrl,
+        loggers=sinks,
+        X_BT_start=X0,
+        q_lift=q_lift,
+        n_B=n_B,
+        safety=safety,
+    )
 
 
 @dataclass
@@ -182,7 +202,22 @@ def run_approach(scenario: Scenario, skill, friction_period: float = FRICTION_PE
     status = logs["status"].data().T
     n = status.shape[0]
     wrench = logs["wrench"].data().T[:n]
-    log = {"t": logs["status"].sample_times()[:n], "h": status[:, 0], "lam": status[:, 1],
-           "mode": status[:, 2], "touch_down": status[:, 3], "F_n": _metrics.normal_force(wrench, h.n_B)}
-    return ApproachResult(diagram=diagram, handles=h, context=ctx, t_end=float(t_end), X_BT_end=X_end,
-                          tripped=tripped, metrics=m, log=log, wall_s=wall)
+    log = {
+        "t": logs["status"].sample_times()[:n],
+        "h": status[:, 0],
+        "lam": status[:, 1],
+        "mode": status[:, 2],
+        "touch_down": status[:, 3],
+        "F_n": _metrics.normal_force(wrench, h.n_B),
+    }
+    return ApproachResult(
+        diagram=diagram,
+        handles=h,
+        context=ctx,
+        t_end=float(t_end),
+        X_BT_end=X_end,
+        tripped=tripped,
+        metrics=m,
+        log=log,
+        wall_s=wall,
+    )

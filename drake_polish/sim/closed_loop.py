@@ -59,11 +59,20 @@ from drake_polish.fileio import write_npz, write_text
 from drake_polish.scenario import Scenario
 from drake_polish.sim import metrics as _metrics
 from drake_polish.sim.approach import ApproachResult, run_approach
-from drake_polish.sim.demonstrator import PolishingPath, demonstrator_controller_config, desired_force_profile
 from drake_polish.sim.contact_realism import carry_filter_state
-from drake_polish.sim.physics import (FRICTION_PERIOD, PhysicsHandles, add_ft_sensor, add_polishing_physics,
-                                      advance_with_progress, connect_controller, nominal_normal, sampled_log_rows,
-                                      skill_start_pose, tcp_poses)
+from drake_polish.sim.demonstrator import PolishingPath, demonstrator_controller_config, desired_force_profile
+from drake_polish.sim.physics import (
+    FRICTION_PERIOD,
+    PhysicsHandles,
+    add_ft_sensor,
+    add_polishing_physics,
+    advance_with_progress,
+    connect_controller,
+    nominal_normal,
+    sampled_log_rows,
+    skill_start_pose,
+    tcp_poses,
+)
 from drake_polish.sim.removal import removal_metrics, save_removal
 from drake_polish.sim.safety import joint_limit_metrics
 from drake_polish.sim.station import Station, perturbed_surface_pose, tcp_ik
@@ -139,9 +148,16 @@ def _resolve_feedback(feedback):
     return feedback
 
 
-def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat=None,
-                            force_pi: bool = False, loggers: bool = True,
-                            friction_period: float = FRICTION_PERIOD):
+def build_polishing_diagram(
+    scenario: Scenario,
+    skill,
+    feedback=None,
+    *,
+    meshcat=None,
+    force_pi: bool = False,
+    loggers: bool = True,
+    friction_period: float = FRICTION_PERIOD,
+):
     """The closed loop of a skill in a scenario; returns (diagram, PolishingHandles).
 
     skill: a drake_polish.dmp.Skill (load_skill(dir)) with its expected force.
@@ -158,9 +174,12 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
     if getattr(skill, "expected_force", None) is None:
         raise InputError("skill", "has no expected force profile (F_expected); refit it with `demonstrate`")
     if abs(scenario.sensor.rate_hz - scenario.skill.rate_hz) > 1e-9 * scenario.skill.rate_hz:
-        raise InputError("scenario", f"sensor.rate_hz ({scenario.sensor.rate_hz}) must equal skill.rate_hz "
-                         f"({scenario.skill.rate_hz}): the skill loop samples force and phase together",
-                         key="sensor.rate_hz")
+        raise InputError(
+            "scenario",
+            f"sensor.rate_hz ({scenario.sensor.rate_hz}) must equal skill.rate_hz "
+            f"({scenario.skill.rate_hz}): the skill loop samples force and phase together",
+            key="sensor.rate_hz",
+        )
     model = _resolve_feedback(feedback)
     builder = DiagramBuilder()
     physics = add_polishing_physics(builder, scenario, friction_period)
@@ -179,8 +198,11 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
         coupling = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
         coupling.set_name("zero_coupling")
     else:
-        limits = ({"max_norm": scenario.safety.max_coupling_norm, "max_rate": scenario.safety.max_coupling_rate}
-                  if scenario.safety.enabled else {})
+        limits = (
+            {"max_norm": scenario.safety.max_coupling_norm, "max_rate": scenario.safety.max_coupling_rate}
+            if scenario.safety.enabled
+            else {}
+        )
         coupling = builder.AddSystem(FeedbackCoupling(model, period=period, **limits))
         coupling.set_name("feedback_coupling")
         builder.Connect(force_error.GetOutputPort("dF"), coupling.GetInputPort("dF"))
@@ -208,12 +230,18 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
         pi.set_name("force_pi")
         fast = add_ft_sensor(builder, st, scenario, name="ft_sensor_fast", period=0.0)
         builder.Connect(fast.GetOutputPort("F_Tc_B"), pi.GetInputPort("F_Tc_B"))
-        ctrl = CartesianImpedanceController(st.control_plant, st.control_tcp_frame, demonstrator_controller_config(scenario),
-                                            model_instance=st.arm, q_posture=st.q_home,
-                                            R_BG=st.X_BS_nominal.rotation().matrix())
+        ctrl = CartesianImpedanceController(
+            st.control_plant,
+            st.control_tcp_frame,
+            demonstrator_controller_config(scenario),
+            model_instance=st.arm,
+            q_posture=st.q_home,
+            R_BG=st.X_BS_nominal.rotation().matrix(),
+        )
     else:
-        ctrl = CartesianImpedanceController(st.control_plant, st.control_tcp_frame, scenario.controller,
-                                            model_instance=st.arm, q_posture=st.q_home)
+        ctrl = CartesianImpedanceController(
+            st.control_plant, st.control_tcp_frame, scenario.controller, model_instance=st.arm, q_posture=st.q_home
+        )
     ctrl = builder.AddSystem(ctrl)
     ctrl.set_name("impedance")
     ff_port = None
@@ -239,10 +267,11 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
         "tau": ctrl.GetOutputPort("tau"),
     }
     if loggers:  # the noiseless, fault-free wrench: safety checks compare the true force to the limit
-        sources["wrench_true"] = add_ft_sensor(builder, st, scenario, name="ft_sensor_true",
-                                               period=0.0).GetOutputPort("F_Tc_B")
+        sources["wrench_true"] = add_ft_sensor(builder, st, scenario, name="ft_sensor_true", period=0.0).GetOutputPort(
+            "F_Tc_B"
+        )
     sinks = {}
-    for name, port in (sources.items() if loggers else ()):
+    for name, port in sources.items() if loggers else ():
         sinks[name] = LogVectorOutput(port, builder, log_period)
         sinks[name].set_name(f"log_{name}")
     removal = add_removal_map(builder, scenario, st) if loggers and scenario.removal.enabled else None
@@ -250,9 +279,11 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatVisualizer.AddToBuilder(
-            builder, st.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1.0 / 30))
-        ContactVisualizer.AddToBuilder(builder, plant, meshcat,
-                                       ContactVisualizerParams(publish_period=1.0 / 30, newtons_per_meter=200.0))
+            builder, st.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1.0 / 30)
+        )
+        ContactVisualizer.AddToBuilder(
+            builder, plant, meshcat, ContactVisualizerParams(publish_period=1.0 / 30, newtons_per_meter=200.0)
+        )
 
     diagram = builder.Build()
     diagram.set_name("polishing_closed_loop")
@@ -262,19 +293,33 @@ def build_polishing_diagram(scenario: Scenario, skill, feedback=None, *, meshcat
     except RuntimeError as err:
         raise InputError("skill", f"start pose out of the arm's reach ({err})") from None
     ctrl.set_q_posture(q0)
-    return diagram, PolishingHandles(physics=physics, skill=skill, dmp=dmp, force_error=force_error,
-                                     coupling=coupling, controller=ctrl, pose_vector=pose_vector,
-                                     loggers=sinks, X_BT_start=X0, q_start=q0, n_B=n_B,
-                                     meshcat=meshcat, visualizer=visualizer, force_pi=pi,
-                                     safety=safety, removal=removal)
+    return diagram, PolishingHandles(
+        physics=physics,
+        skill=skill,
+        dmp=dmp,
+        force_error=force_error,
+        coupling=coupling,
+        controller=ctrl,
+        pose_vector=pose_vector,
+        loggers=sinks,
+        X_BT_start=X0,
+        q_start=q0,
+        n_B=n_B,
+        meshcat=meshcat,
+        visualizer=visualizer,
+        force_pi=pi,
+        safety=safety,
+        removal=removal,
+    )
 
 
 def add_removal_map(builder, scenario: Scenario, station: Station) -> RemovalMap:
     """The Preston removal map (scenario.removal) on the plate, fed by the plant."""
     r = scenario.removal
     rate = r.rate_hz if r.rate_hz > 0 else 1.0 / scenario.plant_config.time_step
-    removal = builder.AddSystem(RemovalMap(station, r.preston_coefficient, r.cell_size, rate,
-                                           scenario.workpiece.size[:2]))
+    removal = builder.AddSystem(
+        RemovalMap(station, r.preston_coefficient, r.cell_size, rate, scenario.workpiece.size[:2])
+    )
     removal.set_name("removal_map")
     plant = station.plant
     builder.Connect(plant.get_contact_results_output_port(), removal.GetInputPort("contact_results"))
@@ -312,16 +357,27 @@ def collect_log(handles: PolishingHandles, context, t_end: float) -> dict:
         flips = np.einsum("ij,ij->i", q_des[1:], q_des[:-1]) < 0
         q_des[1:] *= np.cumprod(np.where(flips, -1.0, 1.0))[:, None]
     return {
-        "t": t, "p": p, "q": q, "wrench": wrench,
+        "t": t,
+        "p": p,
+        "q": q,
+        "wrench": wrench,
         "F_n": _metrics.normal_force(wrench, n_B),
         "F_expected": data["F_expected"],
         "F_n_expected": _metrics.normal_force(data["F_expected"], n_B),
-        "dF": data["dF"], "p_desired": desired[:, :3], "q_desired": q_des,
-        "coupling": data["coupling"], "phase": data["phase"],
-        "joint_positions": qj, "joint_velocities": data["state"][:, nq:],
-        "tau": data["tau"], "n_B": np.asarray(n_B, float),
-        **({"wrench_true": data["wrench_true"], "F_n_true": _metrics.normal_force(data["wrench_true"], n_B)}
-           if "wrench_true" in data else {}),
+        "dF": data["dF"],
+        "p_desired": desired[:, :3],
+        "q_desired": q_des,
+        "coupling": data["coupling"],
+        "phase": data["phase"],
+        "joint_positions": qj,
+        "joint_velocities": data["state"][:, nq:],
+        "tau": data["tau"],
+        "n_B": np.asarray(n_B, float),
+        **(
+            {"wrench_true": data["wrench_true"], "F_n_true": _metrics.normal_force(data["wrench_true"], n_B)}
+            if "wrench_true" in data
+            else {}
+        ),
     }
 
 
@@ -348,9 +404,16 @@ def aim_replay_camera(meshcat, skill) -> None:
     meshcat.SetCameraPose(target + np.asarray(REPLAY_CAMERA_OFFSET), target)
 
 
-def simulate_pass(scenario: Scenario, skill, feedback=None, duration: float | None = None,
-                  meshcat_html=None, progress: bool | None = None, force_pi: bool = False,
-                  label: str = "polishing"):
+def simulate_pass(
+    scenario: Scenario,
+    skill,
+    feedback=None,
+    duration: float | None = None,
+    meshcat_html=None,
+    progress: bool | None = None,
+    force_pi: bool = False,
+    label: str = "polishing",
+):
     """(log, metrics, approach) of simulate_polishing (force_pi: of simulate_force_pi): the approach (when scenario.approach.enabled, see
     run_approach) and then the skill's closed loop from where it ended, t = 0 at the skill's
     start; approach is the ApproachResult (None when disabled)."""
@@ -419,13 +482,25 @@ def safety_metrics(handles: PolishingHandles, context, log: dict) -> dict:
     # models/ur16e), from the controller's model: the plant itself unless a felt mount adds
     # its stages' joints and actuators (then the rigid-tool model, the arm only).
     limits_plant = handles.station.control_plant
-    m.update(joint_limit_metrics(log["tau"], log["joint_velocities"],
-                                 limits_plant.GetEffortUpperLimits(), limits_plant.GetVelocityUpperLimits()))
+    m.update(
+        joint_limit_metrics(
+            log["tau"],
+            log["joint_velocities"],
+            limits_plant.GetEffortUpperLimits(),
+            limits_plant.GetVelocityUpperLimits(),
+        )
+    )
     return m
 
 
-def simulate_polishing(scenario: Scenario, skill, feedback=None, duration: float | None = None,
-                       meshcat_html=None, progress: bool | None = None) -> tuple[dict, dict]:
+def simulate_polishing(
+    scenario: Scenario,
+    skill,
+    feedback=None,
+    duration: float | None = None,
+    meshcat_html=None,
+    progress: bool | None = None,
+) -> tuple[dict, dict]:
     """Runs the skill (with the feedback model's coupling, or none) in the scenario for
     `duration` s (default: the skill's tau), after the approach (scenario.approach; disabled:
     from the skill's start pose at rest). The log and its t = 0 start at the skill's start;
@@ -440,13 +515,13 @@ def simulate_polishing(scenario: Scenario, skill, feedback=None, duration: float
     return simulate_pass(scenario, skill, feedback, duration, meshcat_html, progress)[:2]
 
 
-def simulate_force_pi(scenario: Scenario, skill, duration: float | None = None,
-                      meshcat_html=None, progress: bool | None = None) -> tuple[dict, dict]:
+def simulate_force_pi(
+    scenario: Scenario, skill, duration: float | None = None, meshcat_html=None, progress: bool | None = None
+) -> tuple[dict, dict]:
     """The baseline: the skill's path under the demonstrator's direct force PI tracking the
     skill's expected normal force (no learned coupling). Same log and metrics as
     simulate_polishing."""
-    return simulate_pass(scenario, skill, None, duration, meshcat_html, progress, force_pi=True,
-                         label="force PI")[:2]
+    return simulate_pass(scenario, skill, None, duration, meshcat_html, progress, force_pi=True, label="force PI")[:2]
 
 
 # -- the hand-over from the approach (approach.py) to the skill ------------------------------
@@ -465,7 +540,8 @@ def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> N
     # (FRICTION_PERIOD), and the sensor's sample of t = 0 is the approach's last reading of
     # the same plant state (its reaction forces are those of the step that ended there).
     handles.plant.GetMyMutableContextFromRoot(context).SetDiscreteState(
-        a.plant.GetMyContextFromRoot(approach.context).get_discrete_state_vector().value())
+        a.plant.GetMyContextFromRoot(approach.context).get_discrete_state_vector().value()
+    )
     ft_a, ft = a.physics.ft_sensor, handles.physics.ft_sensor
     reading = ft_a.true_wrench(ft_a.GetMyContextFromRoot(approach.context))
     if reading is not None:
@@ -486,8 +562,9 @@ def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> N
         x = WatchdogCore.shift_time(wa.state(wa.GetMyContextFromRoot(approach.context)), -approach.t_end)
         wb.set_state(wb.GetMyMutableContextFromRoot(context), x)
     X = approach.X_BT_end
-    handles.dmp.set_start(handles.dmp.GetMyMutableContextFromRoot(context), X.translation(),
-                          X.rotation().ToQuaternion().wxyz())
+    handles.dmp.set_start(
+        handles.dmp.GetMyMutableContextFromRoot(context), X.translation(), X.rotation().ToQuaternion().wxyz()
+    )
 
 
 def save_log(path, log: dict) -> None:

@@ -119,10 +119,20 @@ def mount_parameters(scenario) -> MountParameters | None:
         taus = [c[0] / (km + kc)]
         shares = [1.0]
     return MountParameters(
-        stiffness=k, damping=c, modulus=E, modulus_ratio=r, time_constants=taus, shares=shares,
-        calibration_depth=d0, calibration_force=F, contact_stiffness=kc, stage_mass=felt.stage_mass,
-        runout=runout.eccentricity if runout.enabled else 0.0, runout_phase=runout.phase,
-        spindle_hz=w.spindle_rpm / 60.0)
+        stiffness=k,
+        damping=c,
+        modulus=E,
+        modulus_ratio=r,
+        time_constants=taus,
+        shares=shares,
+        calibration_depth=d0,
+        calibration_force=F,
+        contact_stiffness=kc,
+        stage_mass=felt.stage_mass,
+        runout=runout.eccentricity if runout.enabled else 0.0,
+        runout_phase=runout.phase,
+        spindle_hz=w.spindle_rpm / 60.0,
+    )
 
 
 # SAP's PD-controller constraint clamps its gains in the "near-rigid regime" (Drake's
@@ -142,7 +152,7 @@ NEAR_RIGID_MARGIN = 2.0
 
 def near_rigid_mass(stiffness: float, damping: float, dt: float) -> float:
     """The generalized mass (kg) below which SAP clamps a PD actuator with these gains."""
-    return SAP_NEAR_RIGID_BETA ** 2 / (4.0 * math.pi ** 2) * dt * (dt * stiffness + damping)
+    return SAP_NEAR_RIGID_BETA**2 / (4.0 * math.pi**2) * dt * (dt * stiffness + damping)
 
 
 def add_felt_mount(plant, tool, wheel_body, mount: MountParameters):
@@ -158,8 +168,9 @@ def add_felt_mount(plant, tool, wheel_body, mount: MountParameters):
     n = len(mount.stiffness)
     for i in range(n):
         if i < n - 1:
-            child = plant.AddRigidBody(f"felt_stage_{i + 1}", tool,
-                                       SpatialInertia.SolidSphereWithMass(mount.stage_mass, 0.005))
+            child = plant.AddRigidBody(
+                f"felt_stage_{i + 1}", tool, SpatialInertia.SolidSphereWithMass(mount.stage_mass, 0.005)
+            )
             child_frame = child.body_frame()
         else:
             child_frame = wheel_body.body_frame()
@@ -167,8 +178,9 @@ def add_felt_mount(plant, tool, wheel_body, mount: MountParameters):
         actuator = plant.AddJointActuator(f"felt_mount_{i + 1}", joint)
         actuator.set_controller_gains(PdControllerGains(p=mount.stiffness[i], d=mount.damping[i]))
         outboard = (n - 1 - i) * mount.stage_mass + wheel_body.default_mass()
-        reflected = max(0.0, NEAR_RIGID_MARGIN * near_rigid_mass(
-            mount.stiffness[i], mount.damping[i], plant.time_step()) - outboard)
+        reflected = max(
+            0.0, NEAR_RIGID_MARGIN * near_rigid_mass(mount.stiffness[i], mount.damping[i], plant.time_step()) - outboard
+        )
         if reflected > 0:  # the stage's generalized mass, so that SAP keeps the gains as given
             actuator.set_default_rotor_inertia(reflected)
             actuator.set_default_gear_ratio(1.0)
@@ -187,8 +199,9 @@ def connect_mount_set_point(builder, plant, tool, mount: MountParameters):
         amplitude = np.zeros(n)
         amplitude[0] = mount.runout
         omega = 2.0 * math.pi * mount.spindle_hz
-        sine = builder.AddNamedSystem("runout", Sine(amplitude, np.full(n, omega),
-                                                     np.full(n, mount.runout_phase + 0.5 * math.pi), True))
+        sine = builder.AddNamedSystem(
+            "runout", Sine(amplitude, np.full(n, omega), np.full(n, mount.runout_phase + 0.5 * math.pi), True)
+        )
         mux = builder.AddNamedSystem("runout_state", Multiplexer([n, n]))
         builder.Connect(sine.get_output_port(0), mux.get_input_port(0))
         builder.Connect(sine.get_output_port(1), mux.get_input_port(1))
@@ -203,6 +216,7 @@ def connect_mount_set_point(builder, plant, tool, mount: MountParameters):
 
 
 # -- the F/T sensor's low-pass filter ----------------------------------------------------------
+
 
 def butterworth(order: int, cutoff_hz: float, dt: float):
     """A discrete Butterworth low-pass (bilinear transform, pre-warped cut-off, unit DC gain)
@@ -324,6 +338,7 @@ def carry_filter_state(filter_a: SensorFilter, context_a, filter_b: SensorFilter
 
 
 # -- the command latency ----------------------------------------------------------------------
+
 
 def connect_torque(builder, scenario, torque_port, actuation_port):
     """The controller's torque into the arm, controller.command_delay_cycles = n control cycles

@@ -33,13 +33,20 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_polish.data.datasets import DemonstrationRecord, save_demonstration
-from drake_polish.dmp import CartesianDmp, ExpectedForce, fit_parameters, phase, quaternion as quat, save_skill
+from drake_polish.dmp import CartesianDmp, ExpectedForce, fit_parameters, phase, save_skill
+from drake_polish.dmp import quaternion as quat
 from drake_polish.fileio import write_json
 from drake_polish.scenario import DemonstratorConfig, Scenario, save_scenario, scenario_to_yaml
-from drake_polish.sim.metrics import force_metrics, normal_force, timing_metrics
 from drake_polish.sim.contact_realism import connect_torque
-from drake_polish.sim.physics import (add_ft_sensor, add_polishing_physics, advance_with_progress, nominal_normal,
-                                      sampled_log_rows, tcp_poses)
+from drake_polish.sim.metrics import force_metrics, normal_force, timing_metrics
+from drake_polish.sim.physics import (
+    add_ft_sensor,
+    add_polishing_physics,
+    advance_with_progress,
+    nominal_normal,
+    sampled_log_rows,
+    tcp_poses,
+)
 from drake_polish.sim.station import tcp_ik
 from drake_polish.sim.systems.force_control import NormalForcePI
 from drake_polish.sim.systems.impedance import CartesianImpedanceController
@@ -104,7 +111,7 @@ class PolishingPath:
         s, c = np.sin(k * tau), np.cos(k * tau)
         xy = self.start + np.outer(tau, d) + np.outer(a * s, self.perp)
         dxy = np.outer(dtau, d) + np.outer(a * k * c * dtau, self.perp)
-        ddxy = np.outer(ddtau, d) + np.outer(a * (k * c * ddtau - k * k * s * dtau ** 2), self.perp)
+        ddxy = np.outer(ddtau, d) + np.outer(a * (k * c * ddtau - k * k * s * dtau**2), self.perp)
         return xy, dxy, ddxy
 
     def sample(self, t):
@@ -121,8 +128,10 @@ class PolishingPath:
 def desired_force_profile(config: DemonstratorConfig):
     """F_d(t) = mean + sum_i a_i sin(2 pi f_i t + phi_i), a callable of the pass time (s)."""
     mean = float(config.force_mean)
-    terms = [(float(a), 2 * np.pi * float(f), float(ph)) for a, f, ph in
-             zip(config.force_amplitudes, config.force_frequencies, config.force_phases)]
+    terms = [
+        (float(a), 2 * np.pi * float(f), float(ph))
+        for a, f, ph in zip(config.force_amplitudes, config.force_frequencies, config.force_phases)
+    ]
 
     def F_d(t):
         t = np.asarray(t, float)
@@ -179,8 +188,11 @@ def demonstrator_controller_config(scenario: Scenario):
     `normal_damping` there; the tangent-plane and rotational gains of the controller."""
     c = scenario.controller
     K, D = list(c.translational_stiffness), list(c.translational_damping)
-    return dataclasses.replace(c, translational_stiffness=[K[0], K[1], 0.0],
-                               translational_damping=[D[0], D[1], scenario.demonstrator.normal_damping])
+    return dataclasses.replace(
+        c,
+        translational_stiffness=[K[0], K[1], 0.0],
+        translational_damping=[D[0], D[1], scenario.demonstrator.normal_damping],
+    )
 
 
 def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duration=None):
@@ -193,9 +205,12 @@ def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duratio
     if duration is not None and float(duration) != d.duration:
         # A shorter (longer) pass keeps the stroke speed: fewer (more) strokes.
         scale = float(duration) / d.duration
-        d = dataclasses.replace(d, duration=float(duration),
-                                n_strokes=max(1, int(round(d.n_strokes * scale))),
-                                ramp_time=min(d.ramp_time, 0.25 * float(duration)))
+        d = dataclasses.replace(
+            d,
+            duration=float(duration),
+            n_strokes=max(1, int(round(d.n_strokes * scale))),
+            ramp_time=min(d.ramp_time, 0.25 * float(duration)),
+        )
     builder = DiagramBuilder()
     physics = add_polishing_physics(builder, scenario)
     st = physics.station
@@ -211,15 +226,21 @@ def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duratio
     source = builder.AddSystem(PathSource(path, R_BT, t_start=t_start))
     source.set_name("path")
     F_d = desired_force_profile(d)
-    force_pi = builder.AddSystem(NormalForcePI(n_B, F_d, d.force_kp, d.force_ki, d.force_rate_hz,
-                                               t_start=t_start))
+    force_pi = builder.AddSystem(NormalForcePI(n_B, F_d, d.force_kp, d.force_ki, d.force_rate_hz, t_start=t_start))
     force_pi.set_name("force_pi")
     fast = add_ft_sensor(builder, st, scenario, name="ft_sensor_fast", period=0.0)
     builder.Connect(fast.GetOutputPort("F_Tc_B"), force_pi.GetInputPort("F_Tc_B"))
 
-    ctrl = builder.AddSystem(CartesianImpedanceController(
-        st.control_plant, st.control_tcp_frame, demonstrator_controller_config(scenario), model_instance=st.arm,
-        q_posture=st.q_home, R_BG=X_BS_nom.rotation().matrix()))
+    ctrl = builder.AddSystem(
+        CartesianImpedanceController(
+            st.control_plant,
+            st.control_tcp_frame,
+            demonstrator_controller_config(scenario),
+            model_instance=st.arm,
+            q_posture=st.q_home,
+            R_BG=X_BS_nom.rotation().matrix(),
+        )
+    )
     ctrl.set_name("impedance")
     for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired"):
         builder.Connect(source.GetOutputPort(name), ctrl.GetInputPort(name))
@@ -246,13 +267,23 @@ def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duratio
     X0 = RigidTransform(R_BT, p0 + lam * n_B)
     q0 = tcp_ik(st, X0, st.q_home)
     ctrl.set_q_posture(q0)
-    return diagram, DemonstratorHandles(physics=physics, path=path, path_source=source,
-                                        force_pi=force_pi, controller=ctrl, force_sensor_fast=fast,
-                                        loggers=loggers, X_BT_start=X0, q_start=q0, t_start=t_start)
+    return diagram, DemonstratorHandles(
+        physics=physics,
+        path=path,
+        path_source=source,
+        force_pi=force_pi,
+        controller=ctrl,
+        force_sensor_fast=fast,
+        loggers=loggers,
+        X_BT_start=X0,
+        q_start=q0,
+        t_start=t_start,
+    )
 
 
-def run_demonstration(scenario: Scenario, start=None, end=None, duration=None,
-                      progress: bool | None = None) -> Demonstration:
+def run_demonstration(
+    scenario: Scenario, start=None, end=None, duration=None, progress: bool | None = None
+) -> Demonstration:
     """Runs the demonstrator in `scenario` (nominal or perturbed) and returns the record.
 
     start, end: plate-frame xy (m) of the path's ends (default: demonstrator.start/end);
@@ -286,10 +317,18 @@ def run_demonstration(scenario: Scenario, start=None, end=None, duration=None,
     n_B = nominal_normal(st)
     m = force_metrics(t, normal_force(wrench, n_B), F_des)
     m.update(timing_metrics(h.t_start + T, wall, cpu))
-    return Demonstration(t=t, p=p, q=q, wrench=wrench, F_desired=F_des, n_B=n_B,
-                         joint_positions=joint_positions,
-                         path_start=[float(v) for v in h.path.start],
-                         path_end=[float(v) for v in h.path.end], metrics=m)
+    return Demonstration(
+        t=t,
+        p=p,
+        q=q,
+        wrench=wrench,
+        F_desired=F_des,
+        n_B=n_B,
+        joint_positions=joint_positions,
+        path_start=[float(v) for v in h.path.start],
+        path_end=[float(v) for v in h.path.end],
+        metrics=m,
+    )
 
 
 # -- from a demonstration to a skill -------------------------------------------------------
@@ -303,20 +342,27 @@ def fit_skill(demo: Demonstration, scenario: Scenario):
 
 def to_record(demo: Demonstration, scenario: Scenario, seed: int | None = None, **extra):
     """The demonstration as a datasets.DemonstrationRecord (the dataset engineer's format)."""
-    meta = dict(path_start=demo.path_start, path_end=demo.path_end,
-                demonstrator_force_rmse_n=demo.metrics.get("force_rmse_n"))
+    meta = dict(
+        path_start=demo.path_start, path_end=demo.path_end, demonstrator_force_rmse_n=demo.metrics.get("force_rmse_n")
+    )
     meta.update(extra)
-    return DemonstrationRecord(t=demo.t, p=demo.p, q=demo.q, wrench=demo.wrench,
-                               seed=scenario.random_seed if seed is None else seed,
-                               perturbation=dataclasses.asdict(scenario.perturbation),
-                               scenario=scenario_to_yaml(scenario), source="simulation", extra=meta)
+    return DemonstrationRecord(
+        t=demo.t,
+        p=demo.p,
+        q=demo.q,
+        wrench=demo.wrench,
+        seed=scenario.random_seed if seed is None else seed,
+        perturbation=dataclasses.asdict(scenario.perturbation),
+        scenario=scenario_to_yaml(scenario),
+        source="simulation",
+        extra=meta,
+    )
 
 
 DEMONSTRATION_FILE = "demonstration.npz"
 
 
-def demonstrate_skill(scenario: Scenario, out_dir, duration: float | None = None,
-                      progress: bool | None = None) -> dict:
+def demonstrate_skill(scenario: Scenario, out_dir, duration: float | None = None, progress: bool | None = None) -> dict:
     """Records the demonstration in `scenario`, fits the skill (DMP + F_expected) and writes
     OUT/skill.npz + skill.json (dmp.save_skill), OUT/demonstration.npz + .json
     (datasets.save_demonstration) and OUT/scenario.yaml. Returns a summary dict (the
@@ -331,13 +377,21 @@ def demonstrate_skill(scenario: Scenario, out_dir, duration: float | None = None
         "orientation_rms_deg": float(np.degrees(np.sqrt(np.mean(quat.angle_between(q_fit[:n], demo.q[:n]) ** 2)))),
         "expected_force_rms_n": float(np.sqrt(np.mean((expected(dmp_phase(dmp, demo.t)) - demo.wrench) ** 2))),
     }
-    summary = {"demonstrator": demo.metrics, "fit": fit, "samples": int(demo.t.size),
-               "duration_s": float(demo.t[-1] - demo.t[0])}
+    summary = {
+        "demonstrator": demo.metrics,
+        "fit": fit,
+        "samples": int(demo.t.size),
+        "duration_s": float(demo.t[-1] - demo.t[0]),
+    }
     out.mkdir(parents=True, exist_ok=True)
     save_scenario(scenario, out / "scenario.yaml")
     save_demonstration(out / DEMONSTRATION_FILE, to_record(demo, scenario))
-    save_skill(out, dmp, expected, meta={"scenario": scenario_to_yaml(scenario),
-                                         "demonstration": DEMONSTRATION_FILE, "summary": summary})
+    save_skill(
+        out,
+        dmp,
+        expected,
+        meta={"scenario": scenario_to_yaml(scenario), "demonstration": DEMONSTRATION_FILE, "summary": summary},
+    )
     write_json(out / "demonstration_summary.json", summary)
     return summary
 

@@ -26,8 +26,9 @@ def rmse(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean(d * d))) if d.size else float("nan")
 
 
-def force_metrics(t: np.ndarray, F_n: np.ndarray, F_ref: np.ndarray,
-                  contact_threshold: float = CONTACT_THRESHOLD_N) -> dict:
+def force_metrics(
+    t: np.ndarray, F_n: np.ndarray, F_ref: np.ndarray, contact_threshold: float = CONTACT_THRESHOLD_N
+) -> dict:
     """Tracking metrics of the normal force F_n against F_ref, both (n,) at the times t (n,).
 
     force_rmse_n, force_rmse_first_half_n, force_rmse_second_half_n: RMS of F_n - F_ref over
@@ -40,8 +41,10 @@ def force_metrics(t: np.ndarray, F_n: np.ndarray, F_ref: np.ndarray,
     F_n = np.asarray(F_n, float)
     F_ref = np.asarray(F_ref, float)
     if not (t.shape == F_n.shape == F_ref.shape) or t.ndim != 1:
-        raise ValueError(f"force_metrics: t, F_n, F_ref must be (n,) arrays of one length "
-                         f"(got {t.shape}, {F_n.shape}, {F_ref.shape})")
+        raise ValueError(
+            f"force_metrics: t, F_n, F_ref must be (n,) arrays of one length "
+            f"(got {t.shape}, {F_n.shape}, {F_ref.shape})"
+        )
     if t.size == 0:
         raise ValueError("force_metrics: no samples")
     dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
@@ -66,8 +69,11 @@ def timing_metrics(sim_s: float, wall_s: float, cpu_s: float | None = None) -> d
 
     cpu_s (the process's CPU time) gives cpu_real_time_factor = sim_s / cpu_s, the speed the
     run would have on an idle core: on a shared machine the wall-clock factor is noisy."""
-    out = {"sim_s": float(sim_s), "wall_s": float(wall_s),
-           "real_time_factor": float(sim_s / wall_s) if wall_s > 0 else float("inf")}
+    out = {
+        "sim_s": float(sim_s),
+        "wall_s": float(wall_s),
+        "real_time_factor": float(sim_s / wall_s) if wall_s > 0 else float("inf"),
+    }
     if cpu_s is not None:
         out["cpu_s"] = float(cpu_s)
         out["cpu_real_time_factor"] = float(sim_s / cpu_s) if cpu_s > 0 else float("inf")

@@ -50,8 +50,9 @@ class PhysicsHandles:
 FRICTION_PERIOD = 0.002
 
 
-def add_polishing_physics(builder: DiagramBuilder, scenario: Scenario,
-                          friction_period: float = FRICTION_PERIOD) -> PhysicsHandles:
+def add_polishing_physics(
+    builder: DiagramBuilder, scenario: Scenario, friction_period: float = FRICTION_PERIOD
+) -> PhysicsHandles:
     """The station with the felt's friction applied and the 50 Hz F/T sensor connected."""
     station = add_station(builder, scenario)
     plant = station.plant
@@ -69,8 +70,9 @@ def add_polishing_physics(builder: DiagramBuilder, scenario: Scenario,
         builder.Connect(friction.GetOutputPort("applied_spatial_force"), applied)
     sensor_filter = None
     if scenario.sensor.filter_order > 0:
-        f_hold = builder.AddNamedSystem("friction_force_hold", ZeroOrderHold(max(friction_period, 0.0) or
-                                        scenario.plant_config.time_step, 3))
+        f_hold = builder.AddNamedSystem(
+            "friction_force_hold", ZeroOrderHold(max(friction_period, 0.0) or scenario.plant_config.time_step, 3)
+        )
         builder.Connect(friction.GetOutputPort("friction_force_W"), f_hold.get_input_port())
         sensor_filter, filter_input = add_sensor_filter(builder, station, scenario, f_hold.get_output_port())
     ft = add_ft_sensor(builder, station, scenario, name="ft_sensor", sensor_filter=sensor_filter)
@@ -78,15 +80,17 @@ def add_polishing_physics(builder: DiagramBuilder, scenario: Scenario,
         builder.Connect(sensor_filter.system.get_output_port(), ft.GetInputPort("filtered"))
         builder.Connect(filter_input.get_output_port(0), ft.GetInputPort("filter_input"))
         builder.Connect(station.plant.get_state_output_port(station.arm), ft.GetInputPort("arm_state"))
-    return PhysicsHandles(station=station, ft_sensor=ft, friction=friction, friction_hold=hold,
-                          sensor_filter=sensor_filter)
+    return PhysicsHandles(
+        station=station, ft_sensor=ft, friction=friction, friction_hold=hold, sensor_filter=sensor_filter
+    )
 
 
 def add_ft_sensor(builder, station, scenario, name, period=None, sensor_filter=None) -> FtSensor:
     """An FtSensor wired to the plant (period None: the scenario's rate; 0: direct feedthrough).
     sensor_filter: the plant-rate filter it samples (its ports are connected by the caller)."""
-    ft = builder.AddSystem(FtSensor(station, scenario.sensor, seed=scenario.random_seed, period=period,
-                                    filtered=sensor_filter is not None))
+    ft = builder.AddSystem(
+        FtSensor(station, scenario.sensor, seed=scenario.random_seed, period=period, filtered=sensor_filter is not None)
+    )
     ft.set_name(name)
     builder.Connect(station.plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
     builder.Connect(station.plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
@@ -118,8 +122,9 @@ def tcp_poses(station: Station, joint_positions: np.ndarray) -> tuple[np.ndarray
     return p, q
 
 
-def advance_with_progress(simulator: Simulator, t_end: float, progress: bool | None = None,
-                          label: str = "simulating", chunk: float = 0.5) -> tuple[float, float]:
+def advance_with_progress(
+    simulator: Simulator, t_end: float, progress: bool | None = None, label: str = "simulating", chunk: float = 0.5
+) -> tuple[float, float]:
     """AdvanceTo(t_end) in chunks, showing simulated time / total when the run is long
     (progress None: a tqdm bar on a terminal for runs longer than 3 s).
     Returns (wall s, process CPU s) of the run."""
@@ -127,8 +132,13 @@ def advance_with_progress(simulator: Simulator, t_end: float, progress: bool | N
     show = (t_end - t0 > 3.0 and sys.stderr.isatty()) if progress is None else bool(progress)
     bar = None
     if show:
-        bar = tqdm(total=round(t_end - t0, 3), unit="sim s", desc=label, leave=False,
-                   bar_format="{desc}: {n:.1f}/{total:.1f} sim s |{bar}| {elapsed}<{remaining}")
+        bar = tqdm(
+            total=round(t_end - t0, 3),
+            unit="sim s",
+            desc=label,
+            leave=False,
+            bar_format="{desc}: {n:.1f}/{total:.1f} sim s |{bar}| {elapsed}<{remaining}",
+        )
     start, cpu_start = time.perf_counter(), time.process_time()
     t = t0
     while t < t_end - 1e-12:
@@ -163,15 +173,26 @@ def connect_controller(builder, scenario: Scenario, skill, physics, ctrl, source
     safety = None
     if scenario.safety.enabled:
         tau = skill.dmp.tau
-        safety = add_safety(builder, scenario.safety, physics.ft_sensor, phase_port, nominal_normal(st),
-                            1.0 / scenario.skill.rate_hz, float(phase(tau, tau, skill.dmp.alpha_s)),
-                            commands["X_BT_desired"], commands["V_BT_desired"], commands["A_BT_desired"], ff_port)
+        safety = add_safety(
+            builder,
+            scenario.safety,
+            physics.ft_sensor,
+            phase_port,
+            nominal_normal(st),
+            1.0 / scenario.skill.rate_hz,
+            float(phase(tau, tau, skill.dmp.alpha_s)),
+            commands["X_BT_desired"],
+            commands["V_BT_desired"],
+            commands["A_BT_desired"],
+            ff_port,
+        )
         commands = safety.command_ports()
     for name, port in commands.items():
         builder.Connect(port, ctrl.GetInputPort(name))
     builder.Connect(st.plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
-    physics.command_delay = connect_torque(builder, scenario, ctrl.GetOutputPort("tau"),
-                                           st.plant.get_actuation_input_port(st.arm))
+    physics.command_delay = connect_torque(
+        builder, scenario, ctrl.GetOutputPort("tau"), st.plant.get_actuation_input_port(st.arm)
+    )
     return safety
 
 

@@ -33,6 +33,7 @@ from drake_polish.fileio import atomic_path, write_npz
 DEFAULT_PRESTON_COEFFICIENT = 1e-14  # m^2/N (metal polishing with compound: 1e-15 to 1e-13)
 DEFAULT_CELL_SIZE = 0.00025  # m
 
+
 @dataclass
 class RemovalGrid:
     """A depth map (m) on cell centres x (nx,), y (ny,) in the plate's frame; depth[iy, ix].
@@ -48,16 +49,18 @@ class RemovalGrid:
     lost_volume: float = 0.0  # m^3 deposited off the grid
 
     @classmethod
-    def covering(cls, x_range, y_range, cell: float = DEFAULT_CELL_SIZE,
-                 k_p: float = DEFAULT_PRESTON_COEFFICIENT) -> "RemovalGrid":
+    def covering(
+        cls, x_range, y_range, cell: float = DEFAULT_CELL_SIZE, k_p: float = DEFAULT_PRESTON_COEFFICIENT
+    ) -> "RemovalGrid":
         """Cells of size `cell` covering [x_range] x [y_range] (m), e.g. the plate's outline."""
         if not (math.isfinite(cell) and cell > 0):
             raise ValueError(f"cell must be > 0 (got {cell})")
         nx = max(1, int(math.ceil((x_range[1] - x_range[0]) / cell - 1e-9)))
         ny = max(1, int(math.ceil((y_range[1] - y_range[0]) / cell - 1e-9)))
         cx, cy = 0.5 * (x_range[0] + x_range[1]), 0.5 * (y_range[0] + y_range[1])
-        return cls(x0=cx - 0.5 * (nx - 1) * cell, y0=cy - 0.5 * (ny - 1) * cell, nx=nx, ny=ny,
-                   cell=float(cell), k_p=float(k_p))
+        return cls(
+            x0=cx - 0.5 * (nx - 1) * cell, y0=cy - 0.5 * (ny - 1) * cell, nx=nx, ny=ny, cell=float(cell), k_p=float(k_p)
+        )
 
     @property
     def x(self) -> np.ndarray:
@@ -106,8 +109,12 @@ class RemovalGrid:
         tx, ty = fx - ix, fy - iy
         ok = (tx >= 0) & (tx <= 1) & (ty >= 0) & (ty <= 1) & (self.nx > 1) & (self.ny > 1)
         ix1, iy1 = np.minimum(ix + 1, self.nx - 1), np.minimum(iy + 1, self.ny - 1)
-        out = (d[iy, ix] * (1 - tx) * (1 - ty) + d[iy, ix1] * tx * (1 - ty) + d[iy1, ix] * (1 - tx) * ty
-               + d[iy1, ix1] * tx * ty)
+        out = (
+            d[iy, ix] * (1 - tx) * (1 - ty)
+            + d[iy, ix1] * tx * (1 - ty)
+            + d[iy1, ix] * (1 - tx) * ty
+            + d[iy1, ix1] * tx * ty
+        )
         return np.where(ok, out, 0.0)
 
 
@@ -309,24 +316,47 @@ def save_removal(path, record: RemovalRecord, margin_cells: int = 4) -> None:
         c0, c1 = max(cols[0] - margin_cells, 0), min(cols[-1] + margin_cells + 1, g.nx)
     else:
         r0, r1, c0, c1 = 0, 0, 0, 0
-    write_npz(path, {
-        "depth": d[r0:r1, c0:c1], "x": g.x[c0:c1], "y": g.y[r0:r1], "k_p": np.float64(g.k_p),
-        "cell": np.float64(g.cell), "rate_hz": np.float64(record.rate_hz),
-        "t": np.asarray(record.t, float), "dt": np.asarray(record.dt, float),
-        "F_n": np.asarray(record.F_n, float), "v": np.asarray(record.v, float),
-        "centre": np.asarray(record.centre, float).reshape(-1, 2), "lost_volume": np.float64(g.lost_volume),
-    })
+    write_npz(
+        path,
+        {
+            "depth": d[r0:r1, c0:c1],
+            "x": g.x[c0:c1],
+            "y": g.y[r0:r1],
+            "k_p": np.float64(g.k_p),
+            "cell": np.float64(g.cell),
+            "rate_hz": np.float64(record.rate_hz),
+            "t": np.asarray(record.t, float),
+            "dt": np.asarray(record.dt, float),
+            "F_n": np.asarray(record.F_n, float),
+            "v": np.asarray(record.v, float),
+            "centre": np.asarray(record.centre, float).reshape(-1, 2),
+            "lost_volume": np.float64(g.lost_volume),
+        },
+    )
 
 
 def load_removal(path) -> RemovalRecord:
     with np.load(path) as z:
         x, y, cell = z["x"], z["y"], float(z["cell"])
-        grid = RemovalGrid(x0=float(x[0]) if x.size else 0.0, y0=float(y[0]) if y.size else 0.0,
-                           nx=int(x.size), ny=int(y.size), cell=cell, k_p=float(z["k_p"]),
-                           depth=np.array(z["depth"], float) if x.size and y.size else None,
-                           lost_volume=float(z["lost_volume"]))
-        return RemovalRecord(grid=grid, rate_hz=float(z["rate_hz"]), t=list(z["t"]), dt=list(z["dt"]),
-                             F_n=list(z["F_n"]), v=list(z["v"]), centre=list(z["centre"]))
+        grid = RemovalGrid(
+            x0=float(x[0]) if x.size else 0.0,
+            y0=float(y[0]) if y.size else 0.0,
+            nx=int(x.size),
+            ny=int(y.size),
+            cell=cell,
+            k_p=float(z["k_p"]),
+            depth=np.array(z["depth"], float) if x.size and y.size else None,
+            lost_volume=float(z["lost_volume"]),
+        )
+        return RemovalRecord(
+            grid=grid,
+            rate_hz=float(z["rate_hz"]),
+            t=list(z["t"]),
+            dt=list(z["dt"]),
+            F_n=list(z["F_n"]),
+            v=list(z["v"]),
+            centre=list(z["centre"]),
+        )
 
 
 def plot_removal(record: RemovalRecord, path, title: str = "") -> None:

@@ -26,8 +26,7 @@ def limit_coupling(C, C_prev, max_norm: float, max_rate: float, dt: float) -> np
     max_norm: > 0 (inf: no size bound); max_rate: > 0, per s (inf: no rate bound); dt: > 0 s.
     """
     if not (max_norm > 0 and max_rate > 0 and dt > 0):
-        raise ValueError(f"limit_coupling: max_norm, max_rate, dt must be > 0 "
-                         f"(got {max_norm}, {max_rate}, {dt})")
+        raise ValueError(f"limit_coupling: max_norm, max_rate, dt must be > 0 (got {max_norm}, {max_rate}, {dt})")
     C_prev = np.asarray(C_prev, float)
     C = np.asarray(C, float)
     if C.shape != C_prev.shape:
@@ -45,8 +44,9 @@ def limit_coupling(C, C_prev, max_norm: float, max_rate: float, dt: float) -> np
     return C
 
 
-def coupling_limit_flags(C_raw, C_prev, C_limited, max_norm: float, max_rate: float,
-                         dt: float, rtol: float = 1e-9) -> tuple[bool, bool]:
+def coupling_limit_flags(
+    C_raw, C_prev, C_limited, max_norm: float, max_rate: float, dt: float, rtol: float = 1e-9
+) -> tuple[bool, bool]:
     """(size_limited, rate_limited): which bound acted on this update (for fault counts).
 
     size_limited: the model's C_raw was outside the ball |C| <= max_norm; rate_limited: the
@@ -77,8 +77,9 @@ def joint_limit_metrics(tau, joint_velocities, effort_limits, speed_limits) -> d
     effort = np.asarray(effort_limits, float)
     speed = np.asarray(speed_limits, float)
     if tau.shape[-1] != effort.size or qd.shape[-1] != speed.size:
-        raise ValueError(f"joint_limit_metrics: {tau.shape}, {qd.shape} do not match limits "
-                         f"{effort.shape}, {speed.shape}")
+        raise ValueError(
+            f"joint_limit_metrics: {tau.shape}, {qd.shape} do not match limits {effort.shape}, {speed.shape}"
+        )
     if not (np.all(effort > 0) and np.all(speed > 0)):
         raise ValueError("joint_limit_metrics: limits must be > 0")
     torque_ratio = np.abs(tau) / effort

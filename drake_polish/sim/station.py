@@ -68,8 +68,14 @@ PACKAGE_XML = MODELS_DIR / "package.xml"
 ARM_MODEL = "ur16e"
 TOOL_MODEL = "tool"
 WORKPIECE_URL = "package://drake_polish/workpiece/workpiece.sdf"
-ARM_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-              "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
+ARM_JOINTS = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
 # Height of the wheel above the plate centre in q_home.
 HOME_CLEARANCE = 0.010
 # A UR "elbow up, wrist down" posture reaching in front of the base (+x): the IK seed.
@@ -81,9 +87,11 @@ ALUMINIUM_FRICTION = 0.5  # plate side; the wheel's own contact friction is zero
 # so no deformable contact is ever computed and the warning says nothing to a user of this
 # project. Exactly that message is dropped (a filter on pydrake's "drake" logger, installed
 # when a station with a half-space plate is built); every other Drake message still passes.
-HALF_SPACE_DEFORMABLE_WARNING = ("Rigid (non-deformable) half spaces are not currently supported for "
-                                 "deformable contact; registration is allowed, but no contact data will "
-                                 "be reported.")
+HALF_SPACE_DEFORMABLE_WARNING = (
+    "Rigid (non-deformable) half spaces are not currently supported for "
+    "deformable contact; registration is allowed, but no contact data will "
+    "be reported."
+)
 
 
 class _HalfSpaceDeformableWarningFilter(logging.Filter):
@@ -199,17 +207,18 @@ def wheel_proximity_properties(scenario: Scenario, modulus: float | None = None)
     props = ProximityProperties()
     AddCompliantHydroelasticProperties(
         resolution_hint=w.resolution_hint,
-        hydroelastic_modulus=(w.hydroelastic_modulus * scenario.perturbation.modulus_scale
-                              if modulus is None else modulus),
-        properties=props)
-    AddContactMaterial(dissipation=w.hunt_crossley_dissipation,
-                       friction=CoulombFriction(0.0, 0.0), properties=props)
+        hydroelastic_modulus=(
+            w.hydroelastic_modulus * scenario.perturbation.modulus_scale if modulus is None else modulus
+        ),
+        properties=props,
+    )
+    AddContactMaterial(dissipation=w.hunt_crossley_dissipation, friction=CoulombFriction(0.0, 0.0), properties=props)
     return props
 
 
-def add_station(builder: DiagramBuilder, scenario: Scenario, *,
-                joint_pd_gains: tuple | None = None,
-                finalize: bool = True) -> Station:
+def add_station(
+    builder: DiagramBuilder, scenario: Scenario, *, joint_pd_gains: tuple | None = None, finalize: bool = True
+) -> Station:
     """Adds the station's MultibodyPlant and SceneGraph to `builder`.
 
     joint_pd_gains: optional (kp[6], kd[6]) to make the arm's actuators PD-controlled by
@@ -224,8 +233,7 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *,
     try:
         ProcessModelDirectives(ModelDirectives(directives=directives), plant, parser)
     except Exception as err:
-        raise InputError("scenario", f"directives: {' '.join(str(err).split())}",
-                         key="directives") from None
+        raise InputError("scenario", f"directives: {' '.join(str(err).split())}", key="directives") from None
     for name in (ARM_MODEL, TOOL_MODEL):
         if not plant.HasModelInstanceNamed(name):
             raise InputError("scenario", f"directives must add a model named '{name}'", key="directives")
@@ -246,10 +254,12 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *,
         kp, kd = (np.broadcast_to(np.asarray(g, float), (6,)) for g in joint_pd_gains)
         for i, name in enumerate(ARM_JOINTS):
             joint = plant.GetJointByName(name, arm)
-            (actuator_index,) = [JointActuatorIndex(a) for a in range(plant.num_actuators())
-                                 if plant.get_joint_actuator(JointActuatorIndex(a)).joint().index() == joint.index()]
-            plant.get_joint_actuator(actuator_index).set_controller_gains(
-                PdControllerGains(p=kp[i], d=kd[i]))
+            (actuator_index,) = [
+                JointActuatorIndex(a)
+                for a in range(plant.num_actuators())
+                if plant.get_joint_actuator(JointActuatorIndex(a)).joint().index() == joint.index()
+            ]
+            plant.get_joint_actuator(actuator_index).set_controller_gains(PdControllerGains(p=kp[i], d=kd[i]))
 
     tcp_frame = plant.GetFrameByName("tcp", tool)
     wheel_frame = wheel_body.body_frame()
@@ -258,12 +268,19 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *,
         wheel_frame = add_felt_mount(plant, tool, wheel_body, mount)
         tcp_frame = plant.AddFrame(FixedOffsetFrame("tcp_nominal", wheel_frame, X_WT))
     station = Station(
-        plant=plant, scene_graph=scene_graph, arm=arm,
+        plant=plant,
+        scene_graph=scene_graph,
+        arm=arm,
         base_frame=plant.GetFrameByName("base", arm),
         tool0_frame=plant.GetFrameByName("tool0", arm),
         tcp_frame=tcp_frame,
-        ft_joint=None, wheel_body=wheel_body, tool_bodies=[], X_BS=X_BS, q_home=None,
-        tool=tool, workpiece=workpiece,
+        ft_joint=None,
+        wheel_body=wheel_body,
+        tool_bodies=[],
+        X_BS=X_BS,
+        q_home=None,
+        tool=tool,
+        workpiece=workpiece,
         plate_body=plant.GetBodyByName("plate", workpiece),
         wheel_geometry_ids=wheel_geometry_ids,
         wheel_radius=scenario.wheel.radius,
@@ -272,7 +289,9 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *,
         spindle_rpm=scenario.wheel.spindle_rpm,
         hydroelastic_modulus=scenario.wheel.hydroelastic_modulus * scenario.perturbation.modulus_scale,
         X_BS_nominal=X_BS_nominal,
-        mount=mount, wheel_frame=wheel_frame, builder=builder,
+        mount=mount,
+        wheel_frame=wheel_frame,
+        builder=builder,
     )
     if mount is not None:
         station.control_plant, station.control_tcp_frame = _rigid_tool_plant(scenario, directives)
@@ -290,10 +309,15 @@ def finish_station(station: Station) -> Station:
     if not plant.is_finalized():
         plant.Finalize()
     sensor_body = plant.GetBodyByName("ft_sensor", station.tool)
-    (ft_joint,) = [plant.get_joint(j) for j in plant.GetJointIndices()
-                   if plant.get_joint(j).child_body().index() == sensor_body.index()]
-    if not isinstance(ft_joint, WeldJoint) or ft_joint.frame_on_parent().body().index() != \
-            station.tool0_frame.body().index():
+    (ft_joint,) = [
+        plant.get_joint(j)
+        for j in plant.GetJointIndices()
+        if plant.get_joint(j).child_body().index() == sensor_body.index()
+    ]
+    if (
+        not isinstance(ft_joint, WeldJoint)
+        or ft_joint.frame_on_parent().body().index() != station.tool0_frame.body().index()
+    ):
         raise InputError("scenario", "the F/T sensor must be welded to ur16e::tool0", key="directives")
     station.ft_joint = ft_joint
     station.tool_bodies = bodies_outboard_of(plant, ft_joint)
@@ -319,8 +343,7 @@ def _rigid_tool_plant(scenario: Scenario, directives) -> tuple:
 def bodies_outboard_of(plant: MultibodyPlant, joint) -> list:
     """The bodies whose path to the world passes through `joint` (its child included): for
     the sensor weld, every body whose weight the F/T sensor carries."""
-    parent_joint = {plant.get_joint(j).child_body().index(): plant.get_joint(j)
-                    for j in plant.GetJointIndices()}
+    parent_joint = {plant.get_joint(j).child_body().index(): plant.get_joint(j) for j in plant.GetJointIndices()}
     out = []
     for b in range(plant.num_bodies()):
         body = plant.get_body(BodyIndex(b))
@@ -353,13 +376,17 @@ def _add_workpiece(plant, parser, scenario, X_BS_nominal, X_BS) -> ModelInstance
     else:
         plant.RegisterCollisionGeometry(plate, X_PG, Box(*size), "plate_collision", props)
     plant.WeldFrames(plant.world_frame(), plate.body_frame(), X_BS)
-    plant.WeldFrames(plant.world_frame(), table.body_frame(),
-                     X_BS_nominal @ RigidTransform([0.0, 0.0, -size[2]]))
+    plant.WeldFrames(plant.world_frame(), table.body_frame(), X_BS_nominal @ RigidTransform([0.0, 0.0, -size[2]]))
     return workpiece
 
 
-def tcp_ik(station: Station, X_BT_desired: RigidTransform, q_guess,
-           position_tolerance: float = 1e-7, angle_tolerance: float = 1e-7) -> np.ndarray:
+def tcp_ik(
+    station: Station,
+    X_BT_desired: RigidTransform,
+    q_guess,
+    position_tolerance: float = 1e-7,
+    angle_tolerance: float = 1e-7,
+) -> np.ndarray:
     """Arm joint angles (6,) putting the tcp at X_BT_desired, near q_guess (each angle within
     pi of its guess, the branch a UR controller would pick).
 
@@ -376,10 +403,14 @@ def tcp_ik(station: Station, X_BT_desired: RigidTransform, q_guess,
     ik = InverseKinematics(plant, context)
     q = ik.q()
     tol = np.full(3, 1e-5)
-    ik.AddPositionConstraint(station.tcp_frame, np.zeros(3), station.base_frame,
-                             X_BT_desired.translation() - tol, X_BT_desired.translation() + tol)
-    ik.AddOrientationConstraint(station.base_frame, X_BT_desired.rotation(), station.tcp_frame,
-                                RotationMatrix(), 1e-3)
+    ik.AddPositionConstraint(
+        station.tcp_frame,
+        np.zeros(3),
+        station.base_frame,
+        X_BT_desired.translation() - tol,
+        X_BT_desired.translation() + tol,
+    )
+    ik.AddOrientationConstraint(station.base_frame, X_BT_desired.rotation(), station.tcp_frame, RotationMatrix(), 1e-3)
     prog = ik.get_mutable_prog()
     prog.AddQuadraticErrorCost(np.eye(len(q_full)), q_full, q)
     result = Solve(prog, q_full)
@@ -397,13 +428,16 @@ def tcp_ik(station: Station, X_BT_desired: RigidTransform, q_guess,
         e_w = e_w.axis() * e_w.angle()
         if np.linalg.norm(e_p) < position_tolerance and np.linalg.norm(e_w) < angle_tolerance:
             return q_arm
-        J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, station.tcp_frame,
-                                              np.zeros(3), station.base_frame, station.base_frame)[:, arm_v]
+        J = plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kV, station.tcp_frame, np.zeros(3), station.base_frame, station.base_frame
+        )[:, arm_v]
         # Damped least squares: robust near singularities, exact (Newton) away from them.
         e = np.concatenate([e_w, e_p])
         q_arm = q_arm + J.T @ np.linalg.solve(J @ J.T + 1e-10 * np.eye(6), e)
-    raise RuntimeError(f"tcp_ik: no joint solution for the tcp at {X_BT_desired.translation()} "
-                       f"(residual {np.linalg.norm(e_p):.2e} m, {np.linalg.norm(e_w):.2e} rad)")
+    raise RuntimeError(
+        f"tcp_ik: no joint solution for the tcp at {X_BT_desired.translation()} "
+        f"(residual {np.linalg.norm(e_p):.2e} m, {np.linalg.norm(e_w):.2e} rad)"
+    )
 
 
 def arm_positions(station: Station, plant_context) -> np.ndarray:

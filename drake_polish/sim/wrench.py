@@ -14,9 +14,7 @@ from pydrake.multibody.math import SpatialForce
 
 def _cross(a, b) -> np.ndarray:
     # Written out: np.cross costs ~20 us on 3-vectors, and this runs every control step.
-    return np.array([a[1] * b[2] - a[2] * b[1],
-                     a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def spatial_force_to_wrench(F: SpatialForce) -> np.ndarray:

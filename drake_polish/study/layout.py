@@ -38,7 +38,6 @@ from drake_polish.errors import InputError
 from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.scenario import PerturbationConfig
 
-
 DATASETS = ("dataset1", "dataset2")
 
 
@@ -107,8 +106,10 @@ def validate_config(c: ReproduceConfig, source="reproduce config") -> None:
 def load_config(filename=None, data=None, defaults=None) -> ReproduceConfig:
     """A ReproduceConfig from a YAML file and/or string (as load_scenario does)."""
     result = defaults if defaults is not None else ReproduceConfig()
-    for source, text in ((filename, Path(filename).read_text() if filename and Path(filename).is_file() else None),
-                         ("--set", data)):
+    for source, text in (
+        (filename, Path(filename).read_text() if filename and Path(filename).is_file() else None),
+        ("--set", data),
+    ):
         if source is filename and filename is not None and text is None:
             raise InputError(filename, "no such reproduce config file")
         if text is None:
@@ -172,15 +173,20 @@ class RunLayout:
         or a log lacks either record."""
         logs = sorted(self.root.glob("eval/*/none/log.npz"))
         if not logs:
-            raise InputError(self.root, "no nominal runs of held-out environments (eval/<env>/none/log.npz): "
-                                        "run `drake-polish reproduce` first")
+            raise InputError(
+                self.root,
+                "no nominal runs of held-out environments (eval/<env>/none/log.npz): "
+                "run `drake-polish reproduce` first",
+            )
         runs = {}
         for path in logs:
             with np.load(path) as log:
                 if "dF" not in log or "phase" not in log:
                     raise InputError(path, "has no dF or phase record")
-                runs[path.parent.parent.name] = (np.asarray(log["dF"], dtype=float),
-                                                 np.asarray(log["phase"], dtype=float))
+                runs[path.parent.parent.name] = (
+                    np.asarray(log["dF"], dtype=float),
+                    np.asarray(log["phase"], dtype=float),
+                )
         return runs
 
     def closed_loop_dataset(self) -> str:
@@ -227,12 +233,19 @@ def dataset_config(config: ReproduceConfig, dataset: str):
     """
     number = DATASETS.index(dataset) + 1
     base = int(config.seed) + (number - 1) * 100_000
-    dc = DatasetConfig(dataset=number, episodes=config.episodes(dataset), seed=base,
-                       nominal_episodes=min(DatasetConfig().nominal_episodes, config.episodes(dataset) // 4),
-                       duration=config.duration)
+    dc = DatasetConfig(
+        dataset=number,
+        episodes=config.episodes(dataset),
+        seed=base,
+        nominal_episodes=min(DatasetConfig().nominal_episodes, config.episodes(dataset) // 4),
+        duration=config.duration,
+    )
     if dc.episode_seed(dc.episodes - 1) >= config.held_out_seed:
-        raise InputError("reproduce config", f"{dataset}'s seeds reach held_out_seed "
-                                             f"{config.held_out_seed}; raise it", key="held_out_seed")
+        raise InputError(
+            "reproduce config",
+            f"{dataset}'s seeds reach held_out_seed {config.held_out_seed}; raise it",
+            key="held_out_seed",
+        )
     return dc
 
 
@@ -247,8 +260,7 @@ def training_seeds(config: ReproduceConfig) -> dict:
 def held_out_environments(config: ReproduceConfig) -> list:
     """[{"id", "seed", "perturbation"}]: perturbed environments drawn like the training ones
     (same ranges) from seeds held_out_seed + k, disjoint from every training seed."""
-    dc = DatasetConfig(dataset=2, episodes=config.held_out_environments, nominal_episodes=0,
-                       seed=config.held_out_seed)
+    dc = DatasetConfig(dataset=2, episodes=config.held_out_environments, nominal_episodes=0, seed=config.held_out_seed)
     used = {s for seeds in training_seeds(config).values() for s in seeds}
     envs = []
     for k in range(config.held_out_environments):
@@ -260,5 +272,6 @@ def held_out_environments(config: ReproduceConfig) -> list:
 
 
 def env_scenario(scenario, env: dict):
-    return dataclasses.replace(scenario, random_seed=int(env["seed"]),
-                               perturbation=PerturbationConfig(**env["perturbation"]))
+    return dataclasses.replace(
+        scenario, random_seed=int(env["seed"]), perturbation=PerturbationConfig(**env["perturbation"])
+    )

@@ -54,8 +54,7 @@ CONTROLLER_LABELS = {
     "force_pi": "force PI (the demonstrator's controller)",
 }
 ARCH_LABELS = {"pmnn": "PMNN", "pmdrnn": "PMDRNN", "linear": "linear"}
-DATASET_LABELS = {"dataset1": "dataset 1 (different start/end points)",
-                  "dataset2": "dataset 2 (same start/end points)"}
+DATASET_LABELS = {"dataset1": "dataset 1 (different start/end points)", "dataset2": "dataset 2 (same start/end points)"}
 
 REPORT_FORMAT = "drake_polish.report"
 REPORT_VERSION = 1
@@ -90,15 +89,28 @@ def read_history(path: str | os.PathLike) -> dict:
     final = {k: (None if v is None else float(v)) for k, v in final.items()}
     if "train_error_teacher" not in final and train.size == 0:
         raise InputError(path, "neither per-epoch errors nor final errors", key="final")
-    if not (epoch.size == train.size and validation.size in (0, train.size)
-            and validation_teacher.size in (0, train.size)):
-        raise InputError(path, f"per-epoch lists differ in length (epoch {epoch.size}, train_error {train.size}, "
-                               f"val_error {validation.size}, val_error_teacher {validation_teacher.size})")
-    return {"epoch": epoch, "train": train, "validation": validation, "validation_teacher": validation_teacher,
-            "final": final, "loss": str(raw.get("error_measure", "")), "arch": raw.get("arch"),
-            "wall_time_s": raw.get("wall_time_s"), "epoch_time_s": raw.get("epoch_time_s"),
-            "n_train_episodes": len(raw.get("train_episodes") or []) or None,
-            "n_parameters": raw.get("n_parameters"), "ridge": raw.get("ridge")}
+    if not (
+        epoch.size == train.size and validation.size in (0, train.size) and validation_teacher.size in (0, train.size)
+    ):
+        raise InputError(
+            path,
+            f"per-epoch lists differ in length (epoch {epoch.size}, train_error {train.size}, "
+            f"val_error {validation.size}, val_error_teacher {validation_teacher.size})",
+        )
+    return {
+        "epoch": epoch,
+        "train": train,
+        "validation": validation,
+        "validation_teacher": validation_teacher,
+        "final": final,
+        "loss": str(raw.get("error_measure", "")),
+        "arch": raw.get("arch"),
+        "wall_time_s": raw.get("wall_time_s"),
+        "epoch_time_s": raw.get("epoch_time_s"),
+        "n_train_episodes": len(raw.get("train_episodes") or []) or None,
+        "n_parameters": raw.get("n_parameters"),
+        "ridge": raw.get("ridge"),
+    }
 
 
 def _float_array(values, path, key) -> np.ndarray:
@@ -168,8 +180,14 @@ def plot_training_curves(run_dir: str | os.PathLike, out: str | os.PathLike | No
             ax.plot(h["epoch"], h["train"], color=colors[arch], label=f"{ARCH_LABELS[arch]} training")
             ok = np.isfinite(h["validation"])
             if np.any(ok):
-                ax.plot(h["epoch"][ok], h["validation"][ok], color=colors[arch], linestyle="--",
-                        marker="." if ok.sum() < 30 else None, label=f"{ARCH_LABELS[arch]} validation (free-running)")
+                ax.plot(
+                    h["epoch"][ok],
+                    h["validation"][ok],
+                    color=colors[arch],
+                    linestyle="--",
+                    marker="." if ok.sum() < 30 else None,
+                    label=f"{ARCH_LABELS[arch]} validation (free-running)",
+                )
         ax.set_yscale("log")
         ax.set_xlabel("epoch")
         ax.set_ylabel("error")
@@ -204,8 +222,9 @@ def read_force_log(path: str | os.PathLike) -> dict:
             d_key = _first(files, LOG_DESIRED_KEYS)
             a_key = _first(files, LOG_ACTUAL_KEYS)
             if t_key is None or d_key is None or a_key is None:
-                raise InputError(path, f"needs time, desired and actual normal force arrays "
-                                       f"(has {', '.join(sorted(files))})")
+                raise InputError(
+                    path, f"needs time, desired and actual normal force arrays (has {', '.join(sorted(files))})"
+                )
             t = np.asarray(data[t_key], dtype=float).ravel()
             desired = np.asarray(data[d_key], dtype=float).ravel()
             actual = np.asarray(data[a_key], dtype=float).ravel()
@@ -214,8 +233,11 @@ def read_force_log(path: str | os.PathLike) -> dict:
     except (OSError, ValueError, EOFError) as err:
         raise InputError(path, f"not a readable npz file ({' '.join(str(err).split())})") from None
     if not (t.shape == desired.shape == actual.shape) or t.size < 2:
-        raise InputError(path, f"time, desired and actual force must have one equal length >= 2 "
-                               f"(got {t.shape}, {desired.shape}, {actual.shape})")
+        raise InputError(
+            path,
+            f"time, desired and actual force must have one equal length >= 2 "
+            f"(got {t.shape}, {desired.shape}, {actual.shape})",
+        )
     return {"t": t, "desired": desired, "actual": actual}
 
 
@@ -262,8 +284,9 @@ def force_tracking(run_dir: str | os.PathLike) -> dict:
     return out
 
 
-def plot_force_tracking(run_dir: str | os.PathLike, env_id: str | None = None,
-                        out: str | os.PathLike | None = None) -> Path:
+def plot_force_tracking(
+    run_dir: str | os.PathLike, env_id: str | None = None, out: str | os.PathLike | None = None
+) -> Path:
     """The paper's Fig. 7 on one held-out environment (the first one by default): desired
     and actual normal force against time for each controller, the first half shaded, the
     RMSEs in the legend. Returns the PNG's path."""
@@ -277,8 +300,13 @@ def plot_force_tracking(run_dir: str | os.PathLike, env_id: str | None = None,
         raise InputError(layout.environments, f"no held-out environment {env_id!r}")
     env_id = env["id"]
     out = Path(out) if out is not None else layout.figure(f"force_tracking_{env_id}")
-    styles = {"none": ("tab:gray", ":"), "linear": ("tab:green", "-."), "pmnn": ("tab:blue", "-."),
-              "pmdrnn": ("tab:red", "--"), "force_pi": ("tab:purple", "-")}
+    styles = {
+        "none": ("tab:gray", ":"),
+        "linear": ("tab:green", "-."),
+        "pmnn": ("tab:blue", "-."),
+        "pmdrnn": ("tab:red", "--"),
+        "force_pi": ("tab:purple", "-"),
+    }
     fig, ax = plt.subplots(figsize=(11, 4.5))
     desired_drawn = False
     window = None
@@ -295,15 +323,24 @@ def plot_force_tracking(run_dir: str | os.PathLike, env_id: str | None = None,
             ax.plot(f["t"], f["desired"], color="black", linewidth=2, label="desired (F_expected)")
             desired_drawn = True
         color, ls = styles[controller]
-        ax.plot(f["t"], f["actual"], color=color, linestyle=ls, linewidth=1.2,
-                label=f"{CONTROLLER_LABELS[controller]}: RMSE {r['force_rmse_n']:.2f} N, "
-                      f"first half {r['force_rmse_first_half_n']:.2f} N")
+        ax.plot(
+            f["t"],
+            f["actual"],
+            color=color,
+            linestyle=ls,
+            linewidth=1.2,
+            label=f"{CONTROLLER_LABELS[controller]}: RMSE {r['force_rmse_n']:.2f} N, "
+            f"first half {r['force_rmse_first_half_n']:.2f} N",
+        )
     if window is not None:
         ax.axvspan(window[0], window[1], color="0.9", zorder=0)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("normal contact force [N]")
-    ax.set_title(f"Force tracking on held-out environment {env_id} (paper Fig. 7; first half shaded)\n"
-                 f"{_perturbation_text(env.get('perturbation', {}))}", fontsize=9)
+    ax.set_title(
+        f"Force tracking on held-out environment {env_id} (paper Fig. 7; first half shaded)\n"
+        f"{_perturbation_text(env.get('perturbation', {}))}",
+        fontsize=9,
+    )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
@@ -354,20 +391,24 @@ def dataset_summary(run_dir: str | os.PathLike) -> dict:
         inner = [c for c in inner if len(c) > 2]
         inner_rms, inner_rough = _rms_and_roughness(inner) if inner else (nan3, nan3)
         if C:
-            total = sum(np.sum(c ** 2, axis=0) for c in C)
+            total = sum(np.sum(c**2, axis=0) for c in C)
             first = sum(np.sum(c[t < t[0] + 1.0] ** 2, axis=0) for c, t in zip(C, T))
             start_share = first / np.maximum(total, 1e-300)
         else:
             start_share = nan3
-        out[d] = {"episodes": len(metas), "nominal_episodes": len(metas) - len(perturbed),
-                  "target_coupling_rms": rms.tolist(), "target_coupling_roughness": rough.tolist(),
-                  "target_coupling_inner_rms": inner_rms.tolist(),
-                  "target_coupling_inner_roughness": inner_rough.tolist(),
-                  "target_coupling_first_second_share": start_share.tolist(),
-                  "normal_coupling_fit": normal_coupling_fit(T, DF, C) if C else None,
-                  "seeds": [m.get("seed") for m in metas],
-                  "nominal_run_force_rmse_n": mean("force_rmse_n", "nominal_run"),
-                  "demonstrator_force_rmse_n": mean("force_rmse_n", "demonstrator")}
+        out[d] = {
+            "episodes": len(metas),
+            "nominal_episodes": len(metas) - len(perturbed),
+            "target_coupling_rms": rms.tolist(),
+            "target_coupling_roughness": rough.tolist(),
+            "target_coupling_inner_rms": inner_rms.tolist(),
+            "target_coupling_inner_roughness": inner_rough.tolist(),
+            "target_coupling_first_second_share": start_share.tolist(),
+            "normal_coupling_fit": normal_coupling_fit(T, DF, C) if C else None,
+            "seeds": [m.get("seed") for m in metas],
+            "nominal_run_force_rmse_n": mean("force_rmse_n", "nominal_run"),
+            "demonstrator_force_rmse_n": mean("force_rmse_n", "demonstrator"),
+        }
     return out
 
 
@@ -404,8 +445,11 @@ def normal_coupling_fit(times, dFs, Cs, margin_s: float = 1.0) -> dict:
 
     (kp_s, _), r2_s = fit([0, 2])
     (kp_l, kd_l, _), r2_l = fit([0, 1, 2])
-    return {"static": {"kp": float(kp_s), "r2": r2_s},
-            "lead": {"kp": float(kp_l), "kd": float(kd_l), "r2": r2_l}, "samples": int(y.size)}
+    return {
+        "static": {"kp": float(kp_s), "r2": r2_s},
+        "lead": {"kp": float(kp_l), "kd": float(kd_l), "r2": r2_l},
+        "samples": int(y.size),
+    }
 
 
 # ---------------------------------------------------------------------------------------
@@ -432,7 +476,7 @@ def _common_grid(a, b) -> tuple[np.ndarray, np.ndarray]:
     for g in (a, b):
         d = np.zeros((ny, nx))
         i, j = int(round((g.y0 - y0) / c)), int(round((g.x0 - x0) / c))
-        d[i:i + g.ny, j:j + g.nx] = g.depth_map()
+        d[i : i + g.ny, j : j + g.nx] = g.depth_map()
         out.append(d)
     return out[0], out[1]
 
@@ -454,25 +498,35 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
         env, controller = path.parent.parent.name, path.parent.name
         rec = load_removal(path)
         m = removal_metrics(rec)
-        row = {"volume_m3": m["removal_volume_m3"], "depth_max_m": m["removal_depth_max_m"],
-               "centreline_depth_mean_m": m["removal_centreline_depth_mean_m"],
-               "centreline_cov": m["removal_centreline_depth_cov"], "depth_error_rel": None}
+        row = {
+            "volume_m3": m["removal_volume_m3"],
+            "depth_max_m": m["removal_depth_max_m"],
+            "centreline_depth_mean_m": m["removal_centreline_depth_mean_m"],
+            "centreline_cov": m["removal_centreline_depth_cov"],
+            "depth_error_rel": None,
+        }
         if ref is not None:
             d, d_ref = _common_grid(rec.grid, ref.grid)
-            rms_ref = float(np.sqrt(np.mean(d_ref ** 2)))
+            rms_ref = float(np.sqrt(np.mean(d_ref**2)))
             row["depth_error_rel"] = float(np.sqrt(np.mean((d - d_ref) ** 2)) / rms_ref) if rms_ref > 0 else None
         per_env.setdefault(env, {})[controller] = row
     mean = {}
     for c in CONTROLLERS:
         rows = [per_env[e][c] for e in per_env if c in per_env[e]]
-        mean[c] = {k: (float(np.mean([r[k] for r in rows])) if rows and all(r[k] is not None for r in rows) else None)
-                   for k in ("volume_m3", "centreline_cov", "depth_error_rel")}
-    return {"reference": str(ref_path.relative_to(layout.root)) if ref_path is not None else None,
-            "per_environment": per_env, "mean": mean}
+        mean[c] = {
+            k: (float(np.mean([r[k] for r in rows])) if rows and all(r[k] is not None for r in rows) else None)
+            for k in ("volume_m3", "centreline_cov", "depth_error_rel")
+        }
+    return {
+        "reference": str(ref_path.relative_to(layout.root)) if ref_path is not None else None,
+        "per_environment": per_env,
+        "mean": mean,
+    }
 
 
-def plot_removal_profiles(run_dir: str | os.PathLike, env_id: str | None = None,
-                          out: str | os.PathLike | None = None) -> Path | None:
+def plot_removal_profiles(
+    run_dir: str | os.PathLike, env_id: str | None = None, out: str | os.PathLike | None = None
+) -> Path | None:
     """The depth along the track's centreline of each controller on one held-out
     environment (the first with removal maps by default). None without removal maps."""
     layout = RunLayout(run_dir)
@@ -526,33 +580,46 @@ def build_report(run_dir: str | os.PathLike) -> dict:
         "config": config,
         "config_yaml": layout.config.read_text() if layout.config.is_file() else "",
         "closed_loop_dataset": envs.get("closed_loop_dataset"),
-        "training_error": {d: {a: errors.get(d, {}).get(a, {}).get("train") for a in ("pmnn", "pmdrnn", "linear")}
-                           for d in DATASETS},
-        "validation_error": {d: {a: errors.get(d, {}).get(a, {}).get("validation") for a in ("pmnn", "pmdrnn", "linear")}
-                             for d in DATASETS},
+        "training_error": {
+            d: {a: errors.get(d, {}).get(a, {}).get("train") for a in ("pmnn", "pmdrnn", "linear")} for d in DATASETS
+        },
+        "validation_error": {
+            d: {a: errors.get(d, {}).get(a, {}).get("validation") for a in ("pmnn", "pmdrnn", "linear")}
+            for d in DATASETS
+        },
         "training_details": errors,
-        "training_error_ratio_pmdrnn_over_pmnn": {d: _ratio(errors.get(d, {}).get("pmdrnn", {}).get("train"),
-                                                            errors.get(d, {}).get("pmnn", {}).get("train"))
-                                                  for d in DATASETS},
+        "training_error_ratio_pmdrnn_over_pmnn": {
+            d: _ratio(errors.get(d, {}).get("pmdrnn", {}).get("train"), errors.get(d, {}).get("pmnn", {}).get("train"))
+            for d in DATASETS
+        },
         "force_rmse_n": rmse,
         "force_rmse_first_half_n": rmse_first,
-        "force_rmse_ratio_pmdrnn_over_pmnn": {"whole": _ratio(rmse["pmdrnn"], rmse["pmnn"]),
-                                              "first_half": _ratio(rmse_first["pmdrnn"], rmse_first["pmnn"])},
+        "force_rmse_ratio_pmdrnn_over_pmnn": {
+            "whole": _ratio(rmse["pmdrnn"], rmse["pmnn"]),
+            "first_half": _ratio(rmse_first["pmdrnn"], rmse_first["pmnn"]),
+        },
         "datasets": dataset_summary(run_dir),
         "closed_loop_metrics_mean": _mean_metrics(tracking),
-        "per_environment": {e: {c: {k: v for k, v in row.items()} for c, row in rows.items()}
-                            for e, rows in tracking.items()},
+        "per_environment": {
+            e: {c: {k: v for k, v in row.items()} for c, row in rows.items()} for e, rows in tracking.items()
+        },
         "held_out_environments": envs["environments"],
         "training_seeds": envs.get("training_seeds", {}),
-        "paper": {"training_error": PAPER["training_error"], "force_rmse_n": PAPER["force_rmse_n"],
-                  "force_rmse_first_half_n": PAPER["force_rmse_first_half_n"],
-                  "training_error_ratio_pmdrnn_over_pmnn": {
-                      d: PAPER["training_error"][d]["pmdrnn"] / PAPER["training_error"][d]["pmnn"] for d in DATASETS},
-                  "force_rmse_ratio_pmdrnn_over_pmnn": {
-                      "whole": PAPER["force_rmse_n"]["pmdrnn"] / PAPER["force_rmse_n"]["pmnn"],
-                      "first_half": PAPER["force_rmse_first_half_n"]["pmdrnn"] / PAPER["force_rmse_first_half_n"]["pmnn"]}},
-        "figures": {name: str(p.relative_to(layout.root)) for name, p in _figure_paths(layout, envs).items()
-                    if p.is_file()},
+        "paper": {
+            "training_error": PAPER["training_error"],
+            "force_rmse_n": PAPER["force_rmse_n"],
+            "force_rmse_first_half_n": PAPER["force_rmse_first_half_n"],
+            "training_error_ratio_pmdrnn_over_pmnn": {
+                d: PAPER["training_error"][d]["pmdrnn"] / PAPER["training_error"][d]["pmnn"] for d in DATASETS
+            },
+            "force_rmse_ratio_pmdrnn_over_pmnn": {
+                "whole": PAPER["force_rmse_n"]["pmdrnn"] / PAPER["force_rmse_n"]["pmnn"],
+                "first_half": PAPER["force_rmse_first_half_n"]["pmdrnn"] / PAPER["force_rmse_first_half_n"]["pmnn"],
+            },
+        },
+        "figures": {
+            name: str(p.relative_to(layout.root)) for name, p in _figure_paths(layout, envs).items() if p.is_file()
+        },
         "timings_s": layout.read_timings(),
         "coupling_dynamics": _read_coupling_dynamics(layout),
         "ablations": _read_ablations(layout),
@@ -600,8 +667,10 @@ def _mean_metrics(tracking: dict) -> dict:
     out = {}
     for c in CONTROLLERS:
         rows = [tracking[e][c]["metrics"] for e in tracking if c in tracking[e]]
-        out[c] = {k: (float(np.mean([r[k] for r in rows if k in r])) if any(k in r for r in rows) else None)
-                  for k in CLOSED_LOOP_EXTRA}
+        out[c] = {
+            k: (float(np.mean([r[k] for r in rows if k in r])) if any(k in r for r in rows) else None)
+            for k in CLOSED_LOOP_EXTRA
+        }
     return out
 
 
@@ -649,8 +718,11 @@ def _checks(r: dict) -> dict:
     checks["force_rmse_pmnn_below_none"] = _lt(rm["pmnn"], rm["none"])
     checks["force_rmse_first_half_pmdrnn_below_pmnn"] = _lt(rf["pmdrnn"], rf["pmnn"])
     per_env = r["per_environment"]
-    wins = [per_env[e]["pmdrnn"]["force_rmse_n"] < per_env[e]["pmnn"]["force_rmse_n"]
-            for e in per_env if "pmdrnn" in per_env[e] and "pmnn" in per_env[e]]
+    wins = [
+        per_env[e]["pmdrnn"]["force_rmse_n"] < per_env[e]["pmnn"]["force_rmse_n"]
+        for e in per_env
+        if "pmdrnn" in per_env[e] and "pmnn" in per_env[e]
+    ]
     checks["pmdrnn_beats_pmnn_environments"] = f"{sum(wins)}/{len(wins)}"
     return checks
 
@@ -668,145 +740,199 @@ def _differences(r: dict) -> list[str]:
         pm, pd = te[d]["pmnn"], te[d]["pmdrnn"]
         label = DATASET_LABELS[d].split(" (")[0]
         if pm is None or pd is None:
-            out.append(f"Training on {label}: not measured (missing history files), so the paper's "
-                       f"training comparison cannot be checked here.")
+            out.append(
+                f"Training on {label}: not measured (missing history files), so the paper's "
+                f"training comparison cannot be checked here."
+            )
             continue
         ratio = pd / pm if pm else float("nan")
         paper_ratio = paper_te[d]["pmdrnn"] / paper_te[d]["pmnn"]
         if pd < pm:
-            out.append(f"Training on {label}: PMDRNN's final training error is below PMNN's, as in the paper "
-                       f"({pd:.4g} vs {pm:.4g}, {100 * (1 - ratio):.0f} % lower; paper {100 * (1 - paper_ratio):.0f} % "
-                       f"lower). " + ("The difference is marginal (under 10 %), far from the paper's." if ratio > 0.9
-                                      else "The reduction is smaller than the paper's." if ratio > paper_ratio
-                                      else "The reduction is at least the paper's."))
+            out.append(
+                f"Training on {label}: PMDRNN's final training error is below PMNN's, as in the paper "
+                f"({pd:.4g} vs {pm:.4g}, {100 * (1 - ratio):.0f} % lower; paper {100 * (1 - paper_ratio):.0f} % "
+                f"lower). "
+                + (
+                    "The difference is marginal (under 10 %), far from the paper's."
+                    if ratio > 0.9
+                    else "The reduction is smaller than the paper's."
+                    if ratio > paper_ratio
+                    else "The reduction is at least the paper's."
+                )
+            )
         else:
-            out.append(f"Training on {label}: PMDRNN is NOT better than PMNN here: final training error "
-                       f"{pd:.4g} vs {pm:.4g} (ratio {ratio:.2f}; the paper reports {paper_ratio:.2f}). "
-                       f"The paper's claim is not reproduced on this data.")
+            out.append(
+                f"Training on {label}: PMDRNN is NOT better than PMNN here: final training error "
+                f"{pd:.4g} vs {pm:.4g} (ratio {ratio:.2f}; the paper reports {paper_ratio:.2f}). "
+                f"The paper's claim is not reproduced on this data."
+            )
     details = r.get("training_details", {})
     for d in DATASETS:
         pm, pd = details.get(d, {}).get("pmnn", {}), details.get(d, {}).get("pmdrnn", {})
         a, b = pd.get("train_free_running"), pm.get("train_free_running")
         va, vb = pd.get("validation"), pm.get("validation")
         if a is not None and b is not None:
-            out.append(f"Free-running on {d} (as deployed): PMDRNN {a:.4g} vs PMNN {b:.4g} on the training "
-                       f"trajectories" + (f", {va:.4g} vs {vb:.4g} on validation" if va is not None and vb is not None else "")
-                       + (": PMDRNN stays better when it feeds back its own outputs." if a < b and (va is None or vb is None or va < vb)
-                          else ": PMDRNN is NOT better once it feeds back its own outputs (teacher forcing "
-                               "hides the error its recurrence accumulates)." if a >= b
-                          else ": better on training trajectories but NOT on validation (overfitting the few episodes)."))
+            out.append(
+                f"Free-running on {d} (as deployed): PMDRNN {a:.4g} vs PMNN {b:.4g} on the training "
+                f"trajectories"
+                + (f", {va:.4g} vs {vb:.4g} on validation" if va is not None and vb is not None else "")
+                + (
+                    ": PMDRNN stays better when it feeds back its own outputs."
+                    if a < b and (va is None or vb is None or va < vb)
+                    else ": PMDRNN is NOT better once it feeds back its own outputs (teacher forcing "
+                    "hides the error its recurrence accumulates)."
+                    if a >= b
+                    else ": better on training trajectories but NOT on validation (overfitting the few episodes)."
+                )
+            )
     for d in DATASETS:
         out.extend(_generalisation(d, details.get(d, {})))
     for d, row in (r.get("datasets") or {}).items():
         share = row.get("target_coupling_first_second_share") or []
         spiky = [axis for axis, v in zip("xyz", share) if v is not None and math.isfinite(v) and v > 0.5]
         if spiky:
-            out.append(f"Data ({d}): most of the target coupling's energy in {', '.join(spiky)} lies in the first "
-                       "second of the pass (" + ", ".join(f"{axis} {100 * v:.0f} %" for axis, v in zip("xyz", share)
-                                                         if axis in spiky)
-                       + "): a start transient, not the correction of the perturbation. The target formula "
-                       "assumes the corrected and nominal runs start at rest, and a few micrometres of "
-                       "difference in the first step, times tau^2/dt^2, give a spike that dominates the "
-                       "sum-of-squares loss and the normalising scale. A smoothing filter fitted over the "
-                       "first window keeps it; computing the target without the rest-start assumption, or "
-                       "leaving the first samples out of the loss and the scale, is the fix to try.")
+            out.append(
+                f"Data ({d}): most of the target coupling's energy in {', '.join(spiky)} lies in the first "
+                "second of the pass ("
+                + ", ".join(f"{axis} {100 * v:.0f} %" for axis, v in zip("xyz", share) if axis in spiky)
+                + "): a start transient, not the correction of the perturbation. The target formula "
+                "assumes the corrected and nominal runs start at rest, and a few micrometres of "
+                "difference in the first step, times tau^2/dt^2, give a spike that dominates the "
+                "sum-of-squares loss and the normalising scale. A smoothing filter fitted over the "
+                "first window keeps it; computing the target without the rest-start assumption, or "
+                "leaving the first samples out of the loss and the scale, is the fix to try."
+            )
         # Noise is judged away from the ends of the pass, where a start transient cannot pose as noise.
         rough = row.get("target_coupling_inner_roughness") or row.get("target_coupling_roughness") or []
         noisy = [axis for axis, v in zip("xyz", rough) if v is not None and math.isfinite(v) and v > 0.5]
         if noisy:
-            out.append(f"Data ({d}): the target coupling's {', '.join(noisy)} channel(s) are noise-like (roughness "
-                       + ", ".join(f"{axis} {v:.2f}" for axis, v in zip("xyz", rough) if axis in noisy)
-                       + "; white noise is about 1.4): no feedback model can predict them from dF, and the error "
-                       f"measure weights each channel equally, so they put a floor of about {len(noisy)}/3 under "
-                       "the normalised training and validation errors (and a model fitting them injects noise "
-                       "into the closed loop). Its RMS away from the ends is "
-                       + ", ".join(f"{axis} {v:.2f}" for axis, v in zip("xyz", row.get("target_coupling_inner_rms") or [])
-                                   if axis in noisy)
-                       + ": with a per-channel scale (training's target_scale 'channel') such a channel's noise "
-                       "would weigh like the other channels' signal; the default common scale (the paper's plain "
-                       "sum of squares) weighs it by its size. The paper's targets (real demonstrations) are not "
-                       "published, so whether its data had this is unknown.")
+            out.append(
+                f"Data ({d}): the target coupling's {', '.join(noisy)} channel(s) are noise-like (roughness "
+                + ", ".join(f"{axis} {v:.2f}" for axis, v in zip("xyz", rough) if axis in noisy)
+                + "; white noise is about 1.4): no feedback model can predict them from dF, and the error "
+                f"measure weights each channel equally, so they put a floor of about {len(noisy)}/3 under "
+                "the normalised training and validation errors (and a model fitting them injects noise "
+                "into the closed loop). Its RMS away from the ends is "
+                + ", ".join(
+                    f"{axis} {v:.2f}"
+                    for axis, v in zip("xyz", row.get("target_coupling_inner_rms") or [])
+                    if axis in noisy
+                )
+                + ": with a per-channel scale (training's target_scale 'channel') such a channel's noise "
+                "would weigh like the other channels' signal; the default common scale (the paper's plain "
+                "sum of squares) weighs it by its size. The paper's targets (real demonstrations) are not "
+                "published, so whether its data had this is unknown."
+            )
         fit = row.get("normal_coupling_fit") or {}
         if fit.get("static") and fit.get("lead"):
             st, ld = fit["static"], fit["lead"]
-            out.append(f"Data ({d}): the normal target coupling follows the force error with a lead: C_z = "
-                       f"{st['kp']:.3g} dF_z explains {100 * st['r2']:.0f} % of its variance, C_z = {ld['kp']:.3g} dF_z "
-                       f"+ {ld['kd']:.3g} s x d(dF_z)/dt {100 * ld['r2']:.0f} % (least squares over the perturbed "
-                       "episodes, ends left out). The DMP's transformation system lags a coupling by about a "
-                       "second at tau = 25 s, so the correction must lead the error: this is the temporal "
-                       "structure a recurrent model can represent and a feed-forward map of dF cannot "
-                       "(experiments/coupling_dynamics.py runs both hand-fitted maps in closed loop).")
+            out.append(
+                f"Data ({d}): the normal target coupling follows the force error with a lead: C_z = "
+                f"{st['kp']:.3g} dF_z explains {100 * st['r2']:.0f} % of its variance, C_z = {ld['kp']:.3g} dF_z "
+                f"+ {ld['kd']:.3g} s x d(dF_z)/dt {100 * ld['r2']:.0f} % (least squares over the perturbed "
+                "episodes, ends left out). The DMP's transformation system lags a coupling by about a "
+                "second at tau = 25 s, so the correction must lead the error: this is the temporal "
+                "structure a recurrent model can represent and a feed-forward map of dF cannot "
+                "(experiments/coupling_dynamics.py runs both hand-fitted maps in closed loop)."
+            )
     epochs = sorted({a.get("epochs") for d in details.values() for a in d.values() if a.get("epochs")})
     if epochs and max(epochs) < PAPER["epochs"]:
-        out.append(f"Training length: {', '.join(map(str, epochs))} epochs instead of the paper's "
-                   f"{PAPER['epochs']} (a reduced run); errors may not have converged.")
+        out.append(
+            f"Training length: {', '.join(map(str, epochs))} epochs instead of the paper's "
+            f"{PAPER['epochs']} (a reduced run); errors may not have converged."
+        )
     losses = sorted({a.get("loss") for d in details.values() for a in d.values() if a.get("loss")})
-    out.append("Absolute training errors are not comparable with the paper's: the paper's error is a sum of "
-               "squares over its own (unpublished) real-robot data and scaling; ours is "
-               + (f"'{losses[0]}'" if len(losses) == 1 else "the trainer's loss")
-               + " over simulated episodes. Compare the PMDRNN/PMNN ratios.")
+    out.append(
+        "Absolute training errors are not comparable with the paper's: the paper's error is a sum of "
+        "squares over its own (unpublished) real-robot data and scaling; ours is "
+        + (f"'{losses[0]}'" if len(losses) == 1 else "the trainer's loss")
+        + " over simulated episodes. Compare the PMDRNN/PMNN ratios."
+    )
 
     rm, rf = r["force_rmse_n"], r["force_rmse_first_half_n"]
     if rm.get("pmnn") is not None and rm.get("pmdrnn") is not None:
         n_env = len(r["held_out_environments"])
         order = sorted((c for c in CONTROLLERS if rm.get(c) is not None), key=lambda c: rm[c])
-        out.append("Closed loop, mean force RMSE over " f"{n_env} held-out environment(s), best first: "
-                   + ", ".join(f"{c} {rm[c]:.2f} N" for c in order) + ".")
+        out.append(
+            "Closed loop, mean force RMSE over "
+            f"{n_env} held-out environment(s), best first: " + ", ".join(f"{c} {rm[c]:.2f} N" for c in order) + "."
+        )
         if rm["pmdrnn"] < rm["pmnn"]:
-            out.append(f"PMDRNN-DMP tracks the force better than PMNN-DMP, as in the paper: {rm['pmdrnn']:.2f} vs "
-                       f"{rm['pmnn']:.2f} N ({_pct_lower(rm['pmdrnn'] / rm['pmnn']):.0f} % lower; paper 19.7 %); "
-                       f"PMDRNN won in {r['checks']['pmdrnn_beats_pmnn_environments']} environments.")
+            out.append(
+                f"PMDRNN-DMP tracks the force better than PMNN-DMP, as in the paper: {rm['pmdrnn']:.2f} vs "
+                f"{rm['pmnn']:.2f} N ({_pct_lower(rm['pmdrnn'] / rm['pmnn']):.0f} % lower; paper 19.7 %); "
+                f"PMDRNN won in {r['checks']['pmdrnn_beats_pmnn_environments']} environments."
+            )
         else:
-            out.append(f"PMDRNN-DMP does NOT track the force better than PMNN-DMP here: {rm['pmdrnn']:.2f} vs "
-                       f"{rm['pmnn']:.2f} N (paper: 1.47 vs 1.83 N); PMDRNN won in "
-                       f"{r['checks']['pmdrnn_beats_pmnn_environments']} environments.")
+            out.append(
+                f"PMDRNN-DMP does NOT track the force better than PMNN-DMP here: {rm['pmdrnn']:.2f} vs "
+                f"{rm['pmnn']:.2f} N (paper: 1.47 vs 1.83 N); PMDRNN won in "
+                f"{r['checks']['pmdrnn_beats_pmnn_environments']} environments."
+            )
         if rf.get("pmdrnn") is not None and rf.get("pmnn") is not None:
             whole_gain = _pct_lower(rm["pmdrnn"] / rm["pmnn"])
             first_gain = _pct_lower(rf["pmdrnn"] / rf["pmnn"])
-            out.append(f"First half of the pass: PMDRNN {rf['pmdrnn']:.2f} N vs PMNN {rf['pmnn']:.2f} N "
-                       f"({first_gain:.0f} % lower vs {whole_gain:.0f} % over the whole pass; the paper found "
-                       f"the advantage larger in the first half, 29.4 % vs 19.7 %): "
-                       + ("the same pattern." if first_gain > whole_gain and first_gain > 0 else "not the same pattern."))
+            out.append(
+                f"First half of the pass: PMDRNN {rf['pmdrnn']:.2f} N vs PMNN {rf['pmnn']:.2f} N "
+                f"({first_gain:.0f} % lower vs {whole_gain:.0f} % over the whole pass; the paper found "
+                f"the advantage larger in the first half, 29.4 % vs 19.7 %): "
+                + ("the same pattern." if first_gain > whole_gain and first_gain > 0 else "not the same pattern.")
+            )
         if rm.get("none") is not None:
             if rm["pmnn"] < rm["none"] and rm["pmdrnn"] < rm["none"]:
-                out.append(f"Both learned feedback models improve on the nominal skill without feedback "
-                           f"({rm['none']:.2f} N).")
+                out.append(
+                    f"Both learned feedback models improve on the nominal skill without feedback ({rm['none']:.2f} N)."
+                )
             else:
                 worse = [c for c in ("pmnn", "pmdrnn") if rm[c] >= rm["none"]]
-                out.append(f"{' and '.join(ARCH_LABELS[c] for c in worse)} {'do' if len(worse) > 1 else 'does'} NOT improve on the nominal skill "
-                           f"without feedback ({rm['none']:.2f} N): the learned coupling does not correct the "
-                           f"perturbation in closed loop.")
+                out.append(
+                    f"{' and '.join(ARCH_LABELS[c] for c in worse)} {'do' if len(worse) > 1 else 'does'} NOT improve on the nominal skill "
+                    f"without feedback ({rm['none']:.2f} N): the learned coupling does not correct the "
+                    f"perturbation in closed loop."
+                )
         if rm.get("linear") is not None:
-            out.append(f"Linear feedback (not in the paper's comparison): {rm['linear']:.2f} N"
-                       + (", better than both networks." if rm["linear"] < min(rm["pmnn"], rm["pmdrnn"]) else "."))
+            out.append(
+                f"Linear feedback (not in the paper's comparison): {rm['linear']:.2f} N"
+                + (", better than both networks." if rm["linear"] < min(rm["pmnn"], rm["pmdrnn"]) else ".")
+            )
         if rm.get("force_pi") is not None:
             best = min(rm["pmnn"], rm["pmdrnn"])
-            out.append(f"Direct force PI (the demonstrator's controller, not in the paper): {rm['force_pi']:.2f} N, "
-                       + ("better than the learned feedback: in this simulation a force controller tracks the "
-                          "desired force more closely than a learned DMP coupling." if rm["force_pi"] < best
-                          else "worse than the best learned feedback model."))
-        out.append("Why a better fit need not track better: every model learns from open-loop pairs (the nominal "
-                   "run's dF, the demonstrator's C), while deployed its own coupling shrinks the dF it reads. "
-                   "Through the DMP's transformation system (C = alpha beta dy + alpha tau dy' + tau^2 dy'') a "
-                   "map exact on those pairs closes a loop of gain about 1 at low frequency, so it can at most "
-                   "halve the error; none of them has the integral action of the force PI. Training on "
-                   "closed-loop-consistent pairs (r dF, C) (TrainingConfig.closed_loop_residual r < 1, not the "
-                   "paper's) moves that fixed point to C*/(1 + r); fine-tuning in a linear surrogate of the "
-                   "loop (TrainingConfig.surrogate, BPTT of the normal force error the model leaves, not the "
-                   "paper's either) trains on the closed-loop objective itself; ablations with them are "
-                   "listed under Training variants when they were run.")
+            out.append(
+                f"Direct force PI (the demonstrator's controller, not in the paper): {rm['force_pi']:.2f} N, "
+                + (
+                    "better than the learned feedback: in this simulation a force controller tracks the "
+                    "desired force more closely than a learned DMP coupling."
+                    if rm["force_pi"] < best
+                    else "worse than the best learned feedback model."
+                )
+            )
+        out.append(
+            "Why a better fit need not track better: every model learns from open-loop pairs (the nominal "
+            "run's dF, the demonstrator's C), while deployed its own coupling shrinks the dF it reads. "
+            "Through the DMP's transformation system (C = alpha beta dy + alpha tau dy' + tau^2 dy'') a "
+            "map exact on those pairs closes a loop of gain about 1 at low frequency, so it can at most "
+            "halve the error; none of them has the integral action of the force PI. Training on "
+            "closed-loop-consistent pairs (r dF, C) (TrainingConfig.closed_loop_residual r < 1, not the "
+            "paper's) moves that fixed point to C*/(1 + r); fine-tuning in a linear surrogate of the "
+            "loop (TrainingConfig.surrogate, BPTT of the normal force error the model leaves, not the "
+            "paper's either) trains on the closed-loop objective itself; ablations with them are "
+            "listed under Training variants when they were run."
+        )
         out += _variant_comparison(r.get("ablations") or {})
         pm_abs = PAPER["force_rmse_n"]
-        out.append(f"Absolute RMSEs differ from the paper's ({pm_abs['pmnn']} / {pm_abs['pmdrnn']} N) because the "
-                   f"environment is a simulated hydroelastic felt wheel with sampled workpiece perturbations, "
-                   f"not the paper's real UR16e and workpiece; the desired force profile is this run's "
-                   f"demonstration's F_expected.")
+        out.append(
+            f"Absolute RMSEs differ from the paper's ({pm_abs['pmnn']} / {pm_abs['pmdrnn']} N) because the "
+            f"environment is a simulated hydroelastic felt wheel with sampled workpiece perturbations, "
+            f"not the paper's real UR16e and workpiece; the desired force profile is this run's "
+            f"demonstration's F_expected."
+        )
     else:
         out.append("Closed loop: PMNN/PMDRNN force RMSE not measured (missing logs).")
     q = cfg.get("quick")
     if q:
-        out.append("This is a --quick run: fewer episodes and epochs than the full reproduction; "
-                   "numbers are indicative only.")
+        out.append(
+            "This is a --quick run: fewer episodes and epochs than the full reproduction; numbers are indicative only."
+        )
     return out
 
 
@@ -821,13 +947,17 @@ def _variant_comparison(ablations: dict) -> list[str]:
             continue
         seeds = sorted(set(pd.get("seeds", {})) & set(pm.get("seeds", {})))
         wins = sum(pd["seeds"][k]["force_rmse_n"] < pm["seeds"][k]["force_rmse_n"] for k in seeds)
-        text = (f"{name} ({pd['force_rmse_n']['mean']:.2f} vs {pm['force_rmse_n']['mean']:.2f} N, "
-                f"better on {wins} of {len(seeds)} seeds)")
+        text = (
+            f"{name} ({pd['force_rmse_n']['mean']:.2f} vs {pm['force_rmse_n']['mean']:.2f} N, "
+            f"better on {wins} of {len(seeds)} seeds)"
+        )
         (better if pd["force_rmse_n"]["mean"] < pm["force_rmse_n"]["mean"] else worse).append(text)
     if not (better or worse):
         return []
-    return [f"Training variants (mean over training seeds): PMDRNN-DMP tracks better than PMNN-DMP in "
-            f"{'; '.join(better) or 'none'}; not in {'; '.join(worse) or 'none'}."]
+    return [
+        f"Training variants (mean over training seeds): PMDRNN-DMP tracks better than PMNN-DMP in "
+        f"{'; '.join(better) or 'none'}; not in {'; '.join(worse) or 'none'}."
+    ]
 
 
 def _generalisation(dataset: str, archs: dict) -> list[str]:
@@ -835,20 +965,30 @@ def _generalisation(dataset: str, archs: dict) -> list[str]:
     nets = {a: archs[a] for a in ("pmnn", "pmdrnn") if archs.get(a, {}).get("validation") is not None}
     if not nets:
         return []
-    parts = [f"{ARCH_LABELS[a]} {x['validation']:.3g} (training {x['train']:.3g}"
-             + (f", {x['n_parameters']} parameters" if x.get("n_parameters") else "") + ")" for a, x in nets.items()]
+    parts = [
+        f"{ARCH_LABELS[a]} {x['validation']:.3g} (training {x['train']:.3g}"
+        + (f", {x['n_parameters']} parameters" if x.get("n_parameters") else "")
+        + ")"
+        for a, x in nets.items()
+    ]
     n = next((x.get("n_train_episodes") for x in nets.values() if x.get("n_train_episodes")), None)
     lin = archs.get("linear", {})
-    text = (f"Generalisation ({dataset}): free-running validation error " + ", ".join(parts)
-            + (f" from {n} training episodes" if n else ""))
+    text = (
+        f"Generalisation ({dataset}): free-running validation error "
+        + ", ".join(parts)
+        + (f" from {n} training episodes" if n else "")
+    )
     if lin.get("validation") is not None:
-        text += (f"; linear feedback {lin['validation']:.3g}"
-                 + (f" (ridge {lin['ridge']:.0e}, chosen on the validation episodes)" if lin.get("ridge") else ""))
+        text += f"; linear feedback {lin['validation']:.3g}" + (
+            f" (ridge {lin['ridge']:.0e}, chosen on the validation episodes)" if lin.get("ridge") else ""
+        )
     worst = max(x["validation"] for x in nets.values())
     if worst > 1.0:
-        text += (". An error above 1 is worse than predicting C = 0: the networks fit their training "
-                 "environments almost exactly and do not carry that fit to new ones (too few environments "
-                 "for the parameters); in closed loop they apply a memorised, phase-keyed correction.")
+        text += (
+            ". An error above 1 is worse than predicting C = 0: the networks fit their training "
+            "environments almost exactly and do not carry that fit to new ones (too few environments "
+            "for the parameters); in closed loop they apply a memorised, phase-keyed correction."
+        )
     elif lin.get("validation") is not None and lin["validation"] < min(x["validation"] for x in nets.values()):
         text += ": the linear map generalises better than either network on this data."
     else:
@@ -861,36 +1001,50 @@ def render_markdown(r: dict) -> str:
     L = []
     cfg = r.get("config") or {}
     L.append("# Reproduction report: PMDRNN vs PMNN force-feedback polishing skills\n")
-    L.append(f"Run directory `{r['run_dir']}`" + (" (quick run)" if cfg.get("quick") else "") + ". "
-             "Paper: Wang et al., \"Adaptive Tuning of Robotic Polishing Skills based on Force Feedback "
-             "Model\" (real UR16e). Here: Drake simulation (UR16e, hydroelastic felt wheel, aluminium plate).\n")
+    L.append(
+        f"Run directory `{r['run_dir']}`" + (" (quick run)" if cfg.get("quick") else "") + ". "
+        'Paper: Wang et al., "Adaptive Tuning of Robotic Polishing Skills based on Force Feedback '
+        'Model" (real UR16e). Here: Drake simulation (UR16e, hydroelastic felt wheel, aluminium plate).\n'
+    )
 
     data = r.get("datasets") or {}
     if data:
         L.append("## Data\n")
-        L.append("Training episodes per dataset (each: the nominal skill without feedback and the force-tracking "
-                 "demonstrator in one perturbed environment; the target coupling is the demonstrator's "
-                 "correction under the nominal skill). Force RMSEs are means over the perturbed episodes.\n")
-        L.append("Target coupling C per channel x, y, z: RMS and roughness (RMS of the sample-to-sample change "
-                 "over the RMS: about 1.4 for white noise, well below 1 for a signal smooth at 50 Hz).\n")
-        L.append("| dataset | episodes | nominal-environment episodes | seeds | nominal skill's force RMSE [N] | demonstrator's force RMSE [N] | C RMS x, y, z | C roughness x, y, z | without first/last second: C RMS, roughness | share of C energy in the first second |")
+        L.append(
+            "Training episodes per dataset (each: the nominal skill without feedback and the force-tracking "
+            "demonstrator in one perturbed environment; the target coupling is the demonstrator's "
+            "correction under the nominal skill). Force RMSEs are means over the perturbed episodes.\n"
+        )
+        L.append(
+            "Target coupling C per channel x, y, z: RMS and roughness (RMS of the sample-to-sample change "
+            "over the RMS: about 1.4 for white noise, well below 1 for a signal smooth at 50 Hz).\n"
+        )
+        L.append(
+            "| dataset | episodes | nominal-environment episodes | seeds | nominal skill's force RMSE [N] | demonstrator's force RMSE [N] | C RMS x, y, z | C roughness x, y, z | without first/last second: C RMS, roughness | share of C energy in the first second |"
+        )
         L.append("|---|---|---|---|---|---|---|---|---|---|")
         for d, row in data.items():
-            L.append(f"| {DATASET_LABELS[d]} | {row['episodes']} | {row['nominal_episodes']} | {_seed_range(row['seeds'])} | "
-                     f"{_fmt(row['nominal_run_force_rmse_n'], 2)} | {_fmt(row['demonstrator_force_rmse_n'], 2)} | "
-                     f"{', '.join(_fmt(v, 2) for v in row['target_coupling_rms'])} | "
-                     f"{', '.join(_fmt(v, 2) for v in row['target_coupling_roughness'])} | "
-                     f"{', '.join(_fmt(v, 2) for v in row.get('target_coupling_inner_rms', []))}; "
-                     f"{', '.join(_fmt(v, 2) for v in row.get('target_coupling_inner_roughness', []))} | "
-                     f"{', '.join(_fmt(100 * v, 0) + ' %' for v in row.get('target_coupling_first_second_share', []))} |")
+            L.append(
+                f"| {DATASET_LABELS[d]} | {row['episodes']} | {row['nominal_episodes']} | {_seed_range(row['seeds'])} | "
+                f"{_fmt(row['nominal_run_force_rmse_n'], 2)} | {_fmt(row['demonstrator_force_rmse_n'], 2)} | "
+                f"{', '.join(_fmt(v, 2) for v in row['target_coupling_rms'])} | "
+                f"{', '.join(_fmt(v, 2) for v in row['target_coupling_roughness'])} | "
+                f"{', '.join(_fmt(v, 2) for v in row.get('target_coupling_inner_rms', []))}; "
+                f"{', '.join(_fmt(v, 2) for v in row.get('target_coupling_inner_roughness', []))} | "
+                f"{', '.join(_fmt(100 * v, 0) + ' %' for v in row.get('target_coupling_first_second_share', []))} |"
+            )
         L.append("")
 
     L.append("## Training error (paper Fig. 6)\n")
-    L.append("Errors after the last epoch, in the trainer's measure (below). \"Training\" is "
-             "teacher-forced (PMDRNN reads the target C_{t-1}, C_{t-2}: the loss curve of Fig. 6, the "
-             "paper's measure); \"free-running\" feeds the model its own outputs, as in closed loop. "
-             "Validation: whole held-out training trajectories, free-running.\n")
-    L.append("| dataset | model | training error | training, free-running | validation, free-running | epochs | paper |")
+    L.append(
+        'Errors after the last epoch, in the trainer\'s measure (below). "Training" is '
+        "teacher-forced (PMDRNN reads the target C_{t-1}, C_{t-2}: the loss curve of Fig. 6, the "
+        'paper\'s measure); "free-running" feeds the model its own outputs, as in closed loop. '
+        "Validation: whole held-out training trajectories, free-running.\n"
+    )
+    L.append(
+        "| dataset | model | training error | training, free-running | validation, free-running | epochs | paper |"
+    )
     L.append("|---|---|---|---|---|---|---|")
     for d in DATASETS:
         for a in ("pmnn", "pmdrnn", "linear"):
@@ -898,9 +1052,11 @@ def render_markdown(r: dict) -> str:
             if det is None:
                 continue
             paper = PAPER["training_error"][d].get(a)
-            L.append(f"| {DATASET_LABELS[d]} | {ARCH_LABELS[a]} | {_fmt(det['train'], 4)} | "
-                     f"{_fmt(det['train_free_running'], 4)} | {_fmt(det['validation'], 4)} | {det['epochs']} | "
-                     f"{_fmt(paper, 3) if paper else '-'} |")
+            L.append(
+                f"| {DATASET_LABELS[d]} | {ARCH_LABELS[a]} | {_fmt(det['train'], 4)} | "
+                f"{_fmt(det['train_free_running'], 4)} | {_fmt(det['validation'], 4)} | {det['epochs']} | "
+                f"{_fmt(paper, 3) if paper else '-'} |"
+            )
     L.append("")
     L.append("| dataset | PMDRNN / PMNN measured | reduction measured | PMDRNN / PMNN paper | reduction paper |")
     L.append("|---|---|---|---|---|")
@@ -914,42 +1070,53 @@ def render_markdown(r: dict) -> str:
     L.append("\n![training curves](figures/training_curves.png)\n")
 
     L.append("## Closed-loop force tracking (paper Fig. 7)\n")
-    L.append(f"Normal contact force RMSE against the desired force F_expected, mean over the "
-             f"{len(r['held_out_environments'])} held-out environment(s); the learned models are the ones "
-             f"trained on {r.get('closed_loop_dataset')}. \"First half\": before the middle of the pass "
-             f"(the paper's first 12.5 s of a 25 s pass).\n")
+    L.append(
+        f"Normal contact force RMSE against the desired force F_expected, mean over the "
+        f"{len(r['held_out_environments'])} held-out environment(s); the learned models are the ones "
+        f'trained on {r.get("closed_loop_dataset")}. "First half": before the middle of the pass '
+        f"(the paper's first 12.5 s of a 25 s pass).\n"
+    )
     L.append("| controller | RMSE [N] | RMSE first half [N] | paper RMSE [N] | paper first 12.5 s [N] |")
     L.append("|---|---|---|---|---|")
     for c in CONTROLLERS:
-        L.append(f"| {CONTROLLER_LABELS[c]} | {_fmt(r['force_rmse_n'].get(c), 3)} | "
-                 f"{_fmt(r['force_rmse_first_half_n'].get(c), 3)} | {_fmt(PAPER['force_rmse_n'].get(c), 2)} | "
-                 f"{_fmt(PAPER['force_rmse_first_half_n'].get(c), 2)} |")
+        L.append(
+            f"| {CONTROLLER_LABELS[c]} | {_fmt(r['force_rmse_n'].get(c), 3)} | "
+            f"{_fmt(r['force_rmse_first_half_n'].get(c), 3)} | {_fmt(PAPER['force_rmse_n'].get(c), 2)} | "
+            f"{_fmt(PAPER['force_rmse_first_half_n'].get(c), 2)} |"
+        )
     rr, pr = r["force_rmse_ratio_pmdrnn_over_pmnn"], r["paper"]["force_rmse_ratio_pmdrnn_over_pmnn"]
     L.append("")
     L.append("| PMDRNN / PMNN | measured | reduction measured | paper | reduction paper |")
     L.append("|---|---|---|---|---|")
     for k, name in (("whole", "whole pass"), ("first_half", "first half")):
-        L.append(f"| {name} | {_fmt(rr[k], 3)} | {_fmt(_pct_lower(rr[k]), 0)} % | {pr[k]:.3f} | "
-                 f"{100 * (1 - pr[k]):.1f} % |")
+        L.append(
+            f"| {name} | {_fmt(rr[k], 3)} | {_fmt(_pct_lower(rr[k]), 0)} % | {pr[k]:.3f} | {100 * (1 - pr[k]):.1f} % |"
+        )
     L.append("\nPer held-out environment, RMSE whole pass / first half [N]:\n")
     L.append("| environment | " + " | ".join(CONTROLLERS) + " |")
     L.append("|---|" + "---|" * len(CONTROLLERS))
     for e, rows in r["per_environment"].items():
-        cells = [f"{_fmt(rows[c]['force_rmse_n'], 2)} / {_fmt(rows[c]['force_rmse_first_half_n'], 2)}"
-                 if c in rows else "-" for c in CONTROLLERS]
+        cells = [
+            f"{_fmt(rows[c]['force_rmse_n'], 2)} / {_fmt(rows[c]['force_rmse_first_half_n'], 2)}" if c in rows else "-"
+            for c in CONTROLLERS
+        ]
         L.append(f"| {e} | " + " | ".join(cells) + " |")
     extra = r.get("closed_loop_metrics_mean") or {}
     if extra:
-        L.append("\nOther closed-loop numbers (mean over the held-out environments): mean signed force error "
-                 "(> 0: pressing too hard), largest force error, time out of contact, real-time factor "
-                 "of the simulation.\n")
+        L.append(
+            "\nOther closed-loop numbers (mean over the held-out environments): mean signed force error "
+            "(> 0: pressing too hard), largest force error, time out of contact, real-time factor "
+            "of the simulation.\n"
+        )
         L.append("| controller | mean error [N] | max error [N] | contact lost [s] | real-time factor |")
         L.append("|---|---|---|---|---|")
         for c in CONTROLLERS:
             m = extra.get(c, {})
-            L.append(f"| {CONTROLLER_LABELS[c]} | {_fmt(m.get('force_mean_error_n'), 2)} | "
-                     f"{_fmt(m.get('force_max_error_n'), 2)} | {_fmt(m.get('contact_lost_s'), 2)} | "
-                     f"{_fmt(m.get('real_time_factor'), 2)} |")
+            L.append(
+                f"| {CONTROLLER_LABELS[c]} | {_fmt(m.get('force_mean_error_n'), 2)} | "
+                f"{_fmt(m.get('force_max_error_n'), 2)} | {_fmt(m.get('contact_lost_s'), 2)} | "
+                f"{_fmt(m.get('real_time_factor'), 2)} |"
+            )
     L.append("")
     for name, rel in r["figures"].items():
         if name.startswith("force_tracking"):
@@ -959,24 +1126,32 @@ def render_markdown(r: dict) -> str:
     if cd and cd.get("mean_force_rmse_n"):
         fit, mean = cd["fit"], cd["mean_force_rmse_n"]
         L.append("## Does the correction need dynamics? (experiments/coupling_dynamics.py)\n")
-        L.append(f"Two hand-fitted normal couplings, least squares on {cd.get('dataset')}'s perturbed episodes: "
-                 f"static C_z = {fit['static']['kp']:.3g} dF_z (r2 {fit['static']['r2']:.2f}) and lead C_z = "
-                 f"{fit['lead']['kp']:.3g} dF_z + {fit['lead']['kd']:.3g} s d(dF_z)/dt (r2 {fit['lead']['r2']:.2f}), "
-                 "run in closed loop on the same held-out environments. Mean force RMSE [N]:\n")
+        L.append(
+            f"Two hand-fitted normal couplings, least squares on {cd.get('dataset')}'s perturbed episodes: "
+            f"static C_z = {fit['static']['kp']:.3g} dF_z (r2 {fit['static']['r2']:.2f}) and lead C_z = "
+            f"{fit['lead']['kp']:.3g} dF_z + {fit['lead']['kd']:.3g} s d(dF_z)/dt (r2 {fit['lead']['r2']:.2f}), "
+            "run in closed loop on the same held-out environments. Mean force RMSE [N]:\n"
+        )
         names = [n for n in ("none", "static", "lead", "linear", "pmnn", "pmdrnn", "force_pi") if n in mean]
         L.append("| " + " | ".join(names) + " |")
         L.append("|" + "---|" * len(names))
         L.append("| " + " | ".join(_fmt(mean[n], 2) for n in names) + " |")
-        L.append("\nStatic stands for what a memoryless map of dF can do (PMNN's class), lead for what reading "
-                 "dF's history adds (within PMDRNN's class).\n")
+        L.append(
+            "\nStatic stands for what a memoryless map of dF can do (PMNN's class), lead for what reading "
+            "dF's history adds (within PMDRNN's class).\n"
+        )
 
     ablations = r.get("ablations") or {}
     if ablations:
         L.append("## Training variants (analysis/ablation.py)\n")
-        L.append("The feedback models retrained with other data, settings or training seeds and run on the same "
-                 "held-out environments; mean over seeds [min, max]. Each variant's own table: "
-                 "ablation/NAME/ablation.md.\n")
-        L.append("| variant | episodes | epochs | overrides | seeds | model | force RMSE [N] | first half [N] | validation error |")
+        L.append(
+            "The feedback models retrained with other data, settings or training seeds and run on the same "
+            "held-out environments; mean over seeds [min, max]. Each variant's own table: "
+            "ablation/NAME/ablation.md.\n"
+        )
+        L.append(
+            "| variant | episodes | epochs | overrides | seeds | model | force RMSE [N] | first half [N] | validation error |"
+        )
         L.append("|---|---|---|---|---|---|---|---|---|")
 
         def spread(x, digits):
@@ -985,10 +1160,12 @@ def render_markdown(r: dict) -> str:
         for name, a in ablations.items():
             meta = a.get("meta", {})
             for arch, row in (a.get("summary") or {}).items():
-                L.append(f"| {name} | {meta.get('episodes', '-')} | {meta.get('epochs', '-')} | `{meta.get('overrides') or '-'}` | "
-                         f"{len(row.get('seeds', {}))} | {ARCH_LABELS.get(arch, arch)} | "
-                         f"{spread(row.get('force_rmse_n'), 2)} | {spread(row.get('force_rmse_first_half_n'), 2)} | "
-                         f"{spread(row.get('val_error'), 3)} |")
+                L.append(
+                    f"| {name} | {meta.get('episodes', '-')} | {meta.get('epochs', '-')} | `{meta.get('overrides') or '-'}` | "
+                    f"{len(row.get('seeds', {}))} | {ARCH_LABELS.get(arch, arch)} | "
+                    f"{spread(row.get('force_rmse_n'), 2)} | {spread(row.get('force_rmse_first_half_n'), 2)} | "
+                    f"{spread(row.get('val_error'), 3)} |"
+                )
         L.append("")
 
     for name, text in (r.get("diagnostics") or {}).items():
@@ -999,26 +1176,36 @@ def render_markdown(r: dict) -> str:
     if rm:
         L.append("## Material removal (Preston, issue 20)\n")
         ref = rm.get("reference")
-        L.append("Preston removal dh/dt = k_p p v on the plate, per controller, mean over the held-out "
-                 "environments: the removed volume, the coefficient of variation of the depth along the "
-                 "track's centreline (lower is more even), and the depth error against the nominal skill's "
-                 "removal in the nominal environment "
-                 + (f"(`{ref}`)" if ref else "(absent: `drake-polish simulate --skill RUN/skill --out RUN/nominal` "
-                                            "writes it)") + ", the RMS of the depth difference over its RMS.\n")
+        L.append(
+            "Preston removal dh/dt = k_p p v on the plate, per controller, mean over the held-out "
+            "environments: the removed volume, the coefficient of variation of the depth along the "
+            "track's centreline (lower is more even), and the depth error against the nominal skill's "
+            "removal in the nominal environment "
+            + (
+                f"(`{ref}`)"
+                if ref
+                else "(absent: `drake-polish simulate --skill RUN/skill --out RUN/nominal` writes it)"
+            )
+            + ", the RMS of the depth difference over its RMS.\n"
+        )
         L.append("| controller | volume [mm^3] | centreline CoV | depth error |")
         L.append("|---|---|---|---|")
         for c, row in rm["mean"].items():
             vol = row["volume_m3"]
-            L.append(f"| {CONTROLLER_LABELS.get(c, c)} | {_fmt(vol * 1e9 if vol is not None else None, 4)} | "
-                     f"{_fmt(row['centreline_cov'], 3)} | {_fmt(row['depth_error_rel'], 3)} |")
+            L.append(
+                f"| {CONTROLLER_LABELS.get(c, c)} | {_fmt(vol * 1e9 if vol is not None else None, 4)} | "
+                f"{_fmt(row['centreline_cov'], 3)} | {_fmt(row['depth_error_rel'], 3)} |"
+            )
         L.append("")
         for name, rel in r["figures"].items():
             if name.startswith("removal_profiles"):
                 L.append(f"![{name}]({rel})\n")
 
     L.append("## Held-out environments\n")
-    L.append("Perturbed environments no training episode used (their seeds are disjoint from every "
-             "training episode's seed).\n")
+    L.append(
+        "Perturbed environments no training episode used (their seeds are disjoint from every "
+        "training episode's seed).\n"
+    )
     L.append("| id | seed | perturbation |")
     L.append("|---|---|---|")
     for env in r["held_out_environments"]:
@@ -1049,9 +1236,11 @@ def render_markdown(r: dict) -> str:
         L.append("")
 
     L.append("## How this was made\n")
-    L.append("The configuration of this run (`reproduce.yaml`) and the nominal scenario (`scenario.yaml`) "
-             "are in the run directory, and every held-out environment's scenario is under `eval/<env>/`. "
-             "Rebuild this report from the artefacts with `python analysis/report.py " + r["run_dir"] + "`.\n")
+    L.append(
+        "The configuration of this run (`reproduce.yaml`) and the nominal scenario (`scenario.yaml`) "
+        "are in the run directory, and every held-out environment's scenario is under `eval/<env>/`. "
+        "Rebuild this report from the artefacts with `python analysis/report.py " + r["run_dir"] + "`.\n"
+    )
     if r.get("config_yaml"):
         L.append("```yaml")
         L.append(r["config_yaml"].rstrip())
@@ -1087,14 +1276,13 @@ def _rms_and_roughness(chunks) -> tuple[np.ndarray, np.ndarray]:
     change (within each chunk) over that RMS."""
     rms = np.sqrt(np.mean(np.concatenate(chunks) ** 2, axis=0))
     diff = np.concatenate([np.diff(c, axis=0) for c in chunks])
-    return rms, np.sqrt(np.mean(diff ** 2, axis=0)) / np.maximum(rms, 1e-12)
+    return rms, np.sqrt(np.mean(diff**2, axis=0)) / np.maximum(rms, 1e-12)
 
 
 def _fmt(v, digits) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "-"
     return f"{v:.{digits}f}" if digits > 0 else f"{v:.0f}"
-
 
 
 def _pyplot():

@@ -18,8 +18,6 @@ varied start and end points cover more of the plate than dataset 2's fixed path)
 
 import concurrent.futures as cf
 import importlib.util
-import json
-import os
 import shutil
 import sys
 import time
@@ -27,7 +25,6 @@ import typing
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from pydrake.common.yaml import yaml_dump_typed
 
 from drake_polish.data import collect
@@ -43,10 +40,19 @@ from drake_polish.feedback.training import train
 from drake_polish.fileio import to_jsonable, write_json
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario
 from drake_polish.sim import closed_loop, demonstrator
-from drake_polish.study.layout import (ARCHS, DATASETS, ReproduceConfig, RunLayout, dataset_config, env_scenario,
-                                       held_out_environments, save_config, training_seeds, validate_config)
+from drake_polish.study.layout import (
+    ARCHS,
+    DATASETS,
+    ReproduceConfig,
+    RunLayout,
+    dataset_config,
+    env_scenario,
+    held_out_environments,
+    save_config,
+    training_seeds,
+    validate_config,
+)
 from drake_polish.study.report import write_report
-
 
 # ---------------------------------------------------------------------------------------
 # Orchestration
@@ -69,8 +75,7 @@ class _Stage:
         if exc_type is None:
             if self.did_work:
                 self.layout.record_timing(self.name, elapsed)
-            self.log(f"[reproduce] {self.name}: {'done' if self.did_work else 'already there'} "
-                     f"({elapsed:.1f} s)")
+            self.log(f"[reproduce] {self.name}: {'done' if self.did_work else 'already there'} ({elapsed:.1f} s)")
         return False
 
 
@@ -89,8 +94,11 @@ def prepare(config: ReproduceConfig, out) -> tuple:
     if layout.config.is_file():
         before = layout.config.read_text()
         if before != yaml_dump_typed(config):
-            raise InputError(layout.config, "this run directory holds a different reproduction "
-                                            "(other settings); use another --out or the same options")
+            raise InputError(
+                layout.config,
+                "this run directory holds a different reproduction "
+                "(other settings); use another --out or the same options",
+            )
     layout.root.mkdir(parents=True, exist_ok=True)
     save_config(config, layout.config)
     save_scenario(scenario, layout.scenario)
@@ -120,8 +128,7 @@ def stage_collect(config: ReproduceConfig, layout: RunLayout, scenario, log=_pri
         specs += collect.make_specs(dc, scenario, layout.skill, out)
         collect.write_collection_info(out / collect.COLLECTION_FILE, dc, scenario, layout.skill)
     with _Stage(layout, "collect", log) as st:
-        summary = collect.run_collection(specs, workers=config.workers,
-                                         summary_path=layout.root / collect.SUMMARY_FILE)
+        summary = collect.run_collection(specs, workers=config.workers, summary_path=layout.root / collect.SUMMARY_FILE)
         st.did_work = summary.written > 0
         if summary.failures:
             raise RuntimeError(f"{len(summary.failures)} episode(s) failed:\n{summary.text()}")
@@ -136,12 +143,19 @@ def stage_train(config: ReproduceConfig, layout: RunLayout, log=_print) -> None:
     `workers` processes; finished ones are skipped."""
     scenario = load_scenario(layout.scenario)
     board = importlib.util.find_spec("tensorboard") is not None
-    jobs = [TrainJob(config=paper_training_config(scenario, a, config.epochs, config.seed),
-                     data=(str(layout.dataset(d)),), model=str(layout.model(d, a)),
-                     history=str(layout.history(d, a)), label=f"{a} on {d}",
-                     tensorboard=str(tensorboard_dir(layout, d, a, config.seed)) if board else "")
-            for d in DATASETS for a in ARCHS
-            if not (layout.model(d, a).is_file() and layout.history(d, a).is_file())]
+    jobs = [
+        TrainJob(
+            config=paper_training_config(scenario, a, config.epochs, config.seed),
+            data=(str(layout.dataset(d)),),
+            model=str(layout.model(d, a)),
+            history=str(layout.history(d, a)),
+            label=f"{a} on {d}",
+            tensorboard=str(tensorboard_dir(layout, d, a, config.seed)) if board else "",
+        )
+        for d in DATASETS
+        for a in ARCHS
+        if not (layout.model(d, a).is_file() and layout.history(d, a).is_file())
+    ]
     if jobs and not board:
         log("[reproduce]   no TensorBoard event files (pip install 'drake_polish[tensorboard]')")
     # Slowest first (PMDRNN) so the pool's tail is short.
@@ -160,9 +174,12 @@ def paper_training_config(scenario, arch: str, epochs: int, seed: int):
     """TrainingConfig with the paper's settings (its defaults) for `arch`, the phase layer's
     kernels being the skill's own (scenario.skill.n_basis, alpha_s), and so the surrogate's
     DMP gain (scenario.skill.alpha_p; the surrogate fine-tune itself is off)."""
-    return TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=scenario.skill.n_basis,
-                                               alpha_s=scenario.skill.alpha_s), epochs=epochs, seed=seed,
-                          surrogate=SurrogateConfig(alpha=scenario.skill.alpha_p))
+    return TrainingConfig(
+        model=FeedbackConfig(arch=arch, n_basis=scenario.skill.n_basis, alpha_s=scenario.skill.alpha_s),
+        epochs=epochs,
+        seed=seed,
+        surrogate=SurrogateConfig(alpha=scenario.skill.alpha_p),
+    )
 
 
 @dataclass(frozen=True)
@@ -181,8 +198,13 @@ class TrainJob:
 def train_one(job: TrainJob) -> float:
     """Trains one model and writes its history and checkpoint; returns the wall time [s]."""
     start = time.perf_counter()
-    train_and_save(job.config, [ep for d in job.data for ep in load_episodes(d)], job.model, job.history,
-                   tensorboard=job.tensorboard or None)
+    train_and_save(
+        job.config,
+        [ep for d in job.data for ep in load_episodes(d)],
+        job.model,
+        job.history,
+        tensorboard=job.tensorboard or None,
+    )
     return time.perf_counter() - start
 
 
@@ -195,9 +217,13 @@ def train_and_save(config, episodes, model_path, history_path, tensorboard=None)
         shutil.rmtree(tensorboard)
     model, history = train(config, episodes, progress=False, tensorboard=tensorboard)
     write_json(history_path, history)
-    save_checkpoint(model_path, model, training=to_jsonable({k: history.get(k) for k in
-                                                           ("config", "final", "train_episodes", "val_episodes",
-                                                            "error_measure")}))
+    save_checkpoint(
+        model_path,
+        model,
+        training=to_jsonable(
+            {k: history.get(k) for k in ("config", "final", "train_episodes", "val_episodes", "error_measure")}
+        ),
+    )
 
 
 def _run_jobs(fn, jobs: list, workers: int, log, describe) -> None:
@@ -249,27 +275,36 @@ def evaluate_one(job: EvalJob) -> float:
     skill = load_skill(job.skill)
     html = job.meshcat_html or None
     if job.controller == "force_pi":
-        log, metrics = closed_loop.simulate_force_pi(scenario, skill, duration=job.duration, meshcat_html=html,
-                                                 progress=False)
+        log, metrics = closed_loop.simulate_force_pi(
+            scenario, skill, duration=job.duration, meshcat_html=html, progress=False
+        )
     else:
         feedback = None
         if job.model:
             feedback = load_feedback(job.model, arch=job.controller)
-        log, metrics = closed_loop.simulate_polishing(scenario, skill, feedback=feedback, duration=job.duration,
-                                                  meshcat_html=html, progress=False)
+        log, metrics = closed_loop.simulate_polishing(
+            scenario, skill, feedback=feedback, duration=job.duration, meshcat_html=html, progress=False
+        )
     metrics = dict(metrics, controller=job.controller, environment=job.env_id, model=job.model or None)
     closed_loop.save_log(job.log, log)
     write_json(job.metrics, metrics)  # last: marks the job done
     return time.perf_counter() - start
 
 
-def stage_evaluate(config: ReproduceConfig, layout: RunLayout, scenario, envs: list,
-                   meshcat_html=None, log=_print) -> None:
+def stage_evaluate(
+    config: ReproduceConfig, layout: RunLayout, scenario, envs: list, meshcat_html=None, log=_print
+) -> None:
     """Every controller on every held-out environment: eval/<env>/<controller>/{log.npz,
     metrics.json}, in `workers` processes; finished ones are skipped. `meshcat_html`: also
     write a Meshcat replay of PMDRNN on the first environment to that file."""
-    write_json(layout.environments, {"environments": envs, "closed_loop_dataset": config.closed_loop_dataset,
-                                     "training_seeds": training_seeds(config)})
+    write_json(
+        layout.environments,
+        {
+            "environments": envs,
+            "closed_loop_dataset": config.closed_loop_dataset,
+            "training_seeds": training_seeds(config),
+        },
+    )
     jobs = []
     for k, env in enumerate(envs):
         env_id = env["id"]
@@ -279,11 +314,22 @@ def stage_evaluate(config: ReproduceConfig, layout: RunLayout, scenario, envs: l
             done = layout.eval_metrics(env_id, controller).is_file() and layout.eval_log(env_id, controller).is_file()
             if done and (not html or Path(html).is_file()):
                 continue
-            model = "" if controller in ("none", "force_pi") else str(layout.model(config.closed_loop_dataset, controller))
-            jobs.append(EvalJob(env_id=env_id, controller=controller, scenario=str(layout.env_scenario(env_id)),
-                                skill=str(layout.skill), model=model, log=str(layout.eval_log(env_id, controller)),
-                                metrics=str(layout.eval_metrics(env_id, controller)), duration=config.duration,
-                                meshcat_html=html))
+            model = (
+                "" if controller in ("none", "force_pi") else str(layout.model(config.closed_loop_dataset, controller))
+            )
+            jobs.append(
+                EvalJob(
+                    env_id=env_id,
+                    controller=controller,
+                    scenario=str(layout.env_scenario(env_id)),
+                    skill=str(layout.skill),
+                    model=model,
+                    log=str(layout.eval_log(env_id, controller)),
+                    metrics=str(layout.eval_metrics(env_id, controller)),
+                    duration=config.duration,
+                    meshcat_html=html,
+                )
+            )
     with _Stage(layout, "evaluate", log) as st:
         _run_jobs(evaluate_one, jobs, config.workers, log, lambda j: f"evaluated {j.controller} on {j.env_id}")
         st.did_work = bool(jobs)

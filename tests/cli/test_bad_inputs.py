@@ -6,11 +6,8 @@ the file (or argument) and the problem; no traceback; nothing written under the 
 output path. A few cases also run the real console entry point in a subprocess.
 """
 
-import io
-import pickle
 import subprocess
 import sys
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -19,16 +16,17 @@ import numpy as np
 import pytest
 import torch
 
-from drake_polish.data import datasets as ds
 from drake_polish.cli import main
-from drake_polish.sim.closed_loop import drawing_skill
+from drake_polish.data import datasets as ds
 from drake_polish.dmp import save_skill
 from drake_polish.feedback.checkpoint import save_checkpoint
 from drake_polish.feedback.config import FeedbackConfig
 from drake_polish.feedback.models import build_model
 from drake_polish.scenario import Scenario
+from drake_polish.sim.closed_loop import drawing_skill
 
 REPO = Path(__file__).resolve().parents[2]
+
 
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
@@ -44,8 +42,10 @@ def good(tmp_path_factory):
     s = np.exp(-t / 2.0)
     episodes = root / "episodes"
     for i in range(2):
-        ds.save_episode(episodes / ds.episode_filename(i), ds.TrainingEpisode(
-            t=t, dF=np.full((n, 6), 0.1 * i), s=s, u=s, C=np.zeros((n, 3)), seed=i, dataset=1))
+        ds.save_episode(
+            episodes / ds.episode_filename(i),
+            ds.TrainingEpisode(t=t, dF=np.full((n, 6), 0.1 * i), s=s, u=s, C=np.zeros((n, 3)), seed=i, dataset=1),
+        )
     rate = 125.0
     tt = np.arange(400) / rate
     header = ["timestamp"] + [f"actual_TCP_pose_{i}" for i in range(6)] + [f"actual_TCP_force_{i}" for i in range(6)]
@@ -91,8 +91,19 @@ class Case:
 
 def _simulate(good, tmp, skill=None, feedback="none", extra=()):
     out = tmp / "out"
-    argv = ["simulate", "--skill", str(skill or good / "skill"), "--feedback", str(feedback),
-            "--duration", "0.1", "--out", str(out), "--no-progress", *extra]
+    argv = [
+        "simulate",
+        "--skill",
+        str(skill or good / "skill"),
+        "--feedback",
+        str(feedback),
+        "--duration",
+        "0.1",
+        "--out",
+        str(out),
+        "--no-progress",
+        *extra,
+    ]
     return argv, out
 
 
@@ -125,13 +136,17 @@ def scenario_missing(good, tmp):
 
 
 def scenario_bad_fault(good, tmp):
-    return (*_simulate(good, tmp, extra=["--set", "sensor: {faults: [{kind: gremlin, start: 1}]}"]),
-            ["--set", "sensor.faults[0].kind", "gremlin"])
+    return (
+        *_simulate(good, tmp, extra=["--set", "sensor: {faults: [{kind: gremlin, start: 1}]}"]),
+        ["--set", "sensor.faults[0].kind", "gremlin"],
+    )
 
 
 def scenario_bad_safety(good, tmp):
-    return (*_simulate(good, tmp, extra=["--set", "safety: {max_normal_force: -5}"]),
-            ["--set", "safety.max_normal_force"])
+    return (
+        *_simulate(good, tmp, extra=["--set", "safety: {max_normal_force: -5}"]),
+        ["--set", "safety.max_normal_force"],
+    )
 
 
 def skill_missing(good, tmp):
@@ -172,8 +187,20 @@ def skill_future_version(good, tmp):
 def _collect(good, tmp, skill):
     # Two workers: a skill that only failed inside them would break the pool (exit 1).
     out = tmp / "out"
-    return ["collect", "--dataset", "2", "--episodes", "2", "--workers", "2", "--skill", str(skill),
-            "--out", str(out), "--no-progress"], out
+    return [
+        "collect",
+        "--dataset",
+        "2",
+        "--episodes",
+        "2",
+        "--workers",
+        "2",
+        "--skill",
+        str(skill),
+        "--out",
+        str(out),
+        "--no-progress",
+    ], out
 
 
 def skill_collect_not_a_skill(good, tmp):
@@ -223,16 +250,16 @@ def checkpoint_foreign(good, tmp):
 def checkpoint_wrong_shapes(good, tmp):
     f = tmp / "shapes.pt"
     obj = torch.load(good / "model.pt", weights_only=True)
-    obj["state_dict"] = {k: torch.zeros(v.shape[0] + 1, *v.shape[1:]) if v.ndim else v
-                         for k, v in obj["state_dict"].items()}
+    obj["state_dict"] = {
+        k: torch.zeros(v.shape[0] + 1, *v.shape[1:]) if v.ndim else v for k, v in obj["state_dict"].items()
+    }
     torch.save(obj, f)
     return (*_simulate(good, tmp, feedback=f), ["shapes.pt", "do not fit"])
 
 
 def _train(good, tmp, data):
     out = tmp / "model_out.pt"
-    return ["train", "--arch", "linear", "--data", str(data), "--out", str(out), "--epochs", "1",
-            "--no-progress"], out
+    return ["train", "--arch", "linear", "--data", str(data), "--out", str(out), "--epochs", "1", "--no-progress"], out
 
 
 def dataset_empty(good, tmp):
@@ -288,6 +315,7 @@ def _bad_csv(good, tmp, name, edit):
 def rtde_missing_column(good, tmp):
     def drop_force(lines):
         return [" ".join(line.split()[:7]) for line in lines]
+
     f = _bad_csv(good, tmp, "noforce.csv", drop_force)
     return (*_import(good, tmp, f), ["noforce.csv", "missing column", "actual_TCP_force_0"])
 
@@ -298,6 +326,7 @@ def rtde_not_a_number(good, tmp):
         row[3] = "abc"
         lines[10] = " ".join(row)
         return lines
+
     f = _bad_csv(good, tmp, "nan.csv", corrupt)
     return (*_import(good, tmp, f), ["nan.csv", "line 11", "not a number"])
 
@@ -306,6 +335,7 @@ def rtde_time_backwards(good, tmp):
     def swap(lines):
         lines[20], lines[21] = lines[21], lines[20]
         return lines
+
     f = _bad_csv(good, tmp, "backwards.csv", swap)
     return (*_import(good, tmp, f), ["backwards.csv", "increasing"])
 
@@ -320,6 +350,7 @@ def rtde_short_row(good, tmp):
     def cut(lines):
         lines[30] = " ".join(lines[30].split()[:5])
         return lines
+
     f = _bad_csv(good, tmp, "short.csv", cut)
     return (*_import(good, tmp, f), ["short.csv", "line 31", "fields"])
 
@@ -386,8 +417,10 @@ def cli_train_config_wrong_type(good, tmp):
 
 
 def cli_train_config_bad_value(good, tmp):
-    return (*_train_config(good, tmp, "train_arch.yaml", "model: {arch: magic}\n"),
-            ["train_arch.yaml", "model.arch", "magic"])
+    return (
+        *_train_config(good, tmp, "train_arch.yaml", "model: {arch: magic}\n"),
+        ["train_arch.yaml", "model.arch", "magic"],
+    )
 
 
 def cli_train_config_missing(good, tmp):
@@ -419,8 +452,10 @@ def scenario_demonstrate_set_unknown_key(good, tmp):
 
 
 def scenario_demonstrate_set_impossible(good, tmp):
-    return (*_demonstrate(good, tmp, ["--set", "demonstrator: {force_mean: -5}"]),
-            ["--set", "demonstrator.force_mean", "> 0"])
+    return (
+        *_demonstrate(good, tmp, ["--set", "demonstrator: {force_mean: -5}"]),
+        ["--set", "demonstrator.force_mean", "> 0"],
+    )
 
 
 def scenario_demonstrate_sensor_rate(good, tmp):
@@ -454,23 +489,63 @@ def cli_demonstrate_out_is_a_file(good, tmp):
     return argv, tmp / "nothing", ["taken", "--out", "must be a directory"]
 
 
-CASES = [Case(f.__name__, f) for f in (
-    scenario_unknown_key, scenario_wrong_type, scenario_not_yaml, scenario_impossible_value,
-    scenario_missing, scenario_bad_fault, scenario_bad_safety,
-    skill_missing, skill_json_corrupt, skill_npz_truncated, skill_nan_weights, skill_future_version,
-    skill_collect_not_a_skill, skill_collect_no_expected_force, skill_collect_demonstration_missing,
-    checkpoint_garbage, checkpoint_code, checkpoint_foreign, checkpoint_wrong_shapes,
-    dataset_empty, dataset_nan, dataset_sidecar_version, dataset_not_npz, dataset_wrong_rate,
-    rtde_missing_column, rtde_not_a_number, rtde_time_backwards, rtde_binary, rtde_short_row,
-    cli_negative_duration, cli_nan_duration, cli_not_a_float, cli_press_depth, cli_diagram_suffix,
-    cli_unknown_command, cli_missing_required, cli_train_epochs,
-    cli_train_config_not_yaml, cli_train_config_unknown_key, cli_train_config_wrong_type,
-    cli_train_config_bad_value, cli_train_config_missing,
-    scenario_demonstrate_missing, scenario_demonstrate_not_yaml, scenario_demonstrate_set_not_yaml,
-    scenario_demonstrate_set_unknown_key, scenario_demonstrate_set_impossible,
-    scenario_demonstrate_sensor_rate, cli_demonstrate_duration_zero, cli_demonstrate_duration_negative,
-    cli_demonstrate_duration_nan, cli_demonstrate_out_is_a_file,
-)]
+CASES = [
+    Case(f.__name__, f)
+    for f in (
+        scenario_unknown_key,
+        scenario_wrong_type,
+        scenario_not_yaml,
+        scenario_impossible_value,
+        scenario_missing,
+        scenario_bad_fault,
+        scenario_bad_safety,
+        skill_missing,
+        skill_json_corrupt,
+        skill_npz_truncated,
+        skill_nan_weights,
+        skill_future_version,
+        skill_collect_not_a_skill,
+        skill_collect_no_expected_force,
+        skill_collect_demonstration_missing,
+        checkpoint_garbage,
+        checkpoint_code,
+        checkpoint_foreign,
+        checkpoint_wrong_shapes,
+        dataset_empty,
+        dataset_nan,
+        dataset_sidecar_version,
+        dataset_not_npz,
+        dataset_wrong_rate,
+        rtde_missing_column,
+        rtde_not_a_number,
+        rtde_time_backwards,
+        rtde_binary,
+        rtde_short_row,
+        cli_negative_duration,
+        cli_nan_duration,
+        cli_not_a_float,
+        cli_press_depth,
+        cli_diagram_suffix,
+        cli_unknown_command,
+        cli_missing_required,
+        cli_train_epochs,
+        cli_train_config_not_yaml,
+        cli_train_config_unknown_key,
+        cli_train_config_wrong_type,
+        cli_train_config_bad_value,
+        cli_train_config_missing,
+        scenario_demonstrate_missing,
+        scenario_demonstrate_not_yaml,
+        scenario_demonstrate_set_not_yaml,
+        scenario_demonstrate_set_unknown_key,
+        scenario_demonstrate_set_impossible,
+        scenario_demonstrate_sensor_rate,
+        cli_demonstrate_duration_zero,
+        cli_demonstrate_duration_negative,
+        cli_demonstrate_duration_nan,
+        cli_demonstrate_out_is_a_file,
+    )
+]
 
 
 def _run_main(argv):
@@ -512,15 +587,31 @@ def test_enough_distinct_cases():
 
 
 @pytest.mark.slow  # a fresh interpreter (pydrake, torch) per case
-@pytest.mark.parametrize("case", _params(
-    [c for c in CASES if c.name in ("scenario_unknown_key", "skill_npz_truncated", "checkpoint_code", "cli_not_a_float",
-                                     "skill_collect_not_a_skill", "cli_train_config_not_yaml")]))
+@pytest.mark.parametrize(
+    "case",
+    _params(
+        [
+            c
+            for c in CASES
+            if c.name
+            in (
+                "scenario_unknown_key",
+                "skill_npz_truncated",
+                "checkpoint_code",
+                "cli_not_a_float",
+                "skill_collect_not_a_skill",
+                "cli_train_config_not_yaml",
+            )
+        ]
+    ),
+)
 def test_console_script_in_a_subprocess(case, good, tmp_path):
     """The installed entry point behaves the same (exit 2, one line, no traceback)."""
     made = case.make(good, tmp_path)
     argv, out, expected = made[:3]
-    proc = subprocess.run([sys.executable, "-m", "drake_polish.cli", *argv], capture_output=True,
-                          text=True, cwd=REPO, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "drake_polish.cli", *argv], capture_output=True, text=True, cwd=REPO, timeout=120
+    )
     assert proc.returncode == 2, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert "Traceback" not in proc.stderr

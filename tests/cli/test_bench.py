@@ -10,9 +10,20 @@ import pytest
 from drake_polish.bench import runner as bench
 from drake_polish.cli import main
 
-FIGURES = ("plant_only_rtf", "plant_only_rtf_pressed", "closed_loop_rtf", "closed_loop_rtf_no_feedback", "closed_loop_rtf_coarse_contact",
-           "dmp_fit_ms", "dmp_rollout_ms",
-           "dmp_step_us", "pmnn_train_s", "pmdrnn_train_s", "pmnn_epoch_ms", "pmdrnn_epoch_ms")
+FIGURES = (
+    "plant_only_rtf",
+    "plant_only_rtf_pressed",
+    "closed_loop_rtf",
+    "closed_loop_rtf_no_feedback",
+    "closed_loop_rtf_coarse_contact",
+    "dmp_fit_ms",
+    "dmp_rollout_ms",
+    "dmp_step_us",
+    "pmnn_train_s",
+    "pmdrnn_train_s",
+    "pmnn_epoch_ms",
+    "pmdrnn_epoch_ms",
+)
 
 
 @pytest.fixture(scope="module")
@@ -21,8 +32,9 @@ def quick(tmp_path_factory):
     json_path, md_path = out / "bench.json", out / "performance.md"
     run = out / "run"  # a reproduction's run directory: bench reads its timings.json, runs nothing
     run.mkdir()
-    (run / "timings.json").write_text(json.dumps({"demonstrate": 40.0, "collect": 1270.0, "train": 50.0,
-                                                  "total (this invocation)": 1360.0}))
+    (run / "timings.json").write_text(
+        json.dumps({"demonstrate": 40.0, "collect": 1270.0, "train": 50.0, "total (this invocation)": 1360.0})
+    )
     rc = main(["bench", "--quick", "--out", str(json_path), "--markdown", str(md_path), "--reproduction", str(run)])
     assert rc == 0
     return json.loads(json_path.read_text()), md_path.read_text()
@@ -60,7 +72,8 @@ def test_every_figure_present_and_finite(quick):
         check_figure(f"{name}.movement_primitives", mp)
         if "median" in mp:
             assert figures[name]["ratio_movement_primitives_over_ours"] == pytest.approx(
-                mp["median"] / figures[name]["median"])
+                mp["median"] / figures[name]["median"]
+            )
 
 
 @pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
@@ -73,15 +86,24 @@ def test_side_by_side_figures(quick):
     assert plant["time_step"] == loop["time_step"] and plant["resolution_hint_m"] == loop["resolution_hint_m"]
     assert plant["contacts"] >= 1  # pressed
     ratio = figures["closed_loop_vs_plant"]
-    for key in ("with_feedback_over_plant_cpu", "no_feedback_over_plant_cpu", "with_feedback_over_plant",
-                "no_feedback_over_plant", "plant_only_rtf_pressed_cpu", "with_feedback_rtf_cpu"):
+    for key in (
+        "with_feedback_over_plant_cpu",
+        "no_feedback_over_plant_cpu",
+        "with_feedback_over_plant",
+        "no_feedback_over_plant",
+        "plant_only_rtf_pressed_cpu",
+        "with_feedback_rtf_cpu",
+    ):
         assert math.isfinite(ratio[key]) and ratio[key] > 0, key
     assert ratio["with_feedback_over_plant_cpu"] == pytest.approx(
-        loop["cpu_time"]["median"] / plant["cpu_time"]["median"])
+        loop["cpu_time"]["median"] / plant["cpu_time"]["median"]
+    )
     rep = figures["reproduction_wall_s"]
     assert rep["stages_sum_s"] == pytest.approx(1360.0) and rep["last_invocation_s"] == pytest.approx(1360.0)
     goals = {g["goal"]: g for g in results["goals"]}
-    assert goals["closed loop (feedback) / plant-only limit, CPU time"]["value"] == ratio["with_feedback_over_plant_cpu"]
+    assert (
+        goals["closed loop (feedback) / plant-only limit, CPU time"]["value"] == ratio["with_feedback_over_plant_cpu"]
+    )
     assert "The closed loop against its limit" in md and "Reproduction wall time: 1360 s" in md
 
 
@@ -142,8 +164,11 @@ def test_markdown_table(quick):
     assert "| figure | median | spread (min - max) | n | goal | CPU-time figure |" in md
     assert results["machine"]["cpu"] in md and results["machine"]["versions"]["drake"] in md
     assert "Quick run" in md and "Where the closed loop's time goes" in md
-    for label in ("closed loop, PMDRNN feedback", "PMDRNN training, 3000 epochs (extrapolated)",
-                  "collection, 2 workers"):
+    for label in (
+        "closed loop, PMDRNN feedback",
+        "PMDRNN training, 3000 epochs (extrapolated)",
+        "collection, 2 workers",
+    ):
         assert label in md
 
 

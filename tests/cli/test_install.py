@@ -38,22 +38,45 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     src.mkdir()
     for name in ("pyproject.toml", "setup.py", "README.md"):
         shutil.copy2(REPO / name, src / name)
-    shutil.copytree(REPO / "drake_polish", src / "drake_polish",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.pyc"))
+    shutil.copytree(
+        REPO / "drake_polish", src / "drake_polish", ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.pyc")
+    )
     wheels = tmp_path / "wheels"
-    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                            "--wheel-dir", str(wheels), str(src)], capture_output=True, text=True, timeout=600)
+    build = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "--wheel-dir",
+            str(wheels),
+            str(src),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
     (wheel,) = wheels.glob("drake_polish-*.whl")
 
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     python = venv / "bin" / "python"
-    purelib = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                             capture_output=True, text=True, check=True).stdout.strip()
+    purelib = subprocess.run(
+        [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     Path(purelib, "project_dependencies.pth").write_text("\n".join(_project_site_packages()) + "\n")
-    install = subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "--no-deps",
-                              "--no-index", str(wheel)], capture_output=True, text=True, timeout=600)
+    install = subprocess.run(
+        [sys.executable, "-m", "pip", "--python", str(python), "install", "--no-deps", "--no-index", str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert install.returncode == 0, install.stdout[-3000:] + install.stderr[-3000:]
 
     elsewhere = tmp_path / "elsewhere"
@@ -61,13 +84,17 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
 
     def run(*argv, timeout=600):
-        proc = subprocess.run([str(a) for a in argv], capture_output=True, text=True, cwd=elsewhere, env=env,
-                              timeout=timeout)
+        proc = subprocess.run(
+            [str(a) for a in argv], capture_output=True, text=True, cwd=elsewhere, env=env, timeout=timeout
+        )
         assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
         return proc
 
-    where = run(python, "-c", "import drake_polish, drake_polish.scenario as s; "
-                "print(drake_polish.__file__); print(s.NOMINAL_SCENARIO)").stdout.split()
+    where = run(
+        python,
+        "-c",
+        "import drake_polish, drake_polish.scenario as s; print(drake_polish.__file__); print(s.NOMINAL_SCENARIO)",
+    ).stdout.split()
     assert Path(where[0]).resolve().is_relative_to(venv.resolve()), where  # the installed package
     assert Path(where[1]).is_file() and Path(where[1]).resolve().is_relative_to(venv.resolve())
     for part in ("package.xml", "ur16e/ur16e.urdf", "tool/tool.sdf", "workpiece/workpiece.sdf"):

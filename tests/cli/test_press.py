@@ -80,8 +80,14 @@ def test_cli_prints_one_json_line(capsys):
     assert result["real_time_factor"] > 0
 
 
-@pytest.mark.parametrize("argv", [["press", "--depth", "-0.001"], ["press", "--force", "0"],
-                                  ["press", "--depth", "0.001", "--scenario", "/nonexistent.yaml"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["press", "--depth", "-0.001"],
+        ["press", "--force", "0"],
+        ["press", "--depth", "0.001", "--scenario", "/nonexistent.yaml"],
+    ],
+)
 def test_cli_bad_input_exit_2(argv, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -95,8 +101,10 @@ def test_workpiece_and_perturbation_options(nominal, presses):
     box = press(with_overrides(nominal, workpiece={"use_half_space": False}), depth=CALIBRATED_DEPTH)
     assert box["normal_force_n"] == pytest.approx(base["normal_force_n"], rel=0.01)
     # A harder felt and more friction (perturbation scales): force linear in the modulus.
-    harder = press(with_overrides(nominal, perturbation={"modulus_scale": 1.2, "friction_scale": 1.5}),
-                   depth=CALIBRATED_DEPTH)
+    harder = press(
+        with_overrides(nominal, perturbation={"modulus_scale": 1.2, "friction_scale": 1.5}), depth=CALIBRATED_DEPTH
+    )
     assert harder["normal_force_n"] == pytest.approx(1.2 * base["normal_force_n"], rel=0.01)
     assert harder["friction_force_n"] == pytest.approx(
-        1.5 * nominal.wheel.friction_coefficient * harder["normal_force_n"], rel=1e-3)
+        1.5 * nominal.wheel.friction_coefficient * harder["normal_force_n"], rel=1e-3
+    )

@@ -50,8 +50,23 @@ def replay(tmp_path_factory):
     skill = tmp / "skill"
     assert main(["demonstrate", "--duration", "2", "--out", str(skill), "--no-progress"]) == 0
     html = tmp / "replay.html"
-    assert main(["simulate", "--skill", str(skill), "--duration", "1.0", "--out", str(tmp / "run"),
-                 "--meshcat-html", str(html), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--skill",
+                str(skill),
+                "--duration",
+                "1.0",
+                "--out",
+                str(tmp / "run"),
+                "--meshcat-html",
+                str(html),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     return html
 
 

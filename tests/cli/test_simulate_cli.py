@@ -20,8 +20,8 @@ def test_force_metrics_numbers():
     F[9] = 0.5  # one sample out of contact
     m = force_metrics(t, F, F_ref)
     assert m["force_rmse_first_half_n"] == pytest.approx(2.0)
-    assert m["force_rmse_second_half_n"] == pytest.approx(np.sqrt(19.5 ** 2 / 5))
-    assert m["force_rmse_n"] == pytest.approx(np.sqrt((5 * 4 + 19.5 ** 2) / 10))
+    assert m["force_rmse_second_half_n"] == pytest.approx(np.sqrt(19.5**2 / 5))
+    assert m["force_rmse_n"] == pytest.approx(np.sqrt((5 * 4 + 19.5**2) / 10))
     assert m["force_max_n"] == 22.0
     assert m["contact_lost_s"] == pytest.approx(0.1)
     assert timing_metrics(5.0, 2.0)["real_time_factor"] == 2.5
@@ -39,8 +39,14 @@ def skill_dir(tmp_path_factory):
 
 
 def test_demonstrate_writes_the_skill_and_the_demonstration(skill_dir, capsys):
-    for name in ("skill.npz", "skill.json", "demonstration.npz", "demonstration.json", "scenario.yaml",
-                 "demonstration_summary.json"):
+    for name in (
+        "skill.npz",
+        "skill.json",
+        "demonstration.npz",
+        "demonstration.json",
+        "scenario.yaml",
+        "demonstration_summary.json",
+    ):
         assert (skill_dir / name).is_file(), name
     from drake_polish.data.datasets import load_demonstration
     from drake_polish.dmp import load_skill
@@ -56,12 +62,34 @@ def test_demonstrate_writes_the_skill_and_the_demonstration(skill_dir, capsys):
 
 def test_simulate_writes_log_and_metrics(skill_dir, tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["simulate", "--skill", str(skill_dir), "--feedback", "none", "--duration", "1",
-                 "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--skill",
+                str(skill_dir),
+                "--feedback",
+                "none",
+                "--duration",
+                "1",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     metrics = json.loads((out / "metrics.json").read_text())
-    for key in ("force_rmse_n", "force_rmse_first_half_n", "force_max_n", "contact_lost_s",
-                "real_time_factor", "sim_s", "wall_s"):
+    for key in (
+        "force_rmse_n",
+        "force_rmse_first_half_n",
+        "force_max_n",
+        "contact_lost_s",
+        "real_time_factor",
+        "sim_s",
+        "wall_s",
+    ):
         assert np.isfinite(metrics[key]), key
         assert printed[key] == metrics[key]
     assert metrics["sim_s"] == 1.0
@@ -92,14 +120,37 @@ def test_bad_skill_directory_exit_code_2(tmp_path, capsys):
 
 
 def test_bad_scenario_exit_code_2(skill_dir, tmp_path, capsys):
-    assert main(["simulate", "--skill", str(skill_dir), "--out", str(tmp_path / "o"),
-                 "--set", "plant_config: {time_step: -0.001}"]) == 2
+    assert (
+        main(
+            [
+                "simulate",
+                "--skill",
+                str(skill_dir),
+                "--out",
+                str(tmp_path / "o"),
+                "--set",
+                "plant_config: {time_step: -0.001}",
+            ]
+        )
+        == 2
+    )
     assert "time_step" in _one_line_error(capsys)
-    assert main(["simulate", "--skill", str(skill_dir), "--out", str(tmp_path / "o"),
-                 "--scenario", str(tmp_path / "missing.yaml")]) == 2
+    assert (
+        main(
+            [
+                "simulate",
+                "--skill",
+                str(skill_dir),
+                "--out",
+                str(tmp_path / "o"),
+                "--scenario",
+                str(tmp_path / "missing.yaml"),
+            ]
+        )
+        == 2
+    )
     assert "no such scenario file" in _one_line_error(capsys)
-    assert main(["simulate", "--skill", str(skill_dir), "--out", str(tmp_path / "o"),
-                 "--duration", "-1"]) == 2
+    assert main(["simulate", "--skill", str(skill_dir), "--out", str(tmp_path / "o"), "--duration", "-1"]) == 2
     assert "--duration" in _one_line_error(capsys)
 
 
@@ -130,19 +181,40 @@ def _unpack_msgpack(data: bytes):
             return read_array(i, b & 0x0F)
         if 0xA0 <= b <= 0xBF:
             n = b & 0x1F
-            return data[i:i + n].decode(), i + n
+            return data[i : i + n].decode(), i + n
         fixed = {0xC0: None, 0xC2: False, 0xC3: True}
         if b in fixed:
             return fixed[b], i
-        scalars = {0xCA: ">f", 0xCB: ">d", 0xCC: ">B", 0xCD: ">H", 0xCE: ">I", 0xCF: ">Q",
-                   0xD0: ">b", 0xD1: ">h", 0xD2: ">i", 0xD3: ">q"}
+        scalars = {
+            0xCA: ">f",
+            0xCB: ">d",
+            0xCC: ">B",
+            0xCD: ">H",
+            0xCE: ">I",
+            0xCF: ">Q",
+            0xD0: ">b",
+            0xD1: ">h",
+            0xD2: ">i",
+            0xD3: ">q",
+        }
         if b in scalars:
             fmt = scalars[b]
             return struct.unpack_from(fmt, data, i)[0], i + struct.calcsize(fmt)
-        sized = {0xC4: (">B", "bin"), 0xC5: (">H", "bin"), 0xC6: (">I", "bin"),
-                 0xD9: (">B", "str"), 0xDA: (">H", "str"), 0xDB: (">I", "str"),
-                 0xDC: (">H", "array"), 0xDD: (">I", "array"), 0xDE: (">H", "map"), 0xDF: (">I", "map"),
-                 0xC7: (">B", "ext"), 0xC8: (">H", "ext"), 0xC9: (">I", "ext")}
+        sized = {
+            0xC4: (">B", "bin"),
+            0xC5: (">H", "bin"),
+            0xC6: (">I", "bin"),
+            0xD9: (">B", "str"),
+            0xDA: (">H", "str"),
+            0xDB: (">I", "str"),
+            0xDC: (">H", "array"),
+            0xDD: (">I", "array"),
+            0xDE: (">H", "map"),
+            0xDF: (">I", "map"),
+            0xC7: (">B", "ext"),
+            0xC8: (">H", "ext"),
+            0xC9: (">I", "ext"),
+        }
         if b in sized:
             fmt, kind = sized[b]
             n = struct.unpack_from(fmt, data, i)[0]
@@ -153,11 +225,11 @@ def _unpack_msgpack(data: bytes):
                 return read_map(i, n)
             if kind == "ext":
                 i += 1  # the type byte
-            raw = data[i:i + n]
+            raw = data[i : i + n]
             return (raw.decode() if kind == "str" else raw), i + n
         if 0xD4 <= b <= 0xD8:  # fixext 1..16
             n = 1 << (b - 0xD4)
-            return data[i + 1:i + 1 + n], i + 1 + n
+            return data[i + 1 : i + 1 + n], i + 1 + n
         raise ValueError(f"msgpack byte 0x{b:02x} at {i - 1}")
 
     def read_array(i, n):
@@ -188,12 +260,26 @@ def test_meshcat_replay_is_written_with_contact_forces(skill_dir, tmp_path):
     import re
 
     html = tmp_path / "replay.html"
-    assert main(["simulate", "--skill", str(skill_dir), "--duration", "0.3", "--out", str(tmp_path / "run"),
-                 "--meshcat-html", str(html), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--skill",
+                str(skill_dir),
+                "--duration",
+                "0.3",
+                "--out",
+                str(tmp_path / "run"),
+                "--meshcat-html",
+                str(html),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     text = html.read_text()
     assert "<script src=" not in text  # self-contained
-    blobs = [base64.b64decode(b) for b in
-             re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", text)]
+    blobs = [base64.b64decode(b) for b in re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", text)]
     animation = [b for b in blobs if b"set_animation" in b]
     assert len(animation) == 1, "no recorded animation" if not animation else "more than one"
     message = _unpack_msgpack(animation[0])

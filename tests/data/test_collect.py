@@ -34,13 +34,30 @@ def fake_compute(spec: collect.EpisodeSpec) -> collect.EpisodeResult:
     t = np.arange(n) / 50.0
     s = np.exp(-t)
     env = load_scenario(data=spec.scenario_yaml)
-    ep = ds.TrainingEpisode(t=t, dF=rng.normal(size=(n, 6)), s=s, u=s, C=rng.normal(size=(n, 3)),
-                            seed=spec.seed, dataset=spec.dataset, perturbation=spec.perturbation,
-                            scenario=spec.scenario_yaml, skill=spec.skill_dir, extra=spec.sidecar_extra())
+    ep = ds.TrainingEpisode(
+        t=t,
+        dF=rng.normal(size=(n, 6)),
+        s=s,
+        u=s,
+        C=rng.normal(size=(n, 3)),
+        seed=spec.seed,
+        dataset=spec.dataset,
+        perturbation=spec.perturbation,
+        scenario=spec.scenario_yaml,
+        skill=spec.skill_dir,
+        extra=spec.sidecar_extra(),
+    )
     q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     p = np.column_stack([t, 0 * t + spec.path_offset[1], 0 * t + env.perturbation.normal_offset])
-    demo = ds.DemonstrationRecord(t=t, p=p, q=q, wrench=rng.normal(size=(n, 6)), seed=spec.seed,
-                                  perturbation=spec.perturbation, scenario=spec.scenario_yaml)
+    demo = ds.DemonstrationRecord(
+        t=t,
+        p=p,
+        q=q,
+        wrench=rng.normal(size=(n, 6)),
+        seed=spec.seed,
+        perturbation=spec.perturbation,
+        scenario=spec.scenario_yaml,
+    )
     return collect.EpisodeResult(episode=ep, demonstration=demo, wall_s=0.01)
 
 
@@ -68,8 +85,11 @@ def specs_for(out, dataset=1, episodes=4, seed=10, nominal=1):
 
 
 def files_of(directory: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(directory)): p.read_bytes()
-            for p in sorted(directory.rglob("*")) if p.is_file() and p.name != collect.SUMMARY_FILE}
+    return {
+        str(p.relative_to(directory)): p.read_bytes()
+        for p in sorted(directory.rglob("*"))
+        if p.is_file() and p.name != collect.SUMMARY_FILE
+    }
 
 
 def test_specs_follow_the_seeds_and_the_dataset(tmp_path):
@@ -123,23 +143,35 @@ def test_moved_paths_must_stay_on_the_plate(tmp_path):
 @pytest.fixture(scope="module")
 def dask_cluster():
     distributed = pytest.importorskip("distributed")
-    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                       dashboard_address=None)
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None)
     yield cluster
     cluster.close()
 
 
 def test_local_pool_and_dask_give_identical_files(tmp_path, dask_cluster):
     local, dask = tmp_path / "local", tmp_path / "dask"
-    s_local = collect.run_collection(specs_for(local, episodes=2), compute=fake_compute, workers=2,
-                                     progress=False, summary_path=local / collect.SUMMARY_FILE)
-    s_dask = collect.run_collection(specs_for(dask, episodes=2), compute=fake_compute,
-                                    scheduler=dask_cluster.scheduler_address, progress=False)
+    s_local = collect.run_collection(
+        specs_for(local, episodes=2),
+        compute=fake_compute,
+        workers=2,
+        progress=False,
+        summary_path=local / collect.SUMMARY_FILE,
+    )
+    s_dask = collect.run_collection(
+        specs_for(dask, episodes=2), compute=fake_compute, scheduler=dask_cluster.scheduler_address, progress=False
+    )
     assert s_local.written == 2 and s_dask.written == 2 and not s_local.failures
     a, b = files_of(local), files_of(dask)
-    assert sorted(a) == ["demonstrations/demo_0000.json", "demonstrations/demo_0000.npz",
-                         "demonstrations/demo_0001.json", "demonstrations/demo_0001.npz",
-                         "episode_0000.json", "episode_0000.npz", "episode_0001.json", "episode_0001.npz"]
+    assert sorted(a) == [
+        "demonstrations/demo_0000.json",
+        "demonstrations/demo_0000.npz",
+        "demonstrations/demo_0001.json",
+        "demonstrations/demo_0001.npz",
+        "episode_0000.json",
+        "episode_0000.npz",
+        "episode_0001.json",
+        "episode_0001.npz",
+    ]
     assert a == b
     eps = ds.load_episodes(local)
     assert [e.seed for e in eps] == [10, 11]
@@ -161,17 +193,21 @@ def test_resume_skips_finished_and_refuses_a_different_collection(tmp_path):
     # Same directory, other seeds or another scenario: refused, nothing overwritten.
     with pytest.raises(InputError, match=r"different collection \(other seed, path_offset, scenario\)"):
         collect.run_collection(specs_for(tmp_path, seed=50), compute=fake_compute, progress=False)
-    other = collect.make_specs(ds.DatasetConfig(episodes=4, nominal_episodes=1, seed=10),
-                               Scenario(wheel=dataclasses.replace(Scenario().wheel, friction_coefficient=0.4)),
-                               "/nonexistent/skill", tmp_path)
+    other = collect.make_specs(
+        ds.DatasetConfig(episodes=4, nominal_episodes=1, seed=10),
+        Scenario(wheel=dataclasses.replace(Scenario().wheel, friction_coefficient=0.4)),
+        "/nonexistent/skill",
+        tmp_path,
+    )
     with pytest.raises(InputError, match=r"different collection \(other scenario\)"):
         collect.run_collection(other, compute=fake_compute, progress=False)
     assert all(tmp_path.joinpath(n).stat().st_mtime_ns == m for n, m in before.items())
 
 
 def test_a_failed_episode_is_reported_and_the_others_finish(tmp_path):
-    summary = collect.run_collection(specs_for(tmp_path, episodes=3), compute=fake_compute_failing,
-                                     workers=2, progress=False)
+    summary = collect.run_collection(
+        specs_for(tmp_path, episodes=3), compute=fake_compute_failing, workers=2, progress=False
+    )
     assert summary.written == 2
     assert [(f["index"], f["seed"]) for f in summary.failures] == [(1, 11)]
     assert "contact lost" in summary.failures[0]["error"]
@@ -186,10 +222,14 @@ def test_an_input_error_in_a_worker_loses_only_its_episode(tmp_path, backend, re
     # The error comes back by pickle: one that cannot be unpickled broke the local pool and
     # lost every episode in it (1 written, 5 BrokenProcessPool). Dask rebuilds exceptions
     # its own way (tblib); this pins that it keeps the type and the message.
-    where = (dict(workers=2) if backend == "local"
-             else dict(scheduler=request.getfixturevalue("dask_cluster").scheduler_address))
-    summary = collect.run_collection(specs_for(tmp_path, episodes=6), compute=fake_compute_bad_input,
-                                     progress=False, **where)
+    where = (
+        dict(workers=2)
+        if backend == "local"
+        else dict(scheduler=request.getfixturevalue("dask_cluster").scheduler_address)
+    )
+    summary = collect.run_collection(
+        specs_for(tmp_path, episodes=6), compute=fake_compute_bad_input, progress=False, **where
+    )
     assert summary.written == 5
     assert [(f["index"], f["seed"]) for f in summary.failures] == [(1, 11)]
     assert summary.failures[0]["error"] == "InputError: /skills/s/skill.json: meta: not valid JSON"
@@ -205,8 +245,8 @@ def _project_exception_classes() -> set[str]:
     for path in (TESTS_DIR.parents[1] / "drake_polish").rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ClassDef) and any(
-                    (getattr(b, "id", None) or getattr(b, "attr", "")).endswith(("Error", "Exception"))
-                    for b in node.bases):
+                (getattr(b, "id", None) or getattr(b, "attr", "")).endswith(("Error", "Exception")) for b in node.bases
+            ):
                 names.add(node.name)
     return names
 
@@ -216,9 +256,10 @@ def _pickle_cases():
 
     noted = InputError("/data/episode_0001.npz", "non-finite values", key="dF")
     noted.add_note("while loading the training set")
-    return {"InputError": [InputError("/skills/s/skill.json", "no such file"), InputError(None, "no episodes"),
-                           noted],
-            "Unavailable": [bench.Unavailable("analysis/x.py not found")]}
+    return {
+        "InputError": [InputError("/skills/s/skill.json", "no such file"), InputError(None, "no episodes"), noted],
+        "Unavailable": [bench.Unavailable("analysis/x.py not found")],
+    }
 
 
 def test_every_project_error_survives_pickle():
@@ -256,8 +297,9 @@ KILL_SCRIPT = textwrap.dedent("""
 
 def test_a_killed_run_loses_nothing_already_written(tmp_path):
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-c", KILL_SCRIPT.format(tests=str(TESTS_DIR), out=str(out))],
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", KILL_SCRIPT.format(tests=str(TESTS_DIR), out=str(out))], start_new_session=True
+    )
     try:
         deadline = time.monotonic() + 60
         while len(ds.episode_paths(out)) < 3 and time.monotonic() < deadline and proc.poll() is None:
@@ -270,8 +312,7 @@ def test_a_killed_run_loses_nothing_already_written(tmp_path):
     for path in written:  # every finished episode is whole
         ds.load_episode(path)
     # The re-run skips them and completes the rest; no temporary is left behind.
-    summary = collect.run_collection(specs_for(out, episodes=30), compute=fake_compute, workers=1,
-                                     progress=False)
+    summary = collect.run_collection(specs_for(out, episodes=30), compute=fake_compute, workers=1, progress=False)
     assert summary.skipped >= len(written) and summary.skipped + summary.written == 30
     assert len(ds.load_episodes(out)) == 30
     assert not list(out.rglob(".*tmp*"))
@@ -285,12 +326,11 @@ RAISE = 0.001  # m
 
 @pytest.fixture(scope="module")
 def short_skill(tmp_path_factory):
-    from drake_polish.sim.demonstrator import demonstrate_skill
     from drake_polish.scenario import NOMINAL_SCENARIO
+    from drake_polish.sim.demonstrator import demonstrate_skill
 
     scenario = load_scenario(NOMINAL_SCENARIO)
-    scenario.demonstrator = dataclasses.replace(scenario.demonstrator, duration=2.0, ramp_time=0.5,
-                                                n_strokes=2)
+    scenario.demonstrator = dataclasses.replace(scenario.demonstrator, duration=2.0, ramp_time=0.5, n_strokes=2)
     skill_dir = tmp_path_factory.mktemp("skill")
     demonstrate_skill(scenario, skill_dir, progress=False)
     return scenario, skill_dir
@@ -317,8 +357,9 @@ def real_local(short_skill, tmp_path_factory):
 def test_real_episodes_identical_on_local_pool_and_dask(short_skill, real_local, tmp_path, dask_cluster):
     scenario, skill_dir = short_skill
     # The perturbed episode again (the nominal one is the same code path), on Dask.
-    summary = collect.run_collection(real_specs(scenario, skill_dir, tmp_path)[1:], progress=False,
-                                     scheduler=dask_cluster.scheduler_address)
+    summary = collect.run_collection(
+        real_specs(scenario, skill_dir, tmp_path)[1:], progress=False, scheduler=dask_cluster.scheduler_address
+    )
     assert summary.failures == [] and summary.written == 1
     local = {k: v for k, v in files_of(real_local).items() if "0001" in k}
     assert len(local) == 4 and local == files_of(tmp_path)
@@ -335,7 +376,7 @@ def test_real_episode_targets(short_skill, real_local):
         assert ep.n >= 99 and ep.t[-1] >= 1.97
         assert ep.extra["target_reference"] == "nominal demonstration"
     # Nominal environment (on a moved path): the target coupling is about zero.
-    assert np.sqrt(np.mean(nominal.C ** 2)) < 0.05 * lift
+    assert np.sqrt(np.mean(nominal.C**2)) < 0.05 * lift
     # Plate 1 mm higher: the nominal skill presses harder (dF along the normal > 0) and the
     # target lifts the tool (+z, the plate's normal) by about the 1 mm the plate rose.
     late = raised.t > 0.2
@@ -377,8 +418,9 @@ def test_episode_from_recordings(short_skill, tmp_path):
     nominal = ds.load_demonstration(skill_dir / "demonstration.npz")
     # The corrected pass rode 1 mm higher and pressed 2 N less along z.
     corrected = dataclasses.replace(nominal, p=nominal.p + [0.0, 0.0, RAISE], source="rtde:corrected.csv")
-    run = dataclasses.replace(nominal, wrench=nominal.wrench + [0.0, 0.0, 2.0, 0.0, 0.0, 0.0],
-                              source="rtde:nominal_run.csv")
+    run = dataclasses.replace(
+        nominal, wrench=nominal.wrench + [0.0, 0.0, 2.0, 0.0, 0.0, 0.0], source="rtde:nominal_run.csv"
+    )
     ep = collect.episode_from_records(skill_dir, run, corrected, seed=4, dataset=2, note="bench test")
     path = ds.save_episode(tmp_path / "episode_0000.npz", ep)
     ep = ds.load_episode(path)

@@ -74,15 +74,43 @@ def cluster(tmp_path_factory):
     logs = {name: open(home / f"{name}.log", "w") for name in ("scheduler", "worker")}
     procs = []
     try:
-        procs.append(subprocess.Popen(
-            [_tool("dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard",
-             "--no-show"], cwd=home, env=env, stdout=logs["scheduler"], stderr=subprocess.STDOUT,
-            start_new_session=True))
-        procs.append(subprocess.Popen(
-            [_tool("dask"), "worker", address, "--nworkers", "2", "--nthreads", "1", "--host", "127.0.0.1",
-             "--no-dashboard", "--memory-limit", "0", "--death-timeout", "60",
-             "--local-directory", str(home / "worker-space")],
-            cwd=home, env=env, stdout=logs["worker"], stderr=subprocess.STDOUT, start_new_session=True))
+        procs.append(
+            subprocess.Popen(
+                [_tool("dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard", "--no-show"],
+                cwd=home,
+                env=env,
+                stdout=logs["scheduler"],
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+        )
+        procs.append(
+            subprocess.Popen(
+                [
+                    _tool("dask"),
+                    "worker",
+                    address,
+                    "--nworkers",
+                    "2",
+                    "--nthreads",
+                    "1",
+                    "--host",
+                    "127.0.0.1",
+                    "--no-dashboard",
+                    "--memory-limit",
+                    "0",
+                    "--death-timeout",
+                    "60",
+                    "--local-directory",
+                    str(home / "worker-space"),
+                ],
+                cwd=home,
+                env=env,
+                stdout=logs["worker"],
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+        )
         client = distributed.Client(address, timeout=START_TIMEOUT_S)
         try:
             client.wait_for_workers(2, timeout=START_TIMEOUT_S)
@@ -107,13 +135,25 @@ def _episode_files(directory: Path) -> dict[str, bytes]:
     """Every episode's npz and sidecar and its demonstration (not the run's summary or its
     collection.json, which records the command line)."""
     skip = {collect.SUMMARY_FILE, collect.COLLECTION_FILE}
-    return {str(p.relative_to(directory)): p.read_bytes()
-            for p in sorted(directory.rglob("*")) if p.is_file() and p.name not in skip}
+    return {
+        str(p.relative_to(directory)): p.read_bytes()
+        for p in sorted(directory.rglob("*"))
+        if p.is_file() and p.name not in skip
+    }
 
 
 def _collect_command(skill, out, *extra):
-    return [_tool("drake-polish"), "collect", *EPISODES, "--skill", str(skill), "--out", str(out),
-            "--no-progress", *extra]
+    return [
+        _tool("drake-polish"),
+        "collect",
+        *EPISODES,
+        "--skill",
+        str(skill),
+        "--out",
+        str(out),
+        "--no-progress",
+        *extra,
+    ]
 
 
 def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_path):
@@ -122,8 +162,9 @@ def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_
     # the reference: the same seeds on the local process pool
     t0 = time.perf_counter()
     local = tmp_path / "local"
-    done = subprocess.run(_collect_command(skill, local, "--workers", "2"), capture_output=True, text=True,
-                          timeout=RUN_TIMEOUT_S)
+    done = subprocess.run(
+        _collect_command(skill, local, "--workers", "2"), capture_output=True, text=True, timeout=RUN_TIMEOUT_S
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     timings["local_pool_s"] = time.perf_counter() - t0
 
@@ -134,8 +175,14 @@ def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_
     t0 = time.perf_counter()
     pids = client.run(os.getpid)  # {worker address: its process id}
     assert len(pids) == 2
-    proc = subprocess.Popen(_collect_command(skill, out, "--scheduler", address), cwd=driver_dir,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        _collect_command(skill, out, "--scheduler", address),
+        cwd=driver_dir,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     killed = None
     try:
         deadline = time.monotonic() + RUN_TIMEOUT_S
@@ -166,8 +213,13 @@ def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_
     assert [k for k in a if a[k] != b[k]] == []
 
     # a rerun finds every episode finished
-    rerun = subprocess.run(_collect_command(skill, out, "--scheduler", address), cwd=driver_dir,
-                           capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+    rerun = subprocess.run(
+        _collect_command(skill, out, "--scheduler", address),
+        cwd=driver_dir,
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+    )
     assert rerun.returncode == 0 and "0 written, 4 already there" in rerun.stdout, rerun.stdout + rerun.stderr
     assert _episode_files(out) == b
     # the nanny brought the killed worker back

@@ -16,9 +16,18 @@ def make_episode(n=60, seed=3) -> ds.TrainingEpisode:
     t = np.arange(n) / 50.0
     s = np.exp(-t / 2.0)
     return ds.TrainingEpisode(
-        t=t, dF=rng.normal(size=(n, 6)), s=s, u=1.0 * s, C=rng.normal(size=(n, 3)),
-        seed=seed, dataset=1, perturbation={"normal_offset": 0.001, "tilt": [0.0, 0.01]},
-        scenario="random_seed: 3\n", skill="/tmp/skill", extra={"index": 7, "nominal": False})
+        t=t,
+        dF=rng.normal(size=(n, 6)),
+        s=s,
+        u=1.0 * s,
+        C=rng.normal(size=(n, 3)),
+        seed=seed,
+        dataset=1,
+        perturbation={"normal_offset": 0.001, "tilt": [0.0, 0.01]},
+        scenario="random_seed: 3\n",
+        skill="/tmp/skill",
+        extra={"index": 7, "nominal": False},
+    )
 
 
 def make_record(n=40, seed=5) -> ds.DemonstrationRecord:
@@ -26,9 +35,16 @@ def make_record(n=40, seed=5) -> ds.DemonstrationRecord:
     q = rng.normal(size=(n, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     return ds.DemonstrationRecord(
-        t=0.5 + np.arange(n) / 50.0, p=rng.normal(size=(n, 3)), q=q,
-        wrench=rng.normal(size=(n, 6)), seed=seed, perturbation={"normal_offset": -0.002},
-        scenario="random_seed: 5\n", source="simulation", extra={"path_start": [0.5, 0.0]})
+        t=0.5 + np.arange(n) / 50.0,
+        p=rng.normal(size=(n, 3)),
+        q=q,
+        wrench=rng.normal(size=(n, 6)),
+        seed=seed,
+        perturbation={"normal_offset": -0.002},
+        scenario="random_seed: 5\n",
+        source="simulation",
+        extra={"path_start": [0.5, 0.0]},
+    )
 
 
 def test_episode_round_trip(tmp_path):
@@ -99,20 +115,23 @@ def _broken_arrays(ep: ds.TrainingEpisode, case: str) -> dict:
     return a
 
 
-@pytest.mark.parametrize("case, key, words", [
-    ("t_not_increasing", "t", "strictly increasing"),
-    ("t_wrong_rate", "t", "50 Hz"),
-    ("t_jitter", "t", "50 Hz"),
-    ("nan_dF", "dF", "non-finite"),
-    ("inf_C", "C", "non-finite"),
-    ("shape_dF", "dF", "shape (n, 6)"),
-    ("length_C", "C", "shape (n, 3)"),
-    ("s_zero", "s", "(0, 1]"),
-    ("s_above_one", "s", "(0, 1]"),
-    ("u_negative", "u", ">= 0"),
-    ("missing_array", "u", "missing array"),
-    ("t_2d", "t", "shape (n,)"),
-])
+@pytest.mark.parametrize(
+    "case, key, words",
+    [
+        ("t_not_increasing", "t", "strictly increasing"),
+        ("t_wrong_rate", "t", "50 Hz"),
+        ("t_jitter", "t", "50 Hz"),
+        ("nan_dF", "dF", "non-finite"),
+        ("inf_C", "C", "non-finite"),
+        ("shape_dF", "dF", "shape (n, 6)"),
+        ("length_C", "C", "shape (n, 3)"),
+        ("s_zero", "s", "(0, 1]"),
+        ("s_above_one", "s", "(0, 1]"),
+        ("u_negative", "u", ">= 0"),
+        ("missing_array", "u", "missing array"),
+        ("t_2d", "t", "shape (n,)"),
+    ],
+)
 def test_episode_validation_errors(tmp_path, case, key, words):
     ep = make_episode()
     path = ds.save_episode(tmp_path / "episode_0000.npz", ep)
@@ -124,15 +143,18 @@ def test_episode_validation_errors(tmp_path, case, key, words):
     assert "episode_0000.npz" in str(err.value)
 
 
-@pytest.mark.parametrize("edit, key, words", [
-    (lambda m: m.update(format="something.else"), "format", "format must be"),
-    (lambda m: m.update(version=2), "version", "unsupported version"),
-    (lambda m: m.pop("seed"), "seed", "missing key"),
-    (lambda m: m.pop("skill"), "skill", "missing key"),
-    (lambda m: m.update(seed="7"), "seed", "integer"),
-    (lambda m: m.update(dataset=1.5), "dataset", "integer"),
-    (lambda m: m.update(perturbation=[1, 2]), "perturbation", "object"),
-])
+@pytest.mark.parametrize(
+    "edit, key, words",
+    [
+        (lambda m: m.update(format="something.else"), "format", "format must be"),
+        (lambda m: m.update(version=2), "version", "unsupported version"),
+        (lambda m: m.pop("seed"), "seed", "missing key"),
+        (lambda m: m.pop("skill"), "skill", "missing key"),
+        (lambda m: m.update(seed="7"), "seed", "integer"),
+        (lambda m: m.update(dataset=1.5), "dataset", "integer"),
+        (lambda m: m.update(perturbation=[1, 2]), "perturbation", "object"),
+    ],
+)
 def test_episode_sidecar_errors(tmp_path, edit, key, words):
     path = ds.save_episode(tmp_path / "episode_0001.npz", make_episode())
     side = ds.sidecar_path(path)
@@ -185,14 +207,17 @@ def test_demonstration_round_trip(tmp_path):
     assert ds.load_demonstration(ds.save_demonstration(tmp_path / "demo_0001.npz", rec2)).seed is None
 
 
-@pytest.mark.parametrize("case, key, words", [
-    ("q_not_unit", "q", "unit length"),
-    ("q_shape", "q", "shape (n, 4)"),
-    ("p_nan", "p", "non-finite"),
-    ("wrench_shape", "wrench", "shape (n, 6)"),
-    ("t_rate", "t", "50 Hz"),
-    ("t_decreasing", "t", "strictly increasing"),
-])
+@pytest.mark.parametrize(
+    "case, key, words",
+    [
+        ("q_not_unit", "q", "unit length"),
+        ("q_shape", "q", "shape (n, 4)"),
+        ("p_nan", "p", "non-finite"),
+        ("wrench_shape", "wrench", "shape (n, 6)"),
+        ("t_rate", "t", "50 Hz"),
+        ("t_decreasing", "t", "strictly increasing"),
+    ],
+)
 def test_demonstration_validation_errors(tmp_path, case, key, words):
     rec = make_record()
     path = ds.save_demonstration(tmp_path / "demo_0000.npz", rec)

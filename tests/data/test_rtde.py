@@ -7,9 +7,9 @@ import argparse
 import numpy as np
 import pytest
 
+from drake_polish.commands import import_rtde as command
 from drake_polish.data import datasets as ds
 from drake_polish.data import rtde
-from drake_polish.commands import import_rtde as command
 from drake_polish.dmp import quaternion as quat
 from drake_polish.errors import InputError
 
@@ -28,8 +28,7 @@ def truth(t):
     # so the vector jumps from about +pi*axis to -pi*axis mid-recording.
     angle = np.where(angle > np.pi, angle - 2 * np.pi, angle)
     rv = angle[:, None] * axis
-    wrench = np.column_stack([2 * np.sin(t), np.cos(t), 22.5 + 1.5 * np.sin(0.8 * t),
-                              0.1 * t, -0.05 * t, 0 * t])
+    wrench = np.column_stack([2 * np.sin(t), np.cos(t), 22.5 + 1.5 * np.sin(0.8 * t), 0.1 * t, -0.05 * t, 0 * t])
     return p, rv, wrench
 
 
@@ -129,11 +128,14 @@ def test_missing_column_names_file_and_column(tmp_path, drop):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("corrupt, key, words", [
-    (("actual_TCP_force_1", 5, "abc"), "actual_TCP_force_1", "line 7: not a number"),
-    (("actual_TCP_pose_0", 3, "nan"), "actual_TCP_pose_0", "not finite"),
-    (("timestamp", 10, "0.01"), "timestamp", "strictly increasing"),
-])
+@pytest.mark.parametrize(
+    "corrupt, key, words",
+    [
+        (("actual_TCP_force_1", 5, "abc"), "actual_TCP_force_1", "line 7: not a number"),
+        (("actual_TCP_pose_0", 3, "nan"), "actual_TCP_pose_0", "not finite"),
+        (("timestamp", 10, "0.01"), "timestamp", "strictly increasing"),
+    ],
+)
 def test_malformed_values(tmp_path, corrupt, key, words):
     t = np.arange(0, 1.0, 1 / RATE)
     path = write_rtde_csv(tmp_path / "bad.csv", t, *truth(t), corrupt=corrupt)

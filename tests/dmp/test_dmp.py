@@ -68,8 +68,17 @@ def test_sign_flipping_quaternions_reproduce_equally(demo, dmp):
 def _known_coupling(t):
     """Smooth coupling (n, 6), m / rad in tau^2-scaled units; a few cm / degrees of effect."""
     x = t / TAU
-    return np.stack([8 * np.sin(2 * np.pi * 1.5 * x), 5 * np.cos(2 * np.pi * x) - 5, 6 * x * (1 - x) * 4,
-                     1.5 * np.sin(2 * np.pi * x), -1.0 * x, 0.8 * np.cos(3 * np.pi * x)], axis=1)
+    return np.stack(
+        [
+            8 * np.sin(2 * np.pi * 1.5 * x),
+            5 * np.cos(2 * np.pi * x) - 5,
+            6 * x * (1 - x) * 4,
+            1.5 * np.sin(2 * np.pi * x),
+            -1.0 * x,
+            0.8 * np.cos(3 * np.pi * x),
+        ],
+        axis=1,
+    )
 
 
 def test_target_coupling_round_trip(dmp):
@@ -279,7 +288,7 @@ def test_smoothing_keeps_cubics_and_averages_noise():
     from drake_polish.dmp import smooth
 
     t = np.arange(201) * 0.02
-    cubic = np.stack([1 + 2 * t - 3 * t**2 + 0.5 * t**3, -t**2], axis=1)
+    cubic = np.stack([1 + 2 * t - 3 * t**2 + 0.5 * t**3, -(t**2)], axis=1)
     np.testing.assert_allclose(smooth(t, cubic, 0.1), cubic, atol=1e-12)  # no curvature bias
     noise = np.random.default_rng(1).normal(0, 1e-3, (201, 2))
     assert rms(smooth(t, cubic + noise, 0.1) - cubic) < 0.6 * rms(noise)

@@ -64,8 +64,8 @@ def test_fit_rollout_reproduces_and_holds_at_goal(seed, T):
     assert err_p.max() < 1e-4, f"position error {err_p.max():.2e} m"
     assert err_q.max() < 2e-4, f"orientation error {err_q.max():.2e} rad"
     # At rest at the goal past tau.
-    assert np.linalg.norm(roll.p[n - 1:] - p[-1], axis=1).max() < 1e-4
-    assert quat.angle_between(roll.q[n - 1:], q[-1]).max() < 2e-4
+    assert np.linalg.norm(roll.p[n - 1 :] - p[-1], axis=1).max() < 1e-4
+    assert quat.angle_between(roll.q[n - 1 :], q[-1]).max() < 2e-4
     np.testing.assert_allclose(roll.p[-1], roll.p[-2], atol=1e-5)
 
 
@@ -83,15 +83,20 @@ def test_new_start_and_goal_translate_the_rollout(seed, d):
 
 def _rotation_matrix(q):
     w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
-unit_quaternions = arrays(np.float64, 4, elements=st.floats(-1, 1)).filter(
-    lambda v: np.linalg.norm(v) > 0.1).map(lambda v: v / np.linalg.norm(v))
+unit_quaternions = (
+    arrays(np.float64, 4, elements=st.floats(-1, 1))
+    .filter(lambda v: np.linalg.norm(v) > 0.1)
+    .map(lambda v: v / np.linalg.norm(v))
+)
 
 
 @DMP_SETTINGS
@@ -135,7 +140,9 @@ def test_product_is_associative_with_conjugate_inverse(a, b, c):
     np.testing.assert_allclose(quat.product(quat.product(a, b), c), quat.product(a, quat.product(b, c)), atol=1e-12)
     np.testing.assert_allclose(quat.product(a, quat.conjugate(a)), [1, 0, 0, 0], atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(quat.product(a, b)), 1.0, atol=1e-12)
-    np.testing.assert_allclose(quat.conjugate(quat.product(a, b)), quat.product(quat.conjugate(b), quat.conjugate(a)), atol=1e-12)
+    np.testing.assert_allclose(
+        quat.conjugate(quat.product(a, b)), quat.product(quat.conjugate(b), quat.conjugate(a)), atol=1e-12
+    )
 
 
 @SETTINGS
@@ -155,8 +162,11 @@ def test_angle_between_is_a_metric_on_rotations(a, b, c):
 
 
 @SETTINGS
-@given(axis=arrays(np.float64, 3, elements=st.floats(-1, 1)).filter(lambda v: np.linalg.norm(v) > 0.1),
-       a=st.floats(-3.0, 3.0), b=st.floats(-3.0, 3.0))
+@given(
+    axis=arrays(np.float64, 3, elements=st.floats(-1, 1)).filter(lambda v: np.linalg.norm(v) > 0.1),
+    a=st.floats(-3.0, 3.0),
+    b=st.floats(-3.0, 3.0),
+)
 def test_rotations_about_one_axis_add(axis, a, b):
     n = axis / np.linalg.norm(axis)
     qa, qb = quat.from_rotation_vector(a * n), quat.from_rotation_vector(b * n)
@@ -166,8 +176,10 @@ def test_rotations_about_one_axis_add(axis, a, b):
 
 
 @SETTINGS
-@given(q=arrays(np.float64, (12, 4), elements=st.floats(-1, 1)).filter(lambda v: np.all(np.linalg.norm(v, axis=1) > 0.1)),
-       flips=arrays(np.bool_, 12))
+@given(
+    q=arrays(np.float64, (12, 4), elements=st.floats(-1, 1)).filter(lambda v: np.all(np.linalg.norm(v, axis=1) > 0.1)),
+    flips=arrays(np.bool_, 12),
+)
 def test_make_continuous_and_canonical_keep_the_rotations(q, flips):
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
     noisy = np.where(flips[:, None], -q, q)

@@ -15,11 +15,13 @@ quat_raw = arrays(np.float64, 4, elements=finite).filter(lambda v: np.linalg.nor
 def _rot(q):
     """Rotation matrix of a unit quaternion, written independently of the module."""
     w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 @settings(max_examples=300, deadline=None)
@@ -82,8 +84,11 @@ def test_make_continuous_undoes_sign_flips():
 def test_angular_velocity_and_acceleration_match_finite_differences():
     # R(t) = Exp(phi(t)): w from Rdot R^T, alpha from differentiating w, at large and tiny angles.
     for scale in (1.0, 1e-4, 0.0):
+
         def phi(t):
-            return scale * np.array([np.sin(t), 0.5 * np.cos(2 * t), 0.3 * t]) + (2.5 * scale) * np.array([0.3, 0.2, 0.5])
+            return scale * np.array([np.sin(t), 0.5 * np.cos(2 * t), 0.3 * t]) + (2.5 * scale) * np.array(
+                [0.3, 0.2, 0.5]
+            )
 
         def dphi(t):
             return scale * np.array([np.cos(t), -np.sin(2 * t), 0.3])
@@ -100,7 +105,9 @@ def test_angular_velocity_and_acceleration_match_finite_differences():
             w = quat.angular_velocity(phi(t), dphi(t))
             np.testing.assert_allclose(w, w_fd(t), atol=1e-8)
             h = 1e-5
-            wd_fd = (quat.angular_velocity(phi(t + h), dphi(t + h)) - quat.angular_velocity(phi(t - h), dphi(t - h))) / (2 * h)
+            wd_fd = (
+                quat.angular_velocity(phi(t + h), dphi(t + h)) - quat.angular_velocity(phi(t - h), dphi(t - h))
+            ) / (2 * h)
             np.testing.assert_allclose(quat.angular_acceleration(phi(t), dphi(t), ddphi(t)), wd_fd, atol=1e-8)
 
 
@@ -112,5 +119,6 @@ def test_single_sample_paths_match_vectorised(v, scale):
     np.testing.assert_allclose(w, quat.angular_velocity(phi, dphi), atol=1e-12)
     np.testing.assert_allclose(wd, quat.angular_acceleration(phi, dphi, ddphi), atol=1e-12)
     q = quat.normalize(np.array([0.3, -0.5, 0.1, 0.8]))
-    np.testing.assert_allclose(quat.exp_rotation_vector_times_single(phi, q),
-                               quat.product(quat.from_rotation_vector(phi), q), atol=1e-14)
+    np.testing.assert_allclose(
+        quat.exp_rotation_vector_times_single(phi, q), quat.product(quat.from_rotation_vector(phi), q), atol=1e-14
+    )

@@ -107,16 +107,19 @@ def _rewrite_meta(path, **changes):
     torch.save(obj, path)
 
 
-@pytest.mark.parametrize("changes,match", [
-    ({"arch": "pmnn", "config.arch": "pmnn"}, "weights do not fit a pmnn"),
-    ({"config.hidden_size": 21}, "weights do not fit a pmdrnn"),
-    ({"config.recurrence": "diagonal"}, "weights do not fit a pmdrnn"),
-    ({"config.recurrence": "sparse"}, "unknown recurrence 'sparse'"),
-    ({"arch": "pmnn"}, "config says pmdrnn, file says pmnn"),
-    ({"arch": "transformer"}, "unknown architecture"),
-    ({"format": "something.else"}, "not a drake_polish model file"),
-    ({"version": 99}, "unsupported model file version"),
-])
+@pytest.mark.parametrize(
+    "changes,match",
+    [
+        ({"arch": "pmnn", "config.arch": "pmnn"}, "weights do not fit a pmnn"),
+        ({"config.hidden_size": 21}, "weights do not fit a pmdrnn"),
+        ({"config.recurrence": "diagonal"}, "weights do not fit a pmdrnn"),
+        ({"config.recurrence": "sparse"}, "unknown recurrence 'sparse'"),
+        ({"arch": "pmnn"}, "config says pmdrnn, file says pmnn"),
+        ({"arch": "transformer"}, "unknown architecture"),
+        ({"format": "something.else"}, "not a drake_polish model file"),
+        ({"version": 99}, "unsupported model file version"),
+    ],
+)
 def test_mismatched_metadata(tmp_path, changes, match):
     path = save_checkpoint(tmp_path / "m.pt", _model("pmdrnn"))
     _rewrite_meta(path, **changes)

@@ -90,7 +90,7 @@ def test_step_equals_sequence(recurrence):
         steps.append(c)
     assert torch.allclose(torch.stack(steps, 1), m(dF, s, u), atol=1e-13)
     H = m.config.hidden_size
-    assert torch.allclose(state[:, H:H + 3], steps[-1]) and torch.allclose(state[:, H + 3:], steps[-2])
+    assert torch.allclose(state[:, H : H + 3], steps[-1]) and torch.allclose(state[:, H + 3 :], steps[-2])
 
 
 @pytest.mark.parametrize("arch,count", [("pmdrnn", 4340), ("pmnn", 2180), ("linear", 18)])
@@ -110,7 +110,11 @@ def test_diagonal_recurrence_parameter_count():
     assert build_model(other).n_parameters() == expected_parameter_count(other)
     for arch in ("pmnn", "linear"):
         c = FeedbackConfig(arch=arch, recurrence="diagonal")
-        assert build_model(c).n_parameters() == expected_parameter_count(c) == build_model(FeedbackConfig(arch=arch)).n_parameters()
+        assert (
+            build_model(c).n_parameters()
+            == expected_parameter_count(c)
+            == build_model(FeedbackConfig(arch=arch)).n_parameters()
+        )
 
 
 def test_diagonal_recurrence_is_the_full_one_on_diagonal_matrices():
@@ -149,8 +153,7 @@ def test_compiled_gru_has_torch_autograd_gradients(recurrence):
     xp = torch.tensor(rng.normal(size=(4, 30, 15)), requires_grad=True)
     h0 = torch.tensor(rng.normal(size=(4, 5)) * 0.3, requires_grad=True)
     diagonal = recurrence == "diagonal"
-    U = torch.tensor(rng.normal(size=(15,) if diagonal else (15, 5)) * (1.5 if diagonal else 0.5),
-                     requires_grad=True)
+    U = torch.tensor(rng.normal(size=(15,) if diagonal else (15, 5)) * (1.5 if diagonal else 0.5), requires_grad=True)
     w = torch.tensor(rng.normal(size=(4, 30, 5)))
     compiled = (lambda x, h, u: GruRecurrence.apply(x, h, diagonal_as_full(u))) if diagonal else GruRecurrence.apply
     results = []

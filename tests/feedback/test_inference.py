@@ -30,8 +30,9 @@ def _inputs(batch=2, steps=150):
     return dF, s, 1.0 * s
 
 
-@pytest.mark.parametrize("arch,recurrence", [("linear", "full"), ("pmnn", "full"), ("pmdrnn", "full"),
-                                               ("pmdrnn", "diagonal")])
+@pytest.mark.parametrize(
+    "arch,recurrence", [("linear", "full"), ("pmnn", "full"), ("pmdrnn", "full"), ("pmdrnn", "diagonal")]
+)
 def test_numpy_rollout_equals_torch(arch, recurrence):
     m = _model(arch, recurrence=recurrence).double()  # same weights; compare the arithmetic, not float32 rounding
     dF, s, u = _inputs()
@@ -80,6 +81,8 @@ def test_numpy_model_checks_the_recurrent_weights_shape():
 
 
 def test_inference_module_imports_no_torch():
-    code = ("import sys, drake_polish.feedback.inference, drake_polish.sim.systems.coupling; "
-            "sys.exit(1 if 'torch' in sys.modules else 0)")
+    code = (
+        "import sys, drake_polish.feedback.inference, drake_polish.sim.systems.coupling; "
+        "sys.exit(1 if 'torch' in sys.modules else 0)"
+    )
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -96,8 +96,12 @@ def test_closed_loop_is_the_step_by_step_loop_and_differentiable(arch, delay):
 
 def test_fine_tune_lowers_the_surrogate_force_error():
     eps = _linear_world(6)
-    config = TrainingConfig(model=FeedbackConfig(arch="linear", n_basis=10), validation_fraction=0.34,
-                            surrogate=SurrogateConfig(epochs=30, learning_rate=0.02), eval_every=5)
+    config = TrainingConfig(
+        model=FeedbackConfig(arch="linear", n_basis=10),
+        validation_fraction=0.34,
+        surrogate=SurrogateConfig(epochs=30, learning_rate=0.02),
+        eval_every=5,
+    )
     model, history = train(config, eps, progress=False)
     rec = history["surrogate"]
     np.testing.assert_allclose(rec["K_G"], K_TRUE, atol=1e-6 * np.abs(K_TRUE).max())

@@ -49,8 +49,7 @@ def _hparams(acc):
 
 
 def _config(arch, **kw):
-    return TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=8), epochs=6, eval_every=2,
-                          learning_rate=0.01, **kw)
+    return TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=8), epochs=6, eval_every=2, learning_rate=0.01, **kw)
 
 
 @pytest.mark.parametrize("arch", ["pmdrnn", "pmnn"])
@@ -114,12 +113,48 @@ def test_train_command_writes_event_files_only_when_asked(tmp_path):
     data = tmp_path / "data"
     for i, ep in enumerate(synthetic_episodes(5, duration=2.0, seed=4)):
         save_episode(data / episode_filename(i), ep)
-    assert cli.main(["train", "--arch", "pmnn", "--data", str(data), "--out", str(tmp_path / "a.pt"),
-                     "--epochs", "3", "--n-basis", "8", "--no-progress"]) == 0
+    assert (
+        cli.main(
+            [
+                "train",
+                "--arch",
+                "pmnn",
+                "--data",
+                str(data),
+                "--out",
+                str(tmp_path / "a.pt"),
+                "--epochs",
+                "3",
+                "--n-basis",
+                "8",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert not list(tmp_path.rglob("events.out.tfevents.*"))  # off by default
     tb = tmp_path / "tb"
-    assert cli.main(["train", "--arch", "pmnn", "--data", str(data), "--out", str(tmp_path / "b.pt"),
-                     "--epochs", "3", "--n-basis", "8", "--no-progress", "--tensorboard", str(tb)]) == 0
+    assert (
+        cli.main(
+            [
+                "train",
+                "--arch",
+                "pmnn",
+                "--data",
+                str(data),
+                "--out",
+                str(tmp_path / "b.pt"),
+                "--epochs",
+                "3",
+                "--n-basis",
+                "8",
+                "--no-progress",
+                "--tensorboard",
+                str(tb),
+            ]
+        )
+        == 0
+    )
     history = json.loads((tmp_path / "b.history.json").read_text())
     assert _scalars(_events(tb), "error/train") == list(zip(history["epoch"], _f32(history["train_error"])))
 

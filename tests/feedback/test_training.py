@@ -26,8 +26,9 @@ EPOCHS = 300
 
 
 def _config(arch, epochs=EPOCHS, model_recurrence="full", **kw):
-    return TrainingConfig(model=FeedbackConfig(arch=arch, n_basis=10, recurrence=model_recurrence),
-                          epochs=epochs, eval_every=50, **kw)
+    return TrainingConfig(
+        model=FeedbackConfig(arch=arch, n_basis=10, recurrence=model_recurrence), epochs=epochs, eval_every=50, **kw
+    )
 
 
 @pytest.fixture(scope="module")
@@ -37,8 +38,10 @@ def dynamic():
     # scale the small channel weighs less: the loss falls to 0.055 of its start in these
     # 300 epochs (below 0.03 with the per-channel scale).
     episodes = synthetic_episodes(30, duration=4.0, target="dynamic", seed=0)
-    return {arch: train(_config(arch, target_scale="channel"), episodes, progress=False)
-            for arch in ("pmdrnn", "pmnn", "linear")}
+    return {
+        arch: train(_config(arch, target_scale="channel"), episodes, progress=False)
+        for arch in ("pmdrnn", "pmnn", "linear")
+    }
 
 
 @pytest.fixture(scope="module")
@@ -118,8 +121,22 @@ def test_train_command(tmp_path, capsys):
     for i, ep in enumerate(synthetic_episodes(5, duration=2.0, seed=4)):
         save_episode(data / episode_filename(i), ep)
     out = tmp_path / "model.pt"
-    rc = cli.main(["train", "--arch", "pmdrnn", "--data", str(data), "--out", str(out),
-                   "--epochs", "4", "--n-basis", "8", "--no-progress"])
+    rc = cli.main(
+        [
+            "train",
+            "--arch",
+            "pmdrnn",
+            "--data",
+            str(data),
+            "--out",
+            str(out),
+            "--epochs",
+            "4",
+            "--n-basis",
+            "8",
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     model = load_checkpoint(out, arch="pmdrnn")
     assert model.config.n_basis == 8 and model.meta["training"]["config"]["epochs"] == 4
@@ -129,15 +146,35 @@ def test_train_command(tmp_path, capsys):
     assert "no such episode directory" in capsys.readouterr().err
 
 
-KERNEL_IMPLS = ["numba", pytest.param("lanes", marks=pytest.mark.skipif(
-    not lanes_available(), reason="C kernel not built (pip install -e . with a C compiler)"))]
+KERNEL_IMPLS = [
+    "numba",
+    pytest.param(
+        "lanes",
+        marks=pytest.mark.skipif(
+            not lanes_available(), reason="C kernel not built (pip install -e . with a C compiler)"
+        ),
+    ),
+]
 # (impl, recurrence): the diagonal recurrence on both kernels too
-KERNEL_CASES = [("numba", "full"), ("numba", "diagonal"),
-                pytest.param("lanes", "full", marks=pytest.mark.skipif(
-                    not lanes_available(), reason="C kernel not built (pip install -e . with a C compiler)")),
-                pytest.param("lanes", "diagonal", marks=pytest.mark.skipif(
-                    not lanes_available(diagonal=True),
-                    reason="C kernel without pmdrnn_lanes_diagonal (rebuild: pip install -e .)"))]
+KERNEL_CASES = [
+    ("numba", "full"),
+    ("numba", "diagonal"),
+    pytest.param(
+        "lanes",
+        "full",
+        marks=pytest.mark.skipif(
+            not lanes_available(), reason="C kernel not built (pip install -e . with a C compiler)"
+        ),
+    ),
+    pytest.param(
+        "lanes",
+        "diagonal",
+        marks=pytest.mark.skipif(
+            not lanes_available(diagonal=True),
+            reason="C kernel without pmdrnn_lanes_diagonal (rebuild: pip install -e .)",
+        ),
+    ),
+]
 
 
 def _check_fused_against_autograd(data, n_hidden, seed, idx, weighted, impl, recurrence="full"):
@@ -156,20 +193,37 @@ def _check_fused_against_autograd(data, n_hidden, seed, idx, weighted, impl, rec
     Cin = (Y + np.random.default_rng(seed).normal(size=Y.shape)).astype(np.float32)
     idx = np.array(idx, dtype=np.int64)
     W = {"W": data.mask.astype(np.float32)} if weighted else {}
-    out = pmdrnn_sse_grad(idx, data.lengths.astype(np.int64), X, Cin[idx], G, Y,
-                          *parameter_arrays(model), True, impl=impl, **W)
-    forward = pmdrnn_sse_grad(idx, data.lengths.astype(np.int64), X, Cin[idx], G, Y,
-                              *parameter_arrays(model), False, impl=impl, **W)
+    out = pmdrnn_sse_grad(
+        idx, data.lengths.astype(np.int64), X, Cin[idx], G, Y, *parameter_arrays(model), True, impl=impl, **W
+    )
+    forward = pmdrnn_sse_grad(
+        idx, data.lengths.astype(np.int64), X, Cin[idx], G, Y, *parameter_arrays(model), False, impl=impl, **W
+    )
     assert forward[0] == pytest.approx(out[0], rel=1e-12)
     ref = model.double()
-    pred = ref(torch.tensor(data.dF), C_teacher=torch.tensor(Cin * C_scale, dtype=torch.float64),
-               G=torch.tensor(G, dtype=torch.float64))
+    pred = ref(
+        torch.tensor(data.dF),
+        C_teacher=torch.tensor(Cin * C_scale, dtype=torch.float64),
+        G=torch.tensor(G, dtype=torch.float64),
+    )
     mask = torch.tensor(data.mask)[..., None]
     loss = (((pred / ref.C_scale - torch.tensor(Y, dtype=torch.float64)) * mask) ** 2).sum()
     loss.backward()
     assert abs(out[0] - loss.item()) <= 1e-5 * loss.item()
-    grads = dict(zip(["input_F.weight", "input_F.bias", "input_C1.weight", "input_C2.weight",
-                      "gru.input.weight", "gru.input.bias", "gru.U"], out[1:8]))
+    grads = dict(
+        zip(
+            [
+                "input_F.weight",
+                "input_F.bias",
+                "input_C1.weight",
+                "input_C2.weight",
+                "gru.input.weight",
+                "gru.input.bias",
+                "gru.U",
+            ],
+            out[1:8],
+        )
+    )
     grads.update({"pm.linear.weight": out[10], "pm.linear.bias": out[11], "out.weight": out[12]})
     for l in range(n_hidden):
         grads[f"hidden.{l}.weight"], grads[f"hidden.{l}.bias"] = out[8][l], out[9][l]
@@ -192,9 +246,15 @@ def test_fused_kernel_has_torch_autograd_gradients(impl, recurrence):
     for i, cut in ((1, 17), (4, 40), (9, 3)):
         for name in ("t", "dF", "s", "u", "C"):
             setattr(episodes[i], name, getattr(episodes[i], name)[:-cut])
-    _check_fused_against_autograd(Padded.stack(episodes), n_hidden=2, seed=0,
-                                  idx=[2, 0, 1, 3, 4, 5, 9, 7, 8, 6, 10], weighted=False, impl=impl,
-                                  recurrence=recurrence)
+    _check_fused_against_autograd(
+        Padded.stack(episodes),
+        n_hidden=2,
+        seed=0,
+        idx=[2, 0, 1, 3, 4, 5, 9, 7, 8, 6, 10],
+        weighted=False,
+        impl=impl,
+        recurrence=recurrence,
+    )
 
 
 @pytest.mark.parametrize("impl,recurrence", KERNEL_CASES)
@@ -210,8 +270,9 @@ def test_fused_kernel_weights_the_error_per_sample(impl, recurrence):
     data = Padded.stack(episodes, skip_start_s=0.5)
     assert np.all(data.mask[:, :25] == 0) and np.all(data.mask[0, 25:] == 1)
     assert data.mask[2].sum() == data.lengths[2] - 25
-    _check_fused_against_autograd(data, n_hidden=1, seed=1, idx=[1, 2, 0], weighted=True, impl=impl,
-                                  recurrence=recurrence)
+    _check_fused_against_autograd(
+        data, n_hidden=1, seed=1, idx=[1, 2, 0], weighted=True, impl=impl, recurrence=recurrence
+    )
 
 
 def test_skip_start_leaves_the_start_out_of_loss_and_scale():
@@ -231,10 +292,14 @@ def test_skip_start_leaves_the_start_out_of_loss_and_scale():
         assert ha["final"] == pytest.approx(hb["final"], rel=1e-5)
         c, _ = train(_config(arch, epochs=5), spiked, progress=False)
         assert not np.allclose(c.C_scale.numpy(), b.C_scale.numpy())
-    fused = train(_config("pmdrnn", epochs=2, skip_start_s=0.5, teacher_noise=0.0, dtype="float64"),
-                  spiked, progress=False)[1]
-    plain = train(_config("pmdrnn", epochs=2, skip_start_s=0.5, teacher_noise=0.0, dtype="float64",
-                          backend="torch"), spiked, progress=False)[1]
+    fused = train(
+        _config("pmdrnn", epochs=2, skip_start_s=0.5, teacher_noise=0.0, dtype="float64"), spiked, progress=False
+    )[1]
+    plain = train(
+        _config("pmdrnn", epochs=2, skip_start_s=0.5, teacher_noise=0.0, dtype="float64", backend="torch"),
+        spiked,
+        progress=False,
+    )[1]
     assert fused["train_error"] == pytest.approx(plain["train_error"], rel=1e-6)
     assert fused["final"] == pytest.approx(plain["final"], rel=1e-6)
     with pytest.raises(InputError, match="skip_start_s"):
@@ -259,13 +324,23 @@ def test_target_scale_common_or_per_channel():
 
 
 @pytest.mark.skipif(not lanes_available(), reason="C kernel not built")
-@pytest.mark.parametrize("recurrence", ["full", pytest.param("diagonal", marks=pytest.mark.skipif(
-    not lanes_available(diagonal=True), reason="C kernel without pmdrnn_lanes_diagonal"))])
+@pytest.mark.parametrize(
+    "recurrence",
+    [
+        "full",
+        pytest.param(
+            "diagonal",
+            marks=pytest.mark.skipif(
+                not lanes_available(diagonal=True), reason="C kernel without pmdrnn_lanes_diagonal"
+            ),
+        ),
+    ],
+)
 def test_c_kernel_pipeline_gives_the_same_bits(monkeypatch, recurrence):
     """DRAKE_POLISH_KERNEL_THREADS=2 (the recurrence and the head as two threads) gives the
     one-thread results bit for bit: every accumulator is summed in the same order."""
-    from drake_polish.feedback.models import build_model
     from drake_polish.feedback.data import Padded
+    from drake_polish.feedback.models import build_model
 
     data = Padded.stack(synthetic_episodes(10, duration=3.0, seed=7))
     torch.manual_seed(3)
@@ -278,21 +353,34 @@ def test_c_kernel_pipeline_gives_the_same_bits(monkeypatch, recurrence):
     runs = {}
     for threads in ("1", "2"):
         monkeypatch.setenv("DRAKE_POLISH_KERNEL_THREADS", threads)
-        runs[threads] = [pmdrnn_sse_grad(idx, data.lengths.astype(np.int64), X, Cin, G, Y,
-                                         *parameter_arrays(model), grad, impl="lanes") for grad in (True, False)]
+        runs[threads] = [
+            pmdrnn_sse_grad(
+                idx, data.lengths.astype(np.int64), X, Cin, G, Y, *parameter_arrays(model), grad, impl="lanes"
+            )
+            for grad in (True, False)
+        ]
     for a, b in zip(runs["1"], runs["2"]):
         assert a[0] == b[0] and all(np.array_equal(x, y) for x, y in zip(a[1:], b[1:]))
 
 
 @pytest.mark.skipif(not lanes_available(), reason="C kernel not built")
-@pytest.mark.parametrize("recurrence", ["full", pytest.param("diagonal", marks=pytest.mark.skipif(
-    not lanes_available(diagonal=True), reason="C kernel without pmdrnn_lanes_diagonal"))])
+@pytest.mark.parametrize(
+    "recurrence",
+    [
+        "full",
+        pytest.param(
+            "diagonal",
+            marks=pytest.mark.skipif(
+                not lanes_available(diagonal=True), reason="C kernel without pmdrnn_lanes_diagonal"
+            ),
+        ),
+    ],
+)
 def test_training_on_either_kernel_agrees(monkeypatch, recurrence):
     """The fused backend on the C kernel (free-running validation by the kernel, float32)
     and on the numba fallback (numpy validation, float64) train alike."""
     episodes = synthetic_episodes(12, duration=2.0, seed=8)
-    cfg = TrainingConfig(model=FeedbackConfig(arch="pmdrnn", n_basis=10, recurrence=recurrence), epochs=3,
-                         eval_every=1)
+    cfg = TrainingConfig(model=FeedbackConfig(arch="pmdrnn", n_basis=10, recurrence=recurrence), epochs=3, eval_every=1)
     fast = train(cfg, episodes, progress=False)[1]
     monkeypatch.setenv("DRAKE_POLISH_NUMBA_KERNEL", "1")
     slow = train(cfg, episodes, progress=False)[1]
@@ -310,9 +398,14 @@ def test_diagonal_recurrence_trains_on_every_backend():
     assert model.gru.U.shape == (60,) and h["config"]["model"]["recurrence"] == "diagonal"
     assert h["n_parameters"] == model.n_parameters()
     assert h["train_error"][-1] < 0.25 * h["train_error"][0] and h["final"]["train_error"] < 0.5
-    runs = {b: train(_config("pmdrnn", epochs=2, dtype="float64", backend=b, teacher_noise=0.0,
-                             model_recurrence="diagonal"), episodes, progress=False)[1]
-            for b in ("fused", "torch", "reference")}  # no noise: the backends draw it differently
+    runs = {
+        b: train(
+            _config("pmdrnn", epochs=2, dtype="float64", backend=b, teacher_noise=0.0, model_recurrence="diagonal"),
+            episodes,
+            progress=False,
+        )[1]
+        for b in ("fused", "torch", "reference")
+    }  # no noise: the backends draw it differently
     for b in ("torch", "reference"):
         assert runs[b]["train_error"] == pytest.approx(runs["fused"]["train_error"], rel=1e-6), b
         assert runs[b]["final"] == pytest.approx(runs["fused"]["final"], rel=1e-6), b
@@ -325,8 +418,9 @@ def test_diagonal_runs_on_numba_with_an_older_c_library(monkeypatch):
     from drake_polish.feedback import pmdrnn_kernel
 
     lanes_available()  # loads the library's entry points
-    monkeypatch.setattr(pmdrnn_kernel, "_lanes_fns",
-                        {k: v for k, v in (pmdrnn_kernel._lanes_fns or {}).items() if k == "full"})
+    monkeypatch.setattr(
+        pmdrnn_kernel, "_lanes_fns", {k: v for k, v in (pmdrnn_kernel._lanes_fns or {}).items() if k == "full"}
+    )
     assert not lanes_available(diagonal=True)
     episodes = synthetic_episodes(6, duration=1.0, seed=10)
     cfg = _config("pmdrnn", epochs=2, model_recurrence="diagonal")
@@ -340,10 +434,18 @@ def test_diagonal_runs_on_numba_with_an_older_c_library(monkeypatch):
     monkeypatch.delenv("DRAKE_POLISH_NUMBA_KERNEL")
     if lanes_available():
         z = np.zeros((1, 3, 6), np.float32)
-        args = [np.zeros(1, np.int64), np.full(1, 3, np.int64), z, np.zeros((1, 3, 3), np.float32),
-                np.zeros((1, 3, 2), np.float32), np.zeros((1, 3, 3), np.float32)]
-        weights = [np.zeros(s, np.float32) for s in ((2, 6), 2, (2, 3), (2, 3), (6, 2), 6, 6, (0, 2, 2), (0, 2),
-                                                     (2, 2), 2, (3, 2))]
+        args = [
+            np.zeros(1, np.int64),
+            np.full(1, 3, np.int64),
+            z,
+            np.zeros((1, 3, 3), np.float32),
+            np.zeros((1, 3, 2), np.float32),
+            np.zeros((1, 3, 3), np.float32),
+        ]
+        weights = [
+            np.zeros(s, np.float32)
+            for s in ((2, 6), 2, (2, 3), (2, 3), (6, 2), 6, 6, (0, 2, 2), (0, 2), (2, 2), 2, (3, 2))
+        ]
         with pytest.raises(RuntimeError, match="pmdrnn_lanes_diagonal"):
             pmdrnn_sse_grad(*args, *weights, False, impl="lanes")
 
@@ -361,8 +463,11 @@ def test_recurrence_is_validated_and_settable_from_yaml():
         load_training_config(data="{model: {recurrence: sparse}}", defaults=base)
     assert "--set" in str(err.value) and "full, diagonal" in str(err.value)
     with pytest.raises(InputError, match="model.recurrence"):
-        train(_config("pmdrnn", epochs=1, model_recurrence="Diagonal"), synthetic_episodes(2, duration=1.0),
-              progress=False)
+        train(
+            _config("pmdrnn", epochs=1, model_recurrence="Diagonal"),
+            synthetic_episodes(2, duration=1.0),
+            progress=False,
+        )
 
 
 def test_input_scale_per_group_or_per_channel():
@@ -447,7 +552,7 @@ def test_gradient_clipping_caps_the_step_and_records_the_norms(monkeypatch):
     def spy(parameters, max_norm, *args, **kwargs):
         parameters = list(parameters)
         total = original(parameters, max_norm, *args, **kwargs)
-        seen.append((float(total), float(torch.sqrt(sum((p.grad ** 2).sum() for p in parameters))), max_norm))
+        seen.append((float(total), float(torch.sqrt(sum((p.grad**2).sum() for p in parameters))), max_norm))
         return total
 
     monkeypatch.setattr(torch.nn.utils, "clip_grad_norm_", spy)

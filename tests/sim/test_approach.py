@@ -119,8 +119,9 @@ def test_approach_command_system_ports_and_touch_down():
     sim.AdvanceTo(1.3)  # settled: on the touch-down height plus the lift, full feed-forward, at rest
     x = sys_.state(ctx)
     assert c.done(x, 1.3)
-    np.testing.assert_allclose(sys_.GetOutputPort("X_BT_desired").Eval(ctx).translation()[2],
-                               0.1 + 0.005 + c.settle_lift(x), atol=1e-12)
+    np.testing.assert_allclose(
+        sys_.GetOutputPort("X_BT_desired").Eval(ctx).translation()[2], 0.1 + 0.005 + c.settle_lift(x), atol=1e-12
+    )
     np.testing.assert_allclose(sys_.GetOutputPort("F_Tc_B_feedforward").Eval(ctx), F_start)
     np.testing.assert_allclose(sys_.GetOutputPort("V_BT_desired").Eval(ctx), np.zeros(6))
 
@@ -139,14 +140,17 @@ def test_watchdog_state_moves_onto_another_clock():
     assert m["watchdog_first_contact_s"] == pytest.approx(-0.5) and m["watchdog_contact_losses"] == 0
 
 
-@pytest.mark.parametrize("text, key", [
-    ("approach: {speed: 0.0}", "approach.speed"),
-    ("approach: {clearance: -0.001}", "approach.clearance"),
-    ("approach: {clearance: 1.0, speed: 0.001}", "approach.clearance"),
-    ("approach: {settle_time: .nan}", "approach.settle_time"),
-    ("approach: {touch_down_force_ratio: 0.0}", "approach.touch_down_force_ratio"),
-    ("approach: {touch_down_min_force: 70.0}", "approach.touch_down_min_force"),
-])
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("approach: {speed: 0.0}", "approach.speed"),
+        ("approach: {clearance: -0.001}", "approach.clearance"),
+        ("approach: {clearance: 1.0, speed: 0.001}", "approach.clearance"),
+        ("approach: {settle_time: .nan}", "approach.settle_time"),
+        ("approach: {touch_down_force_ratio: 0.0}", "approach.touch_down_force_ratio"),
+        ("approach: {touch_down_min_force: 70.0}", "approach.touch_down_min_force"),
+    ],
+)
 def test_bad_approach_values_name_their_key(text, key):
     with pytest.raises(InputError) as err:
         load_scenario(NOMINAL_SCENARIO, data=text)
@@ -159,8 +163,8 @@ DURATION = 1.5
 
 @pytest.fixture(scope="module")
 def setup():
-    from drake_polish.sim.demonstrator import fit_skill, run_demonstration
     from drake_polish.dmp import Skill
+    from drake_polish.sim.demonstrator import fit_skill, run_demonstration
 
     scenario = load_scenario(NOMINAL_SCENARIO)
     demo = run_demonstration(scenario, duration=2.0, progress=False)

@@ -61,6 +61,7 @@ def test_mount_parameters_predict_ratio():
 
 # -- the slow stage's damping (SAP's near-rigid clamp) -------------------------------------------
 
+
 def _stage_creep(k, c, mass, reflected, T=0.2, F=20.0):
     """One PD stage (k, c) carrying `mass`, a constant force F from t = 0: its deflection at T."""
     from pydrake.all import (
@@ -88,12 +89,16 @@ def _stage_creep(k, c, mass, reflected, T=0.2, F=20.0):
         act.set_default_gear_ratio(1.0)
     plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])
     plant.Finalize()
-    b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(2))).get_output_port(),
-              plant.get_desired_state_input_port(plant.GetModelInstanceByName("DefaultModelInstance")))
+    b.Connect(
+        b.AddSystem(ConstantVectorSource(np.zeros(2))).get_output_port(),
+        plant.get_desired_state_input_port(plant.GetModelInstanceByName("DefaultModelInstance")),
+    )
     f = ExternallyAppliedSpatialForce()
     f.body_index, f.F_Bq_W = body.index(), SpatialForce([0, 0, 0], [0, 0, -F])
-    b.Connect(b.AddSystem(ConstantValueSource(AbstractValue.Make([f]))).get_output_port(),
-              plant.get_applied_spatial_force_input_port())
+    b.Connect(
+        b.AddSystem(ConstantValueSource(AbstractValue.Make([f]))).get_output_port(),
+        plant.get_applied_spatial_force_input_port(),
+    )
     sim = Simulator(b.Build())
     sim.AdvanceTo(T)
     q = plant.GetPositions(plant.GetMyContextFromRoot(sim.get_context()))[0]
@@ -122,12 +127,12 @@ def test_mount_reflected_inertia_only_where_needed():
     st = add_station(DiagramBuilder(), s)
     m = st.mount
     assert m.reflected_inertia[0] < 0.005 and m.reflected_inertia[1] > 0.4  # fast: ~3 g; slow: ~0.5 kg
-    gains = [st.plant.GetJointActuatorByName(f"felt_mount_{i + 1}", st.tool).get_controller_gains()
-             for i in range(2)]
+    gains = [st.plant.GetJointActuatorByName(f"felt_mount_{i + 1}", st.tool).get_controller_gains() for i in range(2)]
     assert [g.p for g in gains] == m.stiffness and [g.d for g in gains] == m.damping
 
 
 # -- the full station: step, runout, sensor filter, delay ---------------------------------------
+
 
 def test_step_indentation_follows_the_configured_stages():
     """press --hold on the felt alone: F(0+) ~ modulus_ratio x 21.86 N and the relaxation
@@ -139,7 +144,8 @@ def test_step_indentation_follows_the_configured_stages():
     from drake_polish.sim.station import with_overrides
 
     spec = importlib.util.spec_from_file_location(
-        "contact_realism_exp", Path(__file__).parents[2] / "experiments" / "contact_realism.py")
+        "contact_realism_exp", Path(__file__).parents[2] / "experiments" / "contact_realism.py"
+    )
     exp = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(exp)
     s = with_overrides(load_scenario(REALISTIC), runout={"enabled": False})
@@ -214,4 +220,4 @@ def test_command_delay_lags_by_whole_cycles():
     for n in (1, 2, 3):
         d, tn, yn = build(n)
         assert d.get_name() == "command_delay" and np.array_equal(t, tn)
-        assert np.array_equal(yn[n:], y0[:-n]) and np.all(yn[:n + 1] == 0.0)
+        assert np.array_equal(yn[n:], y0[:-n]) and np.all(yn[: n + 1] == 0.0)

@@ -59,6 +59,7 @@ def test_ports():
     assert system.GetInputPort("dF").size() == 6 and system.GetInputPort("phase").size() == 2
     assert system.GetOutputPort("coupling").size() == 3 and system.GetOutputPort("fault_count").size() == 1
 
+
 def test_output_in_the_tick_of_its_sample():
     """At t_k, before the update is applied (what the DMP's step at t_k reads), the output is
     already the update's result from the dF and phase of t_k; between ticks it holds."""

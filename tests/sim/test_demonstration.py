@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from drake_polish.sim.demonstrator import PolishingPath, desired_force_profile, fit_skill, run_demonstration, to_record
 from drake_polish.scenario import NOMINAL_SCENARIO, DemonstratorConfig, load_scenario
+from drake_polish.sim.demonstrator import PolishingPath, desired_force_profile, fit_skill, run_demonstration, to_record
 
 pytestmark = pytest.mark.slow  # demonstrator passes of a few seconds each
 
@@ -104,8 +104,7 @@ def test_the_skill_fitted_to_it_reproduces_it(nominal):
 def test_perturbed_plate_the_demonstrator_follows_it(nominal):
     scenario, demo = nominal
     raised = load_scenario(data="perturbation: {normal_offset: 0.001}", defaults=scenario)
-    demo_r = run_demonstration(raised, duration=DURATION, start=[-0.05, 0.02], end=[0.05, 0.02],
-                               progress=False)
+    demo_r = run_demonstration(raised, duration=DURATION, start=[-0.05, 0.02], end=[0.05, 0.02], progress=False)
     assert demo_r.metrics["force_rmse_n"] < 0.5
     assert demo_r.path_start == [-0.05, 0.02] and demo_r.path_end == [0.05, 0.02]
     # 1 mm higher, at the same force: the tcp is ~1 mm higher than in the nominal pass.

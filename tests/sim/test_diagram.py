@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from drake_polish.sim.demonstrator import fit_skill, run_demonstration
-from drake_polish.sim.closed_loop import LOG_KEYS, build_polishing_diagram, simulate_polishing
 from drake_polish.dmp import Skill
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
+from drake_polish.sim.closed_loop import LOG_KEYS, build_polishing_diagram, simulate_polishing
+from drake_polish.sim.demonstrator import fit_skill, run_demonstration
 
 pytestmark = pytest.mark.slow  # closed-loop passes of a few seconds each
 
@@ -38,8 +38,16 @@ def test_wiring_and_handles(setup):
     scenario, skill = setup
     diagram, h = build_polishing_diagram(scenario, skill)
     names = {diagram.GetSystems()[i].get_name() for i in range(len(diagram.GetSystems()))}
-    for name in ("plant", "scene_graph", "dmp", "impedance", "ft_sensor", "wheel_friction",
-                 "force_error", "zero_coupling"):
+    for name in (
+        "plant",
+        "scene_graph",
+        "dmp",
+        "impedance",
+        "ft_sensor",
+        "wheel_friction",
+        "force_error",
+        "zero_coupling",
+    ):
         assert name in names
     assert h.coupling.get_name() == "zero_coupling"
     assert set(h.loggers) >= {"wrench", "state", "phase", "F_expected", "dF", "coupling", "desired_pose"}
@@ -54,8 +62,10 @@ def test_wiring_and_handles(setup):
     # The loop's signal paths, port to port (Diagram.connection_map).
     edges = set()
     for (in_sys, in_port), (out_sys, out_port) in diagram.connection_map().items():
-        edges.add(f"{out_sys.get_name()}.{out_sys.get_output_port(out_port).get_name()} -> "
-                  f"{in_sys.get_name()}.{in_sys.get_input_port(in_port).get_name()}")
+        edges.add(
+            f"{out_sys.get_name()}.{out_sys.get_output_port(out_port).get_name()} -> "
+            f"{in_sys.get_name()}.{in_sys.get_input_port(in_port).get_name()}"
+        )
     arm = st.plant.GetModelInstanceName(st.arm)
     required = {
         "plant.reaction_forces -> ft_sensor.reaction_forces",
@@ -68,8 +78,11 @@ def test_wiring_and_handles(setup):
         "plant.contact_results -> wheel_friction.contact_results",
     }
     # The skill's commands reach the controller (through the watchdog's gate with safety on).
-    commands = {"dmp.X_BT_desired": "X_BT_desired", "dmp.V_BT_desired": "V_BT_desired",
-                "dmp.A_BT_desired": "A_BT_desired"}
+    commands = {
+        "dmp.X_BT_desired": "X_BT_desired",
+        "dmp.V_BT_desired": "V_BT_desired",
+        "dmp.A_BT_desired": "A_BT_desired",
+    }
     if scenario.controller.force_feedforward:
         commands["force_error.F_expected"] = "F_Tc_B_feedforward"
     for source, port in commands.items():
@@ -82,8 +95,10 @@ def test_wiring_and_handles(setup):
     assert required <= edges, sorted(required - edges)
     # The wheel's friction acts on the plant (held at its own rate, or directly).
     friction = "wheel_friction.applied_spatial_force"
-    assert (f"{friction} -> plant.applied_spatial_force" in edges
-            or {f"{friction} -> friction_hold.u", "friction_hold.y -> plant.applied_spatial_force"} <= edges)
+    assert (
+        f"{friction} -> plant.applied_spatial_force" in edges
+        or {f"{friction} -> friction_hold.u", "friction_hold.y -> plant.applied_spatial_force"} <= edges
+    )
 
 
 def test_log_has_every_key_at_the_sensor_rate(nominal_run):
@@ -94,8 +109,15 @@ def test_log_has_every_key_at_the_sensor_rate(nominal_run):
         if key != "n_B":
             assert value.shape[0] == n, key
             assert np.all(np.isfinite(value)), key
-    for key in ("force_rmse_n", "force_rmse_first_half_n", "force_max_n", "contact_lost_s",
-                "real_time_factor", "sim_s", "wall_s"):
+    for key in (
+        "force_rmse_n",
+        "force_rmse_first_half_n",
+        "force_max_n",
+        "contact_lost_s",
+        "real_time_factor",
+        "sim_s",
+        "wall_s",
+    ):
         assert np.isfinite(metrics[key]), key
     assert metrics["sim_s"] == DURATION
     # Sampled signals of one instant: dF = wrench - F_expected row by row (after t = 0).
@@ -129,8 +151,9 @@ def test_a_linear_feedback_model_in_the_coupling_slot_reduces_the_error(setup, r
     # Loop gain ~1.4 through alpha beta = 576 and the felt in series with the impedance
     # (~2.7 N/mm): stable also for this short skill (tau = 3 s, a fast transformation system).
     K[2, 2] = 0.3
-    model = NumpyLinear(FeedbackConfig(arch="linear"),
-                        {"K": K, "dF_mean": np.zeros(6), "dF_std": np.ones(6), "C_scale": np.ones(3)})
+    model = NumpyLinear(
+        FeedbackConfig(arch="linear"), {"K": K, "dF_mean": np.zeros(6), "dF_std": np.ones(6), "C_scale": np.ones(3)}
+    )
     log, metrics = simulate_polishing(raised, skill, feedback=model, progress=False)
     assert np.abs(log["coupling"][:, 2]).max() > 0
     assert metrics["force_rmse_second_half_n"] < 0.7 * raised_run[1]["force_rmse_second_half_n"]

@@ -33,9 +33,11 @@ def test_half_space_warning_silenced_and_others_pass():
 
 def test_without_the_station_drake_still_warns():
     """The same logging set-up shows the message when no station installed the filter."""
-    script = ("import logging, pydrake.all\n"
-              "from drake_polish.sim.station import HALF_SPACE_DEFORMABLE_WARNING\n"
-              "logging.getLogger('drake').warning(HALF_SPACE_DEFORMABLE_WARNING)\n")
+    script = (
+        "import logging, pydrake.all\n"
+        "from drake_polish.sim.station import HALF_SPACE_DEFORMABLE_WARNING\n"
+        "logging.getLogger('drake').warning(HALF_SPACE_DEFORMABLE_WARNING)\n"
+    )
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "half spaces are not currently supported" in proc.stderr

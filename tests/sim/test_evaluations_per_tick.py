@@ -24,8 +24,13 @@ from drake_polish.sim.systems import dmp_system, impedance, watchdog, wheel_fric
 
 TICK = 0.002
 COUNTED = {
-    dmp_system.CartesianDmpSystem: ("_calc_motion", "_calc_pose", "_calc_twist", "_calc_acceleration",
-                                    "_calc_motion_vector"),
+    dmp_system.CartesianDmpSystem: (
+        "_calc_motion",
+        "_calc_pose",
+        "_calc_twist",
+        "_calc_acceleration",
+        "_calc_motion_vector",
+    ),
     watchdog.SafeCommand: ("_calc_command", "_calc_X", "_stopped"),
     impedance.CartesianImpedanceController: ("_update_tau",),
     wheel_friction.WheelFriction: ("_calc_friction", "_calc_applied_forces"),
@@ -44,6 +49,7 @@ def counts():
         def g(self, *args):
             seen[f"{cls.__name__}.{name}"] += 1
             return f(self, *args)
+
         setattr(cls, name, g)
 
     for cls, names in COUNTED.items():
@@ -105,8 +111,7 @@ def test_state_path_equals_body_port_path():
             builder.Connect(plant.get_state_output_port(), fr.GetInputPort("state"))
         else:
             builder.Connect(plant.get_body_poses_output_port(), fr.GetInputPort("body_poses"))
-            builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                            fr.GetInputPort("body_spatial_velocities"))
+            builder.Connect(plant.get_body_spatial_velocities_output_port(), fr.GetInputPort("body_spatial_velocities"))
     sim = Simulator(builder.Build())
     ctx = sim.get_mutable_context()
     plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx), st.arm, q)
@@ -117,10 +122,14 @@ def test_state_path_equals_body_port_path():
         out = {}
         for name, fr in systems.items():
             fc = fr.GetMyContextFromRoot(ctx)
-            out[name] = (fr.GetOutputPort("friction_force_W").Eval(fc).copy(),
-                         fr.GetOutputPort("spindle_load_torque").Eval(fc).copy(),
-                         [(int(f.body_index), f.p_BoBq_B.copy(), f.F_Bq_W.get_coeffs().copy())
-                          for f in fr.GetOutputPort("applied_spatial_force").Eval(fc)])
+            out[name] = (
+                fr.GetOutputPort("friction_force_W").Eval(fc).copy(),
+                fr.GetOutputPort("spindle_load_torque").Eval(fc).copy(),
+                [
+                    (int(f.body_index), f.p_BoBq_B.copy(), f.F_Bq_W.get_coeffs().copy())
+                    for f in fr.GetOutputPort("applied_spatial_force").Eval(fc)
+                ],
+            )
         (f0, t0, a0), (f1, t1, a1) = out["ports"], out["state"]
         np.testing.assert_allclose(f1, f0, rtol=0, atol=1e-9)
         np.testing.assert_allclose(t1, t0, rtol=0, atol=1e-12)

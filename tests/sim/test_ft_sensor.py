@@ -35,12 +35,14 @@ SAMPLE_CONFIGS = {
     "noisy_again": SensorConfig(noise_std=[0.5] * 3 + [0.01] * 3, bias=[1.0, -2.0, 0.5, 0.0, 0.01, 0.0]),
     "dropping": SensorConfig(dropout_probability=0.5),
     "fast": SensorConfig(),
-    "faulty": SensorConfig(faults=[
-        SensorFaultConfig(kind="dropout", start=0.1, duration=0.06),
-        SensorFaultConfig(kind="spike", start=0.2, duration=0.1, magnitude=[0, 0, 80.0, 0, 0, 0], interval=0.04),
-        SensorFaultConfig(kind="frozen", start=0.32, duration=0.05),
-        SensorFaultConfig(kind="bias_drift", start=0.4, duration=0.05, magnitude=[0, 0, 10.0, 0, 0, 0]),
-    ]),
+    "faulty": SensorConfig(
+        faults=[
+            SensorFaultConfig(kind="dropout", start=0.1, duration=0.06),
+            SensorFaultConfig(kind="spike", start=0.2, duration=0.1, magnitude=[0, 0, 80.0, 0, 0, 0], interval=0.04),
+            SensorFaultConfig(kind="frozen", start=0.32, duration=0.05),
+            SensorFaultConfig(kind="bias_drift", start=0.4, duration=0.05, magnitude=[0, 0, 10.0, 0, 0, 0]),
+        ]
+    ),
 }
 
 
@@ -78,9 +80,15 @@ def _rig(push: bool):
     def monitor(root):
         for name, s in sensors.items():
             c = s.GetMyContextFromRoot(root)
-            log[name].append((root.get_time(), s.GetOutputPort("F_Tc_B").Eval(c).copy(),
-                              s.GetOutputPort("fault_count").Eval(c)[0], s.GetOutputPort("sample_valid").Eval(c)[0],
-                              s.GetOutputPort("fault_counts").Eval(c).copy()))
+            log[name].append(
+                (
+                    root.get_time(),
+                    s.GetOutputPort("F_Tc_B").Eval(c).copy(),
+                    s.GetOutputPort("fault_count").Eval(c)[0],
+                    s.GetOutputPort("sample_valid").Eval(c)[0],
+                    s.GetOutputPort("fault_counts").Eval(c).copy(),
+                )
+            )
         return None
 
     simulator.set_monitor(monitor)
@@ -135,8 +143,10 @@ def _held_at(offset, push: bool):
     station = add_station(builder, Scenario(), joint_pd_gains=(KP, KD))
     plant = station.plant
     q = station.q_home + np.asarray(offset, float)
-    sensors = {name: builder.AddNamedSystem(name, FtSensor(station, SensorConfig(), seed=1, period=period))
-               for name, period in (("direct", 0.0), ("sampled", None))}
+    sensors = {
+        name: builder.AddNamedSystem(name, FtSensor(station, SensorConfig(), seed=1, period=period))
+        for name, period in (("direct", 0.0), ("sampled", None))
+    }
     for sensor in sensors.values():
         builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
         builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
@@ -160,8 +170,9 @@ def _held_at(offset, push: bool):
     plant.SetPositions(plant.GetMyMutableContextFromRoot(root), station.arm, q)
     simulator.AdvanceTo(0.3)
     pc = plant.GetMyContextFromRoot(root)
-    readings = {name: s.GetOutputPort("F_Tc_B").Eval(s.GetMyContextFromRoot(root)).copy()
-                for name, s in sensors.items()}
+    readings = {
+        name: s.GetOutputPort("F_Tc_B").Eval(s.GetMyContextFromRoot(root)).copy() for name, s in sensors.items()
+    }
     return station, pc, readings
 
 
@@ -285,7 +296,8 @@ def _kind(name):
 
 def test_dropout_span_holds_flags_and_counts():
     core, out, valid, counts, invalid = _run_core(
-        SensorConfig(faults=[SensorFaultConfig(kind="dropout", start=0.3, duration=0.2)]))
+        SensorConfig(faults=[SensorFaultConfig(kind="dropout", start=0.3, duration=0.2)])
+    )
     t = _sample_times(len(out))
     x = core.initial_state()
     for k in range(len(out)):
@@ -293,7 +305,11 @@ def test_dropout_span_holds_flags_and_counts():
     m = SensorFaults.metrics(x)
     assert m["sensor_invalid_samples"] == 10
     assert m["sensor_first_invalid_s"] == pytest.approx(0.3)
-    assert m["sensor_faults"]["dropout"] == {"samples": 10, "first_s": pytest.approx(0.3), "last_s": pytest.approx(0.48)}
+    assert m["sensor_faults"]["dropout"] == {
+        "samples": 10,
+        "first_s": pytest.approx(0.3),
+        "last_s": pytest.approx(0.48),
+    }
     assert m["sensor_faults"]["spike"] == {"samples": 0, "first_s": None, "last_s": None}
     span = (t >= 0.3 - 1e-9) & (t < 0.5 - 1e-9)
     assert span.sum() == 10
@@ -363,7 +379,8 @@ def test_noise_fault_only_in_its_span_and_seeded():
 
 def test_frozen_sensor_is_flagged_and_recovers():
     core, out, valid, counts, invalid = _run_core(
-        SensorConfig(noise_std=[0.1] * 6, faults=[SensorFaultConfig(kind="frozen", start=0.5, duration=0.3)]))
+        SensorConfig(noise_std=[0.1] * 6, faults=[SensorFaultConfig(kind="frozen", start=0.5, duration=0.3)])
+    )
     t = _sample_times(len(out))
     span = (t >= 0.5 - 1e-9) & (t < 0.8 - 1e-9)
     assert np.all(valid[span] == 0) and np.all(valid[~span] == 1)
@@ -383,9 +400,13 @@ def test_non_finite_reading_is_held():
 
 
 def test_overlapping_dropouts_count_a_sample_once():
-    config = SensorConfig(dropout_probability=0.3, faults=[
-        SensorFaultConfig(kind="dropout", start=0.1, duration=0.4),
-        SensorFaultConfig(kind="dropout", start=0.3, duration=0.4)])
+    config = SensorConfig(
+        dropout_probability=0.3,
+        faults=[
+            SensorFaultConfig(kind="dropout", start=0.1, duration=0.4),
+            SensorFaultConfig(kind="dropout", start=0.3, duration=0.4),
+        ],
+    )
     _, _, valid, counts, invalid = _run_core(config, n=60)
     assert counts[-1][_kind("dropout")] == invalid[-1] == np.count_nonzero(valid == 0)
 

@@ -83,12 +83,16 @@ def station_sim():
     builder = DiagramBuilder()
     st = add_station(builder, scenario)
     plant = st.plant
-    ctrl = builder.AddSystem(CartesianImpedanceController(
-        plant, st.tcp_frame, scenario.controller, model_instance=st.arm, q_posture=st.q_home))
+    ctrl = builder.AddSystem(
+        CartesianImpedanceController(
+            plant, st.tcp_frame, scenario.controller, model_instance=st.arm, q_posture=st.q_home
+        )
+    )
     X0 = st.X_BT_home(0.03)  # 3 cm above the plate: free space
     builder.ExportInput(ctrl.GetInputPort("X_BT_desired"), "X_BT_desired")
-    builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(6))).get_output_port(),
-                    ctrl.GetInputPort("V_BT_desired"))
+    builder.Connect(
+        builder.AddSystem(ConstantVectorSource(np.zeros(6))).get_output_port(), ctrl.GetInputPort("V_BT_desired")
+    )
     builder.Connect(plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
     builder.Connect(ctrl.GetOutputPort("tau"), plant.get_actuation_input_port(st.arm))
     log = LogVectorOutput(plant.get_state_output_port(st.arm), builder, 0.002)

@@ -66,8 +66,15 @@ def _controller(station, nullspace=True, R_BG=None, ff_torque=False):
         import dataclasses
 
         config = dataclasses.replace(config, nullspace_stiffness=0.0, nullspace_damping=0.0)
-    return CartesianImpedanceController(st.plant, st.tcp_frame, config, model_instance=st.arm,
-                                        q_posture=st.q_home, R_BG=R_BG, feedforward_torque=ff_torque)
+    return CartesianImpedanceController(
+        st.plant,
+        st.tcp_frame,
+        config,
+        model_instance=st.arm,
+        q_posture=st.q_home,
+        R_BG=R_BG,
+        feedforward_torque=ff_torque,
+    )
 
 
 def _samples(st, rng, n, fast=False):
@@ -75,18 +82,23 @@ def _samples(st, rng, n, fast=False):
         q = st.q_home + rng.normal(scale=0.2, size=6)
         # fast: some joints above 0.8 v_max, so the speed barrier acts.
         v = rng.normal(scale=2.5 if fast else 0.3, size=6)
-        X_d = RigidTransform(RollPitchYaw(rng.normal(scale=0.3, size=3)) , [0.5, 0.0, 0.12] + rng.normal(scale=0.02, size=3))
+        X_d = RigidTransform(
+            RollPitchYaw(rng.normal(scale=0.3, size=3)), [0.5, 0.0, 0.12] + rng.normal(scale=0.02, size=3)
+        )
         yield (np.concatenate([q, v]), X_d, rng.normal(size=6), rng.normal(size=6), rng.normal(scale=20.0, size=6))
 
 
-@pytest.mark.parametrize("nullspace, use_A, use_F, rotated, ff_torque, fast", [
-    (True, True, True, False, False, False),
-    (True, True, True, False, False, True),
-    (False, True, True, False, False, False),
-    (True, False, False, False, False, False),
-    (False, False, True, True, True, False),
-    (True, True, True, True, True, True),
-])
+@pytest.mark.parametrize(
+    "nullspace, use_A, use_F, rotated, ff_torque, fast",
+    [
+        (True, True, True, False, False, False),
+        (True, True, True, False, False, True),
+        (False, True, True, False, False, False),
+        (True, False, False, False, False, False),
+        (False, False, True, True, True, False),
+        (True, True, True, True, True, True),
+    ],
+)
 def test_hot_path_equals_the_numpy_law(station, nullspace, use_A, use_F, rotated, ff_torque, fast):
     _scenario, st = station
     R_BG = RollPitchYaw(0.1, -0.2, 0.3).ToRotationMatrix().matrix() if rotated else None
@@ -114,8 +126,12 @@ def test_wrench_helper_equals_the_numpy_formula():
         V, V_d = rng.normal(size=6), rng.normal(size=6)
         F = impedance_wrench(g, p, R, V, p_d, None, V_d, e_r, R_BG)
         G = np.eye(3) if R_BG is None else R_BG
-        ref = np.concatenate([R @ (g.K_r * (R.T @ e_r) + g.D_r * (R.T @ (V_d[:3] - V[:3]))),
-                              G @ (g.K_t * (G.T @ (p_d - p)) + g.D_t * (G.T @ (V_d[3:] - V[3:])))])
+        ref = np.concatenate(
+            [
+                R @ (g.K_r * (R.T @ e_r) + g.D_r * (R.T @ (V_d[:3] - V[:3]))),
+                G @ (g.K_t * (G.T @ (p_d - p)) + g.D_t * (G.T @ (V_d[3:] - V[3:]))),
+            ]
+        )
         np.testing.assert_allclose(F, ref, rtol=1e-13, atol=1e-13)
 
 

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import torch
 
-from drake_polish.sim.demonstrator import fit_skill, run_demonstration
-from drake_polish.sim.closed_loop import simulate_polishing
 from drake_polish.dmp import Skill
 from drake_polish.feedback.config import FeedbackConfig
 from drake_polish.feedback.inference import numpy_from_torch
 from drake_polish.feedback.models import build_model
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
+from drake_polish.sim.closed_loop import simulate_polishing
+from drake_polish.sim.demonstrator import fit_skill, run_demonstration
 
 pytestmark = pytest.mark.slow  # closed-loop passes
 

@@ -4,8 +4,16 @@ rectangle of known pressure moved at known speed, and volume conservation."""
 import numpy as np
 import pytest
 
-from drake_polish.sim.removal import (RemovalGrid, RemovalRecord, centreline, load_removal, polygon_fan,
-                                      removal_metrics, save_removal, track_width_at_half_depth)
+from drake_polish.sim.removal import (
+    RemovalGrid,
+    RemovalRecord,
+    centreline,
+    load_removal,
+    polygon_fan,
+    removal_metrics,
+    save_removal,
+    track_width_at_half_depth,
+)
 
 K_P, P, V = 1e-14, 8e4, 2.4  # m^2/N, Pa, m/s: dh/dt = 1.92e-9 m/s under the patch
 L, W = 0.011, 0.026  # m, the patch's length along the motion (x) and its width (y)
@@ -62,8 +70,10 @@ def test_a_linear_rate_is_sampled_at_the_cell_centres():
     g = RemovalGrid.covering((-0.01, 0.01), (-0.01, 0.01), cell=0.0005)
     tri = np.array([[[-0.004, -0.003], [0.005, -0.001], [0.0, 0.006]]])
     rate = np.array([[1.0, 2.0, 4.0]])
-    area = 0.5 * abs((tri[0, 1, 0] - tri[0, 0, 0]) * (tri[0, 2, 1] - tri[0, 0, 1])
-                     - (tri[0, 1, 1] - tri[0, 0, 1]) * (tri[0, 2, 0] - tri[0, 0, 0]))
+    area = 0.5 * abs(
+        (tri[0, 1, 0] - tri[0, 0, 0]) * (tri[0, 2, 1] - tri[0, 0, 1])
+        - (tri[0, 1, 1] - tri[0, 0, 1]) * (tri[0, 2, 0] - tri[0, 0, 0])
+    )
     added = g.deposit_triangles(tri, rate, 0.5)
     assert added == pytest.approx(g.volume(), rel=1e-12)
     # The midpoint rule of a rate that does not vanish at the edge: ~cell / size.
@@ -103,7 +113,8 @@ def test_removal_npz_round_trip(tmp_path):
     assert back.grid.k_p == K_P and back.grid.cell == 0.0005
     np.testing.assert_allclose(back.grid.sample(record.path()), record.grid.sample(record.path()), rtol=1e-12)
     assert removal_metrics(back)["removal_centreline_depth_cov"] == pytest.approx(
-        removal_metrics(record)["removal_centreline_depth_cov"], rel=1e-12)
+        removal_metrics(record)["removal_centreline_depth_cov"], rel=1e-12
+    )
     # cropped: smaller than the plate's grid
     assert back.grid.nx < record.grid.nx
 

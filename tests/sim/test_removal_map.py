@@ -28,7 +28,9 @@ def test_felt_slip_velocity_is_the_spindle_kinematics():
         V_W, V_P, omega = rng.normal(size=6), rng.normal(size=6), 209.4
         felt_slip_velocity(c, X_WW.GetAsMatrix34(), V_W, X_WP.GetAsMatrix34(), V_P, omega, v)
         w = V_W[:3] + omega * X_WW.rotation().col(0)
-        expected = (V_W[3:] + np.cross(w, c - X_WW.translation())) - (V_P[3:] + np.cross(V_P[:3], c - X_WP.translation()))
+        expected = (V_W[3:] + np.cross(w, c - X_WW.translation())) - (
+            V_P[3:] + np.cross(V_P[:3], c - X_WP.translation())
+        )
         np.testing.assert_allclose(v, expected, rtol=1e-12, atol=1e-12)
 
 
@@ -109,11 +111,23 @@ def runs(skill):
     from drake_polish.sim.systems.removal_map import _tangential_slip_speeds
 
     RemovalGrid.covering((-0.01, 0.01), (-0.01, 0.01)).deposit_triangles(np.zeros((1, 3, 2)), np.zeros((1, 3)), 1.0)
-    _tangential_slip_speeds(np.zeros((1, 3)), np.array([0.0, 0.0, 1.0]), np.eye(3, 4), np.zeros(6), np.eye(3, 4),
-                            np.zeros(6), 1.0, np.empty(1))
+    _tangential_slip_speeds(
+        np.zeros((1, 3)),
+        np.array([0.0, 0.0, 1.0]),
+        np.eye(3, 4),
+        np.zeros(6),
+        np.eye(3, 4),
+        np.zeros(6),
+        1.0,
+        np.empty(1),
+    )
     out = {}
-    for name, overrides in (("off", "removal: {enabled: false}"), ("on", "removal: {enabled: true}"),
-                            ("plant_rate", "removal: {rate_hz: 0}"), ("half_cell", "removal: {cell_size: 0.000125}")):
+    for name, overrides in (
+        ("off", "removal: {enabled: false}"),
+        ("on", "removal: {enabled: true}"),
+        ("plant_rate", "removal: {rate_hz: 0}"),
+        ("half_cell", "removal: {cell_size: 0.000125}"),
+    ):
         out[name] = _run(skill, overrides)
     return out
 
@@ -156,7 +170,7 @@ def test_simulate_writes_removal_npz_and_png(skill, tmp_path):
     from drake_polish.sim.closed_loop import save_log
     from drake_polish.sim.removal import load_removal, plot_removal
 
-    log, m, _ = runs_one = _run(skill, "removal: {enabled: true}")
+    log, m, _ = _run(skill, "removal: {enabled: true}")
     save_log(tmp_path / "log.npz", log)
     plot_removal(log.removal, tmp_path / "removal.png")
     back = load_removal(tmp_path / "removal.npz")

@@ -13,12 +13,12 @@ import torch
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
-from drake_polish.sim import closed_loop as dg
 from drake_polish.data.datasets import PerturbationRanges
 from drake_polish.feedback.config import FeedbackConfig
 from drake_polish.feedback.inference import numpy_from_torch
 from drake_polish.feedback.models import build_model
 from drake_polish.scenario import NOMINAL_SCENARIO, SENSOR_FAULT_KINDS, load_scenario
+from drake_polish.sim import closed_loop as dg
 from drake_polish.sim.station import tcp_ik
 
 pytestmark = pytest.mark.slow  # closed-loop passes with the watchdog

@@ -60,10 +60,12 @@ def test_defaults_are_valid():
     # An empty override is the defaults, and it passed the same validation on load.
     assert scenario_to_yaml(load_scenario(data="{}")) == scenario_to_yaml(defaults)
     # The validation does look at the values: one impossible value in the defaults is refused.
-    for edit, key in [(lambda s: setattr(s.plant_config, "time_step", 0.0), "plant_config.time_step"),
-                      (lambda s: setattr(s.wheel, "radius", -0.01), "wheel.radius"),
-                      (lambda s: setattr(s.sensor, "rate_hz", 0.0), "sensor.rate_hz"),
-                      (lambda s: setattr(s.skill, "n_basis", 1), "skill.n_basis")]:
+    for edit, key in [
+        (lambda s: setattr(s.plant_config, "time_step", 0.0), "plant_config.time_step"),
+        (lambda s: setattr(s.wheel, "radius", -0.01), "wheel.radius"),
+        (lambda s: setattr(s.sensor, "rate_hz", 0.0), "sensor.rate_hz"),
+        (lambda s: setattr(s.skill, "n_basis", 1), "skill.n_basis"),
+    ]:
         bad = copy.deepcopy(defaults)
         edit(bad)
         with pytest.raises(InputError, match=key.replace(".", r"\.")):

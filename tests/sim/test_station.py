@@ -12,10 +12,22 @@ from drake_polish.scenario import MODELS_DIR
 DH_D = [0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655]
 DH_A = [0.0, -0.4784, -0.36, 0.0, 0.0, 0.0]
 DH_ALPHA = [np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0]
-UR_JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-             "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
-UR_MASSES = {"shoulder_link": 7.369, "upper_arm_link": 10.450, "forearm_link": 4.321,
-             "wrist_1_link": 2.180, "wrist_2_link": 2.033, "wrist_3_link": 0.907}
+UR_JOINTS = [
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+]
+UR_MASSES = {
+    "shoulder_link": 7.369,
+    "upper_arm_link": 10.450,
+    "forearm_link": 4.321,
+    "wrist_1_link": 2.180,
+    "wrist_2_link": 2.033,
+    "wrist_3_link": 0.907,
+}
 
 
 def dh_forward_kinematics(q):
@@ -23,10 +35,9 @@ def dh_forward_kinematics(q):
     X = np.eye(4)
     for qi, d, a, alpha in zip(q, DH_D, DH_A, DH_ALPHA):
         ct, st, ca, sa = np.cos(qi), np.sin(qi), np.cos(alpha), np.sin(alpha)
-        X = X @ np.array([[ct, -st * ca, st * sa, a * ct],
-                          [st, ct * ca, -ct * sa, a * st],
-                          [0.0, sa, ca, d],
-                          [0.0, 0.0, 0.0, 1.0]])
+        X = X @ np.array(
+            [[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0.0, sa, ca, d], [0.0, 0.0, 0.0, 1.0]]
+        )
     return X
 
 
@@ -61,17 +72,16 @@ def test_zero_configuration_is_ur_home(arm):
     # At q = 0 a UR arm is stretched out along -x of `base` with tool0 z along -y.
     plant, model = arm
     context = plant.CreateDefaultContext()
-    X = plant.CalcRelativeTransform(context, plant.GetFrameByName("base", model),
-                                    plant.GetFrameByName("tool0", model))
-    np.testing.assert_allclose(X.translation(), [-0.4784 - 0.36, -0.17415 - 0.11655, 0.1807 - 0.11985],
-                               atol=1e-9)
+    X = plant.CalcRelativeTransform(context, plant.GetFrameByName("base", model), plant.GetFrameByName("tool0", model))
+    np.testing.assert_allclose(X.translation(), [-0.4784 - 0.36, -0.17415 - 0.11655, 0.1807 - 0.11985], atol=1e-9)
     np.testing.assert_allclose(X.rotation().col(2), [0, -1, 0], atol=1e-9)
 
 
 def test_joints_limits_and_actuators(arm):
     plant, model = arm
-    assert [plant.get_joint(i).name() for i in plant.GetJointIndices(model)
-            if plant.get_joint(i).num_velocities() == 1] == UR_JOINTS
+    assert [
+        plant.get_joint(i).name() for i in plant.GetJointIndices(model) if plant.get_joint(i).num_velocities() == 1
+    ] == UR_JOINTS
     assert plant.num_actuators(model) == 6
     efforts = [330, 330, 150, 54, 54, 54]
     speeds = np.radians([120, 120, 180, 180, 180, 180])
@@ -79,8 +89,11 @@ def test_joints_limits_and_actuators(arm):
         joint = plant.GetJointByName(name, model)
         assert joint.velocity_upper_limits()[0] == pytest.approx(speed)
         assert joint.position_upper_limits()[0] == pytest.approx(np.pi if name == "elbow_joint" else 2 * np.pi)
-        (actuator,) = [plant.get_joint_actuator(a) for a in plant.GetJointActuatorIndices(model)
-                       if plant.get_joint_actuator(a).joint().name() == name]
+        (actuator,) = [
+            plant.get_joint_actuator(a)
+            for a in plant.GetJointActuatorIndices(model)
+            if plant.get_joint_actuator(a).joint().name() == name
+        ]
         assert actuator.effort_limit() == pytest.approx(effort)
         assert actuator.default_reflected_inertia() == pytest.approx(0.1)
 
@@ -144,8 +157,9 @@ def test_home_pose_hovers_over_plate_centre(station):
 
 
 def test_perturbation_moves_and_tilts_plate(nominal):
-    perturbed = with_overrides(nominal, perturbation={
-        "normal_offset": 0.002, "tilt": [0.05, -0.03], "lateral_shift": [0.01, -0.02]})
+    perturbed = with_overrides(
+        nominal, perturbation={"normal_offset": 0.002, "tilt": [0.05, -0.03], "lateral_shift": [0.01, -0.02]}
+    )
     station = add_station(DiagramBuilder(), perturbed)
     plant = station.plant
     context = plant.CreateDefaultContext()

@@ -5,11 +5,11 @@ import json
 
 import numpy as np
 import pytest
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
-from pydrake.common.value import AbstractValue
+from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_polish.scenario import SafetyConfig
 from drake_polish.sim.systems.watchdog import ForceWatchdog, SafeCommand, WatchdogCore
@@ -23,8 +23,9 @@ def _run(config, forces, valid=None, s=None, s_end=0.0):
     x = core.initial_state()
     states = []
     for k, F in enumerate(forces):
-        x = core.update(x, (k + 1) * PERIOD, float(F), True if valid is None else bool(valid[k]),
-                        1.0 if s is None else float(s[k]))
+        x = core.update(
+            x, (k + 1) * PERIOD, float(F), True if valid is None else bool(valid[k]), 1.0 if s is None else float(s[k])
+        )
         states.append(x)
     return core, states
 

@@ -48,8 +48,13 @@ def _rig(spinning: bool, time_step: float, approximation: str = "lagged", dissip
     WheelFriction applies the felt's friction."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation=approximation,
-                             contact_model="hydroelastic_with_fallback"), builder)
+        MultibodyPlantConfig(
+            time_step=time_step,
+            discrete_contact_approximation=approximation,
+            contact_model="hydroelastic_with_fallback",
+        ),
+        builder,
+    )
     plate = plant.AddRigidBody("plate", SpatialInertia.SolidBoxWithMass(1.0, 0.3, 0.2, 0.01))
     plant.WeldFrames(plant.world_frame(), plate.body_frame())
     props = ProximityProperties()
@@ -58,12 +63,14 @@ def _rig(spinning: bool, time_step: float, approximation: str = "lagged", dissip
     plant.RegisterCollisionGeometry(plate, RigidTransform(), HalfSpace(), "plate", props)
 
     carriage = plant.AddRigidBody("carriage", SpatialInertia.SolidBoxWithMass(PRESS_MASS - 0.01, 0.05, 0.05, 0.05))
-    plant.AddJoint(PrismaticJoint("lift", plant.world_frame(), carriage.body_frame(), [0, 0, 1],
-                                  damping=LIFT_DAMPING))
+    plant.AddJoint(PrismaticJoint("lift", plant.world_frame(), carriage.body_frame(), [0, 0, 1], damping=LIFT_DAMPING))
     # The spinning wheel keeps its speed: a flywheel-like inertia about the spin axis (the
     # friction torque, 0.14 N m, changes 209 rad/s by < 0.1 rad/s in the test).
-    inertia = SpatialInertia(0.01, np.zeros(3), UnitInertia(100.0, 100.0, 100.0)) if spinning else \
-        SpatialInertia.SolidCylinderWithMass(0.01, RADIUS, WIDTH, [1, 0, 0])
+    inertia = (
+        SpatialInertia(0.01, np.zeros(3), UnitInertia(100.0, 100.0, 100.0))
+        if spinning
+        else SpatialInertia.SolidCylinderWithMass(0.01, RADIUS, WIDTH, [1, 0, 0])
+    )
     wheel = plant.AddRigidBody("wheel", inertia)
     if spinning:
         plant.AddJoint(RevoluteJoint("spin", carriage.body_frame(), wheel.body_frame(), [1, 0, 0]))
@@ -73,20 +80,27 @@ def _rig(spinning: bool, time_step: float, approximation: str = "lagged", dissip
     AddCompliantHydroelasticProperties(resolution_hint=0.001, hydroelastic_modulus=MODULUS, properties=felt)
     mu_felt = MU if spinning else 0.0
     AddContactMaterial(dissipation=dissipation, friction=CoulombFriction(mu_felt, mu_felt), properties=felt)
-    gid = plant.RegisterCollisionGeometry(wheel, RigidTransform(RotationMatrix.MakeYRotation(np.pi / 2)),
-                                          Cylinder(RADIUS, WIDTH), "felt", felt)
+    gid = plant.RegisterCollisionGeometry(
+        wheel, RigidTransform(RotationMatrix.MakeYRotation(np.pi / 2)), Cylinder(RADIUS, WIDTH), "felt", felt
+    )
     plant.Finalize()
     friction = None
     if not spinning:
-        handle = SimpleNamespace(plant=plant, wheel_body=wheel, plate_body=plate, wheel_geometry_ids=[gid],
-                                 friction_coefficient=MU, spindle_rpm=RPM)
+        handle = SimpleNamespace(
+            plant=plant,
+            wheel_body=wheel,
+            plate_body=plate,
+            wheel_geometry_ids=[gid],
+            friction_coefficient=MU,
+            spindle_rpm=RPM,
+        )
         friction = builder.AddSystem(WheelFriction(handle))
         builder.Connect(plant.get_contact_results_output_port(), friction.GetInputPort("contact_results"))
         builder.Connect(plant.get_body_poses_output_port(), friction.GetInputPort("body_poses"))
-        builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                        friction.GetInputPort("body_spatial_velocities"))
-        builder.Connect(friction.GetOutputPort("applied_spatial_force"),
-                        plant.get_applied_spatial_force_input_port())
+        builder.Connect(
+            plant.get_body_spatial_velocities_output_port(), friction.GetInputPort("body_spatial_velocities")
+        )
+        builder.Connect(friction.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
@@ -95,8 +109,9 @@ def _rig(spinning: bool, time_step: float, approximation: str = "lagged", dissip
     plant.GetJointByName("lift").set_translation(pc, RADIUS - 0.00125)
     if spinning:
         plant.GetJointByName("spin").set_angular_rate(pc, OMEGA)
-    return SimpleNamespace(simulator=simulator, plant=plant, context=context, pc=pc, wheel=wheel,
-                           friction=friction, gid=gid)
+    return SimpleNamespace(
+        simulator=simulator, plant=plant, context=context, pc=pc, wheel=wheel, friction=friction, gid=gid
+    )
 
 
 def _wheel_contact_force(rig):
@@ -165,8 +180,13 @@ def test_applied_friction_is_mu_fn_opposite_surface_velocity(applied):
     f = applied.friction.GetOutputPort("friction_force_W").Eval(fc)
     # Spin +x: the rim's lowest point moves along +y, so the plate drags the felt along -y.
     np.testing.assert_allclose(f, [0.0, -MU * Fn, 0.0], atol=1e-6 * Fn)
-    centroid_height = applied.plant.get_contact_results_output_port().Eval(applied.pc) \
-        .hydroelastic_contact_info(0).contact_surface().centroid()[2]
+    centroid_height = (
+        applied.plant.get_contact_results_output_port()
+        .Eval(applied.pc)
+        .hydroelastic_contact_info(0)
+        .contact_surface()
+        .centroid()[2]
+    )
     wheel_z = applied.plant.EvalBodyPoseInWorld(applied.pc, applied.wheel).translation()[2]
     torque = applied.friction.GetOutputPort("spindle_load_torque").Eval(fc)[0]
     assert torque == pytest.approx(MU * Fn * (wheel_z - centroid_height), rel=1e-9)

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from drake_polish.fileio import write_json
-from drake_polish.study.report import PAPER, build_report, force_rmse, read_force_log, read_history, write_report
 from drake_polish.study.layout import CONTROLLERS, DATASETS, ReproduceConfig, RunLayout, save_config
+from drake_polish.study.report import PAPER, build_report, force_rmse, read_force_log, read_history, write_report
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -25,8 +25,10 @@ GOOD_ORDER = {"none": 4.0, "linear": 2.5, "pmnn": 1.8, "pmdrnn": 1.4, "force_pi"
 
 def write_synthetic_run(root: Path, errors=None, amplitude=None, n_env=2, epochs=40) -> RunLayout:
     """A run directory as `drake-polish reproduce` would leave it before the report."""
-    errors = errors or {"dataset1": {"pmnn": 0.2, "pmdrnn": 0.05, "linear": 0.5},
-                        "dataset2": {"pmnn": 0.3, "pmdrnn": 0.06, "linear": 0.6}}
+    errors = errors or {
+        "dataset1": {"pmnn": 0.2, "pmdrnn": 0.05, "linear": 0.5},
+        "dataset2": {"pmnn": 0.3, "pmdrnn": 0.06, "linear": 0.6},
+    }
     amplitude = amplitude or GOOD_ORDER
     layout = RunLayout(root)
     save_config(ReproduceConfig(quick=True, epochs=epochs, dataset1_episodes=2, dataset2_episodes=2), layout.config)
@@ -36,15 +38,39 @@ def write_synthetic_run(root: Path, errors=None, amplitude=None, n_env=2, epochs
             e = np.arange(1, epochs + 1) if arch != "linear" else np.zeros(0)
             train = final * (1 + 9 * np.exp(-e / 8.0))
             val = [float(v) if i % 10 == 9 else None for i, v in enumerate(1.3 * train)]
-            write_json(layout.history(d, arch), {
-                "epoch": e.tolist(), "train_error": train.tolist(), "val_error_teacher": (1.2 * train).tolist(),
-                "val_error": val, "error_measure": "normalised MSE", "arch": arch,
-                "final": {"train_error_teacher": final, "train_error": 1.1 * final,
-                          "val_error_teacher": 1.2 * final, "val_error": 1.3 * final}})
-    envs = [{"id": f"env_{k:02d}", "seed": 1_000_000 + k,
-             "perturbation": {"normal_offset": 0.001 * (k + 1), "tilt": [0.0, 0.01]}} for k in range(n_env)]
-    write_json(layout.environments, {"environments": envs, "closed_loop_dataset": "dataset1",
-                                     "training_seeds": {"dataset1": [0, 1], "dataset2": [0, 1]}})
+            write_json(
+                layout.history(d, arch),
+                {
+                    "epoch": e.tolist(),
+                    "train_error": train.tolist(),
+                    "val_error_teacher": (1.2 * train).tolist(),
+                    "val_error": val,
+                    "error_measure": "normalised MSE",
+                    "arch": arch,
+                    "final": {
+                        "train_error_teacher": final,
+                        "train_error": 1.1 * final,
+                        "val_error_teacher": 1.2 * final,
+                        "val_error": 1.3 * final,
+                    },
+                },
+            )
+    envs = [
+        {
+            "id": f"env_{k:02d}",
+            "seed": 1_000_000 + k,
+            "perturbation": {"normal_offset": 0.001 * (k + 1), "tilt": [0.0, 0.01]},
+        }
+        for k in range(n_env)
+    ]
+    write_json(
+        layout.environments,
+        {
+            "environments": envs,
+            "closed_loop_dataset": "dataset1",
+            "training_seeds": {"dataset1": [0, 1], "dataset2": [0, 1]},
+        },
+    )
     t = np.arange(0, 10.0, 0.02)
     desired = np.where((t > 1.0) & (t < 9.0), 22.5 + 2.5 * np.sin(t), 0.0)
     rng = np.random.default_rng(0)
@@ -56,8 +82,7 @@ def write_synthetic_run(root: Path, errors=None, amplitude=None, n_env=2, epochs
             path = layout.eval_log(env["id"], c)
             path.parent.mkdir(parents=True, exist_ok=True)
             np.savez(path, t=t, F_n_expected=desired, F_n=actual)
-            write_json(layout.eval_metrics(env["id"], c), {"force_max_n": float(actual.max()),
-                                                          "real_time_factor": 1.0})
+            write_json(layout.eval_metrics(env["id"], c), {"force_max_n": float(actual.max()), "real_time_factor": 1.0})
     layout.record_timing("collect", 1.0)
     return layout
 
@@ -97,9 +122,17 @@ def test_report_has_every_section_figure_and_key(tmp_path):
         png = layout.root / data["figures"][name]
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     md = layout.report_md.read_text()
-    for section in ("## Training error", "## Closed-loop force tracking", "## Held-out environments",
-                    "## What differs from the paper and why", "figures/training_curves.png",
-                    "figures/force_tracking_env_00.png", "0.160", "1.83", "2.14"):
+    for section in (
+        "## Training error",
+        "## Closed-loop force tracking",
+        "## Held-out environments",
+        "## What differs from the paper and why",
+        "figures/training_curves.png",
+        "figures/force_tracking_env_00.png",
+        "0.160",
+        "1.83",
+        "2.14",
+    ):
         assert section in md, section
     assert all(v is True for k, v in data["checks"].items() if k != "pmdrnn_beats_pmnn_environments")
     assert data["checks"]["pmdrnn_beats_pmnn_environments"] == "2/2"
@@ -122,16 +155,26 @@ def test_report_says_when_the_paper_is_not_reproduced(tmp_path):
 @pytest.mark.slow  # three scripts, each in a fresh interpreter
 def test_analysis_scripts_run_on_their_own(tmp_path):
     layout = write_synthetic_run(tmp_path / "run", n_env=1)
-    for script, product in (("training_curves.py", layout.figure("training_curves")),
-                            ("force_tracking.py", layout.figure("force_tracking_env_00")),
-                            ("report.py", layout.report_md)):
-        proc = subprocess.run([sys.executable, str(REPO / "analysis" / script), str(layout.root)],
-                              capture_output=True, text=True, timeout=120)
+    for script, product in (
+        ("training_curves.py", layout.figure("training_curves")),
+        ("force_tracking.py", layout.figure("force_tracking_env_00")),
+        ("report.py", layout.report_md),
+    ):
+        proc = subprocess.run(
+            [sys.executable, str(REPO / "analysis" / script), str(layout.root)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert proc.returncode == 0, proc.stderr
         assert product.is_file()
     assert "pmdrnn" in proc.stdout or "report" in proc.stdout
-    proc = subprocess.run([sys.executable, str(REPO / "analysis" / "report.py"), str(tmp_path / "nope")],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "analysis" / "report.py"), str(tmp_path / "nope")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2 and "environments.json" in proc.stderr
 
 
@@ -194,8 +237,11 @@ def test_report_compares_the_training_variants(tmp_path):
         def arch(v):
             seeds = {str(k): {"force_rmse_n": x} for k, x in enumerate(v)}
             return {"seeds": seeds, "force_rmse_n": {"mean": float(np.mean(v)), "min": min(v), "max": max(v)}}
-        write_json(layout.root / "ablation" / name / "ablation.json",
-                   {"meta": {"episodes": 4, "epochs": 3}, "summary": {"pmdrnn": arch(pmdrnn), "pmnn": arch(pmnn)}})
+
+        write_json(
+            layout.root / "ablation" / name / "ablation.json",
+            {"meta": {"episodes": 4, "epochs": 3}, "summary": {"pmdrnn": arch(pmdrnn), "pmnn": arch(pmnn)}},
+        )
 
     variant("lower_lr", [1.5, 1.6, 1.2], [1.9, 1.5, 1.8])
     variant("paper", [2.5, 1.4], [1.6, 1.7])

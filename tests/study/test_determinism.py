@@ -19,18 +19,20 @@ import numpy as np
 import pytest
 import torch
 
-from drake_polish.data import datasets as ds
 from drake_polish.cli import main
-from drake_polish.sim.closed_loop import drawing_skill, load_log
+from drake_polish.data import datasets as ds
 from drake_polish.dmp import save_skill
 from drake_polish.scenario import Scenario
+from drake_polish.sim.closed_loop import drawing_skill, load_log
 
 pytestmark = pytest.mark.slow  # two full command pipelines, compared
 
 WALL_CLOCK_KEYS = {"wall_s", "real_time_factor", "cpu_s", "cpu_real_time_factor", "wall_time_s", "epoch_time_s"}
-NOISY = ('sensor: {noise_std: [0.3, 0.3, 0.3, 0.003, 0.003, 0.003], '
-         'faults: [{kind: spike, start: 0.2, magnitude: [0, 0, 80, 0, 0, 0]}, '
-         '{kind: noise, start: 0.3, duration: 0.1, magnitude: [1, 1, 1, 0, 0, 0]}]}')
+NOISY = (
+    "sensor: {noise_std: [0.3, 0.3, 0.3, 0.003, 0.003, 0.003], "
+    "faults: [{kind: spike, start: 0.2, magnitude: [0, 0, 80, 0, 0, 0]}, "
+    "{kind: noise, start: 0.3, duration: 0.1, magnitude: [1, 1, 1, 0, 0, 0]}]}"
+)
 
 
 def _strip(obj):
@@ -51,8 +53,20 @@ def skill_dir(tmp_path_factory):
 
 
 def _simulate(skill_dir, out, seed=0):
-    argv = ["simulate", "--skill", str(skill_dir), "--duration", "0.5", "--out", str(out), "--no-progress",
-            "--set", NOISY, "--set", f"random_seed: {seed}"]
+    argv = [
+        "simulate",
+        "--skill",
+        str(skill_dir),
+        "--duration",
+        "0.5",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--set",
+        NOISY,
+        "--set",
+        f"random_seed: {seed}",
+    ]
     assert main(argv) == 0
     return json.loads((out / "metrics.json").read_text()), load_log(out / "log.npz")
 
@@ -60,8 +74,10 @@ def _simulate(skill_dir, out, seed=0):
 @pytest.fixture(scope="module")
 def runs(skill_dir, tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
-    return {name: (root / name, *_simulate(skill_dir, root / name, seed))
-            for name, seed in (("a", 0), ("b", 0), ("other_seed", 1))}
+    return {
+        name: (root / name, *_simulate(skill_dir, root / name, seed))
+        for name, seed in (("a", 0), ("b", 0), ("other_seed", 1))
+    }
 
 
 def test_two_identical_runs_give_identical_metrics_and_logs(runs):
@@ -93,8 +109,10 @@ def episodes(tmp_path_factory):
     s = np.exp(-t / 2.0)
     rng = np.random.default_rng(0)
     for i in range(4):
-        ds.save_episode(d / ds.episode_filename(i), ds.TrainingEpisode(
-            t=t, dF=rng.normal(size=(n, 6)), s=s, u=s, C=rng.normal(size=(n, 3)), seed=i, dataset=1))
+        ds.save_episode(
+            d / ds.episode_filename(i),
+            ds.TrainingEpisode(t=t, dF=rng.normal(size=(n, 6)), s=s, u=s, C=rng.normal(size=(n, 3)), seed=i, dataset=1),
+        )
     return d
 
 
@@ -103,8 +121,27 @@ def test_training_twice_gives_identical_checkpoints(arch, episodes, tmp_path, ca
     paths = []
     for r in (1, 2):
         out = tmp_path / f"{arch}{r}.pt"
-        assert main(["train", "--arch", arch, "--data", str(episodes), "--out", str(out), "--epochs", "3",
-                     "--seed", "1", "--eval-every", "1", "--no-progress"]) == 0
+        assert (
+            main(
+                [
+                    "train",
+                    "--arch",
+                    arch,
+                    "--data",
+                    str(episodes),
+                    "--out",
+                    str(out),
+                    "--epochs",
+                    "3",
+                    "--seed",
+                    "1",
+                    "--eval-every",
+                    "1",
+                    "--no-progress",
+                ]
+            )
+            == 0
+        )
         paths.append(out)
     a, b = (torch.load(p, map_location="cpu", weights_only=True) for p in paths)
     assert a["state_dict"].keys() == b["state_dict"].keys()
@@ -122,8 +159,9 @@ def test_dataset_files_are_byte_identical(tmp_path):
     """Episode files have fixed zip timestamps: the same episode, the same bytes."""
     n = 60
     t = np.arange(n) / ds.SAMPLE_RATE_HZ
-    ep = ds.TrainingEpisode(t=t, dF=np.sin(t)[:, None] * np.ones(6), s=np.exp(-t), u=np.exp(-t),
-                            C=np.zeros((n, 3)), seed=3, dataset=2)
+    ep = ds.TrainingEpisode(
+        t=t, dF=np.sin(t)[:, None] * np.ones(6), s=np.exp(-t), u=np.exp(-t), C=np.zeros((n, 3)), seed=3, dataset=2
+    )
     a = ds.save_episode(tmp_path / "a" / ds.episode_filename(0), ep)
     b = ds.save_episode(tmp_path / "b" / ds.episode_filename(0), ep)
     assert a.read_bytes() == b.read_bytes()

@@ -11,8 +11,16 @@ import numpy as np
 import pytest
 
 from drake_polish.errors import InputError
-from drake_polish.study.layout import (CONTROLLERS, DATASETS, ReproduceConfig, RunLayout, held_out_environments,
-                                       load_config, save_config, training_seeds)
+from drake_polish.study.layout import (
+    CONTROLLERS,
+    DATASETS,
+    ReproduceConfig,
+    RunLayout,
+    held_out_environments,
+    load_config,
+    save_config,
+    training_seeds,
+)
 from drake_polish.study.reproduce import prepare
 
 pytestmark = pytest.mark.slow  # the whole reproduction pipeline and its configs' runs
@@ -67,11 +75,15 @@ def test_prepare_refuses_a_different_run(tmp_path):
 def _pieces_missing():
     import importlib
 
-    needs = {"drake_polish.sim.closed_loop": ("simulate_polishing", "simulate_force_pi", "save_log"),
-             "drake_polish.sim.demonstrator": ("demonstrate_skill",),
-             "drake_polish.feedback.training": ("train",), "drake_polish.feedback.inference": ("load_feedback",),
-             "drake_polish.dmp": ("load_skill",), "drake_polish.data.collect": ("run_collection",),
-             "drake_polish.study.reproduce": ("stage_collect", "stage_train", "stage_evaluate")}
+    needs = {
+        "drake_polish.sim.closed_loop": ("simulate_polishing", "simulate_force_pi", "save_log"),
+        "drake_polish.sim.demonstrator": ("demonstrate_skill",),
+        "drake_polish.feedback.training": ("train",),
+        "drake_polish.feedback.inference": ("load_feedback",),
+        "drake_polish.dmp": ("load_skill",),
+        "drake_polish.data.collect": ("run_collection",),
+        "drake_polish.study.reproduce": ("stage_collect", "stage_train", "stage_evaluate"),
+    }
     missing = []
     for mod, names in needs.items():
         try:
@@ -90,8 +102,9 @@ def test_the_reproduction_pieces_are_there():
     assert not missing, f"pieces of the reproduction missing: {', '.join(missing)}"
 
 
-TINY = dict(quick=True, dataset1_episodes=2, dataset2_episodes=2, epochs=3, held_out_environments=1,
-            duration=2.0, workers=1)
+TINY = dict(
+    quick=True, dataset1_episodes=2, dataset2_episodes=2, epochs=3, held_out_environments=1, duration=2.0, workers=1
+)
 
 
 @pytest.fixture(scope="module")
@@ -102,8 +115,8 @@ def tiny(tmp_path_factory):
     import shutil
     from types import SimpleNamespace
 
-    from drake_polish.study import reproduce as rp
     from drake_polish.cli import main
+    from drake_polish.study import reproduce as rp
 
     missing = _pieces_missing()
     assert not missing, f"pieces of the reproduction missing: {', '.join(missing)}"
@@ -121,9 +134,15 @@ def tiny(tmp_path_factory):
         mp.setattr(rp, "stage_train", copy_then_train)
         assert main(["reproduce", "--config", str(root / "tiny.yaml"), "--out", str(out)]) == 0
     layout = RunLayout(out)
-    return SimpleNamespace(root=root, out=out, after_collect=after_collect, config=config,
-                           config_file=root / "tiny.yaml", report=json.loads(layout.report_json.read_text()),
-                           report_md=layout.report_md.read_text())
+    return SimpleNamespace(
+        root=root,
+        out=out,
+        after_collect=after_collect,
+        config=config,
+        config_file=root / "tiny.yaml",
+        report=json.loads(layout.report_json.read_text()),
+        report_md=layout.report_md.read_text(),
+    )
 
 
 @pytest.mark.slow
@@ -143,8 +162,15 @@ def test_tiny_reproduction_end_to_end(tiny, tmp_path):
         assert (out / rel).read_bytes()[:4] == b"\x89PNG"
     assert {"training_curves", "force_tracking_env_00"} <= set(data["figures"])
     md = layout.report_md.read_text()
-    for section in ("## Data", "## Training error", "## Closed-loop force tracking", "## Held-out environments",
-                    "## Checks against the paper's claims", "## What differs from the paper and why", "## Timings"):
+    for section in (
+        "## Data",
+        "## Training error",
+        "## Closed-loop force tracking",
+        "## Held-out environments",
+        "## Checks against the paper's claims",
+        "## What differs from the paper and why",
+        "## Timings",
+    ):
         assert section in md, section
     assert data["datasets"]["dataset1"]["episodes"] == 2
     for artefact in (layout.config, layout.scenario, layout.env_scenario("env_00"), layout.timings):
@@ -155,10 +181,16 @@ def test_tiny_reproduction_end_to_end(tiny, tmp_path):
 
     # experiments/replay_target.py on a training episode: scale 0 is the nominal run itself
     replay = Path(__file__).resolve().parents[2] / "experiments" / "replay_target.py"
-    episode = next(p for p in sorted(layout.dataset("dataset1").glob("episode_*.npz"))
-                   if not json.loads(p.with_suffix(".json").read_text())["nominal"])  # a perturbed one
-    proc = subprocess.run([sys.executable, str(replay), str(episode), "--scales", "0", "1",
-                           "--out", str(tmp_path / "replay.json")], capture_output=True, text=True)
+    episode = next(
+        p
+        for p in sorted(layout.dataset("dataset1").glob("episode_*.npz"))
+        if not json.loads(p.with_suffix(".json").read_text())["nominal"]
+    )  # a perturbed one
+    proc = subprocess.run(
+        [sys.executable, str(replay), str(episode), "--scales", "0", "1", "--out", str(tmp_path / "replay.json")],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = json.loads((tmp_path / "replay.json").read_text())["rows"]
     assert [r["scale"] for r in rows] == [0.0, 1.0] and all(math.isfinite(r["force_rmse_n"]) for r in rows)
@@ -167,8 +199,9 @@ def test_tiny_reproduction_end_to_end(tiny, tmp_path):
 
     # experiments/first_sample.py: the episodes start with a real reading (dF[0] was
     # -F_expected, ~26 N, before the sensor sampled at t = 0) and a held first target row
-    proc = subprocess.run([sys.executable, str(replay.parent / "first_sample.py"), str(out)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, str(replay.parent / "first_sample.py"), str(out)], capture_output=True, text=True
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     first = json.loads(proc.stdout)[str(out)]
     for stats in first.values():
@@ -176,8 +209,9 @@ def test_tiny_reproduction_end_to_end(tiny, tmp_path):
         assert stats["nominal_episodes"] == 0 or max(stats["nominal_dF0_norm_n"]) < 1.0
 
     # experiments/input_sensitivity.py: the closed-loop models' response to an offset per channel
-    proc = subprocess.run([sys.executable, str(replay.parent / "input_sensitivity.py"), str(out)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, str(replay.parent / "input_sensitivity.py"), str(out)], capture_output=True, text=True
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     sens = json.loads((out / "input_sensitivity" / "input_sensitivity.json").read_text())["models"]
     assert set(sens) == {"linear", "pmnn", "pmdrnn"}
@@ -185,8 +219,9 @@ def test_tiny_reproduction_end_to_end(tiny, tmp_path):
     assert sens["linear"]["mean"][2] > 0  # C = K dF: an fz offset moves C_z
 
     # experiments/surrogate_check.py: the closed-loop surrogate against the run's Drake logs
-    proc = subprocess.run([sys.executable, str(replay.parent / "surrogate_check.py"), str(out)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, str(replay.parent / "surrogate_check.py"), str(out)], capture_output=True, text=True
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     check = json.loads((out / "surrogate_check" / "surrogate_check.json").read_text())
     assert [r["environment"] for r in check["rows"]] == ["env_00"] and np.shape(check["K_G"]) == (3, 6)
@@ -196,9 +231,26 @@ def test_tiny_reproduction_end_to_end(tiny, tmp_path):
     # fine-tune), evaluated as the run was
     script = Path(__file__).resolve().parents[2] / "analysis" / "ablation.py"
     abl = tmp_path / "ablation"
-    proc = subprocess.run([sys.executable, str(script), str(out), "--out", str(abl), "--archs", "pmnn",
-                           "--seeds", "0", "1", "--set", "{grad_clip: 0.0, surrogate: {epochs: 1}}",
-                           "--workers", "1"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(script),
+            str(out),
+            "--out",
+            str(abl),
+            "--archs",
+            "pmnn",
+            "--seeds",
+            "0",
+            "1",
+            "--set",
+            "{grad_clip: 0.0, surrogate: {epochs: 1}}",
+            "--workers",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads((abl / "ablation.json").read_text())
     seeds = result["summary"]["pmnn"]["seeds"]
@@ -216,7 +268,10 @@ def test_tiny_reproduction_end_to_end(tiny, tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     md = layout.report_md.read_text()
     assert "## Training variants (analysis/ablation.py)" in md and "| two_seeds | 2 |" in md
-    for heading in ("## Which force-error channels do the models act on?", "## The closed-loop surrogate against Drake"):
+    for heading in (
+        "## Which force-error channels do the models act on?",
+        "## The closed-loop surrogate against Drake",
+    ):
         assert heading in md
     assert set(json.loads(layout.report_json.read_text())["diagnostics"]) == {"input_sensitivity", "surrogate_check"}
     assert "two_seeds" in json.loads(layout.report_json.read_text())["ablations"]
@@ -276,8 +331,8 @@ def test_a_reproduction_stopped_after_the_collection_resumes_to_the_same_report(
 
 
 def _stop_and_resume(tiny, capsys):
-    from drake_polish.study import reproduce as rp
     from drake_polish.cli import main
+    from drake_polish.study import reproduce as rp
 
     out = tiny.out
     layout = RunLayout(out)
@@ -304,8 +359,12 @@ def _stop_and_resume(tiny, capsys):
     assert code == 130 and "interrupted" in err, err[-2000:]
     assert "[reproduce] demonstrate: already there" in err and "[reproduce] collect: already there" in err
     assert "[reproduce] train: done" in err
-    models = {p: p.stat().st_mtime_ns for d in DATASETS for a in ("pmnn", "pmdrnn", "linear")
-              for p in (layout.model(d, a), layout.history(d, a))}
+    models = {
+        p: p.stat().st_mtime_ns
+        for d in DATASETS
+        for a in ("pmnn", "pmdrnn", "linear")
+        for p in (layout.model(d, a), layout.history(d, a))
+    }
     assert all(p.is_file() for p in models) and not layout.report_json.exists()
 
     assert main(argv) == 0

@@ -80,8 +80,7 @@ class ApproachCore:
         self.ramp_time = 0.5 * self.settle_time
         self.feedforward = bool(feedforward)
         self.F_start_n = float(F_start_n)
-        self.threshold = max(float(config.touch_down_force_ratio) * self.F_start_n,
-                             float(config.touch_down_min_force))
+        self.threshold = max(float(config.touch_down_force_ratio) * self.F_start_n, float(config.touch_down_min_force))
         self.K_n = float(K_n)
 
     def initial_state(self, t0: float = 0.0) -> np.ndarray:
@@ -114,7 +113,7 @@ class ApproachCore:
         rest = 1.0 - lam0 if self.feedforward else 0.0
         if self.ramp_time > 0:
             S, dS, ddS = smoothstep(r / self.ramp_time)
-            dS, ddS = dS / self.ramp_time, ddS / self.ramp_time ** 2
+            dS, ddS = dS / self.ramp_time, ddS / self.ramp_time**2
         else:
             S, dS, ddS = 1.0, 0.0, 0.0
         lift = self.settle_lift(x)
@@ -205,11 +204,14 @@ class ApproachCommand(LeafSystem):
         # One profile evaluation per (time, state) serves all five outputs (the controller and
         # the gate read them together at 500 Hz).
         self._profile_cache = self.DeclareCacheEntry(
-            "profile", ValueProducer(allocate=lambda: AbstractValue.Make((0.0, 0.0, 0.0, 0.0)),
-                                     calc=self._calc_profile), {self.xd_ticket(), self.time_ticket()})
+            "profile",
+            ValueProducer(allocate=lambda: AbstractValue.Make((0.0, 0.0, 0.0, 0.0)), calc=self._calc_profile),
+            {self.xd_ticket(), self.time_ticket()},
+        )
         deps = {self._profile_cache.ticket()}
-        self.DeclareAbstractOutputPort("X_BT_desired", lambda: AbstractValue.Make(RigidTransform()),
-                                       self._calc_X, prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "X_BT_desired", lambda: AbstractValue.Make(RigidTransform()), self._calc_X, prerequisites_of_calc=deps
+        )
         self.DeclareVectorOutputPort("V_BT_desired", 6, self._calc_V, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("A_BT_desired", 6, self._calc_A, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("F_Tc_B_feedforward", 6, self._calc_F, prerequisites_of_calc=deps)
@@ -241,8 +243,7 @@ class ApproachCommand(LeafSystem):
         f = self._wrench.Eval(context)
         F_n = float(f[0] * self._n[0] + f[1] * self._n[1] + f[2] * self._n[2])
         x = context.get_discrete_state(self._state).value()
-        discrete_state.get_mutable_vector(self._state).SetFromVector(
-            self._core.update(x, context.get_time(), F_n))
+        discrete_state.get_mutable_vector(self._state).SetFromVector(self._core.update(x, context.get_time(), F_n))
 
     def _calc_X(self, context, output):
         output.set_value(self.pose_at(self._profile(context)[0]))

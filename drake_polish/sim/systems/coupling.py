@@ -50,8 +50,14 @@ class FeedbackCoupling(LeafSystem):
     `model` is a numpy model (feedback.inference.load_feedback(path)): no torch per step.
     """
 
-    def __init__(self, model: NumpyFeedback, period: float = 0.02, coupling_limit: float = np.inf,
-                 max_norm: float = np.inf, max_rate: float = np.inf):
+    def __init__(
+        self,
+        model: NumpyFeedback,
+        period: float = 0.02,
+        coupling_limit: float = np.inf,
+        max_norm: float = np.inf,
+        max_rate: float = np.inf,
+    ):
         super().__init__()
         if not period > 0:
             raise ValueError(f"period must be > 0 (got {period})")
@@ -77,15 +83,20 @@ class FeedbackCoupling(LeafSystem):
         # The state after the latest due update, computed once per tick for the outputs and
         # the update alike.
         self._latest = self.DeclareCacheEntry(
-            "latest update", ValueProducer(allocate=lambda: AbstractValue.Make(_Update()), calc=self._calc_latest),
-            prerequisites_of_calc={self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()})
+            "latest update",
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Update()), calc=self._calc_latest),
+            prerequisites_of_calc={self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()},
+        )
         deps = {self._latest.ticket()}
-        self.DeclareVectorOutputPort("coupling", 3, lambda c, o: o.SetFromVector(self._latest.Eval(c).C),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("fault_count", 1, lambda c, o: o.SetFromVector(self._latest.Eval(c).faults),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("limit_count", 2, lambda c, o: o.SetFromVector(self._latest.Eval(c).limited),
-                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort(
+            "coupling", 3, lambda c, o: o.SetFromVector(self._latest.Eval(c).C), prerequisites_of_calc=deps
+        )
+        self.DeclareVectorOutputPort(
+            "fault_count", 1, lambda c, o: o.SetFromVector(self._latest.Eval(c).faults), prerequisites_of_calc=deps
+        )
+        self.DeclareVectorOutputPort(
+            "limit_count", 2, lambda c, o: o.SetFromVector(self._latest.Eval(c).limited), prerequisites_of_calc=deps
+        )
 
     @property
     def model(self) -> NumpyFeedback:
@@ -93,8 +104,7 @@ class FeedbackCoupling(LeafSystem):
 
     def _stored(self, context) -> "_Update":
         x = _Update()
-        x.memory = (context.get_discrete_state(self._memory).value().copy()
-                    if self._memory is not None else np.zeros(0))
+        x.memory = context.get_discrete_state(self._memory).value().copy() if self._memory is not None else np.zeros(0)
         x.C = context.get_discrete_state(self._C).value().copy()
         x.faults = context.get_discrete_state(self._faults).value().copy()
         x.limited = context.get_discrete_state(self._limited).value().copy()

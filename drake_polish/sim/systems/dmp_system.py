@@ -67,8 +67,18 @@ class CartesianDmpSystem(LeafSystem):
     context starts at the demonstrated start pose, at rest, with DMP time 0 at t = 0.
     """
 
-    def __init__(self, dmp: CartesianDmp, period: float = 0.02, *, coupling_size: int = 3,
-                 tau: float | None = None, start_p=None, start_q=None, goal_p=None, goal_q=None):
+    def __init__(
+        self,
+        dmp: CartesianDmp,
+        period: float = 0.02,
+        *,
+        coupling_size: int = 3,
+        tau: float | None = None,
+        start_p=None,
+        start_q=None,
+        goal_p=None,
+        goal_q=None,
+    ):
         super().__init__()
         if coupling_size not in (3, 6):
             raise ValueError(f"coupling_size must be 3 or 6 (got {coupling_size})")
@@ -82,18 +92,20 @@ class CartesianDmpSystem(LeafSystem):
         self._alpha, self._ab = dmp.alpha, dmp.ab
 
         self._coupling_port = self.DeclareVectorInputPort("coupling", coupling_size)
-        self._state_index = self.DeclareDiscreteState(
-            self._initial_state(0.0, start_p, start_q, goal_p, goal_q))
+        self._state_index = self.DeclareDiscreteState(self._initial_state(0.0, start_p, start_q, goal_p, goal_q))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_step)
         deps = {self.time_ticket(), self.xd_ticket()}
         # The five outputs come from one evaluation per (time, state), cached: the 500 Hz
         # controller (through the watchdog's gate) reads `motion` every 2 ms.
         self._motion_cache = self.DeclareCacheEntry(
-            "desired tcp motion", ValueProducer(allocate=lambda: AbstractValue.Make(_Motion()), calc=self._calc_motion),
-            prerequisites_of_calc=deps)
+            "desired tcp motion",
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Motion()), calc=self._calc_motion),
+            prerequisites_of_calc=deps,
+        )
         cache = {self._motion_cache.ticket()}
-        self.DeclareAbstractOutputPort("X_BT_desired", lambda: AbstractValue.Make(RigidTransform()),
-                                       self._calc_pose, prerequisites_of_calc=cache)
+        self.DeclareAbstractOutputPort(
+            "X_BT_desired", lambda: AbstractValue.Make(RigidTransform()), self._calc_pose, prerequisites_of_calc=cache
+        )
         self.DeclareVectorOutputPort("V_BT_desired", 6, self._calc_twist, prerequisites_of_calc=cache)
         self.DeclareVectorOutputPort("A_BT_desired", 6, self._calc_acceleration, prerequisites_of_calc=cache)
         self.DeclareVectorOutputPort("phase", 2, self._calc_phase, prerequisites_of_calc=cache)
@@ -163,8 +175,7 @@ class CartesianDmpSystem(LeafSystem):
         if self._coupling_port.HasValue(context):  # unconnected: the nominal skill
             c[: self._coupling_size] = self._coupling_port.Eval(context)
         y = x[_Y].copy()
-        v, a = kick(y, x[_VM], x[_H], f, c, np.concatenate([x[_GP], np.zeros(3)]),
-                     self._alpha, self._ab, self._tau)
+        v, a = kick(y, x[_VM], x[_H], f, c, np.concatenate([x[_GP], np.zeros(3)]), self._alpha, self._ab, self._tau)
         x[_SY], x[_SV], x[_SA] = y, v, a
         x[_ST], x[_STD] = context.get_time(), x[_TD]
         x[_Y] = y + dt * v + (0.5 * dt * dt) * a

@@ -6,8 +6,9 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 
-def normal_force_command(F_d: float, F_n: float, integral: float, kp: float, ki: float,
-                         dt: float, integral_limit: float) -> tuple[float, float]:
+def normal_force_command(
+    F_d: float, F_n: float, integral: float, kp: float, ki: float, dt: float, integral_limit: float
+) -> tuple[float, float]:
     """One PI step: (command, new integral). e = F_d - F_n; command = F_d + kp e + ki int e.
 
     The integral (N) is clamped to +-integral_limit (anti-windup, e.g. while out of contact).
@@ -41,8 +42,16 @@ class NormalForcePI(LeafSystem):
     force before t_start is desired_force(0)).
     """
 
-    def __init__(self, n_B, desired_force, kp: float, ki: float, rate_hz: float,
-                 t_start: float = 0.0, integral_limit: float = 10.0):
+    def __init__(
+        self,
+        n_B,
+        desired_force,
+        kp: float,
+        ki: float,
+        rate_hz: float,
+        t_start: float = 0.0,
+        integral_limit: float = 10.0,
+    ):
         super().__init__()
         self._n = np.asarray(n_B, float) / np.linalg.norm(n_B)
         self._F_d = desired_force
@@ -55,8 +64,9 @@ class NormalForcePI(LeafSystem):
         F0 = float(desired_force(0.0))
         self._state = self.DeclareDiscreteState(np.array([0.0, F0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
-        self.DeclareVectorOutputPort("F_Tc_B_feedforward", 6, self._calc_feedforward,
-                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "F_Tc_B_feedforward", 6, self._calc_feedforward, prerequisites_of_calc={self.xd_ticket()}
+        )
         self.DeclareVectorOutputPort("F_desired", 1, self._calc_desired)
 
     def desired(self, time: float) -> float:
@@ -65,8 +75,9 @@ class NormalForcePI(LeafSystem):
     def _update(self, context, discrete_state):
         integral = context.get_discrete_state(self._state).GetAtIndex(0)
         F_n = float(self._F_port.Eval(context)[:3] @ self._n)
-        F_cmd, integral = normal_force_command(self.desired(context.get_time()), F_n, integral,
-                                               self._kp, self._ki, self._dt, self._limit)
+        F_cmd, integral = normal_force_command(
+            self.desired(context.get_time()), F_n, integral, self._kp, self._ki, self._dt, self._limit
+        )
         discrete_state.get_mutable_vector(self._state).SetFromVector([integral, F_cmd])
 
     def _calc_feedforward(self, context, output):

@@ -57,7 +57,8 @@ class ForceError(LeafSystem):
             prerequisites = {phase_ticket}
         self.DeclareVectorOutputPort("dF", 6, self._calc_dF)
         self._F_expected_port = self.DeclareVectorOutputPort(
-            "F_expected", 6, self._calc_F_expected, prerequisites_of_calc=prerequisites)
+            "F_expected", 6, self._calc_F_expected, prerequisites_of_calc=prerequisites
+        )
 
     def expected(self, s: float) -> np.ndarray:
         return np.asarray(self._expected_force(float(s)), float).reshape(6)
@@ -65,7 +66,8 @@ class ForceError(LeafSystem):
     def _update_expected(self, context, discrete_state):
         k = sample_index(context.get_time(), self._period)
         discrete_state.get_mutable_vector(self._state).SetFromVector(
-            np.concatenate([[k + 1.0], self._F_expected_port.Eval(context)]))
+            np.concatenate([[k + 1.0], self._F_expected_port.Eval(context)])
+        )
 
     def _calc_F_expected(self, context, output):
         if self._state is not None:

@@ -6,9 +6,9 @@ import dataclasses
 import math
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_polish.scenario import SENSOR_FAULT_KINDS, SensorConfig
@@ -41,7 +41,6 @@ def external_wrench_at_tcp(F_CJc_Jc: SpatialForce, X_WJc, R_WB, p_WTc, tool_mass
     for m, p_WCm_b in zip(tool_masses, p_WCm):
         w_Jc_W -= wrench_of_force_at_point(m * g_W, p_WCm_b - p_WJc)
     return reexpress_wrench(np.asarray(R_WB).T, shift_wrench(w_Jc_W, p_WTc - p_WJc))
-
 
 
 # Layout of the sampled sensor's discrete state (one vector, so a context clone carries it).
@@ -126,9 +125,10 @@ class SensorFaults:
         return {
             "sensor_invalid_samples": int(x[_INVALID]),
             "sensor_first_invalid_s": time(x[_FIRST_INVALID]),
-            "sensor_faults": {kind: {"samples": int(x[_COUNTS][i]), "first_s": time(x[_FIRST][i]),
-                                     "last_s": time(x[_LAST][i])}
-                              for i, kind in enumerate(SENSOR_FAULT_KINDS)},
+            "sensor_faults": {
+                kind: {"samples": int(x[_COUNTS][i]), "first_s": time(x[_FIRST][i]), "last_s": time(x[_LAST][i])}
+                for i, kind in enumerate(SENSOR_FAULT_KINDS)
+            },
         }
 
     def update(self, x: np.ndarray, true_wrench: np.ndarray | None) -> np.ndarray:
@@ -260,8 +260,14 @@ class FtSensor(LeafSystem):
     for a fast force loop (it keeps the bias).
     """
 
-    def __init__(self, station, config: SensorConfig | None = None, seed: int = 0,
-                 period: float | None = None, filtered: bool = False):
+    def __init__(
+        self,
+        station,
+        config: SensorConfig | None = None,
+        seed: int = 0,
+        period: float | None = None,
+        filtered: bool = False,
+    ):
         super().__init__()
         config = config or SensorConfig()
         config_in = config
@@ -293,9 +299,9 @@ class FtSensor(LeafSystem):
         self._g_W = plant.gravity_field().gravity_vector()
 
         self._reaction_port = self.DeclareAbstractInputPort(
-            "reaction_forces", plant.get_reaction_forces_output_port().Allocate())
-        self._poses_port = self.DeclareAbstractInputPort(
-            "body_poses", plant.get_body_poses_output_port().Allocate())
+            "reaction_forces", plant.get_reaction_forces_output_port().Allocate()
+        )
+        self._poses_port = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
 
         if self._filtered:
             # The plant-rate filter (contact_realism.add_sensor_filter): its output and its
@@ -309,8 +315,9 @@ class FtSensor(LeafSystem):
             self._carm = station.arm
             self._ctcp = station.control_tcp_frame
             self._cbase = self._cplant.GetFrameByName("base", station.arm)
-            self._noise = NoiseFilter(config_in.filter_order, config_in.filter_cutoff_hz,
-                                      plant.time_step(), self._period, config_in.noise_std)
+            self._noise = NoiseFilter(
+                config_in.filter_order, config_in.filter_cutoff_hz, plant.time_step(), self._period, config_in.noise_std
+            )
 
         n_kinds = len(SENSOR_FAULT_KINDS)
         if self._period > 0:
@@ -319,7 +326,8 @@ class FtSensor(LeafSystem):
             x0 = self._faults.initial_state()
             if self._filtered:  # the filtered noise's state rides behind SensorFaults' vector
                 self._noise_state = self.DeclareDiscreteState(
-                    self._noise.initial_state(np.random.default_rng([self._seed, 2**31])))
+                    self._noise.initial_state(np.random.default_rng([self._seed, 2**31]))
+                )
                 x0 = np.concatenate([x0, np.zeros(6 * self._noise.n)])
             # An unrestricted update, as the plant's own step (a discrete plant with sampled
             # output ports steps in an unrestricted update, which Drake applies before the
@@ -331,25 +339,38 @@ class FtSensor(LeafSystem):
             # The state after the latest due sample, computed once per tick: the four outputs
             # and the update read it (at t_k, before the update, it takes sample k).
             self._sample_cache = self.DeclareCacheEntry(
-                "latest sample", ValueProducer(allocate=lambda: AbstractValue.Make(x0.copy()),
-                                               calc=self._calc_latest_sample),
-                prerequisites_of_calc={self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()})
+                "latest sample",
+                ValueProducer(allocate=lambda: AbstractValue.Make(x0.copy()), calc=self._calc_latest_sample),
+                prerequisites_of_calc={self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()},
+            )
             deps = {self._sample_cache.ticket()}
             self.DeclareVectorOutputPort("F_Tc_B", 6, self._calc_sampled_wrench, prerequisites_of_calc=deps)
-            self.DeclareVectorOutputPort("fault_count", 1, lambda c, o: o.SetAtIndex(
-                0, self._latest(c)[_INVALID]), prerequisites_of_calc=deps)
-            self.DeclareVectorOutputPort("sample_valid", 1, lambda c, o: o.SetAtIndex(
-                0, self._latest(c)[_VALID]), prerequisites_of_calc=deps)
-            self.DeclareVectorOutputPort("fault_counts", n_kinds, lambda c, o: o.SetFromVector(
-                self._latest(c)[_COUNTS]), prerequisites_of_calc=deps)
+            self.DeclareVectorOutputPort(
+                "fault_count", 1, lambda c, o: o.SetAtIndex(0, self._latest(c)[_INVALID]), prerequisites_of_calc=deps
+            )
+            self.DeclareVectorOutputPort(
+                "sample_valid", 1, lambda c, o: o.SetAtIndex(0, self._latest(c)[_VALID]), prerequisites_of_calc=deps
+            )
+            self.DeclareVectorOutputPort(
+                "fault_counts",
+                n_kinds,
+                lambda c, o: o.SetFromVector(self._latest(c)[_COUNTS]),
+                prerequisites_of_calc=deps,
+            )
         else:
             self.DeclareVectorOutputPort("F_Tc_B", 6, self._calc_direct_wrench)
-            self.DeclareVectorOutputPort("fault_count", 1, lambda c, o: o.SetAtIndex(0, 0.0),
-                                         prerequisites_of_calc={self.nothing_ticket()})
-            self.DeclareVectorOutputPort("sample_valid", 1, lambda c, o: o.SetAtIndex(0, 1.0),
-                                         prerequisites_of_calc={self.nothing_ticket()})
-            self.DeclareVectorOutputPort("fault_counts", n_kinds, lambda c, o: o.SetFromVector(np.zeros(n_kinds)),
-                                         prerequisites_of_calc={self.nothing_ticket()})
+            self.DeclareVectorOutputPort(
+                "fault_count", 1, lambda c, o: o.SetAtIndex(0, 0.0), prerequisites_of_calc={self.nothing_ticket()}
+            )
+            self.DeclareVectorOutputPort(
+                "sample_valid", 1, lambda c, o: o.SetAtIndex(0, 1.0), prerequisites_of_calc={self.nothing_ticket()}
+            )
+            self.DeclareVectorOutputPort(
+                "fault_counts",
+                n_kinds,
+                lambda c, o: o.SetFromVector(np.zeros(n_kinds)),
+                prerequisites_of_calc={self.nothing_ticket()},
+            )
 
     @property
     def period(self) -> float:
@@ -377,8 +398,7 @@ class FtSensor(LeafSystem):
         p_WTc = (poses[self._tcp_body] @ self._X_BodyTc).translation()
         R_WB = poses[self._base_body].rotation().matrix() @ self._R_BodyB
         p_WCm = [poses[b] @ p for b, p in zip(self._tool, self._p_BoCm)]
-        return external_wrench_at_tcp(reactions[self._joint_index], X_WJc, R_WB,
-                                      p_WTc, self._masses, p_WCm, self._g_W)
+        return external_wrench_at_tcp(reactions[self._joint_index], X_WJc, R_WB, p_WTc, self._masses, p_WCm, self._g_W)
 
     def filter_correction(self, context) -> np.ndarray:
         """filtered - unfiltered wrench at the tcp in base, [f; tau], plus the filtered
@@ -388,8 +408,9 @@ class FtSensor(LeafSystem):
         y = self._filtered_port.Eval(context)
         u = self._filter_input_port.Eval(context)
         self._cplant.SetPositions(self._cctx, self._carm, self._arm_state_port.Eval(context)[:6])
-        J = self._cplant.CalcJacobianSpatialVelocity(self._cctx, JacobianWrtVariable.kV, self._ctcp,
-                                                     np.zeros(3), self._cbase, self._cbase)
+        J = self._cplant.CalcJacobianSpatialVelocity(
+            self._cctx, JacobianWrtVariable.kV, self._ctcp, np.zeros(3), self._cbase, self._cbase
+        )
         mf = np.linalg.solve(J.T, y[:6] - u[:6])
         out = np.concatenate([mf[3:], mf[:3]])
         out[:3] += y[6:9] - u[6:9]
@@ -402,7 +423,8 @@ class FtSensor(LeafSystem):
         x = context.get_discrete_state(self._state).value().copy()
         x[_K] = sample_index(context.get_time(), self._period)
         context.get_mutable_discrete_state(self._state).SetFromVector(
-            self._faults.update(x, np.asarray(true_wrench, float)))
+            self._faults.update(x, np.asarray(true_wrench, float))
+        )
 
     def _calc_direct_wrench(self, context, output):
         w = self.true_wrench(context)
@@ -446,7 +468,6 @@ class FtSensor(LeafSystem):
     def _update_sample(self, context, state):
         latest = self._latest(context)
         if self._filtered:
-            state.get_mutable_discrete_state().get_mutable_vector(self._noise_state).SetFromVector(
-                latest[STATE_SIZE:])
+            state.get_mutable_discrete_state().get_mutable_vector(self._noise_state).SetFromVector(latest[STATE_SIZE:])
             latest = latest[:STATE_SIZE]
         state.get_mutable_discrete_state().get_mutable_vector(self._state).SetFromVector(latest)

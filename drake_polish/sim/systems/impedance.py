@@ -41,7 +41,6 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_polish.dmp import quaternion as quat
 
-
 # The controller's bundled command (its `command` input port): [X_BT as [R | p] (3, 4)
 # row-major; V_BT (6) [w; v]; A_BT (6) [alpha; a]; F_ff (6) [f; tau]]. MOTION_SIZE is its
 # first part, the skill's desired motion (CartesianDmpSystem's `motion` output).
@@ -72,11 +71,14 @@ class ImpedanceGains:
 
     @classmethod
     def from_config(cls, config) -> "ImpedanceGains":
-        return cls(np.asarray(config.translational_stiffness, float),
-                   np.asarray(config.translational_damping, float),
-                   np.asarray(config.rotational_stiffness, float),
-                   np.asarray(config.rotational_damping, float),
-                   float(config.nullspace_stiffness), float(config.nullspace_damping))
+        return cls(
+            np.asarray(config.translational_stiffness, float),
+            np.asarray(config.translational_damping, float),
+            np.asarray(config.rotational_stiffness, float),
+            np.asarray(config.rotational_damping, float),
+            float(config.nullspace_stiffness),
+            float(config.nullspace_damping),
+        )
 
 
 def impedance_wrench(gains: ImpedanceGains, p, R, V, p_d, R_d, V_d, e_r=None, R_BG=None) -> np.ndarray:
@@ -90,8 +92,18 @@ def impedance_wrench(gains: ImpedanceGains, p, R, V, p_d, R_d, V_d, e_r=None, R_
     if e_r is None:
         e_r = orientation_error(R_d, R)  # R_d is only needed here
     F = np.empty(6)
-    _wrench(_gain_table(gains), _f64(R, (3, 3)), _f64(p, 3), _f64(V, 6), _f64(p_d, 3), _f64(V_d, 6),
-            _f64(e_r, 3), R_BG is not None, _IDENTITY3 if R_BG is None else _f64(R_BG, (3, 3)), F)
+    _wrench(
+        _gain_table(gains),
+        _f64(R, (3, 3)),
+        _f64(p, 3),
+        _f64(V, 6),
+        _f64(p_d, 3),
+        _f64(V_d, 6),
+        _f64(e_r, 3),
+        R_BG is not None,
+        _IDENTITY3 if R_BG is None else _f64(R_BG, (3, 3)),
+        F,
+    )
     return F
 
 
@@ -104,8 +116,9 @@ def _f64(a, shape) -> np.ndarray:
 
 def _gain_table(gains: ImpedanceGains) -> np.ndarray:
     """(4, 3) rows K_t, D_t, K_r, D_r: the kernels' gain argument."""
-    return np.ascontiguousarray(np.stack([np.broadcast_to(np.asarray(a, float), (3,))
-                                          for a in (gains.K_t, gains.D_t, gains.K_r, gains.D_r)]))
+    return np.ascontiguousarray(
+        np.stack([np.broadcast_to(np.asarray(a, float), (3,)) for a in (gains.K_t, gains.D_t, gains.K_r, gains.D_r)])
+    )
 
 
 # -- the compiled law ------------------------------------------------------------------------
@@ -119,12 +132,13 @@ def _wrench(G, R, p, V, p_d, V_d, e_r, use_RG, R_G, F):
     m = np.empty(3)
     f = np.empty(3)
     for i in range(3):
-        m[i] = (G[2, i] * (R[0, i] * e_r[0] + R[1, i] * e_r[1] + R[2, i] * e_r[2])
-                + G[3, i] * (R[0, i] * (V_d[0] - V[0]) + R[1, i] * (V_d[1] - V[1]) + R[2, i] * (V_d[2] - V[2])))
+        m[i] = G[2, i] * (R[0, i] * e_r[0] + R[1, i] * e_r[1] + R[2, i] * e_r[2]) + G[3, i] * (
+            R[0, i] * (V_d[0] - V[0]) + R[1, i] * (V_d[1] - V[1]) + R[2, i] * (V_d[2] - V[2])
+        )
         if use_RG:
-            f[i] = (G[0, i] * (R_G[0, i] * (p_d[0] - p[0]) + R_G[1, i] * (p_d[1] - p[1]) + R_G[2, i] * (p_d[2] - p[2]))
-                    + G[1, i] * (R_G[0, i] * (V_d[3] - V[3]) + R_G[1, i] * (V_d[4] - V[4])
-                                 + R_G[2, i] * (V_d[5] - V[5])))
+            f[i] = G[0, i] * (
+                R_G[0, i] * (p_d[0] - p[0]) + R_G[1, i] * (p_d[1] - p[1]) + R_G[2, i] * (p_d[2] - p[2])
+            ) + G[1, i] * (R_G[0, i] * (V_d[3] - V[3]) + R_G[1, i] * (V_d[4] - V[4]) + R_G[2, i] * (V_d[5] - V[5]))
         else:
             f[i] = G[0, i] * (p_d[i] - p[i]) + G[1, i] * (V_d[3 + i] - V[3 + i])
     for i in range(3):
@@ -173,8 +187,30 @@ def _rotation_vector(R_d, R, e):
 
 
 @njit(cache=True)
-def _law(J, x, X, X_d, V_d, F_ff, use_F, ff_torque, g_q, use_A, A_d, Jdv, M,
-         gains, use_RG, R_G, K_n, D_n, damping2, q_post, v_margin, v_gain):
+def _law(
+    J,
+    x,
+    X,
+    X_d,
+    V_d,
+    F_ff,
+    use_F,
+    ff_torque,
+    g_q,
+    use_A,
+    A_d,
+    Jdv,
+    M,
+    gains,
+    use_RG,
+    R_G,
+    K_n,
+    D_n,
+    damping2,
+    q_post,
+    v_margin,
+    v_gain,
+):
     """tau (n,) of the impedance law (module docstring) from Drake's J (6, n), g(q), M, the
     bias acceleration Jdv = Jdot v, the tcp pose X = [R | p] (3, 4) and the desired one X_d."""
     n = J.shape[1]
@@ -289,7 +325,7 @@ def nullspace_projector(J: np.ndarray, damping: float = 1e-3) -> np.ndarray:
     """
     n = J.shape[1]
     JJt = J @ J.T
-    J_pinv = J.T @ np.linalg.inv(JJt + damping ** 2 * np.eye(JJt.shape[0]))
+    J_pinv = J.T @ np.linalg.inv(JJt + damping**2 * np.eye(JJt.shape[0]))
     return np.eye(n) - J.T @ J_pinv.T
 
 
@@ -337,9 +373,20 @@ class CartesianImpedanceController(LeafSystem):
     for a later safety layer (force watchdog, issue #9) to scale or replace the command.
     """
 
-    def __init__(self, plant, frame_T, config, frame_B=None, model_instance=None, q_posture=None,
-                 velocity_limits=None, effort_limits=None, R_BG=None, feedforward_torque=False,
-                 torque_hook=None):
+    def __init__(
+        self,
+        plant,
+        frame_T,
+        config,
+        frame_B=None,
+        model_instance=None,
+        q_posture=None,
+        velocity_limits=None,
+        effort_limits=None,
+        R_BG=None,
+        feedforward_torque=False,
+        torque_hook=None,
+    ):
         super().__init__()
         self._plant = plant
         self._frame_T = frame_T
@@ -357,15 +404,24 @@ class CartesianImpedanceController(LeafSystem):
         else:
             nq, nv = plant.num_positions(model_instance), plant.num_velocities(model_instance)
         if nv != plant.num_velocities():
-            raise ValueError("CartesianImpedanceController: the controlled model must hold all of "
-                             "the plant's velocities (the arm is the only free model)")
+            raise ValueError(
+                "CartesianImpedanceController: the controlled model must hold all of "
+                "the plant's velocities (the arm is the only free model)"
+            )
         self._nq, self._nv = nq, nv
-        self._q_posture = (np.asarray(q_posture, float) if q_posture is not None
-                           else plant.GetPositions(self._ctx).copy())
-        self._v_max = (np.asarray(velocity_limits, float) if velocity_limits is not None
-                       else np.asarray(plant.GetVelocityUpperLimits(), float))
-        self._tau_max = (np.asarray(effort_limits, float) if effort_limits is not None
-                         else np.asarray(plant.GetEffortUpperLimits(), float))
+        self._q_posture = (
+            np.asarray(q_posture, float) if q_posture is not None else plant.GetPositions(self._ctx).copy()
+        )
+        self._v_max = (
+            np.asarray(velocity_limits, float)
+            if velocity_limits is not None
+            else np.asarray(plant.GetVelocityUpperLimits(), float)
+        )
+        self._tau_max = (
+            np.asarray(effort_limits, float)
+            if effort_limits is not None
+            else np.asarray(plant.GetEffortUpperLimits(), float)
+        )
         if not np.all(np.isfinite(self._v_max)) or not np.all(np.isfinite(self._tau_max)):
             raise ValueError("CartesianImpedanceController needs finite velocity and effort limits")
         # Speed barrier: strong enough to stop a joint (tau_max per 10 % of v_max).
@@ -373,15 +429,15 @@ class CartesianImpedanceController(LeafSystem):
         self._torque_hook = torque_hook
         self.period = 1.0 / float(config.rate_hz)
 
-        self._X_port = self.DeclareAbstractInputPort(
-            "X_BT_desired", AbstractValue.Make(RigidTransform())).get_index()
+        self._X_port = self.DeclareAbstractInputPort("X_BT_desired", AbstractValue.Make(RigidTransform())).get_index()
         self._V_port = self.DeclareVectorInputPort("V_BT_desired", 6).get_index()
         self._A_port = self.DeclareVectorInputPort("A_BT_desired", 6).get_index()
         self._F_port = self.DeclareVectorInputPort("F_Tc_B_feedforward", 6).get_index()
         self._x_port = self.DeclareVectorInputPort("estimated_state", nq + nv).get_index()
         self._cmd_in = self.DeclareVectorInputPort("command", COMMAND_SIZE)
         self._X_in, self._V_in, self._A_in, self._F_in, self._x_in = (
-            self.get_input_port(i) for i in (self._X_port, self._V_port, self._A_port, self._F_port, self._x_port))
+            self.get_input_port(i) for i in (self._X_port, self._V_port, self._A_port, self._F_port, self._x_port)
+        )
         self._use_A = bool(getattr(config, "acceleration_feedforward", True))
         self._tau_state = self.DeclareDiscreteState(nv)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update_tau)
@@ -414,8 +470,7 @@ class CartesianImpedanceController(LeafSystem):
         J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, T, self._zero3, B, B)
         use_A = A_d is not None
         if use_A:
-            Jdv = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, T, self._zero3,
-                                                    B, B).get_coeffs()
+            Jdv = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, T, self._zero3, B, B).get_coeffs()
             M = plant.CalcMassMatrix(ctx)
         else:
             A_d, Jdv, M = self._zero6, self._zero6, self._zero_nn
@@ -423,11 +478,30 @@ class CartesianImpedanceController(LeafSystem):
         # Each pybind call costs several us here (cold caches): poses go in as [R | p] (3, 4),
         # and the orientation error (the rotation vector of R_d R^T, what Drake's
         # RotationMatrix.ToAngleAxis gives) is computed in the kernel.
-        return _law(J, x, X, X_d, np.asarray(V_d, float),
-                    np.asarray(F_ff, float) if use_F else self._zero6, use_F, self._ff_torque,
-                    plant.CalcGravityGeneralizedForces(ctx), use_A, np.asarray(A_d, float), Jdv, M,
-                    self._gain_table, self._R_BG is not None, self._R_G, self._K_n, self._D_n,
-                    self._pinv_damping, self._q_posture, self._v_margin, self._v_gain)
+        return _law(
+            J,
+            x,
+            X,
+            X_d,
+            np.asarray(V_d, float),
+            np.asarray(F_ff, float) if use_F else self._zero6,
+            use_F,
+            self._ff_torque,
+            plant.CalcGravityGeneralizedForces(ctx),
+            use_A,
+            np.asarray(A_d, float),
+            Jdv,
+            M,
+            self._gain_table,
+            self._R_BG is not None,
+            self._R_G,
+            self._K_n,
+            self._D_n,
+            self._pinv_damping,
+            self._q_posture,
+            self._v_margin,
+            self._v_gain,
+        )
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """tau clipped to the effort limits (np.clip(tau, -tau_max, tau_max))."""

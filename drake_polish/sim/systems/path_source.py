@@ -35,11 +35,14 @@ class PathSource(LeafSystem):
         # One path evaluation per time serves all three outputs (the controller reads them
         # together at 500 Hz).
         self._cache = self.DeclareCacheEntry(
-            "sample", ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros(3),) * 3),
-                                    calc=self._calc_sample), {self.time_ticket()})
+            "sample",
+            ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros(3),) * 3), calc=self._calc_sample),
+            {self.time_ticket()},
+        )
         ticket = {self._cache.ticket()}
-        self.DeclareAbstractOutputPort("X_BT_desired", lambda: AbstractValue.Make(RigidTransform()),
-                                       self._calc_X, prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort(
+            "X_BT_desired", lambda: AbstractValue.Make(RigidTransform()), self._calc_X, prerequisites_of_calc=ticket
+        )
         self.DeclareVectorOutputPort("V_BT_desired", 6, self._calc_V, prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("A_BT_desired", 6, self._calc_A, prerequisites_of_calc=ticket)
 

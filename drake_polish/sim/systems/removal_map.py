@@ -87,7 +87,8 @@ class RemovalMap(LeafSystem):
         self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         self._poses_port = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
         self._velocities_port = self.DeclareAbstractInputPort(
-            "body_spatial_velocities", plant.get_body_spatial_velocities_output_port().Allocate())
+            "body_spatial_velocities", plant.get_body_spatial_velocities_output_port().Allocate()
+        )
         self.DeclarePeriodicPublishEvent(self.period, 0.5 * self.period, self.sample)
 
     # -- access ----------------------------------------------------------------------------
@@ -122,8 +123,11 @@ class RemovalMap(LeafSystem):
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
-            sign = 1.0 if surface.id_M() in self._wheel_geometries else (
-                -1.0 if surface.id_N() in self._wheel_geometries else 0.0)
+            sign = (
+                1.0
+                if surface.id_M() in self._wheel_geometries
+                else (-1.0 if surface.id_N() in self._wheel_geometries else 0.0)
+            )
             if sign == 0.0:
                 continue
             F_n = float(sign * info.F_Ac_W().translational() @ n_W)  # pressing the wheel off the plate
@@ -140,13 +144,15 @@ class RemovalMap(LeafSystem):
             if not integral > 0.0:
                 continue
             speed = np.empty(tri_W.shape[0] * 3)
-            _tangential_slip_speeds(np.ascontiguousarray(tri_W.reshape(-1, 3)), n_W, M_WW, V_W, M_WP, V_P,
-                                    self._omega, speed)
+            _tangential_slip_speeds(
+                np.ascontiguousarray(tri_W.reshape(-1, 3)), n_W, M_WW, V_W, M_WP, V_P, self._omega, speed
+            )
             rate = (self.k_p * F_n / integral) * p * speed.reshape(-1, 3)
             rec.grid.deposit_triangles(xy, rate, dt)
             v_c = np.empty(1)
-            _tangential_slip_speeds(np.ascontiguousarray(surface.centroid().reshape(1, 3)), n_W, M_WW, V_W, M_WP,
-                                    V_P, self._omega, v_c)
+            _tangential_slip_speeds(
+                np.ascontiguousarray(surface.centroid().reshape(1, 3)), n_W, M_WW, V_W, M_WP, V_P, self._omega, v_c
+            )
             F_n_total += F_n
             Fv += F_n * float(v_c[0])
             w = area * p_mean
@@ -175,7 +181,7 @@ def _surface_triangles(surface) -> tuple[np.ndarray, np.ndarray]:
         faces, k = [], 0
         while k < len(data):
             n = data[k]
-            faces.append(data[k + 1:k + 1 + n])
+            faces.append(data[k + 1 : k + 1 + n])
             k += n + 1
     nv = mesh.num_vertices()
     verts = np.array([mesh.vertex(v) for v in range(nv)]).reshape(nv, 3)

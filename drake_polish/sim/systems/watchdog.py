@@ -54,8 +54,14 @@ class WatchdogCore:
     touches down at 48 N and settles at 40 N; extrapolated, it would trip).
     """
 
-    def __init__(self, config: SafetyConfig, period: float, s_end: float = 0.0,
-                 prediction_samples: float = 2.0, settle_s: float = 0.2):
+    def __init__(
+        self,
+        config: SafetyConfig,
+        period: float,
+        s_end: float = 0.0,
+        prediction_samples: float = 2.0,
+        settle_s: float = 0.2,
+    ):
         if not period > 0:
             raise ValueError(f"period must be > 0 (got {period})")
         self.config = config
@@ -95,8 +101,7 @@ class WatchdogCore:
             # Extrapolate only in settled contact: touch-down (from free air, or from the
             # sensor's zero before its first sample) is a transient that rises steeply and
             # settles; only the limit itself applies to it.
-            settled = (not math.isnan(x[_CONTACT_TIME])
-                       and t - x[_CONTACT_TIME] >= self.settle_s - 1e-9)
+            settled = not math.isnan(x[_CONTACT_TIME]) and t - x[_CONTACT_TIME] >= self.settle_s - 1e-9
             if x[_HAS_PREV] and x[_F_PREV] >= c.contact_threshold and settled:
                 predicted = F_n + self.prediction_samples * max(F_n - x[_F_PREV], 0.0)
             if F_n > c.max_normal_force or predicted > c.max_normal_force:
@@ -207,10 +212,12 @@ class ForceWatchdog(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, period, self._update)
         deps = {self.xd_ticket()}
         self.DeclareVectorOutputPort("stop", 1, self._calc_stop, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("retract_offset", 3, self._calc_offset,
-                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
-        self.DeclareVectorOutputPort("retract_velocity", 3, self._calc_velocity,
-                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.DeclareVectorOutputPort(
+            "retract_offset", 3, self._calc_offset, prerequisites_of_calc={self.xd_ticket(), self.time_ticket()}
+        )
+        self.DeclareVectorOutputPort(
+            "retract_velocity", 3, self._calc_velocity, prerequisites_of_calc={self.xd_ticket(), self.time_ticket()}
+        )
         self.DeclareStateOutputPort("events", self._state)
 
     @property
@@ -239,7 +246,8 @@ class ForceWatchdog(LeafSystem):
         s = self._phase.Eval(context)[0] if self._phase.HasValue(context) else 1.0
         F_n = float(f[0] * self._n_B[0] + f[1] * self._n_B[1] + f[2] * self._n_B[2])
         discrete_state.get_mutable_vector(self._state).SetFromVector(
-            self._core.update(x, context.get_time(), F_n, valid, s))
+            self._core.update(x, context.get_time(), F_n, valid, s)
+        )
 
     def _calc_stop(self, context, output):
         output.SetAtIndex(0, context.get_discrete_state(self._state).GetAtIndex(_TRIPPED))
@@ -306,21 +314,29 @@ class SafeCommand(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_latch)
         # The commands, computed once per (input, latch) and shared by the outputs.
         self._command = self.DeclareCacheEntry(
-            "command", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(COMMAND_SIZE)),
-                                     calc=self._calc_command),
-            {self.all_input_ports_ticket(), self.xd_ticket()})
+            "command",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(COMMAND_SIZE)), calc=self._calc_command),
+            {self.all_input_ports_ticket(), self.xd_ticket()},
+        )
         cmd = {self._command.ticket()}
-        self.DeclareVectorOutputPort("command", COMMAND_SIZE, lambda c, o: o.SetFromVector(self._command.Eval(c)),
-                                     prerequisites_of_calc=cmd)
-        self.DeclareAbstractOutputPort("X_BT_commanded", lambda: AbstractValue.Make(RigidTransform()),
-                                       self._calc_X, prerequisites_of_calc=cmd)
-        self.DeclareVectorOutputPort("V_BT_commanded", 6, lambda c, o: o.SetFromVector(self._command.Eval(c)[12:18]),
-                                     prerequisites_of_calc=cmd)
-        self.DeclareVectorOutputPort("A_BT_commanded", 6, lambda c, o: o.SetFromVector(self._command.Eval(c)[18:24]),
-                                     prerequisites_of_calc=cmd)
-        self.DeclareVectorOutputPort("F_Tc_B_feedforward_commanded", 6,
-                                     lambda c, o: o.SetFromVector(self._command.Eval(c)[24:30]),
-                                     prerequisites_of_calc=cmd)
+        self.DeclareVectorOutputPort(
+            "command", COMMAND_SIZE, lambda c, o: o.SetFromVector(self._command.Eval(c)), prerequisites_of_calc=cmd
+        )
+        self.DeclareAbstractOutputPort(
+            "X_BT_commanded", lambda: AbstractValue.Make(RigidTransform()), self._calc_X, prerequisites_of_calc=cmd
+        )
+        self.DeclareVectorOutputPort(
+            "V_BT_commanded", 6, lambda c, o: o.SetFromVector(self._command.Eval(c)[12:18]), prerequisites_of_calc=cmd
+        )
+        self.DeclareVectorOutputPort(
+            "A_BT_commanded", 6, lambda c, o: o.SetFromVector(self._command.Eval(c)[18:24]), prerequisites_of_calc=cmd
+        )
+        self.DeclareVectorOutputPort(
+            "F_Tc_B_feedforward_commanded",
+            6,
+            lambda c, o: o.SetFromVector(self._command.Eval(c)[24:30]),
+            prerequisites_of_calc=cmd,
+        )
 
     def _stopped(self, context) -> bool:
         return self._stop.Eval(context)[0] > 0.5
@@ -341,8 +357,7 @@ class SafeCommand(LeafSystem):
         if x[0] or not self._stopped(context):
             return
         X = self._desired_pose(context)
-        discrete_state.get_mutable_vector(self._latch).SetFromVector(
-            np.concatenate([[1.0], X[:, 3], X[:, :3].ravel()]))
+        discrete_state.get_mutable_vector(self._latch).SetFromVector(np.concatenate([[1.0], X[:, 3], X[:, :3].ravel()]))
 
     def _calc_command(self, context, output):
         c = np.zeros(COMMAND_SIZE)
@@ -391,8 +406,19 @@ class SafetyHandles:
         return self.watchdog.metrics(self.watchdog.GetMyContextFromRoot(root_context))
 
 
-def add_safety(builder, config: SafetyConfig, ft_sensor, phase_port, n_B, period: float, s_end: float,
-               X_port, V_port, A_port, F_ff_port=None) -> SafetyHandles:
+def add_safety(
+    builder,
+    config: SafetyConfig,
+    ft_sensor,
+    phase_port,
+    n_B,
+    period: float,
+    s_end: float,
+    X_port,
+    V_port,
+    A_port,
+    F_ff_port=None,
+) -> SafetyHandles:
     """Adds a ForceWatchdog (fed by the F/T sensor's F_Tc_B and sample_valid and the skill's
     phase) and a SafeCommand gating the skill's commands X, V, A and the force feed-forward
     (None: no feed-forward). Connect `handles.command_ports()` to the controller. When X, V
@@ -406,8 +432,12 @@ def add_safety(builder, config: SafetyConfig, ft_sensor, phase_port, n_B, period
     command = builder.AddSystem(SafeCommand(period=period))
     command.set_name("safe_command")
     source = X_port.get_system()
-    if (source.HasOutputPort("motion") and V_port.get_system() is source and A_port.get_system() is source
-            and source.GetOutputPort("motion").size() == MOTION_SIZE):
+    if (
+        source.HasOutputPort("motion")
+        and V_port.get_system() is source
+        and A_port.get_system() is source
+        and source.GetOutputPort("motion").size() == MOTION_SIZE
+    ):
         # X, V and A of one system that also outputs them bundled (CartesianDmpSystem): one pull.
         builder.Connect(source.GetOutputPort("motion"), command.GetInputPort("desired_motion"))
     else:

@@ -29,8 +29,9 @@ def felt_friction_force(Fn: float, v_slip_W, n_W, mu: float) -> np.ndarray:
     """Sliding friction (3,) on the felt: magnitude mu * Fn, opposite the tangential part of
     the felt's velocity relative to the plate (v_slip_W), n_W the unit contact normal."""
     f = np.empty(3)
-    _slip_friction(float(Fn), np.ascontiguousarray(v_slip_W, dtype=float),
-                   np.ascontiguousarray(n_W, dtype=float), float(mu), f)
+    _slip_friction(
+        float(Fn), np.ascontiguousarray(v_slip_W, dtype=float), np.ascontiguousarray(n_W, dtype=float), float(mu), f
+    )
     return f
 
 
@@ -103,8 +104,11 @@ def _contact_friction(c_W, F_W, sign, X_WW, V_W, X_WP, V_P, omega, mu, out, tota
     _felt_velocity(w, r, rP, V_W, V_P, v)
     f = np.empty(3)
     _slip_friction(Fn, v, n, mu, f)
-    torque = -(X_WW[0, 0] * (r[1] * f[2] - r[2] * f[1]) + X_WW[1, 0] * (r[2] * f[0] - r[0] * f[2])
-               + X_WW[2, 0] * (r[0] * f[1] - r[1] * f[0]))
+    torque = -(
+        X_WW[0, 0] * (r[1] * f[2] - r[2] * f[1])
+        + X_WW[1, 0] * (r[2] * f[0] - r[0] * f[2])
+        + X_WW[2, 0] * (r[0] * f[1] - r[1] * f[0])
+    )
     for i in range(3):
         out[i] = 0.0
         out[3 + i] = f[i]
@@ -163,8 +167,7 @@ class WheelFriction(LeafSystem):
     sampled, so the friction lags the contact by one plant step.
     """
 
-    def __init__(self, station, friction_coefficient: float | None = None,
-                 spindle_rpm: float | None = None):
+    def __init__(self, station, friction_coefficient: float | None = None, spindle_rpm: float | None = None):
         super().__init__()
         plant = station.plant
         self._mu = station.friction_coefficient if friction_coefficient is None else float(friction_coefficient)
@@ -180,34 +183,43 @@ class WheelFriction(LeafSystem):
         welded = plant.GetBodiesWeldedTo(plant.world_body()) if plant.is_finalized() else []
         self._plate_moves = station.plate_body.index() not in {b.index() for b in welded}
         if not self._plate_moves:
-            self._X_WP_welded = plant.EvalBodyPoseInWorld(plant.CreateDefaultContext(),
-                                                          station.plate_body).GetAsMatrix34()
+            self._X_WP_welded = plant.EvalBodyPoseInWorld(
+                plant.CreateDefaultContext(), station.plate_body
+            ).GetAsMatrix34()
         self._V_zero = np.zeros(6)
 
-        self._contact_port = self.DeclareAbstractInputPort(
-            "contact_results", AbstractValue.Make(ContactResults()))
-        self._poses_port = self.DeclareAbstractInputPort(
-            "body_poses", plant.get_body_poses_output_port().Allocate())
+        self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self._poses_port = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
         self._velocities_port = self.DeclareAbstractInputPort(
-            "body_spatial_velocities", plant.get_body_spatial_velocities_output_port().Allocate())
+            "body_spatial_velocities", plant.get_body_spatial_velocities_output_port().Allocate()
+        )
         self._state_port = self.DeclareVectorInputPort("state", plant.get_state_output_port().size())
         self._kinematics = plant.CreateDefaultContext()  # owned: the wheel's pose from the state
 
         # (friction_force_W, spindle_load_torque, applied forces): computed once per step.
         self._forces_cache = self.DeclareCacheEntry(
-            "friction", ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros(3), 0.0, [])),
-                                      calc=self._calc_friction),
-            {self.all_input_ports_ticket()})
+            "friction",
+            ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros(3), 0.0, [])), calc=self._calc_friction),
+            {self.all_input_ports_ticket()},
+        )
         self.DeclareAbstractOutputPort(
-            "applied_spatial_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
-            self._calc_applied_forces, prerequisites_of_calc={self._forces_cache.ticket()})
+            "applied_spatial_force",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc_applied_forces,
+            prerequisites_of_calc={self._forces_cache.ticket()},
+        )
         self.DeclareVectorOutputPort(
-            "spindle_load_torque", 1,
+            "spindle_load_torque",
+            1,
             lambda c, o: o.SetAtIndex(0, self._forces_cache.Eval(c)[1]),
-            prerequisites_of_calc={self._forces_cache.ticket()})
+            prerequisites_of_calc={self._forces_cache.ticket()},
+        )
         self.DeclareVectorOutputPort(
-            "friction_force_W", 3, lambda c, o: o.SetFromVector(self._forces_cache.Eval(c)[0]),
-            prerequisites_of_calc={self._forces_cache.ticket()})
+            "friction_force_W",
+            3,
+            lambda c, o: o.SetFromVector(self._forces_cache.Eval(c)[0]),
+            prerequisites_of_calc={self._forces_cache.ticket()},
+        )
 
     def _wheel_contacts(self, results: ContactResults) -> list:
         """(point, force, sign) for each contact involving the wheel: sign * force acts on the
