@@ -164,8 +164,10 @@ def page(runs: dict[str, Path]) -> str:
                 + ", ".join(f"{k} {v:.0f} s" for k, v in t.items() if isinstance(v, (int, float)))
                 + ".\n"
             )
-    L.append("Stage times are wall times as measured, on the machine as it was (other jobs may have "
-             "shared its 2 cores); docs/performance.md has the quiet-machine benchmarks.\n")
+    L.append(
+        "Stage times are wall times as measured, on the machine as it was (other jobs may have "
+        "shared its 2 cores); docs/performance.md has the quiet-machine benchmarks.\n"
+    )
     L.append("## Training seeds and variants\n")
     for name, run in runs.items():
         L += ablations(name, run)
