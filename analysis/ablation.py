@@ -133,17 +133,14 @@ def _main(argv) -> int:
     # over it; a bad --set fails here, before any work
     base = load_training_config(data=args.overrides, defaults=paper_training_config(scenario, "pmdrnn", run_epochs, 0))
     log = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
+    env_files = {e.parent.name: e for e in envs}  # the scenario each environment is evaluated in
     if args.scenario_overrides:
         from drake_polish.scenario import save_scenario
 
-        moved = []
-        for env in envs:
-            path = args.out / "scenarios" / f"{env.parent.name}.yaml"
+        for name, env in env_files.items():
+            path = args.out / "scenarios" / f"{name}.yaml"
             save_scenario(load_scenario(env, data=args.scenario_overrides), path)  # a bad --scenario-set fails here
-            moved.append(path)
-        env_files = dict(zip([e.parent.name for e in envs], moved))
-    else:
-        env_files = {e.parent.name: e for e in envs}
+            env_files[name] = path
     train_jobs, eval_jobs = [], []
     for seed in args.seeds:
         d = args.out / f"seed_{seed}"

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from drake_polish.errors import InputError, exit_code
 from drake_polish.fileio import read_json, write_text
+from drake_polish.study.layout import CONTROLLERS, RunLayout
 
 # The reproduction before the fixes of issue 16 (fake first force sample, two samples of
 # loop delay): docs/results_before_issue16.md's headline table and seed spreads.
@@ -41,7 +42,6 @@ PAPER = {
     "force": {"pmnn": 1.83, "pmdrnn": 1.47},
     "first_half": (2.14, 1.51),
 }
-CONTROLLERS = ("none", "linear", "pmnn", "pmdrnn", "force_pi")
 
 
 def _f(v, digits=2) -> str:
@@ -55,7 +55,7 @@ def _pair(a, b, digits=4) -> str:
 
 
 def _read_report(run: Path) -> dict:
-    path = run / "report.json"
+    path = RunLayout(run).report_json
     if not path.is_file():
         raise InputError(path, "no report.json: run `drake-polish reproduce` (or analysis/report.py) on it first")
     return read_json(path)

@@ -272,12 +272,12 @@ def corrected_target(skill, skill_dir, t, p, smoothing=None) -> tuple[np.ndarray
     """
     C = skill.dmp.target_coupling(t, p, smoothing=smoothing)[:, :3]
     reference = nominal_target_coupling(skill_dir, smoothing)
-    if reference is None:
-        return first_row_held(C), "none"
-    if C.shape[0] > reference.shape[0]:
-        # Past the nominal demonstration there is no residual to remove.
-        reference = np.concatenate([reference, np.zeros((C.shape[0] - reference.shape[0], 3))])
-    return first_row_held(C - reference[: C.shape[0]]), "nominal demonstration"
+    if reference is not None:
+        if C.shape[0] > reference.shape[0]:
+            # Past the nominal demonstration there is no residual to remove.
+            reference = np.concatenate([reference, np.zeros((C.shape[0] - reference.shape[0], 3))])
+        C = C - reference[: C.shape[0]]
+    return first_row_held(C), ("none" if reference is None else "nominal demonstration")
 
 
 def first_row_held(C: np.ndarray) -> np.ndarray:

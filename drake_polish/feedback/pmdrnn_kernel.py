@@ -52,6 +52,8 @@ import numpy as np
 import torch
 from numba import njit
 
+from drake_polish.feedback.layers import diagonal_as_full
+
 LANES = 8  # sequences per lockstep group of the C kernel (_pmdrnn_lanes.c's LANES)
 NUMBA_ENV = "DRAKE_POLISH_NUMBA_KERNEL"  # set to 1: always the numba kernel
 THREADS_ENV = "DRAKE_POLISH_KERNEL_THREADS"  # the C kernel's threads: 1 (default) or 2
@@ -445,9 +447,7 @@ def pmdrnn_sse_grad(
     nC = WC1.shape[1]
     nX = nI + 2 * nC
     if diagonal:  # the full kernel on [diag(u_r); diag(u_z); diag(u_h)] (exact, see the module docstring)
-        u = U
-        U = np.zeros((H3, H), U.dtype)
-        U[np.arange(H3), np.tile(np.arange(H), 3)] = u
+        U = diagonal_as_full(torch.from_numpy(np.ascontiguousarray(U))).numpy()
     R = int(lengths[idx].sum())
     dt = X.dtype
     XIN = np.empty((R, nX), dt)

@@ -52,6 +52,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, DiscreteTimeDelay, LogVectorOutput
 
 from drake_polish.dmp import CartesianDmp, ExpectedForce, Skill, fit_parameters
+from drake_polish.dmp import quaternion as quat
 from drake_polish.dmp.basis import phase
 from drake_polish.errors import InputError
 from drake_polish.feedback import load_feedback
@@ -352,10 +353,7 @@ def collect_log(handles: PolishingHandles, context, t_end: float) -> dict:
     p, q = tcp_poses(st, qj)
     n_B = handles.n_B
     desired = data["desired_pose"]
-    q_des = desired[:, 3:7].copy()
-    if q_des.shape[0] > 1:
-        flips = np.einsum("ij,ij->i", q_des[1:], q_des[:-1]) < 0
-        q_des[1:] *= np.cumprod(np.where(flips, -1.0, 1.0))[:, None]
+    q_des = quat.make_continuous(desired[:, 3:7])
     return {
         "t": t,
         "p": p,
@@ -381,12 +379,18 @@ def collect_log(handles: PolishingHandles, context, t_end: float) -> dict:
     }
 
 
+def sensor_reading_rows(F_n) -> np.ndarray:
+    """(n,) bool: the rows that hold a sensor reading. Before its first reading (no approach:
+    the plant has not stepped yet) the sensor outputs exactly zero, a value no reading takes."""
+    return np.asarray(F_n) != 0.0
+
+
 def polishing_metrics(log: dict) -> dict:
     """metrics.force_metrics of the logged normal force against F_expected's normal part,
     from the sensor's first reading on: t = 0 after an approach (its last reading, carried
     over by hand_over); t = one period without one (before the plant's first step there is
     no reading, and the sensor outputs exactly zero, a value no reading takes)."""
-    valid = np.asarray(log["F_n"]) != 0.0
+    valid = sensor_reading_rows(log["F_n"])
     return _metrics.force_metrics(log["t"][valid], log["F_n"][valid], log["F_n_expected"][valid])
 
 

@@ -47,7 +47,6 @@ from pydrake.systems.primitives import (
     LinearSystem,
     Multiplexer,
     Sine,
-    ZeroOrderHold,
 )
 
 # The ideal felt's press at its calibration depth (models/tool/README.md, `press --depth 0.00125`).
@@ -345,17 +344,14 @@ def connect_torque(builder, scenario, torque_port, actuation_port):
     late when n > 0: the arm then applies during [t_k, t_k+1) the torque computed at t_(k-n)
     instead of t_k. The impedance controller's torque is a state output updated at the cycle
     instants, and a same-rate discrete system sampling it at t_k reads the value before that
-    instant's update, one cycle already; so n = 1 is a ZeroOrderHold of one cycle and n >= 2
-    Drake's DiscreteTimeDelay of n - 1 steps (tests/sim/test_contact_realism.py)."""
+    instant's update, one cycle already; so the delay is Drake's DiscreteTimeDelay of n - 1
+    steps (n = 1: zero steps, a one-cycle hold; tests/sim/test_contact_realism.py)."""
     n = scenario.controller.command_delay_cycles
     if n <= 0:
         builder.Connect(torque_port, actuation_port)
         return None
     period = 1.0 / scenario.controller.rate_hz
-    if n == 1:
-        delay = builder.AddNamedSystem("command_delay", ZeroOrderHold(period, torque_port.size()))
-    else:
-        delay = builder.AddNamedSystem("command_delay", DiscreteTimeDelay(period, n - 1, torque_port.size()))
+    delay = builder.AddNamedSystem("command_delay", DiscreteTimeDelay(period, n - 1, torque_port.size()))
     builder.Connect(torque_port, delay.get_input_port())
     builder.Connect(delay.get_output_port(), actuation_port)
     return delay

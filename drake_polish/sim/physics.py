@@ -22,6 +22,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ZeroOrderHold
 from tqdm import tqdm
 
+from drake_polish.dmp import quaternion as quat
 from drake_polish.dmp.basis import phase
 from drake_polish.scenario import Scenario
 from drake_polish.sim.contact_realism import add_sensor_filter, connect_torque
@@ -115,11 +116,7 @@ def tcp_poses(station: Station, joint_positions: np.ndarray) -> tuple[np.ndarray
         X = plant.CalcRelativeTransform(ctx, station.base_frame, station.tcp_frame)
         p[k] = X.translation()
         q[k] = X.rotation().ToQuaternion().wxyz()
-    if n > 1:  # one hemisphere: consecutive quaternions of a smooth motion
-        flips = np.einsum("ij,ij->i", q[1:], q[:-1]) < 0
-        sign = np.cumprod(np.where(flips, -1.0, 1.0))
-        q[1:] *= sign[:, None]
-    return p, q
+    return p, quat.make_continuous(q)  # one hemisphere: consecutive quaternions of a smooth motion
 
 
 def advance_with_progress(

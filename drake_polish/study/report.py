@@ -30,7 +30,7 @@ import numpy as np
 
 from drake_polish.errors import InputError
 from drake_polish.fileio import atomic_path, read_json, write_json, write_text
-from drake_polish.sim.closed_loop import polishing_metrics
+from drake_polish.sim.closed_loop import polishing_metrics, sensor_reading_rows
 from drake_polish.sim.removal import centreline, load_removal, removal_metrics
 from drake_polish.study.layout import ARCHS, CONTROLLERS, DATASETS, RunLayout
 
@@ -257,7 +257,7 @@ def force_rmse(t: np.ndarray, desired: np.ndarray, actual: np.ndarray) -> dict:
     one definition the closed loop's metrics.json uses (from the sensor's first reading on),
     plus the times of the window."""
     m = polishing_metrics({"t": t, "F_n": actual, "F_n_expected": desired})
-    tv = t[np.asarray(actual) != 0.0]
+    tv = t[sensor_reading_rows(actual)]
     dt = float(np.median(np.diff(tv))) if tv.size > 1 else 0.0
     m["pass_start_s"] = float(tv[0]) if tv.size else float("nan")
     m["first_half_end_s"] = float(tv[0] + 0.5 * (tv[-1] - tv[0] + dt)) if tv.size else float("nan")
