@@ -19,16 +19,15 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from drake_polish.commands import add_scenario_arguments, scenario_from_args
 from drake_polish.errors import InputError
 from drake_polish.scenario import Scenario
-from drake_polish.sim.contact_realism import add_sensor_filter
-from drake_polish.sim.physics import FRICTION_PERIOD
+from drake_polish.sim.physics import add_ft_sensor, add_sampled_ft_sensor
 from drake_polish.sim.station import Station, add_station, tcp_ik
 from drake_polish.sim.systems.ft_sensor import FtSensor
-from drake_polish.sim.systems.wheel_friction import WheelFriction
+from drake_polish.sim.systems.wheel_friction import WheelFriction, connect_wheel_friction
 
 HELP = "hold the wheel pressed into the plate (--depth or --force) and print the steady contact as JSON"
 
@@ -215,29 +214,12 @@ def build_press(
     kp, kd = (HOLD_KP * STEP_STIFFNESS_SCALE, HOLD_KD * np.sqrt(STEP_STIFFNESS_SCALE)) if stiff else (HOLD_KP, HOLD_KD)
     station = add_station(builder, scenario, joint_pd_gains=(kp, kd))
     plant = station.plant
-    ft_fast = builder.AddNamedSystem("ft_sensor_fast", FtSensor(station, scenario.sensor, period=0.0))
-    ft = builder.AddNamedSystem("ft_sensor", FtSensor(station, scenario.sensor, seed=scenario.random_seed))
     friction = builder.AddNamedSystem("wheel_friction", WheelFriction(station))
-    hold = builder.AddNamedSystem("press_hold", PressHold(station, scenario.plant_config.time_step, depth, force))
-    for sensor in (ft_fast, ft):
-        builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
-        builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
-    builder.Connect(plant.get_contact_results_output_port(), friction.GetInputPort("contact_results"))
-    builder.Connect(plant.get_body_poses_output_port(), friction.GetInputPort("body_poses"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(), friction.GetInputPort("body_spatial_velocities"))
+    connect_wheel_friction(builder, plant, friction)
     builder.Connect(friction.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
-    if scenario.sensor.filter_order > 0:  # the sensor's plant-rate filter (contact_realism)
-        ft = builder.AddNamedSystem(
-            "ft_sensor_filtered", FtSensor(station, scenario.sensor, seed=scenario.random_seed, filtered=True)
-        )
-        builder.Connect(plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
-        builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
-        f_hold = builder.AddNamedSystem("friction_force_hold", ZeroOrderHold(FRICTION_PERIOD, 3))
-        builder.Connect(friction.GetOutputPort("friction_force_W"), f_hold.get_input_port())
-        sensor_filter, mux = add_sensor_filter(builder, station, scenario, f_hold.get_output_port())
-        builder.Connect(sensor_filter.system.get_output_port(), ft.GetInputPort("filtered"))
-        builder.Connect(mux.get_output_port(0), ft.GetInputPort("filter_input"))
-        builder.Connect(plant.get_state_output_port(station.arm), ft.GetInputPort("arm_state"))
+    hold = builder.AddNamedSystem("press_hold", PressHold(station, scenario.plant_config.time_step, depth, force))
+    ft_fast = add_ft_sensor(builder, station, scenario, name="ft_sensor_fast", period=0.0)
+    ft, _, _ = add_sampled_ft_sensor(builder, station, scenario, friction)  # filtered as configured
     loggers = {}
     if log:
         loggers["fast"] = LogVectorOutput(ft_fast.GetOutputPort("F_Tc_B"), builder, scenario.plant_config.time_step)

@@ -35,6 +35,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.math import RealDiscreteLyapunovEquation
 from pydrake.multibody.tree import (
     FixedOffsetFrame,
     PdControllerGains,
@@ -282,7 +283,7 @@ def add_sensor_filter(builder, station, scenario, friction_force_port):
     builder.Connect(station.plant.get_generalized_contact_forces_output_port(station.arm), mux.get_input_port(0))
     builder.Connect(friction_force_port, mux.get_input_port(1))
     builder.Connect(mux.get_output_port(0), lin.get_input_port())
-    return SensorFilter(system=lin, A=A, B=B, mux=mux), mux
+    return SensorFilter(system=lin, A=A, B=B, mux=mux)
 
 
 class NoiseFilter:
@@ -300,16 +301,10 @@ class NoiseFilter:
         self.C, self.D = C[0], float(D[0, 0])
         self.AN = np.linalg.matrix_power(A, N)
         self.G = (np.linalg.matrix_power(A, N - 1) @ B)[:, 0]
-        Q = np.zeros((self.n, self.n))
-        for i in range(1, N):
-            v = np.linalg.matrix_power(A, N - 1 - i) @ B
-            Q += v @ v.T
-        P = np.zeros((self.n, self.n))
-        for _ in range(100000):
-            P_next = A @ P @ A.T + B @ B.T
-            if np.max(np.abs(P_next - P)) < 1e-15:
-                break
-            P = P_next
+        # The noise the state gathers over the N - 1 steps after a sample, and the stationary
+        # covariance P = A P A^T + B B^T (Drake's solver takes A^T X A - X + Q = 0).
+        Q = sum(v @ v.T for v in (np.linalg.matrix_power(A, N - 1 - i) @ B for i in range(1, N)))
+        P = RealDiscreteLyapunovEquation(A.T, B @ B.T)
         self.LQ = np.linalg.cholesky(Q + 1e-15 * np.eye(self.n))
         self.LP = np.linalg.cholesky(P + 1e-15 * np.eye(self.n))
 
@@ -327,12 +322,14 @@ class NoiseFilter:
 
 def carry_filter_state(filter_a: SensorFilter, context_a, filter_b: SensorFilter, context_b) -> None:
     """Hands the filter's state over from one diagram (ended at its time t_end) to the next
-    (starting at 0): the new plant's sampled ports read zero at its first step, so the state
-    is set so that one step with zero input lands where a step with u_a (the old diagram's
-    input at t_end) would have: x_b = x_a + A^-1 B u_a."""
+    (starting at 0, its other states already carried): the new plant's sampled ports read
+    zero at its first step, so the state is set so that one step with the new diagram's input
+    u_b lands where a step with u_a (the old diagram's input at t_end) would have:
+    x_b = x_a + A^-1 B (u_a - u_b)."""
     x_a = filter_a.system.GetMyContextFromRoot(context_a).get_discrete_state_vector().value()
     u_a = filter_a.mux.get_output_port(0).Eval(filter_a.mux.GetMyContextFromRoot(context_a))
-    x_b = x_a + np.linalg.solve(filter_a.A, filter_a.B @ np.asarray(u_a, float))
+    u_b = filter_b.mux.get_output_port(0).Eval(filter_b.mux.GetMyContextFromRoot(context_b))
+    x_b = x_a + np.linalg.solve(filter_a.A, filter_a.B @ (np.asarray(u_a, float) - np.asarray(u_b, float)))
     filter_b.system.GetMyMutableContextFromRoot(context_b).SetDiscreteState(x_b)
 
 

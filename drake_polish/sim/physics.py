@@ -39,6 +39,7 @@ class PhysicsHandles:
     friction: WheelFriction
     friction_hold: object = None  # ZeroOrderHold of the friction forces (or None)
     sensor_filter: object = None  # contact_realism.SensorFilter (scenario.sensor.filter_order > 0)
+    friction_force_hold: object = None  # ZeroOrderHold of the friction force into the sensor's filter
     command_delay: object = None  # DiscreteTimeDelay (scenario.controller.command_delay_cycles > 0)
 
 
@@ -69,32 +70,47 @@ def add_polishing_physics(
         builder.Connect(hold.get_output_port(), applied)
     else:
         builder.Connect(friction.GetOutputPort("applied_spatial_force"), applied)
-    sensor_filter = None
-    if scenario.sensor.filter_order > 0:
-        f_hold = builder.AddNamedSystem(
-            "friction_force_hold", ZeroOrderHold(max(friction_period, 0.0) or scenario.plant_config.time_step, 3)
-        )
-        builder.Connect(friction.GetOutputPort("friction_force_W"), f_hold.get_input_port())
-        sensor_filter, filter_input = add_sensor_filter(builder, station, scenario, f_hold.get_output_port())
-    ft = add_ft_sensor(builder, station, scenario, name="ft_sensor", sensor_filter=sensor_filter)
-    if sensor_filter is not None:
-        builder.Connect(sensor_filter.system.get_output_port(), ft.GetInputPort("filtered"))
-        builder.Connect(filter_input.get_output_port(0), ft.GetInputPort("filter_input"))
-        builder.Connect(station.plant.get_state_output_port(station.arm), ft.GetInputPort("arm_state"))
+    ft, sensor_filter, force_hold = add_sampled_ft_sensor(builder, station, scenario, friction, friction_period)
     return PhysicsHandles(
-        station=station, ft_sensor=ft, friction=friction, friction_hold=hold, sensor_filter=sensor_filter
+        station=station,
+        ft_sensor=ft,
+        friction=friction,
+        friction_hold=hold,
+        sensor_filter=sensor_filter,
+        friction_force_hold=force_hold,
     )
 
 
+def add_sampled_ft_sensor(builder, station, scenario, friction, friction_period: float = FRICTION_PERIOD):
+    """The skill loop's F/T sensor ("ft_sensor", the scenario's rate, noise and faults) and,
+    when scenario.sensor.filter_order > 0, the plant-rate filter it samples, fed with the arm's
+    contact forces and the felt's friction force held at friction_period (first sample at t =
+    period, as the friction applied to the plant, so that both carry the hand-over's friction
+    through the first plant steps). Returns (sensor, SensorFilter or None, the friction
+    force's hold or None)."""
+    sensor_filter = force_hold = None
+    if scenario.sensor.filter_order > 0:
+        period = friction_period if friction_period > 0 else scenario.plant_config.time_step
+        force_hold = builder.AddNamedSystem("friction_force_hold", ZeroOrderHold(period, 3, period))
+        builder.Connect(friction.GetOutputPort("friction_force_W"), force_hold.get_input_port())
+        sensor_filter = add_sensor_filter(builder, station, scenario, force_hold.get_output_port())
+    ft = add_ft_sensor(builder, station, scenario, name="ft_sensor", sensor_filter=sensor_filter)
+    return ft, sensor_filter, force_hold
+
+
 def add_ft_sensor(builder, station, scenario, name, period=None, sensor_filter=None) -> FtSensor:
-    """An FtSensor wired to the plant (period None: the scenario's rate; 0: direct feedthrough).
-    sensor_filter: the plant-rate filter it samples (its ports are connected by the caller)."""
+    """An FtSensor wired to the plant (period None: the scenario's rate; 0: direct feedthrough),
+    sampling `sensor_filter` (contact_realism.SensorFilter) when given."""
     ft = builder.AddSystem(
         FtSensor(station, scenario.sensor, seed=scenario.random_seed, period=period, filtered=sensor_filter is not None)
     )
     ft.set_name(name)
     builder.Connect(station.plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
     builder.Connect(station.plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
+    if sensor_filter is not None:
+        builder.Connect(sensor_filter.system.get_output_port(), ft.GetInputPort("filtered"))
+        builder.Connect(sensor_filter.mux.get_output_port(0), ft.GetInputPort("filter_input"))
+        builder.Connect(station.plant.get_state_output_port(station.arm), ft.GetInputPort("arm_state"))
     return ft
 
 

@@ -221,3 +221,35 @@ def test_command_delay_lags_by_whole_cycles():
         d, tn, yn = build(n)
         assert d.get_name() == "command_delay" and np.array_equal(t, tn)
         assert np.array_equal(yn[n:], y0[:-n]) and np.all(yn[: n + 1] == 0.0)
+
+
+def test_hand_over_carries_the_filtered_reading_and_the_filters_friction():
+    """A skill loop started in contact on the realistic station: its sample 0 is the approach's
+    last reading through the sensor's filter (not the unfiltered wrench), and the friction
+    force held into the filter is the approach's, not the fresh plant's zero."""
+    from pydrake.systems.analysis import Simulator
+
+    from drake_polish.sim.approach import run_approach
+    from drake_polish.sim.closed_loop import build_polishing_diagram, drawing_skill, hand_over
+
+    quiet = "sensor: {noise_std: [0, 0, 0, 0, 0, 0], resolution: [0, 0, 0, 0, 0, 0]}"
+    s = load_scenario(REALISTIC, data=quiet)
+    skill = drawing_skill(s)
+    approach = run_approach(s, skill)
+    ft_a = approach.handles.physics.ft_sensor
+    ctx_a = ft_a.GetMyContextFromRoot(approach.context)
+    filtered, unfiltered = ft_a.signal(ctx_a), ft_a.true_wrench(ctx_a)
+    assert np.max(np.abs(filtered - unfiltered)) > 0.1  # the filter matters here (runout ripple)
+
+    diagram, h = build_polishing_diagram(s, skill)
+    ctx = Simulator(diagram).get_mutable_context()
+    hand_over(approach, h, ctx)
+    ft = h.physics.ft_sensor
+    F0 = ft.GetOutputPort("F_Tc_B").Eval(ft.GetMyContextFromRoot(ctx))
+    np.testing.assert_allclose(F0, filtered + np.asarray(s.sensor.bias), atol=1e-9)
+    hold_a = approach.handles.physics.friction_force_hold
+    hold = h.physics.friction_force_hold
+    f_a = hold_a.get_output_port().Eval(hold_a.GetMyContextFromRoot(approach.context))
+    f_b = hold.get_output_port().Eval(hold.GetMyContextFromRoot(ctx))
+    assert np.linalg.norm(f_a) > 1.0
+    np.testing.assert_array_equal(f_b, f_a)

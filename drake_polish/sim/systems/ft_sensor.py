@@ -416,15 +416,24 @@ class FtSensor(LeafSystem):
         out[:3] += y[6:9] - u[6:9]
         return out
 
-    def carry_sample(self, context, true_wrench) -> None:
-        """Takes the sample due at the context's time from `true_wrench` (6,) instead of the
-        plant: a loop started in contact (diagram.hand_over) carries the reading its
-        predecessor ended on, which the fresh plant cannot give before its first step."""
-        x = context.get_discrete_state(self._state).value().copy()
-        x[_K] = sample_index(context.get_time(), self._period)
-        context.get_mutable_discrete_state(self._state).SetFromVector(
-            self._faults.update(x, np.asarray(true_wrench, float))
-        )
+    def signal(self, context) -> np.ndarray | None:
+        """The wrench the sensor samples (6,), before noise and faults: the true wrench, through
+        the plant-rate filter when filtered (filter_correction); None before the plant's first
+        step."""
+        w = self.true_wrench(context)
+        if w is not None and self._filtered:
+            w = w + self.filter_correction(context)
+        return w
+
+    def carry_sample(self, context, signal) -> None:
+        """Takes the sample due at the context's time from `signal` (6,, another sensor's
+        `signal`) instead of the plant: a loop started in contact (diagram.hand_over) carries
+        the reading its predecessor ended on, which the fresh plant cannot give before its first
+        step. The sample gets this sensor's own noise and faults, as any other."""
+        x, xn = self._sample(self._states(context), context.get_time(), np.asarray(signal, float))
+        context.get_mutable_discrete_state(self._state).SetFromVector(x)
+        if self._filtered:
+            context.get_mutable_discrete_state(self._noise_state).SetFromVector(xn)
 
     def _calc_direct_wrench(self, context, output):
         w = self.true_wrench(context)
@@ -433,37 +442,32 @@ class FtSensor(LeafSystem):
     def _latest(self, context) -> np.ndarray:
         return self._sample_cache.Eval(context)
 
-    def _calc_latest_sample(self, context, value):
-        if self._filtered:
-            return self._calc_latest_filtered(context, value)
+    def _states(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """(SensorFaults' vector, the filtered noise's state; empty when not filtered)."""
         x = context.get_discrete_state(self._state).value()
+        xn = context.get_discrete_state(self._noise_state).value() if self._filtered else np.zeros(0)
+        return x, xn
+
+    def _sample(self, states, t: float, signal: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The states after the sample due at t reads `signal` (None: no reading yet)."""
+        x, xn = states
+        x = x.copy()
+        k = sample_index(t, self._period)
+        x[_K] = k
+        if self._filtered and signal is not None:
+            noise, xn = self._noise.step(xn, np.random.default_rng([self._seed, k, 2]))
+            signal = signal + noise
+        return self._faults.update(x, signal), xn
+
+    def _calc_latest_sample(self, context, value):
+        x, xn = self._states(context)
         t = context.get_time()
         if sample_due(t, self._period, x[_K]):
-            x = x.copy()
-            x[_K] = sample_index(t, self._period)
-            w = self.true_wrench(context)
-            if self._filtered and w is not None:
-                w = w + self.filter_correction(context)
-            x = self._faults.update(x, w)
-        value.set_value(x)
+            x, xn = self._sample((x, xn), t, self.signal(context))
+        value.set_value(np.concatenate([x, xn]))
 
     def _calc_sampled_wrench(self, context, output):
         output.SetFromVector(self._latest(context)[_OUT])
-
-    def _calc_latest_filtered(self, context, value):
-        x = context.get_discrete_state(self._state).value()
-        xn = context.get_discrete_state(self._noise_state).value()
-        t = context.get_time()
-        if sample_due(t, self._period, x[_K]):
-            x = x.copy()
-            k = sample_index(t, self._period)
-            x[_K] = k
-            w = self.true_wrench(context)
-            if w is not None:
-                noise, xn = self._noise.step(xn, np.random.default_rng([self._seed, k, 2]))
-                w = w + self.filter_correction(context) + noise
-            x = self._faults.update(x, w)
-        value.set_value(np.concatenate([x, xn]))
 
     def _update_sample(self, context, state):
         latest = self._latest(context)
