@@ -9,8 +9,8 @@ in collection) with the coupling term fed from the episode's target, k C(s) for 
 looked up by the skill's phase s (no force feedback at all). Scale 1 should remove most of
 the nominal run's force error if the target is the demonstrator's correction; scale 0 is the
 nominal run itself (its RMSE must equal the sidecar's nominal_run); scale 1/2 tests the
-linear response that TrainingConfig.closed_loop_residual's argument assumes (about half the
-error left). Prints a table; --out writes the rows as JSON.
+linear response that TrainingConfig.experimental.closed_loop_residual's argument assumes
+(about half the error left). Prints a table; --out writes the rows as JSON.
 """
 
 from __future__ import annotations

@@ -48,8 +48,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         help="noise std on teacher-forced C_{t-1}, C_{t-2} (units of C scale; default 1.0)",
     )
-    parser.add_argument("--finetune-epochs", type=int, help="free-running fine-tune epochs (PMDRNN; slow)")
-    parser.add_argument("--finetune-lr", type=float, dest="finetune_learning_rate")
+    parser.add_argument(
+        "--finetune-epochs",
+        type=int,
+        help="experimental.finetune_epochs: free-running fine-tune epochs (PMDRNN; slow; not adopted)",
+    )
+    parser.add_argument(
+        "--finetune-lr",
+        type=float,
+        dest="finetune_learning_rate",
+        help="experimental.finetune_learning_rate (default 0.002)",
+    )
     parser.add_argument("--threads", type=int, help="torch threads (default 1)")
     parser.add_argument(
         "--backend",
@@ -97,13 +106,15 @@ def build_config(args, episodes):
             "seed",
             "eval_every",
             "teacher_noise",
-            "finetune_epochs",
-            "finetune_learning_rate",
             "threads",
             "backend",
         )
     }
     config = dataclasses.replace(config, **{k: v for k, v in top.items() if v is not None})
+    experimental = {k: getattr(args, k) for k in ("finetune_epochs", "finetune_learning_rate")}
+    config.experimental = dataclasses.replace(
+        config.experimental, **{k: v for k, v in experimental.items() if v is not None}
+    )
     model = {
         "arch": args.arch,
         "hidden_size": args.hidden_size,

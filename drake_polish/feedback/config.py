@@ -12,10 +12,10 @@ regular hidden layer + phase-modulated + output).
 """
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_load, yaml_load_typed
 
 from drake_polish.errors import InputError
 
@@ -62,13 +62,9 @@ class FeedbackConfig:
 class SurrogateConfig:
     """Fine-tune in a linear surrogate of the closed loop (feedback/surrogate.py), after the
     paper's training: BPTT of the normal force error the model leaves when its coupling
-    drives the DMP (not the paper's method). epochs 0: off (the default).
-
-    Measured (60 epochs, closed loop in Drake on the full run's 4 held-out environments, 3
-    seeds): linear 1.41 -> 1.16 N, PMNN 1.62 -> 1.58 N, PMDRNN 2.24 -> 2.06 N (no feedback
-    1.86 N): the linear map gains, the networks fit the loop of their training environments
-    (their surrogate error there halves, on validation episodes much less). Off by default:
-    not the paper's method, and it does not give the networks the paper's ordering."""
+    drives the DMP. epochs 0: off (the default). Not adopted: the linear map gains, the
+    networks fit the loop of their training environments rather than the loop
+    (docs/experiments.md, "Fine-tuning on the closed-loop objective")."""
 
     epochs: int = 0
     learning_rate: float = 0.003
@@ -82,8 +78,51 @@ class SurrogateConfig:
 
 
 @dataclass
+class ExperimentalTrainingConfig:
+    """Training options that were measured and not adopted (docs/experiments.md has each
+    finding and its numbers). Every default is "off", i.e. the method TrainingConfig's own
+    keys describe, so a config that leaves this section alone trains exactly as without it.
+    They stay to re-run the measurements (analysis/ablation.py --set "{experimental: ...}")."""
+
+    # Early stopping: keep the parameters of the epoch with the lowest free-running
+    # validation error (evaluated every eval_every epochs for PMDRNN, every epoch for PMNN)
+    # instead of the last epoch's; all epochs still run and are recorded. Not adopted: it
+    # does not change the models' ordering, and PMNN's best epoch is a barely trained map.
+    keep_best: bool = False
+    # Decoupled weight decay (AdamW) of every trained parameter per step, relative to the
+    # learning rate; 0 = plain Adam (the paper names no regulariser).
+    weight_decay: float = 0.0
+    # PMDRNN only: epochs of free-running training (BPTT through the fed-back C) after the
+    # teacher-forced ones, with a fresh optimiser at finetune_learning_rate (the slow torch
+    # step loop). Not adopted: the free-running training error falls, the closed loop not.
+    finetune_epochs: int = 0
+    finetune_learning_rate: float = 0.002
+    # Leave the first skip_start_s seconds of every episode (by its time stamps t) out of the
+    # loss, the error measure and the C_scale statistics; the models still run through them
+    # from t = 0 (the recurrence). 0: every sample counts. Not adopted: unconstrained in the
+    # unscored start, the networks' outputs grow there and the error persists.
+    skip_start_s: float = 0.0
+    # Closed-loop-consistent training pairs: train on (r dF, C) instead of the paper's
+    # (dF, C), r = closed_loop_residual; dF is the force error of the nominal skill run
+    # WITHOUT feedback, C the demonstrator's correction. Why: deployed, the coupling
+    # shrinks the dF it reads. If the force error responds linearly to C (C removes dF), a
+    # model exact on the paper's pairs settles at half the correction (C*/2, dF/2: a loop
+    # gain of 1); one exact on (r dF, C) settles at C*/(1 + r), leaving r/(1 + r) of the
+    # force error. 1.0: the paper's pairs. The error measures are unchanged by r (dF is
+    # standardised), the deployed model reads the raw dF (the scale is in its normalisation).
+    # Not adopted: not the paper's pairs (the linear map gains most, the networks little or
+    # erratically; docs/experiments.md, "Closed-loop-consistent training pairs").
+    closed_loop_residual: float = 1.0
+    surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
+
+
+@dataclass
 class TrainingConfig:
-    """How to train (train.py). Error measure: see training.py's module docstring."""
+    """How to train (train.py): the method the reproduction runs, i.e. the paper's settings
+    and the fixes adopted on top of them (teacher_noise, ridge, target_scale, input_scale,
+    grad_clip; docs/architecture.md lists why), the implementation's keys (backend, dtype,
+    threads), and `experimental`, the options measured and not adopted. Error measure: see
+    training.py's module docstring."""
 
     model: FeedbackConfig = field(default_factory=FeedbackConfig)
     epochs: int = 3000
@@ -96,8 +135,29 @@ class TrainingConfig:
     # Pure teacher forcing (0) teaches the shortcut C_t ~ C_{t-1}, which diverges when the
     # model runs free on its own outputs (training.py's docstring has the numbers).
     teacher_noise: float = 1.0
-    finetune_epochs: int = 0  # optional free-running fine-tune (BPTT through C feedback)
-    finetune_learning_rate: float = 0.002
+    # linear model: relative Tikhonov term of the least squares; < 0: the one of
+    # training.RIDGE_GRID (1e-9 .. 1) with the lowest validation error
+    ridge: float = -1.0
+    # The scale C_scale of the standardised target C / C_scale: "common", one RMS over all
+    # three channels, so the loss is the paper's plain sum of squares of C (up to a constant)
+    # and a channel weighs by its size; "channel", each channel's own RMS, so every channel
+    # weighs alike. Why "common": C_x, C_y are noise-like with a tenth of C_z's RMS, and
+    # "channel" spent two thirds of the loss on them and tracked worse in closed loop
+    # (docs/experiments.md, "Target formulation").
+    target_scale: str = "common"
+    # The scale of the standardised input (dF - mean) / scale: "channel", each channel's own
+    # std; "group", one for the three forces and one for the three torques, so a channel
+    # that barely varies stays small instead of being blown up to unit variance; "common",
+    # one for all six, so the torques (N m) keep their physical size against the forces (N).
+    # Why "group": "channel" let the networks tell episodes apart by the barely varying
+    # torques; "common" stops them keying on the torques but tracks worse
+    # (docs/experiments.md, "Training fixes adopted" and "Input sensitivity").
+    input_scale: str = "group"
+    # Largest L2 norm of a batch's gradient (of the SSE loss of the standardised C, over all
+    # parameters) before the optimiser's step; larger ones are scaled down to it. 0: none.
+    # Why: at the paper's settings the PMDRNN's gradient exploded once in the full run; 1e4
+    # acts on under 1 % of the steps (docs/experiments.md, "Training fixes adopted").
+    grad_clip: float = 1e4
     # PMDRNN teacher-forced training: "fused" (the whole model compiled, pmdrnn_kernel.py),
     # "torch" (torch autograd with the compiled GRU recurrence, gru_kernel.py) or
     # "reference" (torch autograd of the step-by-step loop); all give the same gradients, and
@@ -105,64 +165,20 @@ class TrainingConfig:
     backend: str = "fused"
     dtype: str = "float32"
     threads: int = 1  # torch intra-op threads; 1 is fastest for 20-unit layers
-    # linear model: relative Tikhonov term of the least squares; < 0: the one of
-    # training.RIDGE_GRID (1e-9 .. 1) with the lowest validation error
-    ridge: float = -1.0
-    # Leave the first skip_start_s seconds of every episode (by its time stamps t) out of the
-    # loss, the error measure and the C_scale statistics; the models still run through them
-    # from t = 0 (the recurrence). 0: every sample counts.
-    skip_start_s: float = 0.0
-    # The scale C_scale of the standardised target C / C_scale: "common", one RMS over all
-    # three channels, so the loss is the paper's plain sum of squares of C (up to a constant)
-    # and a channel weighs by its size; "channel", each channel's own RMS, so every channel
-    # weighs alike. Measured (runs/settle2 dataset 1, 300 epochs): C_x, C_y are noise-like
-    # with a tenth of C_z's RMS; "channel" spends two thirds of the loss on them, PMNN's
-    # C_z error on the training episodes 0.14-0.20 (relative RMSE) vs 0.08-0.10 "common",
-    # and closed-loop force RMSE 3.37 / 2.18 N vs 1.53 / 1.83 N on the two held-out
-    # environments (none: 1.66 / 2.66 N).
-    target_scale: str = "common"
-    # Decoupled weight decay (AdamW) of every trained parameter per step, relative to the
-    # learning rate; 0 = plain Adam (the paper names no regulariser).
-    weight_decay: float = 0.0
-    # Early stopping: keep the parameters of the epoch with the lowest free-running
-    # validation error (evaluated every eval_every epochs for PMDRNN, every epoch for PMNN)
-    # instead of the last epoch's; all epochs still run and are recorded.
-    keep_best: bool = False
-    # Largest L2 norm of a batch's gradient (of the SSE loss of the standardised C, over all
-    # parameters) before the optimiser's step; larger ones are scaled down to it. 0: none.
-    # Why: at the paper's settings the PMDRNN's gradient exploded once (full run, dataset 1,
-    # epoch 2600: norm 1.1e7 against a median of 1060 and a 99th percentile of 14000; the
-    # training error jumped from 0.015 to 0.21 and ended at 0.109, free-running 0.85).
-    # With 1e4 (acting on under 1 % of the steps; PMNN's largest was 5400) it ends at
-    # 0.0144 (free-running 0.015, validation 0.59 instead of 1.40).
-    grad_clip: float = 1e4
-    # The scale of the standardised input (dF - mean) / scale: "channel", each channel's own
-    # std; "group", one for the three forces and one for the three torques, so a channel
-    # that barely varies stays small instead of being blown up to unit variance; "common",
-    # one for all six, so the torques (N m) keep their physical size against the forces (N).
-    # Why "group" stays: "common" stops the networks keying on the barely varying torques
-    # (experiments/input_sensitivity.py) but tracks worse (3 seeds, closed loop: quick PMNN
-    # 2.02 / PMDRNN 2.53 N against 1.78 / 3.33 N; full 1.88 / 2.57 N against 1.62 / 2.24 N).
-    input_scale: str = "group"
-    # Closed-loop-consistent training pairs: train on (r dF, C) instead of the paper's
-    # (dF, C), r = closed_loop_residual; dF is the force error of the nominal skill run
-    # WITHOUT feedback, C the demonstrator's correction. Why: deployed, the coupling
-    # shrinks the dF it reads. If the force error responds linearly to C (C removes dF), a
-    # model exact on the paper's pairs settles at half the correction (C*/2, dF/2: a loop
-    # gain of 1); one exact on (r dF, C) settles at C*/(1 + r), leaving r/(1 + r) of the
-    # force error. 1.0: the paper's pairs. The error measures are unchanged by r (dF is
-    # standardised), the deployed model reads the raw dF (the scale is in its normalisation).
-    # Measured (closed loop on the full run's 4 held-out environments, 3 seeds, r = 0.25):
-    # linear 1.41 -> 1.01 N, PMNN 1.62 -> 1.73 N, PMDRNN 2.24 -> 1.80 N; with a learning
-    # rate of 0.005 PMNN 1.87 N, PMDRNN 1.63 N; with 48 episodes and lr 0.005 PMNN 1.63 N,
-    # PMDRNN 1.28 N, linear 0.80 N (no feedback: 1.86 N).
-    closed_loop_residual: float = 1.0
-    surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
+    experimental: ExperimentalTrainingConfig = field(default_factory=ExperimentalTrainingConfig)
+    # Accepted by the constructor only (not a field: YAML and the saved config know only
+    # experimental.surrogate), for study/reproduce.py's paper_training_config, which still
+    # passes surrogate=; goes when that passes experimental= instead.
+    surrogate: InitVar[SurrogateConfig | None] = None
+
+    def __post_init__(self, surrogate):
+        if surrogate is not None:
+            self.experimental = dataclasses.replace(self.experimental, surrogate=surrogate)
 
 
 def validate_training_config(config: TrainingConfig, source="training config") -> None:
     """Raises InputError naming the bad key."""
-    m = config.model
+    m, x = config.model, config.experimental
     checks = [
         (m.arch in ARCHS, "model.arch", f"must be one of {', '.join(ARCHS)} (got {m.arch!r})"),
         (m.hidden_size >= 1, "model.hidden_size", "must be >= 1"),
@@ -181,21 +197,21 @@ def validate_training_config(config: TrainingConfig, source="training config") -
         (0 <= config.validation_fraction < 1, "validation_fraction", "must be in [0, 1)"),
         (config.eval_every >= 1, "eval_every", "must be >= 1"),
         (config.teacher_noise >= 0, "teacher_noise", "must be >= 0"),
-        (config.finetune_epochs >= 0, "finetune_epochs", "must be >= 0"),
-        (config.finetune_learning_rate > 0, "finetune_learning_rate", "must be > 0"),
         (config.dtype in ("float32", "float64"), "dtype", "must be float32 or float64"),
         (config.backend in BACKENDS, "backend", f"must be one of {', '.join(BACKENDS)}"),
         (config.threads >= 1, "threads", "must be >= 1"),
-        (config.skip_start_s >= 0, "skip_start_s", "must be >= 0"),
-        (config.input_scale in INPUT_SCALES, "input_scale", f"must be one of {', '.join(INPUT_SCALES)}"),
-        (config.weight_decay >= 0, "weight_decay", "must be >= 0"),
-        (config.grad_clip >= 0, "grad_clip", "must be >= 0 (0: no clipping)"),
-        (config.closed_loop_residual > 0, "closed_loop_residual", "must be > 0 (1: the paper's pairs)"),
-        (config.surrogate.epochs >= 0, "surrogate.epochs", "must be >= 0 (0: off)"),
-        (config.surrogate.learning_rate > 0, "surrogate.learning_rate", "must be > 0"),
-        (config.surrogate.alpha > 0, "surrogate.alpha", "must be > 0"),
-        (config.surrogate.delay_samples >= 0, "surrogate.delay_samples", "must be >= 0"),
         (config.target_scale in TARGET_SCALES, "target_scale", f"must be one of {', '.join(TARGET_SCALES)}"),
+        (config.input_scale in INPUT_SCALES, "input_scale", f"must be one of {', '.join(INPUT_SCALES)}"),
+        (config.grad_clip >= 0, "grad_clip", "must be >= 0 (0: no clipping)"),
+        (x.weight_decay >= 0, "experimental.weight_decay", "must be >= 0"),
+        (x.finetune_epochs >= 0, "experimental.finetune_epochs", "must be >= 0"),
+        (x.finetune_learning_rate > 0, "experimental.finetune_learning_rate", "must be > 0"),
+        (x.skip_start_s >= 0, "experimental.skip_start_s", "must be >= 0"),
+        (x.closed_loop_residual > 0, "experimental.closed_loop_residual", "must be > 0 (1: the paper's pairs)"),
+        (x.surrogate.epochs >= 0, "experimental.surrogate.epochs", "must be >= 0 (0: off)"),
+        (x.surrogate.learning_rate > 0, "experimental.surrogate.learning_rate", "must be > 0"),
+        (x.surrogate.alpha > 0, "experimental.surrogate.alpha", "must be > 0"),
+        (x.surrogate.delay_samples >= 0, "experimental.surrogate.delay_samples", "must be >= 0"),
     ]
     for ok, key, problem in checks:
         if not ok:
@@ -205,7 +221,8 @@ def validate_training_config(config: TrainingConfig, source="training config") -
 def load_training_config(filename=None, data=None, defaults=None) -> TrainingConfig:
     """A TrainingConfig from a YAML file and/or a YAML string (applied after the file), over
     `defaults` (TrainingConfig() if None); validated. Errors name the file (or "--set") and
-    the problem."""
+    the problem; a key of the experimental section given at the top level says where it
+    went."""
     config = defaults if defaults is not None else TrainingConfig()
     if filename is not None and not Path(filename).is_file():
         raise InputError(filename, "no such training config file")
@@ -215,9 +232,27 @@ def load_training_config(filename=None, data=None, defaults=None) -> TrainingCon
         try:
             config = yaml_load_typed(schema=TrainingConfig, defaults=config, **kwargs)
         except Exception as err:  # yaml_load_typed raises RuntimeError / ValueError / TypeError
+            moved = _moved_keys(kwargs)
+            if moved:
+                raise InputError(
+                    source,
+                    "moved into the experimental section (options measured and not adopted): "
+                    f"write `experimental: {{{moved[0]}: ...}}`",
+                    key=", ".join(moved),
+                ) from None
             raise InputError(source, " ".join(str(err).split())[:300]) from None
         validate_training_config(config, source)
     return config
+
+
+def _moved_keys(kwargs) -> list:
+    """The top-level keys of a YAML document that belong in TrainingConfig.experimental."""
+    try:
+        raw = yaml_load(**kwargs)
+    except Exception:
+        return []
+    experimental = {f.name for f in dataclasses.fields(ExperimentalTrainingConfig)}
+    return [k for k in raw if k in experimental] if isinstance(raw, dict) else []
 
 
 def config_dict(config) -> dict:

@@ -53,6 +53,6 @@ def counted(ep, skip_start_s: float = 0.0) -> np.ndarray:
         raise InputError(
             str(getattr(ep, "path", None) or "episode"),
             f"skip_start_s = {skip_start_s} leaves no sample of a {t[-1] - t[0]:.3g} s episode",
-            key="skip_start_s",
+            key="experimental.skip_start_s",
         )
     return keep

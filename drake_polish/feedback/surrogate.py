@@ -1,12 +1,13 @@
 """A linear surrogate of the closed loop, to fine-tune a feedback model on the force error it
-leaves (TrainingConfig.surrogate; not the paper's method).
+leaves (TrainingConfig.experimental.surrogate; not the paper's method).
 
 Why: the paper's pairs are open loop (the nominal run's dF, the demonstrator's C), while
-deployed the model's own coupling shrinks the dF it reads (config.py, closed_loop_residual).
-Here the model runs inside a model of that loop and is trained by BPTT on the force error
-that is left, the objective the skill is judged by; a recurrent model may then learn the
-integral-like action no pair teaches (Sutanto et al. fine-tune feedback models on the real
-loop by reinforcement learning; this is the cheap, model-based counterpart).
+deployed the model's own coupling shrinks the dF it reads (config.py,
+ExperimentalTrainingConfig.closed_loop_residual). Here the model runs inside a model of that
+loop and is trained by BPTT on the force error that is left, the objective the skill is
+judged by; a recurrent model may then learn the integral-like action no pair teaches
+(Sutanto et al. fine-tune feedback models on the real loop by reinforcement learning; this
+is the cheap, model-based counterpart).
 
 The surrogate, per episode (50 Hz samples k):
 

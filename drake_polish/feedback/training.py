@@ -19,11 +19,9 @@
   same number of gradient steps). Optimiser: Adam (the paper does not say; Adam is the
   usual choice for PMNN-type models; torch's fused implementation), learning rate
   config.learning_rate.
-- Closed-loop-consistent pairs (config.closed_loop_residual r, default 1 = the paper's):
-  the models are trained on (r dF, C); see config.py for why.
 - Gradient clipping (config.grad_clip): a batch's gradient norm is capped before Adam's
-  step (the recurrent model's gradient can explode: config.py has the measurement); the
-  history's "grad_norm" holds each epoch's largest norm before clipping.
+  step (the recurrent model's gradient can explode: docs/experiments.md has the
+  measurement); the history's "grad_norm" holds each epoch's largest norm before clipping.
 - Teacher forcing: the PMDRNN reads C_{t-1}, C_{t-2} from the target during training (with
   Gaussian noise of config.teacher_noise x C_scale on those inputs only). Backends, all with
   the same gradients (tests): "fused" computes the loss and gradients of a batch in one
@@ -39,9 +37,7 @@
   Evaluation is free-running as deployed (the model feeds back its own outputs), every
   config.eval_every epochs (by the C kernel where the fused backend runs on it, float32;
   it agrees with numpy to ~1e-8 relative) and at the end (the float64 numpy inference
-  model, always). Optionally
-  config.finetune_epochs of free-running training (BPTT through the fed-back outputs, the
-  slow torch step loop) follow.
+  model, always).
 - Why the noise: with pure teacher forcing (teacher_noise 0) the PMDRNN learns the shortcut
   C_t ~ C_{t-1} and diverges once it runs on its own outputs. Synthetic dynamic target
   (16 episodes of 15 s, 300 epochs): validation error teacher-forced 0.075 but free-running
@@ -53,14 +49,21 @@
   the sum of squared errors over the targets' sum of squares; per channel with
   target_scale "channel"). 1.0 is the error of predicting C = 0; the SSE loss is this
   times 3 x the number of samples.
-- Surrogate fine-tune (config.surrogate.epochs > 0; not the paper's method): after the
-  epochs above (and after the linear model's least squares), BPTT of the normal force error
-  the model leaves in a linear surrogate of the closed loop (surrogate.py; the force
-  response identified from the training episodes), on the nominal runs' own dF (whatever
-  closed_loop_residual is), in the same batches, Adam at config.surrogate.learning_rate.
-- config.skip_start_s > 0: each episode's first skip_start_s seconds are left out of the
-  loss, of the error measure and of C_scale (mask 0 there; the fused kernel weights each
-  sample's squared error by it); every model still runs through them from t = 0.
+- Experimental options (config.experimental, config.py; measured and not adopted, all off
+  by default), where they act:
+  - closed_loop_residual r != 1: the models are trained on (r dF, C) (_ScaledForceError).
+  - skip_start_s > 0: each episode's first skip_start_s seconds are left out of the loss,
+    of the error measure and of C_scale (mask 0 there; the fused kernel weights each
+    sample's squared error by it); every model still runs through them from t = 0.
+  - keep_best: the returned parameters are those of the epoch with the lowest
+    free-running validation error; weight_decay > 0: AdamW instead of Adam.
+  - finetune_epochs (PMDRNN): free-running epochs (BPTT through the fed-back outputs, the
+    slow torch step loop) after the teacher-forced ones.
+  - surrogate.epochs > 0: after the epochs above (and after the linear model's least
+    squares), BPTT of the normal force error the model leaves in a linear surrogate of the
+    closed loop (surrogate.py; the force response identified from the training episodes),
+    on the nominal runs' own dF (whatever closed_loop_residual is), in the same batches,
+    Adam at surrogate.learning_rate.
 - TensorBoard (train(..., tensorboard=DIR), off by default; TensorBoardLog): event files
   written from the history as it grows, so a training gives the same model and history
   with or without them; the history stays the record.
@@ -356,8 +359,8 @@ class TensorBoardLog:
 
 
 class _ScaledForceError:
-    """An episode whose dF is scaled by r (config.closed_loop_residual); all else is the
-    episode's own."""
+    """An episode whose dF is scaled by r (config.experimental.closed_loop_residual); all
+    else is the episode's own."""
 
     def __init__(self, episode, r: float):
         self._episode = episode
@@ -369,11 +372,12 @@ class _ScaledForceError:
 
 def _train(config: TrainingConfig, episodes: list, progress: bool, start: float, board=None):
     dtype = torch.float64 if config.dtype == "float64" else torch.float32
+    x = config.experimental
     raw = episodes  # the surrogate fine-tune runs on the nominal runs' own dF
-    if config.closed_loop_residual != 1.0:
-        episodes = [_ScaledForceError(ep, config.closed_loop_residual) for ep in episodes]
+    if x.closed_loop_residual != 1.0:
+        episodes = [_ScaledForceError(ep, x.closed_loop_residual) for ep in episodes]
     train_idx, val_idx = split_episodes(len(episodes), config.validation_fraction, config.seed)
-    skip = config.skip_start_s
+    skip = x.skip_start_s
     train_set = Padded.stack([episodes[i] for i in train_idx], skip)
     val_set = Padded.stack([episodes[i] for i in val_idx], skip) if val_idx else None
     torch.manual_seed(config.seed)
@@ -401,7 +405,7 @@ def _train(config: TrainingConfig, episodes: list, progress: bool, start: float,
         _fit_linear(model, config.ridge, train_set, val_set, history)
     else:
         _gradient_training(model, config, train_set, val_set, history, progress, board)
-    if config.surrogate.epochs > 0:
+    if x.surrogate.epochs > 0:
         _surrogate_finetune(
             model, config, [raw[i] for i in train_idx], [raw[i] for i in val_idx], history, progress, board
         )
@@ -450,20 +454,21 @@ def _gradient_training(model, config, train_set, val_set, history, progress, boa
     va = _Tensors(val_set, model) if val_set is not None else None
     fused = model.arch == "pmdrnn" and config.backend == "fused"
     n_train, n_samples = len(train_set.lengths), float(train_set.mask.sum())
+    x = config.experimental
     schedule = [("teacher", config.learning_rate)] * config.epochs
     if model.arch == "pmdrnn":
-        schedule += [("free", config.finetune_learning_rate)] * config.finetune_epochs
+        schedule += [("free", x.finetune_learning_rate)] * x.finetune_epochs
     # fused: one kernel over all parameters, 0.12 ms a step against 0.54 ms for torch's
     # per-tensor loop (3 steps an epoch); deterministic, equal to it within float rounding
-    optimizer = _optimizer(model, config.learning_rate, config.weight_decay)
+    optimizer = _optimizer(model, config.learning_rate, x.weight_decay)
     bar = None
     if progress:
         bar = tqdm(total=len(schedule), desc=f"train {model.arch}", unit="epoch", dynamic_ncols=True)
     t0 = time.perf_counter()
-    best = None  # (free-running validation error, epoch, parameters) with config.keep_best
+    best = None  # (free-running validation error, epoch, parameters) with x.keep_best
     for epoch, (mode, lr) in enumerate(schedule):
         if epoch == config.epochs:  # start of the free-running fine-tune: fresh optimiser
-            optimizer = _optimizer(model, lr, config.weight_decay)
+            optimizer = _optimizer(model, lr, x.weight_decay)
         model.train()
         sse, grad_max = 0.0, 0.0
         order = rng.permutation(n_train)
@@ -513,7 +518,7 @@ def _gradient_training(model, config, train_set, val_set, history, progress, boa
         history["val_error"].append(val_free)
         if board is not None:
             board.epoch(history, optimizer.param_groups[0]["lr"])
-        if config.keep_best and val_free is not None and (best is None or val_free < best[0]):
+        if x.keep_best and val_free is not None and (best is None or val_free < best[0]):
             best = (val_free, epoch + 1, copy.deepcopy(model.state_dict()))
         if bar is not None:
             post = {"train": f"{history['train_error'][-1]:.3g}"}
@@ -533,18 +538,18 @@ def _gradient_training(model, config, train_set, val_set, history, progress, boa
 
 
 def _surrogate_finetune(model, config, train_eps, val_eps, history, progress, board=None):
-    """config.surrogate.epochs of BPTT through the linear closed-loop surrogate
+    """config.experimental.surrogate.epochs of BPTT through the linear closed-loop surrogate
     (surrogate.py) on the normal force error (gradients clipped at config.grad_clip as in
     the epochs before); history["surrogate"] gets the identified
     response, and per epoch the surrogate's closed-loop F_z RMSE [N] on the training (as
     trained in the epoch) and validation episodes (every eval_every epochs and the last)."""
-    sc = config.surrogate
+    sc, skip = config.experimental.surrogate, config.experimental.skip_start_s
     sg.episode_timing(train_eps + val_eps, model.config.alpha_s)  # one skill: one loop for both sets
-    fit = sg.identify_from_episodes(train_eps, sc.alpha, model.config.alpha_s, config.skip_start_s)
+    fit = sg.identify_from_episodes(train_eps, sc.alpha, model.config.alpha_s, skip)
     K_G, r2, tau, dt, tr = fit["K_G"], fit["r2"], fit["tau"], fit["dt"], fit["data"]
     sets = {"train": tr}
     if val_eps:
-        sets["val"] = Padded.stack(val_eps, config.skip_start_s)
+        sets["val"] = Padded.stack(val_eps, skip)
     scale = float(np.sqrt((tr.dF[..., sg.NORMAL_CHANNEL] ** 2 * tr.mask).sum() / tr.mask.sum())) or 1.0
     dtype = model.dtype
     K = torch.as_tensor(K_G, dtype=dtype)
@@ -579,7 +584,7 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress, bo
         "val_rmse_n": [],
     }
     rng = np.random.default_rng(config.seed + 1)
-    optimizer = _optimizer(model, sc.learning_rate, config.weight_decay)
+    optimizer = _optimizer(model, sc.learning_rate, config.experimental.weight_decay)
     dF_all, G_all, mask_all, n_train = tensors["train"]
     bar = None
     if progress:

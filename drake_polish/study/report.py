@@ -912,9 +912,9 @@ def _differences(r: dict) -> list[str]:
             "Through the DMP's transformation system (C = alpha beta dy + alpha tau dy' + tau^2 dy'') a "
             "map exact on those pairs closes a loop of gain about 1 at low frequency, so it can at most "
             "halve the error; none of them has the integral action of the force PI. Training on "
-            "closed-loop-consistent pairs (r dF, C) (TrainingConfig.closed_loop_residual r < 1, not the "
+            "closed-loop-consistent pairs (r dF, C) (TrainingConfig.experimental.closed_loop_residual r < 1, not the "
             "paper's) moves that fixed point to C*/(1 + r); fine-tuning in a linear surrogate of the "
-            "loop (TrainingConfig.surrogate, BPTT of the normal force error the model leaves, not the "
+            "loop (TrainingConfig.experimental.surrogate, BPTT of the normal force error the model leaves, not the "
             "paper's either) trains on the closed-loop objective itself; ablations with them are "
             "listed under Training variants when they were run."
         )

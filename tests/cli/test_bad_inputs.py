@@ -412,6 +412,14 @@ def cli_train_config_unknown_key(good, tmp):
     return (*_train_config(good, tmp, "train_unknown.yaml", "epochz: 3\n"), ["train_unknown.yaml", "epochz"])
 
 
+def cli_train_config_moved_key(good, tmp):
+    """A key of TrainingConfig.experimental at the top level: the file, the key, where it went."""
+    return (
+        *_train_config(good, tmp, "train_moved.yaml", "keep_best: true\n"),
+        ["train_moved.yaml", "keep_best", "experimental: {keep_best: ...}"],
+    )
+
+
 def cli_train_config_wrong_type(good, tmp):
     return (*_train_config(good, tmp, "train_typed.yaml", "epochs: many\n"), ["train_typed.yaml", "many"])
 
@@ -531,6 +539,7 @@ CASES = [
         cli_train_epochs,
         cli_train_config_not_yaml,
         cli_train_config_unknown_key,
+        cli_train_config_moved_key,
         cli_train_config_wrong_type,
         cli_train_config_bad_value,
         cli_train_config_missing,

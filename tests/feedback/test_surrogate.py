@@ -1,5 +1,5 @@
 """The linear closed-loop surrogate (feedback/surrogate.py) and the fine-tune through it
-(TrainingConfig.surrogate)."""
+(TrainingConfig.experimental.surrogate)."""
 
 import dataclasses
 
@@ -12,7 +12,7 @@ from drake_polish.dmp import CartesianDmp
 from drake_polish.dmp.examples import rest_to_rest_demo
 from drake_polish.errors import InputError
 from drake_polish.feedback import surrogate as sg
-from drake_polish.feedback.config import FeedbackConfig, SurrogateConfig, TrainingConfig
+from drake_polish.feedback.config import ExperimentalTrainingConfig, FeedbackConfig, SurrogateConfig, TrainingConfig
 from drake_polish.feedback.models import build_model
 from drake_polish.feedback.synthetic import synthetic_episodes
 from drake_polish.feedback.training import train
@@ -99,7 +99,7 @@ def test_fine_tune_lowers_the_surrogate_force_error():
     config = TrainingConfig(
         model=FeedbackConfig(arch="linear", n_basis=10),
         validation_fraction=0.34,
-        surrogate=SurrogateConfig(epochs=30, learning_rate=0.02),
+        experimental=ExperimentalTrainingConfig(surrogate=SurrogateConfig(epochs=30, learning_rate=0.02)),
         eval_every=5,
     )
     model, history = train(config, eps, progress=False)
@@ -111,7 +111,9 @@ def test_fine_tune_lowers_the_surrogate_force_error():
     for name in ("train", "val"):
         assert rec["final_rmse_n"][name] < 0.9 * rec["start_rmse_n"][name] < rec["nominal_rmse_n"][name]
     # the model the fine-tune leaves is the deployed one (its final errors, its weights)
-    plain, plain_history = train(dataclasses.replace(config, surrogate=SurrogateConfig()), eps, progress=False)
+    plain, plain_history = train(
+        dataclasses.replace(config, experimental=ExperimentalTrainingConfig()), eps, progress=False
+    )
     assert not torch.allclose(model.K, plain.K)
     assert "surrogate" not in plain_history
 
@@ -120,8 +122,11 @@ def test_bad_surrogate_config_and_mixed_skills():
     eps = _linear_world(3, duration=1.0)
     for key, value in (("epochs", -1), ("learning_rate", 0.0), ("alpha", -1.0), ("delay_samples", -1)):
         bad = SurrogateConfig(**{key: value})
-        with pytest.raises(InputError, match=f"surrogate.{key}"):
-            train(TrainingConfig(model=FeedbackConfig(arch="linear"), surrogate=bad), eps, progress=False)
+        config = TrainingConfig(
+            model=FeedbackConfig(arch="linear"), experimental=ExperimentalTrainingConfig(surrogate=bad)
+        )
+        with pytest.raises(InputError, match=f"experimental.surrogate.{key}"):
+            train(config, eps, progress=False)
     other = _linear_world(1, duration=2.0)[0]
     other = dataclasses.replace(other, path="other.npz")
     assert isinstance(other, TrainingEpisode)

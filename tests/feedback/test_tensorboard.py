@@ -17,7 +17,12 @@ from tensorboard.plugins.hparams import plugin_data_pb2  # noqa: E402
 
 from drake_polish import cli  # noqa: E402
 from drake_polish.data.datasets import episode_filename, save_episode  # noqa: E402
-from drake_polish.feedback.config import FeedbackConfig, SurrogateConfig, TrainingConfig  # noqa: E402
+from drake_polish.feedback.config import (  # noqa: E402
+    ExperimentalTrainingConfig,
+    FeedbackConfig,
+    SurrogateConfig,
+    TrainingConfig,
+)
 from drake_polish.feedback.synthetic import synthetic_episodes  # noqa: E402
 from drake_polish.feedback.training import train  # noqa: E402
 
@@ -55,7 +60,8 @@ def _config(arch, **kw):
 @pytest.mark.parametrize("arch", ["pmdrnn", "pmnn"])
 def test_event_files_hold_the_history(tmp_path, arch):
     episodes = synthetic_episodes(6, duration=2.0, seed=3)
-    config = _config(arch, finetune_epochs=2 if arch == "pmdrnn" else 0, finetune_learning_rate=0.002)
+    finetune = ExperimentalTrainingConfig(finetune_epochs=2 if arch == "pmdrnn" else 0, finetune_learning_rate=0.002)
+    config = _config(arch, experimental=finetune)
     model, history = train(config, episodes, progress=False, tensorboard=tmp_path / "tb")
     acc = _events(tmp_path / "tb")
     epochs = history["epoch"]
@@ -68,7 +74,7 @@ def test_event_files_hold_the_history(tmp_path, arch):
     assert _scalars(acc, "error/val") == [(e, float(np.float32(v))) for e, v in evaluated]
     if arch == "pmdrnn":
         assert [e for e, _ in evaluated] == [2, 4, 6, 8]
-    lr = [config.learning_rate if p == "teacher" else config.finetune_learning_rate for p in history["phase"]]
+    lr = [config.learning_rate if p == "teacher" else finetune.finetune_learning_rate for p in history["phase"]]
     assert _scalars(acc, "learning_rate") == list(zip(epochs, _f32(lr)))
     # final errors as scalars and as the hparams' metrics; the config as hparams
     for key, value in history["final"].items():
@@ -76,7 +82,7 @@ def test_event_files_hold_the_history(tmp_path, arch):
     hp = _hparams(acc)
     assert hp["model.arch"] == arch and hp["epochs"] == 6 and hp["learning_rate"] == pytest.approx(0.01)
     assert hp["model.n_basis"] == 8 and hp["n_parameters"] == history["n_parameters"]
-    assert hp["surrogate.delay_samples"] == 0
+    assert hp["experimental.surrogate.delay_samples"] == 0
     assert json.loads(json.dumps(history))  # the history itself stays plain JSON
 
 
@@ -86,7 +92,7 @@ def test_linear_and_surrogate_write_their_events(tmp_path):
     acc = _events(tmp_path / "lin")
     assert sorted(t for t in acc.Tags()["scalars"]) == sorted(f"final/{k}" for k in history["final"])
     assert _hparams(acc)["model.arch"] == "linear"
-    config = _config("pmnn", surrogate=SurrogateConfig(epochs=3, alpha=25.0))
+    config = _config("pmnn", experimental=ExperimentalTrainingConfig(surrogate=SurrogateConfig(epochs=3, alpha=25.0)))
     _, history = train(config, episodes, progress=False, tensorboard=tmp_path / "sur")
     acc = _events(tmp_path / "sur")
     record = history["surrogate"]

@@ -17,7 +17,7 @@ from drake_polish import cli
 from drake_polish.data.datasets import episode_filename, save_episode
 from drake_polish.errors import InputError
 from drake_polish.feedback.checkpoint import load_checkpoint
-from drake_polish.feedback.config import FeedbackConfig, TrainingConfig
+from drake_polish.feedback.config import ExperimentalTrainingConfig, FeedbackConfig, TrainingConfig
 from drake_polish.feedback.pmdrnn_kernel import lanes_available, parameter_arrays, pmdrnn_sse_grad
 from drake_polish.feedback.synthetic import synthetic_episodes
 from drake_polish.feedback.training import split_episodes, train
@@ -101,7 +101,11 @@ def test_same_seed_same_model():
 
 def test_free_running_finetune_runs_and_is_recorded():
     episodes = synthetic_episodes(4, duration=1.0, seed=2)
-    _, h = train(_config("pmdrnn", epochs=3, finetune_epochs=2), episodes, progress=False)
+    _, h = train(
+        _config("pmdrnn", epochs=3, experimental=ExperimentalTrainingConfig(finetune_epochs=2)),
+        episodes,
+        progress=False,
+    )
     assert h["phase"] == ["teacher"] * 3 + ["free"] * 2 and h["val_error"][-1] is not None
 
 
@@ -134,6 +138,8 @@ def test_train_command(tmp_path, capsys):
             "4",
             "--n-basis",
             "8",
+            "--finetune-epochs",
+            "1",
             "--no-progress",
         ]
     )
@@ -141,7 +147,8 @@ def test_train_command(tmp_path, capsys):
     model = load_checkpoint(out, arch="pmdrnn")
     assert model.config.n_basis == 8 and model.meta["training"]["config"]["epochs"] == 4
     history = json.loads((tmp_path / "model.history.json").read_text())
-    assert len(history["train_error"]) == 4 and "final" in history
+    assert history["config"]["experimental"]["finetune_epochs"] == 1  # the flag's key
+    assert history["phase"] == ["teacher"] * 4 + ["free"] and "final" in history
     assert cli.main(["train", "--arch", "pmnn", "--data", str(tmp_path / "none"), "--out", str(out)]) == 2
     assert "no such episode directory" in capsys.readouterr().err
 
@@ -283,9 +290,10 @@ def test_skip_start_leaves_the_start_out_of_loss_and_scale():
     spiked = synthetic_episodes(6, duration=2.0, target="static", seed=3)
     for ep in spiked:
         ep.C[:25] += 50.0 * np.sign(np.sin(np.arange(25)))[:, None]  # garbage in the first 0.5 s
+    skip = ExperimentalTrainingConfig(skip_start_s=0.5)
     for arch in ("pmnn", "linear"):
-        a, ha = train(_config(arch, epochs=5, skip_start_s=0.5), episodes, progress=False)
-        b, hb = train(_config(arch, epochs=5, skip_start_s=0.5), spiked, progress=False)
+        a, ha = train(_config(arch, epochs=5, experimental=skip), episodes, progress=False)
+        b, hb = train(_config(arch, epochs=5, experimental=skip), spiked, progress=False)
         np.testing.assert_allclose(a.C_scale.numpy(), b.C_scale.numpy(), rtol=1e-6)
         C = np.concatenate([ep.C[25:] for i, ep in enumerate(episodes) if str(i) in ha["train_episodes"]])
         np.testing.assert_allclose(a.C_scale.double().numpy(), np.full(3, np.sqrt((C**2).mean())), rtol=1e-5)
@@ -293,19 +301,22 @@ def test_skip_start_leaves_the_start_out_of_loss_and_scale():
         c, _ = train(_config(arch, epochs=5), spiked, progress=False)
         assert not np.allclose(c.C_scale.numpy(), b.C_scale.numpy())
     fused = train(
-        _config("pmdrnn", epochs=2, skip_start_s=0.5, teacher_noise=0.0, dtype="float64"), spiked, progress=False
+        _config("pmdrnn", epochs=2, experimental=skip, teacher_noise=0.0, dtype="float64"), spiked, progress=False
     )[1]
     plain = train(
-        _config("pmdrnn", epochs=2, skip_start_s=0.5, teacher_noise=0.0, dtype="float64", backend="torch"),
+        _config("pmdrnn", epochs=2, experimental=skip, teacher_noise=0.0, dtype="float64", backend="torch"),
         spiked,
         progress=False,
     )[1]
     assert fused["train_error"] == pytest.approx(plain["train_error"], rel=1e-6)
     assert fused["final"] == pytest.approx(plain["final"], rel=1e-6)
-    with pytest.raises(InputError, match="skip_start_s"):
-        train(_config("pmnn", epochs=1, skip_start_s=5.0), episodes, progress=False)
-    with pytest.raises(InputError, match="skip_start_s"):
-        train(_config("pmnn", epochs=1, skip_start_s=-1.0), episodes, progress=False)
+    for bad in (5.0, -1.0):
+        with pytest.raises(InputError, match="experimental.skip_start_s"):
+            train(
+                _config("pmnn", epochs=1, experimental=ExperimentalTrainingConfig(skip_start_s=bad)),
+                episodes,
+                progress=False,
+            )
 
 
 def test_target_scale_common_or_per_channel():
@@ -522,7 +533,7 @@ def test_keep_best_restores_the_epoch_with_the_lowest_validation_error():
     epoch with the lowest free-running validation error (the final errors are its)."""
     episodes = synthetic_episodes(6, duration=2.0, target="static", seed=4)
     for arch in ("pmnn", "pmdrnn"):
-        cfg = _config(arch, epochs=40, keep_best=True)
+        cfg = _config(arch, epochs=40, experimental=ExperimentalTrainingConfig(keep_best=True))
         cfg.eval_every = 5
         _, h = train(cfg, episodes, progress=False)
         val = np.array([np.inf if v is None else v for v in h["val_error"]])
@@ -532,7 +543,7 @@ def test_keep_best_restores_the_epoch_with_the_lowest_validation_error():
         # This run's validation error is lowest before the last epoch (so keeping the best
         # one changes the model; with the best epoch last there would be nothing to check).
         assert h["best_epoch"] < h["epoch"][-1], (arch, h["best_epoch"])
-        cfg.keep_best = False
+        cfg.experimental.keep_best = False
         _, h_last = train(cfg, episodes, progress=False)
         assert "best_epoch" not in h_last
         # The same epochs ran (restoring the best is done after training), and the model
@@ -582,13 +593,14 @@ def test_closed_loop_residual_trains_on_scaled_force_errors():
     episodes = synthetic_episodes(6, duration=2.0, target="static", seed=4)
     r = 0.25
     lin1, _ = train(_config("linear", ridge=1e-3), episodes, progress=False)
-    lin_r, h = train(_config("linear", ridge=1e-3, closed_loop_residual=r), episodes, progress=False)
-    assert h["config"]["closed_loop_residual"] == r
+    residual = ExperimentalTrainingConfig(closed_loop_residual=r)
+    lin_r, h = train(_config("linear", ridge=1e-3, experimental=residual), episodes, progress=False)
+    assert h["config"]["experimental"]["closed_loop_residual"] == r
     np.testing.assert_allclose(lin_r.K.detach().double().numpy(), lin1.K.detach().double().numpy() / r, rtol=1e-5)
     for arch in ("pmnn", "pmdrnn"):
         kw = dict(epochs=3, dtype="float64", backend="reference")
         m1, h1 = train(_config(arch, **kw), episodes, progress=False)
-        m_r, h_r = train(_config(arch, closed_loop_residual=r, **kw), episodes, progress=False)
+        m_r, h_r = train(_config(arch, experimental=residual, **kw), episodes, progress=False)
         ep = episodes[0]
         C1 = numpy_from_torch(m1).rollout(ep.dF, ep.s, ep.u)
         C_r = numpy_from_torch(m_r).rollout(r * ep.dF, ep.s, ep.u)
@@ -597,5 +609,6 @@ def test_closed_loop_residual_trains_on_scaled_force_errors():
         assert h_r["final"]["train_error"] == pytest.approx(h1["final"]["train_error"], rel=1e-6)
         C_raw = numpy_from_torch(m_r).rollout(ep.dF, ep.s, ep.u)
         assert np.abs(C_raw - C1).max() > 1e-3  # the raw dF is read as a 1 / r times larger error
-    with pytest.raises(InputError, match="closed_loop_residual"):
-        train(_config("pmnn", epochs=1, closed_loop_residual=0.0), episodes, progress=False)
+    with pytest.raises(InputError, match="experimental.closed_loop_residual"):
+        zero = ExperimentalTrainingConfig(closed_loop_residual=0.0)
+        train(_config("pmnn", epochs=1, experimental=zero), episodes, progress=False)

@@ -244,7 +244,7 @@ def test_tiny_reproduction_end_to_end(tiny, tmp_path):
             "0",
             "1",
             "--set",
-            "{grad_clip: 0.0, surrogate: {epochs: 1}}",
+            "{grad_clip: 0.0, experimental: {surrogate: {epochs: 1}}}",
             "--workers",
             "1",
         ],
