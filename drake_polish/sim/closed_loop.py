@@ -324,8 +324,7 @@ def add_removal_map(builder, scenario: Scenario, station: Station) -> RemovalMap
     removal.set_name("removal_map")
     plant = station.plant
     builder.Connect(plant.get_contact_results_output_port(), removal.GetInputPort("contact_results"))
-    builder.Connect(plant.get_body_poses_output_port(), removal.GetInputPort("body_poses"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(), removal.GetInputPort("body_spatial_velocities"))
+    builder.Connect(plant.get_state_output_port(), removal.GetInputPort("state"))
     return removal
 
 

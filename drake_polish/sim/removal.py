@@ -89,12 +89,23 @@ class RemovalGrid:
         (cell / patch size)^2 (tests/sim/test_removal_map.py measures it on the station)."""
         tri = np.ascontiguousarray(tri, dtype=float).reshape(-1, 3, 2)
         rate = np.ascontiguousarray(rate, dtype=float).reshape(-1, 3)
-        if tri.shape[0] == 0 or dt <= 0:
+        m = tri.shape[0]
+        return self.deposit_mesh(tri.reshape(-1, 2), rate.reshape(-1), np.arange(3 * m).reshape(m, 3), dt)
+
+    def deposit_mesh(self, xy: np.ndarray, rate: np.ndarray, triangles: np.ndarray, dt: float) -> float:
+        """deposit_triangles on an indexed mesh: vertices xy (n, 2) (plate xy, m), the rate
+        dh/dt (m/s) at each vertex rate (n,), triangles (m, 3) vertex indices (a tiling). A
+        contact surface's vertices are shared by several faces: what is computed per vertex
+        (its position on the plate, its pressure and slip speed) is computed once."""
+        xy = np.ascontiguousarray(xy, dtype=float).reshape(-1, 2)
+        rate = np.ascontiguousarray(rate, dtype=float).reshape(-1)
+        triangles = np.ascontiguousarray(triangles, dtype=np.int64).reshape(-1, 3)
+        if triangles.shape[0] == 0 or dt <= 0:
             return 0.0
         if self.depth is None:
             self.depth = np.zeros((self.ny, self.nx))
         out = np.zeros(2)
-        _rasterise(tri, rate, float(dt), self.x0, self.y0, self.cell, self.depth, out)
+        _rasterise(xy, rate, triangles, float(dt), self.x0, self.y0, self.cell, self.depth, out)
         self.lost_volume += float(out[1])
         return float(out[0])
 
@@ -119,19 +130,20 @@ class RemovalGrid:
 
 
 @njit(cache=True)
-def _rasterise(tri, rate, dt, x0, y0, c, depth, out):
-    """deposit_triangles' kernel (compiled: ~200 triangles over ~5000 cells, 50 times a
-    simulated second). Adds dt * rate(centre) at each cell centre inside a triangle, once
-    per cell (a centre on an edge two triangles share counts for the first); out[0] += the
-    volume added, out[1] += the volume of triangles that reach off the grid (whole)."""
+def _rasterise(xy, rate, tri, dt, x0, y0, c, depth, out):
+    """deposit_mesh's kernel (compiled: ~200 triangles over ~5000 cells, 50 times a
+    simulated second). Adds dt * rate(centre) at each cell centre inside a triangle (corner
+    j of triangle k is vertex tri[k, j]), once per cell (a centre on an edge two triangles
+    share counts for the first); out[0] += the volume added, out[1] += the volume of
+    triangles that reach off the grid (whole)."""
     ny, nx = depth.shape
     m = tri.shape[0]
     # The window of cells the triangles touch, and which of its cells got their sample.
     lo_x, lo_y, hi_x, hi_y = nx, ny, -1, -1
     for k in range(m):
         for j in range(3):
-            ix = int(np.floor((tri[k, j, 0] - x0) / c))
-            iy = int(np.floor((tri[k, j, 1] - y0) / c))
+            ix = int(np.floor((xy[tri[k, j], 0] - x0) / c))
+            iy = int(np.floor((xy[tri[k, j], 1] - y0) / c))
             lo_x, lo_y = min(lo_x, ix), min(lo_y, iy)
             hi_x, hi_y = max(hi_x, ix + 1), max(hi_y, iy + 1)
     lo_x, lo_y = max(lo_x, 0), max(lo_y, 0)
@@ -143,9 +155,11 @@ def _rasterise(tri, rate, dt, x0, y0, c, depth, out):
     seen = np.zeros((wy, wx), dtype=np.bool_)
     area_cell = c * c
     for k in range(m):
-        ax, ay = tri[k, 0, 0], tri[k, 0, 1]
-        bx, by = tri[k, 1, 0] - ax, tri[k, 1, 1] - ay
-        dx, dy = tri[k, 2, 0] - ax, tri[k, 2, 1] - ay
+        a, b, d = tri[k, 0], tri[k, 1], tri[k, 2]
+        ra, rb, rd = rate[a], rate[b], rate[d]
+        ax, ay = xy[a, 0], xy[a, 1]
+        bx, by = xy[b, 0] - ax, xy[b, 1] - ay
+        dx, dy = xy[d, 0] - ax, xy[d, 1] - ay
         det = bx * dy - by * dx
         xmin = min(ax, ax + bx, ax + dx)
         xmax = max(ax, ax + bx, ax + dx)
@@ -156,7 +170,7 @@ def _rasterise(tri, rate, dt, x0, y0, c, depth, out):
         j0 = int(np.ceil((ymin - y0) / c - 1e-12))
         j1 = int(np.floor((ymax - y0) / c + 1e-12))
         if i0 < 0 or j0 < 0 or i1 > nx - 1 or j1 > ny - 1:
-            out[1] += 0.5 * abs(det) * (rate[k, 0] + rate[k, 1] + rate[k, 2]) / 3.0 * dt
+            out[1] += 0.5 * abs(det) * (ra + rb + rd) / 3.0 * dt
             i0, j0 = max(i0, 0), max(j0, 0)
             i1, j1 = min(i1, nx - 1), min(j1, ny - 1)
         if det == 0.0:
@@ -172,7 +186,7 @@ def _rasterise(tri, rate, dt, x0, y0, c, depth, out):
                 if seen[j - lo_y, i - lo_x]:
                     continue
                 seen[j - lo_y, i - lo_x] = True
-                dh = dt * (rate[k, 0] * (1.0 - u - v) + rate[k, 1] * u + rate[k, 2] * v)
+                dh = dt * (ra * (1.0 - u - v) + rb * u + rd * v)
                 depth[j, i] += dh
                 out[0] += dh * area_cell
 
@@ -183,6 +197,47 @@ def polygon_fan(vertices: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, n
     k = len(vertices)
     idx = np.stack([np.zeros(k - 2, int), np.arange(1, k - 1), np.arange(2, k)], axis=1)
     return np.asarray(vertices, float)[idx], np.asarray(values, float)[idx]
+
+
+@njit(cache=True)
+def fan_faces(face_data: np.ndarray) -> np.ndarray:
+    """Polygon faces in Drake's PolygonSurfaceMesh.face_data() encoding (for each face its
+    vertex count n, then its n vertex indices) as triangles (m, 3) of vertex indices, each
+    face fanned from its first vertex, in face order (polygon_fan's fan, per face)."""
+    m, k = 0, 0
+    while k < face_data.shape[0]:
+        m += max(face_data[k] - 2, 0)
+        k += face_data[k] + 1
+    out = np.empty((m, 3), dtype=np.int64)
+    i, k = 0, 0
+    while k < face_data.shape[0]:
+        n = face_data[k]
+        for j in range(1, n - 1):
+            out[i, 0] = face_data[k + 1]
+            out[i, 1] = face_data[k + 1 + j]
+            out[i, 2] = face_data[k + 2 + j]
+            i += 1
+        k += n + 1
+    return out
+
+
+@njit(cache=True)
+def field_moments(xy: np.ndarray, values: np.ndarray, triangles: np.ndarray, moment: np.ndarray) -> float:
+    """A field linear on each triangle (values (n,) at the vertices xy (n, 2), triangles
+    (m, 3) vertex indices): returns its integral over the triangles, sum of area_k times
+    the mean of its corner values (exact for a linear field), and adds to moment (2,) the
+    same sum weighted by each triangle's centroid (the field-weighted centre, at the faces'
+    resolution, is moment / integral)."""
+    total = 0.0
+    for k in range(triangles.shape[0]):
+        a, b, d = triangles[k, 0], triangles[k, 1], triangles[k, 2]
+        e0x, e0y = xy[b, 0] - xy[a, 0], xy[b, 1] - xy[a, 1]
+        e1x, e1y = xy[d, 0] - xy[a, 0], xy[d, 1] - xy[a, 1]
+        w = 0.5 * abs(e0x * e1y - e0y * e1x) * ((values[a] + values[b] + values[d]) / 3.0)
+        total += w
+        moment[0] += w * ((xy[a, 0] + xy[b, 0] + xy[d, 0]) / 3.0)
+        moment[1] += w * ((xy[a, 1] + xy[b, 1] + xy[d, 1]) / 3.0)
+    return total
 
 
 # -- the run's record ------------------------------------------------------------------------

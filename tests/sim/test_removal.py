@@ -8,6 +8,8 @@ from drake_polish.sim.removal import (
     RemovalGrid,
     RemovalRecord,
     centreline,
+    fan_faces,
+    field_moments,
     load_removal,
     polygon_fan,
     removal_metrics,
@@ -122,3 +124,45 @@ def test_removal_npz_round_trip(tmp_path):
 def test_width_is_nan_without_a_track():
     g = RemovalGrid.covering((-0.01, 0.01), (-0.01, 0.01), cell=0.001)
     assert np.isnan(track_width_at_half_depth(g, np.array([[0.0, 0.0], [0.001, 0.0]]))).all()
+
+
+def test_an_indexed_mesh_deposits_what_its_triangles_do():
+    """deposit_mesh (vertices shared by faces, values per vertex) against deposit_triangles
+    of the same triangles with the values copied to their corners: the same depth, bit for bit."""
+    rng = np.random.default_rng(1)
+    # A hexagon and a quadrilateral sharing an edge, in Drake's face_data encoding.
+    angles = np.linspace(0.0, 2 * np.pi, 7)[:-1]
+    xy = np.concatenate(
+        [0.004 * np.stack([np.cos(angles), np.sin(angles)], axis=1), [[0.008, 0.0035], [0.009, -0.003]]]
+    )
+    xy += rng.normal(scale=1e-4, size=xy.shape)
+    rate = rng.uniform(0.5, 2.0, size=len(xy))
+    face_data = np.array([6, 0, 1, 2, 3, 4, 5, 4, 0, 5, 7, 6], dtype=np.int64)
+    triangles = fan_faces(face_data)
+    assert triangles.tolist() == [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5], [0, 5, 7], [0, 7, 6]]
+    a = RemovalGrid.covering((-0.01, 0.01), (-0.01, 0.01), cell=0.00025)
+    b = RemovalGrid.covering((-0.01, 0.01), (-0.01, 0.01), cell=0.00025)
+    added = a.deposit_mesh(xy, rate, triangles, 0.02)
+    assert added == b.deposit_triangles(xy[triangles], rate[triangles], 0.02)
+    np.testing.assert_array_equal(a.depth, b.depth)
+    assert a.lost_volume == b.lost_volume == 0.0
+    # polygon_fan of one face: the same fan
+    tri, r = polygon_fan(xy[[0, 1, 2, 3, 4, 5]], rate[[0, 1, 2, 3, 4, 5]])
+    np.testing.assert_array_equal(tri, xy[triangles[:4]])
+    np.testing.assert_array_equal(r, rate[triangles[:4]])
+    assert fan_faces(np.zeros(0, dtype=np.int64)).shape == (0, 3)
+
+
+def test_field_moments_of_a_linear_field():
+    """The integral of a linear field over a fanned square is exact; its centre (face
+    centroids weighted by each face's integral) of a constant field is the square's centre."""
+    square = np.array([[0.0, 0.0], [0.002, 0.0], [0.002, 0.001], [0.0, 0.001]]) + [0.003, -0.001]
+    triangles = fan_faces(np.array([4, 0, 1, 2, 3], dtype=np.int64))
+    moment = np.zeros(2)
+    # f = 1 + 1000 x' along the square's x (x' from its corner): mean over the square 2
+    f = 1.0 + 1000.0 * (square[:, 0] - 0.003)
+    assert field_moments(square, f, triangles, moment) == pytest.approx(2.0 * 0.002 * 0.001, rel=1e-12)
+    moment = np.zeros(2)
+    total = field_moments(square, np.full(4, 3.0), triangles, moment)
+    assert total == pytest.approx(3.0 * 0.002 * 0.001, rel=1e-12)
+    np.testing.assert_allclose(moment / total, [0.004, -0.0005], rtol=1e-12)

@@ -130,6 +130,61 @@ def _applied_force(body_index, p_BoBq_B, F_Bq_W) -> ExternallyAppliedSpatialForc
     return force
 
 
+class WheelPlateKinematics:
+    """The wheel's and the plate's pose and spatial velocity in world, in the form
+    felt_slip_velocity takes them: X_WW, X_WP as [R | p] (3, 4), V_W, V_P as [w; v] (6,).
+    The one place the felt's systems (WheelFriction, the removal map) read them.
+
+    `from_state(x)`: from the plant's state vector through a plant context of its own, so
+    only the two bodies reach Python (the body pose and velocity ports convert every body,
+    ~70 us a tick in the loop); `from_body_values(poses, velocities)`: from those ports'
+    values, for rigs that connect them. A plate welded to the world (the station's) is read
+    once, here: its pose is fixed and its velocity exactly zero (`plate_moves` False).
+
+    `wheel_side(id_a, id_b)`: +1 if geometry id_a is the wheel's, -1 if id_b is, 0 if
+    neither, by the ids' integer values (a set lookup without hashing GeometryId objects
+    through pybind).
+    """
+
+    def __init__(self, station):
+        plant = station.plant
+        self.plant = plant
+        self.wheel_body, self.plate_body = station.wheel_body, station.plate_body
+        self._wheel, self._plate = station.wheel_body.index(), station.plate_body.index()
+        self._wheel_geometry_values = frozenset(g.get_value() for g in station.wheel_geometry_ids)
+        self._context = plant.CreateDefaultContext()  # owned: the bodies' kinematics from the state
+        welded = plant.GetBodiesWeldedTo(plant.world_body()) if plant.is_finalized() else []
+        self.plate_moves = station.plate_body.index() not in {b.index() for b in welded}
+        if not self.plate_moves:
+            self.X_WP_welded = plant.EvalBodyPoseInWorld(self._context, station.plate_body).GetAsMatrix34()
+        self._V_zero = np.zeros(6)
+
+    def wheel_side(self, id_a, id_b) -> float:
+        values = self._wheel_geometry_values
+        if id_a.get_value() in values:
+            return 1.0
+        return -1.0 if id_b.get_value() in values else 0.0
+
+    def from_state(self, x) -> tuple:
+        """(X_WW, V_W, X_WP, V_P) at the plant's state vector x (its state output port's value)."""
+        plant, kin = self.plant, self._context
+        plant.SetPositionsAndVelocities(kin, x)
+        X_WW = plant.EvalBodyPoseInWorld(kin, self.wheel_body).GetAsMatrix34()
+        V_W = plant.EvalBodySpatialVelocityInWorld(kin, self.wheel_body).get_coeffs()
+        if not self.plate_moves:
+            return X_WW, V_W, self.X_WP_welded, self._V_zero
+        X_WP = plant.EvalBodyPoseInWorld(kin, self.plate_body).GetAsMatrix34()
+        V_P = plant.EvalBodySpatialVelocityInWorld(kin, self.plate_body).get_coeffs()
+        return X_WW, V_W, X_WP, V_P
+
+    def from_body_values(self, poses, velocities) -> tuple:
+        """(X_WW, V_W, X_WP, V_P) from the plant's body pose and spatial velocity ports' values."""
+        X_WW, V_W = poses[self._wheel].GetAsMatrix34(), velocities[self._wheel].get_coeffs()
+        if not self.plate_moves:
+            return X_WW, V_W, self.X_WP_welded, self._V_zero
+        return X_WW, V_W, poses[self._plate].GetAsMatrix34(), velocities[self._plate].get_coeffs()
+
+
 class WheelFriction(LeafSystem):
     """The felt wheel's sliding friction and the spindle's load torque.
 
@@ -175,18 +230,7 @@ class WheelFriction(LeafSystem):
         self._omega = rpm * 2.0 * np.pi / 60.0  # rad/s about the wheel's x axis
         self._wheel = station.wheel_body.index()
         self._plate = station.plate_body.index()
-        self._wheel_geometries = set(station.wheel_geometry_ids)
-        self._wheel_geometry_values = {g.get_value() for g in station.wheel_geometry_ids}
-        self._plant = plant
-        self._wheel_body, self._plate_body = station.wheel_body, station.plate_body
-        # A plate welded to the world cannot move: its reaction force would be dropped anyway.
-        welded = plant.GetBodiesWeldedTo(plant.world_body()) if plant.is_finalized() else []
-        self._plate_moves = station.plate_body.index() not in {b.index() for b in welded}
-        if not self._plate_moves:
-            self._X_WP_welded = plant.EvalBodyPoseInWorld(
-                plant.CreateDefaultContext(), station.plate_body
-            ).GetAsMatrix34()
-        self._V_zero = np.zeros(6)
+        self._bodies = WheelPlateKinematics(station)
 
         self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         self._poses_port = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
@@ -194,7 +238,6 @@ class WheelFriction(LeafSystem):
             "body_spatial_velocities", plant.get_body_spatial_velocities_output_port().Allocate()
         )
         self._state_port = self.DeclareVectorInputPort("state", plant.get_state_output_port().size())
-        self._kinematics = plant.CreateDefaultContext()  # owned: the wheel's pose from the state
 
         # (friction_force_W, spindle_load_torque, applied forces): computed once per step.
         self._forces_cache = self.DeclareCacheEntry(
@@ -225,24 +268,21 @@ class WheelFriction(LeafSystem):
         """(point, force, sign) for each contact involving the wheel: sign * force acts on the
         wheel at the point (a hydroelastic contact's centroid, a point contact's point)."""
         out = []
-        wheel = self._wheel_geometries
-        values = self._wheel_geometry_values  # ints: a set lookup without pybind calls
+        side = self._bodies.wheel_side
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
             # F_Ac_W acts on the body of geometry M, at the centroid.
-            if surface.id_M().get_value() in values:
-                out.append((surface.centroid(), info.F_Ac_W().translational(), 1.0))
-            elif surface.id_N().get_value() in values:
-                out.append((surface.centroid(), info.F_Ac_W().translational(), -1.0))
+            sign = side(surface.id_M(), surface.id_N())
+            if sign:
+                out.append((surface.centroid(), info.F_Ac_W().translational(), sign))
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             pair = info.point_pair()
             # contact_force() is the force on body B at the contact point.
-            if pair.id_B in wheel:
-                out.append((info.contact_point(), info.contact_force(), 1.0))
-            elif pair.id_A in wheel:
-                out.append((info.contact_point(), info.contact_force(), -1.0))
+            sign = side(pair.id_B, pair.id_A)
+            if sign:
+                out.append((info.contact_point(), info.contact_force(), sign))
         return out
 
     def _calc_friction(self, context, cache):
@@ -250,22 +290,13 @@ class WheelFriction(LeafSystem):
         if not contacts:
             cache.set_value((np.zeros(3), 0.0, []))
             return
+        bodies = self._bodies
         if self._state_port.HasValue(context):  # own kinematics: only the two bodies reach Python
-            plant, kin = self._plant, self._kinematics
-            plant.SetPositionsAndVelocities(kin, self._state_port.Eval(context))
-            X_WW = plant.EvalBodyPoseInWorld(kin, self._wheel_body).GetAsMatrix34()
-            V_W = plant.EvalBodySpatialVelocityInWorld(kin, self._wheel_body).get_coeffs()
-            if self._plate_moves:
-                X_WP = plant.EvalBodyPoseInWorld(kin, self._plate_body).GetAsMatrix34()
-                V_P = plant.EvalBodySpatialVelocityInWorld(kin, self._plate_body).get_coeffs()
+            X_WW, V_W, X_WP, V_P = bodies.from_state(self._state_port.Eval(context))
         else:
-            poses = self._poses_port.Eval(context)
-            velocities = self._velocities_port.Eval(context)
-            X_WW, V_W = poses[self._wheel].GetAsMatrix34(), velocities[self._wheel].get_coeffs()
-            if self._plate_moves:
-                X_WP, V_P = poses[self._plate].GetAsMatrix34(), velocities[self._plate].get_coeffs()
-        if not self._plate_moves:  # welded: its pose is fixed and its velocity exactly zero (fewer pybind calls)
-            X_WP, V_P = self._X_WP_welded, self._V_zero
+            X_WW, V_W, X_WP, V_P = bodies.from_body_values(
+                self._poses_port.Eval(context), self._velocities_port.Eval(context)
+            )
         total = np.zeros(4)  # the friction force on the wheel (3), the spindle's load torque
         applied = []
         for c_W, F_W, sign in contacts:
@@ -273,7 +304,7 @@ class WheelFriction(LeafSystem):
             if not _contact_friction(c_W, F_W, sign, X_WW, V_W, X_WP, V_P, self._omega, self._mu, out, total):
                 continue  # no normal force
             applied.append(_applied_force(self._wheel, out[6:9], out[0:6]))
-            if self._plate_moves:
+            if bodies.plate_moves:
                 applied.append(_applied_force(self._plate, out[9:12], out[12:18]))
         cache.set_value((total[:3], float(total[3]), applied))
 
