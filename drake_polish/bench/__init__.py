@@ -4,4 +4,4 @@
 
 # The benchmark groups of `drake-polish bench --only`, here so that the command line builds
 # its parser without importing runner.py (which imports torch and pydrake, ~1.5 s).
-GROUPS = ("plant", "closed_loop", "dmp", "training", "inference", "collect")
+GROUPS = ("plant", "closed_loop", "removal", "dmp", "training", "inference", "collect")

@@ -27,6 +27,8 @@ ROWS = (  # (figure path, label)
     (("plant_only_rtf_pressed",), "plant only, felt pressed, no Python systems: real-time factor"),
     (("closed_loop_rtf",), "closed loop, PMDRNN feedback: real-time factor"),
     (("closed_loop_rtf_no_feedback",), "closed loop, no feedback: real-time factor"),
+    (("closed_loop_removal_map", "map_off_s"), "closed loop, removal map off: time of the pass"),
+    (("closed_loop_removal_map", "map_on_s"), "closed loop, removal map on: time of the pass"),
     (("dmp_fit_ms",), "DMP fit (10 s demonstration, 50 kernels)"),
     (("dmp_rollout_ms",), "DMP rollout, 500 steps"),
     (("dmp_step_us",), "DMP online step"),
@@ -45,6 +47,7 @@ ROWS = (  # (figure path, label)
 GOAL_ROW = {
     "closed_loop_rtf": ("closed_loop_rtf",),
     "closed_loop_rtf.cpu_time": ("closed_loop_rtf",),
+    "closed_loop_removal_map.ratio_on_over_off_cpu": ("closed_loop_removal_map", "map_on_s"),
     "pmdrnn_train_s": ("pmdrnn_train_s",),
     "inference_us_per_step.pmdrnn": ("inference_us_per_step", "pmdrnn"),
     "inference_us_per_step.pmnn": ("inference_us_per_step", "pmnn"),
@@ -83,6 +86,10 @@ def _goal_text(goals: list, path) -> str:
         what = g["target"]
         if g["figure"].endswith("ratio_movement_primitives_over_ours"):
             what = "faster than movement_primitives"
+            if g["value"] is not None:
+                what += f" ({_num(g['value'])}x)"
+        elif g["figure"].endswith("ratio_on_over_off_cpu"):
+            what = "<= 1.10x of off, CPU time"
             if g["value"] is not None:
                 what += f" ({_num(g['value'])}x)"
         elif g["figure"].endswith("speedup_2_over_1"):
@@ -161,6 +168,14 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
         notes.append(
             f"Closed loop: {_num(cl.get('sim_s'))} s simulated at a {1e3 * cl.get('time_step', 0):g} ms "
             f"plant step; feedback: {cl.get('feedback')}."
+        )
+    rm = figures.get("closed_loop_removal_map", {})
+    if isinstance(rm, dict) and "ratio_on_over_off" in rm:
+        notes.append(
+            f"Removal map: the closed loop's time on / off {_num(rm['ratio_on_over_off'])} (wall), "
+            f"{_num(rm['ratio_on_over_off_cpu'])} (CPU time), {_num(rm.get('sim_s'))} s simulated, "
+            f"{_num(rm.get('rate_hz'))} Hz, cell {_num(1e3 * rm.get('cell_m', float('nan')))} mm; "
+            "off and on interleaved in this run, the same skill, feedback and settings."
         )
     for key in ("pmnn_train_s", "pmdrnn_train_s"):
         f = figures.get(key, {})

@@ -281,6 +281,16 @@ def standin_pmdrnn(skill):
     return numpy_from_torch(model)
 
 
+def bench_feedback(config: BenchConfig, skill) -> tuple:
+    """(model, note): the closed-loop figures' feedback, the --feedback checkpoint or the stand-in."""
+    if config.feedback is not None:
+        return inference.load_feedback(config.feedback, arch="pmdrnn"), f"checkpoint {config.feedback}"
+    return standin_pmdrnn(skill), (
+        "stand-in PMDRNN at the paper's size with a zero output layer (C = 0: the "
+        "nominal path, every layer computed); pass --feedback CKPT for a trained model"
+    )
+
+
 def _callback_owner_map(diagram) -> dict:
     """Source file of each Python LeafSystem class in the diagram -> a group name."""
     owners: dict[str, list[str]] = {}
@@ -382,15 +392,7 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
     need("drake_polish.sim.systems.coupling", "FeedbackCoupling")
     scenario = scenario or _nominal_scenario()
     skill = load_skill(skill_dir)
-    if config.feedback is not None:
-        model = inference.load_feedback(config.feedback, arch="pmdrnn")
-        model_note = f"checkpoint {config.feedback}"
-    else:
-        model = standin_pmdrnn(skill)
-        model_note = (
-            "stand-in PMDRNN at the paper's size with a zero output layer (C = 0: the "
-            "nominal path, every layer computed); pass --feedback CKPT for a trained model"
-        )
+    model, model_note = bench_feedback(config, skill)
     duration = float(skill.dmp.tau if config.closed_loop_duration is None else config.closed_loop_duration)
     out = {}
     # The same loop with the felt's resolution hint at 2 mm (the scenario's default is the
@@ -459,6 +461,60 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
     except Unavailable as err:
         out["closed_loop_profile"]["per_call_us"] = unavailable(str(err))
     return out
+
+
+# -- the removal map's cost -----------------------------------------------------------------
+def bench_removal_map(config: BenchConfig, skill_dir: str, scenario=None) -> dict:
+    """closed_loop_removal_map: the closed loop's time over the pass (simulate_polishing's
+    AdvanceTo, wall clock and CPU time; the diagram's build and the approach not counted)
+    with the Preston removal map (scenario.removal) off and on, in one run: the same skill,
+    feedback (closed_loop_rtf's) and settings, only removal.enabled differing; the pairs
+    interleaved (off then on, on then off, ...) so that a drift in the machine's load falls
+    on both sides, after a short pass that takes the first-call costs (the map's compiled
+    kernels included); and the ratio on / off of the medians."""
+    simulate = need("drake_polish.sim.closed_loop", "simulate_polishing")
+    warm_kernels = need("drake_polish.sim.systems.removal_map", "warm_kernels")
+    scenario = scenario or _nominal_scenario()
+    skill = load_skill(skill_dir)
+    model, model_note = bench_feedback(config, skill)
+    duration = float(skill.dmp.tau if config.closed_loop_duration is None else config.closed_loop_duration)
+    scenarios = {
+        "off": with_overrides(scenario, removal={"enabled": False}),
+        "on": with_overrides(scenario, removal={"enabled": True}),
+    }
+    warm_kernels()
+    simulate(scenarios["on"], skill, feedback=model, duration=min(duration, 0.1), progress=False)
+    wall: dict = {"off": [], "on": []}
+    cpu: dict = {"off": [], "on": []}
+    volume = []
+    for r in range(config.repeats):
+        for name in ("off", "on") if r % 2 == 0 else ("on", "off"):
+            _log, m = simulate(scenarios[name], skill, feedback=model, duration=duration, progress=False)
+            wall[name].append(m["wall_s"])
+            cpu[name].append(m["cpu_s"])
+            if name == "on":
+                volume.append(m["removal_volume_m3"])
+    figures = {
+        name: figure(wall[name], "s", cpu_time=figure(cpu[name], "s (CPU time)"), sim_s=duration)
+        for name in ("off", "on")
+    }
+    r = scenario.removal
+    return {
+        "closed_loop_removal_map": {
+            "map_off_s": figures["off"],
+            "map_on_s": figures["on"],
+            "ratio_on_over_off": figures["on"]["median"] / figures["off"]["median"],
+            "ratio_on_over_off_cpu": figures["on"]["cpu_time"]["median"] / figures["off"]["cpu_time"]["median"],
+            "sim_s": duration,
+            "time_step": float(scenario.plant_config.time_step),
+            "rate_hz": float(r.rate_hz if r.rate_hz > 0 else 1.0 / scenario.plant_config.time_step),
+            "cell_m": float(r.cell_size),
+            "removal_volume_m3": statistics.median(volume),
+            "feedback": model_note,
+            "measured": "simulate_polishing's wall_s and cpu_s (AdvanceTo over the pass), map off and on "
+            "interleaved in one run",
+        }
+    }
 
 
 # -- DMP ----------------------------------------------------------------------------------
@@ -692,6 +748,15 @@ def evaluate_goals(results: dict) -> list[dict]:
         value=ratio.get("with_feedback_over_plant_cpu"),
     )
     goal("closed loop (feedback), CPU time real-time factor", ("closed_loop_rtf", "cpu_time"), ge, 3.0, ">= 3")
+    removal = results.get("figures", {}).get("closed_loop_removal_map") or {}
+    goal(
+        "closed loop with the removal map / without, CPU time",
+        ("closed_loop_removal_map", "ratio_on_over_off_cpu"),
+        le,
+        1.10,
+        "<= 1.10",
+        value=removal.get("ratio_on_over_off_cpu"),
+    )
     goal("PMDRNN training, 3000 epochs", ("pmdrnn_train_s",), le, 120.0, "<= 120 s")
     goal("numpy PMDRNN inference", ("inference_us_per_step", "pmdrnn"), le, 50.0, "<= 50 us")
     goal("numpy PMNN inference", ("inference_us_per_step", "pmnn"), le, 50.0, "<= 50 us")
@@ -791,6 +856,7 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
             ("closed_loop_rtf", "closed_loop_rtf_no_feedback", "closed_loop_rtf_coarse_contact", "closed_loop_profile"),
             lambda: bench_closed_loop(config, get_skill()),
         ),
+        "removal": (("closed_loop_removal_map",), lambda: bench_removal_map(config, get_skill())),
         "dmp": (tuple(n for n, *_ in DMP_FIGURES), lambda: bench_dmp(config)),
         "training": (
             ("pmnn_train_s", "pmnn_epoch_ms", "pmdrnn_train_s", "pmdrnn_epoch_ms"),
@@ -863,6 +929,13 @@ def summary_lines(results: dict) -> list[str]:
             continue  # in the side-by-side block
         if name == "inference_us_per_step" and isinstance(fig, dict) and not fig.get("status"):
             lines += [fmt(f"{name}.{k}", v) for k, v in fig.items()]
+            continue
+        if name == "closed_loop_removal_map" and isinstance(fig, dict) and not fig.get("status"):
+            lines += [fmt(f"{name}.{k}", fig[k]) for k in ("map_off_s", "map_on_s")]
+            lines.append(
+                f"{name}: on / off {fig['ratio_on_over_off']:.3g} wall, {fig['ratio_on_over_off_cpu']:.3g} CPU time "
+                f"({fig['sim_s']:.3g} s simulated)"
+            )
             continue
         if name == "collect_episodes_per_min" and isinstance(fig, dict) and not fig.get("status"):
             lines += [fmt(f"{name}.{k}_workers", v) for k, v in fig.items() if is_figure(v)]

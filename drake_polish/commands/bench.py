@@ -12,7 +12,7 @@ from pathlib import Path
 
 from drake_polish.errors import InputError
 
-HELP = "benchmark the plant, closed loop, DMP, training, inference and collection; write JSON"
+HELP = "benchmark the plant, closed loop, removal map, DMP, training, inference and collection; write JSON"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

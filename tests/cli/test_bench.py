@@ -108,6 +108,30 @@ def test_side_by_side_figures(quick):
 
 
 @pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+def test_removal_map_on_against_off(quick):
+    """The closed loop's time with the removal map off and on, one run, the same pass, and
+    their ratio; in the table and the goals."""
+    results, md = quick
+    fig = results["figures"]["closed_loop_removal_map"]
+    for name in ("map_off_s", "map_on_s"):
+        check_figure(f"closed_loop_removal_map.{name}", fig[name])
+        check_figure(f"closed_loop_removal_map.{name}.cpu_time", fig[name]["cpu_time"])
+        assert fig[name]["repeats"] == results["config"]["repeats"]
+    for key in ("ratio_on_over_off", "ratio_on_over_off_cpu", "sim_s", "rate_hz", "cell_m", "removal_volume_m3"):
+        assert math.isfinite(fig[key]) and fig[key] > 0, key
+    assert fig["ratio_on_over_off"] == pytest.approx(fig["map_on_s"]["median"] / fig["map_off_s"]["median"])
+    assert fig["ratio_on_over_off_cpu"] == pytest.approx(
+        fig["map_on_s"]["cpu_time"]["median"] / fig["map_off_s"]["cpu_time"]["median"]
+    )
+    assert fig["sim_s"] == results["figures"]["closed_loop_rtf"]["sim_s"]
+    goals = {g["goal"]: g for g in results["goals"]}
+    assert goals["closed loop with the removal map / without, CPU time"]["value"] == fig["ratio_on_over_off_cpu"]
+    assert (
+        "closed loop, removal map off: time of the pass" in md and "Removal map: the closed loop's time on / off" in md
+    )
+
+
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
 def test_quick_training_is_extrapolated_and_says_so(quick):
     figures = quick[0]["figures"]
     for arch in ("pmnn", "pmdrnn"):
