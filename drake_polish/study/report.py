@@ -31,7 +31,7 @@ import numpy as np
 from drake_polish.errors import InputError
 from drake_polish.fileio import atomic_path, read_json, write_json, write_text
 from drake_polish.sim.closed_loop import polishing_metrics, sensor_reading_rows
-from drake_polish.sim.removal import centreline, load_removal, removal_metrics
+from drake_polish.sim.removal import centreline, load_removal
 from drake_polish.study.layout import ARCHS, CONTROLLERS, DATASETS, RunLayout
 
 # The paper's values (real UR16e; see ../shared/paper.tex, section "Experiments").
@@ -481,12 +481,25 @@ def _common_grid(a, b) -> tuple[np.ndarray, np.ndarray]:
     return out[0], out[1]
 
 
+# The removal entries of each evaluation's metrics.json (sim/removal.py removal_metrics) the
+# report's table shows, by their names there and in the report.
+REMOVAL_METRICS = {
+    "volume_m3": "removal_volume_m3",
+    "depth_max_m": "removal_depth_max_m",
+    "centreline_depth_mean_m": "removal_centreline_depth_mean_m",
+    "centreline_cov": "removal_centreline_depth_cov",
+}
+
+
 def removal_summary(run_dir: str | os.PathLike) -> dict | None:
-    """Per held-out environment and controller, from eval/<env>/<controller>/removal.npz: the
-    removed volume, the maximum depth, the centreline's coefficient of variation and, when a
-    reference removal exists (REMOVAL_REFERENCES), the depth error against it: the RMS of
-    (depth - reference) over the plate, relative to the reference's RMS. None without any
-    removal.npz."""
+    """Per held-out environment and controller with an eval/<env>/<controller>/removal.npz:
+    the removed volume, the maximum depth, the centreline's mean depth and coefficient of
+    variation as the evaluation's metrics.json holds them (the closed loop computed them on
+    the whole grid) and, when a reference removal exists (REMOVAL_REFERENCES), the depth
+    error against it from the two maps: the RMS of (depth - reference) over the plate,
+    relative to the reference's RMS. None without any removal.npz. A removal.npz whose
+    metrics.json lacks the removal entries (an unfinished evaluation: metrics.json is
+    written last) is an InputError naming it."""
     layout = RunLayout(run_dir)
     paths = sorted(layout.root.glob("eval/*/*/removal.npz"))
     if not paths:
@@ -496,17 +509,15 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
     per_env: dict = {}
     for path in paths:
         env, controller = path.parent.parent.name, path.parent.name
-        rec = load_removal(path)
-        m = removal_metrics(rec)
-        row = {
-            "volume_m3": m["removal_volume_m3"],
-            "depth_max_m": m["removal_depth_max_m"],
-            "centreline_depth_mean_m": m["removal_centreline_depth_mean_m"],
-            "centreline_cov": m["removal_centreline_depth_cov"],
-            "depth_error_rel": None,
-        }
+        mpath = path.with_name("metrics.json")
+        m = read_json(mpath) if mpath.is_file() else {}
+        missing = [key for key in REMOVAL_METRICS.values() if key not in m]
+        if missing:
+            raise InputError(mpath, f"no {', '.join(missing)} beside {path.name} (an unfinished evaluation?)")
+        row = {name: m[key] for name, key in REMOVAL_METRICS.items()}
+        row["depth_error_rel"] = None
         if ref is not None:
-            d, d_ref = _common_grid(rec.grid, ref.grid)
+            d, d_ref = _common_grid(load_removal(path).grid, ref.grid)
             rms_ref = float(np.sqrt(np.mean(d_ref**2)))
             row["depth_error_rel"] = float(np.sqrt(np.mean((d - d_ref) ** 2)) / rms_ref) if rms_ref > 0 else None
         per_env.setdefault(env, {})[controller] = row

@@ -1,13 +1,19 @@
 """The report's removal section (study/report.py) on removal.npz files made by the numpy core."""
 
+import json
+
 import numpy as np
 import pytest
 
-from drake_polish.sim.removal import RemovalGrid, RemovalRecord, polygon_fan, save_removal
+from drake_polish.errors import InputError
+from drake_polish.fileio import write_json
+from drake_polish.sim.removal import RemovalGrid, RemovalRecord, polygon_fan, removal_metrics, save_removal
 from drake_polish.study.report import plot_removal_profiles, removal_summary
 
 
-def _print(path, scale: float, shift: float = 0.0):
+def _print(path, scale: float, shift: float = 0.0, metrics: bool = True):
+    """A moving box's print in removal.npz and, as an evaluation writes them, its removal
+    metrics in metrics.json beside it."""
     grid = RemovalGrid.covering((-0.05, 0.05), (-0.03, 0.03), cell=0.0005)
     rec = RemovalRecord(grid=grid, rate_hz=50.0)
     dt = 0.02
@@ -21,6 +27,8 @@ def _print(path, scale: float, shift: float = 0.0):
         rec.v.append(2.4)
         rec.centre.append([cx, 0.0])
     save_removal(path, rec)
+    if metrics:
+        write_json(path.with_name("metrics.json"), dict(removal_metrics(rec), force_rmse_n=1.0))
 
 
 def test_removal_summary_and_profiles(tmp_path):
@@ -39,3 +47,20 @@ def test_removal_summary_and_profiles(tmp_path):
     assert r["mean"]["linear"]["volume_m3"] is None
     out = plot_removal_profiles(tmp_path)
     assert out.name == "removal_profiles_env_00.png" and out.stat().st_size > 5000
+
+
+def test_the_table_reads_metrics_json(tmp_path):
+    """The volume and the CoV come from metrics.json (the closed loop's numbers), not the map;
+    a map without them is an unfinished evaluation, named."""
+    path = tmp_path / "eval" / "env_00" / "none" / "removal.npz"
+    _print(path, 1.0)
+    metrics = json.loads(path.with_name("metrics.json").read_text())
+    write_json(
+        path.with_name("metrics.json"), dict(metrics, removal_volume_m3=1.5e-11, removal_centreline_depth_cov=0.25)
+    )
+    r = removal_summary(tmp_path)["per_environment"]["env_00"]["none"]
+    assert r["volume_m3"] == 1.5e-11 and r["centreline_cov"] == 0.25
+    assert r["depth_max_m"] == metrics["removal_depth_max_m"]
+    _print(tmp_path / "eval" / "env_00" / "pmnn" / "removal.npz", 1.0, metrics=False)
+    with pytest.raises(InputError, match="pmnn/metrics.json"):
+        removal_summary(tmp_path)
