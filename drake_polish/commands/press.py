@@ -219,7 +219,7 @@ def build_press(
     builder.Connect(friction.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
     hold = builder.AddNamedSystem("press_hold", PressHold(station, scenario.plant_config.time_step, depth, force))
     ft_fast = add_ft_sensor(builder, station, scenario, name="ft_sensor_fast", period=0.0)
-    ft, _, _ = add_sampled_ft_sensor(builder, station, scenario, friction)  # filtered as configured
+    ft, _ = add_sampled_ft_sensor(builder, station, scenario)  # filtered as configured
     loggers = {}
     if log:
         loggers["fast"] = LogVectorOutput(ft_fast.GetOutputPort("F_Tc_B"), builder, scenario.plant_config.time_step)

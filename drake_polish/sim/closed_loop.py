@@ -530,11 +530,10 @@ def simulate_force_pi(
 # -- the hand-over from the approach (approach.py) to the skill ------------------------------
 def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> None:
     """Starts the skill's loop (root `context` of build_polishing_diagram, time 0, not yet
-    initialised) where the approach ended: the plant's state, the held friction (applied, and
-    into the sensor's filter), the filter's state and the F/T sensor's reading carried over,
-    the DMP started from the approach's end pose (same goal), every other system fresh (force
-    error, coupling memory, force PI, the sensor's noise and fault schedule: their clocks
-    start at the skill's start). A watchdog trip during the approach is carried over (its
+    initialised) where the approach ended: the plant's state, the held friction, the sensor
+    filter's state and the F/T sensor's reading carried over, the DMP started from the
+    approach's end pose (same goal), every other system fresh (force error, coupling memory,
+    force PI, the sensor's noise and fault schedule: their clocks start at the skill's start). A watchdog trip during the approach is carried over (its
     times moved onto the skill's clock, so they are negative) with the gate's latched pose:
     the pass stays stopped."""
     a = approach.handles
@@ -554,15 +553,13 @@ def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> N
     pairs = []
     if a.physics.command_delay is not None and handles.physics.command_delay is not None:
         pairs.append((a.physics.command_delay, handles.physics.command_delay))
-    for name in ("friction_hold", "friction_force_hold"):
-        src, dst = getattr(a.physics, name), getattr(handles.physics, name)
-        if src is not None and dst is not None:
-            pairs.append((src, dst))
+    if a.physics.friction_hold is not None and handles.physics.friction_hold is not None:
+        pairs.append((a.physics.friction_hold, handles.physics.friction_hold))
     if approach.tripped and handles.safety is not None:
         pairs.append((a.safety.command, handles.safety.command))
     for src, dst in pairs:
         dst.GetMyMutableContextFromRoot(context).SetStateAndParametersFrom(src.GetMyContextFromRoot(approach.context))
-    if a.physics.sensor_filter is not None and handles.physics.sensor_filter is not None:  # after the holds
+    if a.physics.sensor_filter is not None and handles.physics.sensor_filter is not None:
         carry_filter_state(a.physics.sensor_filter, approach.context, handles.physics.sensor_filter, context)
     if approach.tripped and handles.safety is not None:
         wa, wb = a.safety.watchdog, handles.safety.watchdog

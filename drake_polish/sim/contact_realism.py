@@ -45,7 +45,6 @@ from pydrake.multibody.tree import (
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     DiscreteTimeDelay,
-    LinearSystem,
     Multiplexer,
     Sine,
 )
@@ -258,32 +257,20 @@ def mimo_filter(order: int, cutoff_hz: float, dt: float, channels: int):
     return np.kron(I, A), np.kron(I, B), np.kron(I, C), np.kron(I, D)
 
 
+def reaction_filter(sensor, dt: float):
+    """(A, B, C, D) of the sensor's low-pass on the F/T weld's reaction (6 channels, each
+    butterworth(sensor.filter_order, sensor.filter_cutoff_hz, dt))."""
+    return mimo_filter(sensor.filter_order, sensor.filter_cutoff_hz, dt, 6)
+
+
 @dataclass
 class SensorFilter:
-    """The C++ plant-rate filter of the sensor's signal: input [tau_c (6, the arm's
-    generalized contact forces); f_friction_W (3)], a discrete LinearSystem at the plant step."""
+    """The sensor's plant-rate low-pass: WeldReaction (the F/T weld's reaction as a vector) into
+    a discrete LinearSystem (reaction_filter) that outputs its state, which the FtSensor turns
+    into the filtered reaction at each sample (FtSensor.filtered_reaction)."""
 
-    system: object
-    A: np.ndarray
-    B: np.ndarray
-    mux: object = None  # the filter's input (a Multiplexer)
-    channels: int = 9
-
-
-def add_sensor_filter(builder, station, scenario, friction_force_port):
-    """The plant-rate Butterworth (Drake's discrete LinearSystem) on the arm's generalized
-    contact forces and the felt's friction force (held, FRICTION_PERIOD). The FtSensor reads
-    its output and input at each sample; the sensor's white noise is filtered exactly
-    (in distribution) by the FtSensor itself at its sample rate (NoiseFilter)."""
-    se = scenario.sensor
-    dt = scenario.plant_config.time_step
-    A, B, C, D = mimo_filter(se.filter_order, se.filter_cutoff_hz, dt, 9)
-    lin = builder.AddNamedSystem("ft_filter", LinearSystem(A, B, C, D, dt))
-    mux = builder.AddNamedSystem("ft_filter_input", Multiplexer([6, 3]))
-    builder.Connect(station.plant.get_generalized_contact_forces_output_port(station.arm), mux.get_input_port(0))
-    builder.Connect(friction_force_port, mux.get_input_port(1))
-    builder.Connect(mux.get_output_port(0), lin.get_input_port())
-    return SensorFilter(system=lin, A=A, B=B, mux=mux)
+    system: object  # the LinearSystem
+    reaction: object  # the WeldReaction feeding it
 
 
 class NoiseFilter:
@@ -322,15 +309,11 @@ class NoiseFilter:
 
 def carry_filter_state(filter_a: SensorFilter, context_a, filter_b: SensorFilter, context_b) -> None:
     """Hands the filter's state over from one diagram (ended at its time t_end) to the next
-    (starting at 0, its other states already carried): the new plant's sampled ports read
-    zero at its first step, so the state is set so that one step with the new diagram's input
-    u_b lands where a step with u_a (the old diagram's input at t_end) would have:
-    x_b = x_a + A^-1 B (u_a - u_b)."""
+    (starting at 0). The state at t_end has taken the reaction of the step that ended there;
+    the new diagram's first update takes that of its own first step, since the plant steps in
+    an unrestricted update, before the discrete updates of the same instant: a copy."""
     x_a = filter_a.system.GetMyContextFromRoot(context_a).get_discrete_state_vector().value()
-    u_a = filter_a.mux.get_output_port(0).Eval(filter_a.mux.GetMyContextFromRoot(context_a))
-    u_b = filter_b.mux.get_output_port(0).Eval(filter_b.mux.GetMyContextFromRoot(context_b))
-    x_b = x_a + np.linalg.solve(filter_a.A, filter_a.B @ (np.asarray(u_a, float) - np.asarray(u_b, float)))
-    filter_b.system.GetMyMutableContextFromRoot(context_b).SetDiscreteState(x_b)
+    filter_b.system.GetMyMutableContextFromRoot(context_b).SetDiscreteState(x_a)
 
 
 # -- the command latency ----------------------------------------------------------------------

@@ -19,15 +19,15 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ZeroOrderHold
+from pydrake.systems.primitives import LinearSystem, ZeroOrderHold
 from tqdm import tqdm
 
 from drake_polish.dmp import quaternion as quat
 from drake_polish.dmp.basis import phase
 from drake_polish.scenario import Scenario
-from drake_polish.sim.contact_realism import add_sensor_filter, connect_torque
+from drake_polish.sim.contact_realism import SensorFilter, connect_torque, reaction_filter
 from drake_polish.sim.station import Station, add_station
-from drake_polish.sim.systems.ft_sensor import FtSensor
+from drake_polish.sim.systems.ft_sensor import FtSensor, WeldReaction
 from drake_polish.sim.systems.watchdog import add_safety
 from drake_polish.sim.systems.wheel_friction import WheelFriction, connect_wheel_friction
 
@@ -39,7 +39,6 @@ class PhysicsHandles:
     friction: WheelFriction
     friction_hold: object = None  # ZeroOrderHold of the friction forces (or None)
     sensor_filter: object = None  # contact_realism.SensorFilter (scenario.sensor.filter_order > 0)
-    friction_force_hold: object = None  # ZeroOrderHold of the friction force into the sensor's filter
     command_delay: object = None  # DiscreteTimeDelay (scenario.controller.command_delay_cycles > 0)
 
 
@@ -70,32 +69,36 @@ def add_polishing_physics(
         builder.Connect(hold.get_output_port(), applied)
     else:
         builder.Connect(friction.GetOutputPort("applied_spatial_force"), applied)
-    ft, sensor_filter, force_hold = add_sampled_ft_sensor(builder, station, scenario, friction, friction_period)
+    ft, sensor_filter = add_sampled_ft_sensor(builder, station, scenario)
     return PhysicsHandles(
-        station=station,
-        ft_sensor=ft,
-        friction=friction,
-        friction_hold=hold,
-        sensor_filter=sensor_filter,
-        friction_force_hold=force_hold,
+        station=station, ft_sensor=ft, friction=friction, friction_hold=hold, sensor_filter=sensor_filter
     )
 
 
-def add_sampled_ft_sensor(builder, station, scenario, friction, friction_period: float = FRICTION_PERIOD):
-    """The skill loop's F/T sensor ("ft_sensor", the scenario's rate, noise and faults) and,
-    when scenario.sensor.filter_order > 0, the plant-rate filter it samples, fed with the arm's
-    contact forces and the felt's friction force held at friction_period (first sample at t =
-    period, as the friction applied to the plant, so that both carry the hand-over's friction
-    through the first plant steps). Returns (sensor, SensorFilter or None, the friction
-    force's hold or None)."""
-    sensor_filter = force_hold = None
-    if scenario.sensor.filter_order > 0:
-        period = friction_period if friction_period > 0 else scenario.plant_config.time_step
-        force_hold = builder.AddNamedSystem("friction_force_hold", ZeroOrderHold(period, 3, period))
-        builder.Connect(friction.GetOutputPort("friction_force_W"), force_hold.get_input_port())
-        sensor_filter = add_sensor_filter(builder, station, scenario, force_hold.get_output_port())
-    ft = add_ft_sensor(builder, station, scenario, name="ft_sensor", sensor_filter=sensor_filter)
-    return ft, sensor_filter, force_hold
+def add_sampled_ft_sensor(builder, station, scenario):
+    """The skill loop's F/T sensor ("ft_sensor": the scenario's rate, noise and faults) and,
+    when scenario.sensor.filter_order > 0, the plant-rate low-pass it samples. Returns
+    (sensor, SensorFilter or None)."""
+    sensor_filter = add_sensor_filter(builder, station, scenario) if scenario.sensor.filter_order > 0 else None
+    return add_ft_sensor(builder, station, scenario, name="ft_sensor", sensor_filter=sensor_filter), sensor_filter
+
+
+def add_sensor_filter(builder, station, scenario) -> SensorFilter:
+    """The plant-rate Butterworth on the reaction the sensor reads, so that everything it
+    measures (contact, the felt's friction, the tool's inertia, which at the runout's 33 Hz is
+    a third of the ripple) passes the filter, as on the rig. Drake gives the reaction forces
+    only as an abstract port: WeldReaction (a few microseconds of Python per plant step) makes
+    the vector the C++ LinearSystem filters; it outputs its state, which the FtSensor reads at
+    each sample. The sensor's white noise is filtered exactly (in distribution) by the
+    FtSensor itself at its sample rate (NoiseFilter)."""
+    dt = scenario.plant_config.time_step
+    A, B, _, _ = reaction_filter(scenario.sensor, dt)
+    n = A.shape[0]
+    lin = builder.AddNamedSystem("ft_filter", LinearSystem(A, B, np.eye(n), np.zeros((n, 6)), dt))
+    reaction = builder.AddNamedSystem("ft_weld_reaction", WeldReaction(station))
+    builder.Connect(station.plant.get_reaction_forces_output_port(), reaction.get_input_port())
+    builder.Connect(reaction.get_output_port(), lin.get_input_port())
+    return SensorFilter(system=lin, reaction=reaction)
 
 
 def add_ft_sensor(builder, station, scenario, name, period=None, sensor_filter=None) -> FtSensor:
@@ -108,9 +111,7 @@ def add_ft_sensor(builder, station, scenario, name, period=None, sensor_filter=N
     builder.Connect(station.plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
     builder.Connect(station.plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
     if sensor_filter is not None:
-        builder.Connect(sensor_filter.system.get_output_port(), ft.GetInputPort("filtered"))
-        builder.Connect(sensor_filter.mux.get_output_port(0), ft.GetInputPort("filter_input"))
-        builder.Connect(station.plant.get_state_output_port(station.arm), ft.GetInputPort("arm_state"))
+        builder.Connect(sensor_filter.system.get_output_port(), ft.GetInputPort("filter_state"))
     return ft
 
 

@@ -223,33 +223,62 @@ def test_command_delay_lags_by_whole_cycles():
         assert np.array_equal(yn[n:], y0[:-n]) and np.all(yn[: n + 1] == 0.0)
 
 
-def test_hand_over_carries_the_filtered_reading_and_the_filters_friction():
-    """A skill loop started in contact on the realistic station: its sample 0 is the approach's
-    last reading through the sensor's filter (not the unfiltered wrench), and the friction
-    force held into the filter is the approach's, not the fresh plant's zero."""
+QUIET = "sensor: {noise_std: [0, 0, 0, 0, 0, 0], resolution: [0, 0, 0, 0, 0, 0]}"
+
+
+def _realistic_loop_in_contact(data=QUIET):
+    """(approach, handles, simulator) of a realistic skill loop handed over from its approach."""
     from pydrake.systems.analysis import Simulator
 
     from drake_polish.sim.approach import run_approach
     from drake_polish.sim.closed_loop import build_polishing_diagram, drawing_skill, hand_over
 
-    quiet = "sensor: {noise_std: [0, 0, 0, 0, 0, 0], resolution: [0, 0, 0, 0, 0, 0]}"
-    s = load_scenario(REALISTIC, data=quiet)
+    s = load_scenario(REALISTIC, data=data)
     skill = drawing_skill(s)
     approach = run_approach(s, skill)
+    diagram, h = build_polishing_diagram(s, skill)
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    h.station.plant.SetPositions(h.station.plant.GetMyMutableContextFromRoot(ctx), h.station.arm, h.q_start)
+    hand_over(approach, h, ctx)
+    return s, approach, h, sim
+
+
+def test_hand_over_carries_the_filtered_reading():
+    """A skill loop started in contact on the realistic station: its sample 0 is the approach's
+    last reading through the sensor's filter, not the unfiltered wrench."""
+    s, approach, h, sim = _realistic_loop_in_contact()
+    assert not approach.tripped  # the filter starting from rest reads no weight as force
     ft_a = approach.handles.physics.ft_sensor
     ctx_a = ft_a.GetMyContextFromRoot(approach.context)
     filtered, unfiltered = ft_a.signal(ctx_a), ft_a.true_wrench(ctx_a)
     assert np.max(np.abs(filtered - unfiltered)) > 0.1  # the filter matters here (runout ripple)
-
-    diagram, h = build_polishing_diagram(s, skill)
-    ctx = Simulator(diagram).get_mutable_context()
-    hand_over(approach, h, ctx)
     ft = h.physics.ft_sensor
-    F0 = ft.GetOutputPort("F_Tc_B").Eval(ft.GetMyContextFromRoot(ctx))
+    F0 = ft.GetOutputPort("F_Tc_B").Eval(ft.GetMyContextFromRoot(sim.get_context()))
     np.testing.assert_allclose(F0, filtered + np.asarray(s.sensor.bias), atol=1e-9)
-    hold_a = approach.handles.physics.friction_force_hold
-    hold = h.physics.friction_force_hold
-    f_a = hold_a.get_output_port().Eval(hold_a.GetMyContextFromRoot(approach.context))
-    f_b = hold.get_output_port().Eval(hold.GetMyContextFromRoot(ctx))
-    assert np.linalg.norm(f_a) > 1.0
-    np.testing.assert_array_equal(f_b, f_a)
+
+
+def test_the_sensor_filters_everything_it_reads():
+    """In the loop, the sampled signal is the configured Butterworth of the wrench the weld
+    carries (contact, friction and the tool's inertia alike), step for step: the low-pass of
+    the plant-rate true wrench, computed offline, within 1 % of its ripple."""
+    s, _, h, sim = _realistic_loop_in_contact()
+    ft = h.physics.ft_sensor
+    true, signal = [], []
+    dt = s.plant_config.time_step
+    for k in range(1, 601):
+        sim.AdvanceTo(k * dt)
+        c = ft.GetMyContextFromRoot(sim.get_context())
+        true.append(ft.true_wrench(c)[:3])
+        signal.append(ft.signal(c)[:3])
+    true, signal = np.array(true), np.array(signal)
+    A, B, C, D = butterworth(s.sensor.filter_order, s.sensor.filter_cutoff_hz, dt)
+    x = np.linalg.solve(np.eye(A.shape[0]) - A, B) @ true[:1]  # at rest on the first reading
+    ref = []
+    for u in true:
+        ref.append((C @ x + D * u)[0])
+        x = A @ x + B @ u[None, :]
+    ref = np.array(ref)[300:]
+    ripple = ref.std(axis=0)
+    assert ripple[2] > 0.2 and true[300:, 2].std() > 2.5 * ripple[2]  # the runout's, attenuated
+    np.testing.assert_array_less(np.sqrt(np.mean((signal[300:] - ref) ** 2, axis=0)), 0.01 * ripple + 1e-4)

@@ -7,12 +7,12 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RotationMatrix
 from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_polish.scenario import SENSOR_FAULT_KINDS, SensorConfig
-from drake_polish.sim.contact_realism import NoiseFilter
+from drake_polish.sim.contact_realism import NoiseFilter, reaction_filter
 from drake_polish.sim.systems.sampling import sample_due, sample_index
 from drake_polish.sim.wrench import (
     reexpress_wrench,
@@ -209,6 +209,66 @@ class SensorFaults:
         return x
 
 
+class WeldReaction(LeafSystem):
+    """The F/T weld's reaction force as a vector, for Drake's C++ filters (the plant gives the
+    reaction forces as one abstract port).
+
+    .. pydrake_system::
+
+        name: WeldReaction
+        input_ports:
+        - reaction_forces
+        output_ports:
+        - F_CJc_Jc
+
+    F_CJc_Jc (6): the reaction's SpatialForce coefficients [tau; f] (N m, N), on the sensor
+    body, at and expressed in the weld's child frame Jc (FtSensor's reaction_forces entry),
+    minus static_reaction.
+    """
+
+    def __init__(self, station):
+        super().__init__()
+        plant = station.plant
+        self._joint_index = ft_joint_ordinal(station)
+        self._offset = static_reaction(station)
+        self._reaction_port = self.DeclareAbstractInputPort(
+            "reaction_forces", plant.get_reaction_forces_output_port().Allocate()
+        )
+        self.DeclareVectorOutputPort("F_CJc_Jc", 6, self._calc_reaction)
+
+    def _calc_reaction(self, context, output):
+        output.SetFromVector(self._reaction_port.Eval(context)[self._joint_index].get_coeffs() - self._offset)
+
+
+def static_reaction(station) -> np.ndarray:
+    """The weld's reaction F_CJc_Jc coefficients [tau; f] (6,) holding the tool at rest in its
+    polishing orientation (tcp z into the nominal plate): the constant the sensor's low-pass
+    runs around (it filters reaction - static_reaction and adds it back, the same at unit DC
+    gain), so that a filter starting from rest does not read the tool's weight as a force."""
+    plant = station.plant
+    ctx = plant.CreateDefaultContext()
+    X_WJc = station.ft_joint.frame_on_child().CalcPoseInWorld(ctx)
+    X_WTc = station.tcp_frame.CalcPoseInWorld(ctx)
+    X_WB = station.base_frame.CalcPoseInWorld(ctx)
+    R_WTc = X_WB.rotation() @ station.X_BS_nominal.rotation() @ RotationMatrix.MakeXRotation(np.pi)
+    R_WJc = (R_WTc @ (X_WTc.rotation().inverse() @ X_WJc.rotation())).matrix()
+    g_Jc = R_WJc.T @ plant.gravity_field().gravity_vector()
+    tau, f = np.zeros(3), np.zeros(3)
+    for body in station.tool_bodies:
+        M = body.default_spatial_inertia()
+        p_JcCm = X_WJc.inverse() @ (body.EvalPoseInWorld(ctx) @ M.get_com())
+        weight = M.get_mass() * g_Jc
+        tau -= np.cross(p_JcCm, weight)
+        f -= weight
+    return np.concatenate([tau, f])
+
+
+def ft_joint_ordinal(station) -> int:
+    """The F/T weld's entry in the plant's reaction_forces, indexed by the joint's ordinal (==
+    its index unless a joint was removed, as the felt mount removes the wheel's weld)."""
+    return [int(j) for j in station.plant.GetJointIndices()].index(int(station.ft_joint.index()))
+
+
 class FtSensor(LeafSystem):
     """The tared, tool-gravity-compensated wrist F/T sensor, read at the tcp in base.
 
@@ -218,6 +278,7 @@ class FtSensor(LeafSystem):
         input_ports:
         - reaction_forces
         - body_poses
+        - filter_state (filtered only)
         output_ports:
         - F_Tc_B
         - fault_count
@@ -230,6 +291,8 @@ class FtSensor(LeafSystem):
         the F/T weld's entry is used. A discrete plant's port is sampled: it is
         zero before the first plant step.
       body_poses: plant.get_body_poses_output_port() (list of RigidTransform by BodyIndex).
+      filter_state (filtered=True): the state of the plant-rate low-pass on the weld's
+        reaction (physics.add_sensor_filter); each sample reads the filtered reaction.
     Outputs:
       F_Tc_B (6): the external wrench applied TO the tool by the environment, about the tcp,
         expressed in base, [fx, fy, fz, tx, ty, tz] in N and N m, plus the configured bias
@@ -283,9 +346,7 @@ class FtSensor(LeafSystem):
         self._faults = SensorFaults(config, self._period, seed) if self._period > 0 else None
 
         joint = station.ft_joint
-        # reaction_forces is indexed by the joint's ordinal (== index unless a joint was removed,
-        # as the felt mount removes the wheel's weld).
-        self._joint_index = [int(j) for j in plant.GetJointIndices()].index(int(joint.index()))
+        self._joint_index = ft_joint_ordinal(station)
         self._child_index = int(joint.child_body().index())
         self._X_CJc = joint.frame_on_child().GetFixedPoseInBodyFrame()
         self._tcp_body = int(station.tcp_frame.body().index())
@@ -304,17 +365,12 @@ class FtSensor(LeafSystem):
         self._poses_port = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
 
         if self._filtered:
-            # The plant-rate filter (contact_realism.add_sensor_filter): its output and its
-            # input [tau_c (6); f_friction_W (3); noise (6)], and the arm's state for the
-            # tcp Jacobian that maps the arm's generalized contact forces to the tcp wrench.
-            self._filtered_port = self.DeclareVectorInputPort("filtered", 9)
-            self._filter_input_port = self.DeclareVectorInputPort("filter_input", 9)
-            self._arm_state_port = self.DeclareVectorInputPort("arm_state", 12)
-            self._cplant = station.control_plant
-            self._cctx = self._cplant.CreateDefaultContext()
-            self._carm = station.arm
-            self._ctcp = station.control_tcp_frame
-            self._cbase = self._cplant.GetFrameByName("base", station.arm)
+            # The plant-rate low-pass's state (physics.add_sensor_filter), from which each
+            # sample takes the filtered reaction (filtered_reaction).
+            A, B, C, D = reaction_filter(config_in, plant.time_step())
+            self._filter = (np.linalg.inv(A), B, C, D)
+            self._filter_offset = static_reaction(station)  # WeldReaction's
+            self._filter_state_port = self.DeclareVectorInputPort("filter_state", A.shape[0])
             self._noise = NoiseFilter(
                 config_in.filter_order, config_in.filter_cutoff_hz, plant.time_step(), self._period, config_in.noise_std
             )
@@ -390,40 +446,46 @@ class FtSensor(LeafSystem):
     def true_wrench(self, context) -> np.ndarray | None:
         """The noiseless, unbiased wrench from the current inputs (for tests and logging);
         None before the plant's first step (its reaction forces not yet computed)."""
-        reactions = self._reaction_port.Eval(context)
-        if not np.any(reactions[self._joint_index].get_coeffs()):
+        F = self._reaction(context)
+        return None if F is None else self._wrench_at_tcp(context, F)
+
+    def signal(self, context) -> np.ndarray | None:
+        """The wrench the sensor samples (6,), before noise and faults: the true wrench, or,
+        when filtered, the wrench of the filtered reaction; None before the plant's first
+        step."""
+        F = self._reaction(context)
+        if F is None:
             return None
+        if self._filtered:
+            F = self.filtered_reaction(context, F)
+        return self._wrench_at_tcp(context, F)
+
+    def filtered_reaction(self, context, F_CJc_Jc: SpatialForce) -> SpatialForce:
+        """The low-passed reaction at the current step from the filter's state. The filter
+        updates after the plant's step of the same instant (the plant steps in an unrestricted
+        update, applied first), so its state x~ has already taken the current reaction s:
+        x~ = A x + B s; the output is C x + D s with x = A^-1 (x~ - B s) (s less
+        static_reaction, as WeldReaction gives it)."""
+        A_inv, B, C, D = self._filter
+        s = F_CJc_Jc.get_coeffs() - self._filter_offset
+        x = A_inv @ (self._filter_state_port.Eval(context) - B @ s)
+        y = C @ x + D @ s + self._filter_offset
+        return SpatialForce(y[:3], y[3:])
+
+    def _reaction(self, context) -> SpatialForce | None:
+        F = self._reaction_port.Eval(context)[self._joint_index]
+        return F if np.any(F.get_coeffs()) else None
+
+    def _wrench_at_tcp(self, context, F_CJc_Jc: SpatialForce) -> np.ndarray:
+        """external_wrench_at_tcp at the current body poses. The gravity compensation and the
+        frames move with the arm, slowly next to the filter: applied to the filtered reaction
+        as to the raw one."""
         poses = self._poses_port.Eval(context)
         X_WJc = poses[self._child_index] @ self._X_CJc
         p_WTc = (poses[self._tcp_body] @ self._X_BodyTc).translation()
         R_WB = poses[self._base_body].rotation().matrix() @ self._R_BodyB
         p_WCm = [poses[b] @ p for b, p in zip(self._tool, self._p_BoCm)]
-        return external_wrench_at_tcp(reactions[self._joint_index], X_WJc, R_WB, p_WTc, self._masses, p_WCm, self._g_W)
-
-    def filter_correction(self, context) -> np.ndarray:
-        """filtered - unfiltered wrench at the tcp in base, [f; tau], plus the filtered
-        noise: the arm's generalized contact forces mapped through the (rigid-tool) tcp
-        Jacobian, J^T [m; f] = tau_c, and the felt's friction force (its moment about the
-        tcp, ~1 mm lever, left out)."""
-        y = self._filtered_port.Eval(context)
-        u = self._filter_input_port.Eval(context)
-        self._cplant.SetPositions(self._cctx, self._carm, self._arm_state_port.Eval(context)[:6])
-        J = self._cplant.CalcJacobianSpatialVelocity(
-            self._cctx, JacobianWrtVariable.kV, self._ctcp, np.zeros(3), self._cbase, self._cbase
-        )
-        mf = np.linalg.solve(J.T, y[:6] - u[:6])
-        out = np.concatenate([mf[3:], mf[:3]])
-        out[:3] += y[6:9] - u[6:9]
-        return out
-
-    def signal(self, context) -> np.ndarray | None:
-        """The wrench the sensor samples (6,), before noise and faults: the true wrench, through
-        the plant-rate filter when filtered (filter_correction); None before the plant's first
-        step."""
-        w = self.true_wrench(context)
-        if w is not None and self._filtered:
-            w = w + self.filter_correction(context)
-        return w
+        return external_wrench_at_tcp(F_CJc_Jc, X_WJc, R_WB, p_WTc, self._masses, p_WCm, self._g_W)
 
     def carry_sample(self, context, signal) -> None:
         """Takes the sample due at the context's time from `signal` (6,, another sensor's
