@@ -25,6 +25,7 @@ COMMANDS = {
     "simulate": "simulate",
     "diagram": "diagram",
     "bench": "bench",
+    "sweep": "sweep",
 }
 
 
