@@ -17,7 +17,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput
 
 from drake_polish.errors import InputError
 from drake_polish.scenario import Scenario
@@ -26,8 +26,8 @@ from drake_polish.sim.physics import (
     FRICTION_PERIOD,
     PhysicsHandles,
     add_ft_sensor,
+    add_impedance_controller,
     add_polishing_physics,
-    connect_controller,
     nominal_normal,
     skill_start_pose,
 )
@@ -87,20 +87,9 @@ def build_approach_diagram(scenario: Scenario, skill, friction_period: float = F
     approach.set_name("approach")
     fast = add_ft_sensor(builder, st, scenario_a, name="ft_sensor_fast", period=0.0)
     builder.Connect(fast.GetOutputPort("F_Tc_B"), approach.GetInputPort("F_Tc_B"))
-    ctrl = builder.AddSystem(
-        CartesianImpedanceController(
-            st.control_plant, st.control_tcp_frame, c, model_instance=st.arm, q_posture=st.q_home
-        )
-    )
-    ctrl.set_name("impedance")
     ff_port = approach.GetOutputPort("F_Tc_B_feedforward") if c.force_feedforward else None
-    phase_port = None
-    if scenario.safety.enabled:
-        # Before the skill the phase is s = 1: a contact lost after touch-down counts.
-        phase = builder.AddSystem(ConstantVectorSource(np.array([1.0, 0.0])))
-        phase.set_name("approach_phase")
-        phase_port = phase.get_output_port(0)
-    safety = connect_controller(builder, scenario, skill, physics, ctrl, approach, ff_port, phase_port)
+    # The watchdog without a phase: before the skill s = 1, a contact lost after touch-down counts.
+    ctrl, safety = add_impedance_controller(builder, scenario, physics, approach, ff_port, skill=skill)
     period = 1.0 / scenario.skill.rate_hz
     sinks = {}
     for name, port in (

@@ -61,14 +61,14 @@ from drake_polish.scenario import Scenario
 from drake_polish.sim import metrics as _metrics
 from drake_polish.sim.approach import ApproachResult, run_approach
 from drake_polish.sim.contact_realism import carry_filter_state
-from drake_polish.sim.demonstrator import PolishingPath, demonstrator_controller_config, desired_force_profile
+from drake_polish.sim.demonstrator import PolishingPath, desired_force_profile
 from drake_polish.sim.physics import (
     FRICTION_PERIOD,
     PhysicsHandles,
     add_ft_sensor,
+    add_impedance_controller,
     add_polishing_physics,
     advance_with_progress,
-    connect_controller,
     nominal_normal,
     sampled_log_rows,
     skill_start_pose,
@@ -231,26 +231,14 @@ def build_polishing_diagram(
         pi.set_name("force_pi")
         fast = add_ft_sensor(builder, st, scenario, name="ft_sensor_fast", period=0.0)
         builder.Connect(fast.GetOutputPort("F_Tc_B"), pi.GetInputPort("F_Tc_B"))
-        ctrl = CartesianImpedanceController(
-            st.control_plant,
-            st.control_tcp_frame,
-            demonstrator_controller_config(scenario),
-            model_instance=st.arm,
-            q_posture=st.q_home,
-            R_BG=st.X_BS_nominal.rotation().matrix(),
-        )
-    else:
-        ctrl = CartesianImpedanceController(
-            st.control_plant, st.control_tcp_frame, scenario.controller, model_instance=st.arm, q_posture=st.q_home
-        )
-    ctrl = builder.AddSystem(ctrl)
-    ctrl.set_name("impedance")
     ff_port = None
     if pi is not None:
         ff_port = pi.GetOutputPort("F_Tc_B_feedforward")
     elif scenario.controller.force_feedforward:
         ff_port = force_error.GetOutputPort("F_expected")
-    safety = connect_controller(builder, scenario, skill, physics, ctrl, dmp, ff_port, dmp.GetOutputPort("phase"))
+    ctrl, safety = add_impedance_controller(
+        builder, scenario, physics, dmp, ff_port, force_pi=force_pi, skill=skill, phase_port=dmp.GetOutputPort("phase")
+    )
 
     pose_vector = builder.AddSystem(PoseVector())
     pose_vector.set_name("desired_pose")

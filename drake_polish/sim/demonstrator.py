@@ -37,10 +37,10 @@ from drake_polish.dmp import CartesianDmp, ExpectedForce, fit_parameters, phase,
 from drake_polish.dmp import quaternion as quat
 from drake_polish.fileio import write_json
 from drake_polish.scenario import DemonstratorConfig, Scenario, save_scenario, scenario_to_yaml
-from drake_polish.sim.contact_realism import connect_torque
 from drake_polish.sim.metrics import force_metrics, normal_force, timing_metrics
 from drake_polish.sim.physics import (
     add_ft_sensor,
+    add_impedance_controller,
     add_polishing_physics,
     advance_with_progress,
     nominal_normal,
@@ -183,18 +183,6 @@ class DemonstratorHandles:
     t_start: float
 
 
-def demonstrator_controller_config(scenario: Scenario):
-    """The impedance config of the demonstrator: no stiffness along the normal (frame S's z),
-    `normal_damping` there; the tangent-plane and rotational gains of the controller."""
-    c = scenario.controller
-    K, D = list(c.translational_stiffness), list(c.translational_damping)
-    return dataclasses.replace(
-        c,
-        translational_stiffness=[K[0], K[1], 0.0],
-        translational_damping=[D[0], D[1], scenario.demonstrator.normal_damping],
-    )
-
-
 def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duration=None):
     """The demonstrator's closed loop; returns (diagram, DemonstratorHandles).
 
@@ -231,22 +219,9 @@ def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duratio
     fast = add_ft_sensor(builder, st, scenario, name="ft_sensor_fast", period=0.0)
     builder.Connect(fast.GetOutputPort("F_Tc_B"), force_pi.GetInputPort("F_Tc_B"))
 
-    ctrl = builder.AddSystem(
-        CartesianImpedanceController(
-            st.control_plant,
-            st.control_tcp_frame,
-            demonstrator_controller_config(scenario),
-            model_instance=st.arm,
-            q_posture=st.q_home,
-            R_BG=X_BS_nom.rotation().matrix(),
-        )
+    ctrl, _ = add_impedance_controller(
+        builder, scenario, physics, source, force_pi.GetOutputPort("F_Tc_B_feedforward"), force_pi=True
     )
-    ctrl.set_name("impedance")
-    for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired"):
-        builder.Connect(source.GetOutputPort(name), ctrl.GetInputPort(name))
-    builder.Connect(force_pi.GetOutputPort("F_Tc_B_feedforward"), ctrl.GetInputPort("F_Tc_B_feedforward"))
-    builder.Connect(plant.get_state_output_port(st.arm), ctrl.GetInputPort("estimated_state"))
-    connect_torque(builder, scenario, ctrl.GetOutputPort("tau"), plant.get_actuation_input_port(st.arm))
 
     period = 1.0 / scenario.sensor.rate_hz
     loggers = {

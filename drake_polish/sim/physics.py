@@ -2,14 +2,16 @@
 
 `add_polishing_physics` adds the station (sim/station.py), the felt's friction
 (WheelFriction through a ZeroOrderHold) and the 50 Hz F/T sensor to a DiagramBuilder;
-`connect_controller` wires a command source (the skill's DMP or the approach before it) and
-the force feed-forward into the impedance controller, through the watchdog's gate when
+`add_impedance_controller` adds the arm's impedance controller and wires a command source
+(the skill's DMP, the approach before it, the demonstrator's path) and the force
+feed-forward into it, through the watchdog's gate when a skill's pass is guarded and
 scenario.safety is enabled. The closed loop (closed_loop.py), the approach (approach.py) and
 the demonstrator (demonstrator.py) are built from these pieces, so they share one plant set-up.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from dataclasses import dataclass
@@ -28,6 +30,7 @@ from drake_polish.scenario import Scenario
 from drake_polish.sim.contact_realism import SensorFilter, connect_torque, reaction_filter
 from drake_polish.sim.station import Station, add_station
 from drake_polish.sim.systems.ft_sensor import FtSensor, WeldReaction
+from drake_polish.sim.systems.impedance import CartesianImpedanceController
 from drake_polish.sim.systems.watchdog import add_safety
 from drake_polish.sim.systems.wheel_friction import WheelFriction, connect_wheel_friction
 
@@ -173,19 +176,49 @@ def skill_start_pose(skill) -> RigidTransform:
     return RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(skill.dmp.start_p, float))
 
 
-def connect_controller(builder, scenario: Scenario, skill, physics, ctrl, source, ff_port, phase_port):
-    """Wires `source`'s X_BT_desired, V_BT_desired, A_BT_desired (the skill's DMP, or the
-    approach before it) and the force feed-forward `ff_port` (None: none) into the impedance
-    controller `ctrl`, and the controller to the arm. With scenario.safety.enabled the
-    watchdog's gate sits in between: it stops the pass (retract along the normal, no
-    feed-forward) on too much force, lost contact or a silent sensor, reading the skill's
-    phase from `phase_port`. Returns the SafetyHandles (None without safety)."""
+def force_pi_controller_config(scenario: Scenario):
+    """The impedance config under a direct force PI along the normal (the demonstrator's and
+    the skill's force-PI baseline): no stiffness along the normal (the plate frame's z),
+    demonstrator.normal_damping there; the tangent-plane and rotational gains of
+    scenario.controller."""
+    c = scenario.controller
+    K, D = list(c.translational_stiffness), list(c.translational_damping)
+    return dataclasses.replace(
+        c,
+        translational_stiffness=[K[0], K[1], 0.0],
+        translational_damping=[D[0], D[1], scenario.demonstrator.normal_damping],
+    )
+
+
+def add_impedance_controller(
+    builder, scenario: Scenario, physics, source, ff_port=None, *, force_pi=False, skill=None, phase_port=None
+):
+    """Adds the arm's CartesianImpedanceController (named "impedance"; posture q_home until
+    `set_q_posture`) commanded by `source`'s X_BT_desired, V_BT_desired and A_BT_desired
+    (the skill's DMP, the approach before it, the demonstrator's path) and the force
+    feed-forward `ff_port` (None: none), its torque into the arm (connect_torque).
+
+    force_pi: the gains under a direct force PI along the normal
+    (force_pi_controller_config), acting along the nominal plate frame's axes.
+    skill: the pass the watchdog guards. Given, and with scenario.safety.enabled, the
+    watchdog's gate sits between source and controller: it stops the pass (retract along the
+    normal, no feed-forward) on too much force, lost contact or a silent sensor, reading the
+    skill's phase from `phase_port` (None: s = 1, every contact loss counts). None: no
+    watchdog (the demonstrator). Returns (controller, SafetyHandles or None)."""
     st = physics.station
+    config = force_pi_controller_config(scenario) if force_pi else scenario.controller
+    R_BG = st.X_BS_nominal.rotation().matrix() if force_pi else None
+    ctrl = builder.AddSystem(
+        CartesianImpedanceController(
+            st.control_plant, st.control_tcp_frame, config, model_instance=st.arm, q_posture=st.q_home, R_BG=R_BG
+        )
+    )
+    ctrl.set_name("impedance")
     commands = {name: source.GetOutputPort(name) for name in ("X_BT_desired", "V_BT_desired", "A_BT_desired")}
     if ff_port is not None:
         commands["F_Tc_B_feedforward"] = ff_port
     safety = None
-    if scenario.safety.enabled:
+    if skill is not None and scenario.safety.enabled:
         tau = skill.dmp.tau
         safety = add_safety(
             builder,
@@ -207,7 +240,7 @@ def connect_controller(builder, scenario: Scenario, skill, physics, ctrl, source
     physics.command_delay = connect_torque(
         builder, scenario, ctrl.GetOutputPort("tau"), st.plant.get_actuation_input_port(st.arm)
     )
-    return safety
+    return ctrl, safety
 
 
 def sampled_log_rows(times: np.ndarray, t_end: float) -> int:

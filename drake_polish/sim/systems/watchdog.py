@@ -420,7 +420,7 @@ def add_safety(
     F_ff_port=None,
 ) -> SafetyHandles:
     """Adds a ForceWatchdog (fed by the F/T sensor's F_Tc_B and sample_valid and the skill's
-    phase) and a SafeCommand gating the skill's commands X, V, A and the force feed-forward
+    phase; phase_port None: s = 1) and a SafeCommand gating the skill's commands X, V, A and the force feed-forward
     (None: no feed-forward). Connect `handles.command_ports()` to the controller. When X, V
     and A are ports of one system with a `motion` output (CartesianDmpSystem) the gate reads
     that one port instead."""
@@ -428,7 +428,8 @@ def add_safety(
     watchdog.set_name("force_watchdog")
     builder.Connect(ft_sensor.GetOutputPort("F_Tc_B"), watchdog.GetInputPort("F_Tc_B"))
     builder.Connect(ft_sensor.GetOutputPort("sample_valid"), watchdog.GetInputPort("sample_valid"))
-    builder.Connect(phase_port, watchdog.GetInputPort("phase"))
+    if phase_port is not None:
+        builder.Connect(phase_port, watchdog.GetInputPort("phase"))
     command = builder.AddSystem(SafeCommand(period=period))
     command.set_name("safe_command")
     source = X_port.get_system()
