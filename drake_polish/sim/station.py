@@ -148,8 +148,9 @@ class Station:
 
     @property
     def n_B(self) -> np.ndarray:
-        """The plate's outward unit normal in base."""
-        return self.X_BS.rotation().col(2)
+        """The plate's outward unit normal in base (a copy: col() is a view into the
+        temporary RotationMatrix)."""
+        return np.array(self.X_BS.rotation().col(2), float)
 
     def X_BT_home(self, clearance: float = HOME_CLEARANCE) -> RigidTransform:
         """The tcp pose `clearance` above the plate centre, tcp z = -n, tcp x = plate x."""
