@@ -237,7 +237,15 @@ def build_polishing_diagram(
     elif scenario.controller.force_feedforward:
         ff_port = force_error.GetOutputPort("F_expected")
     ctrl, safety = add_impedance_controller(
-        builder, scenario, physics, dmp, ff_port, force_pi=force_pi, skill=skill, phase_port=dmp.GetOutputPort("phase")
+        builder,
+        scenario,
+        physics,
+        dmp,
+        ff_port,
+        force_pi=force_pi,
+        skill=skill,
+        phase_port=dmp.GetOutputPort("phase"),
+        motion_port=dmp.GetOutputPort("motion"),
     )
 
     pose_vector = builder.AddSystem(PoseVector())

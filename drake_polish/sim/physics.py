@@ -192,7 +192,16 @@ def force_pi_controller_config(scenario: Scenario):
 
 
 def add_impedance_controller(
-    builder, scenario: Scenario, physics, source, ff_port=None, *, force_pi=False, skill=None, phase_port=None
+    builder,
+    scenario: Scenario,
+    physics,
+    source,
+    ff_port=None,
+    *,
+    force_pi=False,
+    skill=None,
+    phase_port=None,
+    motion_port=None,
 ):
     """Adds the arm's CartesianImpedanceController (named "impedance"; posture q_home until
     `set_q_posture`) commanded by `source`'s X_BT_desired, V_BT_desired and A_BT_desired
@@ -204,8 +213,10 @@ def add_impedance_controller(
     skill: the pass the watchdog guards. Given, and with scenario.safety.enabled, the
     watchdog's gate sits between source and controller: it stops the pass (retract along the
     normal, no feed-forward) on too much force, lost contact or a silent sensor, reading the
-    skill's phase from `phase_port` (None: s = 1, every contact loss counts). None: no
-    watchdog (the demonstrator). Returns (controller, SafetyHandles or None)."""
+    skill's phase from `phase_port` (None: s = 1, every contact loss counts), and `source`'s
+    X, V and A from `motion_port` when given (CartesianDmpSystem's `motion`, the three in one
+    vector). None: no watchdog (the demonstrator). Returns (controller, SafetyHandles or
+    None)."""
     st = physics.station
     config = force_pi_controller_config(scenario) if force_pi else scenario.controller
     R_BG = st.X_BS_nominal.rotation().matrix() if force_pi else None
@@ -221,6 +232,10 @@ def add_impedance_controller(
     safety = None
     if skill is not None and scenario.safety.enabled:
         tau = skill.dmp.tau
+        if motion_port is not None:
+            motion = {"motion_port": motion_port}
+        else:
+            motion = {f"{k}_port": commands[f"{k}_BT_desired"] for k in ("X", "V", "A")}
         safety = add_safety(
             builder,
             scenario.safety,
@@ -229,10 +244,8 @@ def add_impedance_controller(
             nominal_normal(st),
             1.0 / scenario.skill.rate_hz,
             float(phase(tau, tau, skill.dmp.alpha_s)),
-            commands["X_BT_desired"],
-            commands["V_BT_desired"],
-            commands["A_BT_desired"],
-            ff_port,
+            F_ff_port=ff_port,
+            **motion,
         )
         commands = safety.command_ports()
     for name, port in commands.items():

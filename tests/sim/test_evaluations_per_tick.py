@@ -31,7 +31,7 @@ COUNTED = {
         "_calc_acceleration",
         "_calc_motion_vector",
     ),
-    watchdog.SafeCommand: ("_calc_command", "_calc_X", "_stopped"),
+    watchdog.SafeCommand: ("_calc_command", "_stopped"),
     impedance.CartesianImpedanceController: ("_update_tau",),
     wheel_friction.WheelFriction: ("_calc_friction", "_calc_applied_forces"),
 }
@@ -83,9 +83,8 @@ def test_one_evaluation_per_tick(counts):
     for name in ("_calc_twist", "_calc_acceleration"):
         assert counts.get(f"CartesianDmpSystem.{name}", 0.0) == 0.0, name
     assert counts.get("CartesianDmpSystem._calc_pose", 0.0) <= 0.1  # the desired-pose logger, 50 Hz
-    # The gate: one command per tick (it was four outputs, each reading the stop), no single output.
+    # The gate: one command per tick (it was four outputs, each reading the stop).
     assert counts["SafeCommand._calc_command"] <= 1.0
-    assert counts.get("SafeCommand._calc_X", 0.0) == 0.0
     assert counts["SafeCommand._stopped"] <= 1.15  # the command and the 50 Hz latch update (was 4.1)
     # The friction: one calculation per tick (2 ms hold), read by one output.
     assert counts["WheelFriction._calc_friction"] <= 1.0

@@ -177,24 +177,31 @@ def test_leaf_system_stops_latches_and_retracts():
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     gctx = gate.GetMyContextFromRoot(ctx)
+    command = gate.GetOutputPort("command")  # [X as [R | p] (12); V (6); A (6); F_ff (6)]
     sim.AdvanceTo(0.5)
-    assert gate.GetOutputPort("F_Tc_B_feedforward_commanded").Eval(gctx)[2] == pytest.approx(22.0 * n_B[2])
+    c = command.Eval(gctx)  # before the stop: every input passes through
+    np.testing.assert_array_equal(
+        c[0:12].reshape(3, 4), X_d.get_output_port().Eval(X_d.GetMyContextFromRoot(ctx)).GetAsMatrix34()
+    )
+    np.testing.assert_array_equal(c[12:18], np.r_[np.zeros(3), [0.1, 0, 0]])
+    np.testing.assert_array_equal(c[18:24], np.ones(6))
+    assert c[26] == pytest.approx(22.0 * n_B[2])
     sim.AdvanceTo(1.5)
     m = dog.metrics(dog.GetMyContextFromRoot(ctx))
     # F reaches 60 N at t = 1.3; sampled at 20 ms with a 0.8 N/sample rise: tripped at the
     # sample with F + 1.6 > 60 (F > 58.4, t > 1.26).
     assert m["watchdog_cause"] == "max_normal_force"
     assert m["watchdog_trip_time_s"] == pytest.approx(1.28, abs=1e-9)
-    X = gate.GetOutputPort("X_BT_commanded").Eval(gctx)
+    c = command.Eval(gctx)
     # Latched at the first gate update after the trip (1.30 s), retracted 0.05 * 0.22 s.
-    np.testing.assert_allclose(X.translation(), [0.5 + 0.1 * 1.30, 0, 0.1] + n_B * 0.011, atol=1e-9)
-    np.testing.assert_allclose(gate.GetOutputPort("V_BT_commanded").Eval(gctx), np.r_[np.zeros(3), 0.05 * n_B])
-    np.testing.assert_array_equal(gate.GetOutputPort("A_BT_commanded").Eval(gctx), np.zeros(6))
-    np.testing.assert_array_equal(gate.GetOutputPort("F_Tc_B_feedforward_commanded").Eval(gctx), np.zeros(6))
+    np.testing.assert_allclose(c[0:12].reshape(3, 4)[:, 3], [0.5 + 0.1 * 1.30, 0, 0.1] + n_B * 0.011, atol=1e-9)
+    np.testing.assert_allclose(c[12:18], np.r_[np.zeros(3), 0.05 * n_B])
+    np.testing.assert_array_equal(c[18:24], np.zeros(6))
+    np.testing.assert_array_equal(c[24:30], np.zeros(6))
     sim.AdvanceTo(2.5)
-    X = gate.GetOutputPort("X_BT_commanded").Eval(gctx)
-    np.testing.assert_allclose(X.translation(), [0.63, 0, 0.1] + n_B * 0.02, atol=1e-9)  # saturated
-    np.testing.assert_allclose(gate.GetOutputPort("V_BT_commanded").Eval(gctx), np.zeros(6))
+    c = command.Eval(gctx)
+    np.testing.assert_allclose(c[0:12].reshape(3, 4)[:, 3], [0.63, 0, 0.1] + n_B * 0.02, atol=1e-9)  # saturated
+    np.testing.assert_allclose(c[12:18], np.zeros(6))
 
 
 def test_bad_normal_is_rejected():

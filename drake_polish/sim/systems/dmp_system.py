@@ -47,9 +47,9 @@ class CartesianDmpSystem(LeafSystem):
     - ``A_BT_desired``: (6,) [alpha; a] (rad/s^2, m/s^2), in base.
     - ``phase``: (2,) [s, u], phase and phase velocity u = -tau ds/dt = alpha_s s.
     - ``motion``: (MOTION_SIZE,) the pose, twist and acceleration in one vector, [X_BT as
-      [R | p] (3, 4) row-major (12); V (6); A (6)] (impedance.command_vector's first part):
-      the one port the watchdog's gate pulls per 500 Hz tick (three ports would be three
-      Python calls).
+      [R | p] (3, 4) row-major (12); V (6); A (6)] (the first part of the impedance
+      controller's `command`): the one port the watchdog's gate pulls per 500 Hz tick
+      (three ports would be three Python calls).
 
     Discrete update every `period` s (50 Hz default): one step of the same integrator as
     CartesianDmp.rollout / step (forcing term and coupling at the step's start phase), so

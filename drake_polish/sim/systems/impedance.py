@@ -48,16 +48,6 @@ _CX, _CV, _CA, _CF = slice(0, 12), slice(12, 18), slice(18, 24), slice(24, 30)
 MOTION_SIZE, COMMAND_SIZE = 24, 30
 
 
-def command_vector(X34, V, A, F=None) -> np.ndarray:
-    """The bundled command from X_BT as [R | p] (3, 4), V (6), A (6) and F_ff (6, None: zero)."""
-    c = np.zeros(COMMAND_SIZE)
-    c[_CX] = np.asarray(X34, float).reshape(12)
-    c[_CV], c[_CA] = V, A
-    if F is not None:
-        c[_CF] = F
-    return c
-
-
 @dataclass
 class ImpedanceGains:
     """Per-axis gains: translational along base axes, rotational about tcp axes."""
@@ -362,7 +352,7 @@ class CartesianImpedanceController(LeafSystem):
       steady-state spring deflection. Unconnected: zero.
     - ``estimated_state``: (nq + nv,) the plant state (the arm is the only free model).
     - ``command`` (optional): (COMMAND_SIZE,) the four commands above in one vector
-      [X_BT as [R | p] (3, 4) row-major (12); V (6); A (6); F_ff (6)] (`command_vector`),
+      [X_BT as [R | p] (3, 4) row-major (12); V (6); A (6); F_ff (6)],
       what SafeCommand outputs: one port to pull per tick instead of four. When connected it
       replaces X_BT_desired, V_BT_desired, A_BT_desired and F_Tc_B_feedforward (A is used
       as the connected A_BT_desired would be, F_ff always).

@@ -20,7 +20,7 @@ import math
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_polish.scenario import SafetyConfig
 from drake_polish.sim.systems.impedance import COMMAND_SIZE, MOTION_SIZE
@@ -278,10 +278,6 @@ class SafeCommand(LeafSystem):
         - desired_motion (optional)
         output_ports:
         - command
-        - X_BT_commanded
-        - V_BT_commanded
-        - A_BT_commanded
-        - F_Tc_B_feedforward_commanded
 
     Before a stop every input passes through (X: RigidTransform of the tcp in base; V, A:
     (6) [w; v] in base; F_Tc_B_feedforward: (6) [f; tau], N, N m, unconnected = zero).
@@ -292,9 +288,9 @@ class SafeCommand(LeafSystem):
 
     desired_motion (impedance.MOTION_SIZE): X, V and A in one vector (CartesianDmpSystem's
     `motion`); connected, it replaces X_BT_desired, V_BT_desired and A_BT_desired.
-    command (impedance.COMMAND_SIZE): the four commanded values in one vector
-    (impedance.command_vector), computed once per (time, input) and what the controller
-    reads (one pull per tick); the four single outputs are views of it.
+    command (impedance.COMMAND_SIZE): the four commanded values in one vector, the layout
+    of the controller's `command` input [X as [R | p] (3, 4) row-major (12); V (6); A (6);
+    F_ff (6)], computed once per (time, input): the controller's one pull per tick.
     """
 
     def __init__(self, period: float = 0.02):
@@ -312,30 +308,11 @@ class SafeCommand(LeafSystem):
         # [latched, p (3), R (9 row-major)]
         self._latch = self.DeclareDiscreteState(13)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_latch)
-        # The commands, computed once per (input, latch) and shared by the outputs.
-        self._command = self.DeclareCacheEntry(
+        self.DeclareVectorOutputPort(
             "command",
-            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(COMMAND_SIZE)), calc=self._calc_command),
-            {self.all_input_ports_ticket(), self.xd_ticket()},
-        )
-        cmd = {self._command.ticket()}
-        self.DeclareVectorOutputPort(
-            "command", COMMAND_SIZE, lambda c, o: o.SetFromVector(self._command.Eval(c)), prerequisites_of_calc=cmd
-        )
-        self.DeclareAbstractOutputPort(
-            "X_BT_commanded", lambda: AbstractValue.Make(RigidTransform()), self._calc_X, prerequisites_of_calc=cmd
-        )
-        self.DeclareVectorOutputPort(
-            "V_BT_commanded", 6, lambda c, o: o.SetFromVector(self._command.Eval(c)[12:18]), prerequisites_of_calc=cmd
-        )
-        self.DeclareVectorOutputPort(
-            "A_BT_commanded", 6, lambda c, o: o.SetFromVector(self._command.Eval(c)[18:24]), prerequisites_of_calc=cmd
-        )
-        self.DeclareVectorOutputPort(
-            "F_Tc_B_feedforward_commanded",
-            6,
-            lambda c, o: o.SetFromVector(self._command.Eval(c)[24:30]),
-            prerequisites_of_calc=cmd,
+            COMMAND_SIZE,
+            self._calc_command,
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.xd_ticket()},
         )
 
     def _stopped(self, context) -> bool:
@@ -381,11 +358,7 @@ class SafeCommand(LeafSystem):
             c[0:12] = X.reshape(12)
             if self._retract_v.HasValue(context):
                 c[15:18] = self._retract_v.Eval(context)
-        output.set_value(c)
-
-    def _calc_X(self, context, output):
-        c = self._command.Eval(context)
-        output.set_value(RigidTransform(c[0:12].reshape(3, 4)))
+        output.SetFromVector(c)
 
 
 # -- wiring into a closed loop --------------------------------------------------------------
@@ -414,16 +387,20 @@ def add_safety(
     n_B,
     period: float,
     s_end: float,
-    X_port,
-    V_port,
-    A_port,
+    *,
+    motion_port=None,
+    X_port=None,
+    V_port=None,
+    A_port=None,
     F_ff_port=None,
 ) -> SafetyHandles:
     """Adds a ForceWatchdog (fed by the F/T sensor's F_Tc_B and sample_valid and the skill's
-    phase; phase_port None: s = 1) and a SafeCommand gating the skill's commands X, V, A and the force feed-forward
-    (None: no feed-forward). Connect `handles.command_ports()` to the controller. When X, V
-    and A are ports of one system with a `motion` output (CartesianDmpSystem) the gate reads
-    that one port instead."""
+    phase; phase_port None: s = 1) and a SafeCommand gating the skill's commands and the
+    force feed-forward F_ff_port (None: no feed-forward). The commands: `motion_port`, X, V
+    and A in one (impedance.MOTION_SIZE) vector (CartesianDmpSystem's `motion`: one pull per
+    tick), or X_port, V_port and A_port. Connect `handles.command_ports()` to the controller."""
+    if (motion_port is None) == (X_port is None or V_port is None or A_port is None):
+        raise ValueError("add_safety: give motion_port or X_port, V_port and A_port")
     watchdog = builder.AddSystem(ForceWatchdog(config, n_B, period=period, s_end=s_end))
     watchdog.set_name("force_watchdog")
     builder.Connect(ft_sensor.GetOutputPort("F_Tc_B"), watchdog.GetInputPort("F_Tc_B"))
@@ -432,15 +409,8 @@ def add_safety(
         builder.Connect(phase_port, watchdog.GetInputPort("phase"))
     command = builder.AddSystem(SafeCommand(period=period))
     command.set_name("safe_command")
-    source = X_port.get_system()
-    if (
-        source.HasOutputPort("motion")
-        and V_port.get_system() is source
-        and A_port.get_system() is source
-        and source.GetOutputPort("motion").size() == MOTION_SIZE
-    ):
-        # X, V and A of one system that also outputs them bundled (CartesianDmpSystem): one pull.
-        builder.Connect(source.GetOutputPort("motion"), command.GetInputPort("desired_motion"))
+    if motion_port is not None:
+        builder.Connect(motion_port, command.GetInputPort("desired_motion"))
     else:
         builder.Connect(X_port, command.GetInputPort("X_BT_desired"))
         builder.Connect(V_port, command.GetInputPort("V_BT_desired"))
