@@ -1,0 +1,78 @@
+"""The sweep over the realistic station's effects (study/sweep.py): its points are the named
+scenarios, and one tiny point runs end to end through the command line."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, scenario_to_yaml
+from drake_polish.study.layout import CONTROLLERS, RunLayout
+from drake_polish.study.sweep import DEFAULT_POINTS, LEARNED, SWEEP_POINTS, SweepConfig, point_config
+
+
+def _scenario(name):
+    config = point_config(SWEEP_POINTS[name], SweepConfig())
+    s = load_scenario(config.scenario)
+    for data in config.scenario_overrides:
+        s = load_scenario(data=data, defaults=s)
+    return s
+
+
+def test_points_switch_effects_off_and_nothing_else():
+    ideal, felt, sensing, every = (_scenario(n) for n in DEFAULT_POINTS)
+    realistic = load_scenario(NOMINAL_SCENARIO.parent / "realistic.yaml")
+    assert scenario_to_yaml(ideal) == scenario_to_yaml(load_scenario(NOMINAL_SCENARIO))
+    assert scenario_to_yaml(every) == scenario_to_yaml(realistic)
+    assert felt.felt == realistic.felt and not felt.runout.enabled
+    assert felt.sensor.filter_order == 0 and not any(felt.sensor.noise_std) and not any(felt.sensor.resolution)
+    assert felt.controller.command_delay_cycles == 0
+    assert not sensing.felt.enabled
+    assert (sensing.runout, sensing.sensor, sensing.controller) == (
+        realistic.runout,
+        realistic.sensor,
+        realistic.controller,
+    )
+    slow = _scenario("felt_slow2x")
+    # the slow stage's share of F(0+) - F(long), in units of F(long): 0.5 at ratio 2 -> 1.0
+    share = lambda f: f.relaxation_shares[1] * (f.modulus_ratio - 1.0)  # noqa: E731
+    assert math.isclose(share(slow.felt), 2 * share(realistic.felt))
+    assert math.isclose(slow.felt.relaxation_shares[0] * (slow.felt.modulus_ratio - 1.0), 0.5)  # fast unchanged
+
+
+def test_unknown_point_is_refused(tmp_path, capsys):
+    from drake_polish.cli import main
+
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--points", "ideal", "wobble"]) == 2
+    assert "wobble" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.slow
+def test_tiny_sweep_point_end_to_end(tmp_path):
+    """The realistic point at tiny sizes with two training seeds: the run directory, the
+    run's own models as seed 0, the table and the figure."""
+    from drake_polish.study.sweep import run_sweep
+
+    tiny = "{dataset1_episodes: 2, dataset2_episodes: 2, epochs: 3, held_out_environments: 1, duration: 2.0}"
+    config = SweepConfig(points=["all"], seeds=[0, 1], workers=1, config_set=[tiny])
+    table = run_sweep(config, tmp_path, log=lambda msg: None)
+    run = RunLayout(tmp_path / "all")
+    assert json.loads(run.report_json.read_text())["force_rmse_n"].keys() == set(CONTROLLERS)
+    row = table["all"]
+    assert set(CONTROLLERS) <= set(row)
+    for c in CONTROLLERS:
+        v = row[c]
+        assert all(math.isfinite(v[k]) for k in ("mean", "min", "max")) and v["min"] <= v["mean"] <= v["max"]
+        assert v["n_seeds"] == (2 if c in LEARNED else 1)
+    # seed 0 is the run's own model and evaluation
+    seeds = json.loads((tmp_path / "all" / "ablation" / "seeds" / "ablation.json").read_text())["summary"]
+    env = "env_00"
+    for arch in LEARNED:
+        own = json.loads(run.eval_metrics(env, arch).read_text())["force_rmse_n"]
+        assert np.isclose(seeds[arch]["seeds"]["0"]["force_rmse_n"], own)
+    assert json.loads((tmp_path / "sweep.json").read_text()) == json.loads(json.dumps(table))
+    md = (tmp_path / "sweep.md").read_text()
+    assert "| all | realistic.yaml: every effect |" in md
+    assert (tmp_path / "sweep.png").read_bytes()[:4] == b"\x89PNG"
