@@ -10,6 +10,7 @@ Run directory layout (`RunLayout`; every artefact with the configs that made it)
       scenario.yaml                  the nominal scenario
       timings.json                   wall time of each stage [s]
       skill/                         nominal demonstration + fitted skill (DMP, F_expected)
+      nominal/{log.npz, metrics.json, removal.npz}   the nominal skill, no feedback, nominal environment
       dataset1/, dataset2/           episode_NNNN.{npz,json} (drake_polish.data.datasets)
       models/<dataset>/<arch>.pt     checkpoints (+ their JSON metadata), arch in pmnn|pmdrnn|linear
       models/<dataset>/<arch>_history.json   per-epoch training / validation error
@@ -136,6 +137,8 @@ class RunLayout:
     scenario = property(lambda self: self.root / "scenario.yaml")
     timings = property(lambda self: self.root / "timings.json")
     skill = property(lambda self: self.root / "skill")
+    # The nominal skill without feedback in the nominal environment: the reference removal.
+    nominal = property(lambda self: self.root / "nominal")
     environments = property(lambda self: self.root / "eval" / "environments.json")
     report_json = property(lambda self: self.root / "report.json")
     report_md = property(lambda self: self.root / "report.md")

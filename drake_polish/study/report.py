@@ -459,8 +459,9 @@ def normal_coupling_fit(times, dFs, Cs, margin_s: float = 1.0) -> dict:
 # ---------------------------------------------------------------------------------------
 # Material removal (issue 20): eval/<env>/<controller>/removal.npz
 
-# The target removal: the nominal skill in the nominal environment (`drake-polish simulate
-# --skill RUN/skill --out RUN/nominal` writes it), the first of these that exists.
+# The target removal: the nominal skill in the nominal environment (the reproduction's
+# `nominal` stage writes it, as `drake-polish simulate --skill RUN/skill --out RUN/nominal`
+# does), the first of these that exists.
 REMOVAL_REFERENCES = ("nominal/removal.npz", "skill/removal.npz")
 
 
@@ -1195,7 +1196,7 @@ def render_markdown(r: dict) -> str:
             + (
                 f"(`{ref}`)"
                 if ref
-                else "(absent: `drake-polish simulate --skill RUN/skill --out RUN/nominal` writes it)"
+                else "(absent: rerun `drake-polish reproduce` on this run: its `nominal` stage makes it)"
             )
             + ", the RMS of the depth difference over its RMS.\n"
         )

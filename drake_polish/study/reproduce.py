@@ -1,5 +1,6 @@
-"""The paper's whole study in one call: demonstrate, collect datasets 1 and 2, train PMNN,
-PMDRNN (and linear) on each, evaluate five controllers in closed loop on held-out perturbed
+"""The paper's whole study in one call: demonstrate, run the nominal skill in the nominal
+environment (the reference removal), collect datasets 1 and 2, train PMNN, PMDRNN (and
+linear) on each, evaluate five controllers in closed loop on held-out perturbed
 environments, draw the figures, write the report.
 
     from drake_polish.study.layout import ReproduceConfig
@@ -112,6 +113,29 @@ def stage_demonstrate(config: ReproduceConfig, layout: RunLayout, scenario, log=
             demonstrator.demonstrate_skill(scenario, layout.skill, duration=config.duration)
             st.did_work = True
     return layout.skill
+
+
+def stage_nominal(config: ReproduceConfig, layout: RunLayout, log=_print) -> None:
+    """The nominal skill without feedback in the nominal environment (the run's scenario),
+    evaluated as the held-out environments are (evaluate_one): nominal/{log.npz,
+    metrics.json} and, with the removal map on, removal.npz, the removal the report measures
+    each controller's depth error against (report.REMOVAL_REFERENCES). Skipped when there."""
+    out = layout.nominal
+    with _Stage(layout, "nominal", log) as st:
+        if not ((out / "metrics.json").is_file() and (out / "log.npz").is_file()):
+            evaluate_one(
+                EvalJob(
+                    env_id="nominal",
+                    controller="none",
+                    scenario=str(layout.scenario),
+                    skill=str(layout.skill),
+                    model="",
+                    log=str(out / "log.npz"),
+                    metrics=str(out / "metrics.json"),
+                    duration=config.duration,
+                )
+            )
+            st.did_work = True
 
 
 def _skill_exists(skill_dir: Path) -> bool:
@@ -342,6 +366,7 @@ def reproduce(config: ReproduceConfig, out, meshcat_html=None, log=_print) -> di
     start = time.perf_counter()
     layout, scenario = prepare(config, out)
     stage_demonstrate(config, layout, scenario, log)
+    stage_nominal(config, layout, log)
     stage_collect(config, layout, scenario, log)
     stage_train(config, layout, log)
     envs = held_out_environments(config)

@@ -82,7 +82,7 @@ def _pieces_missing():
         "drake_polish.feedback.inference": ("load_feedback",),
         "drake_polish.dmp": ("load_skill",),
         "drake_polish.data.collect": ("run_collection",),
-        "drake_polish.study.reproduce": ("stage_collect", "stage_train", "stage_evaluate"),
+        "drake_polish.study.reproduce": ("stage_nominal", "stage_collect", "stage_train", "stage_evaluate"),
     }
     missing = []
     for mod, names in needs.items():
@@ -175,6 +175,15 @@ def test_tiny_reproduction_end_to_end(tiny, tmp_path):
     assert data["datasets"]["dataset1"]["episodes"] == 2
     for artefact in (layout.config, layout.scenario, layout.env_scenario("env_00"), layout.timings):
         assert artefact.is_file()
+    # The nominal reference run (the nominal skill, no feedback, nominal environment): the
+    # removal table's depth errors are measured against its map.
+    nominal = json.loads((layout.nominal / "metrics.json").read_text())
+    assert nominal["controller"] == "none" and nominal["environment"] == "nominal"
+    assert nominal["sim_s"] == config.duration and nominal["removal_volume_m3"] > 0
+    assert "nominal" in json.loads(layout.timings.read_text())
+    assert data["removal"]["reference"] == "nominal/removal.npz"
+    assert all(math.isfinite(data["removal"]["mean"][c]["depth_error_rel"]) for c in CONTROLLERS)
+    assert "## Material removal" in md and "`nominal/removal.npz`" in md
 
     import subprocess
     import sys
@@ -358,6 +367,7 @@ def _stop_and_resume(tiny, capsys):
     err = capsys.readouterr().err
     assert code == 130 and "interrupted" in err, err[-2000:]
     assert "[reproduce] demonstrate: already there" in err and "[reproduce] collect: already there" in err
+    assert "[reproduce] nominal: already there" in err
     assert "[reproduce] train: done" in err
     models = {
         p: p.stat().st_mtime_ns
@@ -373,7 +383,7 @@ def _stop_and_resume(tiny, capsys):
     assert {p: p.stat().st_mtime_ns for p in models} == models
     assert {p: state(p) for p in kept} == kept
     timings = layout.read_timings()
-    for stage in ("demonstrate", "collect"):  # recorded by the first invocation only
+    for stage in ("demonstrate", "nominal", "collect"):  # recorded by the first invocation only
         assert timings[stage] == timings_before[stage]
     assert {"train", "evaluate", "report"} <= set(timings)
 
