@@ -58,6 +58,17 @@ class FeedbackConfig:
         return PAPER_HIDDEN_LAYERS[self.arch] if self.n_hidden < 0 else self.n_hidden
 
 
+def recurrent_shape(config: FeedbackConfig) -> tuple[int, ...]:
+    """The shape of the GRU's recurrent weights gru.U for config.recurrence (layers.Gru):
+    (3H, H) for "full", (3H,) for "diagonal"; ValueError for another recurrence. The one
+    check of a model's recurrence, for the torch model and its numpy twin alike (a config
+    file's or checkpoint's bad value is an InputError before it gets here)."""
+    H = config.hidden_size
+    if config.recurrence not in RECURRENCES:
+        raise ValueError(f"recurrence must be one of {', '.join(RECURRENCES)} (got {config.recurrence!r})")
+    return (3 * H,) if config.recurrence == "diagonal" else (3 * H, H)
+
+
 @dataclass
 class SurrogateConfig:
     """Fine-tune in a linear surrogate of the closed loop (feedback/surrogate.py), after the

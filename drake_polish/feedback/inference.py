@@ -18,11 +18,42 @@ import os
 import numpy as np
 
 from drake_polish.dmp.basis import PhaseKernels
-from drake_polish.feedback.config import FeedbackConfig
+from drake_polish.feedback.config import FeedbackConfig, recurrent_shape
 
 
 def _sigmoid(x):
     return 1.0 / (1.0 + np.exp(-x))
+
+
+def recurrent_weights(U, config: FeedbackConfig) -> tuple:
+    """gru.U (of config.recurrence's shape, config.py's recurrent_shape; ValueError otherwise) as
+    gru_step takes it: (U_rz, U_h), vectors u_r, u_z (2H) and u_h (H) for the diagonal
+    recurrence, the transposed matrices [U_r; U_z]^T (H, 2H) and U_h^T (H, H) for the full one."""
+    U = np.asarray(U, dtype=float)
+    if U.shape != recurrent_shape(config):
+        raise ValueError(
+            f"gru.U has shape {U.shape}, not that of a {config.recurrence} recurrence of {config.hidden_size} units"
+        )
+    H = config.hidden_size
+    if U.ndim == 1:
+        return U[: 2 * H].copy(), U[2 * H :].copy()
+    return U[: 2 * H].T.copy(), U[2 * H :].T.copy()
+
+
+def gru_step(xp, h, U_rz, U_h):
+    """One step of the paper's GRU (layers.Gru's equations) in numpy: the input projections
+    xp (..., 3H) = [W_r; W_z; W_h] x + [b_r; b_z; b_h] and the memory h (..., H) -> h' (..., H).
+    U_rz, U_h: recurrent_weights (vectors: the diagonal recurrence, elementwise products)."""
+    H = h.shape[-1]
+    if U_rz.ndim == 1:
+        rz = _sigmoid(xp[..., : 2 * H] + np.concatenate([h, h], axis=-1) * U_rz)
+        r, z = rz[..., :H], rz[..., H:]
+        n = np.tanh(xp[..., 2 * H :] + (r * h) * U_h)
+    else:
+        rz = _sigmoid(xp[..., : 2 * H] + h @ U_rz)
+        r, z = rz[..., :H], rz[..., H:]
+        n = np.tanh(xp[..., 2 * H :] + (r * h) @ U_h)
+    return z * h + (1.0 - z) * n
 
 
 class NumpyFeedback:
@@ -107,7 +138,7 @@ class NumpyPMDRNN(NumpyFeedback):
     """state = [h_gru (H), C_{t-1} (3), C_{t-2} (3)], C physical.
 
     The GRU's recurrent weights gru.U: (3H, H) matrices (config.recurrence "full") or (3H,)
-    vectors ("diagonal", elementwise products u_r o h, u_z o h, u_h o (r o h))."""
+    vectors ("diagonal", elementwise products u_r o h, u_z o h, u_h o (r o h)); gru_step."""
 
     arch = "pmdrnn"
 
@@ -120,16 +151,7 @@ class NumpyPMDRNN(NumpyFeedback):
         W_in = np.concatenate([WF, p["input_C1.weight"] / cs, p["input_C2.weight"] / cs], axis=1)
         self._W_inT, self._b_in = W_in.T.copy(), b_in
         self._WxT, self._bx = p["gru.input.weight"].T.copy(), p["gru.input.bias"]
-        U = p["gru.U"]
-        self._diagonal = self.config.recurrence == "diagonal"
-        if U.shape != ((3 * H,) if self._diagonal else (3 * H, H)):
-            raise ValueError(
-                f"gru.U has shape {U.shape}, not that of a {self.config.recurrence} recurrence of {H} units"
-            )
-        if self._diagonal:  # (3H,): u_r, u_z (2H) and u_h (H)
-            self._U_rz, self._U_h = U[: 2 * H].copy(), U[2 * H :].copy()
-        else:
-            self._U_rzT, self._U_hT = U[: 2 * H].T.copy(), U[2 * H :].T.copy()
+        self._U = recurrent_weights(p["gru.U"], self.config)
         self._hidden = [
             (p[f"hidden.{i}.weight"].T.copy(), p[f"hidden.{i}.bias"]) for i in range(self.config.hidden_layers)
         ]
@@ -143,16 +165,7 @@ class NumpyPMDRNN(NumpyFeedback):
         h = state[..., :H]
         x = np.concatenate([np.asarray(dF, dtype=float), state[..., H:]], axis=-1)
         h_in = np.tanh(x @ self._W_inT + self._b_in)
-        xp = h_in @ self._WxT + self._bx
-        if self._diagonal:
-            rz = _sigmoid(xp[..., : 2 * H] + np.concatenate([h, h], axis=-1) * self._U_rz)
-            r, z = rz[..., :H], rz[..., H:]
-            n = np.tanh(xp[..., 2 * H :] + (r * h) * self._U_h)
-        else:
-            rz = _sigmoid(xp[..., : 2 * H] + h @ self._U_rzT)
-            r, z = rz[..., :H], rz[..., H:]
-            n = np.tanh(xp[..., 2 * H :] + (r * h) @ self._U_hT)
-        h = z * h + (1.0 - z) * n
+        h = gru_step(h_in @ self._WxT + self._bx, h, *self._U)
         y = h
         for WT, b in self._hidden:
             y = _sigmoid(y @ WT + b)

@@ -48,7 +48,7 @@ import torch
 from torch import nn
 
 from drake_polish.dmp.basis import PhaseKernels
-from drake_polish.feedback.config import RECURRENCES, FeedbackConfig
+from drake_polish.feedback.config import FeedbackConfig, recurrent_shape
 from drake_polish.feedback.layers import Gru, PhaseModulatedLayer, phase_modulation
 
 N_INPUT = 6  # dF = [fx, fy, fz, tx, ty, tz]
@@ -144,9 +144,7 @@ class PMDRNN(FeedbackModel):
         self.input_F = nn.Linear(N_INPUT, H)  # W_F, b_input
         self.input_C1 = nn.Linear(N_OUTPUT, H, bias=False)  # W_C1
         self.input_C2 = nn.Linear(N_OUTPUT, H, bias=False)  # W_C2
-        if config.recurrence not in RECURRENCES:
-            raise ValueError(f"recurrence must be one of {', '.join(RECURRENCES)} (got {config.recurrence!r})")
-        self.gru = Gru(H, H, diagonal=config.recurrence == "diagonal")
+        self.gru = Gru(H, H, diagonal=len(recurrent_shape(config)) == 1)
         self.hidden = nn.ModuleList(nn.Linear(H, H) for _ in range(L))
         self.pm = PhaseModulatedLayer(H, config.n_basis)
         self.out = nn.Linear(config.n_basis, N_OUTPUT, bias=False)

@@ -80,6 +80,17 @@ def test_numpy_model_checks_the_recurrent_weights_shape():
         numpy_model(FeedbackConfig(arch="pmdrnn", recurrence="diagonal"), params)
 
 
+def test_an_unknown_recurrence_is_refused_by_the_model_and_its_numpy_twin():
+    """config.recurrent_shape is the one check: the torch model and the numpy twin both raise."""
+    from drake_polish.feedback.inference import numpy_model
+    from drake_polish.feedback.models import build_model
+
+    params = {k: v.numpy() for k, v in _model("pmdrnn").double().state_dict().items()}
+    for make in (build_model, lambda config: numpy_model(config, params)):
+        with pytest.raises(ValueError, match="recurrence must be one of full, diagonal"):
+            make(FeedbackConfig(arch="pmdrnn", recurrence="sparse"))
+
+
 def test_inference_module_imports_no_torch():
     code = (
         "import sys, drake_polish.feedback.inference, drake_polish.sim.systems.coupling; "
