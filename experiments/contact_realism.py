@@ -5,6 +5,7 @@ predict:
     .venv/bin/python experiments/contact_realism.py step   --hold 60 --out runs/realism_step.json
     .venv/bin/python experiments/contact_realism.py runout --hold 3  --out runs/realism_runout.json
     .venv/bin/python experiments/contact_realism.py noise  --hold 20 --out runs/realism_noise.json
+    .venv/bin/python experiments/contact_realism.py loop   --hold 5  --out runs/realism_loop.json
 
 step: the felt alone (runout off); F(0+) / F(long), the two time constants of a
 two-exponential fit of the plant-rate normal force, against the configured ratio and
@@ -13,7 +14,12 @@ F = K delta^1.5. runout: the runout alone (felt off); the plant-rate spectrum's 
 amplitude against the linearised prediction (contact tangent stiffness and Hunt-Crossley
 damping in series with the mount), and the 50 Hz samples' peak with the sensor filter on and
 off. noise: felt and runout off; the F/T samples' standard deviation per channel against
-noise_std x the filter's noise gain (with and without quantisation).
+noise_std x the filter's noise gain (with and without quantisation). loop: the skill loop on
+the realistic station (the demonstrator's path as a kinematic skill, no feedback, handed over
+from its approach, noise and quantisation off): the sensor's signal at every plant step
+against the configured Butterworth of the weld's wrench computed offline (what the sensor's
+filter must give), and the CPU real-time factor of `hold`-second passes on the realistic and
+the ideal station, interleaved in one run (no Python per plant step but WeldReaction's).
 """
 
 from __future__ import annotations
@@ -184,14 +190,64 @@ def noise(hold: float) -> dict:
     return out
 
 
+def loop(hold: float) -> dict:
+    from pydrake.systems.analysis import Simulator
+
+    from drake_polish.scenario import NOMINAL_SCENARIO
+    from drake_polish.sim.approach import run_approach
+    from drake_polish.sim.closed_loop import build_polishing_diagram, drawing_skill, hand_over, simulate_pass
+    from drake_polish.sim.contact_realism import butterworth
+
+    quiet = "sensor: {noise_std: [0, 0, 0, 0, 0, 0], resolution: [0, 0, 0, 0, 0, 0]}"
+    s = load_scenario(REALISTIC, data=quiet)
+    skill = drawing_skill(s)
+    approach = run_approach(s, skill)
+    diagram, h = build_polishing_diagram(s, skill)
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    h.station.plant.SetPositions(h.station.plant.GetMyMutableContextFromRoot(ctx), h.station.arm, h.q_start)
+    hand_over(approach, h, ctx)
+    ft, dt = h.physics.ft_sensor, s.plant_config.time_step
+    true, signal = [], []
+    for k in range(1, int(round(2.0 / dt)) + 1):
+        sim.AdvanceTo(k * dt)
+        c = ft.GetMyContextFromRoot(ctx)
+        true.append(ft.true_wrench(c))
+        signal.append(ft.signal(c))
+    true, signal = np.array(true), np.array(signal)
+    A, B, C, D = butterworth(s.sensor.filter_order, s.sensor.filter_cutoff_hz, dt)
+    x = np.linalg.solve(np.eye(A.shape[0]) - A, B) @ true[:1]
+    ref = []
+    for u in true:
+        ref.append((C @ x + D * u)[0])
+        x = A @ x + B @ u[None, :]
+    keep = slice(true.shape[0] // 2, None)  # the second second
+    ref = np.array(ref)
+    out = {
+        "channels": ["fx", "fy", "fz", "tx", "ty", "tz"],
+        "weld_wrench_std": true[keep].std(axis=0).tolist(),
+        "filtered_reference_std": ref[keep].std(axis=0).tolist(),
+        "signal_minus_reference_rms": np.sqrt(np.mean((signal[keep] - ref[keep]) ** 2, axis=0)).tolist(),
+    }
+    rtf = {"ideal": [], "realistic": []}
+    for _ in range(2):
+        for name, path in (("ideal", NOMINAL_SCENARIO), ("realistic", REALISTIC)):
+            sc = load_scenario(path)
+            _, m, _ = simulate_pass(sc, drawing_skill(sc), None, duration=hold, progress=False)
+            rtf[name].append(m["cpu_real_time_factor"])
+    out["cpu_real_time_factor"] = rtf
+    out["realistic_over_ideal"] = float(np.mean(rtf["realistic"]) / np.mean(rtf["ideal"]))
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("what", choices=["step", "runout", "noise"])
+    p.add_argument("what", choices=["step", "runout", "noise", "loop"])
     p.add_argument("--hold", type=float, default=None)
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
-    hold = a.hold or {"step": 60.0, "runout": 3.0, "noise": 20.0}[a.what]
-    result = {"step": step, "runout": runout, "noise": noise}[a.what](hold)
+    hold = a.hold or {"step": 60.0, "runout": 3.0, "noise": 20.0, "loop": 5.0}[a.what]
+    result = {"step": step, "runout": runout, "noise": noise, "loop": loop}[a.what](hold)
     text = json.dumps(result, indent=2, default=float)
     print(text)
     if a.out:
