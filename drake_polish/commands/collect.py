@@ -75,14 +75,11 @@ def run(args: argparse.Namespace) -> int:
         dataset=args.dataset, episodes=args.episodes, nominal_episodes=nominal, seed=args.seed, duration=args.duration
     )
     config.validate("--options")
-    if not Path(args.skill).is_dir():
-        raise InputError(args.skill, "no such skill directory (make one with drake-polish demonstrate)")
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     if workers < 1:
         raise InputError("--workers", f"must be >= 1 (got {workers})")
-    _check_skill(args.skill)
     out = Path(args.out)
-    specs = collect.make_specs(config, scenario, args.skill, out)
+    specs = collect.make_specs(config, scenario, args.skill, out)  # checks the skill: nothing written yet
     collect.write_collection_info(out / collect.COLLECTION_FILE, config, scenario, args.skill, sys.argv)
     summary = collect.run_collection(
         specs,
@@ -93,23 +90,3 @@ def run(args: argparse.Namespace) -> int:
         report=print,
     )
     return 1 if summary.failures else 0
-
-
-def _check_skill(skill_dir) -> None:
-    """Reads the skill once here, before any worker starts: a bad skill is one InputError
-    naming the file and the problem (exit 2, nothing written), not the same failure in
-    every episode."""
-    from drake_polish.data.datasets import load_demonstration
-    from drake_polish.dmp import load_skill
-    from drake_polish.errors import InputError
-
-    skill = load_skill(skill_dir)
-    if skill.expected_force is None:
-        # Every episode's nominal run needs F_expected (its dF).
-        raise InputError(
-            Path(skill_dir) / "skill.npz",
-            "the skill has no expected force profile (F_expected); refit it with drake-polish demonstrate",
-        )
-    if skill.meta.get("demonstration"):
-        # Every episode's target is relative to it (collect.nominal_target_coupling).
-        load_demonstration(Path(skill_dir) / skill.meta["demonstration"])

@@ -9,7 +9,6 @@ import argparse
 import json
 
 from drake_polish.commands import add_scenario_arguments, optional_duration, output_directory, scenario_from_args
-from drake_polish.errors import InputError
 
 HELP = "record the nominal demonstration, fit the skill (DMP + expected force) and save both"
 
@@ -27,23 +26,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def check_sensor_rate(args: argparse.Namespace, scenario) -> None:
-    """The demonstration is saved in the dataset format, sampled at datasets.SAMPLE_RATE_HZ:
-    another sensor.rate_hz is refused before the simulation (it failed after it, with
-    scenario.yaml already written into --out)."""
-    from drake_polish.data.datasets import RATE_TOLERANCE, SAMPLE_RATE_HZ
+def rate_source(args: argparse.Namespace, scenario) -> str:
+    """Where the scenario's sensor.rate_hz came from, for demonstrate_skill's error: --set
+    when an override changed it, else the --scenario file."""
     from drake_polish.scenario import load_scenario
 
-    rate = float(scenario.sensor.rate_hz)
-    if abs(rate - SAMPLE_RATE_HZ) <= RATE_TOLERANCE * SAMPLE_RATE_HZ:
-        return
-    from_file = float(load_scenario(filename=args.scenario).sensor.rate_hz)
-    source = "--set" if args.overrides and from_file != rate else args.scenario
-    raise InputError(
-        source,
-        f"must be {SAMPLE_RATE_HZ:g} Hz, the rate demonstrations and datasets are recorded at (got {rate:g})",
-        key="sensor.rate_hz",
-    )
+    if args.overrides and float(load_scenario(filename=args.scenario).sensor.rate_hz) != float(scenario.sensor.rate_hz):
+        return "--set"
+    return args.scenario
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,9 +42,12 @@ def run(args: argparse.Namespace) -> int:
     scenario = scenario_from_args(args)
     output_directory(args.out)
     optional_duration(args.duration)
-    check_sensor_rate(args, scenario)
     summary = demonstrate_skill(
-        scenario, args.out, duration=args.duration, progress=False if args.no_progress else None
+        scenario,
+        args.out,
+        duration=args.duration,
+        progress=False if args.no_progress else None,
+        source=rate_source(args, scenario),
     )
     d, f = summary["demonstrator"], summary["fit"]
     print(

@@ -122,8 +122,10 @@ class EpisodeResult:
 def make_specs(
     config: ds.DatasetConfig, scenario: Scenario, skill_dir: str | os.PathLike, out_dir: str | os.PathLike
 ) -> list[EpisodeSpec]:
-    """The episodes of a dataset: environment and path of each drawn from its own seed."""
+    """The episodes of a dataset: environment and path of each drawn from its own seed.
+    The configuration and the skill are checked here, before any episode runs (check_skill)."""
     config.validate()
+    check_skill(skill_dir)
     _check_path_on_plate(config, scenario)
     specs = []
     for i in range(config.episodes):
@@ -153,6 +155,24 @@ def make_specs(
             )
         )
     return specs
+
+
+def check_skill(skill_dir) -> None:
+    """Reads the skill once, before any worker starts: a bad skill is one InputError naming
+    the file and the problem (nothing written), not the same failure in every episode."""
+    skill_dir = Path(skill_dir)
+    if not skill_dir.is_dir():
+        raise InputError(skill_dir, "no such skill directory (make one with drake-polish demonstrate)")
+    skill = load_skill(skill_dir)
+    if skill.expected_force is None:
+        # Every episode's nominal run needs F_expected (its dF).
+        raise InputError(
+            skill_dir / "skill.npz",
+            "the skill has no expected force profile (F_expected); refit it with drake-polish demonstrate",
+        )
+    if skill.meta.get("demonstration"):
+        # Every episode's target is relative to it (nominal_target_coupling).
+        ds.load_demonstration(skill_dir / skill.meta["demonstration"])
 
 
 def _check_path_on_plate(config: ds.DatasetConfig, scenario: Scenario) -> None:

@@ -32,9 +32,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_polish.data.datasets import DemonstrationRecord, save_demonstration
+from drake_polish.data.datasets import RATE_TOLERANCE, SAMPLE_RATE_HZ, DemonstrationRecord, save_demonstration
 from drake_polish.dmp import CartesianDmp, ExpectedForce, fit_parameters, phase, save_skill
 from drake_polish.dmp import quaternion as quat
+from drake_polish.errors import InputError
 from drake_polish.fileio import write_json
 from drake_polish.scenario import DemonstratorConfig, Scenario, save_scenario, scenario_to_yaml
 from drake_polish.sim.metrics import force_metrics, normal_force, timing_metrics
@@ -337,11 +338,32 @@ def to_record(demo: Demonstration, scenario: Scenario, seed: int | None = None, 
 DEMONSTRATION_FILE = "demonstration.npz"
 
 
-def demonstrate_skill(scenario: Scenario, out_dir, duration: float | None = None, progress: bool | None = None) -> dict:
+def check_sample_rate(scenario: Scenario, source="scenario") -> None:
+    """The demonstration is saved in the dataset format, sampled at datasets.SAMPLE_RATE_HZ:
+    another sensor.rate_hz is an InputError naming `source` (where the scenario came from),
+    before the simulation (after it, scenario.yaml would already be written)."""
+    rate = float(scenario.sensor.rate_hz)
+    if abs(rate - SAMPLE_RATE_HZ) > RATE_TOLERANCE * SAMPLE_RATE_HZ:
+        raise InputError(
+            source,
+            f"must be {SAMPLE_RATE_HZ:g} Hz, the rate demonstrations and datasets are recorded at (got {rate:g})",
+            key="sensor.rate_hz",
+        )
+
+
+def demonstrate_skill(
+    scenario: Scenario,
+    out_dir,
+    duration: float | None = None,
+    progress: bool | None = None,
+    source="scenario",
+) -> dict:
     """Records the demonstration in `scenario`, fits the skill (DMP + F_expected) and writes
     OUT/skill.npz + skill.json (dmp.save_skill), OUT/demonstration.npz + .json
     (datasets.save_demonstration) and OUT/scenario.yaml. Returns a summary dict (the
-    demonstrator's force tracking and the fit's reproduction error)."""
+    demonstrator's force tracking and the fit's reproduction error). The scenario is checked
+    first (check_sample_rate; `source` names it in the error)."""
+    check_sample_rate(scenario, source)
     out = Path(out_dir)
     demo = run_demonstration(scenario, duration=duration, progress=progress)
     dmp, expected = fit_skill(demo, scenario)

@@ -4,12 +4,16 @@ pickles); the real one is tested in the simulation tests below it."""
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
+import functools
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 from pathlib import Path
@@ -79,9 +83,23 @@ def fake_compute_slow(spec):
     return fake_compute(spec)
 
 
-def specs_for(out, dataset=1, episodes=4, seed=10, nominal=1):
+@functools.cache
+def fake_skill_dir() -> str:
+    """A valid skill directory for the fake episodes (make_specs checks the skill; the fake
+    episode never reads it): the drawing skill, in a temporary directory removed at exit."""
+    from drake_polish.dmp import save_skill
+    from drake_polish.sim.closed_loop import drawing_skill
+
+    d = tempfile.mkdtemp(prefix="collect_skill_")
+    atexit.register(shutil.rmtree, d, True)
+    skill = drawing_skill(Scenario())
+    save_skill(d, skill.dmp, skill.expected_force)
+    return d
+
+
+def specs_for(out, dataset=1, episodes=4, seed=10, nominal=1, skill=None):
     config = ds.DatasetConfig(dataset=dataset, episodes=episodes, nominal_episodes=nominal, seed=seed)
-    return collect.make_specs(config, Scenario(), "/nonexistent/skill", out)
+    return collect.make_specs(config, Scenario(), skill or fake_skill_dir(), out)
 
 
 def files_of(directory: Path) -> dict[str, bytes]:
@@ -118,6 +136,22 @@ def test_specs_follow_the_seeds_and_the_dataset(tmp_path):
     assert specs_for(tmp_path, seed=99)[3].perturbation != s1[3].perturbation
 
 
+def test_make_specs_checks_the_skill(tmp_path):
+    """The library's collection refuses a bad skill before any episode runs, as the command does."""
+    config = ds.DatasetConfig(dataset=2, episodes=2, nominal_episodes=1)
+    with pytest.raises(InputError, match="missing: no such skill directory"):
+        collect.make_specs(config, Scenario(), tmp_path / "missing", tmp_path / "out")
+    with pytest.raises(InputError, match=r"skill\.json: no such file"):
+        collect.make_specs(config, Scenario(), tmp_path, tmp_path / "out")
+    from drake_polish.dmp import load_skill, save_skill
+
+    skill = load_skill(fake_skill_dir())
+    save_skill(tmp_path / "no_force", skill.dmp)
+    with pytest.raises(InputError, match=r"skill\.npz: the skill has no expected force profile"):
+        collect.make_specs(config, Scenario(), tmp_path / "no_force", tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
 def test_dataset_config_validation():
     with pytest.raises(InputError, match="must be 1 or 2"):
         ds.DatasetConfig(dataset=3).validate()
@@ -130,8 +164,8 @@ def test_dataset_config_validation():
 def test_moved_paths_must_stay_on_the_plate(tmp_path):
     config = ds.DatasetConfig(dataset=1, episodes=2, nominal_episodes=1, path_shift=(0.08, 0.0))
     with pytest.raises(InputError, match="path_shift"):
-        collect.make_specs(config, Scenario(), "/nonexistent/skill", tmp_path)
-    collect.make_specs(dataclasses.replace(config, dataset=2), Scenario(), "/nonexistent/skill", tmp_path)
+        collect.make_specs(config, Scenario(), fake_skill_dir(), tmp_path)
+    collect.make_specs(dataclasses.replace(config, dataset=2), Scenario(), fake_skill_dir(), tmp_path)
     # Dataset 1's moved path goes with the demonstrator (plate frame) in the episode's scenario.
     spec = specs_for(tmp_path)[2]
     env = load_scenario(data=spec.scenario_yaml)
@@ -196,7 +230,7 @@ def test_resume_skips_finished_and_refuses_a_different_collection(tmp_path):
     other = collect.make_specs(
         ds.DatasetConfig(episodes=4, nominal_episodes=1, seed=10),
         Scenario(wheel=dataclasses.replace(Scenario().wheel, friction_coefficient=0.4)),
-        "/nonexistent/skill",
+        fake_skill_dir(),
         tmp_path,
     )
     with pytest.raises(InputError, match=r"different collection \(other scenario\)"):
@@ -290,7 +324,7 @@ KILL_SCRIPT = textwrap.dedent("""
     sys.path.insert(0, {tests!r})
     import test_collect
     from drake_polish.data import collect
-    specs = test_collect.specs_for({out!r}, episodes=30)
+    specs = test_collect.specs_for({out!r}, episodes=30, skill={skill!r})
     collect.run_collection(specs, compute=test_collect.fake_compute_slow, workers=2, progress=False)
 """)
 
@@ -298,7 +332,8 @@ KILL_SCRIPT = textwrap.dedent("""
 def test_a_killed_run_loses_nothing_already_written(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-c", KILL_SCRIPT.format(tests=str(TESTS_DIR), out=str(out))], start_new_session=True
+        [sys.executable, "-c", KILL_SCRIPT.format(tests=str(TESTS_DIR), out=str(out), skill=fake_skill_dir())],
+        start_new_session=True,
     )
     try:
         deadline = time.monotonic() + 60

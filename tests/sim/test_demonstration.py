@@ -34,6 +34,17 @@ def test_path_is_rest_to_rest_and_in_the_plate_plane():
     assert np.abs(p_S[:, 1]).max() == pytest.approx(cfg.stroke_amplitude, rel=0.02)
 
 
+def test_demonstrate_skill_refuses_another_sample_rate_before_simulating(tmp_path):
+    """The library's demonstrate_skill checks sensor.rate_hz (the dataset format's 50 Hz) first."""
+    from drake_polish.errors import InputError
+    from drake_polish.sim.demonstrator import demonstrate_skill
+
+    scenario = load_scenario(NOMINAL_SCENARIO, "sensor: {rate_hz: 100}")
+    with pytest.raises(InputError, match=r"^scenario: sensor\.rate_hz: must be 50 Hz"):
+        demonstrate_skill(scenario, tmp_path / "skill")
+    assert not (tmp_path / "skill").exists()
+
+
 def test_desired_force_stays_within_20_to_25_N():
     F = desired_force_profile(DemonstratorConfig())(np.linspace(0, 25, 2501))
     assert F.min() >= 20.0 and F.max() <= 25.0
