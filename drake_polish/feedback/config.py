@@ -12,7 +12,7 @@ regular hidden layer + phase-modulated + output).
 """
 
 import dataclasses
-from dataclasses import InitVar, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from pydrake.common.yaml import yaml_load, yaml_load_typed
@@ -177,14 +177,6 @@ class TrainingConfig:
     dtype: str = "float32"
     threads: int = 1  # torch intra-op threads; 1 is fastest for 20-unit layers
     experimental: ExperimentalTrainingConfig = field(default_factory=ExperimentalTrainingConfig)
-    # Accepted by the constructor only (not a field: YAML and the saved config know only
-    # experimental.surrogate), for study/reproduce.py's paper_training_config, which still
-    # passes surrogate=; goes when that passes experimental= instead.
-    surrogate: InitVar[SurrogateConfig | None] = None
-
-    def __post_init__(self, surrogate):
-        if surrogate is not None:
-            self.experimental = dataclasses.replace(self.experimental, surrogate=surrogate)
 
 
 def validate_training_config(config: TrainingConfig, source="training config") -> None:

@@ -35,7 +35,7 @@ from drake_polish.dmp import load_skill
 from drake_polish.dmp.skill import ARRAYS_FILE, META_FILE
 from drake_polish.errors import InputError
 from drake_polish.feedback.checkpoint import save_checkpoint
-from drake_polish.feedback.config import FeedbackConfig, SurrogateConfig, TrainingConfig
+from drake_polish.feedback.config import ExperimentalTrainingConfig, FeedbackConfig, SurrogateConfig, TrainingConfig
 from drake_polish.feedback.inference import load_feedback
 from drake_polish.feedback.training import train
 from drake_polish.fileio import to_jsonable, write_json
@@ -202,7 +202,7 @@ def paper_training_config(scenario, arch: str, epochs: int, seed: int):
         model=FeedbackConfig(arch=arch, n_basis=scenario.skill.n_basis, alpha_s=scenario.skill.alpha_s),
         epochs=epochs,
         seed=seed,
-        surrogate=SurrogateConfig(alpha=scenario.skill.alpha_p),
+        experimental=ExperimentalTrainingConfig(surrogate=SurrogateConfig(alpha=scenario.skill.alpha_p)),
     )
 
 

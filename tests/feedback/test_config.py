@@ -63,12 +63,3 @@ def test_the_defaults_leave_the_experimental_options_off():
     assert x.skip_start_s == 0.0 and x.closed_loop_residual == 1.0 and x.surrogate.epochs == 0
     names = {f.name for f in dataclasses.fields(TrainingConfig)}
     assert names.isdisjoint(f.name for f in dataclasses.fields(ExperimentalTrainingConfig))
-
-
-def test_the_constructors_surrogate_argument_lands_in_experimental():
-    """TrainingConfig(surrogate=...) (study/reproduce.py's paper_training_config) is no field:
-    the saved config and YAML know only experimental.surrogate."""
-    config = TrainingConfig(surrogate=SurrogateConfig(alpha=30.0))
-    assert config.experimental.surrogate.alpha == 30.0
-    assert "surrogate" not in dataclasses.asdict(config)
-    assert dataclasses.replace(config, epochs=3).experimental.surrogate.alpha == 30.0
