@@ -76,3 +76,15 @@ def test_tiny_sweep_point_end_to_end(tmp_path):
     md = (tmp_path / "sweep.md").read_text()
     assert "| all | realistic.yaml: every effect |" in md
     assert (tmp_path / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+    # docs/results.md's generator takes the sweep (here the tiny run stands in for the quick one)
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "analysis" / "results_md.py"
+    page = tmp_path / "results.md"
+    cmd = [sys.executable, str(script), "--quick", str(tmp_path / "all"), "--sweep", str(tmp_path), "--out", str(page)]
+    subprocess.run(cmd, check=True, capture_output=True)
+    text = page.read_text()
+    assert "## The realistic station and the sweep over its effects" in text
+    assert "| all | realistic.yaml: every effect |" in text
