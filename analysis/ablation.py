@@ -16,7 +16,9 @@ the run's held-out environments exactly as the reproduction's evaluation does
 (reproduce.evaluate_one). Writes OUT/seed_<k>/<arch>.pt, <arch>_history.json,
 eval/<env>/<arch>/{log.npz, metrics.json}, and OUT/ablation.json, OUT/ablation.md: per arch
 and seed the training errors and the mean closed-loop force RMSE (whole pass, first half),
-then the spread over seeds. Finished trainings and evaluations are kept on a re-run.
+then the spread over seeds. Finished trainings and evaluations are kept on a re-run of the
+same variant (OUT/ablation_config.json: --data, --set, --scenario-set, the epochs); a re-run
+with other ones is refused (use another --out).
 --scenario-set: scenario keys (YAML) applied over every held-out environment's scenario for
 the evaluation only (OUT/scenarios/<env>.yaml), e.g. a loop delay; training is unchanged.
 """

@@ -6,7 +6,10 @@ settings or seeds and run them on its held-out environments, exactly as its eval
 OUT/seed_<k>/<arch>.pt, <arch>_history.json, eval/<env>/<arch>/{log.npz, metrics.json}, and
 OUT/ablation.json, OUT/ablation.md: per arch and seed the training errors and the mean
 closed-loop force RMSE (whole pass, first half), then the spread over seeds. Finished
-trainings and evaluations are kept on a re-run.
+trainings and evaluations are kept on a re-run, so OUT holds one variant:
+OUT/ablation_config.json records what they were made with (the training data, the training
+and scenario overrides, the epochs), and a re-run with other ones is refused (more seeds or
+archs of the same variant are welcome).
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.scenario import load_scenario, save_scenario
 from drake_polish.study.layout import RunLayout
 from drake_polish.study.reproduce import EvalJob, TrainJob, _run_jobs, evaluate_one, paper_training_config, train_one
+
+CONFIG_FILE = "ablation_config.json"  # what OUT's variant was made with (check_variant)
 
 
 def _stderr(msg: str) -> None:
@@ -60,6 +65,7 @@ def run_ablation(
     # the run's training (the paper's settings, its epochs, the skill's kernels) with the
     # overrides over it; bad overrides fail here, before any work
     base = load_training_config(data=overrides, defaults=paper_training_config(scenario, "pmdrnn", run_epochs, 0))
+    check_variant(out, run, data, overrides, scenario_overrides, base.epochs)
     env_files = {e.parent.name: e for e in envs}  # the scenario each environment is evaluated in
     if scenario_overrides:
         for name, env in env_files.items():
@@ -120,6 +126,35 @@ def run_ablation(
     write_json(out / "ablation.json", result)
     write_text(out / "ablation.md", markdown(summary, meta))
     return result
+
+
+def check_variant(out: Path, run: Path, data, overrides: str, scenario_overrides: str, epochs: int) -> None:
+    """Writes OUT/ablation_config.json on the first run; on a re-run refuses (InputError naming
+    it) one whose data, overrides, scenario overrides or epochs differ, before any file of the
+    directory is touched: its finished trainings and evaluations would be kept as if they
+    were the new variant's. Data inside the run directory is recorded relative to it (a run
+    moved with its ablations stays the same variant)."""
+
+    def where(d) -> str:
+        d = Path(d).resolve()
+        return str(d.relative_to(run.resolve())) if d.is_relative_to(run.resolve()) else str(d)
+
+    config = {
+        "data": [where(d) for d in data],
+        "overrides": overrides,
+        "scenario_overrides": scenario_overrides,
+        "epochs": int(epochs),
+    }
+    path = out / CONFIG_FILE
+    if path.is_file():
+        before = read_json(path)
+        differ = [key for key in config if not isinstance(before, dict) or before.get(key) != config[key]]
+        if differ:
+            raise InputError(
+                path, f"this ablation directory holds another variant (other {', '.join(differ)}); use another --out"
+            )
+        return
+    write_json(path, config)
 
 
 def summarise(results: dict) -> dict:
