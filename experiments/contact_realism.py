@@ -191,22 +191,14 @@ def noise(hold: float) -> dict:
 
 
 def loop(hold: float) -> dict:
-    from pydrake.systems.analysis import Simulator
-
     from drake_polish.scenario import NOMINAL_SCENARIO
-    from drake_polish.sim.approach import run_approach
-    from drake_polish.sim.closed_loop import build_polishing_diagram, drawing_skill, hand_over, simulate_pass
+    from drake_polish.sim.closed_loop import drawing_skill, simulate_pass, start_pass
     from drake_polish.sim.contact_realism import butterworth
 
     quiet = "sensor: {noise_std: [0, 0, 0, 0, 0, 0], resolution: [0, 0, 0, 0, 0, 0]}"
     s = load_scenario(REALISTIC, data=quiet)
-    skill = drawing_skill(s)
-    approach = run_approach(s, skill)
-    diagram, h = build_polishing_diagram(s, skill)
-    sim = Simulator(diagram)
+    sim, h, _ = start_pass(s, drawing_skill(s))
     ctx = sim.get_mutable_context()
-    h.station.plant.SetPositions(h.station.plant.GetMyMutableContextFromRoot(ctx), h.station.arm, h.q_start)
-    hand_over(approach, h, ctx)
     ft, dt = h.physics.ft_sensor, s.plant_config.time_step
     true, signal = [], []
     for k in range(1, int(round(2.0 / dt)) + 1):

@@ -420,17 +420,11 @@ def simulate_pass(
     if meshcat_html is not None:
         meshcat = Meshcat()
         aim_replay_camera(meshcat, skill)
-    diagram, h = build_polishing_diagram(scenario, skill, feedback, meshcat=meshcat, force_pi=force_pi)
     T = float(skill.dmp.tau if duration is None else duration)
     if not (np.isfinite(T) and T > 0):
         raise InputError("--duration", f"must be > 0 (got {duration})")
-    approach = run_approach(scenario, skill) if scenario.approach.enabled else None
-    st = h.station
-    sim = Simulator(diagram)
+    sim, h, approach = start_pass(scenario, skill, feedback, meshcat=meshcat, force_pi=force_pi)
     ctx = sim.get_mutable_context()
-    st.plant.SetPositions(st.plant.GetMyMutableContextFromRoot(ctx), st.arm, h.q_start)
-    if approach is not None:
-        hand_over(approach, h, ctx)
     if h.removal is not None:
         h.removal.set_end_time(h.removal.GetMyMutableContextFromRoot(ctx), T)
     sim.Initialize()
@@ -454,6 +448,20 @@ def simulate_pass(
     m["time_step"] = float(scenario.plant_config.time_step)
     m["resolution_hint"] = float(scenario.wheel.resolution_hint)
     return log, m, approach
+
+
+def start_pass(scenario: Scenario, skill, feedback=None, meshcat=None, force_pi: bool = False):
+    """(Simulator, PolishingHandles, ApproachResult or None): the skill's closed loop at its
+    start, not yet initialised: the arm at the skill's start pose, or, when
+    scenario.approach.enabled, where the approach ended (hand_over)."""
+    diagram, h = build_polishing_diagram(scenario, skill, feedback, meshcat=meshcat, force_pi=force_pi)
+    approach = run_approach(scenario, skill) if scenario.approach.enabled else None
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    h.station.plant.SetPositions(h.station.plant.GetMyMutableContextFromRoot(ctx), h.station.arm, h.q_start)
+    if approach is not None:
+        hand_over(approach, h, ctx)
+    return sim, h, approach
 
 
 def safety_metrics(handles: PolishingHandles, context, log: dict) -> dict:

@@ -227,20 +227,12 @@ QUIET = "sensor: {noise_std: [0, 0, 0, 0, 0, 0], resolution: [0, 0, 0, 0, 0, 0]}
 
 
 def _realistic_loop_in_contact(data=QUIET):
-    """(approach, handles, simulator) of a realistic skill loop handed over from its approach."""
-    from pydrake.systems.analysis import Simulator
-
-    from drake_polish.sim.approach import run_approach
-    from drake_polish.sim.closed_loop import build_polishing_diagram, drawing_skill, hand_over
+    """(scenario, approach, handles, simulator) of a realistic skill loop handed over from its
+    approach."""
+    from drake_polish.sim.closed_loop import drawing_skill, start_pass
 
     s = load_scenario(REALISTIC, data=data)
-    skill = drawing_skill(s)
-    approach = run_approach(s, skill)
-    diagram, h = build_polishing_diagram(s, skill)
-    sim = Simulator(diagram)
-    ctx = sim.get_mutable_context()
-    h.station.plant.SetPositions(h.station.plant.GetMyMutableContextFromRoot(ctx), h.station.arm, h.q_start)
-    hand_over(approach, h, ctx)
+    sim, h, approach = start_pass(s, drawing_skill(s))
     return s, approach, h, sim
 
 
