@@ -139,7 +139,7 @@ def per_call_costs(diagram, handles, root_context, scenario, calls: int = 300) -
     cc = ctrl.GetMyContextFromRoot(root_context)
     fc = fr.GetMyContextFromRoot(root_context)
     command = ctrl.GetInputPort("command")
-    if command.HasValue(cc):  # the watchdog's gate's bundled command (the controller's command layout, impedance.COMMAND_SIZE)
+    if command.HasValue(cc):  # the watchdog's gate's bundled command (impedance.COMMAND_SIZE layout)
         c = command.Eval(cc)
         inputs = [
             ctrl.GetInputPort("estimated_state").Eval(cc),
