@@ -69,6 +69,18 @@ SWEEP_POINTS = {
         ),
         "viscoelastic felt only, the slow stage relaxing twice the force",
     ),
+    # A data-pipeline variant, not an effect: the runout's 33 Hz vibration of the arm (~11 um)
+    # aliases to 16.7 Hz in the 50 Hz pose record, and the target coupling, tau^2 times its
+    # second derivative, is then dominated by it (RMS 5-9 against 0.1-0.8 on the ideal
+    # station). The cubic Savitzky-Golay half window (skill.target_coupling_smoothing) is
+    # the one whose targets came closest to the ideal station's in the same environments
+    # (0.5 s: 0.03-0.07 RMS apart, against 0.1-0.4 at 0.1-0.3 s; dataset-1 episodes 2 and 5 of
+    # the quick run), chosen before any model was trained on it.
+    "all_smoothed": SweepPoint(
+        "realistic.yaml",
+        ("skill: {target_coupling_smoothing: 0.5}",),
+        "realistic.yaml, targets from the pose smoothed over 0.5 s (Savitzky-Golay)",
+    ),
 }
 DEFAULT_POINTS = ("ideal", "felt", "sensing", "all")
 LEARNED = tuple(a for a in ("pmnn", "pmdrnn", "linear") if a in ARCHS)

@@ -39,6 +39,10 @@ def test_points_switch_effects_off_and_nothing_else():
     share = lambda f: f.relaxation_shares[1] * (f.modulus_ratio - 1.0)  # noqa: E731
     assert math.isclose(share(slow.felt), 2 * share(realistic.felt))
     assert math.isclose(slow.felt.relaxation_shares[0] * (slow.felt.modulus_ratio - 1.0), 0.5)  # fast unchanged
+    smoothed = _scenario("all_smoothed")
+    assert smoothed.skill.target_coupling_smoothing == 0.5
+    smoothed.skill.target_coupling_smoothing = realistic.skill.target_coupling_smoothing
+    assert scenario_to_yaml(smoothed) == scenario_to_yaml(realistic)
 
 
 def test_unknown_point_is_refused(tmp_path, capsys):
