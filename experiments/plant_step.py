@@ -2,10 +2,12 @@
 (issue 18 item 2), with and without feedback.
 
     .venv/bin/python experiments/plant_step.py --skill runs/demo/skill \
-        --feedback runs/demo/models/dataset1/linear.pt --duration 5 --out runs/plant_step.json
+        --feedback runs/demo/models/dataset1/linear.pt --duration 5 --out runs/plant_step.json \
+        [--scenarios runs/full/eval/env_*/scenario.yaml]
 
-For each feedback (none, the checkpoint) and plant step: the nominal pass (approach included,
-the scenario's defaults otherwise), the normal force at the sensor rate against the 0.5 ms
+For each environment (the nominal scenario, or each of --scenarios, e.g. a reproduction's
+held-out environments), feedback (none, the checkpoint) and plant step: the pass (approach
+included), the normal force at the sensor rate against the 0.5 ms
 run's (RMS and max difference, N), the force RMSE against F_expected, the CPU real-time
 factor of the skill's pass, the watchdog's verdict and the largest joint-torque ratio (a
 controller that goes unstable saturates). Prints a Markdown table. The machine is shared:
@@ -63,8 +65,8 @@ def run(skill, feedback, steps, duration, scenario=None):
 
 def table(results) -> str:
     lines = [
-        "| feedback | plant step | normal force RMS diff. to 0.5 ms (N) | max diff. (N) | force RMSE vs F_expected (N) "
-        "| CPU real-time factor | watchdog tripped |",
+        "| environment / feedback | plant step | normal force RMS diff. to 0.5 ms (N) | max diff. (N) "
+        "| force RMSE vs F_expected (N) | CPU real-time factor | watchdog tripped |",
         "|---|---:|---:|---:|---:|---:|---|",
     ]
     for name, rows in results.items():
@@ -90,13 +92,19 @@ def main(argv=None) -> int:
         default=[0.0005, 0.001, 0.002],
         help="plant steps (s), the first is the reference",
     )
+    ap.add_argument("--scenarios", nargs="+", default=None, help="environments' scenario files (default: nominal)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     skill = load_skill(args.skill)
     variants = {"none": None}
     if args.feedback:
         variants[os.path.basename(args.feedback)] = load_feedback(args.feedback)
-    results = {name: run(skill, fb, args.steps, args.duration) for name, fb in variants.items()}
+    envs = {"nominal": None} if not args.scenarios else {f: load_scenario(f) for f in args.scenarios}
+    results = {}
+    for env, scenario in envs.items():
+        label = "" if scenario is None else os.path.basename(os.path.dirname(env)) + " / "
+        for name, fb in variants.items():
+            results[label + name] = run(skill, fb, args.steps, args.duration, scenario)
     print(table(results))
     if args.out:
         write_json(
