@@ -74,7 +74,7 @@ SWEEP_POINTS = {
     # second derivative, is then dominated by it (RMS 5-9 against 0.1-0.8 on the ideal
     # station). The cubic Savitzky-Golay half window (skill.target_coupling_smoothing) is
     # the one whose targets came closest to the ideal station's in the same environments
-    # (0.5 s: 0.03-0.07 RMS apart, against 0.1-0.4 at 0.1-0.3 s; dataset-1 episodes 2 and 5 of
+    # (0.5 s: 0.03-0.07 RMS apart, against 0.04-1.0 at 0.1-0.3 s; dataset-1 episodes 2 and 5 of
     # the quick run), chosen before any model was trained on it.
     "all_smoothed": SweepPoint(
         "realistic.yaml",
