@@ -19,6 +19,7 @@ from pathlib import Path
 from drake_polish.errors import InputError, exit_code
 from drake_polish.fileio import read_json, write_text
 from drake_polish.study.layout import CONTROLLERS, RunLayout
+from drake_polish.study.sweep import SWEEP_POINTS
 
 # The reproduction before the fixes of issue 16 (fake first force sample, two samples of
 # loop delay): docs/results_before_issue16.md's headline table and seed spreads.
@@ -170,10 +171,11 @@ def sweep_section(sweep: Path) -> list[str]:
         "| point | effects | " + " | ".join(CONTROLLERS) + " |",
         "|---|---|" + "---|" * len(CONTROLLERS),
     ]
-    for name, row in table.items():
+    for name in sorted(table, key=lambda n: list(SWEEP_POINTS).index(n) if n in SWEEP_POINTS else len(SWEEP_POINTS)):
+        row = table[name]
         cells = [_f(row[c]["mean"]) if row[c]["n_seeds"] == 1 else _spread(row[c]) for c in CONTROLLERS if c in row]
         L.append(f"| {name} | {row['effects']} | " + " | ".join(cells) + " |")
-    return L + [""]
+    return L + ["", "![force RMSE per controller against the sweep point](sweep.png)", ""]
 
 
 def page(runs: dict[str, Path], sweep: Path | None = None) -> str:
