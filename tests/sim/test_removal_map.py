@@ -34,11 +34,10 @@ def test_felt_slip_velocity_is_the_spindle_kinematics():
         np.testing.assert_allclose(v, expected, rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("depth", [0.0010, 0.00125, 0.0014])
-def test_preston_identity_on_a_constant_depth_press(depth):
-    """The wheel held at a depth, the spindle at 2000 rpm: summed over the grid, the removal
-    equals k_p F_n v t (F_n the normal part of F_Ac_W, v = omega (R - depth) the tangential
-    slip speed of the felt on the plate), and the print lies under the wheel."""
+def _pressed(depth):
+    """(scenario, station, removal map, root context, q): the wheel pressed `depth` into the
+    plate after one plant step (a discrete plant's contact results are sampled at its step,
+    its abstract state), the arm back at the pressed pose. The caller sets the velocities."""
     scenario = load_scenario(NOMINAL_SCENARIO)
     builder = DiagramBuilder()
     st = add_station(builder, scenario)
@@ -49,10 +48,18 @@ def test_preston_identity_on_a_constant_depth_press(depth):
     q = tcp_ik(st, st.X_BT_home(-depth), st.q_home)
     st.plant.SetPositions(pc, st.arm, q)
     st.plant.get_actuation_input_port(st.arm).FixValue(pc, np.zeros(st.plant.num_actuated_dofs(st.arm)))
-    # A discrete plant's contact results are sampled at its step (its abstract state): one
-    # step, then the pressed pose at rest again (the results are those of that pose).
     Simulator(diagram, ctx).AdvanceTo(scenario.plant_config.time_step)
     st.plant.SetPositions(pc, st.arm, q)
+    return scenario, st, removal, ctx, q
+
+
+@pytest.mark.parametrize("depth", [0.0010, 0.00125, 0.0014])
+def test_preston_identity_on_a_constant_depth_press(depth):
+    """The wheel held at a depth, the spindle at 2000 rpm: summed over the grid, the removal
+    equals k_p F_n v t (F_n the normal part of F_Ac_W, v = omega (R - depth) the tangential
+    slip speed of the felt on the plate), and the print lies under the wheel."""
+    scenario, st, removal, ctx, q = _pressed(depth)
+    pc = st.plant.GetMyMutableContextFromRoot(ctx)
     st.plant.SetVelocities(pc, st.arm, np.zeros(st.plant.num_velocities(st.arm)))
     rc = removal.GetMyMutableContextFromRoot(ctx)
     n = 10
@@ -83,18 +90,8 @@ def test_a_sample_equals_the_per_corner_statement():
     welded plate's pose read once) against the sample written out per face corner from the
     plant's own body poses and velocities: the same depth map, F_n, slip speed and centre
     (to rounding), with the arm moving so the wheel's own velocity enters the slip."""
-    scenario = load_scenario(NOMINAL_SCENARIO)
-    builder = DiagramBuilder()
-    st = add_station(builder, scenario)
-    removal = add_removal_map(builder, scenario, st)
-    diagram = builder.Build()
-    ctx = diagram.CreateDefaultContext()
+    scenario, st, removal, ctx, q = _pressed(0.00125)
     plant, pc = st.plant, st.plant.GetMyMutableContextFromRoot(ctx)
-    q = tcp_ik(st, st.X_BT_home(-0.00125), st.q_home)
-    plant.SetPositions(pc, st.arm, q)
-    plant.get_actuation_input_port(st.arm).FixValue(pc, np.zeros(plant.num_actuated_dofs(st.arm)))
-    Simulator(diagram, ctx).AdvanceTo(scenario.plant_config.time_step)
-    plant.SetPositions(pc, st.arm, q)
     plant.SetVelocities(pc, st.arm, np.array([0.05, -0.03, 0.02, 0.04, -0.06, 0.5]))
     rc = removal.GetMyMutableContextFromRoot(ctx)
     ctx.SetTime(0.5 * removal.period)
