@@ -274,3 +274,33 @@ def test_the_sensor_filters_everything_it_reads():
     ripple = ref.std(axis=0)
     assert ripple[2] > 0.2 and true[300:, 2].std() > 2.5 * ripple[2]  # the runout's, attenuated
     np.testing.assert_array_less(np.sqrt(np.mean((signal[300:] - ref) ** 2, axis=0)), 0.01 * ripple + 1e-4)
+
+
+def test_static_reaction_is_the_tools_weight_at_the_polishing_pose():
+    """WeldReaction's offset (ft_sensor.static_reaction) is the reaction that holds the tool at
+    rest in its polishing orientation: the sensor's tared reading of it there is zero, so a
+    filter started from rest reads no weight; WeldReaction outputs the reaction less it."""
+    from pydrake.multibody.math import SpatialForce
+
+    from drake_polish.sim.station import tcp_ik
+    from drake_polish.sim.systems.ft_sensor import static_reaction
+
+    s = load_scenario(REALISTIC)
+    b = DiagramBuilder()
+    ph = add_polishing_physics(b, s)
+    diagram = b.Build()
+    ctx = diagram.CreateDefaultContext()
+    st, ft = ph.station, ph.ft_sensor
+    pc = st.plant.GetMyMutableContextFromRoot(ctx)
+    st.plant.SetPositions(pc, st.arm, tcp_ik(st, st.X_BT_home(0.01), st.q_home))  # 10 mm above the plate
+    F0 = static_reaction(st)
+    assert abs(np.linalg.norm(F0[3:]) - 9.81 * sum(b.default_mass() for b in st.tool_bodies)) < 1e-6
+    reading = ft._wrench_at_tcp(ft.GetMyContextFromRoot(ctx), SpatialForce(F0[:3], F0[3:]))
+    np.testing.assert_allclose(reading, np.zeros(6), atol=1e-6)
+    weld = ph.sensor_filter.reaction
+    rc = weld.GetMyMutableContextFromRoot(ctx)
+    reactions = st.plant.get_reaction_forces_output_port().Eval(pc)
+    weld.get_input_port().FixValue(rc, reactions)
+    np.testing.assert_allclose(
+        weld.get_output_port().Eval(rc), reactions[ft._joint_index].get_coeffs() - F0, atol=1e-12
+    )
