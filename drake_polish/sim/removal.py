@@ -317,6 +317,28 @@ def track_width_at_half_depth(grid: RemovalGrid, xy: np.ndarray, reach: float = 
     return width
 
 
+def shifted_difference(depth: np.ndarray, reference: np.ndarray, max_shift: int) -> tuple[float, tuple[int, int]]:
+    """The smallest RMS of depth - reference over every shift of `depth` by up to `max_shift`
+    cells along each axis (zero outside the maps), and that shift (rows, columns): the part
+    of a depth difference that a rigid offset of the track (a plate moved under the path)
+    does not explain. Both maps (ny, nx) on one grid; the RMS is over their ny nx cells, as
+    the unshifted difference's. From one FFT cross-correlation: |a - S b|^2 = |a|^2 + |b|^2 -
+    2 (a * b)(S), exact with the zero padding."""
+    a, b = np.asarray(depth, float), np.asarray(reference, float)
+    if a.shape != b.shape:
+        raise ValueError(f"maps of different shapes {a.shape}, {b.shape}")
+    k = int(max_shift)
+    shape = (a.shape[0] + 2 * k, a.shape[1] + 2 * k)
+    fa, fb = np.fft.rfft2(a, shape), np.fft.rfft2(b, shape)
+    corr = np.fft.irfft2(fb * np.conj(fa), shape)  # corr[i, j] = sum a[y, x] b[y + i, x + j]
+    shifts = np.arange(-k, k + 1)
+    window = corr[np.ix_(shifts % shape[0], shifts % shape[1])]
+    # a shifted by (i, j) keeps all of |a|^2 (the padding holds it)
+    sse = np.sum(a * a) + np.sum(b * b) - 2.0 * window
+    i, j = np.unravel_index(int(np.argmin(sse)), sse.shape)
+    return float(np.sqrt(max(sse[i, j], 0.0) / a.size)), (int(shifts[i]), int(shifts[j]))
+
+
 def removal_metrics(record: RemovalRecord) -> dict:
     """metrics.json's removal entries: volume, maximum depth, the depth along the track's
     centreline (mean, std, coefficient of variation, on the centroid's path resampled at one

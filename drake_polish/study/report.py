@@ -31,7 +31,7 @@ import numpy as np
 from drake_polish.errors import InputError
 from drake_polish.fileio import atomic_path, read_json, write_json, write_text
 from drake_polish.sim.closed_loop import polishing_metrics, sensor_reading_rows
-from drake_polish.sim.removal import centreline, load_removal
+from drake_polish.sim.removal import centreline, load_removal, shifted_difference
 from drake_polish.study.layout import ARCHS, CONTROLLERS, DATASETS, RunLayout
 
 # The paper's values (real UR16e; see ../shared/paper.tex, section "Experiments").
@@ -482,6 +482,11 @@ def _common_grid(a, b) -> tuple[np.ndarray, np.ndarray]:
     return out[0], out[1]
 
 
+# The largest rigid shift of a removal map against the reference the shifted depth error
+# searches (sim/removal.shifted_difference): the held-out plates move by up to ~5 mm, and the
+# force PI's lag along the path adds ~4 mm.
+ALIGN_SHIFT_M = 0.01
+
 # The removal entries of each evaluation's metrics.json (sim/removal.py removal_metrics) the
 # report's table shows, by their names there and in the report.
 REMOVAL_METRICS = {
@@ -516,18 +521,23 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
         if missing:
             raise InputError(mpath, f"no {', '.join(missing)} beside {path.name} (an unfinished evaluation?)")
         row = {name: m[key] for name, key in REMOVAL_METRICS.items()}
-        row["depth_error_rel"] = None
+        row["depth_error_rel"] = row["depth_error_shifted_rel"] = row["shift_mm"] = None
         if ref is not None:
-            d, d_ref = _common_grid(load_removal(path).grid, ref.grid)
+            grid = load_removal(path).grid
+            d, d_ref = _common_grid(grid, ref.grid)
             rms_ref = float(np.sqrt(np.mean(d_ref**2)))
-            row["depth_error_rel"] = float(np.sqrt(np.mean((d - d_ref) ** 2)) / rms_ref) if rms_ref > 0 else None
+            if rms_ref > 0:
+                row["depth_error_rel"] = float(np.sqrt(np.mean((d - d_ref) ** 2)) / rms_ref)
+                rms, shift = shifted_difference(d, d_ref, int(round(ALIGN_SHIFT_M / grid.cell)))
+                row["depth_error_shifted_rel"] = rms / rms_ref
+                row["shift_mm"] = [1e3 * grid.cell * v for v in shift]
         per_env.setdefault(env, {})[controller] = row
     mean = {}
     for c in CONTROLLERS:
         rows = [per_env[e][c] for e in per_env if c in per_env[e]]
         mean[c] = {
             k: (float(np.mean([r[k] for r in rows])) if rows and all(r[k] is not None for r in rows) else None)
-            for k in ("volume_m3", "centreline_cov", "depth_error_rel")
+            for k in ("volume_m3", "centreline_cov", "depth_error_rel", "depth_error_shifted_rel")
         }
     return {
         "reference": str(ref_path.relative_to(layout.root)) if ref_path is not None else None,
@@ -1198,15 +1208,18 @@ def render_markdown(r: dict) -> str:
                 if ref
                 else "(absent: rerun `drake-polish reproduce` on this run: its `nominal` stage makes it)"
             )
-            + ", the RMS of the depth difference over its RMS.\n"
+            + ", the RMS of the depth difference over its RMS; and the same after the map's best "
+            f"rigid shift within +-{ALIGN_SHIFT_M * 1e3:g} mm (the part a track moved as a whole, e.g. "
+            "by the plate's offset, does not explain).\n"
         )
-        L.append("| controller | volume [mm^3] | centreline CoV | depth error |")
-        L.append("|---|---|---|---|")
+        L.append("| controller | volume [mm^3] | centreline CoV | depth error | after the best shift |")
+        L.append("|---|---|---|---|---|")
         for c, row in rm["mean"].items():
             vol = row["volume_m3"]
             L.append(
                 f"| {CONTROLLER_LABELS.get(c, c)} | {_fmt(vol * 1e9 if vol is not None else None, 4)} | "
-                f"{_fmt(row['centreline_cov'], 3)} | {_fmt(row['depth_error_rel'], 3)} |"
+                f"{_fmt(row['centreline_cov'], 3)} | {_fmt(row['depth_error_rel'], 3)} | "
+                f"{_fmt(row.get('depth_error_shifted_rel'), 3)} |"
             )
         L.append("")
         for name, rel in r["figures"].items():

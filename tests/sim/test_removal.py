@@ -166,3 +166,31 @@ def test_field_moments_of_a_linear_field():
     total = field_moments(square, np.full(4, 3.0), triangles, moment)
     assert total == pytest.approx(3.0 * 0.002 * 0.001, rel=1e-12)
     np.testing.assert_allclose(moment / total, [0.004, -0.0005], rtol=1e-12)
+
+
+def test_shifted_difference_against_every_shift():
+    """sim.removal.shifted_difference (one FFT correlation) against the brute-force search over
+    every shift of the zero-padded map: the same smallest RMS and shift; a rigidly moved track
+    differs by nothing once shifted back."""
+    from drake_polish.sim.removal import shifted_difference
+
+    rng = np.random.default_rng(3)
+    ref = np.zeros((40, 50))
+    ref[12:20, 5:45] = 1.0 + 0.2 * rng.random((8, 40))
+    moved = np.roll(np.roll(ref, 3, axis=0), -4, axis=1)
+    rms, shift = shifted_difference(moved, ref, 6)
+    assert shift == (-3, 4) and rms < 1e-6
+    noisy = moved + 0.05 * rng.standard_normal(moved.shape)
+    k = 6
+    a, b = np.pad(noisy, k), np.pad(ref, k)  # zero outside the maps
+
+    def moved_by(i, j):
+        return np.roll(np.roll(a, i, axis=0), j, axis=1)  # no wrap: the padding is k wide
+
+    brute = min(
+        (float(np.sqrt(np.sum((moved_by(i, j) - b) ** 2) / noisy.size)), (i, j))
+        for i in range(-k, k + 1)
+        for j in range(-k, k + 1)
+    )
+    rms, shift = shifted_difference(noisy, ref, k)
+    assert shift == brute[1] and abs(rms - brute[0]) < 1e-9
