@@ -30,6 +30,7 @@ import numpy as np
 
 from drake_polish.errors import InputError
 from drake_polish.fileio import atomic_path, read_json, write_json, write_text
+from drake_polish.scenario import load_scenario
 from drake_polish.sim.closed_loop import polishing_metrics, sensor_reading_rows
 from drake_polish.sim.removal import centreline, load_removal, shifted_difference
 from drake_polish.study.layout import ARCHS, CONTROLLERS, DATASETS, RunLayout
@@ -577,6 +578,40 @@ def plot_removal_profiles(
     return out
 
 
+# What even the realistic station leaves out (docs/experiments.md Part D).
+NOT_SIMULATED = (
+    "felt wear and glazing (the modulus and the friction drifting over a pass), temperature, the "
+    "compound's film, the wheel's dressing, the arm's joint flexibility and backlash (its "
+    "compliance here is the impedance controller's, on rigid links), sensor drift over minutes; "
+    "the runout is one sinusoid, without a worn wheel's harmonics"
+)
+
+
+def station_effects(scenario) -> list[str]:
+    """The realistic station's effects a scenario switches on (sim/contact_realism.py), one
+    phrase each; empty for the ideal station."""
+    out = []
+    f, r, se, c = scenario.felt, scenario.runout, scenario.sensor, scenario.controller
+    if f.enabled:
+        times = " and ".join(f"{t:g} s" for t in f.relaxation_times)
+        out.append(f"viscoelastic felt (F(0+) / F(long) {f.modulus_ratio:g}, relaxation times {times})")
+    if r.enabled:
+        out.append(f"wheel runout {r.eccentricity * 1e3:g} mm")
+    if any(se.noise_std):
+        out.append("F/T noise (std " + ", ".join(f"{v:g}" for v in se.noise_std) + " N, N m)")
+    if any(se.resolution):
+        out.append("F/T quantisation (" + ", ".join(f"{v:g}" for v in se.resolution) + " N, N m)")
+    if se.filter_order > 0:
+        out.append(f"F/T low-pass (order {se.filter_order}, {se.filter_cutoff_hz:g} Hz)")
+    if c.command_delay_cycles > 0:
+        out.append(
+            f"command latency {c.command_delay_cycles} control cycles ({c.command_delay_cycles / c.rate_hz * 1e3:g} ms)"
+        )
+    if scenario.skill.target_coupling_smoothing > 0:
+        out.append(f"targets from the pose smoothed over {scenario.skill.target_coupling_smoothing:g} s")
+    return out
+
+
 def build_report(run_dir: str | os.PathLike) -> dict:
     """The report as a JSON-able dict (see module docstring); figures must exist already
     or be made by `write_report`."""
@@ -601,6 +636,7 @@ def build_report(run_dir: str | os.PathLike) -> dict:
         "run_dir": str(layout.root),
         "config": config,
         "config_yaml": layout.config.read_text() if layout.config.is_file() else "",
+        "station_effects": station_effects(load_scenario(layout.scenario)) if layout.scenario.is_file() else None,
         "closed_loop_dataset": envs.get("closed_loop_dataset"),
         "training_error": {
             d: {a: errors.get(d, {}).get(a, {}).get("train") for a in ("pmnn", "pmdrnn", "linear")} for d in DATASETS
@@ -1028,6 +1064,20 @@ def render_markdown(r: dict) -> str:
         'Paper: Wang et al., "Adaptive Tuning of Robotic Polishing Skills based on Force Feedback '
         'Model" (real UR16e). Here: Drake simulation (UR16e, hydroelastic felt wheel, aluminium plate).\n'
     )
+    effects = r.get("station_effects")
+    if effects is not None:
+        scenario = cfg.get("scenario") or "models/scenarios/nominal.yaml"
+        L.append(
+            f"Scenario `{scenario}`"
+            + (f" with `{'`, `'.join(cfg['scenario_overrides'])}`" if cfg.get("scenario_overrides") else "")
+            + ": "
+            + (
+                "; ".join(effects) + f". Not simulated: {NOT_SIMULATED}."
+                if effects
+                else "the ideal station (quasi-static felt, round wheel, ideal F/T sensor, no latency)."
+            )
+            + "\n"
+        )
 
     data = r.get("datasets") or {}
     if data:

@@ -250,3 +250,21 @@ def test_report_compares_the_training_variants(tmp_path):
     assert "better than PMNN-DMP in lower_lr (1.43 vs 1.73 N, better on 2 of 3 seeds)" in line
     assert "not in paper (1.95 vs 1.65 N, better on 1 of 2 seeds)" in line
     assert "| lower_lr | 4 | 3 |" in layout.report_md.read_text()
+
+
+def test_station_effects_name_what_the_scenario_switches_on():
+    """The report's scenario line: nothing for the ideal station, every realistic effect for
+    realistic.yaml."""
+    from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
+    from drake_polish.study.report import station_effects
+
+    assert station_effects(load_scenario(NOMINAL_SCENARIO)) == []
+    effects = station_effects(load_scenario(NOMINAL_SCENARIO.parent / "realistic.yaml"))
+    assert [e.split(" (")[0] for e in effects] == [
+        "viscoelastic felt",
+        "wheel runout 0.05 mm",
+        "F/T noise",
+        "F/T quantisation",
+        "F/T low-pass",
+        "command latency 2 control cycles",
+    ]
