@@ -193,7 +193,7 @@ def noise(hold: float) -> dict:
 def loop(hold: float) -> dict:
     from drake_polish.scenario import NOMINAL_SCENARIO
     from drake_polish.sim.closed_loop import drawing_skill, simulate_pass, start_pass
-    from drake_polish.sim.contact_realism import butterworth
+    from drake_polish.sim.contact_realism import lowpass
 
     quiet = "sensor: {noise_std: [0, 0, 0, 0, 0, 0], resolution: [0, 0, 0, 0, 0, 0]}"
     s = load_scenario(REALISTIC, data=quiet)
@@ -207,14 +207,8 @@ def loop(hold: float) -> dict:
         true.append(ft.true_wrench(c))
         signal.append(ft.signal(c))
     true, signal = np.array(true), np.array(signal)
-    A, B, C, D = butterworth(s.sensor.filter_order, s.sensor.filter_cutoff_hz, dt)
-    x = np.linalg.solve(np.eye(A.shape[0]) - A, B) @ true[:1]
-    ref = []
-    for u in true:
-        ref.append((C @ x + D * u)[0])
-        x = A @ x + B @ u[None, :]
+    ref = lowpass(true, s.sensor.filter_order, s.sensor.filter_cutoff_hz, dt)
     keep = slice(true.shape[0] // 2, None)  # the second second
-    ref = np.array(ref)
     out = {
         "channels": ["fx", "fy", "fz", "tx", "ty", "tz"],
         "weld_wrench_std": true[keep].std(axis=0).tolist(),

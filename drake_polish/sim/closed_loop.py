@@ -60,7 +60,6 @@ from drake_polish.fileio import write_npz, write_text
 from drake_polish.scenario import Scenario
 from drake_polish.sim import metrics as _metrics
 from drake_polish.sim.approach import ApproachResult, run_approach
-from drake_polish.sim.contact_realism import carry_filter_state
 from drake_polish.sim.demonstrator import PolishingPath, desired_force_profile
 from drake_polish.sim.physics import (
     FRICTION_PERIOD,
@@ -559,12 +558,14 @@ def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> N
         pairs.append((a.physics.command_delay, handles.physics.command_delay))
     if a.physics.friction_hold is not None and handles.physics.friction_hold is not None:
         pairs.append((a.physics.friction_hold, handles.physics.friction_hold))
+    if a.physics.sensor_filter is not None and handles.physics.sensor_filter is not None:
+        # Its state at t_end has taken the reaction of the step that ended there; the new
+        # diagram's first update takes its own first step's (the plant steps first): a copy.
+        pairs.append((a.physics.sensor_filter.system, handles.physics.sensor_filter.system))
     if approach.tripped and handles.safety is not None:
         pairs.append((a.safety.command, handles.safety.command))
     for src, dst in pairs:
         dst.GetMyMutableContextFromRoot(context).SetStateAndParametersFrom(src.GetMyContextFromRoot(approach.context))
-    if a.physics.sensor_filter is not None and handles.physics.sensor_filter is not None:
-        carry_filter_state(a.physics.sensor_filter, approach.context, handles.physics.sensor_filter, context)
     if approach.tripped and handles.safety is not None:
         wa, wb = a.safety.watchdog, handles.safety.watchdog
         x = WatchdogCore.shift_time(wa.state(wa.GetMyContextFromRoot(approach.context)), -approach.t_end)

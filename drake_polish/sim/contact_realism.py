@@ -238,16 +238,25 @@ def butterworth(order: int, cutoff_hz: float, dt: float):
     return A, B, C, D
 
 
+def lowpass(u, order: int, cutoff_hz: float, dt: float, at_rest: bool = True) -> np.ndarray:
+    """The samples u (n, ...) one per step dt through butterworth(order, cutoff_hz, dt), each
+    column alone; at_rest: the filter starts at the steady state of u[0] (else at zero)."""
+    A, B, C, D = butterworth(order, cutoff_hz, dt)
+    u = np.asarray(u, float)
+    flat = u.reshape(u.shape[0], -1)
+    x = np.linalg.solve(np.eye(A.shape[0]) - A, B) @ flat[:1] if at_rest else np.zeros((A.shape[0], flat.shape[1]))
+    y = np.empty_like(flat)
+    for k, uk in enumerate(flat):
+        y[k] = (C @ x)[0] + D[0, 0] * uk
+        x = A @ x + B @ uk[None, :]
+    return y.reshape(u.shape)
+
+
 def noise_gain(order: int, cutoff_hz: float, dt: float, n: int = 20000) -> float:
     """The standard deviation of white unit noise (one value per step dt) after the filter."""
-    A, B, C, D = butterworth(order, cutoff_hz, dt)
-    x = np.zeros((A.shape[0], 1))
-    h = np.empty(n)
-    u = 1.0
-    for i in range(n):
-        h[i] = float((C @ x)[0, 0] + D[0, 0] * u)
-        x = A @ x + B * u
-        u = 0.0
+    impulse = np.zeros(n)
+    impulse[0] = 1.0
+    h = lowpass(impulse, order, cutoff_hz, dt, at_rest=False)
     return float(math.sqrt(np.sum(h * h)))
 
 
@@ -305,15 +314,6 @@ class NoiseFilter:
         y = self.sigma * (X @ self.C + self.D * u0)
         X_next = X @ self.AN.T + np.outer(u0, self.G) + (self.LQ @ rng.standard_normal((self.n, 6))).T
         return y, X_next.reshape(-1)
-
-
-def carry_filter_state(filter_a: SensorFilter, context_a, filter_b: SensorFilter, context_b) -> None:
-    """Hands the filter's state over from one diagram (ended at its time t_end) to the next
-    (starting at 0). The state at t_end has taken the reaction of the step that ended there;
-    the new diagram's first update takes that of its own first step, since the plant steps in
-    an unrestricted update, before the discrete updates of the same instant: a copy."""
-    x_a = filter_a.system.GetMyContextFromRoot(context_a).get_discrete_state_vector().value()
-    filter_b.system.GetMyMutableContextFromRoot(context_b).SetDiscreteState(x_a)
 
 
 # -- the command latency ----------------------------------------------------------------------

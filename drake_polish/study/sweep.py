@@ -83,7 +83,7 @@ SWEEP_POINTS = {
     ),
 }
 DEFAULT_POINTS = ("ideal", "felt", "sensing", "all")
-LEARNED = tuple(a for a in ("pmnn", "pmdrnn", "linear") if a in ARCHS)
+LEARNED = ARCHS  # the models trained per seed
 
 
 @dataclass

@@ -7,6 +7,7 @@ from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
 from drake_polish.sim.contact_realism import (
     NoiseFilter,
     butterworth,
+    lowpass,
     mount_parameters,
     noise_gain,
 )
@@ -264,13 +265,7 @@ def test_the_sensor_filters_everything_it_reads():
         true.append(ft.true_wrench(c)[:3])
         signal.append(ft.signal(c)[:3])
     true, signal = np.array(true), np.array(signal)
-    A, B, C, D = butterworth(s.sensor.filter_order, s.sensor.filter_cutoff_hz, dt)
-    x = np.linalg.solve(np.eye(A.shape[0]) - A, B) @ true[:1]  # at rest on the first reading
-    ref = []
-    for u in true:
-        ref.append((C @ x + D * u)[0])
-        x = A @ x + B @ u[None, :]
-    ref = np.array(ref)[300:]
+    ref = lowpass(true, s.sensor.filter_order, s.sensor.filter_cutoff_hz, dt)[300:]  # at rest on the first reading
     ripple = ref.std(axis=0)
     assert ripple[2] > 0.2 and true[300:, 2].std() > 2.5 * ripple[2]  # the runout's, attenuated
     np.testing.assert_array_less(np.sqrt(np.mean((signal[300:] - ref) ** 2, axis=0)), 0.01 * ripple + 1e-4)

@@ -253,14 +253,13 @@ def static_reaction(station) -> np.ndarray:
     R_WTc = X_WB.rotation() @ station.X_BS_nominal.rotation() @ RotationMatrix.MakeXRotation(np.pi)
     R_WJc = (R_WTc @ (X_WTc.rotation().inverse() @ X_WJc.rotation())).matrix()
     g_Jc = R_WJc.T @ plant.gravity_field().gravity_vector()
-    tau, f = np.zeros(3), np.zeros(3)
+    weight = np.zeros(6)  # [f; tau] about Jc, in Jc
     for body in station.tool_bodies:
         M = body.default_spatial_inertia()
-        p_JcCm = X_WJc.inverse() @ (body.EvalPoseInWorld(ctx) @ M.get_com())
-        weight = M.get_mass() * g_Jc
-        tau -= np.cross(p_JcCm, weight)
-        f -= weight
-    return np.concatenate([tau, f])
+        weight += wrench_of_force_at_point(
+            M.get_mass() * g_Jc, X_WJc.inverse() @ (body.EvalPoseInWorld(ctx) @ M.get_com())
+        )
+    return -np.concatenate([weight[3:], weight[:3]])  # the weld holds it: -weight, as [tau; f]
 
 
 def ft_joint_ordinal(station) -> int:
