@@ -60,25 +60,14 @@ def test_demonstrate_writes_the_skill_and_the_demonstration(skill_dir, capsys):
     assert summary["demonstrator"]["force_rmse_n"] < 0.07  # measured 0.023 N: ~3x
 
 
+def _simulate(skill_dir, out, *args) -> int:
+    """drake-polish simulate --skill SKILL --out OUT ARGS..., its exit code."""
+    return main(["simulate", "--skill", str(skill_dir), "--out", str(out), *args])
+
+
 def test_simulate_writes_log_and_metrics(skill_dir, tmp_path, capsys):
     out = tmp_path / "run"
-    assert (
-        main(
-            [
-                "simulate",
-                "--skill",
-                str(skill_dir),
-                "--feedback",
-                "none",
-                "--duration",
-                "1",
-                "--out",
-                str(out),
-                "--no-progress",
-            ]
-        )
-        == 0
-    )
+    assert _simulate(skill_dir, out, "--feedback", "none", "--duration", "1", "--no-progress") == 0
     printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     metrics = json.loads((out / "metrics.json").read_text())
     for key in (
@@ -120,37 +109,11 @@ def test_bad_skill_directory_exit_code_2(tmp_path, capsys):
 
 
 def test_bad_scenario_exit_code_2(skill_dir, tmp_path, capsys):
-    assert (
-        main(
-            [
-                "simulate",
-                "--skill",
-                str(skill_dir),
-                "--out",
-                str(tmp_path / "o"),
-                "--set",
-                "plant_config: {time_step: -0.001}",
-            ]
-        )
-        == 2
-    )
+    assert _simulate(skill_dir, tmp_path / "o", "--set", "plant_config: {time_step: -0.001}") == 2
     assert "time_step" in _one_line_error(capsys)
-    assert (
-        main(
-            [
-                "simulate",
-                "--skill",
-                str(skill_dir),
-                "--out",
-                str(tmp_path / "o"),
-                "--scenario",
-                str(tmp_path / "missing.yaml"),
-            ]
-        )
-        == 2
-    )
+    assert _simulate(skill_dir, tmp_path / "o", "--scenario", str(tmp_path / "missing.yaml")) == 2
     assert "no such scenario file" in _one_line_error(capsys)
-    assert main(["simulate", "--skill", str(skill_dir), "--out", str(tmp_path / "o"), "--duration", "-1"]) == 2
+    assert _simulate(skill_dir, tmp_path / "o", "--duration", "-1") == 2
     assert "--duration" in _one_line_error(capsys)
 
 
@@ -261,21 +224,7 @@ def test_meshcat_replay_is_written_with_contact_forces(skill_dir, tmp_path):
 
     html = tmp_path / "replay.html"
     assert (
-        main(
-            [
-                "simulate",
-                "--skill",
-                str(skill_dir),
-                "--duration",
-                "0.3",
-                "--out",
-                str(tmp_path / "run"),
-                "--meshcat-html",
-                str(html),
-                "--no-progress",
-            ]
-        )
-        == 0
+        _simulate(skill_dir, tmp_path / "run", "--duration", "0.3", "--meshcat-html", str(html), "--no-progress") == 0
     )
     text = html.read_text()
     assert "<script src=" not in text  # self-contained
