@@ -119,48 +119,15 @@ def test_train_command_writes_event_files_only_when_asked(tmp_path):
     data = tmp_path / "data"
     for i, ep in enumerate(synthetic_episodes(5, duration=2.0, seed=4)):
         save_episode(data / episode_filename(i), ep)
-    assert (
-        cli.main(
-            [
-                "train",
-                "--arch",
-                "pmnn",
-                "--data",
-                str(data),
-                "--out",
-                str(tmp_path / "a.pt"),
-                "--epochs",
-                "3",
-                "--n-basis",
-                "8",
-                "--no-progress",
-            ]
-        )
-        == 0
-    )
+
+    def train(out, *extra):
+        args = ["train", "--arch", "pmnn", "--data", str(data), "--out", str(out), "--epochs", "3"]
+        return cli.main(args + ["--n-basis", "8", "--no-progress", *extra])
+
+    assert train(tmp_path / "a.pt") == 0
     assert not list(tmp_path.rglob("events.out.tfevents.*"))  # off by default
     tb = tmp_path / "tb"
-    assert (
-        cli.main(
-            [
-                "train",
-                "--arch",
-                "pmnn",
-                "--data",
-                str(data),
-                "--out",
-                str(tmp_path / "b.pt"),
-                "--epochs",
-                "3",
-                "--n-basis",
-                "8",
-                "--no-progress",
-                "--tensorboard",
-                str(tb),
-            ]
-        )
-        == 0
-    )
+    assert train(tmp_path / "b.pt", "--tensorboard", str(tb)) == 0
     history = json.loads((tmp_path / "b.history.json").read_text())
     assert _scalars(_events(tb), "error/train") == list(zip(history["epoch"], _f32(history["train_error"])))
 
