@@ -3,12 +3,14 @@
 
     .venv/bin/python experiments/plant_step.py --skill runs/demo/skill \
         --feedback runs/demo/models/dataset1/linear.pt --duration 5 --out runs/plant_step.json \
-        [--scenarios runs/full/eval/env_*/scenario.yaml]
+        [--scenarios runs/full/eval/env_*/scenario.yaml] [--variant LABEL YAML ...]
 
 For each environment (the nominal scenario, or each of --scenarios, e.g. a reproduction's
-held-out environments), feedback (none, the checkpoint) and plant step: the pass (approach
-included), the normal force at the sensor rate against the 0.5 ms
-run's (RMS and max difference, N), the force RMSE against F_expected, the CPU real-time
+held-out environments), feedback (none, the checkpoint) and setting (each plant step of
+--steps, then each --variant: a label and a YAML override of the scenario, e.g. a coarser
+resolution hint with its recalibrated modulus): the pass (approach included), the normal
+force at the sensor rate against the first setting's (the 0.5 ms reference; RMS and max
+difference, N), the force RMSE against F_expected, the CPU real-time
 factor of the skill's pass, the watchdog's verdict and the largest joint-torque ratio (a
 controller that goes unstable saturates). Prints a Markdown table. The machine is shared:
 the CPU-time figures compare within one run only.
@@ -32,17 +34,26 @@ from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
 from drake_polish.sim.closed_loop import simulate_polishing
 
 
-def run(skill, feedback, steps, duration, scenario=None):
+def settings(steps, variants) -> list:
+    """(label, YAML override) per setting: one per plant step, then each --variant."""
+    return [(f"{1e3 * dt:g} ms", f"plant_config: {{time_step: {dt!r}}}") for dt in steps] + [tuple(v) for v in variants]
+
+
+def run(skill, feedback, setting_list, duration, scenario=None):
     scenario = scenario or load_scenario(NOMINAL_SCENARIO)
     rows, ref = [], None
-    for dt in steps:
+    for label, override in setting_list:
         s = dataclasses.replace(scenario)
         s.plant_config = copy.deepcopy(scenario.plant_config)  # a pydrake MultibodyPlantConfig
-        s.plant_config.time_step = dt
+        s = load_scenario(data=override, defaults=s)
         log, m = simulate_polishing(s, skill, feedback, duration=duration, progress=False)
         F = np.asarray(log["F_n"], float)
         row = {
-            "time_step_s": dt,
+            "setting": label,
+            "override": override,
+            "time_step_s": s.plant_config.time_step,
+            "resolution_hint_m": s.wheel.resolution_hint,
+            "hydroelastic_modulus_pa": s.wheel.hydroelastic_modulus,
             "cpu_real_time_factor": m["cpu_real_time_factor"],
             "real_time_factor": m["real_time_factor"],
             "force_rmse_n": m["force_rmse_n"],
@@ -65,7 +76,7 @@ def run(skill, feedback, steps, duration, scenario=None):
 
 def table(results) -> str:
     lines = [
-        "| environment / feedback | plant step | normal force RMS diff. to 0.5 ms (N) | max diff. (N) "
+        "| environment / feedback | setting | normal force RMS diff. to the first (N) | max diff. (N) "
         "| force RMSE vs F_expected (N) | CPU real-time factor | watchdog tripped |",
         "|---|---:|---:|---:|---:|---:|---|",
     ]
@@ -73,7 +84,7 @@ def table(results) -> str:
         for r in rows:
             rms = r.get("force_rms_diff_to_ref_n")
             lines.append(
-                f"| {name} | {1e3 * r['time_step_s']:g} ms | {'(reference)' if rms is None else f'{rms:.4f}'} "
+                f"| {name} | {r['setting']} | {'(reference)' if rms is None else f'{rms:.4f}'} "
                 f"| {'' if rms is None else format(r['force_max_diff_to_ref_n'], '.3f')} "
                 f"| {r['force_rmse_n']:.4f} | {r['cpu_real_time_factor']:.2f} | {r['watchdog_tripped']} |"
             )
@@ -92,6 +103,15 @@ def main(argv=None) -> int:
         default=[0.0005, 0.001, 0.002],
         help="plant steps (s), the first is the reference",
     )
+    ap.add_argument(
+        "--variant",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("LABEL", "YAML"),
+        help='a further setting after the steps, e.g. "2 ms, 2 mm hint" '
+        '"{plant_config: {time_step: 0.002}, wheel: {resolution_hint: 0.002, hydroelastic_modulus: 1.278e6}}"',
+    )
     ap.add_argument("--scenarios", nargs="+", default=None, help="environments' scenario files (default: nominal)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
@@ -102,9 +122,16 @@ def main(argv=None) -> int:
     envs = {"nominal": None} if not args.scenarios else {f: load_scenario(f) for f in args.scenarios}
     results = {}
     for env, scenario in envs.items():
-        label = "" if scenario is None else os.path.basename(os.path.dirname(env)) + " / "
+        # a reproduction's env_NN/scenario.yaml by its folder, any other file by its name
+        name = os.path.basename(env)
+        label = (
+            ""
+            if scenario is None
+            else (os.path.basename(os.path.dirname(env)) if name == "scenario.yaml" else os.path.splitext(name)[0])
+            + " / "
+        )
         for name, fb in variants.items():
-            results[label + name] = run(skill, fb, args.steps, args.duration, scenario)
+            results[label + name] = run(skill, fb, settings(args.steps, args.variant), args.duration, scenario)
     print(table(results))
     if args.out:
         write_json(
