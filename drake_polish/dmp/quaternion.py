@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 _SMALL = 1e-2  # below this angle (rad) the Jacobian coefficients use their Taylor series
 
@@ -164,9 +165,11 @@ def angular_acceleration(phi, dphi, ddphi):
     return jdd + jdot
 
 
-# ---- single-sample fast paths (plain floats: a 500 Hz output port evaluates these) ----------
+# ---- single-sample fast paths (compiled, plain floats: the DMP's 500 Hz motion kernel calls
+# them, and so can Python) --------------------------------------------------------------------
 
 
+@njit(cache=True)
 def _coefficients_scalar(th: float):
     t2 = th * th
     if th < _SMALL:
@@ -185,10 +188,12 @@ def _coefficients_scalar(th: float):
     )
 
 
+@njit(cache=True)
 def _cross3(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
+@njit(cache=True)
 def rotation_rates_single(phi, dphi, ddphi):
     """(w, dw/dt) as two (3,) arrays for one sample: the same maps as angular_velocity and
     angular_acceleration, with plain floats (a few times faster for single vectors)."""
@@ -214,6 +219,7 @@ def rotation_rates_single(phi, dphi, ddphi):
     return w, wd
 
 
+@njit(cache=True)
 def exp_rotation_vector_times_single(phi, q):
     """exp(phi / 2) * q for one rotation vector phi (3,) and quaternion q (4,), plain floats."""
     p0, p1, p2 = float(phi[0]), float(phi[1]), float(phi[2])
@@ -229,3 +235,20 @@ def exp_rotation_vector_times_single(phi, q):
             w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
         ]
     )
+
+
+@njit(cache=True)
+def rotation_matrix_single(q):
+    """The rotation matrix (3, 3) of one quaternion q (4,), normalised first (Eigen's
+    toRotationMatrix on q / |q|, as Drake's RotationMatrix(Quaternion) gives it)."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    w, x, y, z = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
+    twx, twy, twz = tx * w, ty * w, tz * w
+    txx, txy, txz = tx * x, ty * x, tz * x
+    tyy, tyz, tzz = ty * y, tz * y, tz * z
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1.0 - (tyy + tzz), txy - twz, txz + twy
+    R[1, 0], R[1, 1], R[1, 2] = txy + twz, 1.0 - (txx + tzz), tyz - twx
+    R[2, 0], R[2, 1], R[2, 2] = txz - twy, tyz + twx, 1.0 - (txx + tyy)
+    return R

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
+from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem, ValueProducer
@@ -95,11 +95,12 @@ class CartesianDmpSystem(LeafSystem):
         self._state_index = self.DeclareDiscreteState(self._initial_state(0.0, start_p, start_q, goal_p, goal_q))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_step)
         deps = {self.time_ticket(), self.xd_ticket()}
-        # The five outputs come from one evaluation per (time, state), cached: the 500 Hz
-        # controller (through the watchdog's gate) reads `motion` every 2 ms.
+        # The pose, twist, acceleration and motion outputs come from one evaluation per (time,
+        # state), cached: the 500 Hz controller (through the watchdog's gate) reads `motion`
+        # every 2 ms. The phase, read at 50 Hz, is computed on its own.
         self._motion_cache = self.DeclareCacheEntry(
             "desired tcp motion",
-            ValueProducer(allocate=lambda: AbstractValue.Make(_Motion()), calc=self._calc_motion),
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(MOTION_SIZE)), calc=self._calc_motion),
             prerequisites_of_calc=deps,
         )
         cache = {self._motion_cache.ticket()}
@@ -108,7 +109,7 @@ class CartesianDmpSystem(LeafSystem):
         )
         self.DeclareVectorOutputPort("V_BT_desired", 6, self._calc_twist, prerequisites_of_calc=cache)
         self.DeclareVectorOutputPort("A_BT_desired", 6, self._calc_acceleration, prerequisites_of_calc=cache)
-        self.DeclareVectorOutputPort("phase", 2, self._calc_phase, prerequisites_of_calc=cache)
+        self.DeclareVectorOutputPort("phase", 2, self._calc_phase, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("motion", MOTION_SIZE, self._calc_motion_vector, prerequisites_of_calc=cache)
 
     @property
@@ -187,55 +188,56 @@ class CartesianDmpSystem(LeafSystem):
     # ---- outputs --------------------------------------------------------------------------
 
     def _segment(self, context, x):
-        r = max(context.get_time() - x[_ST], 0.0)
-        a = x[_SA]
-        v = x[_SV] + a * r
-        y = x[_SY] + x[_SV] * r + (0.5 * r * r) * a
-        return y, v, a
+        return _segment(x, context.get_time())
 
     def _dmp_time(self, context, x) -> float:
         return x[_STD] + max(context.get_time() - x[_ST], 0.0)
 
     def _calc_motion(self, context, value):
-        x = self._state(context)
-        y, v, a = self._segment(context, x)
-        m = _Motion()
-        q = quat.exp_rotation_vector_times_single(y[3:], x[_GQ])
-        m.X = RigidTransform(Quaternion(q / math.sqrt(q @ q)), y[:3])
-        w, wd = quat.rotation_rates_single(y[3:], v[3:], a[3:])
-        m.vector = vec = np.empty(MOTION_SIZE)
-        vec[:12] = m.X.GetAsMatrix34().reshape(12)
-        vec[12:15], vec[15:18], vec[18:21], vec[21:24] = w, v[:3], wd, a[:3]
-        m.V, m.A = vec[12:18], vec[18:24]
-        s = float(phase(self._dmp_time(context, x), self._tau, self._dmp.alpha_s))
-        m.phase = np.array([s, float(phase_velocity(s, self._dmp.alpha_s))])
-        value.set_value(m)
+        value.set_value(_motion_vector(self._state(context), context.get_time()))
 
-    def _motion(self, context) -> "_Motion":
+    def _motion(self, context) -> np.ndarray:
         return self._motion_cache.Eval(context)
 
     def _calc_pose(self, context, output):
-        output.set_value(self._motion(context).X)
+        output.set_value(RigidTransform(self._motion(context)[:12].reshape(3, 4)))
 
     def _calc_twist(self, context, output):
-        output.SetFromVector(self._motion(context).V)
+        output.SetFromVector(self._motion(context)[12:18])
 
     def _calc_acceleration(self, context, output):
-        output.SetFromVector(self._motion(context).A)
+        output.SetFromVector(self._motion(context)[18:24])
 
     def _calc_phase(self, context, output):
-        output.SetFromVector(self._motion(context).phase)
+        # Read at 50 Hz (sensor, feedback, watchdog): outside the 500 Hz motion kernel.
+        s = float(phase(self._dmp_time(context, self._state(context)), self._tau, self._dmp.alpha_s))
+        output.SetFromVector([s, float(phase_velocity(s, self._dmp.alpha_s))])
 
     def _calc_motion_vector(self, context, output):
-        output.SetFromVector(self._motion(context).vector)
+        output.SetFromVector(self._motion(context))
 
 
-class _Motion:
-    """The cached desired motion at one (time, state): pose, twist, acceleration, phase."""
+@njit(cache=True)
+def _segment(x, t):
+    """(y, v, a) of the integrator's own trajectory within the step, at time t."""
+    r = max(t - x[_ST], 0.0)
+    a = x[_SA]
+    v = x[_SV] + a * r
+    y = x[_SY] + x[_SV] * r + (0.5 * r * r) * a
+    return y, v, a
 
-    def __init__(self):
-        self.X = RigidTransform()
-        self.V = np.zeros(6)
-        self.A = np.zeros(6)
-        self.phase = np.array([1.0, 0.0])
-        self.vector = np.zeros(MOTION_SIZE)
+
+@njit(cache=True)
+def _motion_vector(x, t):
+    """The `motion` vector (MOTION_SIZE,) at time t: [X_BT as [R | p] (3, 4) row-major; V; A],
+    from the segment in the discrete state x (the one 500 Hz evaluation of the skill)."""
+    y, v, a = _segment(x, t)
+    R = quat.rotation_matrix_single(quat.exp_rotation_vector_times_single(y[3:], x[_GQ]))
+    w, wd = quat.rotation_rates_single(y[3:], v[3:], a[3:])
+    out = np.empty(MOTION_SIZE)
+    for i in range(3):
+        for j in range(3):
+            out[4 * i + j] = R[i, j]
+        out[4 * i + 3] = y[i]
+        out[12 + i], out[15 + i], out[18 + i], out[21 + i] = w[i], v[i], wd[i], a[i]
+    return out
