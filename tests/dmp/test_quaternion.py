@@ -122,3 +122,14 @@ def test_single_sample_paths_match_vectorised(v, scale):
     np.testing.assert_allclose(
         quat.exp_rotation_vector_times_single(phi, q), quat.product(quat.from_rotation_vector(phi), q), atol=1e-14
     )
+
+
+@settings(max_examples=50, deadline=None)
+@given(arrays(np.float64, 4, elements=st.floats(-2, 2, allow_nan=False)).filter(lambda q: np.linalg.norm(q) > 1e-3))
+def test_rotation_matrix_single_is_drakes(q):
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.math import RotationMatrix
+
+    R = quat.rotation_matrix_single(q)
+    np.testing.assert_allclose(R, RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix(), atol=1e-15)
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-14)
