@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
 from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_polish.scenario import SENSOR_FAULT_KINDS, SensorConfig
@@ -76,6 +77,9 @@ class SensorFaults:
         self._quantise = bool(np.any(self._resolution > 0))
         self._bias = np.asarray(config.bias, float)
         self._dropout = float(config.dropout_probability)
+        # A noiseless sensor without random dropout draws nothing (a keyed generator costs
+        # ~30 us a sample, and the draws would be multiplied by zero).
+        self._random = bool(np.any(self._noise_std != 0.0) or self._dropout > 0.0)
         self._spike_threshold = float(config.spike_threshold)
         self._max_rejections = int(config.spike_max_rejections)
         self._spans = []  # (kind index, k_first, k_end, magnitude, fault)
@@ -145,9 +149,12 @@ class SensorFaults:
             return x
         # One generator per sample, keyed by (seed, k): the same seed gives the same numbers
         # whatever else is simulated, and contexts can be cloned freely.
-        rng = np.random.default_rng([self._seed, k])
-        noise = rng.standard_normal(6)
-        missing = rng.random() < self._dropout
+        if self._random:
+            rng = np.random.default_rng([self._seed, k])
+            noise = rng.standard_normal(6)
+            missing = rng.random() < self._dropout
+        else:
+            noise, missing = self._noise_std, False  # zero
         bias = self._bias.copy()
         extra_std = np.zeros(6)
         frozen = False
@@ -277,6 +284,7 @@ class FtSensor(LeafSystem):
         input_ports:
         - reaction_forces
         - body_poses
+        - state (optional)
         - filter_state (filtered only)
         output_ports:
         - F_Tc_B
@@ -289,7 +297,11 @@ class FtSensor(LeafSystem):
         JointIndex, each F_CJc_Jc: on the child, at and expressed in the joint's child frame);
         the F/T weld's entry is used. A discrete plant's port is sampled: it is
         zero before the first plant step.
-      body_poses: plant.get_body_poses_output_port() (list of RigidTransform by BodyIndex).
+      body_poses: plant.get_body_poses_output_port() (list of RigidTransform by BodyIndex),
+        or state: plant.get_state_output_port() (the plant's state vector; the sensor's
+        bodies' poses then come from a plant context of its own: the body poses port
+        converts every body to Python, ~70 us a read). With state connected body_poses is
+        not read (physics.add_ft_sensor connects state).
       filter_state (filtered=True): the state of the plant-rate low-pass on the weld's
         reaction (physics.add_sensor_filter); each sample reads the filtered reaction.
     Outputs:
@@ -362,6 +374,10 @@ class FtSensor(LeafSystem):
             "reaction_forces", plant.get_reaction_forces_output_port().Allocate()
         )
         self._poses_port = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
+        self._plant_state_port = self.DeclareVectorInputPort("state", plant.get_state_output_port().size())
+        self._kinematics = plant.CreateDefaultContext()  # owned: the poses from the state port
+        indices = {self._child_index, self._tcp_body, self._base_body, *self._tool}
+        self._pose_bodies = [(i, plant.get_body(BodyIndex(i))) for i in sorted(indices)]
 
         if self._filtered:
             # The plant-rate low-pass's state (physics.add_sensor_filter), from which each
@@ -479,12 +495,21 @@ class FtSensor(LeafSystem):
         """external_wrench_at_tcp at the current body poses. The gravity compensation and the
         frames move with the arm, slowly next to the filter: applied to the filtered reaction
         as to the raw one."""
-        poses = self._poses_port.Eval(context)
+        poses = self._body_poses(context)
         X_WJc = poses[self._child_index] @ self._X_CJc
         p_WTc = (poses[self._tcp_body] @ self._X_BodyTc).translation()
         R_WB = poses[self._base_body].rotation().matrix() @ self._R_BodyB
         p_WCm = [poses[b] @ p for b, p in zip(self._tool, self._p_BoCm)]
         return external_wrench_at_tcp(F_CJc_Jc, X_WJc, R_WB, p_WTc, self._masses, p_WCm, self._g_W)
+
+    def _body_poses(self, context):
+        """The sensor's bodies' poses in world, indexable by body index: from the state port
+        through the owned context when it is connected, else the body poses port's list."""
+        if not self._plant_state_port.HasValue(context):
+            return self._poses_port.Eval(context)
+        plant, kin = self._plant, self._kinematics
+        plant.SetPositionsAndVelocities(kin, self._plant_state_port.Eval(context))
+        return {i: plant.EvalBodyPoseInWorld(kin, body) for i, body in self._pose_bodies}
 
     def carry_sample(self, context, signal) -> None:
         """Takes the sample due at the context's time from `signal` (6,, another sensor's
