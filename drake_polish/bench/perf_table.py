@@ -25,6 +25,10 @@ from drake_polish.fileio import write_text
 ROWS = (  # (figure path, label)
     (("plant_only_rtf",), "plant only, no contact, no Python systems: real-time factor"),
     (("plant_only_rtf_pressed",), "plant only, felt pressed, no Python systems: real-time factor"),
+    (
+        ("plant_only_rtf_following",),
+        "plant only, following the closed loop's joint path in contact, no Python systems: real-time factor",
+    ),
     (("closed_loop_rtf",), "closed loop, PMDRNN feedback: real-time factor"),
     (("closed_loop_rtf_no_feedback",), "closed loop, no feedback: real-time factor"),
     (("closed_loop_removal_map", "map_off_s"), "closed loop, removal map off: time of the pass"),
@@ -208,6 +212,7 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
                 ("real-time factor, wall", "_rtf"),
                 ("fraction of the plant-only limit, CPU time", "_over_plant_cpu"),
                 ("fraction of the plant-only limit, wall", "_over_plant"),
+                ("fraction of the plant following the loop's path, CPU time", "_over_following_cpu"),
             ):
                 lines.append(
                     f"| {what} | {_num(ratio.get('with_feedback' + suffix))} "
@@ -216,7 +221,8 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
             lines += [
                 "",
                 f"Plant only, felt pressed: {_num(ratio.get('plant_only_rtf_pressed_cpu'))}x real time "
-                f"(CPU time), {_num(ratio.get('plant_only_rtf_pressed'))}x (wall).",
+                f"(CPU time), {_num(ratio.get('plant_only_rtf_pressed'))}x (wall); following the "
+                f"loop's joint path: {_num(ratio.get('plant_only_rtf_following_cpu'))}x (CPU time).",
             ]
         if isinstance(rep, dict):
             if "stages_sum_s" in rep:

@@ -223,9 +223,16 @@ def closed_loop_vs_plant(figures: dict) -> dict | None:
         out[f"{name}_over_plant"] = loop["median"] / plant["median"]
     if len(out) == 2:
         return None
+    following = figures.get("plant_only_rtf_following")
+    if is_figure(following) and is_figure(following.get("cpu_time")):
+        out["plant_only_rtf_following_cpu"] = following["cpu_time"]["median"]
+        for name in ("with_feedback", "no_feedback"):
+            if f"{name}_rtf_cpu" in out:
+                out[f"{name}_over_following_cpu"] = out[f"{name}_rtf_cpu"] / out["plant_only_rtf_following_cpu"]
     out["note"] = (
         "closed loop real-time factor / plant-only (felt pressed, no Python system) real-time factor, "
-        "same run, same plant step and resolution hint; *_cpu on CPU time"
+        "same run, same plant step and resolution hint; *_cpu on CPU time; *_over_following_cpu: "
+        "against the plant alone following the loop's joint path (plant_only_rtf_following)"
     )
     return out
 
@@ -385,8 +392,10 @@ def profile_systems(diagram, simulator, seconds: float) -> dict:
 def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dict:
     """closed_loop_rtf (PMDRNN feedback), closed_loop_rtf_no_feedback,
     closed_loop_rtf_coarse_contact (feedback, the felt's resolution hint doubled, with its
-    force deviation from closed_loop_rtf's run) and the profile (shares per system, and the
-    500 Hz systems' cost per call, cold and warm)."""
+    force deviation from closed_loop_rtf's run), plant_only_rtf_following (the plant alone
+    following the no-feedback run's joint path: its own cost under the loop's motion and
+    contact) and the profile (shares per system, and the 500 Hz systems' cost per call, cold
+    and warm)."""
     simulate = need("drake_polish.sim.closed_loop", "simulate_polishing")
     build = need("drake_polish.sim.closed_loop", "build_polishing_diagram")
     need("drake_polish.sim.systems.coupling", "FeedbackCoupling")
@@ -413,6 +422,8 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
             start = time.perf_counter()
             log, m = simulate(sc, skill, feedback=fb, duration=duration, progress=False)
             force_logs.setdefault(key, np.asarray(log["F_n"], float))
+            if key == "closed_loop_rtf_no_feedback":
+                path = (np.asarray(log["t"], float), np.asarray(log["joint_positions"], float))
             wall.append(time.perf_counter() - start)
             rtf.append(m["real_time_factor"])
             if "cpu_real_time_factor" in m:
@@ -442,6 +453,19 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
         "mean_force_n": mean,
         "note": "normal force at the sensor rate, this hint minus the scenario's, same skill and feedback",
     }
+    contact = bench_module("station_contact")
+    runs = [contact.plant_only_following_real_time_factor(scenario, *path) for _ in range(config.repeats)]
+    out["plant_only_rtf_following"] = figure(
+        [r[0] for r in runs],
+        "x real time",
+        cpu_time=figure([r[1] for r in runs], "x real time (CPU time)"),
+        sim_s=float(path[0][-1] - path[0][0]) - 0.05,
+        contacts=int(runs[0][2]),
+        time_step=float(scenario.plant_config.time_step),
+        resolution_hint_m=float(scenario.wheel.resolution_hint),
+        rig="drake_polish/bench/station_contact.py plant_only_following_real_time_factor: the plant's "
+        "joint PD following closed_loop_rtf_no_feedback's joint path, no Python system, no felt friction",
+    )
     # The profile: the same loop with feedback, no loggers, a window after start-up.
     diagram, h = build(scenario, skill, model, loggers=False)
     sim = Simulator(diagram)

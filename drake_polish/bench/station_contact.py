@@ -18,7 +18,8 @@ import time
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 from drake_polish.commands.press import CALIBRATED_DEPTH, HOLD_KD, HOLD_KP, build_press
 from drake_polish.fileio import write_json
@@ -74,6 +75,41 @@ def plant_only_real_time_factor(scenario, depth: float, sim_time: float) -> tupl
     return (
         sim_time / wall,
         sim_time / cpu,
+        plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts(),
+    )
+
+
+def plant_only_following_real_time_factor(scenario, t, q) -> tuple[float, float, int]:
+    """(wall-clock RTF, CPU-time RTF, contacts at the end): the plant alone following a closed
+    loop's recorded joint path q (n, 6) at times t (n,) (its log: the arm in contact, sliding
+    over the plate) under the plant's implicit joint PD (press.HOLD_KP/KD) to a C++
+    TrajectorySource, gravity fed forward at the start pose, no felt friction, no Python
+    system: the plant's own cost under the loop's motion and contact, which the static hold
+    (plant_only_real_time_factor) does not show. Timed from 0.05 s after the start to the end."""
+    t, q = np.asarray(t, float), np.asarray(q, float)
+    builder = DiagramBuilder()
+    station = add_station(builder, scenario, joint_pd_gains=(HOLD_KP, HOLD_KD))
+    plant = station.plant
+    path = PiecewisePolynomial.CubicShapePreserving(t - t[0], q.T, zero_end_point_derivatives=True)
+    desired = builder.AddSystem(TrajectorySource(path, output_derivative_order=1))  # [q; v]
+    builder.Connect(desired.get_output_port(), plant.get_desired_state_input_port(station.arm))
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, station.arm, q[0])
+    tau_g = -plant.GetVelocitiesFromArray(station.arm, plant.CalcGravityGeneralizedForces(ctx))
+    ff = builder.AddSystem(ConstantVectorSource(tau_g))
+    builder.Connect(ff.get_output_port(), plant.get_actuation_input_port(station.arm))
+    simulator = Simulator(builder.Build())
+    plant_context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
+    plant.SetPositions(plant_context, station.arm, q[0])
+    simulator.Initialize()
+    simulator.AdvanceTo(0.05)
+    end = float(t[-1] - t[0])
+    wall, cpu = time.perf_counter(), time.process_time()
+    simulator.AdvanceTo(end)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return (
+        (end - 0.05) / wall,
+        (end - 0.05) / cpu,
         plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts(),
     )
 

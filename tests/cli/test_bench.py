@@ -13,6 +13,7 @@ from drake_polish.cli import main
 FIGURES = (
     "plant_only_rtf",
     "plant_only_rtf_pressed",
+    "plant_only_rtf_following",
     "closed_loop_rtf",
     "closed_loop_rtf_no_feedback",
     "closed_loop_rtf_coarse_contact",
@@ -85,6 +86,8 @@ def test_side_by_side_figures(quick):
     plant, loop = figures["plant_only_rtf_pressed"], figures["closed_loop_rtf"]
     assert plant["time_step"] == loop["time_step"] and plant["resolution_hint_m"] == loop["resolution_hint_m"]
     assert plant["contacts"] >= 1  # pressed
+    following = figures["plant_only_rtf_following"]
+    assert following["contacts"] >= 1 and following["time_step"] == loop["time_step"]  # in contact along the path
     ratio = figures["closed_loop_vs_plant"]
     for key in (
         "with_feedback_over_plant_cpu",
@@ -93,6 +96,8 @@ def test_side_by_side_figures(quick):
         "no_feedback_over_plant",
         "plant_only_rtf_pressed_cpu",
         "with_feedback_rtf_cpu",
+        "plant_only_rtf_following_cpu",
+        "with_feedback_over_following_cpu",
     ):
         assert math.isfinite(ratio[key]) and ratio[key] > 0, key
     assert ratio["with_feedback_over_plant_cpu"] == pytest.approx(
