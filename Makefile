@@ -43,8 +43,11 @@ check-browser: $(STAMP)
 	command -v chromium >/dev/null 2>&1 || (apt-get update -q && apt-get install -y -q chromium)
 	DRAKE_POLISH_REQUIRE_BROWSER=1 DRAKE_POLISH_REPLAY_PNG=docs/replay.png $(PY) -m pytest -q tests/cli/test_replay_browser.py
 
+# The bench extra (movement_primitives, for the DMP comparison) is installed on demand; the
+# reproduction wall time is read from make demo's runs/demo (reported unavailable without it).
 bench: $(STAMP)
-	$(VENV)/bin/drake-polish bench --out runs/bench.json --markdown docs/performance.md
+	$(PIP) install -q -e ".[bench]" "torch==$(TORCH_VERSION)"
+	$(VENV)/bin/drake-polish bench --out runs/bench.json --markdown docs/performance.md --reproduction runs/demo
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
