@@ -26,6 +26,10 @@ ROWS = (  # (figure path, label)
     (("plant_only_rtf",), "plant only, no contact, no Python systems: real-time factor"),
     (("plant_only_rtf_pressed",), "plant only, felt pressed, no Python systems: real-time factor"),
     (
+        ("plant_only_rtf_pressed_paired",),
+        "plant only, felt pressed, run right after each closed-loop repeat: real-time factor",
+    ),
+    (
         ("plant_only_rtf_following",),
         "plant only, following the closed loop's joint path in contact, no Python systems: real-time factor",
     ),
@@ -201,7 +205,9 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
             "## The closed loop against its limit",
             "",
             "Same run, same plant step and felt resolution hint: the plant alone pressing the felt "
-            "(no Python system) against the closed loop.",
+            "(no Python system) against the closed loop. The CPU-time fractions pair each repeat's "
+            "loop with the plant-only rigs run right after it (the machine's speed drifts over a run) "
+            "and give the median of the repeats' ratios.",
             "",
             "| | with feedback | no feedback |",
             "|---|---:|---:|",
@@ -210,9 +216,9 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
             for what, suffix in (
                 ("real-time factor, CPU time", "_rtf_cpu"),
                 ("real-time factor, wall", "_rtf"),
-                ("fraction of the plant-only limit, CPU time", "_over_plant_cpu"),
-                ("fraction of the plant-only limit, wall", "_over_plant"),
-                ("fraction of the plant following the loop's path, CPU time", "_over_following_cpu"),
+                ("fraction of the plant-only limit, CPU time (paired)", "_over_plant_cpu"),
+                ("fraction of the plant-only limit, wall (medians)", "_over_plant"),
+                ("fraction of the plant following the loop's path, CPU time (paired)", "_over_following_cpu"),
             ):
                 lines.append(
                     f"| {what} | {_num(ratio.get('with_feedback' + suffix))} "

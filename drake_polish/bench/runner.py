@@ -208,8 +208,11 @@ def bench_plant_only(config: BenchConfig, scenario=None) -> dict:
 def closed_loop_vs_plant(figures: dict) -> dict | None:
     """The closed loop's real-time factor as a fraction of the pressed plant's, measured in the
     same run at the same settings (CPU time: steadier on a shared machine; and wall clock).
-    None when either side is missing."""
+    None when either side is missing. Without the plant group (`--only closed_loop`) the
+    pressed hold run beside the loops stands in for it."""
     plant = figures.get("plant_only_rtf_pressed")
+    if not is_figure(plant):
+        plant = figures.get("plant_only_rtf_pressed_paired")
     if not is_figure(plant):
         return None
     out = {"plant_only_rtf_pressed_cpu": plant["cpu_time"]["median"], "plant_only_rtf_pressed": plant["median"]}
@@ -226,13 +229,17 @@ def closed_loop_vs_plant(figures: dict) -> dict | None:
     following = figures.get("plant_only_rtf_following")
     if is_figure(following) and is_figure(following.get("cpu_time")):
         out["plant_only_rtf_following_cpu"] = following["cpu_time"]["median"]
-        for name in ("with_feedback", "no_feedback"):
-            if f"{name}_rtf_cpu" in out:
-                out[f"{name}_over_following_cpu"] = out[f"{name}_rtf_cpu"] / out["plant_only_rtf_following_cpu"]
+    # The CPU-time fractions from the repeat-by-repeat pairs where the closed-loop group made
+    # them (loop and rig under the same conditions); else the ratio of the groups' medians.
+    pairs = figures.get("closed_loop_pairs") or {}
+    for key, value in pairs.items():
+        if is_figure(value):
+            out[key] = value["median"]
     out["note"] = (
         "closed loop real-time factor / plant-only (felt pressed, no Python system) real-time factor, "
-        "same run, same plant step and resolution hint; *_cpu on CPU time; *_over_following_cpu: "
-        "against the plant alone following the loop's joint path (plant_only_rtf_following)"
+        "same run, same plant step and resolution hint; *_cpu on CPU time, from closed_loop_pairs (each "
+        "repeat's loop against the rigs run right after it) when present; *_over_following_cpu: against "
+        "the plant alone following the loop's joint path (plant_only_rtf_following)"
     )
     return out
 
@@ -408,39 +415,49 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
     # calibrated 1 mm): fewer contact polygons, a cheaper plant step; its normal force is
     # compared with the 1 mm run's (a figure for choosing the hint, not a default).
     coarse = with_overrides(scenario, wheel={"resolution_hint": 2.0 * float(scenario.wheel.resolution_hint)})
-    force_logs = {}
-    for key, fb, sc in (
+    loops = (
         ("closed_loop_rtf", model, scenario),
         ("closed_loop_rtf_no_feedback", None, scenario),
         ("closed_loop_rtf_coarse_contact", model, coarse),
-    ):
-        rtf, cpu_rtf, wall, rmse = [], [], [], []
-        repeats = config.repeats
-        if key == "closed_loop_rtf_coarse_contact" and config.coarse_contact_repeats is not None:
-            repeats = config.coarse_contact_repeats
-        for _ in range(repeats):
+    )
+    samples = {key: {"rtf": [], "cpu": [], "wall": [], "rmse": []} for key, _, _ in loops}
+    force_logs = {}
+    contact = bench_module("station_contact")
+    depth = need("drake_polish.commands.press", "CALIBRATED_DEPTH")
+    limits = {"pressed": [], "following": []}  # (wall RTF, CPU RTF, contacts) per repeat
+    # Repeat by repeat: the loops, then the plant-only rigs right after them, so each ratio
+    # pairs figures taken under the same conditions (this machine's speed drifts by up to 2x
+    # over a bench run).
+    for i in range(config.repeats):
+        for key, fb, sc in loops:
+            if key == "closed_loop_rtf_coarse_contact" and config.coarse_contact_repeats is not None:
+                if i >= config.coarse_contact_repeats:
+                    continue
             start = time.perf_counter()
             log, m = simulate(sc, skill, feedback=fb, duration=duration, progress=False)
             force_logs.setdefault(key, np.asarray(log["F_n"], float))
             if key == "closed_loop_rtf_no_feedback":
                 path = (np.asarray(log["t"], float), np.asarray(log["joint_positions"], float))
-            wall.append(time.perf_counter() - start)
-            rtf.append(m["real_time_factor"])
-            if "cpu_real_time_factor" in m:
-                cpu_rtf.append(m["cpu_real_time_factor"])
-            rmse.append(m.get("force_rmse_n", float("nan")))
-        extra = {"cpu_time": figure(cpu_rtf, "x real time (CPU time)")} if cpu_rtf else {}
+            got = samples[key]
+            got["wall"].append(time.perf_counter() - start)
+            got["rtf"].append(m["real_time_factor"])
+            got["cpu"].append(m.get("cpu_real_time_factor", float("nan")))
+            got["rmse"].append(m.get("force_rmse_n", float("nan")))
+        limits["following"].append(contact.plant_only_following_real_time_factor(scenario, *path))
+        limits["pressed"].append(contact.plant_only_real_time_factor(scenario, depth, config.plant_sim_time))
+    for key, fb, sc in loops:
+        got = samples[key]
         out[key] = figure(
-            rtf,
+            got["rtf"],
             "x real time",
             sim_s=duration,
             time_step=float(scenario.plant_config.time_step),
             resolution_hint_m=float(sc.wheel.resolution_hint),
-            wall_s_with_build=figure(wall, "s"),
-            force_rmse_n=statistics.median(rmse),
+            wall_s_with_build=figure(got["wall"], "s"),
+            force_rmse_n=statistics.median(got["rmse"]),
             feedback=model_note if fb is not None else "none (zero coupling)",
             measured="simulate_polishing's real_time_factor (AdvanceTo only)",
-            **extra,
+            cpu_time=figure(got["cpu"], "x real time (CPU time)"),
         )
     F_fine, F_coarse = force_logs["closed_loop_rtf"], force_logs["closed_loop_rtf_coarse_contact"]
     n = min(F_fine.size, F_coarse.size)
@@ -453,19 +470,40 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
         "mean_force_n": mean,
         "note": "normal force at the sensor rate, this hint minus the scenario's, same skill and feedback",
     }
-    contact = bench_module("station_contact")
-    runs = [contact.plant_only_following_real_time_factor(scenario, *path) for _ in range(config.repeats)]
-    out["plant_only_rtf_following"] = figure(
-        [r[0] for r in runs],
-        "x real time",
-        cpu_time=figure([r[1] for r in runs], "x real time (CPU time)"),
-        sim_s=float(path[0][-1] - path[0][0]) - 0.05,
-        contacts=int(runs[0][2]),
-        time_step=float(scenario.plant_config.time_step),
-        resolution_hint_m=float(scenario.wheel.resolution_hint),
-        rig="drake_polish/bench/station_contact.py plant_only_following_real_time_factor: the plant's "
-        "joint PD following closed_loop_rtf_no_feedback's joint path, no Python system, no felt friction",
-    )
+    rigs = {
+        "following": (
+            "plant_only_rtf_following",
+            float(path[0][-1] - path[0][0]) - 0.05,
+            "drake_polish/bench/station_contact.py plant_only_following_real_time_factor: the plant's joint PD "
+            "following closed_loop_rtf_no_feedback's joint path, no Python system, no felt friction",
+        ),
+        "pressed": (
+            "plant_only_rtf_pressed_paired",
+            config.plant_sim_time,
+            f"drake_polish/bench/station_contact.py plant_only_real_time_factor, felt pressed {1e3 * depth:g} mm, "
+            "run right after each repeat's loops",
+        ),
+    }
+    for name, (key, sim_s, rig) in rigs.items():
+        runs = limits[name]
+        out[key] = figure(
+            [r[0] for r in runs],
+            "x real time",
+            cpu_time=figure([r[1] for r in runs], "x real time (CPU time)"),
+            sim_s=sim_s,
+            contacts=int(runs[0][2]),
+            time_step=float(scenario.plant_config.time_step),
+            resolution_hint_m=float(scenario.wheel.resolution_hint),
+            rig=rig,
+        )
+    # The loop's fraction of each limit, repeat by repeat (CPU time), and their medians.
+    pairs = {}
+    for loop_key, name in (("closed_loop_rtf", "with_feedback"), ("closed_loop_rtf_no_feedback", "no_feedback")):
+        for limit, suffix in (("pressed", "over_plant_cpu"), ("following", "over_following_cpu")):
+            ratios = [c / r[1] for c, r in zip(samples[loop_key]["cpu"], limits[limit])]
+            pairs[f"{name}_{suffix}"] = figure(ratios, "fraction (CPU time)")
+    pairs["note"] = "each repeat: the loops, then the plant-only rigs right after; the loop's CPU-time RTF / the rig's"
+    out["closed_loop_pairs"] = pairs
     # The profile: the same loop with feedback, no loggers, a window after start-up.
     diagram, h = build(scenario, skill, model, loggers=False)
     sim = Simulator(diagram)
@@ -877,7 +915,15 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
     plan = {
         "plant": (("plant_only_rtf", "plant_only_rtf_pressed"), lambda: bench_plant_only(config)),
         "closed_loop": (
-            ("closed_loop_rtf", "closed_loop_rtf_no_feedback", "closed_loop_rtf_coarse_contact", "closed_loop_profile"),
+            (
+                "closed_loop_rtf",
+                "closed_loop_rtf_no_feedback",
+                "closed_loop_rtf_coarse_contact",
+                "plant_only_rtf_following",
+                "plant_only_rtf_pressed_paired",
+                "closed_loop_pairs",
+                "closed_loop_profile",
+            ),
             lambda: bench_closed_loop(config, get_skill()),
         ),
         "removal": (("closed_loop_removal_map",), lambda: bench_removal_map(config, get_skill())),
@@ -949,7 +995,7 @@ def summary_lines(results: dict) -> list[str]:
                 for sys_name, v in fig["systems"].items():
                     lines.append(f"  profile: {100 * v['share']:5.1f} %  {sys_name}")
             continue
-        if name in ("closed_loop_vs_plant", "reproduction_wall_s"):
+        if name in ("closed_loop_vs_plant", "reproduction_wall_s", "closed_loop_pairs"):
             continue  # in the side-by-side block
         if name == "inference_us_per_step" and isinstance(fig, dict) and not fig.get("status"):
             lines += [fmt(f"{name}.{k}", v) for k, v in fig.items()]
@@ -997,6 +1043,8 @@ def side_by_side_lines(results: dict) -> list[str]:
 
     rows = [
         ("plant only, felt pressed", "plant_only_rtf_pressed"),
+        ("  ... beside the loops", "plant_only_rtf_pressed_paired"),
+        ("plant only, following", "plant_only_rtf_following"),
         ("closed loop, feedback", "closed_loop_rtf"),
         ("closed loop, no feedback", "closed_loop_rtf_no_feedback"),
     ]
@@ -1012,6 +1060,11 @@ def side_by_side_lines(results: dict) -> list[str]:
                 lines.append(
                     f"  {name.replace('_', ' ')} / plant only: {ratio[name + '_over_plant']:.3g} wall, "
                     f"{ratio[name + '_over_plant_cpu']:.3g} CPU time"
+                    + (
+                        f"; / plant following: {ratio[name + '_over_following_cpu']:.3g} CPU time"
+                        if name + "_over_following_cpu" in ratio
+                        else ""
+                    )
                 )
     rep = figures.get("reproduction_wall_s")
     if isinstance(rep, dict):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import statistics
 
 import pytest
 
@@ -100,9 +101,15 @@ def test_side_by_side_figures(quick):
         "with_feedback_over_following_cpu",
     ):
         assert math.isfinite(ratio[key]) and ratio[key] > 0, key
-    assert ratio["with_feedback_over_plant_cpu"] == pytest.approx(
-        loop["cpu_time"]["median"] / plant["cpu_time"]["median"]
+    # The CPU-time fraction: the median of each repeat's loop against the rigs run right after it.
+    pairs = figures["closed_loop_pairs"]
+    paired_plant, following = figures["plant_only_rtf_pressed_paired"], figures["plant_only_rtf_following"]
+    expected = sorted(
+        c / p for c, p in zip(loop["cpu_time"]["samples"], paired_plant["cpu_time"]["samples"], strict=True)
     )
+    assert ratio["with_feedback_over_plant_cpu"] == pairs["with_feedback_over_plant_cpu"]["median"]
+    assert pairs["with_feedback_over_plant_cpu"]["median"] == pytest.approx(statistics.median(expected))
+    assert len(following["cpu_time"]["samples"]) == len(loop["cpu_time"]["samples"])
     rep = figures["reproduction_wall_s"]
     assert rep["stages_sum_s"] == pytest.approx(1360.0) and rep["last_invocation_s"] == pytest.approx(1360.0)
     goals = {g["goal"]: g for g in results["goals"]}
