@@ -183,7 +183,8 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
             f"Removal map: the closed loop's time on / off {_num(rm['ratio_on_over_off'])} (wall), "
             f"{_num(rm['ratio_on_over_off_cpu'])} (CPU time), {_num(rm.get('sim_s'))} s simulated, "
             f"{_num(rm.get('rate_hz'))} Hz, cell {_num(1e3 * rm.get('cell_m', float('nan')))} mm; "
-            "off and on interleaved in this run, the same skill, feedback and settings."
+            "off and on interleaved in this run, the same skill, feedback and settings; the median of "
+            "the pairs' ratios."
         )
     for key in ("pmnn_train_s", "pmdrnn_train_s"):
         f = figures.get(key, {})

@@ -533,7 +533,7 @@ def bench_removal_map(config: BenchConfig, skill_dir: str, scenario=None) -> dic
     feedback (closed_loop_rtf's) and settings, only removal.enabled differing; the pairs
     interleaved (off then on, on then off, ...) so that a drift in the machine's load falls
     on both sides, after a short pass that takes the first-call costs (the map's compiled
-    kernels included); and the ratio on / off of the medians."""
+    kernels included); and the ratio on / off, the median of the pairs' ratios."""
     simulate = need("drake_polish.sim.closed_loop", "simulate_polishing")
     warm_kernels = need("drake_polish.sim.systems.removal_map", "warm_kernels")
     scenario = scenario or _nominal_scenario()
@@ -565,8 +565,9 @@ def bench_removal_map(config: BenchConfig, skill_dir: str, scenario=None) -> dic
         "closed_loop_removal_map": {
             "map_off_s": figures["off"],
             "map_on_s": figures["on"],
-            "ratio_on_over_off": figures["on"]["median"] / figures["off"]["median"],
-            "ratio_on_over_off_cpu": figures["on"]["cpu_time"]["median"] / figures["off"]["cpu_time"]["median"],
+            # The median of each pair's ratio: a pair shares the machine's state of the moment.
+            "ratio_on_over_off": statistics.median(a / b for a, b in zip(wall["on"], wall["off"])),
+            "ratio_on_over_off_cpu": statistics.median(a / b for a, b in zip(cpu["on"], cpu["off"])),
             "sim_s": duration,
             "time_step": float(scenario.plant_config.time_step),
             "rate_hz": float(r.rate_hz if r.rate_hz > 0 else 1.0 / scenario.plant_config.time_step),
@@ -574,7 +575,7 @@ def bench_removal_map(config: BenchConfig, skill_dir: str, scenario=None) -> dic
             "removal_volume_m3": statistics.median(volume),
             "feedback": model_note,
             "measured": "simulate_polishing's wall_s and cpu_s (AdvanceTo over the pass), map off and on "
-            "interleaved in one run",
+            "interleaved in one run; the ratios are the medians of the pairs' ratios",
         }
     }
 

@@ -131,9 +131,12 @@ def test_removal_map_on_against_off(quick):
         assert fig[name]["repeats"] == results["config"]["repeats"]
     for key in ("ratio_on_over_off", "ratio_on_over_off_cpu", "sim_s", "rate_hz", "cell_m", "removal_volume_m3"):
         assert math.isfinite(fig[key]) and fig[key] > 0, key
-    assert fig["ratio_on_over_off"] == pytest.approx(fig["map_on_s"]["median"] / fig["map_off_s"]["median"])
+    on, off = fig["map_on_s"], fig["map_off_s"]  # repeat r's pair: samples[r] on both sides
+    assert fig["ratio_on_over_off"] == pytest.approx(
+        statistics.median(a / b for a, b in zip(on["samples"], off["samples"], strict=True))
+    )
     assert fig["ratio_on_over_off_cpu"] == pytest.approx(
-        fig["map_on_s"]["cpu_time"]["median"] / fig["map_off_s"]["cpu_time"]["median"]
+        statistics.median(a / b for a, b in zip(on["cpu_time"]["samples"], off["cpu_time"]["samples"], strict=True))
     )
     assert fig["sim_s"] == results["figures"]["closed_loop_rtf"]["sim_s"]
     goals = {g["goal"]: g for g in results["goals"]}
