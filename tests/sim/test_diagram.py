@@ -69,7 +69,7 @@ def test_wiring_and_handles(setup):
     arm = st.plant.GetModelInstanceName(st.arm)
     required = {
         "plant.reaction_forces -> ft_sensor.reaction_forces",
-        "plant.body_poses -> ft_sensor.body_poses",
+        "plant.state -> ft_sensor.state",  # the sensor's poses from the state (its own context)
         "ft_sensor.F_Tc_B -> force_error.F_measured",
         "dmp.phase -> force_error.phase",
         "zero_coupling.y0 -> dmp.coupling",
