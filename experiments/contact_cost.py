@@ -9,12 +9,10 @@ off and the spindle stopped (issue 18).
 from __future__ import annotations
 
 import argparse
-import cProfile
 import json
-import pstats
 import sys
-import time
 
+from drake_polish.bench.profile import CXX_GROUP, profile_advance
 from drake_polish.dmp import load_skill
 from drake_polish.fileio import write_json
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
@@ -29,19 +27,16 @@ SETTINGS = {
 
 
 def advance_cost(scenario, skill, seconds: float) -> dict:
-    """CPU s and AdvanceTo's C++ self time (s) per simulated s over `seconds` after 0.1 s."""
+    """CPU s (the profile's total) and AdvanceTo's C++ self time (s) per simulated s over
+    `seconds` after the pass's first 0.1 s (bench/profile.py's grouping)."""
     sim, _handles, _approach = start_pass(scenario, skill)
     sim.Initialize()
     sim.AdvanceTo(0.1)
-    profile = cProfile.Profile()
-    cpu = time.process_time()
-    profile.enable()
-    sim.AdvanceTo(0.1 + seconds)
-    profile.disable()
-    cpu = time.process_time() - cpu
-    stats = pstats.Stats(profile).stats
-    cxx = sum(v[2] for k, v in stats.items() if "AdvanceTo" in k[2])
-    return {"cpu_s_per_sim_s": cpu / seconds, "advance_to_self_s_per_sim_s": cxx / seconds}
+    p = profile_advance(sim, seconds)
+    return {
+        "cpu_s_per_sim_s": p["profiled_total_s"] / seconds,
+        "advance_to_self_s_per_sim_s": p["per_sim_second"][CXX_GROUP],
+    }
 
 
 def main(argv=None) -> int:

@@ -19,8 +19,6 @@ the CPU-time figures compare within one run only.
 from __future__ import annotations
 
 import argparse
-import copy
-import dataclasses
 import json
 import os
 import sys
@@ -43,9 +41,7 @@ def run(skill, feedback, setting_list, duration, scenario=None):
     scenario = scenario or load_scenario(NOMINAL_SCENARIO)
     rows, ref = [], None
     for label, override in setting_list:
-        s = dataclasses.replace(scenario)
-        s.plant_config = copy.deepcopy(scenario.plant_config)  # a pydrake MultibodyPlantConfig
-        s = load_scenario(data=override, defaults=s)
+        s = load_scenario(data=override, defaults=scenario)  # a copy (yaml_load_typed deep-copies defaults)
         log, m = simulate_polishing(s, skill, feedback, duration=duration, progress=False)
         F = np.asarray(log["F_n"], float)
         row = {

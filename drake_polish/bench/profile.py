@@ -32,8 +32,9 @@ from drake_polish.sim.closed_loop import build_polishing_diagram, simulate_polis
 from drake_polish.sim.demonstrator import demonstrate_skill
 from drake_polish.sim.station import with_overrides
 
+CXX_GROUP = "plant + contact + framework (C++)"  # AdvanceTo's own time: everything not Python
 GROUPS = {
-    "plant + contact + framework (C++)": ("AdvanceTo",),
+    CXX_GROUP: ("AdvanceTo",),
     "WheelFriction": ("wheel_friction.py",),
     "FtSensor": ("ft_sensor.py",),
     "CartesianImpedanceController": ("impedance.py",),
@@ -52,9 +53,15 @@ def profile(scenario, skill, seconds: float) -> dict:
     h.plant.SetPositions(h.plant.GetMyMutableContextFromRoot(ctx), h.station.arm, h.q_start)
     sim.Initialize()
     sim.AdvanceTo(0.05)
+    return profile_advance(sim, seconds)
+
+
+def profile_advance(sim, seconds: float) -> dict:
+    """profile's grouping of a cProfile of `sim` advanced by `seconds` from its time."""
     pr = cProfile.Profile()
+    start = sim.get_context().get_time()
     pr.enable()
-    sim.AdvanceTo(0.05 + seconds)
+    sim.AdvanceTo(start + seconds)
     pr.disable()
     stats = pstats.Stats(pr)
     total = 0.0

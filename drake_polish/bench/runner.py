@@ -191,18 +191,27 @@ def bench_plant_only(config: BenchConfig, scenario=None) -> dict:
         ("plant_only_rtf_pressed", depth, f"felt pressed {1e3 * depth:g} mm (calibrated depth)"),
     ):
         runs = [contact.plant_only_real_time_factor(scenario, d, config.plant_sim_time) for _ in range(config.repeats)]
-        cpu = figure([r[1] for r in runs], "x real time (CPU time)")
-        out[key] = figure(
-            [r[0] for r in runs],
-            "x real time",
-            cpu_time=cpu,
-            sim_time_s=config.plant_sim_time,
-            contacts=int(runs[0][2]),
-            time_step=float(scenario.plant_config.time_step),
-            resolution_hint_m=float(scenario.wheel.resolution_hint),
-            rig=f"drake_polish/bench/station_contact.py plant_only_real_time_factor, {where}",
+        out[key] = rig_figure(
+            runs,
+            scenario,
+            config.plant_sim_time,
+            f"drake_polish/bench/station_contact.py plant_only_real_time_factor, {where}",
         )
     return out
+
+
+def rig_figure(runs, scenario, sim_s: float, rig: str) -> dict:
+    """The figure of a plant-only rig's runs, each (wall-clock RTF, CPU-time RTF, contacts)."""
+    return figure(
+        [r[0] for r in runs],
+        "x real time",
+        cpu_time=figure([r[1] for r in runs], "x real time (CPU time)"),
+        sim_s=sim_s,
+        contacts=int(runs[0][2]),
+        time_step=float(scenario.plant_config.time_step),
+        resolution_hint_m=float(scenario.wheel.resolution_hint),
+        rig=rig,
+    )
 
 
 def closed_loop_vs_plant(figures: dict) -> dict | None:
@@ -222,15 +231,14 @@ def closed_loop_vs_plant(figures: dict) -> dict | None:
             continue
         out[f"{name}_rtf_cpu"] = loop["cpu_time"]["median"] if is_figure(loop.get("cpu_time")) else float("nan")
         out[f"{name}_rtf"] = loop["median"]
-        out[f"{name}_over_plant_cpu"] = out[f"{name}_rtf_cpu"] / out["plant_only_rtf_pressed_cpu"]
         out[f"{name}_over_plant"] = loop["median"] / plant["median"]
     if len(out) == 2:
         return None
     following = figures.get("plant_only_rtf_following")
     if is_figure(following) and is_figure(following.get("cpu_time")):
         out["plant_only_rtf_following_cpu"] = following["cpu_time"]["median"]
-    # The CPU-time fractions from the repeat-by-repeat pairs where the closed-loop group made
-    # them (loop and rig under the same conditions); else the ratio of the groups' medians.
+    # The CPU-time fractions: the closed-loop group's repeat-by-repeat pairs (loop and rig
+    # under the same conditions; the wall-clock ones above are the ratios of the medians).
     pairs = figures.get("closed_loop_pairs") or {}
     for key, value in pairs.items():
         if is_figure(value):
@@ -238,7 +246,7 @@ def closed_loop_vs_plant(figures: dict) -> dict | None:
     out["note"] = (
         "closed loop real-time factor / plant-only (felt pressed, no Python system) real-time factor, "
         "same run, same plant step and resolution hint; *_cpu on CPU time, from closed_loop_pairs (each "
-        "repeat's loop against the rigs run right after it) when present; *_over_following_cpu: against "
+        "repeat's loop against the rigs run right after it); *_over_following_cpu: against "
         "the plant alone following the loop's joint path (plant_only_rtf_following)"
     )
     return out
@@ -485,17 +493,7 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
         ),
     }
     for name, (key, sim_s, rig) in rigs.items():
-        runs = limits[name]
-        out[key] = figure(
-            [r[0] for r in runs],
-            "x real time",
-            cpu_time=figure([r[1] for r in runs], "x real time (CPU time)"),
-            sim_s=sim_s,
-            contacts=int(runs[0][2]),
-            time_step=float(scenario.plant_config.time_step),
-            resolution_hint_m=float(scenario.wheel.resolution_hint),
-            rig=rig,
-        )
+        out[key] = rig_figure(limits[name], scenario, sim_s, rig)
     # The loop's fraction of each limit, repeat by repeat (CPU time), and their medians.
     pairs = {}
     for loop_key, name in (("closed_loop_rtf", "with_feedback"), ("closed_loop_rtf_no_feedback", "no_feedback")):

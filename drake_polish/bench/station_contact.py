@@ -35,83 +35,75 @@ def real_time_factor(scenario, depth: float, sim_time: float) -> tuple[float, fl
     rig.station.plant.SetPositions(plant_context, rig.station.arm, rig.hold.q_start)
     simulator.Initialize()
     simulator.AdvanceTo(0.05)  # past start-up transients and first-evaluation costs
-    wall, cpu = time.perf_counter(), time.process_time()
-    simulator.AdvanceTo(0.05 + sim_time)
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    results = rig.station.plant.get_contact_results_output_port().Eval(plant_context)
-    return sim_time / wall, sim_time / cpu, results.num_hydroelastic_contacts()
+    return _timed_advance(simulator, rig.station.plant, plant_context, 0.05 + sim_time)
 
 
-def plant_only_hold(scenario, depth: float):
-    """(simulator, plant, plant_context): the station holding the wheel `depth` into the plate
-    with no Python system in the loop (joint PD in the plant at constant targets, gravity
-    feed-forward, no felt friction), initialised and advanced 0.05 s past start-up."""
+def _pd_rig(scenario, desired):
+    """(simulator, plant, plant_context): the station's arm under the plant's implicit joint
+    PD (press.HOLD_KP/KD) to a [q; v] source, gravity fed forward at the start q0, no felt
+    friction, no Python system; started at q0, initialised and advanced 0.05 s past start-up.
+    desired(station) -> (q0, the source system)."""
     builder = DiagramBuilder()
     station = add_station(builder, scenario, joint_pd_gains=(HOLD_KP, HOLD_KD))
     plant = station.plant
-    q = tcp_ik(station, station.X_BT_home(-depth), station.q_home)
+    q0, desired_system = desired(station)
     ctx = plant.CreateDefaultContext()
-    plant.SetPositions(ctx, station.arm, q)
+    plant.SetPositions(ctx, station.arm, q0)
     tau_g = -plant.GetVelocitiesFromArray(station.arm, plant.CalcGravityGeneralizedForces(ctx))
-    desired = builder.AddSystem(ConstantVectorSource(np.concatenate([q, np.zeros(6)])))
+    desired = builder.AddSystem(desired_system)
     builder.Connect(desired.get_output_port(), plant.get_desired_state_input_port(station.arm))
     ff = builder.AddSystem(ConstantVectorSource(tau_g))
     builder.Connect(ff.get_output_port(), plant.get_actuation_input_port(station.arm))
     simulator = Simulator(builder.Build())
     plant_context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
-    plant.SetPositions(plant_context, station.arm, q)
+    plant.SetPositions(plant_context, station.arm, q0)
     simulator.Initialize()
     simulator.AdvanceTo(0.05)
     return simulator, plant, plant_context
+
+
+def plant_only_hold(scenario, depth: float):
+    """(simulator, plant, plant_context): the station holding the wheel `depth` into the plate
+    with no Python system in the loop (_pd_rig at constant targets)."""
+
+    def desired(station):
+        q = tcp_ik(station, station.X_BT_home(-depth), station.q_home)
+        return q, ConstantVectorSource(np.concatenate([q, np.zeros(6)]))
+
+    return _pd_rig(scenario, desired)
+
+
+def _timed_advance(simulator, plant, plant_context, end: float) -> tuple[float, float, int]:
+    """(wall-clock RTF, CPU-time RTF, hydroelastic contacts at the end) of advancing from the
+    simulator's time to `end`."""
+    start = simulator.get_context().get_time()
+    wall, cpu = time.perf_counter(), time.process_time()
+    simulator.AdvanceTo(end)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return (
+        (end - start) / wall,
+        (end - start) / cpu,
+        plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts(),
+    )
 
 
 def plant_only_real_time_factor(scenario, depth: float, sim_time: float) -> tuple[float, float, int]:
     """The same hold with no Python system in the loop (plant_only_hold): the cost of the
     plant and its contact geometry alone."""
     simulator, plant, plant_context = plant_only_hold(scenario, depth)
-    wall, cpu = time.perf_counter(), time.process_time()
-    simulator.AdvanceTo(0.05 + sim_time)
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    return (
-        sim_time / wall,
-        sim_time / cpu,
-        plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts(),
-    )
+    return _timed_advance(simulator, plant, plant_context, 0.05 + sim_time)
 
 
 def plant_only_following_real_time_factor(scenario, t, q) -> tuple[float, float, int]:
-    """(wall-clock RTF, CPU-time RTF, contacts at the end): the plant alone following a closed
-    loop's recorded joint path q (n, 6) at times t (n,) (its log: the arm in contact, sliding
-    over the plate) under the plant's implicit joint PD (press.HOLD_KP/KD) to a C++
-    TrajectorySource, gravity fed forward at the start pose, no felt friction, no Python
-    system: the plant's own cost under the loop's motion and contact, which the static hold
-    (plant_only_real_time_factor) does not show. Timed from 0.05 s after the start to the end."""
+    """(wall-clock RTF, CPU-time RTF, contacts at the end): the plant alone (_pd_rig) following
+    a closed loop's recorded joint path q (n, 6) at times t (n,) (its log: the arm in contact,
+    sliding over the plate) through a C++ TrajectorySource: the plant's own cost under the
+    loop's motion and contact, which the static hold (plant_only_real_time_factor) does not
+    show. Timed from 0.05 s after the start to the end."""
     t, q = np.asarray(t, float), np.asarray(q, float)
-    builder = DiagramBuilder()
-    station = add_station(builder, scenario, joint_pd_gains=(HOLD_KP, HOLD_KD))
-    plant = station.plant
     path = PiecewisePolynomial.CubicShapePreserving(t - t[0], q.T, zero_end_point_derivatives=True)
-    desired = builder.AddSystem(TrajectorySource(path, output_derivative_order=1))  # [q; v]
-    builder.Connect(desired.get_output_port(), plant.get_desired_state_input_port(station.arm))
-    ctx = plant.CreateDefaultContext()
-    plant.SetPositions(ctx, station.arm, q[0])
-    tau_g = -plant.GetVelocitiesFromArray(station.arm, plant.CalcGravityGeneralizedForces(ctx))
-    ff = builder.AddSystem(ConstantVectorSource(tau_g))
-    builder.Connect(ff.get_output_port(), plant.get_actuation_input_port(station.arm))
-    simulator = Simulator(builder.Build())
-    plant_context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
-    plant.SetPositions(plant_context, station.arm, q[0])
-    simulator.Initialize()
-    simulator.AdvanceTo(0.05)
-    end = float(t[-1] - t[0])
-    wall, cpu = time.perf_counter(), time.process_time()
-    simulator.AdvanceTo(end)
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    return (
-        (end - 0.05) / wall,
-        (end - 0.05) / cpu,
-        plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts(),
-    )
+    rig = _pd_rig(scenario, lambda _station: (q[0], TrajectorySource(path, output_derivative_order=1)))  # [q; v]
+    return _timed_advance(*rig, float(t[-1] - t[0]))
 
 
 def best_of(repeat: int, scenario, depth: float, sim_time: float, fn=None) -> tuple[float, float, int]:

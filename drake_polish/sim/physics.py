@@ -112,7 +112,6 @@ def add_ft_sensor(builder, station, scenario, name, period=None, sensor_filter=N
     )
     ft.set_name(name)
     builder.Connect(station.plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
-    # The state vector, not the body poses port: the sensor's few bodies through its own context.
     builder.Connect(station.plant.get_state_output_port(), ft.GetInputPort("state"))
     if sensor_filter is not None:
         builder.Connect(sensor_filter.system.get_output_port(), ft.GetInputPort("filter_state"))

@@ -58,7 +58,7 @@ def _rig(push: bool):
         period = 0.002 if name == "fast" else (0.0 if name == "ideal" else None)
         sensors[name] = builder.AddNamedSystem(name, FtSensor(station, config, seed=3, period=period))
         builder.Connect(plant.get_reaction_forces_output_port(), sensors[name].GetInputPort("reaction_forces"))
-        builder.Connect(plant.get_body_poses_output_port(), sensors[name].GetInputPort("body_poses"))
+        builder.Connect(plant.get_state_output_port(), sensors[name].GetInputPort("state"))
     desired = builder.AddSystem(ConstantVectorSource(np.concatenate([station.q_home, np.zeros(6)])))
     builder.Connect(desired.get_output_port(), plant.get_desired_state_input_port(station.arm))
     tau_g = plant.CalcGravityGeneralizedForces(context)
@@ -149,7 +149,7 @@ def _held_at(offset, push: bool):
     }
     for sensor in sensors.values():
         builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
-        builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
+        builder.Connect(plant.get_state_output_port(), sensor.GetInputPort("state"))
     desired = builder.AddSystem(ConstantVectorSource(np.concatenate([q, np.zeros(6)])))
     builder.Connect(desired.get_output_port(), plant.get_desired_state_input_port(station.arm))
     context = plant.CreateDefaultContext()
@@ -443,7 +443,7 @@ def test_sample_is_output_in_its_own_tick_and_a_reading_can_be_carried():
     plant = station.plant
     sensor = builder.AddSystem(FtSensor(station, config, seed=4))
     builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
-    builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
+    builder.Connect(plant.get_state_output_port(), sensor.GetInputPort("state"))
     desired = builder.AddSystem(ConstantVectorSource(np.concatenate([station.q_home, np.zeros(6)])))
     builder.Connect(desired.get_output_port(), plant.get_desired_state_input_port(station.arm))
     diagram = builder.Build()

@@ -154,7 +154,7 @@ class SensorFaults:
             noise = rng.standard_normal(6)
             missing = rng.random() < self._dropout
         else:
-            noise, missing = self._noise_std, False  # zero
+            noise, missing = np.zeros(6), False
         bias = self._bias.copy()
         extra_std = np.zeros(6)
         frozen = False
@@ -283,8 +283,7 @@ class FtSensor(LeafSystem):
         name: FtSensor
         input_ports:
         - reaction_forces
-        - body_poses
-        - state (optional)
+        - state
         - filter_state (filtered only)
         output_ports:
         - F_Tc_B
@@ -297,11 +296,9 @@ class FtSensor(LeafSystem):
         JointIndex, each F_CJc_Jc: on the child, at and expressed in the joint's child frame);
         the F/T weld's entry is used. A discrete plant's port is sampled: it is
         zero before the first plant step.
-      body_poses: plant.get_body_poses_output_port() (list of RigidTransform by BodyIndex),
-        or state: plant.get_state_output_port() (the plant's state vector; the sensor's
-        bodies' poses then come from a plant context of its own: the body poses port
-        converts every body to Python, ~70 us a read). With state connected body_poses is
-        not read (physics.add_ft_sensor connects state).
+      state: plant.get_state_output_port(), the plant's state vector; the sensor's few
+        bodies' poses come from a plant context of its own (the body poses port would convert
+        every body to Python, ~70 us a read).
       filter_state (filtered=True): the state of the plant-rate low-pass on the weld's
         reaction (physics.add_sensor_filter); each sample reads the filtered reaction.
     Outputs:
@@ -373,7 +370,6 @@ class FtSensor(LeafSystem):
         self._reaction_port = self.DeclareAbstractInputPort(
             "reaction_forces", plant.get_reaction_forces_output_port().Allocate()
         )
-        self._poses_port = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
         self._plant_state_port = self.DeclareVectorInputPort("state", plant.get_state_output_port().size())
         self._kinematics = plant.CreateDefaultContext()  # owned: the poses from the state port
         indices = {self._child_index, self._tcp_body, self._base_body, *self._tool}
@@ -503,10 +499,8 @@ class FtSensor(LeafSystem):
         return external_wrench_at_tcp(F_CJc_Jc, X_WJc, R_WB, p_WTc, self._masses, p_WCm, self._g_W)
 
     def _body_poses(self, context):
-        """The sensor's bodies' poses in world, indexable by body index: from the state port
-        through the owned context when it is connected, else the body poses port's list."""
-        if not self._plant_state_port.HasValue(context):
-            return self._poses_port.Eval(context)
+        """The sensor's bodies' poses in world by body index, from the state port through the
+        owned context."""
         plant, kin = self._plant, self._kinematics
         plant.SetPositionsAndVelocities(kin, self._plant_state_port.Eval(context))
         return {i: plant.EvalBodyPoseInWorld(kin, body) for i, body in self._pose_bodies}
