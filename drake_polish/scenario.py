@@ -135,6 +135,10 @@ class SensorConfig:
     """The wrist F/T sensor as the skill loop sees it."""
 
     rate_hz: float = 50.0
+    # noise_std, bias, resolution and the faults' magnitudes act in the sensor's own frame at
+    # its origin (S: the F/T weld's child frame, z along the tool towards the wheel), where a
+    # data sheet gives them; the tcp reading F_Tc_B carries them through the lever arm.
+    # noise_std is the standard deviation of the samples the skill loop reads (N, N m).
     noise_std: typing.List[float] = field(default_factory=lambda: [0.0] * 6)
     bias: typing.List[float] = field(default_factory=lambda: [0.0] * 6)
     dropout_probability: float = 0.0
@@ -149,8 +153,8 @@ class SensorConfig:
     # Quantisation step per channel (N, N m; 0 = none), applied to each sample.
     resolution: typing.List[float] = field(default_factory=lambda: [0.0] * 6)
     # The sensor's low-pass filter (Butterworth), evaluated at the plant step before the
-    # sampling; order 0 = none (an unfiltered ripple aliases). With a filter, noise_std is the
-    # white noise per plant step before it (drake_polish.sim.contact_realism).
+    # sampling; order 0 = none (an unfiltered ripple aliases). With a filter the noise is
+    # coloured by it, its samples' std still noise_std (contact_realism.NoiseFilter).
     filter_order: int = 0
     filter_cutoff_hz: float = 0.0
 

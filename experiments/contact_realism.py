@@ -13,8 +13,8 @@ retardation times and against a 1-D integration of the same stages with the cont
 F = K delta^1.5. runout: the runout alone (felt off); the plant-rate spectrum's peak and
 amplitude against the linearised prediction (contact tangent stiffness and Hunt-Crossley
 damping in series with the mount), and the 50 Hz samples' peak with the sensor filter on and
-off. noise: felt and runout off; the F/T samples' standard deviation per channel against
-noise_std x the filter's noise gain (with and without quantisation). loop: the skill loop on
+off. noise: felt and runout off; the F/T samples' standard deviation per channel in the sensor's
+frame against noise_std (with and without quantisation), at 1 ms and 2 ms plant steps. loop: the skill loop on
 the realistic station (the demonstrator's path as a kinematic skill, no feedback, handed over
 from its approach, noise and quantisation off): the sensor's signal at every plant step
 against the configured Butterworth of the weld's wrench computed offline (what the sensor's
@@ -32,7 +32,7 @@ import numpy as np
 
 from drake_polish.commands.press import CALIBRATED_DEPTH, press_trace
 from drake_polish.scenario import load_scenario
-from drake_polish.sim.contact_realism import mount_parameters, noise_gain
+from drake_polish.sim.contact_realism import mount_parameters
 from drake_polish.sim.station import with_overrides
 
 REALISTIC = "drake_polish/models/scenarios/realistic.yaml"
@@ -163,30 +163,28 @@ def runout(hold: float) -> dict:
 
 
 def noise(hold: float) -> dict:
+    """The F/T samples' std per channel in the sensor frame (F_So_S) on a static press, felt
+    and runout off, at 1 ms and 2 ms plant steps, against noise_std (with quantisation:
+    sqrt(noise_std^2 + resolution^2 / 12))."""
     base = with_overrides(load_scenario(REALISTIC), felt={"enabled": False}, runout={"enabled": False})
-    se = base.sensor
-    gain = noise_gain(se.filter_order, se.filter_cutoff_hz, base.plant_config.time_step) if se.filter_order else 1.0
-    sigma = np.asarray(se.noise_std) * gain
-    res = np.asarray(se.resolution)
-    out = {
-        "filter_noise_gain": gain,
-        "predicted_std": sigma.tolist(),
-        "predicted_std_with_quantisation": np.sqrt(sigma**2 + res**2 / 12).tolist(),
-    }
-    for name, sensor in (("no_quantisation", {"resolution": [0.0] * 6}), ("quantised", {})):
-        s = with_overrides(base, sensor=sensor) if sensor else base
-        tr = press_trace(s, CALIBRATED_DEPTH, hold)
-        keep = tr["t_samples"] > 1.0  # the hold's first second settles
-        W = tr["W_samples"][:, keep]
-        std = W.std(axis=1)
-        ref = sigma if name == "no_quantisation" else np.sqrt(sigma**2 + res**2 / 12)
-        fast = tr["Fn"][tr["t"] > 1.0]
-        out[name] = {
-            "samples": int(W.shape[1]),
-            "std": std.tolist(),
-            "error_pct": (100 * (std / ref - 1)).tolist(),
-            "noiseless_plant_rate_Fn_std": float(fast.std()),
-        }
+    sigma, res = np.asarray(base.sensor.noise_std), np.asarray(base.sensor.resolution)
+    out = {"noise_std": sigma.tolist(), "expected_std_with_quantisation": np.sqrt(sigma**2 + res**2 / 12).tolist()}
+    for dt in (0.001, 0.002):
+        stepped = load_scenario(REALISTIC, data=f"plant_config: {{time_step: {dt}}}")
+        stepped = with_overrides(stepped, felt={"enabled": False}, runout={"enabled": False})
+        for name, sensor in (("no_quantisation", {"resolution": [0.0] * 6}), ("quantised", {})):
+            s = with_overrides(stepped, sensor=sensor)
+            tr = press_trace(s, CALIBRATED_DEPTH, hold)
+            keep = tr["t_samples"] > 1.0  # the hold's first second settles
+            std = tr["S_samples"][:, keep].std(axis=1)
+            ref = sigma if name == "no_quantisation" else np.sqrt(sigma**2 + res**2 / 12)
+            out[f"dt_{dt * 1e3:g}ms_{name}"] = {
+                "samples": int(keep.sum()),
+                "std_F_So_S": std.tolist(),
+                "error_pct": (100 * (std / ref - 1)).tolist(),
+                "std_F_Tc_B": tr["W_samples"][:, keep].std(axis=1).tolist(),
+                "noiseless_plant_rate_Fn_std": float(tr["Fn"][tr["t"] > 1.0].std()),
+            }
     return out
 
 

@@ -202,7 +202,9 @@ class PressRig:
     ft_fast: FtSensor  # direct feed-through (plant step rate)
     ft: FtSensor  # as the skill loop sees it (scenario sensor rate, noise, bias)
     friction: WheelFriction
-    loggers: dict = None  # build_press(log=True): "fast" (plant rate) and "samples" (F/T rate) F_Tc_B
+    # build_press(log=True): "fast" (plant rate) and "samples" (F/T rate) F_Tc_B, "sensor_frame"
+    # (F/T rate) F_So_S
+    loggers: dict = None
 
 
 def build_press(
@@ -224,6 +226,7 @@ def build_press(
     if log:
         loggers["fast"] = LogVectorOutput(ft_fast.GetOutputPort("F_Tc_B"), builder, scenario.plant_config.time_step)
         loggers["samples"] = LogVectorOutput(ft.GetOutputPort("F_Tc_B"), builder, ft.period)
+        loggers["sensor_frame"] = LogVectorOutput(ft.GetOutputPort("F_So_S"), builder, ft.period)
     builder.Connect(plant.get_state_output_port(), hold.GetInputPort("plant_state"))
     builder.Connect(ft_fast.GetOutputPort("F_Tc_B"), hold.GetInputPort("F_Tc_B"))
     builder.Connect(hold.GetOutputPort("desired_state"), plant.get_desired_state_input_port(station.arm))
@@ -326,7 +329,7 @@ def press_trace(scenario: Scenario, depth: float | None, hold: float) -> dict:
     depth) and the felt mount undeformed, and holds it `hold` s. Returns the plant-rate normal
     force (t, Fn: the direct F/T reading along the plate normal, noiseless) and the F/T
     samples (t_samples, Fn_samples: what the skill loop reads, with noise, filter and
-    quantisation)."""
+    quantisation; W_samples the whole F_Tc_B, S_samples the sensor's own F_So_S)."""
     depth = CALIBRATED_DEPTH if depth is None else depth
     rig = build_press(scenario, depth, None, log=True, stiff=True)
     station, plant = rig.station, rig.station.plant
@@ -350,6 +353,7 @@ def press_trace(scenario: Scenario, depth: float | None, hold: float) -> dict:
         "t_samples": ts[keep_s],
         "Fn_samples": Fs[keep_s],
         "W_samples": samples.data()[:, keep_s],
+        "S_samples": rig.loggers["sensor_frame"].FindLog(context).data()[:, keep_s],
         "depth": depth,
         "hold": hold,
         "real_time_factor": hold / wall,

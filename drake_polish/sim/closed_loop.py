@@ -533,8 +533,8 @@ def simulate_force_pi(
 # -- the hand-over from the approach (approach.py) to the skill ------------------------------
 def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> None:
     """Starts the skill's loop (root `context` of build_polishing_diagram, time 0, not yet
-    initialised) where the approach ended: the plant's state, the held friction, the sensor
-    filter's state and the F/T sensor's reading carried over, the DMP started from the
+    initialised) where the approach ended: the plant's state, the spindle's angle (the runout's
+    phase), the held friction, the sensor filter's state and the F/T sensor's reading carried over, the DMP started from the
     approach's end pose (same goal), every other system fresh (force error, coupling memory,
     force PI, the sensor's noise and fault schedule: their clocks start at the skill's start). A watchdog trip during the approach is carried over (its
     times moved onto the skill's clock, so they are negative) with the gate's latched pose:
@@ -554,6 +554,9 @@ def hand_over(approach: ApproachResult, handles: PolishingHandles, context) -> N
     if reading is not None:
         ft.carry_sample(ft.GetMyMutableContextFromRoot(context), reading)
     pairs = []
+    if a.physics.station.mount_set_point is not None and handles.station.mount_set_point is not None:
+        # The spindle's angle (the runout's phase): the wheel keeps turning through the hand-over.
+        pairs.append((a.physics.station.mount_set_point, handles.station.mount_set_point))
     if a.physics.command_delay is not None and handles.physics.command_delay is not None:
         pairs.append((a.physics.command_delay, handles.physics.command_delay))
     if a.physics.friction_hold is not None and handles.physics.friction_hold is not None:

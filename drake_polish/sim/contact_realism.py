@@ -22,8 +22,9 @@ delta0, force F_cal of the ideal felt), with the contact law F = E c delta^1.5:
   the long-term point.
 
 Runout: the eccentricity e rotating at the spindle frequency moves stage 1's set point,
-q1_d = e cos(2 pi f t + phi), v1_d its derivative, from Drake's C++ `Sine` into the plant's
-desired-state input of the tool (with the PD law k (q_d - q) + c (v_d - v), that is exactly a
+q1_d = e cos(theta), theta the spindle's angle (2 pi f t + phi from the first diagram on), v1_d
+its derivative, from a C++ LinearSystem with the angle as state (spindle_runout) into the
+plant's desired-state input of the tool (with the PD law k (q_d - q) + c (v_d - v), that is exactly a
 rigid offset of the felt by q_d plus the Kelvin-Voigt deformation). With the felt mount off,
 one stiff stage (runout.mount_stiffness, critically damped on the felt's mass) carries it
 and the felt modulus is raised so that the long-term press is unchanged.
@@ -45,8 +46,7 @@ from pydrake.multibody.tree import (
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     DiscreteTimeDelay,
-    Multiplexer,
-    Sine,
+    LinearSystem,
 )
 
 # The ideal felt's press at its calibration depth (models/tool/README.md, `press --depth 0.00125`).
@@ -189,26 +189,36 @@ def add_felt_mount(plant, tool, wheel_body, mount: MountParameters):
     return wheel_nominal
 
 
+def spindle_runout(mount: MountParameters, dt: float) -> LinearSystem:
+    """The runout's set point for the mount's stages, [q_d; v_d] (2 n), from the spindle's
+    angle theta as its state: x = [cos theta, sin theta], rotated by omega dt at each plant
+    step dt (a Drake C++ discrete LinearSystem; the rotation is exact, so the angle does not
+    drift), q1_d = e cos theta, v1_d = -e omega sin theta, the other stages' zero. The state
+    starts at theta = runout_phase; the spindle's angle is state, not a function of diagram
+    time, so a skill loop started where its approach ended carries it (diagram.hand_over:
+    the wheel keeps turning, its set point and rate continuous). At t_k the plant steps on
+    theta(t_k), the update then advances it to theta(t_k + dt): e cos(omega t_k + phi)
+    exactly, as a Sine of time would give."""
+    n = len(mount.stiffness)
+    omega = 2.0 * math.pi * mount.spindle_hz
+    c, s = math.cos(omega * dt), math.sin(omega * dt)
+    C = np.zeros((2 * n, 2))
+    C[0, 0], C[n, 1] = mount.runout, -mount.runout * omega
+    system = LinearSystem(np.array([[c, -s], [s, c]]), np.zeros((2, 0)), C, np.zeros((2 * n, 0)), dt)
+    system.configure_default_state([math.cos(mount.runout_phase), math.sin(mount.runout_phase)])
+    return system
+
+
 def connect_mount_set_point(builder, plant, tool, mount: MountParameters):
     """The tool's desired state [q_d; v_d] for the mount's PD stages: zero, or with runout
-    stage 1's set point e cos(2 pi f t + phi) from Drake's C++ Sine (value and derivative).
-    The tool's actuation input is fed zero. Returns the source system."""
+    stage 1's set point from the spindle's angle (spindle_runout). The tool's actuation input
+    is fed zero. Returns the source system (named "runout" with runout)."""
     n = len(mount.stiffness)
     if mount.runout > 0:
-        amplitude = np.zeros(n)
-        amplitude[0] = mount.runout
-        omega = 2.0 * math.pi * mount.spindle_hz
-        sine = builder.AddNamedSystem(
-            "runout", Sine(amplitude, np.full(n, omega), np.full(n, mount.runout_phase + 0.5 * math.pi), True)
-        )
-        mux = builder.AddNamedSystem("runout_state", Multiplexer([n, n]))
-        builder.Connect(sine.get_output_port(0), mux.get_input_port(0))
-        builder.Connect(sine.get_output_port(1), mux.get_input_port(1))
-        source, port = sine, mux.get_output_port(0)
+        source = builder.AddNamedSystem("runout", spindle_runout(mount, plant.time_step()))
     else:
         source = builder.AddNamedSystem("felt_mount_set_point", ConstantVectorSource(np.zeros(2 * n)))
-        port = source.get_output_port(0)
-    builder.Connect(port, plant.get_desired_state_input_port(tool))
+    builder.Connect(source.get_output_port(0), plant.get_desired_state_input_port(tool))
     zero = builder.AddNamedSystem("felt_mount_actuation", ConstantVectorSource(np.zeros(n)))
     builder.Connect(zero.get_output_port(0), plant.get_actuation_input_port(tool))
     return source
@@ -283,17 +293,21 @@ class SensorFilter:
 
 
 class NoiseFilter:
-    """White noise of std sigma per plant step dt through the sensor's filter, sampled every
-    N = period / dt steps, generated exactly (in distribution) at the sample rate: with the
-    filter state x at a sample and that step's white value u0, the sample is sigma (C x + D u0)
-    and the state N steps later A^N x + A^(N-1) B u0 + w, w ~ N(0, sum_{i=1}^{N-1} A^(N-1-i)
-    B B^T (.)^T). Channels independent; the initial state stationary."""
+    """The sensor's noise as its filtered output carries it: white noise per plant step dt
+    through the sensor's filter, sampled every N = period / dt steps, scaled so that the
+    samples' standard deviation is sigma per channel whatever dt is (sigma is what the
+    sensor's output shows, the value a data sheet or a rig's log gives; the filter only
+    colours it). Generated exactly (in distribution) at the sample rate: with the unit-noise
+    filter state x at a sample and that step's white value u0, the sample is
+    (sigma / g) (C x + D u0) and the state N steps later A^N x + A^(N-1) B u0 + w,
+    w ~ N(0, sum_{i=1}^{N-1} A^(N-1-i) B B^T (.)^T); g = sqrt(C P C^T + D^2) is the filter's
+    stationary output std for unit white input (P = A P A^T + B B^T; noise_gain's value).
+    Channels independent; the initial state stationary."""
 
     def __init__(self, order: int, cutoff_hz: float, dt: float, period: float, sigma):
         A, B, C, D = butterworth(order, cutoff_hz, dt)
         N = int(round(period / dt))
         self.n = A.shape[0]
-        self.sigma = np.asarray(sigma, float)
         self.C, self.D = C[0], float(D[0, 0])
         self.AN = np.linalg.matrix_power(A, N)
         self.G = (np.linalg.matrix_power(A, N - 1) @ B)[:, 0]
@@ -301,6 +315,8 @@ class NoiseFilter:
         # covariance P = A P A^T + B B^T (Drake's solver takes A^T X A - X + Q = 0).
         Q = sum(v @ v.T for v in (np.linalg.matrix_power(A, N - 1 - i) @ B for i in range(1, N)))
         P = RealDiscreteLyapunovEquation(A.T, B @ B.T)
+        self.gain = math.sqrt(float(self.C @ P @ self.C) + self.D**2)
+        self.sigma = np.asarray(sigma, float) / self.gain  # per plant step, before the filter
         self.LQ = np.linalg.cholesky(Q + 1e-15 * np.eye(self.n))
         self.LP = np.linalg.cholesky(P + 1e-15 * np.eye(self.n))
 

@@ -145,6 +145,9 @@ class Station:
     control_plant: MultibodyPlant = None
     control_tcp_frame: Frame = None
     builder: DiagramBuilder = None
+    # The mount's set-point source (contact_realism.connect_mount_set_point); with runout the
+    # spindle's angle is its state, which diagram.hand_over carries.
+    mount_set_point: object = None
 
     @property
     def n_B(self) -> np.ndarray:
@@ -328,7 +331,7 @@ def finish_station(station: Station) -> Station:
     station.q_home = tcp_ik(station, station.X_BT_home(), _HOME_SEED)
     plant.SetDefaultPositions(station.arm, station.q_home)
     if station.mount is not None and station.builder is not None:
-        connect_mount_set_point(station.builder, plant, station.tool, station.mount)
+        station.mount_set_point = connect_mount_set_point(station.builder, plant, station.tool, station.mount)
     return station
 
 

@@ -1,6 +1,7 @@
 """Issue 19 options: off by default (nothing added), and the pieces' own numbers."""
 
 import numpy as np
+import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
@@ -12,6 +13,7 @@ from drake_polish.sim.contact_realism import (
     noise_gain,
 )
 from drake_polish.sim.physics import add_polishing_physics
+from drake_polish.sim.systems.ft_sensor import raw_reading
 
 REALISTIC = NOMINAL_SCENARIO.parent / "realistic.yaml"
 
@@ -40,18 +42,29 @@ def test_mount_runout_and_filter_wiring():
 
 
 def test_butterworth_unit_dc_gain_and_noise_filter_std():
+    """The noise's samples carry the configured std per channel whatever the plant step (the
+    filter colours it: its lag-one correlation is the filter's), and the normalising gain is
+    noise_gain's (the impulse response's energy)."""
     A, B, C, D = butterworth(2, 15.0, 0.001)
     dc = C @ np.linalg.solve(np.eye(2) - A, B) + D
     assert abs(dc[0, 0] - 1.0) < 1e-12
-    g = noise_gain(2, 15.0, 0.001)
-    nf = NoiseFilter(2, 15.0, 0.001, 0.02, [1.0] * 6)
-    rng = np.random.default_rng(0)
-    x = nf.initial_state(rng)
-    ys = []
-    for _ in range(4000):
-        y, x = nf.step(x, rng)
-        ys.append(y)
-    assert abs(np.std(ys) / g - 1.0) < 0.05
+    sigma = np.array([0.03, 0.03, 0.05, 0.002, 0.002, 0.003])
+    for dt in (0.0005, 0.001, 0.002):
+        nf = NoiseFilter(2, 18.0, dt, 0.02, sigma)
+        assert nf.gain == pytest.approx(noise_gain(2, 18.0, dt), rel=1e-6)
+        rng = np.random.default_rng(0)
+        x = nf.initial_state(rng)
+        ys = []
+        for _ in range(20000):
+            y, x = nf.step(x, rng)
+            ys.append(y)
+        ys = np.array(ys)
+        np.testing.assert_allclose(ys.std(axis=0) / sigma, 1.0, atol=0.03)
+        h = lowpass(np.eye(1, 20000, 0)[0], 2, 18.0, dt, at_rest=False)  # the impulse response
+        N = int(round(0.02 / dt))
+        rho = np.sum(h[:-N] * h[N:]) / np.sum(h * h)
+        z = ys / sigma
+        assert np.mean(z[1:] * z[:-1]) == pytest.approx(rho, abs=0.02)
 
 
 def test_mount_parameters_predict_ratio():
@@ -244,31 +257,78 @@ def test_hand_over_carries_the_filtered_reading():
     assert not approach.tripped  # the filter starting from rest reads no weight as force
     ft_a = approach.handles.physics.ft_sensor
     ctx_a = ft_a.GetMyContextFromRoot(approach.context)
-    filtered, unfiltered = ft_a.signal(ctx_a), ft_a.true_wrench(ctx_a)
-    assert np.max(np.abs(filtered - unfiltered)) > 0.1  # the filter matters here (runout ripple)
+    filtered = ft_a.reading_at_tcp(ctx_a, ft_a.signal(ctx_a) + np.asarray(s.sensor.bias))[:6]
+    assert np.max(np.abs(filtered - ft_a.true_wrench(ctx_a))) > 0.1  # the filter matters here (runout ripple)
     ft = h.physics.ft_sensor
     F0 = ft.GetOutputPort("F_Tc_B").Eval(ft.GetMyContextFromRoot(sim.get_context()))
-    np.testing.assert_allclose(F0, filtered + np.asarray(s.sensor.bias), atol=1e-9)
+    np.testing.assert_allclose(F0, filtered, atol=1e-9)
+
+
+def test_hand_over_keeps_the_spindle_turning():
+    """The runout's set point [q_d; v_d] at the skill's t = 0 is the approach's at its end (the
+    spindle's angle carried), and the next step's is the rotation on from there."""
+    s, approach, h, sim = _realistic_loop_in_contact()
+    src_a = approach.handles.physics.station.mount_set_point
+    src = h.station.mount_set_point
+    end = src_a.get_output_port(0).Eval(src_a.GetMyContextFromRoot(approach.context))
+    ctx = sim.get_mutable_context()
+    start = src.get_output_port(0).Eval(src.GetMyContextFromRoot(ctx))
+    np.testing.assert_allclose(start, end, rtol=0, atol=1e-15)
+    e, w = s.runout.eccentricity, 2 * np.pi * s.wheel.spindle_rpm / 60
+    theta = np.arctan2(-end[2] / (e * w), end[0] / e)  # the spindle's angle at the hand-over
+    assert abs(np.hypot(end[0] / e, end[2] / (e * w)) - 1) < 1e-12
+    dt = s.plant_config.time_step
+    sim.Initialize()
+    sim.AdvanceTo(dt)
+    nxt = src.get_output_port(0).Eval(src.GetMyContextFromRoot(ctx))
+    np.testing.assert_allclose(nxt[[0, 2]], [e * np.cos(theta + w * dt), -e * w * np.sin(theta + w * dt)], atol=1e-15)
+
+
+def _butterworth_response(order, cutoff_hz, dt, f):
+    """|H(e^{j 2 pi f dt})| of butterworth()'s state space."""
+    A, B, C, D = butterworth(order, cutoff_hz, dt)
+    z = np.exp(2j * np.pi * f * dt)
+    return abs((C @ np.linalg.solve(z * np.eye(A.shape[0]) - A, B) + D)[0, 0])
+
+
+def _analytic_butterworth(order, cutoff_hz, dt, f):
+    """The bilinear-transform Butterworth's magnitude with its cut-off pre-warped, in closed
+    form: 1 / sqrt(1 + (tan(pi f dt) / tan(pi f_c dt))^(2 n))."""
+    return 1.0 / np.sqrt(1.0 + (np.tan(np.pi * f * dt) / np.tan(np.pi * cutoff_hz * dt)) ** (2 * order))
+
+
+def test_butterworth_magnitude_against_its_closed_form():
+    """The filter's gain at its cut-off (1/sqrt 2), at the runout's 33.3 Hz and near Nyquist,
+    against the analytic Butterworth magnitude (an independent formula, not the pole
+    construction)."""
+    for order, fc, dt in ((2, 18.0, 1e-3), (2, 18.0, 2e-3), (4, 15.0, 5e-4)):
+        assert _butterworth_response(order, fc, dt, fc) == pytest.approx(1 / np.sqrt(2), abs=1e-9)
+        for f in (1.0, 100.0 / 3.0, 0.4 / dt):
+            assert _butterworth_response(order, fc, dt, f) == pytest.approx(
+                _analytic_butterworth(order, fc, dt, f), rel=1e-9
+            )
 
 
 def test_the_sensor_filters_everything_it_reads():
     """In the loop, the sampled signal is the configured Butterworth of the wrench the weld
-    carries (contact, friction and the tool's inertia alike), step for step: the low-pass of
-    the plant-rate true wrench, computed offline, within 1 % of its ripple."""
+    carries (contact, friction and the tool's inertia alike): at the runout's frequency its
+    ripple is the unfiltered one's times the analytic Butterworth gain (~0.29 at 33.3 Hz)."""
     s, _, h, sim = _realistic_loop_in_contact()
     ft = h.physics.ft_sensor
-    true, signal = [], []
+    raw, signal = [], []
     dt = s.plant_config.time_step
-    for k in range(1, 601):
+    for k in range(1, 901):
         sim.AdvanceTo(k * dt)
         c = ft.GetMyContextFromRoot(sim.get_context())
-        true.append(ft.true_wrench(c)[:3])
-        signal.append(ft.signal(c)[:3])
-    true, signal = np.array(true), np.array(signal)
-    ref = lowpass(true, s.sensor.filter_order, s.sensor.filter_cutoff_hz, dt)[300:]  # at rest on the first reading
-    ripple = ref.std(axis=0)
-    assert ripple[2] > 0.2 and true[300:, 2].std() > 2.5 * ripple[2]  # the runout's, attenuated
-    np.testing.assert_array_less(np.sqrt(np.mean((signal[300:] - ref) ** 2, axis=0)), 0.01 * ripple + 1e-4)
+        raw.append(raw_reading(ft._reaction(c))[2])
+        signal.append(ft.signal(c)[2])
+    n = int(round(0.6 / dt))  # 20 spindle turns
+    f_spindle = s.wheel.spindle_rpm / 60.0
+    bin_ = int(round(f_spindle * n * dt))
+    amp = [abs(np.fft.rfft(np.asarray(x[-n:]) - np.mean(x[-n:]))[bin_]) for x in (raw, signal)]
+    assert amp[0] * 2 / n > 1.0  # the runout's ripple along the tool axis, N
+    gain = _analytic_butterworth(s.sensor.filter_order, s.sensor.filter_cutoff_hz, dt, f_spindle)
+    assert amp[1] / amp[0] == pytest.approx(gain, rel=0.03)
 
 
 def test_static_reaction_is_the_tools_weight_at_the_polishing_pose():
@@ -290,8 +350,8 @@ def test_static_reaction_is_the_tools_weight_at_the_polishing_pose():
     st.plant.SetPositions(pc, st.arm, tcp_ik(st, st.X_BT_home(0.01), st.q_home))  # 10 mm above the plate
     F0 = static_reaction(st)
     assert abs(np.linalg.norm(F0[3:]) - 9.81 * sum(b.default_mass() for b in st.tool_bodies)) < 1e-6
-    reading = ft._wrench_at_tcp(ft.GetMyContextFromRoot(ctx), SpatialForce(F0[:3], F0[3:]))
-    np.testing.assert_allclose(reading, np.zeros(6), atol=1e-6)
+    reading = ft.reading_at_tcp(ft.GetMyContextFromRoot(ctx), raw_reading(SpatialForce(F0[:3], F0[3:])))
+    np.testing.assert_allclose(reading, np.zeros(12), atol=1e-6)
     weld = ph.sensor_filter.reaction
     rc = weld.GetMyMutableContextFromRoot(ctx)
     reactions = st.plant.get_reaction_forces_output_port().Eval(pc)

@@ -87,6 +87,7 @@ def _rig(push: bool):
                     s.GetOutputPort("fault_count").Eval(c)[0],
                     s.GetOutputPort("sample_valid").Eval(c)[0],
                     s.GetOutputPort("fault_counts").Eval(c).copy(),
+                    s.GetOutputPort("F_So_S").Eval(c).copy(),
                 )
             )
         return None
@@ -221,16 +222,39 @@ def test_sampled_at_rate_and_zero_before_first_sample(pushed):
     assert np.all(phase < 2e-3)  # changes only right at multiples of 20 ms
 
 
-def test_noise_and_bias_are_seeded(pushed):
-    _, _, log, _ = pushed
+def _sensor_frame(station):
+    """(R_BS, p_SoTc_B) at q_home: the sensor frame S (the F/T weld's child frame) in base and
+    the tcp from its origin, from Drake's frames."""
+    plant = station.plant
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, station.arm, station.q_home)
+    X_BS = plant.CalcRelativeTransform(ctx, station.base_frame, station.ft_joint.frame_on_child())
+    X_BTc = plant.CalcRelativeTransform(ctx, station.base_frame, station.tcp_frame)
+    return X_BS.rotation(), X_BTc.translation() - X_BS.translation()
+
+
+def test_noise_and_bias_are_seeded_and_act_in_the_sensor_frame(pushed):
+    """Bias and noise are the sensor's, in its frame at its origin (F_So_S); the tcp reading
+    carries them re-expressed in base and shifted through the lever arm (Drake's
+    SpatialForce.Shift as the reference)."""
+    station, _, log, _ = pushed
     noisy = np.array([w for t, w, *_ in log["noisy"] if t > 0.3])
     again = np.array([w for t, w, *_ in log["noisy_again"] if t > 0.3])
     np.testing.assert_array_equal(noisy, again)  # same seed, same numbers
     ideal = np.array([w for t, w, *_ in log["ideal"] if t > 0.3])
-    err = noisy - ideal
-    assert np.abs(err[:, 0].mean() - 1.0) < 0.3  # bias 1.0 N in fx, noise 0.5 N
-    assert np.abs(err[:, 1].mean() + 2.0) < 0.3
-    assert err[:, :3].std() > 0.2
+    noisy_S = np.array([e[5] for e in log["noisy"] if e[0] > 0.3])
+    ideal_S = np.array([e[5] for e in log["ideal"] if e[0] > 0.3])
+    err_S = noisy_S - ideal_S
+    bias = np.asarray(SAMPLE_CONFIGS["noisy"].bias)
+    assert np.all(np.abs(err_S[:, :3].mean(axis=0) - bias[:3]) < 0.3)  # noise 0.5 N, 10 samples
+    assert np.all((0.2 < err_S[:, :3].std(axis=0)) & (err_S[:, :3].std(axis=0) < 0.9))
+    R_BS, p_SoTc_B = _sensor_frame(station)  # at q_home: the push deflects the arm by ~3e-4 rad
+    for e_S, e_tcp in zip(err_S, noisy - ideal):
+        F = SpatialForce(tau=e_S[3:], f=e_S[:3]).Rotate(R_BS).Shift(p_SoTc_B)
+        np.testing.assert_allclose(e_tcp, np.concatenate([F.translational(), F.rotational()]), atol=2e-3)
+    # The 183 mm lever arm: the force noise dominates the tcp's tilting moments.
+    assert np.linalg.norm(p_SoTc_B) == pytest.approx(0.1833, abs=1e-3)
+    assert (noisy - ideal)[:, 3:5].std() > 5 * err_S[:, 3:5].std()
 
 
 def test_dropout_holds_last_value_and_counts(pushed):
@@ -239,7 +263,7 @@ def test_dropout_holds_last_value_and_counts(pushed):
     count = entries[-1][2]
     assert 5 <= count <= 20  # 25 samples in 0.5 s at p = 0.5
     previous = None
-    for t, w, faults, valid, _ in entries:
+    for t, w, faults, valid, *_ in entries:
         if previous is not None and faults > previous[2]:
             assert valid == 0.0
             np.testing.assert_array_equal(w, previous[1])
@@ -423,14 +447,17 @@ def test_fault_counts_port_in_the_loop(pushed):
     assert m["sensor_faults"]["bias_drift"]["samples"] == 3
     assert metrics["ideal"]["sensor_invalid_samples"] == 0  # the direct variant has no faults
     json.dumps(m)
-    t_end, w_end, invalid, _, counts = log["faulty"][-1]
+    t_end, w_end, invalid, _, counts, _ = log["faulty"][-1]
     n = int(round(t_end / sensor.period))
     np.testing.assert_array_equal(counts, sensor.faults.injected_counts(n))
     assert counts[_kind("dropout")] == 3 and counts[_kind("spike")] == 3 and counts[_kind("frozen")] == 3
     assert invalid == 3 + 3 + 3  # dropped, frozen and caught spikes are all flagged
     fz = np.array([w[2] for tt, w, *_ in log["faulty"] if tt > 0.03])
-    assert fz.max() < F_PUSH_W[2] + 1.0  # no spike in the output
-    np.testing.assert_allclose(w_end[2], F_PUSH_W[2] + 10.0 * 0.05, atol=1e-4)  # the drift stayed
+    assert np.abs(fz - F_PUSH_W[2]).max() < 1.0  # no spike in the output
+    # The drift stayed: 0.5 N along the sensor's z (the tool axis), at its origin.
+    R_BS, _ = _sensor_frame(pushed[0])
+    ideal_end = log["ideal"][-1][1]
+    np.testing.assert_allclose(w_end[:3] - ideal_end[:3], R_BS @ [0.0, 0.0, 10.0 * 0.05], atol=1e-3)
 
 
 def test_sample_is_output_in_its_own_tick_and_a_reading_can_be_carried():
@@ -458,20 +485,41 @@ def test_sample_is_output_in_its_own_tick_and_a_reading_can_be_carried():
     carried = np.array([1.0, -2.0, 22.0, 0.01, 0.02, 0.0])
     sensor.carry_sample(ctx, carried)
     core = SensorFaults(config, sensor.period, 4)
-    sample0 = core.update(core.initial_state(), carried)[:6]
-    np.testing.assert_array_equal(sensor.GetOutputPort("F_Tc_B").Eval(ctx), sample0)
+    sample0 = sensor.reading_at_tcp(ctx, core.update(core.initial_state(), carried)[:6])
+    np.testing.assert_array_equal(sensor.GetOutputPort("F_Tc_B").Eval(ctx), sample0[:6])
+    np.testing.assert_array_equal(sensor.GetOutputPort("F_So_S").Eval(ctx), sample0[6:])
     assert sensor.GetOutputPort("sample_valid").Eval(ctx)[0] == 1.0
     sim = Simulator(diagram, root)
     sim.AdvanceTo(0.01)  # the plant has stepped; the carried sample holds until t_1
-    np.testing.assert_array_equal(sensor.GetOutputPort("F_Tc_B").Eval(ctx), sample0)
+    np.testing.assert_array_equal(sensor.GetOutputPort("F_Tc_B").Eval(ctx), sample0[:6])
 
     sim.AdvanceTo(0.03)
     ctx = sensor.GetMyMutableContextFromRoot(root)
     x = ctx.get_discrete_state(0).value().copy()
     assert x[8] == 2  # samples 0 and 1 taken
     held = sensor.GetOutputPort("F_Tc_B").Eval(ctx).copy()
-    np.testing.assert_array_equal(held, x[:6])
+    np.testing.assert_array_equal(held, ctx.get_discrete_state(1).value()[:6])
     root.SetTime(0.04)  # t_2, its update not yet applied
-    fresh = core.update(x, sensor.true_wrench(ctx))[:6]
-    np.testing.assert_array_equal(sensor.GetOutputPort("F_Tc_B").Eval(ctx), fresh)
-    assert not np.array_equal(fresh, held)  # a new sample (its own noise), not the held one
+    fresh = sensor.reading_at_tcp(ctx, core.update(x, sensor.signal(ctx))[:6])
+    np.testing.assert_array_equal(sensor.GetOutputPort("F_Tc_B").Eval(ctx), fresh[:6])
+    assert not np.array_equal(fresh[:6], held)  # a new sample (its own noise), not the held one
+
+
+@pytest.mark.slow  # two 6 s press holds
+@pytest.mark.parametrize("dt", [0.001, 0.002])
+def test_filtered_noise_std_is_noise_std_at_any_plant_step(dt):
+    """realistic.yaml's sensor on a static press (felt and runout off): the 50 Hz samples of
+    F_So_S carry noise_std per channel (the data sheet's figure, quantisation included),
+    within 10 %, at 1 ms and at 2 ms plant steps; the noiseless force barely moves."""
+    from drake_polish.commands.press import CALIBRATED_DEPTH, press_trace
+    from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
+    from drake_polish.sim.station import with_overrides
+
+    s = load_scenario(NOMINAL_SCENARIO.parent / "realistic.yaml", data=f"plant_config: {{time_step: {dt}}}")
+    s = with_overrides(s, felt={"enabled": False}, runout={"enabled": False})
+    tr = press_trace(s, CALIBRATED_DEPTH, 6.0)
+    keep = tr["t_samples"] > 1.0
+    assert keep.sum() == 250 and tr["Fn"][tr["t"] > 1.0].std() < 0.005
+    sigma, res = np.asarray(s.sensor.noise_std), np.asarray(s.sensor.resolution)
+    expected = np.sqrt(sigma**2 + res**2 / 12)  # the resolution adds ~0.7 % on fz
+    np.testing.assert_allclose(tr["S_samples"][:, keep].std(axis=1) / expected, 1.0, atol=0.10)

@@ -23,29 +23,40 @@ from drake_polish.sim.wrench import (
 )
 
 
-def external_wrench_at_tcp(F_CJc_Jc: SpatialForce, X_WJc, R_WB, p_WTc, tool_masses, p_WCm, g_W) -> np.ndarray:
-    """The environment's wrench on the tool at the tcp, in base: [f; tau] (6,).
+def raw_reading(F_CJc_Jc: SpatialForce) -> np.ndarray:
+    """What the sensor's strain gauges carry, w_So_S = [f; tau] (6,): the wrench of everything
+    outboard of it (the tool's weight and inertia, the environment's push) on the sensor, about
+    its origin So, in its frame S. S is the F/T weld's child frame Jc (the sensor's mounting
+    face, axes as tool0: z out of the flange, along the tool towards the wheel).
 
     F_CJc_Jc: the weld's reaction, the spatial force the parent (flange) exerts on the sensor
-    body at the joint's child frame Jc, expressed in Jc (Drake's reaction_forces entry; note
-    the frame: Jc, not W).
-    The tool (sensor body and everything on it) is in equilibrium with that force, its
-    weight and the external wrench, so  F_ext = -F_CJc - sum_b m_b g  (about Jc), then shifted
-    to the tcp and re-expressed in base. Tool inertial forces when the arm accelerates stay in
-    the measurement, as on the real sensor.
+    body at and expressed in Jc (Drake's reaction_forces entry); the sensor carries its
+    opposite."""
+    return -spatial_force_to_wrench(F_CJc_Jc)
 
-    X_WJc: pose of the joint's child frame; p_WTc: (3,) the tcp in W; R_WB: (3, 3) base orientation;
-    tool_masses: (n,); p_WCm: (n, 3) tool body centres of mass in W; g_W: (3,).
-    """
-    p_WJc = X_WJc.translation()
-    w_Jc_W = -reexpress_wrench(X_WJc.rotation().matrix(), spatial_force_to_wrench(F_CJc_Jc))
+
+def tool_weight_at_sensor(R_WS, p_WS, tool_masses, p_WCm, g_W) -> np.ndarray:
+    """The tool's weight as the sensor carries it, [f; tau] (6,) about So in S: what taring
+    and the payload's gravity compensation remove (as a UR controller does with its payload
+    setting). R_WS (3, 3), p_WS (3,): the sensor frame in W; tool_masses (n,); p_WCm (n, 3)
+    the tool bodies' centres of mass in W; g_W (3,)."""
+    R_SW = np.asarray(R_WS).T
+    w = np.zeros(6)
     for m, p_WCm_b in zip(tool_masses, p_WCm):
-        w_Jc_W -= wrench_of_force_at_point(m * g_W, p_WCm_b - p_WJc)
-    return reexpress_wrench(np.asarray(R_WB).T, shift_wrench(w_Jc_W, p_WTc - p_WJc))
+        w += wrench_of_force_at_point(R_SW @ (m * g_W), R_SW @ (p_WCm_b - p_WS))
+    return w
+
+
+def sensor_reading_at_tcp(w_So_S, R_WS, p_WS, R_WB, p_WTc) -> np.ndarray:
+    """A tared sensor-frame reading w_So_S (6,) as the wrench about the tcp in base, F_Tc_B:
+    re-expressed in W, shifted from So to the tcp, re-expressed in B. Tool inertial forces
+    when the arm accelerates stay in the measurement, as on the real sensor."""
+    w_So_W = reexpress_wrench(R_WS, w_So_S)
+    return reexpress_wrench(np.asarray(R_WB).T, shift_wrench(w_So_W, p_WTc - p_WS))
 
 
 # Layout of the sampled sensor's discrete state (one vector, so a context clone carries it).
-_OUT = slice(0, 6)  # the output F_Tc_B: the last good sample
+_OUT = slice(0, 6)  # the last good sample: the raw sensor-frame reading (raw_reading + bias, noise)
 _INVALID = 6  # fault_count: invalid (held) samples so far
 _VALID = 7  # sample_valid of the current output
 _K = 8  # index of the next sample
@@ -60,8 +71,11 @@ STATE_SIZE = _FIRST_INVALID + 1
 
 
 class SensorFaults:
-    """The scenario's injected faults and the sensor's plausibility check, as a pure numpy
-    map from (sample index k, the true wrench, the state vector) to the next state vector.
+    """The scenario's bias, noise, resolution and injected faults and the sensor's
+    plausibility check, as a pure numpy map from (sample index k, the sensor-frame reading,
+    the state vector) to the next state vector. Everything here acts where a data sheet
+    states it: on the sensor's own reading (raw_reading: at its origin, in its frame,
+    before taring), so a spike or a bias drift [0, 0, m, ...] is along the tool axis.
 
     Sample k is taken at t_k = k * period (k = 0 at the skill's start). A fault with span [start, start + duration)
     acts on the samples whose t_k lies in it (a tolerance of 1e-9 s absorbs rounding). The
@@ -136,7 +150,8 @@ class SensorFaults:
         }
 
     def update(self, x: np.ndarray, true_wrench: np.ndarray | None) -> np.ndarray:
-        """The state after the sample x[_K] is taken, given the noiseless wrench.
+        """The state after the sample x[_K] is taken, given the noiseless sensor-frame reading
+        (raw_reading, or the filtered one with its filtered noise added).
 
         true_wrench None: there is no reading yet (the plant has not taken its first step):
         the output stays as it is, flagged not valid, and no fault is counted."""
@@ -276,7 +291,8 @@ def ft_joint_ordinal(station) -> int:
 
 
 class FtSensor(LeafSystem):
-    """The tared, tool-gravity-compensated wrist F/T sensor, read at the tcp in base.
+    """The wrist F/T sensor: its own reading (sensor frame) and the tared,
+    tool-gravity-compensated wrench at the tcp in base that the skill loop uses.
 
     .. pydrake_system::
 
@@ -287,6 +303,7 @@ class FtSensor(LeafSystem):
         - filter_state (filtered only)
         output_ports:
         - F_Tc_B
+        - F_So_S
         - fault_count
         - sample_valid
         - fault_counts
@@ -303,12 +320,19 @@ class FtSensor(LeafSystem):
         reaction (physics.add_sensor_filter); each sample reads the filtered reaction.
     Outputs:
       F_Tc_B (6): the external wrench applied TO the tool by the environment, about the tcp,
-        expressed in base, [fx, fy, fz, tx, ty, tz] in N and N m, plus the configured bias
-        and seeded Gaussian noise. Pressing down on a flat plate gives fz > 0.
-        Sampled every `period` seconds from t = 0, each sample read, processed and output in
-        its own tick (systems/sampling.py: at t_k the output is already sample k); an
-        invalid sample (dropped, frozen, not finite, or rejected as a spike) holds the last
-        good value. Before the plant's first step its reaction forces are not yet computed
+        expressed in base, [fx, fy, fz, tx, ty, tz] in N and N m. Pressing down on a flat
+        plate gives fz > 0. It is F_So_S shifted to the tcp and re-expressed in base with the
+        poses at the sample (sensor_reading_at_tcp), as the rig's software does, so the
+        sensor's noise, resolution and bias reach it through the 183 mm lever arm.
+      F_So_S (6): the sensor's own tared reading: the same external wrench about the sensor's
+        origin So, in its frame S (raw_reading), with the configured bias and seeded noise
+        and quantised to the configured resolution, all in S (where a data sheet gives them);
+        the tool's weight removed after the quantisation. Pressing down gives fz < 0 here (S's
+        z points from the flange towards the wheel).
+        Both are sampled every `period` seconds from t = 0, each sample read, processed and
+        output in its own tick (systems/sampling.py: at t_k the output is already sample k);
+        an invalid sample (dropped, frozen, not finite, or rejected as a spike) holds the last
+        good values. Before the plant's first step its reaction forces are not yet computed
         (all zero, which a weld carrying the tool never reads): such a sample reads nothing
         (zero, not valid, not a fault). A loop that starts in contact installs its first
         sample with `carry_sample` (the approach's last reading, diagram.hand_over).
@@ -319,8 +343,14 @@ class FtSensor(LeafSystem):
         of scenario.SENSOR_FAULT_KINDS (dropout, spike, bias_drift, noise, frozen); random
         dropout (dropout_probability) counts as dropout.
 
+    Noise: config.noise_std is the standard deviation of F_So_S's samples per channel, the
+    sensor's output as a data sheet quotes it, independent of the plant step. Unfiltered it
+    is white at the sample rate; filtered, it is white noise per plant step through the
+    sensor's low-pass (coloured as the rig's filtered output is), its per-step std scaled so
+    that the filtered samples carry noise_std (contact_realism.NoiseFilter).
+
     Faults (config.faults, scenario.SensorFaultConfig) and the spike plausibility check
-    (config.spike_threshold) are applied by `SensorFaults`, a pure numpy core.
+    (config.spike_threshold) are applied by `SensorFaults`, a pure numpy core, in S.
 
     "Tared" means that with no contact and the arm at rest the output is zero (up to noise
     and bias): the tool's weight is removed using the model's masses and centres of mass, as
@@ -388,14 +418,17 @@ class FtSensor(LeafSystem):
 
         n_kinds = len(SENSOR_FAULT_KINDS)
         if self._period > 0:
-            # State: SensorFaults' vector (output, counts, last raw reading, sample index).
-            self._state = self.DeclareDiscreteState(self._faults.initial_state())
-            x0 = self._faults.initial_state()
-            if self._filtered:  # the filtered noise's state rides behind SensorFaults' vector
-                self._noise_state = self.DeclareDiscreteState(
-                    self._noise.initial_state(np.random.default_rng([self._seed, 2**31]))
-                )
-                x0 = np.concatenate([x0, np.zeros(6 * self._noise.n)])
+            # State: SensorFaults' vector (counts, last raw reading, sample index), the two
+            # outputs [F_Tc_B; F_So_S] of the last good sample (the tcp wrench converted with
+            # the poses of its sample instant, so that a held sample holds both), and, when
+            # filtered, the filtered noise's state.
+            x0 = [self._faults.initial_state(), np.zeros(12)]
+            self._state = self.DeclareDiscreteState(x0[0])
+            self._reading_state = self.DeclareDiscreteState(x0[1])
+            if self._filtered:
+                x0.append(self._noise.initial_state(np.random.default_rng([self._seed, 2**31])))
+                self._noise_state = self.DeclareDiscreteState(x0[2])
+            x0 = np.concatenate(x0)
             # An unrestricted update, as the plant's own step (a discrete plant with sampled
             # output ports steps in an unrestricted update, which Drake applies before the
             # discrete updates of the same instant): the sensor reads the plant at t_k, with
@@ -403,15 +436,21 @@ class FtSensor(LeafSystem):
             # the 50 Hz discrete systems (force error, coupling, DMP, watchdog) then see
             # sample k in their updates at t_k, and the loggers publishing at t_k log it.
             self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update_sample)
-            # The state after the latest due sample, computed once per tick: the four outputs
-            # and the update read it (at t_k, before the update, it takes sample k).
+            # The state after the latest due sample, computed once per tick: the outputs and
+            # the update read it (at t_k, before the update, it takes sample k).
             self._sample_cache = self.DeclareCacheEntry(
                 "latest sample",
                 ValueProducer(allocate=lambda: AbstractValue.Make(x0.copy()), calc=self._calc_latest_sample),
                 prerequisites_of_calc={self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()},
             )
             deps = {self._sample_cache.ticket()}
-            self.DeclareVectorOutputPort("F_Tc_B", 6, self._calc_sampled_wrench, prerequisites_of_calc=deps)
+            reading = slice(STATE_SIZE, STATE_SIZE + 12)
+            self.DeclareVectorOutputPort(
+                "F_Tc_B", 6, lambda c, o: o.SetFromVector(self._latest(c)[reading][:6]), prerequisites_of_calc=deps
+            )
+            self.DeclareVectorOutputPort(
+                "F_So_S", 6, lambda c, o: o.SetFromVector(self._latest(c)[reading][6:]), prerequisites_of_calc=deps
+            )
             self.DeclareVectorOutputPort(
                 "fault_count", 1, lambda c, o: o.SetAtIndex(0, self._latest(c)[_INVALID]), prerequisites_of_calc=deps
             )
@@ -425,7 +464,8 @@ class FtSensor(LeafSystem):
                 prerequisites_of_calc=deps,
             )
         else:
-            self.DeclareVectorOutputPort("F_Tc_B", 6, self._calc_direct_wrench)
+            self.DeclareVectorOutputPort("F_Tc_B", 6, lambda c, o: o.SetFromVector(self._direct(c)[:6]))
+            self.DeclareVectorOutputPort("F_So_S", 6, lambda c, o: o.SetFromVector(self._direct(c)[6:]))
             self.DeclareVectorOutputPort(
                 "fault_count", 1, lambda c, o: o.SetAtIndex(0, 0.0), prerequisites_of_calc={self.nothing_ticket()}
             )
@@ -455,21 +495,43 @@ class FtSensor(LeafSystem):
         return SensorFaults.metrics(context.get_discrete_state(self._state).value())
 
     def true_wrench(self, context) -> np.ndarray | None:
-        """The noiseless, unbiased wrench from the current inputs (for tests and logging);
-        None before the plant's first step (its reaction forces not yet computed)."""
+        """The noiseless, unbiased, unfiltered F_Tc_B from the current inputs (for tests and
+        logging); None before the plant's first step (its reaction forces not yet computed)."""
         F = self._reaction(context)
-        return None if F is None else self._wrench_at_tcp(context, F)
+        return None if F is None else self.reading_at_tcp(context, raw_reading(F))[:6]
 
     def signal(self, context) -> np.ndarray | None:
-        """The wrench the sensor samples (6,), before noise and faults: the true wrench, or,
-        when filtered, the wrench of the filtered reaction; None before the plant's first
-        step."""
+        """The sensor-frame reading the sensor samples (6,), before bias, noise and faults:
+        raw_reading of the reaction, or, when filtered, of the filtered reaction (the tool's
+        weight still in it); None before the plant's first step."""
         F = self._reaction(context)
         if F is None:
             return None
         if self._filtered:
             F = self.filtered_reaction(context, F)
-        return self._wrench_at_tcp(context, F)
+        return raw_reading(F)
+
+    def reading_at_tcp(self, context, raw_So_S) -> np.ndarray:
+        """[F_Tc_B; F_So_S] (12,) of a raw sensor-frame reading (raw_reading, with whatever
+        bias and noise it carries) at the current body poses: the tool's weight removed, then
+        shifted to the tcp and re-expressed in base. The gravity compensation and the frames
+        move with the arm, slowly next to the filter: applied to the filtered reading as to
+        the raw one."""
+        R_WS, p_WS, R_WB, p_WTc, p_WCm = self._frames(context)
+        w_So_S = np.asarray(raw_So_S, float) - tool_weight_at_sensor(R_WS, p_WS, self._masses, p_WCm, self._g_W)
+        return np.concatenate([sensor_reading_at_tcp(w_So_S, R_WS, p_WS, R_WB, p_WTc), w_So_S])
+
+    def _frames(self, context):
+        """(R_WS, p_WS, R_WB, p_WTc, p_WCm) at the current body poses, from the state port
+        through the owned context."""
+        plant, kin = self._plant, self._kinematics
+        plant.SetPositionsAndVelocities(kin, self._plant_state_port.Eval(context))
+        poses = {i: plant.EvalBodyPoseInWorld(kin, body) for i, body in self._pose_bodies}
+        X_WS = poses[self._child_index] @ self._X_CJc
+        p_WTc = (poses[self._tcp_body] @ self._X_BodyTc).translation()
+        R_WB = poses[self._base_body].rotation().matrix() @ self._R_BodyB
+        p_WCm = [poses[b] @ p for b, p in zip(self._tool, self._p_BoCm)]
+        return X_WS.rotation().matrix(), X_WS.translation(), R_WB, p_WTc, p_WCm
 
     def filtered_reaction(self, context, F_CJc_Jc: SpatialForce) -> SpatialForce:
         """The low-passed reaction at the current step from the filter's state. The filter
@@ -487,71 +549,61 @@ class FtSensor(LeafSystem):
         F = self._reaction_port.Eval(context)[self._joint_index]
         return F if np.any(F.get_coeffs()) else None
 
-    def _wrench_at_tcp(self, context, F_CJc_Jc: SpatialForce) -> np.ndarray:
-        """external_wrench_at_tcp at the current body poses. The gravity compensation and the
-        frames move with the arm, slowly next to the filter: applied to the filtered reaction
-        as to the raw one."""
-        poses = self._body_poses(context)
-        X_WJc = poses[self._child_index] @ self._X_CJc
-        p_WTc = (poses[self._tcp_body] @ self._X_BodyTc).translation()
-        R_WB = poses[self._base_body].rotation().matrix() @ self._R_BodyB
-        p_WCm = [poses[b] @ p for b, p in zip(self._tool, self._p_BoCm)]
-        return external_wrench_at_tcp(F_CJc_Jc, X_WJc, R_WB, p_WTc, self._masses, p_WCm, self._g_W)
-
-    def _body_poses(self, context):
-        """The sensor's bodies' poses in world by body index, from the state port through the
-        owned context."""
-        plant, kin = self._plant, self._kinematics
-        plant.SetPositionsAndVelocities(kin, self._plant_state_port.Eval(context))
-        return {i: plant.EvalBodyPoseInWorld(kin, body) for i, body in self._pose_bodies}
-
     def carry_sample(self, context, signal) -> None:
         """Takes the sample due at the context's time from `signal` (6,, another sensor's
         `signal`) instead of the plant: a loop started in contact (diagram.hand_over) carries
         the reading its predecessor ended on, which the fresh plant cannot give before its first
         step. The sample gets this sensor's own noise and faults, as any other."""
-        x, xn = self._sample(self._states(context), context.get_time(), np.asarray(signal, float))
-        context.get_mutable_discrete_state(self._state).SetFromVector(x)
-        if self._filtered:
-            context.get_mutable_discrete_state(self._noise_state).SetFromVector(xn)
+        states = self._sample(self._states(context), context, np.asarray(signal, float))
+        for index, x in zip(self._state_indices(), states):
+            context.get_mutable_discrete_state(index).SetFromVector(x)
 
-    def _calc_direct_wrench(self, context, output):
-        w = self.true_wrench(context)
-        output.SetFromVector((np.zeros(6) if w is None else w) + self._bias)
+    def _direct(self, context) -> np.ndarray:
+        """[F_Tc_B; F_So_S] of the direct variant: the current reading with the bias; before
+        the plant's first step the bias alone."""
+        F = self._reaction(context)
+        if F is not None:
+            return self.reading_at_tcp(context, raw_reading(F) + self._bias)
+        R_WS, p_WS, R_WB, p_WTc, _ = self._frames(context)
+        return np.concatenate([sensor_reading_at_tcp(self._bias, R_WS, p_WS, R_WB, p_WTc), self._bias])
 
     def _latest(self, context) -> np.ndarray:
         return self._sample_cache.Eval(context)
 
-    def _states(self, context) -> tuple[np.ndarray, np.ndarray]:
-        """(SensorFaults' vector, the filtered noise's state; empty when not filtered)."""
-        x = context.get_discrete_state(self._state).value()
-        xn = context.get_discrete_state(self._noise_state).value() if self._filtered else np.zeros(0)
-        return x, xn
+    def _state_indices(self) -> list:
+        return [self._state, self._reading_state] + ([self._noise_state] if self._filtered else [])
 
-    def _sample(self, states, t: float, signal: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """The states after the sample due at t reads `signal` (None: no reading yet)."""
-        x, xn = states
-        x = x.copy()
-        k = sample_index(t, self._period)
+    def _states(self, context) -> list:
+        """[SensorFaults' vector, the last good [F_Tc_B; F_So_S], the filtered noise's state]."""
+        return [context.get_discrete_state(i).value() for i in self._state_indices()]
+
+    def _sample(self, states, context, signal: np.ndarray | None) -> list:
+        """The states after the sample due at the context's time reads `signal` (None: no
+        reading yet)."""
+        x, reading = states[0].copy(), states[1]
+        k = sample_index(context.get_time(), self._period)
         x[_K] = k
-        if self._filtered and signal is not None:
-            noise, xn = self._noise.step(xn, np.random.default_rng([self._seed, k, 2]))
-            signal = signal + noise
-        return self._faults.update(x, signal), xn
+        out = [None, reading]
+        if self._filtered:
+            out.append(states[2])
+            if signal is not None:
+                noise, out[2] = self._noise.step(states[2], np.random.default_rng([self._seed, k, 2]))
+                signal = signal + noise
+        out[0] = x = self._faults.update(x, signal)
+        if x[_VALID]:
+            out[1] = self.reading_at_tcp(context, x[_OUT])
+        return out
 
     def _calc_latest_sample(self, context, value):
-        x, xn = self._states(context)
-        t = context.get_time()
-        if sample_due(t, self._period, x[_K]):
-            x, xn = self._sample((x, xn), t, self.signal(context))
-        value.set_value(np.concatenate([x, xn]))
-
-    def _calc_sampled_wrench(self, context, output):
-        output.SetFromVector(self._latest(context)[_OUT])
+        states = self._states(context)
+        if sample_due(context.get_time(), self._period, states[0][_K]):
+            states = self._sample(states, context, self.signal(context))
+        value.set_value(np.concatenate(states))
 
     def _update_sample(self, context, state):
         latest = self._latest(context)
-        if self._filtered:
-            state.get_mutable_discrete_state().get_mutable_vector(self._noise_state).SetFromVector(latest[STATE_SIZE:])
-            latest = latest[:STATE_SIZE]
-        state.get_mutable_discrete_state().get_mutable_vector(self._state).SetFromVector(latest)
+        offset = 0
+        for index in self._state_indices():
+            v = state.get_mutable_discrete_state().get_mutable_vector(index)
+            v.SetFromVector(latest[offset : offset + v.size()])
+            offset += v.size()
