@@ -54,7 +54,7 @@ class FeltConfig:
     stages in series with the hydroelastic felt, each a prismatic joint along the wheel's
     radial axis with implicit PD stiffness and damping. Their values are derived so that a
     step indentation to calibration_depth gives F(0+) / F(long) = modulus_ratio, relaxes with
-    the given retardation times and shares, and keeps the long-term force calibration_force
+    the given relaxation times and shares, and keeps the long-term force calibration_force
     (the felt's modulus rises to modulus_ratio x wheel.hydroelastic_modulus). Off by default."""
 
     enabled: bool = False

@@ -17,7 +17,7 @@ delta0, force F_cal of the ideal felt), with the contact law F = E c delta^1.5:
 - the first stage relaxes share w1 of F(0+) - F(long) with the second locked: F_mid =
   F0 - w1 (F0 - F_cal), delta_mid = delta0 (F_mid / F0)^(2/3), 1/k1 = (delta0 - delta_mid) /
   F_mid, 1/k2 = C - 1/k1;
-- retardation times tau_i = c_i / (k_i + k_env,i): k_env,1 the contact's tangent stiffness
+- relaxation times tau_i = c_i / (k_i + k_env,i) (at constant indentation; not retardation times): k_env,1 the contact's tangent stiffness
   1.5 F / delta at the end of the fast phase, k_env,2 the contact in series with stage 1 at
   the long-term point.
 
@@ -61,7 +61,7 @@ class MountParameters:
     damping: list  # N s/m per stage
     modulus: float  # Pa, the felt's hydroelastic modulus (instantaneous)
     modulus_ratio: float  # predicted F(0+) / F(long) of a step to calibration_depth
-    time_constants: list  # s per stage, predicted retardation times
+    time_constants: list  # s per stage, predicted relaxation times (at constant indentation)
     shares: list  # of F(0+) - F(long), per stage
     calibration_depth: float
     calibration_force: float
@@ -337,11 +337,13 @@ class NoiseFilter:
 
 def connect_torque(builder, scenario, torque_port, actuation_port):
     """The controller's torque into the arm, controller.command_delay_cycles = n control cycles
-    late when n > 0: the arm then applies during [t_k, t_k+1) the torque computed at t_(k-n)
-    instead of t_k. The impedance controller's torque is a state output updated at the cycle
-    instants, and a same-rate discrete system sampling it at t_k reads the value before that
-    instant's update, one cycle already; so the delay is Drake's DiscreteTimeDelay of n - 1
-    steps (n = 1: zero steps, a one-cycle hold; tests/sim/test_contact_realism.py)."""
+    late when n > 0. Measured with the plant (tests/sim/test_contact_realism.py): the impedance
+    controller reads the plant's state at each 500 Hz cycle and its torque is a state output,
+    so with n = 0 the force over each 1 ms plant step was computed from the state 0 or 1 ms
+    before (the 500 Hz hold); with n cycles, 2n or 2n + 1 ms before (realistic.yaml's n = 2:
+    4-5 ms, 4.5 ms on average). A same-rate discrete system sampling the torque at t_k reads
+    the value before that instant's update, one cycle already; so the delay is Drake's
+    DiscreteTimeDelay of n - 1 steps (n = 1: zero steps, a one-cycle hold)."""
     n = scenario.controller.command_delay_cycles
     if n <= 0:
         builder.Connect(torque_port, actuation_port)

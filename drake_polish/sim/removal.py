@@ -46,7 +46,7 @@ class RemovalGrid:
     cell: float  # m
     k_p: float = DEFAULT_PRESTON_COEFFICIENT  # m^2/N, recorded with the map
     depth: np.ndarray = None
-    lost_volume: float = 0.0  # m^3 deposited off the grid
+    lost_volume: float = 0.0  # m^3 of the removal beyond the grid's cells
 
     @classmethod
     def covering(
@@ -130,12 +130,52 @@ class RemovalGrid:
 
 
 @njit(cache=True)
+def _clipped_integral(px, py, pv, xlo, xhi, ylo, yhi):
+    """The integral of a linear field over the part of a polygon (vertices px, py, values pv)
+    inside the rectangle [xlo, xhi] x [ylo, yhi]: Sutherland-Hodgman clipping against each
+    side (a linear field's value at a cut is the edge's interpolation), then the fan's
+    triangles' areas times their mean values."""
+    for side in range(4):
+        n = px.size
+        qx, qy, qv = np.empty(n + 4), np.empty(n + 4), np.empty(n + 4)
+        m = 0
+        for k in range(n):
+            k1 = (k + 1) % n
+            # signed distance inside the side's half-plane (>= 0 inside)
+            if side == 0:
+                s0, s1 = px[k] - xlo, px[k1] - xlo
+            elif side == 1:
+                s0, s1 = xhi - px[k], xhi - px[k1]
+            elif side == 2:
+                s0, s1 = py[k] - ylo, py[k1] - ylo
+            else:
+                s0, s1 = yhi - py[k], yhi - py[k1]
+            if s0 >= 0.0:
+                qx[m], qy[m], qv[m] = px[k], py[k], pv[k]
+                m += 1
+            if (s0 >= 0.0) != (s1 >= 0.0):
+                t = s0 / (s0 - s1)
+                qx[m] = px[k] + t * (px[k1] - px[k])
+                qy[m] = py[k] + t * (py[k1] - py[k])
+                qv[m] = pv[k] + t * (pv[k1] - pv[k])
+                m += 1
+        px, py, pv = qx[:m], qy[:m], qv[:m]
+        if m < 3:
+            return 0.0
+    total = 0.0
+    for k in range(1, px.size - 1):
+        area = 0.5 * abs((px[k] - px[0]) * (py[k + 1] - py[0]) - (py[k] - py[0]) * (px[k + 1] - px[0]))
+        total += area * (pv[0] + pv[k] + pv[k + 1]) / 3.0
+    return total
+
+
+@njit(cache=True)
 def _rasterise(xy, rate, tri, dt, x0, y0, c, depth, out):
     """deposit_mesh's kernel (compiled: ~200 triangles over ~5000 cells, 50 times a
     simulated second). Adds dt * rate(centre) at each cell centre inside a triangle (corner
     j of triangle k is vertex tri[k, j]), once per cell (a centre on an edge two triangles
-    share counts for the first); out[0] += the volume added, out[1] += the volume of
-    triangles that reach off the grid (whole)."""
+    share counts for the first); out[0] += the volume added, out[1] += the volume of the
+    triangles' parts beyond the grid's cells (the exact integral of the linear rate there)."""
     ny, nx = depth.shape
     m = tri.shape[0]
     # The window of cells the triangles touch, and which of its cells got their sample.
@@ -170,7 +210,18 @@ def _rasterise(xy, rate, tri, dt, x0, y0, c, depth, out):
         j0 = int(np.ceil((ymin - y0) / c - 1e-12))
         j1 = int(np.floor((ymax - y0) / c + 1e-12))
         if i0 < 0 or j0 < 0 or i1 > nx - 1 or j1 > ny - 1:
-            out[1] += 0.5 * abs(det) * (ra + rb + rd) / 3.0 * dt
+            # Only the part beyond the grid's cells is lost; the rest is deposited below.
+            whole = 0.5 * abs(det) * (ra + rb + rd) / 3.0
+            inside = _clipped_integral(
+                np.array([ax, ax + bx, ax + dx]),
+                np.array([ay, ay + by, ay + dy]),
+                np.array([ra, rb, rd]),
+                x0 - 0.5 * c,
+                x0 + (nx - 0.5) * c,
+                y0 - 0.5 * c,
+                y0 + (ny - 0.5) * c,
+            )
+            out[1] += (whole - inside) * dt
             i0, j0 = max(i0, 0), max(j0, 0)
             i1, j1 = min(i1, nx - 1), min(j1, ny - 1)
         if det == 0.0:
@@ -337,6 +388,24 @@ def shifted_difference(depth: np.ndarray, reference: np.ndarray, max_shift: int)
     sse = np.sum(a * a) + np.sum(b * b) - 2.0 * window
     i, j = np.unravel_index(int(np.argmin(sse)), sse.shape)
     return float(np.sqrt(max(sse[i, j], 0.0) / a.size)), (int(shifts[i]), int(shifts[j]))
+
+
+def difference_at_shift(depth: np.ndarray, reference: np.ndarray, shift) -> float:
+    """The RMS of (depth shifted by `shift` (rows, columns) cells) - reference, zero outside
+    the maps, over their ny nx cells: shifted_difference's measure at a given shift (the
+    depth at [y, x] compared with the reference at [y + rows, x + columns]; depth shifted
+    off the map counts against a zero reference, as in shifted_difference)."""
+    a, b = np.asarray(depth, float), np.asarray(reference, float)
+    if a.shape != b.shape:
+        raise ValueError(f"maps of different shapes {a.shape}, {b.shape}")
+    i, j = (int(v) for v in shift)
+    ny, nx = a.shape
+    moved = np.zeros_like(a)
+    src_y, dst_y = slice(max(0, -i), min(ny, ny - i)), slice(max(0, i), min(ny, ny + i))
+    src_x, dst_x = slice(max(0, -j), min(nx, nx - j)), slice(max(0, j), min(nx, nx + j))
+    moved[dst_y, dst_x] = a[src_y, src_x]
+    off_map = np.sum(a * a) - np.sum(a[src_y, src_x] ** 2)
+    return float(np.sqrt((np.sum((moved - b) ** 2) + off_map) / a.size))
 
 
 def removal_metrics(record: RemovalRecord) -> dict:

@@ -32,7 +32,7 @@ from drake_polish.errors import InputError
 from drake_polish.fileio import atomic_path, read_json, write_json, write_text
 from drake_polish.scenario import load_scenario
 from drake_polish.sim.closed_loop import polishing_metrics, sensor_reading_rows
-from drake_polish.sim.removal import centreline, load_removal, shifted_difference
+from drake_polish.sim.removal import centreline, difference_at_shift, load_removal, shifted_difference
 from drake_polish.study.layout import ARCHS, CONTROLLERS, DATASETS, RunLayout
 
 # The paper's values (real UR16e; see ../shared/paper.tex, section "Experiments").
@@ -487,6 +487,8 @@ def _common_grid(a, b) -> tuple[np.ndarray, np.ndarray]:
 # searches (sim/removal.shifted_difference): the held-out plates move by up to ~5 mm, and the
 # force PI's lag along the path adds ~4 mm.
 ALIGN_SHIFT_M = 0.01
+# The controller whose best shift is the environment's (removal_summary): the nominal skill.
+ENV_SHIFT_CONTROLLER = "none"
 
 # The removal entries of each evaluation's metrics.json (sim/removal.py removal_metrics) the
 # report's table shows, by their names there and in the report.
@@ -514,6 +516,7 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
     ref_path = next((layout.root / r for r in REMOVAL_REFERENCES if (layout.root / r).is_file()), None)
     ref = load_removal(ref_path) if ref_path is not None else None
     per_env: dict = {}
+    maps: dict = {}  # (env, controller) -> (depth, reference depth, rms of the reference)
     for path in paths:
         env, controller = path.parent.parent.name, path.parent.name
         mpath = path.with_name("metrics.json")
@@ -522,7 +525,9 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
         if missing:
             raise InputError(mpath, f"no {', '.join(missing)} beside {path.name} (an unfinished evaluation?)")
         row = {name: m[key] for name, key in REMOVAL_METRICS.items()}
-        row["depth_error_rel"] = row["depth_error_shifted_rel"] = row["shift_mm"] = None
+        for k in ("depth_error_rel", "depth_error_env_shifted_rel", "env_shift_mm"):
+            row[k] = None
+        row["depth_error_shifted_rel"] = row["shift_mm"] = None
         if ref is not None:
             grid = load_removal(path).grid
             d, d_ref = _common_grid(grid, ref.grid)
@@ -532,13 +537,32 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
                 rms, shift = shifted_difference(d, d_ref, int(round(ALIGN_SHIFT_M / grid.cell)))
                 row["depth_error_shifted_rel"] = rms / rms_ref
                 row["shift_mm"] = [1e3 * grid.cell * v for v in shift]
+                maps[env, controller] = (d, d_ref, rms_ref, grid.cell, shift)
         per_env.setdefault(env, {})[controller] = row
+    # One shift per environment, the same for every controller: the one that fits the nominal
+    # skill's ("none") track onto the reference, i.e. the plate's offset under the path. A
+    # controller's own best shift (shift_mm) would also forgive its lag along the path.
+    for env, rows in per_env.items():
+        if (env, ENV_SHIFT_CONTROLLER) not in maps:
+            continue
+        env_shift = maps[env, ENV_SHIFT_CONTROLLER][4]
+        for controller, row in rows.items():
+            if (env, controller) in maps:
+                d, d_ref, rms_ref, cell, _ = maps[env, controller]
+                row["depth_error_env_shifted_rel"] = difference_at_shift(d, d_ref, env_shift) / rms_ref
+                row["env_shift_mm"] = [1e3 * cell * v for v in env_shift]
     mean = {}
     for c in CONTROLLERS:
         rows = [per_env[e][c] for e in per_env if c in per_env[e]]
         mean[c] = {
             k: (float(np.mean([r[k] for r in rows])) if rows and all(r[k] is not None for r in rows) else None)
-            for k in ("volume_m3", "centreline_cov", "depth_error_rel", "depth_error_shifted_rel")
+            for k in (
+                "volume_m3",
+                "centreline_cov",
+                "depth_error_rel",
+                "depth_error_env_shifted_rel",
+                "depth_error_shifted_rel",
+            )
         }
     return {
         "reference": str(ref_path.relative_to(layout.root)) if ref_path is not None else None,
@@ -583,7 +607,9 @@ NOT_SIMULATED = (
     "felt wear and glazing (the modulus and the friction drifting over a pass), temperature, the "
     "compound's film, the wheel's dressing, the arm's joint flexibility and backlash (its "
     "compliance here is the impedance controller's, on rigid links), sensor drift over minutes; "
-    "the runout is one sinusoid, without a worn wheel's harmonics"
+    "the runout is one sinusoid, without a worn wheel's harmonics; the felt relaxes by its mount "
+    "creeping away, so at the same force its long-term contact is shallower (0.79 mm instead of "
+    "1.25 mm) and its mean pressure ~26 % higher than a felt relaxing in place would give"
 )
 
 
@@ -604,9 +630,10 @@ def station_effects(scenario) -> list[str]:
     if se.filter_order > 0:
         out.append(f"F/T low-pass (order {se.filter_order}, {se.filter_cutoff_hz:g} Hz)")
     if c.command_delay_cycles > 0:
-        out.append(
-            f"command latency {c.command_delay_cycles} control cycles ({c.command_delay_cycles / c.rate_hz * 1e3:g} ms)"
-        )
+        # The 500 Hz hold adds 0 or 1 plant step (contact_realism.connect_torque).
+        lo = c.command_delay_cycles / c.rate_hz * 1e3
+        hi = lo + scenario.plant_config.time_step * 1e3
+        out.append(f"command latency {c.command_delay_cycles} control cycles (the applied torque {lo:g}-{hi:g} ms old)")
     if scenario.skill.target_coupling_smoothing > 0:
         out.append(f"targets from the pose smoothed over {scenario.skill.target_coupling_smoothing:g} s")
     return out
@@ -1258,18 +1285,22 @@ def render_markdown(r: dict) -> str:
                 if ref
                 else "(absent: rerun `drake-polish reproduce` on this run: its `nominal` stage makes it)"
             )
-            + ", the RMS of the depth difference over its RMS; and the same after the map's best "
-            f"rigid shift within +-{ALIGN_SHIFT_M * 1e3:g} mm (the part a track moved as a whole, e.g. "
-            "by the plate's offset, does not explain).\n"
+            + ", the RMS of the depth difference over its RMS; the same after the environment's rigid "
+            f"shift (within +-{ALIGN_SHIFT_M * 1e3:g} mm, the one that best fits the nominal skill's "
+            "track there: the plate's offset under the path, the same for every controller); and "
+            "after each map's own best shift (which also forgives a controller's lag along the path).\n"
         )
-        L.append("| controller | volume [mm^3] | centreline CoV | depth error | after the best shift |")
-        L.append("|---|---|---|---|---|")
+        L.append(
+            "| controller | volume [mm^3] | centreline CoV | depth error | after the environment's shift "
+            "| after its own best shift |"
+        )
+        L.append("|---|---|---|---|---|---|")
         for c, row in rm["mean"].items():
             vol = row["volume_m3"]
             L.append(
                 f"| {CONTROLLER_LABELS.get(c, c)} | {_fmt(vol * 1e9 if vol is not None else None, 4)} | "
                 f"{_fmt(row['centreline_cov'], 3)} | {_fmt(row['depth_error_rel'], 3)} | "
-                f"{_fmt(row.get('depth_error_shifted_rel'), 3)} |"
+                f"{_fmt(row.get('depth_error_env_shifted_rel'), 3)} | {_fmt(row.get('depth_error_shifted_rel'), 3)} |"
             )
         L.append("")
         for name, rel in r["figures"].items():

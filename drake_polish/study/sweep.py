@@ -55,7 +55,7 @@ SWEEP_POINTS = {
     "sensing": SweepPoint(
         "realistic.yaml",
         ("felt: {enabled: false}",),
-        "runout, F/T noise, quantisation and low-pass, 4 ms command latency; quasi-static felt",
+        "runout, F/T noise, quantisation and low-pass, 4-5 ms command latency; quasi-static felt",
     ),
     "all": SweepPoint("realistic.yaml", (), "realistic.yaml: every effect"),
     # The slow stage relaxing twice the force (share of F(0+) - F(long) 2/3 at modulus ratio

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
 from drake_polish.sim.contact_realism import (
@@ -200,41 +200,66 @@ def test_runout_ripple_and_its_alias():
     assert abs(fs[int(np.argmax(As[1:])) + 1] - 50.0 / 3.0) < 1.0
 
 
-def test_command_delay_lags_by_whole_cycles():
-    """controller.command_delay_cycles = n: the arm receives the controller's torque of n
-    control cycles before (Drake's DiscreteTimeDelay); 0: a direct connection."""
+class _StateReadingController(LeafSystem):
+    """A 500 Hz controller shaped as the impedance controller: at each cycle it reads the
+    plant's state and stores its torque in a state output (tau = q, N per m)."""
+
+    def __init__(self, period):
+        super().__init__()
+        self._x = self.DeclareVectorInputPort("x", 2)
+        tau = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareStateOutputPort("tau", tau)
+
+    def _update(self, context, state):
+        state.set_value([self._x.Eval(context)[0]])
+
+
+def test_command_delay_with_the_plant():
+    """controller.command_delay_cycles = n, with a 1 ms plant and a 500 Hz controller that
+    reads the plant's state: the force the plant applies over each step was computed from
+    its state 2n or 2n + 1 ms before that step (the 500 Hz hold adds 0 or 1 ms), so
+    realistic.yaml's n = 2 is a 4-5 ms old command; n = 0 is a direct connection."""
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
     from pydrake.systems.analysis import Simulator
-    from pydrake.systems.primitives import (
-        LogVectorOutput,
-        PassThrough,
-        Sine,
-        ZeroOrderHold,
-    )
+    from pydrake.systems.primitives import LogVectorOutput
 
     from drake_polish.sim.contact_realism import connect_torque
     from drake_polish.sim.station import with_overrides
 
-    def build(cycles):
+    def ages_ms(cycles):
         s = with_overrides(load_scenario(NOMINAL_SCENARIO), controller={"command_delay_cycles": cycles})
-        dt = 1.0 / s.controller.rate_hz
+        dt = s.plant_config.time_step
         b = DiagramBuilder()
-        src = b.AddSystem(Sine(np.ones(6), np.full(6, 7.0), np.zeros(6)))
-        tau = b.AddSystem(ZeroOrderHold(dt, 6))  # the controller's torque, held per cycle
-        b.Connect(src.get_output_port(0), tau.get_input_port())
-        arm = b.AddSystem(PassThrough(6))
-        delay = connect_torque(b, s, tau.get_output_port(), arm.get_input_port())
-        log = LogVectorOutput(arm.get_output_port(), b, dt)
+        plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=dt), b)
+        body = plant.AddRigidBody("slider", SpatialInertia.SolidSphereWithMass(1.0, 0.01))
+        plant.AddJointActuator(
+            "slider", plant.AddJoint(PrismaticJoint("slider", plant.world_frame(), body.body_frame(), [1, 0, 0]))
+        )
+        plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])
+        plant.Finalize()
+        controller = b.AddSystem(_StateReadingController(1.0 / s.controller.rate_hz))
+        b.Connect(plant.get_state_output_port(), controller.get_input_port())
+        delay = connect_torque(b, s, controller.get_output_port(), plant.get_actuation_input_port())
+        assert (delay is None) == (cycles == 0)
+        log = LogVectorOutput(plant.get_state_output_port(), b, dt)
         sim = Simulator(b.Build())
-        sim.AdvanceTo(0.05)
+        plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(sim.get_mutable_context()), [0.0, 1.0])
+        sim.AdvanceTo(0.04)
         data = log.FindLog(sim.get_context())
-        return delay, data.sample_times(), data.data()[0]
+        q, v = data.data()
+        applied = np.diff(v) / dt  # the force over the step from each logged instant (1 kg)
+        ages = []
+        for i in range(15, 35):  # past the start, where the delay line still holds zeros
+            j = int(np.argmin(np.abs(q - applied[i])))
+            assert abs(q[j] - applied[i]) < 1e-12  # read from the state at a logged instant
+            ages.append(round((i - j) * dt * 1e3, 6))
+        return ages
 
-    d0, t, y0 = build(0)
-    assert d0 is None
-    for n in (1, 2, 3):
-        d, tn, yn = build(n)
-        assert d.get_name() == "command_delay" and np.array_equal(t, tn)
-        assert np.array_equal(yn[n:], y0[:-n]) and np.all(yn[: n + 1] == 0.0)
+    for n in (0, 1, 2, 3):
+        ages = ages_ms(n)
+        assert set(ages) == {2.0 * n, 2.0 * n + 1.0}, (n, ages)
 
 
 QUIET = "sensor: {noise_std: [0, 0, 0, 0, 0, 0], resolution: [0, 0, 0, 0, 0, 0]}"

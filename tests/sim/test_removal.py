@@ -95,9 +95,17 @@ def test_a_linear_rate_is_sampled_at_the_cell_centres():
     np.testing.assert_allclose(d, 1.0, rtol=1e-12)  # the diagonal's centres once
     assert d.size == 81
     assert g2.volume() == pytest.approx(81e-6, rel=1e-12)
-    # Off the grid: counted, not silently dropped.
+    # Reaching off the grid: the part beyond its last cells is counted lost, not the whole
+    # triangle (its on-grid part is deposited). The right triangle's height at x is
+    # 1 mm (1 - (x - 9 mm) / 11 mm); beyond the edge x_e its area is (20 mm - x_e) h(x_e) / 2.
+    x_e = g2.x[-1] + 0.5 * g2.cell
+    assert 0.009 < x_e < 0.02
     g2.deposit_triangles(np.array([[[0.009, 0.0], [0.02, 0.0], [0.009, 0.001]]]), np.ones((1, 3)), 1.0)
-    assert g2.lost_volume == pytest.approx(0.5 * 0.011 * 0.001, rel=1e-9)
+    h_e = 0.001 * (1 - (x_e - 0.009) / 0.011)
+    assert g2.lost_volume == pytest.approx(0.5 * (0.02 - x_e) * h_e, rel=1e-9)
+    # A triangle wholly off the grid is lost whole.
+    g2.deposit_triangles(np.array([[[0.03, 0.0], [0.04, 0.0], [0.03, 0.001]]]), np.ones((1, 3)), 1.0)
+    assert g2.lost_volume == pytest.approx(0.5 * (0.02 - x_e) * h_e + 0.5 * 0.01 * 0.001, rel=1e-9)
 
 
 def test_grid_convergence_of_the_rectangle():
@@ -194,3 +202,21 @@ def test_shifted_difference_against_every_shift():
     )
     rms, shift = shifted_difference(noisy, ref, k)
     assert shift == brute[1] and abs(rms - brute[0]) < 1e-9
+
+
+def test_difference_at_shift_is_the_brute_force_rms_at_that_shift():
+    """difference_at_shift against shifting the zero-padded map by hand, at shifts of either
+    sign; at shifted_difference's own shift it gives shifted_difference's RMS."""
+    from drake_polish.sim.removal import difference_at_shift, shifted_difference
+
+    rng = np.random.default_rng(5)
+    ref = rng.random((30, 40))
+    depth = rng.random((30, 40))
+    k = 5
+    a, b = np.pad(depth, k), np.pad(ref, k)
+    for i, j in ((0, 0), (2, -3), (-4, 1), (5, 5)):
+        moved = np.roll(np.roll(a, i, axis=0), j, axis=1)
+        expected = float(np.sqrt(np.sum((moved - b) ** 2) / depth.size))
+        assert difference_at_shift(depth, ref, (i, j)) == pytest.approx(expected, rel=1e-12)
+    rms, shift = shifted_difference(depth, ref, k)
+    assert difference_at_shift(depth, ref, shift) == pytest.approx(rms, rel=1e-9)

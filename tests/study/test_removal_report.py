@@ -64,3 +64,21 @@ def test_the_table_reads_metrics_json(tmp_path):
     _print(tmp_path / "eval" / "env_00" / "pmnn" / "removal.npz", 1.0, metrics=False)
     with pytest.raises(InputError, match="pmnn/metrics.json"):
         removal_summary(tmp_path)
+
+
+def test_one_shift_per_environment_does_not_forgive_a_lag(tmp_path):
+    """The plate moved 2 mm under the path (every controller's track with it) and one
+    controller 3 mm behind the others: the environment's shift (the nominal skill's) removes
+    the plate's offset for all, and leaves the lagging controller's error; its own best shift
+    forgives that too."""
+    _print(tmp_path / "nominal" / "removal.npz", 1.0)
+    _print(tmp_path / "eval" / "env_00" / "none" / "removal.npz", 1.0, shift=0.002)
+    _print(tmp_path / "eval" / "env_00" / "pmnn" / "removal.npz", 1.0, shift=0.002)
+    _print(tmp_path / "eval" / "env_00" / "force_pi" / "removal.npz", 1.0, shift=0.005)
+    rows = removal_summary(tmp_path)["per_environment"]["env_00"]
+    for c in ("none", "pmnn", "force_pi"):
+        assert rows[c]["depth_error_rel"] > 0.1  # the 2 mm offset unshifted (0.14)
+        assert rows[c]["env_shift_mm"] == pytest.approx([0.0, -2.0])  # (y, x): moved back onto the reference
+        assert rows[c]["depth_error_shifted_rel"] == pytest.approx(0.0, abs=1e-9)
+    assert rows["pmnn"]["depth_error_env_shifted_rel"] == pytest.approx(0.0, abs=1e-9)
+    assert rows["force_pi"]["depth_error_env_shifted_rel"] > 0.1  # its 3 mm lag stays (0.14)

@@ -19,4 +19,4 @@ sensor:
   filter_order: 2
   filter_cutoff_hz: 18.0  # a Net F/T low-pass setting below the 25 Hz Nyquist of the 50 Hz log
 controller:
-  command_delay_cycles: 2  # 4 ms at 500 Hz, range 2-3 cycles (4-6 ms)
+  command_delay_cycles: 2  # range 2-3 cycles (4-6 ms); the applied torque is then 4-5 ms old (500 Hz hold)
