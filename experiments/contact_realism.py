@@ -30,9 +30,9 @@ import math
 
 import numpy as np
 
-from drake_polish.commands.press import CALIBRATED_DEPTH, press_trace
 from drake_polish.scenario import load_scenario
 from drake_polish.sim.contact_realism import mount_parameters, noise_gain
+from drake_polish.sim.press import CALIBRATED_DEPTH, press_trace
 from drake_polish.sim.station import with_overrides
 
 REALISTIC = "drake_polish/models/scenarios/realistic.yaml"

@@ -33,11 +33,11 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_polish.bench.runner import standin_pmdrnn
 from drake_polish.bench.station_contact import plant_only_hold
-from drake_polish.commands.press import CALIBRATED_DEPTH
 from drake_polish.dmp import load_skill
 from drake_polish.fileio import write_json
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
 from drake_polish.sim.closed_loop import build_polishing_diagram, simulate_polishing
+from drake_polish.sim.press import CALIBRATED_DEPTH
 from drake_polish.sim.station import add_station, tcp_ik, with_overrides
 
 

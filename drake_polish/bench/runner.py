@@ -183,7 +183,7 @@ def bench_plant_only(config: BenchConfig, scenario=None) -> dict:
     scenario's settings (plant step, resolution hint): the limit the closed loop is measured
     against (closed_loop_vs_plant)."""
     contact = bench_module("station_contact")
-    depth = need("drake_polish.commands.press", "CALIBRATED_DEPTH")
+    depth = need("drake_polish.sim.press", "CALIBRATED_DEPTH")
     scenario = scenario or _nominal_scenario()
     out = {}
     for key, d, where in (
@@ -431,7 +431,7 @@ def bench_closed_loop(config: BenchConfig, skill_dir: str, scenario=None) -> dic
     samples = {key: {"rtf": [], "cpu": [], "wall": [], "rmse": []} for key, _, _ in loops}
     force_logs = {}
     contact = bench_module("station_contact")
-    depth = need("drake_polish.commands.press", "CALIBRATED_DEPTH")
+    depth = need("drake_polish.sim.press", "CALIBRATED_DEPTH")
     limits = {"pressed": [], "following": []}  # (wall RTF, CPU RTF, contacts) per repeat
     # Repeat by repeat: the loops, then the plant-only rigs right after them, so each ratio
     # pairs figures taken under the same conditions (this machine's speed drifts by up to 2x

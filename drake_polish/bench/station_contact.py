@@ -21,9 +21,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_polish.commands.press import CALIBRATED_DEPTH, HOLD_KD, HOLD_KP, build_press
 from drake_polish.fileio import write_json
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
+from drake_polish.sim.press import CALIBRATED_DEPTH, HOLD_KD, HOLD_KP, build_press
 from drake_polish.sim.station import add_station, tcp_ik, with_overrides
 
 
@@ -40,7 +40,7 @@ def real_time_factor(scenario, depth: float, sim_time: float) -> tuple[float, fl
 
 def _pd_rig(scenario, desired):
     """(simulator, plant, plant_context): the station's arm under the plant's implicit joint
-    PD (press.HOLD_KP/KD) to a [q; v] source, gravity fed forward at the start q0, no felt
+    PD (sim.press.HOLD_KP/KD) to a [q; v] source, gravity fed forward at the start q0, no felt
     friction, no Python system; started at q0, initialised and advanced 0.05 s past start-up.
     desired(station) -> (q0, the source system)."""
     builder = DiagramBuilder()

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from drake_polish.cli import main
-from drake_polish.commands.press import CALIBRATED_DEPTH, press
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
+from drake_polish.sim.press import CALIBRATED_DEPTH, press
 
 DEPTHS = [0.00075, 0.001, CALIBRATED_DEPTH, 0.0015]
 

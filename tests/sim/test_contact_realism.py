@@ -141,7 +141,7 @@ def test_step_indentation_follows_the_configured_stages():
     import importlib.util
     from pathlib import Path
 
-    from drake_polish.commands.press import CALIBRATED_DEPTH, press_trace
+    from drake_polish.sim.press import CALIBRATED_DEPTH, press_trace
     from drake_polish.sim.station import with_overrides
 
     spec = importlib.util.spec_from_file_location(
@@ -164,7 +164,7 @@ def test_runout_ripple_and_its_alias():
     predicted amplitude; without the filter the 50 Hz samples see it at 16.7 Hz."""
     import math
 
-    from drake_polish.commands.press import CALIBRATED_DEPTH, press_trace
+    from drake_polish.sim.press import CALIBRATED_DEPTH, press_trace
     from drake_polish.sim.station import with_overrides
 
     s = with_overrides(load_scenario(REALISTIC), felt={"enabled": False}, sensor={"filter_order": 0})

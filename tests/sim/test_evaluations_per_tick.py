@@ -16,9 +16,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from drake_polish.commands.press import CALIBRATED_DEPTH, HOLD_KD, HOLD_KP
 from drake_polish.scenario import Scenario
 from drake_polish.sim.closed_loop import build_polishing_diagram, drawing_skill
+from drake_polish.sim.press import CALIBRATED_DEPTH, HOLD_KD, HOLD_KP
 from drake_polish.sim.station import add_station, tcp_ik
 from drake_polish.sim.systems import dmp_system, impedance, watchdog, wheel_friction
 
