@@ -7,7 +7,7 @@ the sensor had not sampled yet) and the target's first row a start-up spike. Per
 this prints |dF[0]| on the nominal-environment episodes (a real reading is ~0 there), the
 F_z standard deviation of those episodes with and without row 0 (the fake row inflated it
 from 0.027 to 0.661 N), whether every target's first row repeats the second
-(data.collect.first_row_held), and the dF standardisation each trained model stored.
+(data.target.first_row_held), and the dF standardisation each trained model stored.
 Finding (docs/experiments.md): |dF[0]| 0.005-0.016 N and F_z std 0.018 N on the quick run.
 """
 

@@ -46,8 +46,8 @@ class TargetReplay:
 
 def replay(path: str, scales, duration=None) -> list[dict]:
     """One row per scale: {episode, scale, force_rmse_n, force_mean_error_n, nominal_rmse_n}."""
-    from drake_polish.data.collect import plate_offset_B, translated_skill
     from drake_polish.data.datasets import load_episode
+    from drake_polish.data.target import plate_offset_B, translated_skill
     from drake_polish.dmp import load_skill
     from drake_polish.scenario import load_scenario
     from drake_polish.sim.closed_loop import simulate_polishing

@@ -18,7 +18,7 @@ import json
 
 import numpy as np
 
-from drake_polish.data.collect import corrected_target, plate_offset_B, translated_skill
+from drake_polish.data.target import corrected_target, plate_offset_B, translated_skill
 from drake_polish.dmp import load_skill
 from drake_polish.scenario import load_scenario
 

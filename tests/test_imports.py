@@ -145,7 +145,7 @@ def test_project_imports_are_at_module_top():
     [
         "drake_polish.sim, drake_polish.study",
         "drake_polish.sim.closed_loop, drake_polish.study.reproduce",
-        "drake_polish.data.collect",
+        "drake_polish.study.collect",
         "drake_polish.feedback.training",
         "drake_polish.bench.runner",
     ],

@@ -21,10 +21,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from drake_polish.data import collect
 from drake_polish.data.datasets import DatasetConfig
 from drake_polish.errors import InputError
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
+from drake_polish.study import collect
 
 
 def bench(

@@ -745,7 +745,7 @@ def bench_collect(config: BenchConfig, skill_dir: str, scratch: Path) -> dict:
     """collect_episodes_per_min with 1 and 2 local worker processes (analysis/
     bench_collect.py: fresh directories, worker start-up included)."""
     collect = bench_module("collect")
-    need("drake_polish.data.collect", "run_collection")
+    need("drake_polish.study.collect", "run_collection")
     rows = {}
     for workers in config.collect_workers:
         runs = [

@@ -63,9 +63,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish.data import collect
     from drake_polish.data.datasets import DatasetConfig
     from drake_polish.errors import InputError
+    from drake_polish.study import collect
 
     scenario = scenario_from_args(args)
     nominal = args.nominal_episodes

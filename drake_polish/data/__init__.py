@@ -1,3 +1,3 @@
 """Data: training episodes and demonstration records (datasets.py: formats, builders,
-validation), their collection in simulation (collect.py) and the import of real UR16e
-recordings (rtde.py)."""
+validation), the training target from recordings (target.py) and the import of real UR16e
+recordings (rtde.py). Their collection in simulation is the study's (study/collect.py)."""

@@ -28,8 +28,6 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump_typed
 
-from drake_polish.data import collect
-from drake_polish.data.collect import open_executor
 from drake_polish.data.datasets import load_episodes
 from drake_polish.dmp import load_skill
 from drake_polish.dmp.skill import ARRAYS_FILE, META_FILE
@@ -41,6 +39,8 @@ from drake_polish.feedback.training import train
 from drake_polish.fileio import to_jsonable, write_json
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario
 from drake_polish.sim import closed_loop, demonstrator
+from drake_polish.study import collect
+from drake_polish.study.collect import open_executor
 from drake_polish.study.layout import (
     ARCHS,
     DATASETS,
@@ -143,7 +143,7 @@ def _skill_exists(skill_dir: Path) -> bool:
 
 
 def stage_collect(config: ReproduceConfig, layout: RunLayout, scenario, log=_print) -> None:
-    """Datasets 1 and 2 under <run>/dataset1, <run>/dataset2 (drake_polish.data.collect), all
+    """Datasets 1 and 2 under <run>/dataset1, <run>/dataset2 (drake_polish.study.collect), all
     episodes of both in one pool of `workers` processes; finished episodes are skipped."""
     specs = []
     for dataset in DATASETS:

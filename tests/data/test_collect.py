@@ -21,10 +21,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_polish.data import collect
 from drake_polish.data import datasets as ds
+from drake_polish.data import target
 from drake_polish.errors import InputError
 from drake_polish.scenario import Scenario, load_scenario
+from drake_polish.study import collect
 
 pytestmark = pytest.mark.slow  # collection pipelines over process pools and dask
 
@@ -323,7 +324,7 @@ KILL_SCRIPT = textwrap.dedent("""
     import sys
     sys.path.insert(0, {tests!r})
     import test_collect
-    from drake_polish.data import collect
+    from drake_polish.study import collect
     specs = test_collect.specs_for({out!r}, episodes=30, skill={skill!r})
     collect.run_collection(specs, compute=test_collect.fake_compute_slow, workers=2, progress=False)
 """)
@@ -456,7 +457,7 @@ def test_episode_from_recordings(short_skill, tmp_path):
     run = dataclasses.replace(
         nominal, wrench=nominal.wrench + [0.0, 0.0, 2.0, 0.0, 0.0, 0.0], source="rtde:nominal_run.csv"
     )
-    ep = collect.episode_from_records(skill_dir, run, corrected, seed=4, dataset=2, note="bench test")
+    ep = target.episode_from_records(skill_dir, run, corrected, seed=4, dataset=2, note="bench test")
     path = ds.save_episode(tmp_path / "episode_0000.npz", ep)
     ep = ds.load_episode(path)
     assert ep.n == nominal.n and ep.extra["corrected"] == "rtde:corrected.csv" and ep.extra["note"] == "bench test"
@@ -465,7 +466,7 @@ def test_episode_from_recordings(short_skill, tmp_path):
     np.testing.assert_allclose(ep.s, np.exp(-skill.dmp.alpha_s * ep.t / skill.dmp.tau))
     late = dataclasses.replace(corrected, t=corrected.t + 0.5)
     with pytest.raises(InputError, match="must start at the skill's start"):
-        collect.episode_from_records(skill_dir, run, late)
+        target.episode_from_records(skill_dir, run, late)
 
 
 def test_the_first_target_row_is_held_from_the_second(monkeypatch):
@@ -485,8 +486,8 @@ def test_the_first_target_row_is_held_from_the_second(monkeypatch):
     skill = _Skill()
     skill.dmp = dmp
     raw = dmp.target_coupling(t, moved)[:, :3]
-    monkeypatch.setattr(collect, "nominal_target_coupling", lambda skill_dir, smoothing=None: None)
-    C, reference = collect.corrected_target(skill, "skill", t, moved)
+    monkeypatch.setattr(target, "nominal_target_coupling", lambda skill_dir, smoothing=None: None)
+    C, reference = target.corrected_target(skill, "skill", t, moved)
     assert reference == "none"
     assert np.abs(raw[0] - raw[1]).max() > 10.0  # the formula's row 0 spikes
     np.testing.assert_array_equal(C[0], C[1])

@@ -25,8 +25,8 @@ from pathlib import Path
 import pytest
 
 from drake_polish.cli import main
-from drake_polish.data import collect
 from drake_polish.data import datasets as ds
+from drake_polish.study import collect
 
 distributed = pytest.importorskip("distributed")
 

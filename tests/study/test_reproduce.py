@@ -81,7 +81,7 @@ def _pieces_missing():
         "drake_polish.feedback.training": ("train",),
         "drake_polish.feedback.inference": ("load_feedback",),
         "drake_polish.dmp": ("load_skill",),
-        "drake_polish.data.collect": ("run_collection",),
+        "drake_polish.study.collect": ("run_collection",),
         "drake_polish.study.reproduce": ("stage_nominal", "stage_collect", "stage_train", "stage_evaluate"),
     }
     missing = []
