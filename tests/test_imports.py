@@ -184,7 +184,7 @@ def upward_imports(imports, layers=LAYERS) -> list[str]:
 
 def test_imports_follow_the_layer_order():
     imports = every_import()
-    assert ("drake_polish.bench.runner", "drake_polish.sim.press") in {(a, b) for a, b, _ in imports}  # need()
+    assert ("drake_polish.bench.groups.plant", "drake_polish.sim.press") in {(a, b) for a, b, _ in imports}  # need()
     for name in module_names():
         layer_of(name)  # every module has its layer
     bad = upward_imports(imports)

@@ -31,7 +31,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_polish.bench.runner import standin_pmdrnn
+from drake_polish.bench.inputs import standin_pmdrnn
 from drake_polish.bench.station_contact import plant_only_hold
 from drake_polish.dmp import load_skill
 from drake_polish.fileio import write_json

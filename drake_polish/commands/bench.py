@@ -1,6 +1,6 @@
 """drake-polish bench: every speed figure of the project in one run (issue #8), as JSON.
 
-Each figure is the median of repeats with its spread (drake_polish/bench/runner.py); a piece not
+Each figure is the median of repeats with its spread (drake_polish/bench/figures.py); a piece not
 yet available is reported as {"status": "unavailable", "why": ...}. --markdown also
 renders the performance table (drake_polish/bench/perf_table.py) from the same results."""
 
@@ -80,7 +80,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from drake_polish.bench import perf_table
-    from drake_polish.bench.runner import BenchConfig, run_bench, summary_lines
+    from drake_polish.bench.config import BenchConfig
+    from drake_polish.bench.runner import run_bench
+    from drake_polish.bench.summary import summary_lines
     from drake_polish.fileio import write_json
 
     overrides = {}

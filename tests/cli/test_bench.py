@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import statistics
 
 import pytest
 
-from drake_polish.bench import runner as bench
+from drake_polish.bench.config import BenchConfig
+from drake_polish.bench.figures import figure
+from drake_polish.bench.runner import run_bench
 from drake_polish.cli import main
 
 FIGURES = (
@@ -212,21 +215,21 @@ def test_markdown_table(quick):
 
 
 def test_figure_median_and_spread():
-    fig = bench.figure([3.0, 1.0, 2.0, 10.0], "s")
+    fig = figure([3.0, 1.0, 2.0, 10.0], "s")
     assert fig["median"] == 2.5 and fig["spread"]["min"] == 1.0 and fig["spread"]["max"] == 10.0
     assert fig["spread"]["rel"] == pytest.approx(9.0 / 2.5) and fig["repeats"] == 4
 
 
 def test_missing_piece_is_unavailable_not_a_crash(monkeypatch, tmp_path):
-    real = bench.importlib.import_module
+    real = importlib.import_module
 
     def no_station_contact(name, *args):
         if name == "drake_polish.bench.station_contact":
             raise ImportError("an optional package is missing")
         return real(name, *args)
 
-    monkeypatch.setattr(bench.importlib, "import_module", no_station_contact)
-    results = bench.run_bench(bench.BenchConfig.quick(only=("plant",)))
+    monkeypatch.setattr(importlib, "import_module", no_station_contact)
+    results = run_bench(BenchConfig.quick(only=("plant",)))
     fig = results["figures"]["plant_only_rtf"]
     assert fig["status"] == "unavailable" and "drake_polish.bench.station_contact" in fig["why"]
     assert results["runs"]["plant"]["status"] == "unavailable"

@@ -287,13 +287,13 @@ def _project_exception_classes() -> set[str]:
 
 
 def _pickle_cases():
-    from drake_polish.bench import runner as bench
+    from drake_polish.bench.figures import Unavailable
 
     noted = InputError("/data/episode_0001.npz", "non-finite values", key="dF")
     noted.add_note("while loading the training set")
     return {
         "InputError": [InputError("/skills/s/skill.json", "no such file"), InputError(None, "no episodes"), noted],
-        "Unavailable": [bench.Unavailable("analysis/x.py not found")],
+        "Unavailable": [Unavailable("analysis/x.py not found")],
     }
 
 

@@ -1,0 +1,38 @@
+"""The collection group: episodes per minute with 1 and 2 local workers."""
+
+from __future__ import annotations
+
+import statistics
+from pathlib import Path
+
+from drake_polish.bench.config import BenchConfig
+from drake_polish.bench.figures import bench_module, figure, need
+
+
+def bench_collect(config: BenchConfig, skill_dir: str, scratch: Path) -> dict:
+    """collect_episodes_per_min with 1 and 2 local worker processes (analysis/
+    bench_collect.py: fresh directories, worker start-up included)."""
+    collect = bench_module("collect")
+    need("drake_polish.study.collect", "run_collection")
+    rows = {}
+    for workers in config.collect_workers:
+        runs = [
+            collect.bench(skill_dir, config.collect_episodes, config.collect_duration, workers, out=scratch)
+            for _ in range(config.collect_repeats)
+        ]
+        failures = [e for r in runs for e in r["failures"]]
+        if failures:
+            raise RuntimeError(f"collection with {workers} worker(s) failed: {failures[0]}")
+        rows[str(workers)] = figure(
+            [r["episodes_per_min"] for r in runs],
+            "episodes/min",
+            episodes=config.collect_episodes,
+            backend=runs[0]["backend"],
+            mean_episode_wall_s=statistics.median(r["mean_episode_wall_s"] for r in runs if r["mean_episode_wall_s"]),
+            mean_episode_cpu_s=statistics.median(r.get("mean_episode_cpu_s") or float("nan") for r in runs),
+            wall_s=figure([r["wall_s"] for r in runs], "s"),
+        )
+    out = {"collect_episodes_per_min": rows}
+    if "1" in rows and "2" in rows:
+        rows["speedup_2_over_1"] = rows["2"]["median"] / rows["1"]["median"]
+    return out
