@@ -60,9 +60,23 @@ FORMAT = "drake_polish.bench"
 VERSION = 1
 
 
-def reproduction_wall_time(run_dir) -> dict:
+# The checkout this package runs from (an editable install's): the docs name runs relative to it.
+CHECKOUT = Path(drake_polish.__file__).resolve().parents[1]
+
+
+def checkout_relative(path, root: Path = CHECKOUT) -> str:
+    """path relative to the checkout when it lies inside it (runs/demo/timings.json), else as
+    given: what the results and docs/performance.md name, never the machine's own layout."""
+    try:
+        return str(Path(path).resolve().relative_to(Path(root).resolve()))
+    except ValueError:
+        return str(path)
+
+
+def reproduction_wall_time(run_dir, root: Path = CHECKOUT) -> dict:
     """The reproduction's wall time from a run directory's timings.json (study/reproduce.py's
-    stages, s): the stages, their sum and the last invocation's total. Nothing is run."""
+    stages, s): the stages, their sum and the last invocation's total, and the file, relative
+    to the checkout `root` when inside it. Nothing is run."""
     path = Path(run_dir) / "timings.json"
     if not path.is_file():
         raise Unavailable(f"{path} does not exist (run `drake-polish reproduce` or `make demo` first)")
@@ -75,7 +89,7 @@ def reproduction_wall_time(run_dir) -> dict:
         if "total (this invocation)" in timings
         else None,
         "unit": "s",
-        "source": str(path),
+        "source": checkout_relative(path, root),
         "note": "wall time per stage as recorded by the run (a resumed run records only the stages it redid)",
     }
 

@@ -11,7 +11,7 @@ import pytest
 
 from drake_polish.bench.config import BenchConfig
 from drake_polish.bench.figures import figure
-from drake_polish.bench.runner import run_bench
+from drake_polish.bench.runner import reproduction_wall_time, run_bench
 from drake_polish.cli import main
 
 FIGURES = (
@@ -233,6 +233,18 @@ def test_missing_piece_is_unavailable_not_a_crash(monkeypatch, tmp_path):
     fig = results["figures"]["plant_only_rtf"]
     assert fig["status"] == "unavailable" and "drake_polish.bench.station_contact" in fig["why"]
     assert results["runs"]["plant"]["status"] == "unavailable"
+
+
+def test_reproduction_source_is_relative_to_the_checkout(tmp_path):
+    """A run inside the checkout is named from the checkout (runs/demo/timings.json, as the docs
+    name runs), however it was given; one outside it as given."""
+    run = tmp_path / "runs" / "demo"
+    run.mkdir(parents=True)
+    (run / "timings.json").write_text(json.dumps({"collect": 2.0, "train": 1.0}))
+    rep = reproduction_wall_time(str(run.resolve()), root=tmp_path)
+    assert rep["source"] == "runs/demo/timings.json" and rep["stages_sum_s"] == 3.0
+    elsewhere = reproduction_wall_time(str(run), root=tmp_path / "other")
+    assert elsewhere["source"] == str(run / "timings.json")
 
 
 def test_bad_input_exit_2(tmp_path, capsys):
