@@ -511,8 +511,8 @@ def test_filtered_noise_std_is_noise_std_at_any_plant_step(dt):
     """realistic.yaml's sensor on a static press (felt and runout off): the 50 Hz samples of
     F_So_S carry noise_std per channel (the data sheet's figure, quantisation included),
     within 10 %, at 1 ms and at 2 ms plant steps; the noiseless force barely moves."""
-    from drake_polish.commands.press import CALIBRATED_DEPTH, press_trace
     from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
+    from drake_polish.sim.press import CALIBRATED_DEPTH, press_trace
     from drake_polish.sim.station import with_overrides
 
     s = load_scenario(NOMINAL_SCENARIO.parent / "realistic.yaml", data=f"plant_config: {{time_step: {dt}}}")
