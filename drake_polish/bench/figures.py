@@ -16,6 +16,16 @@ def unavailable(why: str) -> dict:
     return {"status": "unavailable", "why": why}
 
 
+def paired_ratio(numerators, denominators) -> float:
+    """The median of each pair's ratio a_r / b_r (repeat r measured side by side, sharing the
+    machine's state of the moment), not the ratio of the medians (which a machine whose speed
+    drifts between repeats swings)."""
+    pairs = list(zip(numerators, denominators, strict=True))
+    if not pairs:
+        raise ValueError("no pairs")
+    return statistics.median(float(a) / float(b) for a, b in pairs)
+
+
 def figure(samples, unit: str, **extra) -> dict:
     """Median and spread of repeated measurements."""
     xs = [float(x) for x in samples]

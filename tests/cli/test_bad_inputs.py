@@ -390,6 +390,10 @@ def cli_missing_required(good, tmp):
     return ["simulate", "--out", str(tmp / "o")], tmp / "o", ["--skill", "required"]
 
 
+def cli_sweep_negative_seed(good, tmp):
+    return ["sweep", "--out", str(tmp / "o"), "--seeds", "-1"], tmp / "o", ["--seeds", ">= 0", "-1"]
+
+
 def cli_train_epochs(good, tmp):
     argv, out = _train(good, tmp, good / "episodes")
     argv[argv.index("--epochs") + 1] = "-3"
@@ -536,6 +540,7 @@ CASES = [
         cli_diagram_suffix,
         cli_unknown_command,
         cli_missing_required,
+        cli_sweep_negative_seed,
         cli_train_epochs,
         cli_train_config_not_yaml,
         cli_train_config_unknown_key,

@@ -135,12 +135,12 @@ def test_removal_map_on_against_off(quick):
     for key in ("ratio_on_over_off", "ratio_on_over_off_cpu", "sim_s", "rate_hz", "cell_m", "removal_volume_m3"):
         assert math.isfinite(fig[key]) and fig[key] > 0, key
     on, off = fig["map_on_s"], fig["map_off_s"]  # repeat r's pair: samples[r] on both sides
-    assert fig["ratio_on_over_off"] == pytest.approx(
-        statistics.median(a / b for a, b in zip(on["samples"], off["samples"], strict=True))
-    )
-    assert fig["ratio_on_over_off_cpu"] == pytest.approx(
-        statistics.median(a / b for a, b in zip(on["cpu_time"]["samples"], off["cpu_time"]["samples"], strict=True))
-    )
+    for key, a, b in (
+        ("ratio_on_over_off", on["samples"], off["samples"]),
+        ("ratio_on_over_off_cpu", on["cpu_time"]["samples"], off["cpu_time"]["samples"]),
+    ):
+        ratios = [x / y for x, y in zip(a, b, strict=True)]
+        assert min(ratios) <= fig[key] <= max(ratios), key  # a pair's ratio (paired_ratio: tested below)
     assert fig["sim_s"] == results["figures"]["closed_loop_rtf"]["sim_s"]
     goals = {g["goal"]: g for g in results["goals"]}
     assert goals["closed loop with the removal map / without, CPU time"]["value"] == fig["ratio_on_over_off_cpu"]
@@ -251,3 +251,15 @@ def test_bad_input_exit_2(tmp_path, capsys):
     rc = main(["bench", "--quick", "--out", str(tmp_path / "b.json"), "--skill", str(tmp_path / "nope")])
     assert rc == 2
     assert "skill" in capsys.readouterr().err
+
+
+def test_paired_ratio_is_the_median_of_the_pairs_ratios():
+    """Hand-computed: pairs (1, 1), (2, 1), (3, 2) have ratios 1, 2, 1.5, median 1.5, where
+    the ratio of the medians is 2 / 1 = 2; a drifting machine's slow repeat (10, 10) moves
+    the ratio of medians, not the paired median."""
+    from drake_polish.bench.figures import paired_ratio
+
+    assert paired_ratio([1.0, 2.0, 3.0], [1.0, 1.0, 2.0]) == 1.5
+    assert paired_ratio([1.0, 2.0, 3.0, 10.0], [1.0, 1.0, 2.0, 10.0]) == 1.25  # median of 1, 1, 1.5, 2
+    with pytest.raises(ValueError):
+        paired_ratio([1.0, 2.0], [1.0])

@@ -36,7 +36,6 @@ def test_mount_runout_and_filter_wiring():
     ph = add_polishing_physics(b, s)
     m = ph.station.mount
     assert len(m.stiffness) == 2 and m.runout == s.runout.eccentricity
-    assert abs(m.modulus / s.wheel.hydroelastic_modulus - s.felt.modulus_ratio) < 1e-12
     assert {"runout", "ft_filter"} <= _names(b)
     assert ph.station.plant.num_velocities() == 8 and ph.station.control_plant.num_velocities() == 6
 
@@ -67,10 +66,43 @@ def test_butterworth_unit_dc_gain_and_noise_filter_std():
         assert np.mean(z[1:] * z[:-1]) == pytest.approx(rho, abs=0.02)
 
 
-def test_mount_parameters_predict_ratio():
-    s = load_scenario(NOMINAL_SCENARIO, "felt: {enabled: true}")
+def _equilibrium_force(K, depth, compliance):
+    """The force of the contact law F = K delta_c^1.5 in series with a spring of the given
+    compliance, the hub pressed `depth`: F = K (depth - C F)^1.5, by bisection."""
+    lo, hi = 0.0, K * depth**1.5
+    for _ in range(200):
+        F = 0.5 * (lo + hi)
+        lo, hi = (F, hi) if K * max(depth - compliance * F, 0.0) ** 1.5 > F else (lo, F)
+    return 0.5 * (lo + hi)
+
+
+def test_mount_stages_give_the_configured_step_response():
+    """The mount's stiffnesses, checked by the statics of a step indentation to the
+    calibration depth (not by the formulas that made them): the felt's contact law F = K
+    delta^1.5 (K from its modulus) in series with the stages gives F(0+) = ratio x F_cal with
+    both stages locked, F_cal once both have relaxed, and the configured share of the drop
+    with only the fast stage relaxed; a 1-D integration of the stages' dampings relaxes the
+    fast phase to 1/e in the configured time."""
+    s = load_scenario(REALISTIC)
     m = mount_parameters(s)
-    assert m.modulus_ratio == 2.0 and m.time_constants == [0.15, 10.0]
+    d0, F_cal = m.calibration_depth, m.calibration_force
+    K = m.modulus / s.wheel.hydroelastic_modulus * F_cal / d0**1.5  # the ideal felt gives F_cal at d0
+    k1, k2 = m.stiffness
+    F0 = _equilibrium_force(K, d0, 0.0)
+    F_mid = _equilibrium_force(K, d0, 1.0 / k1)
+    F_long = _equilibrium_force(K, d0, 1.0 / k1 + 1.0 / k2)
+    assert F0 / F_long == pytest.approx(s.felt.modulus_ratio, rel=1e-6)
+    assert F_long == pytest.approx(F_cal, rel=1e-6)
+    assert (F0 - F_mid) / (F0 - F_long) == pytest.approx(s.felt.relaxation_shares[0], rel=1e-6)
+    # The fast phase: stage 1 creeping under the contact (stage 2 barely moves in 0.5 s).
+    c1, c2 = m.damping
+    x, h, t, F_prev = np.zeros(2), 1e-5, 0.0, F0
+    target = F_mid + np.exp(-1.0) * (F0 - F_mid)
+    while F_prev > target:
+        F = K * max(d0 - x.sum(), 0.0) ** 1.5
+        x = x + h * (F - np.array([k1, k2]) * x) / np.array([c1, c2])
+        t, F_prev = t + h, F
+    assert t == pytest.approx(s.felt.relaxation_times[0], rel=0.15)
 
 
 # -- the slow stage's damping (SAP's near-rigid clamp) -------------------------------------------

@@ -145,3 +145,27 @@ def test_unconnected_coupling_is_the_nominal_skill(dmp):
     simulator.AdvanceTo(2.0)
     ref = dmp.rollout(dt=DT, duration=2.0)
     np.testing.assert_allclose(system.GetOutputPort("X_BT_desired").Eval(context).translation(), ref.p[-1], atol=1e-12)
+
+
+def test_the_update_at_t_k_uses_the_coupling_sampled_at_t_k(dmp):
+    """A coupling that changes at every sample (a zero-order hold of C_k from t_k, as the
+    FeedbackCoupling's output is sample k at t_k): the system's path is the numpy rollout
+    with row k acting over [t_k, t_k + dt), not row k - 1 (a one-sample lag, invisible with a
+    constant coupling, moves it by ~0.1 mm here)."""
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    n = 501  # the rollout's samples over tau
+    k = np.arange(n + 1)
+    C = np.stack([8.0 * np.sin(0.9 * k), -6.0 * np.cos(1.3 * k), 5.0 * np.sin(2.1 * k + 0.4)], axis=1)
+    b = DiagramBuilder()
+    system = b.AddSystem(CartesianDmpSystem(dmp, period=DT, coupling_size=3))
+    source = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(k * DT, C.T)))
+    b.Connect(source.get_output_port(), system.GetInputPort("coupling"))
+    simulator = Simulator(b.Build())
+    context = system.GetMyContextFromRoot(simulator.get_mutable_context())
+    p, _ = sample_at_knots(system, simulator, context, n)
+    ref = dmp.rollout(dt=DT, coupling=C[:n])
+    lagged = dmp.rollout(dt=DT, coupling=np.vstack([np.zeros((1, 3)), C[: n - 1]]))
+    assert np.abs(lagged.p - ref.p).max() > 5e-5  # ~0.1 mm, against the 1e-12 agreement below
+    np.testing.assert_allclose(p, ref.p, atol=1e-12)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import statistics
 
 from drake_polish.bench.config import BenchConfig
-from drake_polish.bench.figures import figure, need
+from drake_polish.bench.figures import figure, need, paired_ratio
 from drake_polish.bench.inputs import bench_feedback, nominal_scenario
 from drake_polish.dmp import load_skill
 from drake_polish.sim.station import with_overrides
@@ -50,9 +50,8 @@ def bench_removal_map(config: BenchConfig, skill_dir: str, scenario=None) -> dic
         "closed_loop_removal_map": {
             "map_off_s": figures["off"],
             "map_on_s": figures["on"],
-            # The median of each pair's ratio: a pair shares the machine's state of the moment.
-            "ratio_on_over_off": statistics.median(a / b for a, b in zip(wall["on"], wall["off"])),
-            "ratio_on_over_off_cpu": statistics.median(a / b for a, b in zip(cpu["on"], cpu["off"])),
+            "ratio_on_over_off": paired_ratio(wall["on"], wall["off"]),
+            "ratio_on_over_off_cpu": paired_ratio(cpu["on"], cpu["off"]),
             "sim_s": duration,
             "time_step": float(scenario.plant_config.time_step),
             "rate_hz": float(r.rate_hz if r.rate_hz > 0 else 1.0 / scenario.plant_config.time_step),
