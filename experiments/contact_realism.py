@@ -166,8 +166,8 @@ def noise(hold: float) -> dict:
     """The F/T samples' std per channel in the sensor frame (F_So_S) on a static press, felt
     and runout off, at 1 ms and 2 ms plant steps, against noise_std (with quantisation:
     sqrt(noise_std^2 + resolution^2 / 12))."""
-    base = with_overrides(load_scenario(REALISTIC), felt={"enabled": False}, runout={"enabled": False})
-    sigma, res = np.asarray(base.sensor.noise_std), np.asarray(base.sensor.resolution)
+    sensor = load_scenario(REALISTIC).sensor
+    sigma, res = np.asarray(sensor.noise_std), np.asarray(sensor.resolution)
     out = {"noise_std": sigma.tolist(), "expected_std_with_quantisation": np.sqrt(sigma**2 + res**2 / 12).tolist()}
     for dt in (0.001, 0.002):
         stepped = load_scenario(REALISTIC, data=f"plant_config: {{time_step: {dt}}}")

@@ -30,16 +30,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from drake_polish.commands import output_directory
-    from drake_polish.errors import InputError
-    from drake_polish.study.sweep import SweepConfig, run_sweep
+    from drake_polish.study.sweep import SweepConfig, run_sweep, validate_sweep
 
-    # Before anything is written: a training seed is a generator's seed (>= 0).
-    if any(seed < 0 for seed in args.seeds):
-        raise InputError("--seeds", f"training seeds must be >= 0 (got {' '.join(map(str, args.seeds))})")
-    if args.workers < 1:
-        raise InputError("--workers", f"must be >= 1 (got {args.workers})")
-    out = output_directory(args.out)
     config = SweepConfig(points=args.points, seeds=args.seeds, quick=not args.full, workers=args.workers)
+    validate_sweep(config)  # before anything is written
+    out = output_directory(args.out)
     run_sweep(config, out)
     print((out / "sweep.md").read_text(), end="")
     print(f"table: {out / 'sweep.md'}, figure: {out / 'sweep.png'}")

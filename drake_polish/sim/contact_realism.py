@@ -262,14 +262,6 @@ def lowpass(u, order: int, cutoff_hz: float, dt: float, at_rest: bool = True) ->
     return y.reshape(u.shape)
 
 
-def noise_gain(order: int, cutoff_hz: float, dt: float, n: int = 20000) -> float:
-    """The standard deviation of white unit noise (one value per step dt) after the filter."""
-    impulse = np.zeros(n)
-    impulse[0] = 1.0
-    h = lowpass(impulse, order, cutoff_hz, dt, at_rest=False)
-    return float(math.sqrt(np.sum(h * h)))
-
-
 def mimo_filter(order: int, cutoff_hz: float, dt: float, channels: int):
     A, B, C, D = butterworth(order, cutoff_hz, dt)
     I = np.eye(channels)
@@ -301,7 +293,8 @@ class NoiseFilter:
     filter state x at a sample and that step's white value u0, the sample is
     (sigma / g) (C x + D u0) and the state N steps later A^N x + A^(N-1) B u0 + w,
     w ~ N(0, sum_{i=1}^{N-1} A^(N-1-i) B B^T (.)^T); g = sqrt(C P C^T + D^2) is the filter's
-    stationary output std for unit white input (P = A P A^T + B B^T; noise_gain's value).
+    stationary output std for unit white input (P = A P A^T + B B^T; the impulse response's
+    energy, sqrt(sum h_i^2)).
     Channels independent; the initial state stationary."""
 
     def __init__(self, order: int, cutoff_hz: float, dt: float, period: float, sigma):

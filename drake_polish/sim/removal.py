@@ -368,13 +368,13 @@ def track_width_at_half_depth(grid: RemovalGrid, xy: np.ndarray, reach: float = 
     return width
 
 
-def shifted_difference(depth: np.ndarray, reference: np.ndarray, max_shift: int) -> tuple[float, tuple[int, int]]:
-    """The smallest RMS of depth - reference over every shift of `depth` by up to `max_shift`
-    cells along each axis (zero outside the maps), and that shift (rows, columns): the part
-    of a depth difference that a rigid offset of the track (a plate moved under the path)
-    does not explain. Both maps (ny, nx) on one grid; the RMS is over their ny nx cells, as
-    the unshifted difference's. From one FFT cross-correlation: |a - S b|^2 = |a|^2 + |b|^2 -
-    2 (a * b)(S), exact with the zero padding."""
+def shift_rms(depth: np.ndarray, reference: np.ndarray, max_shift: int) -> np.ndarray:
+    """The RMS of (depth shifted by (rows, columns)) - reference at every shift up to
+    `max_shift` cells along each axis, (2 k + 1, 2 k + 1) indexed by shift + k: the depth at
+    [y, x] compared with the reference at [y + rows, x + columns], zero outside the maps (depth
+    shifted off the map counts against zero), over their ny nx cells as the unshifted
+    difference's. From one FFT cross-correlation: |a - S b|^2 = |a|^2 + |b|^2 - 2 (a * b)(S),
+    exact with the zero padding."""
     a, b = np.asarray(depth, float), np.asarray(reference, float)
     if a.shape != b.shape:
         raise ValueError(f"maps of different shapes {a.shape}, {b.shape}")
@@ -386,26 +386,21 @@ def shifted_difference(depth: np.ndarray, reference: np.ndarray, max_shift: int)
     window = corr[np.ix_(shifts % shape[0], shifts % shape[1])]
     # a shifted by (i, j) keeps all of |a|^2 (the padding holds it)
     sse = np.sum(a * a) + np.sum(b * b) - 2.0 * window
-    i, j = np.unravel_index(int(np.argmin(sse)), sse.shape)
-    return float(np.sqrt(max(sse[i, j], 0.0) / a.size)), (int(shifts[i]), int(shifts[j]))
+    return np.sqrt(np.maximum(sse, 0.0) / a.size)
 
 
-def difference_at_shift(depth: np.ndarray, reference: np.ndarray, shift) -> float:
-    """The RMS of (depth shifted by `shift` (rows, columns) cells) - reference, zero outside
-    the maps, over their ny nx cells: shifted_difference's measure at a given shift (the
-    depth at [y, x] compared with the reference at [y + rows, x + columns]; depth shifted
-    off the map counts against a zero reference, as in shifted_difference)."""
-    a, b = np.asarray(depth, float), np.asarray(reference, float)
-    if a.shape != b.shape:
-        raise ValueError(f"maps of different shapes {a.shape}, {b.shape}")
-    i, j = (int(v) for v in shift)
-    ny, nx = a.shape
-    moved = np.zeros_like(a)
-    src_y, dst_y = slice(max(0, -i), min(ny, ny - i)), slice(max(0, i), min(ny, ny + i))
-    src_x, dst_x = slice(max(0, -j), min(nx, nx - j)), slice(max(0, j), min(nx, nx + j))
-    moved[dst_y, dst_x] = a[src_y, src_x]
-    off_map = np.sum(a * a) - np.sum(a[src_y, src_x] ** 2)
-    return float(np.sqrt((np.sum((moved - b) ** 2) + off_map) / a.size))
+def best_shift(rms: np.ndarray) -> tuple[float, tuple[int, int]]:
+    """The smallest entry of a shift_rms window and its shift (rows, columns)."""
+    k = rms.shape[0] // 2
+    i, j = np.unravel_index(int(np.argmin(rms)), rms.shape)
+    return float(rms[i, j]), (int(i) - k, int(j) - k)
+
+
+def shifted_difference(depth: np.ndarray, reference: np.ndarray, max_shift: int) -> tuple[float, tuple[int, int]]:
+    """The smallest shift_rms over every shift of `depth` by up to `max_shift` cells along
+    each axis, and that shift (rows, columns): the part of a depth difference that a rigid
+    offset of the track (a plate moved under the path) does not explain."""
+    return best_shift(shift_rms(depth, reference, max_shift))
 
 
 def removal_metrics(record: RemovalRecord) -> dict:

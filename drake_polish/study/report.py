@@ -32,7 +32,7 @@ from drake_polish.errors import InputError
 from drake_polish.fileio import atomic_path, read_json, write_json, write_text
 from drake_polish.scenario import load_scenario
 from drake_polish.sim.closed_loop import polishing_metrics, sensor_reading_rows
-from drake_polish.sim.removal import centreline, difference_at_shift, load_removal, shifted_difference
+from drake_polish.sim.removal import best_shift, centreline, load_removal, shift_rms
 from drake_polish.study.layout import ARCHS, CONTROLLERS, DATASETS, RunLayout
 
 # The paper's values (real UR16e; see ../shared/paper.tex, section "Experiments").
@@ -484,7 +484,7 @@ def _common_grid(a, b) -> tuple[np.ndarray, np.ndarray]:
 
 
 # The largest rigid shift of a removal map against the reference the shifted depth error
-# searches (sim/removal.shifted_difference): the held-out plates move by up to ~5 mm, and the
+# searches (sim/removal.shift_rms): the held-out plates move by up to ~5 mm, and the
 # force PI's lag along the path adds ~4 mm.
 ALIGN_SHIFT_M = 0.01
 # The controller whose best shift is the environment's (removal_summary): the nominal skill.
@@ -516,7 +516,7 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
     ref_path = next((layout.root / r for r in REMOVAL_REFERENCES if (layout.root / r).is_file()), None)
     ref = load_removal(ref_path) if ref_path is not None else None
     per_env: dict = {}
-    maps: dict = {}  # (env, controller) -> (depth, reference depth, rms of the reference)
+    maps: dict = {}  # (env, controller) -> (relative RMS by shift + k, its best shift, cell)
     for path in paths:
         env, controller = path.parent.parent.name, path.parent.name
         mpath = path.with_name("metrics.json")
@@ -525,19 +525,19 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
         if missing:
             raise InputError(mpath, f"no {', '.join(missing)} beside {path.name} (an unfinished evaluation?)")
         row = {name: m[key] for name, key in REMOVAL_METRICS.items()}
-        for k in ("depth_error_rel", "depth_error_env_shifted_rel", "env_shift_mm"):
-            row[k] = None
-        row["depth_error_shifted_rel"] = row["shift_mm"] = None
+        row.update(dict.fromkeys(("depth_error_rel", "depth_error_env_shifted_rel", "env_shift_mm")))
+        row.update(dict.fromkeys(("depth_error_shifted_rel", "shift_mm")))
         if ref is not None:
             grid = load_removal(path).grid
             d, d_ref = _common_grid(grid, ref.grid)
             rms_ref = float(np.sqrt(np.mean(d_ref**2)))
             if rms_ref > 0:
                 row["depth_error_rel"] = float(np.sqrt(np.mean((d - d_ref) ** 2)) / rms_ref)
-                rms, shift = shifted_difference(d, d_ref, int(round(ALIGN_SHIFT_M / grid.cell)))
-                row["depth_error_shifted_rel"] = rms / rms_ref
+                k = int(round(ALIGN_SHIFT_M / grid.cell))
+                rms = shift_rms(d, d_ref, k) / rms_ref  # (2 k + 1, 2 k + 1), by shift + k
+                row["depth_error_shifted_rel"], shift = best_shift(rms)
                 row["shift_mm"] = [1e3 * grid.cell * v for v in shift]
-                maps[env, controller] = (d, d_ref, rms_ref, grid.cell, shift)
+                maps[env, controller] = (rms, shift, grid.cell)
         per_env.setdefault(env, {})[controller] = row
     # One shift per environment, the same for every controller: the one that fits the nominal
     # skill's ("none") track onto the reference, i.e. the plate's offset under the path. A
@@ -545,12 +545,13 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
     for env, rows in per_env.items():
         if (env, ENV_SHIFT_CONTROLLER) not in maps:
             continue
-        env_shift = maps[env, ENV_SHIFT_CONTROLLER][4]
+        _, (i, j), cell = maps[env, ENV_SHIFT_CONTROLLER]
         for controller, row in rows.items():
             if (env, controller) in maps:
-                d, d_ref, rms_ref, cell, _ = maps[env, controller]
-                row["depth_error_env_shifted_rel"] = difference_at_shift(d, d_ref, env_shift) / rms_ref
-                row["env_shift_mm"] = [1e3 * cell * v for v in env_shift]
+                rms = maps[env, controller][0]
+                k = rms.shape[0] // 2  # one grid, one k
+                row["depth_error_env_shifted_rel"] = float(rms[i + k, j + k])
+                row["env_shift_mm"] = [1e3 * cell * i, 1e3 * cell * j]
     mean = {}
     for c in CONTROLLERS:
         rows = [per_env[e][c] for e in per_env if c in per_env[e]]

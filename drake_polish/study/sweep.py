@@ -105,12 +105,22 @@ def point_config(point: SweepPoint, config: SweepConfig) -> ReproduceConfig:
     return c
 
 
-def run_sweep(config: SweepConfig, out, log=_print) -> dict:
-    """Every point's reproduction and seeds, then OUT/sweep.{json,md,png}; returns the table."""
-    out = Path(out)
+def validate_sweep(config: SweepConfig) -> None:
+    """An InputError naming the option for an unknown point, a negative training seed (a
+    generator's seed) or no worker."""
     unknown = [p for p in config.points if p not in SWEEP_POINTS]
     if unknown:
         raise InputError("--points", f"unknown sweep point(s) {unknown}; known: {sorted(SWEEP_POINTS)}")
+    if any(seed < 0 for seed in config.seeds):
+        raise InputError("--seeds", f"training seeds must be >= 0 (got {' '.join(map(str, config.seeds))})")
+    if config.workers < 1:
+        raise InputError("--workers", f"must be >= 1 (got {config.workers})")
+
+
+def run_sweep(config: SweepConfig, out, log=_print) -> dict:
+    """Every point's reproduction and seeds, then OUT/sweep.{json,md,png}; returns the table."""
+    out = Path(out)
+    validate_sweep(config)
     for name in config.points:
         point = SWEEP_POINTS[name]
         run = out / name

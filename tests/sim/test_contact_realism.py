@@ -10,7 +10,6 @@ from drake_polish.sim.contact_realism import (
     butterworth,
     lowpass,
     mount_parameters,
-    noise_gain,
 )
 from drake_polish.sim.physics import add_polishing_physics
 from drake_polish.sim.systems.ft_sensor import raw_reading
@@ -43,14 +42,15 @@ def test_mount_runout_and_filter_wiring():
 def test_butterworth_unit_dc_gain_and_noise_filter_std():
     """The noise's samples carry the configured std per channel whatever the plant step (the
     filter colours it: its lag-one correlation is the filter's), and the normalising gain is
-    noise_gain's (the impulse response's energy)."""
+    the impulse response's energy sqrt(sum h_i^2)."""
     A, B, C, D = butterworth(2, 15.0, 0.001)
     dc = C @ np.linalg.solve(np.eye(2) - A, B) + D
     assert abs(dc[0, 0] - 1.0) < 1e-12
     sigma = np.array([0.03, 0.03, 0.05, 0.002, 0.002, 0.003])
     for dt in (0.0005, 0.001, 0.002):
         nf = NoiseFilter(2, 18.0, dt, 0.02, sigma)
-        assert nf.gain == pytest.approx(noise_gain(2, 18.0, dt), rel=1e-6)
+        h = lowpass(np.eye(1, 20000, 0)[0], 2, 18.0, dt, at_rest=False)  # the impulse response
+        assert nf.gain == pytest.approx(np.sqrt(np.sum(h * h)), rel=1e-6)
         rng = np.random.default_rng(0)
         x = nf.initial_state(rng)
         ys = []
@@ -59,7 +59,6 @@ def test_butterworth_unit_dc_gain_and_noise_filter_std():
             ys.append(y)
         ys = np.array(ys)
         np.testing.assert_allclose(ys.std(axis=0) / sigma, 1.0, atol=0.03)
-        h = lowpass(np.eye(1, 20000, 0)[0], 2, 18.0, dt, at_rest=False)  # the impulse response
         N = int(round(0.02 / dt))
         rho = np.sum(h[:-N] * h[N:]) / np.sum(h * h)
         z = ys / sigma

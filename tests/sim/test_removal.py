@@ -204,19 +204,20 @@ def test_shifted_difference_against_every_shift():
     assert shift == brute[1] and abs(rms - brute[0]) < 1e-9
 
 
-def test_difference_at_shift_is_the_brute_force_rms_at_that_shift():
-    """difference_at_shift against shifting the zero-padded map by hand, at shifts of either
-    sign; at shifted_difference's own shift it gives shifted_difference's RMS."""
-    from drake_polish.sim.removal import difference_at_shift, shifted_difference
+def test_shift_rms_is_the_brute_force_rms_at_each_shift():
+    """shift_rms against shifting the zero-padded map by hand, at shifts of either sign; at
+    shifted_difference's own shift it gives shifted_difference's RMS."""
+    from drake_polish.sim.removal import shift_rms, shifted_difference
 
     rng = np.random.default_rng(5)
     ref = rng.random((30, 40))
     depth = rng.random((30, 40))
     k = 5
     a, b = np.pad(depth, k), np.pad(ref, k)
+    rms = shift_rms(depth, ref, k)
     for i, j in ((0, 0), (2, -3), (-4, 1), (5, 5)):
         moved = np.roll(np.roll(a, i, axis=0), j, axis=1)
         expected = float(np.sqrt(np.sum((moved - b) ** 2) / depth.size))
-        assert difference_at_shift(depth, ref, (i, j)) == pytest.approx(expected, rel=1e-12)
-    rms, shift = shifted_difference(depth, ref, k)
-    assert difference_at_shift(depth, ref, shift) == pytest.approx(rms, rel=1e-9)
+        assert rms[i + k, j + k] == pytest.approx(expected, rel=1e-12)
+    best, shift = shifted_difference(depth, ref, k)
+    assert rms[shift[0] + k, shift[1] + k] == pytest.approx(best, rel=1e-9)

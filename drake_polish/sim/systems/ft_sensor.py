@@ -20,6 +20,7 @@ from drake_polish.sim.wrench import (
     shift_wrench,
     spatial_force_to_wrench,
     wrench_of_force_at_point,
+    wrench_to_spatial_force_vector,
 )
 
 
@@ -35,15 +36,14 @@ def raw_reading(F_CJc_Jc: SpatialForce) -> np.ndarray:
     return -spatial_force_to_wrench(F_CJc_Jc)
 
 
-def tool_weight_at_sensor(R_WS, p_WS, tool_masses, p_WCm, g_W) -> np.ndarray:
+def tool_weight_at_sensor(tool_masses, p_SCm, g_S) -> np.ndarray:
     """The tool's weight as the sensor carries it, [f; tau] (6,) about So in S: what taring
     and the payload's gravity compensation remove (as a UR controller does with its payload
-    setting). R_WS (3, 3), p_WS (3,): the sensor frame in W; tool_masses (n,); p_WCm (n, 3)
-    the tool bodies' centres of mass in W; g_W (3,)."""
-    R_SW = np.asarray(R_WS).T
+    setting), and what the weld holds at rest (static_reaction). tool_masses (n,); p_SCm
+    (n, 3) the tool bodies' centres of mass from So, in S; g_S (3,) gravity in S."""
     w = np.zeros(6)
-    for m, p_WCm_b in zip(tool_masses, p_WCm):
-        w += wrench_of_force_at_point(R_SW @ (m * g_W), R_SW @ (p_WCm_b - p_WS))
+    for m, p in zip(tool_masses, p_SCm):
+        w += wrench_of_force_at_point(m * g_S, p)
     return w
 
 
@@ -275,13 +275,10 @@ def static_reaction(station) -> np.ndarray:
     R_WTc = X_WB.rotation() @ station.X_BS_nominal.rotation() @ RotationMatrix.MakeXRotation(np.pi)
     R_WJc = (R_WTc @ (X_WTc.rotation().inverse() @ X_WJc.rotation())).matrix()
     g_Jc = R_WJc.T @ plant.gravity_field().gravity_vector()
-    weight = np.zeros(6)  # [f; tau] about Jc, in Jc
-    for body in station.tool_bodies:
-        M = body.default_spatial_inertia()
-        weight += wrench_of_force_at_point(
-            M.get_mass() * g_Jc, X_WJc.inverse() @ (body.EvalPoseInWorld(ctx) @ M.get_com())
-        )
-    return -np.concatenate([weight[3:], weight[:3]])  # the weld holds it: -weight, as [tau; f]
+    inertias = [body.default_spatial_inertia() for body in station.tool_bodies]
+    p_JcCm = [X_WJc.inverse() @ (b.EvalPoseInWorld(ctx) @ M.get_com()) for b, M in zip(station.tool_bodies, inertias)]
+    weight = tool_weight_at_sensor([M.get_mass() for M in inertias], p_JcCm, g_Jc)
+    return -wrench_to_spatial_force_vector(weight)  # the weld holds it: -weight, as [tau; f]
 
 
 def ft_joint_ordinal(station) -> int:
@@ -428,6 +425,7 @@ class FtSensor(LeafSystem):
             if self._filtered:
                 x0.append(self._noise.initial_state(np.random.default_rng([self._seed, 2**31])))
                 self._noise_state = self.DeclareDiscreteState(x0[2])
+            self._state_groups = [self._state, self._reading_state] + ([self._noise_state] if self._filtered else [])
             x0 = np.concatenate(x0)
             # An unrestricted update, as the plant's own step (a discrete plant with sampled
             # output ports steps in an unrestricted update, which Drake applies before the
@@ -518,7 +516,9 @@ class FtSensor(LeafSystem):
         move with the arm, slowly next to the filter: applied to the filtered reading as to
         the raw one."""
         R_WS, p_WS, R_WB, p_WTc, p_WCm = self._frames(context)
-        w_So_S = np.asarray(raw_So_S, float) - tool_weight_at_sensor(R_WS, p_WS, self._masses, p_WCm, self._g_W)
+        R_SW = R_WS.T
+        p_SCm = [R_SW @ (p - p_WS) for p in p_WCm]
+        w_So_S = np.asarray(raw_So_S, float) - tool_weight_at_sensor(self._masses, p_SCm, R_SW @ self._g_W)
         return np.concatenate([sensor_reading_at_tcp(w_So_S, R_WS, p_WS, R_WB, p_WTc), w_So_S])
 
     def _frames(self, context):
@@ -555,7 +555,7 @@ class FtSensor(LeafSystem):
         the reading its predecessor ended on, which the fresh plant cannot give before its first
         step. The sample gets this sensor's own noise and faults, as any other."""
         states = self._sample(self._states(context), context, np.asarray(signal, float))
-        for index, x in zip(self._state_indices(), states):
+        for index, x in zip(self._state_groups, states):
             context.get_mutable_discrete_state(index).SetFromVector(x)
 
     def _direct(self, context) -> np.ndarray:
@@ -570,12 +570,9 @@ class FtSensor(LeafSystem):
     def _latest(self, context) -> np.ndarray:
         return self._sample_cache.Eval(context)
 
-    def _state_indices(self) -> list:
-        return [self._state, self._reading_state] + ([self._noise_state] if self._filtered else [])
-
     def _states(self, context) -> list:
         """[SensorFaults' vector, the last good [F_Tc_B; F_So_S], the filtered noise's state]."""
-        return [context.get_discrete_state(i).value() for i in self._state_indices()]
+        return [context.get_discrete_state(i).value() for i in self._state_groups]
 
     def _sample(self, states, context, signal: np.ndarray | None) -> list:
         """The states after the sample due at the context's time reads `signal` (None: no
@@ -603,7 +600,7 @@ class FtSensor(LeafSystem):
     def _update_sample(self, context, state):
         latest = self._latest(context)
         offset = 0
-        for index in self._state_indices():
+        for index in self._state_groups:
             v = state.get_mutable_discrete_state().get_mutable_vector(index)
             v.SetFromVector(latest[offset : offset + v.size()])
             offset += v.size()
