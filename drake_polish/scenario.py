@@ -32,6 +32,22 @@ from drake_polish.fileio import write_text
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 SCENARIOS_DIR = MODELS_DIR / "scenarios"
 NOMINAL_SCENARIO = SCENARIOS_DIR / "nominal.yaml"
+# A packaged scenario named by URL (as Drake names the package's models), so that a run
+# directory recording it holds no path of the checkout it ran in and resumes from any other.
+PACKAGE_URL = "package://drake_polish/"
+
+
+def packaged_scenario_url(name: str) -> str:
+    """The URL of the packaged scenario `name` (e.g. "realistic.yaml")."""
+    return f"{PACKAGE_URL}{SCENARIOS_DIR.relative_to(MODELS_DIR).as_posix()}/{name}"
+
+
+def scenario_path(filename: str | os.PathLike) -> Path:
+    """The file of a scenario given as a path or as a package://drake_polish/ URL."""
+    name = os.fspath(filename)
+    if name.startswith(PACKAGE_URL):
+        return MODELS_DIR / name[len(PACKAGE_URL) :]
+    return Path(name)
 
 
 @dataclass
@@ -342,7 +358,7 @@ def load_scenario(
     """
     result = defaults if defaults is not None else Scenario()
     if filename is not None:
-        path = Path(filename)
+        path = scenario_path(filename)
         if not path.is_file():
             raise InputError(path, "no such scenario file")
         result = _load_typed(path, path.read_text(), result)

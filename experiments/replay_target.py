@@ -58,7 +58,7 @@ def replay(path: str, scales, duration=None) -> list[dict]:
         if not sidecar.get(key):
             raise InputError(Path(path).with_suffix(".json"), f"has no '{key}': not a simulated episode")
     env = load_scenario(data=sidecar["scenario"])
-    skill = translated_skill(load_skill(sidecar["skill"]), plate_offset_B(env, sidecar.get("path_offset") or (0, 0)))
+    skill = translated_skill(load_skill(episode.skill_dir), plate_offset_B(env, sidecar.get("path_offset") or (0, 0)))
     if duration is None:
         duration = sidecar.get("duration")
     rows = []

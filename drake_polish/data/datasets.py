@@ -12,7 +12,8 @@ Training episode (``episode_NNNN.npz`` + ``episode_NNNN.json``), the feedback mo
     C   (n, 3)  target position coupling term (units of the transformation system's
                 right-hand side: m/s^2 scaled by tau^2, as the forcing term)
     sidecar {"format": "drake_polish.episode", "version": 1, "seed", "dataset",
-             "perturbation": {...}, "scenario": "<yaml>", "skill": "<path>", ...extra keys}
+             "perturbation": {...}, "scenario": "<yaml>",
+             "skill": "<path from the episode's directory>", ...extra keys}
 
 Demonstration record (``demo_NNNN.npz`` + ``demo_NNNN.json``), a (simulated or real)
 demonstration of the polishing skill:
@@ -134,9 +135,16 @@ class TrainingEpisode(_ArraysEqual):
     dataset: int = 0
     perturbation: dict = field(default_factory=dict)
     scenario: str = ""
-    skill: str = ""
+    skill: str = ""  # the skill's directory, from the episode's directory (or absolute)
     extra: dict = field(default_factory=dict)
     path: Path | None = field(default=None, compare=False)  # where it was loaded from
+
+    @property
+    def skill_dir(self) -> Path | None:
+        """The skill's directory of a loaded episode (None if it records none)."""
+        if not self.skill:
+            return None
+        return Path(self.path).parent / self.skill if self.path is not None else Path(self.skill)
 
     def metadata(self) -> dict:
         meta = dict(self.extra)

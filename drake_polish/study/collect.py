@@ -86,6 +86,12 @@ class EpisodeSpec:
     def demonstration_path(self) -> Path:
         return Path(self.out_dir) / DEMONSTRATIONS_SUBDIR / ds.demonstration_filename(self.index)
 
+    @property
+    def skill_reference(self) -> str:
+        """The skill as the episode records it: its path from the episode's directory, so that
+        a run directory moved or checked out elsewhere with its skill still matches."""
+        return os.path.relpath(self.skill_dir, self.out_dir)
+
     def with_perturbation(self, perturbation) -> "EpisodeSpec":
         """The same episode in another environment (a PerturbationConfig): for hand-picked
         environments such as "plate 1 mm higher"."""
@@ -257,7 +263,7 @@ def compute_episode(spec: EpisodeSpec) -> EpisodeResult:
         dataset=spec.dataset,
         perturbation=spec.perturbation,
         scenario=spec.scenario_yaml,
-        skill=spec.skill_dir,
+        skill=spec.skill_reference,
         extra=extra,
     )
     record = to_record(
@@ -318,10 +324,15 @@ def check_finished(spec: EpisodeSpec) -> bool:
         "perturbation": spec.perturbation,
         "path_offset": [float(v) for v in spec.path_offset],
         "duration": spec.duration,
-        "skill": spec.skill_dir,
+        "skill": spec.skill_reference,
         "scenario": spec.scenario_yaml,
     }
     theirs = {k: meta.get(k) for k in mine}
+    # An absolute path (episodes written before the skill was recorded relative) names the
+    # same skill if it resolves to it.
+    same_skill = Path(spec.out_dir, str(theirs["skill"])).resolve() == Path(spec.skill_dir).resolve()
+    if theirs["skill"] is not None and same_skill:
+        theirs["skill"] = mine["skill"]
     if theirs != json.loads(json.dumps(mine)):
         diff = [k for k in mine if theirs[k] != json.loads(json.dumps(mine[k]))]
         raise InputError(
@@ -528,7 +539,7 @@ def write_collection_info(
             "version": 1,
             "config": to_jsonable(config),
             "scenario": scenario_to_yaml(scenario),
-            "skill": str(Path(skill_dir).resolve()),
+            "skill": os.path.relpath(skill_dir, Path(path).parent),
             "command": list(argv) if argv is not None else None,
         },
     )

@@ -37,7 +37,7 @@ from drake_polish.feedback.config import ExperimentalTrainingConfig, FeedbackCon
 from drake_polish.feedback.inference import load_feedback
 from drake_polish.feedback.training import train
 from drake_polish.fileio import to_jsonable, write_json
-from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario
+from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario, scenario_to_yaml
 from drake_polish.sim import closed_loop, demonstrator
 from drake_polish.study import collect
 from drake_polish.study.collect import open_executor
@@ -48,6 +48,7 @@ from drake_polish.study.layout import (
     RunLayout,
     dataset_config,
     env_scenario,
+    load_config,
     held_out_environments,
     save_config,
     training_seeds,
@@ -92,18 +93,27 @@ def prepare(config: ReproduceConfig, out) -> tuple:
     scenario = load_scenario(filename=config.scenario or NOMINAL_SCENARIO)
     for data in config.scenario_overrides:
         scenario = load_scenario(data=data, defaults=scenario)
-    if layout.config.is_file():
-        before = layout.config.read_text()
-        if before != yaml_dump_typed(config):
-            raise InputError(
-                layout.config,
-                "this run directory holds a different reproduction "
-                "(other settings); use another --out or the same options",
-            )
+    if layout.config.is_file() and not _same_reproduction(layout, config, scenario):
+        raise InputError(
+            layout.config,
+            "this run directory holds a different reproduction "
+            "(other settings); use another --out or the same options",
+        )
     layout.root.mkdir(parents=True, exist_ok=True)
     save_config(config, layout.config)
     save_scenario(scenario, layout.scenario)
     return layout, scenario
+
+
+def _same_reproduction(layout: RunLayout, config: ReproduceConfig, scenario) -> bool:
+    """True if the run directory's reproduce.yaml is `config` but perhaps for where the
+    scenario file was found (another checkout, another working directory), and the scenario
+    itself, overrides applied, is the run's scenario.yaml (a scenario file edited between two
+    runs is another reproduction)."""
+    before = load_config(layout.config)
+    before.scenario = config.scenario
+    same_scenario = not layout.scenario.is_file() or layout.scenario.read_text() == scenario_to_yaml(scenario)
+    return yaml_dump_typed(before) == yaml_dump_typed(config) and same_scenario
 
 
 def stage_demonstrate(config: ReproduceConfig, layout: RunLayout, scenario, log=_print):

@@ -25,7 +25,7 @@ import numpy as np
 
 from drake_polish.errors import InputError
 from drake_polish.fileio import read_json, write_json, write_text
-from drake_polish.scenario import NOMINAL_SCENARIO
+from drake_polish.scenario import packaged_scenario_url
 from drake_polish.study.ablation import run_ablation
 from drake_polish.study.layout import ARCHS, CONTROLLERS, ReproduceConfig, RunLayout, load_config
 from drake_polish.study.reproduce import _print, reproduce
@@ -99,7 +99,7 @@ def point_config(point: SweepPoint, config: SweepConfig) -> ReproduceConfig:
     c = ReproduceConfig.quick_settings() if config.quick else ReproduceConfig.full_settings()
     for data in config.config_set:
         c = load_config(data=data, defaults=c)
-    c.scenario = str(NOMINAL_SCENARIO.parent / point.scenario)
+    c.scenario = packaged_scenario_url(point.scenario)
     c.scenario_overrides = list(point.overrides)
     c.workers = config.workers
     return c

@@ -49,7 +49,7 @@ def fake_compute(spec: collect.EpisodeSpec) -> collect.EpisodeResult:
         dataset=spec.dataset,
         perturbation=spec.perturbation,
         scenario=spec.scenario_yaml,
-        skill=spec.skill_dir,
+        skill=spec.skill_reference,
         extra=spec.sidecar_extra(),
     )
     q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
@@ -237,6 +237,26 @@ def test_resume_skips_finished_and_refuses_a_different_collection(tmp_path):
     with pytest.raises(InputError, match=r"different collection \(other scenario\)"):
         collect.run_collection(other, compute=fake_compute, progress=False)
     assert all(tmp_path.joinpath(n).stat().st_mtime_ns == m for n, m in before.items())
+
+
+def test_a_collection_moved_with_its_skill_resumes(tmp_path):
+    """A run directory checked out or copied elsewhere (its skill beside it) resumes: the
+    episodes record the skill by its path from their directory, never an absolute one."""
+    first, moved = tmp_path / "checkout_a" / "run", tmp_path / "checkout_b" / "run"
+    shutil.copytree(fake_skill_dir(), first / "skill")
+    specs = specs_for(first / "dataset1", episodes=3, skill=first / "skill")
+    assert collect.run_collection(specs[:2], compute=fake_compute, workers=1, progress=False).written == 2
+    sidecars = [p.read_text() for p in (first / "dataset1").glob("episode_*.json")]
+    assert len(sidecars) == 2 and not any(str(tmp_path) in text for text in sidecars)
+    shutil.move(first, moved)
+    again = collect.run_collection(
+        specs_for(moved / "dataset1", episodes=3, skill=moved / "skill"), compute=fake_compute, workers=1, progress=False
+    )
+    assert (again.skipped, again.written) == (2, 1)
+    # Another skill is still another collection.
+    shutil.copytree(fake_skill_dir(), moved / "other_skill")
+    with pytest.raises(InputError, match=r"different collection \(other skill\)"):
+        collect.run_collection(specs_for(moved / "dataset1", episodes=3, skill=moved / "other_skill"), progress=False)
 
 
 def test_a_failed_episode_is_reported_and_the_others_finish(tmp_path):

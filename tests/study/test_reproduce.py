@@ -21,6 +21,7 @@ from drake_polish.study.layout import (
     save_config,
     training_seeds,
 )
+from drake_polish.scenario import NOMINAL_SCENARIO
 from drake_polish.study.reproduce import prepare
 
 pytestmark = pytest.mark.slow  # the whole reproduction pipeline and its configs' runs
@@ -70,6 +71,22 @@ def test_prepare_refuses_a_different_run(tmp_path):
     with pytest.raises(InputError, match="different reproduction"):
         prepare(ReproduceConfig(epochs=6), tmp_path / "run")
     assert (tmp_path / "run" / "scenario.yaml").is_file()
+
+
+def test_prepare_resumes_a_run_whose_scenario_file_moved(tmp_path):
+    """The same scenario found at another path (another checkout) resumes the run; another
+    scenario there is another reproduction."""
+    for name, text in (("a", NOMINAL_SCENARIO.read_text()), ("b", NOMINAL_SCENARIO.read_text())):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "nominal.yaml").write_text(text)
+    prepare(ReproduceConfig(epochs=5, scenario=str(tmp_path / "a" / "nominal.yaml")), tmp_path / "run")
+    prepare(ReproduceConfig(epochs=5, scenario=str(tmp_path / "b" / "nominal.yaml")), tmp_path / "run")
+    assert load_config(tmp_path / "run" / "reproduce.yaml").scenario == str(tmp_path / "b" / "nominal.yaml")
+    (tmp_path / "b" / "nominal.yaml").write_text((NOMINAL_SCENARIO.parent / "realistic.yaml").read_text())
+    with pytest.raises(InputError, match="different reproduction"):
+        prepare(ReproduceConfig(epochs=5, scenario=str(tmp_path / "b" / "nominal.yaml")), tmp_path / "run")
+    with pytest.raises(InputError, match="different reproduction"):  # other settings, same scenario
+        prepare(ReproduceConfig(epochs=6, scenario=str(tmp_path / "a" / "nominal.yaml")), tmp_path / "run")
 
 
 def _pieces_missing():
