@@ -48,8 +48,8 @@ from drake_polish.study.layout import (
     RunLayout,
     dataset_config,
     env_scenario,
-    load_config,
     held_out_environments,
+    load_config,
     save_config,
     training_seeds,
     validate_config,
@@ -96,8 +96,7 @@ def prepare(config: ReproduceConfig, out) -> tuple:
     if layout.config.is_file() and not _same_reproduction(layout, config, scenario):
         raise InputError(
             layout.config,
-            "this run directory holds a different reproduction "
-            "(other settings); use another --out or the same options",
+            "this run directory holds a different reproduction (other settings); use another --out or the same options",
         )
     layout.root.mkdir(parents=True, exist_ok=True)
     save_config(config, layout.config)

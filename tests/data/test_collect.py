@@ -250,7 +250,10 @@ def test_a_collection_moved_with_its_skill_resumes(tmp_path):
     assert len(sidecars) == 2 and not any(str(tmp_path) in text for text in sidecars)
     shutil.move(first, moved)
     again = collect.run_collection(
-        specs_for(moved / "dataset1", episodes=3, skill=moved / "skill"), compute=fake_compute, workers=1, progress=False
+        specs_for(moved / "dataset1", episodes=3, skill=moved / "skill"),
+        compute=fake_compute,
+        workers=1,
+        progress=False,
     )
     assert (again.skipped, again.written) == (2, 1)
     # Another skill is still another collection.

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from drake_polish.errors import InputError
+from drake_polish.scenario import NOMINAL_SCENARIO
 from drake_polish.study.layout import (
     CONTROLLERS,
     DATASETS,
@@ -21,7 +22,6 @@ from drake_polish.study.layout import (
     save_config,
     training_seeds,
 )
-from drake_polish.scenario import NOMINAL_SCENARIO
 from drake_polish.study.reproduce import prepare
 
 pytestmark = pytest.mark.slow  # the whole reproduction pipeline and its configs' runs

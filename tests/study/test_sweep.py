@@ -3,7 +3,6 @@ scenarios, and one tiny point runs end to end through the command line."""
 
 import json
 import math
-
 from pathlib import Path
 
 import numpy as np
