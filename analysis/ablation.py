@@ -4,7 +4,7 @@ seeds and run them on a reproduction's held-out environments.
     .venv/bin/python analysis/ablation.py runs/full --out runs/full/ablation/seeds \
         [--data runs/full/dataset1 [more episode directories ...]] [--archs pmnn pmdrnn] \
         [--seeds 0 1 2] [--set "{grad_clip: 0.0}"] [--scenario-set "skill: {coupling_delay_samples: 2}"] \
-        [--workers 2]
+        [--workers 2 | --scheduler tcp://HOST:8786]
 
 For a `drake-polish reproduce` run directory (its skill/, scenario.yaml, eval/<env>/
 scenario.yaml): trains every arch on the episodes of --data (default RUN/dataset1, the
@@ -29,6 +29,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from drake_polish.commands import add_scheduler_argument
 from drake_polish.errors import exit_code
 from drake_polish.study.ablation import run_ablation
 from drake_polish.study.layout import ARCHS
@@ -59,6 +60,7 @@ def _main(argv) -> int:
         help="scenario keys as YAML over every held-out environment's scenario, for the evaluation only",
     )
     p.add_argument("--workers", type=int, default=2)
+    add_scheduler_argument(p)
     args = p.parse_args(argv)
     run_ablation(
         args.run,
@@ -69,6 +71,7 @@ def _main(argv) -> int:
         overrides=args.overrides,
         scenario_overrides=args.scenario_overrides,
         workers=args.workers,
+        scheduler=args.scheduler,
     )
     print(args.out / "ablation.md")
     return 0

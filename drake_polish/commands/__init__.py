@@ -24,6 +24,16 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_scheduler_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a Dask scheduler, e.g. tcp://HOST:8786, instead of local processes (its workers need "
+        "drake_polish installed and the run's directories at the same paths)",
+    )
+
+
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
     scenario = load_scenario(filename=args.scenario)
     for data in args.overrides:

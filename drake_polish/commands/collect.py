@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from drake_polish.commands import add_scenario_arguments, scenario_from_args
+from drake_polish.commands import add_scenario_arguments, add_scheduler_argument, scenario_from_args
 
 HELP = (
     "collect training episodes (perturbed environments: nominal skill vs demonstrator) "
@@ -50,13 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=int, default=None, metavar="K", help="local worker processes (default: the number of CPUs)"
     )
-    parser.add_argument(
-        "--scheduler",
-        default=None,
-        metavar="ADDRESS",
-        help="a Dask scheduler, e.g. tcp://HOST:8786, instead of local processes "
-        "(workers need drake_polish installed and the skill and --out paths)",
-    )
+    add_scheduler_argument(parser)
     parser.add_argument("--out", required=True, metavar="DIR", help="episode directory")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_scenario_arguments(parser)

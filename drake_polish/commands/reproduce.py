@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import time
 
+from drake_polish.commands import add_scheduler_argument
+
 HELP = (
     "reproduce the paper: collect datasets 1 and 2, train PMNN/PMDRNN/linear, evaluate five "
     "controllers on held-out environments, write figures and report"
@@ -36,7 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="YAML",
         help="override scenario keys with a YAML string",
     )
-    parser.add_argument("--workers", type=int, default=None, help="collection processes (default 2)")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local processes for collection, training, evaluation (default 2)"
+    )
+    add_scheduler_argument(parser)
     parser.add_argument(
         "--meshcat-html",
         default=None,
@@ -60,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None:
         config.workers = args.workers
     start = time.perf_counter()
-    report = reproduce(config, args.out, meshcat_html=args.meshcat_html)
+    report = reproduce(config, args.out, meshcat_html=args.meshcat_html, scheduler=args.scheduler)
     rm = report["force_rmse_n"]
     print(
         "training error (final): "

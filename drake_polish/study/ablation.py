@@ -27,6 +27,7 @@ from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.scenario import load_scenario, save_scenario
 from drake_polish.study.layout import RunLayout
 from drake_polish.study.reproduce import EvalJob, TrainJob, _run_jobs, evaluate_one, paper_training_config, train_one
+from drake_polish.study.tasks import Backend
 
 CONFIG_FILE = "ablation_config.json"  # what OUT's variant was made with (check_variant)
 
@@ -45,13 +46,15 @@ def run_ablation(
     scenario_overrides: str = "",
     workers: int = 2,
     log=_stderr,
+    scheduler=None,
 ) -> dict:
     """Trains every arch on the episodes of `data` (episode directories; default the run's
     closed-loop dataset) once per training seed (the seed of the split, the initialisation and
     the batches), as the run trained them (the paper's settings and the run's epochs) with
     `overrides` (TrainingConfig keys as YAML) over them, and evaluates each model on each of the
     run's held-out environments; `scenario_overrides` (scenario YAML) applies over every
-    environment's scenario for the evaluation only (OUT/scenarios/<env>.yaml). Returns
+    environment's scenario for the evaluation only (OUT/scenarios/<env>.yaml). The jobs run in
+    `workers` local processes or on the Dask `scheduler` (study/tasks.py). Returns
     {"meta", "summary"} as written to OUT/ablation.json."""
     run, out = Path(run), Path(out)
     layout = RunLayout(run)
@@ -80,7 +83,15 @@ def run_ablation(
             if not (model.is_file() and history.is_file()):
                 config = dataclasses.replace(base, seed=seed, model=dataclasses.replace(base.model, arch=arch))
                 validate_training_config(config, "--set")
-                train_jobs.append(TrainJob(config, tuple(data), str(model), str(history), f"{arch} seed {seed}"))
+                train_jobs.append(
+                    TrainJob(
+                        config,
+                        tuple(str(Path(p).resolve()) for p in data),
+                        str(model.resolve()),
+                        str(history.resolve()),
+                        f"{arch} seed {seed}",
+                    )
+                )
             for env in envs:
                 e = d / "eval" / env.parent.name / arch
                 if not (e / "metrics.json").is_file():
@@ -88,15 +99,23 @@ def run_ablation(
                         EvalJob(
                             env_id=env.parent.name,
                             controller=arch,
-                            scenario=str(env_files[env.parent.name]),
-                            skill=str(run / "skill"),
-                            model=str(model),
-                            log=str(e / "log.npz"),
-                            metrics=str(e / "metrics.json"),
+                            scenario=str(env_files[env.parent.name].resolve()),
+                            skill=str((run / "skill").resolve()),
+                            model=str(model.resolve()),
+                            log=str((e / "log.npz").resolve()),
+                            metrics=str((e / "metrics.json").resolve()),
                         )
                     )
-    _run_jobs(train_one, train_jobs, workers, log, lambda j: f"trained {j.label}")
-    _run_jobs(evaluate_one, eval_jobs, workers, log, lambda j: f"evaluated {j.model} on {j.env_id}")
+    backend = Backend(workers, scheduler)
+    _run_jobs(train_one, train_jobs, backend, log, lambda j: f"trained {j.label}", "train")
+    _run_jobs(
+        evaluate_one,
+        eval_jobs,
+        backend,
+        log,
+        lambda j: f"evaluated {Path(j.model).relative_to(out.resolve())} on {j.env_id}",
+        "evaluate",
+    )
     results: dict = {}
     for seed in seeds:
         d = out / f"seed_{seed}"

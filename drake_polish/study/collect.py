@@ -19,27 +19,24 @@ any Dask worker (which needs drake_polish installed, and the skill directory at 
 the driver writes each result as it arrives. `collect_episode(spec) -> Path` is the same plus
 the write, for running a single episode by hand.
 
-`run_collection` takes any `concurrent.futures.Executor`-shaped back end through ONE code
-path: a local process pool by default, `dask.distributed.Client(address).get_executor()` with
-a scheduler address. Finished episodes (npz + json sidecar) are skipped on a re-run, so a
-crash or Ctrl-C loses at most the episodes in flight; a failing episode is reported with its
-seed and the others go on.
+`run_collection` runs the episodes on the study's task runner (study/tasks.py): a local
+process pool or a Dask cluster with a scheduler address. Finished episodes (npz + json
+sidecar) are skipped on a re-run, so a crash, SIGTERM or Ctrl-C loses at most the episodes in
+flight; a failing episode is reported with its seed and the others go on.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import contextlib
 import dataclasses
 import json
-import multiprocessing
 import os
 import sys
 import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from tqdm import tqdm
@@ -52,6 +49,7 @@ from drake_polish.fileio import to_jsonable, write_json
 from drake_polish.scenario import Scenario, load_scenario, scenario_to_yaml
 from drake_polish.sim.closed_loop import simulate_polishing
 from drake_polish.sim.demonstrator import run_demonstration, to_record
+from drake_polish.study.tasks import Backend, Task, run_tasks
 
 DEMONSTRATIONS_SUBDIR = "demonstrations"
 SUMMARY_FILE = "collect_summary.json"
@@ -344,35 +342,7 @@ def check_finished(spec: EpisodeSpec) -> bool:
 
 
 # ---------------------------------------------------------------------------------------
-# The executor plumbing
-
-
-@contextlib.contextmanager
-def open_executor(workers: int = 1, scheduler=None) -> Iterator[cf.Executor]:
-    """A concurrent.futures Executor: a local process pool, or a Dask cluster's executor.
-
-    `scheduler` is a Dask scheduler address ("tcp://HOST:PORT") or anything
-    dask.distributed.Client accepts (a LocalCluster); None means a local pool of `workers`
-    processes ("spawn": the simulation stack is not fork-safe with threads running).
-    """
-    if scheduler is None:
-        ctx = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(max_workers=max(1, int(workers)), mp_context=ctx) as executor:
-            yield executor
-        return
-    try:
-        from distributed import Client
-    except ImportError:  # pragma: no cover - depends on the install
-        raise InputError("--scheduler", "needs dask.distributed: pip install 'drake_polish[cluster]'") from None
-    try:
-        client = Client(scheduler, timeout=30)
-    except (OSError, TimeoutError, ValueError) as err:
-        raise InputError("--scheduler", f"cannot connect to {scheduler!r} ({' '.join(str(err).split())})") from None
-    try:
-        # pure=False: two submissions are two runs, never a cached result.
-        yield client.get_executor(pure=False)
-    finally:
-        client.close()
+# Running a collection
 
 
 @dataclass
@@ -440,78 +410,57 @@ def run_collection(
     not started, keeps everything written, writes the summary and re-raises. `report`, if
     given, receives the summary's text at the end (also after an interrupt).
     """
-    summary = CollectSummary(
-        requested=len(specs), backend=f"dask {scheduler}" if scheduler is not None else f"{workers} local worker(s)"
-    )
-    pending = []
+    backend = Backend(workers=workers, scheduler=scheduler)
+    summary = CollectSummary(requested=len(specs), backend=backend.describe())
+    tasks = []
     for spec in specs:
-        if check_finished(spec):
-            summary.skipped += 1
-        else:
-            pending.append(spec)
-    for out_dir in {Path(s.out_dir) for s in pending}:
+        finished = check_finished(spec)
+        summary.skipped += finished
+        tasks.append(Task(str(spec.episode_path), compute, spec, finished=finished))
+    for out_dir in {Path(t.arg.out_dir) for t in tasks if not t.finished}:
         _remove_stale_temporaries(out_dir)
+
+    def write(task: Task, result) -> None:
+        if not isinstance(result, EpisodeResult):
+            raise TypeError(f"episode function returned {type(result).__name__}, not EpisodeResult")
+        write_result(task.arg, result)
+        summary.written += 1
+        summary.episode_wall_s.append(float(result.wall_s))
+        summary.episode_cpu_s.append(float(result.cpu_s))
+
+    def record_failure(task: Task, err: BaseException) -> None:
+        spec = task.arg
+        summary.failures.append(
+            {
+                "index": spec.index,
+                "seed": spec.seed,
+                "error": f"{type(err).__name__}: {err}",
+                "traceback": "".join(traceback.format_exception(err)),
+            }
+        )
+        tqdm.write(f"episode {spec.index} (seed {spec.seed}) failed: {type(err).__name__}: {err}", file=sys.stderr)
+
     start = time.perf_counter()
-    bar = tqdm(
-        total=len(specs),
-        initial=summary.skipped,
-        unit="episode",
-        desc="collect",
-        disable=not progress,
-        file=sys.stderr,
-        dynamic_ncols=True,
-    )
     try:
-        if pending:
-            with open_executor(workers, scheduler) as executor:
-                _run_pending(executor, pending, compute, summary, bar)
+        run_tasks(
+            tasks,
+            backend.capped(len(tasks) - summary.skipped),
+            desc="collect",
+            unit="episode",
+            on_result=write,
+            on_failure=record_failure,
+            progress=progress,
+        )
     except KeyboardInterrupt:
         summary.interrupted = True
         raise
     finally:
-        bar.close()
         summary.elapsed_s = time.perf_counter() - start
         if summary_path is not None:
             write_json(summary_path, summary.as_dict())
         if report is not None:
             report(summary.text())
     return summary
-
-
-def _run_pending(executor: cf.Executor, pending: list[EpisodeSpec], compute, summary: CollectSummary, bar) -> None:
-    futures = {executor.submit(compute, spec): spec for spec in pending}
-    try:
-        for future in cf.as_completed(futures):
-            spec = futures.pop(future)
-            try:
-                result = future.result()
-                if not isinstance(result, EpisodeResult):
-                    raise TypeError(f"episode function returned {type(result).__name__}, not EpisodeResult")
-                write_result(spec, result)
-            except Exception as err:  # noqa: BLE001 - one episode's failure must not stop the others
-                summary.failures.append(
-                    {
-                        "index": spec.index,
-                        "seed": spec.seed,
-                        "error": f"{type(err).__name__}: {err}",
-                        "traceback": "".join(traceback.format_exception(err)),
-                    }
-                )
-                bar.write(f"episode {spec.index} (seed {spec.seed}) failed: {type(err).__name__}: {err}")
-            else:
-                summary.written += 1
-                summary.episode_wall_s.append(float(result.wall_s))
-                summary.episode_cpu_s.append(float(result.cpu_s))
-            bar.update(1)
-    except KeyboardInterrupt:
-        for future in futures:
-            future.cancel()
-        with contextlib.suppress(Exception):
-            if isinstance(executor, cf.ProcessPoolExecutor):
-                executor.shutdown(wait=False, cancel_futures=True)
-            else:
-                executor.shutdown(wait=False)
-        raise
 
 
 def _remove_stale_temporaries(out_dir: Path) -> None:

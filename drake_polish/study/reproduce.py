@@ -17,8 +17,8 @@ varied start and end points cover more of the plate than dataset 2's fixed path)
 
 # No `from __future__ import annotations`: yaml_load_typed reads ReproduceConfig's types.
 
-import concurrent.futures as cf
 import importlib.util
+import os
 import shutil
 import sys
 import time
@@ -40,7 +40,6 @@ from drake_polish.fileio import to_jsonable, write_json
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario, scenario_to_yaml
 from drake_polish.sim import closed_loop, demonstrator
 from drake_polish.study import collect
-from drake_polish.study.collect import open_executor
 from drake_polish.study.layout import (
     ARCHS,
     DATASETS,
@@ -55,6 +54,7 @@ from drake_polish.study.layout import (
     validate_config,
 )
 from drake_polish.study.report import write_report
+from drake_polish.study.tasks import Backend, Task, run_tasks
 
 # ---------------------------------------------------------------------------------------
 # Orchestration
@@ -106,11 +106,12 @@ def prepare(config: ReproduceConfig, out) -> tuple:
 
 def _same_reproduction(layout: RunLayout, config: ReproduceConfig, scenario) -> bool:
     """True if the run directory's reproduce.yaml is `config` but perhaps for where the
-    scenario file was found (another checkout, another working directory), and the scenario
+    scenario file was found (another checkout, another working directory) and the number of
+    workers, and the scenario
     itself, overrides applied, is the run's scenario.yaml (a scenario file edited between two
     runs is another reproduction)."""
     before = load_config(layout.config)
-    before.scenario = config.scenario
+    before.scenario, before.workers = config.scenario, config.workers
     same_scenario = not layout.scenario.is_file() or layout.scenario.read_text() == scenario_to_yaml(scenario)
     return yaml_dump_typed(before) == yaml_dump_typed(config) and same_scenario
 
@@ -151,7 +152,7 @@ def _skill_exists(skill_dir: Path) -> bool:
     return (skill_dir / ARRAYS_FILE).is_file() and (skill_dir / META_FILE).is_file()
 
 
-def stage_collect(config: ReproduceConfig, layout: RunLayout, scenario, log=_print) -> None:
+def stage_collect(config: ReproduceConfig, layout: RunLayout, scenario, log=_print, scheduler=None) -> None:
     """Datasets 1 and 2 under <run>/dataset1, <run>/dataset2 (drake_polish.study.collect), all
     episodes of both in one pool of `workers` processes; finished episodes are skipped."""
     specs = []
@@ -161,13 +162,15 @@ def stage_collect(config: ReproduceConfig, layout: RunLayout, scenario, log=_pri
         specs += collect.make_specs(dc, scenario, layout.skill, out)
         collect.write_collection_info(out / collect.COLLECTION_FILE, dc, scenario, layout.skill)
     with _Stage(layout, "collect", log) as st:
-        summary = collect.run_collection(specs, workers=config.workers, summary_path=layout.root / collect.SUMMARY_FILE)
+        summary = collect.run_collection(
+            specs, workers=config.workers, scheduler=scheduler, summary_path=layout.root / collect.SUMMARY_FILE
+        )
         st.did_work = summary.written > 0
         if summary.failures:
             raise RuntimeError(f"{len(summary.failures)} episode(s) failed:\n{summary.text()}")
 
 
-def stage_train(config: ReproduceConfig, layout: RunLayout, log=_print) -> None:
+def stage_train(config: ReproduceConfig, layout: RunLayout, log=_print, scheduler=None) -> None:
     """PMNN, PMDRNN and linear trained on each dataset with the paper's settings (epochs from
     the config): models/<dataset>/<arch>.pt (drake_polish.feedback.checkpoint) and
     <arch>_history.json (drake_polish.feedback.training's history), and with the tensorboard
@@ -176,14 +179,15 @@ def stage_train(config: ReproduceConfig, layout: RunLayout, log=_print) -> None:
     `workers` processes; finished ones are skipped."""
     scenario = load_scenario(layout.scenario)
     board = importlib.util.find_spec("tensorboard") is not None
+    at = _absolute(layout)
     jobs = [
         TrainJob(
             config=paper_training_config(scenario, a, config.epochs, config.seed),
-            data=(str(layout.dataset(d)),),
-            model=str(layout.model(d, a)),
-            history=str(layout.history(d, a)),
+            data=(str(at.dataset(d)),),
+            model=str(at.model(d, a)),
+            history=str(at.history(d, a)),
             label=f"{a} on {d}",
-            tensorboard=str(tensorboard_dir(layout, d, a, config.seed)) if board else "",
+            tensorboard=str(tensorboard_dir(at, d, a, config.seed)) if board else "",
         )
         for d in DATASETS
         for a in ARCHS
@@ -194,8 +198,14 @@ def stage_train(config: ReproduceConfig, layout: RunLayout, log=_print) -> None:
     # Slowest first (PMDRNN) so the pool's tail is short.
     jobs.sort(key=lambda j: ARCHS.index(j.config.model.arch), reverse=True)
     with _Stage(layout, "train", log) as st:
-        _run_jobs(train_one, jobs, config.workers, log, lambda j: f"trained {j.label}")
+        _run_jobs(train_one, jobs, Backend(config.workers, scheduler), log, lambda j: f"trained {j.label}", "train")
         st.did_work = bool(jobs)
+
+
+def _absolute(layout: RunLayout) -> RunLayout:
+    """The run's layout by absolute paths: what a job names, so a worker finds it from any
+    working directory (a Dask worker's is not the driver's)."""
+    return RunLayout(layout.root.resolve())
 
 
 def tensorboard_dir(layout: RunLayout, dataset: str, arch: str, seed: int = 0) -> Path:
@@ -259,32 +269,23 @@ def train_and_save(config, episodes, model_path, history_path, tensorboard=None)
     )
 
 
-def _run_jobs(fn, jobs: list, workers: int, log, describe) -> None:
-    """fn(job) for every job in a local process pool (in this process for one worker);
-    every job runs even if one fails; then the first failure is raised."""
-    if not jobs:
-        return
+def _run_jobs(fn, jobs: list, backend: Backend, log, describe, desc: str) -> None:
+    """fn(job) for every job on the task runner (in this process for one local worker), a
+    line per finished job; every job runs even if one fails; then the first failure is
+    raised (an InputError stays one)."""
     failures = []
-    if workers <= 1 or len(jobs) == 1:
-        for job in jobs:
-            try:
-                wall = fn(job)
-                log(f"[reproduce]   {describe(job)} ({wall:.1f} s)")
-            except Exception as err:  # noqa: BLE001 - report all, raise after
-                failures.append((job, err))
-    else:
-        with open_executor(min(workers, len(jobs))) as executor:
-            futures = {executor.submit(fn, job): job for job in jobs}
-            for future in cf.as_completed(futures):
-                job = futures[future]
-                try:
-                    log(f"[reproduce]   {describe(job)} ({future.result():.1f} s)")
-                except Exception as err:  # noqa: BLE001
-                    failures.append((job, err))
-    for job, err in failures:
-        log(f"[reproduce]   FAILED {describe(job)}: {type(err).__name__}: {err}")
+
+    def done(task: Task, wall: float) -> None:
+        log(f"[reproduce]   {task.key} ({wall:.1f} s)")
+
+    def failed(task: Task, err: BaseException) -> None:
+        log(f"[reproduce]   FAILED {task.key}: {type(err).__name__}: {err}")
+        failures.append(err)
+
+    tasks = [Task(describe(job), fn, job) for job in jobs]
+    run_tasks(tasks, backend.capped(len(tasks)), desc=desc, on_result=done, on_failure=failed, progress=False)
     if failures:
-        raise failures[0][1]
+        raise failures[0]
 
 
 @dataclass(frozen=True)
@@ -318,17 +319,19 @@ def evaluate_one(job: EvalJob) -> float:
         log, metrics = closed_loop.simulate_polishing(
             scenario, skill, feedback=feedback, duration=job.duration, meshcat_html=html, progress=False
         )
-    metrics = dict(metrics, controller=job.controller, environment=job.env_id, model=job.model or None)
+    # The model by its path from the metrics' directory: no path of the checkout in a run.
+    model = os.path.relpath(job.model, Path(job.metrics).parent) if job.model else None
+    metrics = dict(metrics, controller=job.controller, environment=job.env_id, model=model)
     closed_loop.save_log(job.log, log)
     write_json(job.metrics, metrics)  # last: marks the job done
     return time.perf_counter() - start
 
 
 def stage_evaluate(
-    config: ReproduceConfig, layout: RunLayout, scenario, envs: list, meshcat_html=None, log=_print
+    config: ReproduceConfig, layout: RunLayout, scenario, envs: list, meshcat_html=None, log=_print, scheduler=None
 ) -> None:
     """Every controller on every held-out environment: eval/<env>/<controller>/{log.npz,
-    metrics.json}, in `workers` processes; finished ones are skipped. `meshcat_html`: also
+    metrics.json}, in `workers` processes or on the Dask `scheduler`; finished ones are skipped. `meshcat_html`: also
     write a Meshcat replay of PMDRNN on the first environment to that file."""
     write_json(
         layout.environments,
@@ -338,7 +341,7 @@ def stage_evaluate(
             "training_seeds": training_seeds(config),
         },
     )
-    jobs = []
+    jobs, at = [], _absolute(layout)
     for k, env in enumerate(envs):
         env_id = env["id"]
         save_scenario(env_scenario(scenario, env), layout.env_scenario(env_id))
@@ -347,39 +350,47 @@ def stage_evaluate(
             done = layout.eval_metrics(env_id, controller).is_file() and layout.eval_log(env_id, controller).is_file()
             if done and (not html or Path(html).is_file()):
                 continue
-            model = (
-                "" if controller in ("none", "force_pi") else str(layout.model(config.closed_loop_dataset, controller))
-            )
+            model = "" if controller in ("none", "force_pi") else str(at.model(config.closed_loop_dataset, controller))
             jobs.append(
                 EvalJob(
                     env_id=env_id,
                     controller=controller,
-                    scenario=str(layout.env_scenario(env_id)),
-                    skill=str(layout.skill),
+                    scenario=str(at.env_scenario(env_id)),
+                    skill=str(at.skill),
                     model=model,
-                    log=str(layout.eval_log(env_id, controller)),
-                    metrics=str(layout.eval_metrics(env_id, controller)),
+                    log=str(at.eval_log(env_id, controller)),
+                    metrics=str(at.eval_metrics(env_id, controller)),
                     duration=config.duration,
                     meshcat_html=html,
                 )
             )
     with _Stage(layout, "evaluate", log) as st:
-        _run_jobs(evaluate_one, jobs, config.workers, log, lambda j: f"evaluated {j.controller} on {j.env_id}")
+        _run_jobs(
+            evaluate_one,
+            jobs,
+            Backend(config.workers, scheduler),
+            log,
+            lambda j: f"evaluated {j.controller} on {j.env_id}",
+            "evaluate",
+        )
         st.did_work = bool(jobs)
 
 
-def reproduce(config: ReproduceConfig, out, meshcat_html=None, log=_print) -> dict:
+def reproduce(config: ReproduceConfig, out, meshcat_html=None, log=_print, scheduler=None) -> dict:
     """The whole study into run directory `out`; returns the report dict.
 
-    Re-running with the same config resumes (finished artefacts are kept)."""
+    Re-running with the same config resumes (finished artefacts are kept). The collection,
+    the trainings and the evaluations run in `config.workers` local processes or, with
+    `scheduler` (a Dask scheduler's address), on its cluster (study/tasks.py): how a run is
+    computed is not part of it, so a run resumes on another back end or worker count."""
     start = time.perf_counter()
     layout, scenario = prepare(config, out)
     stage_demonstrate(config, layout, scenario, log)
     stage_nominal(config, layout, log)
-    stage_collect(config, layout, scenario, log)
-    stage_train(config, layout, log)
+    stage_collect(config, layout, scenario, log, scheduler)
+    stage_train(config, layout, log, scheduler)
     envs = held_out_environments(config)
-    stage_evaluate(config, layout, scenario, envs, meshcat_html, log)
+    stage_evaluate(config, layout, scenario, envs, meshcat_html, log, scheduler)
     with _Stage(layout, "report", log) as st:
         write_report(layout.root)
         st.did_work = True

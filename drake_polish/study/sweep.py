@@ -92,6 +92,7 @@ class SweepConfig:
     seeds: list = field(default_factory=lambda: [0, 1, 2])
     quick: bool = True  # the quick run's sizes at every point (else the full run's)
     workers: int = 2
+    scheduler: str | None = None  # a Dask scheduler's address: every point's tasks run there
     config_set: list = field(default_factory=list)  # ReproduceConfig YAML over the sizes (tests)
 
 
@@ -125,11 +126,19 @@ def run_sweep(config: SweepConfig, out, log=_print) -> dict:
         point = SWEEP_POINTS[name]
         run = out / name
         log(f"[sweep] {name}: {point.effects}")
-        reproduce(point_config(point, config), run, log=log)
+        reproduce(point_config(point, config), run, log=log, scheduler=config.scheduler)
         seeds_dir = run / "ablation" / "seeds"
         if 0 in config.seeds:
             copy_run_models(run, seeds_dir / "seed_0")
-        run_ablation(run, seeds_dir, archs=LEARNED, seeds=config.seeds, workers=config.workers, log=log)
+        run_ablation(
+            run,
+            seeds_dir,
+            archs=LEARNED,
+            seeds=config.seeds,
+            workers=config.workers,
+            log=log,
+            scheduler=config.scheduler,
+        )
     table = sweep_table(out, config.points)
     write_json(out / "sweep.json", table)
     write_text(out / "sweep.md", sweep_markdown(table))

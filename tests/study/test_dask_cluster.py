@@ -1,14 +1,17 @@
-"""A real Dask cluster on this machine: `dask scheduler` and `dask worker --nworkers 2` as
-separate processes on 127.0.0.1 (free ports, bounded waits, killed in teardown), and
-`drake-polish collect --scheduler tcp://127.0.0.1:PORT` run as a user runs it, for four short
-real episodes (a 2 s skill, 0.5 s of it per episode). The episodes are the local pool's bit for
-bit; one worker process is killed (SIGKILL) while it computes an episode, and the collection
-still completes (Dask reruns the lost task on a worker; the nanny restarts the killed one)
-with every episode whole and no temporary left; a rerun finds all four finished.
+"""The study on a real Dask cluster on this machine: `dask scheduler` and `dask worker
+--nworkers 2` as separate processes on 127.0.0.1 (free ports, bounded waits, killed in
+teardown), driven as a user drives it, with one worker process killed (SIGKILL) mid-run each
+time (Dask reruns the lost task on a worker; the nanny restarts the killed one):
+
+- `drake-polish collect --scheduler tcp://127.0.0.1:PORT`, four short real episodes (a 2 s
+  skill, 0.5 s of it per episode): the local pool's episodes bit for bit, every episode whole,
+  no temporary left, and a rerun finds all four finished;
+- `drake-polish reproduce --scheduler ...`, the tiny reproduction (its collection, trainings
+  and evaluations on the cluster): the local pool's report numbers exactly.
 
 The workers run in another directory than the driver and import drake_polish from the same
-installation: what they share with the driver is the skill directory and the output
-directory, at the same absolute paths (collect.make_specs resolves both)."""
+installation: what they share with the driver is the run's directories, at the same absolute
+paths (the jobs name them so)."""
 
 from __future__ import annotations
 
@@ -226,3 +229,63 @@ def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_
     client.wait_for_workers(2, timeout=START_TIMEOUT_S)
     assert killed not in client.run(os.getpid).values()
     print(json.dumps({k: round(v, 1) for k, v in timings.items()}))
+
+
+def test_reproduce_on_a_dask_cluster_gives_the_local_run_s_numbers(cluster, tmp_path):
+    from drake_polish.study.layout import ReproduceConfig, RunLayout, save_config
+
+    address, client, home = cluster
+    tiny = tmp_path / "tiny.yaml"
+    save_config(
+        ReproduceConfig(
+            quick=True, dataset1_episodes=2, dataset2_episodes=2, epochs=3, held_out_environments=1, duration=2.0
+        ),
+        tiny,
+    )
+    command = [_tool("drake-polish"), "reproduce", "--config", str(tiny)]
+    local = subprocess.run(
+        command + ["--out", str(tmp_path / "local"), "--workers", "2"],
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+    )
+    assert local.returncode == 0, local.stderr[-3000:]
+
+    driver_dir = tmp_path / "driver"
+    driver_dir.mkdir()
+    out = tmp_path / "dask"
+    pids = client.run(os.getpid)
+    proc = subprocess.Popen(
+        command + ["--out", str(out), "--scheduler", address],
+        cwd=driver_dir,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    killed = None
+    try:
+        deadline = time.monotonic() + 2 * RUN_TIMEOUT_S
+        while killed is None and proc.poll() is None and time.monotonic() < deadline:
+            # mid-evaluation: the held-out environment written, a closed-loop run on a worker
+            busy = {w: keys for w, keys in client.processing().items() if keys}
+            if RunLayout(out).environments.is_file() and busy:
+                killed = pids[sorted(busy)[0]]
+                os.kill(killed, signal.SIGKILL)
+                break
+            time.sleep(0.1)
+        output, _ = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
+    finally:
+        _stop(proc)
+    assert killed is not None, "the reproduction ended before a worker could be killed mid-evaluation:\n" + output
+    assert proc.returncode == 0, output[-3000:]
+    a, b = (json.loads(RunLayout(d).report_json.read_text()) for d in (tmp_path / "local", out))
+    for key in ("force_rmse_n", "force_rmse_first_half_n", "training_error"):
+        assert a[key] == b[key], key
+    metrics = sorted(p.relative_to(out) for p in out.glob("eval/*/*/metrics.json"))
+    assert len(metrics) == 5
+    for rel in metrics:
+        ma, mb = (json.loads((d / rel).read_text()) for d in (tmp_path / "local", out))
+        assert ma["force_rmse_n"] == mb["force_rmse_n"] and ma["model"] == mb["model"], rel
+        assert ma["model"] is None or not os.path.isabs(ma["model"])
+    client.wait_for_workers(2, timeout=START_TIMEOUT_S)
