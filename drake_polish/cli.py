@@ -26,6 +26,7 @@ COMMANDS = {
     "diagram": "diagram",
     "bench": "bench",
     "sweep": "sweep",
+    "ilc": "ilc",
 }
 
 

@@ -1,0 +1,201 @@
+"""ILC trials of the coupling in one environment, in the Drake loop (feedback/ilc.py holds the
+learning law and its stability argument).
+
+Trial 0 is the nominal skill (no coupling); trial j replays C_j(s), learnt from trial j-1's
+normal-force error, through FeedbackCoupling's slot (PhaseCoupling). Each trial writes
+OUT/trial_JJ.npz (t, s, C applied, F_n, F_n_expected, n_B) and OUT/trial_JJ.json (its
+metrics), atomically: a stopped run resumes from its last finished trial. OUT/ilc.json holds
+the learning curve (force RMSE, whole pass and first half, per trial), the settings and the
+scenario. A per-environment result: the ceiling of the DMP + coupling structure in that
+environment, not a controller that generalises.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drake_polish.errors import InputError
+from drake_polish.feedback.ilc import IlcConfig, PhaseCoupling, effective_stiffness, force_error, ilc_update
+from drake_polish.fileio import atomic_path, read_json, to_jsonable, write_json, write_npz, write_text
+from drake_polish.scenario import load_scenario, scenario_to_yaml
+from drake_polish.sim.closed_loop import simulate_polishing
+from drake_polish.study.tasks import Backend, Task, run_tasks
+
+TRIAL_KEYS = ("t", "s", "C", "F_n", "F_n_expected", "n_B")
+CURVE_KEYS = ("force_rmse_n", "force_rmse_first_half_n", "force_rmse_second_half_n", "force_mean_error_n")
+
+
+def trial_paths(out: Path, j: int) -> tuple[Path, Path]:
+    return out / f"trial_{j:02d}.npz", out / f"trial_{j:02d}.json"
+
+
+def impedance_along(scenario, n_B) -> float:
+    """N/m: the impedance's translational stiffness along n (diagonal in base)."""
+    K = np.asarray(scenario.controller.translational_stiffness, dtype=float)
+    n = np.asarray(n_B, dtype=float)
+    return float(np.sum(K * n * n))
+
+
+def run_ilc(scenario, skill, config: IlcConfig, out, duration: float | None = None, log=None) -> dict:
+    """config.iterations + 1 trials of `skill` in `scenario` into OUT (resumed where they
+    stopped; a directory of other settings is refused); returns OUT/ilc.json's dict."""
+    config.validate()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    identity = {"config": to_jsonable(config), "scenario": scenario_to_yaml(scenario), "duration": duration}
+    _check_same_run(out, identity)
+    write_json(out / "ilc_run.json", identity)
+    curve, C_next = [], None
+    for j in range(int(config.iterations) + 1):
+        npz, meta = trial_paths(out, j)
+        if npz.is_file() and meta.is_file():
+            with np.load(npz) as d:
+                trial = {k: d[k] for k in TRIAL_KEYS}
+            metrics = read_json(meta)
+        else:
+            feedback = None if C_next is None else PhaseCoupling(C_next[0], C_next[1])
+            run_log, metrics = simulate_polishing(scenario, skill, feedback=feedback, duration=duration, progress=False)
+            trial = {
+                "t": run_log["t"],
+                "s": run_log["phase"][:, 0],  # [s, u]
+                "C": run_log["coupling"],
+                "F_n": run_log["F_n"],
+                "F_n_expected": run_log["F_n_expected"],
+                "n_B": run_log["n_B"],
+            }
+            write_npz(npz, trial)
+            write_json(meta, {k: metrics.get(k) for k in CURVE_KEYS + ("watchdog_tripped", "wall_s")})
+        curve.append({"trial": j, **{k: metrics.get(k) for k in CURVE_KEYS}})
+        if log is not None:
+            log(f"[ilc] trial {j}: force RMSE {metrics['force_rmse_n']:.3f} N")
+        k_eff = effective_stiffness(impedance_along(scenario, trial["n_B"]), config.contact_stiffness)
+        e = force_error(trial["F_n"], trial["F_n_expected"])
+        C_next = (trial["s"], ilc_update(skill.dmp, trial["t"], trial["C"], e, trial["n_B"], k_eff, config))
+    result = {**identity, "curve": curve}
+    write_json(out / "ilc.json", result)
+    return result
+
+
+def _check_same_run(out: Path, identity: dict) -> None:
+    path = out / "ilc_run.json"
+    if path.is_file() and read_json(path) != to_jsonable(identity):
+        raise InputError(path, "this directory holds ILC trials of other settings; use another --out")
+
+
+# ---------------------------------------------------------------------------------------
+# The ceiling on a reproduction's held-out environments
+
+
+@dataclass(frozen=True)
+class IlcJob:
+    """One environment's trials: picklable, paths absolute (a worker's cwd is not ours)."""
+
+    env_id: str
+    scenario: str
+    skill: str
+    config: IlcConfig
+    out: str
+    duration: float | None = None
+
+
+def ilc_environment(job: IlcJob) -> dict:
+    """run_ilc for one job (a task of the study's runner)."""
+    from drake_polish.dmp import load_skill
+
+    return run_ilc(load_scenario(job.scenario), load_skill(job.skill), job.config, job.out, job.duration)
+
+
+def run_ilc_ceiling(run, out, config: IlcConfig, backend: Backend, duration=None, log=print) -> dict:
+    """ILC on every held-out environment of the reproduction RUN (RUN/eval/<env>/scenario.yaml,
+    RUN/skill), one task per environment on `backend`: OUT/<env>/ (run_ilc's files) and
+    OUT/ilc_ceiling.{json,md,png}, the learning curves and their mean."""
+    run, out = Path(run), Path(out)
+    envs = sorted(run.glob("eval/*/scenario.yaml"))
+    if not envs:
+        raise InputError(run, "no held-out environments (eval/<env>/scenario.yaml): run `drake-polish reproduce` first")
+    config.validate()
+    jobs = [
+        IlcJob(
+            env_id=e.parent.name,
+            scenario=str(e.resolve()),
+            skill=str((run / "skill").resolve()),
+            config=config,
+            out=str((out / e.parent.name).resolve()),
+            duration=duration,
+        )
+        for e in envs
+    ]
+    curves = {}
+
+    def done(task: Task, result: dict) -> None:
+        curves[task.arg.env_id] = result["curve"]
+        log(f"[ilc] {task.key}: " + " -> ".join(f"{c['force_rmse_n']:.2f}" for c in result["curve"]) + " N")
+
+    summary = run_tasks(
+        [Task(j.env_id, ilc_environment, j) for j in jobs], backend.capped(len(jobs)), desc="ilc", on_result=done
+    )
+    if summary.failures:
+        key, failure = next(iter(summary.failures.items()))
+        raise RuntimeError(f"ILC on {key} failed: {failure['error']}\n{failure['traceback']}")
+    table = ceiling_table({k: curves[k] for k in sorted(curves)})
+    result = {"run": run.name, "config": to_jsonable(config), "duration": duration, **table}
+    write_json(out / "ilc_ceiling.json", result)
+    write_text(out / "ilc_ceiling.md", ceiling_markdown(result))
+    plot_ceiling(result, out / "ilc_ceiling.png")
+    return result
+
+
+def ceiling_table(curves: dict) -> dict:
+    """{"environments": {env: curve}, "mean": [{trial, force_rmse_n, ...}]} (means over the
+    environments, trial by trial)."""
+    n = min(len(c) for c in curves.values())
+    mean = [
+        {"trial": j, **{k: float(np.mean([curves[e][j][k] for e in curves])) for k in CURVE_KEYS}} for j in range(n)
+    ]
+    return {"environments": curves, "mean": mean}
+
+
+def ceiling_markdown(result: dict) -> str:
+    envs = result["environments"]
+    trials = range(len(result["mean"]))
+    head = "| trial | " + " | ".join(envs) + " | mean | mean, first half |"
+    lines = [
+        f"# ILC ceiling on {result['run']}'s held-out environments",
+        "",
+        "Force RMSE [N] per trial (trial 0: the nominal skill). Per environment: the ceiling of the",
+        "DMP + coupling structure there, not a controller that generalises.",
+        "",
+        head,
+        "|---|" + "---|" * (len(envs) + 2),
+    ]
+    for j in trials:
+        cells = [f"{envs[e][j]['force_rmse_n']:.3f}" for e in envs]
+        m = result["mean"][j]
+        lines.append(
+            f"| {j} | " + " | ".join(cells) + f" | {m['force_rmse_n']:.3f} | {m['force_rmse_first_half_n']:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_ceiling(result: dict, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), sharey=True)
+    for ax, key, title in zip(axes, ("force_rmse_n", "force_rmse_first_half_n"), ("whole pass", "first half")):
+        for env, curve in result["environments"].items():
+            ax.plot([c["trial"] for c in curve], [c[key] for c in curve], "o-", lw=1, ms=3, alpha=0.6, label=env)
+        ax.plot([c["trial"] for c in result["mean"]], [c[key] for c in result["mean"]], "k-", lw=2, label="mean")
+        ax.set(xlabel="trial", title=title, yscale="log")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("force RMSE [N]")
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=120)
+    plt.close(fig)

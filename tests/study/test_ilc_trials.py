@@ -1,0 +1,63 @@
+"""ILC trials in the Drake loop (study/ilc.py, `drake-polish ilc`): on a plate raised by
+0.5 mm the learnt coupling removes most of the nominal skill's force error within one trial
+(the sign, the gain and the DMP inverse all have to be right for that), the run resumes
+without simulating again, and a directory of other settings is refused."""
+
+import json
+
+import pytest
+
+from drake_polish.cli import main
+
+pytestmark = pytest.mark.slow  # closed-loop passes
+
+
+@pytest.fixture(scope="module")
+def skill(tmp_path_factory):
+    out = tmp_path_factory.mktemp("skill")
+    assert main(["demonstrate", "--duration", "5", "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_ilc_learns_the_raised_plate_s_coupling_and_resumes(skill, tmp_path, capsys):
+    out = tmp_path / "ilc"
+    command = ["ilc", "--skill", str(skill), "--set", "perturbation: {normal_offset: 0.0005}", "--out", str(out)]
+    assert main(command + ["--iterations", "2"]) == 0
+    curve = json.loads((out / "ilc.json").read_text())["curve"]
+    rmse = [c["force_rmse_n"] for c in curve]
+    assert len(rmse) == 3 and rmse[0] > 0.8  # the raised plate presses ~1 N harder
+    assert rmse[1] < 0.4 * rmse[0] and rmse[2] < rmse[1], rmse
+    assert abs(curve[2]["force_mean_error_n"]) < 0.2 * abs(curve[0]["force_mean_error_n"])
+    before = {p.name: p.stat().st_mtime_ns for p in out.glob("trial_*")}
+    capsys.readouterr()
+    assert main(command + ["--iterations", "2"]) == 0  # resumes: nothing simulated again
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("trial_*")} == before
+    assert json.loads((out / "ilc.json").read_text())["curve"] == curve
+    assert main(command + ["--iterations", "2", "--gain", "0.5"]) == 2
+    assert "other settings" in capsys.readouterr().err
+    assert main(command + ["--gain", "2.5"]) == 2
+
+
+def test_ilc_on_a_run_s_held_out_environments(skill, tmp_path, capsys):
+    """--run: every RUN/eval/<env>/scenario.yaml with RUN/skill, one task each on the pool."""
+    import shutil
+
+    from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario
+
+    run = tmp_path / "run"
+    shutil.copytree(skill, run / "skill")
+    for env, offset in (("env_00", 0.0005), ("env_01", -0.0005)):
+        scenario = load_scenario(NOMINAL_SCENARIO, data=f"perturbation: {{normal_offset: {offset}}}")
+        save_scenario(scenario, run / "eval" / env / "scenario.yaml")
+    out = tmp_path / "ceiling"
+    assert main(["ilc", "--run", str(run), "--iterations", "1", "--out", str(out), "--workers", "2"]) == 0
+    result = json.loads((out / "ilc_ceiling.json").read_text())
+    assert sorted(result["environments"]) == ["env_00", "env_01"]
+    for curve in result["environments"].values():
+        assert curve[1]["force_rmse_n"] < 0.4 * curve[0]["force_rmse_n"]
+    # opposite signs: the raised plate presses harder, the lowered one lighter
+    means = [result["environments"][e][0]["force_mean_error_n"] for e in ("env_00", "env_01")]
+    assert means[0] > 0.5 and means[1] < -0.5
+    assert (out / "ilc_ceiling.png").read_bytes()[:4] == b"\x89PNG"
+    assert "| 1 |" in (out / "ilc_ceiling.md").read_text()
+    assert main(["ilc", "--run", str(run), "--set", "wheel: {radius: 0.02}", "--out", str(out)]) == 2
