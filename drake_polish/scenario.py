@@ -50,7 +50,7 @@ class WheelConfig:
 
 @dataclass
 class FeltConfig:
-    """Viscoelastic felt (issue 19; drake_polish.sim.contact_realism): one or two Kelvin-Voigt
+    """Viscoelastic felt (issue 19; drake_polish.sim.felt_mount): one or two Kelvin-Voigt
     stages in series with the hydroelastic felt, each a prismatic joint along the wheel's
     radial axis with implicit PD stiffness and damping. Their values are derived so that a
     step indentation to calibration_depth gives F(0+) / F(long) = modulus_ratio, relaxes with
@@ -154,7 +154,7 @@ class SensorConfig:
     resolution: typing.List[float] = field(default_factory=lambda: [0.0] * 6)
     # The sensor's low-pass filter (Butterworth), evaluated at the plant step before the
     # sampling; order 0 = none (an unfiltered ripple aliases). With a filter the noise is
-    # coloured by it, its samples' std still noise_std (contact_realism.NoiseFilter).
+    # coloured by it, its samples' std still noise_std (sim.systems.ft_filter.NoiseFilter).
     filter_order: int = 0
     filter_cutoff_hz: float = 0.0
 
@@ -229,7 +229,7 @@ class ControllerConfig:
     # Feed the desired tcp acceleration forward (M qdd_d) when the source provides one.
     acceleration_feedforward: bool = True
     # Control cycles (1 / rate_hz) the arm applies the controller's torque late (the UR's
-    # command latency; contact_realism.connect_torque); 0 = none.
+    # command latency; physics.connect_torque); 0 = none.
     command_delay_cycles: int = 0
 
 

@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from drake_polish.scenario import load_scenario
-from drake_polish.sim.contact_realism import mount_parameters
+from drake_polish.sim.felt_mount import mount_parameters
 from drake_polish.sim.press import CALIBRATED_DEPTH, press_trace
 from drake_polish.sim.station import with_overrides
 
@@ -191,7 +191,7 @@ def noise(hold: float) -> dict:
 def loop(hold: float) -> dict:
     from drake_polish.scenario import NOMINAL_SCENARIO
     from drake_polish.sim.closed_loop import drawing_skill, simulate_pass, start_pass
-    from drake_polish.sim.contact_realism import lowpass
+    from drake_polish.sim.systems.ft_filter import lowpass
 
     quiet = "sensor: {noise_std: [0, 0, 0, 0, 0, 0], resolution: [0, 0, 0, 0, 0, 0]}"
     s = load_scenario(REALISTIC, data=quiet)

@@ -7,6 +7,11 @@
 feed-forward into it, through the watchdog's gate when a skill's pass is guarded and
 scenario.safety is enabled. The closed loop (closed_loop.py), the approach (approach.py) and
 the demonstrator (demonstrator.py) are built from these pieces, so they share one plant set-up.
+
+The realistic station's options (issue 19, off by default) that concern this wiring: the F/T
+sensor's plant-rate low-pass (add_sensor_filter; its maths in systems/ft_filter.py) and the
+command latency (connect_torque). The felt mount and the runout are the station's
+(sim/felt_mount.py, built by add_station).
 """
 
 from __future__ import annotations
@@ -21,14 +26,14 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LinearSystem, ZeroOrderHold
+from pydrake.systems.primitives import DiscreteTimeDelay, LinearSystem, ZeroOrderHold
 from tqdm import tqdm
 
 from drake_polish.dmp import quaternion as quat
 from drake_polish.dmp.basis import phase
 from drake_polish.scenario import Scenario
-from drake_polish.sim.contact_realism import SensorFilter, connect_torque, reaction_filter
 from drake_polish.sim.station import Station, add_station
+from drake_polish.sim.systems.ft_filter import reaction_filter
 from drake_polish.sim.systems.ft_sensor import FtSensor, WeldReaction
 from drake_polish.sim.systems.impedance import CartesianImpedanceController
 from drake_polish.sim.systems.watchdog import add_safety
@@ -41,7 +46,7 @@ class PhysicsHandles:
     ft_sensor: FtSensor
     friction: WheelFriction
     friction_hold: object = None  # ZeroOrderHold of the friction forces (or None)
-    sensor_filter: object = None  # contact_realism.SensorFilter (scenario.sensor.filter_order > 0)
+    sensor_filter: object = None  # SensorFilter (scenario.sensor.filter_order > 0)
     command_delay: object = None  # DiscreteTimeDelay (scenario.controller.command_delay_cycles > 0)
 
 
@@ -86,6 +91,16 @@ def add_sampled_ft_sensor(builder, station, scenario):
     return add_ft_sensor(builder, station, scenario, name="ft_sensor", sensor_filter=sensor_filter), sensor_filter
 
 
+@dataclass
+class SensorFilter:
+    """The sensor's plant-rate low-pass: WeldReaction (the F/T weld's reaction as a vector) into
+    a discrete LinearSystem (reaction_filter) that outputs its state, which the FtSensor turns
+    into the filtered reaction at each sample (FtSensor.filtered_reaction)."""
+
+    system: object  # the LinearSystem
+    reaction: object  # the WeldReaction feeding it
+
+
 def add_sensor_filter(builder, station, scenario) -> SensorFilter:
     """The plant-rate Butterworth on the reaction the sensor reads, so that everything it
     measures (contact, the felt's friction, the tool's inertia, which at the runout's 33 Hz is
@@ -106,7 +121,7 @@ def add_sensor_filter(builder, station, scenario) -> SensorFilter:
 
 def add_ft_sensor(builder, station, scenario, name, period=None, sensor_filter=None) -> FtSensor:
     """An FtSensor wired to the plant (period None: the scenario's rate; 0: direct feedthrough),
-    sampling `sensor_filter` (contact_realism.SensorFilter) when given."""
+    sampling `sensor_filter` (SensorFilter) when given."""
     ft = builder.AddSystem(
         FtSensor(station, scenario.sensor, seed=scenario.random_seed, period=period, filtered=sensor_filter is not None)
     )
@@ -255,6 +270,26 @@ def add_impedance_controller(
         builder, scenario, ctrl.GetOutputPort("tau"), st.plant.get_actuation_input_port(st.arm)
     )
     return ctrl, safety
+
+
+def connect_torque(builder, scenario, torque_port, actuation_port):
+    """The controller's torque into the arm, controller.command_delay_cycles = n control cycles
+    late when n > 0. Measured with the plant (tests/sim/test_physics.py): the impedance
+    controller reads the plant's state at each 500 Hz cycle and its torque is a state output,
+    so with n = 0 the force over each 1 ms plant step was computed from the state 0 or 1 ms
+    before (the 500 Hz hold); with n cycles, 2n or 2n + 1 ms before (realistic.yaml's n = 2:
+    4-5 ms, 4.5 ms on average). A same-rate discrete system sampling the torque at t_k reads
+    the value before that instant's update, one cycle already; so the delay is Drake's
+    DiscreteTimeDelay of n - 1 steps (n = 1: zero steps, a one-cycle hold)."""
+    n = scenario.controller.command_delay_cycles
+    if n <= 0:
+        builder.Connect(torque_port, actuation_port)
+        return None
+    period = 1.0 / scenario.controller.rate_hz
+    delay = builder.AddNamedSystem("command_delay", DiscreteTimeDelay(period, n - 1, torque_port.size()))
+    builder.Connect(torque_port, delay.get_input_port())
+    builder.Connect(delay.get_output_port(), actuation_port)
+    return delay
 
 
 def sampled_log_rows(times: np.ndarray, t_end: float) -> int:

@@ -57,7 +57,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_polish.errors import InputError
 from drake_polish.scenario import MODELS_DIR, Scenario
-from drake_polish.sim.contact_realism import (
+from drake_polish.sim.felt_mount import (
     MountParameters,
     add_felt_mount,
     connect_mount_set_point,
@@ -145,8 +145,8 @@ class Station:
     control_plant: MultibodyPlant = None
     control_tcp_frame: Frame = None
     builder: DiagramBuilder = None
-    # The mount's set-point source (contact_realism.connect_mount_set_point); with runout the
-    # spindle's angle is its state, which diagram.hand_over carries.
+    # The mount's set-point source (felt_mount.connect_mount_set_point); with runout the
+    # spindle's angle is its state, which closed_loop.hand_over carries.
     mount_set_point: object = None
 
     @property

@@ -615,8 +615,9 @@ NOT_SIMULATED = (
 
 
 def station_effects(scenario) -> list[str]:
-    """The realistic station's effects a scenario switches on (sim/contact_realism.py), one
-    phrase each; empty for the ideal station."""
+    """The realistic station's effects a scenario switches on (the felt mount, the F/T sensor's
+    filter, noise and quantisation, the command delay), one phrase each; empty for the ideal
+    station."""
     out = []
     f, r, se, c = scenario.felt, scenario.runout, scenario.sensor, scenario.controller
     if f.enabled:
@@ -631,7 +632,7 @@ def station_effects(scenario) -> list[str]:
     if se.filter_order > 0:
         out.append(f"F/T low-pass (order {se.filter_order}, {se.filter_cutoff_hz:g} Hz)")
     if c.command_delay_cycles > 0:
-        # The 500 Hz hold adds 0 or 1 plant step (contact_realism.connect_torque).
+        # The 500 Hz hold adds 0 or 1 plant step (physics.connect_torque).
         lo = c.command_delay_cycles / c.rate_hz * 1e3
         hi = lo + scenario.plant_config.time_step * 1e3
         out.append(f"command latency {c.command_delay_cycles} control cycles (the applied torque {lo:g}-{hi:g} ms old)")

@@ -2,7 +2,7 @@
 # wheel's runout, the F/T sensor as on the rig and the UR's command latency. Every value lies
 # inside its published range; sources in models/tool/README.md ("Realistic scenario").
 # Chosen before any study was run on it; not to be changed to improve a model's result.
-# The slow felt stage's 1e6 N s/m needs the reflected inertia contact_realism.add_felt_mount
+# The slow felt stage's 1e6 N s/m needs the reflected inertia felt_mount.add_felt_mount
 # gives it (SAP's near-rigid clamp of PD gains; see the README); measured as configured.
 felt:
   enabled: true

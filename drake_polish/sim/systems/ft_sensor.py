@@ -13,7 +13,7 @@ from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_polish.scenario import SENSOR_FAULT_KINDS, SensorConfig
-from drake_polish.sim.contact_realism import NoiseFilter, reaction_filter
+from drake_polish.sim.systems.ft_filter import NoiseFilter, reaction_filter
 from drake_polish.sim.systems.sampling import sample_due, sample_index
 from drake_polish.sim.wrench import (
     reexpress_wrench,
@@ -344,7 +344,7 @@ class FtSensor(LeafSystem):
     sensor's output as a data sheet quotes it, independent of the plant step. Unfiltered it
     is white at the sample rate; filtered, it is white noise per plant step through the
     sensor's low-pass (coloured as the rig's filtered output is), its per-step std scaled so
-    that the filtered samples carry noise_std (contact_realism.NoiseFilter).
+    that the filtered samples carry noise_std (ft_filter.NoiseFilter).
 
     Faults (config.faults, scenario.SensorFaultConfig) and the spike plausibility check
     (config.spike_threshold) are applied by `SensorFaults`, a pure numpy core, in S.

@@ -1,9 +1,11 @@
-"""The contact realism options (issue 19): a viscoelastic felt mount, the wheel's runout, the
-F/T sensor's low-pass filter and quantisation, and the loop's command latency. Every option
-is off by default (scenario.felt, scenario.runout, scenario.sensor.filter_*, resolution,
-scenario.controller.command_delay_cycles), and then nothing here is added to a diagram.
+"""The felt wheel's mount on the spindle (issue 19), off by default (scenario.felt,
+scenario.runout): a viscoelastic felt and the wheel's runout, both as the mount's prismatic
+stages between the spindle's hub and the felt. With both off the wheel stays welded to the
+spindle and nothing here is added to a diagram. The station (sim/station.py) builds the
+stages (mount_parameters, add_felt_mount) and feeds their set point
+(connect_mount_set_point); closed_loop.hand_over carries the spindle's angle.
 
-Felt mount: the hydroelastic felt (its instantaneous stiffness) in series with one or two
+Felt: the hydroelastic felt (its instantaneous stiffness) in series with one or two
 Kelvin-Voigt stages, each a prismatic joint along the wheel's radial axis (wheel z, towards
 the tcp) whose actuator carries implicit PD gains (stiffness k_i, damping c_i; SAP-based
 approximations, `lagged` included, treat them implicitly): hub (spindle) -> stage 1 ->
@@ -36,21 +38,15 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.math import RealDiscreteLyapunovEquation
 from pydrake.multibody.tree import (
     FixedOffsetFrame,
     PdControllerGains,
     PrismaticJoint,
     SpatialInertia,
 )
-from pydrake.systems.primitives import (
-    ConstantVectorSource,
-    DiscreteTimeDelay,
-    LinearSystem,
-)
+from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
 
-# The ideal felt's press at its calibration depth (models/tool/README.md, `press --depth 0.00125`).
-FELT_MASS = 0.010  # kg, tool.sdf
+FELT_MASS = 0.010  # kg, the felt body's mass in tool.sdf (what a runout-only stage is damped on)
 
 
 @dataclass
@@ -195,7 +191,7 @@ def spindle_runout(mount: MountParameters, dt: float) -> LinearSystem:
     step dt (a Drake C++ discrete LinearSystem; the rotation is exact, so the angle does not
     drift), q1_d = e cos theta, v1_d = -e omega sin theta, the other stages' zero. The state
     starts at theta = runout_phase; the spindle's angle is state, not a function of diagram
-    time, so a skill loop started where its approach ended carries it (diagram.hand_over:
+    time, so a skill loop started where its approach ended carries it (closed_loop.hand_over:
     the wheel keeps turning, its set point and rate continuous). At t_k the plant steps on
     theta(t_k), the update then advances it to theta(t_k + dt): e cos(omega t_k + phi)
     exactly, as a Sine of time would give."""
@@ -222,127 +218,3 @@ def connect_mount_set_point(builder, plant, tool, mount: MountParameters):
     zero = builder.AddNamedSystem("felt_mount_actuation", ConstantVectorSource(np.zeros(n)))
     builder.Connect(zero.get_output_port(0), plant.get_actuation_input_port(tool))
     return source
-
-
-# -- the F/T sensor's low-pass filter ----------------------------------------------------------
-
-
-def butterworth(order: int, cutoff_hz: float, dt: float):
-    """A discrete Butterworth low-pass (bilinear transform, pre-warped cut-off, unit DC gain)
-    as a SISO state space (A, B, C, D) in controllable canonical form."""
-    wc = 2.0 / dt * math.tan(math.pi * cutoff_hz * dt)
-    k = np.arange(order)
-    p = wc * np.exp(1j * math.pi * (2 * k + order + 1) / (2 * order))
-    z_poles = (1 + p * dt / 2) / (1 - p * dt / 2)
-    a = np.real(np.poly(z_poles))  # denominator, a[0] = 1
-    b = np.real(np.poly(-np.ones(order)))
-    b = b * (a.sum() / b.sum())  # unit DC gain
-    n = order
-    A = np.zeros((n, n))
-    A[0, :] = -a[1:]
-    A[1:, :-1] = np.eye(n - 1)
-    B = np.zeros((n, 1))
-    B[0, 0] = 1.0
-    C = (b[1:] - b[0] * a[1:]).reshape(1, n)
-    D = np.array([[b[0]]])
-    return A, B, C, D
-
-
-def lowpass(u, order: int, cutoff_hz: float, dt: float, at_rest: bool = True) -> np.ndarray:
-    """The samples u (n, ...) one per step dt through butterworth(order, cutoff_hz, dt), each
-    column alone; at_rest: the filter starts at the steady state of u[0] (else at zero)."""
-    A, B, C, D = butterworth(order, cutoff_hz, dt)
-    u = np.asarray(u, float)
-    flat = u.reshape(u.shape[0], -1)
-    x = np.linalg.solve(np.eye(A.shape[0]) - A, B) @ flat[:1] if at_rest else np.zeros((A.shape[0], flat.shape[1]))
-    y = np.empty_like(flat)
-    for k, uk in enumerate(flat):
-        y[k] = (C @ x)[0] + D[0, 0] * uk
-        x = A @ x + B @ uk[None, :]
-    return y.reshape(u.shape)
-
-
-def mimo_filter(order: int, cutoff_hz: float, dt: float, channels: int):
-    A, B, C, D = butterworth(order, cutoff_hz, dt)
-    I = np.eye(channels)
-    return np.kron(I, A), np.kron(I, B), np.kron(I, C), np.kron(I, D)
-
-
-def reaction_filter(sensor, dt: float):
-    """(A, B, C, D) of the sensor's low-pass on the F/T weld's reaction (6 channels, each
-    butterworth(sensor.filter_order, sensor.filter_cutoff_hz, dt))."""
-    return mimo_filter(sensor.filter_order, sensor.filter_cutoff_hz, dt, 6)
-
-
-@dataclass
-class SensorFilter:
-    """The sensor's plant-rate low-pass: WeldReaction (the F/T weld's reaction as a vector) into
-    a discrete LinearSystem (reaction_filter) that outputs its state, which the FtSensor turns
-    into the filtered reaction at each sample (FtSensor.filtered_reaction)."""
-
-    system: object  # the LinearSystem
-    reaction: object  # the WeldReaction feeding it
-
-
-class NoiseFilter:
-    """The sensor's noise as its filtered output carries it: white noise per plant step dt
-    through the sensor's filter, sampled every N = period / dt steps, scaled so that the
-    samples' standard deviation is sigma per channel whatever dt is (sigma is what the
-    sensor's output shows, the value a data sheet or a rig's log gives; the filter only
-    colours it). Generated exactly (in distribution) at the sample rate: with the unit-noise
-    filter state x at a sample and that step's white value u0, the sample is
-    (sigma / g) (C x + D u0) and the state N steps later A^N x + A^(N-1) B u0 + w,
-    w ~ N(0, sum_{i=1}^{N-1} A^(N-1-i) B B^T (.)^T); g = sqrt(C P C^T + D^2) is the filter's
-    stationary output std for unit white input (P = A P A^T + B B^T; the impulse response's
-    energy, sqrt(sum h_i^2)).
-    Channels independent; the initial state stationary."""
-
-    def __init__(self, order: int, cutoff_hz: float, dt: float, period: float, sigma):
-        A, B, C, D = butterworth(order, cutoff_hz, dt)
-        N = int(round(period / dt))
-        self.n = A.shape[0]
-        self.C, self.D = C[0], float(D[0, 0])
-        self.AN = np.linalg.matrix_power(A, N)
-        self.G = (np.linalg.matrix_power(A, N - 1) @ B)[:, 0]
-        # The noise the state gathers over the N - 1 steps after a sample, and the stationary
-        # covariance P = A P A^T + B B^T (Drake's solver takes A^T X A - X + Q = 0).
-        Q = sum(v @ v.T for v in (np.linalg.matrix_power(A, N - 1 - i) @ B for i in range(1, N)))
-        P = RealDiscreteLyapunovEquation(A.T, B @ B.T)
-        self.gain = math.sqrt(float(self.C @ P @ self.C) + self.D**2)
-        self.sigma = np.asarray(sigma, float) / self.gain  # per plant step, before the filter
-        self.LQ = np.linalg.cholesky(Q + 1e-15 * np.eye(self.n))
-        self.LP = np.linalg.cholesky(P + 1e-15 * np.eye(self.n))
-
-    def initial_state(self, rng) -> np.ndarray:
-        return (self.LP @ rng.standard_normal((self.n, 6))).T.reshape(-1)  # (6 n,) unit-sigma states
-
-    def step(self, x: np.ndarray, rng) -> tuple[np.ndarray, np.ndarray]:
-        """(noise sample (6,), next state (6 n,)) from the state (6 n,)."""
-        X = x.reshape(6, self.n)
-        u0 = rng.standard_normal(6)
-        y = self.sigma * (X @ self.C + self.D * u0)
-        X_next = X @ self.AN.T + np.outer(u0, self.G) + (self.LQ @ rng.standard_normal((self.n, 6))).T
-        return y, X_next.reshape(-1)
-
-
-# -- the command latency ----------------------------------------------------------------------
-
-
-def connect_torque(builder, scenario, torque_port, actuation_port):
-    """The controller's torque into the arm, controller.command_delay_cycles = n control cycles
-    late when n > 0. Measured with the plant (tests/sim/test_contact_realism.py): the impedance
-    controller reads the plant's state at each 500 Hz cycle and its torque is a state output,
-    so with n = 0 the force over each 1 ms plant step was computed from the state 0 or 1 ms
-    before (the 500 Hz hold); with n cycles, 2n or 2n + 1 ms before (realistic.yaml's n = 2:
-    4-5 ms, 4.5 ms on average). A same-rate discrete system sampling the torque at t_k reads
-    the value before that instant's update, one cycle already; so the delay is Drake's
-    DiscreteTimeDelay of n - 1 steps (n = 1: zero steps, a one-cycle hold)."""
-    n = scenario.controller.command_delay_cycles
-    if n <= 0:
-        builder.Connect(torque_port, actuation_port)
-        return None
-    period = 1.0 / scenario.controller.rate_hz
-    delay = builder.AddNamedSystem("command_delay", DiscreteTimeDelay(period, n - 1, torque_port.size()))
-    builder.Connect(torque_port, delay.get_input_port())
-    builder.Connect(delay.get_output_port(), actuation_port)
-    return delay
