@@ -19,7 +19,8 @@ import numpy as np
 
 from drake_polish.errors import InputError
 from drake_polish.study.layout import CONTROLLERS, RunLayout
-from drake_polish.study.report import force_rmse, force_tracking, plot_force_tracking  # noqa: F401
+from drake_polish.study.report_data import force_rmse, force_tracking  # noqa: F401
+from drake_polish.study.report_figures import plot_force_tracking  # noqa: F401
 
 
 def main(argv=None) -> int:

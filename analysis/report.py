@@ -2,8 +2,9 @@
 
     python analysis/report.py runs/NAME [--no-figures]
 
-Importable: `build_report(run_dir)` -> dict, `write_report(run_dir)`, `render_markdown(report)`
-(from drake_polish.study.report, where `drake-polish reproduce` calls them too).
+Importable: `build_report(run_dir)` -> dict, `write_report(run_dir)` (from
+drake_polish.study.report, where `drake-polish reproduce` calls them too), `render_markdown(report)`
+(from drake_polish.study.report_text).
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ import sys
 
 from drake_polish.errors import InputError
 from drake_polish.study.layout import RunLayout
-from drake_polish.study.report import build_report, render_markdown, write_report  # noqa: F401
+from drake_polish.study.report import build_report, write_report  # noqa: F401
+from drake_polish.study.report_text import render_markdown  # noqa: F401
 
 
 def main(argv=None) -> int:

@@ -13,7 +13,8 @@ import argparse
 import sys
 
 from drake_polish.errors import InputError
-from drake_polish.study.report import plot_training_curves, training_curves, training_errors  # noqa: F401
+from drake_polish.study.report_data import training_curves, training_errors  # noqa: F401
+from drake_polish.study.report_figures import plot_training_curves  # noqa: F401
 
 
 def main(argv=None) -> int:

@@ -32,7 +32,7 @@ from drake_polish.fileio import write_json, write_text
 from drake_polish.scenario import load_scenario
 from drake_polish.sim.closed_loop import simulate_polishing
 from drake_polish.study.layout import RunLayout
-from drake_polish.study.report import normal_coupling_fit
+from drake_polish.study.report_data import normal_coupling_fit
 
 
 class NormalLead:

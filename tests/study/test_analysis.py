@@ -15,7 +15,8 @@ import pytest
 
 from drake_polish.fileio import write_json
 from drake_polish.study.layout import CONTROLLERS, DATASETS, ReproduceConfig, RunLayout, save_config
-from drake_polish.study.report import PAPER, build_report, force_rmse, read_force_log, read_history, write_report
+from drake_polish.study.report import build_report, write_report
+from drake_polish.study.report_data import PAPER, force_rmse, read_force_log, read_history
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -202,7 +203,7 @@ def test_normal_coupling_fit_recovers_a_lead():
     """report.normal_coupling_fit: a target built as kp dF_z + kd dF_z' is recovered; the
     static fit of the same data explains less; the closed-loop map (experiments/coupling_dynamics.py) steps
     as that law with the rate from one 50 Hz step."""
-    from drake_polish.study.report import normal_coupling_fit
+    from drake_polish.study.report_data import normal_coupling_fit
 
     sys.path.insert(0, str(REPO / "experiments"))
     try:
@@ -256,7 +257,7 @@ def test_station_effects_name_what_the_scenario_switches_on():
     """The report's scenario line: nothing for the ideal station, every realistic effect for
     realistic.yaml."""
     from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
-    from drake_polish.study.report import station_effects
+    from drake_polish.study.report_data import station_effects
 
     assert station_effects(load_scenario(NOMINAL_SCENARIO)) == []
     effects = station_effects(load_scenario(NOMINAL_SCENARIO.parent / "realistic.yaml"))

@@ -1,4 +1,4 @@
-"""The report's removal section (study/report.py) on removal.npz files made by the numpy core."""
+"""The report's removal section (study/report_data.py, report_figures.py) on removal.npz files made by the numpy core."""
 
 import json
 
@@ -8,7 +8,8 @@ import pytest
 from drake_polish.errors import InputError
 from drake_polish.fileio import write_json
 from drake_polish.sim.removal import RemovalGrid, RemovalRecord, polygon_fan, removal_metrics, save_removal
-from drake_polish.study.report import plot_removal_profiles, removal_summary
+from drake_polish.study.report_data import removal_summary
+from drake_polish.study.report_figures import plot_removal_profiles
 
 
 def _print(path, scale: float, shift: float = 0.0, metrics: bool = True):
