@@ -13,8 +13,6 @@ from drake_polish.dmp.cartesian import (  # noqa: F401
     DmpTrajectory,
     Rollout,
     fit_parameters,
-    scheme_derivatives,
-    smooth,
     tcp_motion,
 )
 from drake_polish.dmp.expected_force import ExpectedForce  # noqa: F401

@@ -15,28 +15,9 @@ The paper's diag(2 log(q_g conj(q_0))) spatial scaling of f_q is the identity fo
 demonstrated start and goal and is not applied (it diverges when a component of the start
 offset is near zero); new starts and goals are reached through the spring term.
 
-Integration (`leapfrog`, `kick`: the one discretisation the rollout, `step`, the LeafSystem,
-the fit, the target coupling and the feedback surrogate all share). Central differences /
-leapfrog with the damping at the step's own time:
-
-    a_k = (alpha beta (g - y_k) - alpha tau v_k + f(s_k) + C_k) / tau^2,
-    v_k = v_{k-1/2} + h_{k-1} a_k               (h_{k-1} = dt_{k-1} / 2; solved for v_k, a_k)
-    y_{k+1} = y_k + dt_k v_k + dt_k^2 a_k / 2,  v_{k+1/2} = v_k + dt_k a_k / 2.
-
-f and C are evaluated at the step's start phase s_k = s(t_k): no lead or lag (the scheme is
-symmetric, second order, and C_k is what a 50 Hz feedback model provides at t_k). Between
-updates the trajectory is the quadratic y_k + v_k r + a_k r^2 / 2, which meets y_{k+1}
-exactly. Inverting the same relations gives, for a sampled trajectory,
-
-    a_k = 2 (D+_k - D-_k) / (dt_k + dt_{k-1}),  v_k = D+_k - dt_k a_k / 2   (D+- one-sided
-    differences), and C_k = tau^2 a_k - alpha (beta (g - y_k) - tau v_k) - f(s_k),
-
-which is DESIGN.md's target coupling formula with the derivatives the integrator implies, so
-a rollout with coupling C(t) gives back C(t) to rounding error. The fit uses the same
-derivatives with C = 0, so a rollout at the demonstration's sample times reproduces it up to
-the regression residual. k = 0 uses the rest start (v_0 given, no pending half step).
-The scheme needs dt sqrt(alpha beta) / tau < 2 for stability; dt above a quarter of that
-(0.5) is refused (tau > 0.48 s at 50 Hz with alpha = 48).
+Integration: the one discretisation every part of the project shares (dmp/scheme.py:
+`leapfrog`, `kick`, `scheme_derivatives`), f and C at the step's start phase, so a rollout
+with coupling C(t) gives back C(t) to rounding error through target_coupling.
 
 Phase: s(t) = exp(-alpha_s t / tau) (basis.phase), u = alpha_s s. With the default alpha_s = 1
 the phase modulation u keeps 37 % of its start value at t = tau (scenario.SkillConfig). The
@@ -56,141 +37,20 @@ import numpy as np
 
 from drake_polish.dmp import quaternion as quat
 from drake_polish.dmp.basis import PhaseKernels, phase, phase_velocity
+from drake_polish.dmp.checks import (
+    QUATERNION_TOLERANCE,
+    check_array,
+    check_quaternions,
+    check_times,
+    check_unit_quaternion,
+    check_vector,
+)
+from drake_polish.dmp.scheme import leapfrog, scheme_derivatives, smooth
 from drake_polish.errors import InputError
 from drake_polish.fileio import write_npz
 
 FORMAT = "drake_polish.cartesian_dmp"
 VERSION = 1
-QUATERNION_TOLERANCE = 1e-3  # |1 - |q|| accepted (and renormalised) in a demonstration
-
-
-# ---------------------------------------------------------------------------------------------
-# Input checks
-
-
-def check_times(t, source: str = "demonstration", min_samples: int = 3) -> np.ndarray:
-    t = np.asarray(t, dtype=float)
-    if t.ndim != 1:
-        raise InputError(source, f"must be 1-D of shape (n,), got shape {t.shape}", key="t")
-    if t.shape[0] < min_samples:
-        raise InputError(source, f"needs at least {min_samples} samples, got {t.shape[0]}", key="t")
-    if not np.all(np.isfinite(t)):
-        raise InputError(source, f"contains NaN or inf at index {int(np.flatnonzero(~np.isfinite(t))[0])}", key="t")
-    dt = np.diff(t)
-    if np.any(dt <= 0.0):
-        k = int(np.flatnonzero(dt <= 0.0)[0])
-        raise InputError(
-            source, f"must be strictly increasing (t[{k + 1}] = {t[k + 1]!r} <= t[{k}] = {t[k]!r})", key="t"
-        )
-    return t
-
-
-def check_array(x, shape_tail: tuple, n: int | None, key: str, source: str = "demonstration") -> np.ndarray:
-    x = np.asarray(x, dtype=float)
-    want = ((n,) if n is not None else ("n",)) + shape_tail
-    if x.ndim != 1 + len(shape_tail) or x.shape[1:] != shape_tail or (n is not None and x.shape[0] != n):
-        raise InputError(source, f"must have shape {want}, got {x.shape}", key=key)
-    bad = ~np.isfinite(x)
-    if np.any(bad):
-        raise InputError(source, f"contains NaN or inf at row {int(np.argwhere(bad)[0][0])}", key=key)
-    return x
-
-
-def check_quaternions(
-    q, n: int | None, key: str = "q", source: str = "demonstration", tolerance: float = QUATERNION_TOLERANCE
-) -> np.ndarray:
-    q = check_array(q, (4,), n, key, source)
-    norms = np.linalg.norm(q, axis=-1)
-    off = np.abs(norms - 1.0)
-    if np.any(off > tolerance):
-        k = int(np.argmax(off))
-        raise InputError(source, f"quaternion {k} has norm {norms[k]:.6g}, not unit within {tolerance:g}", key=key)
-    return q / norms[:, None]
-
-
-def _vector(x, n: int, key: str, source: str) -> np.ndarray:
-    x = np.asarray(x, dtype=float)
-    if x.shape != (n,):
-        raise InputError(source, f"must have shape ({n},), got {x.shape}", key=key)
-    if not np.all(np.isfinite(x)):
-        raise InputError(source, "contains NaN or inf", key=key)
-    return x
-
-
-def _unit_quaternion(q, key: str, source: str) -> np.ndarray:
-    return check_quaternions(np.asarray(q, dtype=float).reshape(1, -1) if np.ndim(q) == 1 else q, 1, key, source)[0]
-
-
-# ---------------------------------------------------------------------------------------------
-# The shared discretisation
-
-
-def scheme_derivatives(t: np.ndarray, y: np.ndarray, v0=0.0):
-    """(v, a) at every sample implied by the integrator for the sampled trajectory y (n, d).
-
-    v0 is the velocity at t[0] (the DMP starts from rest: 0). The last sample's (v, a) is not
-    determined by the samples (it acts only after them) and repeats the previous one.
-    """
-    dt = np.diff(t)[:, None]
-    d = np.diff(y, axis=0) / dt  # D+_k = d[k], D-_k = d[k-1]
-    n = y.shape[0]
-    v = np.empty_like(y)
-    a = np.empty_like(y)
-    a[1:-1] = 2.0 * (d[1:] - d[:-1]) / (dt[1:] + dt[:-1])
-    v[1:-1] = d[1:] - 0.5 * dt[1:] * a[1:-1]
-    v[0] = v0
-    a[0] = 2.0 * (d[0] - v[0]) / dt[0]
-    if n > 1:
-        v[-1], a[-1] = v[-2], a[-2]
-    return v, a
-
-
-def leapfrog(y, v_minus, h, f, c, g, alpha, ab, tau, dt):
-    """One step of the shared integrator from (y_k, v_{k-1/2}) with the pending half step h:
-    returns (y_{k+1}, v_{k+1/2}, v_k, a_k); numpy arrays or torch tensors alike. The next
-    step's h is dt / 2."""
-    v, a = kick(y, v_minus, h, f, c, g, alpha, ab, tau)
-    return y + dt * v + (0.5 * dt * dt) * a, v + (0.5 * dt) * a, v, a
-
-
-def kick(y, v_minus, h, f, c, g, alpha, ab, tau):
-    """One step's (v_k, a_k) of the shared integrator: solves
-    a = (ab (g - y) - alpha tau v + f + c) / tau^2 with v = v_minus + h a (all (6,) or (..., 6))."""
-    force = ab * (g - y) + f + c
-    tau2 = tau * tau
-    v = (v_minus + (h / tau2) * force) / (1.0 + (h / tau) * alpha)
-    a = (force - (alpha * tau) * v) / tau2
-    return v, a
-
-
-def smooth(t: np.ndarray, y: np.ndarray, half_window: float, degree: int = 3) -> np.ndarray:
-    """Savitzky-Golay smoothing of y (n, d) along time: a local least-squares polynomial of
-    `degree` over +-half_window s (uniform sampling assumed), evaluated at each sample; the
-    first and last windows' polynomials serve the ends. A cubic keeps positions, velocities and
-    accelerations of smooth motion unbiased (a Gaussian of sigma shifts y by ~sigma^2 ydd / 2,
-    5 mm for sigma = 60 ms at 3 m/s^2), while averaging measurement noise before the second
-    differences of the target coupling. half_window <= 0 returns y unchanged.
-    """
-    if not half_window or half_window <= 0.0:
-        return y
-    n = y.shape[0]
-    dt = float(np.mean(np.diff(t)))
-    r = min(int(round(half_window / dt)), (n - 1) // 2)
-    if r < 1 or 2 * r + 1 <= degree:
-        return y
-    x = np.arange(-r, r + 1, dtype=float)
-    V = np.vander(x, degree + 1, increasing=True)  # (2r+1, degree+1)
-    P = np.linalg.pinv(V)  # polynomial coefficients from a window
-    out = np.empty_like(y)
-    # Interior: the fitted polynomial's value at the centre is a fixed convolution.
-    k = P[0][::-1]
-    for j in range(y.shape[1]):  # a loop over (at most 6) channels, not over samples
-        out[r : n - r, j] = np.convolve(y[:, j], k, mode="valid")
-    # Ends: evaluate the first / last window's polynomial at its off-centre samples.
-    E = V @ P  # (2r+1, 2r+1): window values -> fitted values at every window position
-    out[:r] = (E @ y[: 2 * r + 1])[:r]
-    out[n - r :] = (E @ y[n - 2 * r - 1 :])[r + 1 :]
-    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -424,14 +284,14 @@ class CartesianDmp:
         with goal (goal_p, goal_q) (default: demonstrated) and duration tau (default: fitted)."""
         src = "CartesianDmp.reset"
         self._tau = self.check_tau(tau, src)
-        self._goal_q = self.goal_q.copy() if goal_q is None else _unit_quaternion(goal_q, "goal_q", src)
-        gp = self.goal_p if goal_p is None else _vector(goal_p, 3, "goal_p", src)
+        self._goal_q = self.goal_q.copy() if goal_q is None else check_unit_quaternion(goal_q, "goal_q", src)
+        gp = self.goal_p if goal_p is None else check_vector(goal_p, 3, "goal_p", src)
         self._g = np.concatenate([gp, np.zeros(3)])
         if p is None and q is None and goal_q is None:
             y0 = self.start_y.copy()
         else:
-            p0 = self.start_p if p is None else _vector(p, 3, "p", src)
-            q0 = self.start_q if q is None else _unit_quaternion(q, "q", src)
+            p0 = self.start_p if p is None else check_vector(p, 3, "p", src)
+            q0 = self.start_q if q is None else check_unit_quaternion(q, "q", src)
             y0 = self.coordinates(p0, q0, self._goal_q)
         self._t = 0.0
         self._y = y0
@@ -510,14 +370,14 @@ class CartesianDmp:
         t = np.arange(n) * dt
         s = phase(t, tau_r, self.alpha_s)
         f = self.forcing_term(s)
-        gq = self.goal_q.copy() if goal_q is None else _unit_quaternion(goal_q, "goal_q", src)
-        gp = self.goal_p if goal_p is None else _vector(goal_p, 3, "goal_p", src)
+        gq = self.goal_q.copy() if goal_q is None else check_unit_quaternion(goal_q, "goal_q", src)
+        gp = self.goal_p if goal_p is None else check_vector(goal_p, 3, "goal_p", src)
         g = np.concatenate([gp, np.zeros(3)])
         if start_p is None and start_q is None and goal_q is None:
             y0 = self.start_y.copy()
         else:
-            p0 = self.start_p if start_p is None else _vector(start_p, 3, "start_p", src)
-            q0 = self.start_q if start_q is None else _unit_quaternion(start_q, "start_q", src)
+            p0 = self.start_p if start_p is None else check_vector(start_p, 3, "start_p", src)
+            q0 = self.start_q if start_q is None else check_unit_quaternion(start_q, "start_q", src)
             y0 = self.coordinates(p0, q0, gq)
 
         callable_coupling = callable(coupling)
@@ -586,13 +446,13 @@ class CartesianDmp:
         n = t.shape[0]
         p = check_array(p, (3,), n, "p", source)
         tau_r = self.check_tau(tau, source)
-        gp = self.goal_p if goal_p is None else _vector(goal_p, 3, "goal_p", source)
+        gp = self.goal_p if goal_p is None else check_vector(goal_p, 3, "goal_p", source)
         if q is None:
             y, g, alpha, ab = p, gp, self.alpha[:3], self.ab[:3]
             cols = slice(0, 3)
         else:
             qs = quat.make_continuous(check_quaternions(q, n, "q", source))
-            gq = self.goal_q if goal_q is None else _unit_quaternion(goal_q, "goal_q", source)
+            gq = self.goal_q if goal_q is None else check_unit_quaternion(goal_q, "goal_q", source)
             e = _orientation_coordinates_sequence(qs, gq)
             y = np.concatenate([p, e], axis=1)
             g = np.concatenate([gp, np.zeros(3)])

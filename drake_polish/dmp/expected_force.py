@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_polish.dmp.basis import PhaseKernels, phase
-from drake_polish.dmp.cartesian import check_array, check_times
+from drake_polish.dmp.checks import check_array, check_times
 from drake_polish.errors import InputError
 
 

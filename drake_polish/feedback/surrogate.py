@@ -14,7 +14,7 @@ The surrogate, per episode (50 Hz samples k):
     y_k   = D(C_0 .. C_{k-1})           the DMP's position response to the coupling: the
                                         transformation system with f = 0, g = 0 (it is
                                         linear), in the skill's own discretisation
-                                        (dmp.cartesian.leapfrog)
+                                        (dmp.scheme.leapfrog)
     dF_k  = dF_nom_k + y_k @ K_G        the force error the model reads at k
     C_k   = model(dF_k, s_k, u_k, memory)
 
@@ -34,7 +34,7 @@ import math
 import numpy as np
 import torch
 
-from drake_polish.dmp.cartesian import leapfrog
+from drake_polish.dmp.scheme import leapfrog
 from drake_polish.errors import InputError
 from drake_polish.feedback.data import Padded
 

@@ -285,7 +285,7 @@ def test_orientation_coupling_sign_convention(dmp):
 
 
 def test_smoothing_keeps_cubics_and_averages_noise():
-    from drake_polish.dmp import smooth
+    from drake_polish.dmp.scheme import smooth
 
     t = np.arange(201) * 0.02
     cubic = np.stack([1 + 2 * t - 3 * t**2 + 0.5 * t**3, -(t**2)], axis=1)

@@ -12,7 +12,8 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_polish.dmp import quaternion as quat
 from drake_polish.dmp.basis import phase, phase_velocity
-from drake_polish.dmp.cartesian import CartesianDmp, DmpState, kick
+from drake_polish.dmp.cartesian import CartesianDmp, DmpState
+from drake_polish.dmp.scheme import kick
 from drake_polish.sim.systems.impedance import MOTION_SIZE
 
 # Discrete state layout (one vector): the pending step and the current output segment.
