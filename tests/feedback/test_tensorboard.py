@@ -1,4 +1,4 @@
-"""TensorBoard event files of a training (feedback/training.py's TensorBoardLog), read back with
+"""TensorBoard event files of a training (feedback/tensorboard.py's TensorBoardLog), read back with
 tensorboard's own EventAccumulator: the per-epoch scalars are the history's, the learning rate
 the config's, the hparams the config with the final errors as metrics; and a training with
 event files gives the same model and history, bit for bit, as one without."""
