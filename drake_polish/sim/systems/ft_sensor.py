@@ -332,7 +332,7 @@ class FtSensor(LeafSystem):
         good values. Before the plant's first step its reaction forces are not yet computed
         (all zero, which a weld carrying the tool never reads): such a sample reads nothing
         (zero, not valid, not a fault). A loop that starts in contact installs its first
-        sample with `carry_sample` (the approach's last reading, diagram.hand_over).
+        sample with `carry_sample` (the approach's last reading, closed_loop.hand_over).
       fault_count (1): the number of invalid (held) samples so far.
       sample_valid (1): 1.0 if the current output is a fresh sample, 0.0 if held or before
         the first sample.
@@ -551,7 +551,7 @@ class FtSensor(LeafSystem):
 
     def carry_sample(self, context, signal) -> None:
         """Takes the sample due at the context's time from `signal` (6,, another sensor's
-        `signal`) instead of the plant: a loop started in contact (diagram.hand_over) carries
+        `signal`) instead of the plant: a loop started in contact (closed_loop.hand_over) carries
         the reading its predecessor ended on, which the fresh plant cannot give before its first
         step. The sample gets this sensor's own noise and faults, as any other."""
         states = self._sample(self._states(context), context, np.asarray(signal, float))
