@@ -19,9 +19,10 @@ import numpy as np
 
 from drake_polish.errors import InputError
 from drake_polish.feedback.ilc import IlcConfig, PhaseCoupling, effective_stiffness, force_error, ilc_update
-from drake_polish.fileio import atomic_path, read_json, to_jsonable, write_json, write_npz, write_text
+from drake_polish.fileio import read_json, to_jsonable, write_json, write_npz, write_text
 from drake_polish.scenario import load_scenario, scenario_to_yaml
 from drake_polish.sim.closed_loop import simulate_polishing
+from drake_polish.study.report_figures import pyplot, save_figure
 from drake_polish.study.tasks import Backend, Task, run_tasks
 
 TRIAL_KEYS = ("t", "s", "C", "F_n", "F_n_expected", "n_B")
@@ -181,11 +182,7 @@ def ceiling_markdown(result: dict) -> str:
 
 
 def plot_ceiling(result: dict, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), sharey=True)
     for ax, key, title in zip(axes, ("force_rmse_n", "force_rmse_first_half_n"), ("whole pass", "first half")):
         for env, curve in result["environments"].items():
@@ -196,6 +193,5 @@ def plot_ceiling(result: dict, path) -> None:
     axes[0].set_ylabel("force RMSE [N]")
     axes[1].legend(fontsize=7)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=120)
+    save_figure(fig, Path(path))
     plt.close(fig)

@@ -27,7 +27,7 @@ from drake_polish.study.report_data import (
 def plot_training_curves(run_dir: str | os.PathLike, out: str | os.PathLike | None = None) -> Path:
     """The paper's Fig. 6: error against epoch, PMNN and PMDRNN (train solid, validation
     dashed, log scale), one panel per dataset. Returns the PNG's path."""
-    plt = _pyplot()
+    plt = pyplot()
     layout = RunLayout(run_dir)
     out = Path(out) if out is not None else layout.figure("training_curves")
     curves = training_curves(run_dir)
@@ -58,7 +58,7 @@ def plot_training_curves(run_dir: str | os.PathLike, out: str | os.PathLike | No
             ax.legend(fontsize=8)
     fig.suptitle("PMNN vs PMDRNN training (paper Fig. 6)")
     fig.tight_layout()
-    _save_figure(fig, out)
+    save_figure(fig, out)
     plt.close(fig)
     return out
 
@@ -69,7 +69,7 @@ def plot_force_tracking(
     """The paper's Fig. 7 on one held-out environment (the first one by default): desired
     and actual normal force against time for each controller, the first half shaded, the
     RMSEs in the legend. Returns the PNG's path."""
-    plt = _pyplot()
+    plt = pyplot()
     layout = RunLayout(run_dir)
     envs = layout.read_environments()["environments"]
     if not envs:
@@ -123,7 +123,7 @@ def plot_force_tracking(
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
-    _save_figure(fig, out)
+    save_figure(fig, out)
     plt.close(fig)
     return out
 
@@ -138,7 +138,7 @@ def plot_removal_profiles(
     if not envs:
         return None
     env_id = env_id or envs[0]
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 4))
     for c in CONTROLLERS:
         path = layout.eval_dir(env_id, c) / "removal.npz"
@@ -154,7 +154,7 @@ def plot_removal_profiles(
     ax.legend(fontsize=8)
     fig.tight_layout()
     out = Path(out) if out is not None else layout.figure(f"removal_profiles_{env_id}")
-    _save_figure(fig, out)
+    save_figure(fig, out)
     plt.close(fig)
     return out
 
@@ -167,7 +167,8 @@ def figure_paths(layout: RunLayout, envs: dict) -> dict:
     return paths
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg back end (no display here): every figure of a study."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -176,6 +177,7 @@ def _pyplot():
     return plt
 
 
-def _save_figure(fig, out: Path) -> None:
+def save_figure(fig, out: Path) -> None:
+    """The figure as a PNG at 120 dpi, written atomically."""
     with atomic_path(out) as tmp:
         fig.savefig(tmp, dpi=120)

@@ -28,6 +28,7 @@ from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.scenario import packaged_scenario_url
 from drake_polish.study.ablation import run_ablation
 from drake_polish.study.layout import ARCHS, CONTROLLERS, ReproduceConfig, RunLayout, load_config
+from drake_polish.study.report_figures import pyplot, save_figure
 from drake_polish.study.reproduce import _print, reproduce
 
 _NO_SENSING = (
@@ -211,11 +212,7 @@ def sweep_markdown(table: dict) -> str:
 
 
 def sweep_figure(table: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     names = list(table)
     x = np.arange(len(names))
     fig, ax = plt.subplots(figsize=(7.5, 4.0))
@@ -229,6 +226,5 @@ def sweep_figure(table: dict, path: Path) -> None:
     ax.set_title("Closed-loop force RMSE per sweep point (error bars: training seeds)")
     ax.legend(ncol=len(CONTROLLERS), fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
     plt.close(fig)
