@@ -327,12 +327,8 @@ def evaluate_one(job: EvalJob) -> float:
     return time.perf_counter() - start
 
 
-def stage_evaluate(
-    config: ReproduceConfig, layout: RunLayout, scenario, envs: list, meshcat_html=None, log=_print, scheduler=None
-) -> None:
-    """Every controller on every held-out environment: eval/<env>/<controller>/{log.npz,
-    metrics.json}, in `workers` processes or on the Dask `scheduler`; finished ones are skipped. `meshcat_html`: also
-    write a Meshcat replay of PMDRNN on the first environment to that file."""
+def write_environments(config: ReproduceConfig, layout: RunLayout, scenario, envs: list) -> None:
+    """eval/environments.json and each held-out environment's eval/<env>/scenario.yaml."""
     write_json(
         layout.environments,
         {
@@ -341,10 +337,20 @@ def stage_evaluate(
             "training_seeds": training_seeds(config),
         },
     )
+    for env in envs:
+        save_scenario(env_scenario(scenario, env), layout.env_scenario(env["id"]))
+
+
+def stage_evaluate(
+    config: ReproduceConfig, layout: RunLayout, scenario, envs: list, meshcat_html=None, log=_print, scheduler=None
+) -> None:
+    """Every controller on every held-out environment: eval/<env>/<controller>/{log.npz,
+    metrics.json}, in `workers` processes or on the Dask `scheduler`; finished ones are skipped. `meshcat_html`: also
+    write a Meshcat replay of PMDRNN on the first environment to that file."""
+    write_environments(config, layout, scenario, envs)
     jobs, at = [], _absolute(layout)
     for k, env in enumerate(envs):
         env_id = env["id"]
-        save_scenario(env_scenario(scenario, env), layout.env_scenario(env_id))
         for controller in config.controllers:
             html = str(Path(meshcat_html).resolve()) if (meshcat_html and k == 0 and controller == "pmdrnn") else ""
             done = layout.eval_metrics(env_id, controller).is_file() and layout.eval_log(env_id, controller).is_file()
