@@ -27,6 +27,7 @@ COMMANDS = {
     "bench": "bench",
     "sweep": "sweep",
     "ilc": "ilc",
+    "scaling": "scaling",
 }
 
 

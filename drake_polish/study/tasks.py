@@ -11,10 +11,12 @@ What it guarantees, whatever the back end:
   driver, so a stopped study loses only what was running.
 - **The serial run's results**: every task is a pure function of its argument (its seeds
   inside), so the order and place it runs in change nothing.
-- **Dependencies**: a task starts as soon as the tasks named in `after` have finished (in this
-  call or, `finished`, before it), so one stage's tasks start while another's still run and
-  both cores stay busy across a stage boundary. A task after a failed one is not run (it is
-  recorded as failed, naming the one it waited for).
+- **Dependencies and order**: a task starts as soon as the tasks named in `after` have
+  finished (in this call or, `finished`, before it), so one stage's tasks start while
+  another's still run and both cores stay busy across a stage boundary. Of the ready tasks the
+  earliest in the list goes first: only as many are submitted as there are workers, so a task
+  that becomes ready is not queued behind the rest. A task after a failed one is not run (it
+  is recorded as failed, naming the one it waited for).
 - **A lost worker's task is rerun**: Dask reschedules it itself; a local worker process that
   dies (killed, out of memory) breaks the pool, and the tasks it held are resubmitted to a
   new pool, each at most `retries` times.
@@ -276,7 +278,8 @@ def run_tasks(
                 if backend.scheduler is None and backend.workers <= 1:
                     _run_inline(ready, waiting, finish, fail)
                 else:
-                    _run_on_executor(backend, ready, waiting, finish, fail, summary, retries)
+                    index = {t.key: k for k, t in enumerate(tasks)}
+                    _run_on_executor(backend, ready, waiting, finish, fail, summary, retries, index)
     except KeyboardInterrupt:
         summary.interrupted = True
         raise
@@ -303,44 +306,61 @@ def _run_inline(ready, waiting, finish, fail) -> None:
         raise ValueError(f"tasks wait in a cycle: {[t.key for t in waiting]}")
 
 
-def _run_on_executor(backend, ready, waiting, finish, fail, summary: TaskSummary, retries: int) -> None:
+def _slots(backend: Backend, executor) -> int:
+    """How many tasks to keep submitted: one a worker (so a task that becomes ready goes
+    ahead of those queued behind it in the tasks' order), twice the threads on Dask."""
+    if backend.scheduler is None:
+        return max(1, int(backend.workers))
+    client = getattr(executor, "_client", None)
+    with contextlib.suppress(Exception):
+        return max(1, 2 * sum(client.nthreads().values()))
+    return 1_000_000
+
+
+def _run_on_executor(backend, ready, waiting, finish, fail, summary: TaskSummary, retries: int, index) -> None:
     attempts: dict[str, int] = {}
-    pending: list[Task] = []  # ready, not yet submitted
+    queued: list[Task] = []  # ready, not yet submitted, in the tasks' order
+
+    def in_order(tasks: list[Task]) -> list[Task]:
+        return sorted(tasks, key=lambda t: index[t.key])
+
     while True:
+        lost: list[Task] = []
         with open_executor(backend) as executor:
+            limit = _slots(backend, executor)
             running: dict[cf.Future, Task] = {}
-            broken = False
-            pending += ready()
-            while pending or running:
-                for task in pending:
+            queued = in_order(queued + ready())
+            while queued or running:
+                while queued and len(running) < limit:
+                    task = queued.pop(0)
                     running[executor.submit(task.fn, task.arg)] = task
-                pending = []
                 finished, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
                 for future in finished:
                     task = running.pop(future)
                     try:
                         result = future.result()
                     except BrokenProcessPool:
-                        broken = True
-                        pending.append(task)
+                        lost.append(task)
                     except Exception as err:  # noqa: BLE001 - record, go on
                         fail(task, err)
                     else:
                         finish(task, result)
-                if broken:
+                if lost:
                     # A worker died; which task it held is unknown, so every task the pool
                     # held is rerun on a new one (what the others had computed is lost).
-                    pending += list(running.values())
-                    for task in list(pending):
+                    lost += list(running.values())
+                    again = []
+                    for task in lost:
                         attempts[task.key] = attempts.get(task.key, 0) + 1
                         if attempts[task.key] > retries:
-                            pending.remove(task)
                             fail(task, BrokenProcessPool(f"its worker died {attempts[task.key]} times"))
                         else:
+                            again.append(task)
                             summary.reruns += 1
+                    queued = in_order(again + queued)
                     break
-                pending += ready()
-        if not broken:
+                queued = in_order(queued + ready())
+        if not lost:
             break
     if waiting:  # pragma: no cover
         raise ValueError(f"tasks wait in a cycle: {[t.key for t in waiting]}")

@@ -96,6 +96,20 @@ def test_a_failure_stops_only_what_waits_for_it(tmp_path):
     assert "t1 failed" in summary.failures["t2"]["error"] and "t2 failed" in summary.failures["t3"]["error"]
 
 
+def nap(arg):
+    time.sleep(0.3)
+    return arg
+
+
+@pytest.mark.slow
+def test_a_task_that_becomes_ready_goes_ahead_of_those_listed_after_it():
+    """Only a worker's worth is submitted: "late" (listed first, waiting for "a") starts as
+    soon as "a" is done, not after the six queued behind it."""
+    tasks = [Task("late", nap, "late", after=("a",)), Task("a", nap, "a")] + [Task(f"b{k}", nap, k) for k in range(6)]
+    order = run_tasks(tasks, Backend(workers=2), progress=False).completed
+    assert order.index("late") < order.index("b4"), order
+
+
 def test_bad_task_lists_are_refused(tmp_path):
     with pytest.raises(ValueError, match="unique"):
         run_tasks([Task("a", fails, 1), Task("a", fails, 2)], Backend(), progress=False)

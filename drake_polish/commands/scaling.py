@@ -1,0 +1,49 @@
+"""drake-polish scaling: the data-scaling study, force tracking against the number of
+training episodes (study/scaling.py): one collection, nested training sets, linear / PMNN /
+PMDRNN per size and training seed, evaluated on the reproduction's held-out environments;
+OUT/scaling.{json,md,png}. Re-running resumes; --scheduler runs it on a Dask cluster."""
+
+from __future__ import annotations
+
+import argparse
+
+from drake_polish.commands import add_scheduler_argument
+
+HELP = "force tracking against the number of training episodes (nested sets, seeds)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", required=True, help="the study's directory; re-running resumes")
+    parser.add_argument("--episodes", type=int, nargs="+", default=[6, 19, 48, 96, 192], help="training set sizes")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds (default 0 1 2)")
+    parser.add_argument("--dataset", default="dataset1", help="dataset1 (moved paths, default) or dataset2")
+    parser.add_argument("--full", action="store_true", help="the full run's epochs (3000; default: quick, 300)")
+    parser.add_argument(
+        "--config-set",
+        dest="config_overrides",
+        action="append",
+        default=[],
+        metavar="YAML",
+        help='reproduce-config keys over the base, e.g. --config-set "{epochs: 100}"',
+    )
+    parser.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    add_scheduler_argument(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from drake_polish.commands import output_directory
+    from drake_polish.study.layout import ReproduceConfig, load_config
+    from drake_polish.study.scaling import ScalingConfig, run_scaling, validate_scaling
+    from drake_polish.study.tasks import Backend
+
+    base = ReproduceConfig.full_settings() if args.full else ReproduceConfig.quick_settings()
+    for data in args.config_overrides:
+        base = load_config(data=data, defaults=base)
+    config = ScalingConfig(episodes=args.episodes, seeds=args.seeds, dataset=args.dataset, base=base)
+    validate_scaling(config)
+    backend = Backend(args.workers, args.scheduler)
+    out = output_directory(args.out)
+    run_scaling(config, out, backend)
+    print((out / "scaling.md").read_text(), end="")
+    print(f"table: {out / 'scaling.md'}, figure: {out / 'scaling.png'}")
+    return 0

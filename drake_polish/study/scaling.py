@@ -1,0 +1,340 @@
+"""The data-scaling study: force tracking against the number of training episodes.
+
+    drake-polish scaling --out runs/scaling [--episodes 6 19 48 96 192] [--seeds 0 1 2]
+
+One collection of max(--episodes) episodes of one dataset (the reproduction's seeds for that
+dataset, so its first N episodes are a reproduction's N-episode set); every size N trains on
+the first N (nested: each set a superset of the smaller), linear / PMNN / PMDRNN at the
+paper's settings with the run's epochs, once per training seed, and evaluates each model in
+closed loop on the reproduction's held-out environments (the same for every size), beside
+the nominal skill and the force PI once. Layout of OUT:
+
+    scaling.yaml, scenario.yaml, skill/, eval/environments.json, eval/<env>/scenario.yaml
+    <dataset>/episode_NNNN.{npz,json}          the collection (max N episodes)
+    sets/n<N>/episode_NNNN.{npz,json}          relative links to the first N
+    n<N>/seed_<k>/<arch>.pt, <arch>_history.json, eval/<env>/<arch>/{log.npz,metrics.json}
+    baselines/eval/<env>/{none,force_pi}/...
+    scaling.json, scaling.md, scaling.png      the table and the figure
+
+All of it is one graph of tasks on the study's runner (study/tasks.py): a size's trainings
+start as soon as its N episodes exist, its evaluations as soon as its model does, so the
+small sizes train while the large collection still runs. Every task's artefact is checked
+before it is scheduled: a stopped run resumes, on any back end.
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed reads ScalingConfig's types.
+
+import dataclasses
+import os
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+from drake_polish.data import datasets as ds
+from drake_polish.errors import InputError
+from drake_polish.fileio import read_json, write_json, write_text
+from drake_polish.study import collect
+from drake_polish.study.layout import ARCHS, DATASETS, ReproduceConfig, RunLayout, dataset_config, held_out_environments
+from drake_polish.study.report_figures import pyplot, save_figure
+from drake_polish.study.reproduce import (
+    EvalJob,
+    TrainJob,
+    _print,
+    evaluate_one,
+    paper_training_config,
+    prepare,
+    stage_demonstrate,
+    train_one,
+    write_environments,
+)
+from drake_polish.study.tasks import Backend, Task, run_tasks
+
+BASELINES = ("none", "force_pi")
+METRICS = ("force_rmse_n", "force_rmse_first_half_n")
+
+
+@dataclass
+class ScalingConfig:
+    """The study's sizes. `base` holds what it shares with a reproduction (scenario, epochs,
+    held-out environments, duration, seed); its dataset sizes are ignored."""
+
+    episodes: typing.List[int] = field(default_factory=lambda: [6, 19, 48, 96, 192])
+    seeds: typing.List[int] = field(default_factory=lambda: [0, 1, 2])
+    dataset: str = "dataset1"
+    archs: typing.List[str] = field(default_factory=lambda: list(ARCHS))
+    base: ReproduceConfig = field(default_factory=ReproduceConfig.quick_settings)
+
+    def reproduce_config(self) -> ReproduceConfig:
+        """The reproduction whose first stages (skill, held-out environments) and dataset
+        seeds this study shares: its `dataset` sized max(episodes)."""
+        c = dataclasses.replace(self.base)
+        setattr(c, f"{self.dataset}_episodes", max(self.episodes))
+        return c
+
+
+def validate_scaling(config: ScalingConfig) -> None:
+    if not config.episodes or any(int(n) < 2 for n in config.episodes):
+        raise InputError(
+            "--episodes", f"sizes must be >= 2, a training and a validation episode (got {config.episodes})"
+        )
+    if sorted(set(config.episodes)) != list(config.episodes):
+        raise InputError("--episodes", f"sizes must rise and differ (got {config.episodes})")
+    if not config.seeds or any(int(s) < 0 for s in config.seeds):
+        raise InputError("--seeds", f"training seeds must be >= 0 (got {config.seeds})")
+    if config.dataset not in DATASETS:
+        raise InputError("--dataset", f"one of {list(DATASETS)} (got {config.dataset!r})")
+    unknown = [a for a in config.archs if a not in ARCHS]
+    if unknown:
+        raise InputError("--archs", f"unknown {unknown}; known: {list(ARCHS)}")
+
+
+def size_dir(out: Path, n: int) -> Path:
+    return out / f"n{n:03d}"
+
+
+def set_dir(out: Path, n: int) -> Path:
+    return out / "sets" / f"n{n:03d}"
+
+
+def link_set(out: Path, config: ScalingConfig, n: int, specs: list) -> Path:
+    """sets/n<N>/: relative links to the collection's first N episodes (the links of episodes
+    not written yet dangle until they are; a training of size N waits for all N)."""
+    d = set_dir(out, n)
+    d.mkdir(parents=True, exist_ok=True)
+    for spec in specs[:n]:
+        npz = spec.episode_path
+        for target in (npz, ds.sidecar_path(npz)):
+            link = d / target.name
+            if not link.is_symlink():
+                link.symlink_to(os.path.relpath(target, d))
+    return d
+
+
+def _done(*paths) -> bool:
+    return all(Path(p).is_file() for p in paths)
+
+
+def build_tasks(config: ScalingConfig, out: Path, scenario, envs: list) -> list[Task]:
+    """The study's graph: episodes -> trainings of each size -> their evaluations; the
+    baselines' evaluations after nothing. Listed smallest size first, the episodes last, so a
+    size's trainings go ahead of the collection's remaining episodes once theirs exist."""
+    layout = RunLayout(out.resolve())
+    rc = config.reproduce_config()
+    specs = collect.make_specs(
+        dataset_config(rc, config.dataset), scenario, layout.skill, layout.dataset(config.dataset)
+    )
+    episodes = [
+        Task(f"episode {s.index}", collect.compute_episode, s, finished=collect.check_finished(s)) for s in specs
+    ]
+    tasks = []  # the runner takes the earliest ready task first: models before episodes
+
+    def evaluation(key, after, env_id, controller, model, where: Path) -> Task:
+        job = EvalJob(
+            env_id=env_id,
+            controller=controller,
+            scenario=str(layout.env_scenario(env_id)),
+            skill=str(layout.skill),
+            model=str(model) if model else "",
+            log=str(where / "log.npz"),
+            metrics=str(where / "metrics.json"),
+            duration=rc.duration,
+        )
+        return Task(key, evaluate_one, job, after=after, finished=_done(job.metrics, job.log))
+
+    baselines = [
+        evaluation(f"{c} on {env['id']}", (), env["id"], c, "", layout.root / "baselines" / "eval" / env["id"] / c)
+        for env in envs
+        for c in BASELINES
+    ]
+    for n in config.episodes:
+        data = link_set(out.resolve(), config, n, specs)
+        for seed in config.seeds:
+            d = size_dir(out.resolve(), n) / f"seed_{seed}"
+            for arch in config.archs:
+                model, history = d / f"{arch}.pt", d / f"{arch}_history.json"
+                job = TrainJob(
+                    paper_training_config(scenario, arch, rc.epochs, seed),
+                    (str(data),),
+                    str(model),
+                    str(history),
+                    label=f"{arch} n={n} seed {seed}",
+                )
+                train_key = f"train {job.label}"
+                tasks.append(
+                    Task(
+                        train_key,
+                        train_one,
+                        job,
+                        after=tuple(f"episode {k}" for k in range(n)),
+                        finished=_done(model, history),
+                    )
+                )
+                for env in envs:
+                    tasks.append(
+                        evaluation(
+                            f"{arch} n={n} seed {seed} on {env['id']}",
+                            (train_key,),
+                            env["id"],
+                            arch,
+                            model,
+                            d / "eval" / env["id"] / arch,
+                        )
+                    )
+    return tasks + baselines + episodes
+
+
+def run_scaling(config: ScalingConfig, out, backend: Backend, log=_print) -> dict:
+    """The whole study into OUT (resumed where it stopped); returns scaling.json's table."""
+    validate_scaling(config)
+    out = Path(out)
+    _check_same_study(out, config)
+    rc = config.reproduce_config()
+    layout, scenario = prepare(rc, out)  # reproduce.yaml, scenario.yaml (and its checks)
+    write_text(out / "scaling.yaml", yaml_dump_typed(config))
+    stage_demonstrate(rc, layout, scenario, log)
+    envs = held_out_environments(rc)
+    write_environments(rc, layout, scenario, envs)
+    tasks = build_tasks(config, out, scenario, envs)
+    failures = []
+
+    def done(task: Task, result) -> None:
+        if isinstance(result, collect.EpisodeResult):
+            collect.write_result(task.arg, result)
+        log(f"[scaling]   {task.key}")
+
+    summary = run_tasks(
+        tasks,
+        backend,
+        desc="scaling",
+        on_result=done,
+        on_failure=lambda task, err: failures.append((task.key, err)),
+        progress=False,
+    )
+    for key, err in failures:
+        log(f"[scaling]   FAILED {key}: {type(err).__name__}: {err}")
+    if failures:
+        raise RuntimeError(f"{len(failures)} task(s) failed (re-run to retry): {failures[0][0]}: {failures[0][1]}")
+    log(f"[scaling] {len(summary.completed)} tasks run, {summary.skipped} already there")
+    table = scaling_table(config, out, envs)
+    write_json(out / "scaling.json", table)
+    write_text(out / "scaling.md", scaling_markdown(table))
+    scaling_figure(table, out / "scaling.png")
+    return table
+
+
+def _check_same_study(out: Path, config: ScalingConfig) -> None:
+    path = out / "scaling.yaml"
+    if not path.is_file():
+        return
+    before = yaml_load_typed(schema=ScalingConfig, data=path.read_text(), defaults=ScalingConfig())
+    before.base.workers = config.base.workers
+    if yaml_dump_typed(before) != yaml_dump_typed(config):
+        raise InputError(path, "this directory holds a scaling study of other settings; use another --out")
+
+
+def scaling_table(config: ScalingConfig, out: Path, envs: list) -> dict:
+    """{"sizes": [...], "archs": {arch: {N: {metric: {mean, min, max} over seeds of the mean
+    over environments, train_error, val_error}}}, "baselines": {c: {metric: mean}}}."""
+
+    def env_mean(where: Path, metric: str) -> float:
+        return float(np.mean([read_json(where / "eval" / e["id"] / "metrics.json")[metric] for e in envs]))
+
+    def spread(values) -> dict:
+        return {"mean": float(np.mean(values)), "min": float(np.min(values)), "max": float(np.max(values))}
+
+    archs = {}
+    for arch in config.archs:
+        rows = {}
+        for n in config.episodes:
+            per_seed = {m: [] for m in METRICS + ("train_error", "val_error")}
+            for seed in config.seeds:
+                d = size_dir(out, n) / f"seed_{seed}"
+                for m in METRICS:
+                    per_seed[m].append(
+                        float(np.mean([read_json(d / "eval" / e["id"] / arch / "metrics.json")[m] for e in envs]))
+                    )
+                final = read_json(d / f"{arch}_history.json")["final"]
+                per_seed["train_error"].append(final.get("train_error_teacher") or float("nan"))
+                per_seed["val_error"].append(final.get("val_error") or float("nan"))
+            rows[str(n)] = {m: spread(v) for m, v in per_seed.items()}
+        archs[arch] = rows
+    baselines = {
+        c: {
+            m: float(np.mean([read_json(out / "baselines" / "eval" / e["id"] / c / "metrics.json")[m] for e in envs]))
+            for m in METRICS
+        }
+        for c in BASELINES
+    }
+    return {
+        "dataset": config.dataset,
+        "sizes": list(config.episodes),
+        "seeds": list(config.seeds),
+        "epochs": config.base.epochs,
+        "environments": [e["id"] for e in envs],
+        "archs": archs,
+        "baselines": baselines,
+    }
+
+
+def scaling_markdown(table: dict) -> str:
+    L = [
+        f"# Force RMSE against training episodes ({table['dataset']}, {table['epochs']} epochs)",
+        "",
+        f"Mean over the held-out environments ({', '.join(table['environments'])}); mean [min, max] over"
+        f" training seeds {' '.join(map(str, table['seeds']))}. Nested sets: each size holds the smaller.",
+        "",
+        "| episodes | "
+        + " | ".join(table["archs"])
+        + " | "
+        + " | ".join(f"{a}, first half" for a in table["archs"])
+        + " |",
+        "|---|" + "---|" * (2 * len(table["archs"])),
+    ]
+
+    def cell(v):
+        return f"{v['mean']:.2f} [{v['min']:.2f}, {v['max']:.2f}]"
+
+    for n in table["sizes"]:
+        rows = [table["archs"][a][str(n)] for a in table["archs"]]
+        L.append(
+            f"| {n} | "
+            + " | ".join(cell(r["force_rmse_n"]) for r in rows)
+            + " | "
+            + " | ".join(cell(r["force_rmse_first_half_n"]) for r in rows)
+            + " |"
+        )
+    b = table["baselines"]
+    L += [
+        "",
+        "Baselines (no training data): "
+        + ", ".join(
+            f"{c} {v['force_rmse_n']:.2f} N (first half {v['force_rmse_first_half_n']:.2f})" for c, v in b.items()
+        ),
+    ]
+    return "\n".join(L) + "\n"
+
+
+def scaling_figure(table: dict, path: Path) -> None:
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    sizes = np.array(table["sizes"])
+    for arch, rows in table["archs"].items():
+        for ax, key in ((axes[0], "force_rmse_n"), (axes[1], "val_error")):
+            mean = np.array([rows[str(n)][key]["mean"] for n in sizes])
+            lo = np.array([rows[str(n)][key]["min"] for n in sizes])
+            hi = np.array([rows[str(n)][key]["max"] for n in sizes])
+            ax.plot(sizes, mean, "o-", label=arch)
+            ax.fill_between(sizes, lo, hi, alpha=0.2)
+    for c, v in table["baselines"].items():
+        axes[0].axhline(v["force_rmse_n"], ls="--", lw=1, color="k" if c == "none" else "g", label=c)
+    axes[0].set(xscale="log", xlabel="training episodes", ylabel="held-out force RMSE [N]", title="closed loop")
+    axes[1].set(xscale="log", yscale="log", xlabel="training episodes", ylabel="validation error", title="open loop")
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
