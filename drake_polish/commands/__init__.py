@@ -24,6 +24,17 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_config_set_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--config-set",
+        dest="config_overrides",
+        action="append",
+        default=[],
+        metavar="YAML",
+        help='override reproduce-config keys, e.g. --config-set "{epochs: 100}"',
+    )
+
+
 def add_scheduler_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scheduler",

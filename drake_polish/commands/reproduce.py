@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from drake_polish.commands import add_scheduler_argument
+from drake_polish.commands import add_config_set_argument, add_scheduler_argument
 
 HELP = (
     "reproduce the paper: collect datasets 1 and 2, train PMNN/PMDRNN/linear, evaluate five "
@@ -19,14 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--quick", action="store_true", help="fewer episodes and epochs (the `make demo` sizes); nothing else changes"
     )
     parser.add_argument("--config", default=None, help="a ReproduceConfig YAML (sizes, seeds, controllers)")
-    parser.add_argument(
-        "--config-set",
-        dest="config_overrides",
-        action="append",
-        default=[],
-        metavar="YAML",
-        help='override reproduce-config keys, e.g. --config-set "{epochs: 100}"',
-    )
+    add_config_set_argument(parser)
     parser.add_argument(
         "--scenario", default=None, help="nominal scenario YAML (default: models/scenarios/nominal.yaml)"
     )

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import argparse
 
-from drake_polish.commands import add_scheduler_argument
+from drake_polish.commands import add_config_set_argument, add_scheduler_argument
 
 HELP = "force tracking against the number of training episodes (nested sets, seeds)"
 
@@ -18,14 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds (default 0 1 2)")
     parser.add_argument("--dataset", default="dataset1", help="dataset1 (moved paths, default) or dataset2")
     parser.add_argument("--full", action="store_true", help="the full run's epochs (3000; default: quick, 300)")
-    parser.add_argument(
-        "--config-set",
-        dest="config_overrides",
-        action="append",
-        default=[],
-        metavar="YAML",
-        help='reproduce-config keys over the base, e.g. --config-set "{epochs: 100}"',
-    )
+    add_config_set_argument(parser)
     parser.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
     add_scheduler_argument(parser)
 

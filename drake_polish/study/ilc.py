@@ -188,7 +188,7 @@ def plot_ceiling(result: dict, path) -> None:
         for env, curve in result["environments"].items():
             ax.plot([c["trial"] for c in curve], [c[key] for c in curve], "o-", lw=1, ms=3, alpha=0.6, label=env)
         ax.plot([c["trial"] for c in result["mean"]], [c[key] for c in result["mean"]], "k-", lw=2, label="mean")
-        ax.set(xlabel="trial", title=title, yscale="log")
+        ax.set(xlabel="trial", title=title, yscale="log", xticks=[c["trial"] for c in result["mean"]])
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("force RMSE [N]")
     axes[1].legend(fontsize=7)

@@ -145,6 +145,31 @@ def _episode_files(directory: Path) -> dict[str, bytes]:
     }
 
 
+def _run_killing_a_worker(client, command, cwd, when, timeout_s):
+    """Runs the driver `command` in `cwd` and SIGKILLs the worker process computing a task
+    once `when()` holds; returns ((pid, time) killed or None, the driver's exit code, its
+    output)."""
+    pids = client.run(os.getpid)  # {worker address: its process id}
+    assert len(pids) == 2
+    proc = subprocess.Popen(
+        command, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True
+    )
+    killed = None
+    try:
+        deadline = time.monotonic() + timeout_s
+        while killed is None and proc.poll() is None and time.monotonic() < deadline:
+            busy = {w: keys for w, keys in client.processing().items() if keys}
+            if busy and when():
+                killed = (pids[sorted(busy)[0]], time.perf_counter())
+                os.kill(killed[0], signal.SIGKILL)
+                break
+            time.sleep(0.1)
+        output, _ = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
+    finally:
+        _stop(proc)
+    return killed, proc.returncode, output
+
+
 def _collect_command(skill, out, *extra):
     return [
         _tool("drake-polish"),
@@ -176,35 +201,18 @@ def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_
     driver_dir = tmp_path / "driver"
     driver_dir.mkdir()
     t0 = time.perf_counter()
-    pids = client.run(os.getpid)  # {worker address: its process id}
-    assert len(pids) == 2
-    proc = subprocess.Popen(
+    killed, returncode, output = _run_killing_a_worker(
+        client,
         _collect_command(skill, out, "--scheduler", address),
-        cwd=driver_dir,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
+        driver_dir,
+        # mid-run: one episode written, another one being computed on a worker
+        lambda: len(ds.episode_paths(out)) >= 1,
+        RUN_TIMEOUT_S,
     )
-    killed = None
-    try:
-        deadline = time.monotonic() + RUN_TIMEOUT_S
-        while killed is None and proc.poll() is None and time.monotonic() < deadline:
-            # mid-run: one episode written, another one being computed on a worker
-            busy = {w: keys for w, keys in client.processing().items() if keys}
-            if len(ds.episode_paths(out)) >= 1 and busy:
-                worker = sorted(busy)[0]
-                killed = pids[worker]
-                os.kill(killed, signal.SIGKILL)
-                timings["killed_after_s"] = time.perf_counter() - t0
-                break
-            time.sleep(0.1)
-        output, _ = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
-    finally:
-        _stop(proc)
+    timings["killed_after_s"] = killed[1] - t0 if killed else None
     timings["dask_s"] = time.perf_counter() - t0
     assert killed is not None, "the collection ended before a worker could be killed mid-episode:\n" + output
-    assert proc.returncode == 0, output
+    assert returncode == 0, output
     summary = json.loads((out / collect.SUMMARY_FILE).read_text())
     assert summary["written"] == 4 and summary["failures"] == [] and summary["backend"] == f"dask {address}"
 
@@ -227,7 +235,7 @@ def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_
     assert _episode_files(out) == b
     # the nanny brought the killed worker back
     client.wait_for_workers(2, timeout=START_TIMEOUT_S)
-    assert killed not in client.run(os.getpid).values()
+    assert killed[0] not in client.run(os.getpid).values()
     print(json.dumps({k: round(v, 1) for k, v in timings.items()}))
 
 
@@ -254,31 +262,16 @@ def test_reproduce_on_a_dask_cluster_gives_the_local_run_s_numbers(cluster, tmp_
     driver_dir = tmp_path / "driver"
     driver_dir.mkdir()
     out = tmp_path / "dask"
-    pids = client.run(os.getpid)
-    proc = subprocess.Popen(
+    killed, returncode, output = _run_killing_a_worker(
+        client,
         command + ["--out", str(out), "--scheduler", address],
-        cwd=driver_dir,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
+        driver_dir,
+        # mid-evaluation: the held-out environments written, a closed-loop run on a worker
+        lambda: RunLayout(out).environments.is_file(),
+        2 * RUN_TIMEOUT_S,
     )
-    killed = None
-    try:
-        deadline = time.monotonic() + 2 * RUN_TIMEOUT_S
-        while killed is None and proc.poll() is None and time.monotonic() < deadline:
-            # mid-evaluation: the held-out environment written, a closed-loop run on a worker
-            busy = {w: keys for w, keys in client.processing().items() if keys}
-            if RunLayout(out).environments.is_file() and busy:
-                killed = pids[sorted(busy)[0]]
-                os.kill(killed, signal.SIGKILL)
-                break
-            time.sleep(0.1)
-        output, _ = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
-    finally:
-        _stop(proc)
     assert killed is not None, "the reproduction ended before a worker could be killed mid-evaluation:\n" + output
-    assert proc.returncode == 0, output[-3000:]
+    assert returncode == 0, output[-3000:]
     a, b = (json.loads(RunLayout(d).report_json.read_text()) for d in (tmp_path / "local", out))
     for key in ("force_rmse_n", "force_rmse_first_half_n", "training_error"):
         assert a[key] == b[key], key
