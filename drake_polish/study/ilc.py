@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_polish.dmp import load_skill
 from drake_polish.errors import InputError
 from drake_polish.feedback.ilc import IlcConfig, PhaseCoupling, effective_stiffness, force_error, ilc_update
 from drake_polish.fileio import read_json, to_jsonable, write_json, write_npz, write_text
@@ -104,8 +105,6 @@ class IlcJob:
 
 def ilc_environment(job: IlcJob) -> dict:
     """run_ilc for one job (a task of the study's runner)."""
-    from drake_polish.dmp import load_skill
-
     return run_ilc(load_scenario(job.scenario), load_skill(job.skill), job.config, job.out, job.duration)
 
 
