@@ -105,11 +105,10 @@ def prepare(config: ReproduceConfig, out) -> tuple:
 
 
 def _same_reproduction(layout: RunLayout, config: ReproduceConfig, scenario) -> bool:
-    """True if the run directory's reproduce.yaml is `config` but perhaps for where the
-    scenario file was found (another checkout, another working directory) and the number of
-    workers, and the scenario
-    itself, overrides applied, is the run's scenario.yaml (a scenario file edited between two
-    runs is another reproduction)."""
+    """True if the run directory's reproduce.yaml is `config`, but perhaps for where the
+    scenario file was found (another checkout or working directory) and the number of
+    workers, and the scenario itself, overrides applied, is the run's scenario.yaml (a
+    scenario file edited between two runs is another reproduction)."""
     before = load_config(layout.config)
     before.scenario, before.workers = config.scenario, config.workers
     same_scenario = not layout.scenario.is_file() or layout.scenario.read_text() == scenario_to_yaml(scenario)
