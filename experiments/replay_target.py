@@ -19,29 +19,8 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from drake_polish.errors import InputError, exit_code
 from drake_polish.fileio import read_json, write_json
-
-
-class TargetReplay:
-    """C(s) from an episode's (s, C) samples, linearly interpolated in the phase s: the
-    interface of the numpy feedback models (feedback.inference), so it fills
-    FeedbackCoupling's slot; dF is ignored."""
-
-    arch = "target_replay"
-    state_size = 0
-
-    def __init__(self, s, C):
-        order = np.argsort(s)  # s falls over the pass; np.interp needs it rising
-        self._s, self._C = np.asarray(s, dtype=float)[order], np.asarray(C, dtype=float)[order]
-
-    def initial_state(self, batch_shape=()):
-        return np.zeros(tuple(batch_shape) + (0,))
-
-    def step(self, dF, s, u, state):
-        return np.array([np.interp(s, self._s, self._C[:, j]) for j in range(3)]), state
 
 
 def replay(path: str, scales, duration=None) -> list[dict]:
@@ -49,6 +28,7 @@ def replay(path: str, scales, duration=None) -> list[dict]:
     from drake_polish.data.datasets import load_episode
     from drake_polish.data.target import plate_offset_B, translated_skill
     from drake_polish.dmp import load_skill
+    from drake_polish.feedback.ilc import PhaseCoupling
     from drake_polish.scenario import load_scenario
     from drake_polish.sim.closed_loop import simulate_polishing
 
@@ -64,7 +44,7 @@ def replay(path: str, scales, duration=None) -> list[dict]:
     rows = []
     for k in scales:
         _, m = simulate_polishing(
-            env, skill, feedback=TargetReplay(episode.s, k * episode.C), duration=duration, progress=False
+            env, skill, feedback=PhaseCoupling(episode.s, k * episode.C), duration=duration, progress=False
         )
         rows.append(
             {
