@@ -28,6 +28,7 @@ COMMANDS = {
     "sweep": "sweep",
     "ilc": "ilc",
     "scaling": "scaling",
+    "dagger": "dagger",
 }
 
 

@@ -20,6 +20,10 @@ class Padded:
     C: np.ndarray  # (E, T, 3)
     mask: np.ndarray  # (E, T) 1.0 on samples, 0.0 on padding (and on skipped starts)
     lengths: np.ndarray  # (E,)
+    # (E, T, 3) the sequence the PMDRNN's C_{t-1}, C_{t-2} are read from in training: the
+    # target C (teacher forcing) unless an episode carries `C_fed_back`, the outputs a model
+    # fed back to itself in a closed-loop rollout (DAgger's states, feedback/dagger.py)
+    C_in: np.ndarray = None
 
     @classmethod
     def stack(cls, episodes, skip_start_s: float = 0.0) -> "Padded":
@@ -28,12 +32,20 @@ class Padded:
         lengths = np.array([np.shape(ep.dF)[0] for ep in episodes])
         E, T = len(episodes), int(lengths.max())
         out = cls(
-            np.zeros((E, T, 6)), np.ones((E, T)), np.zeros((E, T)), np.zeros((E, T, 3)), np.zeros((E, T)), lengths
+            np.zeros((E, T, 6)),
+            np.ones((E, T)),
+            np.zeros((E, T)),
+            np.zeros((E, T, 3)),
+            np.zeros((E, T)),
+            lengths,
+            np.zeros((E, T, 3)),
         )
         for i, ep in enumerate(episodes):
             n = lengths[i]
             out.dF[i, :n], out.s[i, :n], out.u[i, :n] = ep.dF, ep.s, ep.u
             out.C[i, :n] = ep.C
+            fed_back = getattr(ep, "C_fed_back", None)
+            out.C_in[i, :n] = ep.C if fed_back is None else fed_back
             out.mask[i, :n] = counted(ep, skip_start_s)
         # padding: u = 0 (G = 0, C = 0) and s = the last phase, so nothing is undefined
         for i, n in enumerate(lengths):

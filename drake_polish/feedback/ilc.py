@@ -141,5 +141,10 @@ class PhaseCoupling:
     def initial_state(self, batch_shape=()):
         return np.zeros(tuple(batch_shape) + (0,))
 
+    def at(self, s) -> np.ndarray:
+        """C (..., 3) at the phases s (...)."""
+        s = np.asarray(s, dtype=float)
+        return np.stack([np.interp(s, self._s, self._C[:, j]) for j in range(3)], axis=-1)
+
     def step(self, dF, s, u, state):
-        return np.array([np.interp(s, self._s, self._C[:, j]) for j in range(3)]), state
+        return self.at(s), state

@@ -38,6 +38,9 @@
   config.eval_every epochs (by the C kernel where the fused backend runs on it, float32;
   it agrees with numpy to ~1e-8 relative) and at the end (the float64 numpy inference
   model, always).
+  An episode that carries `C_fed_back` (n, 3) (a DAgger rollout's pair, dagger.py) is
+  read the same way with its own C_{t-1}, C_{t-2} taken from it instead of from the target:
+  the model's outputs as they occurred in the loop, while the loss stays on C.
 - Why the noise: with pure teacher forcing (teacher_noise 0) the PMDRNN learns the shortcut
   C_t ~ C_{t-1} and diverges once it runs on its own outputs. Synthetic dynamic target
   (16 episodes of 15 s, 300 epochs): validation error teacher-forced 0.075 but free-running
@@ -179,8 +182,8 @@ class _Tensors:
         C_scale = model.C_scale.double().numpy()
         G = model.kernels.phase_modulation(data.s, data.u)
         self.dF = torch.as_tensor(data.dF, dtype=dtype)
-        self.C = torch.as_tensor(data.C, dtype=dtype)
         self.Cn = torch.as_tensor(data.C / C_scale, dtype=dtype)
+        self.C_in = torch.as_tensor(data.C_in, dtype=dtype)
         self.G = torch.as_tensor(G, dtype=dtype)
         self.mask = torch.as_tensor(data.mask, dtype=dtype)[..., None]
         self.W = None if data.mask.all() else np.ascontiguousarray(data.mask, dtype=npdt)
@@ -188,12 +191,19 @@ class _Tensors:
         mean, std = model.dF_mean.double().numpy(), model.dF_std.double().numpy()
         self.X = np.ascontiguousarray((data.dF - mean) / std, dtype=npdt)
         self.Y = self.Cn.numpy()
+        self.Yin = np.ascontiguousarray(data.C_in / C_scale, dtype=npdt)  # the fed-back sequence
         self.Gn = self.G.numpy()
         self.lengths64 = np.ascontiguousarray(data.lengths, dtype=np.int64)
 
     def batch(self, idx):
         T = int(self.lengths[idx].max())  # trim padding shared by the whole batch
-        return self.dF[idx, :T], self.C[idx, :T], self.Cn[idx, :T], self.G[idx, :T], self.mask[idx, :T]
+        return (
+            self.dF[idx, :T],
+            self.C_in[idx, :T],
+            self.Cn[idx, :T],
+            self.G[idx, :T],
+            self.mask[idx, :T],
+        )
 
 
 def _sse(
@@ -203,16 +213,16 @@ def _sse(
     noise: float = 0.0,
     generator: torch.Generator | None = None,
 ) -> torch.Tensor:
-    dF, C, Cn, G, mask = batch
+    dF, C_in, Cn, G, mask = batch
     if noise > 0.0 and not free_running and model.arch == "pmdrnn":  # only the PMDRNN reads C
         # perturbs only the fed-back inputs C_{t-1}, C_{t-2}, never the target
-        C = C + noise * model.C_scale * torch.randn(C.shape, generator=generator, dtype=C.dtype)
-    pred = model(dF, C_teacher=None if free_running else C, G=G)
+        C_in = C_in + noise * model.C_scale * torch.randn(C_in.shape, generator=generator, dtype=C_in.dtype)
+    pred = model(dF, C_teacher=None if free_running else C_in, G=G)
     return (((pred / model.C_scale - Cn) * mask) ** 2).sum()
 
 
 def _fused_sse(model, data: _Tensors, idx, Cin=None, with_grad=False):
-    Cin = data.Y[idx] if Cin is None else Cin
+    Cin = data.Yin[idx] if Cin is None else Cin
     return pmdrnn_sse_grad(
         idx.astype(np.int64),
         data.lengths64,
@@ -228,7 +238,7 @@ def _fused_sse(model, data: _Tensors, idx, Cin=None, with_grad=False):
 
 def _fused_step(model, data: _Tensors, idx, noise: float, rng) -> float:
     """Teacher-forced SSE and its gradient (written into .grad) by the compiled kernel."""
-    Cin = data.Y[idx]
+    Cin = data.Yin[idx]
     if noise > 0.0:  # perturbs only the fed-back inputs, never the target
         Cin = (Cin + noise * rng.standard_normal(Cin.shape)).astype(data.Y.dtype)
     out = _fused_sse(model, data, idx, np.ascontiguousarray(Cin), with_grad=True)
@@ -256,7 +266,7 @@ def evaluate(model: FeedbackModel, data: Padded, free_running: bool = True) -> f
                     torch.as_tensor(data.dF, dtype=model.dtype),
                     data.s,
                     data.u,
-                    C_teacher=torch.as_tensor(data.C, dtype=model.dtype),
+                    C_teacher=torch.as_tensor(data.C_in, dtype=model.dtype),
                 )
                 .double()
                 .numpy()
@@ -264,18 +274,22 @@ def evaluate(model: FeedbackModel, data: Padded, free_running: bool = True) -> f
     return normalized_error(pred, data, C_scale)
 
 
-def train(config: TrainingConfig, episodes: Sequence, progress: bool = True, tensorboard=None):
+def train(config: TrainingConfig, episodes: Sequence, progress: bool = True, tensorboard=None, validation=None):
     """Trains config.model.arch on `episodes` (objects with dF (n, 6), s, u (n,), C (n, 3),
     e.g. datasets.TrainingEpisode). Returns (model, history); see the module docstring.
-    tensorboard: a directory to write TensorBoard event files to (TensorBoardLog)."""
+    tensorboard: a directory to write TensorBoard event files to (TensorBoardLog).
+    validation: the validation episodes, given (then `episodes` are all training ones and no
+    split is drawn: a caller that splits by environment, as DAgger's aggregate needs)."""
     validate_training_config(config)
     check_episodes(episodes)
+    if validation is not None:
+        check_episodes(validation, "validation episodes")
     start = time.perf_counter()
     board = TensorBoardLog(tensorboard) if tensorboard is not None else None
     threads = torch.get_num_threads()
     torch.set_num_threads(config.threads)
     try:
-        model, history = _train(config, list(episodes), progress, start, board)
+        model, history = _train(config, list(episodes), progress, start, board, validation)
         if board is not None:
             board.finish(history)
         return model, history
@@ -297,13 +311,18 @@ class _ScaledForceError:
         return getattr(self._episode, name)
 
 
-def _train(config: TrainingConfig, episodes: list, progress: bool, start: float, board=None):
+def _train(config: TrainingConfig, episodes: list, progress: bool, start: float, board=None, validation=None):
     dtype = torch.float64 if config.dtype == "float64" else torch.float32
     x = config.experimental
+    if validation is None:
+        train_idx, val_idx = split_episodes(len(episodes), config.validation_fraction, config.seed)
+    else:
+        train_idx = list(range(len(episodes)))
+        val_idx = list(range(len(episodes), len(episodes) + len(validation)))
+        episodes = episodes + list(validation)
     raw = episodes  # the surrogate fine-tune runs on the nominal runs' own dF
     if x.closed_loop_residual != 1.0:
         episodes = [_ScaledForceError(ep, x.closed_loop_residual) for ep in episodes]
-    train_idx, val_idx = split_episodes(len(episodes), config.validation_fraction, config.seed)
     skip = x.skip_start_s
     train_set = Padded.stack([episodes[i] for i in train_idx], skip)
     val_set = Padded.stack([episodes[i] for i in val_idx], skip) if val_idx else None

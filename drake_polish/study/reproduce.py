@@ -250,14 +250,14 @@ def train_one(job: TrainJob) -> float:
     return time.perf_counter() - start
 
 
-def train_and_save(config, episodes, model_path, history_path, tensorboard=None) -> None:
+def train_and_save(config, episodes, model_path, history_path, tensorboard=None, validation=None) -> None:
     """Trains config on episodes; writes the history (JSON) and the checkpoint (with the
     training's config, final errors, episode split and error measure); with `tensorboard`,
     its event files there (an interrupted training's earlier ones are removed first, so the
     directory holds one training)."""
     if tensorboard is not None and Path(tensorboard).is_dir():
         shutil.rmtree(tensorboard)
-    model, history = train(config, episodes, progress=False, tensorboard=tensorboard)
+    model, history = train(config, episodes, progress=False, tensorboard=tensorboard, validation=validation)
     write_json(history_path, history)
     save_checkpoint(
         model_path,

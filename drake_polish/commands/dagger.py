@@ -1,0 +1,58 @@
+"""drake-polish dagger: DAgger of the feedback models on a run's training environments
+(study/dagger.py): each iteration rolls the current model out in closed loop in every dataset
+environment, labels the states it visited with the expert's coupling and retrains on the
+aggregate; keeps the iteration best on the validation environments as `<arch>_dagger`
+(DIR/<arch>_dagger.pt, loadable by `simulate --feedback`) and only then evaluates on the
+run's held-out environments. Writes DIR/dagger.{json,md,png}; re-running resumes."""
+
+from __future__ import annotations
+
+import argparse
+
+from drake_polish.commands import add_scheduler_argument, output_directory
+
+HELP = "train the feedback models on their own closed-loop rollouts (DAgger); evaluate on held-out environments"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--run", required=True, metavar="RUN", help="a reproduction's or scaling study's directory")
+    parser.add_argument("--out", required=True, metavar="DIR", help="the study's directory; re-running resumes")
+    parser.add_argument(
+        "--iterations", type=int, default=3, help="DAgger iterations after the paper's model (default 3)"
+    )
+    parser.add_argument(
+        "--labels",
+        default="demonstrator",
+        choices=("demonstrator", "ilc"),
+        help="the expert: the corrected demonstration's coupling (default) or ILC's in each environment",
+    )
+    parser.add_argument("--archs", nargs="+", default=None, help="models (default: pmnn pmdrnn linear)")
+    parser.add_argument(
+        "--dataset", default="dataset1", help="the run's dataset whose environments train (default dataset1)"
+    )
+    parser.add_argument("--episodes", type=int, default=0, help="its first N episodes (default: all)")
+    parser.add_argument("--seed", type=int, default=0, help="training seed: split and initialisation (default 0)")
+    parser.add_argument("--epochs", type=int, default=0, help="epochs per training (default: the run's)")
+    parser.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    add_scheduler_argument(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from drake_polish.study.dagger import DaggerConfig, run_dagger
+    from drake_polish.study.tasks import Backend
+
+    config = DaggerConfig(
+        iterations=args.iterations,
+        labels=args.labels,
+        dataset=args.dataset,
+        episodes=args.episodes,
+        seed=args.seed,
+        epochs=args.epochs,
+    )
+    if args.archs:
+        config.archs = list(args.archs)
+    config.validate("command line")
+    out = output_directory(args.out)
+    run_dagger(args.run, out, config, Backend(args.workers, args.scheduler))
+    print((out / "dagger.md").read_text(), end="")
+    return 0

@@ -1,0 +1,480 @@
+"""DAgger of the feedback models on a run's training environments (feedback/dagger.py holds
+the pairs and the why).
+
+    drake-polish dagger --run RUN --out DIR [--iterations 3] [--labels demonstrator|ilc]
+
+RUN is a reproduction's (or a scaling study's) directory: its skill, the episodes of one
+dataset (the first --episodes of them) and its held-out environments. Per arch:
+
+    iteration 0   the paper's training on the open-loop pairs (the reproduction's model)
+    iteration k   model k-1 rolled out in closed loop in every dataset environment; the
+                  aggregate of the open-loop pairs and the rollouts of models 0..k-1, each
+                  labelled by the expert, trains model k (from scratch, the same settings)
+
+The environments are split into training and validation by the paper's rule (whole
+episodes, the training seed): a model trains on the training environments' pairs only, and
+the iteration kept (`<arch>_dagger`) is the one whose rollouts leave the lowest mean force
+RMSE on the validation environments. Only after that choice are the held-out environments
+touched: every iteration's model is evaluated there once (the learning curve) and the kept
+one is the controller `<arch>_dagger`. Layout of OUT:
+
+    dagger_run.json                               the settings (a re-run must match)
+    labels/episode_NNNN/                          ILC trials (labels "ilc" only)
+    <arch>/iter_KK/model.pt, history.json         model k
+    <arch>/iter_KK/rollouts/episode_NNNN.{npz,json}   its closed-loop passes (feedback/dagger.py)
+    <arch>_dagger.pt                              the kept iteration's checkpoint
+    eval/<env>/<arch>/iter_KK/{log.npz,metrics.json}  the held-out curve
+    dagger.json, dagger.md, dagger.png            the table and the learning curves
+
+The expert ("labels"): "demonstrator" labels the rollouts with the paper's own target, the
+coupling of the corrected demonstration (free: every episode has it); "ilc" with the
+coupling ILC converges to in that environment (IlcConfig.iterations trials each), which is
+consistent with the closed loop where the demonstrator's is not (its replay leaves the
+DMP's lag: docs/experiments.md Part E). Every task is one of the study's runner (study/
+tasks.py): rollouts and trainings in parallel across archs and environments, on the local
+pool or a Dask scheduler; a finished artefact is never recomputed, so a stopped run resumes.
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from drake_polish.data import datasets as ds
+from drake_polish.data.target import plate_offset_B, translated_skill
+from drake_polish.dmp import load_skill
+from drake_polish.errors import InputError
+from drake_polish.feedback.dagger import (
+    label,
+    load_rollout,
+    rollout_finished,
+    rollout_of_log,
+    save_rollout,
+)
+from drake_polish.feedback.ilc import IlcConfig, PhaseCoupling
+from drake_polish.feedback.inference import load_feedback
+from drake_polish.feedback.training import split_episodes
+from drake_polish.fileio import read_json, to_jsonable, write_json, write_text
+from drake_polish.scenario import load_scenario
+from drake_polish.sim.closed_loop import simulate_polishing
+from drake_polish.study.ilc import run_ilc, trial_paths
+from drake_polish.study.layout import ARCHS, DATASETS, load_config
+from drake_polish.study.report_figures import pyplot, save_figure
+from drake_polish.study.reproduce import EvalJob, evaluate_one, paper_training_config, train_and_save
+from drake_polish.study.tasks import Backend, Task, run_tasks
+
+LABELS = ("demonstrator", "ilc")
+METRICS = ("force_rmse_n", "force_rmse_first_half_n")
+BASELINES = ("none", "force_pi")
+
+
+@dataclass
+class DaggerConfig:
+    iterations: int = 3  # DAgger iterations after the paper's model (iteration 0)
+    labels: str = "demonstrator"  # the expert: see the module docstring
+    archs: list = field(default_factory=lambda: list(ARCHS))
+    dataset: str = "dataset1"
+    episodes: int = 0  # the dataset's first N episodes (0: all)
+    seed: int = 0  # the training seed (split and initialisation), as the paper's training
+    epochs: int = 0  # per training (0: the run's own, reproduce.yaml)
+    ilc: IlcConfig = field(default_factory=lambda: IlcConfig(iterations=3))
+
+    def validate(self, source="dagger config") -> None:
+        def check(ok, key, problem):
+            if not ok:
+                raise InputError(source, problem, key=key)
+
+        check(int(self.iterations) >= 1, "iterations", f"must be >= 1 (got {self.iterations})")
+        check(self.labels in LABELS, "labels", f"one of {', '.join(LABELS)} (got {self.labels!r})")
+        bad = [a for a in self.archs if a not in ARCHS]
+        check(self.archs and not bad, "archs", f"known: {', '.join(ARCHS)} (got {self.archs})")
+        check(self.dataset in DATASETS, "dataset", f"one of {', '.join(DATASETS)} (got {self.dataset!r})")
+        check(int(self.episodes) == 0 or int(self.episodes) >= 2, "episodes", "0 (all) or >= 2")
+        check(int(self.seed) >= 0, "seed", "must be >= 0")
+        check(int(self.epochs) >= 0, "epochs", "must be >= 0 (0: the run's)")
+        self.ilc.validate(source)
+
+
+# ---------------------------------------------------------------------------------------
+# The tasks (picklable jobs, absolute paths: a worker's cwd is not the driver's)
+
+
+@dataclass(frozen=True)
+class RolloutJob:
+    episode: str  # the open-loop episode whose environment (and path offset) the pass runs in
+    arch: str
+    model: str
+    out: str  # the rollout's .npz
+
+
+@dataclass(frozen=True)
+class LabelJob:
+    episode: str
+    config: IlcConfig
+    out: str  # run_ilc's directory
+
+
+@dataclass(frozen=True)
+class TrainIterationJob:
+    config: object  # a TrainingConfig
+    train: tuple  # (episode, (rollout, ...)) per training environment
+    val: tuple  # the same per validation environment
+    labels: str  # "demonstrator" or the labels' directory (ILC)
+    model: str
+    history: str
+
+
+def episode_setting(ep: ds.TrainingEpisode):
+    """(environment, skill, duration) the episode was collected in: its scenario, the skill
+    translated by its path offset, its length."""
+    env = load_scenario(data=ep.scenario)
+    skill = translated_skill(load_skill(ep.skill_dir), plate_offset_B(env, ep.extra.get("path_offset", (0.0, 0.0))))
+    duration = ep.extra.get("duration")
+    return env, skill, float(skill.dmp.tau if duration is None else min(duration, skill.dmp.tau))
+
+
+def rollout_one(job: RolloutJob) -> float:
+    """The model in closed loop in the episode's environment; writes the Rollout; returns its
+    force RMSE [N]."""
+    env, skill, duration = episode_setting(ds.load_episode(job.episode))
+    model = load_feedback(job.model, arch=job.arch)
+    log, metrics = simulate_polishing(env, skill, feedback=model, duration=duration, progress=False)
+    keep = {k: v for k, v in to_jsonable(metrics).items() if k.startswith("force_") or k == "contact_lost_s"}
+    save_rollout(job.out, rollout_of_log(log, model, keep))
+    return float(metrics["force_rmse_n"])
+
+
+def label_one(job: LabelJob) -> float:
+    """ILC in the episode's environment (the expert of the labels "ilc")."""
+    env, skill, duration = episode_setting(ds.load_episode(job.episode))
+    result = run_ilc(env, skill, job.config, job.out, duration=duration)
+    return float(result["curve"][-1]["force_rmse_n"])
+
+
+def expert(episode: ds.TrainingEpisode, labels: str) -> PhaseCoupling:
+    """The expert's coupling of the episode's environment: the corrected demonstration's
+    (the episode's own target) or ILC's last trial (labels/<episode>/)."""
+    if labels == "demonstrator":
+        return PhaseCoupling(episode.s, episode.C)
+    trials = sorted(Path(labels, Path(episode.path).stem).glob("trial_*.npz"))
+    if not trials:
+        raise InputError(Path(labels, Path(episode.path).stem), "no ILC trials: the labels' task has not run")
+    with np.load(trials[-1]) as d:
+        return PhaseCoupling(d["s"], d["C"])
+
+
+def _pairs(entries, labels: str) -> list:
+    """The open-loop episodes and their environments' labelled rollouts."""
+    out = []
+    for episode_path, rollouts in entries:
+        ep = ds.load_episode(episode_path)
+        out.append(ep)
+        C_star = expert(ep, labels) if rollouts else None
+        out += [label(load_rollout(r), C_star, path=Path(r)) for r in rollouts]
+    return out
+
+
+def train_iteration(job: TrainIterationJob) -> float:
+    train_and_save(
+        job.config, _pairs(job.train, job.labels), job.model, job.history, validation=_pairs(job.val, job.labels)
+    )
+    return 0.0
+
+
+# ---------------------------------------------------------------------------------------
+# The study
+
+
+class _Layout:
+    def __init__(self, out: Path):
+        self.out = out
+
+    def iteration(self, arch: str, k: int) -> Path:
+        return self.out / arch / f"iter_{k:02d}"
+
+    def model(self, arch, k):
+        return self.iteration(arch, k) / "model.pt"
+
+    def rollout(self, arch, k, episode: Path) -> Path:
+        return self.iteration(arch, k) / "rollouts" / episode.name
+
+    def held_out(self, env: str, arch: str, k: int) -> Path:
+        return self.out / "eval" / env / arch / f"iter_{k:02d}"
+
+    def kept(self, arch: str) -> Path:
+        return self.out / f"{arch}_dagger.pt"
+
+
+def dataset_episodes(run: Path, config: DaggerConfig) -> list[Path]:
+    paths = [p.resolve() for p in ds.episode_paths(run / config.dataset)]
+    if config.episodes:
+        if len(paths) < config.episodes:
+            raise InputError(
+                run / config.dataset, f"holds {len(paths)} finished episodes, --episodes asks {config.episodes}"
+            )
+        paths = paths[: config.episodes]
+    if len(paths) < 2:
+        raise InputError(run / config.dataset, "needs >= 2 episodes (a training and a validation environment)")
+    return paths
+
+
+def held_out_scenarios(run: Path) -> list[Path]:
+    envs = sorted(p.resolve() for p in run.glob("eval/*/scenario.yaml"))
+    if not envs:
+        raise InputError(run, "no held-out environments (eval/<env>/scenario.yaml): run `drake-polish reproduce` first")
+    return envs
+
+
+def build_training_tasks(config: DaggerConfig, out: Path, run: Path, scenario, episodes: list[Path], epochs: int):
+    """The graph before the choice: labels -> (train k -> rollouts of k) for k = 0..I, the
+    last model's rollouts on the validation environments only. Nothing here reads a held-out
+    environment (tests/study/test_dagger.py)."""
+    L = _Layout(out)
+    fraction = paper_training_config(scenario, config.archs[0], epochs, config.seed).validation_fraction
+    train_idx, val_idx = split_episodes(len(episodes), fraction, config.seed)  # the paper's split
+    tasks = []
+    labels = "demonstrator"
+    label_keys = ()
+    if config.labels == "ilc":
+        labels = str(out / "labels")
+        for p in episodes:
+            j = LabelJob(str(p), config.ilc, str(out / "labels" / p.stem))
+            finished = trial_paths(Path(j.out), int(config.ilc.iterations))[1].is_file()
+            tasks.append(Task(f"label {p.stem}", label_one, j, finished=finished))
+        label_keys = tuple(t.key for t in tasks)
+    for arch in config.archs:
+        tc = paper_training_config(scenario, arch, epochs, config.seed)
+        for k in range(int(config.iterations) + 1):
+            model = L.model(arch, k)
+
+            def entries(idx):
+                return tuple(
+                    (str(episodes[i]), tuple(str(L.rollout(arch, j, episodes[i])) for j in range(k))) for i in idx
+                )
+
+            job = TrainIterationJob(
+                tc, entries(train_idx), entries(val_idx), labels, str(model), str(model.with_name("history.json"))
+            )
+            before = tuple(f"rollout {arch} {j} {episodes[i].stem}" for j in range(k) for i in train_idx + val_idx)
+            key = f"train {arch} {k}"
+            done = model.is_file() and Path(job.history).is_file()
+            tasks.append(Task(key, train_iteration, job, after=before + (label_keys if k else ()), finished=done))
+            where = train_idx + val_idx if k < int(config.iterations) else val_idx
+            for i in where:
+                r = L.rollout(arch, k, episodes[i])
+                rj = RolloutJob(str(episodes[i]), arch, str(model), str(r))
+                tasks.append(
+                    Task(
+                        f"rollout {arch} {k} {episodes[i].stem}",
+                        rollout_one,
+                        rj,
+                        after=(key,),
+                        finished=rollout_finished(r),
+                    )
+                )
+    return tasks, train_idx, val_idx
+
+
+def select(config: DaggerConfig, out: Path, episodes: list[Path], train_idx, val_idx) -> dict:
+    """Per arch: each iteration's mean rollout force RMSE on the training and validation
+    environments, and the kept one (lowest on validation; the earliest of equals), copied to
+    OUT/<arch>_dagger.pt."""
+    L = _Layout(out)
+    result = {}
+    for arch in config.archs:
+        rows = []
+        for k in range(int(config.iterations) + 1):
+            row = {"iteration": k, "rollouts_used": k * len(episodes)}
+            for name, idx in (("train", train_idx), ("val", val_idx)):
+                paths = [L.rollout(arch, k, episodes[i]).with_suffix(".json") for i in idx]
+                if all(p.is_file() for p in paths):
+                    for m in METRICS:
+                        row[f"{name}_{m}"] = float(np.mean([read_json(p)[m] for p in paths]))
+            rows.append(row)
+        kept = min(range(len(rows)), key=lambda k: (rows[k]["val_force_rmse_n"], k))
+        source, target = L.model(arch, kept), L.kept(arch)
+        if not target.is_file() or target.read_bytes() != source.read_bytes():  # a resume writes nothing
+            shutil.copyfile(source, target)
+        result[arch] = {"iterations": rows, "kept": kept}
+    return result
+
+
+def run_dagger(run, out, config: DaggerConfig, backend: Backend, log=print) -> dict:
+    """The whole study (resumed where it stopped); returns dagger.json's dict."""
+    config.validate()
+    run, out = Path(run).resolve(), Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    out = out.resolve()
+    rc = load_config(run / "reproduce.yaml")
+    scenario = load_scenario(run / "scenario.yaml")
+    epochs = int(config.epochs) or rc.epochs
+    episodes = dataset_episodes(run, config)
+    envs = held_out_scenarios(run)
+    identity = {"config": to_jsonable(config), "episodes": [p.name for p in episodes], "epochs": epochs}
+    _check_same_run(out, identity)
+    write_json(out / "dagger_run.json", identity)
+
+    tasks, train_idx, val_idx = build_training_tasks(config, out, run, scenario, episodes, epochs)
+    _run(tasks, backend, "dagger", log)
+    selection = select(config, out, episodes, train_idx, val_idx)
+
+    # Only now the held-out environments: every iteration's model once (the curve).
+    L = _Layout(out)
+    evals = []
+    for arch in config.archs:
+        for k in range(int(config.iterations) + 1):
+            for env in envs:
+                d = L.held_out(env.parent.name, arch, k)
+                job = EvalJob(
+                    env.parent.name,
+                    arch,
+                    str(env),
+                    str(run / "skill"),
+                    str(L.model(arch, k)),
+                    str(d / "log.npz"),
+                    str(d / "metrics.json"),
+                    rc.duration,
+                )
+                evals.append(
+                    Task(
+                        f"held-out {arch} {k} {env.parent.name}",
+                        evaluate_one,
+                        job,
+                        finished=(d / "metrics.json").is_file(),
+                    )
+                )
+    _run(evals, backend, "dagger held-out", log)
+    table = dagger_table(config, out, run, envs, selection, episodes, train_idx, val_idx)
+    write_json(out / "dagger.json", table)
+    write_text(out / "dagger.md", dagger_markdown(table))
+    dagger_figure(table, out / "dagger.png")
+    return table
+
+
+def _run(tasks, backend: Backend, desc: str, log) -> None:
+    failures = []
+    summary = run_tasks(
+        tasks,
+        backend.capped(max(1, len(tasks))),
+        desc=desc,
+        on_result=lambda task, value: log(f"[dagger]   {task.key}"),
+        on_failure=lambda task, err: failures.append((task.key, err)),
+        progress=False,
+    )
+    for key, err in failures:
+        log(f"[dagger]   FAILED {key}: {type(err).__name__}: {err}")
+    if failures:
+        key, err = failures[0]
+        if isinstance(err, InputError):
+            raise err
+        raise RuntimeError(f"{len(failures)} task(s) failed (re-run to retry): {key}: {err}")
+    log(f"[dagger] {desc}: {len(summary.completed)} tasks run, {summary.skipped} already there")
+
+
+def _check_same_run(out: Path, identity: dict) -> None:
+    path = out / "dagger_run.json"
+    if path.is_file() and read_json(path) != to_jsonable(identity):
+        raise InputError(path, "this directory holds a DAgger study of other settings; use another --out")
+
+
+def _baselines(run: Path, envs: list[Path], controllers) -> dict:
+    """The run's own held-out results (a reproduction's eval/<env>/<c>/ or a scaling
+    study's baselines/eval/<env>/<c>/), where it has all environments of a controller."""
+    out = {}
+    for c in controllers:
+        for base in (run / "eval", run / "baselines" / "eval"):
+            paths = [base / e.parent.name / c / "metrics.json" for e in envs]
+            if all(p.is_file() for p in paths):
+                out[c] = {m: float(np.mean([read_json(p)[m] for p in paths])) for m in METRICS}
+                break
+    return out
+
+
+def dagger_table(config, out, run, envs, selection, episodes, train_idx, val_idx) -> dict:
+    L = _Layout(out)
+    archs = {}
+    for arch, sel in selection.items():
+        rows = []
+        for row in sel["iterations"]:
+            k = row["iteration"]
+            paths = [L.held_out(e.parent.name, arch, k) / "metrics.json" for e in envs]
+            held = {f"held_out_{m}": float(np.mean([read_json(p)[m] for p in paths])) for m in METRICS}
+            rows.append({**row, **held})
+        archs[arch] = {
+            "iterations": rows,
+            "kept": sel["kept"],
+            **{m: rows[sel["kept"]][f"held_out_{m}"] for m in METRICS},
+        }
+    return {
+        "run": run.name,
+        "config": to_jsonable(config),
+        "environments": {
+            "train": [episodes[i].stem for i in train_idx],
+            "val": [episodes[i].stem for i in val_idx],
+            "held_out": [e.parent.name for e in envs],
+        },
+        "archs": archs,
+        "baselines": _baselines(run, envs, BASELINES + tuple(config.archs)),
+    }
+
+
+def dagger_markdown(table: dict) -> str:
+    e = table["environments"]
+    c = table["config"]
+    L = [
+        f"# DAgger of the feedback models on {table['run']} ({c['dataset']}, labels: {c['labels']})",
+        "",
+        f"{len(e['train'])} training and {len(e['val'])} validation environments; held out: {', '.join(e['held_out'])}.",
+        "Force RMSE [N], means over environments; iteration 0 is the paper's training. The kept iteration",
+        "(lowest on validation) is the controller `<arch>_dagger`.",
+        "",
+        "| arch | iteration | rollouts used | train envs | validation envs | held out | held out, first half |",
+        "|---|---|---|---|---|---|---|",
+    ]
+
+    def f(row, key):
+        v = row.get(key)
+        return "-" if v is None else f"{v:.3f}"
+
+    for arch, a in table["archs"].items():
+        for row in a["iterations"]:
+            mark = " (kept)" if row["iteration"] == a["kept"] else ""
+            L.append(
+                f"| {arch} | {row['iteration']}{mark} | {row['rollouts_used']} | {f(row, 'train_force_rmse_n')} | "
+                f"{f(row, 'val_force_rmse_n')} | {f(row, 'held_out_force_rmse_n')} | "
+                f"{f(row, 'held_out_force_rmse_first_half_n')} |"
+            )
+    if table["baselines"]:
+        L += [
+            "",
+            "The run's own controllers on the same held-out environments: "
+            + ", ".join(
+                f"{k} {v['force_rmse_n']:.3f} (first half {v['force_rmse_first_half_n']:.3f})"
+                for k, v in table["baselines"].items()
+            ),
+        ]
+    return "\n".join(L) + "\n"
+
+
+def dagger_figure(table: dict, path: Path) -> None:
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), sharey=True)
+    for ax, m, title in zip(axes, METRICS, ("whole pass", "first half")):
+        for arch, a in table["archs"].items():
+            rows = a["iterations"]
+            ax.plot(
+                [r["rollouts_used"] for r in rows], [r[f"held_out_{m}"] for r in rows], "o-", label=f"{arch}_dagger"
+            )
+        for name, v in table["baselines"].items():
+            if name in BASELINES:
+                ax.axhline(v[m], ls="--", lw=1, color="k" if name == "none" else "g", label=name)
+        ax.set(xlabel="closed-loop rollouts used", title=f"held out, {title}", yscale="log")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("force RMSE [N]")
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)

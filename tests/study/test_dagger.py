@@ -1,0 +1,109 @@
+"""DAgger on a tiny run (study/dagger.py, `drake-polish dagger`): the rollouts hold the
+model's own outputs as the loop applied them, no held-out environment is simulated before
+the kept iteration is chosen, the kept checkpoint runs as a controller, a rerun computes
+nothing, other settings are refused."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_polish.cli import main
+
+pytestmark = pytest.mark.slow  # a collection, trainings and closed-loop passes
+
+TINY = dict(quick=True, dataset1_episodes=3, dataset2_episodes=2, epochs=3, held_out_environments=1, duration=2.0)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """A run directory as a reproduction leaves it after its collection: skill, dataset1's
+    3 episodes, one held-out environment."""
+    from drake_polish.study import collect
+    from drake_polish.study.layout import ReproduceConfig, dataset_config, held_out_environments
+    from drake_polish.study.reproduce import prepare, stage_demonstrate, write_environments
+
+    out = tmp_path_factory.mktemp("run")
+    config = ReproduceConfig(**TINY)
+    layout, scenario = prepare(config, out)
+    stage_demonstrate(config, layout, scenario, lambda *a: None)
+    write_environments(config, layout, scenario, held_out_environments(config))
+    specs = collect.make_specs(dataset_config(config, "dataset1"), scenario, layout.skill, layout.dataset("dataset1"))
+    assert not collect.run_collection(specs, workers=1, progress=False).failures
+    return out
+
+
+def test_dagger_on_a_tiny_run(run, tmp_path, capsys, monkeypatch):
+    from drake_polish.scenario import load_scenario, scenario_to_yaml
+    from drake_polish.sim import closed_loop
+    from drake_polish.study import dagger
+
+    held_out = scenario_to_yaml(load_scenario(next(run.glob("eval/*/scenario.yaml"))))
+    out = tmp_path / "dagger"
+    calls = []  # (held out?, kept checkpoints written by then)
+    simulate = closed_loop.simulate_polishing
+
+    def recording(scenario, *args, **kwargs):
+        kept = sorted(p.name for p in out.glob("*_dagger.pt"))
+        calls.append((scenario_to_yaml(scenario) == held_out, kept))
+        return simulate(scenario, *args, **kwargs)
+
+    monkeypatch.setattr(dagger, "simulate_polishing", recording)
+    monkeypatch.setattr(closed_loop, "simulate_polishing", recording)
+    command = ["dagger", "--run", str(run), "--out", str(out), "--archs", "pmdrnn", "linear", "--iterations", "1"]
+    assert main(command + ["--workers", "1"]) == 0  # in this process, so the recording sees every pass
+
+    table = json.loads((out / "dagger.json").read_text())
+    assert table["environments"]["held_out"] == ["env_00"] and len(table["environments"]["val"]) == 1
+    # 2 archs: model 0 on 3 environments, model 1 on the validation one; then 2 x 2 held-out passes
+    assert len(calls) == 2 * (3 + 1) + 4
+    assert not any(h for h, _ in calls[:8]) and all(h for h, _ in calls[8:])
+    assert all(kept == ["linear_dagger.pt", "pmdrnn_dagger.pt"] for _, kept in calls[8:])
+    for arch in ("pmdrnn", "linear"):
+        a = table["archs"][arch]
+        assert [r["iteration"] for r in a["iterations"]] == [0, 1] and a["kept"] in (0, 1)
+        assert all(r["held_out_force_rmse_n"] > 0 and r["val_force_rmse_n"] > 0 for r in a["iterations"])
+        assert a["iterations"][1]["rollouts_used"] == 3
+    assert (out / "dagger.png").read_bytes()[:4] == b"\x89PNG" and "| pmdrnn | 0" in (out / "dagger.md").read_text()
+
+    # the rollouts hold what the loop applied: the model's outputs are the logged coupling
+    from drake_polish.data import datasets as ds
+    from drake_polish.feedback.dagger import load_rollout, rollout_of_log
+    from drake_polish.feedback.inference import load_feedback
+
+    episode = ds.episode_paths(run / "dataset1")[0]
+    model = load_feedback(out / "pmdrnn" / "iter_00" / "model.pt", arch="pmdrnn")
+    env, skill, duration = dagger.episode_setting(ds.load_episode(episode))
+    log, _ = simulate(env, skill, feedback=model, duration=duration, progress=False)
+    r = rollout_of_log(log, model)
+    assert np.abs(r.C_fed_back).max() > 0
+    np.testing.assert_allclose(r.C_fed_back, log["coupling"], rtol=1e-9, atol=1e-12)
+    stored = load_rollout(out / "pmdrnn" / "iter_00" / "rollouts" / episode.name)
+    np.testing.assert_allclose(stored.C_fed_back, r.C_fed_back, rtol=1e-9, atol=1e-12)
+
+    # the kept checkpoint is a controller of `simulate --feedback`
+    assert (
+        main(
+            [
+                "simulate",
+                "--skill",
+                str(run / "skill"),
+                "--feedback",
+                str(out / "pmdrnn_dagger.pt"),
+                "--duration",
+                "1",
+                "--out",
+                str(tmp_path / "sim"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+
+    models = {p: p.stat().st_mtime_ns for p in out.rglob("*.pt")}
+    capsys.readouterr()
+    assert main(command + ["--workers", "2"]) == 0  # resumes: nothing recomputed
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*.pt")} == models
+    assert "0 tasks run" in capsys.readouterr().out
+    assert main(["dagger", "--run", str(run), "--out", str(out), "--archs", "pmdrnn", "linear"]) == 2
+    assert main(["dagger", "--run", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
