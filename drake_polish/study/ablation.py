@@ -25,8 +25,9 @@ from drake_polish.errors import InputError
 from drake_polish.feedback.config import TrainingConfig, load_training_config, validate_training_config
 from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.scenario import load_scenario, save_scenario
+from drake_polish.study.jobs import EvalJob, TrainJob, evaluate_one, paper_training_config, train_one
 from drake_polish.study.layout import RunLayout
-from drake_polish.study.reproduce import EvalJob, TrainJob, _run_jobs, evaluate_one, paper_training_config, train_one
+from drake_polish.study.reproduce import _run_jobs
 from drake_polish.study.tasks import Backend
 
 CONFIG_FILE = "ablation_config.json"  # what OUT's variant was made with (check_variant)

@@ -61,9 +61,9 @@ from drake_polish.fileio import read_json, to_jsonable, write_json, write_text
 from drake_polish.scenario import load_scenario
 from drake_polish.sim.closed_loop import simulate_polishing
 from drake_polish.study.ilc import run_ilc, trial_paths
+from drake_polish.study.jobs import EvalJob, evaluate_one, paper_training_config, train_and_save
 from drake_polish.study.layout import ARCHS, DATASETS, load_config
 from drake_polish.study.report_figures import pyplot, save_figure
-from drake_polish.study.reproduce import EvalJob, evaluate_one, paper_training_config, train_and_save
 from drake_polish.study.tasks import Backend, Task, run_tasks
 
 LABELS = ("demonstrator", "ilc")

@@ -37,19 +37,10 @@ from drake_polish.data import datasets as ds
 from drake_polish.errors import InputError
 from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.study import collect
+from drake_polish.study.jobs import EvalJob, TrainJob, evaluate_one, paper_training_config, train_one
 from drake_polish.study.layout import ARCHS, DATASETS, ReproduceConfig, RunLayout, dataset_config, held_out_environments
 from drake_polish.study.report_figures import pyplot, save_figure
-from drake_polish.study.reproduce import (
-    EvalJob,
-    TrainJob,
-    _print,
-    evaluate_one,
-    paper_training_config,
-    prepare,
-    stage_demonstrate,
-    train_one,
-    write_environments,
-)
+from drake_polish.study.reproduce import _print, prepare, stage_demonstrate, write_environments
 from drake_polish.study.tasks import Backend, Task, run_tasks
 
 BASELINES = ("none", "force_pi")

@@ -133,8 +133,9 @@ def test_train_command_writes_event_files_only_when_asked(tmp_path):
 
 
 def test_the_reproduction_writes_one_training_per_directory(tmp_path):
+    from drake_polish.study.jobs import train_and_save
     from drake_polish.study.layout import RunLayout
-    from drake_polish.study.reproduce import tensorboard_dir, train_and_save
+    from drake_polish.study.reproduce import tensorboard_dir
 
     layout = RunLayout(tmp_path / "run")
     assert tensorboard_dir(layout, "dataset1", "pmdrnn") == tmp_path / "run" / "tensorboard" / "dataset1" / "pmdrnn"
