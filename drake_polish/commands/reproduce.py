@@ -36,6 +36,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_scheduler_argument(parser)
     parser.add_argument(
+        "--closed-loop",
+        nargs="+",
+        default=None,
+        metavar="METHOD",
+        help="also train each arch in the loop by METHOD (dagger): controllers <arch>_<method> beside the "
+        "paper's five, and the ILC ceiling; may be added to a finished run",
+    )
+    parser.add_argument(
         "--meshcat-html",
         default=None,
         metavar="FILE",
@@ -44,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_polish.study.layout import ReproduceConfig, load_config
+    from drake_polish.study.layout import ReproduceConfig, load_config, validate_config
     from drake_polish.study.reproduce import reproduce
 
     base = ReproduceConfig.quick_settings() if args.quick else ReproduceConfig.full_settings()
@@ -57,6 +65,9 @@ def run(args: argparse.Namespace) -> int:
         config.scenario_overrides = list(config.scenario_overrides) + list(args.overrides)
     if args.workers is not None:
         config.workers = args.workers
+    if args.closed_loop is not None:
+        config.closed_loop = list(args.closed_loop)
+        validate_config(config, "--closed-loop")
     start = time.perf_counter()
     report = reproduce(config, args.out, meshcat_html=args.meshcat_html, scheduler=args.scheduler)
     rm = report["force_rmse_n"]

@@ -37,6 +37,7 @@ pool or a Dask scheduler; a finished artefact is never recomputed, so a stopped 
 
 from __future__ import annotations
 
+import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,7 +63,7 @@ from drake_polish.scenario import load_scenario
 from drake_polish.sim.closed_loop import simulate_polishing
 from drake_polish.study.ilc import run_ilc, trial_paths
 from drake_polish.study.jobs import EvalJob, evaluate_one, paper_training_config, train_and_save
-from drake_polish.study.layout import ARCHS, DATASETS, load_config
+from drake_polish.study.layout import ARCHS, DATASETS, RunLayout, load_config
 from drake_polish.study.report_figures import pyplot, save_figure
 from drake_polish.study.tasks import Backend, Task, run_tasks
 
@@ -295,9 +296,7 @@ def select(config: DaggerConfig, out: Path, episodes: list[Path], train_idx, val
                         row[f"{name}_{m}"] = float(np.mean([read_json(p)[m] for p in paths]))
             rows.append(row)
         kept = min(range(len(rows)), key=lambda k: (rows[k]["val_force_rmse_n"], k))
-        source, target = L.model(arch, kept), L.kept(arch)
-        if not target.is_file() or target.read_bytes() != source.read_bytes():  # a resume writes nothing
-            shutil.copyfile(source, target)
+        _copy_if_changed(L.model(arch, kept), L.kept(arch))
         result[arch] = {"iterations": rows, "kept": kept}
     return result
 
@@ -352,6 +351,46 @@ def run_dagger(run, out, config: DaggerConfig, backend: Backend, log=print) -> d
     write_text(out / "dagger.md", dagger_markdown(table))
     dagger_figure(table, out / "dagger.png")
     return table
+
+
+def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print) -> bool:
+    """`reproduce --closed-loop dagger`: the study on the run's closed_loop_dataset (all its
+    episodes, the run's epochs and seed) in closed_loop/dagger/, then per arch the kept
+    model as models/<dataset>/<arch>_dagger.pt and its held-out passes as the controller
+    <arch>_dagger (eval/<env>/<arch>_dagger/, metrics naming it). True if it wrote anything."""
+    out = layout.closed_loop_dir("dagger")
+    dc = DaggerConfig(
+        iterations=config.closed_loop_iterations,
+        dataset=config.closed_loop_dataset,
+        seed=config.seed,
+        epochs=config.epochs,
+        archs=list(ARCHS),
+    )
+    had = (out / "dagger.json").is_file()
+    table = run_dagger(layout.root, out, dc, backend, log)
+    L = _Layout(out.resolve())
+    for arch, a in table["archs"].items():
+        name = f"{arch}_dagger"
+        target = layout.model(config.closed_loop_dataset, name)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        _copy_if_changed(L.kept(arch), target)
+        for env in table["environments"]["held_out"]:
+            source = L.held_out(env, arch, a["kept"])
+            layout.eval_dir(env, name).mkdir(parents=True, exist_ok=True)
+            _copy_if_changed(source / "log.npz", layout.eval_log(env, name))
+            metrics = dict(read_json(source / "metrics.json"), controller=name)
+            metrics["model"] = os.path.relpath(target, layout.eval_dir(env, name))
+            if not layout.eval_metrics(env, name).is_file() or read_json(layout.eval_metrics(env, name)) != metrics:
+                write_json(layout.eval_metrics(env, name), metrics)
+    layout.figure("closed_loop_dagger").parent.mkdir(parents=True, exist_ok=True)
+    _copy_if_changed(out / "dagger.png", layout.figure("closed_loop_dagger"))
+    return not had
+
+
+def _copy_if_changed(source: Path, target: Path) -> None:
+    """A resume writes nothing: the file is copied only when it differs."""
+    if not target.is_file() or target.read_bytes() != source.read_bytes():
+        shutil.copyfile(source, target)
 
 
 def _run(tasks, backend: Backend, desc: str, log) -> None:

@@ -47,6 +47,15 @@ ARCHS = ("pmnn", "pmdrnn", "linear")
 
 CONTROLLERS = ("none", "linear", "pmnn", "pmdrnn", "force_pi")
 
+# Closed-loop training methods (reproduce --closed-loop): each adds a controller
+# <arch>_<method> per arch beside the paper's five, whose columns do not change.
+CLOSED_LOOP_METHODS = ("dagger",)
+
+
+def run_controllers(closed_loop=()) -> tuple:
+    """The paper's five controllers, then <arch>_<method> for each closed-loop method."""
+    return CONTROLLERS + tuple(f"{a}_{m}" for m in closed_loop for a in ARCHS)
+
 
 @dataclass
 class ReproduceConfig:
@@ -63,6 +72,9 @@ class ReproduceConfig:
     held_out_seed: int = 1_000_000
     closed_loop_dataset: str = "dataset1"
     controllers: typing.List[str] = field(default_factory=lambda: list(CONTROLLERS))
+    # closed-loop training methods run after the evaluation (CLOSED_LOOP_METHODS; none by default)
+    closed_loop: typing.List[str] = field(default_factory=list)
+    closed_loop_iterations: int = 3  # each method's iterations after the paper's model
     # Length of every simulated pass [s] (demonstration, collection, evaluation); None = the
     # scenario's own. Tests shorten it; a real reproduction leaves it None.
     duration: typing.Optional[float] = None
@@ -100,6 +112,9 @@ def validate_config(c: ReproduceConfig, source="reproduce config") -> None:
     check(c.closed_loop_dataset in DATASETS, "closed_loop_dataset", f"must be one of {', '.join(DATASETS)}")
     bad = [x for x in c.controllers if x not in CONTROLLERS]
     check(not bad, "controllers", f"unknown controller(s) {', '.join(bad)} (known: {', '.join(CONTROLLERS)})")
+    check(c.closed_loop_iterations >= 1, "closed_loop_iterations", "must be >= 1")
+    bad = [x for x in c.closed_loop if x not in CLOSED_LOOP_METHODS]
+    check(not bad, "closed_loop", f"unknown method(s) {', '.join(bad)} (known: {', '.join(CLOSED_LOOP_METHODS)})")
     check(c.duration is None or c.duration > 0, "duration", "must be > 0 or null")
     check(c.workers >= 1, "workers", "must be >= 1")
 
@@ -166,6 +181,15 @@ class RunLayout:
 
     def eval_metrics(self, env_id: str, controller: str) -> Path:
         return self.eval_dir(env_id, controller) / "metrics.json"
+
+    def closed_loop_dir(self, method: str) -> Path:
+        """A closed-loop method's own study (its models, rollouts and curves), or the ILC
+        ceiling's ("ilc_ceiling")."""
+        return self.root / "closed_loop" / method
+
+    def controllers(self) -> tuple:
+        """The run's controllers: the paper's five and those of its closed-loop methods."""
+        return run_controllers(self.read_config().get("closed_loop") or ())
 
     def figure(self, name: str) -> Path:
         return self.root / "figures" / f"{name}.png"

@@ -19,13 +19,14 @@ import numpy as np
 
 from drake_polish.fileio import write_json, write_text
 from drake_polish.scenario import load_scenario
-from drake_polish.study.layout import CONTROLLERS, DATASETS, RunLayout
+from drake_polish.study.layout import DATASETS, RunLayout
 from drake_polish.study.report_data import (
     PAPER,
     dataset_summary,
     force_tracking,
     mean_metrics,
     read_ablations,
+    read_closed_loop,
     read_coupling_dynamics,
     read_diagnostics,
     removal_summary,
@@ -53,9 +54,11 @@ def build_report(run_dir: str | os.PathLike) -> dict:
     errors = training_errors(run_dir)
     tracking = force_tracking(run_dir)
 
+    controllers = layout.controllers()
+
     def mean_over_envs(key):
         out = {}
-        for c in CONTROLLERS:
+        for c in controllers:
             vals = [tracking[e][c][key] for e in tracking if c in tracking[e]]
             out[c] = float(np.mean(vals)) if vals else None
         return out
@@ -89,7 +92,9 @@ def build_report(run_dir: str | os.PathLike) -> dict:
             "first_half": _ratio(rmse_first["pmdrnn"], rmse_first["pmnn"]),
         },
         "datasets": dataset_summary(run_dir),
-        "closed_loop_metrics_mean": mean_metrics(tracking),
+        "closed_loop_metrics_mean": mean_metrics(tracking, controllers),
+        "controllers": list(controllers),
+        "closed_loop": read_closed_loop(layout),
         "per_environment": {
             e: {c: {k: v for k, v in row.items()} for c, row in rows.items()} for e, rows in tracking.items()
         },

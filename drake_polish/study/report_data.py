@@ -47,6 +47,16 @@ CONTROLLER_LABELS = {
     "force_pi": "force PI (the demonstrator's controller)",
 }
 ARCH_LABELS = {"pmnn": "PMNN", "pmdrnn": "PMDRNN", "linear": "linear"}
+
+
+def controller_label(controller: str) -> str:
+    """The paper's five by CONTROLLER_LABELS; <arch>_<method> as "PMDRNN-DMP, dagger-trained"."""
+    if controller in CONTROLLER_LABELS:
+        return CONTROLLER_LABELS[controller]
+    arch, _, method = controller.partition("_")
+    return f"{ARCH_LABELS.get(arch, arch)}{'-DMP' if arch != 'linear' else ' feedback'}, {method}-trained"
+
+
 DATASET_LABELS = {"dataset1": "dataset 1 (different start/end points)", "dataset2": "dataset 2 (same start/end points)"}
 
 
@@ -223,7 +233,7 @@ def force_tracking(run_dir: str | os.PathLike) -> dict:
     out: dict = {}
     for env in layout.read_environments()["environments"]:
         env_id = env["id"]
-        for controller in CONTROLLERS:
+        for controller in layout.controllers():
             log = layout.eval_log(env_id, controller)
             if not log.is_file():
                 continue
@@ -252,10 +262,10 @@ def perturbation_text(p: dict) -> str:
 CLOSED_LOOP_EXTRA = ("force_mean_error_n", "force_max_error_n", "contact_lost_s", "real_time_factor")
 
 
-def mean_metrics(tracking: dict) -> dict:
+def mean_metrics(tracking: dict, controllers=CONTROLLERS) -> dict:
     """{controller: {metric: mean over environments}} of metrics.json's other numbers."""
     out = {}
-    for c in CONTROLLERS:
+    for c in controllers:
         rows = [tracking[e][c]["metrics"] for e in tracking if c in tracking[e]]
         out[c] = {
             k: (float(np.mean([r[k] for r in rows if k in r])) if any(k in r for r in rows) else None)
@@ -473,7 +483,7 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
                 row["depth_error_env_shifted_rel"] = float(rms[i + k, j + k])
                 row["env_shift_mm"] = [1e3 * cell * i, 1e3 * cell * j]
     mean = {}
-    for c in CONTROLLERS:
+    for c in layout.controllers():
         rows = [per_env[e][c] for e in per_env if c in per_env[e]]
         mean[c] = {
             k: (float(np.mean([r[k] for r in rows])) if rows and all(r[k] is not None for r in rows) else None)
@@ -494,6 +504,29 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
 
 # ---------------------------------------------------------------------------------------
 # The station, and the analyses run on this run
+
+
+def read_closed_loop(layout: RunLayout) -> dict:
+    """The closed-loop methods' studies (closed_loop/<method>/<method>.json, study/dagger.py:
+    per arch the kept iteration and the learning curve) and the ILC ceiling on the held-out
+    environments (closed_loop/ilc_ceiling/ilc_ceiling.json: its mean curve), where present."""
+    out = {}
+    root = layout.root / "closed_loop"
+    for path in sorted(root.glob("*/*.json")):
+        if path.stem == path.parent.name and path.stem != "ilc_ceiling":
+            table = read_json(path)
+            out[path.stem] = {
+                "labels": table["config"]["labels"],
+                "environments": table["environments"],
+                "archs": table["archs"],
+            }
+    ceiling = root / "ilc_ceiling" / "ilc_ceiling.json"
+    if ceiling.is_file():
+        out["ilc_ceiling"] = {
+            "mean": read_json(ceiling)["mean"],
+            "iterations": read_json(ceiling)["config"]["iterations"],
+        }
+    return out
 
 
 # What even the realistic station leaves out (docs/experiments.md Part D).

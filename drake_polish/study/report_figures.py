@@ -12,11 +12,11 @@ import numpy as np
 from drake_polish.errors import InputError
 from drake_polish.fileio import atomic_path
 from drake_polish.sim.removal import centreline, load_removal
-from drake_polish.study.layout import CONTROLLERS, DATASETS, RunLayout
+from drake_polish.study.layout import CLOSED_LOOP_METHODS, DATASETS, RunLayout
 from drake_polish.study.report_data import (
     ARCH_LABELS,
-    CONTROLLER_LABELS,
     DATASET_LABELS,
+    controller_label,
     force_rmse,
     perturbation_text,
     read_force_log,
@@ -89,7 +89,7 @@ def plot_force_tracking(
     fig, ax = plt.subplots(figsize=(11, 4.5))
     desired_drawn = False
     window = None
-    for controller in CONTROLLERS:
+    for controller in layout.controllers():
         log = layout.eval_log(env_id, controller)
         if not log.is_file():
             continue
@@ -101,14 +101,15 @@ def plot_force_tracking(
         if not desired_drawn:
             ax.plot(f["t"], f["desired"], color="black", linewidth=2, label="desired (F_expected)")
             desired_drawn = True
-        color, ls = styles[controller]
+        # <arch>_<method>: its arch's colour, a solid line
+        color, ls = styles.get(controller) or (styles.get(controller.partition("_")[0], (None, "-"))[0], "-")
         ax.plot(
             f["t"],
             f["actual"],
             color=color,
             linestyle=ls,
             linewidth=1.2,
-            label=f"{CONTROLLER_LABELS[controller]}: RMSE {r['force_rmse_n']:.2f} N, "
+            label=f"{controller_label(controller)}: RMSE {r['force_rmse_n']:.2f} N, "
             f"first half {r['force_rmse_first_half_n']:.2f} N",
         )
     if window is not None:
@@ -140,13 +141,13 @@ def plot_removal_profiles(
     env_id = env_id or envs[0]
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 4))
-    for c in CONTROLLERS:
+    for c in layout.controllers():
         path = layout.eval_dir(env_id, c) / "removal.npz"
         if not path.is_file():
             continue
         rec = load_removal(path)
         s, xy = centreline(rec.path(), rec.grid.cell)
-        ax.plot(s * 1e3, rec.grid.sample(xy) * 1e9, lw=0.8, label=CONTROLLER_LABELS.get(c, c))
+        ax.plot(s * 1e3, rec.grid.sample(xy) * 1e9, lw=0.8, label=controller_label(c))
     ax.set_xlabel("arc length along the centreline (mm)")
     ax.set_ylabel("removed depth (nm)")
     ax.set_title(f"Preston removal along the track, {env_id}")
@@ -164,6 +165,8 @@ def figure_paths(layout: RunLayout, envs: dict) -> dict:
     for env in envs["environments"]:
         paths[f"force_tracking_{env['id']}"] = layout.figure(f"force_tracking_{env['id']}")
         paths[f"removal_profiles_{env['id']}"] = layout.figure(f"removal_profiles_{env['id']}")
+    for method in CLOSED_LOOP_METHODS:  # the closed-loop stage's learning curves, where run
+        paths[f"closed_loop_{method}"] = layout.figure(f"closed_loop_{method}")
     return paths
 
 

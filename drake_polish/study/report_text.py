@@ -10,11 +10,11 @@ from drake_polish.study.layout import CONTROLLERS, DATASETS
 from drake_polish.study.report_data import (
     ALIGN_SHIFT_M,
     ARCH_LABELS,
-    CONTROLLER_LABELS,
     DATASET_LABELS,
     DIAGNOSTICS,
     NOT_SIMULATED,
     PAPER,
+    controller_label,
     perturbation_text,
 )
 
@@ -144,7 +144,7 @@ def differences(r: dict) -> list[str]:
     rm, rf = r["force_rmse_n"], r["force_rmse_first_half_n"]
     if rm.get("pmnn") is not None and rm.get("pmdrnn") is not None:
         n_env = len(r["held_out_environments"])
-        order = sorted((c for c in CONTROLLERS if rm.get(c) is not None), key=lambda c: rm[c])
+        order = sorted((c for c in r.get("controllers", CONTROLLERS) if rm.get(c) is not None), key=lambda c: rm[c])
         out.append(
             "Closed loop, mean force RMSE over "
             f"{n_env} held-out environment(s), best first: " + ", ".join(f"{c} {rm[c]:.2f} N" for c in order) + "."
@@ -288,6 +288,48 @@ def _generalisation(dataset: str, archs: dict) -> list[str]:
     return [text]
 
 
+def closed_loop_section(r: dict) -> list[str]:
+    """Learning in the loop (reproduce --closed-loop): each method's controllers beside the
+    paper's models of the same arch, its learning curve, and the ILC ceiling."""
+    cl = r.get("closed_loop") or {}
+    methods = {m: v for m, v in cl.items() if m != "ilc_ceiling"}
+    if not cl:
+        return []
+    rm, rf = r["force_rmse_n"], r["force_rmse_first_half_n"]
+    L = ["## Learning in the loop (closed-loop training)\n"]
+    for method, v in methods.items():
+        e = v["environments"]
+        L.append(
+            f"{method}: every iteration rolls the model out in closed loop in the {len(e['train'])} training and "
+            f"{len(e['val'])} validation environments of {r.get('closed_loop_dataset')}, labels its visited "
+            f"states with the expert's coupling ({v['labels']}) and retrains on the aggregate; the iteration "
+            "kept is the best on the validation environments, chosen before any held-out pass. Held-out "
+            "force RMSE [N], whole pass / first half:\n"
+        )
+        L.append("| arch | paper's training | " + method + " (kept iteration) | rollouts used |")
+        L.append("|---|---|---|---|")
+        for arch, a in v["archs"].items():
+            c = f"{arch}_{method}"
+            kept = a["iterations"][a["kept"]]
+            L.append(
+                f"| {arch} | {_fmt(rm.get(arch), 3)} / {_fmt(rf.get(arch), 3)} | {_fmt(rm.get(c), 3)} / "
+                f"{_fmt(rf.get(c), 3)} ({a['kept']}) | {kept['rollouts_used']} |"
+            )
+        fig = r["figures"].get(f"closed_loop_{method}")
+        if fig:
+            L.append(f"\n![{method} learning curves]({fig})\n")
+    ceiling = cl.get("ilc_ceiling")
+    if ceiling:
+        m = ceiling["mean"]
+        L.append(
+            f"ILC ceiling (per environment, not a controller that generalises: the coupling learnt over "
+            f"{len(m) - 1} trials in each held-out environment itself): mean force RMSE "
+            + " -> ".join(f"{row['force_rmse_n']:.3f}" for row in m)
+            + f" N (first half {m[0]['force_rmse_first_half_n']:.3f} -> {m[-1]['force_rmse_first_half_n']:.3f} N).\n"
+        )
+    return L
+
+
 def render_markdown(r: dict) -> str:
     """report.md from the report dict."""
     L = []
@@ -382,11 +424,12 @@ def render_markdown(r: dict) -> str:
         f'trained on {r.get("closed_loop_dataset")}. "First half": before the middle of the pass '
         f"(the paper's first 12.5 s of a 25 s pass).\n"
     )
+    controllers = r.get("controllers", CONTROLLERS)
     L.append("| controller | RMSE [N] | RMSE first half [N] | paper RMSE [N] | paper first 12.5 s [N] |")
     L.append("|---|---|---|---|---|")
-    for c in CONTROLLERS:
+    for c in controllers:
         L.append(
-            f"| {CONTROLLER_LABELS[c]} | {_fmt(r['force_rmse_n'].get(c), 3)} | "
+            f"| {controller_label(c)} | {_fmt(r['force_rmse_n'].get(c), 3)} | "
             f"{_fmt(r['force_rmse_first_half_n'].get(c), 3)} | {_fmt(PAPER['force_rmse_n'].get(c), 2)} | "
             f"{_fmt(PAPER['force_rmse_first_half_n'].get(c), 2)} |"
         )
@@ -399,12 +442,12 @@ def render_markdown(r: dict) -> str:
             f"| {name} | {_fmt(rr[k], 3)} | {_fmt(_pct_lower(rr[k]), 0)} % | {pr[k]:.3f} | {100 * (1 - pr[k]):.1f} % |"
         )
     L.append("\nPer held-out environment, RMSE whole pass / first half [N]:\n")
-    L.append("| environment | " + " | ".join(CONTROLLERS) + " |")
-    L.append("|---|" + "---|" * len(CONTROLLERS))
+    L.append("| environment | " + " | ".join(controllers) + " |")
+    L.append("|---|" + "---|" * len(controllers))
     for e, rows in r["per_environment"].items():
         cells = [
             f"{_fmt(rows[c]['force_rmse_n'], 2)} / {_fmt(rows[c]['force_rmse_first_half_n'], 2)}" if c in rows else "-"
-            for c in CONTROLLERS
+            for c in controllers
         ]
         L.append(f"| {e} | " + " | ".join(cells) + " |")
     extra = r.get("closed_loop_metrics_mean") or {}
@@ -416,10 +459,10 @@ def render_markdown(r: dict) -> str:
         )
         L.append("| controller | mean error [N] | max error [N] | contact lost [s] | real-time factor |")
         L.append("|---|---|---|---|---|")
-        for c in CONTROLLERS:
+        for c in controllers:
             m = extra.get(c, {})
             L.append(
-                f"| {CONTROLLER_LABELS[c]} | {_fmt(m.get('force_mean_error_n'), 2)} | "
+                f"| {controller_label(c)} | {_fmt(m.get('force_mean_error_n'), 2)} | "
                 f"{_fmt(m.get('force_max_error_n'), 2)} | {_fmt(m.get('contact_lost_s'), 2)} | "
                 f"{_fmt(m.get('real_time_factor'), 2)} |"
             )
@@ -427,6 +470,7 @@ def render_markdown(r: dict) -> str:
     for name, rel in r["figures"].items():
         if name.startswith("force_tracking"):
             L.append(f"![{name}]({rel})\n")
+    L += closed_loop_section(r)
 
     cd = r.get("coupling_dynamics")
     if cd and cd.get("mean_force_rmse_n"):
@@ -505,7 +549,7 @@ def render_markdown(r: dict) -> str:
         for c, row in rm["mean"].items():
             vol = row["volume_m3"]
             L.append(
-                f"| {CONTROLLER_LABELS.get(c, c)} | {_fmt(vol * 1e9 if vol is not None else None, 4)} | "
+                f"| {controller_label(c)} | {_fmt(vol * 1e9 if vol is not None else None, 4)} | "
                 f"{_fmt(row['centreline_cov'], 3)} | {_fmt(row['depth_error_rel'], 3)} | "
                 f"{_fmt(row.get('depth_error_env_shifted_rel'), 3)} | {_fmt(row.get('depth_error_shifted_rel'), 3)} |"
             )

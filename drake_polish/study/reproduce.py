@@ -26,10 +26,12 @@ from pydrake.common.yaml import yaml_dump_typed
 
 from drake_polish.dmp.skill import ARRAYS_FILE, META_FILE
 from drake_polish.errors import InputError
+from drake_polish.feedback.ilc import IlcConfig
 from drake_polish.fileio import write_json
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario, scenario_to_yaml
 from drake_polish.sim import demonstrator
-from drake_polish.study import collect
+from drake_polish.study import collect, dagger
+from drake_polish.study.ilc import run_ilc_ceiling
 from drake_polish.study.jobs import EvalJob, TrainJob, evaluate_one, paper_training_config, train_one
 from drake_polish.study.layout import (
     ARCHS,
@@ -99,9 +101,11 @@ def _same_reproduction(layout: RunLayout, config: ReproduceConfig, scenario) -> 
     """True if the run directory's reproduce.yaml is `config`, but perhaps for where the
     scenario file was found (another checkout or working directory) and the number of
     workers, and the scenario itself, overrides applied, is the run's scenario.yaml (a
-    scenario file edited between two runs is another reproduction)."""
+    scenario file edited between two runs is another reproduction). The closed-loop methods
+    may differ: adding one extends a finished run (the paper's stages stay as they are)."""
     before = load_config(layout.config)
     before.scenario, before.workers = config.scenario, config.workers
+    before.closed_loop, before.closed_loop_iterations = config.closed_loop, config.closed_loop_iterations
     same_scenario = not layout.scenario.is_file() or layout.scenario.read_text() == scenario_to_yaml(scenario)
     return yaml_dump_typed(before) == yaml_dump_typed(config) and same_scenario
 
@@ -277,6 +281,23 @@ def stage_evaluate(
         st.did_work = bool(jobs)
 
 
+def stage_closed_loop(config: ReproduceConfig, layout: RunLayout, log=_print, scheduler=None) -> None:
+    """Each closed-loop method (config.closed_loop) on closed_loop_dataset's environments:
+    its own study in closed_loop/<method>/, its kept models as the controllers
+    <arch>_<method> (models/<dataset>/<arch>_<method>.pt, eval/<env>/<arch>_<method>/), and
+    with any method the ILC ceiling on the held-out environments (closed_loop/ilc_ceiling/)."""
+    if not config.closed_loop:
+        return
+    backend = Backend(config.workers, scheduler)
+    for method in config.closed_loop:
+        with _Stage(layout, f"closed loop: {method}", log) as st:
+            st.did_work = dagger.run_in_reproduction(config, layout, backend, log)
+    with _Stage(layout, "closed loop: ILC ceiling", log) as st:
+        out = layout.closed_loop_dir("ilc_ceiling")
+        st.did_work = not (out / "ilc_ceiling.json").is_file()
+        run_ilc_ceiling(layout.root, out, IlcConfig(), backend, config.duration, log=log)
+
+
 def reproduce(config: ReproduceConfig, out, meshcat_html=None, log=_print, scheduler=None) -> dict:
     """The whole study into run directory `out`; returns the report dict.
 
@@ -292,6 +313,7 @@ def reproduce(config: ReproduceConfig, out, meshcat_html=None, log=_print, sched
     stage_train(config, layout, log, scheduler)
     envs = held_out_environments(config)
     stage_evaluate(config, layout, scenario, envs, meshcat_html, log, scheduler)
+    stage_closed_loop(config, layout, log, scheduler)
     with _Stage(layout, "report", log) as st:
         write_report(layout.root)
         st.did_work = True

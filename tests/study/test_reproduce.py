@@ -416,3 +416,36 @@ def test_cli_bad_config_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "epochs" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.slow
+def test_closed_loop_methods_extend_a_finished_run(tiny, tmp_path, capsys):
+    """`reproduce --closed-loop dagger` on a finished run: the paper's five controllers keep
+    their numbers, <arch>_dagger join them in report.json with checkpoints `simulate
+    --feedback` runs, and the report gains the learning curve and the ILC ceiling."""
+    import shutil
+
+    from drake_polish.cli import main
+
+    out = tmp_path / "tiny"
+    shutil.copytree(tiny.out, out)
+    command = ["reproduce", "--config", str(tiny.config_file), "--out", str(out), "--closed-loop", "dagger"]
+    assert main(command + ["--config-set", "{closed_loop_iterations: 1}"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    for c in CONTROLLERS:
+        assert report["force_rmse_n"][c] == pytest.approx(tiny.report["force_rmse_n"][c], rel=1e-12)
+    for arch in ("linear", "pmnn", "pmdrnn"):
+        assert report["force_rmse_n"][f"{arch}_dagger"] > 0
+        assert (out / "models" / "dataset1" / f"{arch}_dagger.pt").is_file()
+    assert report["controllers"][-3:] == ["pmnn_dagger", "pmdrnn_dagger", "linear_dagger"]
+    assert report["closed_loop"]["dagger"]["archs"]["pmdrnn"]["kept"] in (0, 1)
+    assert len(report["closed_loop"]["ilc_ceiling"]["mean"]) == 5
+    md = (out / "report.md").read_text()
+    assert "## Learning in the loop" in md and "ILC ceiling" in md and "figures/closed_loop_dagger.png" in md
+    assert (out / "figures" / "closed_loop_dagger.png").is_file()
+    model = out / "models" / "dataset1" / "pmdrnn_dagger.pt"
+    sim = ["simulate", "--skill", str(out / "skill"), "--feedback", str(model), "--duration", "1"]
+    assert main(sim + ["--out", str(tmp_path / "sim"), "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(command + ["--config-set", "{closed_loop_dataset: dataset2}"]) == 2  # another reproduction
+    assert main(command[:-1] + ["ilc"]) == 2  # not a method
