@@ -23,8 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--labels",
         default="demonstrator",
-        choices=("demonstrator", "ilc"),
-        help="the expert: the corrected demonstration's coupling (default) or ILC's in each environment",
+        choices=("demonstrator", "ilc", "pi2"),
+        help="the expert: the corrected demonstration's coupling (default), or ILC's or PI2's in each environment",
     )
     parser.add_argument("--archs", nargs="+", default=None, help="models (default: pmnn pmdrnn linear)")
     parser.add_argument(

@@ -19,7 +19,7 @@ touched: every iteration's model is evaluated there once (the learning curve) an
 one is the controller `<arch>_dagger`. Layout of OUT:
 
     dagger_run.json                               the settings (a re-run must match)
-    labels/episode_NNNN/                          ILC trials (labels "ilc" only)
+    labels/episode_NNNN/                          the expert's trials, expert.npz (labels "ilc", "pi2")
     <arch>/iter_KK/model.pt, history.json         model k
     <arch>/iter_KK/rollouts/episode_NNNN.{npz,json}   its closed-loop passes (feedback/dagger.py)
     <arch>_dagger.pt                              the kept iteration's checkpoint
@@ -30,7 +30,10 @@ The expert ("labels"): "demonstrator" labels the rollouts with the paper's own t
 coupling of the corrected demonstration (free: every episode has it); "ilc" with the
 coupling ILC converges to in that environment (IlcConfig.iterations trials each), which is
 consistent with the closed loop where the demonstrator's is not (its replay leaves the
-DMP's lag: docs/experiments.md Part E). Every task is one of the study's runner (study/
+DMP's lag: docs/experiments.md Part E); "pi2" with the coupling PI2 finds there, model-free
+over 10 phase-kernel weights of a normal path offset (feedback/pi2.py; Pi2Config's passes
+each): with it the whole method is Sutanto et al.'s, reinforcement learning per
+environment distilled into the network by supervised learning on the rollouts. Every task is one of the study's runner (study/
 tasks.py): rollouts and trainings in parallel across archs and environments, on the local
 pool or a Dask scheduler; a finished artefact is never recomputed, so a stopped run resumes.
 """
@@ -57,17 +60,19 @@ from drake_polish.feedback.dagger import (
 )
 from drake_polish.feedback.ilc import IlcConfig, PhaseCoupling
 from drake_polish.feedback.inference import load_feedback
+from drake_polish.feedback.pi2 import Pi2Config
 from drake_polish.feedback.training import split_episodes
-from drake_polish.fileio import read_json, to_jsonable, write_json, write_text
+from drake_polish.fileio import read_json, to_jsonable, write_json, write_npz, write_text
 from drake_polish.scenario import load_scenario
 from drake_polish.sim.closed_loop import simulate_polishing
 from drake_polish.study.ilc import run_ilc, trial_paths
 from drake_polish.study.jobs import EvalJob, evaluate_one, paper_training_config, train_and_save
 from drake_polish.study.layout import ARCHS, DATASETS, RunLayout, load_config
+from drake_polish.study.pi2 import run_pi2
 from drake_polish.study.report_figures import pyplot, save_figure
 from drake_polish.study.tasks import Backend, Task, run_tasks
 
-LABELS = ("demonstrator", "ilc")
+LABELS = ("demonstrator", "ilc", "pi2")
 METRICS = ("force_rmse_n", "force_rmse_first_half_n")
 BASELINES = ("none", "force_pi")
 
@@ -82,6 +87,7 @@ class DaggerConfig:
     seed: int = 0  # the training seed (split and initialisation), as the paper's training
     epochs: int = 0  # per training (0: the run's own, reproduce.yaml)
     ilc: IlcConfig = field(default_factory=lambda: IlcConfig(iterations=3))
+    pi2: Pi2Config = field(default_factory=Pi2Config)
 
     def validate(self, source="dagger config") -> None:
         def check(ok, key, problem):
@@ -97,6 +103,7 @@ class DaggerConfig:
         check(int(self.seed) >= 0, "seed", "must be >= 0")
         check(int(self.epochs) >= 0, "epochs", "must be >= 0 (0: the run's)")
         self.ilc.validate(source)
+        self.pi2.validate(source)
 
 
 # ---------------------------------------------------------------------------------------
@@ -114,8 +121,9 @@ class RolloutJob:
 @dataclass(frozen=True)
 class LabelJob:
     episode: str
-    config: IlcConfig
-    out: str  # run_ilc's directory
+    labels: str  # "ilc" or "pi2"
+    config: object  # its IlcConfig or Pi2Config
+    out: str  # its trials' directory, and expert.{npz,json}
 
 
 @dataclass(frozen=True)
@@ -149,21 +157,32 @@ def rollout_one(job: RolloutJob) -> float:
 
 
 def label_one(job: LabelJob) -> float:
-    """ILC in the episode's environment (the expert of the labels "ilc")."""
+    """The expert's trials in the episode's environment (ILC's or PI2's), then its coupling
+    as OUT/expert.npz (s, C: ILC's last trial's, PI2's final weights') and the force RMSE
+    that coupling gave as OUT/expert.json (written last: marks the job done)."""
     env, skill, duration = episode_setting(ds.load_episode(job.episode))
-    result = run_ilc(env, skill, job.config, job.out, duration=duration)
-    return float(result["curve"][-1]["force_rmse_n"])
+    out = Path(job.out)
+    if job.labels == "ilc":
+        result = run_ilc(env, skill, job.config, out, duration=duration)
+        npz, rmse = trial_paths(out, int(job.config.iterations))[0], result["curve"][-1]["force_rmse_n"]
+    else:
+        result = run_pi2(env, skill, job.config, out, duration=duration)
+        npz, rmse = out / "final.npz", result["final"]["force_rmse_n"]
+    with np.load(npz) as d:
+        write_npz(out / "expert.npz", {"s": d["s"], "C": d["C"]})
+    write_json(out / "expert.json", {"labels": job.labels, "force_rmse_n": rmse})
+    return float(rmse)
 
 
 def expert(episode: ds.TrainingEpisode, labels: str) -> PhaseCoupling:
     """The expert's coupling of the episode's environment: the corrected demonstration's
-    (the episode's own target) or ILC's last trial (labels/<episode>/)."""
+    (the episode's own target) or ILC's / PI2's (labels/<episode>/expert.npz)."""
     if labels == "demonstrator":
         return PhaseCoupling(episode.s, episode.C)
-    trials = sorted(Path(labels, Path(episode.path).stem).glob("trial_*.npz"))
-    if not trials:
-        raise InputError(Path(labels, Path(episode.path).stem), "no ILC trials: the labels' task has not run")
-    with np.load(trials[-1]) as d:
+    path = Path(labels, Path(episode.path).stem, "expert.npz")
+    if not path.is_file():
+        raise InputError(path, "no expert coupling here: the labels' task has not run")
+    with np.load(path) as d:
         return PhaseCoupling(d["s"], d["C"])
 
 
@@ -239,12 +258,12 @@ def build_training_tasks(config: DaggerConfig, out: Path, run: Path, scenario, e
     tasks = []
     labels = "demonstrator"
     label_keys = ()
-    if config.labels == "ilc":
+    if config.labels != "demonstrator":
         labels = str(out / "labels")
+        settings = config.ilc if config.labels == "ilc" else config.pi2
         for p in episodes:
-            j = LabelJob(str(p), config.ilc, str(out / "labels" / p.stem))
-            finished = trial_paths(Path(j.out), int(config.ilc.iterations))[1].is_file()
-            tasks.append(Task(f"label {p.stem}", label_one, j, finished=finished))
+            j = LabelJob(str(p), config.labels, settings, str(out / "labels" / p.stem))
+            tasks.append(Task(f"label {p.stem}", label_one, j, finished=(Path(j.out) / "expert.json").is_file()))
         label_keys = tuple(t.key for t in tasks)
     for arch in config.archs:
         tc = paper_training_config(scenario, arch, epochs, config.seed)

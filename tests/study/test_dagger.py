@@ -107,3 +107,26 @@ def test_dagger_on_a_tiny_run(run, tmp_path, capsys, monkeypatch):
     assert "0 tasks run" in capsys.readouterr().out
     assert main(["dagger", "--run", str(run), "--out", str(out), "--archs", "pmdrnn", "linear"]) == 2
     assert main(["dagger", "--run", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
+
+
+def test_dagger_with_pi2_labels(run, tmp_path):
+    """labels "pi2": one PI2 run per dataset environment (its trials and expert.npz), the
+    rollouts labelled by the coupling it found there."""
+    from drake_polish.data import datasets as ds
+    from drake_polish.feedback.pi2 import Pi2Config
+    from drake_polish.study.dagger import DaggerConfig, expert, run_dagger
+    from drake_polish.study.tasks import Backend
+
+    config = DaggerConfig(
+        iterations=1, labels="pi2", archs=["linear"], pi2=Pi2Config(iterations=1, samples=2, n_basis=4)
+    )
+    out = tmp_path / "dagger_pi2"
+    table = run_dagger(run, out, config, Backend(2), log=lambda *a: None)
+    episodes = ds.episode_paths(run / "dataset1")
+    for p in episodes:
+        d = out / "labels" / p.stem
+        assert len(list(d.glob("iter_00/sample_*.json"))) == 2 and (d / "expert.json").is_file()
+        ep = ds.load_episode(p)
+        with np.load(d / "final.npz") as f:
+            np.testing.assert_allclose(expert(ep, str(out / "labels")).at(f["s"]), f["C"], atol=1e-12)
+    assert table["config"]["labels"] == "pi2" and table["archs"]["linear"]["iterations"][1]["held_out_force_rmse_n"] > 0
