@@ -20,14 +20,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--full", action="store_true", help="the full run's epochs (3000; default: quick, 300)")
     add_config_set_argument(parser)
     parser.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    parser.add_argument(
+        "--table-only",
+        action="store_true",
+        help="write the table and figure of the sizes finished so far (a stopped or running study); run nothing",
+    )
     add_scheduler_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     from drake_polish.commands import output_directory
     from drake_polish.study.layout import ReproduceConfig, load_config
-    from drake_polish.study.scaling import ScalingConfig, run_scaling, validate_scaling
+    from drake_polish.study.scaling import ScalingConfig, run_scaling, table_so_far, validate_scaling
     from drake_polish.study.tasks import Backend
+
+    if args.table_only:
+        out = output_directory(args.out)
+        table_so_far(out)
+        print((out / "scaling.md").read_text(), end="")
+        return 0
 
     base = ReproduceConfig.full_settings() if args.full else ReproduceConfig.quick_settings()
     for data in args.config_overrides:

@@ -209,11 +209,44 @@ def run_scaling(config: ScalingConfig, out, backend: Backend, log=_print) -> dic
     if failures:
         raise RuntimeError(f"{len(failures)} task(s) failed (re-run to retry): {failures[0][0]}: {failures[0][1]}")
     log(f"[scaling] {len(summary.completed)} tasks run, {summary.skipped} already there")
-    table = scaling_table(config, out, envs)
+    return write_table(config, out, envs)
+
+
+def write_table(config: ScalingConfig, out: Path, envs: list, sizes=None) -> dict:
+    """scaling.{json,md,png} for `sizes` (default: all the study's)."""
+    part = dataclasses.replace(config, episodes=list(config.episodes if sizes is None else sizes))
+    table = scaling_table(part, out, envs)
+    table["planned_sizes"] = list(config.episodes)
     write_json(out / "scaling.json", table)
     write_text(out / "scaling.md", scaling_markdown(table))
     scaling_figure(table, out / "scaling.png")
     return table
+
+
+def table_so_far(out) -> dict:
+    """`scaling --table-only`: the table of a stopped or running study for the sizes whose
+    every training seed and arch has all its held-out evaluations (and the baselines), from
+    the directory's own scaling.yaml; nothing is computed."""
+    out = Path(out)
+    path = out / "scaling.yaml"
+    if not path.is_file():
+        raise InputError(path, "no scaling study here (scaling.yaml)")
+    config = yaml_load_typed(schema=ScalingConfig, data=path.read_text(), defaults=ScalingConfig())
+    envs = read_json(out / "eval" / "environments.json")["environments"]
+
+    def evaluated(where: Path, name: str) -> bool:
+        return all((where / "eval" / e["id"] / name / "metrics.json").is_file() for e in envs)
+
+    if not all(evaluated(out / "baselines", c) for c in BASELINES):
+        raise InputError(out / "baselines", "the baselines' evaluations are not finished yet")
+    sizes = [
+        n
+        for n in config.episodes
+        if all(evaluated(size_dir(out, n) / f"seed_{k}", a) for k in config.seeds for a in config.archs)
+    ]
+    if not sizes:
+        raise InputError(out, "no training set size is fully evaluated yet")
+    return write_table(config, out, envs, sizes)
 
 
 def _check_same_study(out: Path, config: ScalingConfig) -> None:
@@ -298,6 +331,10 @@ def scaling_markdown(table: dict) -> str:
             + " |"
         )
     b = table["baselines"]
+    planned = table.get("planned_sizes") or table["sizes"]
+    if list(planned) != list(table["sizes"]):
+        later = [n for n in planned if n not in table["sizes"]]
+        L += ["", f"Sizes still to run (the study stopped or continues): {', '.join(map(str, later))}."]
     L += [
         "",
         "Baselines (no training data): "

@@ -41,3 +41,13 @@ def test_tiny_scaling_study(tmp_path, capsys):
     assert main(["scaling", "--out", str(out), "--episodes", "2", "4", "--seeds", "0", "--config-set", TINY]) == 2
     assert main(["scaling", "--out", str(tmp_path / "x"), "--episodes", "3", "2"]) == 2
     assert main(["scaling", "--out", str(tmp_path / "x"), "--episodes", "1", "2"]) == 2
+    # the table of what is finished: a size missing one evaluation is left out, and said so
+    table_before = json.loads((out / "scaling.json").read_text())
+    (out / "n003" / "seed_0" / "eval" / "env_00" / "pmdrnn" / "metrics.json").unlink()
+    capsys.readouterr()
+    assert main(["scaling", "--out", str(out), "--table-only"]) == 0
+    partial = json.loads((out / "scaling.json").read_text())
+    assert partial["sizes"] == [2] and partial["planned_sizes"] == [2, 3]
+    assert partial["archs"]["pmdrnn"]["2"] == table_before["archs"]["pmdrnn"]["2"]
+    assert "Sizes still to run (the study stopped or continues): 3." in capsys.readouterr().out
+    assert main(["scaling", "--out", str(tmp_path / "empty"), "--table-only"]) == 2
