@@ -35,8 +35,9 @@ def bench(
     scheduler=None,
     dataset: int = 1,
     out: Path | None = None,
+    scenario_file: str = NOMINAL_SCENARIO,
 ) -> dict:
-    scenario = load_scenario(filename=NOMINAL_SCENARIO)
+    scenario = load_scenario(filename=scenario_file)
     # Half nominal, half perturbed: both kinds of episode are timed.
     config = DatasetConfig(
         dataset=dataset, episodes=episodes, nominal_episodes=episodes // 2, seed=1000, duration=duration
@@ -64,6 +65,7 @@ def bench(
         "mean_episode_cpu_s": (
             sum(summary.episode_cpu_s) / len(summary.episode_cpu_s) if summary.episode_cpu_s else None
         ),
+        "scenario": str(scenario_file),
         "load_average": os.getloadavg(),
         "failures": [f["error"] for f in summary.failures],
     }

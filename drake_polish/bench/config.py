@@ -33,6 +33,8 @@ class BenchConfig:
     collect_duration: float | None = None  # None: the whole skill
     collect_workers: tuple[int, ...] = (1, 2)
     collect_repeats: int = 1
+    collect_realistic: bool = True  # also the realistic station's episodes per CPU-hour (1 worker)
+    collect_dask: bool = True  # also a localhost Dask cluster of each collect_workers size
     only: tuple[str, ...] = ()  # names of the groups to run (empty: all)
     reproduction: str | None = None  # a run directory whose timings.json gives the reproduction's wall time
     scratch: str | None = None  # where skills and episodes go (default: a temp dir)

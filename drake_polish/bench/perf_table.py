@@ -50,6 +50,10 @@ ROWS = (  # (figure path, label)
     (("inference_us_per_step", "torch_pmnn"), "PMNN inference per step (torch, for contrast)"),
     (("collect_episodes_per_min", "1"), "collection, 1 worker"),
     (("collect_episodes_per_min", "2"), "collection, 2 workers"),
+    (("collect_episodes_per_cpu_hour", "nominal"), "collection, episodes per CPU-hour, nominal station"),
+    (("collect_episodes_per_cpu_hour", "realistic"), "collection, episodes per CPU-hour, realistic station"),
+    (("collect_dask_episodes_per_min", "1"), "collection, localhost Dask scheduler, 1 worker"),
+    (("collect_dask_episodes_per_min", "2"), "collection, localhost Dask scheduler, 2 workers"),
 )
 # goal figure paths as evaluate_goals names them -> the row they belong to
 GOAL_ROW = {
@@ -185,6 +189,15 @@ def render(results: dict, source: str = "runs/bench.json") -> str:
             f"{_num(rm.get('rate_hz'))} Hz, cell {_num(1e3 * rm.get('cell_m', float('nan')))} mm; "
             "off and on interleaved in this run, the same skill, feedback and settings; the median of "
             "the pairs' ratios."
+        )
+    dask = figures.get("collect_dask_episodes_per_min", {})
+    if isinstance(dask, dict) and "status" not in dask and dask:
+        notes.append(
+            "Collection on a localhost Dask scheduler (LocalCluster, one thread a worker process) over "
+            "the local process pool of as many workers, episodes per minute (the scheduler's scaling "
+            "efficiency on this machine): "
+            + ", ".join(f"{w} worker(s) {_num(f.get('over_local_pool'))}" for w, f in dask.items())
+            + "."
         )
     for key in ("pmnn_train_s", "pmdrnn_train_s"):
         f = figures.get(key, {})

@@ -192,7 +192,10 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
             lambda: bench_training(config),
         ),
         "inference": (("inference_us_per_step",), lambda: bench_inference(config)),
-        "collect": (("collect_episodes_per_min",), lambda: bench_collect(config, get_skill(), scratch)),
+        "collect": (
+            ("collect_episodes_per_min", "collect_episodes_per_cpu_hour", "collect_dask_episodes_per_min"),
+            lambda: bench_collect(config, get_skill(), scratch),
+        ),
     }
     try:
         for name in GROUPS:

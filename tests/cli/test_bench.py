@@ -72,6 +72,13 @@ def test_every_figure_present_and_finite(quick):
     for workers in ("1", "2"):
         check_figure(f"collect.{workers}", collect[workers])
     assert math.isfinite(collect["speedup_2_over_1"]) and collect["speedup_2_over_1"] > 0
+    per_cpu_hour = figures["collect_episodes_per_cpu_hour"]
+    for station in ("nominal", "realistic"):
+        check_figure(f"collect per CPU-hour, {station}", per_cpu_hour[station])
+    for workers in ("1", "2"):
+        dask = figures["collect_dask_episodes_per_min"][workers]
+        check_figure(f"collect on dask, {workers}", dask)
+        assert dask["over_local_pool"] == pytest.approx(dask["median"] / collect[workers]["median"])
     for name in ("dmp_fit_ms", "dmp_rollout_ms", "dmp_step_us"):
         mp = figures[name]["movement_primitives"]
         check_figure(f"{name}.movement_primitives", mp)
