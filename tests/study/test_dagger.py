@@ -118,11 +118,12 @@ def test_dagger_with_pi2_labels(run, tmp_path):
     from drake_polish.study.tasks import Backend
 
     config = DaggerConfig(
-        iterations=1, labels="pi2", archs=["linear"], pi2=Pi2Config(iterations=1, samples=2, n_basis=4)
+        iterations=1, labels="pi2", archs=["linear"], episodes=2, pi2=Pi2Config(iterations=1, samples=2, n_basis=4)
     )
     out = tmp_path / "dagger_pi2"
     table = run_dagger(run, out, config, Backend(2), log=lambda *a: None)
-    episodes = ds.episode_paths(run / "dataset1")
+    episodes = ds.episode_paths(run / "dataset1")[:2]
+    assert not (out / "labels" / "episode_0002").exists()
     for p in episodes:
         d = out / "labels" / p.stem
         assert len(list(d.glob("iter_00/sample_*.json"))) == 2 and (d / "expert.json").is_file()
