@@ -105,6 +105,21 @@ def test_dagger_on_a_tiny_run(run, tmp_path, capsys, monkeypatch):
     assert main(command + ["--workers", "2"]) == 0  # resumes: nothing recomputed
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*.pt")} == models
     assert "0 tasks run" in capsys.readouterr().out
+    # parallel equals serial: PMDRNN's iteration 1 and its held-out pass, redone on 2 workers
+    import shutil
+
+    redo = [out / "pmdrnn" / "iter_01", out / "eval" / "env_00" / "pmdrnn" / "iter_01"]
+    before = {p: p.read_bytes() for d in redo for p in sorted(d.rglob("*")) if p.suffix in (".pt", ".npz")}
+    metrics = json.loads((redo[1] / "metrics.json").read_text())
+    for d in redo:
+        shutil.rmtree(d)
+    assert main(command + ["--workers", "2"]) == 0
+    assert {p: p.read_bytes() for p in before} == before
+    again = json.loads((redo[1] / "metrics.json").read_text())
+    assert (
+        again["force_rmse_n"] == metrics["force_rmse_n"]
+        and again["force_rmse_first_half_n"] == metrics["force_rmse_first_half_n"]
+    )
     assert main(["dagger", "--run", str(run), "--out", str(out), "--archs", "pmdrnn", "linear"]) == 2
     assert main(["dagger", "--run", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
 
