@@ -24,12 +24,14 @@ demo: $(STAMP)
 	$(VENV)/bin/drake-polish reproduce --quick --out runs/demo --meshcat-html runs/demo/pmdrnn_replay.html
 	@echo "report: runs/demo/report.md  (figures: runs/demo/figures/, replay: runs/demo/pmdrnn_replay.html)"
 
+# pytest-xdist: one test process per core, each test module whole on one of them (its
+# module fixtures are built once); the suite is mostly single-threaded closed-loop passes.
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 # The fast subset: everything but the closed-loop and pipeline tests (marked slow).
 fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -n auto --dist loadfile -m "not slow"
 
 # The house rules .ci/run checks before the tests (ruff: rules and line length in pyproject.toml).
 lint: $(STAMP)
