@@ -186,10 +186,102 @@ def sweep_section(sweep: Path, realistic_full: Path | None = None) -> list[str]:
     return L + ["", "![force RMSE per controller against the sweep point](sweep.png)", ""]
 
 
-def page(runs: dict[str, Path], sweep: Path | None = None, realistic_full: Path | None = None) -> str:
+def scaling_section(study: Path) -> list[str]:
+    """`drake-polish scaling`'s table (STUDY/scaling.json, all its sizes or those finished:
+    `--table-only`) and its figure, copied to docs/scaling.png."""
+    path = study / "scaling.json"
+    if not path.is_file():
+        raise InputError(path, "no scaling.json: run `drake-polish scaling` (or `--table-only`) on it first")
+    t = read_json(path)
+    archs = list(t["archs"])
+    L = [
+        "## Force tracking against the amount of training data\n",
+        f"`drake-polish scaling --out {study} --episodes {' '.join(map(str, t.get('planned_sizes') or t['sizes']))} "
+        f"--seeds {' '.join(map(str, t['seeds']))}` ({t['dataset']}, the ideal station, {t['epochs']} epochs, "
+        "the paper's other settings): one collection, nested training sets (each size holds the smaller), "
+        "force RMSE [N] on the same 4 held-out environments, mean [min, max] over the training seeds; "
+        "validation error free-running on the held-out training episodes. Figure: [scaling.png](scaling.png) "
+        f"(`cp {study}/scaling.png docs/scaling.png`).\n",
+        "| episodes | "
+        + " | ".join(archs)
+        + " | "
+        + " | ".join(f"{a}, first half" for a in archs)
+        + " | "
+        + " | ".join(f"{a}, validation" for a in archs)
+        + " |",
+        "|---|" + "---|" * (3 * len(archs)),
+    ]
+    for n in t["sizes"]:
+        rows = [t["archs"][a][str(n)] for a in archs]
+        L.append(
+            f"| {n} | "
+            + " | ".join(_spread(r["force_rmse_n"]) for r in rows)
+            + " | "
+            + " | ".join(_spread(r["force_rmse_first_half_n"]) for r in rows)
+            + " | "
+            + " | ".join(_spread(r["val_error"]) for r in rows)
+            + " |"
+        )
+    later = [n for n in t.get("planned_sizes") or [] if n not in t["sizes"]]
+    b = t["baselines"]
+    L += [
+        "",
+        f"Without training data: none {b['none']['force_rmse_n']:.2f} N, force PI {b['force_pi']['force_rmse_n']:.2f} N."
+        + (f" Sizes not run yet: {', '.join(map(str, later))}." if later else ""),
+        "",
+        "![force RMSE and validation error against training episodes](scaling.png)",
+        "",
+    ]
+    return L
+
+
+def closed_loop_section(studies: list[Path]) -> list[str]:
+    """`drake-polish dagger` studies (DIR/dagger.json): per arch the paper's training
+    (iteration 0) and the kept DAgger iteration on the held-out environments."""
+    L = ["## Learning in the loop: DAgger\n"]
+    for study in studies:
+        path = study / "dagger.json"
+        if not path.is_file():
+            raise InputError(path, "no dagger.json: run `drake-polish dagger` on it first")
+        t = read_json(path)
+        c, e = t["config"], t["environments"]
+        L += [
+            f"`drake-polish dagger --run {t['run']} --out {study} --labels {c['labels']} --iterations {c['iterations']}"
+            + (f" --episodes {c['episodes']}" if c.get("episodes") else "")
+            + f"` ({c['dataset']}, {len(e['train'])} training and {len(e['val'])} validation environments, "
+            f"training seed {c['seed']}): held-out force RMSE [N], whole pass / first half.\n",
+            "| arch | paper's training (iteration 0) | DAgger, kept iteration | kept | rollouts used |",
+            "|---|---|---|---|---|",
+        ]
+        for arch, a in t["archs"].items():
+            first, kept = a["iterations"][0], a["iterations"][a["kept"]]
+            L.append(
+                f"| {arch} | {_f(first['held_out_force_rmse_n'])} / {_f(first['held_out_force_rmse_first_half_n'])} "
+                f"| {_f(kept['held_out_force_rmse_n'])} / {_f(kept['held_out_force_rmse_first_half_n'])} "
+                f"| {a['kept']} | {kept['rollouts_used']} |"
+            )
+        b = t.get("baselines") or {}
+        if b:
+            L.append(
+                "\nOn the same environments: "
+                + ", ".join(f"{k} {v['force_rmse_n']:.2f} N" for k, v in b.items())
+                + ".\n"
+            )
+    return L
+
+
+def page(
+    runs: dict[str, Path],
+    sweep: Path | None = None,
+    realistic_full: Path | None = None,
+    scaling: Path | None = None,
+    dagger: tuple = (),
+) -> str:
     reports = {name: _read_report(run) for name, run in runs.items()}
     cmd = " ".join(f"--{name} {run}" for name, run in runs.items()) + (f" --sweep {sweep}" if sweep else "")
     cmd += f" --realistic-full {realistic_full}" if realistic_full else ""
+    cmd += f" --scaling {scaling}" if scaling else ""
+    cmd += "".join(f" --dagger {d}" for d in dagger)
     L = [
         "# Measured results\n",
         f"Generated by `python analysis/results_md.py {cmd} --out docs/results.md` from the runs' "
@@ -222,6 +314,10 @@ def page(runs: dict[str, Path], sweep: Path | None = None, realistic_full: Path 
         L += ablations(name, run)
     if sweep is not None:
         L += sweep_section(sweep, realistic_full)
+    if scaling is not None:
+        L += scaling_section(scaling)
+    if dagger:
+        L += closed_loop_section(list(dagger))
     return "\n".join(L) + "\n"
 
 
@@ -233,12 +329,14 @@ def main(argv=None) -> int:
     p.add_argument(
         "--realistic-full", type=Path, default=None, help="with --sweep: the full reproduction on realistic.yaml"
     )
+    p.add_argument("--scaling", type=Path, default=None, help="a drake-polish scaling directory")
+    p.add_argument("--dagger", type=Path, nargs="+", default=(), help="drake-polish dagger directories")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
     runs = {k: v for k, v in (("quick", args.quick), ("full", args.full)) if v is not None}
     if not runs:
         raise InputError("--quick/--full", "give at least one run directory")
-    write_text(args.out, page(runs, args.sweep, args.realistic_full))
+    write_text(args.out, page(runs, args.sweep, args.realistic_full, args.scaling, tuple(args.dagger)))
     print(args.out)
     return 0
 
