@@ -40,7 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         default=None,
         metavar="METHOD",
-        help="also train each arch in the loop by METHOD (dagger): controllers <arch>_<method> beside the "
+        help="also train each arch in the loop by METHOD (dagger, dagger_ilc, dagger_pi2: DAgger labelled by the "
+        "demonstrator, ILC or PI2): controllers <arch>_<method> beside the "
         "paper's five, and the ILC ceiling; may be added to a finished run",
     )
     parser.add_argument(

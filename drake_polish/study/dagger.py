@@ -372,13 +372,18 @@ def run_dagger(run, out, config: DaggerConfig, backend: Backend, log=print) -> d
     return table
 
 
-def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print) -> bool:
-    """`reproduce --closed-loop dagger`: the study on the run's closed_loop_dataset (all its
-    episodes, the run's epochs and seed) in closed_loop/dagger/, then per arch the kept
-    model as models/<dataset>/<arch>_dagger.pt and its held-out passes as the controller
-    <arch>_dagger (eval/<env>/<arch>_dagger/, metrics naming it). True if it wrote anything."""
-    out = layout.closed_loop_dir("dagger")
+METHOD_LABELS = {"dagger": "demonstrator", "dagger_ilc": "ilc", "dagger_pi2": "pi2"}
+
+
+def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, method: str = "dagger") -> bool:
+    """`reproduce --closed-loop METHOD` (dagger, dagger_ilc, dagger_pi2: the expert's
+    labels): the study on the run's closed_loop_dataset (all its episodes, the run's epochs
+    and seed) in closed_loop/<method>/, then per arch the kept model as
+    models/<dataset>/<arch>_<method>.pt and its held-out passes as the controller
+    <arch>_<method> (eval/<env>/<arch>_<method>/, metrics naming it). True if it wrote anything."""
+    out = layout.closed_loop_dir(method)
     dc = DaggerConfig(
+        labels=METHOD_LABELS[method],
         iterations=config.closed_loop_iterations,
         dataset=config.closed_loop_dataset,
         seed=config.seed,
@@ -389,7 +394,7 @@ def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print) 
     table = run_dagger(layout.root, out, dc, backend, log)
     L = _Layout(out.resolve())
     for arch, a in table["archs"].items():
-        name = f"{arch}_dagger"
+        name = f"{arch}_{method}"
         target = layout.model(config.closed_loop_dataset, name)
         target.parent.mkdir(parents=True, exist_ok=True)
         _copy_if_changed(L.kept(arch), target)
@@ -401,8 +406,8 @@ def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print) 
             metrics["model"] = os.path.relpath(target, layout.eval_dir(env, name))
             if not layout.eval_metrics(env, name).is_file() or read_json(layout.eval_metrics(env, name)) != metrics:
                 write_json(layout.eval_metrics(env, name), metrics)
-    layout.figure("closed_loop_dagger").parent.mkdir(parents=True, exist_ok=True)
-    _copy_if_changed(out / "dagger.png", layout.figure("closed_loop_dagger"))
+    layout.figure(f"closed_loop_{method}").parent.mkdir(parents=True, exist_ok=True)
+    _copy_if_changed(out / "dagger.png", layout.figure(f"closed_loop_{method}"))
     return not had
 
 

@@ -49,7 +49,8 @@ CONTROLLERS = ("none", "linear", "pmnn", "pmdrnn", "force_pi")
 
 # Closed-loop training methods (reproduce --closed-loop): each adds a controller
 # <arch>_<method> per arch beside the paper's five, whose columns do not change.
-CLOSED_LOOP_METHODS = ("dagger",)
+# dagger: DAgger labelled by the demonstrator's coupling; dagger_ilc, dagger_pi2: by ILC's / PI2's.
+CLOSED_LOOP_METHODS = ("dagger", "dagger_ilc", "dagger_pi2")
 
 
 def run_controllers(closed_loop=()) -> tuple:

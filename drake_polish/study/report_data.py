@@ -24,7 +24,7 @@ from drake_polish.errors import InputError
 from drake_polish.fileio import read_json
 from drake_polish.sim.closed_loop import polishing_metrics, sensor_reading_rows
 from drake_polish.sim.removal import best_shift, load_removal, shift_rms
-from drake_polish.study.layout import ARCHS, CONTROLLERS, DATASETS, RunLayout
+from drake_polish.study.layout import ARCHS, CLOSED_LOOP_METHODS, CONTROLLERS, DATASETS, RunLayout
 
 # The paper's values (real UR16e; see ../shared/paper.tex, section "Experiments").
 PAPER = {
@@ -507,15 +507,15 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
 
 
 def read_closed_loop(layout: RunLayout) -> dict:
-    """The closed-loop methods' studies (closed_loop/<method>/<method>.json, study/dagger.py:
+    """The closed-loop methods' studies (closed_loop/<method>/dagger.json, study/dagger.py:
     per arch the kept iteration and the learning curve) and the ILC ceiling on the held-out
     environments (closed_loop/ilc_ceiling/ilc_ceiling.json: its mean curve), where present."""
     out = {}
     root = layout.root / "closed_loop"
-    for path in sorted(root.glob("*/*.json")):
-        if path.stem == path.parent.name and path.stem != "ilc_ceiling":
+    for path in sorted(root.glob("*/dagger.json")):
+        if path.parent.name in CLOSED_LOOP_METHODS:
             table = read_json(path)
-            out[path.stem] = {
+            out[path.parent.name] = {
                 "labels": table["config"]["labels"],
                 "environments": table["environments"],
                 "archs": table["archs"],

@@ -291,7 +291,7 @@ def stage_closed_loop(config: ReproduceConfig, layout: RunLayout, log=_print, sc
     backend = Backend(config.workers, scheduler)
     for method in config.closed_loop:
         with _Stage(layout, f"closed loop: {method}", log) as st:
-            st.did_work = dagger.run_in_reproduction(config, layout, backend, log)
+            st.did_work = dagger.run_in_reproduction(config, layout, backend, log, method)
     with _Stage(layout, "closed loop: ILC ceiling", log) as st:
         out = layout.closed_loop_dir("ilc_ceiling")
         st.did_work = not (out / "ilc_ceiling.json").is_file()
