@@ -50,6 +50,28 @@ def scenario_path(filename: str | os.PathLike) -> Path:
     return Path(name)
 
 
+# The arms the station can carry (station.robot), each a URDF models/<robot>/<robot>.urdf
+# (see models/README.md). The first is the default.
+ROBOTS = ("ur16e", "ur10e", "ur5e")
+
+
+def robot_url(robot: str) -> str:
+    """The package URL of `robot`'s URDF (one of ROBOTS)."""
+    return f"{PACKAGE_URL}{robot}/{robot}.urdf"
+
+
+@dataclass
+class StationConfig:
+    """The station's arm (issue 29 item 4).
+
+    robot: one of ROBOTS. The directives add the arm as the model instance `ur16e` whatever
+    the robot (that instance name is the arm's in every scenario file and recorded run, and
+    the welds name `ur16e::base`, `ur16e::tool0`); the station loads this robot's URDF into
+    that instance (drake_polish.sim.station.select_robot)."""
+
+    robot: str = ROBOTS[0]
+
+
 @dataclass
 class WheelConfig:
     """The MiSUMi-like felt wheel: a compliant hydroelastic cylinder that does not spin
@@ -334,6 +356,7 @@ class Scenario:
     )
     simulator_config: SimulatorConfig = field(default_factory=SimulatorConfig)
     directives: typing.List[ModelDirective] = field(default_factory=list)
+    station: StationConfig = field(default_factory=StationConfig)
     wheel: WheelConfig = field(default_factory=WheelConfig)
     felt: FeltConfig = field(default_factory=FeltConfig)
     runout: RunoutConfig = field(default_factory=RunoutConfig)
@@ -414,10 +437,22 @@ def _failing_key(schema, raw: dict, prefix: str = ""):
 
 def save_scenario(scenario: Scenario, filename: str | os.PathLike) -> None:
     """Writes the scenario as YAML (atomically), so every artefact says how it was made."""
-    write_text(filename, yaml_dump_typed(scenario))
+    write_text(filename, scenario_to_yaml(scenario))
+
+
+# Scenario's fields but `station`: the schema a scenario on the default arm is dumped with
+# (scenario_to_yaml; only its field names and types are used, it is never instantiated).
+_SCENARIO_WITHOUT_STATION = dataclasses.make_dataclass(
+    "Scenario", [(f.name, f.type) for f in dataclasses.fields(Scenario) if f.name != "station"]
+)
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
+    """The scenario as YAML. On the default arm (station.robot ur16e) the `station` section
+    is left out, so that the text is byte for byte what it was before that section existed:
+    the scenario files, cache identities and `reproduce` checks recorded then still match."""
+    if scenario.station == StationConfig():
+        return yaml_dump_typed(scenario, schema=_SCENARIO_WITHOUT_STATION)
     return yaml_dump_typed(scenario)
 
 
@@ -437,6 +472,12 @@ def _finite_list(values, n: int) -> bool:
 def validate_scenario(s: Scenario, source="scenario") -> None:
     """Physical sanity of the values (types are checked by yaml_load_typed)."""
     pc = s.plant_config
+    _check(
+        s.station.robot in ROBOTS,
+        source,
+        "station.robot",
+        f"unknown robot {s.station.robot!r} (one of {', '.join(ROBOTS)})",
+    )
     _check(pc.time_step > 0, source, "plant_config.time_step", f"must be > 0 (got {pc.time_step})")
     w = s.wheel
     for key in ("radius", "width", "hydroelastic_modulus", "resolution_hint"):

@@ -1,8 +1,11 @@
-"""The polishing station: UR16e, wrist F/T sensor, spindle, felt wheel and workpiece as one
-MultibodyPlant + SceneGraph, built from a Scenario.
+"""The polishing station: a UR arm (UR16e by default), wrist F/T sensor, spindle, felt wheel and
+workpiece as one MultibodyPlant + SceneGraph, built from a Scenario.
 
 Layout (models/scenarios/nominal.yaml): the scenario's `directives` add the robot and the
 tool and weld them (`world` <- `ur16e::base` <- ... `ur16e::tool0` <- `tool::ft_sensor`);
+`ur16e` is the arm's model instance whatever `station.robot` selects (ur16e, ur10e, ur5e):
+the station loads that robot's URDF into it (select_robot), so every scenario file names
+the same frames;
 the workpiece is placed from the `workpiece` and `perturbation` sections, because its pose
 is what a perturbed environment changes. The felt wheel's contact properties come from the
 scenario's `wheel` section (scaled by `perturbation.modulus_scale`).
@@ -15,6 +18,7 @@ z along the outward normal.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 from dataclasses import dataclass, field
@@ -56,7 +60,7 @@ from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_polish.errors import InputError
-from drake_polish.scenario import MODELS_DIR, Scenario
+from drake_polish.scenario import MODELS_DIR, ROBOTS, Scenario, robot_url
 from drake_polish.sim.felt_mount import (
     MountParameters,
     add_felt_mount,
@@ -65,6 +69,7 @@ from drake_polish.sim.felt_mount import (
 )
 
 PACKAGE_XML = MODELS_DIR / "package.xml"
+# The arm's model instance, whichever robot station.robot selects (see select_robot).
 ARM_MODEL = "ur16e"
 TOOL_MODEL = "tool"
 WORKPIECE_URL = "package://drake_polish/workpiece/workpiece.sdf"
@@ -177,11 +182,47 @@ class Station:
 def default_directives() -> list:
     """Robot at the world origin, tool on the flange (used when a scenario has none)."""
     return [
-        ModelDirective(add_model=AddModel(name=ARM_MODEL, file="package://drake_polish/ur16e/ur16e.urdf")),
+        ModelDirective(add_model=AddModel(name=ARM_MODEL, file=robot_url(ROBOTS[0]))),
         ModelDirective(add_weld=AddWeld(parent="world", child=f"{ARM_MODEL}::base")),
         ModelDirective(add_model=AddModel(name=TOOL_MODEL, file="package://drake_polish/tool/tool.sdf")),
         ModelDirective(add_weld=AddWeld(parent=f"{ARM_MODEL}::tool0", child=f"{TOOL_MODEL}::ft_sensor")),
     ]
+
+
+def select_robot(directives: list, robot: str) -> list:
+    """The directives with the arm (the model instance ARM_MODEL) loaded from `robot`'s URDF.
+
+    The directive adding ARM_MODEL from the default robot's URDF (as every scenario file
+    and default_directives do) gets `robot`'s; nothing else changes (the instance name, the
+    welds). Directives that add the arm from any other file, or not at top level, are kept
+    as they are for the default robot, and are an error (naming station.robot) for another
+    robot unless they add that robot's own file. Returns new directives; the scenario's
+    own are not modified.
+    """
+    default_url = robot_url(ROBOTS[0])
+    out, found = [], False
+    for directive in directives:
+        add = directive.add_model
+        if add is not None and add.name == ARM_MODEL:
+            found = True
+            if add.file != robot_url(robot) and robot != ROBOTS[0]:
+                if add.file != default_url:
+                    raise InputError(
+                        "scenario",
+                        f"{robot!r} cannot replace the arm the directives add from {add.file}"
+                        f" (only the default {default_url})",
+                        key="station.robot",
+                    )
+                directive = copy.deepcopy(directive)
+                directive.add_model.file = robot_url(robot)
+        out.append(directive)
+    if not found and robot != ROBOTS[0]:
+        raise InputError(
+            "scenario",
+            f"{robot!r} needs the directives to add the arm (model '{ARM_MODEL}') with add_model",
+            key="station.robot",
+        )
+    return out
 
 
 def make_parser(plant: MultibodyPlant) -> Parser:
@@ -233,7 +274,7 @@ def add_station(
     """
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     parser = make_parser(plant)
-    directives = scenario.directives or default_directives()
+    directives = select_robot(scenario.directives or default_directives(), scenario.station.robot)
     try:
         ProcessModelDirectives(ModelDirectives(directives=directives), plant, parser)
     except Exception as err:

@@ -97,7 +97,14 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     ).stdout.split()
     assert Path(where[0]).resolve().is_relative_to(venv.resolve()), where  # the installed package
     assert Path(where[1]).is_file() and Path(where[1]).resolve().is_relative_to(venv.resolve())
-    for part in ("package.xml", "ur16e/ur16e.urdf", "tool/tool.sdf", "workpiece/workpiece.sdf"):
+    for part in (
+        "package.xml",
+        "ur16e/ur16e.urdf",
+        "ur10e/ur10e.urdf",
+        "ur5e/ur5e.urdf",
+        "tool/tool.sdf",
+        "workpiece/workpiece.sdf",
+    ):
         assert (Path(where[1]).parents[1] / part).is_file(), part
 
     cli = venv / "bin" / "drake-polish"
