@@ -66,10 +66,14 @@ def train_and_save(config, episodes, model_path, history_path, tensorboard=None,
     """Trains config on episodes; writes the history (JSON) and the checkpoint (with the
     training's config, final errors, episode split and error measure); with `tensorboard`,
     its event files there (an interrupted training's earlier ones are removed first, so the
-    directory holds one training)."""
+    directory holds one training). The episodes are named by their path from the history's
+    directory: a run directory holds no path of the machine it ran on."""
     if tensorboard is not None and Path(tensorboard).is_dir():
         shutil.rmtree(tensorboard)
     model, history = train(config, episodes, progress=False, tensorboard=tensorboard, validation=validation)
+    here = Path(history_path).resolve().parent
+    for key in ("train_episodes", "val_episodes"):
+        history[key] = [os.path.relpath(n, here) if os.path.isabs(n) else n for n in history[key]]
     write_json(history_path, history)
     save_checkpoint(
         model_path,

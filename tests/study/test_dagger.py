@@ -65,6 +65,11 @@ def test_dagger_on_a_tiny_run(run, tmp_path, capsys, monkeypatch):
         assert all(r["held_out_force_rmse_n"] > 0 and r["val_force_rmse_n"] > 0 for r in a["iterations"])
         assert a["iterations"][1]["rollouts_used"] == 3
     assert (out / "dagger.png").read_bytes()[:4] == b"\x89PNG" and "| pmdrnn | 0" in (out / "dagger.md").read_text()
+    # the trainings name their pairs by the path from the history: no absolute path in the run
+    history = json.loads((out / "pmdrnn" / "iter_01" / "history.json").read_text())
+    names = history["train_episodes"] + history["val_episodes"]
+    assert len(names) == 3 + 2 + 1  # the open-loop episodes and the labelled rollouts of model 0
+    assert all(not n.startswith("/") and (out / "pmdrnn" / "iter_01" / n).is_file() for n in names), names
 
     # the rollouts hold what the loop applied: the model's outputs are the logged coupling
     from drake_polish.data import datasets as ds
