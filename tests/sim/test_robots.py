@@ -10,18 +10,11 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_polish.errors import InputError
 from drake_polish.scenario import MODELS_DIR, NOMINAL_SCENARIO, ROBOTS, load_scenario, robot_url, scenario_to_yaml
-from drake_polish.sim.station import ARM_MODEL, add_station, default_directives, select_robot
+from drake_polish.sim.station import ARM_JOINTS, ARM_MODEL, add_station, default_directives, select_robot
 
 DH_ALPHA = [np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0]
 LINKS = ["shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link"]
-UR_JOINTS = [
-    "shoulder_pan_joint",
-    "shoulder_lift_joint",
-    "elbow_joint",
-    "wrist_1_joint",
-    "wrist_2_joint",
-    "wrist_3_joint",
-]
+UR_JOINTS = list(ARM_JOINTS)
 # Universal Robots' published DH parameters and masses; centres of mass (in each link's
 # frame) and limits from ur_description config/<robot>/physical_parameters.yaml and
 # joint_limits.yaml.

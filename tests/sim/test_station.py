@@ -1,125 +1,14 @@
-"""The station's models: UR16e kinematics against Universal Robots' DH table, published
-masses, actuators and limits; the assembled station (frames, home pose, perturbation)."""
+"""The assembled station: frames, home pose, perturbation, the tcp's inverse kinematics (each
+arm's own model, its kinematics against Universal Robots' DH table, masses and limits:
+test_robots.py)."""
 
 import numpy as np
 import pytest
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
 
-from drake_polish.scenario import MODELS_DIR
-
-# Universal Robots' published UR16e DH parameters.
-DH_D = [0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655]
-DH_A = [0.0, -0.4784, -0.36, 0.0, 0.0, 0.0]
-DH_ALPHA = [np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0]
-UR_JOINTS = [
-    "shoulder_pan_joint",
-    "shoulder_lift_joint",
-    "elbow_joint",
-    "wrist_1_joint",
-    "wrist_2_joint",
-    "wrist_3_joint",
-]
-UR_MASSES = {
-    "shoulder_link": 7.369,
-    "upper_arm_link": 10.450,
-    "forearm_link": 4.321,
-    "wrist_1_link": 2.180,
-    "wrist_2_link": 2.033,
-    "wrist_3_link": 0.907,
-}
-
-
-def dh_forward_kinematics(q):
-    """X_base_tool0 (4x4) from the standard DH convention."""
-    X = np.eye(4)
-    for qi, d, a, alpha in zip(q, DH_D, DH_A, DH_ALPHA):
-        ct, st, ca, sa = np.cos(qi), np.sin(qi), np.cos(alpha), np.sin(alpha)
-        X = X @ np.array(
-            [[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0.0, sa, ca, d], [0.0, 0.0, 0.0, 1.0]]
-        )
-    return X
-
-
-@pytest.fixture(scope="module")
-def arm():
-    plant = MultibodyPlant(0.0)
-    parser = Parser(plant)
-    parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
-    (model,) = parser.AddModels(url="package://drake_polish/ur16e/ur16e.urdf")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", model))
-    plant.Finalize()
-    return plant, model
-
-
-def test_forward_kinematics_matches_dh(arm):
-    plant, model = arm
-    context = plant.CreateDefaultContext()
-    base, tool0 = plant.GetFrameByName("base", model), plant.GetFrameByName("tool0", model)
-    rng = np.random.default_rng(7)
-    for _ in range(200):
-        q = rng.uniform(-2 * np.pi, 2 * np.pi, 6)
-        plant.SetPositions(context, model, q)
-        X = plant.CalcRelativeTransform(context, base, tool0).GetAsMatrix4()
-        X_dh = dh_forward_kinematics(q)
-        assert np.linalg.norm(X[:3, 3] - X_dh[:3, 3]) < 1e-4  # 0.1 mm
-        R_err = X[:3, :3].T @ X_dh[:3, :3]
-        angle = np.arccos(np.clip((np.trace(R_err) - 1) / 2, -1, 1))
-        assert angle < 1e-4
-
-
-def test_zero_configuration_is_ur_home(arm):
-    # At q = 0 a UR arm is stretched out along -x of `base` with tool0 z along -y.
-    plant, model = arm
-    context = plant.CreateDefaultContext()
-    X = plant.CalcRelativeTransform(context, plant.GetFrameByName("base", model), plant.GetFrameByName("tool0", model))
-    np.testing.assert_allclose(X.translation(), [-0.4784 - 0.36, -0.17415 - 0.11655, 0.1807 - 0.11985], atol=1e-9)
-    np.testing.assert_allclose(X.rotation().col(2), [0, -1, 0], atol=1e-9)
-
-
-def test_joints_limits_and_actuators(arm):
-    plant, model = arm
-    assert [
-        plant.get_joint(i).name() for i in plant.GetJointIndices(model) if plant.get_joint(i).num_velocities() == 1
-    ] == UR_JOINTS
-    assert plant.num_actuators(model) == 6
-    efforts = [330, 330, 150, 54, 54, 54]
-    speeds = np.radians([120, 120, 180, 180, 180, 180])
-    for name, effort, speed in zip(UR_JOINTS, efforts, speeds):
-        joint = plant.GetJointByName(name, model)
-        assert joint.velocity_upper_limits()[0] == pytest.approx(speed)
-        assert joint.position_upper_limits()[0] == pytest.approx(np.pi if name == "elbow_joint" else 2 * np.pi)
-        (actuator,) = [
-            plant.get_joint_actuator(a)
-            for a in plant.GetJointActuatorIndices(model)
-            if plant.get_joint_actuator(a).joint().name() == name
-        ]
-        assert actuator.effort_limit() == pytest.approx(effort)
-        assert actuator.default_reflected_inertia() == pytest.approx(0.1)
-
-
-def test_published_masses(arm):
-    plant, model = arm
-    for link, mass in UR_MASSES.items():
-        assert plant.GetBodyByName(link, model).default_mass() == pytest.approx(mass)
-    total = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(model))
-    assert total == pytest.approx(sum(UR_MASSES.values()) + 4.0)  # + base 4.0 kg
-
-
-def test_published_centre_of_mass(arm):
-    # physical_parameters.yaml: upper arm CoM (-0.1764, 0, 0.16) in upper_arm_link.
-    plant, model = arm
-    p = plant.GetBodyByName("upper_arm_link", model).default_spatial_inertia().get_com()
-    np.testing.assert_allclose(p, [-0.1764, 0.0, 0.16], atol=1e-12)
-
-
-# --- The assembled station -------------------------------------------------------------
-
-from pydrake.math import RigidTransform, RotationMatrix  # noqa: E402
-from pydrake.systems.framework import DiagramBuilder  # noqa: E402
-
-from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario  # noqa: E402
-from drake_polish.sim.station import add_station, tcp_ik, with_overrides  # noqa: E402
+from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
+from drake_polish.sim.station import add_station, tcp_ik, with_overrides
 
 
 @pytest.fixture(scope="module")
