@@ -248,7 +248,7 @@ def held_out_scenarios(run: Path) -> list[Path]:
     return envs
 
 
-def build_training_tasks(config: DaggerConfig, out: Path, run: Path, scenario, episodes: list[Path], epochs: int):
+def build_training_tasks(config: DaggerConfig, out: Path, scenario, episodes: list[Path], epochs: int):
     """The graph before the choice: labels -> (train k -> rollouts of k) for k = 0..I, the
     last model's rollouts on the validation environments only. Nothing here reads a held-out
     environment (tests/study/test_dagger.py)."""
@@ -335,7 +335,7 @@ def run_dagger(run, out, config: DaggerConfig, backend: Backend, log=print) -> d
     _check_same_run(out, identity)
     write_json(out / "dagger_run.json", identity)
 
-    tasks, train_idx, val_idx = build_training_tasks(config, out, run, scenario, episodes, epochs)
+    tasks, train_idx, val_idx = build_training_tasks(config, out, scenario, episodes, epochs)
     _run(tasks, backend, "dagger", log)
     selection = select(config, out, episodes, train_idx, val_idx)
 
