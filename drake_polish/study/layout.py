@@ -53,6 +53,13 @@ CONTROLLERS = ("none", "linear", "pmnn", "pmdrnn", "force_pi")
 CLOSED_LOOP_METHODS = ("dagger", "dagger_ilc", "dagger_pi2")
 
 
+def split_controller(controller: str) -> tuple[str, str]:
+    """(arch, method) of a closed-loop method's controller <arch>_<method>; (controller, "")
+    for the paper's five."""
+    arch, _, method = controller.partition("_")
+    return (arch, method) if arch in ARCHS and method in CLOSED_LOOP_METHODS else (controller, "")
+
+
 def run_controllers(closed_loop=()) -> tuple:
     """The paper's five controllers, then <arch>_<method> for each closed-loop method."""
     return CONTROLLERS + tuple(f"{a}_{m}" for m in closed_loop for a in ARCHS)

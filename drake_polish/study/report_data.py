@@ -24,7 +24,7 @@ from drake_polish.errors import InputError
 from drake_polish.fileio import read_json
 from drake_polish.sim.closed_loop import polishing_metrics, sensor_reading_rows
 from drake_polish.sim.removal import best_shift, load_removal, shift_rms
-from drake_polish.study.layout import ARCHS, CLOSED_LOOP_METHODS, CONTROLLERS, DATASETS, RunLayout
+from drake_polish.study.layout import ARCHS, CLOSED_LOOP_METHODS, CONTROLLERS, DATASETS, RunLayout, split_controller
 
 # The paper's values (real UR16e; see ../shared/paper.tex, section "Experiments").
 PAPER = {
@@ -53,7 +53,7 @@ def controller_label(controller: str) -> str:
     """The paper's five by CONTROLLER_LABELS; <arch>_<method> as "PMDRNN-DMP, dagger-trained"."""
     if controller in CONTROLLER_LABELS:
         return CONTROLLER_LABELS[controller]
-    arch, _, method = controller.partition("_")
+    arch, method = split_controller(controller)
     return f"{ARCH_LABELS.get(arch, arch)}{'-DMP' if arch != 'linear' else ' feedback'}, {method}-trained"
 
 

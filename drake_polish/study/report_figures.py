@@ -12,7 +12,7 @@ import numpy as np
 from drake_polish.errors import InputError
 from drake_polish.fileio import atomic_path
 from drake_polish.sim.removal import centreline, load_removal
-from drake_polish.study.layout import CLOSED_LOOP_METHODS, DATASETS, RunLayout
+from drake_polish.study.layout import CLOSED_LOOP_METHODS, DATASETS, RunLayout, split_controller
 from drake_polish.study.report_data import (
     ARCH_LABELS,
     DATASET_LABELS,
@@ -102,7 +102,7 @@ def plot_force_tracking(
             ax.plot(f["t"], f["desired"], color="black", linewidth=2, label="desired (F_expected)")
             desired_drawn = True
         # <arch>_<method>: its arch's colour, a solid line
-        color, ls = styles.get(controller) or (styles.get(controller.partition("_")[0], (None, "-"))[0], "-")
+        color, ls = styles.get(controller) or (styles.get(split_controller(controller)[0], (None, "-"))[0], "-")
         ax.plot(
             f["t"],
             f["actual"],
