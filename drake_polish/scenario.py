@@ -42,8 +42,9 @@ def packaged_scenario_url(name: str) -> str:
     return f"{PACKAGE_URL}{SCENARIOS_DIR.relative_to(MODELS_DIR).as_posix()}/{name}"
 
 
-def scenario_path(filename: str | os.PathLike) -> Path:
-    """The file of a scenario given as a path or as a package://drake_polish/ URL."""
+def package_path(filename: str | os.PathLike) -> Path:
+    """The file of a package://drake_polish/ URL (a scenario, a workpiece mesh), or the path
+    as given."""
     name = os.fspath(filename)
     if name.startswith(PACKAGE_URL):
         return MODELS_DIR / name[len(PACKAGE_URL) :]
@@ -118,15 +119,21 @@ class RunoutConfig:
 
 @dataclass
 class WorkpieceConfig:
-    """The aluminium plate (rigid hydroelastic) on its table, posed in `base`."""
+    """The workpiece (rigid hydroelastic) on its table, posed in `base`: the aluminium plate,
+    or a closed triangle mesh (`mesh`) given in the plate's surface frame S (drake_polish.sim.
+    surface: origin on the top surface, z its outward normal there)."""
 
-    # Centre of the plate's top surface in `base`, and its roll-pitch-yaw.
+    # The surface frame S in `base`: the plate's top-surface centre, and its roll-pitch-yaw.
     p_BS: typing.List[float] = field(default_factory=lambda: [0.55, 0.0, 0.10])
     rpy_BS: typing.List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     size: typing.List[float] = field(default_factory=lambda: [0.30, 0.20, 0.012])
     # A half space is about 3x cheaper than a box and identical for a wheel that stays
     # inside the plate's outline.
     use_half_space: bool = True
+    # A Wavefront OBJ in S (m): a package://drake_polish/ URL (the shipped
+    # workpiece/curved_convex.obj, curved_concave.obj, freeform.obj) or a path, relative to
+    # the scenario file that names it. Empty: the plate (size, use_half_space).
+    mesh: str = ""
 
 
 @dataclass
@@ -381,15 +388,25 @@ def load_scenario(
     """
     result = defaults if defaults is not None else Scenario()
     if filename is not None:
-        path = scenario_path(filename)
+        path = package_path(filename)
         if not path.is_file():
             raise InputError(path, "no such scenario file")
-        result = _load_typed(path, path.read_text(), result)
+        result = _resolve_mesh(_load_typed(path, path.read_text(), result), path.parent)
         validate_scenario(result, path)
     if data:
-        result = _load_typed("--set", data, result)
+        result = _resolve_mesh(_load_typed("--set", data, result), Path.cwd())
         validate_scenario(result, "--set")
     return result
+
+
+def _resolve_mesh(scenario: Scenario, directory: Path) -> Scenario:
+    """A relative workpiece.mesh path made absolute against the directory of the file that
+    named it (the working directory for --set), as a path in a file is read."""
+    mesh = scenario.workpiece.mesh
+    if not mesh or mesh.startswith(PACKAGE_URL) or os.path.isabs(mesh):
+        return scenario
+    workpiece = dataclasses.replace(scenario.workpiece, mesh=str((directory / mesh).resolve()))
+    return dataclasses.replace(scenario, workpiece=workpiece)
 
 
 def _load_typed(source, text: str, defaults: Scenario) -> Scenario:
@@ -440,20 +457,33 @@ def save_scenario(scenario: Scenario, filename: str | os.PathLike) -> None:
     write_text(filename, scenario_to_yaml(scenario))
 
 
-# Scenario's fields but `station`: the schema a scenario on the default arm is dumped with
-# (scenario_to_yaml; only its field names and types are used, it is never instantiated).
-_SCENARIO_WITHOUT_STATION = dataclasses.make_dataclass(
-    "Scenario", [(f.name, f.type) for f in dataclasses.fields(Scenario) if f.name != "station"]
-)
+# Fields added after runs were recorded, left out of a scenario's YAML while they hold
+# their default (scenario_to_yaml): the section `station`, and workpiece.mesh.
+_LATE_SECTIONS = ("station",)
+_LATE_FIELDS = {"workpiece": ("mesh",)}
+
+
+def _without(schema, names) -> type:
+    """A dataclass with schema's fields but `names`: a dump schema (yaml_dump_typed reads
+    only its field names and types; it is never instantiated)."""
+    return dataclasses.make_dataclass(
+        schema.__name__, [(f.name, f.type) for f in dataclasses.fields(schema) if f.name not in names]
+    )
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
-    """The scenario as YAML. On the default arm (station.robot ur16e) the `station` section
-    is left out, so that the text is byte for byte what it was before that section existed:
-    the scenario files, cache identities and `reproduce` checks recorded then still match."""
-    if scenario.station == StationConfig():
-        return yaml_dump_typed(scenario, schema=_SCENARIO_WITHOUT_STATION)
-    return yaml_dump_typed(scenario)
+    """The scenario as YAML, without the late fields (_LATE_SECTIONS, _LATE_FIELDS) that hold
+    their defaults, so that the text of a scenario that does not use them is byte for byte
+    what it was before they existed: the scenario files, cache identities and `reproduce`
+    checks recorded then still match."""
+    fields = []
+    for f in dataclasses.fields(Scenario):
+        value = getattr(scenario, f.name)
+        if f.name in _LATE_SECTIONS and value == f.default_factory():
+            continue
+        late = [n for n in _LATE_FIELDS.get(f.name, ()) if getattr(value, n) == getattr(f.default_factory(), n)]
+        fields.append((f.name, _without(f.type, late) if late else f.type))
+    return yaml_dump_typed(scenario, schema=dataclasses.make_dataclass("Scenario", fields))
 
 
 def _one_line(err: Exception) -> str:
@@ -518,6 +548,12 @@ def validate_scenario(s: Scenario, source="scenario") -> None:
     _check(_finite_list(wp.p_BS, 3), source, "workpiece.p_BS", "must be 3 finite numbers")
     _check(_finite_list(wp.rpy_BS, 3), source, "workpiece.rpy_BS", "must be 3 finite numbers")
     _check(_finite_list(wp.size, 3) and min(wp.size) > 0, source, "workpiece.size", "must be 3 positive numbers")
+    if wp.mesh:
+        # The file's contents are checked where the station reads it (sim.surface.
+        # load_workpiece_mesh): the scenario layer does not import the simulator's.
+        mesh = package_path(wp.mesh)
+        _check(mesh.is_file(), source, "workpiece.mesh", f"no such mesh file {mesh}")
+        _check(mesh.suffix.lower() == ".obj", source, "workpiece.mesh", f"{mesh} is not a Wavefront OBJ (.obj)")
     p = s.perturbation
     _check(_finite_list(p.tilt, 2), source, "perturbation.tilt", "must be 2 finite numbers")
     _check(_finite_list(p.lateral_shift, 2), source, "perturbation.lateral_shift", "must be 2 finite numbers")

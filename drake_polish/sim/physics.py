@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 from drake_polish.dmp import quaternion as quat
 from drake_polish.dmp.basis import phase
+from drake_polish.errors import InputError
 from drake_polish.scenario import Scenario
 from drake_polish.sim.station import Station, add_station
 from drake_polish.sim.systems.ft_filter import reaction_filter
@@ -63,6 +64,12 @@ def add_polishing_physics(
     builder: DiagramBuilder, scenario: Scenario, friction_period: float = FRICTION_PERIOD
 ) -> PhysicsHandles:
     """The station with the felt's friction applied and the 50 Hz F/T sensor connected."""
+    if scenario.workpiece.mesh:
+        # The passes hold the plate's normal and orientation; a curved part needs paths that
+        # follow its surface (issue 29 item 2). `press` runs on a mesh workpiece.
+        raise InputError(
+            "scenario", "a pass on a mesh workpiece is not supported yet (only `press`)", key="workpiece.mesh"
+        )
     station = add_station(builder, scenario)
     plant = station.plant
     friction = builder.AddSystem(WheelFriction(station))

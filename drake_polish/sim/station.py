@@ -30,6 +30,7 @@ from pydrake.geometry import (
     AddRigidHydroelasticProperties,
     Box,
     HalfSpace,
+    Mesh,
     ProximityProperties,
     RoleAssign,
     SceneGraph,
@@ -60,13 +61,14 @@ from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_polish.errors import InputError
-from drake_polish.scenario import MODELS_DIR, ROBOTS, Scenario, robot_url
+from drake_polish.scenario import MODELS_DIR, ROBOTS, Scenario, package_path, robot_url
 from drake_polish.sim.felt_mount import (
     MountParameters,
     add_felt_mount,
     connect_mount_set_point,
     mount_parameters,
 )
+from drake_polish.sim.surface import TopSurface, load_workpiece_mesh
 
 PACKAGE_XML = MODELS_DIR / "package.xml"
 # The arm's model instance, whichever robot station.robot selects (see select_robot).
@@ -153,6 +155,8 @@ class Station:
     # The mount's set-point source (felt_mount.connect_mount_set_point); with runout the
     # spindle's angle is its state, which closed_loop.hand_over carries.
     mount_set_point: object = None
+    # A mesh workpiece's top surface in S (sim.surface.TopSurface); None for the plate.
+    surface: object = None
 
     @property
     def n_B(self) -> np.ndarray:
@@ -293,7 +297,7 @@ def add_station(
         scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
 
     X_BS_nominal, X_BS = perturbed_surface_pose(scenario)
-    workpiece = _add_workpiece(plant, parser, scenario, X_BS_nominal, X_BS)
+    workpiece, surface = _add_workpiece(plant, parser, scenario, X_BS_nominal, X_BS)
 
     if joint_pd_gains is not None:
         kp, kd = (np.broadcast_to(np.asarray(g, float), (6,)) for g in joint_pd_gains)
@@ -337,6 +341,7 @@ def add_station(
         mount=mount,
         wheel_frame=wheel_frame,
         builder=builder,
+        surface=surface,
     )
     if mount is not None:
         station.control_plant, station.control_tcp_frame = _rigid_tool_plant(scenario, directives)
@@ -402,18 +407,31 @@ def bodies_outboard_of(plant: MultibodyPlant, joint) -> list:
     return out
 
 
-def _add_workpiece(plant, parser, scenario, X_BS_nominal, X_BS) -> ModelInstanceIndex:
+def _add_workpiece(plant, parser, scenario, X_BS_nominal, X_BS) -> tuple[ModelInstanceIndex, TopSurface | None]:
+    """The workpiece welded at X_BS on its table welded at X_BS_nominal: the plate (a half
+    space or a box) or workpiece.mesh (a rigid hydroelastic Mesh, its top surface returned)."""
     (workpiece,) = parser.AddModels(url=WORKPIECE_URL)
     plate = plant.GetBodyByName("plate", workpiece)
     table = plant.GetBodyByName("table", workpiece)
     wp = scenario.workpiece
     size = np.asarray(wp.size, float)
-    # The plate is welded, so its inertia (nominal, in the SDF) plays no part.
-    X_PG = RigidTransform([0.0, 0.0, -size[2] / 2])
-    plant.RegisterVisualGeometry(plate, X_PG, Box(*size), "plate_visual", np.array([0.78, 0.8, 0.84, 1.0]))
     props = ProximityProperties()
     AddRigidHydroelasticProperties(properties=props)
     AddContactMaterial(friction=CoulombFriction(ALUMINIUM_FRICTION, ALUMINIUM_FRICTION), properties=props)
+    colour = np.array([0.78, 0.8, 0.84, 1.0])
+    if wp.mesh:
+        vertices, triangles = load_workpiece_mesh(wp.mesh)
+        path = str(package_path(wp.mesh))
+        plant.RegisterVisualGeometry(plate, RigidTransform(), Mesh(path), "plate_visual", colour)
+        plant.RegisterCollisionGeometry(plate, RigidTransform(), Mesh(path), "plate_collision", props)
+        plant.WeldFrames(plant.world_frame(), plate.body_frame(), X_BS)
+        plant.WeldFrames(
+            plant.world_frame(), table.body_frame(), X_BS_nominal @ RigidTransform([0, 0, vertices[:, 2].min()])
+        )
+        return workpiece, TopSurface(vertices, triangles)
+    # The plate is welded, so its inertia (nominal, in the SDF) plays no part.
+    X_PG = RigidTransform([0.0, 0.0, -size[2] / 2])
+    plant.RegisterVisualGeometry(plate, X_PG, Box(*size), "plate_visual", colour)
     if wp.use_half_space:
         # HalfSpace: outward normal +z through the frame origin, i.e. the top surface.
         silence_half_space_warning()
@@ -422,7 +440,7 @@ def _add_workpiece(plant, parser, scenario, X_BS_nominal, X_BS) -> ModelInstance
         plant.RegisterCollisionGeometry(plate, X_PG, Box(*size), "plate_collision", props)
     plant.WeldFrames(plant.world_frame(), plate.body_frame(), X_BS)
     plant.WeldFrames(plant.world_frame(), table.body_frame(), X_BS_nominal @ RigidTransform([0.0, 0.0, -size[2]]))
-    return workpiece
+    return workpiece, None
 
 
 def tcp_ik(

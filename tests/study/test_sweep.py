@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, scenario_path, scenario_to_yaml
+from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, package_path, scenario_to_yaml
 from drake_polish.study.layout import CONTROLLERS, RunLayout
 from drake_polish.study.sweep import DEFAULT_POINTS, LEARNED, SWEEP_POINTS, SweepConfig, point_config
 
@@ -50,8 +50,8 @@ def test_points_name_their_scenario_by_package_url():
     """No path of the checkout in a point's reproduce.yaml, so a sweep resumes from another."""
     config = point_config(SWEEP_POINTS["all"], SweepConfig())
     assert config.scenario == "package://drake_polish/scenarios/realistic.yaml"
-    assert scenario_path(config.scenario) == NOMINAL_SCENARIO.parent / "realistic.yaml"
-    assert scenario_path("runs/x/scenario.yaml") == Path("runs/x/scenario.yaml")
+    assert package_path(config.scenario) == NOMINAL_SCENARIO.parent / "realistic.yaml"
+    assert package_path("runs/x/scenario.yaml") == Path("runs/x/scenario.yaml")
 
 
 def test_unknown_point_is_refused(tmp_path, capsys):

@@ -1,0 +1,9 @@
+# The nominal station (nominal.yaml's defaults) with a curved workpiece in place of the plate:
+# a doubly curved (saddle) patch: concave along x (radius 400 mm), convex along y (250 mm) at its centre.
+# The mesh (models/workpiece/freeform.obj, written by `python -m drake_polish.sim.surface`) is a
+# closed 300 x 200 mm slab in the plate's surface frame S: origin on the top surface at its
+# centre, z the outward normal there; workpiece.p_BS / rpy_BS pose S as they pose the plate.
+workpiece:
+  p_BS: [0.55, 0.0, 0.10]
+  rpy_BS: [0.0, 0.0, 0.0]
+  mesh: package://drake_polish/workpiece/freeform.obj
