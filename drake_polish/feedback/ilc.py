@@ -115,11 +115,12 @@ def ilc_update(
     dmp, t: np.ndarray, C: np.ndarray, e: np.ndarray, n_B: np.ndarray, k_eff: float, config: IlcConfig
 ) -> np.ndarray:
     """C_j+1 (n, 3) from the trial's coupling C_j (n, 3) and normal-force error e_j (n,) on
-    its samples t (n,); n_B the plate normal (out of the plate) in base."""
+    its samples t (n,); n_B the plate normal (out of the plate) in base, (3,), or a curved part's
+    local normal at each sample, (n, 3)."""
     t = np.asarray(t, dtype=float)
     dt = float(np.median(np.diff(t)))
     e_q = triangular_smoothing(e, dt, config.smoothing_s)
-    dy = (config.gain * start_ramp(t, config.ramp_s) * e_q / k_eff)[:, None] * np.asarray(n_B, dtype=float)[None, :]
+    dy = (config.gain * start_ramp(t, config.ramp_s) * e_q / k_eff)[:, None] * np.asarray(n_B, dtype=float)
     return np.asarray(C, dtype=float) + coupling_of_offset(dmp, t, dy)
 
 

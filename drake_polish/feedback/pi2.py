@@ -121,8 +121,8 @@ def offset_of_weights(kernels: PhaseKernels, t: np.ndarray, s: np.ndarray, theta
 
 
 def coupling_of_weights(dmp, kernels, t, s, theta, n_B, ramp_s: float) -> np.ndarray:
-    """(n, 3) the coupling that moves the skill's commanded path by dy(s) n."""
-    dy = offset_of_weights(kernels, t, s, theta, ramp_s)[:, None] * np.asarray(n_B, dtype=float)[None, :]
+    """(n, 3) the coupling that moves the skill's commanded path by dy(s) n (n_B (3,) or (n, 3))."""
+    dy = offset_of_weights(kernels, t, s, theta, ramp_s)[:, None] * np.asarray(n_B, dtype=float)
     return coupling_of_offset(dmp, np.asarray(t, float), dy)
 
 

@@ -28,7 +28,7 @@ from drake_polish.sim.physics import (
     add_ft_sensor,
     add_impedance_controller,
     add_polishing_physics,
-    nominal_normal,
+    pressing_normal,
     skill_start_pose,
 )
 from drake_polish.sim.station import tcp_ik
@@ -76,8 +76,8 @@ def build_approach_diagram(scenario: Scenario, skill, friction_period: float = F
     builder = DiagramBuilder()
     physics = add_polishing_physics(builder, scenario_a, friction_period)
     st = physics.station
-    n_B = nominal_normal(st)
     X0 = skill_start_pose(skill)
+    n_B = pressing_normal(st, X0)
     F_start = np.asarray(skill.expected_force(1.0), float).reshape(6)
     c = scenario.controller
     core = ApproachCore(

@@ -68,9 +68,10 @@ from drake_polish.sim.physics import (
     add_impedance_controller,
     add_polishing_physics,
     advance_with_progress,
-    nominal_normal,
+    pressing_normal,
     sampled_log_rows,
     skill_start_pose,
+    surface_normals,
     tcp_poses,
 )
 from drake_polish.sim.removal import removal_metrics, save_removal
@@ -102,7 +103,7 @@ LOG_KEYS = {
     "joint_positions": "(n, 6) rad",
     "joint_velocities": "(n, 6) rad/s",
     "tau": "(n, 6) N m, the controller's joint torques",
-    "n_B": "(3,) the normal the force is measured along",
+    "n_B": "(3,) the normal the force is measured along; (n, 3) on a curved part, the local one",
     "wrench_true": "(n, 6) the noiseless, fault-free F_Tc_B at the log instants (no sensor faults)",
     "F_n_true": "(n,) N, its normal component: what the safety limit is about",
 }
@@ -185,7 +186,10 @@ def build_polishing_diagram(
     physics = add_polishing_physics(builder, scenario, friction_period)
     st = physics.station
     plant = st.plant
-    n_B = nominal_normal(st)
+    # The normal the force is measured and pressed along: the plate's; on a curved part the
+    # start pose's (the force PI then follows the skill's tool axis, collect_log the surface).
+    n_B = pressing_normal(st, skill_start_pose(skill))
+    curved = st.surface is not None
     period = 1.0 / scenario.skill.rate_hz
 
     dmp = builder.AddSystem(CartesianDmpSystem(skill.dmp, period=period))
@@ -222,12 +226,16 @@ def build_polishing_diagram(
         d = scenario.demonstrator
         dmp_core = skill.dmp
 
-        def F_d(t):
+        def F_d(t, n=n_B):
             s = phase(max(t, 0.0), dmp_core.tau, dmp_core.alpha_s)
-            return float(np.asarray(skill.expected_force(s))[:3] @ n_B)
+            return float(np.asarray(skill.expected_force(s))[:3] @ n)
 
-        pi = builder.AddSystem(NormalForcePI(n_B, F_d, d.force_kp, d.force_ki, d.force_rate_hz))
+        pi = builder.AddSystem(
+            NormalForcePI(n_B, F_d, d.force_kp, d.force_ki, d.force_rate_hz, follow_tool_axis=curved)
+        )
         pi.set_name("force_pi")
+        if curved:
+            builder.Connect(dmp.GetOutputPort("X_BT_desired"), pi.GetInputPort("X_BT_desired"))
         fast = add_ft_sensor(builder, st, scenario, name="ft_sensor_fast", period=0.0)
         builder.Connect(fast.GetOutputPort("F_Tc_B"), pi.GetInputPort("F_Tc_B"))
     ff_port = None
@@ -345,7 +353,7 @@ def collect_log(handles: PolishingHandles, context, t_end: float) -> dict:
     nq = st.plant.num_positions(st.arm)
     qj = data["state"][:, :nq]
     p, q = tcp_poses(st, qj)
-    n_B = handles.n_B
+    n_B = handles.n_B if st.surface is None else surface_normals(st, p)
     desired = data["desired_pose"]
     q_des = quat.make_continuous(desired[:, 3:7])
     return {

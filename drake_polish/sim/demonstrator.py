@@ -35,6 +35,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from drake_polish.data.datasets import RATE_TOLERANCE, SAMPLE_RATE_HZ, DemonstrationRecord, save_demonstration
 from drake_polish.dmp import CartesianDmp, ExpectedForce, fit_parameters, phase, save_skill
 from drake_polish.dmp import quaternion as quat
+from drake_polish.dmp.scheme import smooth
 from drake_polish.errors import InputError
 from drake_polish.fileio import write_json
 from drake_polish.scenario import DemonstratorConfig, Scenario, save_scenario, scenario_to_yaml
@@ -46,9 +47,11 @@ from drake_polish.sim.physics import (
     advance_with_progress,
     nominal_normal,
     sampled_log_rows,
+    surface_normals,
     tcp_poses,
 )
 from drake_polish.sim.station import tcp_ik
+from drake_polish.sim.surface import tool_rotations
 from drake_polish.sim.systems.force_control import NormalForcePI
 from drake_polish.sim.systems.impedance import CartesianImpedanceController
 from drake_polish.sim.systems.path_source import PathSource
@@ -126,6 +129,67 @@ class PolishingPath:
         return p_S @ self.R_BS.T + self.p_BS, v_S @ self.R_BS.T, a_S @ self.R_BS.T
 
 
+class SurfacePath(PolishingPath):
+    """The Fig. 5 pass mapped onto a curved workpiece's top surface (surface.TopSurface, in
+    S): the stroke pattern's xy projected along S's z onto the surface, `initial_depth` below
+    it along the local normal, the tool pressing along that normal (surface.tool_rotations).
+
+    Sampled once on a `grid` s grid over the pass (the controller's 500 Hz: its queries fall
+    on the grid), the positions and normals smoothed by a cubic Savitzky-Golay filter over
+    +-`smoothing` s: the mesh's interpolated normals are continuous but kink at every
+    triangle edge (2-3 mm apart, ~20-60 ms at the stroke speed), and the orientation's second
+    derivative, the controller's acceleration feed-forward, would carry those kinks as spikes.
+    Velocities and accelerations are the grid's central differences (angular velocity in
+    base from consecutive orientations), linearly interpolated between grid points.
+    """
+
+    def __init__(self, config, X_BS, surface, start=None, end=None, grid: float = 0.002, smoothing: float = 0.05):
+        super().__init__(config, X_BS, start=start, end=end)
+        self._dt = float(grid)
+        t = np.arange(int(np.ceil(self.T / self._dt)) + 1) * self._dt
+        xy = self.positions_S(t)[0]
+        proj = surface.project(xy)
+        if not proj.inside.all():
+            k = int(np.flatnonzero(~proj.inside)[0])
+            raise InputError(
+                "scenario",
+                f"the pass leaves the workpiece's top surface at S xy {np.round(xy[k], 4).tolist()} m "
+                "(demonstrator.start / end / stroke_amplitude against the mesh)",
+                key="workpiece.mesh",
+            )
+        n = smooth(t, proj.n, smoothing)
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        p_S = smooth(t, proj.p, smoothing) - float(config.initial_depth) * n
+        self.n_S = n
+        self.p_grid = p_S @ self.R_BS.T + self.p_BS
+        self.v_grid = np.gradient(self.p_grid, self._dt, axis=0)
+        self.a_grid = np.gradient(self.v_grid, self._dt, axis=0)
+        self.R_grid = np.einsum("ij,kjl->kil", self.R_BS, tool_rotations(n))
+        q = quat.make_continuous(np.array([RotationMatrix(R).ToQuaternion().wxyz() for R in self.R_grid]))
+        w = np.zeros((len(t), 3))  # base frame: R_{k+1} = Exp(2 dt w_k) R_{k-1}
+        w[1:-1] = quat.rotation_vector(quat.product(q[2:], quat.conjugate(q[:-2]))) / (2.0 * self._dt)
+        self.w_grid = w
+        self.alpha_grid = np.gradient(w, self._dt, axis=0)
+        self.n_B_start = self.R_BS @ n[0]
+
+    def _interpolate(self, t, *grids):
+        u = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.T) / self._dt
+        i = np.minimum(np.floor(u).astype(int), len(self.p_grid) - 2)
+        f = (u - i)[:, None]
+        return [g[i] * (1.0 - f) + g[i + 1] * f for g in grids]
+
+    def sample(self, t):
+        """p (n, 3), v (n, 3), a (n, 3) of the tcp in base at the pass times t (n,)."""
+        return tuple(self._interpolate(t, self.p_grid, self.v_grid, self.a_grid))
+
+    def rotations(self, t):
+        """R_BT (n, 3, 3), its angular velocity w and acceleration alpha (n, 3) in base."""
+        u = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.T) / self._dt
+        k = np.minimum(np.round(u).astype(int), len(self.R_grid) - 1)
+        w, alpha = self._interpolate(t, self.w_grid, self.alpha_grid)
+        return self.R_grid[k], w, alpha
+
+
 def desired_force_profile(config: DemonstratorConfig):
     """F_d(t) = mean + sum_i a_i sin(2 pi f_i t + phi_i), a callable of the pass time (s)."""
     mean = float(config.force_mean)
@@ -156,7 +220,7 @@ class Demonstration:
     q: np.ndarray  # (n, 4) [w, x, y, z]
     wrench: np.ndarray  # (n, 6) [fx, fy, fz, tx, ty, tz]
     F_desired: np.ndarray  # (n,) N
-    n_B: np.ndarray  # (3,)
+    n_B: np.ndarray  # (3,), or (n, 3) on a curved part (the local normal under the tcp)
     joint_positions: np.ndarray  # (n, 6) rad
     path_start: list = field(default_factory=list)  # plate-frame xy, m
     path_end: list = field(default_factory=list)
@@ -207,16 +271,34 @@ def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duratio
     # The path lies in the nominal plate frame: the demonstrator strokes where the plate is
     # expected to be and presses along the nominal normal until it meets the actual one.
     X_BS_nom = st.X_BS_nominal
-    path = PolishingPath(d, X_BS_nom, start=start, end=end)
-    n_B = nominal_normal(st)
-    R_BT = (X_BS_nom @ RigidTransform(RotationMatrix.MakeXRotation(np.pi), np.zeros(3))).rotation()
     t_start = float(d.settle_time)
+    F_d = desired_force_profile(d)
+    curved = st.surface is not None
+    if curved:  # the pass on the nominal surface, the tool along its normal
+        path = SurfacePath(d, X_BS_nom, st.surface, start=start, end=end)
+        n_B = path.n_B_start
+        R_BT = RotationMatrix(path.R_grid[0])
+    else:
+        path = PolishingPath(d, X_BS_nom, start=start, end=end)
+        n_B = nominal_normal(st)
+        R_BT = (X_BS_nom @ RigidTransform(RotationMatrix.MakeXRotation(np.pi), np.zeros(3))).rotation()
 
     source = builder.AddSystem(PathSource(path, R_BT, t_start=t_start))
     source.set_name("path")
-    F_d = desired_force_profile(d)
-    force_pi = builder.AddSystem(NormalForcePI(n_B, F_d, d.force_kp, d.force_ki, d.force_rate_hz, t_start=t_start))
+    force_pi = builder.AddSystem(
+        NormalForcePI(
+            n_B,
+            (lambda t, n: F_d(t)) if curved else F_d,
+            d.force_kp,
+            d.force_ki,
+            d.force_rate_hz,
+            t_start=t_start,
+            follow_tool_axis=curved,
+        )
+    )
     force_pi.set_name("force_pi")
+    if curved:
+        builder.Connect(source.GetOutputPort("X_BT_desired"), force_pi.GetInputPort("X_BT_desired"))
     fast = add_ft_sensor(builder, st, scenario, name="ft_sensor_fast", period=0.0)
     builder.Connect(fast.GetOutputPort("F_Tc_B"), force_pi.GetInputPort("F_Tc_B"))
 
@@ -235,12 +317,11 @@ def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duratio
     diagram = builder.Build()
     diagram.set_name("polishing_demonstrator")
 
-    # Start: the path's first point, `initial_depth` into the ACTUAL plate along n_B.
+    # Start: the path's first point, `initial_depth` into the ACTUAL workpiece along n_B.
     p0 = path.sample(0.0)[0][0]
-    X_BS = st.X_BS
-    n_a = X_BS.rotation().col(2)
-    lam = (-d.initial_depth - n_a @ (p0 - X_BS.translation())) / (n_a @ n_B)
-    X0 = RigidTransform(R_BT, p0 + lam * n_B)
+    if curved:
+        p0 = p0 + float(d.initial_depth) * n_B  # on the nominal surface
+    X0 = RigidTransform(R_BT, p0 + _depth_along(st, p0, n_B, d.initial_depth) * n_B)
     q0 = tcp_ik(st, X0, st.q_home)
     ctrl.set_q_posture(q0)
     return diagram, DemonstratorHandles(
@@ -255,6 +336,29 @@ def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duratio
         q_start=q0,
         t_start=t_start,
     )
+
+
+def _depth_along(station, p0, n_B, depth: float) -> float:
+    """lam such that p0 + lam n_B lies `depth` below the ACTUAL workpiece's surface: on the
+    plate (a plane through X_BS with normal n_a) in closed form; on a mesh by Newton steps on
+    its top surface (heights along the actual S's z, the slope's cosine n_a . n_B)."""
+    X_BS = station.X_BS
+    if station.surface is None:
+        n_a = X_BS.rotation().col(2)
+        return (-depth - n_a @ (p0 - X_BS.translation())) / (n_a @ n_B)
+    R = X_BS.rotation().matrix()
+    lam = 0.0
+    for _ in range(20):
+        p_S = R.T @ (p0 + lam * n_B - X_BS.translation())
+        proj = station.surface.project(p_S[:2])
+        if not proj.inside[0]:
+            raise InputError("scenario", "the pass's start is off the perturbed workpiece", key="perturbation")
+        error = p_S[2] - proj.p[0, 2] + depth  # > 0: not deep enough (vertically in S)
+        step = error / float((R @ proj.n[0]) @ n_B)
+        lam -= step
+        if abs(step) < 1e-12:
+            break
+    return lam
 
 
 def run_demonstration(
@@ -290,7 +394,7 @@ def run_demonstration(
     p, q = tcp_poses(st, joint_positions)
     wrench = wrench[keep]
     F_des = logs["F_desired"].data()[0][:n][keep]
-    n_B = nominal_normal(st)
+    n_B = surface_normals(st, p)
     m = force_metrics(t, normal_force(wrench, n_B), F_des)
     m.update(timing_metrics(h.t_start + T, wall, cpu))
     return Demonstration(

@@ -1,7 +1,7 @@
 """Force-tracking metrics of a polishing run (pure numpy).
 
 The tracked quantity is the normal contact force F_n = n_B . f (n_B the plate's outward
-normal in base, f the force part of the F/T sensor's `F_Tc_B`, > 0 in contact) against a
+normal in base, or a curved part's local one at each sample, f the force part of the F/T sensor's `F_Tc_B`, > 0 in contact) against a
 reference, the skill's expected force F_expected(s) projected on the same normal (or the
 demonstrator's desired force). The paper reports the RMSE over the whole pass and over its
 first half (the first 12.5 s of 25 s).
@@ -16,9 +16,13 @@ CONTACT_THRESHOLD_N = 1.0
 
 
 def normal_force(wrench: np.ndarray, n_B) -> np.ndarray:
-    """F_n (n,) from wrenches (n, 6) [f; tau] and the outward normal n_B (3,)."""
+    """F_n (n,) from wrenches (n, 6) [f; tau] and the outward normal n_B: (3,), the plate's,
+    or (n, 3), a curved part's local normal at each sample (sim.physics.surface_normals)."""
     wrench = np.asarray(wrench, float)
-    return wrench[..., :3] @ np.asarray(n_B, float)
+    n_B = np.asarray(n_B, float)
+    if n_B.ndim == 1:
+        return wrench[..., :3] @ n_B
+    return np.einsum("...i,...i->...", wrench[..., :3], n_B)
 
 
 def rmse(a: np.ndarray, b: np.ndarray) -> float:

@@ -64,12 +64,6 @@ def add_polishing_physics(
     builder: DiagramBuilder, scenario: Scenario, friction_period: float = FRICTION_PERIOD
 ) -> PhysicsHandles:
     """The station with the felt's friction applied and the 50 Hz F/T sensor connected."""
-    if scenario.workpiece.mesh:
-        # The passes hold the plate's normal and orientation; a curved part needs paths that
-        # follow its surface (issue 29 item 2). `press` runs on a mesh workpiece.
-        raise InputError(
-            "scenario", "a pass on a mesh workpiece is not supported yet (only `press`)", key="workpiece.mesh"
-        )
     station = add_station(builder, scenario)
     plant = station.plant
     friction = builder.AddSystem(WheelFriction(station))
@@ -146,6 +140,32 @@ def nominal_normal(station: Station) -> np.ndarray:
     unknown; cos(1 deg) = 0.99985). A copy: pydrake's col() is a view into the temporary
     RotationMatrix, freed when this returns."""
     return np.array(station.X_BS_nominal.rotation().col(2), float)
+
+
+def surface_normals(station: Station, p_B) -> np.ndarray:
+    """The nominal workpiece's outward normal in base under tcp positions p_B (n, 3): what the
+    force is measured along. The plate: nominal_normal (3,), the same everywhere. A mesh
+    workpiece: (n, 3), its top surface's normal below each position (along the nominal
+    surface frame's z), so a force metric on a curved part is the local normal force."""
+    if station.surface is None:
+        return nominal_normal(station)
+    X = station.X_BS_nominal
+    R_BS = X.rotation().matrix()
+    p_S = (np.atleast_2d(np.asarray(p_B, float)) - X.translation()) @ R_BS
+    proj = station.surface.project(p_S[:, :2])
+    if not proj.inside.all():
+        k = int(np.flatnonzero(~proj.inside)[0])
+        raise InputError("workpiece.mesh", f"the tcp left the workpiece's top surface (S xy {p_S[k, :2]} m)")
+    return proj.n @ R_BS.T
+
+
+def pressing_normal(station: Station, X_BT: RigidTransform) -> np.ndarray:
+    """The outward normal the tool presses along at tcp pose X_BT: on the plate its nominal
+    normal (as it was before mesh workpieces, bit for bit), on a mesh workpiece minus the
+    tool's z axis (surface.tool_rotations' convention: the tool's z points into the part)."""
+    if station.surface is None:
+        return nominal_normal(station)
+    return -np.array(X_BT.rotation().col(2), float)
 
 
 def tcp_poses(station: Station, joint_positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -231,7 +251,9 @@ def add_impedance_controller(
     feed-forward `ff_port` (None: none), its torque into the arm (connect_torque).
 
     force_pi: the gains under a direct force PI along the normal
-    (force_pi_controller_config), acting along the nominal plate frame's axes.
+    (force_pi_controller_config), acting along the nominal plate frame's axes (on a curved
+    part along the commanded tool's axes: its z is the local normal). The watchdog retracts
+    along pressing_normal at the skill's start pose.
     skill: the pass the watchdog guards. Given, and with scenario.safety.enabled, the
     watchdog's gate sits between source and controller: it stops the pass (retract along the
     normal, no feed-forward) on too much force, lost contact or a silent sensor, reading the
@@ -241,10 +263,19 @@ def add_impedance_controller(
     None)."""
     st = physics.station
     config = force_pi_controller_config(scenario) if force_pi else scenario.controller
-    R_BG = st.X_BS_nominal.rotation().matrix() if force_pi else None
+    # Under a force PI the released axis is the normal: the nominal plate frame's z, or on a
+    # curved part the commanded tool's z, turning with the pass.
+    follow = force_pi and st.surface is not None
+    R_BG = st.X_BS_nominal.rotation().matrix() if force_pi and not follow else None
     ctrl = builder.AddSystem(
         CartesianImpedanceController(
-            st.control_plant, st.control_tcp_frame, config, model_instance=st.arm, q_posture=st.q_home, R_BG=R_BG
+            st.control_plant,
+            st.control_tcp_frame,
+            config,
+            model_instance=st.arm,
+            q_posture=st.q_home,
+            R_BG=R_BG,
+            gains_in_desired_frame=follow,
         )
     )
     ctrl.set_name("impedance")
@@ -263,7 +294,7 @@ def add_impedance_controller(
             scenario.safety,
             physics.ft_sensor,
             phase_port,
-            nominal_normal(st),
+            pressing_normal(st, skill_start_pose(skill)),
             1.0 / scenario.skill.rate_hz,
             float(phase(tau, tau, skill.dmp.alpha_s)),
             F_ff_port=ff_port,

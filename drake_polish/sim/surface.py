@@ -243,6 +243,18 @@ class TopSurface:
         return Projection(p=p, n=n, inside=np.isfinite(best_z))
 
 
+def tool_rotations(n) -> np.ndarray:
+    """(K, 3, 3) tool orientations pressing along the outward normals n (K, 3): tool z = -n
+    (into the part), tool x the frame's x made tangent, y = z x x. On the plate (n = z) this is
+    the pose of the flat station, R_x(pi): x along the plate's x, y and z flipped."""
+    n = np.atleast_2d(np.asarray(n, float))
+    z = -n / np.linalg.norm(n, axis=1, keepdims=True)
+    x = np.array([1.0, 0.0, 0.0]) - z[:, :1] * z
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    y = np.cross(z, x)
+    return np.stack([x, y, z], axis=2)
+
+
 def _barycentric(q, tri_xy):
     """Barycentric coordinates (R, C, 3) of points q (R, 2) in triangles tri_xy (C, 3, 2)."""
     a, b, c = tri_xy[:, 0], tri_xy[:, 1], tri_xy[:, 2]

@@ -35,10 +35,11 @@ def trial_paths(out: Path, j: int) -> tuple[Path, Path]:
 
 
 def impedance_along(scenario, n_B) -> float:
-    """N/m: the impedance's translational stiffness along n (diagonal in base)."""
+    """N/m: the impedance's translational stiffness along n (diagonal in base); along a
+    curved part's normals (n, 3), its mean over the samples."""
     K = np.asarray(scenario.controller.translational_stiffness, dtype=float)
-    n = np.asarray(n_B, dtype=float)
-    return float(np.sum(K * n * n))
+    n = np.atleast_2d(np.asarray(n_B, dtype=float))
+    return float(np.mean(np.sum(K * n * n, axis=-1)))
 
 
 def run_ilc(scenario, skill, config: IlcConfig, out, duration: float | None = None, log=None) -> dict:

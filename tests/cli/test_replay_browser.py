@@ -14,23 +14,20 @@ from __future__ import annotations
 
 import io
 import os
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from drake_polish.cli import main
+from drake_polish.sim.replay_browser import VIEW, find_chromium, render
 
 pytestmark = pytest.mark.slow  # a demonstration, a closed-loop second and a browser
-
-VIEW = {"width": 1200, "height": 800}
-CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 
 
 def _browser_or_skip():
     required = os.environ.get("DRAKE_POLISH_REQUIRE_BROWSER") == "1"
-    exe = os.environ.get("CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
+    exe = find_chromium()
     try:
         import playwright.sync_api  # noqa: F401
     except ImportError:
@@ -68,33 +65,6 @@ def replay(tmp_path_factory):
         == 0
     )
     return html
-
-
-def render(html: Path, times, chromium: str) -> tuple[dict, list[str]]:
-    """{t: screenshot PNG bytes} of the replay paused at each animation time t (s), and the
-    JavaScript errors (uncaught exceptions and console errors) the page logged."""
-    from playwright.sync_api import sync_playwright
-
-    errors, shots = [], {}
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS, timeout=60_000)
-        try:
-            page = browser.new_page(viewport=VIEW)
-            page.on("pageerror", lambda err: errors.append(f"uncaught: {err}"))
-            page.on("console", lambda msg: errors.append(f"console: {msg.text}") if msg.type == "error" else None)
-            page.goto(html.resolve().as_uri(), wait_until="load", timeout=60_000)
-            # every scene message (fetch of a data: URL) handled, the animation among them
-            page.wait_for_load_state("networkidle", timeout=60_000)
-            page.wait_for_function("typeof viewer !== 'undefined' && viewer.animator.duration > 0", timeout=60_000)
-            duration = page.evaluate("viewer.animator.duration")
-            for t in times:
-                page.evaluate(f"viewer.animator.pause(); viewer.animator.seek({min(t, duration)});")
-                # two animation frames: the scene re-rendered after the seek
-                page.evaluate("new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
-                shots[t] = page.screenshot()
-        finally:
-            browser.close()
-    return shots, errors
 
 
 def _pixels(png: bytes) -> np.ndarray:

@@ -111,3 +111,22 @@ def test_force_error_and_phase_coupling():
         assert np.allclose(out, C[k])
     with pytest.raises(ValueError):
         PhaseCoupling(s, C[:, :2])
+
+
+def test_on_a_curved_part_the_update_moves_the_path_along_each_sample_s_own_normal(dmp):
+    """n_B (n, 3): a curved part's local normals. The same normal at every sample gives the
+    plate's update exactly; turning normals move the path along each sample's own normal."""
+    t = np.arange(0.0, TAU + DT / 2, DT)
+    e = 2.0 * np.sin(0.3 * t)
+    C = np.zeros((t.size, 3))
+    config = IlcConfig()
+    np.testing.assert_array_equal(
+        ilc_update(dmp, t, C, e, np.tile(N_B, (t.size, 1)), K_EFF, config), ilc_update(dmp, t, C, e, N_B, K_EFF, config)
+    )
+    angle = 0.3 * np.sin(0.5 * t)
+    normals = np.column_stack([np.zeros_like(t), np.sin(angle), np.cos(angle)])
+    C_next = ilc_update(dmp, t, C, e, normals, K_EFF, config)
+    moved = dmp.rollout(DT, coupling=C_next).p - dmp.rollout(DT).p
+    along = np.einsum("ki,ki->k", moved, normals)
+    np.testing.assert_allclose(moved, along[:, None] * normals, atol=1e-9)  # no tangential part
+    assert np.abs(along).max() > 1e-5

@@ -82,3 +82,33 @@ def test_integral_ramps_at_ki_and_is_clamped():
     integral = np.minimum(ki * 2.0 * np.arange(2, 13) / RATE_HZ, limit)
     np.testing.assert_allclose(commands, 20.0 + kp * 2.0 + integral, rtol=1e-12)
     assert commands[-1] == pytest.approx(20.0 + kp * 2.0 + limit)
+
+
+def test_follow_tool_axis_presses_along_the_commanded_tool_z_and_feeds_the_tangential_force():
+    """follow_tool_axis (a curved part): the normal is -z of X_BT_desired, read at each update
+    (not the n_B given), F_desired(t, n) takes it, and the feed-forward is F_cmd n plus the
+    measured tangential force (the felt's friction, which would push the tcp back)."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    R = RotationMatrix.MakeXRotation(np.pi + 0.3)  # the tool tilted 0.3 rad from the plate's pose
+    n = -R.matrix()[:, 2]
+    seen = []
+
+    def F_d(t, normal):
+        seen.append(np.array(normal))
+        return 20.0
+
+    pi = NormalForcePI([0.0, 0.0, 1.0], F_d, kp=0.0, ki=0.0, rate_hz=RATE_HZ, follow_tool_axis=True)
+    assert [pi.get_input_port(i).get_name() for i in range(pi.num_input_ports())] == ["F_Tc_B", "X_BT_desired"]
+    simulator = Simulator(pi)
+    ctx = simulator.get_mutable_context()
+    tangent = np.cross(n, [1.0, 0.0, 0.0])
+    f = 18.0 * n + 7.0 * tangent
+    pi.GetInputPort("F_Tc_B").FixValue(ctx, np.concatenate([f, np.zeros(3)]))
+    pi.GetInputPort("X_BT_desired").FixValue(ctx, AbstractValue.Make(RigidTransform(R, [0.5, 0.0, 0.1])))
+    simulator.AdvanceTo(0.5 / RATE_HZ)  # the update at t = 0
+    ff = pi.GetOutputPort("F_Tc_B_feedforward").Eval(ctx)
+    np.testing.assert_allclose(seen[-1], n, atol=1e-12)
+    np.testing.assert_allclose(ff[:3], 20.0 * n + 7.0 * tangent, atol=1e-12)
+    assert ff[:3] @ n == pytest.approx(20.0)

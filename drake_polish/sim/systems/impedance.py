@@ -376,6 +376,7 @@ class CartesianImpedanceController(LeafSystem):
         R_BG=None,
         feedforward_torque=False,
         torque_hook=None,
+        gains_in_desired_frame: bool = False,
     ):
         super().__init__()
         self._plant = plant
@@ -386,6 +387,9 @@ class CartesianImpedanceController(LeafSystem):
         # Translational gains act along the axes of frame G (base unless given: the
         # demonstrator releases the plate normal, so its gains live in the plate frame).
         self._R_BG = None if R_BG is None else np.asarray(R_BG, float).reshape(3, 3)
+        # ... or along the desired tcp pose's axes, turning with it (gains_in_desired_frame:
+        # the demonstrator on a curved part releases the tool's z, the local normal).
+        self._gains_follow = bool(gains_in_desired_frame)
         self._ff_torque = bool(feedforward_torque)
         # The controlled model's state (the plant's whole state when model_instance is None).
         self._instance = model_instance
@@ -483,8 +487,8 @@ class CartesianImpedanceController(LeafSystem):
             Jdv,
             M,
             self._gain_table,
-            self._R_BG is not None,
-            self._R_G,
+            self._R_BG is not None or self._gains_follow,
+            np.ascontiguousarray(X_d[:, :3]) if self._gains_follow else self._R_G,
             self._K_n,
             self._D_n,
             self._pinv_damping,

@@ -10,7 +10,8 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 
 class PathSource(LeafSystem):
-    """The demonstrator's desired tcp motion: the PolishingPath at constant orientation.
+    """The demonstrator's desired tcp motion: a PolishingPath at constant orientation R_BT, or
+    a SurfacePath with its own (its `rotations(t)`: the tool along a curved part's normal).
 
     .. pydrake_system::
 
@@ -22,9 +23,10 @@ class PathSource(LeafSystem):
         - A_BT_desired
 
     X_BT_desired: RigidTransform (base); V_BT_desired, A_BT_desired: (6,) [w; v] / [alpha; a]
-    in base (w = alpha = 0: the orientation is constant). The pass time is
-    time - t_start (held at the start before it, at the end after it). `path` is a
-    demonstrator.PolishingPath (anything whose sample(t) gives p, v, a of shape (n, 3)).
+    in base (w = alpha = 0 at constant orientation). The pass time is time - t_start (held at
+    the start before it, at the end after it). `path` is a demonstrator.PolishingPath
+    (anything whose sample(t) gives p, v, a of shape (n, 3)); one with a `rotations(t)`
+    (R (n, 3, 3), w, alpha (n, 3)) sets the orientation, and R_BT is then unused.
     """
 
     def __init__(self, path, R_BT, t_start: float = 0.0):
@@ -32,11 +34,16 @@ class PathSource(LeafSystem):
         self._path = path
         self._R_BT = RotationMatrix(R_BT)
         self._t_start = float(t_start)
+        self._zero = np.zeros(3)
+        self._rotations = getattr(path, "rotations", None)
         # One path evaluation per time serves all three outputs (the controller reads them
-        # together at 500 Hz).
+        # together at 500 Hz): (p, v, a, R, w, alpha).
+        zero = np.zeros(3)
         self._cache = self.DeclareCacheEntry(
             "sample",
-            ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros(3),) * 3), calc=self._calc_sample),
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make((zero, zero, zero, self._R_BT, zero, zero)), calc=self._calc_sample
+            ),
             {self.time_ticket()},
         )
         ticket = {self._cache.ticket()}
@@ -47,18 +54,22 @@ class PathSource(LeafSystem):
         self.DeclareVectorOutputPort("A_BT_desired", 6, self._calc_A, prerequisites_of_calc=ticket)
 
     def _calc_sample(self, context, value):
-        p, v, a = self._path.sample(context.get_time() - self._t_start)
-        value.set_value((p[0], v[0], a[0]))
+        t = context.get_time() - self._t_start
+        p, v, a = self._path.sample(t)
+        if self._rotations is None:
+            value.set_value((p[0], v[0], a[0], self._R_BT, self._zero, self._zero))
+            return
+        R, w, alpha = self._rotations(t)
+        value.set_value((p[0], v[0], a[0], RotationMatrix(R[0]), w[0], alpha[0]))
 
     def _calc_X(self, context, output):
-        output.get_mutable_value().set(self._R_BT, self._cache.Eval(context)[0])
+        sample = self._cache.Eval(context)
+        output.get_mutable_value().set(sample[3], sample[0])
 
     def _calc_V(self, context, output):
-        out = np.zeros(6)
-        out[3:] = self._cache.Eval(context)[1]
-        output.SetFromVector(out)
+        sample = self._cache.Eval(context)
+        output.SetFromVector(np.concatenate([sample[4], sample[1]]))
 
     def _calc_A(self, context, output):
-        out = np.zeros(6)
-        out[3:] = self._cache.Eval(context)[2]
-        output.SetFromVector(out)
+        sample = self._cache.Eval(context)
+        output.SetFromVector(np.concatenate([sample[5], sample[2]]))

@@ -17,6 +17,13 @@ stands for [k period, (k + 1) period], clipped to [0, t_end]):
 - the mesh in the plate's frame, with the rate k_p p v at its vertices, goes to
   RemovalGrid.deposit_mesh.
 
+On a curved workpiece (a mesh: station.surface) the normal is its top surface's at each
+vertex (TopSurface's interpolated normals under the vertex's S xy): the normal force and
+the slip speed are the local ones, the pressure's integral is over the surface itself
+(dA = dx dy / n_z), and the grid, a height field over S's xy, holds the removal's vertical
+depth dh / n_z, so that its volume is still the removed volume (depth along the normal:
+depth x n_z).
+
 Everything per vertex (position on the plate, pressure, slip speed, rate) is computed once
 per vertex, not per face corner: a vertex of the surface is a corner of several fanned triangles.
 
@@ -42,20 +49,21 @@ from drake_polish.sim.systems.wheel_friction import WheelPlateKinematics, felt_s
 
 
 @njit(cache=True)
-def _plate_points(points_W, X_WP, X_WW, V_W, V_P, omega, xy, speed):
+def _plate_points(points_W, X_WP, X_WW, V_W, V_P, omega, n_W, xy, speed):
     """For each point (k, 3) in world: its x, y in the plate's frame into xy (k, 2), and into
     speed (k,) the felt's slip speed over the plate there, |v - (v . n) n|, v the felt's
-    velocity relative to the plate, n the plate's normal (its frame's z axis)."""
+    velocity relative to the plate, n the workpiece's outward normal there: n_W (1, 3) the
+    plate's (its frame's z axis) for every point, or (k, 3) a curved part's at each point."""
     v = np.empty(3)
+    one = n_W.shape[0] == 1
     for k in range(points_W.shape[0]):
         d0, d1, d2 = points_W[k, 0] - X_WP[0, 3], points_W[k, 1] - X_WP[1, 3], points_W[k, 2] - X_WP[2, 3]
         xy[k, 0] = d0 * X_WP[0, 0] + d1 * X_WP[1, 0] + d2 * X_WP[2, 0]
         xy[k, 1] = d0 * X_WP[0, 1] + d1 * X_WP[1, 1] + d2 * X_WP[2, 1]
         felt_slip_velocity(points_W[k], X_WW, V_W, X_WP, V_P, omega, v)
-        vn = v[0] * X_WP[0, 2] + v[1] * X_WP[1, 2] + v[2] * X_WP[2, 2]
-        speed[k] = math.sqrt(
-            (v[0] - vn * X_WP[0, 2]) ** 2 + (v[1] - vn * X_WP[1, 2]) ** 2 + (v[2] - vn * X_WP[2, 2]) ** 2
-        )
+        n = n_W[0] if one else n_W[k]
+        vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
+        speed[k] = math.sqrt((v[0] - vn * n[0]) ** 2 + (v[1] - vn * n[1]) ** 2 + (v[2] - vn * n[2]) ** 2)
 
 
 def warm_kernels() -> None:
@@ -65,7 +73,7 @@ def warm_kernels() -> None:
     grid = RemovalGrid.covering((-0.01, 0.01), (-0.01, 0.01))
     xy, speed = np.zeros((3, 2)), np.zeros(3)
     X = RigidTransform().GetAsMatrix34()
-    _plate_points(np.zeros((3, 3)), X, X, np.zeros(6), np.zeros(6), 1.0, xy, speed)
+    _plate_points(np.zeros((3, 3)), X, X, np.zeros(6), np.zeros(6), 1.0, np.array([[0.0, 0.0, 1.0]]), xy, speed)
     triangles = fan_faces(np.array([3, 0, 1, 2], dtype=np.int64))
     field_moments(xy, speed, triangles, np.zeros(2))
     grid.deposit_mesh(xy, speed, triangles, 1.0)
@@ -102,6 +110,7 @@ class RemovalMap(LeafSystem):
         plant = station.plant
         self._omega = station.spindle_rpm * 2.0 * np.pi / 60.0
         self._bodies = WheelPlateKinematics(station)
+        self._surface = station.surface  # None: the plate
         self.k_p = float(k_p)
         self.period = 1.0 / float(rate_hz)
         self.rate_hz = float(rate_hz)
@@ -111,6 +120,19 @@ class RemovalMap(LeafSystem):
         self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         self._state_port = self.DeclareVectorInputPort("state", plant.get_state_output_port().size())
         self.DeclarePeriodicPublishEvent(self.period, 0.5 * self.period, self.sample)
+
+    def _surface_normals(self, points_W, X_WP):
+        """A curved part's outward normals in world (k, 3) under points (k, 3) and their
+        cosines to S's z, n_z (k,): its top surface's interpolated normals (TopSurface) at the
+        points' S xy; a point off the top (a contact over the slab's edge) takes the nearest
+        interpolated normal of the centroid's."""
+        R = X_WP[:, :3]
+        xy = (points_W - X_WP[:, 3]) @ R[:, :2]
+        proj = self._surface.project(xy)
+        n_S = proj.n
+        if not proj.inside.all():
+            n_S = np.where(proj.inside[:, None], n_S, n_S[-1] if proj.inside[-1] else np.array([0.0, 0.0, 1.0]))
+        return n_S @ R.T, n_S[:, 2].copy()
 
     # -- access ----------------------------------------------------------------------------
     def _state(self, context) -> _State:
@@ -145,23 +167,33 @@ class RemovalMap(LeafSystem):
                 kinematics = self._bodies.from_state(self._state_port.Eval(context))
                 X_WW, V_W, X_WP, V_P = kinematics
                 n_W = X_WP[:, 2].copy()  # the plate's outward normal
-            F_n = float(sign * info.F_Ac_W().translational() @ n_W)  # pressing the wheel off the plate
-            if not F_n > 0.0:
-                continue
             points_W, p, triangles = _surface_mesh(surface)
             if triangles.shape[0] == 0:
                 continue
             nv = p.shape[0]
+            if self._surface is None:
+                normals, slope = n_W[None, :], None
+            else:  # a curved part: its own normal at each vertex (the centroid's last)
+                normals, slope = self._surface_normals(points_W, X_WP)
+            F_n = float(sign * info.F_Ac_W().translational() @ normals[-1])  # pressing the wheel off the part
+            if not F_n > 0.0:
+                continue
             xy, speed = np.empty((nv + 1, 2)), np.empty(nv + 1)  # the vertices, then the centroid
-            _plate_points(points_W, X_WP, X_WW, V_W, V_P, self._omega, xy, speed)
+            _plate_points(points_W, X_WP, X_WW, V_W, V_P, self._omega, normals, xy, speed)
             moment = np.zeros(2)
-            integral = field_moments(xy, p, triangles, moment)
+            # The pressure's integral over the surface itself: dA = dx dy / n_z on a curved part.
+            integral = field_moments(xy, p if slope is None else p / slope[:nv], triangles, moment)
             if not integral > 0.0:
                 continue
-            rate = (self.k_p * F_n / integral) * p * speed[:nv]
+            rate = (self.k_p * F_n / integral) * p * speed[:nv]  # dh/dt along the normal
+            if slope is not None:  # the height field lowers by dh / n_z along S's z
+                rate = rate / slope[:nv]
             rec.grid.deposit_mesh(xy[:nv], rate, triangles, dt)
             F_n_total += F_n
-            Fv += F_n * float(speed[nv])
+            if slope is None:  # a uniform slip speed over the plane: the centroid's
+                Fv += F_n * float(speed[nv])
+            else:  # the pressure-weighted mean over the curved patch, where it varies
+                Fv += F_n * field_moments(xy, p * speed[:nv] / slope[:nv], triangles, np.zeros(2)) / integral
             centre_num += moment
             weight += integral
         if results.num_point_pair_contacts():
