@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 
 from drake_polish.dmp import load_skill
-from drake_polish.dmp import quaternion as quat
 from drake_polish.scenario import load_scenario, package_path
 from drake_polish.sim.closed_loop import simulate_polishing
 from drake_polish.sim.demonstrator import demonstrate_skill
@@ -45,14 +44,11 @@ def main():
             shots, errors = render(html, [args.at], chromium)
             Path(args.png).write_bytes(shots[args.at])
             print(f"wrote {args.png}" + (f" (page errors: {errors})" if errors else ""))
-    n = log["n_B"]
-    z = -np.array([quat.rotation_matrix_single(q)[:, 2] for q in log["q"]])  # the pressing direction
-    off = np.degrees(np.arccos(np.clip(np.einsum("ki,ki->k", z, n), -1.0, 1.0)))
-    turn = np.degrees(np.arccos(np.clip(n @ n[0], -1.0, 1.0)))
+    turn = np.degrees(np.arccos(np.clip(log["n_B"] @ log["n_B"][0], -1.0, 1.0)))
     print(
         f"demonstrator: normal force RMSE {demo['demonstrator']['force_rmse_n']:.3f} N against F_desired\n"
         f"skill, no feedback: {m['force_rmse_n']:.3f} N against F_expected along the local normal "
-        f"(turning {turn.max():.1f} deg), the tool within {off.max():.2f} deg of it"
+        f"(turning {turn.max():.1f} deg), the tool within {m['tool_to_normal_max_deg']:.2f} deg of it"
     )
 
 

@@ -391,9 +391,15 @@ def polishing_metrics(log: dict) -> dict:
     """metrics.force_metrics of the logged normal force against F_expected's normal part,
     from the sensor's first reading on: t = 0 after an approach (its last reading, carried
     over by hand_over); t = one period without one (before the plant's first step there is
-    no reading, and the sensor outputs exactly zero, a value no reading takes)."""
+    no reading, and the sensor outputs exactly zero, a value no reading takes). On a curved
+    part also tool_to_normal_max_deg: the tool's largest angle to the local normal in contact."""
     valid = sensor_reading_rows(log["F_n"])
-    return _metrics.force_metrics(log["t"][valid], log["F_n"][valid], log["F_n_expected"][valid])
+    m = _metrics.force_metrics(log["t"][valid], log["F_n"][valid], log["F_n_expected"][valid])
+    if np.ndim(log["n_B"]) == 2:  # a curved part: how well the tool follows its normal in contact
+        contact = valid & (log["F_n"] > _metrics.CONTACT_THRESHOLD_N)
+        angle = _metrics.tool_to_normal_deg(log["q"][contact], log["n_B"][contact])
+        m["tool_to_normal_max_deg"] = float(angle.max()) if angle.size else float("nan")
+    return m
 
 
 # Where the replay's camera opens, from the middle of the skill's path (m, in base = world):

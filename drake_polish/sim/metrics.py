@@ -1,8 +1,8 @@
 """Force-tracking metrics of a polishing run (pure numpy).
 
 The tracked quantity is the normal contact force F_n = n_B . f (n_B the plate's outward
-normal in base, or a curved part's local one at each sample, f the force part of the F/T sensor's `F_Tc_B`, > 0 in contact) against a
-reference, the skill's expected force F_expected(s) projected on the same normal (or the
+normal in base, or a curved part's local one at each sample, f the force part of the F/T
+sensor's `F_Tc_B`, > 0 in contact) against a reference, the skill's expected force F_expected(s) projected on the same normal (or the
 demonstrator's desired force). The paper reports the RMSE over the whole pass and over its
 first half (the first 12.5 s of 25 s).
 """
@@ -10,6 +10,8 @@ first half (the first 12.5 s of 25 s).
 from __future__ import annotations
 
 import numpy as np
+
+from drake_polish.dmp import quaternion as quat
 
 # Below this normal force (N) the wheel counts as out of contact.
 CONTACT_THRESHOLD_N = 1.0
@@ -23,6 +25,14 @@ def normal_force(wrench: np.ndarray, n_B) -> np.ndarray:
     if n_B.ndim == 1:
         return wrench[..., :3] @ n_B
     return np.einsum("...i,...i->...", wrench[..., :3], n_B)
+
+
+def tool_to_normal_deg(q: np.ndarray, n_B) -> np.ndarray:
+    """(n,) deg: the angle between the tool's pressing direction (minus the z axis of the tcp
+    orientations q (n, 4) [w, x, y, z]) and the outward normal n_B ((3,) or (n, 3))."""
+    z = -np.array([quat.rotation_matrix_single(x)[:, 2] for x in np.asarray(q, float)]).reshape(-1, 3)
+    n = np.broadcast_to(np.asarray(n_B, float), z.shape)
+    return np.degrees(np.arccos(np.clip(np.einsum("ki,ki->k", z, n), -1.0, 1.0)))
 
 
 def rmse(a: np.ndarray, b: np.ndarray) -> float:

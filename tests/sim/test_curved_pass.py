@@ -6,23 +6,15 @@ crown, its normal turning ~17 deg); docs/results.md has the 25 s figures."""
 
 import numpy as np
 import pytest
-from pydrake.common.eigen_geometry import Quaternion
-from pydrake.math import RotationMatrix
 
 from drake_polish.dmp import load_skill
 from drake_polish.scenario import load_scenario, package_path
 from drake_polish.sim.closed_loop import simulate_force_pi, simulate_polishing
 from drake_polish.sim.demonstrator import demonstrate_skill
-from drake_polish.sim.metrics import CONTACT_THRESHOLD_N
+from drake_polish.sim.metrics import CONTACT_THRESHOLD_N, tool_to_normal_deg
 
 pytestmark = pytest.mark.slow
 DURATION = 3.0
-
-
-def _tool_to_normal_deg(q, n_B):
-    """The angle (deg) between the tool's pressing direction (-z) and the local normal."""
-    z = np.array([RotationMatrix(Quaternion(x / np.linalg.norm(x))).matrix()[:, 2] for x in q])
-    return np.degrees(np.arccos(np.clip(-np.einsum("ki,ki->k", z, np.atleast_2d(n_B)), -1.0, 1.0)))
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +44,7 @@ def test_the_skill_without_feedback_tracks_the_expected_force_along_the_local_no
     assert tilt.max() > 10.0  # the normal does turn
     contact = log["F_n"] > CONTACT_THRESHOLD_N
     assert contact.all()
-    assert _tool_to_normal_deg(log["q"], log["n_B"]).max() < 1.0  # measured 0.16 deg
+    assert m["tool_to_normal_max_deg"] < 1.0  # measured 0.16 deg
     assert m["force_rmse_n"] < 0.1  # measured 0.074 N (the 25 s pass: 0.088 N)
 
 
@@ -68,5 +60,5 @@ def test_the_removal_map_on_the_surface_keeps_its_volume_identity(nominal_pass):
 def test_the_force_pi_baseline_follows_the_tool_axis(curved):
     scenario, _, skill = curved
     log, m = simulate_force_pi(scenario, skill, duration=DURATION, progress=False)
-    assert _tool_to_normal_deg(log["q"], log["n_B"]).max() < 1.0
+    assert tool_to_normal_deg(log["q"], log["n_B"]).max() < 1.0
     assert m["force_rmse_n"] < 0.1  # measured 0.039 N
