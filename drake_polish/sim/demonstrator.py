@@ -341,7 +341,8 @@ def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duratio
 def _depth_along(station, p0, n_B, depth: float) -> float:
     """lam such that p0 + lam n_B lies `depth` below the ACTUAL workpiece's surface: on the
     plate (a plane through X_BS with normal n_a) in closed form; on a mesh by Newton steps on
-    its top surface (heights along the actual S's z, the slope's cosine n_a . n_B)."""
+    its top surface, the depth along its local normal n_a (the height gap along S's z times
+    n_a's z: exact on the tangent plane)."""
     X_BS = station.X_BS
     if station.surface is None:
         n_a = X_BS.rotation().col(2)
@@ -353,7 +354,7 @@ def _depth_along(station, p0, n_B, depth: float) -> float:
         proj = station.surface.project(p_S[:2])
         if not proj.inside[0]:
             raise InputError("scenario", "the pass's start is off the perturbed workpiece", key="perturbation")
-        error = p_S[2] - proj.p[0, 2] + depth  # > 0: not deep enough (vertically in S)
+        error = (p_S[2] - proj.p[0, 2]) * proj.n[0, 2] + depth  # > 0: not deep enough
         step = error / float((R @ proj.n[0]) @ n_B)
         lam -= step
         if abs(step) < 1e-12:

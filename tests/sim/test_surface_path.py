@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
+from drake_polish.errors import InputError
 from drake_polish.scenario import load_scenario, package_path
 from drake_polish.sim import surface as sf
-from drake_polish.sim.demonstrator import PolishingPath, SurfacePath
+from drake_polish.sim.demonstrator import PolishingPath, SurfacePath, build_demonstrator_diagram
+from drake_polish.sim.station import with_overrides
 
 RADIUS = 0.200  # models/workpiece/curved_convex.obj: sf.SHIPPED["curved_convex"]
 
@@ -75,11 +77,23 @@ def test_the_tool_presses_along_the_cylinder_normal_and_turns_at_its_rate(path):
 
 
 def test_a_pass_off_the_part_is_a_scenario_error(path):
-    from drake_polish.errors import InputError
-
     sc, sp = path
     vertices, triangles = sf.load_workpiece_mesh(sc.workpiece.mesh)
     with pytest.raises(InputError, match="leaves the workpiece's top surface"):
         SurfacePath(
             sc.demonstrator, RigidTransform(), sf.TopSurface(vertices, triangles), start=[0.0, 0.0], end=[0.2, 0.0]
         )
+
+
+def test_the_start_is_initial_depth_into_the_actual_part_along_its_normal(path):
+    """The demonstrator's start pose on a shifted part (the pass starts on its slope, not on
+    the crown): initial_depth below the actual cylinder along its normal, reached along the
+    nominal one (the PI's pressing direction)."""
+    sc, _ = path
+    shift, raise_ = 0.03, 0.0004
+    moved = with_overrides(sc, perturbation={"lateral_shift": [0.0, shift], "normal_offset": raise_})
+    _, h = build_demonstrator_diagram(moved, duration=1.0)
+    p = h.X_BT_start.translation() - np.asarray(sc.workpiece.p_BS) - [0.0, shift, raise_]
+    r = np.hypot(p[1], p[2] + RADIUS)  # in the actual cylinder's frame
+    assert RADIUS - r == pytest.approx(sc.demonstrator.initial_depth, abs=3e-6)
+    assert abs(np.degrees(np.arcsin(p[1] / r))) > 5.0  # on the slope
