@@ -322,7 +322,10 @@ def build_demonstrator_diagram(scenario: Scenario, start=None, end=None, duratio
     if curved:
         p0 = p0 + float(d.initial_depth) * n_B  # on the nominal surface
     X0 = RigidTransform(R_BT, p0 + _depth_along(st, p0, n_B, d.initial_depth) * n_B)
-    q0 = tcp_ik(st, X0, st.q_home)
+    try:
+        q0 = tcp_ik(st, X0, st.q_home)
+    except RuntimeError as err:
+        raise InputError("scenario", f"the pass's start is out of the arm's reach (station.robot): {err}") from None
     ctrl.set_q_posture(q0)
     return diagram, DemonstratorHandles(
         physics=physics,

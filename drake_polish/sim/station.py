@@ -374,7 +374,14 @@ def finish_station(station: Station) -> Station:
     X_BB = plant.CalcRelativeTransform(plant.CreateDefaultContext(), plant.world_frame(), station.base_frame)
     if not X_BB.IsNearlyIdentity(1e-12):
         raise InputError("scenario", "ur16e::base must be welded at the world origin (B == W)", key="directives")
-    station.q_home = tcp_ik(station, station.X_BT_home(), _HOME_SEED)
+    try:
+        station.q_home = tcp_ik(station, station.X_BT_home(), _HOME_SEED)
+    except RuntimeError as err:  # a workpiece placed beyond this arm's reach
+        raise InputError(
+            "scenario",
+            f"the workpiece is out of the arm's reach (station.robot; the tcp above the part's centre): {err}",
+            key="workpiece.p_BS",
+        ) from None
     plant.SetDefaultPositions(station.arm, station.q_home)
     if station.mount is not None and station.builder is not None:
         station.mount_set_point = connect_mount_set_point(station.builder, plant, station.tool, station.mount)

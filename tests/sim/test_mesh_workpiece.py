@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from drake_polish.scenario import load_scenario
+from drake_polish.scenario import load_scenario, package_path
 from drake_polish.sim import surface as sf
 from drake_polish.sim.press import press
 from drake_polish.sim.station import with_overrides
@@ -78,3 +78,31 @@ def test_a_bad_mesh_exits_2_with_one_line(tmp_path):
         assert run.returncode == 2
         lines = run.stderr.strip().splitlines()
         assert len(lines) == 1 and problem in lines[0]
+
+
+@pytest.mark.parametrize("robot, p_BS", [("ur16e", [1.6, 0.0, 0.1]), ("ur5e", [0.95, 0.0, 0.1])])
+def test_a_part_beyond_the_arm_s_reach_exits_2_with_one_line(tmp_path, robot, p_BS):
+    """The UR16e reaches 0.9 m, the UR5e 0.85 m: a curved part placed beyond is one error line."""
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "drake_polish.cli",
+            "demonstrate",
+            "--scenario",
+            str(package_path("models/scenarios/curved_convex.yaml")),
+            "--set",
+            f"{{station: {{robot: {robot}}}, workpiece: {{p_BS: {p_BS}}}}}",
+            "--duration",
+            "1",
+            "--out",
+            str(tmp_path / "skill"),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "out of the arm's reach" in lines[0], run.stderr
+    assert not (tmp_path / "skill").exists()  # nothing written
