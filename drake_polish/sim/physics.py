@@ -155,7 +155,9 @@ def surface_normals(station: Station, p_B) -> np.ndarray:
     proj = station.surface.project(p_S[:, :2])
     if not proj.inside.all():
         k = int(np.flatnonzero(~proj.inside)[0])
-        raise InputError("workpiece.mesh", f"the tcp left the workpiece's top surface (S xy {p_S[k, :2]} m)")
+        raise InputError(
+            "scenario", f"the tcp left the workpiece's top surface (S xy {p_S[k, :2]} m)", key="workpiece.mesh"
+        )
     return proj.n @ R_BS.T
 
 

@@ -2,6 +2,8 @@
 the plain numpy statement of the same law (the module's own formulation before it was made
 fast), on random states of the station's UR16e: every term on, each optional term off."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
@@ -170,3 +172,21 @@ def _axis_angle(axis, angle):
     from pydrake.common.eigen_geometry import AngleAxis
 
     return AngleAxis(angle, axis)
+
+
+def test_gains_in_the_desired_frame_are_the_law_with_r_bg_the_desired_rotation(station):
+    """gains_in_desired_frame (a curved part under the force PI): the translational gains act
+    along the commanded pose's own axes, tick by tick, i.e. the law with R_BG = R_d."""
+    scenario, st = station
+    # anisotropic, as under the force PI (nothing along the normal), so the frame matters
+    config = dataclasses.replace(
+        scenario.controller, translational_stiffness=[3000.0, 1500.0, 0.0], translational_damping=[80.0, 60.0, 40.0]
+    )
+    ctrl = CartesianImpedanceController(
+        st.plant, st.tcp_frame, config, model_instance=st.arm, q_posture=st.q_home, gains_in_desired_frame=True
+    )
+    rng = np.random.default_rng(3)
+    for x, X_d, V_d, A_d, F_ff in _samples(st, rng, 10):
+        tau = ctrl.compute_torque(x, X_d, V_d, A_d, F_ff)
+        ref = reference_torque(ctrl, x, X_d, V_d, A_d, F_ff, X_d.rotation().matrix())
+        np.testing.assert_allclose(tau, ref, rtol=1e-12, atol=1e-12 * (1.0 + np.abs(ref).max()))

@@ -1,5 +1,6 @@
 """PathSource (sim/systems/path_source.py): the demonstrator's desired tcp motion on the
-impedance controller's ports. Its ports, its units (m, m/s, m/s^2 in base; [w; v] with w = 0)
+impedance controller's ports. Its ports, its units (m, m/s, m/s^2 in base; [w; v], w = 0 at constant
+orientation, the path's own with rotations())
 and its output equal to the path's value at the pass time time - t_start."""
 
 import numpy as np
@@ -70,3 +71,31 @@ def test_velocity_and_acceleration_are_the_poses_derivatives():
         np.testing.assert_allclose(V[3:], dp, atol=1e-6 * max(1.0, np.abs(dp).max()))
         np.testing.assert_allclose(A[3:], (V_plus[3:] - V_minus[3:]) / (2 * h), atol=1e-5)
         assert np.linalg.norm(V[3:]) == pytest.approx(np.linalg.norm(dp), rel=1e-6)
+
+
+class Turning(Parabola):
+    """The parabola with the tool turning about base x, R(t) = R_x(pi + w0 t + w1 t^2 / 2):
+    w = (w0 + w1 t) x, alpha = w1 x in base (the rotations() interface of a SurfacePath)."""
+
+    axis = np.array([1.0, 0.0, 0.0])
+    w0, w1 = 0.3, -0.2
+
+    def rotations(self, t):
+        t = np.atleast_1d(np.asarray(t, float))
+        R = np.array(
+            [RollPitchYaw(np.pi + self.w0 * x + 0.5 * self.w1 * x * x, 0.0, 0.0).ToRotationMatrix().matrix() for x in t]
+        )
+        w = np.outer(self.w0 + self.w1 * t, self.axis)
+        return R, w, np.outer(np.full_like(t, self.w1), self.axis)
+
+
+def test_a_path_with_rotations_sets_the_orientation_and_the_angular_parts():
+    """A SurfacePath-like path (rotations(t)): X's rotation is the path's at the pass time
+    (R_BT unused), V = [w; v], A = [alpha; a]."""
+    path, time = Turning(), 1.7
+    X, V, A = _outputs(PathSource(path, R_BT.matrix(), t_start=0.5), time)
+    R, w, alpha = path.rotations(time - 0.5)
+    np.testing.assert_allclose(X.rotation().matrix(), R[0], atol=1e-15)
+    np.testing.assert_allclose(V[:3], w[0], atol=1e-15)
+    np.testing.assert_allclose(A[:3], alpha[0], atol=1e-15)
+    np.testing.assert_allclose(V[3:], path.sample(1.2)[1][0], atol=1e-15)

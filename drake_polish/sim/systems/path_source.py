@@ -38,7 +38,7 @@ class PathSource(LeafSystem):
         self._rotations = getattr(path, "rotations", None)
         # One path evaluation per time serves all three outputs (the controller reads them
         # together at 500 Hz): (p, v, a, R, w, alpha).
-        zero = np.zeros(3)
+        zero = self._zero
         self._cache = self.DeclareCacheEntry(
             "sample",
             ValueProducer(
