@@ -1,7 +1,7 @@
 """PathSource (sim/systems/path_source.py): the demonstrator's desired tcp motion on the
-impedance controller's ports. Its ports, its units (m, m/s, m/s^2 in base; [w; v], w = 0 at constant
-orientation, the path's own with rotations())
-and its output equal to the path's value at the pass time time - t_start."""
+impedance controller's ports. Its ports, its units (m, m/s, m/s^2 in base; [w; v], w = 0 at
+constant orientation, the path's own with rotations()) and its output equal to the path's
+value at the pass time time - t_start."""
 
 import numpy as np
 import pytest
