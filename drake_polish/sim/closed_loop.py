@@ -395,7 +395,7 @@ def polishing_metrics(log: dict) -> dict:
     part also tool_to_normal_max_deg: the tool's largest angle to the local normal in contact."""
     valid = sensor_reading_rows(log["F_n"])
     m = _metrics.force_metrics(log["t"][valid], log["F_n"][valid], log["F_n_expected"][valid])
-    if np.ndim(log["n_B"]) == 2:  # a curved part: how well the tool follows its normal in contact
+    if np.ndim(log.get("n_B")) == 2:  # a curved part: how well the tool follows its normal in contact
         contact = valid & (log["F_n"] > _metrics.CONTACT_THRESHOLD_N)
         angle = _metrics.tool_to_normal_deg(log["q"][contact], log["n_B"][contact])
         m["tool_to_normal_max_deg"] = float(angle.max()) if angle.size else float("nan")
