@@ -140,15 +140,16 @@ def ablations(name: str, run: Path) -> list[str]:
     return L
 
 
-def realistic_run(run: Path, sizes: str) -> str:
-    """One paragraph: a reproduction on models/scenarios/realistic.yaml, from its report.json."""
-    r = _read_report(run)
+def _report_numbers(r: dict, datasets=("dataset1", "dataset2")) -> str:
+    """A run's report.json in one sentence's tail: training errors, validation, force RMSEs."""
+    training = ", ".join(
+        f"{d.replace('dataset', 'dataset ')} "
+        + ("PMNN / PMDRNN " if k == 0 else "")
+        + _pair(r["training_error"][d]["pmnn"], r["training_error"][d]["pmdrnn"])
+        for k, d in enumerate(datasets)
+    )
     return (
-        f"The reproduction on models/scenarios/realistic.yaml (`{run}`, the {sizes} run's sizes, "
-        "training seed 0): training error dataset 1 PMNN / PMDRNN "
-        + _pair(r["training_error"]["dataset1"]["pmnn"], r["training_error"]["dataset1"]["pmdrnn"])
-        + ", dataset 2 "
-        + _pair(r["training_error"]["dataset2"]["pmnn"], r["training_error"]["dataset2"]["pmdrnn"])
+        f"training error {training}"
         + "; validation (free-running, dataset 1) PMNN / PMDRNN / linear "
         + " / ".join(_f(r["validation_error"]["dataset1"][a]) for a in ("pmnn", "pmdrnn", "linear"))
         + "; force RMSE [N] "
@@ -156,6 +157,14 @@ def realistic_run(run: Path, sizes: str) -> str:
         + "; first half PMNN / PMDRNN "
         + " / ".join(_f(r["force_rmse_first_half_n"].get(a)) for a in ("pmnn", "pmdrnn"))
         + ". Its report: the run's report.md.\n"
+    )
+
+
+def realistic_run(run: Path, sizes: str) -> str:
+    """One paragraph: a reproduction on models/scenarios/realistic.yaml, from its report.json."""
+    return (
+        f"The reproduction on models/scenarios/realistic.yaml (`{run}`, the {sizes} run's sizes, "
+        "training seed 0): " + _report_numbers(_read_report(run))
     )
 
 
@@ -298,19 +307,10 @@ def curved_section(passes: Path | None = None, study: Path | None = None, ilc: P
             )
         L.append("")
     if study is not None:
-        r = _read_report(study)
         L.append(
             f"The quick reproduction on models/scenarios/curved_convex.yaml (`drake-polish reproduce --quick "
             f"--scenario models/scenarios/curved_convex.yaml --out {study}`; the paper's position-only coupling, "
-            "the plate's sizes and settings): training error dataset 1 PMNN / PMDRNN "
-            + _pair(r["training_error"]["dataset1"]["pmnn"], r["training_error"]["dataset1"]["pmdrnn"])
-            + "; validation (free-running, dataset 1) PMNN / PMDRNN / linear "
-            + " / ".join(_f(r["validation_error"]["dataset1"][a]) for a in ("pmnn", "pmdrnn", "linear"))
-            + "; force RMSE [N] "
-            + ", ".join(f"{c} {_f(r['force_rmse_n'].get(c))}" for c in CONTROLLERS)
-            + "; first half PMNN / PMDRNN "
-            + " / ".join(_f(r["force_rmse_first_half_n"].get(a)) for a in ("pmnn", "pmdrnn"))
-            + ". Its report: the run's report.md.\n"
+            "the plate's sizes and settings): " + _report_numbers(_read_report(study), ("dataset1",))
         )
     if ilc is not None:
         c = read_json(ilc / "ilc_ceiling.json")
