@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from drake_polish.cli import main
+from drake_polish.scenario import package_path
 from drake_polish.sim.closed_loop import LOG_KEYS
 from drake_polish.sim.metrics import force_metrics, normal_force, timing_metrics
 
@@ -249,3 +250,19 @@ def test_meshcat_replay_is_written_with_contact_forces(skill_dir, tmp_path):
         fps = clips[path]["fps"]
         assert abs(frames[-1] / fps - t[-1]) <= 1.0 / fps + 1e-9, (path, frames[-1], t[-1])
         assert len(frames) >= round((t[-1] - t[0]) * fps)
+
+
+def test_demonstrate_and_simulate_on_a_curved_part(tmp_path):
+    """The commands on models/scenarios/curved_convex.yaml: the skill demonstrated there, its
+    pass without feedback, the metrics along the local normal and the tool's angle to it."""
+    scenario = str(package_path("models/scenarios/curved_convex.yaml"))
+    skill = tmp_path / "skill"
+    assert main(["demonstrate", "--scenario", scenario, "--duration", "2", "--out", str(skill), "--no-progress"]) == 0
+    out = tmp_path / "run"
+    assert main(["simulate", "--scenario", scenario, "--skill", str(skill), "--out", str(out), "--no-progress"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    # a 2 s pass (the goal, <= 0.1 N, is on longer ones: tests/sim/test_curved_pass.py): 0.17 N measured
+    assert metrics["force_rmse_n"] < 0.3 and metrics["tool_to_normal_max_deg"] < 1.0
+    with np.load(out / "log.npz") as log:
+        assert log["n_B"].shape == (log["t"].size, 3)
+    assert (out / "removal.png").is_file()
