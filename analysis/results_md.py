@@ -3,6 +3,9 @@
     .venv/bin/python analysis/results_md.py --quick runs/demo --full runs/full \
         --sweep runs/sweep_quick --realistic-full runs/realistic_full --out docs/results.md
 
+With only --scaling and/or --curved-passes / --curved / --curved-ilc (no --quick / --full),
+those sections are replaced in place in the existing --out page, the rest kept as it is.
+
 Every number in the page comes from a run directory (RUN/report.json, written by
 `drake-polish reproduce` or analysis/report.py, and RUN/ablation/NAME/ablation.json, written by
 analysis/ablation.py) and SWEEP/sweep.json (`drake-polish sweep`), except the column of the reproduction before the issue-16 fixes, which
@@ -195,6 +198,9 @@ def sweep_section(sweep: Path, realistic_full: Path | None = None) -> list[str]:
     return L + ["", "![force RMSE per controller against the sweep point](sweep.png)", ""]
 
 
+SCALING_HEADER = "## Force tracking against the amount of training data"
+
+
 def scaling_section(study: Path) -> list[str]:
     """`drake-polish scaling`'s table (STUDY/scaling.json, all its sizes or those finished:
     `--table-only`) and its figure, copied to docs/scaling.png."""
@@ -204,7 +210,7 @@ def scaling_section(study: Path) -> list[str]:
     t = read_json(path)
     archs = list(t["archs"])
     L = [
-        "## Force tracking against the amount of training data\n",
+        f"{SCALING_HEADER}\n",
         f"`drake-polish scaling --out {study} --episodes {' '.join(map(str, t.get('planned_sizes') or t['sizes']))} "
         f"--seeds {' '.join(map(str, t['seeds']))}` ({t['dataset']}, the ideal station, {t['epochs']} epochs, "
         "the paper's other settings): one collection, nested training sets (each size holds the smaller), "
@@ -415,16 +421,22 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     runs = {k: v for k, v in (("quick", args.quick), ("full", args.full)) if v is not None}
     curved = (args.curved_passes, args.curved, args.curved_ilc)
-    if not runs and any(curved):
-        # The curved section alone, in place in an existing page (the other runs kept as they are).
+    if not runs and (any(curved) or args.scaling):
+        # Those sections alone, in place in an existing page (the other runs' kept as they are).
         if not args.out.is_file():
             raise InputError(args.out, "no page to update: give --quick/--full to write one")
-        write_text(args.out, replace_section(args.out.read_text(), CURVED_HEADER, curved_section(*curved)))
+        text = args.out.read_text()
+        if args.scaling:
+            text = replace_section(text, SCALING_HEADER, scaling_section(args.scaling))
+        if any(curved):
+            text = replace_section(text, CURVED_HEADER, curved_section(*curved))
+        write_text(args.out, text)
         print(args.out)
         return 0
     if not runs:
         raise InputError(
-            "--quick/--full", "give at least one run directory (or only --curved-passes/--curved/--curved-ilc)"
+            "--quick/--full",
+            "give at least one run directory (or only --scaling, --curved-passes, --curved, --curved-ilc)",
         )
     write_text(args.out, page(runs, args.sweep, args.realistic_full, args.scaling, tuple(args.dagger), *curved))
     print(args.out)
