@@ -85,6 +85,12 @@ def log(q, shortest: bool = True):
         q = canonical(q)
     v = q[..., 1:]
     n = np.linalg.norm(v, axis=-1)
+    # Below ~1e-154 the squares underflow to subnormals and the norm loses its digits (8
+    # left at 1e-159: exp(log(q)) then misses q by 5e-8); hypot scales instead. Only
+    # there, so every other value stays as it was, bit for bit.
+    tiny = n < 1e-150
+    if np.any(tiny):
+        n = np.where(tiny, np.hypot(np.hypot(v[..., 0], v[..., 1]), v[..., 2]), n)
     half = np.arctan2(n, q[..., 0])
     with np.errstate(invalid="ignore", divide="ignore"):
         factor = np.where(n > 0.0, half / np.where(n > 0.0, n, 1.0), 1.0)

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -26,6 +26,7 @@ def _rot(q):
 
 @settings(max_examples=300, deadline=None)
 @given(quat_raw)
+@example(np.array([-1.0, 4.79643257e-159, 4.79643257e-159, 4.79643257e-159]))  # subnormal squares (a CI draw)
 def test_exp_log_is_identity_up_to_sign(v):
     q = v / np.linalg.norm(v)
     for shortest in (True, False):
