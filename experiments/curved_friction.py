@@ -19,12 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_polish.dmp import quaternion as quat
 from drake_polish.errors import exit_code
 from drake_polish.fileio import write_json
 from drake_polish.scenario import load_scenario, package_path
 from drake_polish.sim import demonstrator
-from drake_polish.sim.metrics import tool_to_normal_deg
+from drake_polish.sim.metrics import pressing_directions, tool_to_normal_deg
 from drake_polish.sim.systems.force_control import NormalForcePI
 
 
@@ -41,7 +40,7 @@ class NormalOnlyPI(NormalForcePI):
 def measure(scenario, duration: float) -> dict:
     demo = demonstrator.run_demonstration(scenario, duration=duration, progress=False)
     n, f = np.atleast_2d(demo.n_B), demo.wrench[:, :3]
-    z = -np.array([quat.rotation_matrix_single(x)[:, 2] for x in demo.q])
+    z = pressing_directions(demo.q)
     e_normal = demo.F_n - demo.F_desired
     e_tool = np.einsum("ki,ki->k", f, z) - demo.F_desired
     angle = tool_to_normal_deg(demo.q, n)

@@ -27,10 +27,15 @@ def normal_force(wrench: np.ndarray, n_B) -> np.ndarray:
     return np.einsum("...i,...i->...", wrench[..., :3], n_B)
 
 
+def pressing_directions(q: np.ndarray) -> np.ndarray:
+    """(n, 3) the tool's pressing directions, minus the z axes of tcp orientations q (n, 4)."""
+    return -np.array([quat.rotation_matrix_single(x)[:, 2] for x in np.asarray(q, float)]).reshape(-1, 3)
+
+
 def tool_to_normal_deg(q: np.ndarray, n_B) -> np.ndarray:
-    """(n,) deg: the angle between the tool's pressing direction (minus the z axis of the tcp
-    orientations q (n, 4) [w, x, y, z]) and the outward normal n_B ((3,) or (n, 3))."""
-    z = -np.array([quat.rotation_matrix_single(x)[:, 2] for x in np.asarray(q, float)]).reshape(-1, 3)
+    """(n,) deg: the angle between the tool's pressing direction (pressing_directions of the
+    tcp orientations q (n, 4) [w, x, y, z]) and the outward normal n_B ((3,) or (n, 3))."""
+    z = pressing_directions(q)
     n = np.broadcast_to(np.asarray(n_B, float), z.shape)
     return np.degrees(np.arccos(np.clip(np.einsum("ki,ki->k", z, n), -1.0, 1.0)))
 

@@ -42,7 +42,7 @@ class PathSource(LeafSystem):
         self._cache = self.DeclareCacheEntry(
             "sample",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make((zero, zero, zero, self._R_BT, zero, zero)), calc=self._calc_sample
+                allocate=lambda: AbstractValue.Make((zero,) * 3 + (self._R_BT, zero, zero)), calc=self._calc_sample
             ),
             {self.time_ticket()},
         )
