@@ -29,6 +29,7 @@ COMMANDS = {
     "ilc": "ilc",
     "scaling": "scaling",
     "dagger": "dagger",
+    "gain-search": "gain_search",
 }
 
 

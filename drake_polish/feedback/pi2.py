@@ -97,20 +97,27 @@ def kl_weights(costs: np.ndarray, kl_bound: float) -> np.ndarray:
 
 def pi2_update(theta, Sigma, samples, costs, config: Pi2Config):
     """(theta', Sigma', weights) from one iteration's samples (K, M) and costs (K,)."""
+    return pi2_cma_update(theta, Sigma, samples, costs, config.kl_bound, config.cov_rate, config.sigma_min_m)
+
+
+def pi2_cma_update(theta, Sigma, samples, costs, kl_bound: float, cov_rate: float, sigma_min: float):
+    """The update of any parameterisation (the module docstring's): (theta', Sigma', weights),
+    the covariance floored at sigma_min^2 I (sigma_min in theta's units)."""
     theta = np.asarray(theta, dtype=float)
     samples = np.asarray(samples, dtype=float)
-    w = kl_weights(costs, config.kl_bound)
+    w = kl_weights(costs, kl_bound)
     new = w @ samples
     d = samples - theta[None, :]
-    cov = (1.0 - config.cov_rate) * np.asarray(Sigma, dtype=float) + config.cov_rate * ((w[:, None] * d).T @ d)
-    floor = config.sigma_min_m**2
+    cov = (1.0 - cov_rate) * np.asarray(Sigma, dtype=float) + cov_rate * ((w[:, None] * d).T @ d)
+    floor = sigma_min**2
     vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
     cov = (vecs * np.maximum(vals, floor)) @ vecs.T
     return new, cov, w
 
 
-def draw_samples(theta, Sigma, config: Pi2Config, iteration: int) -> np.ndarray:
-    """(K, M) theta_k ~ N(theta, Sigma), reproducible per (seed, iteration)."""
+def draw_samples(theta, Sigma, config, iteration: int) -> np.ndarray:
+    """(K, M) theta_k ~ N(theta, Sigma), reproducible per (seed, iteration); config: a Pi2Config
+    or any settings with seed and samples."""
     rng = np.random.default_rng([int(config.seed), int(iteration)])
     return rng.multivariate_normal(np.asarray(theta, float), np.asarray(Sigma, float), size=int(config.samples))
 

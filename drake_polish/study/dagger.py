@@ -148,11 +148,16 @@ def episode_setting(ep: ds.TrainingEpisode):
 def rollout_one(job: RolloutJob) -> float:
     """The model in closed loop in the episode's environment; writes the Rollout; returns its
     force RMSE [N]."""
-    env, skill, duration = episode_setting(ds.load_episode(job.episode))
-    model = load_feedback(job.model, arch=job.arch)
+    return rollout_model(job.episode, load_feedback(job.model, arch=job.arch), job.out)
+
+
+def rollout_model(episode: str, model, out: str) -> float:
+    """`model` (a numpy feedback model) in closed loop in the episode's environment; writes
+    the Rollout to `out` (.npz, and its metrics .json last); returns its force RMSE [N]."""
+    env, skill, duration = episode_setting(ds.load_episode(episode))
     log, metrics = simulate_polishing(env, skill, feedback=model, duration=duration, progress=False)
     keep = {k: v for k, v in to_jsonable(metrics).items() if k.startswith("force_") or k == "contact_lost_s"}
-    save_rollout(job.out, rollout_of_log(log, model, keep))
+    save_rollout(out, rollout_of_log(log, model, keep))
     return float(metrics["force_rmse_n"])
 
 
@@ -417,24 +422,26 @@ def _copy_if_changed(source: Path, target: Path) -> None:
         shutil.copyfile(source, target)
 
 
-def _run(tasks, backend: Backend, desc: str, log) -> None:
+def _run(tasks, backend: Backend, desc: str, log, tag: str = "dagger") -> None:
+    """Runs the tasks, logging each as it finishes ("[tag]   key"); raises on a failure (an
+    InputError as itself) once all have run."""
     failures = []
     summary = run_tasks(
         tasks,
         backend.capped(max(1, len(tasks))),
         desc=desc,
-        on_result=lambda task, value: log(f"[dagger]   {task.key}"),
+        on_result=lambda task, value: log(f"[{tag}]   {task.key}"),
         on_failure=lambda task, err: failures.append((task.key, err)),
         progress=False,
     )
     for key, err in failures:
-        log(f"[dagger]   FAILED {key}: {type(err).__name__}: {err}")
+        log(f"[{tag}]   FAILED {key}: {type(err).__name__}: {err}")
     if failures:
         key, err = failures[0]
         if isinstance(err, InputError):
             raise err
         raise RuntimeError(f"{len(failures)} task(s) failed (re-run to retry): {key}: {err}")
-    log(f"[dagger] {desc}: {len(summary.completed)} tasks run, {summary.skipped} already there")
+    log(f"[{tag}] {desc}: {len(summary.completed)} tasks run, {summary.skipped} already there")
 
 
 def _check_same_run(out: Path, identity: dict) -> None:
@@ -510,26 +517,33 @@ def dagger_markdown(table: dict) -> str:
                 f"{f(row, 'val_force_rmse_n')} | {f(row, 'held_out_force_rmse_n')} | "
                 f"{f(row, 'held_out_force_rmse_first_half_n')} |"
             )
-    if table["baselines"]:
-        L += [
-            "",
-            "The run's own controllers on the same held-out environments: "
-            + ", ".join(
-                f"{k} {v['force_rmse_n']:.3f} (first half {v['force_rmse_first_half_n']:.3f})"
-                for k, v in table["baselines"].items()
-            ),
-        ]
-    return "\n".join(L) + "\n"
+    return "\n".join(L + baselines_lines(table)) + "\n"
 
 
-def dagger_figure(table: dict, path: Path) -> None:
+def baselines_lines(table: dict) -> list[str]:
+    """The markdown lines naming the run's own controllers on the same held-out environments."""
+    if not table["baselines"]:
+        return []
+    return [
+        "",
+        "The run's own controllers on the same held-out environments: "
+        + ", ".join(
+            f"{k} {v['force_rmse_n']:.3f} (first half {v['force_rmse_first_half_n']:.3f})"
+            for k, v in table["baselines"].items()
+        ),
+    ]
+
+
+def dagger_figure(table: dict, path: Path, method: str = "dagger") -> None:
+    """Held-out force RMSE of each arch's iterations against the rollouts used (`method`
+    names the controllers: <arch>_<method>), beside the baselines."""
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), sharey=True)
     for ax, m, title in zip(axes, METRICS, ("whole pass", "first half")):
         for arch, a in table["archs"].items():
             rows = a["iterations"]
             ax.plot(
-                [r["rollouts_used"] for r in rows], [r[f"held_out_{m}"] for r in rows], "o-", label=f"{arch}_dagger"
+                [r["rollouts_used"] for r in rows], [r[f"held_out_{m}"] for r in rows], "o-", label=f"{arch}_{method}"
             )
         for name, v in table["baselines"].items():
             if name in BASELINES:

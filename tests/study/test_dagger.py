@@ -12,28 +12,8 @@ from drake_polish.cli import main
 
 pytestmark = pytest.mark.slow  # a collection, trainings and closed-loop passes
 
-TINY = dict(quick=True, dataset1_episodes=3, dataset2_episodes=2, epochs=3, held_out_environments=1, duration=2.0)
-
-
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    """A run directory as a reproduction leaves it after its collection: skill, dataset1's
-    3 episodes, one held-out environment."""
-    from drake_polish.study import collect
-    from drake_polish.study.layout import ReproduceConfig, dataset_config, held_out_environments
-    from drake_polish.study.reproduce import prepare, stage_demonstrate, write_environments
-
-    out = tmp_path_factory.mktemp("run")
-    config = ReproduceConfig(**TINY)
-    layout, scenario = prepare(config, out)
-    stage_demonstrate(config, layout, scenario, lambda *a: None)
-    write_environments(config, layout, scenario, held_out_environments(config))
-    specs = collect.make_specs(dataset_config(config, "dataset1"), scenario, layout.skill, layout.dataset("dataset1"))
-    assert not collect.run_collection(specs, workers=1, progress=False).failures
-    return out
-
-
-def test_dagger_on_a_tiny_run(run, tmp_path, capsys, monkeypatch):
+def test_dagger_on_a_tiny_run(tiny_run, tmp_path, capsys, monkeypatch):
+    run = tiny_run
     from drake_polish.scenario import load_scenario, scenario_to_yaml
     from drake_polish.sim import closed_loop
     from drake_polish.study import dagger
@@ -129,9 +109,10 @@ def test_dagger_on_a_tiny_run(run, tmp_path, capsys, monkeypatch):
     assert main(["dagger", "--run", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
 
 
-def test_dagger_with_pi2_labels(run, tmp_path):
+def test_dagger_with_pi2_labels(tiny_run, tmp_path):
     """labels "pi2": one PI2 run per dataset environment (its trials and expert.npz), the
     rollouts labelled by the coupling it found there."""
+    run = tiny_run
     from drake_polish.data import datasets as ds
     from drake_polish.feedback.pi2 import Pi2Config
     from drake_polish.study.dagger import DaggerConfig, expert, run_dagger

@@ -1,0 +1,51 @@
+"""drake-polish gain-search: the feedback models' loop gain learned in closed loop on a run's
+training environments (study/gain_search.py): PI2 over the log output gains of the paper's
+model, each sample rolled out in every training environment; keeps the gains best on the
+validation environments as `<arch>_pi2_gain` (DIR/<arch>_pi2_gain.pt, loadable by
+`simulate --feedback`) and only then evaluates on the run's held-out environments. Writes
+DIR/gain_search.{json,md,png}; re-running resumes."""
+
+from __future__ import annotations
+
+import argparse
+
+from drake_polish.commands import add_scheduler_argument, output_directory
+
+HELP = "learn the feedback models' loop gain in closed loop (PI2 over their output gains); evaluate on held-out environments"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--run", required=True, metavar="RUN", help="a reproduction's or scaling study's directory")
+    parser.add_argument("--out", required=True, metavar="DIR", help="the study's directory; re-running resumes")
+    parser.add_argument("--iterations", type=int, default=3, help="PI2 iterations (default 3)")
+    parser.add_argument("--samples", type=int, default=6, help="gains sampled per iteration (default 6)")
+    parser.add_argument("--archs", nargs="+", default=None, help="models (default: pmnn pmdrnn linear)")
+    parser.add_argument(
+        "--dataset", default="dataset1", help="the run's dataset whose environments train (default dataset1)"
+    )
+    parser.add_argument("--episodes", type=int, default=0, help="its first N episodes (default: all)")
+    parser.add_argument("--seed", type=int, default=0, help="training seed: split, initialisation, samples (default 0)")
+    parser.add_argument("--epochs", type=int, default=0, help="epochs of the paper's training (default: the run's)")
+    parser.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    add_scheduler_argument(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from drake_polish.feedback.gain_search import GainSearchConfig
+    from drake_polish.study.gain_search import GainStudyConfig, run_gain_search
+    from drake_polish.study.tasks import Backend
+
+    config = GainStudyConfig(
+        search=GainSearchConfig(iterations=args.iterations, samples=args.samples, seed=args.seed),
+        dataset=args.dataset,
+        episodes=args.episodes,
+        seed=args.seed,
+        epochs=args.epochs,
+    )
+    if args.archs:
+        config.archs = list(args.archs)
+    config.validate("command line")
+    out = output_directory(args.out)
+    run_gain_search(args.run, out, config, Backend(args.workers, args.scheduler))
+    print((out / "gain_search.md").read_text(), end="")
+    return 0

@@ -1,0 +1,105 @@
+"""The loop gain of a feedback model, searched in closed loop over many environments: PI2 on
+the log output gains of a trained model (study/gain_search.py runs it in the Drake loop).
+
+Why this parameterisation. Every model here is fitted on open-loop pairs (the nominal
+skill's dF, the corrected demonstration's C*), so its gain dC/dF is the open-loop one: in
+the loop, where its own correction shrinks dF, it settles at about C*/2 (loop gain ~1,
+docs/experiments.md). DAgger with per-environment labels does not fix that: a network
+learns its training environments' couplings and not the others (Part F). The gain that
+would fix it is shared by all environments, so it can be learned from their average cost
+without anything environment-specific to memorise, and it is 3 numbers, where PI2 works
+with a handful of samples (Sutanto et al. fine-tune ~25 DMP weights; here the model's own
+outputs are scaled):
+
+    C = diag(exp(theta)) M(dF, s, u)         theta (3,): log gains, 0 is the trained model M
+
+For the PMDRNN the gain acts after the network, which still reads its own outputs back
+(C_{t-1}, C_{t-2} enter its input layer over C_scale): scaling C_scale by the gain is exactly
+that, so a gained model is an ordinary checkpoint (`with_output_gain`), which `simulate
+--feedback` loads. For PMNN the same; the linear map's rows K are scaled.
+
+The cost of a gain is the mean over the training environments of each pass's squared force
+RMSE (N^2, metrics.force_rmse_n: the mean squared normal-force error); a pass the watchdog
+stopped keeps its retracted, forceless samples, which count. The update is PI2-CMA with the KL bound
+(pi2.pi2_cma_update); samples are drawn per (seed, iteration) (pi2.draw_samples).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_polish.errors import InputError
+
+N_GAINS = 3  # one per component of the coupling C (base frame x, y, z)
+
+
+@dataclass
+class GainSearchConfig:
+    """Settings chosen before any study ran on them. The probe that motivated the search
+    scaled a 19-episode linear map by 1, 3 and 10 on two training environments (2.64 ->
+    1.50 -> 0.56 N and 1.78 -> 1.14 -> 0.48 N), so the useful gains span a decade: the
+    exploration starts at a std of 1 in log gain (x2.7) per axis, floored at 0.05 (5 %);
+    6 samples an iteration (twice the dimension), 3 iterations."""
+
+    iterations: int = 3
+    samples: int = 6
+    sigma: float = 1.0  # initial std of each log gain
+    sigma_min: float = 0.05  # its floor
+    kl_bound: float = 1.0  # nats (pi2.kl_weights)
+    cov_rate: float = 0.5  # as Pi2Config's
+    max_log_gain: float = 4.0  # |theta| clipped here (x55): beyond, the loop is far past any useful gain
+    seed: int = 0
+
+    def validate(self, source="gain search config") -> None:
+        def check(ok, key, problem):
+            if not ok:
+                raise InputError(source, problem, key=key)
+
+        check(int(self.iterations) >= 1, "iterations", f"must be >= 1 (got {self.iterations})")
+        check(int(self.samples) >= 2, "samples", f"must be >= 2 (got {self.samples})")
+        check(self.sigma > 0 and self.sigma_min > 0, "sigma", "the exploration's stds must be > 0")
+        check(self.kl_bound > 0, "kl_bound", "must be > 0")
+        check(0 < self.cov_rate <= 1, "cov_rate", "must be in (0, 1]")
+        check(self.max_log_gain > 0, "max_log_gain", "must be > 0")
+        check(int(self.seed) >= 0, "seed", "must be >= 0")
+
+
+def gains_of(theta) -> np.ndarray:
+    """(3,) the output gains exp(theta)."""
+    theta = np.asarray(theta, dtype=float)
+    if theta.shape != (N_GAINS,):
+        raise ValueError(f"theta must be ({N_GAINS},), got {theta.shape}")
+    return np.exp(theta)
+
+
+def clip_log_gains(samples, config: GainSearchConfig) -> np.ndarray:
+    """Samples (K, 3) with every log gain within +-max_log_gain."""
+    return np.clip(np.asarray(samples, dtype=float), -config.max_log_gain, config.max_log_gain)
+
+
+def with_output_gain(model, gain):
+    """A copy of the torch FeedbackModel `model` whose output C is diag(gain) times the
+    original's at every step (PMDRNN: with the same internal trajectory, its fed-back
+    C_{t-1}, C_{t-2} being read over the scaled C_scale)."""
+    import torch  # here: the numpy loop imports this module's numerics without torch
+
+    g = np.asarray(gain, dtype=float)
+    if g.shape != (N_GAINS,) or not np.all(np.isfinite(g)) or np.any(g <= 0):
+        raise ValueError(f"gain must be 3 positive numbers, got {gain!r}")
+    out = copy.deepcopy(model)
+    with torch.no_grad():
+        scale = torch.as_tensor(g, dtype=out.dtype)
+        if out.arch == "linear":
+            out.K.mul_(scale[:, None])
+        else:
+            out.C_scale.mul_(scale)
+    return out
+
+
+def search_cost(force_rmse_n) -> float:
+    """N^2: the mean over environments of each pass's mean squared normal-force error."""
+    r = np.asarray(force_rmse_n, dtype=float)
+    return float(np.mean(r**2))

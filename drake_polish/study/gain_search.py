@@ -1,0 +1,334 @@
+"""The loop gain of the feedback models, learned in closed loop on a run's training
+environments (feedback/gain_search.py holds the parameterisation, the update and the why).
+
+    drake-polish gain-search --run RUN --out DIR [--iterations 3] [--samples 6]
+
+RUN is a reproduction's (or a scaling study's) directory: its skill, the first --episodes of
+one dataset and its held-out environments. The environments are split into training and
+validation by the paper's rule (whole episodes, the training seed). Per arch:
+
+    the paper's model   trained on the training environments' open-loop pairs (the same job
+                        as DAgger's iteration 0), gain 1 (theta_0 = 0)
+    iteration j         `samples` log gains drawn around theta_j, each rolled out in every
+                        training environment; their mean squared force errors update
+                        theta_j -> theta_{j+1} (PI2-CMA); each theta_j (j = 0..I) is rolled
+                        out in the validation environments
+
+The kept theta (`<arch>_pi2_gain`) is the one lowest on validation (theta_0, the paper's
+model, among them); only then are the held-out environments touched: every theta_j once
+(the learning curve). Layout of OUT:
+
+    gain_search_run.json                            the settings (a re-run must match)
+    <arch>/paper/model.pt, history.json             the paper's model
+    <arch>/iter_JJ/sample_KK/rollouts/episode_NNNN.{npz,json}   a sample on a training env
+    <arch>/iter_JJ/mean/rollouts/episode_NNNN.{npz,json}        theta_j on a validation env
+    <arch>/iter_JJ/mean/model.pt                    theta_j's checkpoint (written before the held-out passes)
+    <arch>_pi2_gain.pt                              the kept one
+    eval/<env>/<arch>/iter_JJ/{log.npz,metrics.json}  the held-out curve
+    gain_search.json, gain_search.md, gain_search.png
+
+Every pass is a task of the study's runner (study/tasks.py), in parallel across archs,
+samples and environments, on the local pool or a Dask scheduler; a finished pass is never
+recomputed (the driver re-derives every theta_j from the passes' files), so a stopped run
+resumes and gives the serial run's result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from drake_polish.errors import InputError
+from drake_polish.feedback.dagger import rollout_finished
+from drake_polish.feedback.gain_search import (
+    N_GAINS,
+    GainSearchConfig,
+    clip_log_gains,
+    gains_of,
+    search_cost,
+    with_output_gain,
+)
+from drake_polish.feedback.pi2 import draw_samples, pi2_cma_update
+from drake_polish.feedback.training import split_episodes
+from drake_polish.fileio import read_json, to_jsonable, write_json, write_text
+from drake_polish.scenario import load_scenario
+from drake_polish.study.dagger import (
+    BASELINES,
+    METRICS,
+    TrainIterationJob,
+    _baselines,
+    _copy_if_changed,
+    _run,
+    baselines_lines,
+    dagger_figure,
+    dataset_episodes,
+    held_out_scenarios,
+    rollout_model,
+    train_iteration,
+)
+from drake_polish.study.jobs import EvalJob, evaluate_one, paper_training_config
+from drake_polish.study.layout import ARCHS, DATASETS, load_config
+from drake_polish.study.tasks import Backend, Task
+
+METHOD = "pi2_gain"
+
+
+@dataclass
+class GainStudyConfig:
+    search: GainSearchConfig = field(default_factory=GainSearchConfig)
+    archs: list = field(default_factory=lambda: list(ARCHS))
+    dataset: str = "dataset1"
+    episodes: int = 0  # the dataset's first N episodes (0: all)
+    seed: int = 0  # the training seed (split and initialisation), as the paper's training
+    epochs: int = 0  # the paper's model's training (0: the run's own, reproduce.yaml)
+
+    def validate(self, source="gain search config") -> None:
+        def check(ok, key, problem):
+            if not ok:
+                raise InputError(source, problem, key=key)
+
+        bad = [a for a in self.archs if a not in ARCHS]
+        check(self.archs and not bad, "archs", f"known: {', '.join(ARCHS)} (got {self.archs})")
+        check(self.dataset in DATASETS, "dataset", f"one of {', '.join(DATASETS)} (got {self.dataset!r})")
+        check(int(self.episodes) == 0 or int(self.episodes) >= 2, "episodes", "0 (all) or >= 2")
+        check(int(self.seed) >= 0, "seed", "must be >= 0")
+        check(int(self.epochs) >= 0, "epochs", "must be >= 0 (0: the run's)")
+        self.search.validate(source)
+
+
+@dataclass(frozen=True)
+class GainRolloutJob:
+    episode: str  # the open-loop episode whose environment the pass runs in
+    model: str  # the paper's model (a checkpoint)
+    gain: tuple  # (3,) output gains
+    out: str  # the rollout's .npz
+
+
+def gain_rollout_one(job: GainRolloutJob) -> float:
+    """The paper's model with its output gained, in closed loop in the episode's
+    environment; returns the pass's force RMSE [N]."""
+    from drake_polish.feedback.checkpoint import load_checkpoint
+    from drake_polish.feedback.inference import numpy_from_torch
+
+    model = numpy_from_torch(with_output_gain(load_checkpoint(job.model), np.asarray(job.gain)))
+    return rollout_model(job.episode, model, job.out)
+
+
+class _Layout:
+    def __init__(self, out: Path):
+        self.out = out
+
+    def paper(self, arch: str) -> Path:
+        return self.out / arch / "paper" / "model.pt"
+
+    def sample(self, arch: str, j: int, k: int, episode: Path) -> Path:
+        return self.out / arch / f"iter_{j:02d}" / f"sample_{k:02d}" / "rollouts" / episode.name
+
+    def mean(self, arch: str, j: int, episode: Path) -> Path:
+        return self.out / arch / f"iter_{j:02d}" / "mean" / "rollouts" / episode.name
+
+    def mean_model(self, arch: str, j: int) -> Path:
+        return self.out / arch / f"iter_{j:02d}" / "mean" / "model.pt"
+
+    def held_out(self, env: str, arch: str, j: int) -> Path:
+        return self.out / "eval" / env / arch / f"iter_{j:02d}"
+
+    def kept(self, arch: str) -> Path:
+        return self.out / f"{arch}_{METHOD}.pt"
+
+
+def _rmse(path: Path) -> float:
+    return float(read_json(path.with_suffix(".json"))["force_rmse_n"])
+
+
+def search_states(config: GainStudyConfig, L: _Layout, arch: str, train: list[Path], upto: int) -> list[dict]:
+    """theta_j, Sigma_j for j = 0..upto and iteration j's samples with their costs (j < upto),
+    re-derived from the passes on disk (each iteration's must all be there)."""
+    c = config.search
+    theta, Sigma = np.zeros(N_GAINS), c.sigma**2 * np.eye(N_GAINS)
+    states = []
+    for j in range(upto + 1):
+        state = {"iteration": j, "theta": theta, "Sigma": Sigma}
+        states.append(state)
+        if j == upto:
+            break
+        samples = clip_log_gains(draw_samples(theta, Sigma, c, j), c)
+        costs = np.array([search_cost([_rmse(L.sample(arch, j, k, e)) for e in train]) for k in range(len(samples))])
+        theta, Sigma, w = pi2_cma_update(theta, Sigma, samples, costs, c.kl_bound, c.cov_rate, c.sigma_min)
+        state.update(samples=samples, costs=costs, weights=w)
+    return states
+
+
+def iteration_tasks(config: GainStudyConfig, L: _Layout, j: int, thetas: dict, train, val) -> list[Task]:
+    """Iteration j's passes of every arch: its samples on the training environments (none at
+    j = I) and theta_j on the validation environments; at j = 0 also the paper's models."""
+    c = config.search
+    tasks = []
+    for arch in config.archs:
+        paper = L.paper(arch)
+        train_key = f"train {arch}"
+        after = () if j else (train_key,)
+        if j < int(c.iterations):
+            Sigma = thetas[arch]["Sigma"]
+            samples = clip_log_gains(draw_samples(thetas[arch]["theta"], Sigma, c, j), c)
+            for k, th in enumerate(samples):
+                for e in train:
+                    r = L.sample(arch, j, k, e)
+                    job = GainRolloutJob(str(e), str(paper), tuple(gains_of(th)), str(r))
+                    tasks.append(
+                        Task(f"{arch} {j} sample {k} {e.stem}", gain_rollout_one, job, after, rollout_finished(r))
+                    )
+        for e in val:
+            r = L.mean(arch, j, e)
+            job = GainRolloutJob(str(e), str(paper), tuple(gains_of(thetas[arch]["theta"])), str(r))
+            tasks.append(Task(f"{arch} {j} mean {e.stem}", gain_rollout_one, job, after, rollout_finished(r)))
+    return tasks
+
+
+def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=print) -> dict:
+    """The whole study (resumed where it stopped); returns gain_search.json's dict."""
+    config.validate()
+    run, out = Path(run).resolve(), Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    out = out.resolve()
+    rc = load_config(run / "reproduce.yaml")
+    scenario = load_scenario(run / "scenario.yaml")
+    epochs = int(config.epochs) or rc.epochs
+    episodes = dataset_episodes(run, config)
+    envs = held_out_scenarios(run)
+    identity = {"config": to_jsonable(config), "episodes": [p.name for p in episodes], "epochs": epochs}
+    path = out / "gain_search_run.json"
+    if path.is_file() and read_json(path) != to_jsonable(identity):
+        raise InputError(path, "this directory holds a gain search of other settings; use another --out")
+    write_json(path, identity)
+    L = _Layout(out)
+    fraction = paper_training_config(scenario, config.archs[0], epochs, config.seed).validation_fraction
+    train_idx, val_idx = split_episodes(len(episodes), fraction, config.seed)  # the paper's split
+    train, val = [episodes[i] for i in train_idx], [episodes[i] for i in val_idx]
+
+    # The paper's models: DAgger's iteration 0 (open-loop pairs of the training environments).
+    trainings = []
+    for arch in config.archs:
+        tc = paper_training_config(scenario, arch, epochs, config.seed)
+        m = L.paper(arch)
+        entries = tuple((str(e), ()) for e in train), tuple((str(e), ()) for e in val)
+        job = TrainIterationJob(tc, *entries, "demonstrator", str(m), str(m.with_name("history.json")))
+        trainings.append(Task(f"train {arch}", train_iteration, job, finished=m.is_file()))
+
+    I = int(config.search.iterations)
+    for j in range(I + 1):
+        thetas = {a: search_states(config, L, a, train, j)[-1] for a in config.archs}
+        tasks = iteration_tasks(config, L, j, thetas, train, val)
+        _run((trainings if j == 0 else []) + tasks, backend, f"iteration {j}", log, "gain search")
+    states = {a: search_states(config, L, a, train, I) for a in config.archs}
+
+    # The choice, on validation only; then every theta_j's checkpoint and held-out passes.
+    from drake_polish.feedback.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
+
+    selection, evals = {}, []
+    for arch in config.archs:
+        rows = []
+        for s in states[arch]:
+            j = s["iteration"]
+            row = {
+                "iteration": j,
+                "gains": gains_of(s["theta"]).tolist(),
+                "rollouts_used": j * int(config.search.samples) * len(train) + (j + 1) * len(val),
+                "val_force_rmse_n": float(np.mean([_rmse(L.mean(arch, j, e)) for e in val])),
+            }
+            if "costs" in s:
+                row["train_samples_force_rmse_n"] = float(np.sqrt(np.mean(s["costs"])))
+                row["train_best_force_rmse_n"] = float(np.sqrt(np.min(s["costs"])))
+                row["weights_max"] = float(np.max(s["weights"]))
+            rows.append(row)
+            model = L.mean_model(arch, j)
+            if not model.is_file():
+                training = read_checkpoint(L.paper(arch))[0]["training"]
+                training["closed_loop"] = {"method": METHOD, "iteration": j, "output_gain": row["gains"]}
+                gained = with_output_gain(load_checkpoint(L.paper(arch)), gains_of(s["theta"]))
+                save_checkpoint(model, gained, training)
+            for env in envs:
+                d = L.held_out(env.parent.name, arch, j)
+                job = EvalJob(
+                    env.parent.name, arch, str(env), str(run / "skill"), str(model), str(d / "log.npz"),
+                    str(d / "metrics.json"), rc.duration,
+                )  # fmt: skip
+                evals.append(
+                    Task(
+                        f"held-out {arch} {j} {env.parent.name}",
+                        evaluate_one,
+                        job,
+                        finished=(d / "metrics.json").is_file(),
+                    )
+                )
+        kept = min(range(len(rows)), key=lambda k: (rows[k]["val_force_rmse_n"], k))
+        _copy_if_changed(L.mean_model(arch, kept), L.kept(arch))
+        selection[arch] = {"iterations": rows, "kept": kept}
+    _run(evals, backend, "held-out", log, "gain search")
+
+    table = gain_search_table(config, out, run, envs, selection, train, val)
+    write_json(out / "gain_search.json", table)
+    write_text(out / "gain_search.md", gain_search_markdown(table))
+    dagger_figure(table, out / "gain_search.png", METHOD)
+    return table
+
+
+def gain_search_table(config, out, run, envs, selection, train, val) -> dict:
+    L = _Layout(out)
+    archs = {}
+    for arch, sel in selection.items():
+        rows = []
+        for row in sel["iterations"]:
+            paths = [L.held_out(e.parent.name, arch, row["iteration"]) / "metrics.json" for e in envs]
+            held = {f"held_out_{m}": float(np.mean([read_json(p)[m] for p in paths])) for m in METRICS}
+            rows.append({**row, **held})
+        archs[arch] = {
+            "iterations": rows,
+            "kept": sel["kept"],
+            **{m: rows[sel["kept"]][f"held_out_{m}"] for m in METRICS},
+        }
+    return {
+        "method": METHOD,
+        "run": run.name,
+        "config": to_jsonable(config),
+        "environments": {
+            "train": [e.stem for e in train],
+            "val": [e.stem for e in val],
+            "held_out": [e.parent.name for e in envs],
+        },
+        "archs": archs,
+        "baselines": _baselines(run, envs, BASELINES + tuple(config.archs)),
+    }
+
+
+def gain_search_markdown(table: dict) -> str:
+    e, c = table["environments"], table["config"]
+    L = [
+        f"# The feedback models' loop gain, searched in closed loop on {table['run']} ({c['dataset']})",
+        "",
+        f"{len(e['train'])} training and {len(e['val'])} validation environments; held out: {', '.join(e['held_out'])}.",
+        "PI2 over the log output gains (C = diag(gains) M(dF)) of the paper's model M; iteration 0 is that model.",
+        "Force RMSE [N], means over environments; train: the iteration's samples (their mean squared error, and",
+        "the best sample's); the kept iteration (lowest on validation) is the controller `<arch>_pi2_gain`.",
+        "",
+        "| arch | iteration | gains x, y, z | rollouts used | train samples | train best | validation | held out | held out, first half |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+
+    def f(row, key):
+        v = row.get(key)
+        return "-" if v is None else f"{v:.3f}"
+
+    for arch, a in table["archs"].items():
+        for row in a["iterations"]:
+            mark = " (kept)" if row["iteration"] == a["kept"] else ""
+            gains = ", ".join(f"{g:.2f}" for g in row["gains"])
+            L.append(
+                f"| {arch} | {row['iteration']}{mark} | {gains} | {row['rollouts_used']} | "
+                f"{f(row, 'train_samples_force_rmse_n')} | {f(row, 'train_best_force_rmse_n')} | "
+                f"{f(row, 'val_force_rmse_n')} | {f(row, 'held_out_force_rmse_n')} | "
+                f"{f(row, 'held_out_force_rmse_first_half_n')} |"
+            )
+    return "\n".join(L + baselines_lines(table)) + "\n"

@@ -1,0 +1,104 @@
+"""The gain search on a tiny run (study/gain_search.py, `drake-polish gain-search`): every
+sample runs in every training environment and each theta_j in the validation ones before
+any held-out pass, the update is the one the passes' costs give, the kept checkpoint is the
+paper's model with the kept gains and runs as a controller, a rerun computes nothing, other
+settings are refused."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_polish.cli import main
+
+pytestmark = pytest.mark.slow  # a collection, trainings and closed-loop passes
+
+
+def test_gain_search_on_a_tiny_run(tiny_run, tmp_path, capsys, monkeypatch):
+    from drake_polish.scenario import load_scenario, scenario_to_yaml
+    from drake_polish.sim import closed_loop
+    from drake_polish.study import dagger
+
+    run = tiny_run
+    held_out = scenario_to_yaml(load_scenario(next(run.glob("eval/*/scenario.yaml"))))
+    out = tmp_path / "gains"
+    calls = []  # (held out?, kept checkpoints written by then)
+    simulate = closed_loop.simulate_polishing
+
+    def recording(scenario, *args, **kwargs):
+        calls.append((scenario_to_yaml(scenario) == held_out, sorted(p.name for p in out.glob("*_pi2_gain.pt"))))
+        return simulate(scenario, *args, **kwargs)
+
+    monkeypatch.setattr(dagger, "simulate_polishing", recording)
+    monkeypatch.setattr(closed_loop, "simulate_polishing", recording)
+    command = ["gain-search", "--run", str(run), "--out", str(out), "--archs", "linear", "pmdrnn"]
+    command += ["--iterations", "1", "--samples", "2"]
+    assert main(command + ["--workers", "1"]) == 0  # in this process, so the recording sees every pass
+
+    table = json.loads((out / "gain_search.json").read_text())
+    e = table["environments"]
+    n_train, n_val = len(e["train"]), len(e["val"])
+    assert e["held_out"] == ["env_00"] and n_val == 1 and n_train == 2
+    # per arch: 2 samples x 2 training envs, theta_0 and theta_1 on the validation env; then held out
+    searched = 2 * (2 * n_train + 2 * n_val)
+    assert len(calls) == searched + 2 * 2
+    assert not any(h for h, _ in calls[:searched]) and all(h for h, _ in calls[searched:])
+    assert all(kept == ["linear_pi2_gain.pt", "pmdrnn_pi2_gain.pt"] for _, kept in calls[searched:])
+
+    from drake_polish.feedback.checkpoint import read_checkpoint
+    from drake_polish.feedback.gain_search import GainSearchConfig, clip_log_gains, search_cost
+    from drake_polish.feedback.inference import load_feedback
+    from drake_polish.feedback.pi2 import draw_samples, pi2_cma_update
+
+    c = GainSearchConfig(iterations=1, samples=2)
+    for arch in ("linear", "pmdrnn"):
+        a = table["archs"][arch]
+        rows = a["iterations"]
+        assert [r["iteration"] for r in rows] == [0, 1] and rows[0]["gains"] == [1.0, 1.0, 1.0]
+        assert rows[1]["rollouts_used"] == 2 * n_train + 2 * n_val
+        # theta_1 is the update of theta_0 by the samples' costs read back from their passes
+        samples = clip_log_gains(draw_samples(np.zeros(3), c.sigma**2 * np.eye(3), c, 0), c)
+        rmse = [
+            [
+                json.loads((out / arch / "iter_00" / f"sample_{k:02d}" / "rollouts" / f"{ep}.json").read_text())[
+                    "force_rmse_n"
+                ]
+                for ep in e["train"]
+            ]
+            for k in range(2)
+        ]
+        theta1, _, _ = pi2_cma_update(
+            np.zeros(3),
+            c.sigma**2 * np.eye(3),
+            samples,
+            [search_cost(r) for r in rmse],
+            c.kl_bound,
+            c.cov_rate,
+            c.sigma_min,
+        )
+        np.testing.assert_allclose(rows[1]["gains"], np.exp(theta1), rtol=1e-12)
+        # the kept checkpoint: the paper's model times the kept gains, and it says so
+        kept = out / f"{arch}_pi2_gain.pt"
+        meta = read_checkpoint(kept)[0]["training"]["closed_loop"]
+        assert meta["iteration"] == a["kept"] and meta["output_gain"] == rows[a["kept"]]["gains"]
+        rng = np.random.default_rng(0)
+        dF, s = rng.normal(size=(50, 6)) * 3, np.linspace(1.0, 0.1, 50)
+        paper = load_feedback(out / arch / "paper" / "model.pt").rollout(dF, s, s)
+        np.testing.assert_allclose(
+            load_feedback(kept).rollout(dF, s, s), paper * meta["output_gain"], rtol=1e-5, atol=1e-9
+        )
+        assert a["force_rmse_n"] == rows[a["kept"]]["held_out_force_rmse_n"] > 0
+    assert (out / "gain_search.png").read_bytes()[:4] == b"\x89PNG"
+    assert "| pmdrnn | 1" in (out / "gain_search.md").read_text()
+
+    sim = ["simulate", "--skill", str(run / "skill"), "--feedback", str(out / "pmdrnn_pi2_gain.pt")]
+    assert main(sim + ["--duration", "1", "--out", str(tmp_path / "sim"), "--no-progress"]) == 0
+
+    models = {p: p.stat().st_mtime_ns for p in out.rglob("*.pt")}
+    capsys.readouterr()
+    assert main(command + ["--workers", "2"]) == 0  # resumes: nothing recomputed
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*.pt")} == models
+    stages = [line for line in capsys.readouterr().out.splitlines() if "tasks run" in line]
+    assert len(stages) == 3 and all(": 0 tasks run" in line for line in stages), stages
+    assert main(command[:-1] + ["3"]) == 2  # other settings in the same directory
+    assert main(["gain-search", "--run", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
