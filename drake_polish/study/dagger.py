@@ -398,13 +398,22 @@ def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, 
     had = (out / "dagger.json").is_file()
     table = run_dagger(layout.root, out, dc, backend, log)
     L = _Layout(out.resolve())
+    publish_controllers(layout, config.closed_loop_dataset, method, table, L.kept, L.held_out, out / "dagger.png")
+    return not had
+
+
+def publish_controllers(layout: RunLayout, dataset: str, method: str, table: dict, kept, held_out, figure) -> None:
+    """A closed-loop study's kept models as a reproduction's controllers <arch>_<method>:
+    models/<dataset>/<arch>_<method>.pt (from kept(arch)), the kept iteration's held-out
+    passes (held_out(env, arch, k)) as eval/<env>/<arch>_<method>/ with metrics naming them,
+    and the study's figure as figures/closed_loop_<method>.png. A resume writes nothing."""
     for arch, a in table["archs"].items():
         name = f"{arch}_{method}"
-        target = layout.model(config.closed_loop_dataset, name)
+        target = layout.model(dataset, name)
         target.parent.mkdir(parents=True, exist_ok=True)
-        _copy_if_changed(L.kept(arch), target)
+        _copy_if_changed(kept(arch), target)
         for env in table["environments"]["held_out"]:
-            source = L.held_out(env, arch, a["kept"])
+            source = held_out(env, arch, a["kept"])
             layout.eval_dir(env, name).mkdir(parents=True, exist_ok=True)
             _copy_if_changed(source / "log.npz", layout.eval_log(env, name))
             metrics = dict(read_json(source / "metrics.json"), controller=name)
@@ -412,8 +421,7 @@ def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, 
             if not layout.eval_metrics(env, name).is_file() or read_json(layout.eval_metrics(env, name)) != metrics:
                 write_json(layout.eval_metrics(env, name), metrics)
     layout.figure(f"closed_loop_{method}").parent.mkdir(parents=True, exist_ok=True)
-    _copy_if_changed(out / "dagger.png", layout.figure(f"closed_loop_{method}"))
-    return not had
+    _copy_if_changed(figure, layout.figure(f"closed_loop_{method}"))
 
 
 def _copy_if_changed(source: Path, target: Path) -> None:

@@ -65,11 +65,12 @@ from drake_polish.study.dagger import (
     dagger_figure,
     dataset_episodes,
     held_out_scenarios,
+    publish_controllers,
     rollout_model,
     train_iteration,
 )
 from drake_polish.study.jobs import EvalJob, evaluate_one, paper_training_config
-from drake_polish.study.layout import ARCHS, DATASETS, load_config
+from drake_polish.study.layout import ARCHS, DATASETS, RunLayout, load_config
 from drake_polish.study.tasks import Backend, Task
 
 METHOD = "pi2_gain"
@@ -273,6 +274,26 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
     write_text(out / "gain_search.md", gain_search_markdown(table))
     dagger_figure(table, out / "gain_search.png", METHOD)
     return table
+
+
+def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print) -> bool:
+    """`reproduce --closed-loop pi2_gain`: the search on the run's closed_loop_dataset (all its
+    episodes, the run's epochs and seed, closed_loop_iterations PI2 iterations) in
+    closed_loop/pi2_gain/, its kept models as the controllers <arch>_pi2_gain. True if it
+    wrote anything."""
+    out = layout.closed_loop_dir(METHOD)
+    gc = GainStudyConfig(
+        search=GainSearchConfig(iterations=config.closed_loop_iterations, seed=config.seed),
+        dataset=config.closed_loop_dataset,
+        seed=config.seed,
+        epochs=config.epochs,
+        archs=list(ARCHS),
+    )
+    had = (out / "gain_search.json").is_file()
+    table = run_gain_search(layout.root, out, gc, backend, log)
+    L = _Layout(out.resolve())
+    publish_controllers(layout, config.closed_loop_dataset, METHOD, table, L.kept, L.held_out, out / "gain_search.png")
+    return not had
 
 
 def gain_search_table(config, out, run, envs, selection, train, val) -> dict:

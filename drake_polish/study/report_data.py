@@ -507,16 +507,17 @@ def removal_summary(run_dir: str | os.PathLike) -> dict | None:
 
 
 def read_closed_loop(layout: RunLayout) -> dict:
-    """The closed-loop methods' studies (closed_loop/<method>/dagger.json, study/dagger.py:
+    """The closed-loop methods' studies (closed_loop/<method>/dagger.json, study/dagger.py, or
+    gain_search.json, study/gain_search.py:
     per arch the kept iteration and the learning curve) and the ILC ceiling on the held-out
     environments (closed_loop/ilc_ceiling/ilc_ceiling.json: its mean curve), where present."""
     out = {}
     root = layout.root / "closed_loop"
-    for path in sorted(root.glob("*/dagger.json")):
+    for path in sorted([*root.glob("*/dagger.json"), *root.glob("*/gain_search.json")]):
         if path.parent.name in CLOSED_LOOP_METHODS:
             table = read_json(path)
             out[path.parent.name] = {
-                "labels": table["config"]["labels"],
+                "labels": table["config"].get("labels"),  # DAgger's expert; none for the gain search
                 "environments": table["environments"],
                 "archs": table["archs"],
             }

@@ -299,12 +299,23 @@ def closed_loop_section(r: dict) -> list[str]:
     L = ["## Learning in the loop (closed-loop training)\n"]
     for method, v in methods.items():
         e = v["environments"]
+        where = (
+            f"{len(e['train'])} training and {len(e['val'])} validation environments of {r.get('closed_loop_dataset')}"
+        )
+        if v.get("labels"):
+            how = (
+                f"every iteration rolls the model out in closed loop in the {where}, labels its visited states with "
+                f"the expert's coupling ({v['labels']}) and retrains on the aggregate"
+            )
+        else:
+            how = (
+                "PI2 over the log output gains of the paper's model (C = diag(gains) M(dF)): every iteration rolls "
+                f"each sampled gain out in the training environments ({where}) and moves the gains by their mean "
+                "squared force error"
+            )
         L.append(
-            f"{method}: every iteration rolls the model out in closed loop in the {len(e['train'])} training and "
-            f"{len(e['val'])} validation environments of {r.get('closed_loop_dataset')}, labels its visited "
-            f"states with the expert's coupling ({v['labels']}) and retrains on the aggregate; the iteration "
-            "kept is the best on the validation environments, chosen before any held-out pass. Held-out "
-            "force RMSE [N], whole pass / first half:\n"
+            f"{method}: {how}; the iteration kept is the best on the validation environments, chosen before any "
+            "held-out pass. Held-out force RMSE [N], whole pass / first half:\n"
         )
         L.append("| arch | paper's training | " + method + " (kept iteration) | rollouts used |")
         L.append("|---|---|---|---|")

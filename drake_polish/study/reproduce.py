@@ -30,7 +30,7 @@ from drake_polish.feedback.ilc import IlcConfig
 from drake_polish.fileio import write_json
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario, scenario_to_yaml
 from drake_polish.sim import demonstrator
-from drake_polish.study import collect, dagger
+from drake_polish.study import collect, dagger, gain_search
 from drake_polish.study.ilc import run_ilc_ceiling
 from drake_polish.study.jobs import EvalJob, TrainJob, evaluate_one, paper_training_config, train_one
 from drake_polish.study.layout import (
@@ -291,7 +291,10 @@ def stage_closed_loop(config: ReproduceConfig, layout: RunLayout, log=_print, sc
     backend = Backend(config.workers, scheduler)
     for method in config.closed_loop:
         with _Stage(layout, f"closed loop: {method}", log) as st:
-            st.did_work = dagger.run_in_reproduction(config, layout, backend, log, method)
+            if method == gain_search.METHOD:
+                st.did_work = gain_search.run_in_reproduction(config, layout, backend, log)
+            else:
+                st.did_work = dagger.run_in_reproduction(config, layout, backend, log, method)
     with _Stage(layout, "closed loop: ILC ceiling", log) as st:
         out = layout.closed_loop_dir("ilc_ceiling")
         st.did_work = not (out / "ilc_ceiling.json").is_file()

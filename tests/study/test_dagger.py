@@ -12,6 +12,7 @@ from drake_polish.cli import main
 
 pytestmark = pytest.mark.slow  # a collection, trainings and closed-loop passes
 
+
 def test_dagger_on_a_tiny_run(tiny_run, tmp_path, capsys, monkeypatch):
     run = tiny_run
     from drake_polish.scenario import load_scenario, scenario_to_yaml

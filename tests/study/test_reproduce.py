@@ -449,3 +449,30 @@ def test_closed_loop_methods_extend_a_finished_run(tiny, tmp_path, capsys):
     capsys.readouterr()
     assert main(command + ["--config-set", "{closed_loop_dataset: dataset2}"]) == 2  # another reproduction
     assert main(command[:-1] + ["ilc"]) == 2  # not a method
+
+
+@pytest.mark.slow
+def test_the_gain_search_extends_a_finished_run(tiny, tmp_path):
+    """`reproduce --closed-loop pi2_gain`: <arch>_pi2_gain beside the paper's five (whose
+    numbers do not change), its checkpoint the paper's model with the kept gains."""
+    import shutil
+
+    from drake_polish.cli import main
+    from drake_polish.feedback.checkpoint import read_checkpoint
+
+    out = tmp_path / "tiny"
+    shutil.copytree(tiny.out, out)
+    command = ["reproduce", "--config", str(tiny.config_file), "--out", str(out), "--closed-loop", "pi2_gain"]
+    assert main(command + ["--config-set", "{closed_loop_iterations: 1}"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    for c in CONTROLLERS:
+        assert report["force_rmse_n"][c] == pytest.approx(tiny.report["force_rmse_n"][c], rel=1e-12)
+    assert report["controllers"][-3:] == ["pmnn_pi2_gain", "pmdrnn_pi2_gain", "linear_pi2_gain"]
+    table = report["closed_loop"]["pi2_gain"]
+    for arch in ("linear", "pmnn", "pmdrnn"):
+        a = table["archs"][arch]
+        assert report["force_rmse_n"][f"{arch}_pi2_gain"] == pytest.approx(a["force_rmse_n"], rel=1e-12)
+        meta = read_checkpoint(out / "models" / "dataset1" / f"{arch}_pi2_gain.pt")[0]["training"]["closed_loop"]
+        assert meta["output_gain"] == a["iterations"][a["kept"]]["gains"]
+    md = (out / "report.md").read_text()
+    assert "pi2_gain: PI2 over the log output gains" in md and "figures/closed_loop_pi2_gain.png" in md
