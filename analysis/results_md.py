@@ -72,6 +72,10 @@ def _spread(row) -> str:
     return f"{row['mean']:.2f} [{row['min']:.2f}, {row['max']:.2f}]"
 
 
+def _stats(values) -> dict:
+    return {"mean": sum(values) / len(values), "min": min(values), "max": max(values)}
+
+
 def headline(reports: dict) -> list[str]:
     """The paper's numbers beside each run, new (after the fixes) and before them."""
     cols = [name for name in ("quick", "full") if name in reports]
@@ -253,7 +257,7 @@ def scaling_section(study: Path) -> list[str]:
 def closed_loop_section(studies: list[Path]) -> list[str]:
     """`drake-polish dagger` studies (DIR/dagger.json): per arch the paper's training
     (iteration 0) and the kept DAgger iteration on the held-out environments."""
-    L = ["## Learning in the loop: DAgger\n"]
+    L = [f"{DAGGER_HEADER}\n"]
     for study in studies:
         path = study / "dagger.json"
         if not path.is_file():
@@ -282,6 +286,63 @@ def closed_loop_section(studies: list[Path]) -> list[str]:
                 + ", ".join(f"{k} {v['force_rmse_n']:.2f} N" for k, v in b.items())
                 + ".\n"
             )
+    return L
+
+
+GAIN_HEADER = "## Learning in the loop: the loop gain"
+DAGGER_HEADER = "## Learning in the loop: DAgger"
+
+
+def gain_search_section(studies: list[Path]) -> list[str]:
+    """`drake-polish gain-search` studies (DIR/gain_search.json): per arch the paper's model
+    (iteration 0) and the kept gains on the held-out environments; with several studies of
+    one size (training seeds), the mean [min, max] over them too."""
+    L = [f"{GAIN_HEADER}\n"]
+    tables = []
+    for study in studies:
+        path = study / "gain_search.json"
+        if not path.is_file():
+            raise InputError(path, "no gain_search.json: run `drake-polish gain-search` on it first")
+        t = read_json(path)
+        tables.append(t)
+        c, e = t["config"], t["environments"]
+        L += [
+            f"`drake-polish gain-search --run {t['run']} --out {study} --iterations {c['search']['iterations']} "
+            f"--samples {c['search']['samples']}"
+            + (f" --episodes {c['episodes']}" if c.get("episodes") else "")
+            + f" --seed {c['seed']}` ({c['dataset']}, {len(e['train'])} training and {len(e['val'])} validation "
+            "environments): held-out force RMSE [N], whole pass / first half.\n",
+            "| arch | paper's training (iteration 0) | loop gain, kept iteration | kept | gains x, y, z | rollouts used |",
+            "|---|---|---|---|---|---|",
+        ]
+        for arch, a in t["archs"].items():
+            first, kept = a["iterations"][0], a["iterations"][a["kept"]]
+            L.append(
+                f"| {arch} | {_f(first['held_out_force_rmse_n'])} / {_f(first['held_out_force_rmse_first_half_n'])} "
+                f"| {_f(kept['held_out_force_rmse_n'])} / {_f(kept['held_out_force_rmse_first_half_n'])} "
+                f"| {a['kept']} | {', '.join(f'{g:.2f}' for g in kept['gains'])} | {kept['rollouts_used']} |"
+            )
+        b = t.get("baselines") or {}
+        if b:
+            L.append(
+                "\nOn the same environments: "
+                + ", ".join(f"{k} {v['force_rmse_n']:.2f} N" for k, v in b.items())
+                + ".\n"
+            )
+    if len(tables) > 1:
+        L += [
+            f"Over the {len(tables)} studies above (training seeds {', '.join(str(t['config']['seed']) for t in tables)}): "
+            "held-out force RMSE [N], mean [min, max].\n",
+            "| arch | paper's training | loop gain, kept | loop gain, kept, first half |",
+            "|---|---|---|---|",
+        ]
+        for arch in tables[0]["archs"]:
+            rows = [t["archs"][arch] for t in tables]
+            paper = [a["iterations"][0]["held_out_force_rmse_n"] for a in rows]
+            kept = [a["force_rmse_n"] for a in rows]
+            half = [a["force_rmse_first_half_n"] for a in rows]
+            L.append(f"| {arch} | {_spread(_stats(paper))} | {_spread(_stats(kept))} | {_spread(_stats(half))} |")
+        L.append("")
     return L
 
 
@@ -351,6 +412,7 @@ def page(
     realistic_full: Path | None = None,
     scaling: Path | None = None,
     dagger: tuple = (),
+    gain_search: tuple = (),
     curved_passes: Path | None = None,
     curved: Path | None = None,
     curved_ilc: Path | None = None,
@@ -360,6 +422,7 @@ def page(
     cmd += f" --realistic-full {realistic_full}" if realistic_full else ""
     cmd += f" --scaling {scaling}" if scaling else ""
     cmd += "".join(f" --dagger {d}" for d in dagger)
+    cmd += (" --gain-search " + " ".join(str(d) for d in gain_search)) if gain_search else ""
     cmd += f" --curved-passes {curved_passes}" if curved_passes else ""
     cmd += f" --curved {curved}" if curved else ""
     cmd += f" --curved-ilc {curved_ilc}" if curved_ilc else ""
@@ -399,6 +462,8 @@ def page(
         L += scaling_section(scaling)
     if dagger:
         L += closed_loop_section(list(dagger))
+    if gain_search:
+        L += gain_search_section(list(gain_search))
     if curved_passes is not None or curved is not None or curved_ilc is not None:
         L += curved_section(curved_passes, curved, curved_ilc)
     return "\n".join(L) + "\n"
@@ -414,6 +479,9 @@ def main(argv=None) -> int:
     )
     p.add_argument("--scaling", type=Path, default=None, help="a drake-polish scaling directory")
     p.add_argument("--dagger", type=Path, nargs="+", default=(), help="drake-polish dagger directories")
+    p.add_argument(
+        "--gain-search", type=Path, nargs="+", default=(), help="drake-polish gain-search directories (seeds)"
+    )
     p.add_argument("--curved-passes", type=Path, default=None, help="experiments/curved_passes.py's passes.json")
     p.add_argument("--curved", type=Path, default=None, help="the quick reproduction on curved_convex.yaml")
     p.add_argument("--curved-ilc", type=Path, default=None, help="`drake-polish ilc --run` on it: the OUT directory")
@@ -421,13 +489,17 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     runs = {k: v for k, v in (("quick", args.quick), ("full", args.full)) if v is not None}
     curved = (args.curved_passes, args.curved, args.curved_ilc)
-    if not runs and (any(curved) or args.scaling):
+    if not runs and (any(curved) or args.scaling or args.dagger or args.gain_search):
         # Those sections alone, in place in an existing page (the other runs' kept as they are).
         if not args.out.is_file():
             raise InputError(args.out, "no page to update: give --quick/--full to write one")
         text = args.out.read_text()
         if args.scaling:
             text = replace_section(text, SCALING_HEADER, scaling_section(args.scaling))
+        if args.dagger:
+            text = replace_section(text, DAGGER_HEADER, closed_loop_section(list(args.dagger)))
+        if args.gain_search:
+            text = replace_section(text, GAIN_HEADER, gain_search_section(list(args.gain_search)))
         if any(curved):
             text = replace_section(text, CURVED_HEADER, curved_section(*curved))
         write_text(args.out, text)
@@ -436,9 +508,12 @@ def main(argv=None) -> int:
     if not runs:
         raise InputError(
             "--quick/--full",
-            "give at least one run directory (or only --scaling, --curved-passes, --curved, --curved-ilc)",
+            "give at least one run directory (or only --scaling, --dagger, --gain-search, --curved-passes, --curved, --curved-ilc)",
         )
-    write_text(args.out, page(runs, args.sweep, args.realistic_full, args.scaling, tuple(args.dagger), *curved))
+    write_text(
+        args.out,
+        page(runs, args.sweep, args.realistic_full, args.scaling, tuple(args.dagger), tuple(args.gain_search), *curved),
+    )
     print(args.out)
     return 0
 

@@ -50,3 +50,49 @@ def test_without_a_page_to_update_it_is_one_error_line(tmp_path):
     passes.write_text(json.dumps({"passes": [PASS]}))
     r = _run("--curved-passes", passes, "--out", tmp_path / "missing.md")
     assert r.returncode == 2 and "missing.md" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def _gain_table(seed, kept_rmse):
+    rows = [
+        {
+            "iteration": 0,
+            "gains": [1.0, 1.0, 1.0],
+            "rollouts_used": 2,
+            "held_out_force_rmse_n": 1.5,
+            "held_out_force_rmse_first_half_n": 1.6,
+        },
+        {
+            "iteration": 1,
+            "gains": [2.0, 3.0, 9.5],
+            "rollouts_used": 40,
+            "held_out_force_rmse_n": kept_rmse,
+            "held_out_force_rmse_first_half_n": 0.5,
+        },
+    ]
+    arch = {"iterations": rows, "kept": 1, "force_rmse_n": kept_rmse, "force_rmse_first_half_n": 0.5}
+    return {
+        "run": "scaling",
+        "config": {"search": {"iterations": 1, "samples": 6}, "dataset": "dataset1", "episodes": 8, "seed": seed},
+        "environments": {"train": ["e0", "e1"], "val": ["e2"], "held_out": ["env_00"]},
+        "archs": {"linear": arch},
+        "baselines": {"none": {"force_rmse_n": 1.86, "force_rmse_first_half_n": 1.9}},
+    }
+
+
+def test_the_gain_search_section_per_seed_and_over_seeds(tmp_path):
+    dirs = []
+    for seed, rmse in ((0, 0.4), (1, 0.6)):
+        d = tmp_path / f"gains_s{seed}"
+        d.mkdir()
+        (d / "gain_search.json").write_text(json.dumps(_gain_table(seed, rmse)))
+        dirs.append(d)
+    page = tmp_path / "results.md"
+    page.write_text("# Measured results\n\n## Curved workpieces\n\nkept\n")
+    assert _run("--gain-search", *dirs, "--out", page).returncode == 0
+    text = page.read_text()
+    assert text.startswith("# Measured results\n\n## Curved workpieces\n\nkept\n")
+    assert "| linear | 1.50 / 1.60 | 0.40 / 0.50 | 1 | 2.00, 3.00, 9.50 | 40 |" in text
+    assert "| linear | 1.50 [1.50, 1.50] | 0.50 [0.40, 0.60] | 0.50 [0.50, 0.50] |" in text
+    assert "--seed 1` (dataset1, 2 training and 1 validation environments)" in text
+    r = _run("--gain-search", tmp_path / "nothing", "--out", page)
+    assert r.returncode == 2 and "gain_search.json" in r.stderr
