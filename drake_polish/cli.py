@@ -63,6 +63,9 @@ def main(argv=None) -> int:
     except InputError as err:
         print(f"drake-polish {args.command}: error: {err}", file=sys.stderr)
         return 2
+    except FloatingPointError as err:  # a training that diverged: a result of its settings, not a bug
+        print(f"drake-polish {args.command}: error: {err}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"drake-polish {args.command}: interrupted", file=sys.stderr)
         return 130

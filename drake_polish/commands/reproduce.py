@@ -72,10 +72,16 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     report = reproduce(config, args.out, meshcat_html=args.meshcat_html, scheduler=args.scheduler)
     rm = report["force_rmse_n"]
+    diverged = report.get("training_diverged") or {}
+
+    def error(d, arch, v):
+        return f"diverged (epoch {diverged[d][arch]['epoch']})" if arch in diverged.get(d, {}) else f"{v:.4g}"
+
     print(
         "training error (final): "
         + "; ".join(
-            f"{d}: PMNN {row['pmnn']:.4g}, PMDRNN {row['pmdrnn']:.4g}" for d, row in report["training_error"].items()
+            f"{d}: PMNN {error(d, 'pmnn', row['pmnn'])}, PMDRNN {error(d, 'pmdrnn', row['pmdrnn'])}"
+            for d, row in report["training_error"].items()
         )
     )
     print(

@@ -117,6 +117,14 @@ ERROR_MEASURE = (
 )
 
 
+class TrainingDiverged(FloatingPointError):
+    """The loss became non-finite: `epoch` (1-based) is the first epoch whose loss was."""
+
+    def __init__(self, message: str, epoch: int):
+        super().__init__(message)
+        self.epoch = int(epoch)
+
+
 def check_episodes(episodes, source="episodes") -> None:
     if len(episodes) == 0:
         raise InputError(source, "no episodes to train on")
@@ -437,7 +445,7 @@ def _gradient_training(model, config, train_set, val_set, history, progress, boa
             grad_max = max(grad_max, norm)
             optimizer.step()
         if not math.isfinite(sse):
-            raise FloatingPointError(f"training diverged at epoch {epoch + 1} (loss {sse})")
+            raise TrainingDiverged(f"training diverged at epoch {epoch + 1} (loss {sse})", epoch + 1)
         history["epoch"].append(epoch + 1)
         history["phase"].append(mode)
         history["train_error"].append(sse / (3.0 * n_samples))
@@ -550,7 +558,7 @@ def _surrogate_finetune(model, config, train_eps, val_eps, history, progress, bo
             optimizer.step()
             sse += loss.item()
         if not math.isfinite(sse):
-            raise FloatingPointError(f"surrogate fine-tune diverged at epoch {epoch + 1} (loss {sse})")
+            raise TrainingDiverged(f"surrogate fine-tune diverged at epoch {epoch + 1} (loss {sse})", epoch + 1)
         record["epoch"].append(epoch + 1)
         record["train_rmse_n"].append(scale * math.sqrt(sse / n_train))
         last = epoch + 1 == sc.epochs

@@ -18,7 +18,7 @@ from drake_polish.dmp import load_skill
 from drake_polish.feedback.checkpoint import save_checkpoint
 from drake_polish.feedback.config import ExperimentalTrainingConfig, FeedbackConfig, SurrogateConfig, TrainingConfig
 from drake_polish.feedback.inference import load_feedback
-from drake_polish.feedback.training import train
+from drake_polish.feedback.training import TrainingDiverged, train
 from drake_polish.fileio import to_jsonable, write_json
 from drake_polish.scenario import load_scenario
 from drake_polish.sim import closed_loop
@@ -47,11 +47,27 @@ class TrainJob:
     history: str
     label: str = ""  # for the progress log
     tensorboard: str = ""  # TensorBoard event-file directory ("" for none)
+    # "": a diverged training fails the job; else the file its record goes to, and the job
+    # succeeds without a model (a dataset whose models only report their training error)
+    diverged: str = ""
 
 
 def train_one(job: TrainJob) -> float:
-    """Trains one model and writes its history and checkpoint; returns the wall time [s]."""
+    """Trains one model and writes its history and checkpoint; returns the wall time [s].
+    With `job.diverged`, a training whose loss becomes non-finite writes its record there
+    instead ({"arch", "epoch", "error"}; no model, no history) and returns NaN."""
     start = time.perf_counter()
+    try:
+        _train_job(job)
+    except TrainingDiverged as err:
+        if not job.diverged:
+            raise
+        write_json(job.diverged, {"arch": job.config.model.arch, "epoch": err.epoch, "error": str(err)})
+        return float("nan")
+    return time.perf_counter() - start
+
+
+def _train_job(job: TrainJob) -> None:
     train_and_save(
         job.config,
         [ep for d in job.data for ep in load_episodes(d)],
@@ -59,7 +75,6 @@ def train_one(job: TrainJob) -> float:
         job.history,
         tensorboard=job.tensorboard or None,
     )
-    return time.perf_counter() - start
 
 
 def train_and_save(config, episodes, model_path, history_path, tensorboard=None, validation=None) -> None:

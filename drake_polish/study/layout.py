@@ -176,6 +176,10 @@ class RunLayout:
     def history(self, dataset: str, arch: str) -> Path:
         return self.root / "models" / dataset / f"{arch}_history.json"
 
+    def diverged(self, dataset: str, arch: str) -> Path:
+        """The record of a training whose loss became non-finite (study/jobs.py train_one)."""
+        return self.root / "models" / dataset / f"{arch}_diverged.json"
+
     def env_dir(self, env_id: str) -> Path:
         return self.root / "eval" / env_id
 

@@ -23,6 +23,7 @@ from drake_polish.study.layout import DATASETS, RunLayout
 from drake_polish.study.report_data import (
     PAPER,
     dataset_summary,
+    diverged_trainings,
     force_tracking,
     mean_metrics,
     read_ablations,
@@ -81,6 +82,7 @@ def build_report(run_dir: str | os.PathLike) -> dict:
             for d in DATASETS
         },
         "training_details": errors,
+        "training_diverged": diverged_trainings(run_dir),
         "training_error_ratio_pmdrnn_over_pmnn": {
             d: _ratio(errors.get(d, {}).get("pmdrnn", {}).get("train"), errors.get(d, {}).get("pmnn", {}).get("train"))
             for d in DATASETS

@@ -135,6 +135,18 @@ def training_curves(run_dir: str | os.PathLike) -> dict:
     return out
 
 
+def diverged_trainings(run_dir: str | os.PathLike) -> dict:
+    """{dataset: {arch: {"epoch", "error"}}} of the trainings recorded as diverged (no model)."""
+    layout = RunLayout(run_dir)
+    out: dict = {}
+    for dataset in DATASETS:
+        for arch in ARCHS:
+            path = layout.diverged(dataset, arch)
+            if path.is_file():
+                out.setdefault(dataset, {})[arch] = read_json(path)
+    return out
+
+
 def training_errors(run_dir: str | os.PathLike) -> dict:
     """Final errors {dataset: {arch: {...}}} of the trained models:
 

@@ -31,6 +31,16 @@ def differences(r: dict) -> list[str]:
     for d in DATASETS:
         pm, pd = te[d]["pmnn"], te[d]["pmdrnn"]
         label = DATASET_LABELS[d].split(" (")[0]
+        diverged = (r.get("training_diverged") or {}).get(d, {})
+        if diverged:
+            out.append(
+                f"Training on {label}: "
+                + "; ".join(
+                    f"{ARCH_LABELS[a]} diverged at epoch {v['epoch']} ({v['error']})" for a, v in diverged.items()
+                )
+                + ", at the paper's settings; so the paper's training comparison cannot be checked on it."
+            )
+            continue
         if pm is None or pd is None:
             out.append(
                 f"Training on {label}: not measured (missing history files), so the paper's "
@@ -408,6 +418,11 @@ def render_markdown(r: dict) -> str:
     for d in DATASETS:
         for a in ("pmnn", "pmdrnn", "linear"):
             det = r["training_details"].get(d, {}).get(a)
+            bad = (r.get("training_diverged") or {}).get(d, {}).get(a)
+            if det is None and bad is not None:
+                L.append(
+                    f"| {DATASET_LABELS[d]} | {ARCH_LABELS[a]} | diverged at epoch {bad['epoch']} | - | - | - | - |"
+                )
             if det is None:
                 continue
             paper = PAPER["training_error"][d].get(a)

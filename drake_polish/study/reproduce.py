@@ -182,10 +182,14 @@ def stage_train(config: ReproduceConfig, layout: RunLayout, log=_print, schedule
             history=str(at.history(d, a)),
             label=f"{a} on {d}",
             tensorboard=str(tensorboard_dir(at, d, a, config.seed)) if board else "",
+            # the closed loop's models must exist; the other dataset's report their training
+            # error only, so a diverged one is recorded (and reported) instead
+            diverged="" if d == config.closed_loop_dataset else str(at.diverged(d, a)),
         )
         for d in DATASETS
         for a in ARCHS
         if not (layout.model(d, a).is_file() and layout.history(d, a).is_file())
+        and not (d != config.closed_loop_dataset and layout.diverged(d, a).is_file())
     ]
     if jobs and not board:
         log("[reproduce]   no TensorBoard event files (pip install 'drake_polish[tensorboard]')")
@@ -214,7 +218,10 @@ def _run_jobs(fn, jobs: list, backend: Backend, log, describe, desc: str) -> Non
     failures = []
 
     def done(task: Task, wall: float) -> None:
-        log(f"[reproduce]   {task.key} ({wall:.1f} s)")
+        if wall != wall:  # NaN: a training that diverged, recorded by its job (TrainJob.diverged)
+            log(f"[reproduce]   DIVERGED {task.key}: recorded in {Path(task.arg.diverged).name}")
+        else:
+            log(f"[reproduce]   {task.key} ({wall:.1f} s)")
 
     def failed(task: Task, err: BaseException) -> None:
         log(f"[reproduce]   FAILED {task.key}: {type(err).__name__}: {err}")

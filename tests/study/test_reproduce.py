@@ -476,3 +476,44 @@ def test_the_gain_search_extends_a_finished_run(tiny, tmp_path):
         assert meta["output_gain"] == a["iterations"][a["kept"]]["gains"]
     md = (out / "report.md").read_text()
     assert "pi2_gain: PI2 over the log output gains" in md and "figures/closed_loop_pi2_gain.png" in md
+
+
+@pytest.mark.slow
+def test_a_diverged_training_of_the_other_dataset_is_reported_not_fatal(tiny, tmp_path, monkeypatch, capsys):
+    """A dataset-2 model whose loss turns non-finite (the paper's settings on realistic.yaml's
+    noisy targets did) is recorded and reported; the study finishes, the closed loop's models
+    and numbers unchanged. On the closed loop's dataset the same is a failure (exit 1)."""
+    import shutil
+
+    from drake_polish.cli import main
+    from drake_polish.feedback.training import TrainingDiverged
+    from drake_polish.study import jobs
+
+    out = tmp_path / "tiny"
+    shutil.copytree(tiny.out, out)
+    for name in ("pmdrnn.pt", "pmdrnn_history.json"):
+        (out / "models" / "dataset2" / name).unlink()
+
+    def diverging(config, *args, **kwargs):
+        raise TrainingDiverged("training diverged at epoch 7 (loss nan)", 7)
+
+    monkeypatch.setattr(jobs, "train_and_save", diverging)
+    command = ["reproduce", "--config", str(tiny.config_file), "--out", str(out), "--workers", "1"]
+    assert main(command) == 0
+    printed = capsys.readouterr()
+    assert "DIVERGED trained pmdrnn on dataset2" in printed.err and "PMDRNN diverged (epoch 7)" in printed.out
+    record = json.loads((out / "models" / "dataset2" / "pmdrnn_diverged.json").read_text())
+    assert record == {"arch": "pmdrnn", "epoch": 7, "error": "training diverged at epoch 7 (loss nan)"}
+    report = json.loads((out / "report.json").read_text())
+    assert report["training_diverged"] == {"dataset2": {"pmdrnn": record}}
+    assert report["force_rmse_n"] == tiny.report["force_rmse_n"]
+    md = (out / "report.md").read_text()
+    assert "| PMDRNN | diverged at epoch 7 |" in md and "PMDRNN diverged at epoch 7" in md
+    assert main(command) == 0  # a rerun does not retrain it
+    (out / "models" / "dataset1" / "pmnn.pt").unlink()
+    capsys.readouterr()
+    assert main(command) == 1  # the closed loop's model cannot be missing: one error line
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "drake-polish reproduce: error: training diverged at epoch 7 (loss nan)"
+    )
+    assert not (out / "models" / "dataset1" / "pmnn_diverged.json").exists()
