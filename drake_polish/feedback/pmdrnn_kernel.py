@@ -315,6 +315,13 @@ def lanes_available(dtype=np.float32, diagonal: bool = False) -> bool:
     )
 
 
+def kernel_name(dtype=np.float32, diagonal: bool = False) -> str:
+    """ "lanes" or "numba": the kernel impl="auto" runs for this dtype and recurrence here. A
+    training's history records it: the two differ in float rounding, and over hundreds of
+    epochs a PMDRNN's training amplifies that into a different model (docs/experiments.md)."""
+    return "lanes" if lanes_available(dtype, diagonal) else "numba"
+
+
 _work = np.empty(0, np.float32)  # the C kernel's per-row storage, kept between calls
 
 

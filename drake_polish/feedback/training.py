@@ -75,7 +75,8 @@ history = {"error_measure", "arch", "config", "train_episodes", "val_episodes",
            "epoch": [...], "train_error": [...]  (teacher-forced, during the epoch),
            "val_error_teacher": [...], "val_error": [...] (free-running; None when not
            evaluated that epoch), "grad_norm": [...] (the epoch's largest batch gradient norm),
-           "best_epoch" (with keep_best), "ridge" and "ridge_search" (linear),
+           "best_epoch" (with keep_best), "ridge" and "ridge_search" (linear), "kernel"
+           (PMDRNN, fused backend: "lanes" or "numba", pmdrnn_kernel.kernel_name),
            "surrogate" (with the fine-tune: K_G, r2, tau, dt, and the surrogate's
            closed-loop F_z RMSE [N] without feedback, before, per epoch and after),
            "final": {train/val errors teacher-forced and free-running}, "wall_time_s",
@@ -100,7 +101,13 @@ from drake_polish.feedback.config import TrainingConfig, validate_training_confi
 from drake_polish.feedback.data import Padded, counted
 from drake_polish.feedback.inference import numpy_from_torch
 from drake_polish.feedback.models import FeedbackModel, LinearFeedback, build_model
-from drake_polish.feedback.pmdrnn_kernel import parameter_arrays, pmdrnn_sse_free, pmdrnn_sse_grad, set_gradients
+from drake_polish.feedback.pmdrnn_kernel import (
+    kernel_name,
+    parameter_arrays,
+    pmdrnn_sse_free,
+    pmdrnn_sse_grad,
+    set_gradients,
+)
 from drake_polish.feedback.tensorboard import TensorBoardLog
 
 # The linear model's relative ridges tried when TrainingConfig.ridge < 0 (chosen on the
@@ -407,6 +414,9 @@ def _gradient_training(model, config, train_set, val_set, history, progress, boa
     tr = _Tensors(train_set, model)
     va = _Tensors(val_set, model) if val_set is not None else None
     fused = model.arch == "pmdrnn" and config.backend == "fused"
+    if fused:  # which compiled kernel: the C one where built, else numba (they round differently)
+        dtype = torch.empty(0, dtype=model.dtype).numpy().dtype
+        history["kernel"] = kernel_name(dtype, diagonal=model.config.recurrence == "diagonal")
     n_train, n_samples = len(train_set.lengths), float(train_set.mask.sum())
     x = config.experimental
     schedule = [("teacher", config.learning_rate)] * config.epochs

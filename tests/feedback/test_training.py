@@ -612,3 +612,17 @@ def test_closed_loop_residual_trains_on_scaled_force_errors():
     with pytest.raises(InputError, match="experimental.closed_loop_residual"):
         zero = ExperimentalTrainingConfig(closed_loop_residual=0.0)
         train(_config("pmnn", epochs=1, experimental=zero), episodes, progress=False)
+
+
+@pytest.mark.skipif(not lanes_available(), reason="C kernel not built")
+def test_the_history_says_which_kernel_trained_the_pmdrnn(monkeypatch):
+    """The C and the numba kernel round differently, and a PMDRNN's training amplifies that
+    (docs/experiments.md): the history names the one that ran; the two give different bits."""
+    episodes = synthetic_episodes(3, duration=1.0, seed=2)
+    model, lanes = train(_config("pmdrnn", epochs=20), episodes, progress=False)
+    monkeypatch.setenv("DRAKE_POLISH_NUMBA_KERNEL", "1")
+    model, numba = train(_config("pmdrnn", epochs=20), episodes, progress=False)
+    assert (lanes["kernel"], numba["kernel"]) == ("lanes", "numba")
+    assert lanes["train_error"][-1] != numba["train_error"][-1]
+    np.testing.assert_allclose(lanes["train_error"][-1], numba["train_error"][-1], rtol=1e-3)
+    assert "kernel" not in train(_config("pmnn", epochs=2), episodes, progress=False)[1]
