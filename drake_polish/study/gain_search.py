@@ -145,36 +145,36 @@ def _rmse(path: Path) -> float:
 
 
 def search_states(config: GainStudyConfig, L: _Layout, arch: str, train: list[Path], upto: int) -> list[dict]:
-    """theta_j, Sigma_j for j = 0..upto and iteration j's samples with their costs (j < upto),
-    re-derived from the passes on disk (each iteration's must all be there)."""
+    """theta_j, Sigma_j and iteration j's samples (j < iterations) for j = 0..upto, with their
+    costs and weights for j < upto, re-derived from the passes on disk (those iterations'
+    must all be there)."""
     c = config.search
     theta, Sigma = np.zeros(N_GAINS), c.sigma**2 * np.eye(N_GAINS)
     states = []
     for j in range(upto + 1):
         state = {"iteration": j, "theta": theta, "Sigma": Sigma}
         states.append(state)
+        if j == int(c.iterations):
+            break
+        state["samples"] = samples = clip_log_gains(draw_samples(theta, Sigma, c, j), c)
         if j == upto:
             break
-        samples = clip_log_gains(draw_samples(theta, Sigma, c, j), c)
         costs = np.array([search_cost([_rmse(L.sample(arch, j, k, e)) for e in train]) for k in range(len(samples))])
         theta, Sigma, w = pi2_cma_update(theta, Sigma, samples, costs, c.kl_bound, c.cov_rate, c.sigma_min)
-        state.update(samples=samples, costs=costs, weights=w)
+        state.update(costs=costs, weights=w)
     return states
 
 
 def iteration_tasks(config: GainStudyConfig, L: _Layout, j: int, thetas: dict, train, val) -> list[Task]:
     """Iteration j's passes of every arch: its samples on the training environments (none at
     j = I) and theta_j on the validation environments; at j = 0 also the paper's models."""
-    c = config.search
     tasks = []
     for arch in config.archs:
         paper = L.paper(arch)
         train_key = f"train {arch}"
         after = () if j else (train_key,)
-        if j < int(c.iterations):
-            Sigma = thetas[arch]["Sigma"]
-            samples = clip_log_gains(draw_samples(thetas[arch]["theta"], Sigma, c, j), c)
-            for k, th in enumerate(samples):
+        if j < int(config.search.iterations):
+            for k, th in enumerate(thetas[arch]["samples"]):
                 for e in train:
                     r = L.sample(arch, j, k, e)
                     job = GainRolloutJob(str(e), str(paper), tuple(gains_of(th)), str(r))
