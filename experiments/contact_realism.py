@@ -6,6 +6,7 @@ predict:
     .venv/bin/python experiments/contact_realism.py runout --hold 3  --out runs/realism_runout.json
     .venv/bin/python experiments/contact_realism.py noise  --hold 20 --out runs/realism_noise.json
     .venv/bin/python experiments/contact_realism.py loop   --hold 5  --out runs/realism_loop.json
+    .venv/bin/python experiments/contact_realism.py start  --dataset runs/realistic_full/dataset1
 
 step: the felt alone (runout off); F(0+) / F(long), the two time constants of a
 two-exponential fit of the plant-rate normal force, against the configured ratio and
@@ -20,6 +21,9 @@ from its approach, noise and quantisation off): the sensor's signal at every pla
 against the configured Butterworth of the weld's wrench computed offline (what the sensor's
 filter must give), and the CPU real-time factor of `hold`-second passes on the realistic and
 the ideal station, interleaved in one run (no Python per plant step but WeldReaction's).
+start (issue 26): a collected dataset's episodes (handed over from their approach): the first
+second's largest |dF_z| against the rest's, its time and dF_z at t = 0; a jump of the
+runout's set point at the hand-over would put the first second's peak at the start.
 """
 
 from __future__ import annotations
@@ -224,14 +228,49 @@ def loop(hold: float) -> dict:
     return out
 
 
+def start(dataset: str) -> dict:
+    """Per episode of `dataset` (a directory of training episodes): the first second's
+    largest |dF_z| and its time, the rest's, dF_z at t = 0; and how many keep the first
+    second's at most the rest's."""
+    from drake_polish.data import datasets as ds
+
+    rows = []
+    for path in ds.episode_paths(dataset):
+        ep = ds.load_episode(path)
+        first, dz = ep.t < 1.0, np.abs(ep.dF[:, 2])
+        i = int(np.argmax(dz[first]))
+        rows.append(
+            {
+                "episode": path.stem,
+                "first_second_max_n": float(dz[first][i]),
+                "first_second_max_at_s": float(ep.t[first][i]),
+                "rest_max_n": float(dz[~first].max()),
+                "dF_z_at_start_n": float(ep.dF[0, 2]),
+            }
+        )
+    above = [r for r in rows if r["first_second_max_n"] > r["rest_max_n"]]
+    return {
+        "episodes": len(rows),
+        "first_second_at_most_the_rest": len(rows) - len(above),
+        "above": above,
+        "per_episode": rows,
+    }
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("what", choices=["step", "runout", "noise", "loop"])
+    p.add_argument("what", choices=["step", "runout", "noise", "loop", "start"])
     p.add_argument("--hold", type=float, default=None)
+    p.add_argument("--dataset", default=None, help="start: a directory of training episodes")
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
-    hold = a.hold or {"step": 60.0, "runout": 3.0, "noise": 20.0, "loop": 5.0}[a.what]
-    result = {"step": step, "runout": runout, "noise": noise, "loop": loop}[a.what](hold)
+    if a.what == "start":
+        if not a.dataset:
+            p.error("start needs --dataset DIR")
+        result = start(a.dataset)
+    else:
+        hold = a.hold or {"step": 60.0, "runout": 3.0, "noise": 20.0, "loop": 5.0}[a.what]
+        result = {"step": step, "runout": runout, "noise": noise, "loop": loop}[a.what](hold)
     text = json.dumps(result, indent=2, default=float)
     print(text)
     if a.out:
