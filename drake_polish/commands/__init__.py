@@ -45,6 +45,24 @@ def add_scheduler_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_closed_loop_study_arguments(parser: argparse.ArgumentParser, iterations_help: str) -> None:
+    """What the closed-loop studies on a run share (`dagger`, `gain-search`): the run, the
+    study's directory, its iterations, the models, the training environments and seed, the
+    back end."""
+    parser.add_argument("--run", required=True, metavar="RUN", help="a reproduction's or scaling study's directory")
+    parser.add_argument("--out", required=True, metavar="DIR", help="the study's directory; re-running resumes")
+    parser.add_argument("--iterations", type=int, default=3, help=iterations_help)
+    parser.add_argument("--archs", nargs="+", default=None, help="models (default: pmnn pmdrnn linear)")
+    parser.add_argument(
+        "--dataset", default="dataset1", help="the run's dataset whose environments train (default dataset1)"
+    )
+    parser.add_argument("--episodes", type=int, default=0, help="its first N episodes (default: all)")
+    parser.add_argument("--seed", type=int, default=0, help="training seed: split and initialisation (default 0)")
+    parser.add_argument("--epochs", type=int, default=0, help="epochs per training (default: the run's)")
+    parser.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    add_scheduler_argument(parser)
+
+
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
     scenario = load_scenario(filename=args.scenario)
     for data in args.overrides:

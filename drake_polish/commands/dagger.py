@@ -9,32 +9,19 @@ from __future__ import annotations
 
 import argparse
 
-from drake_polish.commands import add_scheduler_argument, output_directory
+from drake_polish.commands import add_closed_loop_study_arguments, output_directory
 
 HELP = "train the feedback models on their own closed-loop rollouts (DAgger); evaluate on held-out environments"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--run", required=True, metavar="RUN", help="a reproduction's or scaling study's directory")
-    parser.add_argument("--out", required=True, metavar="DIR", help="the study's directory; re-running resumes")
-    parser.add_argument(
-        "--iterations", type=int, default=3, help="DAgger iterations after the paper's model (default 3)"
-    )
+    add_closed_loop_study_arguments(parser, "DAgger iterations after the paper's model (default 3)")
     parser.add_argument(
         "--labels",
         default="demonstrator",
         choices=("demonstrator", "ilc", "pi2"),
         help="the expert: the corrected demonstration's coupling (default), or ILC's or PI2's in each environment",
     )
-    parser.add_argument("--archs", nargs="+", default=None, help="models (default: pmnn pmdrnn linear)")
-    parser.add_argument(
-        "--dataset", default="dataset1", help="the run's dataset whose environments train (default dataset1)"
-    )
-    parser.add_argument("--episodes", type=int, default=0, help="its first N episodes (default: all)")
-    parser.add_argument("--seed", type=int, default=0, help="training seed: split and initialisation (default 0)")
-    parser.add_argument("--epochs", type=int, default=0, help="epochs per training (default: the run's)")
-    parser.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
-    add_scheduler_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -9,25 +9,16 @@ from __future__ import annotations
 
 import argparse
 
-from drake_polish.commands import add_scheduler_argument, output_directory
+from drake_polish.commands import add_closed_loop_study_arguments, output_directory
 
 HELP = "learn the feedback models' loop gain in closed loop (PI2 over their output gains); evaluate on held-out environments"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--run", required=True, metavar="RUN", help="a reproduction's or scaling study's directory")
-    parser.add_argument("--out", required=True, metavar="DIR", help="the study's directory; re-running resumes")
-    parser.add_argument("--iterations", type=int, default=3, help="PI2 iterations (default 3)")
-    parser.add_argument("--samples", type=int, default=6, help="gains sampled per iteration (default 6)")
-    parser.add_argument("--archs", nargs="+", default=None, help="models (default: pmnn pmdrnn linear)")
+    add_closed_loop_study_arguments(parser, "PI2 iterations (default 3)")
     parser.add_argument(
-        "--dataset", default="dataset1", help="the run's dataset whose environments train (default dataset1)"
+        "--samples", type=int, default=6, help="gains sampled per iteration, drawn per --seed (default 6)"
     )
-    parser.add_argument("--episodes", type=int, default=0, help="its first N episodes (default: all)")
-    parser.add_argument("--seed", type=int, default=0, help="training seed: split, initialisation, samples (default 0)")
-    parser.add_argument("--epochs", type=int, default=0, help="epochs of the paper's training (default: the run's)")
-    parser.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
-    add_scheduler_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -327,18 +327,7 @@ def select(config: DaggerConfig, out: Path, episodes: list[Path], train_idx, val
 
 def run_dagger(run, out, config: DaggerConfig, backend: Backend, log=print) -> dict:
     """The whole study (resumed where it stopped); returns dagger.json's dict."""
-    config.validate()
-    run, out = Path(run).resolve(), Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    out = out.resolve()
-    rc = load_config(run / "reproduce.yaml")
-    scenario = load_scenario(run / "scenario.yaml")
-    epochs = int(config.epochs) or rc.epochs
-    episodes = dataset_episodes(run, config)
-    envs = held_out_scenarios(run)
-    identity = {"config": to_jsonable(config), "episodes": [p.name for p in episodes], "epochs": epochs}
-    _check_same_run(out, identity)
-    write_json(out / "dagger_run.json", identity)
+    run, out, rc, scenario, epochs, episodes, envs = open_study(run, out, config, "dagger_run.json", "a DAgger study")
 
     tasks, train_idx, val_idx = build_training_tasks(config, out, scenario, episodes, epochs)
     _run(tasks, backend, "dagger", log)
@@ -452,10 +441,26 @@ def _run(tasks, backend: Backend, desc: str, log, tag: str = "dagger") -> None:
     log(f"[{tag}] {desc}: {len(summary.completed)} tasks run, {summary.skipped} already there")
 
 
-def _check_same_run(out: Path, identity: dict) -> None:
-    path = out / "dagger_run.json"
+def open_study(run, out, config, identity_file: str, what: str) -> tuple:
+    """A closed-loop study's start on run RUN into OUT (config: its settings, with dataset,
+    episodes and epochs): (run, out) resolved, the run's ReproduceConfig and scenario, the
+    epochs, the dataset's episodes and the held-out environments; OUT/identity_file records
+    the settings, and a directory holding `what` of other settings is refused."""
+    config.validate()
+    run, out = Path(run).resolve(), Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    out = out.resolve()
+    rc = load_config(run / "reproduce.yaml")
+    scenario = load_scenario(run / "scenario.yaml")
+    epochs = int(config.epochs) or rc.epochs
+    episodes = dataset_episodes(run, config)
+    envs = held_out_scenarios(run)
+    identity = {"config": to_jsonable(config), "episodes": [p.name for p in episodes], "epochs": epochs}
+    path = out / identity_file
     if path.is_file() and read_json(path) != to_jsonable(identity):
-        raise InputError(path, "this directory holds a DAgger study of other settings; use another --out")
+        raise InputError(path, f"this directory holds {what} of other settings; use another --out")
+    write_json(path, identity)
+    return run, out, rc, scenario, epochs, episodes, envs
 
 
 def _baselines(run: Path, envs: list[Path], controllers) -> dict:
@@ -472,13 +477,26 @@ def _baselines(run: Path, envs: list[Path], controllers) -> dict:
 
 
 def dagger_table(config, out, run, envs, selection, episodes, train_idx, val_idx) -> dict:
-    L = _Layout(out)
+    return study_table(
+        config,
+        run,
+        envs,
+        selection,
+        [episodes[i] for i in train_idx],
+        [episodes[i] for i in val_idx],
+        _Layout(out).held_out,
+    )
+
+
+def study_table(config, run, envs, selection, train, val, held_out) -> dict:
+    """A closed-loop study's table: per arch its iterations' rows (selection) with their
+    held-out means (held_out(env, arch, k)/metrics.json) and the kept one's, the
+    environments, and the run's own controllers on the held-out ones."""
     archs = {}
     for arch, sel in selection.items():
         rows = []
         for row in sel["iterations"]:
-            k = row["iteration"]
-            paths = [L.held_out(e.parent.name, arch, k) / "metrics.json" for e in envs]
+            paths = [held_out(e.parent.name, arch, row["iteration"]) / "metrics.json" for e in envs]
             held = {f"held_out_{m}": float(np.mean([read_json(p)[m] for p in paths])) for m in METRICS}
             rows.append({**row, **held})
         archs[arch] = {
@@ -490,8 +508,8 @@ def dagger_table(config, out, run, envs, selection, episodes, train_idx, val_idx
         "run": run.name,
         "config": to_jsonable(config),
         "environments": {
-            "train": [episodes[i].stem for i in train_idx],
-            "val": [episodes[i].stem for i in val_idx],
+            "train": [e.stem for e in train],
+            "val": [e.stem for e in val],
             "held_out": [e.parent.name for e in envs],
         },
         "archs": archs,

@@ -52,25 +52,21 @@ from drake_polish.feedback.gain_search import (
 )
 from drake_polish.feedback.pi2 import draw_samples, pi2_cma_update
 from drake_polish.feedback.training import split_episodes
-from drake_polish.fileio import read_json, to_jsonable, write_json, write_text
-from drake_polish.scenario import load_scenario
+from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.study.dagger import (
-    BASELINES,
-    METRICS,
     TrainIterationJob,
-    _baselines,
     _copy_if_changed,
     _run,
     baselines_lines,
     dagger_figure,
-    dataset_episodes,
-    held_out_scenarios,
+    open_study,
     publish_controllers,
     rollout_model,
+    study_table,
     train_iteration,
 )
 from drake_polish.study.jobs import EvalJob, evaluate_one, paper_training_config
-from drake_polish.study.layout import ARCHS, DATASETS, RunLayout, load_config
+from drake_polish.study.layout import ARCHS, DATASETS, RunLayout
 from drake_polish.study.tasks import Backend, Task
 
 METHOD = "pi2_gain"
@@ -190,20 +186,9 @@ def iteration_tasks(config: GainStudyConfig, L: _Layout, j: int, thetas: dict, t
 
 def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=print) -> dict:
     """The whole study (resumed where it stopped); returns gain_search.json's dict."""
-    config.validate()
-    run, out = Path(run).resolve(), Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    out = out.resolve()
-    rc = load_config(run / "reproduce.yaml")
-    scenario = load_scenario(run / "scenario.yaml")
-    epochs = int(config.epochs) or rc.epochs
-    episodes = dataset_episodes(run, config)
-    envs = held_out_scenarios(run)
-    identity = {"config": to_jsonable(config), "episodes": [p.name for p in episodes], "epochs": epochs}
-    path = out / "gain_search_run.json"
-    if path.is_file() and read_json(path) != to_jsonable(identity):
-        raise InputError(path, "this directory holds a gain search of other settings; use another --out")
-    write_json(path, identity)
+    run, out, rc, scenario, epochs, episodes, envs = open_study(
+        run, out, config, "gain_search_run.json", "a gain search"
+    )
     L = _Layout(out)
     fraction = paper_training_config(scenario, config.archs[0], epochs, config.seed).validation_fraction
     train_idx, val_idx = split_episodes(len(episodes), fraction, config.seed)  # the paper's split
@@ -297,31 +282,7 @@ def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print) 
 
 
 def gain_search_table(config, out, run, envs, selection, train, val) -> dict:
-    L = _Layout(out)
-    archs = {}
-    for arch, sel in selection.items():
-        rows = []
-        for row in sel["iterations"]:
-            paths = [L.held_out(e.parent.name, arch, row["iteration"]) / "metrics.json" for e in envs]
-            held = {f"held_out_{m}": float(np.mean([read_json(p)[m] for p in paths])) for m in METRICS}
-            rows.append({**row, **held})
-        archs[arch] = {
-            "iterations": rows,
-            "kept": sel["kept"],
-            **{m: rows[sel["kept"]][f"held_out_{m}"] for m in METRICS},
-        }
-    return {
-        "method": METHOD,
-        "run": run.name,
-        "config": to_jsonable(config),
-        "environments": {
-            "train": [e.stem for e in train],
-            "val": [e.stem for e in val],
-            "held_out": [e.parent.name for e in envs],
-        },
-        "archs": archs,
-        "baselines": _baselines(run, envs, BASELINES + tuple(config.archs)),
-    }
+    return {"method": METHOD, **study_table(config, run, envs, selection, train, val, _Layout(out).held_out)}
 
 
 def gain_search_markdown(table: dict) -> str:
