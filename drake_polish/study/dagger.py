@@ -320,7 +320,7 @@ def select(config: DaggerConfig, out: Path, episodes: list[Path], train_idx, val
                         row[f"{name}_{m}"] = float(np.mean([read_json(p)[m] for p in paths]))
             rows.append(row)
         kept = min(range(len(rows)), key=lambda k: (rows[k]["val_force_rmse_n"], k))
-        _copy_if_changed(L.model(arch, kept), L.kept(arch))
+        copy_if_changed(L.model(arch, kept), L.kept(arch))
         result[arch] = {"iterations": rows, "kept": kept}
     return result
 
@@ -330,7 +330,7 @@ def run_dagger(run, out, config: DaggerConfig, backend: Backend, log=print) -> d
     run, out, rc, scenario, epochs, episodes, envs = open_study(run, out, config, "dagger_run.json", "a DAgger study")
 
     tasks, train_idx, val_idx = build_training_tasks(config, out, scenario, episodes, epochs)
-    _run(tasks, backend, "dagger", log)
+    run_study_tasks(tasks, backend, "dagger", log)
     selection = select(config, out, episodes, train_idx, val_idx)
 
     # Only now the held-out environments: every iteration's model once (the curve).
@@ -358,7 +358,7 @@ def run_dagger(run, out, config: DaggerConfig, backend: Backend, log=print) -> d
                         finished=(d / "metrics.json").is_file(),
                     )
                 )
-    _run(evals, backend, "dagger held-out", log)
+    run_study_tasks(evals, backend, "dagger held-out", log)
     table = dagger_table(config, out, run, envs, selection, episodes, train_idx, val_idx)
     write_json(out / "dagger.json", table)
     write_text(out / "dagger.md", dagger_markdown(table))
@@ -400,26 +400,26 @@ def publish_controllers(layout: RunLayout, dataset: str, method: str, table: dic
         name = f"{arch}_{method}"
         target = layout.model(dataset, name)
         target.parent.mkdir(parents=True, exist_ok=True)
-        _copy_if_changed(kept(arch), target)
+        copy_if_changed(kept(arch), target)
         for env in table["environments"]["held_out"]:
             source = held_out(env, arch, a["kept"])
             layout.eval_dir(env, name).mkdir(parents=True, exist_ok=True)
-            _copy_if_changed(source / "log.npz", layout.eval_log(env, name))
+            copy_if_changed(source / "log.npz", layout.eval_log(env, name))
             metrics = dict(read_json(source / "metrics.json"), controller=name)
             metrics["model"] = os.path.relpath(target, layout.eval_dir(env, name))
             if not layout.eval_metrics(env, name).is_file() or read_json(layout.eval_metrics(env, name)) != metrics:
                 write_json(layout.eval_metrics(env, name), metrics)
     layout.figure(f"closed_loop_{method}").parent.mkdir(parents=True, exist_ok=True)
-    _copy_if_changed(figure, layout.figure(f"closed_loop_{method}"))
+    copy_if_changed(figure, layout.figure(f"closed_loop_{method}"))
 
 
-def _copy_if_changed(source: Path, target: Path) -> None:
+def copy_if_changed(source: Path, target: Path) -> None:
     """A resume writes nothing: the file is copied only when it differs."""
     if not target.is_file() or target.read_bytes() != source.read_bytes():
         shutil.copyfile(source, target)
 
 
-def _run(tasks, backend: Backend, desc: str, log, tag: str = "dagger") -> None:
+def run_study_tasks(tasks, backend: Backend, desc: str, log, tag: str = "dagger") -> None:
     """Runs the tasks, logging each as it finishes ("[tag]   key"); raises on a failure (an
     InputError as itself) once all have run."""
     failures = []

@@ -55,13 +55,13 @@ from drake_polish.feedback.training import split_episodes
 from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.study.dagger import (
     TrainIterationJob,
-    _copy_if_changed,
-    _run,
     baselines_lines,
+    copy_if_changed,
     dagger_figure,
     open_study,
     publish_controllers,
     rollout_model,
+    run_study_tasks,
     study_table,
     train_iteration,
 )
@@ -207,7 +207,7 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
     for j in range(I + 1):
         thetas = {a: search_states(config, L, a, train, j)[-1] for a in config.archs}
         tasks = iteration_tasks(config, L, j, thetas, train, val)
-        _run((trainings if j == 0 else []) + tasks, backend, f"iteration {j}", log, "gain search")
+        run_study_tasks((trainings if j == 0 else []) + tasks, backend, f"iteration {j}", log, "gain search")
     states = {a: search_states(config, L, a, train, I) for a in config.archs}
 
     # The choice, on validation only; then every theta_j's checkpoint and held-out passes.
@@ -250,9 +250,9 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
                     )
                 )
         kept = min(range(len(rows)), key=lambda k: (rows[k]["val_force_rmse_n"], k))
-        _copy_if_changed(L.mean_model(arch, kept), L.kept(arch))
+        copy_if_changed(L.mean_model(arch, kept), L.kept(arch))
         selection[arch] = {"iterations": rows, "kept": kept}
-    _run(evals, backend, "held-out", log, "gain search")
+    run_study_tasks(evals, backend, "held-out", log, "gain search")
 
     table = gain_search_table(config, out, run, envs, selection, train, val)
     write_json(out / "gain_search.json", table)
