@@ -35,9 +35,7 @@ def differences(r: dict) -> list[str]:
         if diverged:
             out.append(
                 f"Training on {label}: "
-                + "; ".join(
-                    f"{ARCH_LABELS[a]} diverged at epoch {v['epoch']} ({v['error']})" for a, v in diverged.items()
-                )
+                + "; ".join(f"{ARCH_LABELS[a]}'s {v['error']}" for a, v in diverged.items())
                 + ", at the paper's settings; so the paper's training comparison cannot be checked on it."
             )
             continue

@@ -508,7 +508,10 @@ def test_a_diverged_training_of_the_other_dataset_is_reported_not_fatal(tiny, tm
     assert report["training_diverged"] == {"dataset2": {"pmdrnn": record}}
     assert report["force_rmse_n"] == tiny.report["force_rmse_n"]
     md = (out / "report.md").read_text()
-    assert "| PMDRNN | diverged at epoch 7 |" in md and "PMDRNN diverged at epoch 7" in md
+    assert (
+        "| PMDRNN | diverged at epoch 7 |" in md
+        and "PMDRNN's training diverged at epoch 7 (loss nan), at the paper's settings" in md
+    )
     assert main(command) == 0  # a rerun does not retrain it
     (out / "models" / "dataset1" / "pmnn.pt").unlink()
     capsys.readouterr()
