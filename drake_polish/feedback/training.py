@@ -125,11 +125,15 @@ ERROR_MEASURE = (
 
 
 class TrainingDiverged(FloatingPointError):
-    """The loss became non-finite: `epoch` (1-based) is the first epoch whose loss was."""
+    """The loss became non-finite: `epoch` (1-based) is the first epoch whose loss was. Both
+    are its args, so it survives the pickle from a pool or Dask worker to the driver."""
 
     def __init__(self, message: str, epoch: int):
-        super().__init__(message)
+        super().__init__(message, int(epoch))
         self.epoch = int(epoch)
+
+    def __str__(self) -> str:
+        return str(self.args[0])
 
 
 def check_episodes(episodes, source="episodes") -> None:

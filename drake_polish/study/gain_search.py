@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_polish.errors import InputError
+from drake_polish.feedback.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
 from drake_polish.feedback.dagger import rollout_finished
 from drake_polish.feedback.gain_search import (
     N_GAINS,
@@ -50,6 +51,7 @@ from drake_polish.feedback.gain_search import (
     search_cost,
     with_output_gain,
 )
+from drake_polish.feedback.inference import numpy_from_torch
 from drake_polish.feedback.pi2 import draw_samples, pi2_cma_update
 from drake_polish.feedback.training import split_episodes
 from drake_polish.fileio import read_json, write_json, write_text
@@ -106,9 +108,6 @@ class GainRolloutJob:
 def gain_rollout_one(job: GainRolloutJob) -> float:
     """The paper's model with its output gained, in closed loop in the episode's
     environment; returns the pass's force RMSE [N]."""
-    from drake_polish.feedback.checkpoint import load_checkpoint
-    from drake_polish.feedback.inference import numpy_from_torch
-
     model = numpy_from_torch(with_output_gain(load_checkpoint(job.model), np.asarray(job.gain)))
     return rollout_model(job.episode, model, job.out)
 
@@ -211,8 +210,6 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
     states = {a: search_states(config, L, a, train, I) for a in config.archs}
 
     # The choice, on validation only; then every theta_j's checkpoint and held-out passes.
-    from drake_polish.feedback.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
-
     selection, evals = {}, []
     for arch in config.archs:
         rows = []

@@ -311,12 +311,14 @@ def _project_exception_classes() -> set[str]:
 
 def _pickle_cases():
     from drake_polish.bench.figures import Unavailable
+    from drake_polish.feedback.training import TrainingDiverged
 
     noted = InputError("/data/episode_0001.npz", "non-finite values", key="dF")
     noted.add_note("while loading the training set")
     return {
         "InputError": [InputError("/skills/s/skill.json", "no such file"), InputError(None, "no episodes"), noted],
         "Unavailable": [Unavailable("analysis/x.py not found")],
+        "TrainingDiverged": [TrainingDiverged("training diverged at epoch 3 (loss nan)", 3)],
     }
 
 
