@@ -279,14 +279,15 @@ def closed_loop_section(studies: list[Path]) -> list[str]:
                 f"| {_f(kept['held_out_force_rmse_n'])} / {_f(kept['held_out_force_rmse_first_half_n'])} "
                 f"| {a['kept']} | {kept['rollouts_used']} |"
             )
-        b = t.get("baselines") or {}
-        if b:
-            L.append(
-                "\nOn the same environments: "
-                + ", ".join(f"{k} {v['force_rmse_n']:.2f} N" for k, v in b.items())
-                + ".\n"
-            )
+        L += _baselines_line(t)
     return L
+
+
+def _baselines_line(table: dict) -> list[str]:
+    b = table.get("baselines") or {}
+    if not b:
+        return []
+    return ["\nOn the same environments: " + ", ".join(f"{k} {v['force_rmse_n']:.2f} N" for k, v in b.items()) + ".\n"]
 
 
 GAIN_HEADER = "## Learning in the loop: the loop gain"
@@ -307,7 +308,7 @@ def gain_search_section(studies: list[Path]) -> list[str]:
         tables.append(t)
         c, e = t["config"], t["environments"]
         L += [
-            f"`drake-polish gain-search --run {t['run']} --out {study} --iterations {c['search']['iterations']} "
+            f"`drake-polish gain-search --run runs/{t['run']} --out {study} --iterations {c['search']['iterations']} "
             f"--samples {c['search']['samples']}"
             + (f" --episodes {c['episodes']}" if c.get("episodes") else "")
             + f" --seed {c['seed']}` ({c['dataset']}, {len(e['train'])} training and {len(e['val'])} validation "
@@ -322,13 +323,12 @@ def gain_search_section(studies: list[Path]) -> list[str]:
                 f"| {_f(kept['held_out_force_rmse_n'])} / {_f(kept['held_out_force_rmse_first_half_n'])} "
                 f"| {a['kept']} | {', '.join(f'{g:.2f}' for g in kept['gains'])} | {kept['rollouts_used']} |"
             )
-        b = t.get("baselines") or {}
-        if b:
-            L.append(
-                "\nOn the same environments: "
-                + ", ".join(f"{k} {v['force_rmse_n']:.2f} N" for k, v in b.items())
-                + ".\n"
-            )
+        L += _baselines_line(t)
+    first = Path(studies[0]).name
+    L.append(
+        f"Learning curves of the first (`cp {studies[0]}/gain_search.png docs/{first}.png`):\n\n"
+        f"![held-out force RMSE against the closed-loop rollouts used]({first}.png)\n"
+    )
     if len(tables) > 1:
         L += [
             f"Over the {len(tables)} studies above (training seeds {', '.join(str(t['config']['seed']) for t in tables)}): "
