@@ -329,15 +329,21 @@ def gain_search_section(studies: list[Path]) -> list[str]:
         f"Learning curves of the first (`cp {studies[0]}/gain_search.png docs/{first}.png`):\n\n"
         f"![held-out force RMSE against the closed-loop rollouts used]({first}.png)\n"
     )
-    if len(tables) > 1:
+    groups: dict = {}  # the studies of one run, dataset and size: training seeds
+    for t in tables:
+        groups.setdefault((t["run"], t["config"]["dataset"], t["config"].get("episodes")), []).append(t)
+    for (run, dataset, episodes), group in groups.items():
+        if len(group) < 2:
+            continue
+        archs = [a for a in group[0]["archs"] if all(a in t["archs"] for t in group)]
         L += [
-            f"Over the {len(tables)} studies above (training seeds {', '.join(str(t['config']['seed']) for t in tables)}): "
-            "held-out force RMSE [N], mean [min, max].\n",
+            f"Over the {len(group)} studies above on runs/{run} ({dataset}, {episodes or 'all'} episodes; training "
+            f"seeds {', '.join(str(t['config']['seed']) for t in group)}): held-out force RMSE [N], mean [min, max].\n",
             "| arch | paper's training | loop gain, kept | loop gain, kept, first half |",
             "|---|---|---|---|",
         ]
-        for arch in tables[0]["archs"]:
-            rows = [t["archs"][arch] for t in tables]
+        for arch in archs:
+            rows = [t["archs"][arch] for t in group]
             paper = [a["iterations"][0]["held_out_force_rmse_n"] for a in rows]
             kept = [a["force_rmse_n"] for a in rows]
             half = [a["force_rmse_first_half_n"] for a in rows]
