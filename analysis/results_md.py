@@ -311,6 +311,8 @@ def gain_search_section(studies: list[Path]) -> list[str]:
             f"`drake-polish gain-search --run runs/{t['run']} --out {study} --iterations {c['search']['iterations']} "
             f"--samples {c['search']['samples']}"
             + (f" --episodes {c['episodes']}" if c.get("episodes") else "")
+            + (f" --epochs {c['epochs']}" if c.get("epochs") else "")
+            + (f" --archs {' '.join(c['archs'])}" if 0 < len(c.get("archs") or ()) < 3 else "")
             + f" --seed {c['seed']}` ({c['dataset']}, {len(e['train'])} training and {len(e['val'])} validation "
             "environments): held-out force RMSE [N], whole pass / first half.\n",
             "| arch | paper's training (iteration 0) | loop gain, kept iteration | kept | gains x, y, z | rollouts used |",
