@@ -92,7 +92,10 @@ def test_the_gain_search_section_per_seed_and_over_seeds(tmp_path):
     text = page.read_text()
     assert text.startswith("# Measured results\n\n## Curved workpieces\n\nkept\n")
     assert "| linear | 1.50 / 1.60 | 0.40 / 0.50 | 1 | 2.00, 3.00, 9.50 | 40 |" in text
-    assert "| linear | 1.50 [1.50, 1.50] | 0.50 [0.40, 0.60] | 0.50 [0.50, 0.50] |" in text and "on runs/scaling (dataset1, 8 episodes; training seeds 0, 1)" in text
+    assert (
+        "| linear | 1.50 [1.50, 1.50] | 0.50 [0.40, 0.60] | 0.50 [0.50, 0.50] |" in text
+        and "on runs/scaling (dataset1, 8 episodes; training seeds 0, 1)" in text
+    )
     assert "--seed 1` (dataset1, 2 training and 1 validation environments)" in text
     r = _run("--gain-search", tmp_path / "nothing", "--out", page)
     assert r.returncode == 2 and "gain_search.json" in r.stderr
