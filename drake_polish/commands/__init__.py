@@ -8,6 +8,7 @@ from pathlib import Path
 
 from drake_polish.errors import InputError
 from drake_polish.scenario import NOMINAL_SCENARIO, Scenario, load_scenario
+from drake_polish.study.tasks import Backend
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,6 +62,18 @@ def add_closed_loop_study_arguments(parser: argparse.ArgumentParser, iterations_
     parser.add_argument("--epochs", type=int, default=0, help="epochs per training (default: the run's)")
     parser.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
     add_scheduler_argument(parser)
+
+
+def run_closed_loop_study(args: argparse.Namespace, config, run_study, page: str) -> int:
+    """The rest of a closed-loop study's command: --archs into `config`, its check, the
+    study into --out on the chosen back end, then its page (OUT/`page`) printed."""
+    if args.archs:
+        config.archs = list(args.archs)
+    config.validate("command line")
+    out = output_directory(args.out)
+    run_study(args.run, out, config, Backend(args.workers, args.scheduler))
+    print((out / page).read_text(), end="")
+    return 0
 
 
 def scenario_from_args(args: argparse.Namespace) -> Scenario:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from drake_polish.commands import add_closed_loop_study_arguments, output_directory
+from drake_polish.commands import add_closed_loop_study_arguments, run_closed_loop_study
 
 HELP = "train the feedback models on their own closed-loop rollouts (DAgger); evaluate on held-out environments"
 
@@ -26,7 +26,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from drake_polish.study.dagger import DaggerConfig, run_dagger
-    from drake_polish.study.tasks import Backend
 
     config = DaggerConfig(
         iterations=args.iterations,
@@ -36,10 +35,4 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         epochs=args.epochs,
     )
-    if args.archs:
-        config.archs = list(args.archs)
-    config.validate("command line")
-    out = output_directory(args.out)
-    run_dagger(args.run, out, config, Backend(args.workers, args.scheduler))
-    print((out / "dagger.md").read_text(), end="")
-    return 0
+    return run_closed_loop_study(args, config, run_dagger, "dagger.md")

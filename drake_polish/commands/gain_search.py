@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from drake_polish.commands import add_closed_loop_study_arguments, output_directory
+from drake_polish.commands import add_closed_loop_study_arguments, run_closed_loop_study
 
 HELP = "learn the feedback models' loop gain in closed loop (PI2 over their output gains); evaluate on held-out environments"
 
@@ -24,7 +24,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from drake_polish.feedback.gain_search import GainSearchConfig
     from drake_polish.study.gain_search import GainStudyConfig, run_gain_search
-    from drake_polish.study.tasks import Backend
 
     config = GainStudyConfig(
         search=GainSearchConfig(iterations=args.iterations, samples=args.samples, seed=args.seed),
@@ -33,10 +32,4 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         epochs=args.epochs,
     )
-    if args.archs:
-        config.archs = list(args.archs)
-    config.validate("command line")
-    out = output_directory(args.out)
-    run_gain_search(args.run, out, config, Backend(args.workers, args.scheduler))
-    print((out / "gain_search.md").read_text(), end="")
-    return 0
+    return run_closed_loop_study(args, config, run_gain_search, "gain_search.md")

@@ -520,16 +520,32 @@ def study_table(config, run, envs, selection, train, val, held_out) -> dict:
 def dagger_markdown(table: dict) -> str:
     e = table["environments"]
     c = table["config"]
-    L = [
+    head = [
         f"# DAgger of the feedback models on {table['run']} ({c['dataset']}, labels: {c['labels']})",
         "",
         f"{len(e['train'])} training and {len(e['val'])} validation environments; held out: {', '.join(e['held_out'])}.",
         "Force RMSE [N], means over environments; iteration 0 is the paper's training. The kept iteration",
         "(lowest on validation) is the controller `<arch>_dagger`.",
         "",
-        "| arch | iteration | rollouts used | train envs | validation envs | held out | held out, first half |",
-        "|---|---|---|---|---|---|---|",
     ]
+    columns = [("train envs", "train_force_rmse_n"), ("validation envs", "val_force_rmse_n")]
+    return study_markdown(table, head, columns)
+
+
+# The held-out end of every closed-loop study's table: (header, row key).
+STUDY_COLUMNS = [
+    ("held out", "held_out_force_rmse_n"),
+    ("held out, first half", "held_out_force_rmse_first_half_n"),
+]
+
+
+def study_markdown(table: dict, head: list[str], columns: list, gains: bool = False) -> str:
+    """A closed-loop study's page: `head`, then a row per arch and iteration (the kept one
+    marked): iteration, [its gains,] rollouts used, `columns` ((header, row key) of force
+    RMSEs), then STUDY_COLUMNS; then the run's own controllers."""
+    columns = list(columns) + STUDY_COLUMNS
+    names = ["arch", "iteration"] + (["gains x, y, z"] if gains else []) + ["rollouts used"] + [h for h, _ in columns]
+    L = head + ["| " + " | ".join(names) + " |", "|" + "---|" * len(names)]
 
     def f(row, key):
         v = row.get(key)
@@ -537,12 +553,10 @@ def dagger_markdown(table: dict) -> str:
 
     for arch, a in table["archs"].items():
         for row in a["iterations"]:
-            mark = " (kept)" if row["iteration"] == a["kept"] else ""
-            L.append(
-                f"| {arch} | {row['iteration']}{mark} | {row['rollouts_used']} | {f(row, 'train_force_rmse_n')} | "
-                f"{f(row, 'val_force_rmse_n')} | {f(row, 'held_out_force_rmse_n')} | "
-                f"{f(row, 'held_out_force_rmse_first_half_n')} |"
-            )
+            cells = [arch, f"{row['iteration']}{' (kept)' if row['iteration'] == a['kept'] else ''}"]
+            cells += [", ".join(f"{g:.2f}" for g in row["gains"])] if gains else []
+            cells += [str(row["rollouts_used"])] + [f(row, key) for _, key in columns]
+            L.append("| " + " | ".join(cells) + " |")
     return "\n".join(L + baselines_lines(table)) + "\n"
 
 

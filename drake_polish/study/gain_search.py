@@ -57,13 +57,13 @@ from drake_polish.feedback.training import split_episodes
 from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.study.dagger import (
     TrainIterationJob,
-    baselines_lines,
     copy_if_changed,
     dagger_figure,
     open_study,
     publish_controllers,
     rollout_model,
     run_study_tasks,
+    study_markdown,
     study_table,
     train_iteration,
 )
@@ -284,7 +284,7 @@ def gain_search_table(config, out, run, envs, selection, train, val) -> dict:
 
 def gain_search_markdown(table: dict) -> str:
     e, c = table["environments"], table["config"]
-    L = [
+    head = [
         f"# The feedback models' loop gain, searched in closed loop on {table['run']} ({c['dataset']})",
         "",
         f"{len(e['train'])} training and {len(e['val'])} validation environments; held out: {', '.join(e['held_out'])}.",
@@ -292,22 +292,10 @@ def gain_search_markdown(table: dict) -> str:
         "Force RMSE [N], means over environments; train: the iteration's samples (their mean squared error, and",
         "the best sample's); the kept iteration (lowest on validation) is the controller `<arch>_pi2_gain`.",
         "",
-        "| arch | iteration | gains x, y, z | rollouts used | train samples | train best | validation | held out | held out, first half |",
-        "|---|---|---|---|---|---|---|---|---|",
     ]
-
-    def f(row, key):
-        v = row.get(key)
-        return "-" if v is None else f"{v:.3f}"
-
-    for arch, a in table["archs"].items():
-        for row in a["iterations"]:
-            mark = " (kept)" if row["iteration"] == a["kept"] else ""
-            gains = ", ".join(f"{g:.2f}" for g in row["gains"])
-            L.append(
-                f"| {arch} | {row['iteration']}{mark} | {gains} | {row['rollouts_used']} | "
-                f"{f(row, 'train_samples_force_rmse_n')} | {f(row, 'train_best_force_rmse_n')} | "
-                f"{f(row, 'val_force_rmse_n')} | {f(row, 'held_out_force_rmse_n')} | "
-                f"{f(row, 'held_out_force_rmse_first_half_n')} |"
-            )
-    return "\n".join(L + baselines_lines(table)) + "\n"
+    columns = [
+        ("train samples", "train_samples_force_rmse_n"),
+        ("train best", "train_best_force_rmse_n"),
+        ("validation", "val_force_rmse_n"),
+    ]
+    return study_markdown(table, head, columns, gains=True)

@@ -123,28 +123,25 @@ def _float_array(values, path, key) -> np.ndarray:
     return a
 
 
-def training_curves(run_dir: str | os.PathLike) -> dict:
-    """{dataset: {arch: history}} for every history present (PMNN, PMDRNN, linear)."""
-    layout = RunLayout(run_dir)
+def _per_model(run_dir, path_of, read) -> dict:
+    """{dataset: {arch: read(path)}} for every model whose file path_of(layout)(dataset, arch) is there."""
+    where = path_of(RunLayout(run_dir))
     out: dict = {}
     for dataset in DATASETS:
         for arch in ARCHS:
-            path = layout.history(dataset, arch)
-            if path.is_file():
-                out.setdefault(dataset, {})[arch] = read_history(path)
+            if where(dataset, arch).is_file():
+                out.setdefault(dataset, {})[arch] = read(where(dataset, arch))
     return out
+
+
+def training_curves(run_dir: str | os.PathLike) -> dict:
+    """{dataset: {arch: history}} for every history present (PMNN, PMDRNN, linear)."""
+    return _per_model(run_dir, lambda layout: layout.history, read_history)
 
 
 def diverged_trainings(run_dir: str | os.PathLike) -> dict:
     """{dataset: {arch: {"epoch", "error"}}} of the trainings recorded as diverged (no model)."""
-    layout = RunLayout(run_dir)
-    out: dict = {}
-    for dataset in DATASETS:
-        for arch in ARCHS:
-            path = layout.diverged(dataset, arch)
-            if path.is_file():
-                out.setdefault(dataset, {})[arch] = read_json(path)
-    return out
+    return _per_model(run_dir, lambda layout: layout.diverged, read_json)
 
 
 def training_errors(run_dir: str | os.PathLike) -> dict:
