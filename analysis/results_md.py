@@ -291,14 +291,16 @@ def _baselines_line(table: dict) -> list[str]:
 
 
 GAIN_HEADER = "## Learning in the loop: the loop gain"
+LOOP_PI_HEADER = "## Learning in the loop: the loop PI"
 DAGGER_HEADER = "## Learning in the loop: DAgger"
 
 
-def gain_search_section(studies: list[Path]) -> list[str]:
-    """`drake-polish gain-search` studies (DIR/gain_search.json): per arch the paper's model
-    (iteration 0) and the kept gains on the held-out environments; with several studies of
-    one size (training seeds), the mean [min, max] over them too."""
-    L = [f"{GAIN_HEADER}\n"]
+def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[str]:
+    """`drake-polish gain-search [--integral]` studies (DIR/gain_search.json): per arch the
+    paper's model (iteration 0) and the kept gains (and integral rates) on the held-out
+    environments; with several studies of one size (training seeds), the mean [min, max]
+    over them too."""
+    L = [f"{header}\n"]
     tables = []
     for study in studies:
         path = study / "gain_search.json"
@@ -307,23 +309,29 @@ def gain_search_section(studies: list[Path]) -> list[str]:
         t = read_json(path)
         tables.append(t)
         c, e = t["config"], t["environments"]
+        integral = t.get("method") == "pi2_pi"
+        label = "loop PI" if integral else "loop gain"
         L += [
             f"`drake-polish gain-search --run runs/{t['run']} --out {study} --iterations {c['search']['iterations']} "
             f"--samples {c['search']['samples']}"
+            + (" --integral" if integral else "")
             + (f" --episodes {c['episodes']}" if c.get("episodes") else "")
             + (f" --epochs {c['epochs']}" if c.get("epochs") else "")
             + (f" --archs {' '.join(c['archs'])}" if 0 < len(c.get("archs") or ()) < 3 else "")
             + f" --seed {c['seed']}` ({c['dataset']}, {len(e['train'])} training and {len(e['val'])} validation "
             "environments): held-out force RMSE [N], whole pass / first half.\n",
-            "| arch | paper's training (iteration 0) | loop gain, kept iteration | kept | gains x, y, z | rollouts used |",
-            "|---|---|---|---|---|---|",
+            f"| arch | paper's training (iteration 0) | {label}, kept iteration | kept | gains x, y, z | "
+            + ("integral rates x, y, z [1/s] | " if integral else "")
+            + "rollouts used |",
+            "|---|---|---|---|---|---|" + ("---|" if integral else ""),
         ]
         for arch, a in t["archs"].items():
             first, kept = a["iterations"][0], a["iterations"][a["kept"]]
+            rates = f" {', '.join(f'{k:.2f}' for k in kept['integral_rates_per_s'])} |" if integral else ""
             L.append(
                 f"| {arch} | {_f(first['held_out_force_rmse_n'])} / {_f(first['held_out_force_rmse_first_half_n'])} "
                 f"| {_f(kept['held_out_force_rmse_n'])} / {_f(kept['held_out_force_rmse_first_half_n'])} "
-                f"| {a['kept']} | {', '.join(f'{g:.2f}' for g in kept['gains'])} | {kept['rollouts_used']} |"
+                f"| {a['kept']} | {', '.join(f'{g:.2f}' for g in kept['gains'])} |{rates} {kept['rollouts_used']} |"
             )
         L += _baselines_line(t)
     first = Path(studies[0]).name
@@ -341,7 +349,7 @@ def gain_search_section(studies: list[Path]) -> list[str]:
         L += [
             f"Over the {len(group)} studies above on runs/{run} ({dataset}, {episodes or 'all'} episodes; training "
             f"seeds {', '.join(str(t['config']['seed']) for t in group)}): held-out force RMSE [N], mean [min, max].\n",
-            "| arch | paper's training | loop gain, kept | loop gain, kept, first half |",
+            f"| arch | paper's training | {label}, kept | {label}, kept, first half |",
             "|---|---|---|---|",
         ]
         for arch in archs:
@@ -421,6 +429,7 @@ def page(
     scaling: Path | None = None,
     dagger: tuple = (),
     gain_search: tuple = (),
+    loop_pi: tuple = (),
     curved_passes: Path | None = None,
     curved: Path | None = None,
     curved_ilc: Path | None = None,
@@ -431,6 +440,7 @@ def page(
     cmd += f" --scaling {scaling}" if scaling else ""
     cmd += "".join(f" --dagger {d}" for d in dagger)
     cmd += (" --gain-search " + " ".join(str(d) for d in gain_search)) if gain_search else ""
+    cmd += (" --loop-pi " + " ".join(str(d) for d in loop_pi)) if loop_pi else ""
     cmd += f" --curved-passes {curved_passes}" if curved_passes else ""
     cmd += f" --curved {curved}" if curved else ""
     cmd += f" --curved-ilc {curved_ilc}" if curved_ilc else ""
@@ -472,6 +482,8 @@ def page(
         L += closed_loop_section(list(dagger))
     if gain_search:
         L += gain_search_section(list(gain_search))
+    if loop_pi:
+        L += gain_search_section(list(loop_pi), LOOP_PI_HEADER)
     if curved_passes is not None or curved is not None or curved_ilc is not None:
         L += curved_section(curved_passes, curved, curved_ilc)
     return "\n".join(L) + "\n"
@@ -490,6 +502,9 @@ def main(argv=None) -> int:
     p.add_argument(
         "--gain-search", type=Path, nargs="+", default=(), help="drake-polish gain-search directories (seeds)"
     )
+    p.add_argument(
+        "--loop-pi", type=Path, nargs="+", default=(), help="drake-polish gain-search --integral directories (seeds)"
+    )
     p.add_argument("--curved-passes", type=Path, default=None, help="experiments/curved_passes.py's passes.json")
     p.add_argument("--curved", type=Path, default=None, help="the quick reproduction on curved_convex.yaml")
     p.add_argument("--curved-ilc", type=Path, default=None, help="`drake-polish ilc --run` on it: the OUT directory")
@@ -497,7 +512,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     runs = {k: v for k, v in (("quick", args.quick), ("full", args.full)) if v is not None}
     curved = (args.curved_passes, args.curved, args.curved_ilc)
-    if not runs and (any(curved) or args.scaling or args.dagger or args.gain_search):
+    if not runs and (any(curved) or args.scaling or args.dagger or args.gain_search or args.loop_pi):
         # Those sections alone, in place in an existing page (the other runs' kept as they are).
         if not args.out.is_file():
             raise InputError(args.out, "no page to update: give --quick/--full to write one")
@@ -508,6 +523,8 @@ def main(argv=None) -> int:
             text = replace_section(text, DAGGER_HEADER, closed_loop_section(list(args.dagger)))
         if args.gain_search:
             text = replace_section(text, GAIN_HEADER, gain_search_section(list(args.gain_search)))
+        if args.loop_pi:
+            text = replace_section(text, LOOP_PI_HEADER, gain_search_section(list(args.loop_pi), LOOP_PI_HEADER))
         if any(curved):
             text = replace_section(text, CURVED_HEADER, curved_section(*curved))
         write_text(args.out, text)
@@ -516,11 +533,21 @@ def main(argv=None) -> int:
     if not runs:
         raise InputError(
             "--quick/--full",
-            "give at least one run directory (or only --scaling, --dagger, --gain-search, --curved-passes, --curved, --curved-ilc)",
+            "give at least one run directory (or only --scaling, --dagger, --gain-search, --loop-pi, --curved-passes, "
+            "--curved, --curved-ilc)",
         )
     write_text(
         args.out,
-        page(runs, args.sweep, args.realistic_full, args.scaling, tuple(args.dagger), tuple(args.gain_search), *curved),
+        page(
+            runs,
+            args.sweep,
+            args.realistic_full,
+            args.scaling,
+            tuple(args.dagger),
+            tuple(args.gain_search),
+            tuple(args.loop_pi),
+            *curved,
+        ),
     )
     print(args.out)
     return 0

@@ -1,7 +1,8 @@
 """drake-polish gain-search: the feedback models' loop gain learned in closed loop on a run's
 training environments (study/gain_search.py): PI2 over the log output gains of the paper's
-model, each sample rolled out in every training environment; keeps the gains best on the
-validation environments as `<arch>_pi2_gain` (DIR/<arch>_pi2_gain.pt, loadable by
+model (with --integral also the rates of integral action on its output), each sample rolled
+out in every training environment; keeps the best on the validation environments as
+`<arch>_pi2_gain` (`<arch>_pi2_pi` with --integral; DIR/<arch>_<method>.pt, loadable by
 `simulate --feedback`) and only then evaluates on the run's held-out environments. Writes
 DIR/gain_search.{json,md,png}; re-running resumes."""
 
@@ -17,7 +18,15 @@ HELP = "learn the feedback models' loop gain in closed loop (PI2 over their outp
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_closed_loop_study_arguments(parser, "PI2 iterations (default 3)")
     parser.add_argument(
-        "--samples", type=int, default=6, help="gains sampled per iteration, drawn per --seed (default 6)"
+        "--samples",
+        type=int,
+        default=None,
+        help="thetas sampled per iteration, drawn per --seed (default twice the dimension: 6, 12 with --integral)",
+    )
+    parser.add_argument(
+        "--integral",
+        action="store_true",
+        help="also learn integral action on the model's output (3 rates, 1/s): the method pi2_pi",
     )
 
 
@@ -25,8 +34,10 @@ def run(args: argparse.Namespace) -> int:
     from drake_polish.feedback.gain_search import GainSearchConfig
     from drake_polish.study.gain_search import GainStudyConfig, run_gain_search
 
+    search = GainSearchConfig(iterations=args.iterations, seed=args.seed, integral=args.integral)
+    search.samples = 2 * search.dimension if args.samples is None else args.samples
     config = GainStudyConfig(
-        search=GainSearchConfig(iterations=args.iterations, samples=args.samples, seed=args.seed),
+        search=search,
         dataset=args.dataset,
         episodes=args.episodes,
         seed=args.seed,

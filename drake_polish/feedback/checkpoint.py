@@ -9,7 +9,10 @@ of the file, never code. The JSON metadata says what the tensors are:
                "state_size", "n_parameters"},
      "phase": {"n_basis": M, "alpha_s": alpha_s, "kernels": "PhaseKernels.evenly_in_time"},
      "normalization": {"dF_mean": [6], "dF_std": [6], "C_scale": [3]},
-     "package_version", "torch_version", "dtype", "training": {...} (config, errors, split)}
+     "package_version", "torch_version", "dtype", "training": {...} (config, errors, split),
+     "output_integral": {"rate_per_s": [3], "period_s"}  (only a model with integral action on
+                        its output, feedback/gain_search.py; the loop's model is then
+                        inference.NumpyOutputIntegral around the network)}
 
 A missing, unreadable, foreign or mismatched file raises InputError naming it. Files written
 before FeedbackConfig.recurrence existed have no "recurrence" key: they load as "full" (the
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 from pathlib import Path
 
@@ -61,7 +65,23 @@ def model_metadata(model: FeedbackModel, training: dict | None = None) -> dict:
         "torch_version": torch.__version__,
         "dtype": str(model.dtype).removeprefix("torch."),
         "training": training or {},
+        **({"output_integral": model.output_integral} if getattr(model, "output_integral", None) else {}),
     }
+
+
+def check_output_integral(path, value) -> dict:
+    """meta["output_integral"] as {"rate_per_s": [3 finite], "period_s": > 0}, or InputError."""
+    key = "meta.output_integral"
+    if not isinstance(value, dict) or set(value) != {"rate_per_s", "period_s"}:
+        raise InputError(path, f"must be {{rate_per_s, period_s}}, got {value!r}", key=key)
+    try:
+        rate = [float(r) for r in value["rate_per_s"]]
+        period = float(value["period_s"])
+    except (TypeError, ValueError):
+        raise InputError(path, f"rate_per_s must be 3 numbers and period_s a number, got {value!r}", key=key) from None
+    if len(rate) != N_OUTPUT or not all(math.isfinite(r) for r in rate) or not (math.isfinite(period) and period > 0):
+        raise InputError(path, f"rate_per_s must be 3 finite numbers and period_s > 0, got {value!r}", key=key)
+    return {"rate_per_s": rate, "period_s": period}
 
 
 # Wall-clock timings are left out of a model file (they stay in the training history), so
@@ -149,4 +169,6 @@ def load_checkpoint(path: str | os.PathLike, arch: str | None = None) -> Feedbac
         ) from None
     model.eval()
     model.meta = meta
+    if "output_integral" in meta:
+        model.output_integral = check_output_integral(path, meta["output_integral"])
     return model

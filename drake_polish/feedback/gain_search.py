@@ -18,6 +18,17 @@ For the PMDRNN the gain acts after the network, which still reads its own output
 that, so a gained model is an ordinary checkpoint (`with_output_gain`), which `simulate
 --feedback` loads. For PMNN the same; the linear map's rows K are scaled.
 
+With integral action (GainSearchConfig.integral, the method `pi2_pi`), 3 more parameters:
+the rates k (1/s) of an integrator on the gained output,
+
+    C_t = G M_t + diag(k) sum_{i<=t} G M_i dt        G = diag(exp(theta[:3])), k = theta[3:]
+
+Why: the linear map with its learned gain tracked the held-out environments at 0.46 N with a
+steady mean error of -0.3 N, what proportional action leaves and integral action removes
+(docs/experiments.md Part F). k is searched in 1/s, not in log, so that iteration 0 (k = 0)
+is the paper's model; samples below 0 are clipped to 0. The integrator acts outside the
+model (inference.NumpyOutputIntegral; the checkpoint's meta "output_integral").
+
 The cost of a gain is the mean over the training environments of each pass's squared force
 RMSE (N^2, metrics.force_rmse_n: the mean squared normal-force error); a pass the watchdog
 stopped keeps its retracted, forceless samples, which count. The update is PI2-CMA with the KL bound
@@ -52,6 +63,13 @@ class GainSearchConfig:
     cov_rate: float = 0.5  # as Pi2Config's
     max_log_gain: float = 4.0  # |theta| clipped here (x55): beyond, the loop is far past any useful gain
     seed: int = 0
+    # Integral action (the method pi2_pi): 3 rates k (1/s) searched beside the log gains,
+    # from 0 with a std of 0.5 /s (an integral time of ~2 s: twice the DMP's own lag
+    # tau / sqrt(alpha beta) = 1.04 s, where a PI around a critically damped lag keeps its
+    # phase margin), clipped to [0, max_integral_rate].
+    integral: bool = False
+    integral_sigma: float = 0.5  # 1/s
+    max_integral_rate: float = 5.0  # 1/s
 
     def validate(self, source="gain search config") -> None:
         def check(ok, key, problem):
@@ -65,19 +83,46 @@ class GainSearchConfig:
         check(0 < self.cov_rate <= 1, "cov_rate", "must be in (0, 1]")
         check(self.max_log_gain > 0, "max_log_gain", "must be > 0")
         check(int(self.seed) >= 0, "seed", "must be >= 0")
+        check(self.integral_sigma > 0, "integral_sigma", "must be > 0")
+        check(self.max_integral_rate > 0, "max_integral_rate", "must be > 0")
+
+    @property
+    def method(self) -> str:
+        """The controllers' suffix: <arch>_pi2_gain, or <arch>_pi2_pi with integral action."""
+        return "pi2_pi" if self.integral else "pi2_gain"
+
+    @property
+    def dimension(self) -> int:
+        return 2 * N_GAINS if self.integral else N_GAINS
+
+    def initial(self) -> tuple[np.ndarray, np.ndarray]:
+        """(theta_0, Sigma_0): the paper's model (gains 1, rates 0) and the exploration."""
+        var = [self.sigma**2] * N_GAINS + ([self.integral_sigma**2] * N_GAINS if self.integral else [])
+        return np.zeros(self.dimension), np.diag(var)
 
 
 def gains_of(theta) -> np.ndarray:
-    """(3,) the output gains exp(theta)."""
+    """(3,) the output gains exp(theta[:3]) (theta (3,) or, with integral rates, (6,))."""
     theta = np.asarray(theta, dtype=float)
-    if theta.shape != (N_GAINS,):
-        raise ValueError(f"theta must be ({N_GAINS},), got {theta.shape}")
-    return np.exp(theta)
+    if theta.shape not in ((N_GAINS,), (2 * N_GAINS,)):
+        raise ValueError(f"theta must be ({N_GAINS},) or ({2 * N_GAINS},), got {theta.shape}")
+    return np.exp(theta[:N_GAINS])
+
+
+def rates_of(theta) -> np.ndarray:
+    """(3,) the integral rates theta[3:] (1/s), zeros for a gain-only theta."""
+    theta = np.asarray(theta, dtype=float)
+    gains_of(theta)  # the shape check
+    return theta[N_GAINS:].copy() if theta.shape[0] > N_GAINS else np.zeros(N_GAINS)
 
 
 def clip_log_gains(samples, config: GainSearchConfig) -> np.ndarray:
-    """Samples (K, 3) with every log gain within +-max_log_gain."""
-    return np.clip(np.asarray(samples, dtype=float), -config.max_log_gain, config.max_log_gain)
+    """Samples (K, dimension) with every log gain within +-max_log_gain and every integral
+    rate within [0, max_integral_rate]."""
+    out = np.array(samples, dtype=float)
+    out[:, :N_GAINS] = np.clip(out[:, :N_GAINS], -config.max_log_gain, config.max_log_gain)
+    out[:, N_GAINS:] = np.clip(out[:, N_GAINS:], 0.0, config.max_integral_rate)
+    return out
 
 
 def with_output_gain(model, gain):
@@ -97,6 +142,23 @@ def with_output_gain(model, gain):
         else:
             out.C_scale.mul_(scale)
     return out
+
+
+def with_output_integral(model, rate_per_s, period_s: float):
+    """A copy of the torch FeedbackModel `model` with integral action on its output at the
+    rates (3,) 1/s (inference.NumpyOutputIntegral, the checkpoint's "output_integral"); all
+    rates 0: the model itself, without an integrator."""
+    rate = np.asarray(rate_per_s, dtype=float)
+    if rate.shape != (N_GAINS,) or not np.all(np.isfinite(rate)) or np.any(rate < 0):
+        raise ValueError(f"rate_per_s must be 3 numbers >= 0, got {rate_per_s!r}")
+    out = copy.deepcopy(model)
+    out.output_integral = {"rate_per_s": rate.tolist(), "period_s": float(period_s)} if np.any(rate > 0) else None
+    return out
+
+
+def loop_model(model, theta, period_s: float):
+    """The torch model M with theta's output gains and (if any) integral rates."""
+    return with_output_integral(with_output_gain(model, gains_of(theta)), rates_of(theta), period_s)
 
 
 def search_cost(force_rmse_n) -> float:

@@ -177,15 +177,54 @@ class NumpyPMDRNN(NumpyFeedback):
 NUMPY_MODELS = {cls.arch: cls for cls in (NumpyLinear, NumpyPMNN, NumpyPMDRNN)}
 
 
+class NumpyOutputIntegral(NumpyFeedback):
+    """Integral action on a model's output M_t (feedback/gain_search.py's loop PI):
+
+        I_t = I_{t-1} + period_s M_t        C_t = M_t + diag(rate_per_s) I_t
+
+    state = [the model's own state, I (3)]. The model inside runs as it would alone (the
+    PMDRNN reads back its own outputs M_{t-1}, M_{t-2}, not C), so the wrapper changes what
+    the skill receives and nothing of the model. period_s is the update period the rates
+    were learned at (FeedbackCoupling refuses another). No anti-windup here: the coupling's
+    size and rate bounds and the force watchdog bound what a wound-up integral can do."""
+
+    def __init__(self, inner: NumpyFeedback, rate_per_s, period_s: float):
+        rate = np.asarray(rate_per_s, dtype=float)
+        if rate.shape != (3,) or not np.all(np.isfinite(rate)):
+            raise ValueError(f"rate_per_s must be 3 finite numbers, got {rate_per_s!r}")
+        if not period_s > 0:
+            raise ValueError(f"period_s must be > 0, got {period_s!r}")
+        self.inner, self.rate, self.period_s = inner, rate, float(period_s)
+        self.config, self.kernels, self.arch = inner.config, inner.kernels, inner.arch
+        self.state_size = inner.state_size + 3
+
+    def step(self, dF, s, u, state):
+        n = self.inner.state_size
+        state = np.asarray(state, dtype=float)
+        M, inner_state = self.inner.step(dF, s, u, state[..., :n])
+        integral = state[..., n:] + self.period_s * M
+        return M + self.rate * integral, np.concatenate([inner_state, integral], axis=-1)
+
+    def rollout(self, dF, s, u):
+        M = self.inner.rollout(dF, s, u)
+        return M + self.rate * (self.period_s * np.cumsum(M, axis=-2))
+
+
 def numpy_model(config: FeedbackConfig, params: dict) -> NumpyFeedback:
     """From a state_dict's arrays (names as in models.py)."""
     return NUMPY_MODELS[config.arch](config, params)
 
 
 def numpy_from_torch(model) -> NumpyFeedback:
-    """The numpy twin of a torch FeedbackModel (weights copied as float64)."""
+    """The numpy twin of a torch FeedbackModel (weights copied as float64), with the integral
+    action of its `output_integral` (checkpoint.py; {"rate_per_s", "period_s"}) if it has one:
+    the torch module's forward is the model alone, the loop's model is this."""
     params = {k: v.detach().cpu().double().numpy() for k, v in model.state_dict().items()}
-    return numpy_model(model.config, params)
+    twin = numpy_model(model.config, params)
+    integral = getattr(model, "output_integral", None)
+    if integral:
+        twin = NumpyOutputIntegral(twin, integral["rate_per_s"], integral["period_s"])
+    return twin
 
 
 def load_feedback(path: str | os.PathLike, arch: str | None = None) -> NumpyFeedback:

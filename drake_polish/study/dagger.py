@@ -441,11 +441,12 @@ def run_study_tasks(tasks, backend: Backend, desc: str, log, tag: str = "dagger"
     log(f"[{tag}] {desc}: {len(summary.completed)} tasks run, {summary.skipped} already there")
 
 
-def open_study(run, out, config, identity_file: str, what: str) -> tuple:
+def open_study(run, out, config, identity_file: str, what: str, settings: dict | None = None) -> tuple:
     """A closed-loop study's start on run RUN into OUT (config: its settings, with dataset,
     episodes and epochs): (run, out) resolved, the run's ReproduceConfig and scenario, the
     epochs, the dataset's episodes and the held-out environments; OUT/identity_file records
-    the settings, and a directory holding `what` of other settings is refused."""
+    the settings (`settings`, default the config's), and a directory holding `what` of other
+    settings is refused."""
     config.validate()
     run, out = Path(run).resolve(), Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -455,7 +456,11 @@ def open_study(run, out, config, identity_file: str, what: str) -> tuple:
     epochs = int(config.epochs) or rc.epochs
     episodes = dataset_episodes(run, config)
     envs = held_out_scenarios(run)
-    identity = {"config": to_jsonable(config), "episodes": [p.name for p in episodes], "epochs": epochs}
+    identity = {
+        "config": to_jsonable(config) if settings is None else settings,
+        "episodes": [p.name for p in episodes],
+        "epochs": epochs,
+    }
     path = out / identity_file
     if path.is_file() and read_json(path) != to_jsonable(identity):
         raise InputError(path, f"this directory holds {what} of other settings; use another --out")
@@ -541,10 +546,17 @@ STUDY_COLUMNS = [
 
 def study_markdown(table: dict, head: list[str], columns: list, gains: bool = False) -> str:
     """A closed-loop study's page: `head`, then a row per arch and iteration (the kept one
-    marked): iteration, [its gains,] rollouts used, `columns` ((header, row key) of force
+    marked): iteration, [its gains [and integral rates],] rollouts used, `columns` ((header, row key) of force
     RMSEs), then STUDY_COLUMNS; then the run's own controllers."""
     columns = list(columns) + STUDY_COLUMNS
-    names = ["arch", "iteration"] + (["gains x, y, z"] if gains else []) + ["rollouts used"] + [h for h, _ in columns]
+    rates = gains and any("integral_rates_per_s" in r for a in table["archs"].values() for r in a["iterations"])
+    names = (
+        ["arch", "iteration"]
+        + (["gains x, y, z"] if gains else [])
+        + (["integral rates x, y, z [1/s]"] if rates else [])
+        + ["rollouts used"]
+        + [h for h, _ in columns]
+    )
     L = head + ["| " + " | ".join(names) + " |", "|" + "---|" * len(names)]
 
     def f(row, key):
@@ -555,6 +567,7 @@ def study_markdown(table: dict, head: list[str], columns: list, gains: bool = Fa
         for row in a["iterations"]:
             cells = [arch, f"{row['iteration']}{' (kept)' if row['iteration'] == a['kept'] else ''}"]
             cells += [", ".join(f"{g:.2f}" for g in row["gains"])] if gains else []
+            cells += [", ".join(f"{k:.2f}" for k in row["integral_rates_per_s"])] if rates else []
             cells += [str(row["rollouts_used"])] + [f(row, key) for _, key in columns]
             L.append("| " + " | ".join(cells) + " |")
     return "\n".join(L + baselines_lines(table)) + "\n"

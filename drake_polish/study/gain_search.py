@@ -1,20 +1,21 @@
 """The loop gain of the feedback models, learned in closed loop on a run's training
-environments (feedback/gain_search.py holds the parameterisation, the update and the why).
+environments (feedback/gain_search.py holds the parameterisation, the update and the why);
+with --integral also the rates of integral action on their output (the method pi2_pi).
 
-    drake-polish gain-search --run RUN --out DIR [--iterations 3] [--samples 6]
+    drake-polish gain-search --run RUN --out DIR [--iterations 3] [--samples 6] [--integral]
 
 RUN is a reproduction's (or a scaling study's) directory: its skill, the first --episodes of
 one dataset and its held-out environments. The environments are split into training and
 validation by the paper's rule (whole episodes, the training seed). Per arch:
 
     the paper's model   trained on the training environments' open-loop pairs (the same job
-                        as DAgger's iteration 0), gain 1 (theta_0 = 0)
-    iteration j         `samples` log gains drawn around theta_j, each rolled out in every
+                        as DAgger's iteration 0), gain 1, rate 0 (theta_0 = 0)
+    iteration j         `samples` thetas (log gains [, rates]) drawn around theta_j, each rolled out in every
                         training environment; their mean squared force errors update
                         theta_j -> theta_{j+1} (PI2-CMA); each theta_j (j = 0..I) is rolled
                         out in the validation environments
 
-The kept theta (`<arch>_pi2_gain`) is the one lowest on validation (theta_0, the paper's
+The kept theta (`<arch>_<method>`, pi2_gain or pi2_pi) is the one lowest on validation (theta_0, the paper's
 model, among them); only then are the held-out environments touched: every theta_j once
 (the learning curve). Layout of OUT:
 
@@ -23,7 +24,7 @@ model, among them); only then are the held-out environments touched: every theta
     <arch>/iter_JJ/sample_KK/rollouts/episode_NNNN.{npz,json}   a sample on a training env
     <arch>/iter_JJ/mean/rollouts/episode_NNNN.{npz,json}        theta_j on a validation env
     <arch>/iter_JJ/mean/model.pt                    theta_j's checkpoint (written before the held-out passes)
-    <arch>_pi2_gain.pt                              the kept one
+    <arch>_<method>.pt                              the kept one
     eval/<env>/<arch>/iter_JJ/{log.npz,metrics.json}  the held-out curve
     gain_search.json, gain_search.md, gain_search.png
 
@@ -44,17 +45,17 @@ from drake_polish.errors import InputError
 from drake_polish.feedback.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
 from drake_polish.feedback.dagger import rollout_finished
 from drake_polish.feedback.gain_search import (
-    N_GAINS,
     GainSearchConfig,
     clip_log_gains,
     gains_of,
+    loop_model,
+    rates_of,
     search_cost,
-    with_output_gain,
 )
 from drake_polish.feedback.inference import numpy_from_torch
 from drake_polish.feedback.pi2 import draw_samples, pi2_cma_update
 from drake_polish.feedback.training import split_episodes
-from drake_polish.fileio import read_json, write_json, write_text
+from drake_polish.fileio import read_json, to_jsonable, write_json, write_text
 from drake_polish.study.dagger import (
     TrainIterationJob,
     copy_if_changed,
@@ -71,7 +72,7 @@ from drake_polish.study.jobs import EvalJob, evaluate_one, paper_training_config
 from drake_polish.study.layout import ARCHS, DATASETS, RunLayout
 from drake_polish.study.tasks import Backend, Task
 
-METHOD = "pi2_gain"
+METHODS = ("pi2_gain", "pi2_pi")  # GainSearchConfig.method: without, with integral action
 
 
 @dataclass
@@ -97,24 +98,38 @@ class GainStudyConfig:
         self.search.validate(source)
 
 
+INTEGRAL_KEYS = ("integral", "integral_sigma", "max_integral_rate")
+
+
+def study_settings(config: GainStudyConfig) -> dict:
+    """The settings a directory is held to: a gain-only search's are those of before the
+    integral existed (its keys left out), so that its directories still resume."""
+    settings = to_jsonable(config)
+    if not config.search.integral:
+        for key in INTEGRAL_KEYS:
+            settings["search"].pop(key)
+    return settings
+
+
 @dataclass(frozen=True)
 class GainRolloutJob:
     episode: str  # the open-loop episode whose environment the pass runs in
     model: str  # the paper's model (a checkpoint)
-    gain: tuple  # (3,) output gains
+    theta: tuple  # (3,) log output gains [+ (3,) integral rates, 1/s]
+    period_s: float  # the coupling's update period (the integral's dt)
     out: str  # the rollout's .npz
 
 
 def gain_rollout_one(job: GainRolloutJob) -> float:
-    """The paper's model with its output gained, in closed loop in the episode's
-    environment; returns the pass's force RMSE [N]."""
-    model = numpy_from_torch(with_output_gain(load_checkpoint(job.model), np.asarray(job.gain)))
+    """The paper's model with theta's output gains (and integral action), in closed loop in
+    the episode's environment; returns the pass's force RMSE [N]."""
+    model = numpy_from_torch(loop_model(load_checkpoint(job.model), np.asarray(job.theta), job.period_s))
     return rollout_model(job.episode, model, job.out)
 
 
 class _Layout:
-    def __init__(self, out: Path):
-        self.out = out
+    def __init__(self, out: Path, method: str):
+        self.out, self.method = out, method
 
     def paper(self, arch: str) -> Path:
         return self.out / arch / "paper" / "model.pt"
@@ -132,7 +147,7 @@ class _Layout:
         return self.out / "eval" / env / arch / f"iter_{j:02d}"
 
     def kept(self, arch: str) -> Path:
-        return self.out / f"{arch}_{METHOD}.pt"
+        return self.out / f"{arch}_{self.method}.pt"
 
 
 def _rmse(path: Path) -> float:
@@ -144,7 +159,7 @@ def search_states(config: GainStudyConfig, L: _Layout, arch: str, train: list[Pa
     costs and weights for j < upto, re-derived from the passes on disk (those iterations'
     must all be there)."""
     c = config.search
-    theta, Sigma = np.zeros(N_GAINS), c.sigma**2 * np.eye(N_GAINS)
+    theta, Sigma = c.initial()
     states = []
     for j in range(upto + 1):
         state = {"iteration": j, "theta": theta, "Sigma": Sigma}
@@ -160,7 +175,7 @@ def search_states(config: GainStudyConfig, L: _Layout, arch: str, train: list[Pa
     return states
 
 
-def iteration_tasks(config: GainStudyConfig, L: _Layout, j: int, thetas: dict, train, val) -> list[Task]:
+def iteration_tasks(config: GainStudyConfig, L: _Layout, j: int, thetas: dict, train, val, period_s) -> list[Task]:
     """Iteration j's passes of every arch: its samples on the training environments (none at
     j = I) and theta_j on the validation environments; at j = 0 also the paper's models."""
     tasks = []
@@ -172,23 +187,25 @@ def iteration_tasks(config: GainStudyConfig, L: _Layout, j: int, thetas: dict, t
             for k, th in enumerate(thetas[arch]["samples"]):
                 for e in train:
                     r = L.sample(arch, j, k, e)
-                    job = GainRolloutJob(str(e), str(paper), tuple(gains_of(th)), str(r))
+                    job = GainRolloutJob(str(e), str(paper), tuple(th.tolist()), period_s, str(r))
                     tasks.append(
                         Task(f"{arch} {j} sample {k} {e.stem}", gain_rollout_one, job, after, rollout_finished(r))
                     )
         for e in val:
             r = L.mean(arch, j, e)
-            job = GainRolloutJob(str(e), str(paper), tuple(gains_of(thetas[arch]["theta"])), str(r))
+            job = GainRolloutJob(str(e), str(paper), tuple(thetas[arch]["theta"].tolist()), period_s, str(r))
             tasks.append(Task(f"{arch} {j} mean {e.stem}", gain_rollout_one, job, after, rollout_finished(r)))
     return tasks
 
 
 def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=print) -> dict:
     """The whole study (resumed where it stopped); returns gain_search.json's dict."""
+    method = config.search.method
     run, out, rc, scenario, epochs, episodes, envs = open_study(
-        run, out, config, "gain_search_run.json", "a gain search"
+        run, out, config, "gain_search_run.json", "a gain search", settings=study_settings(config)
     )
-    L = _Layout(out)
+    L = _Layout(out, method)
+    period_s = 1.0 / scenario.skill.rate_hz  # the FeedbackCoupling's update period
     fraction = paper_training_config(scenario, config.archs[0], epochs, config.seed).validation_fraction
     train_idx, val_idx = split_episodes(len(episodes), fraction, config.seed)  # the paper's split
     train, val = [episodes[i] for i in train_idx], [episodes[i] for i in val_idx]
@@ -205,7 +222,7 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
     I = int(config.search.iterations)
     for j in range(I + 1):
         thetas = {a: search_states(config, L, a, train, j)[-1] for a in config.archs}
-        tasks = iteration_tasks(config, L, j, thetas, train, val)
+        tasks = iteration_tasks(config, L, j, thetas, train, val, period_s)
         run_study_tasks((trainings if j == 0 else []) + tasks, backend, f"iteration {j}", log, "gain search")
     states = {a: search_states(config, L, a, train, I) for a in config.archs}
 
@@ -218,6 +235,7 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
             row = {
                 "iteration": j,
                 "gains": gains_of(s["theta"]).tolist(),
+                **({"integral_rates_per_s": rates_of(s["theta"]).tolist()} if config.search.integral else {}),
                 "rollouts_used": j * int(config.search.samples) * len(train) + (j + 1) * len(val),
                 "val_force_rmse_n": float(np.mean([_rmse(L.mean(arch, j, e)) for e in val])),
             }
@@ -229,9 +247,10 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
             model = L.mean_model(arch, j)
             if not model.is_file():
                 training = read_checkpoint(L.paper(arch))[0]["training"]
-                training["closed_loop"] = {"method": METHOD, "iteration": j, "output_gain": row["gains"]}
-                gained = with_output_gain(load_checkpoint(L.paper(arch)), gains_of(s["theta"]))
-                save_checkpoint(model, gained, training)
+                training["closed_loop"] = {"method": method, "iteration": j, "output_gain": row["gains"]}
+                if config.search.integral:
+                    training["closed_loop"]["output_integral_rate_per_s"] = row["integral_rates_per_s"]
+                save_checkpoint(model, loop_model(load_checkpoint(L.paper(arch)), s["theta"], period_s), training)
             for env in envs:
                 d = L.held_out(env.parent.name, arch, j)
                 job = EvalJob(
@@ -251,21 +270,25 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
         selection[arch] = {"iterations": rows, "kept": kept}
     run_study_tasks(evals, backend, "held-out", log, "gain search")
 
-    table = gain_search_table(config, out, run, envs, selection, train, val)
+    table = {"method": method, **study_table(config, run, envs, selection, train, val, L.held_out)}
     write_json(out / "gain_search.json", table)
     write_text(out / "gain_search.md", gain_search_markdown(table))
-    dagger_figure(table, out / "gain_search.png", METHOD)
+    dagger_figure(table, out / "gain_search.png", method)
     return table
 
 
-def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print) -> bool:
-    """`reproduce --closed-loop pi2_gain`: the search on the run's closed_loop_dataset (all its
-    episodes, the run's epochs and seed, closed_loop_iterations PI2 iterations) in
-    closed_loop/pi2_gain/, its kept models as the controllers <arch>_pi2_gain. True if it
-    wrote anything."""
-    out = layout.closed_loop_dir(METHOD)
+def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, method: str = "pi2_gain") -> bool:
+    """`reproduce --closed-loop pi2_gain | pi2_pi`: the search on the run's closed_loop_dataset
+    (all its episodes, the run's epochs and seed, closed_loop_iterations PI2 iterations of
+    twice the dimension's samples) in closed_loop/<method>/, its kept models as the
+    controllers <arch>_<method>. True if it wrote anything."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    out = layout.closed_loop_dir(method)
+    search = GainSearchConfig(iterations=config.closed_loop_iterations, seed=config.seed, integral=method == "pi2_pi")
+    search.samples = 2 * search.dimension
     gc = GainStudyConfig(
-        search=GainSearchConfig(iterations=config.closed_loop_iterations, seed=config.seed),
+        search=search,
         dataset=config.closed_loop_dataset,
         seed=config.seed,
         epochs=config.epochs,
@@ -273,24 +296,26 @@ def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print) 
     )
     had = (out / "gain_search.json").is_file()
     table = run_gain_search(layout.root, out, gc, backend, log)
-    L = _Layout(out.resolve())
-    publish_controllers(layout, config.closed_loop_dataset, METHOD, table, L.kept, L.held_out, out / "gain_search.png")
+    L = _Layout(out.resolve(), method)
+    publish_controllers(layout, config.closed_loop_dataset, method, table, L.kept, L.held_out, out / "gain_search.png")
     return not had
-
-
-def gain_search_table(config, out, run, envs, selection, train, val) -> dict:
-    return {"method": METHOD, **study_table(config, run, envs, selection, train, val, _Layout(out).held_out)}
 
 
 def gain_search_markdown(table: dict) -> str:
     e, c = table["environments"], table["config"]
+    integral = table["method"] == "pi2_pi"
+    law = (
+        "the log output gains and integral rates (C = G M + diag(rates) int G M dt, G = diag(gains))"
+        if integral
+        else "the log output gains (C = diag(gains) M(dF))"
+    )
     head = [
-        f"# The feedback models' loop gain, searched in closed loop on {table['run']} ({c['dataset']})",
+        f"# The feedback models' loop {'PI' if integral else 'gain'}, searched in closed loop on {table['run']} ({c['dataset']})",
         "",
         f"{len(e['train'])} training and {len(e['val'])} validation environments; held out: {', '.join(e['held_out'])}.",
-        "PI2 over the log output gains (C = diag(gains) M(dF)) of the paper's model M; iteration 0 is that model.",
+        f"PI2 over {law} of the paper's model M; iteration 0 is that model.",
         "Force RMSE [N], means over environments; train: the iteration's samples (their mean squared error, and",
-        "the best sample's); the kept iteration (lowest on validation) is the controller `<arch>_pi2_gain`.",
+        f"the best sample's); the kept iteration (lowest on validation) is the controller `<arch>_{table['method']}`.",
         "",
     ]
     columns = [

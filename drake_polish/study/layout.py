@@ -50,8 +50,9 @@ CONTROLLERS = ("none", "linear", "pmnn", "pmdrnn", "force_pi")
 # Closed-loop training methods (reproduce --closed-loop): each adds a controller
 # <arch>_<method> per arch beside the paper's five, whose columns do not change.
 # dagger: DAgger labelled by the demonstrator's coupling; dagger_ilc, dagger_pi2: by ILC's / PI2's;
-# pi2_gain: the paper's model with its output gains learned in the loop (study/gain_search.py).
-CLOSED_LOOP_METHODS = ("dagger", "dagger_ilc", "dagger_pi2", "pi2_gain")
+# pi2_gain: the paper's model with its output gains learned in the loop (study/gain_search.py);
+# pi2_pi: the same with integral action on its output, gains and rates learned in the loop.
+CLOSED_LOOP_METHODS = ("dagger", "dagger_ilc", "dagger_pi2", "pi2_gain", "pi2_pi")
 
 
 def split_controller(controller: str) -> tuple[str, str]:

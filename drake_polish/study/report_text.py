@@ -316,10 +316,15 @@ def closed_loop_section(r: dict) -> list[str]:
                 f"the expert's coupling ({v['labels']}) and retrains on the aggregate"
             )
         else:
+            law = (
+                "the log output gains and integral rates of the paper's model (C = G M + diag(rates) int G M dt, "
+                "G = diag(gains))"
+                if method == "pi2_pi"
+                else "the log output gains of the paper's model (C = diag(gains) M(dF))"
+            )
             how = (
-                "PI2 over the log output gains of the paper's model (C = diag(gains) M(dF)): every iteration rolls "
-                f"each sampled gain out in the training environments ({where}) and moves the gains by their mean "
-                "squared force error"
+                f"PI2 over {law}: every iteration rolls each sample out in the training environments ({where}) and "
+                "moves the parameters by their mean squared force error"
             )
         L.append(
             f"{method}: {how}; the iteration kept is the best on the validation environments, chosen before any "

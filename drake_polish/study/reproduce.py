@@ -298,8 +298,8 @@ def stage_closed_loop(config: ReproduceConfig, layout: RunLayout, log=_print, sc
     backend = Backend(config.workers, scheduler)
     for method in config.closed_loop:
         with _Stage(layout, f"closed loop: {method}", log) as st:
-            if method == gain_search.METHOD:
-                st.did_work = gain_search.run_in_reproduction(config, layout, backend, log)
+            if method in gain_search.METHODS:
+                st.did_work = gain_search.run_in_reproduction(config, layout, backend, log, method)
             else:
                 st.did_work = dagger.run_in_reproduction(config, layout, backend, log, method)
     with _Stage(layout, "closed loop: ILC ceiling", log) as st:

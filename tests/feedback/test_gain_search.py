@@ -1,7 +1,9 @@
 """The gain search's parameterisation (feedback/gain_search.py): a gained model's coupling is
-the original's times the gains at every step, the PMDRNN's fed-back outputs included; the
-update finds a known best gain on a cost of the same shape as the loop's; bad settings are
-refused by name."""
+the original's times the gains at every step, the PMDRNN's fed-back outputs included; with
+integral rates the coupling is that plus the rates times its running sum, step by step as in
+the free-running rollout, through a checkpoint too; the update finds a known best gain on a
+cost of the same shape as the loop's, and a known best integral rate on a loop with a steady
+error; bad settings and bad checkpoints are refused by name."""
 
 import numpy as np
 import pytest
@@ -14,8 +16,11 @@ from drake_polish.feedback.gain_search import (
     GainSearchConfig,
     clip_log_gains,
     gains_of,
+    loop_model,
+    rates_of,
     search_cost,
     with_output_gain,
+    with_output_integral,
 )
 from drake_polish.feedback.inference import load_feedback, numpy_from_torch
 from drake_polish.feedback.models import build_model
@@ -102,3 +107,91 @@ def test_helpers_and_settings():
     for key, value in (("iterations", 0), ("samples", 1), ("sigma", 0.0), ("cov_rate", 1.5), ("seed", -1)):
         with pytest.raises(InputError, match=key):
             GainSearchConfig(**{key: value}).validate()
+
+
+@pytest.mark.parametrize("arch", ["linear", "pmnn", "pmdrnn"])
+def test_integral_action_adds_the_rates_times_the_running_sum(arch, tmp_path):
+    m, period = _model(arch), 0.02
+    theta = np.array([np.log(2.0), 0.0, np.log(0.5), 0.3, 0.0, 1.5])
+    dF, s, u = _inputs()
+    M = numpy_from_torch(with_output_gain(m, gains_of(theta))).rollout(dF, s, u)
+    expected = M + rates_of(theta) * period * np.cumsum(M, axis=0)
+    pi = numpy_from_torch(loop_model(m, theta, period))
+    np.testing.assert_allclose(pi.rollout(dF, s, u), expected, rtol=1e-10, atol=1e-12)
+    state, stepped = pi.initial_state(), []  # the loop's way (FeedbackCoupling steps it)
+    for k in range(len(s)):
+        C, state = pi.step(dF[k], s[k], u[k], state)
+        stepped.append(C)
+    np.testing.assert_allclose(np.array(stepped), expected, rtol=1e-10, atol=1e-12)
+    assert pi.state_size == numpy_from_torch(m).state_size + 3 and pi.period_s == period
+    # through a checkpoint, which `simulate --feedback` loads
+    save_checkpoint(tmp_path / "pi.pt", loop_model(m, theta, period))
+    loaded = load_feedback(tmp_path / "pi.pt", arch=arch)
+    np.testing.assert_allclose(loaded.rollout(dF, s, u), expected, rtol=1e-6)
+    # rates 0: the gained model itself, no integrator and an ordinary file
+    plain = loop_model(m, np.r_[theta[:3], 0.0, 0.0, 0.0], period)
+    assert plain.output_integral is None and getattr(m, "output_integral", None) is None
+    save_checkpoint(tmp_path / "plain.pt", plain)
+    assert "output_integral" not in load_checkpoint(tmp_path / "plain.pt").meta
+
+
+def test_a_bad_output_integral_in_a_checkpoint_is_refused_by_name(tmp_path):
+    path = save_checkpoint(tmp_path / "pi.pt", loop_model(_model("linear"), np.r_[np.zeros(3), 1.0, 1.0, 1.0], 0.02))
+    obj = torch.load(path, weights_only=True)
+    for bad in ({"rate_per_s": [1.0, 2.0], "period_s": 0.02}, {"rate_per_s": [1, 1, 1], "period_s": 0}, [1, 2]):
+        meta = __import__("json").loads(obj["meta"])
+        meta["output_integral"] = bad
+        torch.save({"meta": __import__("json").dumps(meta), "state_dict": obj["state_dict"]}, tmp_path / "bad.pt")
+        with pytest.raises(InputError, match="bad.pt.*output_integral"):
+            load_checkpoint(tmp_path / "bad.pt")
+
+
+def test_the_update_finds_the_integral_rate_of_a_loop_with_a_steady_error():
+    """A discrete loop (two lags of 0.1 a step and a step's delay, the DMP's critically damped
+    response in miniature) driven to a step reference r = 1 by u = e + k dt sum e: without
+    integral action the error settles at 1/2, too much rate oscillates; the cost (mean
+    squared error over 200 steps) has an interior minimum, which the search's settings find
+    from rate 0 (the gains held at 1, the rate of z alone searched)."""
+    config = GainSearchConfig(iterations=8, samples=12, integral=True)
+    dt = 0.1
+
+    def cost_of(k):
+        x1 = x2 = integral = u_prev = 0.0
+        errors = []
+        for _ in range(200):
+            e = 1.0 - x2
+            integral += dt * e
+            x1 += 0.1 * (u_prev - x1)
+            x2 += 0.1 * (x1 - x2)
+            u_prev = e + k * integral
+            errors.append(e)
+        return float(np.mean(np.square(errors))) if np.isfinite(x2) else 1e6
+
+    grid = np.linspace(0.0, config.max_integral_rate, 501)
+    best = grid[np.argmin([cost_of(k) for k in grid])]
+    assert 0.2 < best < config.max_integral_rate - 0.5  # an interior optimum, away from the clip
+    theta, Sigma = config.initial()
+    assert theta.shape == (6,) and np.allclose(theta, 0.0)  # iteration 0: the paper's model
+    for j in range(config.iterations):
+        samples = clip_log_gains(draw_samples(theta, Sigma, config, j), config)
+        samples[:, :3] = 0.0  # the gains held at 1: the rate of z alone is searched
+        samples[:, 3:5] = 0.0
+        costs = np.array([cost_of(k) for k in samples[:, 5]])
+        theta, Sigma, _ = pi2_cma_update(
+            theta, Sigma, samples, costs, config.kl_bound, config.cov_rate, config.sigma_min
+        )
+    assert cost_of(theta[5]) < 1.1 * cost_of(best) < 0.5 * cost_of(0.0), (theta[5], best)
+
+
+def test_integral_settings_and_helpers():
+    config = GainSearchConfig(integral=True)
+    assert config.method == "pi2_pi" and config.dimension == 6 and GainSearchConfig().method == "pi2_gain"
+    np.testing.assert_allclose(np.diag(config.initial()[1]), [1.0] * 3 + [0.25] * 3)
+    assert clip_log_gains([[9.0, 0.0, 0.0, -1.0, 2.0, 9.0]], config).tolist() == [[4.0, 0.0, 0.0, 0.0, 2.0, 5.0]]
+    np.testing.assert_allclose(rates_of([0.0, 0.0, 0.0]), np.zeros(3))
+    np.testing.assert_allclose(rates_of([0.0] * 3 + [1.0, 2.0, 3.0]), [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match=">= 0"):
+        with_output_integral(_model("linear"), [1.0, -1.0, 0.0], 0.02)
+    for key, value in (("integral_sigma", 0.0), ("max_integral_rate", -1.0)):
+        with pytest.raises(InputError, match=key):
+            GainSearchConfig(integral=True, **{key: value}).validate()

@@ -1,12 +1,14 @@
-"""FeedbackCoupling LeafSystem: equals the numpy model step by step, holds on NaN, clamps."""
+"""FeedbackCoupling LeafSystem: equals the numpy model step by step (a model with integral
+action on its output too, at the period it was learned at only), holds on NaN, clamps."""
 
 import numpy as np
 import pytest
 import torch
 from pydrake.systems.analysis import Simulator
 
+from drake_polish.errors import InputError
 from drake_polish.feedback.config import FeedbackConfig
-from drake_polish.feedback.inference import numpy_from_torch
+from drake_polish.feedback.inference import NumpyOutputIntegral, numpy_from_torch
 from drake_polish.feedback.models import build_model
 from drake_polish.sim.systems.coupling import FeedbackCoupling
 
@@ -87,6 +89,15 @@ def test_equals_numpy_model_step_by_step(arch):
     out, faults = _run(FeedbackCoupling(model, period=PERIOD), dF, phase)
     assert np.allclose(out, _numpy_steps(model, dF, phase), rtol=0, atol=1e-12)
     assert np.all(faults == 0)
+
+
+def test_equals_a_model_with_integral_action_step_by_step():
+    model = NumpyOutputIntegral(_numpy_model("pmdrnn"), [0.5, 0.0, 2.0], PERIOD)
+    dF, phase = _signals()
+    out, _ = _run(FeedbackCoupling(model, period=PERIOD), dF, phase)
+    assert np.allclose(out, _numpy_steps(model, dF, phase), rtol=0, atol=1e-12)
+    with pytest.raises(InputError, match="0.02 s period.*every 0.01 s"):
+        FeedbackCoupling(model, period=0.01)
 
 
 def test_non_finite_input_holds_output_and_counts():

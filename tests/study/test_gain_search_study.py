@@ -102,3 +102,54 @@ def test_gain_search_on_a_tiny_run(tiny_run, tmp_path, capsys, monkeypatch):
     assert len(stages) == 3 and all(": 0 tasks run" in line for line in stages), stages
     assert main(command[:-1] + ["3"]) == 2  # other settings in the same directory
     assert main(["gain-search", "--run", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
+
+
+def test_the_integral_search_on_a_tiny_run(tiny_run, tmp_path):
+    """`gain-search --integral` (the method pi2_pi): 6 parameters from the paper's model (gains
+    1, rates 0), the kept checkpoint is that model with the kept gains and integral action
+    and runs in `simulate --feedback`; a gain-only directory keeps the settings file it had
+    before the integral existed (so it resumes)."""
+    from drake_polish.feedback.checkpoint import read_checkpoint
+    from drake_polish.feedback.inference import load_feedback
+    from drake_polish.study.gain_search import GainStudyConfig, study_settings
+
+    run, out = tiny_run, tmp_path / "pi"
+    command = ["gain-search", "--run", str(run), "--out", str(out), "--archs", "linear", "--integral"]
+    assert main(command + ["--iterations", "1", "--samples", "3", "--workers", "2"]) == 0
+    table = json.loads((out / "gain_search.json").read_text())
+    assert table["method"] == "pi2_pi" and table["config"]["search"]["integral"] is True
+    rows = table["archs"]["linear"]["iterations"]
+    assert rows[0]["gains"] == [1.0] * 3 and rows[0]["integral_rates_per_s"] == [0.0] * 3
+    assert all(k >= 0 for k in rows[1]["integral_rates_per_s"])
+    sample_rates = []  # every sample's rates reached its passes (the train cost's spread shows it)
+    for k in range(3):
+        sample_rates.append(
+            json.loads(
+                (
+                    out
+                    / "linear"
+                    / "iter_00"
+                    / f"sample_{k:02d}"
+                    / "rollouts"
+                    / f"{table['environments']['train'][0]}.json"
+                ).read_text()
+            )["force_rmse_n"]
+        )
+    assert len(set(sample_rates)) == 3
+    kept = out / "linear_pi2_pi.pt"
+    a = table["archs"]["linear"]
+    meta = read_checkpoint(kept)[0]
+    row = rows[a["kept"]]
+    assert meta["training"]["closed_loop"]["method"] == "pi2_pi"
+    rng = np.random.default_rng(0)
+    dF, s = rng.normal(size=(50, 6)) * 3, np.linspace(1.0, 0.1, 50)
+    M = load_feedback(out / "linear" / "paper" / "model.pt").rollout(dF, s, s) * row["gains"]
+    expected = M + np.asarray(row["integral_rates_per_s"]) * 0.02 * np.cumsum(M, axis=0)
+    np.testing.assert_allclose(load_feedback(kept).rollout(dF, s, s), expected, rtol=1e-5, atol=1e-9)
+    assert ("output_integral" in meta) == any(k > 0 for k in row["integral_rates_per_s"])
+    assert "integral rates x, y, z [1/s]" in (out / "gain_search.md").read_text()
+    sim = ["simulate", "--skill", str(run / "skill"), "--feedback", str(out / "linear_pi2_pi.pt")]
+    assert main(sim + ["--duration", "1", "--out", str(tmp_path / "sim"), "--no-progress"]) == 0
+
+    assert "integral" not in study_settings(GainStudyConfig())["search"]
+    assert study_settings(GainStudyConfig())["search"]["samples"] == 6

@@ -452,9 +452,11 @@ def test_closed_loop_methods_extend_a_finished_run(tiny, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_the_gain_search_extends_a_finished_run(tiny, tmp_path):
-    """`reproduce --closed-loop pi2_gain`: <arch>_pi2_gain beside the paper's five (whose
-    numbers do not change), its checkpoint the paper's model with the kept gains."""
+@pytest.mark.parametrize("method", ["pi2_gain", "pi2_pi"])
+def test_the_gain_search_extends_a_finished_run(tiny, tmp_path, method):
+    """`reproduce --closed-loop pi2_gain` (pi2_pi: with integral action): <arch>_<method>
+    beside the paper's five (whose numbers do not change), its checkpoint the paper's model
+    with the kept gains (and rates)."""
     import shutil
 
     from drake_polish.cli import main
@@ -462,20 +464,27 @@ def test_the_gain_search_extends_a_finished_run(tiny, tmp_path):
 
     out = tmp_path / "tiny"
     shutil.copytree(tiny.out, out)
-    command = ["reproduce", "--config", str(tiny.config_file), "--out", str(out), "--closed-loop", "pi2_gain"]
-    assert main(command + ["--config-set", "{closed_loop_iterations: 1}"]) == 0
+    command = ["reproduce", "--config", str(tiny.config_file), "--out", str(out), "--closed-loop", method]
+    assert main(command + ["--config-set", "{closed_loop_iterations: 1}", "--workers", "2"]) == 0
     report = json.loads((out / "report.json").read_text())
     for c in CONTROLLERS:
         assert report["force_rmse_n"][c] == pytest.approx(tiny.report["force_rmse_n"][c], rel=1e-12)
-    assert report["controllers"][-3:] == ["pmnn_pi2_gain", "pmdrnn_pi2_gain", "linear_pi2_gain"]
-    table = report["closed_loop"]["pi2_gain"]
+    assert report["controllers"][-3:] == [f"pmnn_{method}", f"pmdrnn_{method}", f"linear_{method}"]
+    table = report["closed_loop"][method]
     for arch in ("linear", "pmnn", "pmdrnn"):
         a = table["archs"][arch]
-        assert report["force_rmse_n"][f"{arch}_pi2_gain"] == pytest.approx(a["force_rmse_n"], rel=1e-12)
-        meta = read_checkpoint(out / "models" / "dataset1" / f"{arch}_pi2_gain.pt")[0]["training"]["closed_loop"]
-        assert meta["output_gain"] == a["iterations"][a["kept"]]["gains"]
+        kept = a["iterations"][a["kept"]]
+        assert report["force_rmse_n"][f"{arch}_{method}"] == pytest.approx(a["force_rmse_n"], rel=1e-12)
+        meta = read_checkpoint(out / "models" / "dataset1" / f"{arch}_{method}.pt")[0]["training"]["closed_loop"]
+        assert meta["output_gain"] == kept["gains"]
+        assert meta.get("output_integral_rate_per_s") == kept.get("integral_rates_per_s")
+        assert ("integral_rates_per_s" in kept) == (method == "pi2_pi")
+    study = json.loads((out / "closed_loop" / method / "gain_search.json").read_text())
+    assert study["config"]["search"]["samples"] == (12 if method == "pi2_pi" else 6)
     md = (out / "report.md").read_text()
-    assert "pi2_gain: PI2 over the log output gains" in md and "figures/closed_loop_pi2_gain.png" in md
+    law = "integral rates" if method == "pi2_pi" else "log output gains of"
+    assert f"{method}: PI2 over the log output gains" in md and law in md
+    assert f"figures/closed_loop_{method}.png" in md
 
 
 @pytest.mark.slow

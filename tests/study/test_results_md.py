@@ -99,3 +99,21 @@ def test_the_gain_search_section_per_seed_and_over_seeds(tmp_path):
     assert "--seed 1` (dataset1, 2 training and 1 validation environments)" in text
     r = _run("--gain-search", tmp_path / "nothing", "--out", page)
     assert r.returncode == 2 and "gain_search.json" in r.stderr
+
+
+def test_the_loop_pi_section_has_its_own_header_and_the_rates(tmp_path):
+    d = tmp_path / "pi_s0"
+    d.mkdir()
+    table = _gain_table(0, 0.3)
+    table["method"] = "pi2_pi"
+    table["config"]["search"]["samples"] = 12
+    for row, rates in zip(table["archs"]["linear"]["iterations"], ([0.0] * 3, [0.1, 0.0, 1.25])):
+        row["integral_rates_per_s"] = rates
+    (d / "gain_search.json").write_text(json.dumps(table))
+    page = tmp_path / "results.md"
+    page.write_text("# Measured results\n\n## Learning in the loop: the loop gain\n\nkept\n")
+    assert _run("--loop-pi", d, "--out", page).returncode == 0
+    text = page.read_text()
+    assert text.startswith("# Measured results\n\n## Learning in the loop: the loop gain\n\nkept\n")
+    assert "\n## Learning in the loop: the loop PI\n" in text and "--samples 12 --integral --episodes 8" in text
+    assert "| linear | 1.50 / 1.60 | 0.30 / 0.50 | 1 | 2.00, 3.00, 9.50 | 0.10, 0.00, 1.25 | 40 |" in text

@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
+from drake_polish.errors import InputError
 from drake_polish.feedback.inference import NumpyFeedback
 from drake_polish.sim.safety import coupling_limit_flags, limit_coupling
 from drake_polish.sim.systems.sampling import sample_due, sample_index
@@ -65,6 +66,13 @@ class FeedbackCoupling(LeafSystem):
             raise ValueError(f"coupling_limit must be > 0 (got {coupling_limit})")
         if not (max_norm > 0 and max_rate > 0):
             raise ValueError(f"max_norm and max_rate must be > 0 (got {max_norm}, {max_rate})")
+        learned = getattr(model, "period_s", None)  # an integral's rates hold at their own period only
+        if learned is not None and abs(learned - period) > 1e-9 * period:
+            raise InputError(
+                "feedback model",
+                f"its output integral was learned at a {learned} s period, this coupling updates every {period} s",
+                key="output_integral.period_s",
+            )
         self._model = model
         self._limit = float(coupling_limit)
         self._period = float(period)
