@@ -343,21 +343,30 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
     for t in tables:
         groups.setdefault((t["run"], t["config"]["dataset"], t["config"].get("episodes")), []).append(t)
     for (run, dataset, episodes), group in groups.items():
-        if len(group) < 2:
+        # per arch, the studies that ran it (an arch may have been run on fewer seeds)
+        archs = {}
+        for t in group:
+            for arch in t["archs"]:
+                archs.setdefault(arch, []).append(t)
+        archs = {arch: ts for arch, ts in archs.items() if len(ts) >= 2}
+        if not archs:
             continue
-        archs = [a for a in group[0]["archs"] if all(a in t["archs"] for t in group)]
+        label = "loop PI" if group[0].get("method") == "pi2_pi" else "loop gain"
         L += [
-            f"Over the {len(group)} studies above on runs/{run} ({dataset}, {episodes or 'all'} episodes; training "
-            f"seeds {', '.join(str(t['config']['seed']) for t in group)}): held-out force RMSE [N], mean [min, max].\n",
-            f"| arch | paper's training | {label}, kept | {label}, kept, first half |",
-            "|---|---|---|---|",
+            f"Over the studies above on runs/{run} ({dataset}, {episodes or 'all'} episodes), per arch its training "
+            "seeds: held-out force RMSE [N], mean [min, max].\n",
+            f"| arch | training seeds | paper's training | {label}, kept | {label}, kept, first half |",
+            "|---|---|---|---|---|",
         ]
-        for arch in archs:
-            rows = [t["archs"][arch] for t in group]
+        for arch, ts in archs.items():
+            rows = [t["archs"][arch] for t in ts]
+            seeds = ", ".join(str(t["config"]["seed"]) for t in ts)
             paper = [a["iterations"][0]["held_out_force_rmse_n"] for a in rows]
             kept = [a["force_rmse_n"] for a in rows]
             half = [a["force_rmse_first_half_n"] for a in rows]
-            L.append(f"| {arch} | {_spread(_stats(paper))} | {_spread(_stats(kept))} | {_spread(_stats(half))} |")
+            L.append(
+                f"| {arch} | {seeds} | {_spread(_stats(paper))} | {_spread(_stats(kept))} | {_spread(_stats(half))} |"
+            )
         L.append("")
     return L
 

@@ -86,6 +86,12 @@ def test_the_gain_search_section_per_seed_and_over_seeds(tmp_path):
         d.mkdir()
         (d / "gain_search.json").write_text(json.dumps(_gain_table(seed, rmse)))
         dirs.append(d)
+    d = tmp_path / "gains_nets_s0"  # another arch on one seed: listed, not in the over-seeds table
+    d.mkdir()
+    nets = _gain_table(0, 0.9)
+    nets["archs"] = {"pmnn": nets["archs"]["linear"]}
+    (d / "gain_search.json").write_text(json.dumps(nets))
+    dirs.append(d)
     page = tmp_path / "results.md"
     page.write_text("# Measured results\n\n## Curved workpieces\n\nkept\n")
     assert _run("--gain-search", *dirs, "--out", page).returncode == 0
@@ -93,10 +99,11 @@ def test_the_gain_search_section_per_seed_and_over_seeds(tmp_path):
     assert text.startswith("# Measured results\n\n## Curved workpieces\n\nkept\n")
     assert "| linear | 1.50 / 1.60 | 0.40 / 0.50 | 1 | 2.00, 3.00, 9.50 | 40 |" in text
     assert (
-        "| linear | 1.50 [1.50, 1.50] | 0.50 [0.40, 0.60] | 0.50 [0.50, 0.50] |" in text
-        and "on runs/scaling (dataset1, 8 episodes; training seeds 0, 1)" in text
+        "| linear | 0, 1 | 1.50 [1.50, 1.50] | 0.50 [0.40, 0.60] | 0.50 [0.50, 0.50] |" in text
+        and "on runs/scaling (dataset1, 8 episodes), per arch its training seeds" in text
     )
     assert "--seed 1` (dataset1, 2 training and 1 validation environments)" in text
+    assert "| pmnn | 1.50 / 1.60 | 0.90 / 0.50 |" in text and "| pmnn | 0 |" not in text
     r = _run("--gain-search", tmp_path / "nothing", "--out", page)
     assert r.returncode == 2 and "gain_search.json" in r.stderr
 
