@@ -292,6 +292,7 @@ def _baselines_line(table: dict) -> list[str]:
 
 GAIN_HEADER = "## Learning in the loop: the loop gain"
 LOOP_PI_HEADER = "## Learning in the loop: the loop PI"
+STUDY_LABELS = {"pi2_pi": "loop PI", "pi2_io": "loop PI with input gains"}  # gain-search's methods; else the loop gain
 DAGGER_HEADER = "## Learning in the loop: DAgger"
 
 
@@ -309,12 +310,14 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
         t = read_json(path)
         tables.append(t)
         c, e = t["config"], t["environments"]
-        integral = t.get("method") == "pi2_pi"
-        label = "loop PI" if integral else "loop gain"
+        integral = t.get("method") in ("pi2_pi", "pi2_io")
+        inputs = t.get("method") == "pi2_io"
+        label = STUDY_LABELS.get(t.get("method"), "loop gain")
         L += [
             f"`drake-polish gain-search --run runs/{t['run']} --out {study} --iterations {c['search']['iterations']} "
             f"--samples {c['search']['samples']}"
             + (" --integral" if integral else "")
+            + (" --input-gains" if inputs else "")
             + (f" --episodes {c['episodes']}" if c.get("episodes") else "")
             + (f" --epochs {c['epochs']}" if c.get("epochs") else "")
             + (f" --archs {' '.join(c['archs'])}" if 0 < len(c.get("archs") or ()) < 3 else "")
@@ -322,12 +325,14 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
             "environments): held-out force RMSE [N], whole pass / first half.\n",
             f"| arch | paper's training (iteration 0) | {label}, kept iteration | kept | gains x, y, z | "
             + ("integral rates x, y, z [1/s] | " if integral else "")
+            + ("input gains f, tau | " if inputs else "")
             + "rollouts used |",
-            "|---|---|---|---|---|---|" + ("---|" if integral else ""),
+            "|---|---|---|---|---|---|" + ("---|" if integral else "") + ("---|" if inputs else ""),
         ]
         for arch, a in t["archs"].items():
             first, kept = a["iterations"][0], a["iterations"][a["kept"]]
             rates = f" {', '.join(f'{k:.2f}' for k in kept['integral_rates_per_s'])} |" if integral else ""
+            rates += f" {', '.join(f'{k:.2f}' for k in kept['input_gains'])} |" if inputs else ""
             L.append(
                 f"| {arch} | {_f(first['held_out_force_rmse_n'])} / {_f(first['held_out_force_rmse_first_half_n'])} "
                 f"| {_f(kept['held_out_force_rmse_n'])} / {_f(kept['held_out_force_rmse_first_half_n'])} "
@@ -339,10 +344,11 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
         f"Learning curves of the first (`cp {studies[0]}/gain_search.png docs/{first}.png`):\n\n"
         f"![held-out force RMSE against the closed-loop rollouts used]({first}.png)\n"
     )
-    groups: dict = {}  # the studies of one run, dataset and size: training seeds
+    groups: dict = {}  # the studies of one method, run, dataset and size: training seeds
     for t in tables:
-        groups.setdefault((t["run"], t["config"]["dataset"], t["config"].get("episodes")), []).append(t)
-    for (run, dataset, episodes), group in groups.items():
+        key = (t.get("method", "pi2_gain"), t["run"], t["config"]["dataset"], t["config"].get("episodes"))
+        groups.setdefault(key, []).append(t)
+    for (method, run, dataset, episodes), group in groups.items():
         # per arch, the studies that ran it (an arch may have been run on fewer seeds)
         archs = {}
         for t in group:
@@ -351,7 +357,7 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
         archs = {arch: ts for arch, ts in archs.items() if len(ts) >= 2}
         if not archs:
             continue
-        label = "loop PI" if group[0].get("method") == "pi2_pi" else "loop gain"
+        label = STUDY_LABELS.get(method, "loop gain")
         L += [
             f"Over the studies above on runs/{run} ({dataset}, {episodes or 'all'} episodes), per arch its training "
             "seeds: held-out force RMSE [N], mean [min, max].\n",

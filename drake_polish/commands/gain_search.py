@@ -1,8 +1,9 @@
 """drake-polish gain-search: the feedback models' loop gain learned in closed loop on a run's
 training environments (study/gain_search.py): PI2 over the log output gains of the paper's
-model (with --integral also the rates of integral action on its output), each sample rolled
-out in every training environment; keeps the best on the validation environments as
-`<arch>_pi2_gain` (`<arch>_pi2_pi` with --integral; DIR/<arch>_<method>.pt, loadable by
+model (with --integral also the rates of integral action on its output, with --input-gains
+also gains on its input channels), each sample rolled out in every training environment;
+keeps the best on the validation environments as `<arch>_pi2_gain` (`<arch>_pi2_pi` with
+--integral, `<arch>_pi2_io` with both; DIR/<arch>_<method>.pt, loadable by
 `simulate --feedback`) and only then evaluates on the run's held-out environments. Writes
 DIR/gain_search.{json,md,png}; re-running resumes."""
 
@@ -28,13 +29,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also learn integral action on the model's output (3 rates, 1/s): the method pi2_pi",
     )
+    parser.add_argument(
+        "--input-gains",
+        action="store_true",
+        help="with --integral, also gains on the model's 6 input channels: the method pi2_io",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from drake_polish.feedback.gain_search import GainSearchConfig
     from drake_polish.study.gain_search import GainStudyConfig, run_gain_search
 
-    search = GainSearchConfig(iterations=args.iterations, seed=args.seed, integral=args.integral)
+    search = GainSearchConfig(
+        iterations=args.iterations, seed=args.seed, integral=args.integral, input_gains=args.input_gains
+    )
     search.samples = 2 * search.dimension if args.samples is None else args.samples
     config = GainStudyConfig(
         search=search,

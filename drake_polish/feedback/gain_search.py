@@ -29,6 +29,19 @@ steady mean error of -0.3 N, what proportional action leaves and integral action
 is the paper's model; samples below 0 are clipped to 0. The integrator acts outside the
 model (inference.NumpyOutputIntegral; the checkpoint's meta "output_integral").
 
+With input gains as well (GainSearchConfig.input_gains, the method `pi2_io`), 6 more: log
+gains on the model's input channels, the model then reading diag(exp(phi)) dF:
+
+    theta = [log output gains (3), rates (3), phi (6)]    C = PI of M(diag(exp(phi)) dF)
+
+Why: an integrator on a map's output settles where the map's output is zero, K dF = 0, which
+is dF_z = 0 only for a map of the normal force; the paper's least-squares maps of 6 training
+environments put large weights on the torques (seed 1's C_z: -299 on t_z) and the tangential
+force, and there the pass settles at a normal-force error the other channels set (Part F).
+An input gain can take a channel out of the map (phi -> -4: x0.02) or weigh it up. For the
+networks it is their input standardisation (dF_mean / g, dF_std / g), so one parameterisation
+serves every arch.
+
 The cost of a gain is the mean over the training environments of each pass's squared force
 RMSE (N^2, metrics.force_rmse_n: the mean squared normal-force error); a pass the watchdog
 stopped keeps its retracted, forceless samples, which count. The update is PI2-CMA with the KL bound
@@ -45,6 +58,7 @@ import numpy as np
 from drake_polish.errors import InputError
 
 N_GAINS = 3  # one per component of the coupling C (base frame x, y, z)
+N_INPUT_GAINS = 6  # one per channel of dF (f_x, f_y, f_z, tau_x, tau_y, tau_z)
 
 
 @dataclass
@@ -70,6 +84,9 @@ class GainSearchConfig:
     integral: bool = False
     integral_sigma: float = 0.5  # 1/s
     max_integral_rate: float = 5.0  # 1/s
+    # Input gains (the method pi2_io, with the integral): 6 log gains on dF's channels from 0
+    # with the output gains' std and clip.
+    input_gains: bool = False
 
     def validate(self, source="gain search config") -> None:
         def check(ok, key, problem):
@@ -85,43 +102,70 @@ class GainSearchConfig:
         check(int(self.seed) >= 0, "seed", "must be >= 0")
         check(self.integral_sigma > 0, "integral_sigma", "must be > 0")
         check(self.max_integral_rate > 0, "max_integral_rate", "must be > 0")
+        check(self.integral or not self.input_gains, "input_gains", "come with the integral (the method pi2_io)")
 
     @property
     def method(self) -> str:
-        """The controllers' suffix: <arch>_pi2_gain, or <arch>_pi2_pi with integral action."""
+        """The controllers' suffix: <arch>_pi2_gain; <arch>_pi2_pi with integral action;
+        <arch>_pi2_io with input gains too."""
+        if self.input_gains:
+            return "pi2_io"
         return "pi2_pi" if self.integral else "pi2_gain"
 
     @property
     def dimension(self) -> int:
-        return 2 * N_GAINS if self.integral else N_GAINS
+        return N_GAINS + N_GAINS * bool(self.integral) + N_INPUT_GAINS * bool(self.input_gains)
 
     def initial(self) -> tuple[np.ndarray, np.ndarray]:
         """(theta_0, Sigma_0): the paper's model (gains 1, rates 0) and the exploration."""
         var = [self.sigma**2] * N_GAINS + ([self.integral_sigma**2] * N_GAINS if self.integral else [])
+        var += [self.sigma**2] * N_INPUT_GAINS if self.input_gains else []
         return np.zeros(self.dimension), np.diag(var)
 
 
-def gains_of(theta) -> np.ndarray:
-    """(3,) the output gains exp(theta[:3]) (theta (3,) or, with integral rates, (6,))."""
+# What each method searches, in words (the studies' pages and the reproduction's report).
+LAWS = {
+    "pi2_gain": "the log output gains of the paper's model (C = diag(gains) M(dF))",
+    "pi2_pi": "the log output gains and integral rates of the paper's model (C = G M + diag(rates) int G M dt, "
+    "G = diag(gains))",
+    "pi2_io": "the log output gains, integral rates and log input gains of the paper's model (C = G M + "
+    "diag(rates) int G M dt, M read at diag(input gains) dF)",
+}
+
+SHAPES = (N_GAINS, 2 * N_GAINS, 2 * N_GAINS + N_INPUT_GAINS)  # theta's lengths: gain, PI, PI with inputs
+
+
+def _theta(theta) -> np.ndarray:
     theta = np.asarray(theta, dtype=float)
-    if theta.shape not in ((N_GAINS,), (2 * N_GAINS,)):
-        raise ValueError(f"theta must be ({N_GAINS},) or ({2 * N_GAINS},), got {theta.shape}")
-    return np.exp(theta[:N_GAINS])
+    if theta.ndim != 1 or theta.shape[0] not in SHAPES:
+        raise ValueError(f"theta must have one of the lengths {SHAPES}, got shape {theta.shape}")
+    return theta
+
+
+def gains_of(theta) -> np.ndarray:
+    """(3,) the output gains exp(theta[:3])."""
+    return np.exp(_theta(theta)[:N_GAINS])
 
 
 def rates_of(theta) -> np.ndarray:
-    """(3,) the integral rates theta[3:] (1/s), zeros for a gain-only theta."""
-    theta = np.asarray(theta, dtype=float)
-    gains_of(theta)  # the shape check
-    return theta[N_GAINS:].copy() if theta.shape[0] > N_GAINS else np.zeros(N_GAINS)
+    """(3,) the integral rates theta[3:6] (1/s), zeros for a gain-only theta."""
+    theta = _theta(theta)
+    return theta[N_GAINS : 2 * N_GAINS].copy() if theta.shape[0] > N_GAINS else np.zeros(N_GAINS)
+
+
+def input_gains_of(theta) -> np.ndarray:
+    """(6,) the input gains exp(theta[6:12]), ones without them."""
+    theta = _theta(theta)
+    return np.exp(theta[2 * N_GAINS :]) if theta.shape[0] == SHAPES[2] else np.ones(N_INPUT_GAINS)
 
 
 def clip_log_gains(samples, config: GainSearchConfig) -> np.ndarray:
-    """Samples (K, dimension) with every log gain within +-max_log_gain and every integral
-    rate within [0, max_integral_rate]."""
+    """Samples (K, dimension) with every log gain (output and input) within +-max_log_gain
+    and every integral rate within [0, max_integral_rate]."""
     out = np.array(samples, dtype=float)
     out[:, :N_GAINS] = np.clip(out[:, :N_GAINS], -config.max_log_gain, config.max_log_gain)
-    out[:, N_GAINS:] = np.clip(out[:, N_GAINS:], 0.0, config.max_integral_rate)
+    out[:, N_GAINS : 2 * N_GAINS] = np.clip(out[:, N_GAINS : 2 * N_GAINS], 0.0, config.max_integral_rate)
+    out[:, 2 * N_GAINS :] = np.clip(out[:, 2 * N_GAINS :], -config.max_log_gain, config.max_log_gain)
     return out
 
 
@@ -144,6 +188,26 @@ def with_output_gain(model, gain):
     return out
 
 
+def with_input_gain(model, gain):
+    """A copy of the torch FeedbackModel `model` that reads diag(gain) dF where it read dF
+    (gain (6,) > 0): the linear map's columns K scaled, a network's standardisation
+    (dF - mean) / std turned into (gain dF - mean) / std = (dF - mean / gain) / (std / gain)."""
+    import torch
+
+    g = np.asarray(gain, dtype=float)
+    if g.shape != (N_INPUT_GAINS,) or not np.all(np.isfinite(g)) or np.any(g <= 0):
+        raise ValueError(f"gain must be 6 positive numbers, got {gain!r}")
+    out = copy.deepcopy(model)
+    with torch.no_grad():
+        scale = torch.as_tensor(g, dtype=out.dtype)
+        if out.arch == "linear":
+            out.K.mul_(scale[None, :])
+        else:
+            out.dF_mean.div_(scale)
+            out.dF_std.div_(scale)
+    return out
+
+
 def with_output_integral(model, rate_per_s, period_s: float):
     """A copy of the torch FeedbackModel `model` with integral action on its output at the
     rates (3,) 1/s (inference.NumpyOutputIntegral, the checkpoint's "output_integral"); all
@@ -157,8 +221,9 @@ def with_output_integral(model, rate_per_s, period_s: float):
 
 
 def loop_model(model, theta, period_s: float):
-    """The torch model M with theta's output gains and (if any) integral rates."""
-    return with_output_integral(with_output_gain(model, gains_of(theta)), rates_of(theta), period_s)
+    """The torch model M with theta's output gains and (if any) integral rates and input gains."""
+    inner = with_input_gain(model, input_gains_of(theta)) if len(theta) == SHAPES[2] else model
+    return with_output_integral(with_output_gain(inner, gains_of(theta)), rates_of(theta), period_s)
 
 
 def search_cost(force_rmse_n) -> float:

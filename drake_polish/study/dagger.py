@@ -549,11 +549,14 @@ def study_markdown(table: dict, head: list[str], columns: list, gains: bool = Fa
     marked): iteration, [its gains [and integral rates],] rollouts used, `columns` ((header, row key) of force
     RMSEs), then STUDY_COLUMNS; then the run's own controllers."""
     columns = list(columns) + STUDY_COLUMNS
-    rates = gains and any("integral_rates_per_s" in r for a in table["archs"].values() for r in a["iterations"])
+    rows = [r for a in table["archs"].values() for r in a["iterations"]]
+    rates = gains and any("integral_rates_per_s" in r for r in rows)
+    inputs = gains and any("input_gains" in r for r in rows)
     names = (
         ["arch", "iteration"]
         + (["gains x, y, z"] if gains else [])
         + (["integral rates x, y, z [1/s]"] if rates else [])
+        + (["input gains f, tau"] if inputs else [])
         + ["rollouts used"]
         + [h for h, _ in columns]
     )
@@ -568,6 +571,7 @@ def study_markdown(table: dict, head: list[str], columns: list, gains: bool = Fa
             cells = [arch, f"{row['iteration']}{' (kept)' if row['iteration'] == a['kept'] else ''}"]
             cells += [", ".join(f"{g:.2f}" for g in row["gains"])] if gains else []
             cells += [", ".join(f"{k:.2f}" for k in row["integral_rates_per_s"])] if rates else []
+            cells += [", ".join(f"{k:.2f}" for k in row["input_gains"])] if inputs else []
             cells += [str(row["rollouts_used"])] + [f(row, key) for _, key in columns]
             L.append("| " + " | ".join(cells) + " |")
     return "\n".join(L + baselines_lines(table)) + "\n"

@@ -45,9 +45,11 @@ from drake_polish.errors import InputError
 from drake_polish.feedback.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
 from drake_polish.feedback.dagger import rollout_finished
 from drake_polish.feedback.gain_search import (
+    LAWS,
     GainSearchConfig,
     clip_log_gains,
     gains_of,
+    input_gains_of,
     loop_model,
     rates_of,
     search_cost,
@@ -72,7 +74,8 @@ from drake_polish.study.jobs import EvalJob, evaluate_one, paper_training_config
 from drake_polish.study.layout import ARCHS, DATASETS, RunLayout
 from drake_polish.study.tasks import Backend, Task
 
-METHODS = ("pi2_gain", "pi2_pi")  # GainSearchConfig.method: without, with integral action
+# GainSearchConfig.method: output gains; with integral action; with input gains too
+METHODS = ("pi2_gain", "pi2_pi", "pi2_io")
 
 
 @dataclass
@@ -102,12 +105,14 @@ INTEGRAL_KEYS = ("integral", "integral_sigma", "max_integral_rate")
 
 
 def study_settings(config: GainStudyConfig) -> dict:
-    """The settings a directory is held to: a gain-only search's are those of before the
-    integral existed (its keys left out), so that its directories still resume."""
+    """The settings a directory is held to, written as they were before the keys of a later
+    method existed: a gain-only search without the integral's keys, a loop PI without
+    input_gains; so that the directories of the earlier methods still resume."""
     settings = to_jsonable(config)
-    if not config.search.integral:
-        for key in INTEGRAL_KEYS:
-            settings["search"].pop(key)
+    unused = () if config.search.input_gains else ("input_gains",)
+    unused += () if config.search.integral else INTEGRAL_KEYS
+    for key in unused:
+        settings["search"].pop(key)
     return settings
 
 
@@ -236,6 +241,7 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
                 "iteration": j,
                 "gains": gains_of(s["theta"]).tolist(),
                 **({"integral_rates_per_s": rates_of(s["theta"]).tolist()} if config.search.integral else {}),
+                **({"input_gains": input_gains_of(s["theta"]).tolist()} if config.search.input_gains else {}),
                 "rollouts_used": j * int(config.search.samples) * len(train) + (j + 1) * len(val),
                 "val_force_rmse_n": float(np.mean([_rmse(L.mean(arch, j, e)) for e in val])),
             }
@@ -250,6 +256,8 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
                 training["closed_loop"] = {"method": method, "iteration": j, "output_gain": row["gains"]}
                 if config.search.integral:
                     training["closed_loop"]["output_integral_rate_per_s"] = row["integral_rates_per_s"]
+                if config.search.input_gains:
+                    training["closed_loop"]["input_gain"] = row["input_gains"]
                 save_checkpoint(model, loop_model(load_checkpoint(L.paper(arch)), s["theta"], period_s), training)
             for env in envs:
                 d = L.held_out(env.parent.name, arch, j)
@@ -285,7 +293,12 @@ def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, 
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     out = layout.closed_loop_dir(method)
-    search = GainSearchConfig(iterations=config.closed_loop_iterations, seed=config.seed, integral=method == "pi2_pi")
+    search = GainSearchConfig(
+        iterations=config.closed_loop_iterations,
+        seed=config.seed,
+        integral=method != "pi2_gain",
+        input_gains=method == "pi2_io",
+    )
     search.samples = 2 * search.dimension
     gc = GainStudyConfig(
         search=search,
@@ -303,17 +316,13 @@ def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, 
 
 def gain_search_markdown(table: dict) -> str:
     e, c = table["environments"], table["config"]
-    integral = table["method"] == "pi2_pi"
-    law = (
-        "the log output gains and integral rates (C = G M + diag(rates) int G M dt, G = diag(gains))"
-        if integral
-        else "the log output gains (C = diag(gains) M(dF))"
-    )
+    integral = table["method"] != "pi2_gain"
+    law = LAWS[table["method"]]
     head = [
         f"# The feedback models' loop {'PI' if integral else 'gain'}, searched in closed loop on {table['run']} ({c['dataset']})",
         "",
         f"{len(e['train'])} training and {len(e['val'])} validation environments; held out: {', '.join(e['held_out'])}.",
-        f"PI2 over {law} of the paper's model M; iteration 0 is that model.",
+        f"PI2 over {law}; iteration 0 is that model M.",
         "Force RMSE [N], means over environments; train: the iteration's samples (their mean squared error, and",
         f"the best sample's); the kept iteration (lowest on validation) is the controller `<arch>_{table['method']}`.",
         "",

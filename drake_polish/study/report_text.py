@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+from drake_polish.feedback.gain_search import LAWS
 from drake_polish.study.layout import CONTROLLERS, DATASETS
 from drake_polish.study.report_data import (
     ALIGN_SHIFT_M,
@@ -316,14 +317,8 @@ def closed_loop_section(r: dict) -> list[str]:
                 f"the expert's coupling ({v['labels']}) and retrains on the aggregate"
             )
         else:
-            law = (
-                "the log output gains and integral rates of the paper's model (C = G M + diag(rates) int G M dt, "
-                "G = diag(gains))"
-                if method == "pi2_pi"
-                else "the log output gains of the paper's model (C = diag(gains) M(dF))"
-            )
             how = (
-                f"PI2 over {law}: every iteration rolls each sample out in the training environments ({where}) and "
+                f"PI2 over {LAWS[method]}: every iteration rolls each sample out in the training environments ({where}) and "
                 "moves the parameters by their mean squared force error"
             )
         L.append(

@@ -16,9 +16,11 @@ from drake_polish.feedback.gain_search import (
     GainSearchConfig,
     clip_log_gains,
     gains_of,
+    input_gains_of,
     loop_model,
     rates_of,
     search_cost,
+    with_input_gain,
     with_output_gain,
     with_output_integral,
 )
@@ -195,3 +197,37 @@ def test_integral_settings_and_helpers():
     for key, value in (("integral_sigma", 0.0), ("max_integral_rate", -1.0)):
         with pytest.raises(InputError, match=key):
             GainSearchConfig(integral=True, **{key: value}).validate()
+
+
+@pytest.mark.parametrize("arch", ["linear", "pmnn", "pmdrnn"])
+def test_input_gains_make_the_model_read_the_scaled_error(arch, tmp_path):
+    m, g = _model(arch), np.array([0.5, 1.0, 3.0, 0.02, 1.0, 10.0])
+    dF, s, u = _inputs()
+    np.testing.assert_allclose(
+        numpy_from_torch(with_input_gain(m, g)).rollout(dF, s, u),
+        numpy_from_torch(m).rollout(dF * g, s, u),
+        rtol=1e-9,
+        atol=1e-12,
+    )
+    theta = np.r_[np.log([2.0, 1.0, 0.5]), 0.0, 0.0, 1.0, np.log(g)]  # the method pi2_io's 12
+    np.testing.assert_allclose(input_gains_of(theta), g)
+    M = numpy_from_torch(m).rollout(dF * g, s, u) * gains_of(theta)
+    expected = M + rates_of(theta) * 0.02 * np.cumsum(M, axis=0)
+    save_checkpoint(tmp_path / "io.pt", loop_model(m, theta, 0.02))
+    np.testing.assert_allclose(load_feedback(tmp_path / "io.pt").rollout(dF, s, u), expected, rtol=1e-6, atol=1e-12)
+
+
+def test_input_gain_settings():
+    config = GainSearchConfig(integral=True, input_gains=True)
+    assert config.method == "pi2_io" and config.dimension == 12
+    theta, Sigma = config.initial()
+    assert np.allclose(theta, 0.0) and np.allclose(np.diag(Sigma), [1.0] * 3 + [0.25] * 3 + [1.0] * 6)
+    clipped = clip_log_gains([[0.0] * 3 + [-1.0] * 3 + [-9.0, 9.0, 0.0, 0.0, 0.0, -1.0]], config)
+    assert clipped.tolist() == [[0.0] * 6 + [-4.0, 4.0, 0.0, 0.0, 0.0, -1.0]]
+    np.testing.assert_allclose(input_gains_of(np.zeros(6)), np.ones(6))
+    with pytest.raises(InputError, match="input_gains"):
+        GainSearchConfig(input_gains=True).validate()
+    with pytest.raises(ValueError, match="6 positive"):
+        with_input_gain(_model("pmnn"), [1.0] * 5)
+    with pytest.raises(ValueError, match="lengths"):
+        gains_of(np.zeros(7))

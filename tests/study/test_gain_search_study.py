@@ -110,6 +110,7 @@ def test_the_integral_search_on_a_tiny_run(tiny_run, tmp_path):
     and runs in `simulate --feedback`; a gain-only directory keeps the settings file it had
     before the integral existed (so it resumes)."""
     from drake_polish.feedback.checkpoint import read_checkpoint
+    from drake_polish.feedback.gain_search import GainSearchConfig
     from drake_polish.feedback.inference import load_feedback
     from drake_polish.study.gain_search import GainStudyConfig, study_settings
 
@@ -153,3 +154,28 @@ def test_the_integral_search_on_a_tiny_run(tiny_run, tmp_path):
 
     assert "integral" not in study_settings(GainStudyConfig())["search"]
     assert study_settings(GainStudyConfig())["search"]["samples"] == 6
+    # the loop PI's directories (written before input gains existed) resume too
+    assert json.loads((out / "gain_search_run.json").read_text())["config"] == study_settings(
+        GainStudyConfig(search=GainSearchConfig(iterations=1, samples=3, integral=True), archs=["linear"])
+    )
+
+
+def test_the_input_gain_search_on_a_tiny_run(tiny_run, tmp_path):
+    """`gain-search --integral --input-gains` (pi2_io): 12 parameters; the kept checkpoint reads
+    the gained input channels."""
+    from drake_polish.feedback.inference import load_feedback
+
+    run, out = tiny_run, tmp_path / "io"
+    command = ["gain-search", "--run", str(run), "--out", str(out), "--archs", "pmnn", "--integral", "--input-gains"]
+    assert main(command + ["--iterations", "1", "--samples", "2", "--workers", "2"]) == 0
+    table = json.loads((out / "gain_search.json").read_text())
+    assert table["method"] == "pi2_io" and table["config"]["search"]["input_gains"] is True
+    rows, kept = table["archs"]["pmnn"]["iterations"], table["archs"]["pmnn"]["kept"]
+    assert rows[0]["input_gains"] == [1.0] * 6 and len(rows[1]["input_gains"]) == 6
+    row = rows[kept]
+    rng = np.random.default_rng(0)
+    dF, s = rng.normal(size=(50, 6)) * 3, np.linspace(1.0, 0.1, 50)
+    M = load_feedback(out / "pmnn" / "paper" / "model.pt").rollout(dF * row["input_gains"], s, s) * row["gains"]
+    expected = M + np.asarray(row["integral_rates_per_s"]) * 0.02 * np.cumsum(M, axis=0)
+    np.testing.assert_allclose(load_feedback(out / "pmnn_pi2_io.pt").rollout(dF, s, s), expected, rtol=1e-5, atol=1e-9)
+    assert "input gains f, tau" in (out / "gain_search.md").read_text()
