@@ -169,43 +169,47 @@ def clip_log_gains(samples, config: GainSearchConfig) -> np.ndarray:
     return out
 
 
+def _scaled_copy(model, gain, n: int, scale) -> object:
+    """A copy of the torch model with scale(copy, gain tensor) applied to it without grad;
+    gain must be n positive finite numbers (ValueError)."""
+    import torch  # here: the numpy loop imports this module's numerics without torch
+
+    g = np.asarray(gain, dtype=float)
+    if g.shape != (n,) or not np.all(np.isfinite(g)) or np.any(g <= 0):
+        raise ValueError(f"gain must be {n} positive numbers, got {gain!r}")
+    out = copy.deepcopy(model)
+    with torch.no_grad():
+        scale(out, torch.as_tensor(g, dtype=out.dtype))
+    return out
+
+
 def with_output_gain(model, gain):
     """A copy of the torch FeedbackModel `model` whose output C is diag(gain) times the
     original's at every step (PMDRNN: with the same internal trajectory, its fed-back
     C_{t-1}, C_{t-2} being read over the scaled C_scale)."""
-    import torch  # here: the numpy loop imports this module's numerics without torch
 
-    g = np.asarray(gain, dtype=float)
-    if g.shape != (N_GAINS,) or not np.all(np.isfinite(g)) or np.any(g <= 0):
-        raise ValueError(f"gain must be 3 positive numbers, got {gain!r}")
-    out = copy.deepcopy(model)
-    with torch.no_grad():
-        scale = torch.as_tensor(g, dtype=out.dtype)
+    def scale(out, g):
         if out.arch == "linear":
-            out.K.mul_(scale[:, None])
+            out.K.mul_(g[:, None])
         else:
-            out.C_scale.mul_(scale)
-    return out
+            out.C_scale.mul_(g)
+
+    return _scaled_copy(model, gain, N_GAINS, scale)
 
 
 def with_input_gain(model, gain):
     """A copy of the torch FeedbackModel `model` that reads diag(gain) dF where it read dF
     (gain (6,) > 0): the linear map's columns K scaled, a network's standardisation
     (dF - mean) / std turned into (gain dF - mean) / std = (dF - mean / gain) / (std / gain)."""
-    import torch
 
-    g = np.asarray(gain, dtype=float)
-    if g.shape != (N_INPUT_GAINS,) or not np.all(np.isfinite(g)) or np.any(g <= 0):
-        raise ValueError(f"gain must be 6 positive numbers, got {gain!r}")
-    out = copy.deepcopy(model)
-    with torch.no_grad():
-        scale = torch.as_tensor(g, dtype=out.dtype)
+    def scale(out, g):
         if out.arch == "linear":
-            out.K.mul_(scale[None, :])
+            out.K.mul_(g[None, :])
         else:
-            out.dF_mean.div_(scale)
-            out.dF_std.div_(scale)
-    return out
+            out.dF_mean.div_(g)
+            out.dF_std.div_(g)
+
+    return _scaled_copy(model, gain, N_INPUT_GAINS, scale)
 
 
 def with_output_integral(model, rate_per_s, period_s: float):
