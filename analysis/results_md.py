@@ -20,7 +20,9 @@ import sys
 from pathlib import Path
 
 from drake_polish.errors import InputError, exit_code
+from drake_polish.feedback.gain_search import LABELS, METHODS
 from drake_polish.fileio import read_json, write_text
+from drake_polish.study.dagger import parameter_cell, parameter_columns
 from drake_polish.study.layout import CONTROLLERS, RunLayout
 from drake_polish.study.sweep import SWEEP_POINTS
 
@@ -292,7 +294,6 @@ def _baselines_line(table: dict) -> list[str]:
 
 GAIN_HEADER = "## Learning in the loop: the loop gain"
 LOOP_PI_HEADER = "## Learning in the loop: the loop PI"
-STUDY_LABELS = {"pi2_pi": "loop PI", "pi2_io": "loop PI with input gains"}  # gain-search's methods; else the loop gain
 DAGGER_HEADER = "## Learning in the loop: DAgger"
 
 
@@ -310,9 +311,10 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
         t = read_json(path)
         tables.append(t)
         c, e = t["config"], t["environments"]
-        integral = t.get("method") in ("pi2_pi", "pi2_io")
-        inputs = t.get("method") == "pi2_io"
-        label = STUDY_LABELS.get(t.get("method"), "loop gain")
+        method = t.get("method", "pi2_gain")  # tables before the methods were named: the loop gain
+        integral, inputs = METHODS[method]
+        label = LABELS[method]
+        parameters = parameter_columns([a["iterations"][a["kept"]] for a in t["archs"].values()])
         L += [
             f"`drake-polish gain-search --run runs/{t['run']} --out {study} --iterations {c['search']['iterations']} "
             f"--samples {c['search']['samples']}"
@@ -323,20 +325,19 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
             + (f" --archs {' '.join(c['archs'])}" if 0 < len(c.get("archs") or ()) < 3 else "")
             + f" --seed {c['seed']}` ({c['dataset']}, {len(e['train'])} training and {len(e['val'])} validation "
             "environments): held-out force RMSE [N], whole pass / first half.\n",
-            f"| arch | paper's training (iteration 0) | {label}, kept iteration | kept | gains x, y, z | "
-            + ("integral rates x, y, z [1/s] | " if integral else "")
-            + ("input gains f, tau | " if inputs else "")
+            f"| arch | paper's training (iteration 0) | {label}, kept iteration | kept | "
+            + "".join(f"{h} | " for h, _ in parameters)
             + "rollouts used |",
-            "|---|---|---|---|---|---|" + ("---|" if integral else "") + ("---|" if inputs else ""),
+            "|---|---|---|---|" + "---|" * len(parameters) + "---|",
         ]
         for arch, a in t["archs"].items():
             first, kept = a["iterations"][0], a["iterations"][a["kept"]]
-            rates = f" {', '.join(f'{k:.2f}' for k in kept['integral_rates_per_s'])} |" if integral else ""
-            rates += f" {', '.join(f'{k:.2f}' for k in kept['input_gains'])} |" if inputs else ""
             L.append(
                 f"| {arch} | {_f(first['held_out_force_rmse_n'])} / {_f(first['held_out_force_rmse_first_half_n'])} "
                 f"| {_f(kept['held_out_force_rmse_n'])} / {_f(kept['held_out_force_rmse_first_half_n'])} "
-                f"| {a['kept']} | {', '.join(f'{g:.2f}' for g in kept['gains'])} |{rates} {kept['rollouts_used']} |"
+                f"| {a['kept']} | "
+                + "".join(f"{parameter_cell(kept, key)} | " for _, key in parameters)
+                + f"{kept['rollouts_used']} |"
             )
         L += _baselines_line(t)
     first = Path(studies[0]).name
@@ -357,7 +358,7 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
         archs = {arch: ts for arch, ts in archs.items() if len(ts) >= 2}
         if not archs:
             continue
-        label = STUDY_LABELS.get(method, "loop gain")
+        label = LABELS[method]
         L += [
             f"Over the studies above on runs/{run} ({dataset}, {episodes or 'all'} episodes), per arch its training "
             "seeds: held-out force RMSE [N], mean [min, max].\n",

@@ -42,8 +42,7 @@ def run(args: argparse.Namespace) -> int:
 
     search = GainSearchConfig(
         iterations=args.iterations, seed=args.seed, integral=args.integral, input_gains=args.input_gains
-    )
-    search.samples = 2 * search.dimension if args.samples is None else args.samples
+    ).with_samples(args.samples)
     config = GainStudyConfig(
         search=search,
         dataset=args.dataset,

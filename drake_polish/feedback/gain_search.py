@@ -60,6 +60,11 @@ from drake_polish.errors import InputError
 N_GAINS = 3  # one per component of the coupling C (base frame x, y, z)
 N_INPUT_GAINS = 6  # one per channel of dF (f_x, f_y, f_z, tau_x, tau_y, tau_z)
 
+# The methods (the controllers' suffixes): what each searches, as (integral, input_gains).
+METHODS = {"pi2_gain": (False, False), "pi2_pi": (True, False), "pi2_io": (True, True)}
+# Their names in the pages' tables and titles.
+LABELS = {"pi2_gain": "loop gain", "pi2_pi": "loop PI", "pi2_io": "loop PI with input gains"}
+
 
 @dataclass
 class GainSearchConfig:
@@ -104,13 +109,31 @@ class GainSearchConfig:
         check(self.max_integral_rate > 0, "max_integral_rate", "must be > 0")
         check(self.integral or not self.input_gains, "input_gains", "come with the integral (the method pi2_io)")
 
+    @classmethod
+    def for_method(cls, method: str, **settings) -> "GainSearchConfig":
+        """The settings of one of METHODS (ValueError for another), with twice the
+        dimension's samples unless `settings` says otherwise."""
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        integral, input_gains = METHODS[method]
+        samples = settings.pop("samples", None)
+        return cls(integral=integral, input_gains=input_gains, **settings).with_samples(samples)
+
+    def with_samples(self, samples: int | None = None) -> "GainSearchConfig":
+        """Itself with `samples` an iteration; None: twice the dimension (the rule every
+        study here was run with: 6, 12, 24)."""
+        self.samples = 2 * self.dimension if samples is None else int(samples)
+        return self
+
     @property
     def method(self) -> str:
         """The controllers' suffix: <arch>_pi2_gain; <arch>_pi2_pi with integral action;
         <arch>_pi2_io with input gains too."""
-        if self.input_gains:
-            return "pi2_io"
-        return "pi2_pi" if self.integral else "pi2_gain"
+        flags = (bool(self.integral), bool(self.input_gains))
+        for method, its in METHODS.items():
+            if its == flags:
+                return method
+        raise ValueError("input gains come with the integral (the method pi2_io)")
 
     @property
     def dimension(self) -> int:

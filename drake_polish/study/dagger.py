@@ -441,12 +441,13 @@ def run_study_tasks(tasks, backend: Backend, desc: str, log, tag: str = "dagger"
     log(f"[{tag}] {desc}: {len(summary.completed)} tasks run, {summary.skipped} already there")
 
 
-def open_study(run, out, config, identity_file: str, what: str, settings: dict | None = None) -> tuple:
+def open_study(run, out, config, identity_file: str, what: str) -> tuple:
     """A closed-loop study's start on run RUN into OUT (config: its settings, with dataset,
     episodes and epochs): (run, out) resolved, the run's ReproduceConfig and scenario, the
     epochs, the dataset's episodes and the held-out environments; OUT/identity_file records
-    the settings (`settings`, default the config's), and a directory holding `what` of other
-    settings is refused."""
+    the settings, and a directory holding `what` of other settings is refused. A setting the
+    file does not name (it was written before the setting existed) counts as that setting's
+    default, so a directory of an earlier method resumes under the settings it ran with."""
     config.validate()
     run, out = Path(run).resolve(), Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -456,16 +457,24 @@ def open_study(run, out, config, identity_file: str, what: str, settings: dict |
     epochs = int(config.epochs) or rc.epochs
     episodes = dataset_episodes(run, config)
     envs = held_out_scenarios(run)
-    identity = {
-        "config": to_jsonable(config) if settings is None else settings,
-        "episodes": [p.name for p in episodes],
-        "epochs": epochs,
-    }
+    identity = to_jsonable({"config": config, "episodes": [p.name for p in episodes], "epochs": epochs})
     path = out / identity_file
-    if path.is_file() and read_json(path) != to_jsonable(identity):
-        raise InputError(path, f"this directory holds {what} of other settings; use another --out")
+    if path.is_file():
+        stored = read_json(path)
+        defaults = {**identity, "config": to_jsonable(type(config)())}
+        if _with_defaults(stored, defaults) != identity:
+            raise InputError(path, f"this directory holds {what} of other settings; use another --out")
     write_json(path, identity)
     return run, out, rc, scenario, epochs, episodes, envs
+
+
+def _with_defaults(stored, defaults):
+    """`stored` (JSON) with the keys it lacks taken from `defaults`, at every depth."""
+    if not (isinstance(stored, dict) and isinstance(defaults, dict)):
+        return stored
+    return {k: _with_defaults(stored[k], defaults[k]) if k in stored else v for k, v in defaults.items()} | {
+        k: v for k, v in stored.items() if k not in defaults
+    }
 
 
 def _baselines(run: Path, envs: list[Path], controllers) -> dict:
@@ -544,22 +553,30 @@ STUDY_COLUMNS = [
 ]
 
 
-def study_markdown(table: dict, head: list[str], columns: list, gains: bool = False) -> str:
+# The searched parameters a closed-loop study's rows may hold (the gain search's): (header, row key).
+PARAMETER_COLUMNS = [
+    ("gains x, y, z", "gains"),
+    ("integral rates x, y, z [1/s]", "integral_rates_per_s"),
+    ("input gains f, tau", "input_gains"),
+]
+
+
+def parameter_columns(rows) -> list:
+    """Those of PARAMETER_COLUMNS that any of `rows` holds."""
+    return [(h, key) for h, key in PARAMETER_COLUMNS if any(key in r for r in rows)]
+
+
+def parameter_cell(row: dict, key: str) -> str:
+    return ", ".join(f"{v:.2f}" for v in row[key])
+
+
+def study_markdown(table: dict, head: list[str], columns: list) -> str:
     """A closed-loop study's page: `head`, then a row per arch and iteration (the kept one
-    marked): iteration, [its gains [and integral rates],] rollouts used, `columns` ((header, row key) of force
-    RMSEs), then STUDY_COLUMNS; then the run's own controllers."""
+    marked): iteration, its searched parameters (parameter_columns), rollouts used, `columns`
+    ((header, row key) of force RMSEs), then STUDY_COLUMNS; then the run's own controllers."""
     columns = list(columns) + STUDY_COLUMNS
-    rows = [r for a in table["archs"].values() for r in a["iterations"]]
-    rates = gains and any("integral_rates_per_s" in r for r in rows)
-    inputs = gains and any("input_gains" in r for r in rows)
-    names = (
-        ["arch", "iteration"]
-        + (["gains x, y, z"] if gains else [])
-        + (["integral rates x, y, z [1/s]"] if rates else [])
-        + (["input gains f, tau"] if inputs else [])
-        + ["rollouts used"]
-        + [h for h, _ in columns]
-    )
+    parameters = parameter_columns([r for a in table["archs"].values() for r in a["iterations"]])
+    names = ["arch", "iteration"] + [h for h, _ in parameters] + ["rollouts used"] + [h for h, _ in columns]
     L = head + ["| " + " | ".join(names) + " |", "|" + "---|" * len(names)]
 
     def f(row, key):
@@ -569,9 +586,7 @@ def study_markdown(table: dict, head: list[str], columns: list, gains: bool = Fa
     for arch, a in table["archs"].items():
         for row in a["iterations"]:
             cells = [arch, f"{row['iteration']}{' (kept)' if row['iteration'] == a['kept'] else ''}"]
-            cells += [", ".join(f"{g:.2f}" for g in row["gains"])] if gains else []
-            cells += [", ".join(f"{k:.2f}" for k in row["integral_rates_per_s"])] if rates else []
-            cells += [", ".join(f"{k:.2f}" for k in row["input_gains"])] if inputs else []
+            cells += [parameter_cell(row, key) for _, key in parameters]
             cells += [str(row["rollouts_used"])] + [f(row, key) for _, key in columns]
             L.append("| " + " | ".join(cells) + " |")
     return "\n".join(L + baselines_lines(table)) + "\n"

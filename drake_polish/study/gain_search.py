@@ -45,6 +45,7 @@ from drake_polish.errors import InputError
 from drake_polish.feedback.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
 from drake_polish.feedback.dagger import rollout_finished
 from drake_polish.feedback.gain_search import (
+    LABELS,
     LAWS,
     GainSearchConfig,
     clip_log_gains,
@@ -57,7 +58,7 @@ from drake_polish.feedback.gain_search import (
 from drake_polish.feedback.inference import numpy_from_torch
 from drake_polish.feedback.pi2 import draw_samples, pi2_cma_update
 from drake_polish.feedback.training import split_episodes
-from drake_polish.fileio import read_json, to_jsonable, write_json, write_text
+from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.study.dagger import (
     TrainIterationJob,
     copy_if_changed,
@@ -73,9 +74,6 @@ from drake_polish.study.dagger import (
 from drake_polish.study.jobs import EvalJob, evaluate_one, paper_training_config
 from drake_polish.study.layout import ARCHS, DATASETS, RunLayout
 from drake_polish.study.tasks import Backend, Task
-
-# GainSearchConfig.method: output gains; with integral action; with input gains too
-METHODS = ("pi2_gain", "pi2_pi", "pi2_io")
 
 
 @dataclass
@@ -99,21 +97,6 @@ class GainStudyConfig:
         check(int(self.seed) >= 0, "seed", "must be >= 0")
         check(int(self.epochs) >= 0, "epochs", "must be >= 0 (0: the run's)")
         self.search.validate(source)
-
-
-INTEGRAL_KEYS = ("integral", "integral_sigma", "max_integral_rate")
-
-
-def study_settings(config: GainStudyConfig) -> dict:
-    """The settings a directory is held to, written as they were before the keys of a later
-    method existed: a gain-only search without the integral's keys, a loop PI without
-    input_gains; so that the directories of the earlier methods still resume."""
-    settings = to_jsonable(config)
-    unused = () if config.search.input_gains else ("input_gains",)
-    unused += () if config.search.integral else INTEGRAL_KEYS
-    for key in unused:
-        settings["search"].pop(key)
-    return settings
 
 
 @dataclass(frozen=True)
@@ -207,7 +190,7 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
     """The whole study (resumed where it stopped); returns gain_search.json's dict."""
     method = config.search.method
     run, out, rc, scenario, epochs, episodes, envs = open_study(
-        run, out, config, "gain_search_run.json", "a gain search", settings=study_settings(config)
+        run, out, config, "gain_search_run.json", "a gain search"
     )
     L = _Layout(out, method)
     period_s = 1.0 / scenario.skill.rate_hz  # the FeedbackCoupling's update period
@@ -286,20 +269,12 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
 
 
 def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, method: str = "pi2_gain") -> bool:
-    """`reproduce --closed-loop pi2_gain | pi2_pi`: the search on the run's closed_loop_dataset
+    """`reproduce --closed-loop pi2_gain | pi2_pi | pi2_io`: the search on the run's closed_loop_dataset
     (all its episodes, the run's epochs and seed, closed_loop_iterations PI2 iterations of
     twice the dimension's samples) in closed_loop/<method>/, its kept models as the
     controllers <arch>_<method>. True if it wrote anything."""
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    search = GainSearchConfig.for_method(method, iterations=config.closed_loop_iterations, seed=config.seed)
     out = layout.closed_loop_dir(method)
-    search = GainSearchConfig(
-        iterations=config.closed_loop_iterations,
-        seed=config.seed,
-        integral=method != "pi2_gain",
-        input_gains=method == "pi2_io",
-    )
-    search.samples = 2 * search.dimension
     gc = GainStudyConfig(
         search=search,
         dataset=config.closed_loop_dataset,
@@ -316,10 +291,9 @@ def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, 
 
 def gain_search_markdown(table: dict) -> str:
     e, c = table["environments"], table["config"]
-    integral = table["method"] != "pi2_gain"
     law = LAWS[table["method"]]
     head = [
-        f"# The feedback models' loop {'PI' if integral else 'gain'}, searched in closed loop on {table['run']} ({c['dataset']})",
+        f"# The feedback models' {LABELS[table['method']]}, searched in closed loop on {table['run']} ({c['dataset']})",
         "",
         f"{len(e['train'])} training and {len(e['val'])} validation environments; held out: {', '.join(e['held_out'])}.",
         f"PI2 over {law}; iteration 0 is that model M.",
@@ -332,4 +306,4 @@ def gain_search_markdown(table: dict) -> str:
         ("train best", "train_best_force_rmse_n"),
         ("validation", "val_force_rmse_n"),
     ]
-    return study_markdown(table, head, columns, gains=True)
+    return study_markdown(table, head, columns)

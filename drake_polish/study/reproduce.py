@@ -26,6 +26,7 @@ from pydrake.common.yaml import yaml_dump_typed
 
 from drake_polish.dmp.skill import ARRAYS_FILE, META_FILE
 from drake_polish.errors import InputError
+from drake_polish.feedback.gain_search import METHODS as GAIN_METHODS
 from drake_polish.feedback.ilc import IlcConfig
 from drake_polish.fileio import write_json
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario, scenario_to_yaml
@@ -298,7 +299,7 @@ def stage_closed_loop(config: ReproduceConfig, layout: RunLayout, log=_print, sc
     backend = Backend(config.workers, scheduler)
     for method in config.closed_loop:
         with _Stage(layout, f"closed loop: {method}", log) as st:
-            if method in gain_search.METHODS:
+            if method in GAIN_METHODS:
                 st.did_work = gain_search.run_in_reproduction(config, layout, backend, log, method)
             else:
                 st.did_work = dagger.run_in_reproduction(config, layout, backend, log, method)

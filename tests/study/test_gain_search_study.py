@@ -107,12 +107,10 @@ def test_gain_search_on_a_tiny_run(tiny_run, tmp_path, capsys, monkeypatch):
 def test_the_integral_search_on_a_tiny_run(tiny_run, tmp_path):
     """`gain-search --integral` (the method pi2_pi): 6 parameters from the paper's model (gains
     1, rates 0), the kept checkpoint is that model with the kept gains and integral action
-    and runs in `simulate --feedback`; a gain-only directory keeps the settings file it had
-    before the integral existed (so it resumes)."""
+    and runs in `simulate --feedback`; a settings file written before a setting existed
+    resumes where the setting's default is the study's, and only there."""
     from drake_polish.feedback.checkpoint import read_checkpoint
-    from drake_polish.feedback.gain_search import GainSearchConfig
     from drake_polish.feedback.inference import load_feedback
-    from drake_polish.study.gain_search import GainStudyConfig, study_settings
 
     run, out = tiny_run, tmp_path / "pi"
     command = ["gain-search", "--run", str(run), "--out", str(out), "--archs", "linear", "--integral"]
@@ -152,12 +150,24 @@ def test_the_integral_search_on_a_tiny_run(tiny_run, tmp_path):
     sim = ["simulate", "--skill", str(run / "skill"), "--feedback", str(out / "linear_pi2_pi.pt")]
     assert main(sim + ["--duration", "1", "--out", str(tmp_path / "sim"), "--no-progress"]) == 0
 
-    assert "integral" not in study_settings(GainStudyConfig())["search"]
-    assert study_settings(GainStudyConfig())["search"]["samples"] == 6
-    # the loop PI's directories (written before input gains existed) resume too
-    assert json.loads((out / "gain_search_run.json").read_text())["config"] == study_settings(
-        GainStudyConfig(search=GainSearchConfig(iterations=1, samples=3, integral=True), archs=["linear"])
-    )
+    # A settings file written before a setting existed resumes: the missing key counts as its
+    # default (input_gains: False, as this loop PI's), and the study recomputes nothing.
+    settings = out / "gain_search_run.json"
+    full = json.loads(settings.read_text())
+    older = json.loads(settings.read_text())
+    del older["config"]["search"]["input_gains"]
+    settings.write_text(json.dumps(older))
+    models = {p: p.stat().st_mtime_ns for p in out.rglob("*.pt")}
+    again = command + ["--iterations", "1", "--samples", "3", "--workers", "1"]
+    assert main(again) == 0
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*.pt")} == models
+    assert json.loads(settings.read_text()) == full
+    # ...but a missing key whose default is not the study's setting is another study: a
+    # gain-only file (no integral: False) does not resume as this loop PI.
+    for key in ("integral", "integral_sigma", "max_integral_rate"):
+        del older["config"]["search"][key]
+    settings.write_text(json.dumps(older))
+    assert main(again) == 2
 
 
 def test_the_input_gain_search_on_a_tiny_run(tiny_run, tmp_path):
