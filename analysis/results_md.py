@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from drake_polish.errors import InputError, exit_code
-from drake_polish.feedback.gain_search import LABELS, METHODS
+from drake_polish.feedback.gain_search import ARGUMENTS, LABELS
 from drake_polish.fileio import read_json, write_text
 from drake_polish.study.dagger import parameter_cell, parameter_columns
 from drake_polish.study.layout import CONTROLLERS, RunLayout
@@ -312,14 +312,12 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
         tables.append(t)
         c, e = t["config"], t["environments"]
         method = t.get("method", "pi2_gain")  # tables before the methods were named: the loop gain
-        integral, inputs = METHODS[method]
         label = LABELS[method]
         parameters = parameter_columns([a["iterations"][a["kept"]] for a in t["archs"].values()])
         L += [
             f"`drake-polish gain-search --run runs/{t['run']} --out {study} --iterations {c['search']['iterations']} "
             f"--samples {c['search']['samples']}"
-            + (" --integral" if integral else "")
-            + (" --input-gains" if inputs else "")
+            + "".join(f" {flag}" for flag in ARGUMENTS[method])
             + (f" --episodes {c['episodes']}" if c.get("episodes") else "")
             + (f" --epochs {c['epochs']}" if c.get("epochs") else "")
             + (f" --archs {' '.join(c['archs'])}" if 0 < len(c.get("archs") or ()) < 3 else "")

@@ -3,7 +3,8 @@ training environments (study/gain_search.py): PI2 over the log output gains of t
 model (with --integral also the rates of integral action on its output, with --input-gains
 also gains on its input channels), each sample rolled out in every training environment;
 keeps the best on the validation environments as `<arch>_pi2_gain` (`<arch>_pi2_pi` with
---integral, `<arch>_pi2_io` with both; DIR/<arch>_<method>.pt, loadable by
+--integral, `<arch>_pi2_io` with both; with --force-integral, integral action on the
+normal-force error instead, `<arch>_pi2_fi`; DIR/<arch>_<method>.pt, loadable by
 `simulate --feedback`) and only then evaluates on the run's held-out environments. Writes
 DIR/gain_search.{json,md,png}; re-running resumes."""
 
@@ -22,7 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--samples",
         type=int,
         default=None,
-        help="thetas sampled per iteration, drawn per --seed (default twice the dimension: 6, 12 with --integral)",
+        help="thetas sampled per iteration, drawn per --seed (default twice the dimension: 6; 12 with --integral, "
+        "24 with --input-gains, 8 with --force-integral)",
     )
     parser.add_argument(
         "--integral",
@@ -34,6 +36,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="with --integral, also gains on the model's 6 input channels: the method pi2_io",
     )
+    parser.add_argument(
+        "--force-integral",
+        action="store_true",
+        help="the integral on the normal-force error instead of the model's output (1 rate, 1/s; implies "
+        "--integral): the method pi2_fi",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,7 +49,11 @@ def run(args: argparse.Namespace) -> int:
     from drake_polish.study.gain_search import GainStudyConfig, run_gain_search
 
     search = GainSearchConfig(
-        iterations=args.iterations, seed=args.seed, integral=args.integral, input_gains=args.input_gains
+        iterations=args.iterations,
+        seed=args.seed,
+        integral=args.integral or args.force_integral,
+        input_gains=args.input_gains,
+        integrand="normal_force" if args.force_integral else "output",
     ).with_samples(args.samples)
     config = GainStudyConfig(
         search=search,

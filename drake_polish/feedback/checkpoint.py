@@ -10,9 +10,10 @@ of the file, never code. The JSON metadata says what the tensors are:
      "phase": {"n_basis": M, "alpha_s": alpha_s, "kernels": "PhaseKernels.evenly_in_time"},
      "normalization": {"dF_mean": [6], "dF_std": [6], "C_scale": [3]},
      "package_version", "torch_version", "dtype", "training": {...} (config, errors, split),
-     "output_integral": {"rate_per_s": [3], "period_s"}  (only a model with integral action on
-                        its output, feedback/gain_search.py; the loop's model is then
-                        inference.NumpyOutputIntegral around the network)}
+     "output_integral": {"rate_per_s": [3], "period_s"[, "force_map": [3][6]]}  (only a model
+                        with integral action beside its output, feedback/gain_search.py: on
+                        its output, or with force_map on the force error; the loop's model
+                        is then inference.NumpyOutputIntegral around the network)}
 
 A missing, unreadable, foreign or mismatched file raises InputError naming it. Files written
 before FeedbackConfig.recurrence existed have no "recurrence" key: they load as "full" (the
@@ -69,19 +70,33 @@ def model_metadata(model: FeedbackModel, training: dict | None = None) -> dict:
     }
 
 
+INTEGRAL_KEYS = {"rate_per_s", "period_s", "force_map"}  # meta["output_integral"]'s
+
+
 def check_output_integral(path, value) -> dict:
-    """meta["output_integral"] as {"rate_per_s": [3 finite], "period_s": > 0}, or InputError."""
+    """meta["output_integral"] as {"rate_per_s": [3 finite], "period_s": > 0[, "force_map":
+    3 x 6 finite]}, or InputError."""
     key = "meta.output_integral"
-    if not isinstance(value, dict) or set(value) != {"rate_per_s", "period_s"}:
-        raise InputError(path, f"must be {{rate_per_s, period_s}}, got {value!r}", key=key)
+    if not isinstance(value, dict) or not {"rate_per_s", "period_s"} <= set(value) <= INTEGRAL_KEYS:
+        raise InputError(path, f"must be {{rate_per_s, period_s[, force_map]}}, got {value!r}", key=key)
     try:
         rate = [float(r) for r in value["rate_per_s"]]
         period = float(value["period_s"])
+        force_map = [[float(x) for x in row] for row in value["force_map"]] if "force_map" in value else None
     except (TypeError, ValueError):
-        raise InputError(path, f"rate_per_s must be 3 numbers and period_s a number, got {value!r}", key=key) from None
+        raise InputError(
+            path,
+            f"rate_per_s must be 3 numbers, period_s a number and force_map rows of numbers, got {value!r}",
+            key=key,
+        ) from None
     if len(rate) != N_OUTPUT or not all(math.isfinite(r) for r in rate) or not (math.isfinite(period) and period > 0):
         raise InputError(path, f"rate_per_s must be 3 finite numbers and period_s > 0, got {value!r}", key=key)
-    return {"rate_per_s": rate, "period_s": period}
+    out = {"rate_per_s": rate, "period_s": period}
+    if force_map is not None:
+        if len(force_map) != N_OUTPUT or any(len(r) != N_INPUT or not all(map(math.isfinite, r)) for r in force_map):
+            raise InputError(path, f"force_map must be {N_OUTPUT} rows of {N_INPUT} finite numbers", key=key)
+        out["force_map"] = force_map
+    return out
 
 
 # Wall-clock timings are left out of a model file (they stay in the training history), so

@@ -42,6 +42,23 @@ An input gain can take a channel out of the map (phi -> -4: x0.02) or weigh it u
 networks it is their input standardisation (dF_mean / g, dF_std / g), so one parameterisation
 serves every arch.
 
+With the integral on the normal-force error instead (GainSearchConfig.integrand
+"normal_force", the method `pi2_fi`), 1 rate k (1/s) beside the 3 log gains:
+
+    C_t = G M_t + k sum_{i<=t} N dF_i dt        N = diag(alpha beta) n n^T / k_eff  (3 x 6, zero on the torques)
+
+n the workpiece's nominal normal in base, alpha, beta the DMP's position gains, k_eff the
+impedance and the felt in series along n (normal_force_map; ILC's k_eff). N dF is the
+coupling that cancels a normal-force error e = n . f statically: a steady C moves the DMP's
+equilibrium by C / (alpha beta), an offset d along n changes the force by -k_eff d. So k is
+the integral's rate on the static loop (an integral time 1 / k), and iteration 0 (k = 0) is
+the paper's model; k's prior is the loop PI's (from 0, std 0.5 /s, clip [0, 5] /s). Why: the loop PI's integrator settles where the map's output is zero, which on seeds 1
+and 2 is a normal-force error the torque channels set; input gains did not learn the map's
+direction (pi2_io, seed 1: no progress in 12 dimensions). An integrator on the normal force
+itself settles only where that error's mean is zero, whatever the map; the map keeps the
+proportional, phase-dependent part. The price: part of the result is then the integrator's,
+as in the force PI, so a study of it also runs the integrator alone (a zero map) beside it.
+
 The cost of a gain is the mean over the training environments of each pass's squared force
 RMSE (N^2, metrics.force_rmse_n: the mean squared normal-force error); a pass the watchdog
 stopped keeps its retracted, forceless samples, which count. The update is PI2-CMA with the KL bound
@@ -60,10 +77,29 @@ from drake_polish.errors import InputError
 N_GAINS = 3  # one per component of the coupling C (base frame x, y, z)
 N_INPUT_GAINS = 6  # one per channel of dF (f_x, f_y, f_z, tau_x, tau_y, tau_z)
 
-# The methods (the controllers' suffixes): what each searches, as (integral, input_gains).
-METHODS = {"pi2_gain": (False, False), "pi2_pi": (True, False), "pi2_io": (True, True)}
+INTEGRANDS = ("output", "normal_force")  # what the integral acts on: the model's output, the normal-force error
+# The methods (the controllers' suffixes): the GainSearchConfig settings each is (others at their defaults).
+METHODS = {
+    "pi2_gain": {},
+    "pi2_pi": {"integral": True},
+    "pi2_io": {"integral": True, "input_gains": True},
+    "pi2_fi": {"integral": True, "integrand": "normal_force"},
+}
 # Their names in the pages' tables and titles.
-LABELS = {"pi2_gain": "loop gain", "pi2_pi": "loop PI", "pi2_io": "loop PI with input gains"}
+LABELS = {
+    "pi2_gain": "loop gain",
+    "pi2_pi": "loop PI",
+    "pi2_io": "loop PI with input gains",
+    "pi2_fi": "loop PI on the normal force",
+}
+# The settings a method is made of, and the gain-search command's flags that select each method.
+_METHOD_SETTINGS = ("integral", "input_gains", "integrand")
+ARGUMENTS = {
+    "pi2_gain": [],
+    "pi2_pi": ["--integral"],
+    "pi2_io": ["--integral", "--input-gains"],
+    "pi2_fi": ["--force-integral"],
+}
 
 
 @dataclass
@@ -92,6 +128,9 @@ class GainSearchConfig:
     # Input gains (the method pi2_io, with the integral): 6 log gains on dF's channels from 0
     # with the output gains' std and clip.
     input_gains: bool = False
+    # What the integral acts on (INTEGRANDS): the gained output (3 rates), or the normal-force
+    # error through normal_force_map (the method pi2_fi: 1 rate, the integral's std and clip).
+    integrand: str = "output"
 
     def validate(self, source="gain search config") -> None:
         def check(ok, key, problem):
@@ -108,6 +147,12 @@ class GainSearchConfig:
         check(self.integral_sigma > 0, "integral_sigma", "must be > 0")
         check(self.max_integral_rate > 0, "max_integral_rate", "must be > 0")
         check(self.integral or not self.input_gains, "input_gains", "come with the integral (the method pi2_io)")
+        check(self.integrand in INTEGRANDS, "integrand", f"one of {', '.join(INTEGRANDS)} (got {self.integrand!r})")
+        check(
+            self.integrand == "output" or (self.integral and not self.input_gains),
+            "integrand",
+            "normal_force is the integral of the method pi2_fi: with integral, without input gains",
+        )
 
     @classmethod
     def for_method(cls, method: str, **settings) -> "GainSearchConfig":
@@ -115,9 +160,8 @@ class GainSearchConfig:
         dimension's samples unless `settings` says otherwise."""
         if method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-        integral, input_gains = METHODS[method]
         samples = settings.pop("samples", None)
-        return cls(integral=integral, input_gains=input_gains, **settings).with_samples(samples)
+        return cls(**METHODS[method], **settings).with_samples(samples)
 
     def with_samples(self, samples: int | None = None) -> "GainSearchConfig":
         """Itself with `samples` an iteration; None: twice the dimension (the rule every
@@ -128,20 +172,25 @@ class GainSearchConfig:
     @property
     def method(self) -> str:
         """The controllers' suffix: <arch>_pi2_gain; <arch>_pi2_pi with integral action;
-        <arch>_pi2_io with input gains too."""
-        flags = (bool(self.integral), bool(self.input_gains))
-        for method, its in METHODS.items():
-            if its == flags:
+        <arch>_pi2_io with input gains too; <arch>_pi2_fi with the integral on the normal force."""
+        defaults = GainSearchConfig()
+        for method, settings in METHODS.items():
+            if all(getattr(self, k) == settings.get(k, getattr(defaults, k)) for k in _METHOD_SETTINGS):
                 return method
-        raise ValueError("input gains come with the integral (the method pi2_io)")
+        raise ValueError("input gains come with the integral (the method pi2_io), the normal-force integrand alone")
+
+    @property
+    def n_rates(self) -> int:
+        """The integral's rates searched: 3 on the output, 1 on the normal force, 0 without."""
+        return 0 if not self.integral else (N_GAINS if self.integrand == "output" else 1)
 
     @property
     def dimension(self) -> int:
-        return N_GAINS + N_GAINS * bool(self.integral) + N_INPUT_GAINS * bool(self.input_gains)
+        return N_GAINS + self.n_rates + N_INPUT_GAINS * bool(self.input_gains)
 
     def initial(self) -> tuple[np.ndarray, np.ndarray]:
         """(theta_0, Sigma_0): the paper's model (gains 1, rates 0) and the exploration."""
-        var = [self.sigma**2] * N_GAINS + ([self.integral_sigma**2] * N_GAINS if self.integral else [])
+        var = [self.sigma**2] * N_GAINS + [self.integral_sigma**2] * self.n_rates
         var += [self.sigma**2] * N_INPUT_GAINS if self.input_gains else []
         return np.zeros(self.dimension), np.diag(var)
 
@@ -153,9 +202,12 @@ LAWS = {
     "G = diag(gains))",
     "pi2_io": "the log output gains, integral rates and log input gains of the paper's model (C = G M + "
     "diag(rates) int G M dt, M read at diag(input gains) dF)",
+    "pi2_fi": "the log output gains of the paper's model and the rate of an integrator on the normal-force error "
+    "(C = G M + rate int N dF dt, N = diag(alpha beta) n n^T / k_eff)",
 }
 
-SHAPES = (N_GAINS, 2 * N_GAINS, 2 * N_GAINS + N_INPUT_GAINS)  # theta's lengths: gain, PI, PI with inputs
+# theta's lengths: gain, PI on the normal force, PI, PI with inputs
+SHAPES = (N_GAINS, N_GAINS + 1, 2 * N_GAINS, 2 * N_GAINS + N_INPUT_GAINS)
 
 
 def _theta(theta) -> np.ndarray:
@@ -171,20 +223,23 @@ def gains_of(theta) -> np.ndarray:
 
 
 def rates_of(theta) -> np.ndarray:
-    """(3,) the integral rates theta[3:6] (1/s), zeros for a gain-only theta."""
+    """(3,) the integral rates theta[3:6] (1/s), zeros for a gain-only theta; pi2_fi's one
+    rate theta[3] on every axis (its integrand N dF lies along the normal)."""
     theta = _theta(theta)
+    if theta.shape[0] == SHAPES[1]:
+        return np.full(N_GAINS, theta[N_GAINS])
     return theta[N_GAINS : 2 * N_GAINS].copy() if theta.shape[0] > N_GAINS else np.zeros(N_GAINS)
 
 
 def input_gains_of(theta) -> np.ndarray:
     """(6,) the input gains exp(theta[6:12]), ones without them."""
     theta = _theta(theta)
-    return np.exp(theta[2 * N_GAINS :]) if theta.shape[0] == SHAPES[2] else np.ones(N_INPUT_GAINS)
+    return np.exp(theta[2 * N_GAINS :]) if theta.shape[0] == SHAPES[3] else np.ones(N_INPUT_GAINS)
 
 
 def clip_log_gains(samples, config: GainSearchConfig) -> np.ndarray:
     """Samples (K, dimension) with every log gain (output and input) within +-max_log_gain
-    and every integral rate within [0, max_integral_rate]."""
+    and every integral rate (theta[3:6], pi2_fi's theta[3]) within [0, max_integral_rate]."""
     out = np.array(samples, dtype=float)
     out[:, :N_GAINS] = np.clip(out[:, :N_GAINS], -config.max_log_gain, config.max_log_gain)
     out[:, N_GAINS : 2 * N_GAINS] = np.clip(out[:, N_GAINS : 2 * N_GAINS], 0.0, config.max_integral_rate)
@@ -235,22 +290,52 @@ def with_input_gain(model, gain):
     return _scaled_copy(model, gain, N_INPUT_GAINS, scale)
 
 
-def with_output_integral(model, rate_per_s, period_s: float):
-    """A copy of the torch FeedbackModel `model` with integral action on its output at the
-    rates (3,) 1/s (inference.NumpyOutputIntegral, the checkpoint's "output_integral"); all
-    rates 0: the model itself, without an integrator."""
+def with_output_integral(model, rate_per_s, period_s: float, force_map=None):
+    """A copy of the torch FeedbackModel `model` with integral action beside its output at
+    the rates (3,) 1/s (inference.NumpyOutputIntegral, the checkpoint's "output_integral"):
+    on its output, or with force_map (3, 6) on force_map dF; all rates 0: the model itself,
+    without an integrator."""
     rate = np.asarray(rate_per_s, dtype=float)
     if rate.shape != (N_GAINS,) or not np.all(np.isfinite(rate)) or np.any(rate < 0):
         raise ValueError(f"rate_per_s must be 3 numbers >= 0, got {rate_per_s!r}")
+    integral = {"rate_per_s": rate.tolist(), "period_s": float(period_s)}
+    if force_map is not None:
+        force_map = np.asarray(force_map, dtype=float)
+        if force_map.shape != (N_GAINS, N_INPUT_GAINS) or not np.all(np.isfinite(force_map)):
+            raise ValueError(f"force_map must be 3 x 6 finite numbers, got {force_map!r}")
+        integral["force_map"] = force_map.tolist()
     out = copy.deepcopy(model)
-    out.output_integral = {"rate_per_s": rate.tolist(), "period_s": float(period_s)} if np.any(rate > 0) else None
+    out.output_integral = integral if np.any(rate > 0) else None
     return out
 
 
-def loop_model(model, theta, period_s: float):
-    """The torch model M with theta's output gains and (if any) integral rates and input gains."""
-    inner = with_input_gain(model, input_gains_of(theta)) if len(theta) == SHAPES[2] else model
-    return with_output_integral(with_output_gain(inner, gains_of(theta)), rates_of(theta), period_s)
+def loop_model(model, theta, period_s: float, force_map=None):
+    """The torch model M with theta's output gains and (if any) integral rates and input
+    gains; pi2_fi's theta (4,) integrates force_map dF (normal_force_map), which it needs."""
+    if len(theta) == SHAPES[1] and force_map is None:
+        raise ValueError("a theta of the normal-force integral (4 numbers) needs its force_map")
+    inner = with_input_gain(model, input_gains_of(theta)) if len(theta) == SHAPES[3] else model
+    integrand = force_map if len(theta) == SHAPES[1] else None
+    return with_output_integral(with_output_gain(inner, gains_of(theta)), rates_of(theta), period_s, integrand)
+
+
+def normal_force_map(alpha, beta, normal, k_eff: float) -> np.ndarray:
+    """N (3, 6): the position coupling that cancels a normal-force error statically, per N.
+    A steady coupling C moves the position DMP's equilibrium by C / (alpha beta) per axis
+    (dmp/scheme.py: a = (alpha beta (g - y) - alpha tau v + f + C) / tau^2); an offset d of
+    the commanded path along the unit normal n changes the normal force by -k_eff d (k_eff,
+    N/m: the impedance and the felt in series, feedback.ilc.effective_stiffness, as ILC's
+    update uses it). So an error e = n . dF[:3] (measured minus expected, > 0 pressing too
+    hard) is cancelled by d = e / k_eff away from the part: C = diag(alpha beta) n e / k_eff.
+    alpha, beta: the DMP's gains (their position axes are used); the torque columns are zero."""
+    alpha, beta = np.asarray(alpha, float)[:N_GAINS], np.asarray(beta, float)[:N_GAINS]
+    n = np.asarray(normal, float)
+    n = n / np.linalg.norm(n)
+    if not k_eff > 0:
+        raise ValueError(f"k_eff must be > 0, got {k_eff}")
+    out = np.zeros((N_GAINS, N_INPUT_GAINS))
+    out[:, :3] = np.outer(alpha * beta * n, n) / float(k_eff)
+    return out
 
 
 def search_cost(force_rmse_n) -> float:

@@ -178,23 +178,31 @@ NUMPY_MODELS = {cls.arch: cls for cls in (NumpyLinear, NumpyPMNN, NumpyPMDRNN)}
 
 
 class NumpyOutputIntegral(NumpyFeedback):
-    """Integral action on a model's output M_t (feedback/gain_search.py's loop PI):
+    """Integral action beside a model's output M_t (feedback/gain_search.py's loop PIs):
 
-        I_t = I_{t-1} + period_s M_t        C_t = M_t + diag(rate_per_s) I_t
+        I_t = I_{t-1} + period_s e_t        C_t = M_t + diag(rate_per_s) I_t
 
-    state = [the model's own state, I (3)]. The model inside runs as it would alone (the
-    PMDRNN reads back its own outputs M_{t-1}, M_{t-2}, not C), so the wrapper changes what
-    the skill receives and nothing of the model. period_s is the update period the rates
-    were learned at (FeedbackCoupling refuses another). No anti-windup here: the coupling's
-    size and rate bounds and the force watchdog bound what a wound-up integral can do."""
+    with the integrand e_t the model's output M_t (the method pi2_pi) or, given force_map
+    (3, 6), the force error mapped into the coupling's units, e_t = force_map dF_t (the
+    method pi2_fi: gain_search.normal_force_map, the coupling that statically cancels a
+    normal-force error). state = [the model's own state, I (3)]. The model inside runs as it
+    would alone (the PMDRNN reads back its own outputs M_{t-1}, M_{t-2}, not C), so the
+    wrapper changes what the skill receives and nothing of the model. period_s is the update
+    period the rates were learned at (FeedbackCoupling refuses another). No anti-windup here:
+    the coupling's size and rate bounds and the force watchdog bound what a wound-up integral
+    can do."""
 
-    def __init__(self, inner: NumpyFeedback, rate_per_s, period_s: float):
+    def __init__(self, inner: NumpyFeedback, rate_per_s, period_s: float, force_map=None):
         rate = np.asarray(rate_per_s, dtype=float)
         if rate.shape != (3,) or not np.all(np.isfinite(rate)):
             raise ValueError(f"rate_per_s must be 3 finite numbers, got {rate_per_s!r}")
         if not period_s > 0:
             raise ValueError(f"period_s must be > 0, got {period_s!r}")
-        self.inner, self.rate, self.period_s = inner, rate, float(period_s)
+        if force_map is not None:
+            force_map = np.asarray(force_map, dtype=float)
+            if force_map.shape != (3, 6) or not np.all(np.isfinite(force_map)):
+                raise ValueError(f"force_map must be 3 x 6 finite numbers, got {force_map!r}")
+        self.inner, self.rate, self.period_s, self.force_map = inner, rate, float(period_s), force_map
         self.config, self.kernels, self.arch = inner.config, inner.kernels, inner.arch
         self.state_size = inner.state_size + 3
 
@@ -202,12 +210,14 @@ class NumpyOutputIntegral(NumpyFeedback):
         n = self.inner.state_size
         state = np.asarray(state, dtype=float)
         M, inner_state = self.inner.step(dF, s, u, state[..., :n])
-        integral = state[..., n:] + self.period_s * M
+        e = M if self.force_map is None else np.asarray(dF, dtype=float) @ self.force_map.T
+        integral = state[..., n:] + self.period_s * e
         return M + self.rate * integral, np.concatenate([inner_state, integral], axis=-1)
 
     def rollout(self, dF, s, u):
         M = self.inner.rollout(dF, s, u)
-        return M + self.rate * (self.period_s * np.cumsum(M, axis=-2))
+        e = M if self.force_map is None else np.asarray(dF, dtype=float) @ self.force_map.T
+        return M + self.rate * (self.period_s * np.cumsum(e, axis=-2))
 
 
 def numpy_model(config: FeedbackConfig, params: dict) -> NumpyFeedback:
@@ -217,13 +227,13 @@ def numpy_model(config: FeedbackConfig, params: dict) -> NumpyFeedback:
 
 def numpy_from_torch(model) -> NumpyFeedback:
     """The numpy twin of a torch FeedbackModel (weights copied as float64), with the integral
-    action of its `output_integral` (checkpoint.py; {"rate_per_s", "period_s"}) if it has one:
+    action of its `output_integral` (checkpoint.py; {"rate_per_s", "period_s"[, "force_map"]}) if it has one:
     the torch module's forward is the model alone, the loop's model is this."""
     params = {k: v.detach().cpu().double().numpy() for k, v in model.state_dict().items()}
     twin = numpy_model(model.config, params)
     integral = getattr(model, "output_integral", None)
     if integral:
-        twin = NumpyOutputIntegral(twin, integral["rate_per_s"], integral["period_s"])
+        twin = NumpyOutputIntegral(twin, integral["rate_per_s"], integral["period_s"], integral.get("force_map"))
     return twin
 
 

@@ -557,6 +557,7 @@ STUDY_COLUMNS = [
 PARAMETER_COLUMNS = [
     ("gains x, y, z", "gains"),
     ("integral rates x, y, z [1/s]", "integral_rates_per_s"),
+    ("normal-force integral rate [1/s]", "normal_force_rate_per_s"),
     ("input gains f, tau", "input_gains"),
 ]
 

@@ -1,8 +1,10 @@
 """The loop gain of the feedback models, learned in closed loop on a run's training
 environments (feedback/gain_search.py holds the parameterisation, the update and the why);
-with --integral also the rates of integral action on their output (the method pi2_pi).
+with --integral also the rates of integral action on their output (the method pi2_pi), with
+--force-integral instead the rate of an integrator on the normal-force error (pi2_fi).
 
     drake-polish gain-search --run RUN --out DIR [--iterations 3] [--samples 6] [--integral]
+                             [--input-gains | --force-integral]
 
 RUN is a reproduction's (or a scaling study's) directory: its skill, the first --episodes of
 one dataset and its held-out environments. The environments are split into training and
@@ -15,7 +17,7 @@ validation by the paper's rule (whole episodes, the training seed). Per arch:
                         theta_j -> theta_{j+1} (PI2-CMA); each theta_j (j = 0..I) is rolled
                         out in the validation environments
 
-The kept theta (`<arch>_<method>`, pi2_gain or pi2_pi) is the one lowest on validation (theta_0, the paper's
+The kept theta (`<arch>_<method>`, pi2_gain, pi2_pi, pi2_io or pi2_fi) is the one lowest on validation (theta_0, the paper's
 model, among them); only then are the held-out environments touched: every theta_j once
 (the learning curve). Layout of OUT:
 
@@ -41,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_polish.dmp import load_skill
 from drake_polish.errors import InputError
 from drake_polish.feedback.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
 from drake_polish.feedback.dagger import rollout_finished
@@ -52,13 +55,16 @@ from drake_polish.feedback.gain_search import (
     gains_of,
     input_gains_of,
     loop_model,
+    normal_force_map,
     rates_of,
     search_cost,
 )
+from drake_polish.feedback.ilc import IlcConfig, effective_stiffness
 from drake_polish.feedback.inference import numpy_from_torch
 from drake_polish.feedback.pi2 import draw_samples, pi2_cma_update
 from drake_polish.feedback.training import split_episodes
 from drake_polish.fileio import read_json, write_json, write_text
+from drake_polish.sim.station import perturbed_surface_pose
 from drake_polish.study.dagger import (
     TrainIterationJob,
     copy_if_changed,
@@ -71,6 +77,7 @@ from drake_polish.study.dagger import (
     study_table,
     train_iteration,
 )
+from drake_polish.study.ilc import impedance_along
 from drake_polish.study.jobs import EvalJob, evaluate_one, paper_training_config
 from drake_polish.study.layout import ARCHS, DATASETS, RunLayout
 from drake_polish.study.tasks import Backend, Task
@@ -103,16 +110,27 @@ class GainStudyConfig:
 class GainRolloutJob:
     episode: str  # the open-loop episode whose environment the pass runs in
     model: str  # the paper's model (a checkpoint)
-    theta: tuple  # (3,) log output gains [+ (3,) integral rates, 1/s]
+    theta: tuple  # (3,) log output gains [+ integral rates, 1/s (3, or pi2_fi's 1) [+ (6,) log input gains]]
     period_s: float  # the coupling's update period (the integral's dt)
     out: str  # the rollout's .npz
+    force_map: tuple = ()  # pi2_fi's integrand map (3 rows of 6, normal_force_map); () for the others
 
 
 def gain_rollout_one(job: GainRolloutJob) -> float:
     """The paper's model with theta's output gains (and integral action), in closed loop in
     the episode's environment; returns the pass's force RMSE [N]."""
-    model = numpy_from_torch(loop_model(load_checkpoint(job.model), np.asarray(job.theta), job.period_s))
+    force_map = np.asarray(job.force_map, dtype=float) if job.force_map else None
+    model = numpy_from_torch(loop_model(load_checkpoint(job.model), np.asarray(job.theta), job.period_s, force_map))
     return rollout_model(job.episode, model, job.out)
+
+
+def study_force_map(scenario, skill) -> np.ndarray:
+    """pi2_fi's integrand map on this station: normal_force_map along the workpiece's nominal
+    normal, with the DMP's gains and ILC's k_eff (the impedance along the normal in series with
+    the felt's tangent stiffness, IlcConfig.contact_stiffness)."""
+    n = np.array(perturbed_surface_pose(scenario)[0].rotation().col(2), float)  # as physics.nominal_normal
+    k_eff = effective_stiffness(impedance_along(scenario, n), IlcConfig().contact_stiffness)
+    return normal_force_map(skill.dmp.alpha, skill.dmp.beta, n, k_eff)
 
 
 class _Layout:
@@ -163,9 +181,12 @@ def search_states(config: GainStudyConfig, L: _Layout, arch: str, train: list[Pa
     return states
 
 
-def iteration_tasks(config: GainStudyConfig, L: _Layout, j: int, thetas: dict, train, val, period_s) -> list[Task]:
+def iteration_tasks(
+    config: GainStudyConfig, L: _Layout, j: int, thetas: dict, train, val, period_s, force_map=None
+) -> list[Task]:
     """Iteration j's passes of every arch: its samples on the training environments (none at
     j = I) and theta_j on the validation environments; at j = 0 also the paper's models."""
+    rows = () if force_map is None else tuple(tuple(r) for r in np.asarray(force_map, float).tolist())
     tasks = []
     for arch in config.archs:
         paper = L.paper(arch)
@@ -175,13 +196,13 @@ def iteration_tasks(config: GainStudyConfig, L: _Layout, j: int, thetas: dict, t
             for k, th in enumerate(thetas[arch]["samples"]):
                 for e in train:
                     r = L.sample(arch, j, k, e)
-                    job = GainRolloutJob(str(e), str(paper), tuple(th.tolist()), period_s, str(r))
+                    job = GainRolloutJob(str(e), str(paper), tuple(th.tolist()), period_s, str(r), rows)
                     tasks.append(
                         Task(f"{arch} {j} sample {k} {e.stem}", gain_rollout_one, job, after, rollout_finished(r))
                     )
         for e in val:
             r = L.mean(arch, j, e)
-            job = GainRolloutJob(str(e), str(paper), tuple(thetas[arch]["theta"].tolist()), period_s, str(r))
+            job = GainRolloutJob(str(e), str(paper), tuple(thetas[arch]["theta"].tolist()), period_s, str(r), rows)
             tasks.append(Task(f"{arch} {j} mean {e.stem}", gain_rollout_one, job, after, rollout_finished(r)))
     return tasks
 
@@ -194,6 +215,9 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
     )
     L = _Layout(out, method)
     period_s = 1.0 / scenario.skill.rate_hz  # the FeedbackCoupling's update period
+    force_map = (
+        study_force_map(scenario, load_skill(run / "skill")) if config.search.integrand == "normal_force" else None
+    )
     fraction = paper_training_config(scenario, config.archs[0], epochs, config.seed).validation_fraction
     train_idx, val_idx = split_episodes(len(episodes), fraction, config.seed)  # the paper's split
     train, val = [episodes[i] for i in train_idx], [episodes[i] for i in val_idx]
@@ -210,12 +234,13 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
     I = int(config.search.iterations)
     for j in range(I + 1):
         thetas = {a: search_states(config, L, a, train, j)[-1] for a in config.archs}
-        tasks = iteration_tasks(config, L, j, thetas, train, val, period_s)
+        tasks = iteration_tasks(config, L, j, thetas, train, val, period_s, force_map)
         run_study_tasks((trainings if j == 0 else []) + tasks, backend, f"iteration {j}", log, "gain search")
     states = {a: search_states(config, L, a, train, I) for a in config.archs}
 
     # The choice, on validation only; then every theta_j's checkpoint and held-out passes.
     selection, evals = {}, []
+    rate_key = "integral_rates_per_s" if config.search.integrand == "output" else "normal_force_rate_per_s"
     for arch in config.archs:
         rows = []
         for s in states[arch]:
@@ -223,7 +248,9 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
             row = {
                 "iteration": j,
                 "gains": gains_of(s["theta"]).tolist(),
-                **({"integral_rates_per_s": rates_of(s["theta"]).tolist()} if config.search.integral else {}),
+                **(
+                    {rate_key: rates_of(s["theta"])[: config.search.n_rates].tolist()} if config.search.integral else {}
+                ),
                 **({"input_gains": input_gains_of(s["theta"]).tolist()} if config.search.input_gains else {}),
                 "rollouts_used": j * int(config.search.samples) * len(train) + (j + 1) * len(val),
                 "val_force_rmse_n": float(np.mean([_rmse(L.mean(arch, j, e)) for e in val])),
@@ -238,10 +265,11 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
                 training = read_checkpoint(L.paper(arch))[0]["training"]
                 training["closed_loop"] = {"method": method, "iteration": j, "output_gain": row["gains"]}
                 if config.search.integral:
-                    training["closed_loop"]["output_integral_rate_per_s"] = row["integral_rates_per_s"]
+                    training["closed_loop"][f"{config.search.integrand}_integral_rate_per_s"] = row[rate_key]
                 if config.search.input_gains:
                     training["closed_loop"]["input_gain"] = row["input_gains"]
-                save_checkpoint(model, loop_model(load_checkpoint(L.paper(arch)), s["theta"], period_s), training)
+                gained = loop_model(load_checkpoint(L.paper(arch)), s["theta"], period_s, force_map)
+                save_checkpoint(model, gained, training)
             for env in envs:
                 d = L.held_out(env.parent.name, arch, j)
                 job = EvalJob(
@@ -269,7 +297,7 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
 
 
 def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, method: str = "pi2_gain") -> bool:
-    """`reproduce --closed-loop pi2_gain | pi2_pi | pi2_io`: the search on the run's closed_loop_dataset
+    """`reproduce --closed-loop pi2_gain | pi2_pi | pi2_io | pi2_fi`: the search on the run's closed_loop_dataset
     (all its episodes, the run's epochs and seed, closed_loop_iterations PI2 iterations of
     twice the dimension's samples) in closed_loop/<method>/, its kept models as the
     controllers <arch>_<method>. True if it wrote anything."""

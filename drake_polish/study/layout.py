@@ -52,8 +52,9 @@ CONTROLLERS = ("none", "linear", "pmnn", "pmdrnn", "force_pi")
 # dagger: DAgger labelled by the demonstrator's coupling; dagger_ilc, dagger_pi2: by ILC's / PI2's;
 # pi2_gain: the paper's model with its output gains learned in the loop (study/gain_search.py);
 # pi2_pi: the same with integral action on its output, gains and rates learned in the loop;
-# pi2_io: and gains on its input channels.
-CLOSED_LOOP_METHODS = ("dagger", "dagger_ilc", "dagger_pi2", "pi2_gain", "pi2_pi", "pi2_io")
+# pi2_io: and gains on its input channels; pi2_fi: the gains with an integrator on the
+# normal-force error.
+CLOSED_LOOP_METHODS = ("dagger", "dagger_ilc", "dagger_pi2", "pi2_gain", "pi2_pi", "pi2_io", "pi2_fi")
 
 
 def split_controller(controller: str) -> tuple[str, str]:

@@ -3,7 +3,9 @@ the original's times the gains at every step, the PMDRNN's fed-back outputs incl
 integral rates the coupling is that plus the rates times its running sum, step by step as in
 the free-running rollout, through a checkpoint too; the update finds a known best gain on a
 cost of the same shape as the loop's, and a known best integral rate on a loop with a steady
-error; bad settings and bad checkpoints are refused by name."""
+error; the normal-force integral (pi2_fi) adds its rate times the summed, mapped force error,
+and its map cancels a normal-force error statically; bad settings and bad checkpoints are
+refused by name."""
 
 import numpy as np
 import pytest
@@ -13,11 +15,13 @@ from drake_polish.errors import InputError
 from drake_polish.feedback.checkpoint import load_checkpoint, save_checkpoint
 from drake_polish.feedback.config import FeedbackConfig
 from drake_polish.feedback.gain_search import (
+    ARGUMENTS,
     GainSearchConfig,
     clip_log_gains,
     gains_of,
     input_gains_of,
     loop_model,
+    normal_force_map,
     rates_of,
     search_cost,
     with_input_gain,
@@ -231,3 +235,73 @@ def test_input_gain_settings():
         with_input_gain(_model("pmnn"), [1.0] * 5)
     with pytest.raises(ValueError, match="lengths"):
         gains_of(np.zeros(7))
+
+
+def test_the_normal_force_map_cancels_a_normal_force_error_statically():
+    """N dF is the coupling whose static offset of the DMP, C / (alpha beta), is e / k_eff
+    along n away from the part, e = n . f; the torques and the tangential force do not enter."""
+    alpha, beta, k_eff = np.full(6, 48.0), np.full(6, 12.0), 2710.0
+    n = np.array([0.1, -0.2, 1.0]) / np.linalg.norm([0.1, -0.2, 1.0])
+    N = normal_force_map(alpha, beta, n, k_eff)
+    assert N.shape == (3, 6) and np.all(N[:, 3:] == 0.0)
+    dF = np.array([3.0, -1.0, 2.0, 0.5, 0.4, -0.3])
+    offset = (N @ dF) / (alpha[:3] * beta[:3])
+    np.testing.assert_allclose(offset, (n @ dF[:3]) / k_eff * n, rtol=1e-12)
+    tangential = np.cross(n, [1.0, 0.0, 0.0])
+    np.testing.assert_allclose(N @ np.r_[tangential, 0.0, 0.0, 0.0], 0.0, atol=1e-15)
+    np.testing.assert_allclose(normal_force_map(alpha, beta, 3.0 * n, k_eff), N)  # n's length does not matter
+    with pytest.raises(ValueError, match="k_eff"):
+        normal_force_map(alpha, beta, n, 0.0)
+
+
+@pytest.mark.parametrize("arch", ["linear", "pmnn", "pmdrnn"])
+def test_the_normal_force_integral_adds_the_rate_times_the_summed_force_error(arch, tmp_path):
+    """pi2_fi: C = G M + k sum N dF dt, stepped and free-running, through a checkpoint; the
+    model inside is the gained one, unchanged."""
+    m, period = _model(arch), 0.02
+    N = normal_force_map(np.full(6, 48.0), np.full(6, 12.0), [0.0, 0.0, 1.0], 2710.0)
+    theta = np.array([np.log(2.0), 0.0, np.log(0.5), 1.5])
+    dF, s, u = _inputs()
+    M = numpy_from_torch(with_output_gain(m, gains_of(theta))).rollout(dF, s, u)
+    expected = M + 1.5 * period * np.cumsum(dF @ N.T, axis=0)
+    fi = numpy_from_torch(loop_model(m, theta, period, N))
+    np.testing.assert_allclose(fi.rollout(dF, s, u), expected, rtol=1e-10, atol=1e-12)
+    state, stepped = fi.initial_state(), []
+    for k in range(len(s)):
+        C, state = fi.step(dF[k], s[k], u[k], state)
+        stepped.append(C)
+    np.testing.assert_allclose(np.array(stepped), expected, rtol=1e-10, atol=1e-12)
+    save_checkpoint(tmp_path / "fi.pt", loop_model(m, theta, period, N))
+    assert load_checkpoint(tmp_path / "fi.pt").output_integral["force_map"] == N.tolist()
+    np.testing.assert_allclose(load_feedback(tmp_path / "fi.pt").rollout(dF, s, u), expected, rtol=1e-6, atol=1e-12)
+    with pytest.raises(ValueError, match="force_map"):
+        loop_model(m, theta, period)  # a pi2_fi theta without its map
+    with pytest.raises(ValueError, match="3 x 6"):
+        with_output_integral(m, [1.0] * 3, period, np.zeros((3, 3)))
+
+
+def test_normal_force_integral_settings(tmp_path):
+    config = GainSearchConfig.for_method("pi2_fi")
+    assert config.method == "pi2_fi" and config.dimension == 4 and config.samples == 8 and config.n_rates == 1
+    theta, Sigma = config.initial()
+    assert np.allclose(theta, 0.0) and np.allclose(np.diag(Sigma), [1.0] * 3 + [0.25])
+    assert clip_log_gains([[9.0, 0.0, 0.0, -1.0], [0.0, 0.0, 0.0, 9.0]], config).tolist() == [
+        [4.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 5.0],
+    ]
+    np.testing.assert_allclose(rates_of([0.0, 0.0, 0.0, 0.7]), [0.7] * 3)
+    np.testing.assert_allclose(input_gains_of([0.0, 0.0, 0.0, 0.7]), np.ones(6))
+    assert {m: GainSearchConfig.for_method(m).method for m in ARGUMENTS} == {m: m for m in ARGUMENTS}
+    for bad in ({"integrand": "normal_force"}, {"integral": True, "input_gains": True, "integrand": "normal_force"}):
+        with pytest.raises(InputError, match="integrand"):
+            GainSearchConfig(**bad).validate()
+    with pytest.raises(InputError, match="integrand"):
+        GainSearchConfig(integral=True, integrand="torque").validate()
+    # a checkpoint's force_map of the wrong shape is refused with the file's name
+    path = save_checkpoint(tmp_path / "fi.pt", loop_model(_model("linear"), [0.0] * 3 + [1.0], 0.02, np.ones((3, 6))))
+    obj = torch.load(path, weights_only=True)
+    meta = __import__("json").loads(obj["meta"])
+    meta["output_integral"]["force_map"] = [[1.0] * 6] * 2
+    torch.save({"meta": __import__("json").dumps(meta), "state_dict": obj["state_dict"]}, tmp_path / "bad.pt")
+    with pytest.raises(InputError, match="bad.pt.*force_map"):
+        load_checkpoint(tmp_path / "bad.pt")

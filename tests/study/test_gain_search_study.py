@@ -189,3 +189,40 @@ def test_the_input_gain_search_on_a_tiny_run(tiny_run, tmp_path):
     expected = M + np.asarray(row["integral_rates_per_s"]) * 0.02 * np.cumsum(M, axis=0)
     np.testing.assert_allclose(load_feedback(out / "pmnn_pi2_io.pt").rollout(dF, s, s), expected, rtol=1e-5, atol=1e-9)
     assert "input gains f, tau" in (out / "gain_search.md").read_text()
+
+
+def test_the_normal_force_integral_search_on_a_tiny_run(tiny_run, tmp_path):
+    """`gain-search --force-integral` (pi2_fi): 4 parameters (3 log gains, 1 rate); the kept
+    checkpoint is the gained model plus the rate times the summed force error mapped by the
+    station's normal_force_map, and runs in `simulate --feedback`."""
+    from drake_polish.dmp import load_skill
+    from drake_polish.feedback.checkpoint import read_checkpoint
+    from drake_polish.feedback.inference import load_feedback
+    from drake_polish.scenario import load_scenario
+    from drake_polish.study.gain_search import study_force_map
+
+    run, out = tiny_run, tmp_path / "fi"
+    command = ["gain-search", "--run", str(run), "--out", str(out), "--archs", "linear", "--force-integral"]
+    assert main(command + ["--iterations", "1", "--samples", "3", "--workers", "2"]) == 0
+    table = json.loads((out / "gain_search.json").read_text())
+    assert table["method"] == "pi2_fi" and table["config"]["search"]["integrand"] == "normal_force"
+    rows, kept = table["archs"]["linear"]["iterations"], table["archs"]["linear"]["kept"]
+    assert rows[0]["normal_force_rate_per_s"] == [0.0] and "integral_rates_per_s" not in rows[0]
+    assert len(rows[1]["normal_force_rate_per_s"]) == 1 and rows[1]["normal_force_rate_per_s"][0] >= 0
+    row = rows[kept]
+    N = study_force_map(load_scenario(run / "scenario.yaml"), load_skill(run / "skill"))
+    assert N[2, 2] > 0 and np.count_nonzero(N) == 1  # the plate's normal is the base's z
+    rng = np.random.default_rng(0)
+    dF, s = rng.normal(size=(50, 6)) * 3, np.linspace(1.0, 0.1, 50)
+    M = load_feedback(out / "linear" / "paper" / "model.pt").rollout(dF, s, s) * row["gains"]
+    expected = M + row["normal_force_rate_per_s"][0] * 0.02 * np.cumsum(dF @ N.T, axis=0)
+    # the checkpoint holds float32 weights: an element near 0 differs by ~1e-8
+    np.testing.assert_allclose(
+        load_feedback(out / "linear_pi2_fi.pt").rollout(dF, s, s), expected, rtol=1e-5, atol=1e-6
+    )
+    meta = read_checkpoint(out / "linear_pi2_fi.pt")[0]
+    assert meta["training"]["closed_loop"]["method"] == "pi2_fi"
+    assert meta["training"]["closed_loop"]["normal_force_integral_rate_per_s"] == row["normal_force_rate_per_s"]
+    assert "normal-force integral rate [1/s]" in (out / "gain_search.md").read_text()
+    sim = ["simulate", "--skill", str(run / "skill"), "--feedback", str(out / "linear_pi2_fi.pt")]
+    assert main(sim + ["--duration", "1", "--out", str(tmp_path / "sim"), "--no-progress"]) == 0
