@@ -4,7 +4,8 @@ model (with --integral also the rates of integral action on its output, with --i
 also gains on its input channels), each sample rolled out in every training environment;
 keeps the best on the validation environments as `<arch>_pi2_gain` (`<arch>_pi2_pi` with
 --integral, `<arch>_pi2_io` with both; with --force-integral, integral action on the
-normal-force error instead, `<arch>_pi2_fi`; DIR/<arch>_<method>.pt, loadable by
+normal-force error instead, `<arch>_pi2_fi` (with --zero-map that integrator alone,
+`<arch>_pi2_i`); DIR/<arch>_<method>.pt, loadable by
 `simulate --feedback`) and only then evaluates on the run's held-out environments. Writes
 DIR/gain_search.{json,md,png}; re-running resumes."""
 
@@ -24,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         help="thetas sampled per iteration, drawn per --seed (default twice the dimension: 6; 12 with --integral, "
-        "24 with --input-gains, 8 with --force-integral)",
+        "24 with --input-gains, 8 with --force-integral, 2 with --zero-map)",
     )
     parser.add_argument(
         "--integral",
@@ -42,6 +43,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the integral on the normal-force error instead of the model's output (1 rate, 1/s; implies "
         "--integral): the method pi2_fi",
     )
+    parser.add_argument(
+        "--zero-map",
+        action="store_true",
+        help="with --force-integral, the paper's model's map zeroed so that the integrator acts alone (1 rate): "
+        "the method pi2_i, pi2_fi's control",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
         integral=args.integral or args.force_integral,
         input_gains=args.input_gains,
         integrand="normal_force" if args.force_integral else "output",
+        zero_map=args.zero_map,
     ).with_samples(args.samples)
     config = GainStudyConfig(
         search=search,

@@ -42,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="METHOD",
         help="also train each arch in the loop by METHOD (dagger, dagger_ilc, dagger_pi2: DAgger labelled by the "
         "demonstrator, ILC or PI2; pi2_gain: the model's output gains learned by PI2; pi2_pi: gains and integral rates; pi2_io: and input gains; pi2_fi: gains and an integrator on the "
-        "normal-force error): controllers "
+        "normal-force error; pi2_i: that integrator alone): controllers "
         "<arch>_<method> beside the paper's five, and the ILC ceiling; may be added to a finished run",
     )
     parser.add_argument(

@@ -57,7 +57,9 @@ and 2 is a normal-force error the torque channels set; input gains did not learn
 direction (pi2_io, seed 1: no progress in 12 dimensions). An integrator on the normal force
 itself settles only where that error's mean is zero, whatever the map; the map keeps the
 proportional, phase-dependent part. The price: part of the result is then the integrator's,
-as in the force PI, so a study of it also runs the integrator alone (a zero map) beside it.
+as in the force PI, so a study of it also runs the integrator alone beside it: the method
+`pi2_i` (GainSearchConfig.zero_map), the paper's model with its map zeroed and only k
+searched (theta = [k]), which says what the learned map adds.
 
 The cost of a gain is the mean over the training environments of each pass's squared force
 RMSE (N^2, metrics.force_rmse_n: the mean squared normal-force error); a pass the watchdog
@@ -84,6 +86,7 @@ METHODS = {
     "pi2_pi": {"integral": True},
     "pi2_io": {"integral": True, "input_gains": True},
     "pi2_fi": {"integral": True, "integrand": "normal_force"},
+    "pi2_i": {"integral": True, "integrand": "normal_force", "zero_map": True},
 }
 # Their names in the pages' tables and titles.
 LABELS = {
@@ -91,14 +94,16 @@ LABELS = {
     "pi2_pi": "loop PI",
     "pi2_io": "loop PI with input gains",
     "pi2_fi": "loop PI on the normal force",
+    "pi2_i": "normal-force integrator alone",
 }
 # The settings a method is made of, and the gain-search command's flags that select each method.
-_METHOD_SETTINGS = ("integral", "input_gains", "integrand")
+_METHOD_SETTINGS = ("integral", "input_gains", "integrand", "zero_map")
 ARGUMENTS = {
     "pi2_gain": [],
     "pi2_pi": ["--integral"],
     "pi2_io": ["--integral", "--input-gains"],
     "pi2_fi": ["--force-integral"],
+    "pi2_i": ["--force-integral", "--zero-map"],
 }
 
 
@@ -131,6 +136,9 @@ class GainSearchConfig:
     # What the integral acts on (INTEGRANDS): the gained output (3 rates), or the normal-force
     # error through normal_force_map (the method pi2_fi: 1 rate, the integral's std and clip).
     integrand: str = "output"
+    # The control of pi2_fi (the method pi2_i): the model's map zeroed (without_map), only the
+    # normal-force integral's rate searched.
+    zero_map: bool = False
 
     def validate(self, source="gain search config") -> None:
         def check(ok, key, problem):
@@ -153,6 +161,7 @@ class GainSearchConfig:
             "integrand",
             "normal_force is the integral of the method pi2_fi: with integral, without input gains",
         )
+        check(not self.zero_map or self.integrand == "normal_force", "zero_map", "comes with the normal-force integral")
 
     @classmethod
     def for_method(cls, method: str, **settings) -> "GainSearchConfig":
@@ -172,12 +181,13 @@ class GainSearchConfig:
     @property
     def method(self) -> str:
         """The controllers' suffix: <arch>_pi2_gain; <arch>_pi2_pi with integral action;
-        <arch>_pi2_io with input gains too; <arch>_pi2_fi with the integral on the normal force."""
+        <arch>_pi2_io with input gains too; <arch>_pi2_fi with the integral on the normal force;
+        <arch>_pi2_i that integral alone."""
         defaults = GainSearchConfig()
         for method, settings in METHODS.items():
             if all(getattr(self, k) == settings.get(k, getattr(defaults, k)) for k in _METHOD_SETTINGS):
                 return method
-        raise ValueError("input gains come with the integral (the method pi2_io), the normal-force integrand alone")
+        raise ValueError("no method has these settings (GainSearchConfig.validate says which is wrong)")
 
     @property
     def n_rates(self) -> int:
@@ -186,11 +196,11 @@ class GainSearchConfig:
 
     @property
     def dimension(self) -> int:
-        return N_GAINS + self.n_rates + N_INPUT_GAINS * bool(self.input_gains)
+        return N_GAINS * (not self.zero_map) + self.n_rates + N_INPUT_GAINS * bool(self.input_gains)
 
     def initial(self) -> tuple[np.ndarray, np.ndarray]:
         """(theta_0, Sigma_0): the paper's model (gains 1, rates 0) and the exploration."""
-        var = [self.sigma**2] * N_GAINS + [self.integral_sigma**2] * self.n_rates
+        var = [self.sigma**2] * N_GAINS * (not self.zero_map) + [self.integral_sigma**2] * self.n_rates
         var += [self.sigma**2] * N_INPUT_GAINS if self.input_gains else []
         return np.zeros(self.dimension), np.diag(var)
 
@@ -204,10 +214,12 @@ LAWS = {
     "diag(rates) int G M dt, M read at diag(input gains) dF)",
     "pi2_fi": "the log output gains of the paper's model and the rate of an integrator on the normal-force error "
     "(C = G M + rate int N dF dt, N = diag(alpha beta) n n^T / k_eff)",
+    "pi2_i": "the rate of an integrator on the normal-force error, the paper's model's map zeroed (C = rate int N dF "
+    "dt): pi2_fi's control",
 }
 
-# theta's lengths: gain, PI on the normal force, PI, PI with inputs
-SHAPES = (N_GAINS, N_GAINS + 1, 2 * N_GAINS, 2 * N_GAINS + N_INPUT_GAINS)
+# theta's lengths: the integrator alone, gain, PI on the normal force, PI, PI with inputs
+SHAPES = (1, N_GAINS, N_GAINS + 1, 2 * N_GAINS, 2 * N_GAINS + N_INPUT_GAINS)
 
 
 def _theta(theta) -> np.ndarray:
@@ -218,29 +230,33 @@ def _theta(theta) -> np.ndarray:
 
 
 def gains_of(theta) -> np.ndarray:
-    """(3,) the output gains exp(theta[:3])."""
-    return np.exp(_theta(theta)[:N_GAINS])
+    """(3,) the output gains exp(theta[:3]); zeros for pi2_i's theta [k] (the map is off)."""
+    theta = _theta(theta)
+    return np.zeros(N_GAINS) if theta.shape[0] == SHAPES[0] else np.exp(theta[:N_GAINS])
 
 
 def rates_of(theta) -> np.ndarray:
     """(3,) the integral rates theta[3:6] (1/s), zeros for a gain-only theta; pi2_fi's one
-    rate theta[3] on every axis (its integrand N dF lies along the normal)."""
+    rate theta[3] on every axis (its integrand N dF lies along the normal), pi2_i's theta[0]."""
     theta = _theta(theta)
-    if theta.shape[0] == SHAPES[1]:
-        return np.full(N_GAINS, theta[N_GAINS])
+    if theta.shape[0] in (SHAPES[0], SHAPES[2]):
+        return np.full(N_GAINS, theta[-1])
     return theta[N_GAINS : 2 * N_GAINS].copy() if theta.shape[0] > N_GAINS else np.zeros(N_GAINS)
 
 
 def input_gains_of(theta) -> np.ndarray:
     """(6,) the input gains exp(theta[6:12]), ones without them."""
     theta = _theta(theta)
-    return np.exp(theta[2 * N_GAINS :]) if theta.shape[0] == SHAPES[3] else np.ones(N_INPUT_GAINS)
+    return np.exp(theta[2 * N_GAINS :]) if theta.shape[0] == SHAPES[4] else np.ones(N_INPUT_GAINS)
 
 
 def clip_log_gains(samples, config: GainSearchConfig) -> np.ndarray:
     """Samples (K, dimension) with every log gain (output and input) within +-max_log_gain
-    and every integral rate (theta[3:6], pi2_fi's theta[3]) within [0, max_integral_rate]."""
+    and every integral rate (theta[3:6], pi2_fi's theta[3], pi2_i's theta[0]) within [0,
+    max_integral_rate]."""
     out = np.array(samples, dtype=float)
+    if config.zero_map:
+        return np.clip(out, 0.0, config.max_integral_rate)
     out[:, :N_GAINS] = np.clip(out[:, :N_GAINS], -config.max_log_gain, config.max_log_gain)
     out[:, N_GAINS : 2 * N_GAINS] = np.clip(out[:, N_GAINS : 2 * N_GAINS], 0.0, config.max_integral_rate)
     out[:, 2 * N_GAINS :] = np.clip(out[:, 2 * N_GAINS :], -config.max_log_gain, config.max_log_gain)
@@ -309,14 +325,31 @@ def with_output_integral(model, rate_per_s, period_s: float, force_map=None):
     return out
 
 
+def without_map(model):
+    """A copy of the torch FeedbackModel `model` whose output is zero at every step: the linear
+    map's K, a network's output layer zeroed (the PMDRNN then reads back zeros)."""
+
+    import torch  # here, as in _scaled_copy
+
+    out = copy.deepcopy(model)
+    with torch.no_grad():
+        (out.K if out.arch == "linear" else out.out.weight).zero_()
+    return out
+
+
 def loop_model(model, theta, period_s: float, force_map=None):
     """The torch model M with theta's output gains and (if any) integral rates and input
-    gains; pi2_fi's theta (4,) integrates force_map dF (normal_force_map), which it needs."""
-    if len(theta) == SHAPES[1] and force_map is None:
-        raise ValueError("a theta of the normal-force integral (4 numbers) needs its force_map")
-    inner = with_input_gain(model, input_gains_of(theta)) if len(theta) == SHAPES[3] else model
-    integrand = force_map if len(theta) == SHAPES[1] else None
-    return with_output_integral(with_output_gain(inner, gains_of(theta)), rates_of(theta), period_s, integrand)
+    gains; pi2_fi's theta (4,) and pi2_i's (1,: M's map zeroed, without_map) integrate
+    force_map dF (normal_force_map), which they need."""
+    normal_force = len(theta) in (SHAPES[0], SHAPES[2])
+    if normal_force and force_map is None:
+        raise ValueError("a theta of the normal-force integral (1 or 4 numbers) needs its force_map")
+    if len(theta) == SHAPES[0]:
+        inner = without_map(model)
+    else:
+        inner = with_input_gain(model, input_gains_of(theta)) if len(theta) == SHAPES[4] else model
+        inner = with_output_gain(inner, gains_of(theta))
+    return with_output_integral(inner, rates_of(theta), period_s, force_map if normal_force else None)
 
 
 def normal_force_map(alpha, beta, normal, k_eff: float) -> np.ndarray:

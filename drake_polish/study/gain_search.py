@@ -17,7 +17,7 @@ validation by the paper's rule (whole episodes, the training seed). Per arch:
                         theta_j -> theta_{j+1} (PI2-CMA); each theta_j (j = 0..I) is rolled
                         out in the validation environments
 
-The kept theta (`<arch>_<method>`, pi2_gain, pi2_pi, pi2_io or pi2_fi) is the one lowest on validation (theta_0, the paper's
+The kept theta (`<arch>_<method>`, pi2_gain, pi2_pi, pi2_io, pi2_fi or pi2_i) is the one lowest on validation (theta_0, the paper's
 model, among them); only then are the held-out environments touched: every theta_j once
 (the learning curve). Layout of OUT:
 
@@ -297,7 +297,7 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
 
 
 def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, method: str = "pi2_gain") -> bool:
-    """`reproduce --closed-loop pi2_gain | pi2_pi | pi2_io | pi2_fi`: the search on the run's closed_loop_dataset
+    """`reproduce --closed-loop pi2_gain | pi2_pi | pi2_io | pi2_fi | pi2_i`: the search on the run's closed_loop_dataset
     (all its episodes, the run's epochs and seed, closed_loop_iterations PI2 iterations of
     twice the dimension's samples) in closed_loop/<method>/, its kept models as the
     controllers <arch>_<method>. True if it wrote anything."""

@@ -4,7 +4,8 @@ integral rates the coupling is that plus the rates times its running sum, step b
 the free-running rollout, through a checkpoint too; the update finds a known best gain on a
 cost of the same shape as the loop's, and a known best integral rate on a loop with a steady
 error; the normal-force integral (pi2_fi) adds its rate times the summed, mapped force error,
-and its map cancels a normal-force error statically; bad settings and bad checkpoints are
+and its map cancels a normal-force error statically, the integrator alone (pi2_i) is that
+integral on a zeroed map; bad settings and bad checkpoints are
 refused by name."""
 
 import numpy as np
@@ -27,6 +28,7 @@ from drake_polish.feedback.gain_search import (
     with_input_gain,
     with_output_gain,
     with_output_integral,
+    without_map,
 )
 from drake_polish.feedback.inference import load_feedback, numpy_from_torch
 from drake_polish.feedback.models import build_model
@@ -305,3 +307,26 @@ def test_normal_force_integral_settings(tmp_path):
     torch.save({"meta": __import__("json").dumps(meta), "state_dict": obj["state_dict"]}, tmp_path / "bad.pt")
     with pytest.raises(InputError, match="bad.pt.*force_map"):
         load_checkpoint(tmp_path / "bad.pt")
+
+
+@pytest.mark.parametrize("arch", ["linear", "pmnn", "pmdrnn"])
+def test_the_integrator_alone_is_the_rate_times_the_summed_force_error(arch):
+    """pi2_i (pi2_fi's control): theta = [k], the model's map zeroed, C = k sum N dF dt."""
+    m, period = _model(arch), 0.02
+    N = normal_force_map(np.full(6, 48.0), np.full(6, 12.0), [0.0, 0.0, 1.0], 2710.0)
+    dF, s, u = _inputs()
+    np.testing.assert_allclose(numpy_from_torch(without_map(m)).rollout(dF, s, u), 0.0, atol=0.0)
+    alone = numpy_from_torch(loop_model(m, [0.8], period, N))
+    np.testing.assert_allclose(alone.rollout(dF, s, u), 0.8 * period * np.cumsum(dF @ N.T, axis=0), rtol=1e-12)
+    np.testing.assert_allclose(numpy_from_torch(m).rollout(dF, s, u), numpy_from_torch(_model(arch)).rollout(dF, s, u))
+
+
+def test_integrator_alone_settings():
+    config = GainSearchConfig.for_method("pi2_i")
+    assert config.method == "pi2_i" and config.dimension == 1 and config.samples == 2
+    assert np.allclose(np.diag(config.initial()[1]), [0.25])
+    assert clip_log_gains([[-1.0], [9.0], [0.5]], config).tolist() == [[0.0], [5.0], [0.5]]
+    np.testing.assert_allclose(gains_of([0.5]), np.zeros(3))
+    np.testing.assert_allclose(rates_of([0.5]), [0.5] * 3)
+    with pytest.raises(InputError, match="zero_map"):
+        GainSearchConfig(integral=True, zero_map=True).validate()  # a zero map needs the normal-force integral

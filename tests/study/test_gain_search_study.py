@@ -226,3 +226,18 @@ def test_the_normal_force_integral_search_on_a_tiny_run(tiny_run, tmp_path):
     assert "normal-force integral rate [1/s]" in (out / "gain_search.md").read_text()
     sim = ["simulate", "--skill", str(run / "skill"), "--feedback", str(out / "linear_pi2_fi.pt")]
     assert main(sim + ["--duration", "1", "--out", str(tmp_path / "sim"), "--no-progress"]) == 0
+
+    # ...and its control, the integrator alone (pi2_i): 1 rate, the map zeroed, so its
+    # iteration 0 is no feedback and every coupling is the rate times the summed force error.
+    alone = tmp_path / "alone"
+    command = ["gain-search", "--run", str(run), "--out", str(alone), "--archs", "linear", "--force-integral"]
+    assert main(command + ["--zero-map", "--iterations", "1", "--samples", "2", "--workers", "2"]) == 0
+    table = json.loads((alone / "gain_search.json").read_text())
+    rows, kept = table["archs"]["linear"]["iterations"], table["archs"]["linear"]["kept"]
+    assert table["method"] == "pi2_i" and rows[0]["gains"] == [0.0] * 3 and rows[0]["normal_force_rate_per_s"] == [0.0]
+    k = rows[kept]["normal_force_rate_per_s"][0]
+    expected = k * 0.02 * np.cumsum(dF @ N.T, axis=0)
+    np.testing.assert_allclose(
+        load_feedback(alone / "linear_pi2_i.pt").rollout(dF, s, s), expected, rtol=1e-5, atol=1e-6
+    )
+    assert "normal-force integrator alone" in (alone / "gain_search.md").read_text()
