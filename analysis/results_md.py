@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from drake_polish.errors import InputError, exit_code
-from drake_polish.feedback.gain_search import ARGUMENTS, LABELS
+from drake_polish.feedback.gain_search import ARGUMENTS, LABELS, METHODS
 from drake_polish.fileio import read_json, write_text
 from drake_polish.study.dagger import parameter_cell, parameter_columns
 from drake_polish.study.layout import CONTROLLERS, RunLayout
@@ -297,6 +297,12 @@ LOOP_PI_HEADER = "## Learning in the loop: the loop PI"
 DAGGER_HEADER = "## Learning in the loop: DAgger"
 
 
+def _iteration_0(method: str) -> str:
+    """What a study's iteration 0 is: the paper's model, or for the integrator alone (pi2_i,
+    the map zeroed and the rate 0) no feedback."""
+    return "no feedback (map zeroed)" if METHODS[method].get("zero_map") else "paper's training"
+
+
 def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[str]:
     """`drake-polish gain-search [--integral]` studies (DIR/gain_search.json): per arch the
     paper's model (iteration 0) and the kept gains (and integral rates) on the held-out
@@ -323,7 +329,7 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
             + (f" --archs {' '.join(c['archs'])}" if 0 < len(c.get("archs") or ()) < 3 else "")
             + f" --seed {c['seed']}` ({c['dataset']}, {len(e['train'])} training and {len(e['val'])} validation "
             "environments): held-out force RMSE [N], whole pass / first half.\n",
-            f"| arch | paper's training (iteration 0) | {label}, kept iteration | kept | "
+            f"| arch | {_iteration_0(method)} (iteration 0) | {label}, kept iteration | kept | "
             + "".join(f"{h} | " for h, _ in parameters)
             + "rollouts used |",
             "|---|---|---|---|" + "---|" * len(parameters) + "---|",
@@ -360,7 +366,7 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
         L += [
             f"Over the studies above on runs/{run} ({dataset}, {episodes or 'all'} episodes), per arch its training "
             "seeds: held-out force RMSE [N], mean [min, max].\n",
-            f"| arch | training seeds | paper's training | {label}, kept | {label}, kept, first half |",
+            f"| arch | training seeds | {_iteration_0(method)} | {label}, kept | {label}, kept, first half |",
             "|---|---|---|---|---|",
         ]
         for arch, ts in archs.items():
