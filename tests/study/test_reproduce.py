@@ -452,11 +452,11 @@ def test_closed_loop_methods_extend_a_finished_run(tiny, tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method", ["pi2_gain", "pi2_pi"])
+@pytest.mark.parametrize("method", ["pi2_gain", "pi2_pi", "pi2_fi"])
 def test_the_gain_search_extends_a_finished_run(tiny, tmp_path, method):
-    """`reproduce --closed-loop pi2_gain` (pi2_pi: with integral action): <arch>_<method>
-    beside the paper's five (whose numbers do not change), its checkpoint the paper's model
-    with the kept gains (and rates)."""
+    """`reproduce --closed-loop pi2_gain` (pi2_pi: with integral action; pi2_fi: with an
+    integrator on the normal-force error): <arch>_<method> beside the paper's five (whose
+    numbers do not change), its checkpoint the paper's model with the kept gains (and rates)."""
     import shutil
 
     from drake_polish.cli import main
@@ -478,11 +478,13 @@ def test_the_gain_search_extends_a_finished_run(tiny, tmp_path, method):
         meta = read_checkpoint(out / "models" / "dataset1" / f"{arch}_{method}.pt")[0]["training"]["closed_loop"]
         assert meta["output_gain"] == kept["gains"]
         assert meta.get("output_integral_rate_per_s") == kept.get("integral_rates_per_s")
+        assert meta.get("normal_force_integral_rate_per_s") == kept.get("normal_force_rate_per_s")
         assert ("integral_rates_per_s" in kept) == (method == "pi2_pi")
+        assert ("normal_force_rate_per_s" in kept) == (method == "pi2_fi")
     study = json.loads((out / "closed_loop" / method / "gain_search.json").read_text())
-    assert study["config"]["search"]["samples"] == (12 if method == "pi2_pi" else 6)
+    assert study["config"]["search"]["samples"] == {"pi2_gain": 6, "pi2_pi": 12, "pi2_fi": 8}[method]
     md = (out / "report.md").read_text()
-    law = "integral rates" if method == "pi2_pi" else "log output gains of"
+    law = {"pi2_gain": "log output gains of", "pi2_pi": "integral rates", "pi2_fi": "normal-force error"}[method]
     assert f"{method}: PI2 over the log output gains" in md and law in md
     assert f"figures/closed_loop_{method}.png" in md
 
