@@ -52,8 +52,10 @@ impedance and the felt in series along n (normal_force_map; ILC's k_eff). N dF i
 coupling that cancels a normal-force error e = n . f statically: a steady C moves the DMP's
 equilibrium by C / (alpha beta), an offset d along n changes the force by -k_eff d. So k is
 the integral's rate on the static loop (an integral time 1 / k), and iteration 0 (k = 0) is
-the paper's model; k's prior is the loop PI's (from 0, std 0.5 /s, clip [0, 5] /s). Why: the loop PI's integrator settles where the map's output is zero, which on seeds 1
-and 2 is a normal-force error the torque channels set; input gains did not learn the map's
+the paper's model; k's prior is the loop PI's (from 0, std 0.5 /s, clip [0, 5] /s).
+
+Why: the loop PI's integrator settles where the map's output is zero, which on seeds 1 and 2
+is a normal-force error the torque channels set; input gains did not learn the map's
 direction (pi2_io, seed 1: no progress in 12 dimensions). An integrator on the normal force
 itself settles only where that error's mean is zero, whatever the map; the map keeps the
 proportional, phase-dependent part. The price: part of the result is then the integrator's,
@@ -328,7 +330,6 @@ def with_output_integral(model, rate_per_s, period_s: float, force_map=None):
 def without_map(model):
     """A copy of the torch FeedbackModel `model` whose output is zero at every step: the linear
     map's K, a network's output layer zeroed (the PMDRNN then reads back zeros)."""
-
     import torch  # here, as in _scaled_copy
 
     out = copy.deepcopy(model)
