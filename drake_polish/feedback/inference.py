@@ -22,7 +22,9 @@ from drake_polish.feedback.config import FeedbackConfig, recurrent_shape
 
 
 def _sigmoid(x):
-    return 1.0 / (1.0 + np.exp(-x))
+    # tanh's form: 1 / (1 + exp(-x)) overflows (a RuntimeWarning) for x < -709, which a
+    # searched input gain can reach; the two agree to rounding.
+    return 0.5 + 0.5 * np.tanh(0.5 * x)
 
 
 def recurrent_weights(U, config: FeedbackConfig) -> tuple:

@@ -97,3 +97,17 @@ def test_inference_module_imports_no_torch():
         "sys.exit(1 if 'torch' in sys.modules else 0)"
     )
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+@pytest.mark.parametrize("arch", ["pmnn", "pmdrnn"])
+def test_inputs_far_out_of_range_saturate_without_a_warning(arch):
+    """A searched input gain (gain_search's pi2_io) can drive the sigmoids' arguments past
+    -709, where 1 / (1 + exp(-x)) overflows: the twin saturates as torch does, silently."""
+    m = _model(arch, torch.float64)
+    dF, s, u = _inputs(batch=1, steps=20)
+    dF = dF * 1e5
+    with np.errstate(over="raise"):  # (the phase kernels underflow by design)
+        C = numpy_from_torch(m).rollout(dF, s, u)
+    with torch.no_grad():
+        expected = m(torch.as_tensor(dF), torch.as_tensor(s), torch.as_tensor(u)).numpy()
+    np.testing.assert_allclose(C, expected, rtol=1e-9, atol=1e-9)
