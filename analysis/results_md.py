@@ -299,8 +299,11 @@ DAGGER_HEADER = "## Learning in the loop: DAgger"
 
 def _iteration_0(method: str) -> str:
     """What a study's iteration 0 is: the paper's model, or for the integrator alone (pi2_i,
-    the map zeroed and the rate 0) no feedback."""
-    return "no feedback, map zeroed" if METHODS[method].get("zero_map") else "paper's training"
+    the map zeroed and the rate 0) no feedback, for pi2_np the static normal-force map."""
+    settings = METHODS[method]
+    if settings.get("zero_map"):
+        return "no feedback, map zeroed"
+    return "the static map N, rate 0" if settings.get("static_map") else "paper's training"
 
 
 def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[str]:

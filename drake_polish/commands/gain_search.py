@@ -5,7 +5,8 @@ also gains on its input channels), each sample rolled out in every training envi
 keeps the best on the validation environments as `<arch>_pi2_gain` (`<arch>_pi2_pi` with
 --integral, `<arch>_pi2_io` with both; with --force-integral, integral action on the
 normal-force error instead, `<arch>_pi2_fi` (with --zero-map that integrator alone,
-`<arch>_pi2_i`); DIR/<arch>_<method>.pt, loadable by
+`<arch>_pi2_i`; with --static-map the static normal-force map as the map, `linear_pi2_np`);
+DIR/<arch>_<method>.pt, loadable by
 `simulate --feedback`) and only then evaluates on the run's held-out environments. Writes
 DIR/gain_search.{json,md,png}; re-running resumes."""
 
@@ -49,6 +50,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --force-integral, the paper's model's map zeroed so that the integrator acts alone (1 rate): "
         "the method pi2_i, pi2_fi's control",
     )
+    parser.add_argument(
+        "--static-map",
+        action="store_true",
+        help="with --force-integral, the static normal-force map in the linear map's place (--archs linear): "
+        "a normal-force PI in the coupling, the method pi2_np, pi2_fi's second control",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
         input_gains=args.input_gains,
         integrand="normal_force" if args.force_integral else "output",
         zero_map=args.zero_map,
+        static_map=args.static_map,
     ).with_samples(args.samples)
     config = GainStudyConfig(
         search=search,

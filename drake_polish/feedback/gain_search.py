@@ -61,7 +61,11 @@ itself settles only where that error's mean is zero, whatever the map; the map k
 proportional, phase-dependent part. The price: part of the result is then the integrator's,
 as in the force PI, so a study of it also runs the integrator alone beside it: the method
 `pi2_i` (GainSearchConfig.zero_map), the paper's model with its map zeroed and only k
-searched (theta = [k]), which says what the learned map adds.
+searched (theta = [k]), which says what the learned map adds; and `pi2_np`
+(GainSearchConfig.static_map), N itself in the linear map's place (K = N, with_static_map),
+so that its z gain is a proportional gain on the normal-force error: a normal-force PI in the
+coupling's slot, searched in the loop as pi2_fi is, which says what the learned map adds
+beyond the normal force.
 
 The cost of a gain is the mean over the training environments of each pass's squared force
 RMSE (N^2, metrics.force_rmse_n: the mean squared normal-force error); a pass the watchdog
@@ -89,6 +93,7 @@ METHODS = {
     "pi2_io": {"integral": True, "input_gains": True},
     "pi2_fi": {"integral": True, "integrand": "normal_force"},
     "pi2_i": {"integral": True, "integrand": "normal_force", "zero_map": True},
+    "pi2_np": {"integral": True, "integrand": "normal_force", "static_map": True},
 }
 # Their names in the pages' tables and titles.
 LABELS = {
@@ -97,15 +102,17 @@ LABELS = {
     "pi2_io": "loop PI with input gains",
     "pi2_fi": "loop PI on the normal force",
     "pi2_i": "normal-force integrator alone",
+    "pi2_np": "normal-force PI, static map",
 }
 # The settings a method is made of, and the gain-search command's flags that select each method.
-_METHOD_SETTINGS = ("integral", "input_gains", "integrand", "zero_map")
+_METHOD_SETTINGS = ("integral", "input_gains", "integrand", "zero_map", "static_map")
 ARGUMENTS = {
     "pi2_gain": [],
     "pi2_pi": ["--integral"],
     "pi2_io": ["--integral", "--input-gains"],
     "pi2_fi": ["--force-integral"],
     "pi2_i": ["--force-integral", "--zero-map"],
+    "pi2_np": ["--force-integral", "--static-map"],
 }
 
 
@@ -141,6 +148,9 @@ class GainSearchConfig:
     # The control of pi2_fi (the method pi2_i): the model's map zeroed (without_map), only the
     # normal-force integral's rate searched.
     zero_map: bool = False
+    # pi2_fi's second control (the method pi2_np): the static map N in the linear map's place
+    # (with_static_map), its gains and the rate searched as pi2_fi's.
+    static_map: bool = False
 
     def validate(self, source="gain search config") -> None:
         def check(ok, key, problem):
@@ -164,6 +174,11 @@ class GainSearchConfig:
             "normal_force is the integral of the method pi2_fi: with integral, without input gains",
         )
         check(not self.zero_map or self.integrand == "normal_force", "zero_map", "comes with the normal-force integral")
+        check(
+            not self.static_map or (self.integrand == "normal_force" and not self.zero_map),
+            "static_map",
+            "comes with the normal-force integral, without zero_map",
+        )
 
     @classmethod
     def for_method(cls, method: str, **settings) -> "GainSearchConfig":
@@ -184,7 +199,7 @@ class GainSearchConfig:
     def method(self) -> str:
         """The controllers' suffix: <arch>_pi2_gain; <arch>_pi2_pi with integral action;
         <arch>_pi2_io with input gains too; <arch>_pi2_fi with the integral on the normal force;
-        <arch>_pi2_i that integral alone."""
+        <arch>_pi2_i that integral alone; <arch>_pi2_np with the static map N as the map."""
         defaults = GainSearchConfig()
         for method, settings in METHODS.items():
             if all(getattr(self, k) == settings.get(k, getattr(defaults, k)) for k in _METHOD_SETTINGS):
@@ -218,6 +233,8 @@ LAWS = {
     "(C = G M + rate int N dF dt, N = diag(alpha beta) n n^T / k_eff)",
     "pi2_i": "the rate of an integrator on the normal-force error, the paper's model's map zeroed (C = rate int N dF "
     "dt): pi2_fi's control",
+    "pi2_np": "the log output gains of the static normal-force map N in the linear map's place and the rate of an "
+    "integrator on the normal-force error (C = G N dF + rate int N dF dt): pi2_fi's second control",
 }
 
 # theta's lengths: the integrator alone, gain, PI on the normal force, PI, PI with inputs
@@ -338,13 +355,34 @@ def without_map(model):
     return out
 
 
-def loop_model(model, theta, period_s: float, force_map=None):
+def with_static_map(model, force_map):
+    """A copy of the linear FeedbackModel `model` with force_map (3, 6) as its map, K = N (the
+    method pi2_np): the static normal-force map in the learned map's place."""
+    import torch  # here, as in _scaled_copy
+
+    if model.arch != "linear":
+        raise ValueError(f"the static map takes a linear map's place, not a {model.arch}'s (--archs linear)")
+    N = np.asarray(force_map, dtype=float)
+    if N.shape != (N_GAINS, N_INPUT_GAINS) or not np.all(np.isfinite(N)):
+        raise ValueError(f"force_map must be 3 x 6 finite numbers, got {force_map!r}")
+    out = copy.deepcopy(model)
+    with torch.no_grad():
+        out.K.copy_(torch.as_tensor(N, dtype=out.dtype))
+    return out
+
+
+def loop_model(model, theta, period_s: float, force_map=None, static_map: bool = False):
     """The torch model M with theta's output gains and (if any) integral rates and input
     gains; pi2_fi's theta (4,) and pi2_i's (1,: M's map zeroed, without_map) integrate
-    force_map dF (normal_force_map), which they need."""
+    force_map dF (normal_force_map), which they need; static_map (pi2_np) puts force_map in
+    the linear M's place first."""
     normal_force = len(theta) in (SHAPES[0], SHAPES[2])
     if normal_force and force_map is None:
         raise ValueError("a theta of the normal-force integral (1 or 4 numbers) needs its force_map")
+    if static_map:
+        if len(theta) != SHAPES[2]:
+            raise ValueError("the static map comes with pi2_fi's theta (3 log gains and a rate)")
+        model = with_static_map(model, force_map)
     if len(theta) == SHAPES[0]:
         inner = without_map(model)
     else:

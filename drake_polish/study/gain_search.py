@@ -17,7 +17,7 @@ validation by the paper's rule (whole episodes, the training seed). Per arch:
                         theta_j -> theta_{j+1} (PI2-CMA); each theta_j (j = 0..I) is rolled
                         out in the validation environments
 
-The kept theta (`<arch>_<method>`, pi2_gain, pi2_pi, pi2_io, pi2_fi or pi2_i) is the one lowest on validation (theta_0, the paper's
+The kept theta (`<arch>_<method>`: pi2_gain, pi2_pi, pi2_io, pi2_fi, pi2_i, pi2_np) is the one lowest on validation (theta_0, the paper's
 model, among them); only then are the held-out environments touched: every theta_j once
 (the learning curve). Layout of OUT:
 
@@ -103,6 +103,11 @@ class GainStudyConfig:
         check(int(self.episodes) == 0 or int(self.episodes) >= 2, "episodes", "0 (all) or >= 2")
         check(int(self.seed) >= 0, "seed", "must be >= 0")
         check(int(self.epochs) >= 0, "epochs", "must be >= 0 (0: the run's)")
+        check(
+            not self.search.static_map or list(self.archs) == ["linear"],
+            "archs",
+            f"the static map takes the linear map's place: linear only (got {self.archs})",
+        )
         self.search.validate(source)
 
 
@@ -114,13 +119,15 @@ class GainRolloutJob:
     period_s: float  # the coupling's update period (the integral's dt)
     out: str  # the rollout's .npz
     force_map: tuple = ()  # pi2_fi's integrand map (3 rows of 6, normal_force_map); () for the others
+    static_map: bool = False  # pi2_np: force_map in the linear map's place
 
 
 def gain_rollout_one(job: GainRolloutJob) -> float:
     """The paper's model with theta's output gains (and integral action), in closed loop in
     the episode's environment; returns the pass's force RMSE [N]."""
     force_map = np.asarray(job.force_map, dtype=float) if job.force_map else None
-    model = numpy_from_torch(loop_model(load_checkpoint(job.model), np.asarray(job.theta), job.period_s, force_map))
+    torch_model = loop_model(load_checkpoint(job.model), np.asarray(job.theta), job.period_s, force_map, job.static_map)
+    model = numpy_from_torch(torch_model)
     return rollout_model(job.episode, model, job.out)
 
 
@@ -187,6 +194,7 @@ def iteration_tasks(
     """Iteration j's passes of every arch: its samples on the training environments (none at
     j = I) and theta_j on the validation environments; at j = 0 also the paper's models."""
     rows = () if force_map is None else tuple(tuple(r) for r in np.asarray(force_map, float).tolist())
+    static = bool(config.search.static_map)
     tasks = []
     for arch in config.archs:
         paper = L.paper(arch)
@@ -196,13 +204,14 @@ def iteration_tasks(
             for k, th in enumerate(thetas[arch]["samples"]):
                 for e in train:
                     r = L.sample(arch, j, k, e)
-                    job = GainRolloutJob(str(e), str(paper), tuple(th.tolist()), period_s, str(r), rows)
+                    job = GainRolloutJob(str(e), str(paper), tuple(th.tolist()), period_s, str(r), rows, static)
                     tasks.append(
                         Task(f"{arch} {j} sample {k} {e.stem}", gain_rollout_one, job, after, rollout_finished(r))
                     )
         for e in val:
             r = L.mean(arch, j, e)
-            job = GainRolloutJob(str(e), str(paper), tuple(thetas[arch]["theta"].tolist()), period_s, str(r), rows)
+            theta = tuple(thetas[arch]["theta"].tolist())
+            job = GainRolloutJob(str(e), str(paper), theta, period_s, str(r), rows, static)
             tasks.append(Task(f"{arch} {j} mean {e.stem}", gain_rollout_one, job, after, rollout_finished(r)))
     return tasks
 
@@ -268,7 +277,9 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
                     training["closed_loop"][f"{config.search.integrand}_integral_rate_per_s"] = row[rate_key]
                 if config.search.input_gains:
                     training["closed_loop"]["input_gain"] = row["input_gains"]
-                gained = loop_model(load_checkpoint(L.paper(arch)), s["theta"], period_s, force_map)
+                gained = loop_model(
+                    load_checkpoint(L.paper(arch)), s["theta"], period_s, force_map, config.search.static_map
+                )
                 save_checkpoint(model, gained, training)
             for env in envs:
                 d = L.held_out(env.parent.name, arch, j)
@@ -297,7 +308,7 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
 
 
 def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, method: str = "pi2_gain") -> bool:
-    """`reproduce --closed-loop pi2_gain | pi2_pi | pi2_io | pi2_fi | pi2_i`: the search on the run's closed_loop_dataset
+    """`reproduce --closed-loop pi2_gain | pi2_pi | pi2_io | pi2_fi | pi2_i | pi2_np`: the search on the run's closed_loop_dataset
     (all its episodes, the run's epochs and seed, closed_loop_iterations PI2 iterations of
     twice the dimension's samples) in closed_loop/<method>/, its kept models as the
     controllers <arch>_<method>. True if it wrote anything."""
@@ -308,7 +319,7 @@ def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, 
         dataset=config.closed_loop_dataset,
         seed=config.seed,
         epochs=config.epochs,
-        archs=list(ARCHS),
+        archs=["linear"] if search.static_map else list(ARCHS),  # the static map is a linear map
     )
     had = (out / "gain_search.json").is_file()
     table = run_gain_search(layout.root, out, gc, backend, log)

@@ -53,8 +53,19 @@ CONTROLLERS = ("none", "linear", "pmnn", "pmdrnn", "force_pi")
 # pi2_gain: the paper's model with its output gains learned in the loop (study/gain_search.py);
 # pi2_pi: the same with integral action on its output, gains and rates learned in the loop;
 # pi2_io: and gains on its input channels; pi2_fi: the gains with an integrator on the
-# normal-force error; pi2_i: that integrator alone (the map zeroed), pi2_fi's control.
-CLOSED_LOOP_METHODS = ("dagger", "dagger_ilc", "dagger_pi2", "pi2_gain", "pi2_pi", "pi2_io", "pi2_fi", "pi2_i")
+# normal-force error; pi2_i: that integrator alone (the map zeroed), pi2_fi's control; pi2_np:
+# the static normal-force map in the linear map's place (a normal-force PI), its second control.
+CLOSED_LOOP_METHODS = (
+    "dagger",
+    "dagger_ilc",
+    "dagger_pi2",
+    "pi2_gain",
+    "pi2_pi",
+    "pi2_io",
+    "pi2_fi",
+    "pi2_i",
+    "pi2_np",
+)
 
 
 def split_controller(controller: str) -> tuple[str, str]:

@@ -28,6 +28,7 @@ from drake_polish.feedback.gain_search import (
     with_input_gain,
     with_output_gain,
     with_output_integral,
+    with_static_map,
     without_map,
 )
 from drake_polish.feedback.inference import load_feedback, numpy_from_torch
@@ -330,3 +331,25 @@ def test_integrator_alone_settings():
     np.testing.assert_allclose(rates_of([0.5]), [0.5] * 3)
     with pytest.raises(InputError, match="zero_map"):
         GainSearchConfig(integral=True, zero_map=True).validate()  # a zero map needs the normal-force integral
+
+
+def test_the_static_map_in_the_linear_maps_place_is_a_normal_force_pi():
+    """pi2_np (pi2_fi's second control): K = N, so C = G N dF + k sum N dF dt, a proportional
+    and an integral gain on the normal-force error; only a linear model takes it."""
+    m, period = _model("linear"), 0.02
+    N = normal_force_map(np.full(6, 48.0), np.full(6, 12.0), [0.0, 0.0, 1.0], 2710.0)
+    theta = np.array([0.3, -0.2, np.log(20.0), 0.9])
+    dF, s, u = _inputs()
+    e = dF @ N.T
+    expected = gains_of(theta) * e + 0.9 * period * np.cumsum(e, axis=0)
+    np_model = numpy_from_torch(loop_model(m, theta, period, N, static_map=True))
+    np.testing.assert_allclose(np_model.rollout(dF, s, u), expected, rtol=1e-12)
+    np.testing.assert_allclose(expected[:, :2], 0.0)  # the normal is z: nothing on x, y
+    config = GainSearchConfig.for_method("pi2_np")
+    assert config.method == "pi2_np" and config.dimension == 4 and config.samples == 8
+    with pytest.raises(ValueError, match="linear"):
+        with_static_map(_model("pmnn"), N)
+    with pytest.raises(ValueError, match="static map"):
+        loop_model(m, [0.5], period, N, static_map=True)
+    with pytest.raises(InputError, match="static_map"):
+        GainSearchConfig(integral=True, static_map=True).validate()

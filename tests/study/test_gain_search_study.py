@@ -241,3 +241,19 @@ def test_the_normal_force_integral_search_on_a_tiny_run(tiny_run, tmp_path):
         load_feedback(alone / "linear_pi2_i.pt").rollout(dF, s, s), expected, rtol=1e-5, atol=1e-6
     )
     assert "normal-force integrator alone" in (alone / "gain_search.md").read_text()
+
+    # ...and the second control, the static map N in the linear map's place (pi2_np): a
+    # normal-force PI in the coupling, linear only.
+    static = tmp_path / "static"
+    command = ["gain-search", "--run", str(run), "--out", str(static), "--force-integral", "--static-map"]
+    assert main(command + ["--archs", "pmnn"]) == 2  # a network has no linear map to replace
+    assert main(command + ["--archs", "linear", "--iterations", "1", "--samples", "2", "--workers", "2"]) == 0
+    table = json.loads((static / "gain_search.json").read_text())
+    rows, kept = table["archs"]["linear"]["iterations"], table["archs"]["linear"]["kept"]
+    assert table["method"] == "pi2_np"
+    e = dF @ N.T
+    row = rows[kept]
+    expected = np.asarray(row["gains"]) * e + row["normal_force_rate_per_s"][0] * 0.02 * np.cumsum(e, axis=0)
+    np.testing.assert_allclose(
+        load_feedback(static / "linear_pi2_np.pt").rollout(dF, s, s), expected, rtol=1e-5, atol=1e-6
+    )
