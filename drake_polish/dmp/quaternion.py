@@ -92,9 +92,16 @@ def log(q, shortest: bool = True):
     if np.any(tiny):
         n = np.where(tiny, np.hypot(np.hypot(v[..., 0], v[..., 1]), v[..., 2]), n)
     half = np.arctan2(n, q[..., 0])
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         factor = np.where(n > 0.0, half / np.where(n > 0.0, n, 1.0), 1.0)
-    return v * factor[..., None]
+    out = v * factor[..., None]
+    if np.any(tiny):
+        # Near a rotation by 2 pi (w ~ -1, shortest=False) half / n overflows for a subnormal
+        # n (pi / 4e-313): there the unit axis v / n first, then the angle. Only there.
+        with np.errstate(invalid="ignore", divide="ignore"):
+            axis = v / np.where(n > 0.0, n, 1.0)[..., None]
+        out = np.where((tiny & (n > 0.0))[..., None], axis * half[..., None], out)
+    return out
 
 
 def exp(r):

@@ -27,6 +27,7 @@ def _rot(q):
 @settings(max_examples=300, deadline=None)
 @given(quat_raw)
 @example(np.array([-1.0, 4.79643257e-159, 4.79643257e-159, 4.79643257e-159]))  # subnormal squares (a CI draw)
+@example(np.array([-1.0, 2.22507386e-313, 2.22507386e-313, 2.22507386e-313]))  # a subnormal norm: pi / n overflowed
 def test_exp_log_is_identity_up_to_sign(v):
     q = v / np.linalg.norm(v)
     for shortest in (True, False):
