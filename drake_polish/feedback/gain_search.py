@@ -104,8 +104,8 @@ LABELS = {
     "pi2_i": "normal-force integrator alone",
     "pi2_np": "normal-force PI, static map",
 }
-# The settings a method is made of, and the gain-search command's flags that select each method.
-_METHOD_SETTINGS = ("integral", "input_gains", "integrand", "zero_map", "static_map")
+# The settings the methods are made of, and the gain-search command's flags that select each method.
+_METHOD_SETTINGS = sorted({key for settings in METHODS.values() for key in settings})
 ARGUMENTS = {
     "pi2_gain": [],
     "pi2_pi": ["--integral"],
@@ -282,18 +282,33 @@ def clip_log_gains(samples, config: GainSearchConfig) -> np.ndarray:
     return out
 
 
+def _modified_copy(model, change) -> object:
+    """A deep copy of the torch model with change(copy) applied to it without grad."""
+    import torch  # here: the numpy loop imports this module's numerics without torch
+
+    out = copy.deepcopy(model)
+    with torch.no_grad():
+        change(out)
+    return out
+
+
 def _scaled_copy(model, gain, n: int, scale) -> object:
     """A copy of the torch model with scale(copy, gain tensor) applied to it without grad;
     gain must be n positive finite numbers (ValueError)."""
-    import torch  # here: the numpy loop imports this module's numerics without torch
+    import torch
 
     g = np.asarray(gain, dtype=float)
     if g.shape != (n,) or not np.all(np.isfinite(g)) or np.any(g <= 0):
         raise ValueError(f"gain must be {n} positive numbers, got {gain!r}")
-    out = copy.deepcopy(model)
-    with torch.no_grad():
-        scale(out, torch.as_tensor(g, dtype=out.dtype))
-    return out
+    return _modified_copy(model, lambda out: scale(out, torch.as_tensor(g, dtype=out.dtype)))
+
+
+def _force_map(force_map) -> np.ndarray:
+    """force_map as a (3, 6) array of finite numbers (ValueError otherwise)."""
+    N = np.asarray(force_map, dtype=float)
+    if N.shape != (N_GAINS, N_INPUT_GAINS) or not np.all(np.isfinite(N)):
+        raise ValueError(f"force_map must be 3 x 6 finite numbers, got {force_map!r}")
+    return N
 
 
 def with_output_gain(model, gain):
@@ -335,10 +350,7 @@ def with_output_integral(model, rate_per_s, period_s: float, force_map=None):
         raise ValueError(f"rate_per_s must be 3 numbers >= 0, got {rate_per_s!r}")
     integral = {"rate_per_s": rate.tolist(), "period_s": float(period_s)}
     if force_map is not None:
-        force_map = np.asarray(force_map, dtype=float)
-        if force_map.shape != (N_GAINS, N_INPUT_GAINS) or not np.all(np.isfinite(force_map)):
-            raise ValueError(f"force_map must be 3 x 6 finite numbers, got {force_map!r}")
-        integral["force_map"] = force_map.tolist()
+        integral["force_map"] = _force_map(force_map).tolist()
     out = copy.deepcopy(model)
     out.output_integral = integral if np.any(rate > 0) else None
     return out
@@ -347,28 +359,16 @@ def with_output_integral(model, rate_per_s, period_s: float, force_map=None):
 def without_map(model):
     """A copy of the torch FeedbackModel `model` whose output is zero at every step: the linear
     map's K, a network's output layer zeroed (the PMDRNN then reads back zeros)."""
-    import torch  # here, as in _scaled_copy
-
-    out = copy.deepcopy(model)
-    with torch.no_grad():
-        (out.K if out.arch == "linear" else out.out.weight).zero_()
-    return out
+    return _modified_copy(model, lambda out: (out.K if out.arch == "linear" else out.out.weight).zero_())
 
 
 def with_static_map(model, force_map):
     """A copy of the linear FeedbackModel `model` with force_map (3, 6) as its map, K = N (the
     method pi2_np): the static normal-force map in the learned map's place."""
-    import torch  # here, as in _scaled_copy
-
     if model.arch != "linear":
         raise ValueError(f"the static map takes a linear map's place, not a {model.arch}'s (--archs linear)")
-    N = np.asarray(force_map, dtype=float)
-    if N.shape != (N_GAINS, N_INPUT_GAINS) or not np.all(np.isfinite(N)):
-        raise ValueError(f"force_map must be 3 x 6 finite numbers, got {force_map!r}")
-    out = copy.deepcopy(model)
-    with torch.no_grad():
-        out.K.copy_(torch.as_tensor(N, dtype=out.dtype))
-    return out
+    N = _force_map(force_map)
+    return _modified_copy(model, lambda out: out.K.copy_(out.K.new_tensor(N)))
 
 
 def loop_model(model, theta, period_s: float, force_map=None, static_map: bool = False):

@@ -137,9 +137,14 @@ def add_ft_sensor(builder, station, scenario, name, period=None, sensor_filter=N
 def nominal_normal(station: Station) -> np.ndarray:
     """The plate's nominal outward normal in base: the direction the skill presses along and
     the force is measured along (a perturbed plate's tilt of ~1 degree is the robot's
-    unknown; cos(1 deg) = 0.99985). A copy: pydrake's col() is a view into the temporary
-    RotationMatrix, freed when this returns."""
-    return np.array(station.X_BS_nominal.rotation().col(2), float)
+    unknown; cos(1 deg) = 0.99985)."""
+    return surface_normal_of(station.X_BS_nominal)
+
+
+def surface_normal_of(X_BS: RigidTransform) -> np.ndarray:
+    """The z axis of a surface frame S in base (3,). A copy: pydrake's col() is a view into
+    the temporary RotationMatrix, freed when this returns."""
+    return np.array(X_BS.rotation().col(2), float)
 
 
 def surface_normals(station: Station, p_B) -> np.ndarray:

@@ -64,6 +64,7 @@ from drake_polish.feedback.inference import numpy_from_torch
 from drake_polish.feedback.pi2 import draw_samples, pi2_cma_update
 from drake_polish.feedback.training import split_episodes
 from drake_polish.fileio import read_json, write_json, write_text
+from drake_polish.sim.physics import surface_normal_of
 from drake_polish.sim.station import perturbed_surface_pose
 from drake_polish.study.dagger import (
     TrainIterationJob,
@@ -135,7 +136,7 @@ def study_force_map(scenario, skill) -> np.ndarray:
     """pi2_fi's integrand map on this station: normal_force_map along the workpiece's nominal
     normal, with the DMP's gains and ILC's k_eff (the impedance along the normal in series with
     the felt's tangent stiffness, IlcConfig.contact_stiffness)."""
-    n = np.array(perturbed_surface_pose(scenario)[0].rotation().col(2), float)  # as physics.nominal_normal
+    n = surface_normal_of(perturbed_surface_pose(scenario)[0])  # the station's nominal_normal
     k_eff = effective_stiffness(impedance_along(scenario, n), IlcConfig().contact_stiffness)
     return normal_force_map(skill.dmp.alpha, skill.dmp.beta, n, k_eff)
 
