@@ -307,18 +307,18 @@ def _iteration_0(method: str) -> str:
 
 
 def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[str]:
-    """`drake-polish gain-search [--integral]` studies (DIR/gain_search.json): per arch the
+    """`drake-polish gain-search [--integral]` studies (DIR/gain_search.json): first one table
+    over the training seeds of each experiment (seed_overview), then per study and arch the
     paper's model (iteration 0) and the kept gains (and integral rates) on the held-out
-    environments; with several studies of one size (training seeds), the mean [min, max]
-    over them too."""
-    L = [f"{header}\n"]
+    environments."""
     tables = []
     for study in studies:
         path = study / "gain_search.json"
         if not path.is_file():
             raise InputError(path, "no gain_search.json: run `drake-polish gain-search` on it first")
-        t = read_json(path)
-        tables.append(t)
+        tables.append(read_json(path))
+    L = [f"{header}\n", *seed_overview(studies, tables)]
+    for study, t in zip(studies, tables):
         c, e = t["config"], t["environments"]
         method = t.get("method", "pi2_gain")  # tables before the methods were named: the loop gain
         label = LABELS[method]
@@ -352,37 +352,80 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
         f"Learning curves of the first (`cp {studies[0]}/gain_search.png docs/{first}.png`):\n\n"
         f"![held-out force RMSE against the closed-loop rollouts used]({first}.png)\n"
     )
-    groups: dict = {}  # the studies of one method, run, dataset and size: training seeds
-    for t in tables:
-        key = (t.get("method", "pi2_gain"), t["run"], t["config"]["dataset"], t["config"].get("episodes"))
-        groups.setdefault(key, []).append(t)
-    for (method, run, dataset, episodes), group in groups.items():
-        # per arch, the studies that ran it (an arch may have been run on fewer seeds)
-        archs = {}
-        for t in group:
-            for arch in t["archs"]:
-                archs.setdefault(arch, []).append(t)
-        archs = {arch: ts for arch, ts in archs.items() if len(ts) >= 2}
-        if not archs:
-            continue
-        label = LABELS[method]
-        L += [
-            f"Over the studies above on runs/{run} ({dataset}, {episodes or 'all'} episodes), per arch its training "
-            "seeds: held-out force RMSE [N], mean [min, max].\n",
-            f"| arch | training seeds | {_iteration_0(method)} | {label}, kept | {label}, kept, first half |",
-            "|---|---|---|---|---|",
-        ]
-        for arch, ts in archs.items():
-            rows = [t["archs"][arch] for t in ts]
-            seeds = ", ".join(str(t["config"]["seed"]) for t in ts)
-            paper = [a["iterations"][0]["held_out_force_rmse_n"] for a in rows]
-            kept = [a["force_rmse_n"] for a in rows]
-            half = [a["force_rmse_first_half_n"] for a in rows]
-            L.append(
-                f"| {arch} | {seeds} | {_spread(_stats(paper))} | {_spread(_stats(kept))} | {_spread(_stats(half))} |"
-            )
-        L.append("")
     return L
+
+
+def _settings(table: dict) -> tuple:
+    """What makes studies the same experiment but for the training seed: the method, the run
+    and dataset, the size, the training epochs and the search's budget."""
+    c = table["config"]
+    return (
+        table.get("method", "pi2_gain"),  # tables before the methods were named: the loop gain
+        table["run"],
+        c["dataset"],
+        c.get("episodes"),
+        c.get("epochs"),
+        c["search"]["samples"],
+        c["search"]["iterations"],
+    )
+
+
+def seed_groups(studies: list[Path], tables: list[dict]) -> dict:
+    """{settings: {arch: {seed: arch's table}}}: the studies of one experiment by arch and
+    training seed (an arch may have been run on fewer seeds, or in a study of its own). Two
+    studies of one arch, seed and the same settings are refused by name (one of them would
+    count twice)."""
+    groups: dict = {}
+    where: dict = {}
+    for study, t in zip(studies, tables):
+        for arch, row in t["archs"].items():
+            key = (_settings(t), arch, t["config"]["seed"])
+            if key in where:
+                raise InputError(
+                    Path(study) / "gain_search.json",
+                    f"{arch} with the same settings and training seed {key[2]} as in {where[key]}: give one of the two",
+                )
+            where[key] = study
+            groups.setdefault(key[0], {}).setdefault(arch, {})[key[2]] = row
+    return groups
+
+
+def _force_pi(tables: list[dict]) -> dict:
+    """{settings: the force PI's held-out force RMSE} (None where a study has no baselines)."""
+    return {_settings(t): (t.get("baselines") or {}).get("force_pi", {}).get("force_rmse_n") for t in tables}
+
+
+def seed_overview(studies: list[Path], tables: list[dict]) -> list[str]:
+    """One table over the studies: per method, arch and experiment (run, size, budget) the
+    kept iteration's held-out force RMSE on each training seed, their mean [min, max], the
+    first half's mean, iteration 0's mean, the rollouts a search used and the force PI on the
+    same environments: the numbers a reader compares methods and archs by."""
+    groups, force_pi = seed_groups(studies, tables), _force_pi(tables)
+    seeds = sorted({seed for by_arch in groups.values() for rows in by_arch.values() for seed in rows})
+    L = [
+        "Over the studies below, held-out force RMSE [N] of the kept iteration per training seed "
+        "(first half: mean over seeds; iteration 0: the method's starting point, mean over seeds; "
+        "rollouts: a whole search's, mean over seeds; force PI: the direct force PI on the same environments):\n",
+        "| method | arch | run, episodes, samples | "
+        + "".join(f"seed {seed} | " for seed in seeds)
+        + "mean [min, max] | first half | iteration 0 | rollouts | force PI |",
+        "|---|---|---|" + "---|" * len(seeds) + "---|---|---|---|---|",
+    ]
+    for settings, by_arch in groups.items():
+        method, run, _, episodes, _, samples, _ = settings
+        for arch, rows in sorted(by_arch.items()):
+            kept = [a["force_rmse_n"] for a in rows.values()]
+            half = [a["force_rmse_first_half_n"] for a in rows.values()]
+            first = [a["iterations"][0]["held_out_force_rmse_n"] for a in rows.values()]
+            used = [max(r["rollouts_used"] for r in a["iterations"]) for a in rows.values()]  # the whole search's
+            L.append(
+                f"| {LABELS[method]} | {arch} | runs/{run}, {episodes or 'all'}, {samples} | "
+                + "".join(f"{_f(rows[seed]['force_rmse_n']) if seed in rows else '-'} | " for seed in seeds)
+                + f"{_spread(_stats(kept)) if len(kept) > 1 else _f(kept[0])} | {_f(_stats(half)['mean'])} | "
+                f"{_f(_stats(first)['mean'])} ({_iteration_0(method)}) | {sum(used) / len(used):.0f} | "
+                f"{_f(force_pi[settings])} |"
+            )
+    return L + [""]
 
 
 CURVED_HEADER = "## Curved workpieces"

@@ -98,14 +98,42 @@ def test_the_gain_search_section_per_seed_and_over_seeds(tmp_path):
     text = page.read_text()
     assert text.startswith("# Measured results\n\n## Curved workpieces\n\nkept\n")
     assert "| linear | 1.50 / 1.60 | 0.40 / 0.50 | 1 | 2.00, 3.00, 9.50 | 40 |" in text
+    # the overview: one row per method, arch and settings, the seeds as columns
+    assert "| method | arch | run, episodes, samples | seed 0 | seed 1 | mean [min, max] |" in text
     assert (
-        "| linear | 0, 1 | 1.50 [1.50, 1.50] | 0.50 [0.40, 0.60] | 0.50 [0.50, 0.50] |" in text
-        and "on runs/scaling (dataset1, 8 episodes), per arch its training seeds" in text
+        "| loop gain | linear | runs/scaling, 8, 6 | 0.40 | 0.60 | 0.50 [0.40, 0.60] | 0.50 | 1.50 (paper's training) | 40 | - |"
+        in text
     )
+    assert "| loop gain | pmnn | runs/scaling, 8, 6 | 0.90 | - | 0.90 | 0.50 |" in text
     assert "--seed 1` (dataset1, 2 training and 1 validation environments)" in text
-    assert "| pmnn | 1.50 / 1.60 | 0.90 / 0.50 |" in text and "| pmnn | 0 |" not in text
+    assert "| pmnn | 1.50 / 1.60 | 0.90 / 0.50 |" in text
     r = _run("--gain-search", tmp_path / "nothing", "--out", page)
     assert r.returncode == 2 and "gain_search.json" in r.stderr
+
+
+def test_the_overview_keeps_budgets_apart_and_refuses_a_seed_twice(tmp_path):
+    """Studies of one seed that differ in their search's budget are two experiments (two
+    rows); two of the same settings and seed are one counted twice, refused by name."""
+    dirs = []
+    for name, samples, rmse in (("s0", 6, 0.4), ("s0_more", 12, 0.3)):
+        d = tmp_path / name
+        d.mkdir()
+        t = _gain_table(0, rmse)
+        t["config"]["search"]["samples"] = samples
+        t["baselines"]["force_pi"] = {"force_rmse_n": 0.11}
+        (d / "gain_search.json").write_text(json.dumps(t))
+        dirs.append(d)
+    page = tmp_path / "results.md"
+    page.write_text("# Measured results\n")
+    assert _run("--gain-search", *dirs, "--out", page).returncode == 0
+    text = page.read_text()
+    assert "| loop gain | linear | runs/scaling, 8, 6 | 0.40 | 0.40 |" in text and "| 0.11 |" in text
+    assert "| loop gain | linear | runs/scaling, 8, 12 | 0.30 | 0.30 |" in text
+    again = tmp_path / "s0_again"
+    again.mkdir()
+    (again / "gain_search.json").write_text((dirs[0] / "gain_search.json").read_text())
+    r = _run("--gain-search", dirs[0], again, "--out", page)
+    assert r.returncode == 2 and "s0_again" in r.stderr and "training seed 0" in r.stderr and str(dirs[0]) in r.stderr
 
 
 def test_the_loop_pi_section_has_its_own_header_and_the_rates(tmp_path):
