@@ -67,6 +67,11 @@ so that its z gain is a proportional gain on the normal-force error: a normal-fo
 coupling's slot, searched in the loop as pi2_fi is, which says what the learned map adds
 beyond the normal force.
 
+Every theta is read through its method's ThetaLayout (GainSearchConfig.layout): [log output
+gains (3; none for pi2_i)] [rates (3 on the output, 1 on the normal force)] [log input gains
+(6, pi2_io)]. The method, not theta's length, says which is which: pi2_fi's and pi2_np's
+thetas are alike and mean different couplings.
+
 The cost of a gain is the mean over the training environments of each pass's squared force
 RMSE (N^2, metrics.force_rmse_n: the mean squared normal-force error); a pass the watchdog
 stopped keeps its retracted, forceless samples, which count. The update is PI2-CMA with the KL bound
@@ -114,6 +119,55 @@ ARGUMENTS = {
     "pi2_i": ["--force-integral", "--zero-map"],
     "pi2_np": ["--force-integral", "--static-map"],
 }
+
+
+@dataclass(frozen=True)
+class ThetaLayout:
+    """Where a method's searched parameters sit in theta: [3 log output gains (none when the
+    map is zeroed)] [integral rates, 1/s: 3 on the output, 1 on the normal force] [6 log input
+    gains]. GainSearchConfig.layout gives a method's; every reading of theta goes through one,
+    so no two methods are told apart by theta's length."""
+
+    gains: bool = True  # the 3 log output gains (pi2_i: the map zeroed, none)
+    n_rates: int = 0  # 0, 3 (on the output) or 1 (on the normal force, every axis)
+    input_gains: bool = False  # the 6 log input gains (pi2_io)
+
+    def __post_init__(self):
+        if self.n_rates not in (0, 1, N_GAINS):
+            raise ValueError(f"n_rates must be 0, 1 or {N_GAINS} (got {self.n_rates})")
+
+    @property
+    def size(self) -> int:
+        return N_GAINS * self.gains + self.n_rates + N_INPUT_GAINS * self.input_gains
+
+    @property
+    def parts(self) -> tuple[slice, slice, slice]:
+        """theta's slices: the log output gains, the integral rates, the log input gains."""
+        g = N_GAINS * self.gains
+        r = g + self.n_rates
+        return slice(0, g), slice(g, r), slice(r, r + N_INPUT_GAINS * self.input_gains)
+
+    def _theta(self, theta) -> np.ndarray:
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape != (self.size,):
+            raise ValueError(f"theta must be {self.size} numbers for this method ({self}), got shape {theta.shape}")
+        return theta
+
+    def gains_of(self, theta) -> np.ndarray:
+        """(3,) the output gains exp(theta[:3]); zeros when the map is zeroed (pi2_i)."""
+        return np.exp(self._theta(theta)[self.parts[0]]) if self.gains else np.zeros(N_GAINS)
+
+    def rates_of(self, theta) -> np.ndarray:
+        """(3,) the integral rates (1/s): theta's 3 after the gains, or its one normal-force
+        rate on every axis (the integrand N dF lies along the normal); zeros without."""
+        rates = self._theta(theta)[self.parts[1]]
+        if self.n_rates == 0:
+            return np.zeros(N_GAINS)
+        return np.full(N_GAINS, rates[0]) if self.n_rates == 1 else rates.copy()
+
+    def input_gains_of(self, theta) -> np.ndarray:
+        """(6,) the input gains exp(theta[-6:]), ones without them."""
+        return np.exp(self._theta(theta)[self.parts[2]]) if self.input_gains else np.ones(N_INPUT_GAINS)
 
 
 @dataclass
@@ -212,13 +266,18 @@ class GainSearchConfig:
         return 0 if not self.integral else (N_GAINS if self.integrand == "output" else 1)
 
     @property
+    def layout(self) -> ThetaLayout:
+        return ThetaLayout(gains=not self.zero_map, n_rates=self.n_rates, input_gains=bool(self.input_gains))
+
+    @property
     def dimension(self) -> int:
-        return N_GAINS * (not self.zero_map) + self.n_rates + N_INPUT_GAINS * bool(self.input_gains)
+        return self.layout.size
 
     def initial(self) -> tuple[np.ndarray, np.ndarray]:
         """(theta_0, Sigma_0): the paper's model (gains 1, rates 0) and the exploration."""
-        var = [self.sigma**2] * N_GAINS * (not self.zero_map) + [self.integral_sigma**2] * self.n_rates
-        var += [self.sigma**2] * N_INPUT_GAINS if self.input_gains else []
+        var = np.empty(self.dimension)
+        gains, rates, inputs = self.layout.parts
+        var[gains], var[rates], var[inputs] = self.sigma**2, self.integral_sigma**2, self.sigma**2
         return np.zeros(self.dimension), np.diag(var)
 
 
@@ -237,48 +296,18 @@ LAWS = {
     "integrator on the normal-force error (C = G N dF + rate int N dF dt): pi2_fi's second control",
 }
 
-# theta's lengths: the integrator alone, gain, PI on the normal force, PI, PI with inputs
-SHAPES = (1, N_GAINS, N_GAINS + 1, 2 * N_GAINS, 2 * N_GAINS + N_INPUT_GAINS)
-
-
-def _theta(theta) -> np.ndarray:
-    theta = np.asarray(theta, dtype=float)
-    if theta.ndim != 1 or theta.shape[0] not in SHAPES:
-        raise ValueError(f"theta must have one of the lengths {SHAPES}, got shape {theta.shape}")
-    return theta
-
-
-def gains_of(theta) -> np.ndarray:
-    """(3,) the output gains exp(theta[:3]); zeros for pi2_i's theta [k] (the map is off)."""
-    theta = _theta(theta)
-    return np.zeros(N_GAINS) if theta.shape[0] == SHAPES[0] else np.exp(theta[:N_GAINS])
-
-
-def rates_of(theta) -> np.ndarray:
-    """(3,) the integral rates theta[3:6] (1/s), zeros for a gain-only theta; pi2_fi's one
-    rate theta[3] on every axis (its integrand N dF lies along the normal), pi2_i's theta[0]."""
-    theta = _theta(theta)
-    if theta.shape[0] in (SHAPES[0], SHAPES[2]):
-        return np.full(N_GAINS, theta[-1])
-    return theta[N_GAINS : 2 * N_GAINS].copy() if theta.shape[0] > N_GAINS else np.zeros(N_GAINS)
-
-
-def input_gains_of(theta) -> np.ndarray:
-    """(6,) the input gains exp(theta[6:12]), ones without them."""
-    theta = _theta(theta)
-    return np.exp(theta[2 * N_GAINS :]) if theta.shape[0] == SHAPES[4] else np.ones(N_INPUT_GAINS)
-
 
 def clip_log_gains(samples, config: GainSearchConfig) -> np.ndarray:
     """Samples (K, dimension) with every log gain (output and input) within +-max_log_gain
-    and every integral rate (theta[3:6], pi2_fi's theta[3], pi2_i's theta[0]) within [0,
-    max_integral_rate]."""
+    and every integral rate within [0, max_integral_rate] (config.layout's parts)."""
     out = np.array(samples, dtype=float)
-    if config.zero_map:
-        return np.clip(out, 0.0, config.max_integral_rate)
-    out[:, :N_GAINS] = np.clip(out[:, :N_GAINS], -config.max_log_gain, config.max_log_gain)
-    out[:, N_GAINS : 2 * N_GAINS] = np.clip(out[:, N_GAINS : 2 * N_GAINS], 0.0, config.max_integral_rate)
-    out[:, 2 * N_GAINS :] = np.clip(out[:, 2 * N_GAINS :], -config.max_log_gain, config.max_log_gain)
+    gains, rates, inputs = config.layout.parts
+    for part, low, high in (
+        (gains, -config.max_log_gain, config.max_log_gain),
+        (rates, 0.0, config.max_integral_rate),
+        (inputs, -config.max_log_gain, config.max_log_gain),
+    ):
+        out[:, part] = np.clip(out[:, part], low, high)
     return out
 
 
@@ -371,24 +400,23 @@ def with_static_map(model, force_map):
     return _modified_copy(model, lambda out: out.K.copy_(out.K.new_tensor(N)))
 
 
-def loop_model(model, theta, period_s: float, force_map=None, static_map: bool = False):
-    """The torch model M with theta's output gains and (if any) integral rates and input
-    gains; pi2_fi's theta (4,) and pi2_i's (1,: M's map zeroed, without_map) integrate
-    force_map dF (normal_force_map), which they need; static_map (pi2_np) puts force_map in
-    the linear M's place first."""
-    normal_force = len(theta) in (SHAPES[0], SHAPES[2])
+def loop_model(model, theta, config: "GainSearchConfig", period_s: float, force_map=None):
+    """The torch model M with theta's output gains and (if any) integral rates and input gains,
+    theta read by config's method (config.layout). The normal-force integral (pi2_fi, pi2_i,
+    pi2_np) integrates force_map dF (normal_force_map), which it needs; pi2_i zeroes M's map
+    (without_map), pi2_np puts force_map in the linear M's place (with_static_map)."""
+    layout = config.layout
+    normal_force = config.integral and config.integrand == "normal_force"
     if normal_force and force_map is None:
-        raise ValueError("a theta of the normal-force integral (1 or 4 numbers) needs its force_map")
-    if static_map:
-        if len(theta) != SHAPES[2]:
-            raise ValueError("the static map comes with pi2_fi's theta (3 log gains and a rate)")
+        raise ValueError(f"the normal-force integral of {config.method} needs its force_map")
+    if config.static_map:
         model = with_static_map(model, force_map)
-    if len(theta) == SHAPES[0]:
+    if config.zero_map:
         inner = without_map(model)
     else:
-        inner = with_input_gain(model, input_gains_of(theta)) if len(theta) == SHAPES[4] else model
-        inner = with_output_gain(inner, gains_of(theta))
-    return with_output_integral(inner, rates_of(theta), period_s, force_map if normal_force else None)
+        inner = with_input_gain(model, layout.input_gains_of(theta)) if layout.input_gains else model
+        inner = with_output_gain(inner, layout.gains_of(theta))
+    return with_output_integral(inner, layout.rates_of(theta), period_s, force_map if normal_force else None)
 
 
 def normal_force_map(alpha, beta, normal, k_eff: float) -> np.ndarray:

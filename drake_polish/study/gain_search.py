@@ -52,11 +52,8 @@ from drake_polish.feedback.gain_search import (
     LAWS,
     GainSearchConfig,
     clip_log_gains,
-    gains_of,
-    input_gains_of,
     loop_model,
     normal_force_map,
-    rates_of,
     search_cost,
 )
 from drake_polish.feedback.ilc import IlcConfig, effective_stiffness
@@ -116,18 +113,19 @@ class GainStudyConfig:
 class GainRolloutJob:
     episode: str  # the open-loop episode whose environment the pass runs in
     model: str  # the paper's model (a checkpoint)
-    theta: tuple  # (3,) log output gains [+ integral rates, 1/s (3, or pi2_fi's 1) [+ (6,) log input gains]]
+    method: str  # the gain search's method (METHODS): how theta is read (ThetaLayout)
+    theta: tuple  # the method's searched parameters
     period_s: float  # the coupling's update period (the integral's dt)
     out: str  # the rollout's .npz
-    force_map: tuple = ()  # pi2_fi's integrand map (3 rows of 6, normal_force_map); () for the others
-    static_map: bool = False  # pi2_np: force_map in the linear map's place
+    force_map: tuple = ()  # the normal-force integral's map (3 rows of 6, normal_force_map); () for the others
 
 
 def gain_rollout_one(job: GainRolloutJob) -> float:
     """The paper's model with theta's output gains (and integral action), in closed loop in
     the episode's environment; returns the pass's force RMSE [N]."""
     force_map = np.asarray(job.force_map, dtype=float) if job.force_map else None
-    torch_model = loop_model(load_checkpoint(job.model), np.asarray(job.theta), job.period_s, force_map, job.static_map)
+    settings = GainSearchConfig.for_method(job.method)
+    torch_model = loop_model(load_checkpoint(job.model), np.asarray(job.theta), settings, job.period_s, force_map)
     model = numpy_from_torch(torch_model)
     return rollout_model(job.episode, model, job.out)
 
@@ -195,7 +193,7 @@ def iteration_tasks(
     """Iteration j's passes of every arch: its samples on the training environments (none at
     j = I) and theta_j on the validation environments; at j = 0 also the paper's models."""
     rows = () if force_map is None else tuple(tuple(r) for r in np.asarray(force_map, float).tolist())
-    static = bool(config.search.static_map)
+    method = config.search.method
     tasks = []
     for arch in config.archs:
         paper = L.paper(arch)
@@ -205,14 +203,14 @@ def iteration_tasks(
             for k, th in enumerate(thetas[arch]["samples"]):
                 for e in train:
                     r = L.sample(arch, j, k, e)
-                    job = GainRolloutJob(str(e), str(paper), tuple(th.tolist()), period_s, str(r), rows, static)
+                    job = GainRolloutJob(str(e), str(paper), method, tuple(th.tolist()), period_s, str(r), rows)
                     tasks.append(
                         Task(f"{arch} {j} sample {k} {e.stem}", gain_rollout_one, job, after, rollout_finished(r))
                     )
         for e in val:
             r = L.mean(arch, j, e)
             theta = tuple(thetas[arch]["theta"].tolist())
-            job = GainRolloutJob(str(e), str(paper), theta, period_s, str(r), rows, static)
+            job = GainRolloutJob(str(e), str(paper), method, theta, period_s, str(r), rows)
             tasks.append(Task(f"{arch} {j} mean {e.stem}", gain_rollout_one, job, after, rollout_finished(r)))
     return tasks
 
@@ -251,17 +249,20 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
     # The choice, on validation only; then every theta_j's checkpoint and held-out passes.
     selection, evals = {}, []
     rate_key = "integral_rates_per_s" if config.search.integrand == "output" else "normal_force_rate_per_s"
+    layout = config.search.layout
     for arch in config.archs:
         rows = []
         for s in states[arch]:
             j = s["iteration"]
             row = {
                 "iteration": j,
-                "gains": gains_of(s["theta"]).tolist(),
+                "gains": layout.gains_of(s["theta"]).tolist(),
                 **(
-                    {rate_key: rates_of(s["theta"])[: config.search.n_rates].tolist()} if config.search.integral else {}
+                    {rate_key: layout.rates_of(s["theta"])[: config.search.n_rates].tolist()}
+                    if config.search.integral
+                    else {}
                 ),
-                **({"input_gains": input_gains_of(s["theta"]).tolist()} if config.search.input_gains else {}),
+                **({"input_gains": layout.input_gains_of(s["theta"]).tolist()} if config.search.input_gains else {}),
                 "rollouts_used": j * int(config.search.samples) * len(train) + (j + 1) * len(val),
                 "val_force_rmse_n": float(np.mean([_rmse(L.mean(arch, j, e)) for e in val])),
             }
@@ -278,9 +279,7 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
                     training["closed_loop"][f"{config.search.integrand}_integral_rate_per_s"] = row[rate_key]
                 if config.search.input_gains:
                     training["closed_loop"]["input_gain"] = row["input_gains"]
-                gained = loop_model(
-                    load_checkpoint(L.paper(arch)), s["theta"], period_s, force_map, config.search.static_map
-                )
+                gained = loop_model(load_checkpoint(L.paper(arch)), s["theta"], config.search, period_s, force_map)
                 save_checkpoint(model, gained, training)
             for env in envs:
                 d = L.held_out(env.parent.name, arch, j)

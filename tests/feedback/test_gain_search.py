@@ -18,12 +18,10 @@ from drake_polish.feedback.config import FeedbackConfig
 from drake_polish.feedback.gain_search import (
     ARGUMENTS,
     GainSearchConfig,
+    ThetaLayout,
     clip_log_gains,
-    gains_of,
-    input_gains_of,
     loop_model,
     normal_force_map,
-    rates_of,
     search_cost,
     with_input_gain,
     with_output_gain,
@@ -34,6 +32,8 @@ from drake_polish.feedback.gain_search import (
 from drake_polish.feedback.inference import load_feedback, numpy_from_torch
 from drake_polish.feedback.models import build_model
 from drake_polish.feedback.pi2 import draw_samples, pi2_cma_update
+
+PI, IO, FI, ALONE, NP = (GainSearchConfig.for_method(m) for m in ("pi2_pi", "pi2_io", "pi2_fi", "pi2_i", "pi2_np"))
 
 
 def _model(arch):
@@ -108,7 +108,7 @@ def test_the_update_finds_the_loop_gain_of_a_first_order_loop():
 
 
 def test_helpers_and_settings():
-    np.testing.assert_allclose(gains_of([0.0, np.log(2.0), -np.log(4.0)]), [1.0, 2.0, 0.25])
+    np.testing.assert_allclose(GainSearchConfig().layout.gains_of([0.0, np.log(2.0), -np.log(4.0)]), [1.0, 2.0, 0.25])
     assert search_cost([3.0, 4.0]) == pytest.approx(12.5)
     assert clip_log_gains([[9.0, -9.0, 1.0]], GainSearchConfig()).tolist() == [[4.0, -4.0, 1.0]]
     with pytest.raises(ValueError, match="3 positive"):
@@ -123,9 +123,9 @@ def test_integral_action_adds_the_rates_times_the_running_sum(arch, tmp_path):
     m, period = _model(arch), 0.02
     theta = np.array([np.log(2.0), 0.0, np.log(0.5), 0.3, 0.0, 1.5])
     dF, s, u = _inputs()
-    M = numpy_from_torch(with_output_gain(m, gains_of(theta))).rollout(dF, s, u)
-    expected = M + rates_of(theta) * period * np.cumsum(M, axis=0)
-    pi = numpy_from_torch(loop_model(m, theta, period))
+    M = numpy_from_torch(with_output_gain(m, PI.layout.gains_of(theta))).rollout(dF, s, u)
+    expected = M + PI.layout.rates_of(theta) * period * np.cumsum(M, axis=0)
+    pi = numpy_from_torch(loop_model(m, theta, PI, period))
     np.testing.assert_allclose(pi.rollout(dF, s, u), expected, rtol=1e-10, atol=1e-12)
     state, stepped = pi.initial_state(), []  # the loop's way (FeedbackCoupling steps it)
     for k in range(len(s)):
@@ -134,18 +134,20 @@ def test_integral_action_adds_the_rates_times_the_running_sum(arch, tmp_path):
     np.testing.assert_allclose(np.array(stepped), expected, rtol=1e-10, atol=1e-12)
     assert pi.state_size == numpy_from_torch(m).state_size + 3 and pi.period_s == period
     # through a checkpoint, which `simulate --feedback` loads
-    save_checkpoint(tmp_path / "pi.pt", loop_model(m, theta, period))
+    save_checkpoint(tmp_path / "pi.pt", loop_model(m, theta, PI, period))
     loaded = load_feedback(tmp_path / "pi.pt", arch=arch)
     np.testing.assert_allclose(loaded.rollout(dF, s, u), expected, rtol=1e-6)
     # rates 0: the gained model itself, no integrator and an ordinary file
-    plain = loop_model(m, np.r_[theta[:3], 0.0, 0.0, 0.0], period)
+    plain = loop_model(m, np.r_[theta[:3], 0.0, 0.0, 0.0], PI, period)
     assert plain.output_integral is None and getattr(m, "output_integral", None) is None
     save_checkpoint(tmp_path / "plain.pt", plain)
     assert "output_integral" not in load_checkpoint(tmp_path / "plain.pt").meta
 
 
 def test_a_bad_output_integral_in_a_checkpoint_is_refused_by_name(tmp_path):
-    path = save_checkpoint(tmp_path / "pi.pt", loop_model(_model("linear"), np.r_[np.zeros(3), 1.0, 1.0, 1.0], 0.02))
+    path = save_checkpoint(
+        tmp_path / "pi.pt", loop_model(_model("linear"), np.r_[np.zeros(3), 1.0, 1.0, 1.0], PI, 0.02)
+    )
     obj = torch.load(path, weights_only=True)
     for bad in ({"rate_per_s": [1.0, 2.0], "period_s": 0.02}, {"rate_per_s": [1, 1, 1], "period_s": 0}, [1, 2]):
         meta = __import__("json").loads(obj["meta"])
@@ -197,8 +199,8 @@ def test_integral_settings_and_helpers():
     assert config.method == "pi2_pi" and config.dimension == 6 and GainSearchConfig().method == "pi2_gain"
     np.testing.assert_allclose(np.diag(config.initial()[1]), [1.0] * 3 + [0.25] * 3)
     assert clip_log_gains([[9.0, 0.0, 0.0, -1.0, 2.0, 9.0]], config).tolist() == [[4.0, 0.0, 0.0, 0.0, 2.0, 5.0]]
-    np.testing.assert_allclose(rates_of([0.0, 0.0, 0.0]), np.zeros(3))
-    np.testing.assert_allclose(rates_of([0.0] * 3 + [1.0, 2.0, 3.0]), [1.0, 2.0, 3.0])
+    np.testing.assert_allclose(GainSearchConfig().layout.rates_of([0.0, 0.0, 0.0]), np.zeros(3))
+    np.testing.assert_allclose(config.layout.rates_of([0.0] * 3 + [1.0, 2.0, 3.0]), [1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match=">= 0"):
         with_output_integral(_model("linear"), [1.0, -1.0, 0.0], 0.02)
     for key, value in (("integral_sigma", 0.0), ("max_integral_rate", -1.0)):
@@ -217,10 +219,10 @@ def test_input_gains_make_the_model_read_the_scaled_error(arch, tmp_path):
         atol=1e-12,
     )
     theta = np.r_[np.log([2.0, 1.0, 0.5]), 0.0, 0.0, 1.0, np.log(g)]  # the method pi2_io's 12
-    np.testing.assert_allclose(input_gains_of(theta), g)
-    M = numpy_from_torch(m).rollout(dF * g, s, u) * gains_of(theta)
-    expected = M + rates_of(theta) * 0.02 * np.cumsum(M, axis=0)
-    save_checkpoint(tmp_path / "io.pt", loop_model(m, theta, 0.02))
+    np.testing.assert_allclose(IO.layout.input_gains_of(theta), g)
+    M = numpy_from_torch(m).rollout(dF * g, s, u) * IO.layout.gains_of(theta)
+    expected = M + IO.layout.rates_of(theta) * 0.02 * np.cumsum(M, axis=0)
+    save_checkpoint(tmp_path / "io.pt", loop_model(m, theta, IO, 0.02))
     np.testing.assert_allclose(load_feedback(tmp_path / "io.pt").rollout(dF, s, u), expected, rtol=1e-6, atol=1e-12)
 
 
@@ -231,13 +233,13 @@ def test_input_gain_settings():
     assert np.allclose(theta, 0.0) and np.allclose(np.diag(Sigma), [1.0] * 3 + [0.25] * 3 + [1.0] * 6)
     clipped = clip_log_gains([[0.0] * 3 + [-1.0] * 3 + [-9.0, 9.0, 0.0, 0.0, 0.0, -1.0]], config)
     assert clipped.tolist() == [[0.0] * 6 + [-4.0, 4.0, 0.0, 0.0, 0.0, -1.0]]
-    np.testing.assert_allclose(input_gains_of(np.zeros(6)), np.ones(6))
+    np.testing.assert_allclose(PI.layout.input_gains_of(np.zeros(6)), np.ones(6))
     with pytest.raises(InputError, match="input_gains"):
         GainSearchConfig(input_gains=True).validate()
     with pytest.raises(ValueError, match="6 positive"):
         with_input_gain(_model("pmnn"), [1.0] * 5)
-    with pytest.raises(ValueError, match="lengths"):
-        gains_of(np.zeros(7))
+    with pytest.raises(ValueError, match="12 numbers"):
+        config.layout.gains_of(np.zeros(7))
 
 
 def test_the_normal_force_map_cancels_a_normal_force_error_statically():
@@ -265,20 +267,20 @@ def test_the_normal_force_integral_adds_the_rate_times_the_summed_force_error(ar
     N = normal_force_map(np.full(6, 48.0), np.full(6, 12.0), [0.0, 0.0, 1.0], 2710.0)
     theta = np.array([np.log(2.0), 0.0, np.log(0.5), 1.5])
     dF, s, u = _inputs()
-    M = numpy_from_torch(with_output_gain(m, gains_of(theta))).rollout(dF, s, u)
+    M = numpy_from_torch(with_output_gain(m, FI.layout.gains_of(theta))).rollout(dF, s, u)
     expected = M + 1.5 * period * np.cumsum(dF @ N.T, axis=0)
-    fi = numpy_from_torch(loop_model(m, theta, period, N))
+    fi = numpy_from_torch(loop_model(m, theta, FI, period, N))
     np.testing.assert_allclose(fi.rollout(dF, s, u), expected, rtol=1e-10, atol=1e-12)
     state, stepped = fi.initial_state(), []
     for k in range(len(s)):
         C, state = fi.step(dF[k], s[k], u[k], state)
         stepped.append(C)
     np.testing.assert_allclose(np.array(stepped), expected, rtol=1e-10, atol=1e-12)
-    save_checkpoint(tmp_path / "fi.pt", loop_model(m, theta, period, N))
+    save_checkpoint(tmp_path / "fi.pt", loop_model(m, theta, FI, period, N))
     assert load_checkpoint(tmp_path / "fi.pt").output_integral["force_map"] == N.tolist()
     np.testing.assert_allclose(load_feedback(tmp_path / "fi.pt").rollout(dF, s, u), expected, rtol=1e-6, atol=1e-12)
     with pytest.raises(ValueError, match="force_map"):
-        loop_model(m, theta, period)  # a pi2_fi theta without its map
+        loop_model(m, theta, FI, period)  # a pi2_fi theta without its map
     with pytest.raises(ValueError, match="3 x 6"):
         with_output_integral(m, [1.0] * 3, period, np.zeros((3, 3)))
 
@@ -292,8 +294,8 @@ def test_normal_force_integral_settings(tmp_path):
         [4.0, 0.0, 0.0, 0.0],
         [0.0, 0.0, 0.0, 5.0],
     ]
-    np.testing.assert_allclose(rates_of([0.0, 0.0, 0.0, 0.7]), [0.7] * 3)
-    np.testing.assert_allclose(input_gains_of([0.0, 0.0, 0.0, 0.7]), np.ones(6))
+    np.testing.assert_allclose(config.layout.rates_of([0.0, 0.0, 0.0, 0.7]), [0.7] * 3)
+    np.testing.assert_allclose(config.layout.input_gains_of([0.0, 0.0, 0.0, 0.7]), np.ones(6))
     assert {m: GainSearchConfig.for_method(m).method for m in ARGUMENTS} == {m: m for m in ARGUMENTS}
     for bad in ({"integrand": "normal_force"}, {"integral": True, "input_gains": True, "integrand": "normal_force"}):
         with pytest.raises(InputError, match="integrand"):
@@ -301,7 +303,9 @@ def test_normal_force_integral_settings(tmp_path):
     with pytest.raises(InputError, match="integrand"):
         GainSearchConfig(integral=True, integrand="torque").validate()
     # a checkpoint's force_map of the wrong shape is refused with the file's name
-    path = save_checkpoint(tmp_path / "fi.pt", loop_model(_model("linear"), [0.0] * 3 + [1.0], 0.02, np.ones((3, 6))))
+    path = save_checkpoint(
+        tmp_path / "fi.pt", loop_model(_model("linear"), [0.0] * 3 + [1.0], config, 0.02, np.ones((3, 6)))
+    )
     obj = torch.load(path, weights_only=True)
     meta = __import__("json").loads(obj["meta"])
     meta["output_integral"]["force_map"] = [[1.0] * 6] * 2
@@ -317,7 +321,7 @@ def test_the_integrator_alone_is_the_rate_times_the_summed_force_error(arch):
     N = normal_force_map(np.full(6, 48.0), np.full(6, 12.0), [0.0, 0.0, 1.0], 2710.0)
     dF, s, u = _inputs()
     np.testing.assert_allclose(numpy_from_torch(without_map(m)).rollout(dF, s, u), 0.0, atol=0.0)
-    alone = numpy_from_torch(loop_model(m, [0.8], period, N))
+    alone = numpy_from_torch(loop_model(m, [0.8], ALONE, period, N))
     np.testing.assert_allclose(alone.rollout(dF, s, u), 0.8 * period * np.cumsum(dF @ N.T, axis=0), rtol=1e-12)
     np.testing.assert_allclose(numpy_from_torch(m).rollout(dF, s, u), numpy_from_torch(_model(arch)).rollout(dF, s, u))
 
@@ -327,8 +331,8 @@ def test_integrator_alone_settings():
     assert config.method == "pi2_i" and config.dimension == 1 and config.samples == 2
     assert np.allclose(np.diag(config.initial()[1]), [0.25])
     assert clip_log_gains([[-1.0], [9.0], [0.5]], config).tolist() == [[0.0], [5.0], [0.5]]
-    np.testing.assert_allclose(gains_of([0.5]), np.zeros(3))
-    np.testing.assert_allclose(rates_of([0.5]), [0.5] * 3)
+    np.testing.assert_allclose(config.layout.gains_of([0.5]), np.zeros(3))
+    np.testing.assert_allclose(config.layout.rates_of([0.5]), [0.5] * 3)
     with pytest.raises(InputError, match="zero_map"):
         GainSearchConfig(integral=True, zero_map=True).validate()  # a zero map needs the normal-force integral
 
@@ -341,15 +345,33 @@ def test_the_static_map_in_the_linear_maps_place_is_a_normal_force_pi():
     theta = np.array([0.3, -0.2, np.log(20.0), 0.9])
     dF, s, u = _inputs()
     e = dF @ N.T
-    expected = gains_of(theta) * e + 0.9 * period * np.cumsum(e, axis=0)
-    np_model = numpy_from_torch(loop_model(m, theta, period, N, static_map=True))
+    expected = NP.layout.gains_of(theta) * e + 0.9 * period * np.cumsum(e, axis=0)
+    np_model = numpy_from_torch(loop_model(m, theta, NP, period, N))
     np.testing.assert_allclose(np_model.rollout(dF, s, u), expected, rtol=1e-12)
     np.testing.assert_allclose(expected[:, :2], 0.0)  # the normal is z: nothing on x, y
     config = GainSearchConfig.for_method("pi2_np")
     assert config.method == "pi2_np" and config.dimension == 4 and config.samples == 8
     with pytest.raises(ValueError, match="linear"):
         with_static_map(_model("pmnn"), N)
-    with pytest.raises(ValueError, match="static map"):
-        loop_model(m, [0.5], period, N, static_map=True)
+    with pytest.raises(ValueError, match="4 numbers"):
+        loop_model(m, [0.5], NP, period, N)
     with pytest.raises(InputError, match="static_map"):
         GainSearchConfig(integral=True, static_map=True).validate()
+
+
+def test_every_method_reads_theta_by_its_own_layout():
+    """theta is read by the method, never by its length: each method's layout has its
+    dimension, puts its parts where its law says, and refuses another method's theta."""
+    sizes = {m: GainSearchConfig.for_method(m).layout.size for m in ARGUMENTS}
+    assert sizes == {"pi2_gain": 3, "pi2_pi": 6, "pi2_io": 12, "pi2_fi": 4, "pi2_i": 1, "pi2_np": 4}
+    assert FI.layout == NP.layout  # the same parameters; the map differs (loop_model reads the method)
+    theta = np.arange(1.0, 13.0) / 10.0
+    gains, rates, inputs = IO.layout.parts
+    assert theta[gains].tolist() == [0.1, 0.2, 0.3] and theta[rates].tolist() == [0.4, 0.5, 0.6]
+    assert theta[inputs].shape == (6,) and theta[inputs][0] == 0.7
+    for m, config in {"pi2_pi": PI, "pi2_fi": FI, "pi2_i": ALONE}.items():
+        other = np.zeros(IO.layout.size)
+        with pytest.raises(ValueError, match=f"{config.layout.size} numbers"):
+            config.layout.rates_of(other)
+    with pytest.raises(ValueError, match="n_rates"):
+        ThetaLayout(n_rates=2)
