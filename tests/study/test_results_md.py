@@ -79,19 +79,18 @@ def _gain_table(seed, kept_rmse):
     }
 
 
+def _study(path: Path, table: dict) -> Path:
+    """A gain search's directory holding table as its gain_search.json."""
+    path.mkdir()
+    (path / "gain_search.json").write_text(json.dumps(table))
+    return path
+
+
 def test_the_gain_search_section_per_seed_and_over_seeds(tmp_path):
-    dirs = []
-    for seed, rmse in ((0, 0.4), (1, 0.6)):
-        d = tmp_path / f"gains_s{seed}"
-        d.mkdir()
-        (d / "gain_search.json").write_text(json.dumps(_gain_table(seed, rmse)))
-        dirs.append(d)
-    d = tmp_path / "gains_nets_s0"  # another arch on one seed: listed, not in the over-seeds table
-    d.mkdir()
-    nets = _gain_table(0, 0.9)
+    dirs = [_study(tmp_path / f"gains_s{seed}", _gain_table(seed, rmse)) for seed, rmse in ((0, 0.4), (1, 0.6))]
+    nets = _gain_table(0, 0.9)  # another arch on one seed: a row of its own
     nets["archs"] = {"pmnn": nets["archs"]["linear"]}
-    (d / "gain_search.json").write_text(json.dumps(nets))
-    dirs.append(d)
+    dirs.append(_study(tmp_path / "gains_nets_s0", nets))
     page = tmp_path / "results.md"
     page.write_text("# Measured results\n\n## Curved workpieces\n\nkept\n")
     assert _run("--gain-search", *dirs, "--out", page).returncode == 0
@@ -116,35 +115,28 @@ def test_the_overview_keeps_budgets_apart_and_refuses_a_seed_twice(tmp_path):
     rows); two of the same settings and seed are one counted twice, refused by name."""
     dirs = []
     for name, samples, rmse in (("s0", 6, 0.4), ("s0_more", 12, 0.3)):
-        d = tmp_path / name
-        d.mkdir()
         t = _gain_table(0, rmse)
         t["config"]["search"]["samples"] = samples
         t["baselines"]["force_pi"] = {"force_rmse_n": 0.11}
-        (d / "gain_search.json").write_text(json.dumps(t))
-        dirs.append(d)
+        dirs.append(_study(tmp_path / name, t))
     page = tmp_path / "results.md"
     page.write_text("# Measured results\n")
     assert _run("--gain-search", *dirs, "--out", page).returncode == 0
     text = page.read_text()
     assert "| loop gain | linear | runs/scaling, 8, 6 | 0.40 | 0.40 |" in text and "| 0.11 |" in text
     assert "| loop gain | linear | runs/scaling, 8, 12 | 0.30 | 0.30 |" in text
-    again = tmp_path / "s0_again"
-    again.mkdir()
-    (again / "gain_search.json").write_text((dirs[0] / "gain_search.json").read_text())
+    again = _study(tmp_path / "s0_again", json.loads((dirs[0] / "gain_search.json").read_text()))
     r = _run("--gain-search", dirs[0], again, "--out", page)
     assert r.returncode == 2 and "s0_again" in r.stderr and "training seed 0" in r.stderr and str(dirs[0]) in r.stderr
 
 
 def test_the_loop_pi_section_has_its_own_header_and_the_rates(tmp_path):
-    d = tmp_path / "pi_s0"
-    d.mkdir()
     table = _gain_table(0, 0.3)
     table["method"] = "pi2_pi"
     table["config"]["search"]["samples"] = 12
     for row, rates in zip(table["archs"]["linear"]["iterations"], ([0.0] * 3, [0.1, 0.0, 1.25])):
         row["integral_rates_per_s"] = rates
-    (d / "gain_search.json").write_text(json.dumps(table))
+    d = _study(tmp_path / "pi_s0", table)
     page = tmp_path / "results.md"
     page.write_text("# Measured results\n\n## Learning in the loop: the loop gain\n\nkept\n")
     assert _run("--loop-pi", d, "--out", page).returncode == 0
