@@ -20,7 +20,7 @@ HELP = "learn the feedback models' loop gain in closed loop (PI2 over their outp
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_closed_loop_study_arguments(parser, "PI2 iterations (default 3)")
+    add_closed_loop_study_arguments(parser, "PI2 iterations (default 3); more than a finished study's extend it")
     parser.add_argument(
         "--samples",
         type=int,

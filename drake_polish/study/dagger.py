@@ -40,6 +40,7 @@ pool or a Dask scheduler; a finished artefact is never recomputed, so a stopped 
 
 from __future__ import annotations
 
+import copy
 import os
 import shutil
 from dataclasses import dataclass, field
@@ -441,13 +442,17 @@ def run_study_tasks(tasks, backend: Backend, desc: str, log, tag: str = "dagger"
     log(f"[{tag}] {desc}: {len(summary.completed)} tasks run, {summary.skipped} already there")
 
 
-def open_study(run, out, config, identity_file: str, what: str) -> tuple:
+def open_study(run, out, config, identity_file: str, what: str, growable: tuple = ()) -> tuple:
     """A closed-loop study's start on run RUN into OUT (config: its settings, with dataset,
     episodes and epochs): (run, out) resolved, the run's ReproduceConfig and scenario, the
     epochs, the dataset's episodes and the held-out environments; OUT/identity_file records
     the settings, and a directory holding `what` of other settings is refused. A setting the
     file does not name (it was written before the setting existed) counts as that setting's
-    default, so a directory of an earlier method resumes under the settings it ran with."""
+    default, so a directory of an earlier method resumes under the settings it ran with.
+    `growable`: the path of an integer setting in the file (e.g. ("config", "search",
+    "iterations")) that may grow on a resume, where the study's earlier steps do not depend
+    on it: the directory is then extended, its passes kept; a smaller value is refused like
+    any other change."""
     config.validate()
     run, out = Path(run).resolve(), Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -462,10 +467,29 @@ def open_study(run, out, config, identity_file: str, what: str) -> tuple:
     if path.is_file():
         stored = read_json(path)
         defaults = {**identity, "config": to_jsonable(type(config)())}
-        if _with_defaults(stored, defaults) != identity:
+        stored = _with_defaults(stored, defaults)
+        if growable and _grown(stored, identity, growable):
+            stored = identity
+        if stored != identity:
             raise InputError(path, f"this directory holds {what} of other settings; use another --out")
     write_json(path, identity)
     return run, out, rc, scenario, epochs, episodes, envs
+
+
+def _grown(stored: dict, new: dict, path: tuple) -> bool:
+    """Whether `new` is `stored` with the integer at `path` larger, every other setting equal."""
+
+    def at(d):
+        for key in path[:-1]:
+            d = d.get(key) if isinstance(d, dict) else None
+        return d if isinstance(d, dict) else {}
+
+    before, after = at(stored).get(path[-1]), at(new).get(path[-1])
+    if not (isinstance(before, int) and isinstance(after, int) and after > before):
+        return False
+    same = copy.deepcopy(stored)
+    at(same)[path[-1]] = after
+    return same == new
 
 
 def _with_defaults(stored, defaults):

@@ -21,7 +21,8 @@ The kept theta (`<arch>_<method>`: pi2_gain, pi2_pi, pi2_io, pi2_fi, pi2_i, pi2_
 model, among them); only then are the held-out environments touched: every theta_j once
 (the learning curve). Layout of OUT:
 
-    gain_search_run.json                            the settings (a re-run must match)
+    gain_search_run.json                            the settings (a re-run must match, but for
+                                                    more --iterations, which extend the study)
     <arch>/paper/model.pt, history.json             the paper's model
     <arch>/iter_JJ/sample_KK/rollouts/episode_NNNN.{npz,json}   a sample on a training env
     <arch>/iter_JJ/mean/rollouts/episode_NNNN.{npz,json}        theta_j on a validation env
@@ -218,8 +219,11 @@ def iteration_tasks(
 def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=print) -> dict:
     """The whole study (resumed where it stopped); returns gain_search.json's dict."""
     method = config.search.method
+    # More iterations extend a finished study: iteration j's samples are drawn per (seed, j)
+    # and its update reads only training passes, so iterations 0..I are the same passes (the
+    # held-out passes already there never feed the search or the choice).
     run, out, rc, scenario, epochs, episodes, envs = open_study(
-        run, out, config, "gain_search_run.json", "a gain search"
+        run, out, config, "gain_search_run.json", "a gain search", growable=("config", "search", "iterations")
     )
     L = _Layout(out, method)
     period_s = 1.0 / scenario.skill.rate_hz  # the FeedbackCoupling's update period

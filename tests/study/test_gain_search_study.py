@@ -108,7 +108,8 @@ def test_the_integral_search_on_a_tiny_run(tiny_run, tmp_path):
     """`gain-search --integral` (the method pi2_pi): 6 parameters from the paper's model (gains
     1, rates 0), the kept checkpoint is that model with the kept gains and integral action
     and runs in `simulate --feedback`; a settings file written before a setting existed
-    resumes where the setting's default is the study's, and only there."""
+    resumes where the setting's default is the study's, and only there; more iterations
+    extend the study."""
     from drake_polish.feedback.checkpoint import read_checkpoint
     from drake_polish.feedback.inference import load_feedback
 
@@ -167,6 +168,21 @@ def test_the_integral_search_on_a_tiny_run(tiny_run, tmp_path):
     for key in ("integral", "integral_sigma", "max_integral_rate"):
         del older["config"]["search"][key]
     settings.write_text(json.dumps(older))
+    assert main(again) == 2
+
+    # More iterations extend the study: its passes so far are kept (iteration j's samples are
+    # drawn per (seed, j)), the new iteration's are added, theta_0, theta_1 are unchanged;
+    # fewer iterations than the directory holds are refused.
+    settings.write_text(json.dumps(full))
+    passes = {p: p.stat().st_mtime_ns for p in out.rglob("rollouts/*.npz")}
+    assert main(command + ["--iterations", "2", "--samples", "3", "--workers", "2"]) == 0
+    assert all(p.stat().st_mtime_ns == t for p, t in passes.items())
+    assert any((out / "linear" / "iter_01").glob("sample_*/rollouts/*.npz"))
+    extended = json.loads((out / "gain_search.json").read_text())["archs"]["linear"]["iterations"]
+    assert [r["iteration"] for r in extended] == [0, 1, 2]
+    for before, after in zip(rows, extended):
+        assert after["gains"] == before["gains"] and after["held_out_force_rmse_n"] == before["held_out_force_rmse_n"]
+    assert json.loads(settings.read_text())["config"]["search"]["iterations"] == 2
     assert main(again) == 2
 
 
