@@ -400,7 +400,7 @@ def with_static_map(model, force_map):
     return _modified_copy(model, lambda out: out.K.copy_(out.K.new_tensor(N)))
 
 
-def loop_model(model, theta, config: "GainSearchConfig", period_s: float, force_map=None):
+def loop_model(model, theta, config: GainSearchConfig, period_s: float, force_map=None):
     """The torch model M with theta's output gains and (if any) integral rates and input gains,
     theta read by config's method (config.layout). The normal-force integral (pi2_fi, pi2_i,
     pi2_np) integrates force_map dF (normal_force_map), which it needs; pi2_i zeroes M's map
