@@ -406,20 +406,20 @@ def seed_overview(studies: list[Path], tables: list[dict]) -> list[str]:
         "Over the studies below, held-out force RMSE [N] of the kept iteration per training seed "
         "(first half: mean over seeds; iteration 0: the method's starting point, mean over seeds; "
         "rollouts: a whole search's, mean over seeds; force PI: the direct force PI on the same environments):\n",
-        "| method | arch | run, episodes, samples | "
+        "| method | arch | run, episodes, samples x iterations | "
         + "".join(f"seed {seed} | " for seed in seeds)
         + "mean [min, max] | first half | iteration 0 | rollouts | force PI |",
         "|---|---|---|" + "---|" * len(seeds) + "---|---|---|---|---|",
     ]
     for settings, by_arch in groups.items():
-        method, run, _, episodes, _, samples, _ = settings
+        method, run, _, episodes, _, samples, iterations = settings
         for arch, rows in sorted(by_arch.items()):
             kept = [a["force_rmse_n"] for a in rows.values()]
             half = [a["force_rmse_first_half_n"] for a in rows.values()]
             first = [a["iterations"][0]["held_out_force_rmse_n"] for a in rows.values()]
             used = [max(r["rollouts_used"] for r in a["iterations"]) for a in rows.values()]  # the whole search's
             L.append(
-                f"| {LABELS[method]} | {arch} | runs/{run}, {episodes or 'all'}, {samples} | "
+                f"| {LABELS[method]} | {arch} | runs/{run}, {episodes or 'all'}, {samples} x {iterations} | "
                 + "".join(f"{_f(rows[seed]['force_rmse_n']) if seed in rows else '-'} | " for seed in seeds)
                 + f"{_spread(_stats(kept)) if len(kept) > 1 else _f(kept[0])} | {_f(_stats(half)['mean'])} | "
                 f"{_f(_stats(first)['mean'])} ({_iteration_0(method)}) | {sum(used) / len(used):.0f} | "

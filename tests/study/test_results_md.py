@@ -98,12 +98,12 @@ def test_the_gain_search_section_per_seed_and_over_seeds(tmp_path):
     assert text.startswith("# Measured results\n\n## Curved workpieces\n\nkept\n")
     assert "| linear | 1.50 / 1.60 | 0.40 / 0.50 | 1 | 2.00, 3.00, 9.50 | 40 |" in text
     # the overview: one row per method, arch and settings, the seeds as columns
-    assert "| method | arch | run, episodes, samples | seed 0 | seed 1 | mean [min, max] |" in text
+    assert "| method | arch | run, episodes, samples x iterations | seed 0 | seed 1 | mean [min, max] |" in text
     assert (
-        "| loop gain | linear | runs/scaling, 8, 6 | 0.40 | 0.60 | 0.50 [0.40, 0.60] | 0.50 | 1.50 (paper's training) | 40 | - |"
+        "| loop gain | linear | runs/scaling, 8, 6 x 1 | 0.40 | 0.60 | 0.50 [0.40, 0.60] | 0.50 | 1.50 (paper's training) | 40 | - |"
         in text
     )
-    assert "| loop gain | pmnn | runs/scaling, 8, 6 | 0.90 | - | 0.90 | 0.50 |" in text
+    assert "| loop gain | pmnn | runs/scaling, 8, 6 x 1 | 0.90 | - | 0.90 | 0.50 |" in text
     assert "--seed 1` (dataset1, 2 training and 1 validation environments)" in text
     assert "| pmnn | 1.50 / 1.60 | 0.90 / 0.50 |" in text
     r = _run("--gain-search", tmp_path / "nothing", "--out", page)
@@ -123,8 +123,8 @@ def test_the_overview_keeps_budgets_apart_and_refuses_a_seed_twice(tmp_path):
     page.write_text("# Measured results\n")
     assert _run("--gain-search", *dirs, "--out", page).returncode == 0
     text = page.read_text()
-    assert "| loop gain | linear | runs/scaling, 8, 6 | 0.40 | 0.40 |" in text and "| 0.11 |" in text
-    assert "| loop gain | linear | runs/scaling, 8, 12 | 0.30 | 0.30 |" in text
+    assert "| loop gain | linear | runs/scaling, 8, 6 x 1 | 0.40 | 0.40 |" in text and "| 0.11 |" in text
+    assert "| loop gain | linear | runs/scaling, 8, 12 x 1 | 0.30 | 0.30 |" in text
     again = _study(tmp_path / "s0_again", json.loads((dirs[0] / "gain_search.json").read_text()))
     r = _run("--gain-search", dirs[0], again, "--out", page)
     assert r.returncode == 2 and "s0_again" in r.stderr and "training seed 0" in r.stderr and str(dirs[0]) in r.stderr
