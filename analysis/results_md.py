@@ -320,7 +320,7 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
     L = [f"{header}\n", *seed_overview(studies, tables)]
     for study, t in zip(studies, tables):
         c, e = t["config"], t["environments"]
-        method = t.get("method", "pi2_gain")  # tables before the methods were named: the loop gain
+        method = _method(t)
         label = LABELS[method]
         parameters = parameter_columns([a["iterations"][a["kept"]] for a in t["archs"].values()])
         L += [
@@ -355,12 +355,17 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
     return L
 
 
+def _method(table: dict) -> str:
+    """A gain search's method; tables written before the methods were named are the loop gain's."""
+    return table.get("method", "pi2_gain")
+
+
 def _settings(table: dict) -> tuple:
     """What makes studies the same experiment but for the training seed: the method, the run
     and dataset, the size, the training epochs and the search's budget."""
     c = table["config"]
     return (
-        table.get("method", "pi2_gain"),  # tables before the methods were named: the loop gain
+        _method(table),
         table["run"],
         c["dataset"],
         c.get("episodes"),
@@ -370,14 +375,17 @@ def _settings(table: dict) -> tuple:
     )
 
 
-def seed_groups(studies: list[Path], tables: list[dict]) -> dict:
-    """{settings: {arch: {seed: arch's table}}}: the studies of one experiment by arch and
-    training seed (an arch may have been run on fewer seeds, or in a study of its own). Two
+def seed_groups(studies: list[Path], tables: list[dict]) -> tuple[dict, dict]:
+    """({settings: {arch: {seed: arch's table}}}, {settings: the force PI's held-out force RMSE
+    or None}): the studies of one experiment by arch and training seed (an arch may have been
+    run on fewer seeds, or in a study of its own), and the baseline on their environments. Two
     studies of one arch, seed and the same settings are refused by name (one of them would
     count twice)."""
     groups: dict = {}
+    force_pi: dict = {}
     where: dict = {}
     for study, t in zip(studies, tables):
+        force_pi[_settings(t)] = (t.get("baselines") or {}).get("force_pi", {}).get("force_rmse_n")
         for arch, row in t["archs"].items():
             key = (_settings(t), arch, t["config"]["seed"])
             if key in where:
@@ -387,12 +395,7 @@ def seed_groups(studies: list[Path], tables: list[dict]) -> dict:
                 )
             where[key] = study
             groups.setdefault(key[0], {}).setdefault(arch, {})[key[2]] = row
-    return groups
-
-
-def _force_pi(tables: list[dict]) -> dict:
-    """{settings: the force PI's held-out force RMSE} (None where a study has no baselines)."""
-    return {_settings(t): (t.get("baselines") or {}).get("force_pi", {}).get("force_rmse_n") for t in tables}
+    return groups, force_pi
 
 
 def seed_overview(studies: list[Path], tables: list[dict]) -> list[str]:
@@ -400,7 +403,7 @@ def seed_overview(studies: list[Path], tables: list[dict]) -> list[str]:
     kept iteration's held-out force RMSE on each training seed, their mean [min, max], the
     first half's mean, iteration 0's mean, the rollouts a search used and the force PI on the
     same environments: the numbers a reader compares methods and archs by."""
-    groups, force_pi = seed_groups(studies, tables), _force_pi(tables)
+    groups, force_pi = seed_groups(studies, tables)
     seeds = sorted({seed for by_arch in groups.values() for rows in by_arch.values() for seed in rows})
     L = [
         "Over the studies below, held-out force RMSE [N] of the kept iteration per training seed "

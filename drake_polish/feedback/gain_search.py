@@ -406,7 +406,7 @@ def loop_model(model, theta, config: GainSearchConfig, period_s: float, force_ma
     pi2_np) integrates force_map dF (normal_force_map), which it needs; pi2_i zeroes M's map
     (without_map), pi2_np puts force_map in the linear M's place (with_static_map)."""
     layout = config.layout
-    normal_force = config.integral and config.integrand == "normal_force"
+    normal_force = config.integrand == "normal_force"  # validate: only with the integral
     if normal_force and force_map is None:
         raise ValueError(f"the normal-force integral of {config.method} needs its force_map")
     if config.static_map:
