@@ -4,8 +4,10 @@ trials, each replaying the coupling learnt from the one before (feedback/ilc.py)
 DIR/trial_JJ.{npz,json} and DIR/ilc.json (the learning curve); re-running resumes. With
 --run RUN instead of --skill: the same on every held-out environment of a reproduction (its
 skill, one environment a task, in parallel), DIR/<env>/ and DIR/ilc_ceiling.{json,md,png}.
-A per-environment result: the ceiling of the DMP + coupling structure there, not a
-controller that generalises."""
+With --residual, also a phase-indexed force residual in the controller's feed-forward where the
+start ramp withholds the coupling (the method ilc_residual: a task-space residual beside the
+coupling term). A per-environment result: the ceiling of the DMP + coupling structure there,
+not a controller that generalises."""
 
 from __future__ import annotations
 
@@ -29,6 +31,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     where.add_argument("--run", metavar="RUN", help="a reproduction's directory: every held-out environment")
     parser.add_argument("--iterations", type=int, default=4, help="learning trials after the nominal one (default 4)")
     parser.add_argument("--gain", type=float, default=None, help="learning gain gamma, in (0, 2) (default 0.8)")
+    parser.add_argument(
+        "--residual",
+        action="store_true",
+        help="also learn a feed-forward force residual over the first ramp_s (0.5 s), where the DMP, "
+        "starting at rest, cannot follow the coupling's correction (the method ilc_residual)",
+    )
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="seconds per trial (default: tau)")
     parser.add_argument("--out", required=True, metavar="DIR", help="directory of the trials and ilc.json")
     parser.add_argument("--workers", type=int, default=2, help="with --run: local processes (default 2)")
@@ -43,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from drake_polish.study.tasks import Backend
 
     out = output_directory(args.out)
-    config = IlcConfig(iterations=args.iterations)
+    config = IlcConfig(iterations=args.iterations, residual=args.residual)
     if args.gain is not None:
         config.gain = args.gain
     config.validate("--iterations/--gain")

@@ -28,6 +28,19 @@ gamma Q(w)); what Q stops (above ~2 Hz: runout ripple, noise) is left as it is. 
 gives 0.2 per trial in the pass band; gamma > 2 diverges (tests/feedback/test_ilc.py shows
 both on a linear surrogate of the loop).
 
+The residual variant (`IlcConfig.residual`, the method `ilc_residual`): the start ramp leaves
+the first ~0.5 s to what the coupling cannot move (the ceiling's trials left 0.8-0.9 N RMS in
+[0, 1 s] on two environments). There a task-space residual beside the coupling term (Davchev
+et al., "Residual learning from demonstration", RA-L 2022) takes the share the ramp withholds:
+a phase-indexed force R(s) added to the impedance controller's force feed-forward,
+
+    R_j+1   = R_j - gamma * (1 - ramp(t)) * Q(e_j) / share * n     (N, in base)
+
+with share = k_c / (K_imp + k_c), the contact force a unit of feed-forward adds
+(`feedforward_share`; under the impedance's normal stiffness a feed-forward f is the pose offset
+f / K_imp along n, without the damping's share of its rate). Coupling and residual together
+remove gamma Q(e) at every sample, so the error map and its bound are the coupling's alone.
+
 Settings (IlcConfig) come from the two ILC probes before this module (shared/DESIGN.md,
 "ILC probes": gamma 0.8, k_c ~ 28 kN/m the felt's tangent stiffness at the 22.5 N working
 point, a 0.5 s smoothing), chosen before any study ran on them.
@@ -51,6 +64,7 @@ class IlcConfig:
     contact_stiffness: float = 28_000.0  # N/m, k_c: the felt's tangent stiffness near 22.5 N
     smoothing_s: float = 0.5  # s, the support of Q's triangular window
     ramp_s: float = 0.5  # s, the update's smooth take-in after the skill's start
+    residual: bool = False  # also a feed-forward force residual where the ramp withholds the coupling
 
     def validate(self, source="ilc config") -> None:
         if int(self.iterations) < 1:
@@ -67,6 +81,12 @@ class IlcConfig:
 def effective_stiffness(k_impedance: float, k_contact: float) -> float:
     """N/m: the commanded offset against the contact force, impedance and felt in series."""
     return float(k_impedance) * float(k_contact) / (float(k_impedance) + float(k_contact))
+
+
+def feedforward_share(k_impedance: float, k_contact: float) -> float:
+    """The contact force a unit of the controller's force feed-forward adds (static; the
+    impedance and the felt share the push as springs in parallel on the tool)."""
+    return float(k_contact) / (float(k_impedance) + float(k_contact))
 
 
 def triangular_smoothing(x: np.ndarray, dt: float, support_s: float) -> np.ndarray:
@@ -124,28 +144,46 @@ def ilc_update(
     return np.asarray(C, dtype=float) + coupling_of_offset(dmp, t, dy)
 
 
-class PhaseCoupling:
-    """C(s) replayed from samples (s, C) by linear interpolation in the phase s; dF ignored.
-    The interface of the numpy feedback models (feedback.inference), so it fills
-    FeedbackCoupling's slot: a feed-forward coupling indexed by the skill's own phase."""
+def residual_update(
+    t: np.ndarray, R: np.ndarray, e: np.ndarray, n_B: np.ndarray, share: float, config: IlcConfig
+) -> np.ndarray:
+    """R_j+1 (n, 3), N in base: the trial's feed-forward residual R_j (n, 3) corrected where
+    the start ramp withholds the coupling's update (the module docstring); e, n_B as in
+    ilc_update, share = feedforward_share."""
+    t = np.asarray(t, dtype=float)
+    dt = float(np.median(np.diff(t)))
+    e_q = triangular_smoothing(e, dt, config.smoothing_s)
+    dR = (-config.gain * (1.0 - start_ramp(t, config.ramp_s)) * e_q / share)[:, None] * np.asarray(n_B, dtype=float)
+    return np.asarray(R, dtype=float) + dR
+
+
+class PhaseProfile:
+    """A (3,) quantity of the skill's phase, replayed from samples (s, X) by linear
+    interpolation in s: a trial's coupling or its feed-forward residual."""
+
+    def __init__(self, s, X):
+        s, X = np.asarray(s, dtype=float), np.asarray(X, dtype=float)
+        if s.ndim != 1 or X.shape != (s.shape[0], 3):
+            raise ValueError(f"{type(self).__name__}: s (n,) and values (n, 3) (got {s.shape}, {X.shape})")
+        order = np.argsort(s)  # s falls over the pass; np.interp needs it rising
+        self._s, self._X = s[order], X[order]
+
+    def at(self, s) -> np.ndarray:
+        """(..., 3) at the phases s (...)."""
+        s = np.asarray(s, dtype=float)
+        return np.stack([np.interp(s, self._s, self._X[:, j]) for j in range(3)], axis=-1)
+
+
+class PhaseCoupling(PhaseProfile):
+    """C(s) replayed from samples (s, C); dF ignored. The interface of the numpy feedback
+    models (feedback.inference), so it fills FeedbackCoupling's slot: a feed-forward coupling
+    indexed by the skill's own phase."""
 
     arch = "phase_coupling"
     state_size = 0
 
-    def __init__(self, s, C):
-        s, C = np.asarray(s, dtype=float), np.asarray(C, dtype=float)
-        if s.ndim != 1 or C.shape != (s.shape[0], 3):
-            raise ValueError(f"PhaseCoupling: s (n,) and C (n, 3) (got {s.shape}, {C.shape})")
-        order = np.argsort(s)  # s falls over the pass; np.interp needs it rising
-        self._s, self._C = s[order], C[order]
-
     def initial_state(self, batch_shape=()):
         return np.zeros(tuple(batch_shape) + (0,))
-
-    def at(self, s) -> np.ndarray:
-        """C (..., 3) at the phases s (...)."""
-        s = np.asarray(s, dtype=float)
-        return np.stack([np.interp(s, self._s, self._C[:, j]) for j in range(3)], axis=-1)
 
     def step(self, dF, s, u, state):
         return self.at(s), state

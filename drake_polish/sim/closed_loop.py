@@ -81,6 +81,7 @@ from drake_polish.sim.systems.coupling import FeedbackCoupling
 from drake_polish.sim.systems.dmp_system import CartesianDmpSystem
 from drake_polish.sim.systems.force_control import NormalForcePI
 from drake_polish.sim.systems.force_error import ForceError
+from drake_polish.sim.systems.force_residual import ForceResidual
 from drake_polish.sim.systems.impedance import CartesianImpedanceController
 from drake_polish.sim.systems.pose_vector import PoseVector
 from drake_polish.sim.systems.removal_map import RemovalMap
@@ -158,6 +159,7 @@ def build_polishing_diagram(
     force_pi: bool = False,
     loggers: bool = True,
     friction_period: float = FRICTION_PERIOD,
+    residual=None,
 ):
     """The closed loop of a skill in a scenario; returns (diagram, PolishingHandles).
 
@@ -171,6 +173,9 @@ def build_polishing_diagram(
     on the skill's path.
     loggers: False leaves out the VectorLogSinks (a cleaner picture; nothing to collect).
     friction_period: see FRICTION_PERIOD.
+    residual: None, or a force residual beside the coupling term (a feedback.ilc.PhaseProfile,
+    N in base, of the skill's phase) added to the controller's force feed-forward by a
+    ForceResidual ("force_residual"); not with force_pi, which commands the force itself.
     """
     if getattr(skill, "expected_force", None) is None:
         raise InputError("skill", "has no expected force profile (F_expected); refit it with `demonstrate`")
@@ -181,6 +186,8 @@ def build_polishing_diagram(
             f"({scenario.skill.rate_hz}): the skill loop samples force and phase together",
             key="sensor.rate_hz",
         )
+    if residual is not None and force_pi:
+        raise InputError("residual", "the force PI commands the feed-forward itself; a residual is the skill's")
     model = _resolve_feedback(feedback)
     builder = DiagramBuilder()
     physics = add_polishing_physics(builder, scenario, friction_period)
@@ -243,6 +250,8 @@ def build_polishing_diagram(
         ff_port = pi.GetOutputPort("F_Tc_B_feedforward")
     elif scenario.controller.force_feedforward:
         ff_port = force_error.GetOutputPort("F_expected")
+    if residual is not None:
+        ff_port = _add_force_residual(builder, residual, ff_port, dmp.GetOutputPort("phase"))
     ctrl, safety = add_impedance_controller(
         builder,
         scenario,
@@ -315,6 +324,19 @@ def build_polishing_diagram(
         safety=safety,
         removal=removal,
     )
+
+
+def _add_force_residual(builder, residual, ff_port, phase_port):
+    """The force feed-forward `ff_port` (None: zeros) with the residual added; its port."""
+    res = builder.AddSystem(ForceResidual(residual.at))
+    res.set_name("force_residual")
+    if ff_port is None:
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
+        zero.set_name("zero_feedforward")
+        ff_port = zero.get_output_port(0)
+    builder.Connect(ff_port, res.GetInputPort("F_expected"))
+    builder.Connect(phase_port, res.GetInputPort("phase"))
+    return res.GetOutputPort("F_Tc_B_feedforward")
 
 
 def add_removal_map(builder, scenario: Scenario, station: Station) -> RemovalMap:
@@ -425,10 +447,12 @@ def simulate_pass(
     progress: bool | None = None,
     force_pi: bool = False,
     label: str = "polishing",
+    residual=None,
 ):
     """(log, metrics, approach) of simulate_polishing (force_pi: of simulate_force_pi): the approach (when scenario.approach.enabled, see
     run_approach) and then the skill's closed loop from where it ended, t = 0 at the skill's
-    start; approach is the ApproachResult (None when disabled)."""
+    start; approach is the ApproachResult (None when disabled); residual: see
+    build_polishing_diagram."""
     meshcat = None
     if meshcat_html is not None:
         meshcat = Meshcat()
@@ -436,7 +460,7 @@ def simulate_pass(
     T = float(skill.dmp.tau if duration is None else duration)
     if not (np.isfinite(T) and T > 0):
         raise InputError("--duration", f"must be > 0 (got {duration})")
-    sim, h, approach = start_pass(scenario, skill, feedback, meshcat=meshcat, force_pi=force_pi)
+    sim, h, approach = start_pass(scenario, skill, feedback, meshcat=meshcat, force_pi=force_pi, residual=residual)
     ctx = sim.get_mutable_context()
     if h.removal is not None:
         h.removal.set_end_time(h.removal.GetMyMutableContextFromRoot(ctx), T)
@@ -463,11 +487,13 @@ def simulate_pass(
     return log, m, approach
 
 
-def start_pass(scenario: Scenario, skill, feedback=None, meshcat=None, force_pi: bool = False):
+def start_pass(scenario: Scenario, skill, feedback=None, meshcat=None, force_pi: bool = False, residual=None):
     """(Simulator, PolishingHandles, ApproachResult or None): the skill's closed loop at its
     start, not yet initialised: the arm at the skill's start pose, or, when
     scenario.approach.enabled, where the approach ended (hand_over)."""
-    diagram, h = build_polishing_diagram(scenario, skill, feedback, meshcat=meshcat, force_pi=force_pi)
+    diagram, h = build_polishing_diagram(
+        scenario, skill, feedback, meshcat=meshcat, force_pi=force_pi, residual=residual
+    )
     approach = run_approach(scenario, skill) if scenario.approach.enabled else None
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
@@ -520,6 +546,7 @@ def simulate_polishing(
     duration: float | None = None,
     meshcat_html=None,
     progress: bool | None = None,
+    residual=None,
 ) -> tuple[dict, dict]:
     """Runs the skill (with the feedback model's coupling, or none) in the scenario for
     `duration` s (default: the skill's tau), after the approach (scenario.approach; disabled:
@@ -531,8 +558,9 @@ def simulate_polishing(
     force_max_error_n, force_mean_error_n, contact_lost_s, real_time_factor, sim_s, wall_s
     (the force is the normal contact force against F_expected's normal component).
     meshcat_html: also write a self-contained Meshcat replay of the run to that file.
+    residual: a force residual beside the coupling (see build_polishing_diagram).
     """
-    return simulate_pass(scenario, skill, feedback, duration, meshcat_html, progress)[:2]
+    return simulate_pass(scenario, skill, feedback, duration, meshcat_html, progress, residual=residual)[:2]
 
 
 def simulate_force_pi(

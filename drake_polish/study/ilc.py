@@ -2,9 +2,10 @@
 learning law and its stability argument).
 
 Trial 0 is the nominal skill (no coupling); trial j replays C_j(s), learnt from trial j-1's
-normal-force error, through FeedbackCoupling's slot (PhaseCoupling). Each trial writes
-OUT/trial_JJ.npz (t, s, C applied, F_n, F_n_expected, n_B) and OUT/trial_JJ.json (its
-metrics), atomically: a stopped run resumes from its last finished trial. OUT/ilc.json holds
+normal-force error, through FeedbackCoupling's slot (PhaseCoupling), and with
+IlcConfig.residual also the force residual R_j(s) in the controller's feed-forward
+(ForceResidual). Each trial writes OUT/trial_JJ.npz (t, s, C applied, R applied, F_n,
+F_n_expected, n_B) and OUT/trial_JJ.json (its metrics), atomically: a stopped run resumes from its last finished trial. OUT/ilc.json holds
 the learning curve (force RMSE, whole pass and first half, per trial), the settings and the
 scenario. A per-environment result: the ceiling of the DMP + coupling structure in that
 environment, not a controller that generalises.
@@ -19,14 +20,23 @@ import numpy as np
 
 from drake_polish.dmp import load_skill
 from drake_polish.errors import InputError
-from drake_polish.feedback.ilc import IlcConfig, PhaseCoupling, effective_stiffness, force_error, ilc_update
+from drake_polish.feedback.ilc import (
+    IlcConfig,
+    PhaseCoupling,
+    PhaseProfile,
+    effective_stiffness,
+    feedforward_share,
+    force_error,
+    ilc_update,
+    residual_update,
+)
 from drake_polish.fileio import read_json, to_jsonable, write_json, write_npz, write_text
 from drake_polish.scenario import load_scenario, scenario_to_yaml
 from drake_polish.sim.closed_loop import simulate_polishing
 from drake_polish.study.report_figures import pyplot, save_figure
 from drake_polish.study.tasks import Backend, Task, run_tasks
 
-TRIAL_KEYS = ("t", "s", "C", "F_n", "F_n_expected", "n_B")
+TRIAL_KEYS = ("t", "s", "C", "R", "F_n", "F_n_expected", "n_B")
 CURVE_KEYS = ("force_rmse_n", "force_rmse_first_half_n", "force_rmse_second_half_n", "force_mean_error_n")
 
 
@@ -51,20 +61,26 @@ def run_ilc(scenario, skill, config: IlcConfig, out, duration: float | None = No
     identity = {"config": to_jsonable(config), "scenario": scenario_to_yaml(scenario), "duration": duration}
     _check_same_run(out, identity)
     write_json(out / "ilc_run.json", identity)
-    curve, C_next = [], None
+    curve, C_next, R_next = [], None, None
     for j in range(int(config.iterations) + 1):
         npz, meta = trial_paths(out, j)
         if npz.is_file() and meta.is_file():
             with np.load(npz) as d:
-                trial = {k: d[k] for k in TRIAL_KEYS}
+                trial = {k: d[k] for k in d.files}
+            trial.setdefault("R", np.zeros_like(trial["C"]))  # trials written before the residual
             metrics = read_json(meta)
         else:
-            feedback = None if C_next is None else PhaseCoupling(C_next[0], C_next[1])
-            run_log, metrics = simulate_polishing(scenario, skill, feedback=feedback, duration=duration, progress=False)
+            feedback = None if C_next is None else PhaseCoupling(*C_next)
+            residual = None if R_next is None else PhaseProfile(*R_next)
+            run_log, metrics = simulate_polishing(
+                scenario, skill, feedback=feedback, duration=duration, progress=False, residual=residual
+            )
+            s = run_log["phase"][:, 0]  # [s, u]
             trial = {
                 "t": run_log["t"],
-                "s": run_log["phase"][:, 0],  # [s, u]
+                "s": s,
                 "C": run_log["coupling"],
+                "R": np.zeros((s.size, 3)) if residual is None else residual.at(s),
                 "F_n": run_log["F_n"],
                 "F_n_expected": run_log["F_n_expected"],
                 "n_B": run_log["n_B"],
@@ -74,9 +90,13 @@ def run_ilc(scenario, skill, config: IlcConfig, out, duration: float | None = No
         curve.append({"trial": j, **{k: metrics.get(k) for k in CURVE_KEYS}})
         if log is not None:
             log(f"[ilc] trial {j}: force RMSE {metrics['force_rmse_n']:.3f} N")
-        k_eff = effective_stiffness(impedance_along(scenario, trial["n_B"]), config.contact_stiffness)
+        K_n = impedance_along(scenario, trial["n_B"])
         e = force_error(trial["F_n"], trial["F_n_expected"])
+        k_eff = effective_stiffness(K_n, config.contact_stiffness)
         C_next = (trial["s"], ilc_update(skill.dmp, trial["t"], trial["C"], e, trial["n_B"], k_eff, config))
+        if config.residual:
+            share = feedforward_share(K_n, config.contact_stiffness)
+            R_next = (trial["s"], residual_update(trial["t"], trial["R"], e, trial["n_B"], share, config))
     result = {**identity, "curve": curve}
     write_json(out / "ilc.json", result)
     return result
@@ -84,7 +104,11 @@ def run_ilc(scenario, skill, config: IlcConfig, out, duration: float | None = No
 
 def _check_same_run(out: Path, identity: dict) -> None:
     path = out / "ilc_run.json"
-    if path.is_file() and read_json(path) != to_jsonable(identity):
+    if not path.is_file():
+        return
+    stored = read_json(path)
+    stored.get("config", {}).setdefault("residual", False)  # written before the residual existed
+    if stored != to_jsonable(identity):
         raise InputError(path, "this directory holds ILC trials of other settings; use another --out")
 
 
@@ -162,12 +186,13 @@ def ceiling_table(curves: dict) -> dict:
 def ceiling_markdown(result: dict) -> str:
     envs = result["environments"]
     trials = range(len(result["mean"]))
+    structure = "coupling + feed-forward residual" if result["config"].get("residual") else "coupling"
     head = "| trial | " + " | ".join(envs) + " | mean | mean, first half |"
     lines = [
         f"# ILC ceiling on {result['run']}'s held-out environments",
         "",
         "Force RMSE [N] per trial (trial 0: the nominal skill). Per environment: the ceiling of the",
-        "DMP + coupling structure there, not a controller that generalises.",
+        f"DMP + {structure} structure there, not a controller that generalises.",
         "",
         head,
         "|---|" + "---|" * (len(envs) + 2),

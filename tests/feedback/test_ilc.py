@@ -13,8 +13,10 @@ from drake_polish.feedback.ilc import (
     PhaseCoupling,
     coupling_of_offset,
     effective_stiffness,
+    feedforward_share,
     force_error,
     ilc_update,
+    residual_update,
     start_ramp,
     triangular_smoothing,
 )
@@ -22,6 +24,7 @@ from drake_polish.feedback.ilc import (
 DT, TAU = 0.02, 10.0
 N_B = np.array([0.0, 0.0, 1.0])
 K_EFF = effective_stiffness(3000.0, 28_000.0)
+SHARE = feedforward_share(3000.0, 28_000.0)
 
 
 @pytest.fixture(scope="module")
@@ -33,20 +36,24 @@ def dmp():
     return CartesianDmp.fit(t, p, q, n_basis=30)
 
 
-def surrogate_error(dmp, C, e0):
-    """The loop to first order: the commanded path's offset along n against the contact."""
+def surrogate_error(dmp, C, e0, R=None):
+    """The loop to first order: the commanded path's offset along n against the contact, and
+    the feed-forward residual R's share of the push."""
     nominal = dmp.rollout(DT).p
     moved = dmp.rollout(DT, coupling=C).p
-    return e0 - K_EFF * (moved - nominal) @ N_B
+    pushed = 0.0 if R is None else SHARE * R @ N_B
+    return e0 - K_EFF * (moved - nominal) @ N_B + pushed
 
 
 def trials(dmp, e0, config, n):
     t = np.arange(e0.size) * DT
-    C, errors = np.zeros((e0.size, 3)), []
+    C, R, errors = np.zeros((e0.size, 3)), np.zeros((e0.size, 3)), []
     for _ in range(n):
-        e = surrogate_error(dmp, C, e0)
+        e = surrogate_error(dmp, C, e0, R)
         errors.append(e)
         C = ilc_update(dmp, t, C, e, N_B, K_EFF, config)
+        if config.residual:
+            R = residual_update(t, R, e, N_B, SHARE, config)
     return t, errors
 
 
@@ -68,6 +75,25 @@ def test_converges_by_the_predicted_factor_in_q_s_pass_band(dmp):
     # 1 - gain Q(w) with Q ~ 1 at 0.13 Hz: 0.2 per trial (measured 0.2005-0.205)
     assert np.all(np.abs(ratios - 0.2) < 0.015), ratios
     assert rms[-1] < 0.01 * rms[0]
+
+
+def test_the_residual_takes_the_start_the_ramp_withholds_from_the_coupling(dmp):
+    """An error present from the skill's first sample (a hand-over's offset): the coupling
+    alone leaves it in the first ramp_s (the DMP starts at rest); with the residual the
+    whole pass, start included, falls by the same 1 - gamma per trial."""
+    t = np.arange(0.0, TAU + DT / 2, DT)
+    step = 1.5 + 0.5 * np.sin(2 * np.pi * 0.13 * t)  # N, from t = 0 on, no ramp
+    start = t < 0.25
+    _, alone = trials(dmp, step, IlcConfig(gain=0.8), 4)
+    _, both = trials(dmp, step, IlcConfig(gain=0.8, residual=True), 4)
+    rms = lambda e, where: float(np.sqrt(np.mean(e[where] ** 2)))  # noqa: E731
+    assert rms(alone[-1], start) > 0.5 * rms(step, start)  # the coupling cannot reach it
+    ratios = np.array([rms(b, start) for b in both[1:]]) / np.array([rms(b, start) for b in both[:-1]])
+    assert np.all(ratios < 0.25), ratios  # ~0.2 a trial there too
+    inner = t > 1.5
+    for a, b in zip(alone, both):  # past the ramp the residual is zero: the coupling's own curve
+        np.testing.assert_allclose(b[inner], a[inner], atol=1e-3 * rms(step, inner))
+    assert rms(both[-1], slice(None)) < 0.01 * rms(step, slice(None))
 
 
 def test_what_q_stops_is_left_and_gain_above_2_diverges(dmp):

@@ -4,9 +4,12 @@ import numpy as np
 import pytest
 
 from drake_polish.dmp import Skill
+from drake_polish.errors import InputError
+from drake_polish.feedback.ilc import PhaseProfile, feedforward_share
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario
 from drake_polish.sim.closed_loop import LOG_KEYS, build_polishing_diagram, simulate_polishing
 from drake_polish.sim.demonstrator import fit_skill, run_demonstration
+from drake_polish.study.ilc import impedance_along
 
 pytestmark = pytest.mark.slow  # closed-loop passes of a few seconds each
 
@@ -157,3 +160,25 @@ def test_a_linear_feedback_model_in_the_coupling_slot_reduces_the_error(setup, r
     log, metrics = simulate_polishing(raised, skill, feedback=model, progress=False)
     assert np.abs(log["coupling"][:, 2]).max() > 0
     assert metrics["force_rmse_second_half_n"] < 0.7 * raised_run[1]["force_rmse_second_half_n"]
+
+
+def test_a_force_residual_in_the_feed_forward_lowers_the_force_by_its_share(setup, raised_run):
+    """ForceResidual between the skill's F_expected and the controller: a constant -1.5 N along
+    the normal lowers the normal force by feedforward_share's k_c / (K + k_c) of it."""
+    scenario, skill = setup
+    raised = load_scenario(data="perturbation: {normal_offset: 0.001}", defaults=scenario)
+    n_B = np.asarray(raised_run[0]["n_B"], float)
+    residual = PhaseProfile(np.array([0.0, 1.0]), np.tile(-1.5 * n_B, (2, 1)))
+    diagram, _ = build_polishing_diagram(raised, skill, residual=residual)
+    edges = {
+        f"{o.get_name()}.{o.get_output_port(op).get_name()} -> {i.get_name()}.{i.get_input_port(ip).get_name()}"
+        for (i, ip), (o, op) in diagram.connection_map().items()
+    }
+    assert {"force_error.F_expected -> force_residual.F_expected", "dmp.phase -> force_residual.phase"} <= edges
+    assert any(e.startswith("force_residual.F_Tc_B_feedforward -> ") for e in edges), sorted(edges)
+    _, metrics = simulate_polishing(raised, skill, progress=False, residual=residual)
+    drop = raised_run[1]["force_mean_error_n"] - metrics["force_mean_error_n"]
+    share = feedforward_share(impedance_along(raised, n_B), 28_000.0)
+    assert drop == pytest.approx(1.5 * share, rel=0.15), (drop, 1.5 * share)
+    with pytest.raises(InputError, match="force PI"):
+        build_polishing_diagram(raised, skill, residual=residual, force_pi=True)

@@ -88,3 +88,34 @@ def test_pi2_lowers_the_raised_plate_s_force_error_and_resumes(skill, tmp_path):
     assert json.loads(json.dumps(again["final"])) == result["final"]
     with pytest.raises(InputError, match="other settings"):
         run_pi2(scenario, load_skill(skill_dir), Pi2Config(iterations=3, samples=3, n_basis=4), out)
+
+
+def test_the_residual_removes_the_start_s_error_the_coupling_leaves(skill, tmp_path):
+    """--residual (ilc_residual): after one trial on the raised plate the first 0.5 s, which
+    the start ramp withholds from the coupling, tracks far better than with the coupling
+    alone; the residual applied is zero past the ramp. Both runs share trial 0 (the nominal
+    skill), copied: a trial on disk is resumed, not simulated again."""
+    import shutil
+
+    import numpy as np
+
+    command = ["ilc", "--skill", str(skill), "--set", "perturbation: {normal_offset: 0.0005}", "--iterations", "1"]
+    assert main(command + ["--residual", "--out", str(tmp_path / "residual")]) == 0
+    (tmp_path / "alone").mkdir()
+    for name in ("trial_00.npz", "trial_00.json"):
+        shutil.copy(tmp_path / "residual" / name, tmp_path / "alone" / name)
+    assert main(command + ["--out", str(tmp_path / "alone")]) == 0
+
+    def start_rms(run):
+        with np.load(tmp_path / run / "trial_01.npz") as d:
+            start = (d["t"] < 0.5) & (d["F_n"] != 0)
+            return float(np.sqrt(np.mean((d["F_n"] - d["F_n_expected"])[start] ** 2))), d["t"], d["R"]
+
+    alone, _, R_alone = start_rms("alone")
+    both, t, R = start_rms("residual")
+    assert not R_alone.any()
+    assert both < 0.5 * alone, (both, alone)
+    assert np.abs(R[t < 0.1]).max() > 0.1 and not R[t > 0.5 + 0.02].any()
+    curves = {run: json.loads((tmp_path / run / "ilc.json").read_text())["curve"] for run in ("alone", "residual")}
+    assert curves["residual"][1]["force_rmse_n"] < curves["alone"][1]["force_rmse_n"]
+    assert json.loads((tmp_path / "residual" / "ilc_run.json").read_text())["config"]["residual"] is True
