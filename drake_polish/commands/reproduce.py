@@ -41,8 +41,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="METHOD",
         help="also train each arch in the loop by METHOD (dagger, dagger_ilc, dagger_pi2: DAgger labelled by the "
-        "demonstrator, ILC or PI2; pi2_gain: the model's output gains learned by PI2; pi2_pi: gains and integral rates; pi2_io: and input gains; pi2_fi: gains and an integrator on the "
-        "normal-force error; pi2_i: that integrator alone): controllers "
+        "demonstrator, ILC or PI2; pi2_gain: the model's output gains learned by PI2; pi2_pi: gains and "
+        "integral rates; pi2_io: and input gains; pi2_fi: gains and an integrator on the normal-force error; "
+        "pi2_i: that integrator alone; pi2_np: the static normal-force map in the linear map's place, a "
+        "normal-force PI, for linear only): controllers "
         "<arch>_<method> beside the paper's five, and the ILC ceiling; may be added to a finished run",
     )
     parser.add_argument(
