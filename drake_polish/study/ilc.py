@@ -5,10 +5,11 @@ Trial 0 is the nominal skill (no coupling); trial j replays C_j(s), learnt from 
 normal-force error, through FeedbackCoupling's slot (PhaseCoupling), and with
 IlcConfig.residual also the force residual R_j(s) in the controller's feed-forward
 (ForceResidual). Each trial writes OUT/trial_JJ.npz (t, s, C applied, R applied, F_n,
-F_n_expected, n_B) and OUT/trial_JJ.json (its metrics), atomically: a stopped run resumes from its last finished trial. OUT/ilc.json holds
-the learning curve (force RMSE, whole pass and first half, per trial), the settings and the
-scenario. A per-environment result: the ceiling of the DMP + coupling structure in that
-environment, not a controller that generalises.
+F_n_expected, n_B) and OUT/trial_JJ.json (its metrics), atomically: a stopped run resumes
+from its last finished trial. OUT/ilc.json holds the learning curve (force RMSE, whole pass
+and first half, per trial), the settings and the scenario. A per-environment result: the
+ceiling of the DMP + coupling (+ residual) structure in that environment, not a controller
+that generalises.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def run_ilc(scenario, skill, config: IlcConfig, out, duration: float | None = No
         npz, meta = trial_paths(out, j)
         if npz.is_file() and meta.is_file():
             with np.load(npz) as d:
-                trial = {k: d[k] for k in d.files}
+                trial = {k: d[k] for k in TRIAL_KEYS if k in d.files}
             trial.setdefault("R", np.zeros_like(trial["C"]))  # trials written before the residual
             metrics = read_json(meta)
         else:

@@ -4,7 +4,9 @@ within one trial (the sign, the gain and the DMP inverse all have to be right fo
 run resumes without simulating again, and a directory of other settings is refused."""
 
 import json
+import shutil
 
+import numpy as np
 import pytest
 
 from drake_polish.cli import main
@@ -37,12 +39,22 @@ def test_ilc_learns_the_raised_plate_s_coupling_and_resumes(skill, tmp_path, cap
     assert main(command + ["--iterations", "2", "--gain", "0.5"]) == 2
     assert "other settings" in capsys.readouterr().err
     assert main(command + ["--gain", "2.5"]) == 2
+    # Trials and settings written before the residual existed resume as they are.
+    identity = json.loads((out / "ilc_run.json").read_text())
+    del identity["config"]["residual"]
+    (out / "ilc_run.json").write_text(json.dumps(identity))
+    for npz in out.glob("trial_*.npz"):
+        with np.load(npz) as d:
+            old = {k: d[k] for k in d.files if k != "R"}
+        np.savez(npz, **old)
+    before = {p.name: p.stat().st_mtime_ns for p in out.glob("trial_*")}
+    assert main(command + ["--iterations", "2"]) == 0
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("trial_*")} == before
+    assert json.loads((out / "ilc.json").read_text())["curve"] == curve
 
 
 def test_ilc_on_a_run_s_held_out_environments(skill, tmp_path, capsys):
     """--run: every RUN/eval/<env>/scenario.yaml with RUN/skill, one task each on the pool."""
-    import shutil
-
     from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, save_scenario
 
     run = tmp_path / "run"
@@ -95,10 +107,6 @@ def test_the_residual_removes_the_start_s_error_the_coupling_leaves(skill, tmp_p
     the start ramp withholds from the coupling, tracks far better than with the coupling
     alone; the residual applied is zero past the ramp. Both runs share trial 0 (the nominal
     skill), copied: a trial on disk is resumed, not simulated again."""
-    import shutil
-
-    import numpy as np
-
     command = ["ilc", "--skill", str(skill), "--set", "perturbation: {normal_offset: 0.0005}", "--iterations", "1"]
     assert main(command + ["--residual", "--out", str(tmp_path / "residual")]) == 0
     (tmp_path / "alone").mkdir()
