@@ -3,8 +3,9 @@
     .venv/bin/python analysis/results_md.py --quick runs/demo --full runs/full \
         --sweep runs/sweep_quick --realistic-full runs/realistic_full --out docs/results.md
 
-With only --scaling and/or --curved-passes / --curved / --curved-ilc (no --quick / --full),
-those sections are replaced in place in the existing --out page, the rest kept as it is.
+With only --scaling, --ilc, --dagger, --gain-search, --loop-pi and/or --curved-passes / --curved /
+--curved-ilc (no --quick / --full), those sections are replaced in place in the existing --out
+page (a new one before the DAgger section or at the end), the rest kept as it is.
 
 Every number in the page comes from a run directory (RUN/report.json, written by
 `drake-polish reproduce` or analysis/report.py, and RUN/ablation/NAME/ablation.json, written by
@@ -23,6 +24,7 @@ from drake_polish.errors import InputError, exit_code
 from drake_polish.feedback.gain_search import ARGUMENTS, LABELS, METHODS
 from drake_polish.fileio import read_json, write_text
 from drake_polish.study.dagger import parameter_cell, parameter_columns
+from drake_polish.study.ilc import ceiling_structure, ceiling_table_lines
 from drake_polish.study.layout import CONTROLLERS, RunLayout
 from drake_polish.study.sweep import SWEEP_POINTS
 
@@ -256,6 +258,30 @@ def scaling_section(study: Path) -> list[str]:
     return L
 
 
+def ilc_section(ceilings: list[Path]) -> list[str]:
+    """`drake-polish ilc --run` ceilings (DIR/ilc_ceiling.json): per ceiling its command and
+    learning curves, environment by environment."""
+    L = [
+        f"{ILC_HEADER}\n",
+        "Iterative learning control per held-out environment (trial 0: the nominal skill): the ceiling of "
+        "the structure it learns, not a controller that generalises. Force RMSE [N].\n",
+    ]
+    for ilc in ceilings:
+        path = ilc / "ilc_ceiling.json"
+        if not path.is_file():
+            raise InputError(path, "no ilc_ceiling.json: run `drake-polish ilc --run RUN --out DIR` first")
+        c = read_json(path)
+        residual = bool(c["config"].get("residual"))
+        L += [
+            f"`drake-polish ilc --run runs/{c['run']} --iterations {c['config']['iterations']}"
+            + (" --residual" if residual else "")
+            + f" --out {ilc}` (the DMP + {ceiling_structure(c)}, gain {c['config']['gain']}):\n",
+            *ceiling_table_lines(c),
+            "",
+        ]
+    return L
+
+
 def closed_loop_section(studies: list[Path]) -> list[str]:
     """`drake-polish dagger` studies (DIR/dagger.json): per arch the paper's training
     (iteration 0) and the kept DAgger iteration on the held-out environments."""
@@ -292,6 +318,7 @@ def _baselines_line(table: dict) -> list[str]:
     return ["\nOn the same environments: " + ", ".join(f"{k} {v['force_rmse_n']:.2f} N" for k, v in b.items()) + ".\n"]
 
 
+ILC_HEADER = "## Learning in the loop: the ILC ceiling"
 GAIN_HEADER = "## Learning in the loop: the loop gain"
 LOOP_PI_HEADER = "## Learning in the loop: the loop PI"
 DAGGER_HEADER = "## Learning in the loop: DAgger"
@@ -480,12 +507,15 @@ def curved_section(passes: Path | None = None, study: Path | None = None, ilc: P
     return L
 
 
-def replace_section(text: str, header: str, lines: list[str]) -> str:
+def replace_section(text: str, header: str, lines: list[str], before: str | None = None) -> str:
     """`text` (a Markdown page) with its `header` section (to the next "## " heading) replaced
-    by `lines`, or with them appended where it has none."""
+    by `lines`; where it has none, inserted before the `before` section, or else appended."""
     block = "\n".join(lines).rstrip("\n") + "\n"
     start = text.find(f"\n{header}\n")
     if start < 0:
+        at = text.find(f"\n{before}\n") if before else -1
+        if at >= 0:
+            return text[: at + 1] + block + "\n" + text[at + 1 :]
         return text.rstrip("\n") + "\n\n" + block
     end = text.find("\n## ", start + 1)
     return text[: start + 1] + block + ("\n" + text[end + 1 :] if end >= 0 else "")
@@ -497,6 +527,7 @@ def page(
     realistic_full: Path | None = None,
     scaling: Path | None = None,
     dagger: tuple = (),
+    ilc: tuple = (),
     gain_search: tuple = (),
     loop_pi: tuple = (),
     curved_passes: Path | None = None,
@@ -507,6 +538,7 @@ def page(
     cmd = " ".join(f"--{name} {run}" for name, run in runs.items()) + (f" --sweep {sweep}" if sweep else "")
     cmd += f" --realistic-full {realistic_full}" if realistic_full else ""
     cmd += f" --scaling {scaling}" if scaling else ""
+    cmd += (" --ilc " + " ".join(str(d) for d in ilc)) if ilc else ""
     cmd += "".join(f" --dagger {d}" for d in dagger)
     cmd += (" --gain-search " + " ".join(str(d) for d in gain_search)) if gain_search else ""
     cmd += (" --loop-pi " + " ".join(str(d) for d in loop_pi)) if loop_pi else ""
@@ -547,6 +579,8 @@ def page(
         L += sweep_section(sweep, realistic_full)
     if scaling is not None:
         L += scaling_section(scaling)
+    if ilc:
+        L += ilc_section(list(ilc))
     if dagger:
         L += closed_loop_section(list(dagger))
     if gain_search:
@@ -568,6 +602,7 @@ def main(argv=None) -> int:
     )
     p.add_argument("--scaling", type=Path, default=None, help="a drake-polish scaling directory")
     p.add_argument("--dagger", type=Path, nargs="+", default=(), help="drake-polish dagger directories")
+    p.add_argument("--ilc", type=Path, nargs="+", default=(), help="`drake-polish ilc --run` OUT directories")
     p.add_argument(
         "--gain-search", type=Path, nargs="+", default=(), help="drake-polish gain-search directories (seeds)"
     )
@@ -581,13 +616,15 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     runs = {k: v for k, v in (("quick", args.quick), ("full", args.full)) if v is not None}
     curved = (args.curved_passes, args.curved, args.curved_ilc)
-    if not runs and (any(curved) or args.scaling or args.dagger or args.gain_search or args.loop_pi):
+    if not runs and (any(curved) or args.scaling or args.ilc or args.dagger or args.gain_search or args.loop_pi):
         # Those sections alone, in place in an existing page (the other runs' kept as they are).
         if not args.out.is_file():
             raise InputError(args.out, "no page to update: give --quick/--full to write one")
         text = args.out.read_text()
         if args.scaling:
             text = replace_section(text, SCALING_HEADER, scaling_section(args.scaling))
+        if args.ilc:
+            text = replace_section(text, ILC_HEADER, ilc_section(list(args.ilc)), before=DAGGER_HEADER)
         if args.dagger:
             text = replace_section(text, DAGGER_HEADER, closed_loop_section(list(args.dagger)))
         if args.gain_search:
@@ -602,8 +639,8 @@ def main(argv=None) -> int:
     if not runs:
         raise InputError(
             "--quick/--full",
-            "give at least one run directory (or only --scaling, --dagger, --gain-search, --loop-pi, --curved-passes, "
-            "--curved, --curved-ilc)",
+            "give at least one run directory (or only --scaling, --ilc, --dagger, --gain-search, --loop-pi, "
+            "--curved-passes, --curved, --curved-ilc)",
         )
     write_text(
         args.out,
@@ -613,6 +650,7 @@ def main(argv=None) -> int:
             args.realistic_full,
             args.scaling,
             tuple(args.dagger),
+            tuple(args.ilc),
             tuple(args.gain_search),
             tuple(args.loop_pi),
             *curved,

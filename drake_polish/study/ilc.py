@@ -184,26 +184,37 @@ def ceiling_table(curves: dict) -> dict:
     return {"environments": curves, "mean": mean}
 
 
-def ceiling_markdown(result: dict) -> str:
+def ceiling_structure(result: dict) -> str:
+    """What a ceiling's trials learned: "coupling", or with the residual variant "coupling +
+    feed-forward residual"."""
+    return "coupling + feed-forward residual" if result["config"].get("residual") else "coupling"
+
+
+def ceiling_table_lines(result: dict) -> list[str]:
+    """The learning curves as a Markdown table: per trial, each environment's force RMSE [N],
+    their mean and the mean of the first halves."""
     envs = result["environments"]
-    trials = range(len(result["mean"]))
-    structure = "coupling + feed-forward residual" if result["config"].get("residual") else "coupling"
-    head = "| trial | " + " | ".join(envs) + " | mean | mean, first half |"
+    lines = [
+        "| trial | " + " | ".join(envs) + " | mean | mean, first half |",
+        "|---|" + "---|" * (len(envs) + 2),
+    ]
+    for j, m in enumerate(result["mean"]):
+        cells = [f"{envs[e][j]['force_rmse_n']:.3f}" for e in envs]
+        lines.append(
+            f"| {j} | " + " | ".join(cells) + f" | {m['force_rmse_n']:.3f} | {m['force_rmse_first_half_n']:.3f} |"
+        )
+    return lines
+
+
+def ceiling_markdown(result: dict) -> str:
     lines = [
         f"# ILC ceiling on {result['run']}'s held-out environments",
         "",
         "Force RMSE [N] per trial (trial 0: the nominal skill). Per environment: the ceiling of the",
-        f"DMP + {structure} structure there, not a controller that generalises.",
+        f"DMP + {ceiling_structure(result)} structure there, not a controller that generalises.",
         "",
-        head,
-        "|---|" + "---|" * (len(envs) + 2),
+        *ceiling_table_lines(result),
     ]
-    for j in trials:
-        cells = [f"{envs[e][j]['force_rmse_n']:.3f}" for e in envs]
-        m = result["mean"][j]
-        lines.append(
-            f"| {j} | " + " | ".join(cells) + f" | {m['force_rmse_n']:.3f} | {m['force_rmse_first_half_n']:.3f} |"
-        )
     return "\n".join(lines) + "\n"
 
 

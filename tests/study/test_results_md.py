@@ -144,3 +144,39 @@ def test_the_loop_pi_section_has_its_own_header_and_the_rates(tmp_path):
     assert text.startswith("# Measured results\n\n## Learning in the loop: the loop gain\n\nkept\n")
     assert "\n## Learning in the loop: the loop PI\n" in text and "--samples 12 --integral --episodes 8" in text
     assert "| linear | 1.50 / 1.60 | 0.30 / 0.50 | 1 | 2.00, 3.00, 9.50 | 0.10, 0.00, 1.25 | 40 |" in text
+
+
+def _ceiling(tmp_path, name, residual, last):
+    out = tmp_path / name
+    out.mkdir()
+    curve = [{"force_rmse_n": v, "force_rmse_first_half_n": v + 0.05} for v in (1.9, last)]
+    out.joinpath("ilc_ceiling.json").write_text(
+        json.dumps(
+            {
+                "run": "scaling",
+                "config": {"iterations": 1, "gain": 0.8, "residual": residual},
+                "environments": {"env_00": curve, "env_01": curve},
+                "mean": [dict(c, trial=j) for j, c in enumerate(curve)],
+            }
+        )
+    )
+    return out
+
+
+def test_the_ilc_section_goes_before_dagger_s_and_names_the_structure(tmp_path):
+    page = tmp_path / "results.md"
+    head, dagger = "# Measured results\n\n## Scaling\n\nkept\n", "## Learning in the loop: DAgger\n\nalso kept\n"
+    page.write_text(head + "\n" + dagger)
+    alone, residual = _ceiling(tmp_path, "alone", False, 0.114), _ceiling(tmp_path, "res", True, 0.077)
+    assert _run("--ilc", alone, residual, "--out", page).returncode == 0
+    text = page.read_text()
+    assert text.startswith(head) and text.endswith(dagger)
+    assert text.index("## Learning in the loop: the ILC ceiling") < text.index(dagger)
+    assert f"--iterations 1 --out {alone}` (the DMP + coupling, gain 0.8)" in text
+    assert f"--iterations 1 --residual --out {residual}` (the DMP + coupling + feed-forward residual" in text
+    assert "| 1 | 0.114 | 0.114 | 0.114 | 0.164 |" in text and "| 1 | 0.077 | 0.077 | 0.077 | 0.127 |" in text
+    assert _run("--ilc", residual, "--out", page).returncode == 0  # replaced in place
+    again = page.read_text()
+    assert again.count("ILC ceiling") == 1 and "0.114" not in again and again.endswith(dagger)
+    r = _run("--ilc", tmp_path / "nothing", "--out", page)
+    assert r.returncode == 2 and "ilc_ceiling.json" in r.stderr
