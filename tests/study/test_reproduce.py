@@ -452,41 +452,46 @@ def test_closed_loop_methods_extend_a_finished_run(tiny, tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method", ["pi2_gain", "pi2_pi", "pi2_fi"])
-def test_the_gain_search_extends_a_finished_run(tiny, tmp_path, method):
-    """`reproduce --closed-loop pi2_gain` (pi2_pi: with integral action; pi2_fi: with an
-    integrator on the normal-force error): <arch>_<method> beside the paper's five (whose
-    numbers do not change), its checkpoint the paper's model with the kept gains (and rates)."""
+def test_the_gain_searches_extend_a_finished_run(tiny, tmp_path):
+    """`reproduce --closed-loop pi2_gain pi2_pi pi2_fi` in one call (pi2_pi: with integral
+    action; pi2_fi: with an integrator on the normal-force error): <arch>_<method> beside the
+    paper's five (whose numbers do not change), each checkpoint the paper's model with its
+    method's kept gains (and rates). One call rather than one a method: the three searches are
+    the same code with three settings (each searched on its own in test_gain_search_study.py),
+    and the run's ILC ceiling and report are made once."""
     import shutil
 
     from drake_polish.cli import main
     from drake_polish.feedback.checkpoint import read_checkpoint
 
+    methods = ["pi2_gain", "pi2_pi", "pi2_fi"]
     out = tmp_path / "tiny"
     shutil.copytree(tiny.out, out)
-    command = ["reproduce", "--config", str(tiny.config_file), "--out", str(out), "--closed-loop", method]
+    command = ["reproduce", "--config", str(tiny.config_file), "--out", str(out), "--closed-loop", *methods]
     assert main(command + ["--config-set", "{closed_loop_iterations: 1}", "--workers", "2"]) == 0
     report = json.loads((out / "report.json").read_text())
     for c in CONTROLLERS:
         assert report["force_rmse_n"][c] == pytest.approx(tiny.report["force_rmse_n"][c], rel=1e-12)
-    assert report["controllers"][-3:] == [f"pmnn_{method}", f"pmdrnn_{method}", f"linear_{method}"]
-    table = report["closed_loop"][method]
-    for arch in ("linear", "pmnn", "pmdrnn"):
-        a = table["archs"][arch]
-        kept = a["iterations"][a["kept"]]
-        assert report["force_rmse_n"][f"{arch}_{method}"] == pytest.approx(a["force_rmse_n"], rel=1e-12)
-        meta = read_checkpoint(out / "models" / "dataset1" / f"{arch}_{method}.pt")[0]["training"]["closed_loop"]
-        assert meta["output_gain"] == kept["gains"]
-        assert meta.get("output_integral_rate_per_s") == kept.get("integral_rates_per_s")
-        assert meta.get("normal_force_integral_rate_per_s") == kept.get("normal_force_rate_per_s")
-        assert ("integral_rates_per_s" in kept) == (method == "pi2_pi")
-        assert ("normal_force_rate_per_s" in kept) == (method == "pi2_fi")
-    study = json.loads((out / "closed_loop" / method / "gain_search.json").read_text())
-    assert study["config"]["search"]["samples"] == {"pi2_gain": 6, "pi2_pi": 12, "pi2_fi": 8}[method]
+    assert report["controllers"][-9:] == [f"{a}_{m}" for m in methods for a in ("pmnn", "pmdrnn", "linear")]
     md = (out / "report.md").read_text()
-    law = {"pi2_gain": "log output gains of", "pi2_pi": "integral rates", "pi2_fi": "normal-force error"}[method]
-    assert f"{method}: PI2 over the log output gains" in md and law in md
-    assert f"figures/closed_loop_{method}.png" in md
+    for method in methods:
+        table = report["closed_loop"][method]
+        for arch in ("linear", "pmnn", "pmdrnn"):
+            a = table["archs"][arch]
+            kept = a["iterations"][a["kept"]]
+            assert report["force_rmse_n"][f"{arch}_{method}"] == pytest.approx(a["force_rmse_n"], rel=1e-12)
+            path = out / "models" / "dataset1" / f"{arch}_{method}.pt"
+            meta = read_checkpoint(path)[0]["training"]["closed_loop"]
+            assert meta["output_gain"] == kept["gains"]
+            assert meta.get("output_integral_rate_per_s") == kept.get("integral_rates_per_s")
+            assert meta.get("normal_force_integral_rate_per_s") == kept.get("normal_force_rate_per_s")
+            assert ("integral_rates_per_s" in kept) == (method == "pi2_pi")
+            assert ("normal_force_rate_per_s" in kept) == (method == "pi2_fi")
+        study = json.loads((out / "closed_loop" / method / "gain_search.json").read_text())
+        assert study["config"]["search"]["samples"] == {"pi2_gain": 6, "pi2_pi": 12, "pi2_fi": 8}[method]
+        law = {"pi2_gain": "log output gains of", "pi2_pi": "integral rates", "pi2_fi": "normal-force error"}[method]
+        assert f"{method}: PI2 over the log output gains" in md and law in md
+        assert f"figures/closed_loop_{method}.png" in md
 
 
 @pytest.mark.slow
