@@ -310,9 +310,11 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
 def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, method: str = "pi2_gain") -> bool:
     """`reproduce --closed-loop pi2_gain | pi2_pi | pi2_io | pi2_fi | pi2_i | pi2_np`: the search on the run's closed_loop_dataset
     (all its episodes, the run's epochs and seed, closed_loop_iterations PI2 iterations of
-    twice the dimension's samples) in closed_loop/<method>/, its kept models as the
+    closed_loop_samples samples, by default twice the dimension) in closed_loop/<method>/, its kept models as the
     controllers <arch>_<method>. True if it wrote anything."""
-    search = GainSearchConfig.for_method(method, iterations=config.closed_loop_iterations, seed=config.seed)
+    search = GainSearchConfig.for_method(
+        method, iterations=config.closed_loop_iterations, seed=config.seed, samples=config.closed_loop_samples
+    )
     out = layout.closed_loop_dir(method)
     gc = GainStudyConfig(
         search=search,

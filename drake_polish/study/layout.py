@@ -98,6 +98,8 @@ class ReproduceConfig:
     # closed-loop training methods run after the evaluation (CLOSED_LOOP_METHODS; none by default)
     closed_loop: typing.List[str] = field(default_factory=list)
     closed_loop_iterations: int = 3  # each method's iterations after the paper's model
+    # PI2 samples an iteration of each gain search (pi2_*); None: twice its dimension (6, 12, ...)
+    closed_loop_samples: typing.Optional[int] = None
     # Length of every simulated pass [s] (demonstration, collection, evaluation); None = the
     # scenario's own. Tests shorten it; a real reproduction leaves it None.
     duration: typing.Optional[float] = None
@@ -136,6 +138,7 @@ def validate_config(c: ReproduceConfig, source="reproduce config") -> None:
     bad = [x for x in c.controllers if x not in CONTROLLERS]
     check(not bad, "controllers", f"unknown controller(s) {', '.join(bad)} (known: {', '.join(CONTROLLERS)})")
     check(c.closed_loop_iterations >= 1, "closed_loop_iterations", "must be >= 1")
+    check(c.closed_loop_samples is None or c.closed_loop_samples >= 2, "closed_loop_samples", "must be >= 2 or null")
     bad = [x for x in c.closed_loop if x not in CLOSED_LOOP_METHODS]
     check(not bad, "closed_loop", f"unknown method(s) {', '.join(bad)} (known: {', '.join(CLOSED_LOOP_METHODS)})")
     check(c.duration is None or c.duration > 0, "duration", "must be > 0 or null")

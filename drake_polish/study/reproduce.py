@@ -107,6 +107,7 @@ def _same_reproduction(layout: RunLayout, config: ReproduceConfig, scenario) -> 
     before = load_config(layout.config)
     before.scenario, before.workers = config.scenario, config.workers
     before.closed_loop, before.closed_loop_iterations = config.closed_loop, config.closed_loop_iterations
+    before.closed_loop_samples = config.closed_loop_samples
     same_scenario = not layout.scenario.is_file() or layout.scenario.read_text() == scenario_to_yaml(scenario)
     return yaml_dump_typed(before) == yaml_dump_typed(config) and same_scenario
 

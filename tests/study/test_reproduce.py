@@ -416,6 +416,8 @@ def test_cli_bad_config_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "epochs" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r").exists()
+    assert main(["reproduce", "--quick", "--out", str(tmp_path / "r"), "--config-set", "{closed_loop_samples: 1}"]) == 2
+    assert "closed_loop_samples" in capsys.readouterr().err and not (tmp_path / "r").exists()
 
 
 @pytest.mark.slow
@@ -468,7 +470,10 @@ def test_the_gain_searches_extend_a_finished_run(tiny, tmp_path):
     out = tmp_path / "tiny"
     shutil.copytree(tiny.out, out)
     command = ["reproduce", "--config", str(tiny.config_file), "--out", str(out), "--closed-loop", *methods]
-    assert main(command + ["--config-set", "{closed_loop_iterations: 1}", "--workers", "2"]) == 0
+    # 2 samples an iteration (closed_loop_samples) rather than each method's default of twice its
+    # dimension (6, 12, 8; test_gain_search.py): the wiring is the same, at a third of the passes.
+    settings = "{closed_loop_iterations: 1, closed_loop_samples: 2}"
+    assert main(command + ["--config-set", settings, "--workers", "2"]) == 0
     report = json.loads((out / "report.json").read_text())
     for c in CONTROLLERS:
         assert report["force_rmse_n"][c] == pytest.approx(tiny.report["force_rmse_n"][c], rel=1e-12)
@@ -488,7 +493,7 @@ def test_the_gain_searches_extend_a_finished_run(tiny, tmp_path):
             assert ("integral_rates_per_s" in kept) == (method == "pi2_pi")
             assert ("normal_force_rate_per_s" in kept) == (method == "pi2_fi")
         study = json.loads((out / "closed_loop" / method / "gain_search.json").read_text())
-        assert study["config"]["search"]["samples"] == {"pi2_gain": 6, "pi2_pi": 12, "pi2_fi": 8}[method]
+        assert study["config"]["search"]["samples"] == 2
         law = {"pi2_gain": "log output gains of", "pi2_pi": "integral rates", "pi2_fi": "normal-force error"}[method]
         assert f"{method}: PI2 over the log output gains" in md and law in md
         assert f"figures/closed_loop_{method}.png" in md
