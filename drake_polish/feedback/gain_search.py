@@ -157,13 +157,17 @@ class ThetaLayout:
         """(3,) the output gains exp(theta[:3]); zeros when the map is zeroed (pi2_i)."""
         return np.exp(self._theta(theta)[self.parts[0]]) if self.gains else np.zeros(N_GAINS)
 
+    def searched_rates_of(self, theta) -> np.ndarray:
+        """(n_rates,) the integral rates (1/s) as searched: 3, 1 or none."""
+        return self._theta(theta)[self.parts[1]].copy()
+
     def rates_of(self, theta) -> np.ndarray:
         """(3,) the integral rates (1/s): theta's 3 after the gains, or its one normal-force
         rate on every axis (the integrand N dF lies along the normal); zeros without."""
-        rates = self._theta(theta)[self.parts[1]]
+        rates = self.searched_rates_of(theta)
         if self.n_rates == 0:
             return np.zeros(N_GAINS)
-        return np.full(N_GAINS, rates[0]) if self.n_rates == 1 else rates.copy()
+        return np.full(N_GAINS, rates[0]) if self.n_rates == 1 else rates
 
     def input_gains_of(self, theta) -> np.ndarray:
         """(6,) the input gains exp(theta[-6:]), ones without them."""

@@ -138,9 +138,8 @@ def ilc_update(
     its samples t (n,); n_B the plate normal (out of the plate) in base, (3,), or a curved part's
     local normal at each sample, (n, 3)."""
     t = np.asarray(t, dtype=float)
-    dt = float(np.median(np.diff(t)))
-    e_q = triangular_smoothing(e, dt, config.smoothing_s)
-    dy = (config.gain * start_ramp(t, config.ramp_s) * e_q / k_eff)[:, None] * np.asarray(n_B, dtype=float)
+    taken = start_ramp(t, config.ramp_s)
+    dy = (config.gain * taken * _smoothed(t, e, config) / k_eff)[:, None] * np.asarray(n_B, dtype=float)
     return np.asarray(C, dtype=float) + coupling_of_offset(dmp, t, dy)
 
 
@@ -151,10 +150,14 @@ def residual_update(
     the start ramp withholds the coupling's update (the module docstring); e, n_B as in
     ilc_update, share = feedforward_share."""
     t = np.asarray(t, dtype=float)
-    dt = float(np.median(np.diff(t)))
-    e_q = triangular_smoothing(e, dt, config.smoothing_s)
-    dR = (-config.gain * (1.0 - start_ramp(t, config.ramp_s)) * e_q / share)[:, None] * np.asarray(n_B, dtype=float)
+    withheld = 1.0 - start_ramp(t, config.ramp_s)
+    dR = (-config.gain * withheld * _smoothed(t, e, config) / share)[:, None] * np.asarray(n_B, dtype=float)
     return np.asarray(R, dtype=float) + dR
+
+
+def _smoothed(t: np.ndarray, e: np.ndarray, config: IlcConfig) -> np.ndarray:
+    """Q(e) on the trial's samples t (their median step), the one smoothing both updates use."""
+    return triangular_smoothing(e, float(np.median(np.diff(t))), config.smoothing_s)
 
 
 class PhaseProfile:

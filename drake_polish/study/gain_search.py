@@ -261,7 +261,7 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
             row = {
                 "iteration": j,
                 "gains": layout.gains_of(s["theta"]).tolist(),
-                **({rate_key: np.asarray(s["theta"])[layout.parts[1]].tolist()} if layout.n_rates else {}),
+                **({rate_key: layout.searched_rates_of(s["theta"]).tolist()} if layout.n_rates else {}),
                 **({"input_gains": layout.input_gains_of(s["theta"]).tolist()} if layout.input_gains else {}),
                 "rollouts_used": j * int(config.search.samples) * len(train) + (j + 1) * len(val),
                 "val_force_rmse_n": float(np.mean([_rmse(L.mean(arch, j, e)) for e in val])),

@@ -26,9 +26,10 @@ class ForceResidual(LeafSystem):
     - ``phase``: (2,) [s, u], the skill's phase and phase velocity.
     - ``F_Tc_B_feedforward``: (6,) the same wrench with R(s) (N, in base) added to its force.
 
-    `residual` is a callable s -> (3,) (a PhaseProfile's `at`). The phase is the DMP's
-    discrete state, so the output changes at the skill's rate however often the 500 Hz
-    controller reads it; no state of its own.
+    `residual` is a callable s -> (3,) (a PhaseProfile's `at`), evaluated whenever the 500 Hz
+    controller reads the output: the DMP's phase is a function of time, so R(s) follows it
+    between the skill's 50 Hz samples (F_expected is held over them, ForceError's sampling).
+    No state of its own.
     """
 
     def __init__(self, residual):
