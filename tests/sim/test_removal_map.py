@@ -1,9 +1,7 @@
 """The removal map on the station (systems/removal_map.py): Preston's identity on a
 constant-depth press and on a short nominal pass, the accumulation rate (50 Hz against every
-plant step), grid convergence, and the closed loop's time with the map on against off."""
-
-import json
-import time
+plant step) and grid convergence. The map's cost in the closed loop (on against off) is a speed
+goal, measured by `drake-polish bench` (group removal), not asserted here."""
 
 import numpy as np
 import pytest
@@ -130,19 +128,13 @@ def _run(skill, overrides: str):
     from drake_polish.sim.closed_loop import simulate_pass
 
     scenario = load_scenario(NOMINAL_SCENARIO, data=overrides)
-    start = time.process_time()
     log, m, _ = simulate_pass(scenario, skill, progress=False)
-    return log, m, time.process_time() - start
+    return log, m
 
 
 @pytest.fixture(scope="module")
 def runs(skill):
-    """The short nominal pass: the map off and on (same process, one after the other, for the
-    cost), at every plant step, and at half the cell. The compiled kernels are warmed first
-    (a first call after a source change compiles them, ~1 s)."""
-    from drake_polish.sim.systems.removal_map import warm_kernels
-
-    warm_kernels()
+    """The short nominal pass: the map off and on, at every plant step, and at half the cell."""
     out = {}
     for name, overrides in (
         ("off", "removal: {enabled: false}"),
@@ -181,18 +173,11 @@ def test_grid_convergence_on_the_nominal_pass(runs):
 
 
 @pytest.mark.slow
-def test_closed_loop_time_with_the_map_on_against_off(runs, capsys):
-    off, on = runs["off"][2], runs["on"][2]
-    print(json.dumps({"closed_loop_cpu_s_map_off": off, "closed_loop_cpu_s_map_on": on, "ratio": on / off}))
-    assert on / off < 1.25  # measured ~1.0x (the default is on because it costs under 10 %)
-
-
-@pytest.mark.slow
 def test_simulate_writes_removal_npz_and_png(skill, tmp_path):
     from drake_polish.sim.closed_loop import save_log
     from drake_polish.sim.removal import load_removal, plot_removal
 
-    log, m, _ = _run(skill, "removal: {enabled: true}")
+    log, m = _run(skill, "removal: {enabled: true}")
     save_log(tmp_path / "log.npz", log)
     plot_removal(log.removal, tmp_path / "removal.png")
     back = load_removal(tmp_path / "removal.npz")
