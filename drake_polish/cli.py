@@ -13,6 +13,7 @@ import sys
 
 from drake_polish import __version__
 from drake_polish.errors import InputError
+from drake_polish.study.tasks import shared_pool
 
 # Subcommand name -> module in drake_polish.commands. Add a line to add a command.
 COMMANDS = {
@@ -59,7 +60,8 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args._run(args) or 0)
+        with shared_pool():  # a command's stages share their local workers (study.tasks)
+            return int(args._run(args) or 0)
     except InputError as err:
         print(f"drake-polish {args.command}: error: {err}", file=sys.stderr)
         return 2

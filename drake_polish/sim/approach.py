@@ -4,13 +4,21 @@ start pose) and settle, in a small diagram of its own (`build_approach_diagram`:
 station, friction and impedance controller as the skill's loop, an ApproachCommand instead
 of the DMP, the watchdog and its gate). `run_approach` simulates it on the skill loop's
 sample grid; closed_loop.hand_over starts the skill's diagram where it ended.
+
+`cached_approach` returns an approach already simulated in this process for the same
+scenario and skill: the approach is deterministic (the sensor's noise is keyed by its seed and
+sample index) and feedback-free (the coupling, the force PI and the residual start at the
+skill's start), so every trial of a closed-loop study in one environment starts from the
+same hand-over; a gain search repeats it for every sample and iteration.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +28,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_polish.errors import InputError
-from drake_polish.scenario import Scenario
+from drake_polish.scenario import Scenario, scenario_to_yaml
 from drake_polish.sim import metrics as _metrics
 from drake_polish.sim.physics import (
     FRICTION_PERIOD,
@@ -210,3 +218,48 @@ def run_approach(scenario: Scenario, skill, friction_period: float = FRICTION_PE
         log=log,
         wall_s=wall,
     )
+
+
+# Approaches kept per process (cached_approach): ~3.5 MB each on the nominal station; a
+# study's training and validation environments (up to ~25 at full size) fit.
+APPROACH_CACHE_SIZE = 32
+_APPROACHES: OrderedDict[str, ApproachResult] = OrderedDict()
+
+
+def approach_key(scenario: Scenario, skill, friction_period: float = FRICTION_PERIOD) -> str | None:
+    """What the approach depends on, as a digest: the scenario's YAML (every section), the
+    skill's DMP and expected-force arrays, the friction period. None for a skill without
+    arrays (not cached). A workpiece mesh enters by its path, not its bytes."""
+    dmp, force = getattr(skill, "dmp", None), getattr(skill, "expected_force", None)
+    if not hasattr(dmp, "to_arrays") or not hasattr(force, "to_arrays"):
+        return None
+    h = hashlib.sha256(scenario_to_yaml(scenario).encode())
+    h.update(repr(float(friction_period)).encode())
+    for prefix, arrays in (("dmp", dmp.to_arrays()), ("expected_force", force.to_arrays())):
+        for name in sorted(arrays):
+            a = np.ascontiguousarray(arrays[name], dtype=float)
+            h.update(f"{prefix}.{name}{a.shape}".encode())
+            h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def cached_approach(scenario: Scenario, skill, friction_period: float = FRICTION_PERIOD) -> ApproachResult:
+    """run_approach, or the result of the same approach run before in this process (the
+    same object: read it, never advance its context). Least recently used beyond
+    APPROACH_CACHE_SIZE are dropped."""
+    key = approach_key(scenario, skill, friction_period)
+    if key is None:
+        return run_approach(scenario, skill, friction_period)
+    if key in _APPROACHES:
+        _APPROACHES.move_to_end(key)
+        return _APPROACHES[key]
+    result = run_approach(scenario, skill, friction_period)
+    _APPROACHES[key] = result
+    while len(_APPROACHES) > APPROACH_CACHE_SIZE:
+        _APPROACHES.popitem(last=False)
+    return result
+
+
+def clear_approach_cache() -> None:
+    """Forgets every cached approach (cached_approach)."""
+    _APPROACHES.clear()

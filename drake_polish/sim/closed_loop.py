@@ -59,7 +59,7 @@ from drake_polish.feedback import load_feedback
 from drake_polish.fileio import write_npz, write_text
 from drake_polish.scenario import Scenario
 from drake_polish.sim import metrics as _metrics
-from drake_polish.sim.approach import ApproachResult, run_approach
+from drake_polish.sim.approach import ApproachResult, cached_approach
 from drake_polish.sim.demonstrator import PolishingPath, desired_force_profile
 from drake_polish.sim.physics import (
     FRICTION_PERIOD,
@@ -494,7 +494,7 @@ def start_pass(scenario: Scenario, skill, feedback=None, meshcat=None, force_pi:
     diagram, h = build_polishing_diagram(
         scenario, skill, feedback, meshcat=meshcat, force_pi=force_pi, residual=residual
     )
-    approach = run_approach(scenario, skill) if scenario.approach.enabled else None
+    approach = cached_approach(scenario, skill) if scenario.approach.enabled else None
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     h.station.plant.SetPositions(h.station.plant.GetMyMutableContextFromRoot(ctx), h.station.arm, h.q_start)

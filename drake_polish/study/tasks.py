@@ -24,6 +24,11 @@ What it guarantees, whatever the back end:
   terminate the local pool's processes and re-raise, keeping everything written. A local
   worker also ends itself if its driver dies without a word (SIGKILL): it watches its parent.
 - **Progress** on the driver: one tqdm bar a call.
+- **Warm workers across calls**: inside `shared_pool()` (every `drake-polish` command runs in
+  one) the local runs share one process pool, so a study's stages (a gain search's
+  iterations, its held-out passes) reuse workers that have imported the stack and hold
+  what they cached (the approaches of sim.approach.cached_approach) instead of spawning
+  new ones per call.
 
 A Dask worker needs drake_polish installed and the run directory at the driver's path (a
 shared file system); what it computes is pickled to it (`fn` must be a module-level function).
@@ -107,19 +112,84 @@ class TaskSummary:
 # Executors
 
 
+def _local_pool(workers: int) -> cf.ProcessPoolExecutor:
+    """A local process pool ("spawn": the simulation stack is not fork-safe with threads
+    running) whose workers end with their driver."""
+    return cf.ProcessPoolExecutor(
+        max_workers=max(1, int(workers)),
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_watch_parent,
+        initargs=(os.getpid(),),
+    )
+
+
+class _SharedPool:
+    """The pool of a shared_pool() block: opened at its first use, grown (replaced) when a
+    call asks for more workers than it has, dropped when broken or interrupted."""
+
+    def __init__(self):
+        self.executor: cf.ProcessPoolExecutor | None = None
+        self.workers = 0
+
+    def get(self, workers: int) -> cf.ProcessPoolExecutor:
+        if self.executor is not None and self.workers < workers:
+            self.executor.shutdown(wait=True)
+            self.executor = None
+        if self.executor is None:
+            self.executor, self.workers = _local_pool(workers), int(workers)
+        return self.executor
+
+    def drop(self, terminate: bool) -> None:
+        if self.executor is not None:
+            if terminate:
+                terminate_workers(self.executor)
+            else:
+                self.executor.shutdown(wait=True)
+        self.executor, self.workers = None, 0
+
+
+_SHARED: list[_SharedPool] = []  # the open shared_pool() blocks, innermost last
+
+
+@contextlib.contextmanager
+def shared_pool() -> Iterator[None]:
+    """Within the block, every run_tasks on local workers (more than one) uses one process
+    pool, kept between calls; its workers end with the block (terminated if it raises)."""
+    pool = _SharedPool()
+    _SHARED.append(pool)
+    try:
+        yield
+    except BaseException:
+        pool.drop(terminate=True)
+        raise
+    else:
+        pool.drop(terminate=False)
+    finally:
+        _SHARED.remove(pool)
+
+
+def _retire(executor: cf.Executor) -> None:
+    """A broken pool is not handed out again (its tasks go to a new one)."""
+    for pool in _SHARED:
+        if pool.executor is executor:
+            pool.drop(terminate=True)
+
+
 @contextlib.contextmanager
 def open_executor(backend: Backend) -> Iterator[cf.Executor]:
-    """A concurrent.futures Executor on `backend`: a local process pool ("spawn": the
-    simulation stack is not fork-safe with threads running) whose workers end with their
-    driver, or a Dask cluster's executor."""
+    """A concurrent.futures Executor on `backend`: a local process pool (the innermost
+    shared_pool's, else a new one shut down on exit), or a Dask cluster's executor."""
+    if backend.scheduler is None and _SHARED:
+        pool = _SHARED[-1]
+        executor = pool.get(int(backend.workers))
+        try:
+            yield executor
+        except BaseException:
+            pool.drop(terminate=True)
+            raise
+        return
     if backend.scheduler is None:
-        ctx = multiprocessing.get_context("spawn")
-        executor = cf.ProcessPoolExecutor(
-            max_workers=max(1, int(backend.workers)),
-            mp_context=ctx,
-            initializer=_watch_parent,
-            initargs=(os.getpid(),),
-        )
+        executor = _local_pool(int(backend.workers))
         try:
             yield executor
         except BaseException:
@@ -348,6 +418,7 @@ def _run_on_executor(backend, ready, waiting, finish, fail, summary: TaskSummary
                 if lost:
                     # A worker died; which task it held is unknown, so every task the pool
                     # held is rerun on a new one (what the others had computed is lost).
+                    _retire(executor)
                     lost += list(running.values())
                     again = []
                     for task in lost:

@@ -238,3 +238,31 @@ def test_a_watchdog_trip_during_the_approach_stops_the_pass(setup):
     assert m["watchdog_trip_time_s"] < 0  # before the skill's start
     assert m["approach_max_normal_force_n"] < 21.0
     assert np.all(log["F_n_true"][log["t"] > 0] < 5.0)  # retracted: the skill never presses
+
+
+def test_a_pass_reuses_its_process_s_approach_and_tracks_as_with_a_fresh_one(setup):
+    from drake_polish.sim.approach import approach_key, cached_approach, clear_approach_cache
+    from drake_polish.sim.closed_loop import simulate_pass
+
+    scenario, skill = setup
+    raised = load_scenario(data="perturbation: {normal_offset: 0.004}", defaults=scenario)
+    clear_approach_cache()
+    first = simulate_pass(raised, skill, duration=0.5, progress=False)
+    again = simulate_pass(raised, skill, duration=0.5, progress=False, force_pi=True)
+    assert again[2] is first[2]  # the force PI's pass took the same approach
+    reused = simulate_pass(raised, skill, duration=0.5, progress=False)
+    assert reused[2] is first[2]
+    clear_approach_cache()
+    fresh = simulate_pass(raised, skill, duration=0.5, progress=False)
+    assert fresh[2] is not first[2] and fresh[1]["approach_touch_down"]
+    for key in first[0]:
+        np.testing.assert_array_equal(reused[0][key], fresh[0][key], err_msg=key)
+    timing = {"wall_s", "cpu_s", "real_time_factor", "cpu_real_time_factor"}
+    assert {k: v for k, v in reused[1].items() if k not in timing} == {
+        k: v for k, v in fresh[1].items() if k not in timing
+    }
+    # What the approach depends on: the scenario and the skill (not the pass's controller).
+    assert approach_key(raised, skill) != approach_key(scenario, skill)
+    other = load_scenario(data="random_seed: 7", defaults=raised)
+    assert approach_key(other, skill) != approach_key(raised, skill)
+    assert cached_approach(raised, skill) is fresh[2]

@@ -247,7 +247,8 @@ def test_the_normal_force_integral_search_on_a_tiny_run(tiny_run, tmp_path):
     # iteration 0 is no feedback and every coupling is the rate times the summed force error.
     alone = tmp_path / "alone"
     command = ["gain-search", "--run", str(run), "--out", str(alone), "--archs", "linear", "--force-integral"]
-    assert main(command + ["--zero-map", "--iterations", "1", "--samples", "2", "--workers", "2"]) == 0
+    # (in this process: the pool's wiring is pi2_fi's above; here every pass reuses its approach)
+    assert main(command + ["--zero-map", "--iterations", "1", "--samples", "2", "--workers", "1"]) == 0
     table = json.loads((alone / "gain_search.json").read_text())
     rows, kept = table["archs"]["linear"]["iterations"], table["archs"]["linear"]["kept"]
     assert table["method"] == "pi2_i" and rows[0]["gains"] == [0.0] * 3 and rows[0]["normal_force_rate_per_s"] == [0.0]
@@ -263,7 +264,7 @@ def test_the_normal_force_integral_search_on_a_tiny_run(tiny_run, tmp_path):
     static = tmp_path / "static"
     command = ["gain-search", "--run", str(run), "--out", str(static), "--force-integral", "--static-map"]
     assert main(command + ["--archs", "pmnn"]) == 2  # a network has no linear map to replace
-    assert main(command + ["--archs", "linear", "--iterations", "1", "--samples", "2", "--workers", "2"]) == 0
+    assert main(command + ["--archs", "linear", "--iterations", "1", "--samples", "2", "--workers", "1"]) == 0
     table = json.loads((static / "gain_search.json").read_text())
     rows, kept = table["archs"]["linear"]["iterations"], table["archs"]["linear"]["kept"]
     assert table["method"] == "pi2_np"

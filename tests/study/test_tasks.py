@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from drake_polish.errors import InputError
-from drake_polish.study.tasks import Backend, Task, run_tasks
+from drake_polish.study.tasks import Backend, Task, run_tasks, shared_pool
 
 TESTS_DIR = Path(__file__).resolve().parent
 
@@ -126,6 +126,35 @@ def test_a_killed_local_worker_s_task_is_rerun(tmp_path):
     summary = run_tasks(tasks, Backend(workers=2), on_result=lambda t, r: results.update({t.key: r}), progress=False)
     assert results["dies"] == "second time lucky" and summary.reruns >= 1
     assert not summary.failures and [results[f"t{k}"] for k in range(3)] == expected_chain(3)
+
+
+def worker_pid(_):
+    time.sleep(0.3)  # long enough that two submitted at once run on two workers
+    return os.getpid()
+
+
+@pytest.mark.slow
+def test_a_shared_pool_keeps_its_workers_between_calls_and_ends_them(tmp_path):
+    def pids(n=4):
+        got = set()
+        tasks = [Task(f"p{k}", worker_pid, k) for k in range(n)]
+        run_tasks(tasks, Backend(workers=2), on_result=lambda t, r: got.add(r), progress=False)
+        return got
+
+    with shared_pool():
+        first, second = pids(), pids()
+        assert os.getpid() not in first and len(first) == 2 and second == first  # the same two processes
+        # a worker killed inside the block: its task is rerun on a new pool, which the next call keeps
+        tasks = [Task("dies", dies_once, str(tmp_path / "marker"))] + chain(tmp_path, n=3)
+        summary = run_tasks(tasks, Backend(workers=2), progress=False)
+        assert not summary.failures and summary.reruns >= 1
+        third = pids()
+        assert third.isdisjoint(first) and len(third) == 2 and pids() == third
+    deadline = time.monotonic() + 30
+    while any(_alive(p) for p in first | third) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(_alive(p) for p in first | third)
+    assert pids().isdisjoint(third)  # outside a block: a pool a call
 
 
 @pytest.mark.slow
