@@ -25,13 +25,14 @@ demo: $(STAMP)
 	@echo "report: runs/demo/report.md  (figures: runs/demo/figures/, replay: runs/demo/pmdrnn_replay.html)"
 
 # pytest-xdist: one test process per core, each test module whole on one of them (its
-# module fixtures are built once); the suite is mostly single-threaded closed-loop passes.
+# module fixtures are built once), the longest modules first (tests/conftest.py); the suite
+# is mostly single-threaded closed-loop passes.
 test: $(STAMP)
-	$(PY) -m pytest -q -n auto --dist loadfile
+	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
 
 # The fast subset: everything but the closed-loop and pipeline tests (marked slow).
 fast: $(STAMP)
-	$(PY) -m pytest -q -n auto --dist loadfile -m "not slow"
+	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder -m "not slow"
 
 # The house rules .ci/run checks before the tests (ruff: rules and line length in pyproject.toml).
 lint: $(STAMP)

@@ -175,7 +175,7 @@ def test_the_integral_search_on_a_tiny_run(tiny_run, tmp_path):
     # fewer iterations than the directory holds are refused.
     settings.write_text(json.dumps(full))
     passes = {p: p.stat().st_mtime_ns for p in out.rglob("rollouts/*.npz")}
-    assert main(command + ["--iterations", "2", "--samples", "3", "--workers", "2"]) == 0
+    assert main(command + ["--iterations", "2", "--samples", "3", "--workers", "1"]) == 0
     assert all(p.stat().st_mtime_ns == t for p, t in passes.items())
     assert any((out / "linear" / "iter_01").glob("sample_*/rollouts/*.npz"))
     extended = json.loads((out / "gain_search.json").read_text())["archs"]["linear"]["iterations"]
@@ -193,7 +193,7 @@ def test_the_input_gain_search_on_a_tiny_run(tiny_run, tmp_path):
 
     run, out = tiny_run, tmp_path / "io"
     command = ["gain-search", "--run", str(run), "--out", str(out), "--archs", "pmnn", "--integral", "--input-gains"]
-    assert main(command + ["--iterations", "1", "--samples", "2", "--workers", "2"]) == 0
+    assert main(command + ["--iterations", "1", "--samples", "2", "--workers", "1"]) == 0
     table = json.loads((out / "gain_search.json").read_text())
     assert table["method"] == "pi2_io" and table["config"]["search"]["input_gains"] is True
     rows, kept = table["archs"]["pmnn"]["iterations"], table["archs"]["pmnn"]["kept"]
