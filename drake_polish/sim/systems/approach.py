@@ -38,9 +38,10 @@ import math
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, ValueProducer
 
 from drake_polish.scenario import ApproachConfig
+from drake_polish.sim.systems.leaf import LeafSystem
 
 DESCEND, SETTLE = 0.0, 1.0
 # State vector layout (ApproachCore.update's x).

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, EventStatus, ValueProducer
 
 from drake_polish.errors import InputError
 from drake_polish.feedback.inference import NumpyFeedback
 from drake_polish.sim.safety import coupling_limit_flags, limit_coupling
+from drake_polish.sim.systems.leaf import LeafSystem
 from drake_polish.sim.systems.sampling import sample_due, sample_index
 
 

@@ -8,13 +8,14 @@ import numpy as np
 from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
 from drake_polish.dmp import quaternion as quat
 from drake_polish.dmp.basis import phase, phase_velocity
 from drake_polish.dmp.cartesian import CartesianDmp, DmpState
 from drake_polish.dmp.scheme import kick
 from drake_polish.sim.systems.impedance import MOTION_SIZE
+from drake_polish.sim.systems.leaf import LeafSystem
 
 # Discrete state layout (one vector): the pending step and the current output segment.
 _Y, _VM, _H, _TD = slice(0, 6), slice(6, 12), 12, 13  # y_k, v_{k-1/2}, pending half step, DMP time t_k

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+
+from drake_polish.sim.systems.leaf import LeafSystem
 
 
 def normal_force_command(

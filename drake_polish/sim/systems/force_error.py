@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
 
+from drake_polish.sim.systems.leaf import LeafSystem
 from drake_polish.sim.systems.sampling import sample_due, sample_index
 
 

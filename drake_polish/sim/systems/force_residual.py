@@ -4,7 +4,8 @@ the task-space residual beside the DMP's coupling term (feedback/ilc.py's `ilc_r
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+
+from drake_polish.sim.systems.leaf import LeafSystem
 
 
 class ForceResidual(LeafSystem):

@@ -10,10 +10,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.tree import BodyIndex
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
 from drake_polish.scenario import SENSOR_FAULT_KINDS, SensorConfig
 from drake_polish.sim.systems.ft_filter import NoiseFilter, reaction_filter
+from drake_polish.sim.systems.leaf import LeafSystem
 from drake_polish.sim.systems.sampling import sample_due, sample_index
 from drake_polish.sim.wrench import (
     reexpress_wrench,

@@ -37,9 +37,9 @@ from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem
 
 from drake_polish.dmp import quaternion as quat
+from drake_polish.sim.systems.leaf import LeafSystem
 
 # The controller's bundled command (its `command` input port): [X_BT as [R | p] (3, 4)
 # row-major; V_BT (6) [w; v]; A_BT (6) [alpha; a]; F_ff (6) [f; tau]]. MOTION_SIZE is its

@@ -6,7 +6,9 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
+
+from drake_polish.sim.systems.leaf import LeafSystem
 
 
 class PathSource(LeafSystem):

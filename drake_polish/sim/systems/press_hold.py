@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem
 
 from drake_polish.sim.station import Station, tcp_ik
+from drake_polish.sim.systems.leaf import LeafSystem
 
 # Integral gains of the outer loop (time constant ~20 ms with the felt's ~26 N/mm).
 DEPTH_GAIN = 50.0  # 1/s

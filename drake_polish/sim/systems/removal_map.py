@@ -42,9 +42,9 @@ from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
-from pydrake.systems.framework import LeafSystem
 
 from drake_polish.sim.removal import RemovalGrid, RemovalRecord, fan_faces, field_moments
+from drake_polish.sim.systems.leaf import LeafSystem
 from drake_polish.sim.systems.wheel_friction import WheelPlateKinematics, felt_slip_velocity
 
 

@@ -20,10 +20,11 @@ import math
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
 from drake_polish.scenario import SafetyConfig
 from drake_polish.sim.systems.impedance import COMMAND_SIZE, MOTION_SIZE
+from drake_polish.sim.systems.leaf import LeafSystem
 
 # Why a pass was stopped (the `cause` entry of the watchdog's events).
 TRIP_CAUSES = ("none", "max_normal_force", "contact_lost", "sensor_invalid")

@@ -18,7 +18,9 @@ from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ContactResults, ExternallyAppliedSpatialForce
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
+
+from drake_polish.sim.systems.leaf import LeafSystem
 
 # Below this sliding speed the friction grows linearly (a regularised Coulomb law); the
 # spindle's surface speed (2.6 m/s at 2000 rpm) is 4 orders of magnitude above it.
