@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 import numpy as np
+from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
 from pydrake.multibody.math import SpatialForce
@@ -46,6 +47,39 @@ def tool_weight_at_sensor(tool_masses, p_SCm, g_S) -> np.ndarray:
     for m, p in zip(tool_masses, p_SCm):
         w += wrench_of_force_at_point(m * g_S, p)
     return w
+
+
+@njit(cache=True)
+def _reading_at_tcp(raw, R_WS, p_WS, R_WB, p_WTc, p_WCm, masses, g_W, out):
+    """FtSensor.reading_at_tcp into out (12,) from its frames (compiled: it runs at 50 Hz,
+    twice a sample with the logged true wrench, after the plant's contact step, where each of
+    the ~30 small numpy calls it replaces costs several us). The math of tool_weight_at_sensor
+    and sensor_reading_at_tcp with numpy's rounding: the matrix products by np.dot on the
+    same memory layouts (BLAS, as numpy's matmul), the rest in the same order."""
+    R_SW = R_WS.T
+    g_S = np.dot(R_SW, g_W)
+    w = np.zeros(6)  # the tool's weight at the sensor, [f; tau] about So in S
+    for k in range(masses.shape[0]):
+        p = np.dot(R_SW, p_WCm[k] - p_WS)
+        f = masses[k] * g_S
+        w[0] += f[0]
+        w[1] += f[1]
+        w[2] += f[2]
+        w[3] += p[1] * f[2] - p[2] * f[1]
+        w[4] += p[2] * f[0] - p[0] * f[2]
+        w[5] += p[0] * f[1] - p[1] * f[0]
+    w_S = raw - w
+    fW = np.dot(R_WS, w_S[:3])  # re-expressed in W
+    tW = np.dot(R_WS, w_S[3:])
+    d = p_WTc - p_WS
+    t = np.empty(3)  # shifted to the tcp
+    t[0] = tW[0] - (d[1] * fW[2] - d[2] * fW[1])
+    t[1] = tW[1] - (d[2] * fW[0] - d[0] * fW[2])
+    t[2] = tW[2] - (d[0] * fW[1] - d[1] * fW[0])
+    R_BW = R_WB.T
+    out[:3] = np.dot(R_BW, fW)  # re-expressed in B
+    out[3:6] = np.dot(R_BW, t)
+    out[6:] = w_S
 
 
 def sensor_reading_at_tcp(w_So_S, R_WS, p_WS, R_WB, p_WTc) -> np.ndarray:
@@ -391,7 +425,7 @@ class FtSensor(LeafSystem):
         self._R_BodyB = station.base_frame.GetFixedPoseInBodyFrame().rotation().matrix()
         self._tool = [int(b.index()) for b in station.tool_bodies]
         inertias = [b.default_spatial_inertia() for b in station.tool_bodies]
-        self._masses = np.array([M.get_mass() for M in inertias])
+        self._masses = np.array([M.get_mass() for M in inertias], float)
         self._p_BoCm = [M.get_com() for M in inertias]
         self._g_W = plant.gravity_field().gravity_vector()
 
@@ -517,10 +551,11 @@ class FtSensor(LeafSystem):
         move with the arm, slowly next to the filter: applied to the filtered reading as to
         the raw one."""
         R_WS, p_WS, R_WB, p_WTc, p_WCm = self._frames(context)
-        R_SW = R_WS.T
-        p_SCm = [R_SW @ (p - p_WS) for p in p_WCm]
-        w_So_S = np.asarray(raw_So_S, float) - tool_weight_at_sensor(self._masses, p_SCm, R_SW @ self._g_W)
-        return np.concatenate([sensor_reading_at_tcp(w_So_S, R_WS, p_WS, R_WB, p_WTc), w_So_S])
+        out = np.empty(12)
+        _reading_at_tcp(
+            np.asarray(raw_So_S, float), R_WS, p_WS, R_WB, p_WTc, np.array(p_WCm), self._masses, self._g_W, out
+        )
+        return out
 
     def _frames(self, context):
         """(R_WS, p_WS, R_WB, p_WTc, p_WCm) at the current body poses, from the state port
