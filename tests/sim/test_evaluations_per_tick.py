@@ -1,10 +1,12 @@
 """Each 500 Hz system of the closed loop evaluates once per tick (issue 18 item 1), and the
 felt friction's state-port path equals its body-port path.
 
-Counted on the calcs themselves over a short pass: the DMP's motion (one cache entry shared
-by its pose, twist, acceleration, phase and bundled outputs), the one port the watchdog's
-gate pulls from it, the gate's one command computation and the one port the controller
-pulls from the gate, and the friction's one calculation."""
+Counted on the calcs themselves over a short pass: the DMP's bundled motion (the one port
+the watchdog's gate pulls from it, computed by that port itself; its pose, twist and
+acceleration share a cache entry for their 50 Hz readers), the gate's one command
+computation and the one port the controller pulls from the gate, and the friction's one
+calculation (the applied forces, computed by their port; the cache entry serves the
+other outputs)."""
 
 from __future__ import annotations
 
@@ -76,19 +78,20 @@ def counts():
 def test_one_evaluation_per_tick(counts):
     # The controller's update, once per tick.
     assert counts["CartesianImpedanceController._update_tau"] == pytest.approx(1.0)
-    # The DMP: one motion per tick (plus the 50 Hz readers' few at other instants), and the
-    # gate pulls its one bundled port; the three single ports only for their 50 Hz readers.
-    assert counts["CartesianDmpSystem._calc_motion"] <= 1.15
+    # The DMP: the gate pulls its one bundled port, once per tick; the cached motion and the
+    # three single ports only for their 50 Hz readers.
     assert counts["CartesianDmpSystem._calc_motion_vector"] <= 1.0
+    assert counts["CartesianDmpSystem._calc_motion"] <= 0.15
     for name in ("_calc_twist", "_calc_acceleration"):
         assert counts.get(f"CartesianDmpSystem.{name}", 0.0) == 0.0, name
     assert counts.get("CartesianDmpSystem._calc_pose", 0.0) <= 0.1  # the desired-pose logger, 50 Hz
     # The gate: one command per tick (it was four outputs, each reading the stop).
     assert counts["SafeCommand._calc_command"] <= 1.0
     assert counts["SafeCommand._stopped"] <= 1.15  # the command and the 50 Hz latch update (was 4.1)
-    # The friction: one calculation per tick (2 ms hold), read by one output.
-    assert counts["WheelFriction._calc_friction"] <= 1.0
+    # The friction: one calculation per tick (2 ms hold), by the applied forces' port; the
+    # cache entry of the other outputs is not read in the loop.
     assert counts["WheelFriction._calc_applied_forces"] <= 1.0
+    assert counts.get("WheelFriction._calc_friction", 0.0) == 0.0
 
 
 def test_state_path_equals_body_port_path():

@@ -112,7 +112,9 @@ class CartesianDmpSystem(LeafSystem):
         self.DeclareVectorOutputPort("V_BT_desired", 6, self._calc_twist, prerequisites_of_calc=cache)
         self.DeclareVectorOutputPort("A_BT_desired", 6, self._calc_acceleration, prerequisites_of_calc=cache)
         self.DeclareVectorOutputPort("phase", 2, self._calc_phase, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("motion", MOTION_SIZE, self._calc_motion_vector, prerequisites_of_calc=cache)
+        # `motion`, the one read every 2 ms, evaluates the kernel itself: through the cache it
+        # would cost a second Python call per tick (the kernel is ~1 us, the calls several).
+        self.DeclareVectorOutputPort("motion", MOTION_SIZE, self._calc_motion_vector, prerequisites_of_calc=deps)
 
     @property
     def dmp(self) -> CartesianDmp:
@@ -216,7 +218,7 @@ class CartesianDmpSystem(LeafSystem):
         output.SetFromVector([s, float(phase_velocity(s, self._dmp.alpha_s))])
 
     def _calc_motion_vector(self, context, output):
-        output.SetFromVector(self._motion(context))
+        output.SetFromVector(_motion_vector(self._state(context), context.get_time()))
 
 
 @njit(cache=True)

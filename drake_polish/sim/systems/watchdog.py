@@ -210,9 +210,11 @@ class ForceWatchdog(LeafSystem):
         self._valid = self.DeclareVectorInputPort("sample_valid", 1)
         self._phase = self.DeclareVectorInputPort("phase", 2)
         self._state = self.DeclareDiscreteState(BasicVector(self._core.initial_state()))
+        # The trip flag again, on its own: `stop`, read by the gate every 2 ms, is then a state
+        # output port (copied in C++, no Python call).
+        self._stop_state = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(period, period, self._update)
-        deps = {self.xd_ticket()}
-        self.DeclareVectorOutputPort("stop", 1, self._calc_stop, prerequisites_of_calc=deps)
+        self.DeclareStateOutputPort("stop", self._stop_state)
         self.DeclareVectorOutputPort(
             "retract_offset", 3, self._calc_offset, prerequisites_of_calc={self.xd_ticket(), self.time_ticket()}
         )
@@ -238,7 +240,9 @@ class ForceWatchdog(LeafSystem):
         return context.get_discrete_state(self._state).value().copy()
 
     def set_state(self, context, x) -> None:
-        context.get_mutable_discrete_state(self._state).SetFromVector(np.asarray(x, float))
+        x = np.asarray(x, float)
+        context.get_mutable_discrete_state(self._state).SetFromVector(x)
+        context.get_mutable_discrete_state(self._stop_state).SetAtIndex(0, x[_TRIPPED])
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).value()
@@ -246,12 +250,9 @@ class ForceWatchdog(LeafSystem):
         valid = self._valid.Eval(context)[0] > 0.5 if self._valid.HasValue(context) else True
         s = self._phase.Eval(context)[0] if self._phase.HasValue(context) else 1.0
         F_n = float(f[0] * self._n_B[0] + f[1] * self._n_B[1] + f[2] * self._n_B[2])
-        discrete_state.get_mutable_vector(self._state).SetFromVector(
-            self._core.update(x, context.get_time(), F_n, valid, s)
-        )
-
-    def _calc_stop(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state(self._state).GetAtIndex(_TRIPPED))
+        x = self._core.update(x, context.get_time(), F_n, valid, s)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+        discrete_state.get_mutable_vector(self._stop_state).SetAtIndex(0, x[_TRIPPED])
 
     def _calc_offset(self, context, output):
         x = context.get_discrete_state(self._state).value()
