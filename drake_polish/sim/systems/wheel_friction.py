@@ -247,11 +247,13 @@ class WheelFriction(LeafSystem):
             ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros(3), 0.0, [])), calc=self._calc_friction),
             {self.all_input_ports_ticket()},
         )
+        # The plant's input, sampled every 2 ms by the friction hold, computes on its own: the
+        # cache and its extra Python call per sample serve the other two outputs (rigs, tests).
         self.DeclareAbstractOutputPort(
             "applied_spatial_force",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc_applied_forces,
-            prerequisites_of_calc={self._forces_cache.ticket()},
+            prerequisites_of_calc={self.all_input_ports_ticket()},
         )
         self.DeclareVectorOutputPort(
             "spindle_load_torque",
@@ -288,10 +290,13 @@ class WheelFriction(LeafSystem):
         return out
 
     def _calc_friction(self, context, cache):
+        cache.set_value(self._friction(context))
+
+    def _friction(self, context) -> tuple:
+        """(friction_force_W (3,), spindle_load_torque, the applied forces) at the inputs."""
         contacts = self._wheel_contacts(self._contact_port.Eval(context))
         if not contacts:
-            cache.set_value((np.zeros(3), 0.0, []))
-            return
+            return np.zeros(3), 0.0, []
         bodies = self._bodies
         if self._state_port.HasValue(context):  # own kinematics: only the two bodies reach Python
             X_WW, V_W, X_WP, V_P = bodies.from_state(self._state_port.Eval(context))
@@ -308,10 +313,10 @@ class WheelFriction(LeafSystem):
             applied.append(_applied_force(self._wheel, out[6:9], out[0:6]))
             if bodies.plate_moves:
                 applied.append(_applied_force(self._plate, out[9:12], out[12:18]))
-        cache.set_value((total[:3], float(total[3]), applied))
+        return total[:3], float(total[3]), applied
 
     def _calc_applied_forces(self, context, output):
-        output.set_value(self._forces_cache.Eval(context)[2])
+        output.set_value(self._friction(context)[2])
 
 
 def connect_wheel_friction(builder, plant, friction: WheelFriction) -> None:
