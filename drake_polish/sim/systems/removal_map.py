@@ -154,13 +154,13 @@ class RemovalMap(LeafSystem):
         if dt <= 1e-12:
             return
         results = self._contact_port.Eval(context)
-        side = self._bodies.wheel_side
+        surface_side = self._bodies.surface_side
         kinematics = None  # read at the first contact with the wheel
         F_n_total, Fv, centre_num, weight = 0.0, 0.0, np.zeros(2), 0.0
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
-            sign = side(surface.id_M(), surface.id_N())
+            sign = surface_side(surface)
             if not sign:
                 continue
             if kinematics is None:

@@ -145,7 +145,7 @@ class WheelPlateKinematics:
 
     `wheel_side(id_a, id_b)`: +1 if geometry id_a is the wheel's, -1 if id_b is, 0 if
     neither, by the ids' integer values (a set lookup without hashing GeometryId objects
-    through pybind).
+    through pybind); `surface_side(surface)`: the same for a contact surface's M and N.
     """
 
     def __init__(self, station):
@@ -166,6 +166,14 @@ class WheelPlateKinematics:
         if id_a.get_value() in values:
             return 1.0
         return -1.0 if id_b.get_value() in values else 0.0
+
+    def surface_side(self, surface) -> float:
+        """wheel_side(surface.id_M(), surface.id_N()) of a contact surface, reading id_N only
+        when M is not the wheel's (each id is a pybind call and a GeometryId object)."""
+        values = self._wheel_geometry_values
+        if surface.id_M().get_value() in values:
+            return 1.0
+        return -1.0 if surface.id_N().get_value() in values else 0.0
 
     def from_state(self, x) -> tuple:
         """(X_WW, V_W, X_WP, V_P) at the plant's state vector x (its state output port's value)."""
@@ -277,7 +285,7 @@ class WheelFriction(LeafSystem):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
             # F_Ac_W acts on the body of geometry M, at the centroid.
-            sign = side(surface.id_M(), surface.id_N())
+            sign = self._bodies.surface_side(surface)
             if sign:
                 out.append((surface.centroid(), info.F_Ac_W().translational(), sign))
         for i in range(results.num_point_pair_contacts()):
