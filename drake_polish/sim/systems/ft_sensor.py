@@ -553,7 +553,15 @@ class FtSensor(LeafSystem):
         R_WS, p_WS, R_WB, p_WTc, p_WCm = self._frames(context)
         out = np.empty(12)
         _reading_at_tcp(
-            np.asarray(raw_So_S, float), R_WS, p_WS, R_WB, p_WTc, np.array(p_WCm), self._masses, self._g_W, out
+            np.asarray(raw_So_S, float),
+            R_WS,
+            p_WS,
+            R_WB,
+            p_WTc,
+            np.array(p_WCm, float).reshape(-1, 3),
+            self._masses,
+            self._g_W,
+            out,
         )
         return out
 
