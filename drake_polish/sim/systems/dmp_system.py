@@ -8,13 +8,14 @@ import numpy as np
 from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
 from drake_polish.dmp import quaternion as quat
 from drake_polish.dmp.basis import phase, phase_velocity
 from drake_polish.dmp.cartesian import CartesianDmp, DmpState
 from drake_polish.dmp.scheme import kick
 from drake_polish.sim.systems.impedance import MOTION_SIZE
+from drake_polish.sim.systems.leaf import LeafSystem
 
 # Discrete state layout (one vector): the pending step and the current output segment.
 _Y, _VM, _H, _TD = slice(0, 6), slice(6, 12), 12, 13  # y_k, v_{k-1/2}, pending half step, DMP time t_k
@@ -111,7 +112,9 @@ class CartesianDmpSystem(LeafSystem):
         self.DeclareVectorOutputPort("V_BT_desired", 6, self._calc_twist, prerequisites_of_calc=cache)
         self.DeclareVectorOutputPort("A_BT_desired", 6, self._calc_acceleration, prerequisites_of_calc=cache)
         self.DeclareVectorOutputPort("phase", 2, self._calc_phase, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("motion", MOTION_SIZE, self._calc_motion_vector, prerequisites_of_calc=cache)
+        # `motion`, the one read every 2 ms, evaluates the kernel itself: through the cache it
+        # would cost a second Python call per tick (the kernel is ~1 us, the calls several).
+        self.DeclareVectorOutputPort("motion", MOTION_SIZE, self._calc_motion_vector, prerequisites_of_calc=deps)
 
     @property
     def dmp(self) -> CartesianDmp:
@@ -215,7 +218,7 @@ class CartesianDmpSystem(LeafSystem):
         output.SetFromVector([s, float(phase_velocity(s, self._dmp.alpha_s))])
 
     def _calc_motion_vector(self, context, output):
-        output.SetFromVector(self._motion(context))
+        output.SetFromVector(_motion_vector(self._state(context), context.get_time()))
 
 
 @njit(cache=True)

@@ -42,9 +42,9 @@ from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
-from pydrake.systems.framework import LeafSystem
 
 from drake_polish.sim.removal import RemovalGrid, RemovalRecord, fan_faces, field_moments
+from drake_polish.sim.systems.leaf import LeafSystem
 from drake_polish.sim.systems.wheel_friction import WheelPlateKinematics, felt_slip_velocity
 
 
@@ -154,13 +154,13 @@ class RemovalMap(LeafSystem):
         if dt <= 1e-12:
             return
         results = self._contact_port.Eval(context)
-        side = self._bodies.wheel_side
+        surface_side = self._bodies.surface_side
         kinematics = None  # read at the first contact with the wheel
         F_n_total, Fv, centre_num, weight = 0.0, 0.0, np.zeros(2), 0.0
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
-            sign = side(surface.id_M(), surface.id_N())
+            sign = surface_side(surface)
             if not sign:
                 continue
             if kinematics is None:

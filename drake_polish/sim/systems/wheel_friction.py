@@ -18,7 +18,9 @@ from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ContactResults, ExternallyAppliedSpatialForce
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
+
+from drake_polish.sim.systems.leaf import LeafSystem
 
 # Below this sliding speed the friction grows linearly (a regularised Coulomb law); the
 # spindle's surface speed (2.6 m/s at 2000 rpm) is 4 orders of magnitude above it.
@@ -143,7 +145,7 @@ class WheelPlateKinematics:
 
     `wheel_side(id_a, id_b)`: +1 if geometry id_a is the wheel's, -1 if id_b is, 0 if
     neither, by the ids' integer values (a set lookup without hashing GeometryId objects
-    through pybind).
+    through pybind); `surface_side(surface)`: the same for a contact surface's M and N.
     """
 
     def __init__(self, station):
@@ -164,6 +166,14 @@ class WheelPlateKinematics:
         if id_a.get_value() in values:
             return 1.0
         return -1.0 if id_b.get_value() in values else 0.0
+
+    def surface_side(self, surface) -> float:
+        """wheel_side(surface.id_M(), surface.id_N()) of a contact surface, reading id_N only
+        when M is not the wheel's (each id is a pybind call and a GeometryId object)."""
+        values = self._wheel_geometry_values
+        if surface.id_M().get_value() in values:
+            return 1.0
+        return -1.0 if surface.id_N().get_value() in values else 0.0
 
     def from_state(self, x) -> tuple:
         """(X_WW, V_W, X_WP, V_P) at the plant's state vector x (its state output port's value)."""
@@ -245,11 +255,13 @@ class WheelFriction(LeafSystem):
             ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros(3), 0.0, [])), calc=self._calc_friction),
             {self.all_input_ports_ticket()},
         )
+        # The plant's input, sampled every 2 ms by the friction hold, computes on its own: the
+        # cache and its extra Python call per sample serve the other two outputs (rigs, tests).
         self.DeclareAbstractOutputPort(
             "applied_spatial_force",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc_applied_forces,
-            prerequisites_of_calc={self._forces_cache.ticket()},
+            prerequisites_of_calc={self.all_input_ports_ticket()},
         )
         self.DeclareVectorOutputPort(
             "spindle_load_torque",
@@ -273,7 +285,7 @@ class WheelFriction(LeafSystem):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
             # F_Ac_W acts on the body of geometry M, at the centroid.
-            sign = side(surface.id_M(), surface.id_N())
+            sign = self._bodies.surface_side(surface)
             if sign:
                 out.append((surface.centroid(), info.F_Ac_W().translational(), sign))
         for i in range(results.num_point_pair_contacts()):
@@ -286,10 +298,13 @@ class WheelFriction(LeafSystem):
         return out
 
     def _calc_friction(self, context, cache):
+        cache.set_value(self._friction(context))
+
+    def _friction(self, context) -> tuple:
+        """(friction_force_W (3,), spindle_load_torque, the applied forces) at the inputs."""
         contacts = self._wheel_contacts(self._contact_port.Eval(context))
         if not contacts:
-            cache.set_value((np.zeros(3), 0.0, []))
-            return
+            return np.zeros(3), 0.0, []
         bodies = self._bodies
         if self._state_port.HasValue(context):  # own kinematics: only the two bodies reach Python
             X_WW, V_W, X_WP, V_P = bodies.from_state(self._state_port.Eval(context))
@@ -306,10 +321,10 @@ class WheelFriction(LeafSystem):
             applied.append(_applied_force(self._wheel, out[6:9], out[0:6]))
             if bodies.plate_moves:
                 applied.append(_applied_force(self._plate, out[9:12], out[12:18]))
-        cache.set_value((total[:3], float(total[3]), applied))
+        return total[:3], float(total[3]), applied
 
     def _calc_applied_forces(self, context, output):
-        output.set_value(self._forces_cache.Eval(context)[2])
+        output.set_value(self._friction(context)[2])
 
 
 def connect_wheel_friction(builder, plant, friction: WheelFriction) -> None:
