@@ -129,13 +129,13 @@ def test_a_killed_local_worker_s_task_is_rerun(tmp_path):
 
 
 def worker_pid(_):
-    time.sleep(0.3)  # long enough that two submitted at once run on two workers
+    time.sleep(0.5)  # long enough that two submitted at once run on two workers
     return os.getpid()
 
 
 @pytest.mark.slow
 def test_a_shared_pool_keeps_its_workers_between_calls_and_ends_them(tmp_path):
-    def pids(n=4):
+    def pids(n=6):
         got = set()
         tasks = [Task(f"p{k}", worker_pid, k) for k in range(n)]
         run_tasks(tasks, Backend(workers=2), on_result=lambda t, r: got.add(r), progress=False)
