@@ -1,6 +1,7 @@
 """Fixtures shared by the closed-loop studies' tests (DAgger, the gain search)."""
 
 import fcntl
+import os
 
 import pytest
 
@@ -21,12 +22,12 @@ def _build_tiny_run(out):
 
 
 @pytest.fixture(scope="session")
-def tiny_run(tmp_path_factory, worker_id):
+def tiny_run(tmp_path_factory):
     """A run directory as a reproduction leaves it after its collection: skill, dataset1's
     3 episodes, one held-out environment. Read only. Under pytest-xdist it is built once for
     all the test processes (the first to ask builds it, under a file lock, in the session's
     shared temporary directory), as each would build the same directory."""
-    if worker_id == "master":
+    if not os.environ.get("PYTEST_XDIST_WORKER"):  # not under xdist
         out = tmp_path_factory.mktemp("run")
         _build_tiny_run(out)
         return out
