@@ -18,10 +18,7 @@ from drake_polish.sim.systems.ft_filter import NoiseFilter, reaction_filter
 from drake_polish.sim.systems.leaf import LeafSystem
 from drake_polish.sim.systems.sampling import sample_due, sample_index
 from drake_polish.sim.wrench import (
-    reexpress_wrench,
-    shift_wrench,
     spatial_force_to_wrench,
-    wrench_of_force_at_point,
     wrench_to_spatial_force_vector,
 )
 
@@ -43,34 +40,42 @@ def tool_weight_at_sensor(tool_masses, p_SCm, g_S) -> np.ndarray:
     and the payload's gravity compensation remove (as a UR controller does with its payload
     setting), and what the weld holds at rest (static_reaction). tool_masses (n,); p_SCm
     (n, 3) the tool bodies' centres of mass from So, in S; g_S (3,) gravity in S."""
-    w = np.zeros(6)
-    for m, p in zip(tool_masses, p_SCm):
-        w += wrench_of_force_at_point(m * g_S, p)
-    return w
+    masses = np.asarray(tool_masses, float)
+    return _tool_weight(masses, np.asarray(p_SCm, float).reshape(masses.shape[0], 3), np.asarray(g_S, float))
 
 
+def sensor_reading_at_tcp(w_So_S, R_WS, p_WS, R_WB, p_WTc) -> np.ndarray:
+    """A tared sensor-frame reading w_So_S (6,) as the wrench about the tcp in base, F_Tc_B:
+    re-expressed in W, shifted from So to the tcp, re-expressed in B. Tool inertial forces
+    when the arm accelerates stay in the measurement, as on the real sensor."""
+    out = np.empty(6)
+    _at_tcp(*(np.asarray(a, float) for a in (w_So_S, R_WS, p_WS, R_WB, p_WTc)), out)
+    return out
+
+
+# The two maps above, compiled: the sensor applies both at 50 Hz, twice a sample with the
+# logged true wrench, after the plant's contact step, where each of the ~30 small numpy calls
+# they would take costs several us. They are wrench.py's force-at-point, re-expression and
+# shift written out (numba cannot call those), with numpy's rounding: the matrix products by
+# np.dot (BLAS, as numpy's matmul), the cross products and sums in wrench.py's order.
 @njit(cache=True)
-def _reading_at_tcp(raw, R_WS, p_WS, R_WB, p_WTc, p_WCm, masses, g_W, out):
-    """FtSensor.reading_at_tcp into out (12,) from its frames (compiled: it runs at 50 Hz,
-    twice a sample with the logged true wrench, after the plant's contact step, where each of
-    the ~30 small numpy calls it replaces costs several us). The math of tool_weight_at_sensor
-    and sensor_reading_at_tcp with numpy's rounding: the matrix products by np.dot on the
-    same memory layouts (BLAS, as numpy's matmul), the rest in the same order."""
-    R_SW = R_WS.T
-    g_S = np.dot(R_SW, g_W)
-    w = np.zeros(6)  # the tool's weight at the sensor, [f; tau] about So in S
+def _tool_weight(masses, p_SCm, g_S):
+    w = np.zeros(6)
     for k in range(masses.shape[0]):
-        p = np.dot(R_SW, p_WCm[k] - p_WS)
-        f = masses[k] * g_S
+        p, f = p_SCm[k], masses[k] * g_S
         w[0] += f[0]
         w[1] += f[1]
         w[2] += f[2]
         w[3] += p[1] * f[2] - p[2] * f[1]
         w[4] += p[2] * f[0] - p[0] * f[2]
         w[5] += p[0] * f[1] - p[1] * f[0]
-    w_S = raw - w
-    fW = np.dot(R_WS, w_S[:3])  # re-expressed in W
-    tW = np.dot(R_WS, w_S[3:])
+    return w
+
+
+@njit(cache=True)
+def _at_tcp(w_So_S, R_WS, p_WS, R_WB, p_WTc, out):
+    fW = np.dot(R_WS, w_So_S[:3])  # re-expressed in W
+    tW = np.dot(R_WS, w_So_S[3:])
     d = p_WTc - p_WS
     t = np.empty(3)  # shifted to the tcp
     t[0] = tW[0] - (d[1] * fW[2] - d[2] * fW[1])
@@ -79,15 +84,19 @@ def _reading_at_tcp(raw, R_WS, p_WS, R_WB, p_WTc, p_WCm, masses, g_W, out):
     R_BW = R_WB.T
     out[:3] = np.dot(R_BW, fW)  # re-expressed in B
     out[3:6] = np.dot(R_BW, t)
+
+
+@njit(cache=True)
+def _reading_at_tcp(raw, R_WS, p_WS, R_WB, p_WTc, p_WCm, masses, g_W, out):
+    """FtSensor.reading_at_tcp into out (12,): [F_Tc_B; the tared F_So_S] of a raw reading,
+    the tool bodies' centres of mass p_WCm (n, 3) in W."""
+    R_SW = R_WS.T
+    p_SCm = np.empty_like(p_WCm)
+    for k in range(p_WCm.shape[0]):
+        p_SCm[k] = np.dot(R_SW, p_WCm[k] - p_WS)
+    w_S = raw - _tool_weight(masses, p_SCm, np.dot(R_SW, g_W))
+    _at_tcp(w_S, R_WS, p_WS, R_WB, p_WTc, out)
     out[6:] = w_S
-
-
-def sensor_reading_at_tcp(w_So_S, R_WS, p_WS, R_WB, p_WTc) -> np.ndarray:
-    """A tared sensor-frame reading w_So_S (6,) as the wrench about the tcp in base, F_Tc_B:
-    re-expressed in W, shifted from So to the tcp, re-expressed in B. Tool inertial forces
-    when the arm accelerates stay in the measurement, as on the real sensor."""
-    w_So_W = reexpress_wrench(R_WS, w_So_S)
-    return reexpress_wrench(np.asarray(R_WB).T, shift_wrench(w_So_W, p_WTc - p_WS))
 
 
 # Layout of the sampled sensor's discrete state (one vector, so a context clone carries it).
