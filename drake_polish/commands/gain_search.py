@@ -56,6 +56,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --force-integral, the static normal-force map in the linear map's place (--archs linear): "
         "a normal-force PI in the coupling, the method pi2_np, pi2_fi's second control",
     )
+    parser.add_argument(
+        "--rollout-environments",
+        type=int,
+        default=0,
+        metavar="K",
+        help="roll out in the first K training and the first K validation environments only (default 0: all); "
+        "the paper's model still trains on all of them",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -77,5 +85,6 @@ def run(args: argparse.Namespace) -> int:
         episodes=args.episodes,
         seed=args.seed,
         epochs=args.epochs,
+        rollout_environments=args.rollout_environments,
     )
     return run_closed_loop_study(args, config, run_gain_search, "gain_search.md")

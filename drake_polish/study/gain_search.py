@@ -8,7 +8,8 @@ with --integral also the rates of integral action on their output (the method pi
 
 RUN is a reproduction's (or a scaling study's) directory: its skill, the first --episodes of
 one dataset and its held-out environments. The environments are split into training and
-validation by the paper's rule (whole episodes, the training seed). Per arch:
+validation by the paper's rule (whole episodes, the training seed); --rollout-environments K
+rolls out in the first K of each only (the paper's model still trains on all). Per arch:
 
     the paper's model   trained on the training environments' open-loop pairs (the same job
                         as DAgger's iteration 0), gain 1, rate 0 (theta_0 = 0)
@@ -90,6 +91,10 @@ class GainStudyConfig:
     episodes: int = 0  # the dataset's first N episodes (0: all)
     seed: int = 0  # the training seed (split and initialisation), as the paper's training
     epochs: int = 0  # the paper's model's training (0: the run's own, reproduce.yaml)
+    # The passes' environments: the first K of the training and of the validation environments
+    # (0: all). The paper's model still trains on all of them; so a study on many episodes
+    # (the data-scaling study's closed-loop column) costs the same rollouts at every size.
+    rollout_environments: int = 0
 
     def validate(self, source="gain search config") -> None:
         def check(ok, key, problem):
@@ -102,6 +107,7 @@ class GainStudyConfig:
         check(int(self.episodes) == 0 or int(self.episodes) >= 2, "episodes", "0 (all) or >= 2")
         check(int(self.seed) >= 0, "seed", "must be >= 0")
         check(int(self.epochs) >= 0, "epochs", "must be >= 0 (0: the run's)")
+        check(int(self.rollout_environments) >= 0, "rollout_environments", "must be >= 0 (0: all)")
         check(
             not self.search.static_map or list(self.archs) == ["linear"],
             "archs",
@@ -242,6 +248,9 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
         entries = tuple((str(e), ()) for e in train), tuple((str(e), ()) for e in val)
         job = TrainIterationJob(tc, *entries, "demonstrator", str(m), str(m.with_name("history.json")))
         trainings.append(Task(f"train {arch}", train_iteration, job, finished=m.is_file()))
+    k = int(config.rollout_environments)
+    if k:  # the passes' environments (the search's and the choice's), the first k of each
+        train, val = train[:k], val[:k]
 
     I = int(config.search.iterations)
     for j in range(I + 1):

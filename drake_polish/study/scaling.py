@@ -14,12 +14,23 @@ the nominal skill and the force PI once. Layout of OUT:
     sets/n<N>/episode_NNNN.{npz,json}          relative links to the first N
     n<N>/seed_<k>/<arch>.pt, <arch>_history.json, eval/<env>/<arch>/{log.npz,metrics.json}
     baselines/eval/<env>/{none,force_pi}/...
+    n<N>/seed_<k>/<method>/                     a closed-loop column's gain search (below)
     scaling.json, scaling.md, scaling.png      the table and the figure
+
+With closed-loop methods (`--closed-loop pi2_fi`: the gain search's methods, base.closed_loop),
+each size and training seed also runs that gain search (study/gain_search.py) on the first N
+episodes with that seed: the paper's model trained on their training split, its gains searched
+in closed loop, the kept one evaluated on the same held-out environments; column
+`<arch>_<method>`. Its passes run in the first `closed_loop_environments` training and
+validation environments only, at every size, so that what grows with N is the map's data, not
+the search's rollouts (which would grow 30-fold from 6 to 192 episodes). Adding a method to a
+finished study extends it.
 
 All of it is one graph of tasks on the study's runner (study/tasks.py): a size's trainings
 start as soon as its N episodes exist, its evaluations as soon as its model does, so the
-small sizes train while the large collection still runs. Every task's artefact is checked
-before it is scheduled: a stopped run resumes, on any back end.
+small sizes train while the large collection still runs (the closed-loop columns follow it,
+a gain search after another: their iterations are sequential). Every task's artefact is
+checked before it is scheduled: a stopped run resumes, on any back end.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads ScalingConfig's types.
@@ -35,8 +46,11 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from drake_polish.data import datasets as ds
 from drake_polish.errors import InputError
+from drake_polish.feedback.gain_search import METHODS as GAIN_SEARCH_METHODS
+from drake_polish.feedback.gain_search import GainSearchConfig
 from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.study import collect
+from drake_polish.study.gain_search import GainStudyConfig, run_gain_search
 from drake_polish.study.jobs import EvalJob, TrainJob, evaluate_one, paper_training_config, train_one
 from drake_polish.study.layout import ARCHS, DATASETS, ReproduceConfig, RunLayout, dataset_config, held_out_environments
 from drake_polish.study.report_figures import pyplot, save_figure
@@ -57,6 +71,11 @@ class ScalingConfig:
     dataset: str = "dataset1"
     archs: typing.List[str] = field(default_factory=lambda: list(ARCHS))
     base: ReproduceConfig = field(default_factory=ReproduceConfig.quick_settings)
+    # The closed-loop columns: the methods, their iterations and samples are base's
+    # (closed_loop, closed_loop_iterations, closed_loop_samples); these say for which archs
+    # and in how many training (and validation) environments their passes run.
+    closed_loop_archs: typing.List[str] = field(default_factory=lambda: ["linear"])
+    closed_loop_environments: int = 6  # the quick study's 6 training environments (8 episodes)
 
     def reproduce_config(self) -> ReproduceConfig:
         """The reproduction whose first stages (skill, held-out environments) and dataset
@@ -80,6 +99,46 @@ def validate_scaling(config: ScalingConfig) -> None:
     unknown = [a for a in config.archs if a not in ARCHS]
     if unknown:
         raise InputError("--archs", f"unknown {unknown}; known: {list(ARCHS)}")
+    other = [m for m in config.base.closed_loop if m not in GAIN_SEARCH_METHODS]
+    if other:
+        raise InputError(
+            "--closed-loop",
+            f"the scaling study runs the gain search's methods {list(GAIN_SEARCH_METHODS)} (got {other})",
+        )
+    unknown = [a for a in config.closed_loop_archs if a not in ARCHS]
+    if not config.closed_loop_archs or unknown:
+        raise InputError("--closed-loop-archs", f"one or more of {list(ARCHS)} (got {config.closed_loop_archs})")
+    if int(config.closed_loop_environments) < 1:
+        raise InputError("--closed-loop-environments", f"must be >= 1 (got {config.closed_loop_environments})")
+
+
+def closed_loop_columns(config: ScalingConfig) -> list[tuple[str, str]]:
+    """(method, arch) of every closed-loop column, the methods in the study's order (a static
+    map's method is linear only: the map is a linear map)."""
+    return [
+        (m, a)
+        for m in config.base.closed_loop
+        for a in (["linear"] if GAIN_SEARCH_METHODS[m].get("static_map") else config.closed_loop_archs)
+    ]
+
+
+def gain_study_config(config: ScalingConfig, method: str, n: int, seed: int) -> GainStudyConfig:
+    """The gain search of one closed-loop cell: the first n episodes, training seed `seed`."""
+    b = config.base
+    return GainStudyConfig(
+        search=GainSearchConfig.for_method(
+            method, iterations=b.closed_loop_iterations, seed=seed, samples=b.closed_loop_samples
+        ),
+        archs=sorted({a for m, a in closed_loop_columns(config) if m == method}),
+        dataset=config.dataset,
+        episodes=n,
+        seed=seed,
+        rollout_environments=int(config.closed_loop_environments),
+    )
+
+
+def closed_loop_dir(out: Path, n: int, seed: int, method: str) -> Path:
+    return size_dir(out, n) / f"seed_{seed}" / method
 
 
 def size_dir(out: Path, n: int) -> Path:
@@ -209,6 +268,12 @@ def run_scaling(config: ScalingConfig, out, backend: Backend, log=_print) -> dic
     if failures:
         raise RuntimeError(f"{len(failures)} task(s) failed (re-run to retry): {failures[0][0]}: {failures[0][1]}")
     log(f"[scaling] {len(summary.completed)} tasks run, {summary.skipped} already there")
+    for method in config.base.closed_loop:  # smallest size first, then the next seed
+        for n in config.episodes:
+            for seed in config.seeds:
+                log(f"[scaling] {method} n={n} seed {seed}")
+                where = closed_loop_dir(out, n, seed, method)
+                run_gain_search(out, where, gain_study_config(config, method, n, seed), backend, log)
     return write_table(config, out, envs)
 
 
@@ -250,18 +315,37 @@ def table_so_far(out) -> dict:
 
 
 def _check_same_study(out: Path, config: ScalingConfig) -> None:
+    """Refuses a directory of other settings. Closed-loop methods may be added (they extend a
+    finished study; those recorded stay: `config.base.closed_loop` becomes the union) and
+    their iterations grow (the gain search extends); their other settings are those the study
+    first ran them with. A rerun naming no method takes the study's closed-loop settings."""
     path = out / "scaling.yaml"
     if not path.is_file():
         return
     before = yaml_load_typed(schema=ScalingConfig, data=path.read_text(), defaults=ScalingConfig())
     before.base.workers = config.base.workers
+    b, c = before.base, config.base
+    if not c.closed_loop:
+        c.closed_loop_iterations, c.closed_loop_samples = b.closed_loop_iterations, b.closed_loop_samples
+        config.closed_loop_archs = before.closed_loop_archs
+        config.closed_loop_environments = before.closed_loop_environments
+    elif not b.closed_loop:
+        b.closed_loop_iterations, b.closed_loop_samples = c.closed_loop_iterations, c.closed_loop_samples
+        before.closed_loop_archs = config.closed_loop_archs
+        before.closed_loop_environments = config.closed_loop_environments
+    b.closed_loop_iterations = max(b.closed_loop_iterations, c.closed_loop_iterations)
+    c.closed_loop = list(b.closed_loop) + [m for m in c.closed_loop if m not in b.closed_loop]
+    b.closed_loop = c.closed_loop
     if yaml_dump_typed(before) != yaml_dump_typed(config):
         raise InputError(path, "this directory holds a scaling study of other settings; use another --out")
 
 
 def scaling_table(config: ScalingConfig, out: Path, envs: list) -> dict:
     """{"sizes": [...], "archs": {arch: {N: {metric: {mean, min, max} over seeds of the mean
-    over environments, train_error, val_error}}}, "baselines": {c: {metric: mean}}}."""
+    over environments, train_error, val_error}}}, "baselines": {c: {metric: mean}},
+    "closed_loop": its settings}; a closed-loop column `<arch>_<method>` holds per size the
+    kept iteration's held-out metrics, rollouts used and kept iteration (no training errors),
+    for the sizes whose every seed's search has finished."""
 
     def env_mean(where: Path, metric: str) -> float:
         return float(np.mean([read_json(where / "eval" / e["id"] / "metrics.json")[metric] for e in envs]))
@@ -285,6 +369,18 @@ def scaling_table(config: ScalingConfig, out: Path, envs: list) -> dict:
                 per_seed["val_error"].append(final.get("val_error") or float("nan"))
             rows[str(n)] = {m: spread(v) for m, v in per_seed.items()}
         archs[arch] = rows
+    for method, arch in closed_loop_columns(config):
+        rows = {}
+        for n in config.episodes:
+            tables = [closed_loop_dir(out, n, seed, method) / "gain_search.json" for seed in config.seeds]
+            if not all(t.is_file() for t in tables):
+                continue  # a size whose searches are not all finished has no cell (table_so_far)
+            kept = [read_json(t)["archs"][arch] for t in tables]
+            row = {m: spread([k[m] for k in kept]) for m in METRICS}
+            row["rollouts_used"] = spread([k["iterations"][k["kept"]]["rollouts_used"] for k in kept])
+            row["kept_iteration"] = spread([k["kept"] for k in kept])
+            rows[str(n)] = row
+        archs[f"{arch}_{method}"] = rows
     baselines = {
         c: {
             m: float(np.mean([read_json(out / "baselines" / "eval" / e["id"] / c / "metrics.json")[m] for e in envs]))
@@ -300,6 +396,13 @@ def scaling_table(config: ScalingConfig, out: Path, envs: list) -> dict:
         "environments": [e["id"] for e in envs],
         "archs": archs,
         "baselines": baselines,
+        "closed_loop": {
+            "methods": list(config.base.closed_loop),
+            "columns": [f"{a}_{m}" for m, a in closed_loop_columns(config)],
+            "iterations": config.base.closed_loop_iterations,
+            "samples": config.base.closed_loop_samples,
+            "environments": int(config.closed_loop_environments),
+        },
     }
 
 
@@ -318,18 +421,22 @@ def scaling_markdown(table: dict) -> str:
         "|---|" + "---|" * (2 * len(table["archs"])),
     ]
 
-    def cell(v):
+    def cell(row, metric):
+        if row is None:
+            return "-"
+        v = row[metric]
         return f"{v['mean']:.2f} [{v['min']:.2f}, {v['max']:.2f}]"
 
     for n in table["sizes"]:
-        rows = [table["archs"][a][str(n)] for a in table["archs"]]
+        rows = [table["archs"][a].get(str(n)) for a in table["archs"]]
         L.append(
             f"| {n} | "
-            + " | ".join(cell(r["force_rmse_n"]) for r in rows)
+            + " | ".join(cell(r, "force_rmse_n") for r in rows)
             + " | "
-            + " | ".join(cell(r["force_rmse_first_half_n"]) for r in rows)
+            + " | ".join(cell(r, "force_rmse_first_half_n") for r in rows)
             + " |"
         )
+    L += closed_loop_lines(table)
     b = table["baselines"]
     planned = table.get("planned_sizes") or table["sizes"]
     if list(planned) != list(table["sizes"]):
@@ -345,17 +452,40 @@ def scaling_markdown(table: dict) -> str:
     return "\n".join(L) + "\n"
 
 
+def closed_loop_lines(table: dict) -> list[str]:
+    """The closed-loop columns' settings in words (none without them), and the sizes whose
+    searches are still to finish."""
+    c = table.get("closed_loop") or {}
+    if not c.get("columns"):
+        return []
+    samples = c["samples"] if c["samples"] is not None else "twice the dimension"
+    text = (
+        f"Closed-loop columns ({', '.join(c['columns'])}): the gain search of that method per size and seed, its"
+        f" model trained on the size's training split, {c['iterations']} PI2 iterations of {samples} samples rolled"
+        f" out in the first {c['environments']} training and validation environments at every size."
+    )
+    missing = [col for col in c["columns"] if len(table["archs"][col]) < len(table["sizes"])]
+    if missing:
+        text += f" '-': a search still to finish ({', '.join(missing)})."
+    return ["", text]
+
+
 def scaling_figure(table: dict, path: Path) -> None:
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    sizes = np.array(table["sizes"])
     for arch, rows in table["archs"].items():
+        sizes = np.array([n for n in table["sizes"] if str(n) in rows])
+        if not len(sizes):
+            continue
+        # a closed-loop column has no open-loop validation error: the left panel only
         for ax, key in ((axes[0], "force_rmse_n"), (axes[1], "val_error")):
+            if key not in rows[str(sizes[0])]:
+                continue
             mean = np.array([rows[str(n)][key]["mean"] for n in sizes])
             lo = np.array([rows[str(n)][key]["min"] for n in sizes])
             hi = np.array([rows[str(n)][key]["max"] for n in sizes])
-            ax.plot(sizes, mean, "o-", label=arch)
-            ax.fill_between(sizes, lo, hi, alpha=0.2)
+            line = ax.plot(sizes, mean, "o-", label=arch)[0]
+            ax.fill_between(sizes, lo, hi, alpha=0.2, color=line.get_color())
     for c, v in table["baselines"].items():
         axes[0].axhline(v["force_rmse_n"], ls="--", lw=1, color="k" if c == "none" else "g", label=c)
     axes[0].set(xscale="log", xlabel="training episodes", ylabel="held-out force RMSE [N]", title="closed loop")

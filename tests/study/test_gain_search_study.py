@@ -102,6 +102,9 @@ def test_gain_search_on_a_tiny_run(tiny_run, tmp_path, capsys, monkeypatch):
     assert len(stages) == 3 and all(": 0 tasks run" in line for line in stages), stages
     assert main(command[:-1] + ["3"]) == 2  # other settings in the same directory
     assert main(["gain-search", "--run", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
+    assert main(command + ["--rollout-environments", "1"]) == 2  # fewer rollout environments: other settings
+    bad = ["gain-search", "--run", str(run), "--out", str(tmp_path / "y"), "--rollout-environments", "-1"]
+    assert main(bad) == 2 and not (tmp_path / "y" / "gain_search_run.json").exists()
 
 
 def test_the_integral_search_on_a_tiny_run(tiny_run, tmp_path):

@@ -1,7 +1,7 @@
 """The data-scaling study (study/scaling.py, `drake-polish scaling`) at tiny sizes: nested
 sets that are links to the collection's first N episodes, every size's models and
 evaluations, the table and the figure; a rerun resumes without computing; other settings
-are refused."""
+are refused; a closed-loop column added to the finished study."""
 
 import json
 import os
@@ -41,6 +41,35 @@ def test_tiny_scaling_study(tmp_path, capsys):
     assert main(["scaling", "--out", str(out), "--episodes", "2", "4", "--seeds", "0", "--config-set", TINY]) == 2
     assert main(["scaling", "--out", str(tmp_path / "x"), "--episodes", "3", "2"]) == 2
     assert main(["scaling", "--out", str(tmp_path / "x"), "--episodes", "1", "2"]) == 2
+    assert main(command + ["--closed-loop", "dagger"]) == 2  # the gain search's methods only
+
+    # a closed-loop column added to the finished study: a gain search per size and seed, its
+    # passes in the first training and validation environment only; the open-loop part untouched
+    open_loop = {p: p.stat().st_mtime_ns for p in out.glob("n*/seed_*/*.pt")}
+    settings = "{closed_loop_iterations: 1, closed_loop_samples: 2}"
+    closed = ["--closed-loop", "pi2_fi", "--closed-loop-environments", "1", "--config-set", settings]
+    assert main(command + closed) == 0
+    assert {p: p.stat().st_mtime_ns for p in out.glob("n*/seed_*/*.pt")} == open_loop
+    table = json.loads((out / "scaling.json").read_text())
+    column = table["archs"]["linear_pi2_fi"]
+    assert set(column) == {"2", "3"} and table["closed_loop"]["columns"] == ["linear_pi2_fi"]
+    search = json.loads((out / "n003" / "seed_0" / "pi2_fi" / "gain_search.json").read_text())
+    assert search["config"]["episodes"] == 3 and search["config"]["rollout_environments"] == 1
+    assert len(search["environments"]["train"]) == len(search["environments"]["val"]) == 1
+    paper = json.loads((out / "n003" / "seed_0" / "pi2_fi" / "linear" / "paper" / "history.json").read_text())
+    assert (len(paper["train_episodes"]), len(paper["val_episodes"])) == (2, 1)  # it trains on the whole split
+    assert column["3"]["force_rmse_n"]["mean"] == search["archs"]["linear"]["force_rmse_n"]
+    assert (
+        column["3"]["rollouts_used"]["mean"]
+        == search["archs"]["linear"]["iterations"][search["archs"]["linear"]["kept"]]["rollouts_used"]
+    )
+    assert "linear_pi2_fi" in (out / "scaling.md").read_text()
+    # a rerun without the option keeps the column and computes nothing; other search settings are refused
+    passes = {p: p.stat().st_mtime_ns for p in out.rglob("*.npz")}
+    assert main(command) == 0
+    assert "linear_pi2_fi" in json.loads((out / "scaling.json").read_text())["archs"]
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*.npz")} == passes
+    assert main(command + closed[:2] + ["--closed-loop-environments", "2", "--config-set", settings]) == 2
     # the table of what is finished: a size missing one evaluation is left out, and said so
     table_before = json.loads((out / "scaling.json").read_text())
     (out / "n003" / "seed_0" / "eval" / "env_00" / "pmdrnn" / "metrics.json").unlink()
@@ -49,5 +78,12 @@ def test_tiny_scaling_study(tmp_path, capsys):
     partial = json.loads((out / "scaling.json").read_text())
     assert partial["sizes"] == [2] and partial["planned_sizes"] == [2, 3]
     assert partial["archs"]["pmdrnn"]["2"] == table_before["archs"]["pmdrnn"]["2"]
+    assert partial["archs"]["linear_pi2_fi"]["2"] == table_before["archs"]["linear_pi2_fi"]["2"]
     assert "Sizes still to run (the study stopped or continues): 3." in capsys.readouterr().out
+    # a closed-loop search still to finish leaves its cell empty, and says so
+    (out / "n002" / "seed_0" / "pi2_fi" / "gain_search.json").unlink()
+    assert main(["scaling", "--out", str(out), "--table-only"]) == 0
+    assert json.loads((out / "scaling.json").read_text())["archs"]["linear_pi2_fi"] == {}
+    text = capsys.readouterr().out
+    assert "| 2 | " in text and " - |" in text and "a search still to finish (linear_pi2_fi)" in text
     assert main(["scaling", "--out", str(tmp_path / "empty"), "--table-only"]) == 2
