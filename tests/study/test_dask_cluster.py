@@ -7,7 +7,8 @@ time (Dask reruns the lost task on a worker; the nanny restarts the killed one):
   skill, 0.5 s of it per episode): the local pool's episodes bit for bit, every episode whole,
   no temporary left, and a rerun finds all four finished;
 - `drake-polish reproduce --scheduler ...`, the tiny reproduction (its collection, trainings
-  and evaluations on the cluster): the local pool's report numbers exactly.
+  and evaluations on the cluster): the serial run's report numbers exactly (the session's
+  tiny reproduction, tests/study/conftest.py, which test_reproduce checks).
 
 The workers run in another directory than the driver and import drake_polish from the same
 installation: what they share with the driver is the run's directories, at the same absolute
@@ -239,25 +240,13 @@ def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_
     print(json.dumps({k: round(v, 1) for k, v in timings.items()}))
 
 
-def test_reproduce_on_a_dask_cluster_gives_the_local_run_s_numbers(cluster, tmp_path):
-    from drake_polish.study.layout import ReproduceConfig, RunLayout, save_config
+def test_reproduce_on_a_dask_cluster_gives_the_local_run_s_numbers(cluster, tiny_reproduction, tmp_path):
+    from drake_polish.study.layout import RunLayout
 
     address, client, home = cluster
-    tiny = tmp_path / "tiny.yaml"
-    save_config(
-        ReproduceConfig(
-            quick=True, dataset1_episodes=2, dataset2_episodes=2, epochs=3, held_out_environments=1, duration=2.0
-        ),
-        tiny,
-    )
-    command = [_tool("drake-polish"), "reproduce", "--config", str(tiny)]
-    local = subprocess.run(
-        command + ["--out", str(tmp_path / "local"), "--workers", "2"],
-        capture_output=True,
-        text=True,
-        timeout=RUN_TIMEOUT_S,
-    )
-    assert local.returncode == 0, local.stderr[-3000:]
+    # the reference: the same tiny reproduction run serially in the test process (conftest.py)
+    command = [_tool("drake-polish"), "reproduce", "--config", str(tiny_reproduction.config_file)]
+    local = tiny_reproduction.reference
 
     driver_dir = tmp_path / "driver"
     driver_dir.mkdir()
@@ -272,13 +261,13 @@ def test_reproduce_on_a_dask_cluster_gives_the_local_run_s_numbers(cluster, tmp_
     )
     assert killed is not None, "the reproduction ended before a worker could be killed mid-evaluation:\n" + output
     assert returncode == 0, output[-3000:]
-    a, b = (json.loads(RunLayout(d).report_json.read_text()) for d in (tmp_path / "local", out))
+    a, b = (json.loads(RunLayout(d).report_json.read_text()) for d in (local, out))
     for key in ("force_rmse_n", "force_rmse_first_half_n", "training_error"):
         assert a[key] == b[key], key
     metrics = sorted(p.relative_to(out) for p in out.glob("eval/*/*/metrics.json"))
-    assert len(metrics) == 5
+    assert len(metrics) == 5 and metrics == sorted(p.relative_to(local) for p in local.glob("eval/*/*/metrics.json"))
     for rel in metrics:
-        ma, mb = (json.loads((d / rel).read_text()) for d in (tmp_path / "local", out))
+        ma, mb = (json.loads((d / rel).read_text()) for d in (local, out))
         assert ma["force_rmse_n"] == mb["force_rmse_n"] and ma["model"] == mb["model"], rel
         assert ma["model"] is None or not os.path.isabs(ma["model"])
     client.wait_for_workers(2, timeout=START_TIMEOUT_S)

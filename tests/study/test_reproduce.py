@@ -119,47 +119,18 @@ def test_the_reproduction_pieces_are_there():
     assert not missing, f"pieces of the reproduction missing: {', '.join(missing)}"
 
 
-TINY = dict(
-    quick=True, dataset1_episodes=2, dataset2_episodes=2, epochs=3, held_out_environments=1, duration=2.0, workers=1
-)
-
-
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    """The tiny reproduction through the command line, uninterrupted; and a copy of its run
-    directory as it stood right after the collection (what a run stopped there leaves
-    behind), taken on the way. Its report as written, before the tests add to the run."""
-    import shutil
+def tiny(tiny_reproduction):
+    """The tiny reproduction (tests/study/conftest.py: built once a session, as the Dask
+    test's reference too) and a copy of its run directory as it stood right after the
+    collection; its report as written, before the tests add to the run (which only this
+    module does)."""
     from types import SimpleNamespace
-
-    from drake_polish.cli import main
-    from drake_polish.study import reproduce as rp
 
     missing = _pieces_missing()
     assert not missing, f"pieces of the reproduction missing: {', '.join(missing)}"
-    root = tmp_path_factory.mktemp("tiny")
-    out, after_collect = root / "tiny", root / "after_collect"
-    config = ReproduceConfig(**TINY)
-    save_config(config, root / "tiny.yaml")
-    stage_train = rp.stage_train
-
-    def copy_then_train(*args, **kwargs):
-        shutil.copytree(out, after_collect)
-        return stage_train(*args, **kwargs)
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(rp, "stage_train", copy_then_train)
-        assert main(["reproduce", "--config", str(root / "tiny.yaml"), "--out", str(out)]) == 0
-    layout = RunLayout(out)
-    return SimpleNamespace(
-        root=root,
-        out=out,
-        after_collect=after_collect,
-        config=config,
-        config_file=root / "tiny.yaml",
-        report=json.loads(layout.report_json.read_text()),
-        report_md=layout.report_md.read_text(),
-    )
+    r = tiny_reproduction
+    return SimpleNamespace(**vars(r), report_md=(r.reference / "report.md").read_text())
 
 
 @pytest.mark.slow
