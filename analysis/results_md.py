@@ -3,9 +3,9 @@
     .venv/bin/python analysis/results_md.py --quick runs/demo --full runs/full \
         --sweep runs/sweep_quick --realistic-full runs/realistic_full --out docs/results.md
 
-With only --scaling, --ilc, --dagger, --gain-search, --loop-pi and/or --curved-passes / --curved /
---curved-ilc (no --quick / --full), those sections are replaced in place in the existing --out
-page (a new one before the DAgger section or at the end), the rest kept as it is.
+With only --scaling, --ilc, --dagger, --gain-search, --loop-pi, --overview and/or --curved-passes /
+--curved / --curved-ilc (no --quick / --full), those sections are replaced in place in the existing
+--out page (a new one before the ILC or DAgger section or at the end), the rest kept as it is.
 
 Every number in the page comes from a run directory (RUN/report.json, written by
 `drake-polish reproduce` or analysis/report.py, and RUN/ablation/NAME/ablation.json, written by
@@ -26,6 +26,7 @@ from drake_polish.fileio import read_json, write_text
 from drake_polish.study.dagger import parameter_cell, parameter_columns
 from drake_polish.study.ilc import ceiling_structure, ceiling_table_lines
 from drake_polish.study.layout import CONTROLLERS, RunLayout
+from drake_polish.study.scaling import closed_loop_lines
 from drake_polish.study.sweep import SWEEP_POINTS
 
 # The reproduction before the fixes of issue 16 (fake first force sample, two samples of
@@ -217,10 +218,20 @@ def scaling_section(study: Path) -> list[str]:
         raise InputError(path, "no scaling.json: run `drake-polish scaling` (or `--table-only`) on it first")
     t = read_json(path)
     archs = list(t["archs"])
+    closed = (t.get("closed_loop") or {}).get("columns") or []
+    open_loop = [a for a in archs if a not in closed]  # the closed-loop columns have no open-loop validation error
+    option = ""
+    if closed:
+        c = t["closed_loop"]
+        option = f" --closed-loop {' '.join(c['methods'])} --closed-loop-environments {c['environments']}"
+        option += f" --closed-loop-archs {' '.join(sorted({col.split('_', 1)[0] for col in closed}))}"
+        settings = {"closed_loop_iterations": c["iterations"], "closed_loop_samples": c["samples"]}
+        settings = ", ".join(f"{k}: {v}" for k, v in settings.items() if v is not None)
+        option += f' --config-set "{{{settings}}}"'
     L = [
         f"{SCALING_HEADER}\n",
         f"`drake-polish scaling --out {study} --episodes {' '.join(map(str, t.get('planned_sizes') or t['sizes']))} "
-        f"--seeds {' '.join(map(str, t['seeds']))}` ({t['dataset']}, the ideal station, {t['epochs']} epochs, "
+        f"--seeds {' '.join(map(str, t['seeds']))}{option}` ({t['dataset']}, the ideal station, {t['epochs']} epochs, "
         "the paper's other settings): one collection, nested training sets (each size holds the smaller), "
         "force RMSE [N] on the same 4 held-out environments, mean [min, max] over the training seeds; "
         "validation error free-running on the held-out training episodes. Figure: [scaling.png](scaling.png) "
@@ -230,21 +241,22 @@ def scaling_section(study: Path) -> list[str]:
         + " | "
         + " | ".join(f"{a}, first half" for a in archs)
         + " | "
-        + " | ".join(f"{a}, validation" for a in archs)
+        + " | ".join(f"{a}, validation" for a in open_loop)
         + " |",
-        "|---|" + "---|" * (3 * len(archs)),
+        "|---|" + "---|" * (2 * len(archs) + len(open_loop)),
     ]
     for n in t["sizes"]:
-        rows = [t["archs"][a][str(n)] for a in archs]
+        rows = {a: t["archs"][a].get(str(n)) or {} for a in archs}
         L.append(
             f"| {n} | "
-            + " | ".join(_spread(r["force_rmse_n"]) for r in rows)
+            + " | ".join(_spread(rows[a].get("force_rmse_n")) for a in archs)
             + " | "
-            + " | ".join(_spread(r["force_rmse_first_half_n"]) for r in rows)
+            + " | ".join(_spread(rows[a].get("force_rmse_first_half_n")) for a in archs)
             + " | "
-            + " | ".join(_spread(r["val_error"]) for r in rows)
+            + " | ".join(_spread(rows[a].get("val_error")) for a in open_loop)
             + " |"
         )
+    L += closed_loop_lines(t)
     later = [n for n in t.get("planned_sizes") or [] if n not in t["sizes"]]
     b = t["baselines"]
     L += [
@@ -425,6 +437,26 @@ def seed_groups(studies: list[Path], tables: list[dict]) -> tuple[dict, dict]:
     return groups, force_pi
 
 
+SEED_COLUMNS = "mean [min, max] | first half | "
+
+
+def _seed_columns(by_seed: dict, seeds: list) -> str:
+    """The seed cells of an overview row: each seed's held-out force RMSE ('-' where it was not
+    run), their mean [min, max] and the first half's mean; by_seed: {seed: {force_rmse_n,
+    force_rmse_first_half_n}}. The header's cells: seed k for each seed, then SEED_COLUMNS."""
+    kept = [r["force_rmse_n"] for r in by_seed.values()]
+    half = [r["force_rmse_first_half_n"] for r in by_seed.values()]
+    return (
+        "".join(f"{_f(by_seed[seed]['force_rmse_n']) if seed in by_seed else '-'} | " for seed in seeds)
+        + f"{_spread(_stats(kept)) if len(kept) > 1 else _f(kept[0])} | {_f(_stats(half)['mean'])} | "
+    )
+
+
+def _search_rollouts(arch_table: dict) -> int:
+    """The closed-loop rollouts a whole search (or DAgger run) used, not just to its kept iteration."""
+    return max(r["rollouts_used"] for r in arch_table["iterations"])
+
+
 def seed_overview(studies: list[Path], tables: list[dict]) -> list[str]:
     """One table over the studies: per method, arch and experiment (run, size, budget) the
     kept iteration's held-out force RMSE on each training seed, their mean [min, max], the
@@ -438,23 +470,110 @@ def seed_overview(studies: list[Path], tables: list[dict]) -> list[str]:
         "rollouts: a whole search's, mean over seeds; force PI: the direct force PI on the same environments):\n",
         "| method | arch | run, episodes, samples x iterations | "
         + "".join(f"seed {seed} | " for seed in seeds)
-        + "mean [min, max] | first half | iteration 0 | rollouts | force PI |",
+        + SEED_COLUMNS
+        + "iteration 0 | rollouts | force PI |",
         "|---|---|---|" + "---|" * len(seeds) + "---|---|---|---|---|",
     ]
     for settings, by_arch in groups.items():
         method, run, _, episodes, _, samples, iterations = settings
         for arch, rows in sorted(by_arch.items()):
-            kept = [a["force_rmse_n"] for a in rows.values()]
-            half = [a["force_rmse_first_half_n"] for a in rows.values()]
             first = [a["iterations"][0]["held_out_force_rmse_n"] for a in rows.values()]
-            used = [max(r["rollouts_used"] for r in a["iterations"]) for a in rows.values()]  # the whole search's
+            used = [_search_rollouts(a) for a in rows.values()]
             L.append(
                 f"| {LABELS[method]} | {arch} | runs/{run}, {episodes or 'all'}, {samples} x {iterations} | "
-                + "".join(f"{_f(rows[seed]['force_rmse_n']) if seed in rows else '-'} | " for seed in seeds)
-                + f"{_spread(_stats(kept)) if len(kept) > 1 else _f(kept[0])} | {_f(_stats(half)['mean'])} | "
-                f"{_f(_stats(first)['mean'])} ({_iteration_0(method)}) | {sum(used) / len(used):.0f} | "
+                + _seed_columns(rows, seeds)
+                + f"{_f(_stats(first)['mean'])} ({_iteration_0(method)}) | {sum(used) / len(used):.0f} | "
                 f"{_f(force_pi[settings])} |"
             )
+    return L + [""]
+
+
+OVERVIEW_HEADER = "## Learning in the loop: overview"
+
+
+def _closed_loop_table(study: Path) -> dict:
+    """A closed-loop study's table: a gain search's (gain_search.json) or DAgger's (dagger.json)."""
+    for name in ("gain_search.json", "dagger.json"):
+        if (study / name).is_file():
+            return read_json(study / name)
+    raise InputError(study, "no gain_search.json or dagger.json: run `drake-polish gain-search` or `dagger` on it")
+
+
+def _overview_method(t: dict) -> tuple[str, str]:
+    """(the method's label, its budget) of a gain search's or DAgger's table."""
+    c = t["config"]
+    if "search" in c:
+        return LABELS[_method(t)], f"{c['search']['samples']} x {c['search']['iterations']}"
+    return f"DAgger, {c['labels']} labels", f"{c['iterations']} iterations"
+
+
+def overview_section(studies: list[Path]) -> list[str]:
+    """One table over every closed-loop study (gain searches and DAgger): per experiment (run,
+    episodes, epochs), arch and method the kept iteration's held-out force RMSE per training
+    seed, their mean [min, max], the first half's mean, the rollouts a study used and the
+    force PI; first, per experiment and arch, the paper's method itself (the studies' iteration
+    0 where it is the paper's training: every method but the integrator alone and the static
+    map), the same models on the same environments. Experiments by run in the order the studies
+    come, then by size."""
+    experiments: dict = {}  # (run, dataset, episodes, epochs) -> {(label, budget): {arch: {seed: row}}}
+    force_pi: dict = {}
+    for study in studies:
+        t = _closed_loop_table(study)
+        c = t["config"]
+        key = (t["run"], c["dataset"], c.get("episodes") or 0, c.get("epochs") or 0)
+        force_pi.setdefault(key, (t.get("baselines") or {}).get("force_pi", {}).get("force_rmse_n"))
+        label, budget = _overview_method(t)
+        paper = "search" not in c or _iteration_0(_method(t)) == "paper's training"
+        for arch, a in t["archs"].items():
+            kept = a["iterations"][a["kept"]]
+            row = {
+                "force_rmse_n": kept["held_out_force_rmse_n"],
+                "force_rmse_first_half_n": kept["held_out_force_rmse_first_half_n"],
+                "rollouts": _search_rollouts(a),
+            }
+            rows = experiments.setdefault(key, {}).setdefault((label, budget), {}).setdefault(arch, {})
+            if c["seed"] in rows:
+                raise InputError(study, f"{label} {arch} with training seed {c['seed']} twice: give one of the two")
+            rows[c["seed"]] = row
+            if paper:
+                first = a["iterations"][0]
+                own = {"force_rmse_n": first["held_out_force_rmse_n"], "rollouts": 0}
+                own["force_rmse_first_half_n"] = first["held_out_force_rmse_first_half_n"]
+                experiments[key].setdefault(("the paper's method", "open-loop"), {}).setdefault(arch, {}).setdefault(
+                    c["seed"], own
+                )
+    seeds = sorted({k for e in experiments.values() for m in e.values() for a in m.values() for k in a})
+    L = [
+        f"{OVERVIEW_HEADER}\n",
+        "Every closed-loop study of the sections below in one table: held-out force RMSE [N] of the kept "
+        "iteration per training seed, their mean [min, max], the first half's mean over seeds, the "
+        "closed-loop rollouts a study used (mean over seeds) and the direct force PI on the same held-out "
+        "environments; runs/scaling is the ideal station, runs/realistic_full the realistic one; 8 episodes "
+        "are the quick size, 24 the full one. The paper's method is the studies' own starting point (their "
+        "iteration 0: the paper's training on the same environments). The ILC ceiling, per environment: "
+        "[below](#learning-in-the-loop-the-ilc-ceiling).\n",
+        "| run, episodes | arch | method | budget | "
+        + "".join(f"seed {k} | " for k in seeds)
+        + SEED_COLUMNS
+        + "rollouts | force PI |",
+        "|---|---|---|---|" + "---|" * len(seeds) + "---|---|---|---|",
+    ]
+    runs = list(dict.fromkeys(k[0] for k in experiments))  # the runs in the order given: ideal, then realistic
+    for key in sorted(experiments, key=lambda k: (runs.index(k[0]), k[2], k[3])):
+        run, _, episodes, epochs = key
+        methods = experiments[key]
+        order = sorted(methods, key=lambda m: (m[0] != "the paper's method", m))
+        for arch in sorted({a for m in methods.values() for a in m}):
+            for method in order:
+                rows = methods[method].get(arch)
+                if not rows:
+                    continue
+                L.append(
+                    f"| runs/{run}, {episodes or 'all'}{f', {epochs} epochs' if epochs else ''} | {arch} | "
+                    f"{method[0]} | {method[1]} | "
+                    + _seed_columns(rows, seeds)
+                    + f"{sum(r['rollouts'] for r in rows.values()) / len(rows):.0f} | {_f(force_pi[key])} |"
+                )
     return L + [""]
 
 
@@ -533,6 +652,7 @@ def page(
     curved_passes: Path | None = None,
     curved: Path | None = None,
     curved_ilc: Path | None = None,
+    overview: tuple = (),
 ) -> str:
     reports = {name: _read_report(run) for name, run in runs.items()}
     cmd = " ".join(f"--{name} {run}" for name, run in runs.items()) + (f" --sweep {sweep}" if sweep else "")
@@ -545,6 +665,7 @@ def page(
     cmd += f" --curved-passes {curved_passes}" if curved_passes else ""
     cmd += f" --curved {curved}" if curved else ""
     cmd += f" --curved-ilc {curved_ilc}" if curved_ilc else ""
+    cmd += (" --overview " + " ".join(str(d) for d in overview)) if overview else ""
     L = [
         "# Measured results\n",
         f"Generated by `python analysis/results_md.py {cmd} --out docs/results.md` from the runs' "
@@ -579,6 +700,8 @@ def page(
         L += sweep_section(sweep, realistic_full)
     if scaling is not None:
         L += scaling_section(scaling)
+    if overview:
+        L += overview_section(list(overview))
     if ilc:
         L += ilc_section(list(ilc))
     if dagger:
@@ -609,6 +732,13 @@ def main(argv=None) -> int:
     p.add_argument(
         "--loop-pi", type=Path, nargs="+", default=(), help="drake-polish gain-search --integral directories (seeds)"
     )
+    p.add_argument(
+        "--overview",
+        type=Path,
+        nargs="+",
+        default=(),
+        help="every closed-loop study (gain-search and dagger directories): one table before the ILC ceiling",
+    )
     p.add_argument("--curved-passes", type=Path, default=None, help="experiments/curved_passes.py's passes.json")
     p.add_argument("--curved", type=Path, default=None, help="the quick reproduction on curved_convex.yaml")
     p.add_argument("--curved-ilc", type=Path, default=None, help="`drake-polish ilc --run` on it: the OUT directory")
@@ -616,7 +746,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     runs = {k: v for k, v in (("quick", args.quick), ("full", args.full)) if v is not None}
     curved = (args.curved_passes, args.curved, args.curved_ilc)
-    if not runs and (any(curved) or args.scaling or args.ilc or args.dagger or args.gain_search or args.loop_pi):
+    alone = (args.scaling, args.ilc, args.dagger, args.gain_search, args.loop_pi, args.overview)
+    if not runs and (any(curved) or any(alone)):
         # Those sections alone, in place in an existing page (the other runs' kept as they are).
         if not args.out.is_file():
             raise InputError(args.out, "no page to update: give --quick/--full to write one")
@@ -625,6 +756,8 @@ def main(argv=None) -> int:
             text = replace_section(text, SCALING_HEADER, scaling_section(args.scaling))
         if args.ilc:
             text = replace_section(text, ILC_HEADER, ilc_section(list(args.ilc)), before=DAGGER_HEADER)
+        if args.overview:
+            text = replace_section(text, OVERVIEW_HEADER, overview_section(list(args.overview)), before=ILC_HEADER)
         if args.dagger:
             text = replace_section(text, DAGGER_HEADER, closed_loop_section(list(args.dagger)))
         if args.gain_search:
@@ -639,7 +772,7 @@ def main(argv=None) -> int:
     if not runs:
         raise InputError(
             "--quick/--full",
-            "give at least one run directory (or only --scaling, --ilc, --dagger, --gain-search, --loop-pi, "
+            "give at least one run directory (or only --scaling, --ilc, --dagger, --gain-search, --loop-pi, --overview, "
             "--curved-passes, --curved, --curved-ilc)",
         )
     write_text(
@@ -654,6 +787,7 @@ def main(argv=None) -> int:
             tuple(args.gain_search),
             tuple(args.loop_pi),
             *curved,
+            tuple(args.overview),
         ),
     )
     print(args.out)

@@ -180,3 +180,87 @@ def test_the_ilc_section_goes_before_dagger_s_and_names_the_structure(tmp_path):
     assert again.count("ILC ceiling") == 1 and "0.114" not in again and again.endswith(dagger)
     r = _run("--ilc", tmp_path / "nothing", "--out", page)
     assert r.returncode == 2 and "ilc_ceiling.json" in r.stderr
+
+
+def _spread(v):
+    return {"mean": v, "min": v, "max": v}
+
+
+def test_the_scaling_section_with_a_closed_loop_column(tmp_path):
+    """A closed-loop column: its cells (a '-' where its searches are still to finish), no
+    validation column of its own, the command with its options."""
+    open_row = {m: _spread(1.5) for m in ("force_rmse_n", "force_rmse_first_half_n", "train_error", "val_error")}
+    closed_row = {"force_rmse_n": _spread(0.4), "force_rmse_first_half_n": _spread(0.5), "rollouts_used": _spread(120)}
+    table = {
+        "dataset": "dataset1",
+        "sizes": [6, 19],
+        "planned_sizes": [6, 19],
+        "seeds": [0],
+        "epochs": 300,
+        "environments": ["env_00"],
+        "archs": {"linear": {"6": open_row, "19": open_row}, "linear_pi2_fi": {"6": closed_row}},
+        "baselines": {c: {"force_rmse_n": 1.0, "force_rmse_first_half_n": 1.1} for c in ("none", "force_pi")},
+        "closed_loop": {
+            "methods": ["pi2_fi"],
+            "columns": ["linear_pi2_fi"],
+            "iterations": 3,
+            "samples": None,
+            "environments": 6,
+        },
+    }
+    study = tmp_path / "scaling"
+    study.mkdir()
+    (study / "scaling.json").write_text(json.dumps(table))
+    page = tmp_path / "results.md"
+    page.write_text("# Measured results\n")
+    r = _run("--scaling", study, "--out", page)
+    assert r.returncode == 0, r.stderr
+    text = page.read_text()
+    assert "--closed-loop pi2_fi --closed-loop-environments 6 --closed-loop-archs linear" in text
+    assert (
+        "| episodes | linear | linear_pi2_fi | linear, first half | linear_pi2_fi, first half | linear, validation |"
+        in text
+    )
+    assert (
+        "| 6 | 1.50 [1.50, 1.50] | 0.40 [0.40, 0.40] | 1.50 [1.50, 1.50] | 0.50 [0.50, 0.50] | 1.50 [1.50, 1.50] |"
+        in text
+    )
+    assert "| 19 | 1.50 [1.50, 1.50] | - | 1.50 [1.50, 1.50] | - | 1.50 [1.50, 1.50] |" in text
+    assert "a search still to finish (linear_pi2_fi)" in text
+
+
+def test_the_overview_of_every_closed_loop_study(tmp_path):
+    """Gain searches and DAgger in one table: the paper's method from their iteration 0 (not
+    from the static map's, which starts elsewhere), the seeds as columns, one experiment per
+    run and size; a method's seed given twice is refused by name."""
+    dirs = [_study(tmp_path / f"gains_s{seed}", _gain_table(seed, rmse)) for seed, rmse in ((0, 0.4), (1, 0.6))]
+    static = _gain_table(0, 0.2)
+    static["method"] = "pi2_np"
+    static["config"]["search"]["samples"] = 8
+    static["archs"]["linear"]["iterations"][0]["held_out_force_rmse_n"] = 1.3  # the static map's start
+    dirs.append(_study(tmp_path / "np_s0", static))
+    dagger = _gain_table(0, 1.2)
+    dagger["config"] = {"labels": "ilc", "iterations": 3, "dataset": "dataset1", "episodes": 19, "seed": 0}
+    dagger["baselines"]["force_pi"] = {"force_rmse_n": 0.11}
+    (tmp_path / "dagger_19").mkdir()
+    (tmp_path / "dagger_19" / "dagger.json").write_text(json.dumps(dagger))
+    dirs.append(tmp_path / "dagger_19")
+    page = tmp_path / "results.md"
+    page.write_text("# Measured results\n\n## Learning in the loop: the ILC ceiling\n\nkept\n")
+    r = _run("--overview", *dirs, "--out", page)
+    assert r.returncode == 0, r.stderr
+    text = page.read_text()
+    assert text.index("## Learning in the loop: overview") < text.index("## Learning in the loop: the ILC ceiling")
+    rows = [line for line in text.splitlines() if line.startswith("| runs/")]
+    assert rows == [
+        "| runs/scaling, 8 | linear | the paper's method | open-loop | 1.50 | 1.50 | 1.50 [1.50, 1.50] | 1.60 | 0 | - |",
+        "| runs/scaling, 8 | linear | loop gain | 6 x 1 | 0.40 | 0.60 | 0.50 [0.40, 0.60] | 0.50 | 40 | - |",
+        "| runs/scaling, 8 | linear | normal-force PI, static map | 8 x 1 | 0.20 | - | 0.20 | 0.50 | 40 | - |",
+        "| runs/scaling, 19 | linear | the paper's method | open-loop | 1.50 | - | 1.50 | 1.60 | 0 | 0.11 |",
+        "| runs/scaling, 19 | linear | DAgger, ilc labels | 3 iterations | 1.20 | - | 1.20 | 0.50 | 40 | 0.11 |",
+    ]
+    again = _study(tmp_path / "gains_s0_again", _gain_table(0, 0.4))
+    r = _run("--overview", dirs[0], again, "--out", page)
+    assert r.returncode == 2 and "gains_s0_again" in r.stderr and "training seed 0 twice" in r.stderr
+    r = _run("--overview", tmp_path / "nothing", "--out", page)
+    assert r.returncode == 2 and "dagger.json" in r.stderr
