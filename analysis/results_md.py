@@ -437,7 +437,14 @@ def seed_groups(studies: list[Path], tables: list[dict]) -> tuple[dict, dict]:
     return groups, force_pi
 
 
-SEED_COLUMNS = "mean [min, max] | first half | "
+SEED_COLUMNS = ["mean [min, max]", "first half"]  # after the seeds, in every seed table
+
+
+def _seed_header(lead: list[str], seeds: list, tail: list[str]) -> list[str]:
+    """A seed table's header and rule: the lead columns, seed k for each seed, SEED_COLUMNS,
+    the tail columns (the cells of a row: _seed_columns between the lead and the tail)."""
+    cells = [*lead, *(f"seed {k}" for k in seeds), *SEED_COLUMNS, *tail]
+    return ["| " + " | ".join(cells) + " |", "|" + "---|" * len(cells)]
 
 
 def _seed_columns(by_seed: dict, seeds: list) -> str:
@@ -468,11 +475,9 @@ def seed_overview(studies: list[Path], tables: list[dict]) -> list[str]:
         "Over the studies below, held-out force RMSE [N] of the kept iteration per training seed "
         "(first half: mean over seeds; iteration 0: the method's starting point, mean over seeds; "
         "rollouts: a whole search's, mean over seeds; force PI: the direct force PI on the same environments):\n",
-        "| method | arch | run, episodes, samples x iterations | "
-        + "".join(f"seed {seed} | " for seed in seeds)
-        + SEED_COLUMNS
-        + "iteration 0 | rollouts | force PI |",
-        "|---|---|---|" + "---|" * len(seeds) + "---|---|---|---|---|",
+        *_seed_header(
+            ["method", "arch", "run, episodes, samples x iterations"], seeds, ["iteration 0", "rollouts", "force PI"]
+        ),
     ]
     for settings, by_arch in groups.items():
         method, run, _, episodes, _, samples, iterations = settings
@@ -552,11 +557,7 @@ def overview_section(studies: list[Path]) -> list[str]:
         "are the quick size, 24 the full one. The paper's method is the studies' own starting point (their "
         "iteration 0: the paper's training on the same environments). The ILC ceiling, per environment: "
         "[below](#learning-in-the-loop-the-ilc-ceiling).\n",
-        "| run, episodes | arch | method | budget | "
-        + "".join(f"seed {k} | " for k in seeds)
-        + SEED_COLUMNS
-        + "rollouts | force PI |",
-        "|---|---|---|---|" + "---|" * len(seeds) + "---|---|---|---|",
+        *_seed_header(["run, episodes", "arch", "method", "budget"], seeds, ["rollouts", "force PI"]),
     ]
     runs = list(dict.fromkeys(k[0] for k in experiments))  # the runs in the order given: ideal, then realistic
     for key in sorted(experiments, key=lambda k: (runs.index(k[0]), k[2], k[3])):
