@@ -26,9 +26,9 @@ demo: $(STAMP)
 
 # pytest-xdist: one test process per core, each test module whole on one of them (its
 # module fixtures are built once), the longest modules first (tests/conftest.py); the suite
-# is mostly single-threaded closed-loop passes.
+# is mostly single-threaded closed-loop passes; the 25 slowest tests are listed at the end.
 test: $(STAMP)
-	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
+	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder --durations=25
 
 # The fast subset: everything but the closed-loop and pipeline tests (marked slow).
 fast: $(STAMP)
