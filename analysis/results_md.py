@@ -224,7 +224,7 @@ def scaling_section(study: Path) -> list[str]:
     if closed:
         c = t["closed_loop"]
         option = f" --closed-loop {' '.join(c['methods'])} --closed-loop-environments {c['environments']}"
-        option += f" --closed-loop-archs {' '.join(sorted({col.split('_', 1)[0] for col in closed}))}"
+        option += f" --closed-loop-archs {' '.join(c['archs'])}"
         settings = {"closed_loop_iterations": c["iterations"], "closed_loop_samples": c["samples"]}
         settings = ", ".join(f"{k}: {v}" for k, v in settings.items() if v is not None)
         option += f' --config-set "{{{settings}}}"'
@@ -414,6 +414,12 @@ def _settings(table: dict) -> tuple:
     )
 
 
+def _force_pi(table: dict) -> float | None:
+    """The direct force PI's held-out force RMSE on a closed-loop study's environments (None:
+    the study ran no baselines)."""
+    return (table.get("baselines") or {}).get("force_pi", {}).get("force_rmse_n")
+
+
 def seed_groups(studies: list[Path], tables: list[dict]) -> tuple[dict, dict]:
     """({settings: {arch: {seed: arch's table}}}, {settings: the force PI's held-out force RMSE
     or None}): the studies of one experiment by arch and training seed (an arch may have been
@@ -424,7 +430,7 @@ def seed_groups(studies: list[Path], tables: list[dict]) -> tuple[dict, dict]:
     force_pi: dict = {}
     where: dict = {}
     for study, t in zip(studies, tables):
-        force_pi[_settings(t)] = (t.get("baselines") or {}).get("force_pi", {}).get("force_rmse_n")
+        force_pi[_settings(t)] = _force_pi(t)
         for arch, row in t["archs"].items():
             key = (_settings(t), arch, t["config"]["seed"])
             if key in where:
@@ -526,7 +532,7 @@ def overview_section(studies: list[Path]) -> list[str]:
         t = _closed_loop_table(study)
         c = t["config"]
         key = (t["run"], c["dataset"], c.get("episodes") or 0, c.get("epochs") or 0)
-        force_pi.setdefault(key, (t.get("baselines") or {}).get("force_pi", {}).get("force_rmse_n"))
+        force_pi.setdefault(key, _force_pi(t))
         label, budget = _overview_method(t)
         paper = "search" not in c or _iteration_0(_method(t)) == "paper's training"
         for arch, a in t["archs"].items():

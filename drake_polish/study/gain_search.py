@@ -316,6 +316,12 @@ def run_gain_search(run, out, config: GainStudyConfig, backend: Backend, log=pri
     return table
 
 
+def method_archs(search: GainSearchConfig, archs) -> list[str]:
+    """The archs a search of these settings runs on: a static map's is linear only (the static
+    map is a linear map; GainStudyConfig.validate refuses others)."""
+    return ["linear"] if search.static_map else list(archs)
+
+
 def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, method: str = "pi2_gain") -> bool:
     """`reproduce --closed-loop pi2_gain | pi2_pi | pi2_io | pi2_fi | pi2_i | pi2_np`: the search on the run's closed_loop_dataset
     (all its episodes, the run's epochs and seed, closed_loop_iterations PI2 iterations of
@@ -330,7 +336,7 @@ def run_in_reproduction(config, layout: RunLayout, backend: Backend, log=print, 
         dataset=config.closed_loop_dataset,
         seed=config.seed,
         epochs=config.epochs,
-        archs=["linear"] if search.static_map else list(ARCHS),  # the static map is a linear map
+        archs=method_archs(search, ARCHS),
     )
     had = (out / "gain_search.json").is_file()
     table = run_gain_search(layout.root, out, gc, backend, log)

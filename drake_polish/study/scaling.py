@@ -50,7 +50,7 @@ from drake_polish.feedback.gain_search import METHODS as GAIN_SEARCH_METHODS
 from drake_polish.feedback.gain_search import GainSearchConfig
 from drake_polish.fileio import read_json, write_json, write_text
 from drake_polish.study import collect
-from drake_polish.study.gain_search import GainStudyConfig, run_gain_search
+from drake_polish.study.gain_search import GainStudyConfig, method_archs, run_gain_search
 from drake_polish.study.jobs import EvalJob, TrainJob, evaluate_one, paper_training_config, train_one
 from drake_polish.study.layout import ARCHS, DATASETS, ReproduceConfig, RunLayout, dataset_config, held_out_environments
 from drake_polish.study.report_figures import pyplot, save_figure
@@ -114,11 +114,11 @@ def validate_scaling(config: ScalingConfig) -> None:
 
 def closed_loop_columns(config: ScalingConfig) -> list[tuple[str, str]]:
     """(method, arch) of every closed-loop column, the methods in the study's order (a static
-    map's method is linear only: the map is a linear map)."""
+    map's method is linear only: study.gain_search.method_archs)."""
     return [
         (m, a)
         for m in config.base.closed_loop
-        for a in (["linear"] if GAIN_SEARCH_METHODS[m].get("static_map") else config.closed_loop_archs)
+        for a in method_archs(GainSearchConfig.for_method(m), config.closed_loop_archs)
     ]
 
 
@@ -399,6 +399,7 @@ def scaling_table(config: ScalingConfig, out: Path, envs: list) -> dict:
         "closed_loop": {
             "methods": list(config.base.closed_loop),
             "columns": [f"{a}_{m}" for m, a in closed_loop_columns(config)],
+            "archs": list(config.closed_loop_archs),  # --closed-loop-archs (a static map's column is linear)
             "iterations": config.base.closed_loop_iterations,
             "samples": config.base.closed_loop_samples,
             "environments": int(config.closed_loop_environments),

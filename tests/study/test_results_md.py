@@ -203,6 +203,7 @@ def test_the_scaling_section_with_a_closed_loop_column(tmp_path):
         "closed_loop": {
             "methods": ["pi2_fi"],
             "columns": ["linear_pi2_fi"],
+            "archs": ["linear"],
             "iterations": 3,
             "samples": None,
             "environments": 6,
@@ -227,6 +228,13 @@ def test_the_scaling_section_with_a_closed_loop_column(tmp_path):
     )
     assert "| 19 | 1.50 [1.50, 1.50] | - | 1.50 [1.50, 1.50] | - | 1.50 [1.50, 1.50] |" in text
     assert "a search still to finish (linear_pi2_fi)" in text
+    # the command names the study's --closed-loop-archs, not the columns' archs: a static map's
+    # column is linear whatever they are
+    table["closed_loop"].update(methods=["pi2_np"], columns=["linear_pi2_np"], archs=["pmnn", "pmdrnn"])
+    table["archs"]["linear_pi2_np"] = table["archs"].pop("linear_pi2_fi")
+    (study / "scaling.json").write_text(json.dumps(table))
+    assert _run("--scaling", study, "--out", page).returncode == 0
+    assert "--closed-loop pi2_np --closed-loop-environments 6 --closed-loop-archs pmnn pmdrnn" in page.read_text()
 
 
 def test_the_overview_of_every_closed_loop_study(tmp_path):

@@ -53,6 +53,7 @@ def test_tiny_scaling_study(tmp_path, capsys):
     table = json.loads((out / "scaling.json").read_text())
     column = table["archs"]["linear_pi2_fi"]
     assert set(column) == {"2", "3"} and table["closed_loop"]["columns"] == ["linear_pi2_fi"]
+    assert table["closed_loop"]["archs"] == ["linear"]
     search = json.loads((out / "n003" / "seed_0" / "pi2_fi" / "gain_search.json").read_text())
     assert search["config"]["episodes"] == 3 and search["config"]["rollout_environments"] == 1
     assert len(search["environments"]["train"]) == len(search["environments"]["val"]) == 1
