@@ -97,9 +97,12 @@ def log(q, shortest: bool = True):
     out = v * factor[..., None]
     if np.any(tiny):
         # Near a rotation by 2 pi (w ~ -1, shortest=False) half / n overflows for a subnormal
-        # n (pi / 4e-313): there the unit axis v / n first, then the angle. Only there.
+        # n (pi / 4e-313): there the unit axis first, then the angle. Only there. The axis
+        # from v scaled by 2**600 (exact): a subnormal n holds ~11 digits, and v / n was a
+        # unit vector only to ~1e-11, which exp(log(q)) showed at pi (1.2e-12 from q).
+        scaled = v * 2.0**600
         with np.errstate(invalid="ignore", divide="ignore"):
-            axis = v / np.where(n > 0.0, n, 1.0)[..., None]
+            axis = scaled / np.where(n > 0.0, np.linalg.norm(scaled, axis=-1), 1.0)[..., None]
         out = np.where((tiny & (n > 0.0))[..., None], axis * half[..., None], out)
     return out
 
