@@ -314,6 +314,14 @@ def table_so_far(out) -> dict:
     return write_table(config, out, envs, sizes)
 
 
+def _take_closed_loop_settings(to: ScalingConfig, source: ScalingConfig) -> None:
+    """The closed-loop columns' settings of `source` in `to` (all but the methods)."""
+    to.base.closed_loop_iterations = source.base.closed_loop_iterations
+    to.base.closed_loop_samples = source.base.closed_loop_samples
+    to.closed_loop_archs = list(source.closed_loop_archs)
+    to.closed_loop_environments = source.closed_loop_environments
+
+
 def _check_same_study(out: Path, config: ScalingConfig) -> None:
     """Refuses a directory of other settings. Closed-loop methods may be added (they extend a
     finished study; those recorded stay: `config.base.closed_loop` becomes the union) and
@@ -326,13 +334,9 @@ def _check_same_study(out: Path, config: ScalingConfig) -> None:
     before.base.workers = config.base.workers
     b, c = before.base, config.base
     if not c.closed_loop:
-        c.closed_loop_iterations, c.closed_loop_samples = b.closed_loop_iterations, b.closed_loop_samples
-        config.closed_loop_archs = before.closed_loop_archs
-        config.closed_loop_environments = before.closed_loop_environments
+        _take_closed_loop_settings(config, before)
     elif not b.closed_loop:
-        b.closed_loop_iterations, b.closed_loop_samples = c.closed_loop_iterations, c.closed_loop_samples
-        before.closed_loop_archs = config.closed_loop_archs
-        before.closed_loop_environments = config.closed_loop_environments
+        _take_closed_loop_settings(before, config)
     b.closed_loop_iterations = max(b.closed_loop_iterations, c.closed_loop_iterations)
     c.closed_loop = list(b.closed_loop) + [m for m in c.closed_loop if m not in b.closed_loop]
     b.closed_loop = c.closed_loop
