@@ -11,10 +11,30 @@ from types import SimpleNamespace
 
 import pytest
 
-TINY = dict(quick=True, dataset1_episodes=3, dataset2_episodes=2, epochs=3, held_out_environments=1, duration=2.0)
+# The tiny runs' approach: 4 mm above the start pose (still above the datasets' highest plate,
+# +2 mm) at 10 mm/s, 0.9 s with the settle instead of the scenario's 2.5 s. Every pass of a
+# new environment in a process simulates its approach, which at the default cost more than
+# the tests' 1 s passes themselves.
+TINY_APPROACH = "{approach: {clearance: 0.004, speed: 0.01}}"
+TINY = dict(
+    quick=True,
+    dataset1_episodes=3,
+    dataset2_episodes=2,
+    epochs=3,
+    held_out_environments=1,
+    duration=1.0,
+    scenario_overrides=[TINY_APPROACH],
+)
 # The tiny reproduction's settings: 2 episodes per dataset, a few epochs, short passes.
 TINY_REPRODUCTION = dict(
-    quick=True, dataset1_episodes=2, dataset2_episodes=2, epochs=3, held_out_environments=1, duration=2.0, workers=1
+    quick=True,
+    dataset1_episodes=2,
+    dataset2_episodes=2,
+    epochs=3,
+    held_out_environments=1,
+    duration=1.0,
+    scenario_overrides=[TINY_APPROACH],
+    workers=1,
 )
 
 

@@ -3,7 +3,7 @@
 teardown), driven as a user drives it, with one worker process killed (SIGKILL) mid-run each
 time (Dask reruns the lost task on a worker; the nanny restarts the killed one):
 
-- `drake-polish collect --scheduler tcp://127.0.0.1:PORT`, four short real episodes (a 2 s
+- `drake-polish collect --scheduler tcp://127.0.0.1:PORT`, four short real episodes (a 1 s
   skill, 0.5 s of it per episode): the local pool's episodes bit for bit, every episode whole,
   no temporary left, and a rerun finds all four finished;
 - `drake-polish reproduce --scheduler ...`, the tiny reproduction (its collection, trainings
@@ -37,7 +37,9 @@ distributed = pytest.importorskip("distributed")
 pytestmark = pytest.mark.slow  # a cluster, a demonstration and eight short closed-loop episodes
 
 BIN = Path(sys.executable).parent
+# 0.5 s of the skill an episode, after a 0.9 s approach (tests/study/conftest.py's TINY_APPROACH)
 EPISODES = ["--dataset", "1", "--episodes", "4", "--nominal-episodes", "1", "--seed", "0", "--duration", "0.5"]
+EPISODES += ["--set", "{approach: {clearance: 0.004, speed: 0.01}}"]
 START_TIMEOUT_S = 90
 RUN_TIMEOUT_S = 400
 
@@ -131,7 +133,7 @@ def cluster(tmp_path_factory):
 @pytest.fixture(scope="module")
 def skill(tmp_path_factory):
     out = tmp_path_factory.mktemp("skill")
-    assert main(["demonstrate", "--duration", "2", "--out", str(out), "--no-progress"]) == 0
+    assert main(["demonstrate", "--duration", "1", "--out", str(out), "--no-progress"]) == 0
     return out
 
 

@@ -12,7 +12,11 @@ from drake_polish.cli import main
 
 pytestmark = pytest.mark.slow  # a collection, trainings and closed-loop passes
 
-TINY = "{dataset1_episodes: 2, epochs: 2, held_out_environments: 1, duration: 2.0}"
+# the tiny runs' sizes and approach (conftest.py's TINY_APPROACH)
+TINY = (
+    "{dataset1_episodes: 2, epochs: 2, held_out_environments: 1, duration: 1.0,"
+    ' scenario_overrides: ["{approach: {clearance: 0.004, speed: 0.01}}"]}'
+)
 
 
 def test_tiny_scaling_study(tmp_path, capsys):

@@ -68,7 +68,7 @@ def test_tiny_sweep_point_end_to_end(tmp_path):
     run's own models as seed 0, the table and the figure."""
     from drake_polish.study.sweep import run_sweep
 
-    tiny = "{dataset1_episodes: 2, dataset2_episodes: 2, epochs: 3, held_out_environments: 1, duration: 2.0}"
+    tiny = "{dataset1_episodes: 2, dataset2_episodes: 2, epochs: 3, held_out_environments: 1, duration: 1.0}"
     config = SweepConfig(points=["all"], seeds=[0, 1], workers=1, config_set=[tiny])
     table = run_sweep(config, tmp_path, log=lambda msg: None)
     run = RunLayout(tmp_path / "all")
