@@ -102,7 +102,8 @@ def point_config(point: SweepPoint, config: SweepConfig) -> ReproduceConfig:
     for data in config.config_set:
         c = load_config(data=data, defaults=c)
     c.scenario = packaged_scenario_url(point.scenario)
-    c.scenario_overrides = list(point.overrides)
+    # the point's overrides, then config_set's own (e.g. a test's shorter approach)
+    c.scenario_overrides = list(point.overrides) + list(c.scenario_overrides)
     c.workers = config.workers
     return c
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, package_path, scenario_to_yaml
-from drake_polish.study.layout import CONTROLLERS, RunLayout
+from drake_polish.study.layout import CONTROLLERS, RunLayout, load_config
 from drake_polish.study.sweep import DEFAULT_POINTS, LEARNED, SWEEP_POINTS, SweepConfig, point_config
 
 
@@ -69,10 +69,14 @@ def test_tiny_sweep_point_end_to_end(tmp_path):
     from drake_polish.study.sweep import run_sweep
 
     tiny = "{dataset1_episodes: 2, dataset2_episodes: 2, epochs: 3, held_out_environments: 1, duration: 1.0}"
-    config = SweepConfig(points=["all"], seeds=[0, 1], workers=1, config_set=[tiny])
+    approach = '{scenario_overrides: ["{approach: {clearance: 0.004, speed: 0.01}}"]}'  # conftest's TINY_APPROACH
+    config = SweepConfig(points=["all"], seeds=[0, 1], workers=1, config_set=[tiny, approach])
     table = run_sweep(config, tmp_path, log=lambda msg: None)
     run = RunLayout(tmp_path / "all")
     assert json.loads(run.report_json.read_text())["force_rmse_n"].keys() == set(CONTROLLERS)
+    # config_set's scenario overrides come after the point's own
+    stored = load_config(run.config).scenario_overrides
+    assert stored == [*SWEEP_POINTS["all"].overrides, "{approach: {clearance: 0.004, speed: 0.01}}"]
     row = table["all"]
     assert set(CONTROLLERS) <= set(row)
     for c in CONTROLLERS:
