@@ -25,17 +25,8 @@ TINY = dict(
     duration=1.0,
     scenario_overrides=[TINY_APPROACH],
 )
-# The tiny reproduction's settings: 2 episodes per dataset, a few epochs, short passes.
-TINY_REPRODUCTION = dict(
-    quick=True,
-    dataset1_episodes=2,
-    dataset2_episodes=2,
-    epochs=3,
-    held_out_environments=1,
-    duration=1.0,
-    scenario_overrides=[TINY_APPROACH],
-    workers=1,
-)
+# The tiny reproduction's settings: the tiny run's with 2 episodes per dataset, serial.
+TINY_REPRODUCTION = dict(TINY, dataset1_episodes=2, workers=1)
 
 
 def _shared(tmp_path_factory, name: str, build):
