@@ -4,7 +4,23 @@
 (--no-loadscope-reorder: xdist would otherwise order them by their number of tests, which
 puts the few-test pipeline modules, the longest, last, and leaves one core idle through the
 tail). With the longest first, the short modules fill in at the end. The list holds the
-modules of more than ~40 s (`pytest --durations=0`); the rest keep their order."""
+modules of more than ~40 s (`pytest --durations=0`); the rest keep their order.
+
+Also the short runs' approach (the `tiny_approach` fixture), shared by every directory's tests."""
+
+import pytest
+
+# 4 mm above the skill's start pose (still above the datasets' highest plate, +2 mm) at 10 mm/s:
+# 0.9 s with the settle instead of the scenario's 2.5 s. Every new environment in a process
+# simulates its approach, which at the default cost more than the short tests' passes.
+TINY_APPROACH = "{approach: {clearance: 0.004, speed: 0.01}}"
+
+
+@pytest.fixture(scope="session")
+def tiny_approach() -> str:
+    """The short runs' approach, a scenario override (YAML)."""
+    return TINY_APPROACH
+
 
 LONGEST_FIRST = (
     "study/test_reproduce.py",

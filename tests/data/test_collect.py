@@ -386,14 +386,12 @@ RAISE = 0.001  # m
 
 
 @pytest.fixture(scope="module")
-def short_skill(tmp_path_factory):
+def short_skill(tmp_path_factory, tiny_approach):
     from drake_polish.scenario import NOMINAL_SCENARIO
     from drake_polish.sim.demonstrator import demonstrate_skill
 
-    scenario = load_scenario(NOMINAL_SCENARIO)
+    scenario = load_scenario(NOMINAL_SCENARIO, data=tiny_approach)  # still above the plate raised by RAISE
     scenario.demonstrator = dataclasses.replace(scenario.demonstrator, duration=2.0, ramp_time=0.5, n_strokes=2)
-    # a 0.9 s approach (4 mm at 10 mm/s and the settle; still above the plate raised by RAISE)
-    scenario.approach = dataclasses.replace(scenario.approach, clearance=0.004, speed=0.01)
     skill_dir = tmp_path_factory.mktemp("skill")
     demonstrate_skill(scenario, skill_dir, progress=False)
     return scenario, skill_dir

@@ -37,9 +37,8 @@ distributed = pytest.importorskip("distributed")
 pytestmark = pytest.mark.slow  # a cluster, a demonstration and eight short closed-loop episodes
 
 BIN = Path(sys.executable).parent
-# 0.5 s of the skill an episode, after a 0.9 s approach (tests/study/conftest.py's TINY_APPROACH)
+# 0.5 s of the skill an episode (after the suite's short approach: _collect_command)
 EPISODES = ["--dataset", "1", "--episodes", "4", "--nominal-episodes", "1", "--seed", "0", "--duration", "0.5"]
-EPISODES += ["--set", "{approach: {clearance: 0.004, speed: 0.01}}"]
 START_TIMEOUT_S = 90
 RUN_TIMEOUT_S = 400
 
@@ -173,11 +172,13 @@ def _run_killing_a_worker(client, command, cwd, when, timeout_s):
     return killed, proc.returncode, output
 
 
-def _collect_command(skill, out, *extra):
+def _collect_command(skill, out, approach, *extra):
     return [
         _tool("drake-polish"),
         "collect",
         *EPISODES,
+        "--set",
+        approach,
         "--skill",
         str(skill),
         "--out",
@@ -187,14 +188,17 @@ def _collect_command(skill, out, *extra):
     ]
 
 
-def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_path):
+def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_path, tiny_approach):
     address, client, home = cluster
     timings = {}
     # the reference: the same seeds on the local process pool
     t0 = time.perf_counter()
     local = tmp_path / "local"
     done = subprocess.run(
-        _collect_command(skill, local, "--workers", "2"), capture_output=True, text=True, timeout=RUN_TIMEOUT_S
+        _collect_command(skill, local, tiny_approach, "--workers", "2"),
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
     )
     assert done.returncode == 0, done.stdout + done.stderr
     timings["local_pool_s"] = time.perf_counter() - t0
@@ -206,7 +210,7 @@ def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_
     t0 = time.perf_counter()
     killed, returncode, output = _run_killing_a_worker(
         client,
-        _collect_command(skill, out, "--scheduler", address),
+        _collect_command(skill, out, tiny_approach, "--scheduler", address),
         driver_dir,
         # mid-run: one episode written, another one being computed on a worker
         lambda: len(ds.episode_paths(out)) >= 1,
@@ -228,7 +232,7 @@ def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_
 
     # a rerun finds every episode finished
     rerun = subprocess.run(
-        _collect_command(skill, out, "--scheduler", address),
+        _collect_command(skill, out, tiny_approach, "--scheduler", address),
         cwd=driver_dir,
         capture_output=True,
         text=True,

@@ -12,16 +12,19 @@ from drake_polish.cli import main
 
 pytestmark = pytest.mark.slow  # a collection, trainings and closed-loop passes
 
-# the tiny runs' sizes and approach (conftest.py's TINY_APPROACH)
-TINY = (
-    "{dataset1_episodes: 2, epochs: 2, held_out_environments: 1, duration: 1.0,"
-    ' scenario_overrides: ["{approach: {clearance: 0.004, speed: 0.01}}"]}'
-)
+
+def _tiny(approach: str) -> str:
+    """The tiny study's sizes and the suite's short approach, as a --config-set YAML."""
+    return (
+        "{dataset1_episodes: 2, epochs: 2, held_out_environments: 1, duration: 1.0,"
+        f" scenario_overrides: [{json.dumps(approach)}]}}"
+    )
 
 
-def test_tiny_scaling_study(tmp_path, capsys):
+def test_tiny_scaling_study(tmp_path, capsys, tiny_approach):
+    tiny = _tiny(tiny_approach)
     out = tmp_path / "scaling"
-    command = ["scaling", "--out", str(out), "--episodes", "2", "3", "--seeds", "0", "--config-set", TINY]
+    command = ["scaling", "--out", str(out), "--episodes", "2", "3", "--seeds", "0", "--config-set", tiny]
     assert main(command + ["--workers", "2"]) == 0
     table = json.loads((out / "scaling.json").read_text())
     assert table["sizes"] == [2, 3] and set(table["archs"]) == {"linear", "pmnn", "pmdrnn"}
@@ -42,7 +45,7 @@ def test_tiny_scaling_study(tmp_path, capsys):
     assert main(command + ["--workers", "1"]) == 0  # resumes: nothing recomputed
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*.pt")} == models
     assert "0 tasks run" in capsys.readouterr().err
-    assert main(["scaling", "--out", str(out), "--episodes", "2", "4", "--seeds", "0", "--config-set", TINY]) == 2
+    assert main(["scaling", "--out", str(out), "--episodes", "2", "4", "--seeds", "0", "--config-set", tiny]) == 2
     assert main(["scaling", "--out", str(tmp_path / "x"), "--episodes", "3", "2"]) == 2
     assert main(["scaling", "--out", str(tmp_path / "x"), "--episodes", "1", "2"]) == 2
     assert main(command + ["--closed-loop", "dagger"]) == 2  # the gain search's methods only

@@ -63,20 +63,20 @@ def test_unknown_point_is_refused(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_tiny_sweep_point_end_to_end(tmp_path):
+def test_tiny_sweep_point_end_to_end(tmp_path, tiny_approach):
     """The realistic point at tiny sizes with two training seeds: the run directory, the
     run's own models as seed 0, the table and the figure."""
     from drake_polish.study.sweep import run_sweep
 
     tiny = "{dataset1_episodes: 2, dataset2_episodes: 2, epochs: 3, held_out_environments: 1, duration: 1.0}"
-    approach = '{scenario_overrides: ["{approach: {clearance: 0.004, speed: 0.01}}"]}'  # conftest's TINY_APPROACH
+    approach = f"{{scenario_overrides: [{json.dumps(tiny_approach)}]}}"
     config = SweepConfig(points=["all"], seeds=[0, 1], workers=1, config_set=[tiny, approach])
     table = run_sweep(config, tmp_path, log=lambda msg: None)
     run = RunLayout(tmp_path / "all")
     assert json.loads(run.report_json.read_text())["force_rmse_n"].keys() == set(CONTROLLERS)
     # config_set's scenario overrides come after the point's own
     stored = load_config(run.config).scenario_overrides
-    assert stored == [*SWEEP_POINTS["all"].overrides, "{approach: {clearance: 0.004, speed: 0.01}}"]
+    assert stored == [*SWEEP_POINTS["all"].overrides, tiny_approach]
     row = table["all"]
     assert set(CONTROLLERS) <= set(row)
     for c in CONTROLLERS:
