@@ -35,6 +35,11 @@ NOMINAL_SCENARIO = SCENARIOS_DIR / "nominal.yaml"
 # A packaged scenario named by URL (as Drake names the package's models), so that a run
 # directory recording it holds no path of the checkout it ran in and resumes from any other.
 PACKAGE_URL = "package://drake_polish/"
+# A short approach, as a scenario override, for smoke runs (tests, `bench --quick`): 4 mm above
+# the skill's start pose (still above the datasets' highest plate, +2 mm) at 10 mm/s, 0.9 s with
+# the settle instead of the default 2.5 s. Every new environment in a process simulates its
+# approach, which at the default costs more than a smoke run's passes.
+SHORT_APPROACH = "{approach: {clearance: 0.004, speed: 0.01}}"
 
 
 def packaged_scenario_url(name: str) -> str:

@@ -10,16 +10,13 @@ Also the short runs' approach (the `tiny_approach` fixture), shared by every dir
 
 import pytest
 
-# 4 mm above the skill's start pose (still above the datasets' highest plate, +2 mm) at 10 mm/s:
-# 0.9 s with the settle instead of the scenario's 2.5 s. Every new environment in a process
-# simulates its approach, which at the default cost more than the short tests' passes.
-TINY_APPROACH = "{approach: {clearance: 0.004, speed: 0.01}}"
+from drake_polish.scenario import SHORT_APPROACH
 
 
 @pytest.fixture(scope="session")
 def tiny_approach() -> str:
-    """The short runs' approach, a scenario override (YAML)."""
-    return TINY_APPROACH
+    """The short runs' approach, a scenario override (YAML): scenario.SHORT_APPROACH."""
+    return SHORT_APPROACH
 
 
 LONGEST_FIRST = (

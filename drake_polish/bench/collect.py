@@ -36,8 +36,9 @@ def bench(
     dataset: int = 1,
     out: Path | None = None,
     scenario_file: str = NOMINAL_SCENARIO,
+    scenario_overrides: str = "",
 ) -> dict:
-    scenario = load_scenario(filename=scenario_file)
+    scenario = load_scenario(filename=scenario_file, data=scenario_overrides or None)
     # Half nominal, half perturbed: both kinds of episode are timed.
     config = DatasetConfig(
         dataset=dataset, episodes=episodes, nominal_episodes=episodes // 2, seed=1000, duration=duration
@@ -66,6 +67,7 @@ def bench(
             sum(summary.episode_cpu_s) / len(summary.episode_cpu_s) if summary.episode_cpu_s else None
         ),
         "scenario": str(scenario_file),
+        "scenario_overrides": scenario_overrides,
         "load_average": os.getloadavg(),
         "failures": [f["error"] for f in summary.failures],
     }

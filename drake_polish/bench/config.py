@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from drake_polish.scenario import SHORT_APPROACH
+
 REFERENCE_EPOCHS = 3000  # the paper's training length
 
 
@@ -35,6 +37,7 @@ class BenchConfig:
     collect_repeats: int = 1
     collect_realistic: bool = True  # also the realistic station's episodes per CPU-hour (1 worker)
     collect_dask: bool = True  # also a localhost Dask cluster of each collect_workers size
+    collect_scenario_overrides: str = ""  # YAML over each collection's scenario (quick: a short approach)
     only: tuple[str, ...] = ()  # names of the groups to run (empty: all)
     reproduction: str | None = None  # a run directory whose timings.json gives the reproduction's wall time
     scratch: str | None = None  # where skills and episodes go (default: a temp dir)
@@ -57,6 +60,7 @@ class BenchConfig:
             inference_steps=200,
             collect_episodes=2,
             collect_duration=0.3,
+            collect_scenario_overrides=SHORT_APPROACH,
         )
         values.update(overrides)
         return cls(**values)

@@ -58,7 +58,7 @@ def check_figure(name, fig):
     assert fig["unit"], name
 
 
-@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~60 s
 def test_every_figure_present_and_finite(quick):
     results, _md = quick
     assert results["format"] == "drake_polish.bench" and results["quick"] is True
@@ -88,7 +88,7 @@ def test_every_figure_present_and_finite(quick):
             )
 
 
-@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~60 s
 def test_side_by_side_figures(quick):
     """The plant-only limit (felt pressed, the scenario's settings), the closed loop with and
     without feedback and their ratio, from one run; the reproduction's wall time as recorded."""
@@ -129,7 +129,7 @@ def test_side_by_side_figures(quick):
     assert "The closed loop against its limit" in md and "Reproduction wall time: 1360 s" in md
 
 
-@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~60 s
 def test_removal_map_on_against_off(quick):
     """The closed loop's time with the removal map off and on, one run, the same pass, and
     their ratio; in the table and the goals."""
@@ -156,7 +156,7 @@ def test_removal_map_on_against_off(quick):
     )
 
 
-@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~60 s
 def test_quick_training_is_extrapolated_and_says_so(quick):
     figures = quick[0]["figures"]
     for arch in ("pmnn", "pmdrnn"):
@@ -170,7 +170,7 @@ def test_quick_training_is_extrapolated_and_says_so(quick):
         assert fig["first_call_s"] > 0 and fig["fixed_s"] >= 0
 
 
-@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~60 s
 def test_profile_shares_cover_the_loop(quick):
     prof = quick[0]["figures"]["closed_loop_profile"]
     shares = {k: v["share"] for k, v in prof["systems"].items()}
@@ -185,7 +185,7 @@ def test_profile_shares_cover_the_loop(quick):
         assert per_call[name]["warm_us"] > 0 and math.isfinite(per_call[name]["warm_us"])
 
 
-@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~60 s
 def test_coarse_contact_figure_says_what_it_compares(quick):
     figures = quick[0]["figures"]
     fine, coarse = figures["closed_loop_rtf"], figures["closed_loop_rtf_coarse_contact"]
@@ -194,7 +194,7 @@ def test_coarse_contact_figure_says_what_it_compares(quick):
     assert math.isfinite(dev["max_abs_dev_n"]) and 0.0 <= dev["rms_dev_n"] <= dev["max_abs_dev_n"]
 
 
-@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~60 s
 def test_goals_agree_with_the_figures(quick):
     results = quick[0]
     goals = {g["goal"]: g for g in results["goals"]}
@@ -207,7 +207,7 @@ def test_goals_agree_with_the_figures(quick):
     assert goals["collection, 2 workers vs 1"]["met"] == (speedup >= 1.7)
 
 
-@pytest.mark.slow  # the quick bench run (the module fixture) takes ~70 s
+@pytest.mark.slow  # the quick bench run (the module fixture) takes ~60 s
 def test_markdown_table(quick):
     results, md = quick
     assert "| figure | median | spread (min - max) | n | goal | CPU-time figure |" in md

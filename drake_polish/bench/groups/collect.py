@@ -20,7 +20,14 @@ def bench_collect(config: BenchConfig, skill_dir: str, scratch: Path) -> dict:
     rows = {}
     for workers in config.collect_workers:
         runs = [
-            collect.bench(skill_dir, config.collect_episodes, config.collect_duration, workers, out=scratch)
+            collect.bench(
+                skill_dir,
+                config.collect_episodes,
+                config.collect_duration,
+                workers,
+                out=scratch,
+                scenario_overrides=config.collect_scenario_overrides,
+            )
             for _ in range(config.collect_repeats)
         ]
         failures = [e for r in runs for e in r["failures"]]
@@ -53,6 +60,7 @@ def bench_collect(config: BenchConfig, skill_dir: str, scratch: Path) -> dict:
             1,
             out=scratch,
             scenario_file=packaged_scenario_url("realistic.yaml"),
+            scenario_overrides=config.collect_scenario_overrides,
         )
         if r["failures"]:
             raise RuntimeError(f"collection on the realistic station failed: {r['failures'][0]}")
@@ -75,6 +83,7 @@ def bench_collect(config: BenchConfig, skill_dir: str, scratch: Path) -> dict:
                     workers,
                     scheduler=cluster.scheduler_address,
                     out=scratch,
+                    scenario_overrides=config.collect_scenario_overrides,
                 )
             if r["failures"]:
                 raise RuntimeError(f"collection on a {workers}-worker Dask cluster failed: {r['failures'][0]}")
