@@ -48,6 +48,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "<arch>_<method> beside the paper's five, and the ILC ceiling; may be added to a finished run",
     )
     parser.add_argument(
+        "--until",
+        choices=("demonstrate", "collect", "train"),
+        default=None,
+        help="stop after this stage, without a report: `--until collect` leaves the skill, the datasets and the "
+        "held-out environments, all that gain-search, dagger and ilc read; re-run without it to go on",
+    )
+    parser.add_argument(
         "--meshcat-html",
         default=None,
         metavar="FILE",
@@ -73,7 +80,11 @@ def run(args: argparse.Namespace) -> int:
         config.closed_loop = list(args.closed_loop)
         validate_config(config, "--closed-loop")
     start = time.perf_counter()
-    report = reproduce(config, args.out, meshcat_html=args.meshcat_html, scheduler=args.scheduler)
+    report = reproduce(config, args.out, meshcat_html=args.meshcat_html, scheduler=args.scheduler, until=args.until)
+    if report is None:
+        print(f"stopped after the {args.until} stage ({time.perf_counter() - start:.0f} s): {args.out}")
+        print("re-run without --until to go on to the report")
+        return 0
     rm = report["force_rmse_n"]
     diverged = report.get("training_diverged") or {}
 

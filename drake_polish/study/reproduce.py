@@ -310,20 +310,46 @@ def stage_closed_loop(config: ReproduceConfig, layout: RunLayout, log=_print, sc
         run_ilc_ceiling(layout.root, out, IlcConfig(), backend, config.duration, log=log)
 
 
-def reproduce(config: ReproduceConfig, out, meshcat_html=None, log=_print, scheduler=None) -> dict:
+# The stages a reproduction may stop after (reproduce's `until`), in their order.
+UNTIL = ("demonstrate", "collect", "train")
+
+
+def reproduce(config: ReproduceConfig, out, meshcat_html=None, log=_print, scheduler=None, until=None) -> dict | None:
     """The whole study into run directory `out`; returns the report dict.
 
     Re-running with the same config resumes (finished artefacts are kept). The collection,
     the trainings and the evaluations run in `config.workers` local processes or, with
     `scheduler` (a Dask scheduler's address), on its cluster (study/tasks.py): how a run is
-    computed is not part of it, so a run resumes on another back end or worker count."""
+    computed is not part of it, so a run resumes on another back end or worker count.
+
+    `until` (one of UNTIL) stops after that stage and returns None, no report written; the
+    held-out environments are defined first, so a run stopped after its collection holds all
+    that `gain-search`, `dagger` and `ilc` read, without the paper's trainings and
+    evaluations (the hours of a full-size run they do not need). Re-running without `until`
+    goes on from there."""
+    if until is not None and until not in UNTIL:
+        raise InputError("reproduce", f"one of {', '.join(UNTIL)} (got {until!r})", key="until")
     start = time.perf_counter()
     layout, scenario = prepare(config, out)
+    envs = held_out_environments(config)
+    write_environments(config, layout, scenario, envs)
+
+    def stops_after(stage: str) -> bool:
+        if stage != until:
+            return False
+        layout.record_timing("total (this invocation)", time.perf_counter() - start)
+        return True
+
     stage_demonstrate(config, layout, scenario, log)
+    if stops_after("demonstrate"):
+        return None
     stage_nominal(config, layout, log)
     stage_collect(config, layout, scenario, log, scheduler)
+    if stops_after("collect"):
+        return None
     stage_train(config, layout, log, scheduler)
-    envs = held_out_environments(config)
+    if stops_after("train"):
+        return None
     stage_evaluate(config, layout, scenario, envs, meshcat_html, log, scheduler)
     stage_closed_loop(config, layout, log, scheduler)
     with _Stage(layout, "report", log) as st:

@@ -5,6 +5,7 @@ figure and JSON key."""
 import dataclasses
 import json
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -340,8 +341,18 @@ def _stop_and_resume(tiny, capsys):
 
     kept = {p: state(p) for d in ("skill", "dataset1", "dataset2") for p in sorted((out / d).rglob("*")) if p.is_file()}
     assert sum(p.suffix == ".npz" and p.parent.name.startswith("dataset") for p in kept) == 4
-    timings_before = layout.read_timings()
     argv = ["reproduce", "--config", str(tiny.config_file), "--out", str(out)]
+
+    # Stopped after the collection on purpose: the held-out environments defined (what the
+    # closed-loop commands read besides the skill and the datasets), nothing trained, no report.
+    shutil.rmtree(out / "eval", ignore_errors=True)
+    assert main(argv + ["--until", "collect"]) == 0
+    captured = capsys.readouterr()
+    assert "stopped after the collect stage" in captured.out, captured.err[-2000:]
+    assert "[reproduce] collect: already there" in captured.err and "[reproduce] train" not in captured.err
+    assert json.loads(layout.environments.read_text())["environments"] == held_out_environments(tiny.config)
+    assert not layout.model("dataset1", "pmnn").exists() and not layout.report_json.exists()
+    timings_before = layout.read_timings()
 
     def interrupt(*args, **kwargs):
         raise KeyboardInterrupt
@@ -382,6 +393,10 @@ def _stop_and_resume(tiny, capsys):
 
 def test_cli_bad_config_exits_2(tmp_path, capsys):
     from drake_polish.cli import main
+    from drake_polish.study.reproduce import reproduce
+
+    with pytest.raises(InputError, match="until: one of demonstrate, collect, train"):
+        reproduce(ReproduceConfig.quick_settings(), tmp_path / "r", until="evaluate")
 
     assert main(["reproduce", "--quick", "--out", str(tmp_path / "r"), "--config-set", "{epochs: 0}"]) == 2
     err = capsys.readouterr().err
@@ -396,7 +411,6 @@ def test_closed_loop_methods_extend_a_finished_run(tiny, tmp_path, capsys):
     """`reproduce --closed-loop dagger` on a finished run: the paper's five controllers keep
     their numbers, <arch>_dagger join them in report.json with checkpoints `simulate
     --feedback` runs, and the report gains the learning curve and the ILC ceiling."""
-    import shutil
 
     from drake_polish.cli import main
 
@@ -432,8 +446,6 @@ def test_the_gain_searches_extend_a_finished_run(tiny, tmp_path):
     method's kept gains (and rates). One call rather than one a method: the three searches are
     the same code with three settings (each searched on its own in test_gain_search_study.py),
     and the run's ILC ceiling and report are made once."""
-    import shutil
-
     from drake_polish.cli import main
     from drake_polish.feedback.checkpoint import read_checkpoint
 
@@ -475,8 +487,6 @@ def test_a_diverged_training_of_the_other_dataset_is_reported_not_fatal(tiny, tm
     """A dataset-2 model whose loss turns non-finite (the paper's settings on realistic.yaml's
     noisy targets did) is recorded and reported; the study finishes, the closed loop's models
     and numbers unchanged. On the closed loop's dataset the same is a failure (exit 1)."""
-    import shutil
-
     from drake_polish.cli import main
     from drake_polish.feedback.training import TrainingDiverged
     from drake_polish.study import jobs
