@@ -60,9 +60,7 @@ def run_ablation(
     run, out = Path(run), Path(out)
     layout = RunLayout(run)
     data = [str(d) for d in (data or [layout.dataset(layout.closed_loop_dataset())])]
-    envs = sorted(run.glob("eval/*/scenario.yaml"))
-    if not envs:
-        raise InputError(run, "no held-out environments (eval/<env>/scenario.yaml): run `drake-polish reproduce` first")
+    envs = layout.held_out_scenarios()
     episodes = sum(len(load_episodes(d)) for d in data)  # also checks every directory
     scenario = load_scenario(run / "scenario.yaml")
     run_epochs = int(layout.read_config().get("epochs", TrainingConfig().epochs))

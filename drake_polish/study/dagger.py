@@ -247,13 +247,6 @@ def dataset_episodes(run: Path, config: DaggerConfig) -> list[Path]:
     return paths
 
 
-def held_out_scenarios(run: Path) -> list[Path]:
-    envs = sorted(p.resolve() for p in run.glob("eval/*/scenario.yaml"))
-    if not envs:
-        raise InputError(run, "no held-out environments (eval/<env>/scenario.yaml): run `drake-polish reproduce` first")
-    return envs
-
-
 def build_training_tasks(config: DaggerConfig, out: Path, scenario, episodes: list[Path], epochs: int):
     """The graph before the choice: labels -> (train k -> rollouts of k) for k = 0..I, the
     last model's rollouts on the validation environments only. Nothing here reads a held-out
@@ -461,7 +454,7 @@ def open_study(run, out, config, identity_file: str, what: str, growable: tuple 
     scenario = load_scenario(run / "scenario.yaml")
     epochs = int(config.epochs) or rc.epochs
     episodes = dataset_episodes(run, config)
-    envs = held_out_scenarios(run)
+    envs = RunLayout(run).held_out_scenarios()
     identity = to_jsonable({"config": config, "episodes": [p.name for p in episodes], "epochs": epochs})
     path = out / identity_file
     if path.is_file():

@@ -34,6 +34,7 @@ from drake_polish.feedback.ilc import (
 from drake_polish.fileio import read_json, to_jsonable, write_json, write_npz, write_text
 from drake_polish.scenario import load_scenario, scenario_to_yaml
 from drake_polish.sim.closed_loop import simulate_polishing
+from drake_polish.study.layout import RunLayout
 from drake_polish.study.report_figures import pyplot, save_figure
 from drake_polish.study.tasks import Backend, Task, run_tasks
 
@@ -139,14 +140,12 @@ def run_ilc_ceiling(run, out, config: IlcConfig, backend: Backend, duration=None
     RUN/skill), one task per environment on `backend`: OUT/<env>/ (run_ilc's files) and
     OUT/ilc_ceiling.{json,md,png}, the learning curves and their mean."""
     run, out = Path(run), Path(out)
-    envs = sorted(run.glob("eval/*/scenario.yaml"))
-    if not envs:
-        raise InputError(run, "no held-out environments (eval/<env>/scenario.yaml): run `drake-polish reproduce` first")
+    envs = RunLayout(run).held_out_scenarios()
     config.validate()
     jobs = [
         IlcJob(
             env_id=e.parent.name,
-            scenario=str(e.resolve()),
+            scenario=str(e),
             skill=str((run / "skill").resolve()),
             config=config,
             out=str((out / e.parent.name).resolve()),

@@ -203,6 +203,18 @@ class RunLayout:
     def env_scenario(self, env_id: str) -> Path:
         return self.env_dir(env_id) / "scenario.yaml"
 
+    def held_out_scenarios(self) -> list[Path]:
+        """Every held-out environment's eval/<env>/scenario.yaml, absolute (a worker's cwd is
+        not the driver's), sorted by environment; InputError when the run has none yet."""
+        envs = sorted(p.resolve() for p in self.root.glob("eval/*/scenario.yaml"))
+        if not envs:
+            raise InputError(
+                self.root,
+                "no held-out environments (eval/<env>/scenario.yaml): "
+                "run `drake-polish reproduce` first (`--until collect` is enough)",
+            )
+        return envs
+
     def eval_dir(self, env_id: str, controller: str) -> Path:
         return self.env_dir(env_id) / controller
 

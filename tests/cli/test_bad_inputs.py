@@ -6,6 +6,7 @@ the file (or argument) and the problem; no traceback; nothing written under the 
 output path. A few cases also run the real console entry point in a subprocess.
 """
 
+import shutil
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -501,6 +502,14 @@ def cli_demonstrate_out_is_a_file(good, tmp):
     return argv, tmp / "nothing", ["taken", "--out", "must be a directory"]
 
 
+def cli_ilc_run_without_environments(good, tmp):
+    """A run directory whose reproduction has not got to its held-out environments yet."""
+    run = tmp / "run"
+    shutil.copytree(good / "skill", run / "skill")
+    out = tmp / "ilc"
+    return ["ilc", "--run", str(run), "--out", str(out)], out, ["run", "no held-out environments", "--until collect"]
+
+
 CASES = [
     Case(f.__name__, f)
     for f in (
@@ -558,6 +567,7 @@ CASES = [
         cli_demonstrate_duration_negative,
         cli_demonstrate_duration_nan,
         cli_demonstrate_out_is_a_file,
+        cli_ilc_run_without_environments,
     )
 ]
 
