@@ -4,20 +4,7 @@
 (--no-loadscope-reorder: xdist would otherwise order them by their number of tests, which
 puts the few-test pipeline modules, the longest, last, and leaves one core idle through the
 tail). With the longest first, the short modules fill in at the end. The list holds the
-modules of more than ~40 s (`pytest --durations=0`); the rest keep their order.
-
-Also the short runs' approach (the `tiny_approach` fixture), shared by every directory's tests."""
-
-import pytest
-
-from drake_polish.scenario import SHORT_APPROACH
-
-
-@pytest.fixture(scope="session")
-def tiny_approach() -> str:
-    """The short runs' approach, a scenario override (YAML): scenario.SHORT_APPROACH."""
-    return SHORT_APPROACH
-
+modules of more than ~40 s (`pytest --durations=0`); the rest keep their order."""
 
 LONGEST_FIRST = (
     "study/test_reproduce.py",

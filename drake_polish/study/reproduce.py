@@ -254,8 +254,8 @@ def stage_evaluate(
 ) -> None:
     """Every controller on every held-out environment: eval/<env>/<controller>/{log.npz,
     metrics.json}, in `workers` processes or on the Dask `scheduler`; finished ones are skipped. `meshcat_html`: also
-    write a Meshcat replay of PMDRNN on the first environment to that file."""
-    write_environments(config, layout, scenario, envs)
+    write a Meshcat replay of PMDRNN on the first environment to that file. The environments'
+    scenarios are reproduce's, written before its first stage (write_environments)."""
     jobs, at = [], _absolute(layout)
     for k, env in enumerate(envs):
         env_id = env["id"]

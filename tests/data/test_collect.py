@@ -386,11 +386,11 @@ RAISE = 0.001  # m
 
 
 @pytest.fixture(scope="module")
-def short_skill(tmp_path_factory, tiny_approach):
-    from drake_polish.scenario import NOMINAL_SCENARIO
+def short_skill(tmp_path_factory):
+    from drake_polish.scenario import NOMINAL_SCENARIO, SHORT_APPROACH
     from drake_polish.sim.demonstrator import demonstrate_skill
 
-    scenario = load_scenario(NOMINAL_SCENARIO, data=tiny_approach)  # still above the plate raised by RAISE
+    scenario = load_scenario(NOMINAL_SCENARIO, data=SHORT_APPROACH)  # still above the plate raised by RAISE
     scenario.demonstrator = dataclasses.replace(scenario.demonstrator, duration=2.0, ramp_time=0.5, n_strokes=2)
     skill_dir = tmp_path_factory.mktemp("skill")
     demonstrate_skill(scenario, skill_dir, progress=False)

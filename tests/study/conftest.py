@@ -11,9 +11,18 @@ from types import SimpleNamespace
 
 import pytest
 
-# The tiny run's settings (and the suite's tiny_approach, tests/conftest.py): 3 + 2 episodes,
-# a few epochs, 1 s passes.
-TINY = dict(quick=True, dataset1_episodes=3, dataset2_episodes=2, epochs=3, held_out_environments=1, duration=1.0)
+from drake_polish.scenario import SHORT_APPROACH
+
+# The tiny run's settings: 3 + 2 episodes, a few epochs, 1 s passes after scenario.SHORT_APPROACH.
+TINY = dict(
+    quick=True,
+    dataset1_episodes=3,
+    dataset2_episodes=2,
+    epochs=3,
+    held_out_environments=1,
+    duration=1.0,
+    scenario_overrides=[SHORT_APPROACH],
+)
 # The tiny reproduction's settings: the tiny run's with 2 episodes per dataset, serial.
 TINY_REPRODUCTION = dict(TINY, dataset1_episodes=2, workers=1)
 
@@ -35,12 +44,12 @@ def _shared(tmp_path_factory, name: str, build):
     return out
 
 
-def _build_tiny_run(out, approach: str):
+def _build_tiny_run(out):
     from drake_polish.study import collect
     from drake_polish.study.layout import ReproduceConfig, dataset_config, held_out_environments
     from drake_polish.study.reproduce import prepare, stage_demonstrate, write_environments
 
-    config = ReproduceConfig(**TINY, scenario_overrides=[approach])
+    config = ReproduceConfig(**TINY)
     layout, scenario = prepare(config, out)
     stage_demonstrate(config, layout, scenario, lambda *a: None)
     write_environments(config, layout, scenario, held_out_environments(config))
@@ -49,13 +58,13 @@ def _build_tiny_run(out, approach: str):
 
 
 @pytest.fixture(scope="session")
-def tiny_run(tmp_path_factory, tiny_approach):
+def tiny_run(tmp_path_factory):
     """A run directory as a reproduction leaves it after its collection: skill, dataset1's
     3 episodes, one held-out environment. Read only."""
-    return _shared(tmp_path_factory, "tiny_run", lambda out: _build_tiny_run(out, tiny_approach))
+    return _shared(tmp_path_factory, "tiny_run", _build_tiny_run)
 
 
-def _build_tiny_reproduction(root, approach: str):
+def _build_tiny_reproduction(root):
     """root/tiny: the tiny reproduction through the command line, uninterrupted;
     root/after_collect: a copy of its run directory as it stood right after the collection
     (what a run stopped there leaves behind), taken on the way; root/reference: its report
@@ -65,7 +74,7 @@ def _build_tiny_reproduction(root, approach: str):
     from drake_polish.study.layout import ReproduceConfig, save_config
 
     out, after_collect = root / "tiny", root / "after_collect"
-    save_config(ReproduceConfig(**TINY_REPRODUCTION, scenario_overrides=[approach]), root / "tiny.yaml")
+    save_config(ReproduceConfig(**TINY_REPRODUCTION), root / "tiny.yaml")
     stage_train = rp.stage_train
 
     def copy_then_train(*args, **kwargs):
@@ -83,14 +92,14 @@ def _build_tiny_reproduction(root, approach: str):
 
 
 @pytest.fixture(scope="session")
-def tiny_reproduction(tmp_path_factory, tiny_approach):
-    """The tiny reproduction: config (TINY_REPRODUCTION and the short approach, as tiny.yaml holds it), root, out (root/tiny), after_collect,
+def tiny_reproduction(tmp_path_factory):
+    """The tiny reproduction: config (TINY_REPRODUCTION, as tiny.yaml holds it), root, out (root/tiny), after_collect,
     config_file, reference (its report.{json,md} and eval/<env>/<controller>/metrics.json as
     written), report (report.json's dict as written). Only test_reproduce adds to out and
     after_collect; every other module reads the reference."""
     from drake_polish.study.layout import load_config
 
-    root = _shared(tmp_path_factory, "tiny_reproduction", lambda r: _build_tiny_reproduction(r, tiny_approach))
+    root = _shared(tmp_path_factory, "tiny_reproduction", _build_tiny_reproduction)
     return SimpleNamespace(
         config=load_config(root / "tiny.yaml"),
         root=root,

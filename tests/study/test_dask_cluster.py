@@ -30,6 +30,7 @@ import pytest
 
 from drake_polish.cli import main
 from drake_polish.data import datasets as ds
+from drake_polish.scenario import SHORT_APPROACH
 from drake_polish.study import collect
 
 distributed = pytest.importorskip("distributed")
@@ -37,8 +38,9 @@ distributed = pytest.importorskip("distributed")
 pytestmark = pytest.mark.slow  # a cluster, a demonstration and eight short closed-loop episodes
 
 BIN = Path(sys.executable).parent
-# 0.5 s of the skill an episode (after the suite's short approach: _collect_command)
+# 0.5 s of the skill an episode, after scenario.SHORT_APPROACH
 EPISODES = ["--dataset", "1", "--episodes", "4", "--nominal-episodes", "1", "--seed", "0", "--duration", "0.5"]
+EPISODES += ["--set", SHORT_APPROACH]
 START_TIMEOUT_S = 90
 RUN_TIMEOUT_S = 400
 
@@ -172,13 +174,11 @@ def _run_killing_a_worker(client, command, cwd, when, timeout_s):
     return killed, proc.returncode, output
 
 
-def _collect_command(skill, out, approach, *extra):
+def _collect_command(skill, out, *extra):
     return [
         _tool("drake-polish"),
         "collect",
         *EPISODES,
-        "--set",
-        approach,
         "--skill",
         str(skill),
         "--out",
@@ -188,17 +188,14 @@ def _collect_command(skill, out, approach, *extra):
     ]
 
 
-def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_path, tiny_approach):
+def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_path):
     address, client, home = cluster
     timings = {}
     # the reference: the same seeds on the local process pool
     t0 = time.perf_counter()
     local = tmp_path / "local"
     done = subprocess.run(
-        _collect_command(skill, local, tiny_approach, "--workers", "2"),
-        capture_output=True,
-        text=True,
-        timeout=RUN_TIMEOUT_S,
+        _collect_command(skill, local, "--workers", "2"), capture_output=True, text=True, timeout=RUN_TIMEOUT_S
     )
     assert done.returncode == 0, done.stdout + done.stderr
     timings["local_pool_s"] = time.perf_counter() - t0
@@ -210,7 +207,7 @@ def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_
     t0 = time.perf_counter()
     killed, returncode, output = _run_killing_a_worker(
         client,
-        _collect_command(skill, out, tiny_approach, "--scheduler", address),
+        _collect_command(skill, out, "--scheduler", address),
         driver_dir,
         # mid-run: one episode written, another one being computed on a worker
         lambda: len(ds.episode_paths(out)) >= 1,
@@ -232,7 +229,7 @@ def test_collect_on_a_dask_cluster_survives_a_killed_worker(cluster, skill, tmp_
 
     # a rerun finds every episode finished
     rerun = subprocess.run(
-        _collect_command(skill, out, tiny_approach, "--scheduler", address),
+        _collect_command(skill, out, "--scheduler", address),
         cwd=driver_dir,
         capture_output=True,
         text=True,

@@ -9,22 +9,19 @@ import os
 import pytest
 
 from drake_polish.cli import main
+from drake_polish.scenario import SHORT_APPROACH
 
 pytestmark = pytest.mark.slow  # a collection, trainings and closed-loop passes
+# the tiny study's sizes and scenario.SHORT_APPROACH, as a --config-set YAML
+TINY = (
+    "{dataset1_episodes: 2, epochs: 2, held_out_environments: 1, duration: 1.0,"
+    f" scenario_overrides: [{json.dumps(SHORT_APPROACH)}]}}"
+)
 
 
-def _tiny(approach: str) -> str:
-    """The tiny study's sizes and the suite's short approach, as a --config-set YAML."""
-    return (
-        "{dataset1_episodes: 2, epochs: 2, held_out_environments: 1, duration: 1.0,"
-        f" scenario_overrides: [{json.dumps(approach)}]}}"
-    )
-
-
-def test_tiny_scaling_study(tmp_path, capsys, tiny_approach):
-    tiny = _tiny(tiny_approach)
+def test_tiny_scaling_study(tmp_path, capsys):
     out = tmp_path / "scaling"
-    command = ["scaling", "--out", str(out), "--episodes", "2", "3", "--seeds", "0", "--config-set", tiny]
+    command = ["scaling", "--out", str(out), "--episodes", "2", "3", "--seeds", "0", "--config-set", TINY]
     assert main(command + ["--workers", "2"]) == 0
     table = json.loads((out / "scaling.json").read_text())
     assert table["sizes"] == [2, 3] and set(table["archs"]) == {"linear", "pmnn", "pmdrnn"}
@@ -45,7 +42,7 @@ def test_tiny_scaling_study(tmp_path, capsys, tiny_approach):
     assert main(command + ["--workers", "1"]) == 0  # resumes: nothing recomputed
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*.pt")} == models
     assert "0 tasks run" in capsys.readouterr().err
-    assert main(["scaling", "--out", str(out), "--episodes", "2", "4", "--seeds", "0", "--config-set", tiny]) == 2
+    assert main(["scaling", "--out", str(out), "--episodes", "2", "4", "--seeds", "0", "--config-set", TINY]) == 2
     assert main(["scaling", "--out", str(tmp_path / "x"), "--episodes", "3", "2"]) == 2
     assert main(["scaling", "--out", str(tmp_path / "x"), "--episodes", "1", "2"]) == 2
     assert main(command + ["--closed-loop", "dagger"]) == 2  # the gain search's methods only

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_polish.scenario import NOMINAL_SCENARIO, load_scenario, package_path, scenario_to_yaml
+from drake_polish.scenario import NOMINAL_SCENARIO, SHORT_APPROACH, load_scenario, package_path, scenario_to_yaml
 from drake_polish.study.layout import CONTROLLERS, RunLayout, load_config
 from drake_polish.study.sweep import DEFAULT_POINTS, LEARNED, SWEEP_POINTS, SweepConfig, point_config
 
@@ -63,20 +63,20 @@ def test_unknown_point_is_refused(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_tiny_sweep_point_end_to_end(tmp_path, tiny_approach):
+def test_tiny_sweep_point_end_to_end(tmp_path):
     """The realistic point at tiny sizes with two training seeds: the run directory, the
     run's own models as seed 0, the table and the figure."""
     from drake_polish.study.sweep import run_sweep
 
     tiny = "{dataset1_episodes: 2, dataset2_episodes: 2, epochs: 3, held_out_environments: 1, duration: 1.0}"
-    approach = f"{{scenario_overrides: [{json.dumps(tiny_approach)}]}}"
+    approach = f"{{scenario_overrides: [{json.dumps(SHORT_APPROACH)}]}}"
     config = SweepConfig(points=["all"], seeds=[0, 1], workers=1, config_set=[tiny, approach])
     table = run_sweep(config, tmp_path, log=lambda msg: None)
     run = RunLayout(tmp_path / "all")
     assert json.loads(run.report_json.read_text())["force_rmse_n"].keys() == set(CONTROLLERS)
     # config_set's scenario overrides come after the point's own
     stored = load_config(run.config).scenario_overrides
-    assert stored == [*SWEEP_POINTS["all"].overrides, tiny_approach]
+    assert stored == [*SWEEP_POINTS["all"].overrides, SHORT_APPROACH]
     row = table["all"]
     assert set(CONTROLLERS) <= set(row)
     for c in CONTROLLERS:
