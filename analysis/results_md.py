@@ -305,7 +305,7 @@ def closed_loop_section(studies: list[Path]) -> list[str]:
         t = read_json(path)
         c, e = t["config"], t["environments"]
         L += [
-            f"`drake-polish dagger --run {t['run']} --out {study} --labels {c['labels']} --iterations {c['iterations']}"
+            f"`drake-polish dagger --run runs/{t['run']} --out {study} --labels {c['labels']} --iterations {c['iterations']}"
             + (f" --episodes {c['episodes']}" if c.get("episodes") else "")
             + f"` ({c['dataset']}, {len(e['train'])} training and {len(e['val'])} validation environments, "
             f"training seed {c['seed']}): held-out force RMSE [N], whole pass / first half.\n",
@@ -318,6 +318,10 @@ def closed_loop_section(studies: list[Path]) -> list[str]:
                 f"| {arch} | {_f(first['held_out_force_rmse_n'])} / {_f(first['held_out_force_rmse_first_half_n'])} "
                 f"| {_f(kept['held_out_force_rmse_n'])} / {_f(kept['held_out_force_rmse_first_half_n'])} "
                 f"| {a['kept']} | {kept['rollouts_used']} |"
+            )
+        if t.get("expert_passes"):
+            L.append(
+                f"\nThe labels took {t['expert_passes']} closed-loop passes more (the expert's, once for every arch)."
             )
         L += _baselines_line(t)
     return L
@@ -510,12 +514,15 @@ def _closed_loop_table(study: Path) -> dict:
     raise InputError(study, "no gain_search.json or dagger.json: run `drake-polish gain-search` or `dagger` on it")
 
 
+DAGGER_LABELS = {"demonstrator": "demonstrator", "ilc": "ILC", "pi2": "PI2"}  # the experts, as the docs name them
+
+
 def _overview_method(t: dict) -> tuple[str, str]:
     """(the method's label, its budget) of a gain search's or DAgger's table."""
     c = t["config"]
     if "search" in c:
         return LABELS[_method(t)], f"{c['search']['samples']} x {c['search']['iterations']}"
-    return f"DAgger, {c['labels']} labels", f"{c['iterations']} iterations"
+    return f"DAgger, {DAGGER_LABELS[c['labels']]} labels", f"{c['iterations']} iterations"
 
 
 def overview_section(studies: list[Path]) -> list[str]:
@@ -541,6 +548,7 @@ def overview_section(studies: list[Path]) -> list[str]:
                 "force_rmse_n": kept["held_out_force_rmse_n"],
                 "force_rmse_first_half_n": kept["held_out_force_rmse_first_half_n"],
                 "rollouts": _search_rollouts(a),
+                "expert_passes": t.get("expert_passes", 0),
             }
             rows = experiments.setdefault(key, {}).setdefault((label, budget), {}).setdefault(arch, {})
             if c["seed"] in rows:
@@ -558,7 +566,8 @@ def overview_section(studies: list[Path]) -> list[str]:
         f"{OVERVIEW_HEADER}\n",
         "Every closed-loop study of the sections below in one table: held-out force RMSE [N] of the kept "
         "iteration per training seed, their mean [min, max], the first half's mean over seeds, the "
-        "closed-loop rollouts a study used (mean over seeds) and the direct force PI on the same held-out "
+        "closed-loop rollouts a study used (mean over seeds; DAgger's with ILC or PI2 labels: + the labels' "
+        "passes) and the direct force PI on the same held-out "
         "environments; runs/scaling is the ideal station, runs/realistic_full the realistic one; 8 episodes "
         "are the quick size, 24 the full one. The paper's method is the studies' own starting point (their "
         "iteration 0: the paper's training on the same environments). The ILC ceiling, per environment: "
@@ -579,9 +588,15 @@ def overview_section(studies: list[Path]) -> list[str]:
                     f"| runs/{run}, {episodes or 'all'}{f', {epochs} epochs' if epochs else ''} | {arch} | "
                     f"{method[0]} | {method[1]} | "
                     + _seed_columns(rows, seeds)
-                    + f"{sum(r['rollouts'] for r in rows.values()) / len(rows):.0f} | {_f(force_pi[key])} |"
+                    + f"{_rollouts_cell(rows)} | {_f(force_pi[key])} |"
                 )
     return L + [""]
+
+
+def _rollouts_cell(rows: dict) -> str:
+    """The rollouts a study used, mean over seeds, and its expert's passes (DAgger's labels) after a +."""
+    mean = {k: sum(r.get(k, 0) for r in rows.values()) / len(rows) for k in ("rollouts", "expert_passes")}
+    return f"{mean['rollouts']:.0f}" + (f" + {mean['expert_passes']:.0f}" if mean["expert_passes"] else "")
 
 
 CURVED_HEADER = "## Curved workpieces"

@@ -106,6 +106,18 @@ class DaggerConfig:
         self.ilc.validate(source)
         self.pi2.validate(source)
 
+    def expert_passes(self, environments: int) -> int:
+        """The closed-loop passes the expert's labels take in `environments` training and
+        validation environments, a cost beside the models' rollouts: none for the
+        demonstrator's; per environment ILC's nominal trial and one trial an update, or PI2's
+        nominal pass, its sampled passes and the pass of its final weights (study/pi2.py)."""
+        per = {
+            "demonstrator": 0,
+            "ilc": int(self.ilc.iterations) + 1,
+            "pi2": int(self.pi2.iterations) * int(self.pi2.samples) + 2,
+        }[self.labels]
+        return per * int(environments)
+
 
 # ---------------------------------------------------------------------------------------
 # The tasks (picklable jobs, absolute paths: a worker's cwd is not the driver's)
@@ -508,15 +520,9 @@ def _baselines(run: Path, envs: list[Path], controllers) -> dict:
 
 
 def dagger_table(config, out, run, envs, selection, episodes, train_idx, val_idx) -> dict:
-    return study_table(
-        config,
-        run,
-        envs,
-        selection,
-        [episodes[i] for i in train_idx],
-        [episodes[i] for i in val_idx],
-        _Layout(out).held_out,
-    )
+    train, val = [episodes[i] for i in train_idx], [episodes[i] for i in val_idx]
+    table = study_table(config, run, envs, selection, train, val, _Layout(out).held_out)
+    return {**table, "expert_passes": config.expert_passes(len(train) + len(val))}
 
 
 def study_table(config, run, envs, selection, train, val, held_out) -> dict:
@@ -559,6 +565,8 @@ def dagger_markdown(table: dict) -> str:
         "(lowest on validation) is the controller `<arch>_dagger`.",
         "",
     ]
+    if table.get("expert_passes"):
+        head[-1:-1] = [f"The labels took {table['expert_passes']} closed-loop passes before the rollouts below."]
     columns = [("train envs", "train_force_rmse_n"), ("validation envs", "val_force_rmse_n")]
     return study_markdown(table, head, columns)
 

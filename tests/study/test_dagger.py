@@ -45,6 +45,7 @@ def test_dagger_on_a_tiny_run(tiny_run, tmp_path, capsys, monkeypatch):
         assert [r["iteration"] for r in a["iterations"]] == [0, 1] and a["kept"] in (0, 1)
         assert all(r["held_out_force_rmse_n"] > 0 and r["val_force_rmse_n"] > 0 for r in a["iterations"])
         assert a["iterations"][1]["rollouts_used"] == 3
+    assert table["expert_passes"] == 0  # the demonstrator's labels are the episodes' own targets
     assert (out / "dagger.png").read_bytes()[:4] == b"\x89PNG" and "| pmdrnn | 0" in (out / "dagger.md").read_text()
     # the trainings name their pairs by the path from the history: no absolute path in the run
     history = json.loads((out / "pmdrnn" / "iter_01" / "history.json").read_text())
@@ -129,7 +130,9 @@ def test_dagger_with_pi2_labels(tiny_run, tmp_path):
     for p in episodes:
         d = out / "labels" / p.stem
         assert len(list(d.glob("iter_00/sample_*.json"))) == 2 and (d / "expert.json").is_file()
+        assert (d / "nominal.json").is_file() and (d / "final.json").is_file()
         ep = ds.load_episode(p)
         with np.load(d / "final.npz") as f:
             np.testing.assert_allclose(expert(ep, str(out / "labels")).at(f["s"]), f["C"], atol=1e-12)
     assert table["config"]["labels"] == "pi2" and table["archs"]["linear"]["iterations"][1]["held_out_force_rmse_n"] > 0
+    assert table["expert_passes"] == 2 * (1 + 2 + 1)  # per environment: the nominal, 2 samples, the final weights'

@@ -250,6 +250,7 @@ def test_the_overview_of_every_closed_loop_study(tmp_path):
     dagger = _gain_table(0, 1.2)
     dagger["config"] = {"labels": "ilc", "iterations": 3, "dataset": "dataset1", "episodes": 19, "seed": 0}
     dagger["baselines"]["force_pi"] = {"force_rmse_n": 0.11}
+    dagger["expert_passes"] = 76  # ILC's trials: 19 environments x 4
     (tmp_path / "dagger_19").mkdir()
     (tmp_path / "dagger_19" / "dagger.json").write_text(json.dumps(dagger))
     dirs.append(tmp_path / "dagger_19")
@@ -265,8 +266,11 @@ def test_the_overview_of_every_closed_loop_study(tmp_path):
         "| runs/scaling, 8 | linear | loop gain | 6 x 1 | 0.40 | 0.60 | 0.50 [0.40, 0.60] | 0.50 | 40 | - |",
         "| runs/scaling, 8 | linear | normal-force PI, static map | 8 x 1 | 0.20 | - | 0.20 | 0.50 | 40 | - |",
         "| runs/scaling, 19 | linear | the paper's method | open-loop | 1.50 | - | 1.50 | 1.60 | 0 | 0.11 |",
-        "| runs/scaling, 19 | linear | DAgger, ilc labels | 3 iterations | 1.20 | - | 1.20 | 0.50 | 40 | 0.11 |",
+        "| runs/scaling, 19 | linear | DAgger, ILC labels | 3 iterations | 1.20 | - | 1.20 | 0.50 | 40 + 76 | 0.11 |",
     ]
+    page.write_text("# Measured results\n")
+    assert _run("--dagger", tmp_path / "dagger_19", "--out", page).returncode == 0
+    assert "The labels took 76 closed-loop passes more" in page.read_text()
     again = _study(tmp_path / "gains_s0_again", _gain_table(0, 0.4))
     r = _run("--overview", dirs[0], again, "--out", page)
     assert r.returncode == 2 and "gains_s0_again" in r.stderr and "training seed 0 twice" in r.stderr
