@@ -373,6 +373,7 @@ def gain_search_section(studies: list[Path], header: str = GAIN_HEADER) -> list[
             + (f" --episodes {c['episodes']}" if c.get("episodes") else "")
             + (f" --epochs {c['epochs']}" if c.get("epochs") else "")
             + (f" --archs {' '.join(c['archs'])}" if 0 < len(c.get("archs") or ()) < 3 else "")
+            + (f" --rollout-environments {c['rollout_environments']}" if c.get("rollout_environments") else "")
             + f" --seed {c['seed']}` ({c['dataset']}, {len(e['train'])} training and {len(e['val'])} validation "
             "environments): held-out force RMSE [N], whole pass / first half.\n",
             f"| arch | {_iteration_0(method)} (iteration 0) | {label}, kept iteration | kept | "
@@ -405,7 +406,7 @@ def _method(table: dict) -> str:
 
 def _settings(table: dict) -> tuple:
     """What makes studies the same experiment but for the training seed: the method, the run
-    and dataset, the size, the training epochs and the search's budget."""
+    and dataset, the size, the training epochs and the search's budget (_budget)."""
     c = table["config"]
     return (
         _method(table),
@@ -413,9 +414,14 @@ def _settings(table: dict) -> tuple:
         c["dataset"],
         c.get("episodes"),
         c.get("epochs"),
-        c["search"]["samples"],
-        c["search"]["iterations"],
+        _budget(c),
     )
+
+
+def _budget(config: dict) -> str:
+    """A gain search's budget: samples x iterations, and its cap on the rollout environments."""
+    s, k = config["search"], config.get("rollout_environments") or 0
+    return f"{s['samples']} x {s['iterations']}" + (f", {k} rollout environments" if k else "")
 
 
 def _force_pi(table: dict) -> float | None:
@@ -490,12 +496,12 @@ def seed_overview(studies: list[Path], tables: list[dict]) -> list[str]:
         ),
     ]
     for settings, by_arch in groups.items():
-        method, run, _, episodes, _, samples, iterations = settings
+        method, run, _, episodes, _, budget = settings
         for arch, rows in sorted(by_arch.items()):
             first = [a["iterations"][0]["held_out_force_rmse_n"] for a in rows.values()]
             used = [_search_rollouts(a) for a in rows.values()]
             L.append(
-                f"| {LABELS[method]} | {arch} | runs/{run}, {episodes or 'all'}, {samples} x {iterations} | "
+                f"| {LABELS[method]} | {arch} | runs/{run}, {episodes or 'all'}, {budget} | "
                 + _seed_columns(rows, seeds)
                 + f"{_f(_stats(first)['mean'])} ({_iteration_0(method)}) | {sum(used) / len(used):.0f} | "
                 f"{_f(force_pi[settings])} |"
@@ -521,7 +527,7 @@ def _overview_method(t: dict) -> tuple[str, str]:
     """(the method's label, its budget) of a gain search's or DAgger's table."""
     c = t["config"]
     if "search" in c:
-        return LABELS[_method(t)], f"{c['search']['samples']} x {c['search']['iterations']}"
+        return LABELS[_method(t)], _budget(c)
     return f"DAgger, {DAGGER_LABELS[c['labels']]} labels", f"{c['iterations']} iterations"
 
 

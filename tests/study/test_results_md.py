@@ -111,12 +111,14 @@ def test_the_gain_search_section_per_seed_and_over_seeds(tmp_path):
 
 
 def test_the_overview_keeps_budgets_apart_and_refuses_a_seed_twice(tmp_path):
-    """Studies of one seed that differ in their search's budget are two experiments (two
-    rows); two of the same settings and seed are one counted twice, refused by name."""
+    """Studies of one seed that differ in their search's budget (samples, or a cap on the
+    rollout environments) are experiments of their own (rows of their own); two of the same
+    settings and seed are one counted twice, refused by name."""
     dirs = []
-    for name, samples, rmse in (("s0", 6, 0.4), ("s0_more", 12, 0.3)):
+    for name, samples, capped, rmse in (("s0", 6, 0, 0.4), ("s0_more", 12, 0, 0.3), ("s0_k2", 6, 2, 0.5)):
         t = _gain_table(0, rmse)
         t["config"]["search"]["samples"] = samples
+        t["config"]["rollout_environments"] = capped
         t["baselines"]["force_pi"] = {"force_rmse_n": 0.11}
         dirs.append(_study(tmp_path / name, t))
     page = tmp_path / "results.md"
@@ -125,6 +127,10 @@ def test_the_overview_keeps_budgets_apart_and_refuses_a_seed_twice(tmp_path):
     text = page.read_text()
     assert "| loop gain | linear | runs/scaling, 8, 6 x 1 | 0.40 | 0.40 |" in text and "| 0.11 |" in text
     assert "| loop gain | linear | runs/scaling, 8, 12 x 1 | 0.30 | 0.30 |" in text
+    assert "| loop gain | linear | runs/scaling, 8, 6 x 1, 2 rollout environments | 0.50 | 0.50 |" in text
+    assert text.count("--rollout-environments 2 --seed 0`") == 1 and "--rollout-environments 0" not in text
+    assert _run("--overview", *dirs, "--out", page).returncode == 0
+    assert "| runs/scaling, 8 | linear | loop gain | 6 x 1, 2 rollout environments | 0.50 |" in page.read_text()
     again = _study(tmp_path / "s0_again", json.loads((dirs[0] / "gain_search.json").read_text()))
     r = _run("--gain-search", dirs[0], again, "--out", page)
     assert r.returncode == 2 and "s0_again" in r.stderr and "training seed 0" in r.stderr and str(dirs[0]) in r.stderr
