@@ -459,9 +459,7 @@ def open_study(run, out, config, identity_file: str, what: str, growable: tuple 
     on it: the directory is then extended, its passes kept; a smaller value is refused like
     any other change."""
     config.validate()
-    run, out = Path(run).resolve(), Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    out = out.resolve()
+    run, out = Path(run).resolve(), Path(out).resolve()
     rc = load_config(run / "reproduce.yaml")
     scenario = load_scenario(run / "scenario.yaml")
     epochs = int(config.epochs) or rc.epochs
@@ -477,6 +475,7 @@ def open_study(run, out, config, identity_file: str, what: str, growable: tuple 
             stored = identity
         if stored != identity:
             raise InputError(path, f"this directory holds {what} of other settings; use another --out")
+    out.mkdir(parents=True, exist_ok=True)  # only once the run's inputs are read: a bad --run leaves nothing
     write_json(path, identity)
     return run, out, rc, scenario, epochs, episodes, envs
 

@@ -510,6 +510,18 @@ def cli_ilc_run_without_environments(good, tmp):
     return ["ilc", "--run", str(run), "--out", str(out)], out, ["run", "no held-out environments", "--until collect"]
 
 
+def cli_gain_search_run_missing(good, tmp):
+    """--run names no run directory: refused before --out is made."""
+    out = tmp / "search"
+    argv = ["gain-search", "--run", str(tmp / "no_run"), "--out", str(out), "--archs", "linear"]
+    return argv, out, ["no_run", "reproduce.yaml", "no such reproduce config"]
+
+
+def cli_dagger_run_missing(good, tmp):
+    out = tmp / "dagger"
+    return ["dagger", "--run", str(tmp / "no_run"), "--out", str(out)], out, ["no_run", "no such reproduce config"]
+
+
 CASES = [
     Case(f.__name__, f)
     for f in (
@@ -568,6 +580,8 @@ CASES = [
         cli_demonstrate_duration_nan,
         cli_demonstrate_out_is_a_file,
         cli_ilc_run_without_environments,
+        cli_gain_search_run_missing,
+        cli_dagger_run_missing,
     )
 ]
 
