@@ -78,6 +78,18 @@ METRICS = ("force_rmse_n", "force_rmse_first_half_n")
 BASELINES = ("none", "force_pi")
 
 
+def check_study_selection(config, check) -> None:
+    """What every closed-loop study of a run selects (DaggerConfig, GainStudyConfig): its
+    models, the dataset, how many of its episodes, the training seed and the epochs;
+    check(ok, key, problem) raises the study's InputError."""
+    bad = [a for a in config.archs if a not in ARCHS]
+    check(config.archs and not bad, "archs", f"known: {', '.join(ARCHS)} (got {config.archs})")
+    check(config.dataset in DATASETS, "dataset", f"one of {', '.join(DATASETS)} (got {config.dataset!r})")
+    check(int(config.episodes) == 0 or int(config.episodes) >= 2, "episodes", "0 (all) or >= 2")
+    check(int(config.seed) >= 0, "seed", "must be >= 0")
+    check(int(config.epochs) >= 0, "epochs", "must be >= 0 (0: the run's)")
+
+
 @dataclass
 class DaggerConfig:
     iterations: int = 3  # DAgger iterations after the paper's model (iteration 0)
@@ -97,12 +109,7 @@ class DaggerConfig:
 
         check(int(self.iterations) >= 1, "iterations", f"must be >= 1 (got {self.iterations})")
         check(self.labels in LABELS, "labels", f"one of {', '.join(LABELS)} (got {self.labels!r})")
-        bad = [a for a in self.archs if a not in ARCHS]
-        check(self.archs and not bad, "archs", f"known: {', '.join(ARCHS)} (got {self.archs})")
-        check(self.dataset in DATASETS, "dataset", f"one of {', '.join(DATASETS)} (got {self.dataset!r})")
-        check(int(self.episodes) == 0 or int(self.episodes) >= 2, "episodes", "0 (all) or >= 2")
-        check(int(self.seed) >= 0, "seed", "must be >= 0")
-        check(int(self.epochs) >= 0, "epochs", "must be >= 0 (0: the run's)")
+        check_study_selection(self, check)
         self.ilc.validate(source)
         self.pi2.validate(source)
 

@@ -67,6 +67,7 @@ from drake_polish.sim.physics import surface_normal_of
 from drake_polish.sim.station import perturbed_surface_pose
 from drake_polish.study.dagger import (
     TrainIterationJob,
+    check_study_selection,
     copy_if_changed,
     dagger_figure,
     open_study,
@@ -79,7 +80,7 @@ from drake_polish.study.dagger import (
 )
 from drake_polish.study.ilc import impedance_along
 from drake_polish.study.jobs import EvalJob, evaluate_one, paper_training_config
-from drake_polish.study.layout import ARCHS, DATASETS, RunLayout
+from drake_polish.study.layout import ARCHS, RunLayout
 from drake_polish.study.tasks import Backend, Task
 
 
@@ -101,12 +102,7 @@ class GainStudyConfig:
             if not ok:
                 raise InputError(source, problem, key=key)
 
-        bad = [a for a in self.archs if a not in ARCHS]
-        check(self.archs and not bad, "archs", f"known: {', '.join(ARCHS)} (got {self.archs})")
-        check(self.dataset in DATASETS, "dataset", f"one of {', '.join(DATASETS)} (got {self.dataset!r})")
-        check(int(self.episodes) == 0 or int(self.episodes) >= 2, "episodes", "0 (all) or >= 2")
-        check(int(self.seed) >= 0, "seed", "must be >= 0")
-        check(int(self.epochs) >= 0, "epochs", "must be >= 0 (0: the run's)")
+        check_study_selection(self, check)
         check(int(self.rollout_environments) >= 0, "rollout_environments", "must be >= 0 (0: all)")
         check(
             not self.search.static_map or list(self.archs) == ["linear"],
